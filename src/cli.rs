@@ -1,0 +1,199 @@
+// The command-line layer: parse arguments, call the library, print. No pipeline logic here.
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use funnel::log::{self, LoadOptions, TopicOverrides};
+use funnel::robot::{ChainSpec, RobotModel};
+use funnel::sim;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "funnel", version, about = "Explain a robot demonstration as an interpretable program")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Record a simulated demonstration as a ROS 2 MCAP log.
+    Simulate {
+        #[command(subcommand)]
+        task: SimTask,
+    },
+    /// Describe a log: channels, roles, time span, joints found and modelled.
+    Info {
+        /// MCAP file or rosbag2 folder.
+        log: PathBuf,
+        #[command(flatten)]
+        load: LoadArgs,
+        /// Print machine-readable JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum SimTask {
+    /// The paper's running example: inspect four blocks and a duck, reversing at the duck.
+    Inspection(InspectionArgs),
+}
+
+#[derive(Args)]
+struct InspectionArgs {
+    /// Output MCAP file.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Jitter object positions by up to this many metres (training scenes).
+    #[arg(long, default_value_t = 0.0)]
+    randomize_objects: f64,
+    /// Multiply measurement and actuation noise.
+    #[arg(long, default_value_t = 1.0)]
+    noise_scale: f64,
+    /// Multiply every controller gain.
+    #[arg(long, default_value_t = 1.0)]
+    gain_scale: f64,
+    /// Number of moves the demonstrator makes.
+    #[arg(long, default_value_t = sim::MOVES)]
+    moves: usize,
+    /// One image every this many joint samples.
+    #[arg(long, default_value_t = 3)]
+    image_every: usize,
+    /// Also write the image at joint sample N as a PNG, to check the scene by eye.
+    #[arg(long, value_names = ["FILE", "N"], num_args = 2)]
+    preview: Option<Vec<String>>,
+}
+
+#[derive(Args, Clone, Default)]
+pub struct LoadArgs {
+    /// URDF file (default: the log's /robot_description, else the bundled PR2 arm).
+    #[arg(long)]
+    urdf: Option<PathBuf>,
+    /// Serial chain to model, BASE:TIP (default base_link:r_gripper_tool_frame).
+    #[arg(long)]
+    chain: Option<ChainSpec>,
+    /// Use TOPIC for ROLE (joints, image, camera_info, tf_static, robot_description,
+    /// ground_truth, scene); repeatable.
+    #[arg(long = "topic", value_name = "ROLE=TOPIC")]
+    topics: Vec<String>,
+}
+
+impl LoadArgs {
+    fn options(&self) -> Result<LoadOptions> {
+        Ok(LoadOptions {
+            urdf: self.urdf.clone(),
+            chain: self.chain.clone(),
+            topics: TopicOverrides::parse(&self.topics)?,
+            ..Default::default()
+        })
+    }
+}
+
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Simulate { task: SimTask::Inspection(a) } => simulate(a),
+        Command::Info { log, load, json } => info(log, load, json),
+    }
+}
+
+fn simulate(a: InspectionArgs) -> Result<()> {
+    if !(a.noise_scale >= 0.0 && a.gain_scale > 0.0 && a.randomize_objects >= 0.0 && a.image_every > 0) {
+        anyhow::bail!("--noise-scale must be >= 0, --gain-scale > 0, --randomize-objects >= 0, --image-every > 0");
+    }
+    let opts = sim::InspectionOptions {
+        seed: a.seed,
+        randomize_objects: a.randomize_objects,
+        noise_scale: a.noise_scale,
+        gain_scale: a.gain_scale,
+        moves: a.moves,
+        image_every: a.image_every,
+        ..Default::default()
+    };
+    let robot = RobotModel::bundled_pr2_arm();
+    eprintln!("simulating {} moves (seed {})...", opts.moves, opts.seed);
+    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
+    sim::write_mcap(&a.out, funnel::robot::PR2_ARM_URDF, &scene, &rec)?;
+    if let Some(p) = &a.preview {
+        let n: usize = p[1].parse().context("--preview FILE N: N is a joint sample index")?;
+        let img = rec.images.iter().rev().find(|(i, _)| *i <= n).context("no image at or before that sample")?;
+        write_png(std::path::Path::new(&p[0]), scene.camera.width, scene.camera.height, &img.1)?;
+    }
+    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    println!(
+        "wrote {}: {} joint samples, {} images, {} moves, {:.1} MB",
+        a.out.display(),
+        rec.positions.len(),
+        rec.images.len(),
+        rec.visits.len(),
+        size as f64 / 1e6
+    );
+    Ok(())
+}
+
+fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
+    let info = log::describe(&path, &load.options()?)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&info).context("JSON")?);
+        return Ok(());
+    }
+    let mut out = String::new();
+    use std::fmt::Write as _;
+    writeln!(out, "{}", info.files.join(", ")).unwrap();
+    writeln!(
+        out,
+        "profile '{}', library '{}', {} messages, {} schemas, {} attachments, {} metadata",
+        info.profile, info.library, info.messages, info.schemas, info.attachments, info.metadata
+    )
+    .unwrap();
+    if let Some(d) = info.duration_s {
+        writeln!(out, "time span {:.3} s (from {} ns)", d, info.start_ns.unwrap_or(0)).unwrap();
+    }
+    writeln!(out, "\n{:<28} {:<32} {:<6} {:>8} {:>9}  role", "topic", "schema", "enc", "count", "rate Hz").unwrap();
+    for c in &info.channels {
+        writeln!(
+            out,
+            "{:<28} {:<32} {:<6} {:>8} {:>9}  {}",
+            c.topic,
+            if c.schema.is_empty() { "-" } else { &c.schema },
+            c.message_encoding,
+            c.count,
+            c.rate_hz.map(|r| format!("{r:.1}")).unwrap_or_else(|| "-".into()),
+            c.role.map(|r| r.name()).unwrap_or("-")
+        )
+        .unwrap();
+    }
+    if !info.joints_found.is_empty() {
+        writeln!(out, "\njoints found ({}): {}", info.joints_found.len(), info.joints_found.join(", ")).unwrap();
+        writeln!(out, "modelled ({}): {}", info.modelled_joints.len(), info.modelled_joints.join(", ")).unwrap();
+    }
+    match &info.demonstration_problem {
+        None => writeln!(out, "\ndemonstration: loadable").unwrap(),
+        Some(p) => writeln!(out, "\ndemonstration: {p}").unwrap(),
+    }
+    print!("{out}");
+    Ok(())
+}
+
+fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
+    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(rgb)?;
+    Ok(())
+}

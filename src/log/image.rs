@@ -1,0 +1,99 @@
+use super::ros;
+use anyhow::{bail, Context, Result};
+
+/// A camera image as rgb8, on the demonstration's clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub stamp_ns: u64,
+    /// Seconds since the first joint sample.
+    pub time: f64,
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+}
+
+impl Frame {
+    pub fn from_raw(m: &ros::Image, stamp_ns: u64) -> Result<Frame> {
+        let (w, h) = (m.width as usize, m.height as usize);
+        let channels = match m.encoding.as_str() {
+            "rgb8" | "bgr8" => 3,
+            "rgba8" | "bgra8" => 4,
+            "mono8" | "8UC1" => 1,
+            other => bail!("Image encoding '{other}' is not supported (rgb8, bgr8, rgba8, bgra8, mono8)"),
+        };
+        let step = m.step as usize;
+        if step < w * channels || m.data.len() < step * h {
+            bail!(
+                "Image {}x{} {} needs {} bytes with step {}, has {}",
+                w,
+                h,
+                m.encoding,
+                step * h,
+                step,
+                m.data.len()
+            );
+        }
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for y in 0..h {
+            let row = &m.data[y * step..y * step + w * channels];
+            for px in row.chunks_exact(channels) {
+                match m.encoding.as_str() {
+                    "rgb8" | "rgba8" => rgb.extend_from_slice(&px[..3]),
+                    "bgr8" | "bgra8" => rgb.extend_from_slice(&[px[2], px[1], px[0]]),
+                    _ => rgb.extend_from_slice(&[px[0], px[0], px[0]]),
+                }
+            }
+        }
+        Ok(Frame { stamp_ns, time: 0.0, width: m.width, height: m.height, rgb })
+    }
+
+    pub fn from_compressed(m: &ros::CompressedImage, stamp_ns: u64) -> Result<Frame> {
+        let fmt = m.format.to_ascii_lowercase();
+        if fmt.contains("png") {
+            let decoder = png::Decoder::new(std::io::Cursor::new(&m.data));
+            let mut reader = decoder.read_info().context("CompressedImage: PNG header")?;
+            let mut buf = vec![0; reader.output_buffer_size()];
+            let info = reader.next_frame(&mut buf).context("CompressedImage: PNG data")?;
+            if info.bit_depth != png::BitDepth::Eight {
+                bail!("CompressedImage: PNG bit depth {:?} is not supported (8-bit only)", info.bit_depth);
+            }
+            let ch = info.color_type.samples();
+            let data = &buf[..info.buffer_size()];
+            let rgb = to_rgb(data, ch, info.width as usize * ch, info.width as usize, info.height as usize);
+            Ok(Frame { stamp_ns, time: 0.0, width: info.width, height: info.height, rgb })
+        } else if fmt.contains("jpeg") || fmt.contains("jpg") {
+            let mut d = jpeg_decoder::Decoder::new(std::io::Cursor::new(&m.data));
+            let pixels = d.decode().context("CompressedImage: JPEG data")?;
+            let info = d.info().context("CompressedImage: JPEG header")?;
+            let ch = match info.pixel_format {
+                jpeg_decoder::PixelFormat::L8 => 1,
+                jpeg_decoder::PixelFormat::RGB24 => 3,
+                other => bail!("CompressedImage: JPEG pixel format {other:?} is not supported"),
+            };
+            let (w, h) = (info.width as usize, info.height as usize);
+            let rgb = to_rgb(&pixels, ch, w * ch, w, h);
+            Ok(Frame { stamp_ns, time: 0.0, width: w as u32, height: h as u32, rgb })
+        } else {
+            bail!("CompressedImage format '{}' is not supported (png, jpeg)", m.format)
+        }
+    }
+
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = ((y * self.width + x) * 3) as usize;
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+}
+
+fn to_rgb(data: &[u8], ch: usize, step: usize, w: usize, h: usize) -> Vec<u8> {
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            let p = &data[y * step + x * ch..];
+            match ch {
+                1 | 2 => rgb.extend_from_slice(&[p[0], p[0], p[0]]),
+                _ => rgb.extend_from_slice(&p[..3]),
+            }
+        }
+    }
+    rgb
+}

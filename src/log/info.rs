@@ -1,0 +1,137 @@
+//! `funnel info`: what a log holds and what Funnel would make of it.
+
+use super::{assign_roles, mcap_scan, ros, LoadOptions, Role};
+use crate::robot::RobotModel;
+use anyhow::{anyhow, Result};
+use std::path::Path;
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ChannelInfo {
+    pub topic: String,
+    pub schema: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub count: u64,
+    pub rate_hz: Option<f64>,
+    pub role: Option<Role>,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LogInfo {
+    pub files: Vec<String>,
+    pub profile: String,
+    pub library: String,
+    pub messages: u64,
+    pub schemas: usize,
+    pub attachments: u64,
+    pub metadata: u64,
+    pub start_ns: Option<u64>,
+    pub end_ns: Option<u64>,
+    pub duration_s: Option<f64>,
+    pub channels: Vec<ChannelInfo>,
+    /// Joint names of the first JointState message.
+    pub joints_found: Vec<String>,
+    /// The modelled chain's joints, when a robot model could be had.
+    pub modelled_joints: Vec<String>,
+    pub missing_joints: Vec<String>,
+    /// `None` when the log holds a demonstration Funnel can load, else why not.
+    pub demonstration_problem: Option<String>,
+}
+
+pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
+    let cat = mcap_scan::scan(path, |_| false, |_, _, _| Ok(()))
+        .map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
+    let roles = assign_roles(&cat, &opts.topics)?;
+    let role_of = |topic: &str| roles.iter().find(|(_, t)| t.as_str() == topic).map(|(r, _)| *r);
+    let channels = cat
+        .channels
+        .values()
+        .map(|c| ChannelInfo {
+            topic: c.topic.clone(),
+            schema: c.schema.clone(),
+            schema_encoding: c.schema_encoding.clone(),
+            message_encoding: c.message_encoding.clone(),
+            count: c.count,
+            rate_hz: c.rate_hz(),
+            role: role_of(&c.topic),
+        })
+        .collect();
+
+    let mut joints_found = Vec::new();
+    let mut description = None;
+    let mut problem = None;
+    if let Some(topic) = roles.get(&Role::Joints) {
+        let wanted = [Some(topic.clone()), roles.get(&Role::RobotDescription).cloned()];
+        let res = mcap_scan::scan(
+            path,
+            |m| wanted.contains(&Some(m.topic.clone())),
+            |m, _, data| {
+                if &m.topic == topic && joints_found.is_empty() {
+                    let js: ros::JointState = ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
+                    joints_found = js.name;
+                } else if Some(&m.topic) == roles.get(&Role::RobotDescription) && description.is_none() {
+                    let s: ros::RosString = ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
+                    description = Some(s.data);
+                }
+                Ok(())
+            },
+        );
+        if let Err(e) = res {
+            problem = Some(format!("{e:#}"));
+        }
+    } else {
+        problem = Some(format!(
+            "holds no demonstration: no channel has schema {} with cdr encoding",
+            ros::JOINT_STATE
+        ));
+    }
+
+    let mut modelled = Vec::new();
+    let mut missing = Vec::new();
+    if problem.is_none() {
+        let robot = match (&opts.urdf, &description) {
+            (Some(p), _) => RobotModel::from_urdf_file(p, opts.chain.as_ref()),
+            (None, Some(text)) => RobotModel::from_urdf_str(text, opts.chain.as_ref()),
+            (None, None) => RobotModel::from_urdf_str(crate::robot::PR2_ARM_URDF, opts.chain.as_ref()),
+        };
+        match robot {
+            Ok(r) => {
+                for n in r.joint_names() {
+                    if joints_found.contains(&n) {
+                        modelled.push(n);
+                    } else {
+                        missing.push(n);
+                    }
+                }
+                if !missing.is_empty() {
+                    problem = Some(format!(
+                        "the joint messages lack modelled joint(s) {}; choose another chain with --chain",
+                        missing.join(", ")
+                    ));
+                }
+            }
+            Err(e) => problem = Some(format!("{e:#}")),
+        }
+    }
+
+    Ok(LogInfo {
+        files: cat.files.iter().map(|f| f.display().to_string()).collect(),
+        profile: cat.profile,
+        library: cat.library,
+        messages: cat.messages,
+        schemas: cat.schemas,
+        attachments: cat.attachments,
+        metadata: cat.metadata,
+        start_ns: cat.start_ns,
+        end_ns: cat.end_ns,
+        duration_s: match (cat.start_ns, cat.end_ns) {
+            (Some(a), Some(b)) => Some((b - a) as f64 * 1e-9),
+            _ => None,
+        },
+        channels,
+        joints_found,
+        modelled_joints: modelled,
+        missing_joints: missing,
+        demonstration_problem: problem,
+    })
+}

@@ -1,0 +1,557 @@
+//! Demonstration logs: ROS 2 MCAP files (or rosbag2 folders) in, a checked [`Demo`] out.
+//! Everything after this module reads only `Demo`.
+
+mod image;
+mod info;
+pub mod mcap_scan;
+pub mod ros;
+
+pub use image::Frame;
+pub use info::{describe, LogInfo};
+
+use crate::robot::{CameraModel, ChainSpec, RobotModel};
+use crate::sim::TruthSample;
+use anyhow::{anyhow, bail, Context, Result};
+use mcap_scan::ChannelMeta;
+use nalgebra::{Isometry3, Matrix3, Matrix3x4, Quaternion, Translation3, UnitQuaternion};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+pub const GROUND_TRUTH_TOPIC: &str = "/funnel/ground_truth";
+pub const SCENE_TOPIC: &str = "/funnel/scene";
+pub const GROUND_TRUTH_SCHEMA: &str = "funnel/GroundTruth";
+pub const SCENE_SCHEMA: &str = "funnel/Scene";
+
+pub fn camera_parent_frame() -> String {
+    crate::robot::DEFAULT_BASE.to_string()
+}
+
+/// What a channel is used for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    Joints,
+    Image,
+    CameraInfo,
+    TfStatic,
+    RobotDescription,
+    GroundTruth,
+    Scene,
+}
+
+impl Role {
+    pub const ALL: [Role; 7] = [
+        Role::Joints,
+        Role::Image,
+        Role::CameraInfo,
+        Role::TfStatic,
+        Role::RobotDescription,
+        Role::GroundTruth,
+        Role::Scene,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Joints => "joints",
+            Role::Image => "image",
+            Role::CameraInfo => "camera_info",
+            Role::TfStatic => "tf_static",
+            Role::RobotDescription => "robot_description",
+            Role::GroundTruth => "ground_truth",
+            Role::Scene => "scene",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.name() == s)
+    }
+
+    /// The role a channel takes by its schema (and, for ambiguous types, its topic).
+    pub fn of_channel(topic: &str, schema: &str, message_encoding: &str) -> Option<Role> {
+        let ty = ros::normalise_type_name(schema);
+        if message_encoding == "json" {
+            return match schema {
+                GROUND_TRUTH_SCHEMA => Some(Role::GroundTruth),
+                SCENE_SCHEMA => Some(Role::Scene),
+                _ => None,
+            };
+        }
+        if message_encoding != "cdr" {
+            return None;
+        }
+        match ty.as_str() {
+            ros::JOINT_STATE => Some(Role::Joints),
+            ros::IMAGE | ros::COMPRESSED_IMAGE => Some(Role::Image),
+            ros::CAMERA_INFO => Some(Role::CameraInfo),
+            ros::TF_MESSAGE if topic.ends_with("tf_static") => Some(Role::TfStatic),
+            ros::STRING if topic.ends_with("robot_description") => Some(Role::RobotDescription),
+            _ => None,
+        }
+    }
+}
+
+/// `role=topic` overrides from `--topic`.
+#[derive(Debug, Clone, Default)]
+pub struct TopicOverrides(pub BTreeMap<Role, String>);
+
+impl TopicOverrides {
+    pub fn parse(items: &[String]) -> Result<Self> {
+        let mut map = BTreeMap::new();
+        for item in items {
+            let (role, topic) = item.split_once('=').ok_or_else(|| {
+                anyhow!("--topic takes ROLE=TOPIC (roles: {}), got '{item}'", role_names())
+            })?;
+            let role = Role::parse(role)
+                .ok_or_else(|| anyhow!("--topic: unknown role '{role}' (roles: {})", role_names()))?;
+            map.insert(role, topic.to_string());
+        }
+        Ok(TopicOverrides(map))
+    }
+}
+
+fn role_names() -> String {
+    Role::ALL.iter().map(|r| r.name()).collect::<Vec<_>>().join(", ")
+}
+
+/// Which topic serves each role, after overrides; checks overrides name real topics.
+pub fn assign_roles(
+    cat: &mcap_scan::Catalogue,
+    overrides: &TopicOverrides,
+) -> Result<BTreeMap<Role, String>> {
+    let mut roles = BTreeMap::new();
+    for (role, topic) in &overrides.0 {
+        if !cat.channels.contains_key(topic) {
+            bail!(
+                "--topic {}={topic}: the log has no topic '{topic}' (topics: {})",
+                role.name(),
+                cat.channels.keys().cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
+        roles.insert(*role, topic.clone());
+    }
+    for (topic, st) in &cat.channels {
+        if let Some(role) = Role::of_channel(topic, &st.schema, &st.message_encoding) {
+            // The busiest channel wins a role, so /camera/image_raw beats a thumbnail.
+            let better = match roles.get(&role) {
+                None => true,
+                Some(t) if overrides.0.contains_key(&role) => {
+                    let _ = t;
+                    false
+                }
+                Some(t) => cat.channels[t].count < st.count,
+            };
+            if better {
+                roles.insert(role, topic.clone());
+            }
+        }
+    }
+    Ok(roles)
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VelocitySource {
+    Message,
+    FiniteDifference,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct LoadOptions {
+    pub urdf: Option<PathBuf>,
+    pub chain: Option<ChainSpec>,
+    pub topics: TopicOverrides,
+    /// Keep decoded images within this many bytes (every k-th image beyond it).
+    pub image_budget_bytes: Option<usize>,
+    pub skip_images: bool,
+}
+
+/// A loaded demonstration: joint samples of the modelled chain, in time order.
+#[derive(Debug, Clone)]
+pub struct Demo {
+    pub source: PathBuf,
+    pub robot: RobotModel,
+    pub joint_names: Vec<String>,
+    /// Seconds since the first sample.
+    pub times: Vec<f64>,
+    pub start_ns: u64,
+    /// Row-major, `len() x dof()`.
+    pub positions: Vec<f64>,
+    pub velocities: Vec<f64>,
+    pub velocity_source: VelocitySource,
+    pub images: Vec<Frame>,
+    pub image_stride: usize,
+    pub camera: Option<CameraModel>,
+    /// Per joint sample, when the log carries Funnel's ground-truth channel.
+    pub truth: Option<Vec<TruthSample>>,
+    pub scene: Option<serde_json::Value>,
+    /// Human-readable facts about how the log was interpreted.
+    pub notes: Vec<String>,
+}
+
+impl Demo {
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+    pub fn dof(&self) -> usize {
+        self.joint_names.len()
+    }
+    pub fn position(&self, t: usize) -> &[f64] {
+        let d = self.dof();
+        &self.positions[t * d..(t + 1) * d]
+    }
+    pub fn velocity(&self, t: usize) -> &[f64] {
+        let d = self.dof();
+        &self.velocities[t * d..(t + 1) * d]
+    }
+    /// The latest image at or before time `t` (seconds since the first sample).
+    pub fn image_at(&self, t: f64) -> Option<&Frame> {
+        let i = self.images.partition_point(|f| f.time <= t);
+        if i == 0 {
+            self.images.first()
+        } else {
+            self.images.get(i - 1)
+        }
+    }
+    /// Median sample interval in seconds.
+    pub fn sample_interval(&self) -> f64 {
+        let mut d: Vec<f64> = self.times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+        if d.is_empty() {
+            return 1.0;
+        }
+        d.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        d[d.len() / 2]
+    }
+}
+
+struct RawJoints {
+    stamp_ns: u64,
+    log_ns: u64,
+    names: Vec<String>,
+    position: Vec<f64>,
+    velocity: Vec<f64>,
+}
+
+fn stamp_or_log(h: &ros::Header, log_time: u64) -> u64 {
+    let ns = h.stamp.as_nanos();
+    if ns > 0 {
+        ns as u64
+    } else {
+        log_time
+    }
+}
+
+pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
+    load_inner(path, opts).with_context(|| format!("cannot load demonstration {}", path.display()))
+}
+
+fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
+    // First pass: what is in the log (cheap: no payload is decoded).
+    let cat = mcap_scan::scan(path, |_| false, |_, _, _| Ok(()))?;
+    let roles = assign_roles(&cat, &opts.topics)?;
+    let joints_topic = roles.get(&Role::Joints).cloned().ok_or_else(|| {
+        anyhow!(
+            "the log holds no demonstration: no channel has schema {} with cdr encoding \
+             (it has {} topic(s): {})",
+            ros::JOINT_STATE,
+            cat.channels.len(),
+            cat.channels
+                .values()
+                .map(|c| format!("{} [{}]", c.topic, if c.schema.is_empty() { "no schema" } else { &c.schema }))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })?;
+    let topic_role: HashMap<String, Role> = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
+
+    let mut raw: Vec<RawJoints> = Vec::new();
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut frame_bytes = 0usize;
+    let mut image_stride = 1usize;
+    let mut images_seen = 0usize;
+    let budget = opts.image_budget_bytes.unwrap_or(2 << 30);
+    let mut camera_info: Option<ros::CameraInfo> = None;
+    let mut tfs: Vec<ros::TransformStamped> = Vec::new();
+    let mut description: Option<String> = None;
+    let mut truth_by_time: HashMap<u64, TruthSample> = HashMap::new();
+    let mut scene: Option<serde_json::Value> = None;
+
+    let want = |m: &ChannelMeta| match topic_role.get(&m.topic) {
+        Some(Role::Image) => !opts.skip_images,
+        Some(_) => true,
+        None => false,
+    };
+    mcap_scan::scan(path, want, |meta, header, data| {
+        let role = topic_role[&meta.topic];
+        let ty = ros::normalise_type_name(&meta.schema_name);
+        match role {
+            Role::Joints => {
+                let m: ros::JointState = ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
+                if m.position.len() != m.name.len() {
+                    bail!(
+                        "JointState has {} names but {} positions",
+                        m.name.len(),
+                        m.position.len()
+                    );
+                }
+                raw.push(RawJoints {
+                    stamp_ns: stamp_or_log(&m.header, header.log_time),
+                    log_ns: header.log_time,
+                    names: m.name,
+                    position: m.position,
+                    velocity: m.velocity,
+                });
+            }
+            Role::Image => {
+                images_seen += 1;
+                if (images_seen - 1) % image_stride != 0 {
+                    return Ok(());
+                }
+                let frame = if ty == ros::COMPRESSED_IMAGE {
+                    let m: ros::CompressedImage = ros::decode(data, ros::COMPRESSED_IMAGE).map_err(|e| anyhow!(e))?;
+                    Frame::from_compressed(&m, stamp_or_log(&m.header, header.log_time))?
+                } else {
+                    let m: ros::Image = ros::decode(data, ros::IMAGE).map_err(|e| anyhow!(e))?;
+                    Frame::from_raw(&m, stamp_or_log(&m.header, header.log_time))?
+                };
+                frame_bytes += frame.rgb.len();
+                frames.push(frame);
+                // Over budget: keep every other frame and take half as many from now on.
+                while frame_bytes > budget && frames.len() > 1 {
+                    let kept: Vec<Frame> = frames.drain(..).step_by(2).collect();
+                    frames = kept;
+                    frame_bytes = frames.iter().map(|f| f.rgb.len()).sum();
+                    image_stride *= 2;
+                }
+            }
+            Role::CameraInfo => {
+                if camera_info.is_none() {
+                    camera_info = Some(ros::decode(data, ros::CAMERA_INFO).map_err(|e| anyhow!(e))?);
+                }
+            }
+            Role::TfStatic => {
+                let m: ros::TFMessage = ros::decode(data, ros::TF_MESSAGE).map_err(|e| anyhow!(e))?;
+                tfs.extend(m.transforms);
+            }
+            Role::RobotDescription => {
+                if description.is_none() {
+                    let m: ros::RosString = ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
+                    description = Some(m.data);
+                }
+            }
+            Role::GroundTruth => {
+                let t: TruthSample = serde_json::from_slice(data)
+                    .map_err(|e| anyhow!("ground truth is not the expected JSON: {e}"))?;
+                truth_by_time.insert(header.log_time, t);
+            }
+            Role::Scene => {
+                scene = Some(
+                    serde_json::from_slice(data).map_err(|e| anyhow!("scene is not JSON: {e}"))?,
+                );
+            }
+        }
+        Ok(())
+    })?;
+
+    let mut notes = Vec::new();
+    let robot = if let Some(urdf) = &opts.urdf {
+        notes.push(format!("robot model from {}", urdf.display()));
+        RobotModel::from_urdf_file(urdf, opts.chain.as_ref())?
+    } else if let Some(text) = &description {
+        notes.push(format!("robot model from the log's {} topic", roles[&Role::RobotDescription]));
+        RobotModel::from_urdf_str(text, opts.chain.as_ref())
+            .with_context(|| format!("in the URDF on {}", roles[&Role::RobotDescription]))?
+    } else {
+        notes.push("robot model: bundled PR2 torso + right arm (the log has no robot_description)".into());
+        RobotModel::from_urdf_str(crate::robot::PR2_ARM_URDF, opts.chain.as_ref())?
+    };
+    let joint_names = robot.joint_names();
+    let dof = joint_names.len();
+
+    if raw.is_empty() {
+        bail!("the joint channel {joints_topic} has no messages");
+    }
+    // Time order; the first message of a stamp wins.
+    raw.sort_by_key(|r| (r.stamp_ns, r.log_ns));
+    raw.dedup_by_key(|r| r.stamp_ns);
+
+    let mut index_cache: Option<(Vec<String>, Vec<Option<usize>>)> = None;
+    let mut positions = Vec::with_capacity(raw.len() * dof);
+    let mut msg_velocities = Vec::with_capacity(raw.len() * dof);
+    let mut all_velocities = true;
+    let mut stamps = Vec::with_capacity(raw.len());
+    let mut log_times = Vec::with_capacity(raw.len());
+    let mut skipped = 0usize;
+    for r in &raw {
+        let idx = match &index_cache {
+            Some((names, idx)) if *names == r.names => idx.clone(),
+            _ => {
+                let pos: HashMap<&str, usize> = r.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+                let idx: Vec<Option<usize>> = joint_names.iter().map(|n| pos.get(n.as_str()).copied()).collect();
+                index_cache = Some((r.names.clone(), idx.clone()));
+                idx
+            }
+        };
+        if idx.iter().any(|i| i.is_none()) {
+            skipped += 1;
+            continue;
+        }
+        for i in idx.iter().flatten() {
+            positions.push(r.position[*i]);
+        }
+        if r.velocity.len() == r.names.len() {
+            for i in idx.iter().flatten() {
+                msg_velocities.push(r.velocity[*i]);
+            }
+        } else {
+            all_velocities = false;
+        }
+        stamps.push(r.stamp_ns);
+        log_times.push(r.log_ns);
+    }
+    if stamps.is_empty() {
+        let names = &raw[0].names;
+        let missing: Vec<&String> = joint_names.iter().filter(|n| !names.contains(n)).collect();
+        bail!(
+            "no message on {joints_topic} has every modelled joint; missing {:?} (messages name {:?}); \
+             choose the chain with --chain BASE:TIP",
+            missing,
+            names
+        );
+    }
+    if skipped > 0 {
+        notes.push(format!("{skipped} joint message(s) lacked a modelled joint and were skipped"));
+    }
+    if positions.iter().any(|p| !p.is_finite()) {
+        bail!("{joints_topic} has non-finite joint positions");
+    }
+    let start_ns = stamps[0];
+    let times: Vec<f64> = stamps.iter().map(|s| (s - start_ns) as f64 * 1e-9).collect();
+    let (velocities, velocity_source) = if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
+        (msg_velocities, VelocitySource::Message)
+    } else {
+        notes.push("velocities: time-aware finite differences of positions (messages carry none)".into());
+        (finite_differences(&times, &positions, dof), VelocitySource::FiniteDifference)
+    };
+
+    // Images on the joint clock.
+    for f in frames.iter_mut() {
+        f.time = (f.stamp_ns as f64 - start_ns as f64) * 1e-9;
+    }
+    frames.sort_by(|a, b| a.time.partial_cmp(&b.time).unwrap());
+    if image_stride > 1 {
+        notes.push(format!("images: kept every {image_stride}th to stay within the memory budget"));
+    }
+
+    let camera = match (&camera_info, frames.is_empty()) {
+        (Some(ci), _) => match camera_from(ci, &tfs, &robot.chain.base) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                notes.push(format!("no camera model: {e}"));
+                None
+            }
+        },
+        (None, false) => {
+            notes.push("images but no CameraInfo: goals cannot be projected".into());
+            None
+        }
+        (None, true) => None,
+    };
+
+    let truth = if truth_by_time.is_empty() {
+        None
+    } else {
+        let t: Option<Vec<TruthSample>> = log_times.iter().map(|lt| truth_by_time.get(lt).cloned()).collect();
+        if t.is_none() {
+            notes.push("ground truth does not cover every joint sample; ignored".into());
+        }
+        t
+    };
+
+    Ok(Demo {
+        source: path.to_path_buf(),
+        robot,
+        joint_names,
+        times,
+        start_ns,
+        positions,
+        velocities,
+        velocity_source,
+        images: frames,
+        image_stride,
+        camera,
+        truth,
+        scene,
+        notes,
+    })
+}
+
+/// Central differences over uneven time steps; one-sided at the ends.
+pub fn finite_differences(times: &[f64], positions: &[f64], dof: usize) -> Vec<f64> {
+    let n = times.len();
+    let mut v = vec![0.0; n * dof];
+    if n < 2 {
+        return v;
+    }
+    for t in 0..n {
+        let (a, b) = if t == 0 { (0, 1) } else if t == n - 1 { (n - 2, n - 1) } else { (t - 1, t + 1) };
+        let dt = times[b] - times[a];
+        for j in 0..dof {
+            v[t * dof + j] = if dt > 0.0 { (positions[b * dof + j] - positions[a * dof + j]) / dt } else { 0.0 };
+        }
+    }
+    v
+}
+
+fn iso_of(t: &ros::Transform) -> Isometry3<f64> {
+    let q = &t.rotation;
+    Isometry3::from_parts(
+        Translation3::new(t.translation.x, t.translation.y, t.translation.z),
+        UnitQuaternion::from_quaternion(Quaternion::new(q.w, q.x, q.y, q.z)),
+    )
+}
+
+/// The camera of a CameraInfo, placed by walking `/tf_static` from its frame to `base`.
+fn camera_from(ci: &ros::CameraInfo, tfs: &[ros::TransformStamped], base: &str) -> Result<CameraModel> {
+    if ci.width == 0 || ci.height == 0 {
+        bail!("CameraInfo has a zero image size");
+    }
+    let k = Matrix3::from_row_slice(&ci.k);
+    let mut p = Matrix3x4::from_row_slice(&ci.p);
+    if p.iter().all(|x| *x == 0.0) {
+        // Some drivers leave P empty; K is then the projection.
+        p = Matrix3x4::from_columns(&[k.column(0).into(), k.column(1).into(), k.column(2).into(), nalgebra::Vector3::zeros()]);
+    }
+    if p[(2, 2)] == 0.0 {
+        bail!("CameraInfo P has no depth row (p[10] is 0)");
+    }
+    let frame = ci.header.frame_id.trim_start_matches('/').to_string();
+    let by_child: HashMap<&str, &ros::TransformStamped> = tfs
+        .iter()
+        .map(|t| (t.child_frame_id.trim_start_matches('/'), t))
+        .collect();
+    let mut pose = Isometry3::identity();
+    let mut at = frame.as_str();
+    let mut hops = 0;
+    while at != base {
+        let t = by_child.get(at).ok_or_else(|| {
+            anyhow!("camera frame '{frame}' has no /tf_static path to '{base}' (stuck at '{at}')")
+        })?;
+        pose = iso_of(&t.transform) * pose;
+        at = t.header.frame_id.trim_start_matches('/');
+        hops += 1;
+        if hops > tfs.len() {
+            bail!("/tf_static has a cycle through '{at}'");
+        }
+    }
+    Ok(CameraModel {
+        width: ci.width,
+        height: ci.height,
+        k,
+        p,
+        frame_id: frame,
+        optical_in_base: pose,
+    })
+}

@@ -1,0 +1,9 @@
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    funnel_cli::run()
+}
+
+mod funnel_cli {
+    include!("cli.rs");
+}

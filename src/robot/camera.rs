@@ -1,0 +1,82 @@
+use nalgebra::{Isometry3, Matrix3, Matrix3x4, Point3, Vector3};
+
+/// A pinhole camera as `sensor_msgs/CameraInfo` describes it, placed in the robot's base
+/// frame. The optical frame is ROS's: x right, y down, z forward.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraModel {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major intrinsic matrix of the raw image.
+    pub k: Matrix3<f64>,
+    /// Row-major projection matrix of the rectified image; projection uses it.
+    pub p: Matrix3x4<f64>,
+    pub frame_id: String,
+    /// Pose of the optical frame in the robot's base frame.
+    pub optical_in_base: Isometry3<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Projection {
+    /// In front of the camera and inside the image.
+    Visible { u: f64, v: f64 },
+    /// In front of the camera but outside the image bounds.
+    OutOfFrame { u: f64, v: f64 },
+    /// At or behind the image plane: never divided through.
+    Behind,
+}
+
+impl Projection {
+    pub fn pixel(&self) -> Option<(f64, f64)> {
+        match *self {
+            Projection::Visible { u, v } => Some((u, v)),
+            _ => None,
+        }
+    }
+}
+
+impl CameraModel {
+    /// A distortion-free camera with focal length `f` pixels and centred principal point.
+    pub fn ideal(width: u32, height: u32, f: f64, optical_in_base: Isometry3<f64>) -> Self {
+        let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);
+        let k = Matrix3::new(f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0);
+        let p = Matrix3x4::new(f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0);
+        CameraModel {
+            width,
+            height,
+            k,
+            p,
+            frame_id: "camera_optical_frame".into(),
+            optical_in_base,
+        }
+    }
+
+    /// Place a camera at `eye` looking at `target`, with the image's up roughly +z.
+    pub fn look_at(eye: Point3<f64>, target: Point3<f64>) -> Isometry3<f64> {
+        // Optical z forward, y down: build the rotation whose columns are the optical axes.
+        let z = (target - eye).normalize();
+        let up = Vector3::z();
+        let x = z.cross(&up).normalize(); // right
+        let y = z.cross(&x); // down
+        let rot = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+        Isometry3::from_parts(
+            nalgebra::Translation3::from(eye.coords),
+            nalgebra::UnitQuaternion::from_rotation_matrix(&rot),
+        )
+    }
+
+    /// Project a point given in the robot's base frame.
+    pub fn project(&self, point_in_base: &Vector3<f64>) -> Projection {
+        let pc = self.optical_in_base.inverse_transform_point(&Point3::from(*point_in_base));
+        let h = self.p * pc.to_homogeneous();
+        // Points on or behind the image plane have no meaningful pixel.
+        if pc.z <= 1e-9 || h.z <= 1e-12 {
+            return Projection::Behind;
+        }
+        let (u, v) = (h.x / h.z, h.y / h.z);
+        if u >= 0.0 && v >= 0.0 && u < self.width as f64 && v < self.height as f64 {
+            Projection::Visible { u, v }
+        } else {
+            Projection::OutOfFrame { u, v }
+        }
+    }
+}

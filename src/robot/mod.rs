@@ -1,0 +1,135 @@
+//! Robot model: a serial chain picked out of a URDF, its forward kinematics, and the
+//! pinhole camera that looks at it.
+
+mod camera;
+mod chain;
+
+pub use camera::{CameraModel, Projection};
+pub use chain::{Chain, ChainJoint, JointKind};
+
+use anyhow::{bail, Context, Result};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// The PR2 right-arm chain, used when a URDF has both links and no `--chain` is given.
+pub const DEFAULT_BASE: &str = "base_link";
+pub const DEFAULT_TIP: &str = "r_gripper_tool_frame";
+
+/// The PR2 torso + right arm description bundled with Funnel.
+pub const PR2_ARM_URDF: &str = include_str!("../../fixtures/pr2_arm.urdf");
+
+/// Which part of a URDF to model: `base:tip`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChainSpec {
+    pub base: String,
+    pub tip: String,
+}
+
+impl std::str::FromStr for ChainSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.split_once(':') {
+            Some((b, t)) if !b.is_empty() && !t.is_empty() => Ok(ChainSpec {
+                base: b.to_string(),
+                tip: t.to_string(),
+            }),
+            _ => Err(format!("expected BASE_LINK:TIP_LINK, got '{s}'")),
+        }
+    }
+}
+
+/// A robot description reduced to what Funnel models: one serial chain.
+#[derive(Debug, Clone)]
+pub struct RobotModel {
+    pub name: String,
+    pub chain: Chain,
+    /// Every joint name in the URDF (movable or not), to tell modelled joints from others.
+    pub all_joints: Vec<String>,
+}
+
+impl RobotModel {
+    pub fn from_urdf_file(path: &Path, spec: Option<&ChainSpec>) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read URDF file {}", path.display()))?;
+        Self::from_urdf_str(&text, spec)
+            .with_context(|| format!("in URDF file {}", path.display()))
+    }
+
+    pub fn from_urdf_str(text: &str, spec: Option<&ChainSpec>) -> Result<Self> {
+        let robot = urdf_rs::read_from_string(text)
+            .map_err(|e| anyhow::anyhow!("URDF does not parse: {e}"))?;
+        Self::from_urdf(&robot, spec)
+    }
+
+    pub fn bundled_pr2_arm() -> Self {
+        Self::from_urdf_str(PR2_ARM_URDF, None).expect("bundled PR2 arm URDF is valid")
+    }
+
+    pub fn from_urdf(robot: &urdf_rs::Robot, spec: Option<&ChainSpec>) -> Result<Self> {
+        let links: BTreeSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+        let spec = match spec {
+            Some(s) => s.clone(),
+            None if links.contains(DEFAULT_BASE) && links.contains(DEFAULT_TIP) => ChainSpec {
+                base: DEFAULT_BASE.into(),
+                tip: DEFAULT_TIP.into(),
+            },
+            None => {
+                let tips = leaf_links(robot);
+                bail!(
+                    "this URDF has no {DEFAULT_BASE} -> {DEFAULT_TIP} chain; choose one with \
+                     --chain BASE:TIP (root link: {}; candidate tip links: {})",
+                    root_link(robot).unwrap_or("?"),
+                    tips.join(", ")
+                )
+            }
+        };
+        for link in [&spec.base, &spec.tip] {
+            if !links.contains(link.as_str()) {
+                bail!(
+                    "link '{link}' named in the chain is not in the URDF (it has {} links; \
+                     leaf links: {})",
+                    links.len(),
+                    leaf_links(robot).join(", ")
+                );
+            }
+        }
+        let chain = Chain::from_urdf(robot, &spec.base, &spec.tip)?;
+        Ok(RobotModel {
+            name: robot.name.clone(),
+            chain,
+            all_joints: robot.joints.iter().map(|j| j.name.clone()).collect(),
+        })
+    }
+
+    pub fn joint_names(&self) -> Vec<String> {
+        self.chain.joints.iter().map(|j| j.name.clone()).collect()
+    }
+
+    pub fn dof(&self) -> usize {
+        self.chain.joints.len()
+    }
+}
+
+fn root_link(robot: &urdf_rs::Robot) -> Option<&str> {
+    let children: BTreeSet<&str> = robot.joints.iter().map(|j| j.child.link.as_str()).collect();
+    robot
+        .links
+        .iter()
+        .map(|l| l.name.as_str())
+        .find(|l| !children.contains(l))
+}
+
+/// Links that are no joint's parent: the natural chain tips.
+fn leaf_links(robot: &urdf_rs::Robot) -> Vec<String> {
+    let parents: BTreeMap<&str, ()> = robot
+        .joints
+        .iter()
+        .map(|j| (j.parent.link.as_str(), ()))
+        .collect();
+    robot
+        .links
+        .iter()
+        .filter(|l| !parents.contains_key(l.name.as_str()))
+        .map(|l| l.name.clone())
+        .collect()
+}

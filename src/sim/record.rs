@@ -1,0 +1,148 @@
+//! Writing a simulated demonstration as rosbag2 would: ROS 2 profile, CDR payloads,
+//! ros2msg schemas, zstd chunks, plus Funnel's JSON ground-truth channels.
+
+use super::{Recording, Scene};
+use crate::log::ros::{self, *};
+use crate::log::{GROUND_TRUTH_TOPIC, SCENE_TOPIC};
+use anyhow::{Context, Result};
+use mcap::records::MessageHeader;
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::Path;
+
+/// Log time of the first sample: a fixed epoch so that output is byte-identical.
+pub const START_NS: u64 = 1_700_000_000_000_000_000;
+
+const QOS_VOLATILE: &str = "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
+
+fn qos(latched: bool) -> BTreeMap<String, String> {
+    let text = if latched {
+        QOS_VOLATILE.replace("durability: 2", "durability: 1")
+    } else {
+        QOS_VOLATILE.to_string()
+    };
+    BTreeMap::from([("offered_qos_profiles".to_string(), text)])
+}
+
+const GROUND_TRUTH_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"funnel/GroundTruth","description":"Which controller drives joint sample `sample`","type":"object","properties":{"sample":{"type":"integer"},"segment":{"type":"integer"},"object":{"type":"integer"},"gain":{"type":"number"}},"required":["sample","segment","object","gain"]}"#;
+const SCENE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"funnel/Scene","description":"Objects of a simulated scene with their joint-space goals","type":"object","properties":{"objects":{"type":"array"},"visits":{"type":"array"},"joint_names":{"type":"array"}}}"#;
+
+pub fn write_mcap(path: &Path, urdf_text: &str, scene: &Scene, rec: &Recording) -> Result<()> {
+    let file = std::fs::File::create(path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .library(format!("funnel {}", env!("CARGO_PKG_VERSION")))
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .chunk_size(Some(4 * 1024 * 1024))
+        .create(BufWriter::new(file))
+        .with_context(|| format!("cannot start MCAP file {}", path.display()))?;
+
+    let mut channel = |topic: &str, schema: &str, latched: bool| -> Result<u16> {
+        let text = ros::schema_text(schema).expect("known schema");
+        let sid = w.add_schema(schema, "ros2msg", text.as_bytes())?;
+        Ok(w.add_channel(sid, topic, "cdr", &qos(latched))?)
+    };
+    let joints = channel("/joint_states", JOINT_STATE, false)?;
+    let image = channel("/camera/image_raw", IMAGE, false)?;
+    let info = channel("/camera/camera_info", CAMERA_INFO, false)?;
+    let tf_static = channel("/tf_static", TF_MESSAGE, true)?;
+    let description = channel("/robot_description", STRING, true)?;
+    let gt_schema = w.add_schema("funnel/GroundTruth", "jsonschema", GROUND_TRUTH_SCHEMA.as_bytes())?;
+    let truth = w.add_channel(gt_schema, GROUND_TRUTH_TOPIC, "json", &BTreeMap::new())?;
+    let scene_schema = w.add_schema("funnel/Scene", "jsonschema", SCENE_SCHEMA.as_bytes())?;
+    let scene_ch = w.add_channel(scene_schema, SCENE_TOPIC, "json", &BTreeMap::new())?;
+
+    let mut seq: BTreeMap<u16, u32> = BTreeMap::new();
+    let mut put = |w: &mut mcap::Writer<_>, ch: u16, t: u64, data: &[u8]| -> Result<()> {
+        let s = seq.entry(ch).or_insert(0);
+        *s += 1;
+        w.write_to_known_channel(
+            &MessageHeader { channel_id: ch, sequence: *s, log_time: t, publish_time: t },
+            data,
+        )?;
+        Ok(())
+    };
+    let header = |t: u64, frame: &str| Header { stamp: Time::from_nanos(t), frame_id: frame.into() };
+
+    // Latched topics first, as a recorder that subscribed before the run would see them.
+    put(&mut w, description, START_NS, &encode(&RosString { data: urdf_text.to_string() }))?;
+    let cam = &scene.camera;
+    let pose = cam.optical_in_base;
+    let tf = TFMessage {
+        transforms: vec![TransformStamped {
+            header: header(START_NS, &crate::log::camera_parent_frame()),
+            child_frame_id: cam.frame_id.clone(),
+            transform: Transform {
+                translation: Vector3 {
+                    x: pose.translation.x,
+                    y: pose.translation.y,
+                    z: pose.translation.z,
+                },
+                rotation: Quaternion {
+                    x: pose.rotation.i,
+                    y: pose.rotation.j,
+                    z: pose.rotation.k,
+                    w: pose.rotation.w,
+                },
+            },
+        }],
+    };
+    put(&mut w, tf_static, START_NS, &encode(&tf))?;
+    let scene_json = serde_json::json!({
+        "objects": scene.objects,
+        "visits": rec.visits,
+        "joint_names": rec.joint_names,
+    });
+    put(&mut w, scene_ch, START_NS, scene_json.to_string().as_bytes())?;
+
+    let row_major = |m: &dyn Fn(usize, usize) -> f64, rows: usize, cols: usize| -> Vec<f64> {
+        (0..rows).flat_map(|r| (0..cols).map(move |c| m(r, c))).collect()
+    };
+    let k: Vec<f64> = row_major(&|r, c| cam.k[(r, c)], 3, 3);
+    let p: Vec<f64> = row_major(&|r, c| cam.p[(r, c)], 3, 4);
+    let camera_info = |t: u64| CameraInfo {
+        header: header(t, &cam.frame_id),
+        height: cam.height,
+        width: cam.width,
+        distortion_model: "plumb_bob".into(),
+        d: vec![0.0; 5],
+        k: k.clone().try_into().unwrap(),
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: p.clone().try_into().unwrap(),
+        binning_x: 0,
+        binning_y: 0,
+        roi: RegionOfInterest::default(),
+    };
+
+    let mut next_image = 0;
+    for i in 0..rec.stamps_ns.len() {
+        let t = START_NS + rec.stamps_ns[i];
+        let js = JointState {
+            header: header(t, ""),
+            name: rec.joint_names.clone(),
+            position: rec.positions[i].clone(),
+            velocity: rec.velocities[i].clone(),
+            effort: vec![],
+        };
+        put(&mut w, joints, t, &encode(&js))?;
+        put(&mut w, truth, t, serde_json::to_string(&rec.truth[i])?.as_bytes())?;
+        while next_image < rec.images.len() && rec.images[next_image].0 == i {
+            let img = Image {
+                header: header(t, &cam.frame_id),
+                height: cam.height,
+                width: cam.width,
+                encoding: "rgb8".into(),
+                is_bigendian: 0,
+                step: cam.width * 3,
+                data: rec.images[next_image].1.clone(),
+            };
+            put(&mut w, image, t, &encode(&img))?;
+            put(&mut w, info, t, &encode(&camera_info(t)))?;
+            next_image += 1;
+        }
+    }
+    w.finish().with_context(|| format!("cannot finish MCAP file {}", path.display()))?;
+    Ok(())
+}
