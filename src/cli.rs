@@ -33,6 +33,50 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Explain a demonstration: filter, symbols, program, and a score when the log has
+    /// ground truth.
+    Run(RunArgs),
+    /// Induce a program from a trace of integers (comma or space separated).
+    Induce {
+        /// File with the trace, or - for standard input.
+        #[arg(default_value = "-")]
+        input: String,
+        #[arg(long, value_enum, default_value_t = Format::Python)]
+        format: Format,
+    },
+    /// Print the default configuration as TOML.
+    Config,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Format {
+    Python,
+    Json,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// MCAP file or rosbag2 folder.
+    log: PathBuf,
+    /// Goal prior for switching particles.
+    #[arg(long, default_value = "baseline")]
+    prior: String,
+    /// Number of particles (overrides the config).
+    #[arg(long)]
+    particles: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// TOML config; flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Boundary tolerance in samples when scoring against ground truth.
+    #[arg(long, default_value_t = 5)]
+    tolerance: usize,
+    #[command(flatten)]
+    load: LoadArgs,
+    /// Print machine-readable JSON (program as JSON and as Python text).
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -108,6 +152,12 @@ fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate { task: SimTask::Inspection(a) } => simulate(a),
         Command::Info { log, load, json } => info(log, load, json),
+        Command::Run(a) => run_pipeline(a),
+        Command::Induce { input, format } => induce(&input, format),
+        Command::Config => {
+            print!("{}", toml::to_string_pretty(&funnel::inference::Config::default())?);
+            Ok(())
+        }
     }
 }
 
@@ -195,5 +245,101 @@ fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     enc.write_header()?.write_image_data(rgb)?;
+    Ok(())
+}
+
+fn run_pipeline(a: RunArgs) -> Result<()> {
+    use funnel::pipeline;
+    let mut cfg = match &a.config {
+        Some(p) => funnel::inference::Config::from_toml_file(p)?,
+        None => funnel::inference::Config::default(),
+    };
+    if let Some(n) = a.particles {
+        cfg.particles = n;
+    }
+    cfg.validate()?;
+    let t0 = std::time::Instant::now();
+    let demo = std::sync::Arc::new(log::load_demo(&a.log, &a.load.options()?)?);
+    let load_s = t0.elapsed().as_secs_f64();
+    let prior = pipeline::make_prior(&a.prior, &demo, &cfg)?;
+    let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let res = pipeline::run(demo.clone(), prior, &cfg, a.seed, a.tolerance, |done, total| {
+        if !quiet {
+            eprint!("\rfilter: {done}/{total} samples");
+            if done == total {
+                eprintln!();
+            }
+        }
+    })?;
+    let python = funnel::program::to_python(&res.program);
+    if a.json {
+        let mut v = serde_json::to_value(&res)?;
+        v["program_python"] = serde_json::Value::String(python);
+        v["load_s"] = serde_json::json!(load_s);
+        v["notes"] = serde_json::json!(demo.notes);
+        v["n_eff_series"] = serde_json::json!(res.reports.iter().map(|r| r.n_eff).collect::<Vec<_>>());
+        println!("{}", serde_json::to_string(&v)?);
+        return Ok(());
+    }
+    let d = &res.derived;
+    println!("{}: {} samples of {} joints, prior {}, N = {}, seed {}", a.log.display(), res.samples, demo.dof(), res.prior, res.particles, res.seed);
+    for n in &demo.notes {
+        println!("  note: {n}");
+    }
+    println!(
+        "derived from the log: sample interval {:.4} s; horizon M = {} samples; gain scale {:.3}/s (initial gains {:.3}..{:.3}); control noise R sd {} [{}]",
+        d.sample_interval,
+        d.horizon,
+        d.gain_scale,
+        d.gain_range.0,
+        d.gain_range.1,
+        d.control_noise.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" "),
+        if d.control_noise_derived { "velocity noise x control_noise_scale" } else { "from config" }
+    );
+    let s = &res.n_eff;
+    println!("N_eff: mean {:.2}  max {:.2}  min {:.2}  IQR {:.2}", s.mean, s.max, s.min, s.iqr);
+    let sy = &res.symbols;
+    println!("peaks (controllers found): {}; K = {} (elbow over inertia {})", sy.peaks.len(), sy.clustering.k,
+        sy.clustering.inertia.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" "));
+    println!("trace ({}): {}", sy.trace.len(), sy.trace.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(","));
+    println!("\nprogram:\n{python}");
+    if let Some(sc) = &res.score {
+        println!(
+            "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3} (tolerance {} samples, {}/{} matched); controllers {} (true {}); trace edit distance {} (lengths {} vs {}); program matches: {}",
+            sc.precision, sc.recall, sc.f1, sc.tolerance, sc.matched, sc.true_boundaries, sc.found_controllers, sc.true_controllers,
+            sc.edit_distance, sc.trace_len, sc.true_trace_len, if sc.program_matches { "yes" } else { "no" }
+        );
+    }
+    let t = &res.timings;
+    println!("time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s", load_s, t.filter_s, t.symbols_s, t.induce_s);
+    Ok(())
+}
+
+/// Parse a trace of non-negative integers separated by commas and/or white space.
+fn parse_trace(text: &str, source: &str) -> Result<Vec<usize>> {
+    text.split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|s| !s.is_empty())
+        .enumerate()
+        .map(|(i, s)| {
+            s.parse::<usize>()
+                .with_context(|| format!("{source}: item {} ('{s}') is not a non-negative integer", i + 1))
+        })
+        .collect()
+}
+
+fn induce(input: &str, format: Format) -> Result<()> {
+    let (text, source) = if input == "-" {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut std::io::stdin(), &mut s).context("reading standard input")?;
+        (s, "standard input".to_string())
+    } else {
+        (std::fs::read_to_string(input).with_context(|| format!("cannot read {input}"))?, input.to_string())
+    };
+    let trace = parse_trace(&text, &source)?;
+    let program = funnel::program::induce(&trace);
+    match format {
+        Format::Python => print!("{}", funnel::program::to_python(&program)),
+        Format::Json => println!("{}", serde_json::to_string_pretty(&funnel::program::to_json(&program))?),
+    }
     Ok(())
 }

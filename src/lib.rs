@@ -6,6 +6,10 @@
 //! [`symbols`] (N_eff peaks, K-means, symbol trace) → [`program`] (loops, palindromes,
 //! sequences). [`sim`] records the paper's running example as a ROS 2 log.
 
+pub mod inference;
 pub mod log;
+pub mod pipeline;
+pub mod program;
 pub mod robot;
 pub mod sim;
+pub mod symbols;

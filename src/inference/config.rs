@@ -1,0 +1,243 @@
+use crate::log::Demo;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Resampling {
+    Systematic,
+    Multinomial,
+}
+
+/// Every tunable of a run. Scales left as `None` are derived from the log (see
+/// [`DerivedScales`]); the run's output says what was derived.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// N: number of particles.
+    pub particles: usize,
+    /// p: probability that a particle switches controller at a step.
+    pub switch_probability: f64,
+    /// Q_θ: goal jitter standard deviation per step, as a fraction of each joint's range
+    /// of motion in the demonstration.
+    pub goal_jitter: f64,
+    /// Q_kp: gain jitter standard deviation per step, as a fraction of the derived gain
+    /// scale.
+    pub gain_jitter: f64,
+    /// R: control noise standard deviation per joint (rad/s or m/s). Empty: derived from
+    /// the log's velocity noise, times `control_noise_scale`.
+    pub control_noise: Vec<f64>,
+    pub control_noise_scale: f64,
+    /// M: the baseline prior draws goals from the next M demonstration states, given in
+    /// seconds and converted with the log's sample rate.
+    pub horizon_seconds: f64,
+    pub resampling: Resampling,
+    /// Steps between checkpoints kept for replay.
+    pub checkpoint_every: usize,
+    pub peaks: PeakConfig,
+    pub clustering: ClusterConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PeakConfig {
+    /// Moving-average window over N_eff, seconds. Switch dips last a few samples, so a
+    /// wide window hides them.
+    pub smoothing_seconds: f64,
+    /// Peaks closer than this (seconds) keep only the higher one.
+    pub min_separation_seconds: f64,
+    /// Minimum prominence of a peak, as a fraction of N.
+    pub min_prominence: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClusterConfig {
+    /// Largest K tried by the elbow criterion.
+    pub max_k: usize,
+    /// Fix K instead of choosing it by the elbow.
+    pub k: Option<usize>,
+    /// K-means restarts per K (the best inertia is kept).
+    pub restarts: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            particles: 500,
+            switch_probability: 0.05,
+            goal_jitter: 0.002,
+            gain_jitter: 0.01,
+            control_noise: vec![],
+            control_noise_scale: 3.0,
+            horizon_seconds: 1.0,
+            resampling: Resampling::Systematic,
+            checkpoint_every: 100,
+            peaks: PeakConfig::default(),
+            clustering: ClusterConfig::default(),
+        }
+    }
+}
+
+impl Default for PeakConfig {
+    fn default() -> Self {
+        PeakConfig { smoothing_seconds: 0.01, min_separation_seconds: 0.2, min_prominence: 0.4 }
+    }
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        ClusterConfig { max_k: 10, k: None, restarts: 10 }
+    }
+}
+
+impl Config {
+    pub fn from_toml_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        let cfg: Config = toml::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
+        cfg.validate().with_context(|| format!("config {}", path.display()))?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let positive = |name: &str, v: f64| -> Result<()> {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{name} must be a positive number, got {v}");
+            }
+            Ok(())
+        };
+        if self.particles < 2 {
+            bail!("particles must be at least 2, got {}", self.particles);
+        }
+        if !(0.0..=1.0).contains(&self.switch_probability) {
+            bail!("switch_probability must be in [0, 1], got {}", self.switch_probability);
+        }
+        if !(self.goal_jitter.is_finite() && self.goal_jitter >= 0.0) {
+            bail!("goal_jitter must be >= 0, got {}", self.goal_jitter);
+        }
+        if !(self.gain_jitter.is_finite() && self.gain_jitter >= 0.0) {
+            bail!("gain_jitter must be >= 0, got {}", self.gain_jitter);
+        }
+        for (i, r) in self.control_noise.iter().enumerate() {
+            positive(&format!("control_noise[{i}]"), *r)?;
+        }
+        positive("control_noise_scale", self.control_noise_scale)?;
+        positive("horizon_seconds", self.horizon_seconds)?;
+        if self.checkpoint_every == 0 {
+            bail!("checkpoint_every must be at least 1");
+        }
+        positive("peaks.smoothing_seconds", self.peaks.smoothing_seconds)?;
+        if !(self.peaks.min_separation_seconds >= 0.0) {
+            bail!("peaks.min_separation_seconds must be >= 0");
+        }
+        if !(0.0..=1.0).contains(&self.peaks.min_prominence) {
+            bail!("peaks.min_prominence must be in [0, 1], got {}", self.peaks.min_prominence);
+        }
+        if self.clustering.max_k < 1 || self.clustering.k == Some(0) || self.clustering.restarts == 0 {
+            bail!("clustering.max_k, clustering.k and clustering.restarts must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// Scales the filter needs that Funnel reads off the log rather than assuming.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DerivedScales {
+    /// R: control noise standard deviation per joint.
+    pub control_noise: Vec<f64>,
+    pub control_noise_derived: bool,
+    /// Q_θ per joint.
+    pub goal_jitter: Vec<f64>,
+    /// Typical controller gain (1/s) and the log-uniform range initial gains come from.
+    pub gain_scale: f64,
+    pub gain_range: (f64, f64),
+    pub gain_jitter: f64,
+    /// M in samples.
+    pub horizon: usize,
+    pub sample_interval: f64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+impl DerivedScales {
+    pub fn derive(demo: &Demo, cfg: &Config) -> Result<Self> {
+        let (n, d) = (demo.len(), demo.dof());
+        if n < 4 {
+            bail!("the demonstration has {n} joint samples; at least 4 are needed");
+        }
+        if !cfg.control_noise.is_empty() && cfg.control_noise.len() != d {
+            bail!(
+                "control_noise lists {} values but {d} joints are modelled ({})",
+                cfg.control_noise.len(),
+                demo.joint_names.join(", ")
+            );
+        }
+        let dt = demo.sample_interval();
+        let horizon = ((cfg.horizon_seconds / dt).round() as usize).max(1);
+
+        // Velocity noise: second differences cancel a smooth controller's signal and leave
+        // sqrt(6) sigma of white noise; the median absolute deviation ignores switches.
+        let mut scale_max = 0.0f64;
+        let mut noise = Vec::with_capacity(d);
+        for j in 0..d {
+            let mut dd: Vec<f64> = (1..n - 1)
+                .map(|t| (demo.velocity(t + 1)[j] - 2.0 * demo.velocity(t)[j] + demo.velocity(t - 1)[j]).abs())
+                .collect();
+            let sigma = median(&mut dd) / 0.6745 / 6f64.sqrt();
+            let mut speeds: Vec<f64> = (0..n).map(|t| demo.velocity(t)[j].abs()).collect();
+            scale_max = scale_max.max(median(&mut speeds));
+            noise.push(sigma);
+        }
+        // A joint that never moves and has no noise would make the likelihood singular.
+        let floor = (scale_max * 1e-3).max(1e-9);
+        let (control_noise, derived) = if cfg.control_noise.is_empty() {
+            (noise.iter().map(|s| s.max(floor) * cfg.control_noise_scale).collect(), true)
+        } else {
+            (cfg.control_noise.clone(), false)
+        };
+
+        let goal_jitter = (0..d)
+            .map(|j| {
+                let (lo, hi) = (0..n).fold((f64::MAX, f64::MIN), |(lo, hi), t| {
+                    let x = demo.position(t)[j];
+                    (lo.min(x), hi.max(x))
+                });
+                ((hi - lo) * cfg.goal_jitter).max(1e-9)
+            })
+            .collect();
+
+        // Gain scale: speed over the distance still to travel within the horizon.
+        let mut ratios: Vec<f64> = (0..n.saturating_sub(horizon))
+            .filter_map(|t| {
+                let v: f64 = demo.velocity(t).iter().map(|x| x * x).sum::<f64>().sqrt();
+                let a = demo.position(t);
+                let b = demo.position(t + horizon);
+                let dist: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+                (dist > 1e-9).then(|| v / dist)
+            })
+            .collect();
+        let mut gain_scale = median(&mut ratios);
+        if !(gain_scale.is_finite() && gain_scale > 0.0) {
+            gain_scale = 1.0 / (horizon as f64 * dt);
+        }
+        Ok(DerivedScales {
+            control_noise,
+            control_noise_derived: derived,
+            goal_jitter,
+            gain_scale,
+            gain_range: (gain_scale / 4.0, gain_scale * 4.0),
+            gain_jitter: gain_scale * cfg.gain_jitter,
+            horizon,
+            sample_interval: dt,
+        })
+    }
+}

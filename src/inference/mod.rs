@@ -1,0 +1,13 @@
+//! The generative switching proportional-controller model and its particle filter
+//! (paper, Algorithm 1).
+//!
+//! Sign convention: Funnel writes a controller as u = k (θd − θ) with gain k > 0, which
+//! is the paper's u = Kp (θ − θd) with Kp = −k. Gains shown by Funnel are k.
+
+mod config;
+mod filter;
+mod prior;
+
+pub use config::{ClusterConfig, Config, DerivedScales, PeakConfig, Resampling};
+pub use filter::{Controller, Filter, StepReport};
+pub use prior::{BaselinePrior, GoalPrior};

@@ -1,0 +1,109 @@
+//! The whole headless pipeline on a loaded demo: filter, symbols, program, score.
+
+use crate::inference::{BaselinePrior, Config, DerivedScales, Filter, GoalPrior, StepReport};
+use crate::log::Demo;
+use crate::program::{induce, Program};
+use crate::symbols::{self, Score, Symbols};
+use anyhow::{bail, Result};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Summary statistics of N_eff over a run (the paper's Table I).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct NeffStats {
+    pub mean: f64,
+    pub max: f64,
+    pub min: f64,
+    pub iqr: f64,
+}
+
+impl NeffStats {
+    pub fn of(reports: &[StepReport]) -> Self {
+        let mut v: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let q = |f: f64| -> f64 {
+            if v.is_empty() {
+                return f64::NAN;
+            }
+            // Linear interpolation between closest ranks.
+            let pos = f * (v.len() - 1) as f64;
+            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+        };
+        NeffStats {
+            mean: v.iter().sum::<f64>() / v.len().max(1) as f64,
+            max: v.last().copied().unwrap_or(f64::NAN),
+            min: v.first().copied().unwrap_or(f64::NAN),
+            iqr: q(0.75) - q(0.25),
+        }
+    }
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Timings {
+    pub filter_s: f64,
+    pub symbols_s: f64,
+    pub induce_s: f64,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunResult {
+    pub prior: String,
+    pub seed: u64,
+    pub samples: usize,
+    pub particles: usize,
+    pub derived: DerivedScales,
+    pub n_eff: NeffStats,
+    pub symbols: Symbols,
+    pub program: Program,
+    pub score: Option<Score>,
+    pub timings: Timings,
+    #[serde(skip)]
+    pub reports: Vec<StepReport>,
+}
+
+pub fn make_prior(name: &str, demo: &Demo, cfg: &Config) -> Result<Box<dyn GoalPrior>> {
+    let scales = DerivedScales::derive(demo, cfg)?;
+    match name {
+        "baseline" => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
+        other => bail!("unknown prior '{other}' (available: baseline)"),
+    }
+}
+
+pub fn run(
+    demo: Arc<Demo>,
+    prior: Box<dyn GoalPrior>,
+    cfg: &Config,
+    seed: u64,
+    tolerance: usize,
+    progress: impl FnMut(usize, usize),
+) -> Result<RunResult> {
+    let t0 = Instant::now();
+    let mut filter = Filter::new(demo.clone(), prior, cfg, seed)?;
+    filter.run(progress);
+    let filter_s = t0.elapsed().as_secs_f64();
+    let reports = filter.reports().to_vec();
+    let t1 = Instant::now();
+    let symbols = symbols::extract(&reports, demo.sample_interval(), cfg, seed)?;
+    let symbols_s = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let program = induce(&symbols.trace);
+    let induce_s = t2.elapsed().as_secs_f64();
+    let score = demo
+        .truth
+        .as_ref()
+        .map(|truth| symbols::score(truth, &symbols.trace, &symbols.boundaries, tolerance));
+    Ok(RunResult {
+        prior: filter.prior_name().to_string(),
+        seed,
+        samples: demo.len(),
+        particles: cfg.particles,
+        derived: filter.scales().clone(),
+        n_eff: NeffStats::of(&reports),
+        symbols,
+        program,
+        score,
+        timings: Timings { filter_s, symbols_s, induce_s },
+        reports,
+    })
+}

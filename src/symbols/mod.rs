@@ -1,0 +1,62 @@
+//! From filter reports to a symbol trace (paper, Symbol extraction): peaks of N_eff mark
+//! where one controller is clear, the MAP controller at each peak forms a sequence, and
+//! K-means with an elbow criterion turns it into symbols.
+
+mod cluster;
+mod peaks;
+mod score;
+
+pub use cluster::{cluster_controllers, elbow, Clustering};
+pub use peaks::{find_peaks, smooth};
+pub use score::{score, true_trace, Score};
+
+use crate::inference::{Config, Controller, StepReport};
+use anyhow::Result;
+
+/// The symbolic reading of one run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Symbols {
+    /// Sample index of every N_eff peak.
+    pub peaks: Vec<usize>,
+    /// MAP controller at each peak.
+    pub controllers: Vec<Controller>,
+    pub clustering: Clustering,
+    /// Cluster label of each peak.
+    pub peak_labels: Vec<usize>,
+    /// Labels with consecutive repeats merged: a controller cannot switch to itself.
+    pub trace: Vec<usize>,
+    /// Peak index (into `peaks`) where each trace symbol starts.
+    pub trace_peaks: Vec<usize>,
+    /// Estimated switch samples: the N_eff minimum between consecutive distinct symbols.
+    pub boundaries: Vec<usize>,
+}
+
+pub fn extract(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed: u64) -> Result<Symbols> {
+    let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
+    let to_samples = |s: f64| ((s / sample_interval).round() as usize).max(1);
+    let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
+    let peaks = find_peaks(
+        &smoothed,
+        to_samples(cfg.peaks.min_separation_seconds),
+        cfg.peaks.min_prominence * cfg.particles as f64,
+    );
+    let controllers: Vec<Controller> = peaks.iter().map(|&t| reports[t].map.clone()).collect();
+    let clustering = cluster_controllers(&controllers, &cfg.clustering, seed)?;
+    let peak_labels = clustering.labels.clone();
+    let mut trace = Vec::new();
+    let mut trace_peaks = Vec::new();
+    for (i, &l) in peak_labels.iter().enumerate() {
+        if trace.last() != Some(&l) {
+            trace.push(l);
+            trace_peaks.push(i);
+        }
+    }
+    let boundaries = trace_peaks
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (peaks[w[1] - 1], peaks[w[1]]);
+            (a..=b).min_by(|&x, &y| smoothed[x].partial_cmp(&smoothed[y]).unwrap()).unwrap_or(a)
+        })
+        .collect();
+    Ok(Symbols { peaks, controllers, clustering, peak_labels, trace, trace_peaks, boundaries })
+}
