@@ -130,17 +130,16 @@ pub fn assign_roles(
         roles.insert(*role, topic.clone());
     }
     for (topic, st) in &cat.channels {
+        // A topic given a role by --topic keeps only that role.
+        if overrides.0.values().any(|t| t == topic) {
+            continue;
+        }
         if let Some(role) = Role::of_channel(topic, &st.schema, &st.message_encoding) {
+            if overrides.0.contains_key(&role) {
+                continue;
+            }
             // The busiest channel wins a role, so /camera/image_raw beats a thumbnail.
-            let better = match roles.get(&role) {
-                None => true,
-                Some(t) if overrides.0.contains_key(&role) => {
-                    let _ = t;
-                    false
-                }
-                Some(t) => cat.channels[t].count < st.count,
-            };
-            if better {
+            if roles.get(&role).is_none_or(|t: &String| cat.channels[t].count < st.count) {
                 roles.insert(role, topic.clone());
             }
         }

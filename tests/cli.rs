@@ -1,0 +1,74 @@
+use std::process::{Command, Stdio};
+
+fn funnel() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_funnel"));
+    c.env("NO_COLOR", "1");
+    c
+}
+
+#[test]
+fn every_command_has_help() {
+    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["info"], vec!["run"], vec!["induce"], vec!["config"]] {
+        let mut a = args.clone();
+        a.push("--help");
+        let out = funnel().args(&a).output().unwrap();
+        assert!(out.status.success(), "{a:?}");
+        assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{a:?}");
+    }
+}
+
+#[test]
+fn errors_go_to_stderr_with_a_nonzero_exit() {
+    let out = funnel().args(["info", "/definitely/not/here.mcap"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.starts_with("error:") && err.contains("/definitely/not/here.mcap"), "{err}");
+
+    let mut child = funnel().args(["induce", "-"]).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    use std::io::Write;
+    child.stdin.take().unwrap().write_all(b"1, 2, x").unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("item 3 ('x')"));
+}
+
+#[test]
+fn simulate_info_run_and_induce_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("d.mcap");
+    let out = funnel().args(["simulate", "inspection", "--moves", "5", "--seed", "1", "--out"]).arg(&log).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+
+    let out = funnel().args(["info", "--json"]).arg(&log).output().unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["modelled_joints"].as_array().unwrap().len(), 8);
+    assert!(v["demonstration_problem"].is_null());
+
+    let out = funnel().args(["run", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["particles"], 100);
+    assert!(v["program_python"].as_str().unwrap().contains("def execute(c):"));
+    assert_eq!(v["score"]["true_boundaries"], 4);
+    assert!(v["n_eff"]["mean"].as_f64().unwrap() > 1.0);
+    let again = funnel().args(["run", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+    let w: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(v["n_eff_series"], w["n_eff_series"], "same seed, same run");
+    assert_eq!(v["symbols"], w["symbols"]);
+
+    let mut child = funnel().args(["induce", "--format", "json"]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
+    use std::io::Write;
+    child.stdin.take().unwrap().write_all(b"1 2 1 2 1 2").unwrap();
+    let out = child.wait_with_output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v[0]["type"], "loop");
+    assert_eq!(v[0]["count"], 3);
+
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "particles = 0").unwrap();
+    let out = funnel().args(["run", "--config"]).arg(&bad).arg(&log).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("particles"));
+}

@@ -1,0 +1,175 @@
+use funnel::log::{describe, load_demo, LoadOptions, Role, TopicOverrides, VelocitySource};
+use funnel::robot::RobotModel;
+use funnel::sim::{self, InspectionOptions};
+use std::path::Path;
+
+fn small_opts(seed: u64) -> InspectionOptions {
+    InspectionOptions { seed, moves: 6, ..Default::default() }
+}
+
+fn simulate_to(path: &Path, opts: &InspectionOptions) -> sim::Recording {
+    let robot = RobotModel::bundled_pr2_arm();
+    let (scene, rec) = sim::simulate_inspection(&robot, opts);
+    sim::write_mcap(path, funnel::robot::PR2_ARM_URDF, &scene, &rec).unwrap();
+    rec
+}
+
+#[test]
+fn visit_order_is_the_papers_listing() {
+    let v = sim::visit_order(65);
+    assert_eq!(&v[..10], &[2, 1, 4, 0, 3, 0, 4, 1, 2, 3]);
+    assert_eq!(&v[60..], &[2, 1, 4, 0, 3]);
+    assert_eq!(v.len(), 65);
+}
+
+#[test]
+fn simulate_then_load_gives_back_the_same_samples_and_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.mcap");
+    let rec = simulate_to(&path, &small_opts(7));
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(demo.len(), rec.positions.len());
+    assert_eq!(demo.dof(), 8);
+    assert_eq!(demo.velocity_source, VelocitySource::Message);
+    for t in 0..demo.len() {
+        assert_eq!(demo.position(t), rec.positions[t].as_slice(), "sample {t}");
+        assert_eq!(demo.velocity(t), rec.velocities[t].as_slice(), "sample {t}");
+        assert!((demo.times[t] - rec.stamps_ns[t] as f64 * 1e-9).abs() < 1e-12);
+    }
+    assert_eq!(demo.truth.as_ref().unwrap(), &rec.truth);
+    assert_eq!(demo.images.len(), rec.images.len());
+    assert_eq!(demo.images[1].rgb, rec.images[1].1);
+    // The camera comes back from CameraInfo and /tf_static.
+    let robot = RobotModel::bundled_pr2_arm();
+    let scene = sim::build_scene(&robot, &small_opts(7));
+    let cam = demo.camera.as_ref().unwrap();
+    assert_eq!(cam.width, scene.camera.width);
+    assert!((cam.p - scene.camera.p).norm() < 1e-12);
+    let goal_tip = robot.chain.tool_position(&scene.objects[2].goal);
+    let (a, b) = (cam.project(&goal_tip).pixel().unwrap(), scene.camera.project(&goal_tip).pixel().unwrap());
+    assert!((a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6);
+    // The robot model came from the log's /robot_description.
+    assert!(demo.notes.iter().any(|n| n.contains("/robot_description")), "{:?}", demo.notes);
+    // Images are found by time.
+    let f = demo.image_at(demo.times[10]).unwrap();
+    assert!(f.time <= demo.times[10] + 1e-12);
+}
+
+#[test]
+fn the_simulator_is_deterministic_and_seeds_differ() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"), dir.path().join("c.mcap"));
+    simulate_to(&a, &small_opts(3));
+    simulate_to(&b, &small_opts(3));
+    simulate_to(&c, &small_opts(4));
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&c).unwrap());
+}
+
+#[test]
+fn objects_goals_put_the_tool_above_each_object() {
+    let robot = RobotModel::bundled_pr2_arm();
+    let scene = sim::build_scene(&robot, &InspectionOptions::default());
+    for o in &scene.objects {
+        let p = robot.chain.tool_position(&o.goal);
+        assert!((p.x - o.position[0]).abs() < 1e-4 && (p.y - o.position[1]).abs() < 1e-4, "{}", o.name);
+        assert!(p.z > o.position[2] + o.size / 2.0, "{} tool above the object", o.name);
+        assert!(scene.camera.project(&nalgebra::Vector3::from(o.position)).pixel().is_some(), "{} visible", o.name);
+    }
+}
+
+#[test]
+fn info_describes_roles_and_joints() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.mcap");
+    let rec = simulate_to(&path, &small_opts(1));
+    let info = describe(&path, &LoadOptions::default()).unwrap();
+    let joints = info.channels.iter().find(|c| c.topic == "/joint_states").unwrap();
+    assert_eq!(joints.count as usize, rec.positions.len());
+    assert_eq!(joints.role, Some(Role::Joints));
+    assert!((joints.rate_hz.unwrap() - 100.0).abs() < 1e-6);
+    assert_eq!(info.channels.iter().find(|c| c.topic == "/camera/image_raw").unwrap().role, Some(Role::Image));
+    assert_eq!(info.modelled_joints.len(), 8);
+    assert!(info.demonstration_problem.is_none());
+    assert_eq!(info.profile, "ros2");
+}
+
+#[test]
+fn bad_input_is_an_error_that_names_the_file_and_cause() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.mcap");
+    simulate_to(&path, &small_opts(2));
+    let bytes = std::fs::read(&path).unwrap();
+
+    let truncated = dir.path().join("truncated.mcap");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let e = format!("{:#}", load_demo(&truncated, &LoadOptions::default()).unwrap_err());
+    assert!(e.contains("truncated.mcap") && (e.contains("truncated") || e.contains("damaged")), "{e}");
+
+    // Flip a bit in the middle of the (compressed) data: the chunk CRC catches it.
+    let flipped = dir.path().join("flipped.mcap");
+    let mut b = bytes.clone();
+    let mid = b.len() / 3;
+    b[mid] ^= 0x10;
+    std::fs::write(&flipped, &b).unwrap();
+    let e = format!("{:#}", load_demo(&flipped, &LoadOptions::default()).unwrap_err());
+    assert!(e.contains("flipped.mcap"), "{e}");
+
+    let not_mcap = dir.path().join("notes.mcap");
+    std::fs::write(&not_mcap, b"hello, this is not a log").unwrap();
+    let e = format!("{:#}", load_demo(&not_mcap, &LoadOptions::default()).unwrap_err());
+    assert!(e.contains("notes.mcap") && e.contains("not an MCAP file"), "{e}");
+
+    let missing = dir.path().join("missing.mcap");
+    let e = format!("{:#}", load_demo(&missing, &LoadOptions::default()).unwrap_err());
+    assert!(e.contains("missing.mcap"), "{e}");
+
+    // A topic override naming a topic that does not exist is an error, not "every topic".
+    let opts = LoadOptions { topics: TopicOverrides::parse(&["joints=/nope".into()]).unwrap(), ..Default::default() };
+    let e = format!("{:#}", load_demo(&path, &opts).unwrap_err());
+    assert!(e.contains("/nope"), "{e}");
+    // Mislabelled: the image topic used as joints does not decode as JointState.
+    let opts = LoadOptions {
+        topics: TopicOverrides::parse(&["joints=/camera/camera_info".into()]).unwrap(),
+        ..Default::default()
+    };
+    let e = format!("{:#}", load_demo(&path, &opts).unwrap_err());
+    assert!(e.contains("/camera/camera_info") && e.contains("JointState"), "{e}");
+    assert!(TopicOverrides::parse(&["bogus=/x".into()]).is_err());
+    // The original is untouched by all of this.
+    assert_eq!(std::fs::read(&path).unwrap(), bytes);
+}
+
+#[test]
+fn joints_are_matched_by_name_in_any_order_and_velocities_derived_when_absent() {
+    use funnel::log::ros::{self, Header, JointState, Time};
+    use mcap::records::MessageHeader;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("shuffled.mcap");
+    let robot = RobotModel::bundled_pr2_arm();
+    let mut names = robot.joint_names();
+    names.reverse();
+    names.insert(3, "head_pan_joint".into());
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut w = mcap::WriteOptions::new().profile("ros2").create(f).unwrap();
+        let sid = w.add_schema(ros::JOINT_STATE, "ros2msg", ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes()).unwrap();
+        let ch = w.add_channel(sid, "/joint_states", "cdr", &Default::default()).unwrap();
+        for i in 0..20u64 {
+            let t = 1_000_000_000 + i * 20_000_000; // 50 Hz
+            let position: Vec<f64> = names.iter().enumerate().map(|(k, _)| k as f64 + 0.1 * i as f64).collect();
+            let js = JointState { header: Header { stamp: Time::from_nanos(t), frame_id: String::new() }, name: names.clone(), position, velocity: vec![], effort: vec![] };
+            w.write_to_known_channel(&MessageHeader { channel_id: ch, sequence: i as u32, log_time: t, publish_time: t }, &ros::encode(&js)).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(demo.len(), 20);
+    assert_eq!(demo.velocity_source, VelocitySource::FiniteDifference);
+    // torso_lift_joint is last in the message (index 8 after the insert).
+    assert!((demo.position(0)[0] - 8.0).abs() < 1e-12);
+    assert!((demo.position(2)[7] - 0.2).abs() < 1e-12, "r_wrist_roll_joint is first");
+    // 0.1 per 20 ms = 5 per second.
+    assert!((demo.velocity(5)[0] - 5.0).abs() < 1e-9, "{}", demo.velocity(5)[0]);
+    assert!(demo.notes.iter().any(|n| n.contains("finite differences")));
+}

@@ -1,0 +1,127 @@
+use funnel::inference::{BaselinePrior, Config, Filter};
+use funnel::log::{load_demo, LoadOptions};
+use funnel::pipeline;
+use funnel::robot::RobotModel;
+use funnel::sim::{self, InspectionOptions};
+use funnel::symbols::{elbow, find_peaks};
+use std::sync::Arc;
+
+fn small_demo(moves: usize) -> Arc<funnel::log::Demo> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.mcap");
+    let robot = RobotModel::bundled_pr2_arm();
+    let opts = InspectionOptions { moves, image_every: 50, ..Default::default() };
+    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
+    sim::write_mcap(&path, funnel::robot::PR2_ARM_URDF, &scene, &rec).unwrap();
+    Arc::new(load_demo(&path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap())
+}
+
+fn filter(demo: &Arc<funnel::log::Demo>, n: usize, seed: u64) -> Filter {
+    let cfg = Config { particles: n, checkpoint_every: 37, ..Default::default() };
+    let horizon = funnel::inference::DerivedScales::derive(demo, &cfg).unwrap().horizon;
+    Filter::new(demo.clone(), Box::new(BaselinePrior { horizon }), &cfg, seed).unwrap()
+}
+
+#[test]
+fn same_seed_same_reports_and_different_seed_different_reports() {
+    let demo = small_demo(4);
+    let mut a = filter(&demo, 64, 11);
+    let mut b = filter(&demo, 64, 11);
+    let mut c = filter(&demo, 64, 12);
+    a.run(|_, _| {});
+    b.run(|_, _| {});
+    c.run(|_, _| {});
+    assert_eq!(a.reports(), b.reports());
+    assert_ne!(a.reports(), c.reports());
+    assert_eq!(a.reports().len(), demo.len());
+    for r in a.reports() {
+        assert!(r.n_eff >= 1.0 - 1e-9 && r.n_eff <= 64.0 + 1e-9, "{}", r.n_eff);
+        assert!(r.log_likelihood.is_finite());
+        assert!(r.map.gain > 0.0);
+        assert!(r.switched <= 64);
+    }
+}
+
+#[test]
+fn seeking_back_replays_bit_identically() {
+    let demo = small_demo(3);
+    let mut f = filter(&demo, 32, 5);
+    f.run(|_, _| {});
+    let full = f.reports().to_vec();
+    assert!(demo.len() > 171);
+    for &t in &[150usize, 37, 0, 74, 170] {
+        f.seek(t);
+        assert_eq!(f.t(), t);
+        assert_eq!(f.reports(), &full[..t]);
+        let r = f.step().unwrap().clone();
+        assert_eq!(r, full[t], "step {t} after seeking");
+    }
+    f.seek(demo.len());
+    assert_eq!(f.reports(), &full[..]);
+    assert!(f.step().is_none());
+}
+
+#[test]
+fn derived_scales_recover_the_simulators_noise() {
+    let demo = small_demo(10);
+    let cfg = Config { control_noise_scale: 1.0, ..Default::default() };
+    let s = funnel::inference::DerivedScales::derive(&demo, &cfg).unwrap();
+    // Measured velocity noise is 0.02 rad/s plus 0.01 of actuation noise: sd ~0.022.
+    for r in &s.control_noise {
+        assert!(*r > 0.015 && *r < 0.03, "{r}");
+    }
+    assert_eq!(s.horizon, 100);
+    assert!((s.sample_interval - 0.01).abs() < 1e-9);
+}
+
+#[test]
+fn the_pipeline_finds_switches_on_the_simulated_task() {
+    let demo = small_demo(12);
+    let cfg = Config { particles: 200, ..Default::default() };
+    let prior = pipeline::make_prior("baseline", &demo, &cfg).unwrap();
+    let res = pipeline::run(demo.clone(), prior, &cfg, 0, 5, |_, _| {}).unwrap();
+    let score = res.score.unwrap();
+    assert_eq!(score.true_boundaries, 11);
+    // Switches show as N_eff dips: most found boundaries are real ones.
+    assert!(score.precision >= 0.8, "{score:?}");
+    assert!(!res.symbols.trace.is_empty());
+    assert_eq!(funnel::program::expand(&res.program), res.symbols.trace);
+    assert!(pipeline::make_prior("nonsense", &demo, &cfg).is_err());
+}
+
+#[test]
+fn bad_config_values_are_rejected_with_their_name() {
+    for (toml, field) in [
+        ("particles = 1", "particles"),
+        ("switch_probability = 1.5", "switch_probability"),
+        ("horizon_seconds = -1.0", "horizon_seconds"),
+        ("[peaks]\nmin_prominence = 2.0", "min_prominence"),
+        ("not_a_field = 3", "not_a_field"),
+        ("particles = \"many\"", "particles"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, toml).unwrap();
+        let e = format!("{:#}", Config::from_toml_file(&p).unwrap_err());
+        assert!(e.contains(field) && e.contains("c.toml"), "{toml}: {e}");
+    }
+    let demo = small_demo(2);
+    let cfg = Config { control_noise: vec![0.1; 3], ..Default::default() };
+    let e = funnel::inference::DerivedScales::derive(&demo, &cfg).unwrap_err().to_string();
+    assert!(e.contains("control_noise") && e.contains("8 joints"), "{e}");
+}
+
+#[test]
+fn peaks_respect_prominence_and_separation() {
+    let x = [0.0, 5.0, 4.0, 4.5, 0.0, 1.0, 0.5, 9.0, 0.0];
+    assert_eq!(find_peaks(&x, 1, 2.0), vec![1, 7]);
+    assert_eq!(find_peaks(&x, 1, 0.1), vec![1, 3, 5, 7]);
+    assert_eq!(find_peaks(&x, 3, 0.1), vec![1, 7], "higher peaks win within the separation");
+}
+
+#[test]
+fn the_elbow_finds_the_bend() {
+    assert_eq!(elbow(&[100.0, 60.0, 25.0, 3.0, 2.5, 2.0, 1.8]), 4);
+    assert_eq!(elbow(&[10.0, 9.0, 8.0, 7.0, 6.0]), 1, "a straight line has no elbow");
+    assert_eq!(elbow(&[5.0]), 1);
+}
