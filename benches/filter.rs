@@ -1,1 +1,32 @@
-fn main(){}
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use funnel::inference::{BaselinePrior, Config, DerivedScales, Filter};
+use funnel::log::{load_demo, LoadOptions};
+use std::sync::Arc;
+
+fn filter(c: &mut Criterion) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    let demo = Arc::new(load_demo(&path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap());
+    let mut g = c.benchmark_group("filter");
+    g.sample_size(10);
+    for n in [50usize, 1000, 10_000] {
+        let cfg = Config { particles: n, checkpoint_every: 1_000_000, ..Default::default() };
+        let scales = DerivedScales::derive(&demo, &cfg).unwrap();
+        // Whole fixture at small N; a fixed slice of steps at large N.
+        let steps = if n <= 1000 { demo.len() } else { 200 };
+        g.throughput(Throughput::Elements((n * steps) as u64));
+        g.bench_function(format!("particle_steps_n{n}_{steps}steps"), |b| {
+            b.iter(|| {
+                let prior = Box::new(BaselinePrior { horizon: scales.horizon });
+                let mut f = Filter::with_scales(demo.clone(), prior, &cfg, scales.clone(), 0);
+                for _ in 0..steps {
+                    f.step();
+                }
+                f.t()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, filter);
+criterion_main!(benches);

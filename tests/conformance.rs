@@ -181,3 +181,24 @@ fn real_ros2_samples_read_correctly() {
     .unwrap();
     assert_eq!((frames, transforms), (3, 3));
 }
+
+#[test]
+fn the_full_pr2_description_gives_the_same_arm_fk_as_our_fixture() {
+    let Some(shared) = shared() else {
+        eprintln!("skipped: ../shared is absent");
+        return;
+    };
+    use funnel::robot::RobotModel;
+    use rand::{Rng, SeedableRng};
+    let full = RobotModel::from_urdf_file(&shared.join("reference/pr2.urdf"), None).unwrap();
+    let ours = RobotModel::bundled_pr2_arm();
+    assert_eq!(full.all_joints.len(), 81);
+    assert_eq!(full.joint_names(), ours.joint_names());
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    for _ in 0..1000 {
+        let q: Vec<f64> = (0..8).map(|_| rng.gen_range(-2.0..2.0)).collect();
+        let (a, b) = (full.chain.forward(&q), ours.chain.forward(&q));
+        assert!((a.translation.vector - b.translation.vector).norm() < 1e-9);
+        assert!(a.rotation.angle_to(&b.rotation) < 1e-9);
+    }
+}
