@@ -173,3 +173,26 @@ fn joints_are_matched_by_name_in_any_order_and_velocities_derived_when_absent() 
     assert!((demo.velocity(5)[0] - 5.0).abs() < 1e-9, "{}", demo.velocity(5)[0]);
     assert!(demo.notes.iter().any(|n| n.contains("finite differences")));
 }
+
+#[test]
+fn compressed_png_images_decode_to_rgb() {
+    use funnel::log::{ros, Frame};
+    let (w, h) = (5u32, 3u32);
+    let rgba: Vec<u8> = (0..w * h).flat_map(|i| [i as u8, 2 * i as u8, 3 * i as u8, 255]).collect();
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.write_header().unwrap().write_image_data(&rgba).unwrap();
+    }
+    let msg = ros::CompressedImage { format: "png".into(), data: png_bytes, ..Default::default() };
+    // Through CDR and back, as it travels in a log.
+    let back: ros::CompressedImage = ros::decode(&ros::encode(&msg), ros::COMPRESSED_IMAGE).unwrap();
+    let f = Frame::from_compressed(&back, 42).unwrap();
+    assert_eq!((f.width, f.height, f.stamp_ns), (w, h, 42));
+    assert_eq!(f.pixel(4, 2), [14, 28, 42]);
+    let bad = ros::CompressedImage { format: "webp".into(), data: vec![1, 2], ..Default::default() };
+    assert!(Frame::from_compressed(&bad, 0).unwrap_err().to_string().contains("webp"));
+    assert!(ros::decode::<ros::JointState>(&[0, 1], ros::JOINT_STATE).unwrap_err().contains("shorter"));
+}
