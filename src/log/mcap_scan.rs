@@ -18,6 +18,20 @@ pub struct ChannelMeta {
     pub schema_data: Vec<u8>,
 }
 
+impl ChannelMeta {
+    fn new(ch: &mcap::records::Channel, schema_name: String, schema_encoding: String, schema_data: Vec<u8>) -> Self {
+        ChannelMeta {
+            id: ch.id,
+            topic: ch.topic.clone(),
+            message_encoding: ch.message_encoding.clone(),
+            schema_id: ch.schema_id,
+            schema_name,
+            schema_encoding,
+            schema_data,
+        }
+    }
+}
+
 /// Per-topic statistics gathered while scanning.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct ChannelStats {
@@ -194,15 +208,7 @@ fn scan_file(
                                 )
                             })?
                         };
-                        let meta = ChannelMeta {
-                            id: ch.id,
-                            topic: ch.topic.clone(),
-                            message_encoding: ch.message_encoding.clone(),
-                            schema_id: ch.schema_id,
-                            schema_name,
-                            schema_encoding,
-                            schema_data,
-                        };
+                        let meta = ChannelMeta::new(ch, schema_name, schema_encoding, schema_data);
                         let wanted = want(&meta);
                         register(cat, file_index, &meta);
                         channels.insert(header.channel_id, (meta, wanted));
@@ -237,16 +243,7 @@ fn scan_file(
             .get(&ch.schema_id)
             .map(|s| (s.0.clone(), s.1.clone()))
             .unwrap_or_default();
-        let meta = ChannelMeta {
-            id: ch.id,
-            topic: ch.topic.clone(),
-            message_encoding: ch.message_encoding.clone(),
-            schema_id: ch.schema_id,
-            schema_name,
-            schema_encoding,
-            schema_data: vec![],
-        };
-        register(cat, file_index, &meta);
+        register(cat, file_index, &ChannelMeta::new(ch, schema_name, schema_encoding, vec![]));
     }
     Ok(())
 }
