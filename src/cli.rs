@@ -124,6 +124,10 @@ pub struct LoadArgs {
     /// ground_truth, scene); repeatable.
     #[arg(long = "topic", value_name = "ROLE=TOPIC")]
     topics: Vec<String>,
+    /// Camera optical-frame pose in the chain's base frame, x,y,z,qx,qy,qz,qw
+    /// (default: from /tf_static).
+    #[arg(long, value_name = "POSE")]
+    camera_pose: Option<String>,
 }
 
 impl LoadArgs {
@@ -132,6 +136,7 @@ impl LoadArgs {
             urdf: self.urdf.clone(),
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,
+            camera_pose: self.camera_pose.as_deref().map(log::parse_pose).transpose()?,
             ..Default::default()
         })
     }

@@ -196,3 +196,18 @@ fn compressed_png_images_decode_to_rgb() {
     assert!(Frame::from_compressed(&bad, 0).unwrap_err().to_string().contains("webp"));
     assert!(ros::decode::<ros::JointState>(&[0, 1], ros::JOINT_STATE).unwrap_err().contains("shorter"));
 }
+
+#[test]
+fn a_given_camera_pose_overrides_tf_static() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.mcap");
+    simulate_to(&path, &small_opts(5));
+    let pose = funnel::log::parse_pose("1,2,3,0,0,0,2").unwrap();
+    let demo = load_demo(&path, &LoadOptions { camera_pose: Some(pose), skip_images: true, ..Default::default() }).unwrap();
+    let cam = demo.camera.unwrap();
+    assert_eq!(cam.optical_in_base.translation.vector, nalgebra::Vector3::new(1.0, 2.0, 3.0));
+    assert!(cam.optical_in_base.rotation.angle() < 1e-12, "normalised identity");
+    for bad in ["1,2,3", "1,2,3,0,0,0,0", "a,b,c,d,e,f,g"] {
+        assert!(funnel::log::parse_pose(bad).unwrap_err().to_string().contains("--camera-pose"), "{bad}");
+    }
+}

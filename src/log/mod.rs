@@ -162,6 +162,25 @@ pub struct LoadOptions {
     /// Keep decoded images within this many bytes (every k-th image beyond it).
     pub image_budget_bytes: Option<usize>,
     pub skip_images: bool,
+    /// Camera optical frame pose in the chain's base frame, overriding `/tf_static`.
+    pub camera_pose: Option<Isometry3<f64>>,
+}
+
+/// Parse `x,y,z,qx,qy,qz,qw` (metres; a unit quaternion, normalised here).
+pub fn parse_pose(s: &str) -> Result<Isometry3<f64>> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow!("--camera-pose takes x,y,z,qx,qy,qz,qw as numbers, got '{s}'"))?;
+    if v.len() != 7 || v.iter().any(|x| !x.is_finite()) {
+        bail!("--camera-pose takes 7 finite numbers x,y,z,qx,qy,qz,qw, got '{s}'");
+    }
+    let q = Quaternion::new(v[6], v[3], v[4], v[5]);
+    if q.norm() < 1e-9 {
+        bail!("--camera-pose: the quaternion is zero");
+    }
+    Ok(Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), UnitQuaternion::from_quaternion(q)))
 }
 
 /// A loaded demonstration: joint samples of the modelled chain, in time order.
@@ -445,7 +464,7 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
     }
 
     let camera = match (&camera_info, frames.is_empty()) {
-        (Some(ci), _) => match camera_from(ci, &tfs, &robot.chain.base) {
+        (Some(ci), _) => match camera_from(ci, &tfs, &robot.chain.base, opts.camera_pose) {
             Ok(c) => Some(c),
             Err(e) => {
                 notes.push(format!("no camera model: {e}"));
@@ -513,7 +532,12 @@ fn iso_of(t: &ros::Transform) -> Isometry3<f64> {
 }
 
 /// The camera of a CameraInfo, placed by walking `/tf_static` from its frame to `base`.
-fn camera_from(ci: &ros::CameraInfo, tfs: &[ros::TransformStamped], base: &str) -> Result<CameraModel> {
+fn camera_from(
+    ci: &ros::CameraInfo,
+    tfs: &[ros::TransformStamped],
+    base: &str,
+    given: Option<Isometry3<f64>>,
+) -> Result<CameraModel> {
     if ci.width == 0 || ci.height == 0 {
         bail!("CameraInfo has a zero image size");
     }
@@ -527,6 +551,9 @@ fn camera_from(ci: &ros::CameraInfo, tfs: &[ros::TransformStamped], base: &str) 
         bail!("CameraInfo P has no depth row (p[10] is 0)");
     }
     let frame = ci.header.frame_id.trim_start_matches('/').to_string();
+    if let Some(pose) = given {
+        return Ok(CameraModel { width: ci.width, height: ci.height, k, p, frame_id: frame, optical_in_base: pose });
+    }
     let by_child: HashMap<&str, &ros::TransformStamped> = tfs
         .iter()
         .map(|t| (t.child_frame_id.trim_start_matches('/'), t))
@@ -536,7 +563,10 @@ fn camera_from(ci: &ros::CameraInfo, tfs: &[ros::TransformStamped], base: &str) 
     let mut hops = 0;
     while at != base {
         let t = by_child.get(at).ok_or_else(|| {
-            anyhow!("camera frame '{frame}' has no /tf_static path to '{base}' (stuck at '{at}')")
+            anyhow!(
+                "camera frame '{frame}' has no /tf_static path to '{base}' (stuck at '{at}'); \
+                 give it with --camera-pose x,y,z,qx,qy,qz,qw"
+            )
         })?;
         pose = iso_of(&t.transform) * pose;
         at = t.header.frame_id.trim_start_matches('/');
