@@ -255,6 +255,5 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
         }
     }
     debug_assert_eq!(rec.positions.len(), rec.truth.len());
-    let _ = dof;
     (scene, rec)
 }
