@@ -266,9 +266,8 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let demo = std::sync::Arc::new(log::load_demo(&a.log, &a.load.options()?)?);
     let load_s = t0.elapsed().as_secs_f64();
-    let prior = pipeline::make_prior(&a.prior, &demo, &cfg)?;
     let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let res = pipeline::run(demo.clone(), prior, &cfg, a.seed, a.tolerance, |done, total| {
+    let res = pipeline::run(demo.clone(), &a.prior, &cfg, a.seed, a.tolerance, |done, total| {
         if !quiet {
             eprint!("\rfilter: {done}/{total} samples");
             if done == total {

@@ -62,24 +62,27 @@ pub struct RunResult {
     pub reports: Vec<StepReport>,
 }
 
-pub fn make_prior(name: &str, demo: &Demo, cfg: &Config) -> Result<Box<dyn GoalPrior>> {
-    let scales = DerivedScales::derive(demo, cfg)?;
+pub fn make_prior(name: &str, scales: &DerivedScales) -> Result<Box<dyn GoalPrior>> {
     match name {
         "baseline" => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
         other => bail!("unknown prior '{other}' (available: baseline)"),
     }
 }
 
+/// Derive the log's scales once, build the named prior from them, and run every stage.
 pub fn run(
     demo: Arc<Demo>,
-    prior: Box<dyn GoalPrior>,
+    prior: &str,
     cfg: &Config,
     seed: u64,
     tolerance: usize,
     progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
+    cfg.validate()?;
+    let scales = DerivedScales::derive(&demo, cfg)?;
+    let prior = make_prior(prior, &scales)?;
     let t0 = Instant::now();
-    let mut filter = Filter::new(demo.clone(), prior, cfg, seed)?;
+    let mut filter = Filter::with_scales(demo.clone(), prior, cfg, scales, seed);
     filter.run(progress);
     let filter_s = t0.elapsed().as_secs_f64();
     let reports = filter.reports().to_vec();

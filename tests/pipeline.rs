@@ -78,15 +78,15 @@ fn derived_scales_recover_the_simulators_noise() {
 fn the_pipeline_finds_switches_on_the_simulated_task() {
     let demo = small_demo(12);
     let cfg = Config { particles: 200, ..Default::default() };
-    let prior = pipeline::make_prior("baseline", &demo, &cfg).unwrap();
-    let res = pipeline::run(demo.clone(), prior, &cfg, 0, 5, |_, _| {}).unwrap();
+    let res = pipeline::run(demo.clone(), "baseline", &cfg, 0, 5, |_, _| {}).unwrap();
     let score = res.score.unwrap();
     assert_eq!(score.true_boundaries, 11);
     // Switches show as N_eff dips: most found boundaries are real ones.
     assert!(score.precision >= 0.8, "{score:?}");
     assert!(!res.symbols.trace.is_empty());
     assert_eq!(funnel::program::expand(&res.program), res.symbols.trace);
-    assert!(pipeline::make_prior("nonsense", &demo, &cfg).is_err());
+    let e = pipeline::run(demo.clone(), "nonsense", &cfg, 0, 5, |_, _| {}).unwrap_err().to_string();
+    assert!(e.contains("nonsense") && e.contains("baseline"), "{e}");
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Scoring a run against the simulator's ground truth.
 
-use crate::program::{induce, Program};
+use crate::program::induce;
 use crate::sim::TruthSample;
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -173,7 +173,7 @@ pub fn score(truth: &[TruthSample], found_trace: &[usize], found_boundaries: &[u
         s.dedup();
         s.len()
     };
-    let program_matches = programs_equal(&induce(&relabelled), &induce(&ttrace));
+    let program_matches = induce(&relabelled) == induce(&ttrace);
     Score {
         tolerance: tol,
         true_boundaries: tb.len(),
@@ -189,8 +189,4 @@ pub fn score(truth: &[TruthSample], found_trace: &[usize], found_boundaries: &[u
         edit_distance,
         program_matches,
     }
-}
-
-fn programs_equal(a: &Program, b: &Program) -> bool {
-    a == b
 }
