@@ -150,6 +150,47 @@ pub fn scan(
     Ok(cat)
 }
 
+/// The catalogue from the files' summary sections alone, without reading the data: the
+/// channels and message counts that choosing roles needs. `None` when a file has no
+/// summary with statistics (or one the reader rejects); then scan instead.
+pub fn catalogue_from_summaries(path: &Path) -> Result<Option<Catalogue>> {
+    let files = log_files(path)?;
+    let mut cat = Catalogue { files: files.clone(), ..Default::default() };
+    for (file_index, file) in files.iter().enumerate() {
+        let map = map_file(file)?;
+        let summary = match mcap::Summary::read(&map) {
+            Ok(Some(s)) => s,
+            _ => return Ok(None),
+        };
+        let Some(stats) = &summary.stats else { return Ok(None) };
+        let mut ids: Vec<&u16> = summary.channels.keys().collect();
+        ids.sort();
+        for id in ids {
+            let ch = &summary.channels[id];
+            let (name, encoding, data) = ch
+                .schema
+                .as_ref()
+                .map(|s| (s.name.clone(), s.encoding.clone(), s.data.to_vec()))
+                .unwrap_or_default();
+            let meta = ChannelMeta {
+                id: ch.id,
+                topic: ch.topic.clone(),
+                message_encoding: ch.message_encoding.clone(),
+                schema_id: ch.schema.as_ref().map_or(0, |s| s.id),
+                schema_name: name,
+                schema_encoding: encoding,
+                schema_data: data,
+            };
+            register(&mut cat, file_index, &meta);
+            let count = stats.channel_message_counts.get(id).copied().unwrap_or(0);
+            cat.channels.get_mut(&ch.topic).expect("registered").count += count;
+        }
+        cat.messages += stats.message_count;
+        cat.schemas += summary.schemas.len();
+    }
+    Ok(Some(cat))
+}
+
 fn scan_file(
     file: &Path,
     file_index: usize,

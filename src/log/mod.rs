@@ -266,8 +266,12 @@ pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
 }
 
 fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
-    // First pass: what is in the log (cheap: no payload is decoded).
-    let cat = mcap_scan::scan(path, |_| false, |_, _, _| Ok(()))?;
+    // What is in the log: from the summaries when every file has one, else a first pass
+    // that decodes no payload.
+    let cat = match mcap_scan::catalogue_from_summaries(path)? {
+        Some(cat) => cat,
+        None => mcap_scan::scan(path, |_| false, |_, _, _| Ok(()))?,
+    };
     let roles = assign_roles(&cat, &opts.topics)?;
     let joints_topic = roles.get(&Role::Joints).cloned().ok_or_else(|| {
         anyhow!(
