@@ -3,7 +3,7 @@ use super::prior::GoalPrior;
 use crate::log::Demo;
 use anyhow::Result;
 use rand::{Rng, SeedableRng};
-use rand_distr::StandardNormal;
+use super::normal::fill_standard_normal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
 
@@ -54,6 +54,7 @@ pub struct Filter {
     logw: Vec<f64>,
     new_goals: Vec<f64>,
     new_gains: Vec<f64>,
+    noise: Vec<f64>,
     half_inv_var: Vec<f64>,
     log_norm: f64,
 }
@@ -96,6 +97,7 @@ impl Filter {
             logw: vec![0.0; n],
             new_goals: vec![0.0; n * d],
             new_gains: vec![0.0; n],
+            noise: vec![0.0; d + 1],
             half_inv_var,
             log_norm,
         }
@@ -141,20 +143,22 @@ impl Filter {
         let p = self.cfg.switch_probability;
         let state = &mut self.state;
         let mut switched = 0;
+        // One goal jitter per joint and one gain jitter per particle.
+        let noise = &mut self.noise[..d + 1];
         for k in 0..n {
             let goal = &mut state.goals[k * d..(k + 1) * d];
-            if p > 0.0 && state.rng.gen::<f64>() < p {
+            let switch = p > 0.0 && state.rng.gen::<f64>() < p;
+            fill_standard_normal(&mut state.rng, noise);
+            if switch {
                 self.prior.sample(&self.demo, t, &mut state.rng, goal);
                 switched += 1;
             } else {
-                for (g, q) in goal.iter_mut().zip(&self.scales.goal_jitter) {
-                    let z: f64 = state.rng.sample(StandardNormal);
+                for ((g, q), z) in goal.iter_mut().zip(&self.scales.goal_jitter).zip(noise.iter()) {
                     *g += q * z;
                 }
             }
-            let z: f64 = state.rng.sample(StandardNormal);
             // Reflect at zero: a gain is a rate and stays positive.
-            let gain = (state.gains[k] + self.scales.gain_jitter * z).abs();
+            let gain = (state.gains[k] + self.scales.gain_jitter * noise[d]).abs();
             state.gains[k] = gain;
             let mut ll = 0.0;
             for j in 0..d {

@@ -6,6 +6,7 @@
 
 mod config;
 mod filter;
+mod normal;
 mod prior;
 
 pub use config::{ClusterConfig, Config, DerivedScales, PeakConfig, Resampling};
