@@ -50,11 +50,14 @@ pub struct Filter {
     state: State,
     checkpoints: Vec<State>,
     reports: Vec<StepReport>,
-    // Per-step scratch, kept to avoid allocation in the hot loop.
+    // Per-step scratch, kept to avoid allocation in the hot loop. `logw` holds log
+    // likelihoods, then unnormalised weights.
     logw: Vec<f64>,
     new_goals: Vec<f64>,
     new_gains: Vec<f64>,
     noise: Vec<f64>,
+    /// Sum of the unnormalised weights in `logw` after a step.
+    weight_sum: f64,
     half_inv_var: Vec<f64>,
     log_norm: f64,
 }
@@ -98,6 +101,7 @@ impl Filter {
             new_goals: vec![0.0; n * d],
             new_gains: vec![0.0; n],
             noise: vec![0.0; d + 1],
+            weight_sum: 0.0,
             half_inv_var,
             log_norm,
         }
@@ -143,6 +147,8 @@ impl Filter {
         let p = self.cfg.switch_probability;
         let state = &mut self.state;
         let mut switched = 0;
+        let mut max = f64::NEG_INFINITY;
+        let mut map_k = 0;
         // One goal jitter per joint and one gain jitter per particle.
         let noise = &mut self.noise[..d + 1];
         for k in 0..n {
@@ -161,38 +167,41 @@ impl Filter {
             let gain = (state.gains[k] + self.scales.gain_jitter * noise[d]).abs();
             state.gains[k] = gain;
             let mut ll = 0.0;
-            for j in 0..d {
-                let r = u[j] - gain * (goal[j] - theta[j]);
-                ll -= r * r * self.half_inv_var[j];
+            for (((&uj, &gj), &xj), &h) in u.iter().zip(goal.iter()).zip(theta).zip(&self.half_inv_var) {
+                let r = uj - gain * (gj - xj);
+                ll -= r * r * h;
             }
             self.logw[k] = ll;
+            // The first of the highest weights is the MAP particle.
+            if ll > max {
+                max = ll;
+                map_k = k;
+            }
         }
 
-        // Normalise in log space.
-        let max = self.logw.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        // One pass in log space: unnormalised weights, their sum and square sum, and the
+        // weighted means; resampling works with the unnormalised weights and their sum.
         let mut sum = 0.0;
-        for w in self.logw.iter_mut() {
-            *w = (*w - max).exp();
-            sum += *w;
-        }
-        let log_likelihood = max + sum.ln() - (n as f64).ln() + self.log_norm;
         let mut sum_sq = 0.0;
         let mut mean_goal = vec![0.0; d];
         let mut mean_gain = 0.0;
-        for k in 0..n {
-            let w = self.logw[k] / sum;
-            self.logw[k] = w;
-            sum_sq += w * w;
-            for j in 0..d {
-                mean_goal[j] += w * state.goals[k * d + j];
+        for ((w, g), &gain) in self.logw.iter_mut().zip(state.goals.chunks_exact(d)).zip(&state.gains) {
+            let e = (*w - max).exp();
+            *w = e;
+            sum += e;
+            sum_sq += e * e;
+            for (m, x) in mean_goal.iter_mut().zip(g) {
+                *m += e * x;
             }
-            mean_gain += w * state.gains[k];
+            mean_gain += e * gain;
         }
-        // logw now holds normalised weights; the first of the highest is the MAP.
-        let map_k = (0..n).fold(0, |best, k| if self.logw[k] > self.logw[best] { k } else { best });
+        let log_likelihood = max + sum.ln() - (n as f64).ln() + self.log_norm;
+        mean_goal.iter_mut().for_each(|m| *m /= sum);
+        mean_gain /= sum;
+        self.weight_sum = sum;
         let report = StepReport {
             t,
-            n_eff: 1.0 / sum_sq,
+            n_eff: sum * sum / sum_sq,
             log_likelihood,
             map: Controller {
                 goal: state.goals[map_k * d..(map_k + 1) * d].to_vec(),
@@ -224,7 +233,7 @@ impl Filter {
         };
         match self.cfg.resampling {
             Resampling::Systematic => {
-                let step = 1.0 / n as f64;
+                let step = self.weight_sum / n as f64;
                 let mut u = rng.gen::<f64>() * step;
                 let mut cum = w[0];
                 let mut i = 0;
