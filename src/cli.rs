@@ -69,6 +69,10 @@ struct RunArgs {
     /// TOML config; flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Override one config setting, KEY=VALUE with dotted keys for sections
+    /// (e.g. --set switch_probability=0.1 --set peaks.min_prominence=0.3); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Boundary tolerance in samples when scoring against ground truth.
     #[arg(long, default_value_t = 5)]
     tolerance: usize,
@@ -259,6 +263,7 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
         Some(p) => funnel::inference::Config::from_toml_file(p)?,
         None => funnel::inference::Config::default(),
     };
+    cfg = cfg.with_overrides(&a.set)?;
     if let Some(n) = a.particles {
         cfg.particles = n;
     }

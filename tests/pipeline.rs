@@ -125,3 +125,24 @@ fn the_elbow_finds_the_bend() {
     assert_eq!(elbow(&[10.0, 9.0, 8.0, 7.0, 6.0]), 1, "a straight line has no elbow");
     assert_eq!(elbow(&[5.0]), 1);
 }
+
+#[test]
+fn set_overrides_any_setting_and_rejects_unknown_ones() {
+    let cfg = Config::default()
+        .with_overrides(&["switch_probability=0.2".into(), "peaks.min_prominence=0.3".into(), "clustering.k=5".into(), "resampling=multinomial".into()])
+        .unwrap();
+    assert_eq!(cfg.switch_probability, 0.2);
+    assert_eq!(cfg.peaks.min_prominence, 0.3);
+    assert_eq!(cfg.clustering.k, Some(5));
+    assert_eq!(cfg.resampling, funnel::inference::Resampling::Multinomial);
+    for (bad, needle) in [
+        ("nonsense=1", "nonsense"),
+        ("peaks.bogus=1", "peaks.bogus"),
+        ("switch_probability=2.0", "switch_probability"),
+        ("particles", "KEY=VALUE"),
+        ("particles=lots", "particles"),
+    ] {
+        let e = format!("{:#}", Config::default().with_overrides(&[bad.into()]).unwrap_err());
+        assert!(e.contains(needle), "{bad}: {e}");
+    }
+}
