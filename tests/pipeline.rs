@@ -33,6 +33,10 @@ fn same_seed_same_reports_and_different_seed_different_reports() {
     c.run(|_, _| {});
     assert_eq!(a.reports(), b.reports());
     assert_ne!(a.reports(), c.reports());
+    // Each particle switches with probability p = 0.05 at each step.
+    let switched: usize = a.reports().iter().map(|r| r.switched).sum();
+    let rate = switched as f64 / (64 * a.reports().len()) as f64;
+    assert!((rate - 0.05).abs() < 0.006, "switch rate {rate}");
     assert_eq!(a.reports().len(), demo.len());
     for r in a.reports() {
         assert!(r.n_eff >= 1.0 - 1e-9 && r.n_eff <= 64.0 + 1e-9, "{}", r.n_eff);

@@ -34,6 +34,8 @@ pub struct StepReport {
 #[derive(Clone)]
 struct State {
     t: usize,
+    /// Joint-major: goal of particle k for joint j at `j * N + k`, so that the hot loops
+    /// run over particles with unit stride and vectorise.
     goals: Vec<f64>,
     gains: Vec<f64>,
     rng: Xoshiro256PlusPlus,
@@ -56,6 +58,9 @@ pub struct Filter {
     new_goals: Vec<f64>,
     new_gains: Vec<f64>,
     noise: Vec<f64>,
+    switching: Vec<usize>,
+    ancestors: Vec<usize>,
+    goal_row: Vec<f64>,
     /// Sum of the unnormalised weights in `logw` after a step.
     weight_sum: f64,
     half_inv_var: Vec<f64>,
@@ -78,8 +83,9 @@ impl Filter {
     ) -> Self {
         let (n, d) = (cfg.particles, demo.dof());
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-        let mut goals = vec![0.0; n * d];
-        prior.sample(&demo, 0, &mut rng, &mut goals);
+        let mut rows = vec![0.0; n * d];
+        prior.sample(&demo, 0, &mut rng, &mut rows);
+        let goals = (0..d * n).map(|i| rows[(i % n) * d + i / n]).collect();
         let (lo, hi) = scales.gain_range;
         let gains = (0..n).map(|_| (rng.gen_range(lo.ln()..=hi.ln())).exp()).collect();
         let half_inv_var = scales.control_noise.iter().map(|s| 0.5 / (s * s)).collect();
@@ -100,7 +106,10 @@ impl Filter {
             logw: vec![0.0; n],
             new_goals: vec![0.0; n * d],
             new_gains: vec![0.0; n],
-            noise: vec![0.0; d + 1],
+            noise: vec![0.0; (d + 1) * n],
+            switching: Vec::with_capacity(n),
+            ancestors: vec![0; n],
+            goal_row: vec![0.0; d],
             weight_sum: 0.0,
             half_inv_var,
             log_norm,
@@ -129,9 +138,14 @@ impl Filter {
     pub fn reports(&self) -> &[StepReport] {
         &self.reports
     }
-    /// Current particles: goals (row-major) and gains, after the last resampling.
-    pub fn particles(&self) -> (&[f64], &[f64]) {
-        (&self.state.goals, &self.state.gains)
+    /// Goal of particle `k` after the last resampling.
+    pub fn particle_goal(&self, k: usize) -> Vec<f64> {
+        let n = self.cfg.particles;
+        (0..self.demo.dof()).map(|j| self.state.goals[j * n + k]).collect()
+    }
+    /// Gains of all particles after the last resampling.
+    pub fn gains(&self) -> &[f64] {
+        &self.state.gains
     }
 
     /// Run one step; `None` at the end of the demonstration.
@@ -146,65 +160,90 @@ impl Filter {
         let u = self.demo.velocity(t);
         let p = self.cfg.switch_probability;
         let state = &mut self.state;
-        let mut switched = 0;
-        let mut max = f64::NEG_INFINITY;
-        let mut map_k = 0;
-        // One goal jitter per joint and one gain jitter per particle.
-        let noise = &mut self.noise[..d + 1];
-        for k in 0..n {
-            let goal = &mut state.goals[k * d..(k + 1) * d];
-            let switch = p > 0.0 && state.rng.gen::<f64>() < p;
-            fill_standard_normal(&mut state.rng, noise);
-            if switch {
-                self.prior.sample(&self.demo, t, &mut state.rng, goal);
-                switched += 1;
-            } else {
-                for ((g, q), z) in goal.iter_mut().zip(&self.scales.goal_jitter).zip(noise.iter()) {
-                    *g += q * z;
+        // Random numbers in a fixed order: switch decisions, then every jitter, then the
+        // prior's draws for the particles that switched.
+        self.switching.clear();
+        if p >= 1.0 {
+            self.switching.extend(0..n);
+        } else if p > 0.0 {
+            // Independent Bernoulli(p) trials, drawn as geometric gaps between switches:
+            // about pN random numbers instead of N.
+            let log_q = (1.0 - p).ln();
+            let mut k = 0usize;
+            loop {
+                let gap = ((1.0 - state.rng.gen::<f64>()).ln() / log_q).floor();
+                if gap >= (n - k) as f64 {
+                    break;
+                }
+                k += gap as usize;
+                self.switching.push(k);
+                k += 1;
+                if k >= n {
+                    break;
                 }
             }
-            // Reflect at zero: a gain is a rate and stays positive.
-            let gain = (state.gains[k] + self.scales.gain_jitter * noise[d]).abs();
-            state.gains[k] = gain;
-            let mut ll = 0.0;
-            for (((&uj, &gj), &xj), &h) in u.iter().zip(goal.iter()).zip(theta).zip(&self.half_inv_var) {
-                let r = uj - gain * (gj - xj);
-                ll -= r * r * h;
+        }
+        fill_standard_normal(&mut state.rng, &mut self.noise);
+        for j in 0..d {
+            let q = self.scales.goal_jitter[j];
+            let g = &mut state.goals[j * n..(j + 1) * n];
+            for (g, z) in g.iter_mut().zip(&self.noise[j * n..(j + 1) * n]) {
+                *g += q * z;
             }
-            self.logw[k] = ll;
-            // The first of the highest weights is the MAP particle.
+        }
+        for &k in &self.switching {
+            self.prior.sample(&self.demo, t, &mut state.rng, &mut self.goal_row);
+            for j in 0..d {
+                state.goals[j * n + k] = self.goal_row[j];
+            }
+        }
+        let switched = self.switching.len();
+        // Reflect at zero: a gain is a rate and stays positive.
+        let qk = self.scales.gain_jitter;
+        for (g, z) in state.gains.iter_mut().zip(&self.noise[d * n..]) {
+            *g = (*g + qk * z).abs();
+        }
+        // Log likelihood of the observed control under each particle's controller.
+        self.logw.fill(0.0);
+        for j in 0..d {
+            let (uj, xj, h) = (u[j], theta[j], self.half_inv_var[j]);
+            let g = &state.goals[j * n..(j + 1) * n];
+            for ((ll, &gj), &gain) in self.logw.iter_mut().zip(g).zip(&state.gains) {
+                let r = uj - gain * (gj - xj);
+                *ll -= r * r * h;
+            }
+        }
+        // The first of the highest weights is the MAP particle.
+        let (mut map_k, mut max) = (0, f64::NEG_INFINITY);
+        for (k, &ll) in self.logw.iter().enumerate() {
             if ll > max {
                 max = ll;
                 map_k = k;
             }
         }
 
-        // One pass in log space: unnormalised weights, their sum and square sum, and the
-        // weighted means; resampling works with the unnormalised weights and their sum.
+        // Unnormalised weights and their sums; resampling works with these.
         let mut sum = 0.0;
         let mut sum_sq = 0.0;
-        let mut mean_goal = vec![0.0; d];
-        let mut mean_gain = 0.0;
-        for ((w, g), &gain) in self.logw.iter_mut().zip(state.goals.chunks_exact(d)).zip(&state.gains) {
+        for w in self.logw.iter_mut() {
             let e = (*w - max).exp();
             *w = e;
             sum += e;
             sum_sq += e * e;
-            for (m, x) in mean_goal.iter_mut().zip(g) {
-                *m += e * x;
-            }
-            mean_gain += e * gain;
         }
+        let w = &self.logw;
+        let mean_goal: Vec<f64> = (0..d)
+            .map(|j| state.goals[j * n..(j + 1) * n].iter().zip(w).map(|(g, e)| g * e).sum::<f64>() / sum)
+            .collect();
+        let mean_gain = state.gains.iter().zip(w).map(|(g, e)| g * e).sum::<f64>() / sum;
         let log_likelihood = max + sum.ln() - (n as f64).ln() + self.log_norm;
-        mean_goal.iter_mut().for_each(|m| *m /= sum);
-        mean_gain /= sum;
         self.weight_sum = sum;
         let report = StepReport {
             t,
             n_eff: sum * sum / sum_sq,
             log_likelihood,
             map: Controller {
-                goal: state.goals[map_k * d..(map_k + 1) * d].to_vec(),
+                goal: (0..d).map(|j| state.goals[j * n + map_k]).collect(),
                 gain: state.gains[map_k],
             },
             mean: Controller { goal: mean_goal, gain: mean_gain },
@@ -227,22 +266,18 @@ impl Filter {
         let d = self.demo.dof();
         let rng = &mut self.state.rng;
         let w = &self.logw;
-        let copy = |dst: usize, src: usize, goals: &[f64], gains: &[f64], ng: &mut [f64], nk: &mut [f64]| {
-            ng[dst * d..(dst + 1) * d].copy_from_slice(&goals[src * d..(src + 1) * d]);
-            nk[dst] = gains[src];
-        };
         match self.cfg.resampling {
             Resampling::Systematic => {
                 let step = self.weight_sum / n as f64;
                 let mut u = rng.gen::<f64>() * step;
                 let mut cum = w[0];
                 let mut i = 0;
-                for dst in 0..n {
+                for a in self.ancestors.iter_mut() {
                     while u > cum && i < n - 1 {
                         i += 1;
                         cum += w[i];
                     }
-                    copy(dst, i, &self.state.goals, &self.state.gains, &mut self.new_goals, &mut self.new_gains);
+                    *a = i;
                     u += step;
                 }
             }
@@ -253,12 +288,20 @@ impl Filter {
                     c += x;
                     cdf.push(c);
                 }
-                for dst in 0..n {
+                for a in self.ancestors.iter_mut() {
                     let r = rng.gen::<f64>() * c;
-                    let i = cdf.partition_point(|x| *x < r).min(n - 1);
-                    copy(dst, i, &self.state.goals, &self.state.gains, &mut self.new_goals, &mut self.new_gains);
+                    *a = cdf.partition_point(|x| *x < r).min(n - 1);
                 }
             }
+        }
+        for j in 0..d {
+            let src = &self.state.goals[j * n..(j + 1) * n];
+            for (dst, &a) in self.new_goals[j * n..(j + 1) * n].iter_mut().zip(&self.ancestors) {
+                *dst = src[a];
+            }
+        }
+        for (dst, &a) in self.new_gains.iter_mut().zip(&self.ancestors) {
+            *dst = self.state.gains[a];
         }
         std::mem::swap(&mut self.state.goals, &mut self.new_goals);
         std::mem::swap(&mut self.state.gains, &mut self.new_gains);
@@ -295,3 +338,4 @@ impl Filter {
         }
     }
 }
+
