@@ -33,6 +33,15 @@ impl Frame {
                 m.data.len()
             );
         }
+        if m.encoding == "rgb8" {
+            // Already the layout Funnel keeps: copy rows (padding, if any, dropped).
+            let rgb = if step == w * 3 {
+                m.data[..w * h * 3].to_vec()
+            } else {
+                (0..h).flat_map(|y| &m.data[y * step..y * step + w * 3]).copied().collect()
+            };
+            return Ok(Frame { stamp_ns, time: 0.0, width: m.width, height: m.height, rgb });
+        }
         let mut rgb = Vec::with_capacity(w * h * 3);
         for y in 0..h {
             let row = &m.data[y * step..y * step + w * channels];
