@@ -70,7 +70,7 @@ struct RunArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Override one config setting, KEY=VALUE with dotted keys for sections
-    /// (e.g. --set switch_probability=0.1 --set peaks.min_prominence=0.3); repeatable.
+    /// (e.g. --set switch_probability=0.1 --set peaks.dip_fraction=0.3); repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Boundary tolerance in samples when scoring against ground truth.
@@ -308,8 +308,15 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
     let s = &res.n_eff;
     println!("N_eff: mean {:.2}  max {:.2}  min {:.2}  IQR {:.2}", s.mean, s.max, s.min, s.iqr);
     let sy = &res.symbols;
-    println!("peaks (controllers found): {}; K = {} (elbow over inertia {})", sy.peaks.len(), sy.clustering.k,
-        sy.clustering.inertia.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" "));
+    println!(
+        "switch dips: {}; peaks (controllers found): {}; K = {} by {} (inertia {}; consecutive repeats {})",
+        sy.dips.len(),
+        sy.peaks.len(),
+        sy.clustering.k,
+        format!("{:?}", cfg.clustering.criterion).to_lowercase(),
+        sy.clustering.inertia.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" "),
+        sy.clustering.repeats.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ")
+    );
     println!("trace ({}): {}", sy.trace.len(), sy.trace.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(","));
     println!("\nprogram:\n{python}");
     if let Some(sc) = &res.score {

@@ -3,7 +3,7 @@ use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline;
 use funnel::robot::RobotModel;
 use funnel::sim::{self, InspectionOptions};
-use funnel::symbols::{elbow, find_peaks};
+use funnel::symbols::{elbow, find_dips, peaks_between};
 use std::sync::Arc;
 
 fn small_demo(moves: usize) -> Arc<funnel::log::Demo> {
@@ -74,7 +74,7 @@ fn derived_scales_recover_the_simulators_noise() {
     for r in &s.control_noise {
         assert!(*r > 0.015 && *r < 0.03, "{r}");
     }
-    assert_eq!(s.horizon, 100);
+    assert_eq!(s.horizon, 200, "2 s at 100 Hz");
     assert!((s.sample_interval - 0.01).abs() < 1e-9);
 }
 
@@ -99,7 +99,7 @@ fn bad_config_values_are_rejected_with_their_name() {
         ("particles = 1", "particles"),
         ("switch_probability = 1.5", "switch_probability"),
         ("horizon_seconds = -1.0", "horizon_seconds"),
-        ("[peaks]\nmin_prominence = 2.0", "min_prominence"),
+        ("[peaks]\ndip_fraction = 2.0", "dip_fraction"),
         ("not_a_field = 3", "not_a_field"),
         ("particles = \"many\"", "particles"),
     ] {
@@ -116,11 +116,16 @@ fn bad_config_values_are_rejected_with_their_name() {
 }
 
 #[test]
-fn peaks_respect_prominence_and_separation() {
-    let x = [0.0, 5.0, 4.0, 4.5, 0.0, 1.0, 0.5, 9.0, 0.0];
-    assert_eq!(find_peaks(&x, 1, 2.0), vec![1, 7]);
-    assert_eq!(find_peaks(&x, 1, 0.1), vec![1, 3, 5, 7]);
-    assert_eq!(find_peaks(&x, 3, 0.1), vec![1, 7], "higher peaks win within the separation");
+fn dips_mark_switches_and_one_peak_sits_between_each_pair() {
+    //        0    1    2    3    4    5    6    7    8    9   10   11   12
+    let x = [50.0, 9.0, 2.0, 30.0, 45.0, 40.0, 8.0, 6.0, 7.0, 44.0, 48.0, 3.0, 20.0];
+    let dips = find_dips(&x, 10.0, 2);
+    assert_eq!(dips, vec![2, 7, 11]);
+    assert_eq!(peaks_between(&x, &dips, 1), vec![0, 4, 10, 12]);
+    assert_eq!(peaks_between(&x, &dips, 2), vec![0, 4, 10], "short intervals are skipped");
+    // Dips closer than the separation merge into the lower one.
+    assert_eq!(find_dips(&x, 10.0, 6), vec![2, 11]);
+    assert_eq!(find_dips(&x, 1.0, 1), Vec::<usize>::new());
 }
 
 #[test]
@@ -133,10 +138,10 @@ fn the_elbow_finds_the_bend() {
 #[test]
 fn set_overrides_any_setting_and_rejects_unknown_ones() {
     let cfg = Config::default()
-        .with_overrides(&["switch_probability=0.2".into(), "peaks.min_prominence=0.3".into(), "clustering.k=5".into(), "resampling=multinomial".into()])
+        .with_overrides(&["switch_probability=0.2".into(), "peaks.dip_fraction=0.3".into(), "clustering.k=5".into(), "resampling=multinomial".into()])
         .unwrap();
     assert_eq!(cfg.switch_probability, 0.2);
-    assert_eq!(cfg.peaks.min_prominence, 0.3);
+    assert_eq!(cfg.peaks.dip_fraction, 0.3);
     assert_eq!(cfg.clustering.k, Some(5));
     assert_eq!(cfg.resampling, funnel::inference::Resampling::Multinomial);
     for (bad, needle) in [
@@ -149,4 +154,28 @@ fn set_overrides_any_setting_and_rejects_unknown_ones() {
         let e = format!("{:#}", Config::default().with_overrides(&[bad.into()]).unwrap_err());
         assert!(e.contains(needle), "{bad}: {e}");
     }
+}
+
+#[test]
+fn fewest_repeats_picks_the_smallest_k_that_keeps_neighbours_apart() {
+    use funnel::symbols::fewest_repeats;
+    assert_eq!(fewest_repeats(&[64, 40, 19, 8, 0, 0, 0], 0.0), 5);
+    assert_eq!(fewest_repeats(&[64, 40, 19, 3, 1, 0, 1], 3.0), 4);
+    assert_eq!(fewest_repeats(&[], 1.0), 1);
+}
+
+/// The figure: the bundled demo with the default configuration gives the
+/// paper's program and boundary F1 >= 0.95.
+#[test]
+fn the_bundled_demo_gives_the_papers_program_with_defaults() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    let demo = Arc::new(load_demo(&path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap());
+    let res = pipeline::run(demo, "baseline", &Config::default(), 0, 5, |_, _| {}).unwrap();
+    let score = res.score.unwrap();
+    assert!(score.f1 >= 0.95, "{score:?}");
+    assert_eq!(res.symbols.clustering.k, 5);
+    assert!(score.program_matches, "{:?}", res.program);
+    use funnel::program::Node;
+    let Node::Loop { count: 6, body } = &res.program[0] else { panic!("{:?}", res.program) };
+    assert!(matches!(body[0], Node::Palindrome { ref list } if list.len() == 5));
 }

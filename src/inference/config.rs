@@ -30,7 +30,8 @@ pub struct Config {
     pub control_noise: Vec<f64>,
     pub control_noise_scale: f64,
     /// M: the baseline prior draws goals from the next M demonstration states, given in
-    /// seconds and converted with the log's sample rate.
+    /// seconds and converted with the log's sample rate. It should cover the longest
+    /// single motion, or the prior cannot propose that motion's goal.
     pub horizon_seconds: f64,
     pub resampling: Resampling,
     /// Steps between checkpoints kept for replay.
@@ -42,24 +43,42 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PeakConfig {
-    /// Moving-average window over N_eff, seconds. Switch dips last a few samples, so a
-    /// wide window hides them.
+    /// Moving-average window over N_eff when looking for peaks, seconds. Dips are found
+    /// on the raw series.
     pub smoothing_seconds: f64,
-    /// Peaks closer than this (seconds) keep only the higher one.
+    /// Switch dips closer than this (seconds) count as one.
     pub min_separation_seconds: f64,
-    /// Minimum prominence of a peak, as a fraction of N.
-    pub min_prominence: f64,
+    /// A switch dip is where N_eff falls below this fraction of N.
+    pub dip_fraction: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClusterConfig {
-    /// Largest K tried by the elbow criterion.
+    /// Largest K tried.
     pub max_k: usize,
-    /// Fix K instead of choosing it by the elbow.
+    /// Fix K instead of choosing it.
     pub k: Option<usize>,
+    /// How K is chosen; see [`KCriterion`].
+    pub criterion: KCriterion,
+    /// For `switches`: how many consecutive repeats beyond the fewest any K reaches are
+    /// tolerated, as a fraction of the number of peaks.
+    pub repeat_slack: f64,
     /// K-means restarts per K (the best inertia is kept).
     pub restarts: usize,
+}
+
+/// How the number of controllers K is chosen from K-means fits for K = 1..max_k.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KCriterion {
+    /// The elbow of the inertia curve (largest bend of log inertia).
+    Elbow,
+    /// The elbow of the curve of consecutive repeats: consecutive peaks are separated by
+    /// a switch dip, so they belong to different controllers; too small a K merges
+    /// controllers and labels neighbours alike. K is the smallest K whose repeats are
+    /// within `repeat_slack` of the fewest any K reaches.
+    Switches,
 }
 
 impl Default for Config {
@@ -71,7 +90,7 @@ impl Default for Config {
             gain_jitter: 0.01,
             control_noise: vec![],
             control_noise_scale: 3.0,
-            horizon_seconds: 1.0,
+            horizon_seconds: 2.0,
             resampling: Resampling::Systematic,
             checkpoint_every: 100,
             peaks: PeakConfig::default(),
@@ -82,13 +101,13 @@ impl Default for Config {
 
 impl Default for PeakConfig {
     fn default() -> Self {
-        PeakConfig { smoothing_seconds: 0.01, min_separation_seconds: 0.2, min_prominence: 0.4 }
+        PeakConfig { smoothing_seconds: 0.2, min_separation_seconds: 0.2, dip_fraction: 0.05 }
     }
 }
 
 impl Default for ClusterConfig {
     fn default() -> Self {
-        ClusterConfig { max_k: 10, k: None, restarts: 10 }
+        ClusterConfig { max_k: 10, k: None, criterion: KCriterion::Switches, repeat_slack: 0.05, restarts: 10 }
     }
 }
 
@@ -103,7 +122,7 @@ impl Config {
     }
 
     /// Apply `key=value` overrides, with dotted keys for sections
-    /// (`peaks.min_prominence=0.3`) and values in TOML syntax.
+    /// (`peaks.dip_fraction=0.3`) and values in TOML syntax.
     pub fn with_overrides(&self, items: &[String]) -> Result<Self> {
         let mut doc = toml::Value::try_from(self).context("config to TOML")?;
         for item in items {
@@ -167,8 +186,11 @@ impl Config {
         if !(self.peaks.min_separation_seconds >= 0.0) {
             bail!("peaks.min_separation_seconds must be >= 0");
         }
-        if !(0.0..=1.0).contains(&self.peaks.min_prominence) {
-            bail!("peaks.min_prominence must be in [0, 1], got {}", self.peaks.min_prominence);
+        if !(self.peaks.dip_fraction > 0.0 && self.peaks.dip_fraction < 1.0) {
+            bail!("peaks.dip_fraction must be in (0, 1), got {}", self.peaks.dip_fraction);
+        }
+        if !(0.0..=1.0).contains(&self.clustering.repeat_slack) {
+            bail!("clustering.repeat_slack must be in [0, 1], got {}", self.clustering.repeat_slack);
         }
         if self.clustering.max_k < 1 || self.clustering.k == Some(0) || self.clustering.restarts == 0 {
             bail!("clustering.max_k, clustering.k and clustering.restarts must be at least 1");

@@ -1,4 +1,4 @@
-use crate::inference::{ClusterConfig, Controller};
+use crate::inference::{ClusterConfig, Controller, KCriterion};
 use anyhow::{anyhow, Result};
 use linfa::prelude::*;
 use linfa_clustering::{KMeans, KMeansInit};
@@ -10,38 +10,42 @@ pub struct Clustering {
     pub k: usize,
     /// Inertia (within-cluster sum of squares) for K = 1, 2, …: the elbow curve.
     pub inertia: Vec<f64>,
+    /// Consecutive controllers given the same label, for K = 1, 2, …
+    pub repeats: Vec<usize>,
     /// Label per controller, numbered in order of first appearance.
     pub labels: Vec<usize>,
     /// Mean goal and gain of each cluster, by label.
     pub centroids: Vec<Controller>,
 }
 
-/// The elbow of a decreasing curve: the K (1-based) farthest below the chord joining its
-/// first and last points, after scaling both axes to [0, 1]. A curve that never comes
-/// more than 0.1 below the chord has no elbow and gives K = 1.
+/// The elbow of an inertia curve (K = 1, 2, …): the K where the curve bends most, read
+/// as the largest second difference of log inertia (where the slope on a log scale
+/// flattens most). Log scale, because the first split of well-separated clusters removes
+/// most of the inertia and would otherwise always look like the elbow. A curve whose
+/// slope never flattens by at least `MIN_BEND` (in log units) has no elbow: K = 1.
 pub fn elbow(inertia: &[f64]) -> usize {
+    const MIN_BEND: f64 = 0.25;
     let m = inertia.len();
-    if m < 3 {
-        return if m == 2 && inertia[1] < 0.5 * inertia[0] { 2 } else { 1 };
+    if m < 3 || !(inertia[0] > 0.0) {
+        return 1;
     }
-    let (first, last) = (inertia[0], inertia[m - 1]);
-    let span = (first - last).max(1e-300);
-    let mut best = (1, 0.0);
-    for (i, &y) in inertia.iter().enumerate() {
-        let xn = i as f64 / (m - 1) as f64;
-        let yn = (y - last) / span;
-        // Distance below the chord from (0, 1) to (1, 0).
-        let gap = (1.0 - xn) - yn;
-        if gap > best.1 + 1e-12 {
-            best = (i + 1, gap);
+    // Exact clusters give zero inertia; keep the logarithm finite.
+    let floor = inertia[0] * 1e-12;
+    let log: Vec<f64> = inertia.iter().map(|i| i.max(floor).ln()).collect();
+    let mut best = (1, MIN_BEND);
+    for k in 1..m - 1 {
+        let bend = (log[k + 1] - log[k]) - (log[k] - log[k - 1]);
+        if bend > best.1 {
+            best = (k + 1, bend);
         }
     }
-    // A featureless curve (all clusters equally good) has no elbow.
-    if first <= 0.0 || best.1 < 0.1 {
-        1
-    } else {
-        best.0
-    }
+    best.0
+}
+
+/// The smallest K (1-based) whose repeat count is within `slack` of the fewest.
+pub fn fewest_repeats(repeats: &[usize], slack: f64) -> usize {
+    let fewest = repeats.iter().copied().min().unwrap_or(0);
+    repeats.iter().position(|&r| r as f64 <= fewest as f64 + slack).map_or(1, |i| i + 1)
 }
 
 /// Cluster controllers by goal with K-means (K-means++ seeding, seeded RNG), choosing K
@@ -49,7 +53,7 @@ pub fn elbow(inertia: &[f64]) -> usize {
 pub fn cluster_controllers(ctrls: &[Controller], cfg: &ClusterConfig, seed: u64) -> Result<Clustering> {
     let n = ctrls.len();
     if n == 0 {
-        return Ok(Clustering { k: 0, inertia: vec![], labels: vec![], centroids: vec![] });
+        return Ok(Clustering { k: 0, inertia: vec![], repeats: vec![], labels: vec![], centroids: vec![] });
     }
     let d = ctrls[0].goal.len();
     let data = Array2::from_shape_fn((n, d), |(i, j)| ctrls[i].goal[j]);
@@ -85,9 +89,11 @@ pub fn cluster_controllers(ctrls: &[Controller], cfg: &ClusterConfig, seed: u64)
         inertia.push(i);
         fits.push(l);
     }
-    let k = match cfg.k {
-        Some(k) => k.min(n),
-        None => elbow(&inertia),
+    let repeats: Vec<usize> = fits.iter().map(|l| l.windows(2).filter(|w| w[0] == w[1]).count()).collect();
+    let k = match (cfg.k, cfg.criterion) {
+        (Some(k), _) => k.min(n),
+        (None, KCriterion::Elbow) => elbow(&inertia),
+        (None, KCriterion::Switches) => fewest_repeats(&repeats, cfg.repeat_slack * n as f64),
     };
     let raw = &fits[k - 1];
     // Number labels by first appearance so traces read the same across seeds.
@@ -108,5 +114,5 @@ pub fn cluster_controllers(ctrls: &[Controller], cfg: &ClusterConfig, seed: u64)
             }
         })
         .collect();
-    Ok(Clustering { k: order.len(), inertia, labels, centroids })
+    Ok(Clustering { k: order.len(), inertia, repeats, labels, centroids })
 }

@@ -6,8 +6,8 @@ mod cluster;
 mod peaks;
 mod score;
 
-pub use cluster::{cluster_controllers, elbow, Clustering};
-pub use peaks::{find_peaks, smooth};
+pub use cluster::{cluster_controllers, elbow, fewest_repeats, Clustering};
+pub use peaks::{find_dips, peaks_between, smooth};
 pub use score::{score, true_trace, Score};
 
 use crate::inference::{Config, Controller, StepReport};
@@ -16,7 +16,9 @@ use anyhow::Result;
 /// The symbolic reading of one run.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Symbols {
-    /// Sample index of every N_eff peak.
+    /// Sample index of every switch dip of N_eff.
+    pub dips: Vec<usize>,
+    /// Sample index of every N_eff peak, one between each pair of dips.
     pub peaks: Vec<usize>,
     /// MAP controller at each peak.
     pub controllers: Vec<Controller>,
@@ -27,7 +29,7 @@ pub struct Symbols {
     pub trace: Vec<usize>,
     /// Peak index (into `peaks`) where each trace symbol starts.
     pub trace_peaks: Vec<usize>,
-    /// Estimated switch samples: the N_eff minimum between consecutive distinct symbols.
+    /// Estimated switch samples: the dip between consecutive distinct symbols.
     pub boundaries: Vec<usize>,
 }
 
@@ -35,11 +37,12 @@ pub fn extract(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed:
     let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
     let to_samples = |s: f64| ((s / sample_interval).round() as usize).max(1);
     let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
-    let peaks = find_peaks(
-        &smoothed,
-        to_samples(cfg.peaks.min_separation_seconds),
-        cfg.peaks.min_prominence * cfg.particles as f64,
-    );
+    let separation = to_samples(cfg.peaks.min_separation_seconds);
+    // Dips last a sample or two: find them on the raw series. Peaks on the smoothed one,
+    // so that the one-sample spike of a freshly resampled (degenerate) cloud right after
+    // a dip does not pass for a clear controller.
+    let dips = find_dips(&n_eff, cfg.peaks.dip_fraction * cfg.particles as f64, separation);
+    let peaks = peaks_between(&smoothed, &dips, separation / 2);
     let controllers: Vec<Controller> = peaks.iter().map(|&t| reports[t].map.clone()).collect();
     let clustering = cluster_controllers(&controllers, &cfg.clustering, seed)?;
     let peak_labels = clustering.labels.clone();
@@ -55,8 +58,14 @@ pub fn extract(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed:
         .windows(2)
         .map(|w| {
             let (a, b) = (peaks[w[1] - 1], peaks[w[1]]);
-            (a..=b).min_by(|&x, &y| smoothed[x].partial_cmp(&smoothed[y]).unwrap()).unwrap_or(a)
+            // The lowest dip between the two peaks (there is one unless a short interval
+            // was skipped).
+            dips.iter()
+                .copied()
+                .filter(|&d| d > a && d < b)
+                .min_by(|&x, &y| n_eff[x].partial_cmp(&n_eff[y]).unwrap())
+                .unwrap_or_else(|| (a..=b).min_by(|&x, &y| smoothed[x].partial_cmp(&smoothed[y]).unwrap()).unwrap())
         })
         .collect();
-    Ok(Symbols { peaks, controllers, clustering, peak_labels, trace, trace_peaks, boundaries })
+    Ok(Symbols { dips, peaks, controllers, clustering, peak_labels, trace, trace_peaks, boundaries })
 }

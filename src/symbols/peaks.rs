@@ -1,3 +1,7 @@
+//! Where one controller is clear. N_eff collapses at a controller switch (most particles
+//! still follow the old controller) and recovers as the new one is identified, so the
+//! series is read as dips at switches with one peak in each interval between them.
+
 /// Centred moving average with a window of `w` samples (shrinking at the ends).
 pub fn smooth(x: &[f64], w: usize) -> Vec<f64> {
     let n = x.len();
@@ -15,62 +19,44 @@ pub fn smooth(x: &[f64], w: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Local maxima of `x` whose topographic prominence is at least `min_prominence`, then
-/// thinned so that no two are closer than `min_separation` samples (higher peaks win).
-/// Plateaus count once, at their first sample. Returned in time order.
-pub fn find_peaks(x: &[f64], min_separation: usize, min_prominence: f64) -> Vec<usize> {
-    let n = x.len();
-    let mut candidates = Vec::new();
-    let mut i = 1;
-    while i + 1 < n {
-        if x[i] > x[i - 1] {
-            let mut j = i;
-            while j + 1 < n && x[j + 1] == x[i] {
-                j += 1;
+/// Switch dips: the lowest sample of each run of `x` below `level`; dips closer than
+/// `min_separation` samples keep only the lower (the earlier on ties).
+pub fn find_dips(x: &[f64], level: f64, min_separation: usize) -> Vec<usize> {
+    let mut dips: Vec<usize> = Vec::new();
+    let mut i = 0;
+    while i < x.len() {
+        if x[i] < level {
+            let mut lowest = i;
+            while i < x.len() && x[i] < level {
+                if x[i] < x[lowest] {
+                    lowest = i;
+                }
+                i += 1;
             }
-            if j + 1 < n && x[j + 1] < x[i] {
-                candidates.push(i);
+            match dips.last_mut() {
+                Some(last) if lowest - *last < min_separation => {
+                    if x[lowest] < x[*last] {
+                        *last = lowest;
+                    }
+                }
+                _ => dips.push(lowest),
             }
-            i = j + 1;
         } else {
             i += 1;
         }
     }
-    // Prominence: height above the higher of the two lowest points reached before
-    // meeting a higher sample on each side.
-    let prominent: Vec<usize> = candidates
-        .into_iter()
-        .filter(|&p| {
-            let h = x[p];
-            let mut left_min = h;
-            let mut k = p;
-            while k > 0 {
-                k -= 1;
-                if x[k] > h {
-                    break;
-                }
-                left_min = left_min.min(x[k]);
-            }
-            let mut right_min = h;
-            let mut k = p;
-            while k + 1 < n {
-                k += 1;
-                if x[k] > h {
-                    break;
-                }
-                right_min = right_min.min(x[k]);
-            }
-            h - left_min.max(right_min) >= min_prominence
-        })
-        .collect();
-    let mut by_height = prominent.clone();
-    by_height.sort_by(|&a, &b| x[b].partial_cmp(&x[a]).unwrap().then(a.cmp(&b)));
-    let mut kept: Vec<usize> = Vec::new();
-    for p in by_height {
-        if kept.iter().all(|&k| k.abs_diff(p) >= min_separation) {
-            kept.push(p);
-        }
-    }
-    kept.sort_unstable();
-    kept
+    dips
+}
+
+/// The highest sample in each interval between consecutive dips (and before the first
+/// and after the last), skipping intervals shorter than `min_len` samples.
+pub fn peaks_between(x: &[f64], dips: &[usize], min_len: usize) -> Vec<usize> {
+    let mut bounds = vec![0];
+    bounds.extend(dips.iter().map(|d| d + 1));
+    bounds.push(x.len());
+    bounds
+        .windows(2)
+        .filter(|w| w[1] > w[0] && w[1] - w[0] >= min_len)
+        .map(|w| (w[0]..w[1]).fold(w[0], |best, i| if x[i] > x[best] { i } else { best }))
+        .collect()
 }
