@@ -2,7 +2,7 @@ use super::config::{Config, DerivedScales, Resampling};
 use super::prior::GoalPrior;
 use crate::log::Demo;
 use anyhow::Result;
-use rand::{Rng, SeedableRng};
+use rand::{Rng, RngCore, SeedableRng};
 use super::normal::fill_standard_normal;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
@@ -61,6 +61,7 @@ pub struct Filter {
     switching: Vec<usize>,
     ancestors: Vec<usize>,
     goal_row: Vec<f64>,
+    ones: Vec<f64>,
     /// Sum of the unnormalised weights in `logw` after a step.
     weight_sum: f64,
     half_inv_var: Vec<f64>,
@@ -95,6 +96,7 @@ impl Filter {
             .map(|s| (s * (2.0 * std::f64::consts::PI).sqrt()).ln())
             .sum::<f64>();
         let state = State { t: 0, goals, gains, rng };
+        let demo_len = demo.len();
         Filter {
             demo,
             prior,
@@ -102,7 +104,7 @@ impl Filter {
             scales,
             checkpoints: vec![state.clone()],
             state,
-            reports: Vec::new(),
+            reports: Vec::with_capacity(demo_len),
             logw: vec![0.0; n],
             new_goals: vec![0.0; n * d],
             new_gains: vec![0.0; n],
@@ -110,6 +112,7 @@ impl Filter {
             switching: Vec::with_capacity(n),
             ancestors: vec![0; n],
             goal_row: vec![0.0; d],
+            ones: vec![1.0; n],
             weight_sum: 0.0,
             half_inv_var,
             log_norm,
@@ -183,7 +186,10 @@ impl Filter {
                 }
             }
         }
-        fill_standard_normal(&mut state.rng, &mut self.noise);
+        // The jitters come from a SplitMix64 stream seeded from the filter's RNG: a third
+        // cheaper per draw than xoshiro256++ and, seeded per step, still replayable.
+        let mut noise_rng = rand_xoshiro::SplitMix64::seed_from_u64(state.rng.next_u64());
+        fill_standard_normal(&mut noise_rng, &mut self.noise);
         for j in 0..d {
             let q = self.scales.goal_jitter[j];
             let g = &mut state.goals[j * n..(j + 1) * n];
@@ -223,19 +229,15 @@ impl Filter {
         }
 
         // Unnormalised weights and their sums; resampling works with these.
-        let mut sum = 0.0;
-        let mut sum_sq = 0.0;
+        let table = exp2_table();
         for w in self.logw.iter_mut() {
-            let e = (*w - max).exp();
-            *w = e;
-            sum += e;
-            sum_sq += e * e;
+            *w = exp_nonpositive(*w - max, table);
         }
         let w = &self.logw;
-        let mean_goal: Vec<f64> = (0..d)
-            .map(|j| state.goals[j * n..(j + 1) * n].iter().zip(w).map(|(g, e)| g * e).sum::<f64>() / sum)
-            .collect();
-        let mean_gain = state.gains.iter().zip(w).map(|(g, e)| g * e).sum::<f64>() / sum;
+        let sum = dot(w, &self.ones[..n]);
+        let sum_sq = dot(w, w);
+        let mean_goal: Vec<f64> = (0..d).map(|j| dot(&state.goals[j * n..(j + 1) * n], w) / sum).collect();
+        let mean_gain = dot(&state.gains, w) / sum;
         let log_likelihood = max + sum.ln() - (n as f64).ln() + self.log_norm;
         self.weight_sum = sum;
         let report = StepReport {
@@ -339,3 +341,75 @@ impl Filter {
     }
 }
 
+
+/// Dot product with four independent partial sums: a single running sum is one long
+/// chain of dependent additions, four let the CPU overlap them. The order is fixed, so
+/// results stay bit-identical run to run.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+const EXP_TABLE_BITS: u32 = 8;
+
+/// 2^(i/256) for i in 0..256.
+fn exp2_table() -> &'static [f64; 1 << EXP_TABLE_BITS] {
+    static T: std::sync::OnceLock<[f64; 1 << EXP_TABLE_BITS]> = std::sync::OnceLock::new();
+    T.get_or_init(|| std::array::from_fn(|i| (i as f64 / (1 << EXP_TABLE_BITS) as f64).exp2()))
+}
+
+/// e^x for x <= 0, inlined so the weight loop has no libm call: x = (256 k + i) ln2/256
+/// + r with |r| <= ln2/512, e^x = 2^k 2^(i/256) e^r, and e^r from five Taylor terms
+/// (error below 1e-17 at |r| = 0.00136). Within 2 ulps of `f64::exp`. Below -708 the
+/// value is under f64's normal range and, next to the largest weight (1), adds nothing
+/// to any sum: 0.
+#[inline(always)]
+fn exp_nonpositive(x: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
+    if !(x >= -708.0) {
+        return 0.0;
+    }
+    const N: f64 = (1 << EXP_TABLE_BITS) as f64;
+    const LN2_HI: f64 = 6.93147180369123816490e-01 / N;
+    const LN2_LO: f64 = 1.90821492927058770002e-10 / N;
+    // Round to nearest by the 1.5 * 2^52 trick: `f64::round` is a libm call on x86-64
+    // without SSE4.1.
+    const SHIFT: f64 = 6755399441055744.0;
+    let m = (x * (std::f64::consts::LOG2_E * N) + SHIFT) - SHIFT;
+    let r = (x - m * LN2_HI) - m * LN2_LO;
+    let mi = m as i64;
+    let (k, i) = (mi >> EXP_TABLE_BITS, (mi & ((1 << EXP_TABLE_BITS) - 1)) as usize);
+    let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0)))));
+    // k >= -1022 here, so 2^k is a normal number.
+    p * table[i] * f64::from_bits(((k + 1023) as u64) << 52)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{exp2_table, exp_nonpositive as exp_with};
+    fn exp_nonpositive(x: f64) -> f64 {
+        exp_with(x, exp2_table())
+    }
+
+    #[test]
+    fn exp_is_within_two_ulps_of_the_standard_library() {
+        let mut worst = 0.0f64;
+        for i in 0..1_000_000 {
+            let x = -(i as f64) * 7.08e-4 - 1e-7 * (i % 13) as f64;
+            let (a, b) = (exp_nonpositive(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 2.0 * f64::EPSILON, "relative error {worst}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-800.0), 0.0);
+        assert_eq!(exp_nonpositive(f64::NEG_INFINITY), 0.0);
+    }
+}

@@ -1,15 +1,15 @@
 //! Standard normal draws for the filter's hot loop: the Marsaglia–Tsang ziggurat
-//! (128 layers) fed 32 bits at a time, two draws per 64-bit output of the RNG. Layer,
+//! (256 layers) fed 32 bits at a time, two draws per 64-bit output of the RNG. Layer,
 //! sign and magnitude come from disjoint bits (Doornik's correction). About 99% of draws
 //! take the fast path: one table look-up, one multiply, one compare.
 
 use rand::{Rng, RngCore};
 use std::sync::OnceLock;
 
-const LAYERS: usize = 128;
-const R: f64 = 3.442619855899; // start of the tail
-const V: f64 = 9.91256303526217e-3; // area of each layer
-const M: f64 = (1u32 << 24) as f64; // magnitude bits
+const LAYERS: usize = 256;
+const R: f64 = 3.6541528853610088; // start of the tail
+const V: f64 = 0.00492867323399; // area of each layer
+const M: f64 = (1u32 << 23) as f64; // magnitude bits: 32 less 8 for the layer, 1 for the sign
 
 struct Tables {
     k: [u32; LAYERS],
@@ -43,12 +43,12 @@ fn tables() -> &'static Tables {
 
 #[inline(always)]
 fn from_bits<G: RngCore>(t: &Tables, bits: u32, rng: &mut G) -> f64 {
-    let i = (bits & 127) as usize;
-    let j = bits >> 8;
+    let i = (bits & 255) as usize;
+    let j = bits >> 9;
     let x = j as f64 * t.w[i];
     let x = if j < t.k[i] { x } else { slow(t, i, x, rng) };
     // Branch-free sign: a random sign bit would defeat the branch predictor.
-    f64::from_bits(x.to_bits() ^ (((bits & 128) as u64) << 56))
+    f64::from_bits(x.to_bits() ^ (((bits & 256) as u64) << 55))
 }
 
 #[cold]
@@ -68,8 +68,8 @@ fn slow<G: RngCore>(t: &Tables, mut i: usize, mut x: f64, rng: &mut G) -> f64 {
             return x;
         }
         let bits = rng.next_u32();
-        i = (bits & 127) as usize;
-        let j = bits >> 8;
+        i = (bits & 255) as usize;
+        let j = bits >> 9;
         x = j as f64 * t.w[i];
         if j < t.k[i] {
             return x;
