@@ -57,6 +57,16 @@ fn simulate_info_run_and_induce_end_to_end() {
     let w: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
     assert_eq!(v["n_eff_series"], w["n_eff_series"], "same seed, same run");
     assert_eq!(v["symbols"], w["symbols"]);
+    // Whatever the thread count (linfa's K-means runs on rayon).
+    let mut outputs = Vec::new();
+    for threads in ["1", "4"] {
+        let out = funnel().env("RAYON_NUM_THREADS", threads).args(["run", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+        let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("timings");
+        v.as_object_mut().unwrap().remove("load_s");
+        outputs.push(v);
+    }
+    assert_eq!(outputs[0], outputs[1]);
 
     let mut child = funnel().args(["induce", "--format", "json"]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
     use std::io::Write;
