@@ -47,6 +47,17 @@ fn same_seed_same_reports_and_different_seed_different_reports() {
 }
 
 #[test]
+fn vector_and_portable_code_give_identical_reports() {
+    let demo = small_demo(4);
+    let mut a = filter(&demo, 101, 3);
+    let mut b = filter(&demo, 101, 3);
+    b.set_simd(false);
+    a.run(|_, _| {});
+    b.run(|_, _| {});
+    assert_eq!(a.reports(), b.reports());
+}
+
+#[test]
 fn seeking_back_replays_bit_identically() {
     let demo = small_demo(3);
     let mut f = filter(&demo, 32, 5);

@@ -62,6 +62,7 @@ pub struct Filter {
     ancestors: Vec<usize>,
     goal_row: Vec<f64>,
     ones: Vec<f64>,
+    simd: bool,
     /// Sum of the unnormalised weights in `logw` after a step.
     weight_sum: f64,
     half_inv_var: Vec<f64>,
@@ -113,6 +114,7 @@ impl Filter {
             ancestors: vec![0; n],
             goal_row: vec![0.0; d],
             ones: vec![1.0; n],
+            simd: true,
             weight_sum: 0.0,
             half_inv_var,
             log_norm,
@@ -156,6 +158,44 @@ impl Filter {
         if self.is_done() {
             return None;
         }
+        let report = self.advance_dispatch();
+        self.state.t += 1;
+        if self.state.t % self.cfg.checkpoint_every == 0
+            && self.checkpoints.last().is_none_or(|c| c.t < self.state.t)
+        {
+            self.checkpoints.push(self.state.clone());
+        }
+        self.reports.push(report);
+        self.reports.last()
+    }
+
+    /// The CPU-specific build of [`Self::advance`]: AVX2 where the CPU has it (wider
+    /// vectors for the per-particle loops; no FMA, so every result is bit-identical to
+    /// the portable build).
+    fn advance_dispatch(&mut self) -> StepReport {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present, checked just above.
+            return unsafe { self.advance_avx2() };
+        }
+        self.advance()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn advance_avx2(&mut self) -> StepReport {
+        self.advance()
+    }
+
+    /// Use CPU-specific vector code where available (the default). Off gives the
+    /// portable code path, to check that results do not depend on the CPU.
+    pub fn set_simd(&mut self, on: bool) {
+        self.simd = on;
+    }
+
+    /// One step of Algorithm 1 at `self.state.t`: propagate, weigh, report, resample.
+    #[inline(always)]
+    fn advance(&mut self) -> StepReport {
         let t = self.state.t;
         let d = self.demo.dof();
         let n = self.cfg.particles;
@@ -253,16 +293,10 @@ impl Filter {
         };
 
         self.resample();
-        self.state.t += 1;
-        if self.state.t % self.cfg.checkpoint_every == 0
-            && self.checkpoints.last().is_none_or(|c| c.t < self.state.t)
-        {
-            self.checkpoints.push(self.state.clone());
-        }
-        self.reports.push(report);
-        self.reports.last()
+        report
     }
 
+    #[inline(always)]
     fn resample(&mut self) {
         let n = self.cfg.particles;
         let d = self.demo.dof();
@@ -345,7 +379,7 @@ impl Filter {
 /// Dot product with four independent partial sums: a single running sum is one long
 /// chain of dependent additions, four let the CPU overlap them. The order is fixed, so
 /// results stay bit-identical run to run.
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
