@@ -3,7 +3,7 @@ use super::prior::GoalPrior;
 use crate::log::Demo;
 use anyhow::Result;
 use rand::{Rng, RngCore, SeedableRng};
-use super::normal::fill_standard_normal;
+use super::normal::NoiseStream;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
 
@@ -226,10 +226,13 @@ impl Filter {
                 }
             }
         }
-        // The jitters come from a SplitMix64 stream seeded from the filter's RNG: a third
-        // cheaper per draw than xoshiro256++ and, seeded per step, still replayable.
-        let mut noise_rng = rand_xoshiro::SplitMix64::seed_from_u64(state.rng.next_u64());
-        fill_standard_normal(&mut noise_rng, &mut self.noise);
+        // The jitters come in batches from a stream seeded from the filter's RNG, so a
+        // step is still replayed exactly from a checkpoint.
+        let mut noise = NoiseStream::new(state.rng.next_u64());
+        if !self.simd {
+            noise = noise.portable();
+        }
+        noise.fill(&mut self.noise);
         for j in 0..d {
             let q = self.scales.goal_jitter[j];
             let g = &mut state.goals[j * n..(j + 1) * n];
