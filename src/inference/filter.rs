@@ -7,6 +7,10 @@ use super::normal::NoiseStream;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
 
+/// Particles per block in the propagate-and-weigh loop (a multiple of the normal
+/// batch of 8); its jitters, 9 x 256 doubles for 8 joints, fit in L1.
+const BLOCK: usize = 256;
+
 /// A proportional controller: goal θd and gain k (u = k (θd − θ)).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Controller {
@@ -109,7 +113,7 @@ impl Filter {
             logw: vec![0.0; n],
             new_goals: vec![0.0; n * d],
             new_gains: vec![0.0; n],
-            noise: vec![0.0; (d + 1) * n],
+            noise: vec![0.0; (d + 1) * BLOCK.min(n)],
             switching: Vec::with_capacity(n),
             ancestors: vec![0; n],
             goal_row: vec![0.0; d],
@@ -227,41 +231,50 @@ impl Filter {
             }
         }
         // The jitters come in batches from a stream seeded from the filter's RNG, so a
-        // step is still replayed exactly from a checkpoint.
+        // step is still replayed exactly from a checkpoint. Particles are taken a block
+        // at a time so that the jitters stay in L1 cache between drawing and use.
         let mut noise = NoiseStream::new(state.rng.next_u64());
         if !self.simd {
             noise = noise.portable();
         }
-        noise.fill(&mut self.noise);
-        for j in 0..d {
-            let q = self.scales.goal_jitter[j];
-            let g = &mut state.goals[j * n..(j + 1) * n];
-            for (g, z) in g.iter_mut().zip(&self.noise[j * n..(j + 1) * n]) {
-                *g += q * z;
-            }
-        }
-        for &k in &self.switching {
-            self.prior.sample(&self.demo, t, &mut state.rng, &mut self.goal_row);
+        let qk = self.scales.gain_jitter;
+        let mut next_switch = 0;
+        for k0 in (0..n).step_by(BLOCK) {
+            let k1 = (k0 + BLOCK).min(n);
+            let b = k1 - k0;
+            let z = &mut self.noise[..(d + 1) * b];
+            noise.fill(z);
             for j in 0..d {
-                state.goals[j * n + k] = self.goal_row[j];
+                let q = self.scales.goal_jitter[j];
+                for (g, z) in state.goals[j * n + k0..j * n + k1].iter_mut().zip(&z[j * b..(j + 1) * b]) {
+                    *g += q * z;
+                }
+            }
+            while next_switch < self.switching.len() && self.switching[next_switch] < k1 {
+                let k = self.switching[next_switch];
+                self.prior.sample(&self.demo, t, &mut state.rng, &mut self.goal_row);
+                for j in 0..d {
+                    state.goals[j * n + k] = self.goal_row[j];
+                }
+                next_switch += 1;
+            }
+            // Reflect at zero: a gain is a rate and stays positive.
+            let gains = &mut state.gains[k0..k1];
+            for (g, z) in gains.iter_mut().zip(&z[d * b..]) {
+                *g = (*g + qk * z).abs();
+            }
+            // Log likelihood of the observed control under each particle's controller.
+            let logw = &mut self.logw[k0..k1];
+            logw.fill(0.0);
+            for j in 0..d {
+                let (uj, xj, h) = (u[j], theta[j], self.half_inv_var[j]);
+                for ((ll, &gj), &gain) in logw.iter_mut().zip(&state.goals[j * n + k0..j * n + k1]).zip(&*gains) {
+                    let r = uj - gain * (gj - xj);
+                    *ll -= r * r * h;
+                }
             }
         }
         let switched = self.switching.len();
-        // Reflect at zero: a gain is a rate and stays positive.
-        let qk = self.scales.gain_jitter;
-        for (g, z) in state.gains.iter_mut().zip(&self.noise[d * n..]) {
-            *g = (*g + qk * z).abs();
-        }
-        // Log likelihood of the observed control under each particle's controller.
-        self.logw.fill(0.0);
-        for j in 0..d {
-            let (uj, xj, h) = (u[j], theta[j], self.half_inv_var[j]);
-            let g = &state.goals[j * n..(j + 1) * n];
-            for ((ll, &gj), &gain) in self.logw.iter_mut().zip(g).zip(&state.gains) {
-                let r = uj - gain * (gj - xj);
-                *ll -= r * r * h;
-            }
-        }
         // The first of the highest weights is the MAP particle.
         let (mut map_k, mut max) = (0, f64::NEG_INFINITY);
         for (k, &ll) in self.logw.iter().enumerate() {
