@@ -239,6 +239,8 @@ impl Filter {
         }
         let qk = self.scales.gain_jitter;
         let mut next_switch = 0;
+        // The first of the highest weights is the MAP particle.
+        let (mut map_k, mut max) = (0, f64::NEG_INFINITY);
         for k0 in (0..n).step_by(BLOCK) {
             let k1 = (k0 + BLOCK).min(n);
             let b = k1 - k0;
@@ -273,16 +275,14 @@ impl Filter {
                     *ll -= r * r * h;
                 }
             }
-        }
-        let switched = self.switching.len();
-        // The first of the highest weights is the MAP particle.
-        let (mut map_k, mut max) = (0, f64::NEG_INFINITY);
-        for (k, &ll) in self.logw.iter().enumerate() {
-            if ll > max {
-                max = ll;
-                map_k = k;
+            for (k, &ll) in logw.iter().enumerate() {
+                if ll > max {
+                    max = ll;
+                    map_k = k0 + k;
+                }
             }
         }
+        let switched = self.switching.len();
 
         // Unnormalised weights and their sums; resampling works with these.
         let table = exp2_table();
