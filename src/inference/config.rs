@@ -84,7 +84,7 @@ pub enum KCriterion {
 impl Default for Config {
     fn default() -> Self {
         Config {
-            particles: 500,
+            particles: 1000,
             switch_probability: 0.05,
             goal_jitter: 0.002,
             gain_jitter: 0.01,
