@@ -164,7 +164,7 @@ impl Filter {
         }
         let report = self.advance_dispatch();
         self.state.t += 1;
-        if self.state.t % self.cfg.checkpoint_every == 0
+        if self.state.t.is_multiple_of(self.cfg.checkpoint_every)
             && self.checkpoints.last().is_none_or(|c| c.t < self.state.t)
         {
             self.checkpoints.push(self.state.clone());
@@ -363,7 +363,7 @@ impl Filter {
     pub fn run(&mut self, mut progress: impl FnMut(usize, usize)) -> &[StepReport] {
         let total = self.demo.len();
         while self.step().is_some() {
-            if self.state.t % 250 == 0 {
+            if self.state.t.is_multiple_of(250) {
                 progress(self.state.t, total);
             }
         }

@@ -209,7 +209,6 @@ impl NoiseStream {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
 
     fn phi(x: f64) -> f64 {
         // Abramowitz–Stegun 7.1.26 erf, |error| < 1.5e-7.

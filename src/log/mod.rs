@@ -328,7 +328,7 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
             }
             Role::Image => {
                 images_seen += 1;
-                if (images_seen - 1) % image_stride != 0 {
+                if !(images_seen - 1).is_multiple_of(image_stride) {
                     return Ok(());
                 }
                 let frame = if ty == ros::COMPRESSED_IMAGE {

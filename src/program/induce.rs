@@ -125,7 +125,7 @@ fn longest_palindrome(s: &[usize]) -> Option<(usize, usize)> {
     let (mut l, mut r) = (0usize, 0usize); // rightmost palindrome [l, r)
     for i in 0..n {
         let mut k = if i < r { rad[l + r - 1 - i].min(r - i - 1) } else { 0 };
-        while i + k + 1 < n && i >= k + 1 && s[i + k + 1] == s[i - k - 1] {
+        while i + k + 1 < n && i > k && s[i + k + 1] == s[i - k - 1] {
             k += 1;
         }
         rad[i] = k;

@@ -244,7 +244,7 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
             rec.positions.push(q.iter().map(|x| x + pos_noise.sample(&mut rng)).collect());
             rec.velocities.push(u.iter().map(|v| v + vel_noise.sample(&mut rng)).collect());
             rec.truth.push(TruthSample { sample, segment, object, gain });
-            if sample % opts.image_every == 0 {
+            if sample.is_multiple_of(opts.image_every) {
                 rec.images.push((sample, render_scene(robot, &scene, &q)));
             }
             for j in 0..dof {
