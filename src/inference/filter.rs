@@ -292,28 +292,20 @@ impl Filter {
         let w = &self.logw;
         let sum = dot(w, &self.ones[..n]);
         let sum_sq = dot(w, w);
-        let mean_goal: Vec<f64> = (0..d).map(|j| dot(&state.goals[j * n..(j + 1) * n], w) / sum).collect();
-        let mean_gain = dot(&state.gains, w) / sum;
         let log_likelihood = max + sum.ln() - (n as f64).ln() + self.log_norm;
         self.weight_sum = sum;
-        let report = StepReport {
-            t,
-            n_eff: sum * sum / sum_sq,
-            log_likelihood,
-            map: Controller {
-                goal: (0..d).map(|j| state.goals[j * n + map_k]).collect(),
-                gain: state.gains[map_k],
-            },
-            mean: Controller { goal: mean_goal, gain: mean_gain },
-            switched,
+        let map = Controller {
+            goal: (0..d).map(|j| state.goals[j * n + map_k]).collect(),
+            gain: state.gains[map_k],
         };
-
-        self.resample();
-        report
+        // Resampling reads every goal once more; the weighted means are taken on the way.
+        let mean = self.resample();
+        StepReport { t, n_eff: sum * sum / sum_sq, log_likelihood, map, mean, switched }
     }
 
+    /// Draw the next generation; returns the weighted mean controller of this one.
     #[inline(always)]
-    fn resample(&mut self) {
+    fn resample(&mut self) -> Controller {
         let n = self.cfg.particles;
         let d = self.demo.dof();
         let rng = &mut self.state.rng;
@@ -346,17 +338,22 @@ impl Filter {
                 }
             }
         }
+        let sum = self.weight_sum;
+        let mut mean_goal = Vec::with_capacity(d);
         for j in 0..d {
             let src = &self.state.goals[j * n..(j + 1) * n];
+            mean_goal.push(dot(src, w) / sum);
             for (dst, &a) in self.new_goals[j * n..(j + 1) * n].iter_mut().zip(&self.ancestors) {
                 *dst = src[a];
             }
         }
+        let mean_gain = dot(&self.state.gains, w) / sum;
         for (dst, &a) in self.new_gains.iter_mut().zip(&self.ancestors) {
             *dst = self.state.gains[a];
         }
         std::mem::swap(&mut self.state.goals, &mut self.new_goals);
         std::mem::swap(&mut self.state.gains, &mut self.new_gains);
+        Controller { goal: mean_goal, gain: mean_gain }
     }
 
     /// Run to the end, calling `progress(done, total)` now and then.
