@@ -430,9 +430,12 @@ fn exp_nonpositive(x: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
     // Round to nearest by the 1.5 * 2^52 trick: `f64::round` is a libm call on x86-64
     // without SSE4.1.
     const SHIFT: f64 = 6755399441055744.0;
-    let m = (x * (std::f64::consts::LOG2_E * N) + SHIFT) - SHIFT;
+    let shifted = x * (std::f64::consts::LOG2_E * N) + SHIFT;
+    let m = shifted - SHIFT;
+    // The integer sits in the low mantissa bits of `shifted`: no float-to-int
+    // conversion, which AVX2 lacks for 64-bit integers.
+    let mi = shifted.to_bits() as i64 - SHIFT.to_bits() as i64;
     let r = (x - m * LN2_HI) - m * LN2_LO;
-    let mi = m as i64;
     let (k, i) = (mi >> EXP_TABLE_BITS, (mi & ((1 << EXP_TABLE_BITS) - 1)) as usize);
     let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0)))));
     // k >= -1022 here, so 2^k is a normal number.
