@@ -172,6 +172,12 @@ fn joints_are_matched_by_name_in_any_order_and_velocities_derived_when_absent() 
     // 0.1 per 20 ms = 5 per second.
     assert!((demo.velocity(5)[0] - 5.0).abs() < 1e-9, "{}", demo.velocity(5)[0]);
     assert!(demo.notes.iter().any(|n| n.contains("finite differences")));
+    // Joint states only (no images, no camera, no URDF in the log): the baseline runs.
+    assert!(demo.camera.is_none() && demo.images.is_empty());
+    let cfg = funnel::inference::Config { particles: 50, ..Default::default() };
+    let res = funnel::pipeline::run(std::sync::Arc::new(demo), "baseline", &cfg, 0, 5, |_, _| {}).unwrap();
+    assert_eq!(res.samples, 20);
+    assert!(res.score.is_none(), "no ground truth in this log");
 }
 
 #[test]

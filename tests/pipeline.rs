@@ -132,8 +132,12 @@ fn dips_mark_switches_and_one_peak_sits_between_each_pair() {
     let x = [50.0, 9.0, 2.0, 30.0, 45.0, 40.0, 8.0, 6.0, 7.0, 44.0, 48.0, 3.0, 20.0];
     let dips = find_dips(&x, 10.0, 2);
     assert_eq!(dips, vec![2, 7, 11]);
-    assert_eq!(peaks_between(&x, &dips, 1), vec![0, 4, 10, 12]);
-    assert_eq!(peaks_between(&x, &dips, 2), vec![0, 4, 10], "short intervals are skipped");
+    assert_eq!(peaks_between(&x, &x, &dips, 1, 0.0), vec![0, 4, 10, 12]);
+    assert_eq!(peaks_between(&x, &x, &dips, 2, 0.0), vec![0, 4, 10], "short intervals are skipped");
+    // Prominence over the higher bounding dip: sample 12 stands 17 above dip 11, sample 4
+    // stands 39 above the higher of dips 2 and 7 (values 2 and 6), sample 10 stands 42.
+    assert_eq!(peaks_between(&x, &x, &dips, 1, 20.0), vec![0, 4, 10]);
+    assert_eq!(peaks_between(&x, &x, &dips, 1, 40.0), vec![0, 10]);
     // Dips closer than the separation merge into the lower one.
     assert_eq!(find_dips(&x, 10.0, 6), vec![2, 11]);
     assert_eq!(find_dips(&x, 1.0, 1), Vec::<usize>::new());

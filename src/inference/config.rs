@@ -50,6 +50,8 @@ pub struct PeakConfig {
     pub min_separation_seconds: f64,
     /// A switch dip is where N_eff falls below this fraction of N.
     pub dip_fraction: f64,
+    /// A peak must stand this fraction of N above the higher of the dips around it.
+    pub min_prominence: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -101,7 +103,7 @@ impl Default for Config {
 
 impl Default for PeakConfig {
     fn default() -> Self {
-        PeakConfig { smoothing_seconds: 0.2, min_separation_seconds: 0.2, dip_fraction: 0.05 }
+        PeakConfig { smoothing_seconds: 0.2, min_separation_seconds: 0.2, dip_fraction: 0.05, min_prominence: 0.1 }
     }
 }
 
@@ -185,6 +187,9 @@ impl Config {
         positive("peaks.smoothing_seconds", self.peaks.smoothing_seconds)?;
         if !(self.peaks.min_separation_seconds >= 0.0) {
             bail!("peaks.min_separation_seconds must be >= 0");
+        }
+        if !(0.0..=1.0).contains(&self.peaks.min_prominence) {
+            bail!("peaks.min_prominence must be in [0, 1], got {}", self.peaks.min_prominence);
         }
         if !(self.peaks.dip_fraction > 0.0 && self.peaks.dip_fraction < 1.0) {
             bail!("peaks.dip_fraction must be in (0, 1), got {}", self.peaks.dip_fraction);

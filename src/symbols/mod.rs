@@ -42,7 +42,8 @@ pub fn extract(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed:
     // so that the one-sample spike of a freshly resampled (degenerate) cloud right after
     // a dip does not pass for a clear controller.
     let dips = find_dips(&n_eff, cfg.peaks.dip_fraction * cfg.particles as f64, separation);
-    let peaks = peaks_between(&smoothed, &dips, separation / 2);
+    let n_particles = cfg.particles as f64;
+    let peaks = peaks_between(&smoothed, &n_eff, &dips, separation / 2, cfg.peaks.min_prominence * n_particles);
     let controllers: Vec<Controller> = peaks.iter().map(|&t| reports[t].map.clone()).collect();
     let clustering = cluster_controllers(&controllers, &cfg.clustering, seed)?;
     let peak_labels = clustering.labels.clone();
