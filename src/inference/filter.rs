@@ -420,10 +420,11 @@ fn exp2_table() -> &'static [f64; 1 << EXP_TABLE_BITS] {
 /// value is under f64's normal range and, next to the largest weight (1), adds nothing
 /// to any sum: 0.
 #[inline(always)]
-fn exp_nonpositive(x: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
-    if !(x >= -708.0) {
-        return 0.0;
-    }
+fn exp_nonpositive(x_in: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
+    // Branch-free, so the weight loop vectorises: out-of-range inputs (and NaN) are
+    // computed at -708 and then zeroed by the mask.
+    let in_range = x_in >= -708.0;
+    let x = if in_range { x_in } else { -708.0 };
     const N: f64 = (1 << EXP_TABLE_BITS) as f64;
     const LN2_HI: f64 = 6.93147180369123816490e-01 / N;
     const LN2_LO: f64 = 1.90821492927058770002e-10 / N;
@@ -439,7 +440,8 @@ fn exp_nonpositive(x: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
     let (k, i) = (mi >> EXP_TABLE_BITS, (mi & ((1 << EXP_TABLE_BITS) - 1)) as usize);
     let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0)))));
     // k >= -1022 here, so 2^k is a normal number.
-    p * table[i] * f64::from_bits(((k + 1023) as u64) << 52)
+    let e = p * table[i] * f64::from_bits(((k + 1023) as u64) << 52);
+    f64::from_bits(e.to_bits() & (in_range as u64).wrapping_neg())
 }
 
 #[cfg(test)]
