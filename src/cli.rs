@@ -36,6 +36,10 @@ enum Command {
     /// Explain a demonstration: filter, symbols, program, and a score when the log has
     /// ground truth.
     Run(RunArgs),
+    /// Evaluate the pipeline on labelled logs (ground truth from the simulator's channel
+    /// or a LOG.truth.json sidecar): one row per log, the aggregate, and breakdowns by
+    /// program shape, sample rate and noise level.
+    Eval(EvalArgs),
     /// Induce a program from a trace of integers (comma or space separated).
     Induce {
         /// File with the trace, or - for standard input.
@@ -58,6 +62,35 @@ enum Format {
 struct RunArgs {
     /// MCAP file or rosbag2 folder.
     log: PathBuf,
+    #[command(flatten)]
+    method: MethodArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+    /// Print machine-readable JSON (program as JSON and as Python text).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// MCAP files, rosbag2 folders, or folders of them.
+    #[arg(required = true)]
+    logs: Vec<PathBuf>,
+    #[command(flatten)]
+    method: MethodArgs,
+    /// Logs evaluated at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    #[command(flatten)]
+    load: LoadArgs,
+    /// Print machine-readable JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The method settings shared by `run` and `eval`.
+#[derive(Args)]
+struct MethodArgs {
     /// Goal prior for switching particles.
     #[arg(long, default_value = "baseline")]
     prior: String,
@@ -76,17 +109,44 @@ struct RunArgs {
     /// Boundary tolerance in samples when scoring against ground truth.
     #[arg(long, default_value_t = 5)]
     tolerance: usize,
-    #[command(flatten)]
-    load: LoadArgs,
-    /// Print machine-readable JSON (program as JSON and as Python text).
-    #[arg(long)]
-    json: bool,
+}
+
+impl MethodArgs {
+    fn config(&self) -> Result<funnel::inference::Config> {
+        let mut cfg = match &self.config {
+            Some(p) => funnel::inference::Config::from_toml_file(p)?,
+            None => funnel::inference::Config::default(),
+        };
+        cfg = cfg.with_overrides(&self.set)?;
+        if let Some(n) = self.particles {
+            cfg.particles = n;
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
 }
 
 #[derive(Subcommand)]
 enum SimTask {
-    /// The paper's running example: inspect four blocks and a duck, reversing at the duck.
+    /// A PR2 visiting objects on a table: by default the paper's running example (four
+    /// blocks and a duck, reversing at the duck); `--shape` and `--goals` give others.
     Inspection(InspectionArgs),
+    /// Write an evaluation suite: demos whose settings are drawn over the ranges real
+    /// demonstrations vary in (rate, noise, gains, early switches, shapes, joints).
+    Suite(SuiteArgs),
+}
+
+#[derive(Args)]
+struct SuiteArgs {
+    /// Which suite: tuning (for choosing settings) or heldout (for reporting).
+    #[arg(long, value_parser = clap::value_parser!(String))]
+    split: String,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of demos.
+    #[arg(long, default_value_t = 42)]
+    count: usize,
 }
 
 #[derive(Args)]
@@ -96,24 +156,119 @@ struct InspectionArgs {
     out: PathBuf,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Program the demonstrator follows: inspection, loop, patrol, sequence, nested, random.
+    #[arg(long, default_value = "inspection")]
+    shape: String,
+    /// Distinct goals (objects) for shapes other than inspection, 2 to 10.
+    #[arg(long, default_value_t = 5)]
+    goals: usize,
+    /// Least distance between generated objects, metres.
+    #[arg(long, default_value_t = 0.12)]
+    goal_separation: f64,
     /// Jitter object positions by up to this many metres (training scenes).
     #[arg(long, default_value_t = 0.0)]
     randomize_objects: f64,
     /// Multiply measurement and actuation noise.
     #[arg(long, default_value_t = 1.0)]
     noise_scale: f64,
+    /// Multiply the velocity measurement noise (on top of --noise-scale).
+    #[arg(long, default_value_t = 1.0)]
+    velocity_noise: f64,
     /// Multiply every controller gain.
     #[arg(long, default_value_t = 1.0)]
     gain_scale: f64,
-    /// Number of moves the demonstrator makes.
-    #[arg(long, default_value_t = sim::MOVES)]
-    moves: usize,
+    /// Vary the gain per visit by a log-uniform factor in [1/(1+S), 1+S].
+    #[arg(long, default_value_t = 0.0)]
+    gain_spread: f64,
+    /// Switch to the next goal after covering this fraction of the way (1: on arrival).
+    #[arg(long, default_value_t = 1.0)]
+    switch_at: f64,
+    /// Joint sample rate, Hz.
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    /// Number of moves the demonstrator makes (default: the shape's own length).
+    #[arg(long)]
+    moves: Option<usize>,
     /// One image every this many joint samples.
     #[arg(long, default_value_t = 3)]
     image_every: usize,
+    /// Camera frames per second (overrides --image-every).
+    #[arg(long)]
+    fps: Option<f64>,
+    /// Camera image size, WxH.
+    #[arg(long, default_value = "160x120")]
+    image_size: String,
+    /// Record no camera.
+    #[arg(long)]
+    no_images: bool,
+    /// List this many extra joints that never move (as a full robot's joint_states does).
+    #[arg(long, default_value_t = 0)]
+    extra_joints: usize,
+    /// List the joints in a shuffled order.
+    #[arg(long)]
+    shuffle_joints: bool,
     /// Also write the image at joint sample N as a PNG, to check the scene by eye.
     #[arg(long, value_names = ["FILE", "N"], num_args = 2)]
     preview: Option<Vec<String>>,
+}
+
+impl InspectionArgs {
+    /// The simulator's options, checked.
+    fn options(&self) -> Result<sim::InspectionOptions> {
+        let shape: sim::Shape = self.shape.parse().map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
+        let positive = |name: &str, v: f64| -> Result<()> {
+            if !(v.is_finite() && v > 0.0) {
+                anyhow::bail!("{name} must be a positive number, got {v}");
+            }
+            Ok(())
+        };
+        positive("--gain-scale", self.gain_scale)?;
+        positive("--rate", self.rate)?;
+        positive("--goal-separation", self.goal_separation)?;
+        if !(self.noise_scale >= 0.0 && self.velocity_noise >= 0.0 && self.randomize_objects >= 0.0 && self.gain_spread >= 0.0) {
+            anyhow::bail!("--noise-scale, --velocity-noise, --randomize-objects and --gain-spread must be >= 0");
+        }
+        if !(self.switch_at > 0.0 && self.switch_at <= 1.0) {
+            anyhow::bail!("--switch-at must be in (0, 1], got {}", self.switch_at);
+        }
+        if !(2..=10).contains(&self.goals) {
+            anyhow::bail!("--goals must be 2 to 10, got {}", self.goals);
+        }
+        if self.image_every == 0 {
+            anyhow::bail!("--image-every must be at least 1");
+        }
+        let (w, h) = self
+            .image_size
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
+            .filter(|(w, h)| (8..=4096).contains(w) && (8..=4096).contains(h))
+            .ok_or_else(|| anyhow::anyhow!("--image-size takes WxH with sides 8 to 4096, got '{}'", self.image_size))?;
+        let image_every = match self.fps {
+            Some(f) if f.is_finite() && f > 0.0 => ((self.rate / f).round() as usize).max(1),
+            Some(f) => anyhow::bail!("--fps must be a positive number, got {f}"),
+            None => self.image_every,
+        };
+        Ok(sim::InspectionOptions {
+            seed: self.seed,
+            randomize_objects: self.randomize_objects,
+            noise_scale: self.noise_scale,
+            velocity_noise_scale: self.velocity_noise,
+            gain_scale: self.gain_scale,
+            gain_spread: self.gain_spread,
+            joint_rate_hz: self.rate,
+            image_every,
+            images: !self.no_images,
+            image_width: w,
+            image_height: h,
+            moves: self.moves.unwrap_or(if shape == sim::Shape::Inspection { sim::MOVES } else { 0 }),
+            shape,
+            goals: self.goals,
+            goal_separation: self.goal_separation,
+            switch_at: self.switch_at,
+            extra_joints: self.extra_joints,
+            shuffle_joints: self.shuffle_joints,
+        })
+    }
 }
 
 #[derive(Args, Clone, Default)]
@@ -160,8 +315,10 @@ pub fn run() -> ExitCode {
 fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate { task: SimTask::Inspection(a) } => simulate(a),
+        Command::Simulate { task: SimTask::Suite(a) } => simulate_suite(a),
         Command::Info { log, load, json } => info(log, load, json),
         Command::Run(a) => run_pipeline(a),
+        Command::Eval(a) => evaluate(a),
         Command::Induce { input, format } => induce(&input, format),
         Command::Config => {
             print!("{}", toml::to_string_pretty(&funnel::inference::Config::default())?);
@@ -171,36 +328,45 @@ fn dispatch(cli: Cli) -> Result<()> {
 }
 
 fn simulate(a: InspectionArgs) -> Result<()> {
-    if !(a.noise_scale >= 0.0 && a.gain_scale > 0.0 && a.randomize_objects >= 0.0 && a.image_every > 0) {
-        anyhow::bail!("--noise-scale must be >= 0, --gain-scale > 0, --randomize-objects >= 0, --image-every > 0");
-    }
-    let opts = sim::InspectionOptions {
-        seed: a.seed,
-        randomize_objects: a.randomize_objects,
-        noise_scale: a.noise_scale,
-        gain_scale: a.gain_scale,
-        moves: a.moves,
-        image_every: a.image_every,
-        ..Default::default()
-    };
+    let opts = a.options()?;
     let robot = RobotModel::bundled_pr2_arm();
-    eprintln!("simulating {} moves (seed {})...", opts.moves, opts.seed);
+    eprintln!("simulating {} (seed {})...", opts.shape.name(), opts.seed);
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&a.out, funnel::robot::PR2_ARM_URDF, &scene, &rec)?;
+    let params = (opts != sim::InspectionOptions::default()).then_some(&opts);
+    sim::write_mcap(&a.out, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, params)?;
     if let Some(p) = &a.preview {
         let n: usize = p[1].parse().context("--preview FILE N: N is a joint sample index")?;
-        let img = rec.images.iter().rev().find(|(i, _)| *i <= n).context("no image at or before that sample")?;
-        write_png(std::path::Path::new(&p[0]), scene.camera.width, scene.camera.height, &img.1)?;
+        let i = rec.frames.iter().rposition(|(s, _)| *s <= n).context("no image at or before that sample")?;
+        write_png(std::path::Path::new(&p[0]), scene.camera.width, scene.camera.height, &rec.render_frame(&robot, &scene, i))?;
     }
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
     println!(
         "wrote {}: {} joint samples, {} images, {} moves, {:.1} MB",
         a.out.display(),
         rec.positions.len(),
-        rec.images.len(),
+        rec.frames.len(),
         rec.visits.len(),
         size as f64 / 1e6
     );
+    Ok(())
+}
+
+fn simulate_suite(a: SuiteArgs) -> Result<()> {
+    let split: sim::suite::Split = a.split.parse().map_err(|e: String| anyhow::anyhow!("--split: {e}"))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let robot = RobotModel::bundled_pr2_arm();
+    for i in 0..a.count {
+        let opts = sim::suite::draw(split, i);
+        let path = a.out.join(sim::suite::file_name(i, &opts));
+        let (scene, rec) = sim::simulate_inspection(&robot, &opts);
+        // Written under a temporary name and renamed, so an interrupted run leaves no
+        // half-written demo in the suite.
+        let tmp = path.with_extension("mcap.part");
+        sim::write_mcap(&tmp, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("cannot rename {}", tmp.display()))?;
+        eprintln!("[{}/{}] {}: {} samples, {} moves", i + 1, a.count, path.display(), rec.positions.len(), rec.visits.len());
+    }
+    println!("wrote {} {} demos to {}", a.count, split.name(), a.out.display());
     Ok(())
 }
 
@@ -259,20 +425,12 @@ fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
 
 fn run_pipeline(a: RunArgs) -> Result<()> {
     use funnel::pipeline;
-    let mut cfg = match &a.config {
-        Some(p) => funnel::inference::Config::from_toml_file(p)?,
-        None => funnel::inference::Config::default(),
-    };
-    cfg = cfg.with_overrides(&a.set)?;
-    if let Some(n) = a.particles {
-        cfg.particles = n;
-    }
-    cfg.validate()?;
+    let cfg = a.method.config()?;
     let t0 = std::time::Instant::now();
     let demo = std::sync::Arc::new(log::load_demo(&a.log, &a.load.options()?)?);
     let load_s = t0.elapsed().as_secs_f64();
     let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let res = pipeline::run(demo.clone(), &a.prior, &cfg, a.seed, a.tolerance, |done, total| {
+    let res = pipeline::run(demo.clone(), &a.method.prior, &cfg, a.method.seed, a.method.tolerance, |done, total| {
         if !quiet {
             eprint!("\rfilter: {done}/{total} samples");
             if done == total {
@@ -292,6 +450,9 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
     }
     let d = &res.derived;
     println!("{}: {} samples of {} joints, prior {}, N = {}, seed {}", a.log.display(), res.samples, demo.dof(), res.prior, res.particles, res.seed);
+    for w in &res.warnings {
+        println!("  warning: {w}");
+    }
     for n in &demo.notes {
         println!("  note: {n}");
     }
@@ -328,6 +489,74 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
     }
     let t = &res.timings;
     println!("time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s", load_s, t.filter_s, t.symbols_s, t.induce_s);
+    Ok(())
+}
+
+fn evaluate(a: EvalArgs) -> Result<()> {
+    use funnel::pipeline::suite;
+    let cfg = a.method.config()?;
+    let logs = suite::collect_logs(&a.logs)?;
+    let mut load = a.load.options()?;
+    load.skip_images = a.method.prior == "baseline";
+    let spec = suite::EvalSpec { prior: a.method.prior.clone(), config: cfg, seed: a.method.seed, tolerance: a.method.tolerance, load };
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let show = !a.json && std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let report = suite::evaluate(&logs, &spec, jobs, |done, total, log| {
+        if show {
+            eprint!("\r\x1b[2K[{done}/{total}] {}", log.display());
+            if done == total {
+                eprintln!();
+            }
+        }
+    })?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("prior {}, N = {}, seed {}, boundary tolerance {} samples", report.prior, report.particles, report.seed, spec.tolerance);
+    println!("{:<40} {:>10} {:>6} {:>5} {:>6} {:>6} {:>5} {:>5} {:>8} {:>7}", "log", "shape", "Hz", "noise", "F1", "K/true", "edit", "exact", "Neff", "time s");
+    for r in &report.rows {
+        let name = std::path::Path::new(&r.log).file_name().map_or(r.log.clone(), |f| f.to_string_lossy().into_owned());
+        println!(
+            "{:<40} {:>10} {:>6.0} {:>5} {:>6.3} {:>6} {:>5} {:>5} {:>8} {:>7.2}",
+            name,
+            r.shape,
+            r.rate_hz,
+            r.noise.map_or("-".into(), |x| format!("{x:.1}")),
+            r.f1,
+            format!("{}/{}", r.k_found, r.k_true),
+            r.edit_distance,
+            if r.exact { "yes" } else { "no" },
+            format!("{:.0}/{:.1}", r.n_eff_mean, r.n_eff_min),
+            r.time_s
+        );
+        for w in &r.warnings {
+            println!("    warning: {w}");
+        }
+    }
+    for f in &report.skipped {
+        eprintln!("skipped {}: {}", f.log, f.error);
+    }
+    println!("\n{:<18} {:>5} {:>12} {:>8} {:>8} {:>7} {:>8}", "group", "demos", "exact", "F1 mean", "F1 min", "K right", "time s");
+    let line = |g: &suite::Aggregate| {
+        println!(
+            "{:<18} {:>5} {:>12} {:>8.3} {:>8.3} {:>7} {:>8.2}",
+            g.group,
+            g.demos,
+            format!("{} ({:.0}%)", g.exact, 100.0 * g.exact_rate),
+            g.f1_mean,
+            g.f1_min,
+            g.k_right,
+            g.time_mean_s
+        )
+    };
+    line(&report.total);
+    for g in report.by_shape.iter().chain(&report.by_rate).chain(&report.by_noise) {
+        line(g);
+    }
+    if !report.skipped.is_empty() && report.rows.is_empty() {
+        anyhow::bail!("no log could be evaluated");
+    }
     Ok(())
 }
 

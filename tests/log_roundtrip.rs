@@ -10,7 +10,7 @@ fn small_opts(seed: u64) -> InspectionOptions {
 fn simulate_to(path: &Path, opts: &InspectionOptions) -> sim::Recording {
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = sim::simulate_inspection(&robot, opts);
-    sim::write_mcap(path, funnel::robot::PR2_ARM_URDF, &scene, &rec).unwrap();
+    sim::write_mcap(path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
     rec
 }
 
@@ -37,8 +37,8 @@ fn simulate_then_load_gives_back_the_same_samples_and_truth() {
         assert!((demo.times[t] - rec.stamps_ns[t] as f64 * 1e-9).abs() < 1e-12);
     }
     assert_eq!(demo.truth.as_ref().unwrap(), &rec.truth);
-    assert_eq!(demo.images.len(), rec.images.len());
-    assert_eq!(demo.images[1].rgb, rec.images[1].1);
+    assert_eq!(demo.images.len(), rec.frames.len());
+    assert_eq!(demo.images[1].rgb, rec.render_frame(&funnel::robot::RobotModel::bundled_pr2_arm(), &sim::build_scene(&funnel::robot::RobotModel::bundled_pr2_arm(), &small_opts(7)), 1));
     // The camera comes back from CameraInfo and /tf_static.
     let robot = RobotModel::bundled_pr2_arm();
     let scene = sim::build_scene(&robot, &small_opts(7));

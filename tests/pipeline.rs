@@ -12,7 +12,7 @@ fn small_demo(moves: usize) -> Arc<funnel::log::Demo> {
     let robot = RobotModel::bundled_pr2_arm();
     let opts = InspectionOptions { moves, image_every: 50, ..Default::default() };
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&path, funnel::robot::PR2_ARM_URDF, &scene, &rec).unwrap();
+    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
     Arc::new(load_demo(&path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap())
 }
 

@@ -10,17 +10,14 @@ pub use image::Frame;
 pub use info::{describe, LogInfo};
 
 use crate::robot::{CameraModel, ChainSpec, RobotModel};
-use crate::sim::TruthSample;
+use crate::truth::TruthSample;
+pub use crate::truth::{GROUND_TRUTH_SCHEMA, GROUND_TRUTH_TOPIC, SCENE_SCHEMA, SCENE_TOPIC};
 use anyhow::{anyhow, bail, Context, Result};
 use mcap_scan::ChannelMeta;
 use nalgebra::{Isometry3, Matrix3, Matrix3x4, Quaternion, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-pub const GROUND_TRUTH_TOPIC: &str = "/funnel/ground_truth";
-pub const SCENE_TOPIC: &str = "/funnel/scene";
-pub const GROUND_TRUTH_SCHEMA: &str = "funnel/GroundTruth";
-pub const SCENE_SCHEMA: &str = "funnel/Scene";
 
 pub fn camera_parent_frame() -> String {
     crate::robot::DEFAULT_BASE.to_string()
@@ -164,6 +161,9 @@ pub struct LoadOptions {
     pub skip_images: bool,
     /// Camera optical frame pose in the chain's base frame, overriding `/tf_static`.
     pub camera_pose: Option<Isometry3<f64>>,
+    /// Ground truth from this sidecar file (default: `LOG.truth.json` when the log has no
+    /// ground-truth channel and that file exists).
+    pub truth: Option<PathBuf>,
 }
 
 /// Parse `x,y,z,qx,qy,qz,qw` (metres; a unit quaternion, normalised here).
@@ -482,7 +482,15 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
         (None, true) => None,
     };
 
-    let truth = if truth_by_time.is_empty() {
+    let sidecar = opts.truth.clone().or_else(|| {
+        let p = crate::truth::sidecar_path(path);
+        (truth_by_time.is_empty() && p.exists()).then_some(p)
+    });
+    let truth = if let Some(p) = sidecar {
+        let t = crate::truth::SidecarTruth::read(&p)?.to_samples(&times, &p)?;
+        notes.push(format!("ground truth from {}", p.display()));
+        Some(t)
+    } else if truth_by_time.is_empty() {
         None
     } else {
         let t: Option<Vec<TruthSample>> = log_times.iter().map(|lt| truth_by_time.get(lt).cloned()).collect();

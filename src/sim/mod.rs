@@ -4,6 +4,7 @@
 
 mod record;
 mod render;
+pub mod suite;
 
 pub use record::write_mcap;
 pub use render::render_scene;
@@ -20,21 +21,83 @@ pub const STATE_EXPLANATION: [usize; 6] = [3, 2, 1, 4, 0, 3];
 pub const DUCK: usize = 3;
 pub const MOVES: usize = 65;
 
-#[derive(Debug, Clone)]
+/// Program shapes the demonstrator can follow (over `goals` distinct goals).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shape {
+    /// Listing 2 of the paper: four blocks and a duck, reversing at the duck.
+    Inspection,
+    /// 0 1 .. G-1, repeated.
+    Loop,
+    /// 0 1 .. G-1 .. 1 0 1 ..: up and back down (palindromes).
+    Patrol,
+    /// Every goal once: a plain sequence of one-off visits.
+    Sequence,
+    /// An inner loop over the first two goals inside an outer loop over the rest.
+    Nested,
+    /// A random walk over the goals, never the same goal twice in a row.
+    Random,
+}
+
+impl std::str::FromStr for Shape {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Shape::ALL
+            .into_iter()
+            .find(|x| x.name() == s)
+            .ok_or_else(|| format!("unknown shape '{s}' (shapes: {})", Shape::ALL.map(|x| x.name()).join(", ")))
+    }
+}
+
+impl Shape {
+    pub const ALL: [Shape; 6] = [Shape::Inspection, Shape::Loop, Shape::Patrol, Shape::Sequence, Shape::Nested, Shape::Random];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Shape::Inspection => "inspection",
+            Shape::Loop => "loop",
+            Shape::Patrol => "patrol",
+            Shape::Sequence => "sequence",
+            Shape::Nested => "nested",
+            Shape::Random => "random",
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InspectionOptions {
     pub seed: u64,
     /// Jitter object positions (metres, uniform in x and y) for training scenes.
     pub randomize_objects: f64,
     /// Multiplies the default measurement and actuation noise.
     pub noise_scale: f64,
+    /// Multiplies the velocity measurement noise on top of `noise_scale`.
+    pub velocity_noise_scale: f64,
     /// Multiplies every controller gain.
     pub gain_scale: f64,
+    /// Each visit's gain is its goal's gain times a log-uniform factor in
+    /// [1/(1+s), 1+s]: s = 0 keeps one gain per goal.
+    pub gain_spread: f64,
     pub joint_rate_hz: f64,
     /// One image per this many joint samples.
     pub image_every: usize,
+    pub images: bool,
     pub image_width: u32,
     pub image_height: u32,
+    /// Number of visits; 0 takes the shape's default.
     pub moves: usize,
+    pub shape: Shape,
+    /// Distinct goals (objects) for shapes other than `inspection` (2 to 10).
+    pub goals: usize,
+    /// Least distance between objects on the table (metres) for generated scenes.
+    pub goal_separation: f64,
+    /// The demonstrator switches once it has covered this fraction of the way to the
+    /// goal (1 = only once it is within the switch radius, as in the paper).
+    pub switch_at: f64,
+    /// Joints the log lists that never move and are not in the modelled chain.
+    pub extra_joints: usize,
+    /// List joints in a shuffled order in every JointState message.
+    pub shuffle_joints: bool,
 }
 
 impl Default for InspectionOptions {
@@ -43,12 +106,21 @@ impl Default for InspectionOptions {
             seed: 0,
             randomize_objects: 0.0,
             noise_scale: 1.0,
+            velocity_noise_scale: 1.0,
             gain_scale: 1.0,
+            gain_spread: 0.0,
             joint_rate_hz: 100.0,
             image_every: 3,
+            images: true,
             image_width: 160,
             image_height: 120,
             moves: MOVES,
+            shape: Shape::Inspection,
+            goals: 5,
+            goal_separation: 0.12,
+            switch_at: 1.0,
+            extra_joints: 0,
+            shuffle_joints: false,
         }
     }
 }
@@ -63,6 +135,9 @@ pub struct SceneObject {
     /// Joint-space goal whose tool frame sits just above the object.
     pub goal: Vec<f64>,
     pub gain: f64,
+    /// Drawn as a duck (round) rather than a block.
+    #[serde(skip)]
+    pub round: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -73,14 +148,7 @@ pub struct Scene {
     pub table_height: f64,
 }
 
-/// Per-sample ground truth: which controller drives the arm.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TruthSample {
-    pub sample: usize,
-    pub segment: usize,
-    pub object: usize,
-    pub gain: f64,
-}
+pub use crate::truth::TruthSample;
 
 #[derive(Debug, Clone)]
 pub struct Recording {
@@ -90,9 +158,21 @@ pub struct Recording {
     pub positions: Vec<Vec<f64>>,
     pub velocities: Vec<Vec<f64>>,
     pub truth: Vec<TruthSample>,
-    /// (joint sample index, rgb8 pixels)
-    pub images: Vec<(usize, Vec<u8>)>,
+    /// (joint sample index, true joint angles) of every camera frame; frames are
+    /// rendered while writing, so a long recording never holds its images.
+    pub frames: Vec<(usize, Vec<f64>)>,
     pub visits: Vec<usize>,
+    /// Names and constant positions of listed joints outside the modelled chain.
+    pub extra_joints: Vec<(String, f64)>,
+    /// Position in each message of every joint (modelled first, then extras).
+    pub message_order: Vec<usize>,
+}
+
+impl Recording {
+    /// The camera image of frame `i`.
+    pub fn render_frame(&self, robot: &RobotModel, scene: &Scene, i: usize) -> Vec<u8> {
+        render_scene(robot, scene, &self.frames[i].1)
+    }
 }
 
 /// The objects the demonstrator visits, in order: Listing 2's counter.
@@ -124,10 +204,73 @@ pub fn home_posture() -> Vec<f64> {
     vec![0.05, -0.45, 0.35, -0.6, -1.3, 0.2, -0.9, 0.1]
 }
 
+/// Colours for generated scenes: distinct under the half-block terminal renderer too.
+const PALETTE: [[u8; 3]; 10] = [
+    [200, 30, 30], [30, 170, 50], [40, 70, 210], [240, 210, 20], [240, 130, 20],
+    [160, 40, 200], [20, 190, 190], [240, 240, 240], [120, 60, 20], [250, 100, 170],
+];
+
+/// Objects on the table at random places at least `goal_separation` apart.
+fn generated_objects(robot: &RobotModel, opts: &InspectionOptions, home: &[f64]) -> Vec<SceneObject> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x9e7a);
+    let mut xy: Vec<[f64; 2]> = Vec::new();
+    let mut sep = opts.goal_separation;
+    let mut tries = 0;
+    while xy.len() < opts.goals {
+        let p = [rng.gen_range(0.50..0.82), rng.gen_range(-0.62..0.22)];
+        if xy.iter().all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= sep) {
+            xy.push(p);
+        }
+        tries += 1;
+        // The table is finite: relax the separation rather than loop for ever.
+        if tries % 5000 == 0 {
+            sep *= 0.9;
+        }
+    }
+    xy.iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let size = 0.05;
+            let target = Vector3::new(p[0], p[1], TABLE_HEIGHT + size + HOVER);
+            SceneObject {
+                name: format!("object {i}"),
+                rgb: PALETTE[i % PALETTE.len()],
+                position: [p[0], p[1], TABLE_HEIGHT + size / 2.0],
+                size,
+                goal: position_ik(robot, &target, home),
+                gain: rng.gen_range(1.5..3.5) * opts.gain_scale,
+                round: false,
+            }
+        })
+        .collect()
+}
+
 pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5ce9e);
     let home = home_posture();
-    let objects = (0..5)
+    let objects = if opts.shape != Shape::Inspection {
+        generated_objects(robot, opts, &home)
+    } else {
+        inspection_objects(robot, opts, &home, &mut rng)
+    };
+    let eye = Point3::new(0.05, -0.20, 1.45);
+    let target = Point3::new(0.66, -0.22, TABLE_HEIGHT);
+    let camera = CameraModel::ideal(
+        opts.image_width,
+        opts.image_height,
+        opts.image_width as f64 * 0.95,
+        CameraModel::look_at(eye, target),
+    );
+    Scene { objects, camera, home, table_height: TABLE_HEIGHT }
+}
+
+fn inspection_objects(
+    robot: &RobotModel,
+    opts: &InspectionOptions,
+    home: &[f64],
+    rng: &mut Xoshiro256PlusPlus,
+) -> Vec<SceneObject> {
+    (0..5)
         .map(|i| {
             let mut xy = OBJECT_XY[i];
             if opts.randomize_objects > 0.0 {
@@ -137,7 +280,7 @@ pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
             let size = if i == DUCK { 0.07 } else { 0.05 };
             let position = [xy[0], xy[1], TABLE_HEIGHT + size / 2.0];
             let target = Vector3::new(xy[0], xy[1], TABLE_HEIGHT + size + HOVER);
-            let goal = position_ik(robot, &target, &home);
+            let goal = position_ik(robot, &target, home);
             SceneObject {
                 name: OBJECT_NAMES[i].into(),
                 rgb: OBJECT_RGB[i],
@@ -145,23 +288,10 @@ pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
                 size,
                 goal,
                 gain: OBJECT_GAIN[i] * opts.gain_scale,
+                round: i == DUCK,
             }
         })
-        .collect();
-    let eye = Point3::new(0.05, -0.20, 1.45);
-    let target = Point3::new(0.66, -0.22, TABLE_HEIGHT);
-    let camera = CameraModel::ideal(
-        opts.image_width,
-        opts.image_height,
-        opts.image_width as f64 * 0.95,
-        CameraModel::look_at(eye, target),
-    );
-    Scene {
-        objects,
-        camera,
-        home,
-        table_height: TABLE_HEIGHT,
-    }
+        .collect()
 }
 
 /// Damped least-squares position IK, pulled towards `rest` in the null space so that
@@ -206,15 +336,81 @@ pub const VELOCITY_NOISE: f64 = 0.02;
 pub const POSITION_NOISE: f64 = 0.0005;
 pub const ACTUATION_NOISE: f64 = 0.01;
 
+/// The goals visited, in order, for a shape over `goals` goals; `moves` = 0 takes the
+/// shape's natural length.
+pub fn shape_visits(shape: Shape, goals: usize, moves: usize, seed: u64) -> Vec<usize> {
+    let g = goals.max(2);
+    let take = |cycle: Vec<usize>, default: usize| -> Vec<usize> {
+        let n = if moves == 0 { default } else { moves };
+        cycle.iter().copied().cycle().take(n).collect()
+    };
+    match shape {
+        Shape::Inspection => visit_order(if moves == 0 { MOVES } else { moves }),
+        Shape::Loop => take((0..g).collect(), 3 * g),
+        Shape::Patrol => {
+            let cycle: Vec<usize> = (0..g).chain((1..g - 1).rev()).collect();
+            let len = cycle.len();
+            take(cycle, 3 * len + 1)
+        }
+        Shape::Sequence => take((0..g).collect(), g),
+        Shape::Nested => {
+            // ((0 1) x 3, 2 .. G-1) x 2: an inner loop inside an outer one.
+            let mut cycle = Vec::new();
+            for _ in 0..3 {
+                cycle.extend([0, 1]);
+            }
+            cycle.extend(2..g);
+            let len = cycle.len();
+            take(cycle, 2 * len)
+        }
+        Shape::Random => {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x7a11);
+            let n = if moves == 0 { 4 * g } else { moves };
+            let mut v: Vec<usize> = Vec::with_capacity(n);
+            while v.len() < n {
+                let x = rng.gen_range(0..g);
+                if v.last() != Some(&x) {
+                    v.push(x);
+                }
+            }
+            v
+        }
+    }
+}
+
+/// Names of the joints a real PR2 lists beside the right arm, for `extra_joints`.
+const OTHER_PR2_JOINTS: [&str; 22] = [
+    "fl_caster_rotation_joint", "fl_caster_l_wheel_joint", "fl_caster_r_wheel_joint",
+    "fr_caster_rotation_joint", "bl_caster_rotation_joint", "br_caster_rotation_joint",
+    "head_pan_joint", "head_tilt_joint", "laser_tilt_mount_joint",
+    "l_shoulder_pan_joint", "l_shoulder_lift_joint", "l_upper_arm_roll_joint", "l_elbow_flex_joint",
+    "l_forearm_roll_joint", "l_wrist_flex_joint", "l_wrist_roll_joint", "l_gripper_joint",
+    "l_gripper_motor_slider_joint", "r_gripper_joint", "r_gripper_motor_slider_joint",
+    "r_gripper_l_finger_joint", "r_gripper_r_finger_joint",
+];
+
 pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Scene, Recording) {
     let scene = build_scene(robot, opts);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
     let dof = robot.dof();
     let dt = 1.0 / opts.joint_rate_hz;
-    let vel_noise = Normal::new(0.0, VELOCITY_NOISE * opts.noise_scale).unwrap();
+    let vel_noise = Normal::new(0.0, VELOCITY_NOISE * opts.noise_scale * opts.velocity_noise_scale).unwrap();
     let pos_noise = Normal::new(0.0, POSITION_NOISE * opts.noise_scale).unwrap();
     let act_noise = Normal::new(0.0, ACTUATION_NOISE * opts.noise_scale).unwrap();
-    let visits = visit_order(opts.moves);
+    let visits = shape_visits(opts.shape, opts.goals, opts.moves, opts.seed);
+    // Layout choices draw from their own stream so that the default log stays as it was.
+    let mut layout_rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x1a70);
+    let extra_joints: Vec<(String, f64)> = (0..opts.extra_joints)
+        .map(|i| {
+            let name = OTHER_PR2_JOINTS.get(i).map_or_else(|| format!("extra_joint_{i}"), |s| s.to_string());
+            (name, layout_rng.gen_range(-0.5..0.5))
+        })
+        .collect();
+    let mut message_order: Vec<usize> = (0..dof + extra_joints.len()).collect();
+    if opts.shuffle_joints {
+        use rand::seq::SliceRandom;
+        message_order.shuffle(&mut layout_rng);
+    }
 
     let mut q = scene.home.clone();
     let mut rec = Recording {
@@ -223,16 +419,26 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
         positions: vec![],
         velocities: vec![],
         truth: vec![],
-        images: vec![],
+        frames: vec![],
         visits: visits.clone(),
+        extra_joints,
+        message_order,
     };
     let mut sample = 0usize;
     for (segment, &object) in visits.iter().enumerate() {
         let goal = &scene.objects[object].goal;
-        let gain = scene.objects[object].gain;
+        let mut gain = scene.objects[object].gain;
+        if opts.gain_spread > 0.0 {
+            let s = (1.0 + opts.gain_spread).ln();
+            gain *= rng.gen_range(-s..s).exp();
+        }
+        let start: f64 = goal.iter().zip(&q).map(|(g, x)| (g - x).powi(2)).sum::<f64>().sqrt();
+        // Where the demonstrator moves on: within the switch radius, or once it has
+        // covered `switch_at` of the way.
+        let radius = SWITCH_RADIUS.max(start * (1.0 - opts.switch_at));
         loop {
             let dist: f64 = goal.iter().zip(&q).map(|(g, x)| (g - x).powi(2)).sum::<f64>().sqrt();
-            if dist < SWITCH_RADIUS {
+            if dist < radius {
                 break;
             }
             let u: Vec<f64> = goal
@@ -244,14 +450,14 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
             rec.positions.push(q.iter().map(|x| x + pos_noise.sample(&mut rng)).collect());
             rec.velocities.push(u.iter().map(|v| v + vel_noise.sample(&mut rng)).collect());
             rec.truth.push(TruthSample { sample, segment, object, gain });
-            if sample.is_multiple_of(opts.image_every) {
-                rec.images.push((sample, render_scene(robot, &scene, &q)));
+            if opts.images && sample.is_multiple_of(opts.image_every) {
+                rec.frames.push((sample, q.clone()));
             }
             for j in 0..dof {
                 q[j] += u[j] * dt;
             }
             sample += 1;
-            assert!(sample < 1_000_000, "demonstrator failed to converge");
+            assert!(sample < 50_000_000, "demonstrator failed to converge");
         }
     }
     debug_assert_eq!(rec.positions.len(), rec.truth.len());

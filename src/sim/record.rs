@@ -2,8 +2,9 @@
 //! ros2msg schemas, zstd chunks, plus Funnel's JSON ground-truth channels.
 
 use super::{Recording, Scene};
+use crate::robot::RobotModel;
 use crate::log::ros::{self, *};
-use crate::log::{GROUND_TRUTH_TOPIC, SCENE_TOPIC};
+use crate::truth::{GROUND_TRUTH_JSON_SCHEMA, GROUND_TRUTH_SCHEMA, GROUND_TRUTH_TOPIC, SCENE_JSON_SCHEMA, SCENE_SCHEMA, SCENE_TOPIC};
 use anyhow::{Context, Result};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
@@ -24,10 +25,16 @@ fn qos(latched: bool) -> BTreeMap<String, String> {
     BTreeMap::from([("offered_qos_profiles".to_string(), text)])
 }
 
-const GROUND_TRUTH_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"funnel/GroundTruth","description":"Which controller drives joint sample `sample`","type":"object","properties":{"sample":{"type":"integer"},"segment":{"type":"integer"},"object":{"type":"integer"},"gain":{"type":"number"}},"required":["sample","segment","object","gain"]}"#;
-const SCENE_SCHEMA: &str = r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"funnel/Scene","description":"Objects of a simulated scene with their joint-space goals","type":"object","properties":{"objects":{"type":"array"},"visits":{"type":"array"},"joint_names":{"type":"array"}}}"#;
 
-pub fn write_mcap(path: &Path, urdf_text: &str, scene: &Scene, rec: &Recording) -> Result<()> {
+/// Write the recording; camera frames are rendered one at a time as they are written.
+pub fn write_mcap(
+    path: &Path,
+    robot: &RobotModel,
+    urdf_text: &str,
+    scene: &Scene,
+    rec: &Recording,
+    params: Option<&super::InspectionOptions>,
+) -> Result<()> {
     let file = std::fs::File::create(path)
         .with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = mcap::WriteOptions::new()
@@ -45,13 +52,17 @@ pub fn write_mcap(path: &Path, urdf_text: &str, scene: &Scene, rec: &Recording) 
         Ok(w.add_channel(sid, topic, "cdr", &qos(latched))?)
     };
     let joints = channel("/joint_states", JOINT_STATE, false)?;
-    let image = channel("/camera/image_raw", IMAGE, false)?;
-    let info = channel("/camera/camera_info", CAMERA_INFO, false)?;
+    // A recording without a camera has no camera channels.
+    let (image, info) = if rec.frames.is_empty() {
+        (0, 0)
+    } else {
+        (channel("/camera/image_raw", IMAGE, false)?, channel("/camera/camera_info", CAMERA_INFO, false)?)
+    };
     let tf_static = channel("/tf_static", TF_MESSAGE, true)?;
     let description = channel("/robot_description", STRING, true)?;
-    let gt_schema = w.add_schema("funnel/GroundTruth", "jsonschema", GROUND_TRUTH_SCHEMA.as_bytes())?;
+    let gt_schema = w.add_schema(GROUND_TRUTH_SCHEMA, "jsonschema", GROUND_TRUTH_JSON_SCHEMA.as_bytes())?;
     let truth = w.add_channel(gt_schema, GROUND_TRUTH_TOPIC, "json", &BTreeMap::new())?;
-    let scene_schema = w.add_schema("funnel/Scene", "jsonschema", SCENE_SCHEMA.as_bytes())?;
+    let scene_schema = w.add_schema(SCENE_SCHEMA, "jsonschema", SCENE_JSON_SCHEMA.as_bytes())?;
     let scene_ch = w.add_channel(scene_schema, SCENE_TOPIC, "json", &BTreeMap::new())?;
 
     let mut seq: BTreeMap<u16, u32> = BTreeMap::new();
@@ -90,11 +101,15 @@ pub fn write_mcap(path: &Path, urdf_text: &str, scene: &Scene, rec: &Recording) 
         }],
     };
     put(&mut w, tf_static, START_NS, &encode(&tf))?;
-    let scene_json = serde_json::json!({
+    let mut scene_json = serde_json::json!({
         "objects": scene.objects,
         "visits": rec.visits,
         "joint_names": rec.joint_names,
     });
+    // How the demo was generated, for evaluation breakdowns; the paper's scene has none.
+    if let Some(p) = params {
+        scene_json["params"] = serde_json::to_value(p)?;
+    }
     put(&mut w, scene_ch, START_NS, scene_json.to_string().as_bytes())?;
 
     let row_major = |m: &dyn Fn(usize, usize) -> f64, rows: usize, cols: usize| -> Vec<f64> {
@@ -119,16 +134,30 @@ pub fn write_mcap(path: &Path, urdf_text: &str, scene: &Scene, rec: &Recording) 
     let mut next_image = 0;
     for i in 0..rec.stamps_ns.len() {
         let t = START_NS + rec.stamps_ns[i];
-        let js = JointState {
-            header: header(t, ""),
-            name: rec.joint_names.clone(),
-            position: rec.positions[i].clone(),
-            velocity: rec.velocities[i].clone(),
-            effort: vec![],
+        let js = if rec.extra_joints.is_empty() && rec.message_order.iter().enumerate().all(|(i, &o)| i == o) {
+            JointState {
+                header: header(t, ""),
+                name: rec.joint_names.clone(),
+                position: rec.positions[i].clone(),
+                velocity: rec.velocities[i].clone(),
+                effort: vec![],
+            }
+        } else {
+            let names = rec.joint_names.iter().cloned().chain(rec.extra_joints.iter().map(|e| e.0.clone()));
+            let names: Vec<String> = names.collect();
+            let pos: Vec<f64> = rec.positions[i].iter().copied().chain(rec.extra_joints.iter().map(|e| e.1)).collect();
+            let vel: Vec<f64> = rec.velocities[i].iter().copied().chain(rec.extra_joints.iter().map(|_| 0.0)).collect();
+            JointState {
+                header: header(t, ""),
+                name: rec.message_order.iter().map(|&k| names[k].clone()).collect(),
+                position: rec.message_order.iter().map(|&k| pos[k]).collect(),
+                velocity: rec.message_order.iter().map(|&k| vel[k]).collect(),
+                effort: vec![],
+            }
         };
         put(&mut w, joints, t, &encode(&js))?;
         put(&mut w, truth, t, serde_json::to_string(&rec.truth[i])?.as_bytes())?;
-        while next_image < rec.images.len() && rec.images[next_image].0 == i {
+        while next_image < rec.frames.len() && rec.frames[next_image].0 == i {
             let img = Image {
                 header: header(t, &cam.frame_id),
                 height: cam.height,
@@ -136,7 +165,7 @@ pub fn write_mcap(path: &Path, urdf_text: &str, scene: &Scene, rec: &Recording) 
                 encoding: "rgb8".into(),
                 is_bigendian: 0,
                 step: cam.width * 3,
-                data: rec.images[next_image].1.clone(),
+                data: rec.render_frame(robot, scene, next_image),
             };
             put(&mut w, image, t, &encode(&img))?;
             put(&mut w, info, t, &encode(&camera_info(t)))?;

@@ -1,7 +1,7 @@
 //! A small software rasteriser: the table, the objects and the arm, seen by the scene's
 //! camera. Flat colours keep the images compressible and the saliency meaningful.
 
-use super::{Scene, DUCK};
+use super::Scene;
 use crate::robot::{Projection, RobotModel};
 use nalgebra::Vector3;
 
@@ -138,7 +138,7 @@ pub fn render_scene(robot: &RobotModel, scene: &Scene, q: &[f64]) -> Vec<u8> {
         let o = &scene.objects[i];
         let centre = Vector3::from(o.position);
         let s = o.size / 2.0;
-        if i == DUCK {
+        if o.round {
             // A body and a head: two discs.
             if let Some(pc) = cam.project(&centre).pixel() {
                 let r = o.size / 2.0 * cam.p[(0, 0)] / (centre - eye).norm();

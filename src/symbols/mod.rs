@@ -4,11 +4,9 @@
 
 mod cluster;
 mod peaks;
-mod score;
 
 pub use cluster::{cluster_controllers, elbow, fewest_repeats, Clustering};
 pub use peaks::{find_dips, peaks_between, smooth};
-pub use score::{score, true_trace, Score};
 
 use crate::inference::{Config, Controller, StepReport};
 use anyhow::Result;

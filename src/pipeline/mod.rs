@@ -1,9 +1,12 @@
 //! The whole headless pipeline on a loaded demo: filter, symbols, program, score.
 
+pub mod suite;
+
 use crate::inference::{BaselinePrior, Config, DerivedScales, Filter, GoalPrior, StepReport};
 use crate::log::Demo;
 use crate::program::{induce, Program};
-use crate::symbols::{self, Score, Symbols};
+use crate::eval::{self, Score};
+use crate::symbols::{self, Symbols};
 use anyhow::{bail, Result};
 use std::sync::Arc;
 use std::time::Instant;
@@ -58,6 +61,8 @@ pub struct RunResult {
     pub program: Program,
     pub score: Option<Score>,
     pub timings: Timings,
+    /// What the user should know about how well the model fits the log.
+    pub warnings: Vec<String>,
     #[serde(skip)]
     pub reports: Vec<StepReport>,
 }
@@ -95,7 +100,7 @@ pub fn run(
     let score = demo
         .truth
         .as_ref()
-        .map(|truth| symbols::score(truth, &symbols.trace, &symbols.boundaries, tolerance));
+        .map(|truth| eval::score(truth, &symbols.trace, &symbols.boundaries, tolerance));
     Ok(RunResult {
         prior: filter.prior_name().to_string(),
         seed,
@@ -107,6 +112,7 @@ pub fn run(
         program,
         score,
         timings: Timings { filter_s, symbols_s, induce_s },
+        warnings: vec![],
         reports,
     })
 }

@@ -1,0 +1,5 @@
+//! Evaluation: how well a run explains a demonstration whose truth is known.
+
+mod score;
+
+pub use score::{best_assignment, levenshtein, per_sample, relabel, score, true_trace, Score};

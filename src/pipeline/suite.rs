@@ -1,0 +1,236 @@
+//! Running the pipeline over many labelled logs (`funnel eval`): one row per log, and
+//! aggregates by program shape, sample rate and noise level.
+
+use super::run;
+use crate::inference::Config;
+use crate::log::{load_demo, LoadOptions};
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// What to run on every log.
+#[derive(Debug, Clone)]
+pub struct EvalSpec {
+    pub prior: String,
+    pub config: Config,
+    pub seed: u64,
+    pub tolerance: usize,
+    pub load: LoadOptions,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct EvalRow {
+    pub log: String,
+    /// Program shape, from the simulator's scene record ("-" for other logs).
+    pub shape: String,
+    pub rate_hz: f64,
+    /// Velocity noise relative to the simulator's default, when known.
+    pub noise: Option<f64>,
+    pub samples: usize,
+    pub f1: f64,
+    pub precision: f64,
+    pub recall: f64,
+    pub k_found: usize,
+    pub k_true: usize,
+    pub edit_distance: usize,
+    pub exact: bool,
+    pub n_eff_mean: f64,
+    pub n_eff_min: f64,
+    pub time_s: f64,
+    pub warnings: Vec<String>,
+}
+
+/// A log that could not be evaluated, and why.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct EvalFailure {
+    pub log: String,
+    pub error: String,
+}
+
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Aggregate {
+    pub group: String,
+    pub demos: usize,
+    pub exact: usize,
+    pub exact_rate: f64,
+    pub f1_mean: f64,
+    pub f1_min: f64,
+    pub k_right: usize,
+    pub edit_distance_mean: f64,
+    pub time_mean_s: f64,
+}
+
+impl Aggregate {
+    pub fn of(group: &str, rows: &[&EvalRow]) -> Self {
+        let n = rows.len();
+        if n == 0 {
+            return Aggregate { group: group.into(), ..Default::default() };
+        }
+        let exact = rows.iter().filter(|r| r.exact).count();
+        Aggregate {
+            group: group.into(),
+            demos: n,
+            exact,
+            exact_rate: exact as f64 / n as f64,
+            f1_mean: rows.iter().map(|r| r.f1).sum::<f64>() / n as f64,
+            f1_min: rows.iter().map(|r| r.f1).fold(f64::INFINITY, f64::min),
+            k_right: rows.iter().filter(|r| r.k_found == r.k_true).count(),
+            edit_distance_mean: rows.iter().map(|r| r.edit_distance as f64).sum::<f64>() / n as f64,
+            time_mean_s: rows.iter().map(|r| r.time_s).sum::<f64>() / n as f64,
+        }
+    }
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct EvalReport {
+    pub prior: String,
+    pub particles: usize,
+    pub seed: u64,
+    pub rows: Vec<EvalRow>,
+    pub skipped: Vec<EvalFailure>,
+    pub total: Aggregate,
+    pub by_shape: Vec<Aggregate>,
+    pub by_rate: Vec<Aggregate>,
+    pub by_noise: Vec<Aggregate>,
+}
+
+/// The logs named: files as they are, folders searched (not recursively) for `.mcap`
+/// files and rosbag2 folders, in name order.
+pub fn collect_logs(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        let meta = std::fs::metadata(p).with_context(|| format!("cannot open {}", p.display()))?;
+        if meta.is_dir() && !p.join("metadata.yaml").exists() {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .with_context(|| format!("cannot list {}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|q| q.extension().is_some_and(|e| e == "mcap") || q.join("metadata.yaml").exists())
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                bail!("{} holds no .mcap files or rosbag2 folders", p.display());
+            }
+            out.extend(found);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn band(value: f64, edges: &[(f64, &'static str)], last: &'static str) -> &'static str {
+    edges.iter().find(|(e, _)| value < *e).map_or(last, |(_, name)| name)
+}
+
+fn rate_band(hz: f64) -> &'static str {
+    band(hz, &[(40.0, "rate < 40 Hz"), (100.0, "rate 40-100 Hz")], "rate >= 100 Hz")
+}
+
+fn noise_band(noise: Option<f64>) -> &'static str {
+    match noise {
+        None => "noise unknown",
+        Some(x) => band(x, &[(1.0, "noise < x1"), (2.5, "noise x1-2.5")], "noise >= x2.5"),
+    }
+}
+
+fn evaluate_one(path: &Path, spec: &EvalSpec) -> Result<EvalRow> {
+    let t0 = Instant::now();
+    let demo = Arc::new(load_demo(path, &spec.load)?);
+    if demo.truth.is_none() {
+        bail!(
+            "no ground truth: the log has no {} channel and there is no {}",
+            crate::truth::GROUND_TRUTH_TOPIC,
+            crate::truth::sidecar_path(path).display()
+        );
+    }
+    let params = demo.scene.as_ref().and_then(|s| s.get("params"));
+    let shape = params
+        .and_then(|p| p.get("shape"))
+        .and_then(|s| s.as_str())
+        .map(str::to_string)
+        .unwrap_or_else(|| if demo.scene.is_some() { "inspection".into() } else { "-".into() });
+    let noise = match params {
+        Some(p) => {
+            let f = |k: &str| p.get(k).and_then(|x| x.as_f64()).unwrap_or(1.0);
+            Some(f("noise_scale") * f("velocity_noise_scale"))
+        }
+        None => demo.scene.is_some().then_some(1.0),
+    };
+    let res = run(demo.clone(), &spec.prior, &spec.config, spec.seed, spec.tolerance, |_, _| {})?;
+    let score = res.score.as_ref().expect("truth was checked");
+    Ok(EvalRow {
+        log: path.display().to_string(),
+        shape,
+        rate_hz: 1.0 / demo.sample_interval(),
+        noise,
+        samples: demo.len(),
+        f1: score.f1,
+        precision: score.precision,
+        recall: score.recall,
+        k_found: score.found_controllers,
+        k_true: score.true_controllers,
+        edit_distance: score.edit_distance,
+        exact: score.program_matches,
+        n_eff_mean: res.n_eff.mean,
+        n_eff_min: res.n_eff.min,
+        time_s: t0.elapsed().as_secs_f64(),
+        warnings: res.warnings.clone(),
+    })
+}
+
+/// Evaluate every log on `jobs` threads; rows come back in the order of `logs`, and
+/// `progress(done, total, log)` is called as each finishes.
+pub fn evaluate(
+    logs: &[PathBuf],
+    spec: &EvalSpec,
+    jobs: usize,
+    progress: impl Fn(usize, usize, &Path) + Sync,
+) -> Result<EvalReport> {
+    spec.config.validate()?;
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<EvalRow, String>>>> = Mutex::new(vec![None; logs.len()]);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.clamp(1, logs.len().max(1)) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                if i >= logs.len() {
+                    break;
+                }
+                let r = evaluate_one(&logs[i], spec).map_err(|e| format!("{e:#}"));
+                results.lock().unwrap()[i] = Some(r);
+                progress(done.fetch_add(1, Ordering::SeqCst) + 1, logs.len(), &logs[i]);
+            });
+        }
+    });
+    let mut rows = Vec::new();
+    let mut skipped = Vec::new();
+    for (i, r) in results.into_inner().unwrap().into_iter().enumerate() {
+        match r.expect("every log was run") {
+            Ok(row) => rows.push(row),
+            Err(error) => skipped.push(EvalFailure { log: logs[i].display().to_string(), error }),
+        }
+    }
+    let all: Vec<&EvalRow> = rows.iter().collect();
+    let group = |key: &dyn Fn(&EvalRow) -> String| -> Vec<Aggregate> {
+        let mut keys: Vec<String> = rows.iter().map(key).collect();
+        keys.sort();
+        keys.dedup();
+        keys.iter()
+            .map(|k| Aggregate::of(k, &rows.iter().filter(|r| &key(r) == k).collect::<Vec<_>>()))
+            .collect()
+    };
+    Ok(EvalReport {
+        prior: spec.prior.clone(),
+        particles: spec.config.particles,
+        seed: spec.seed,
+        total: Aggregate::of("all", &all),
+        by_shape: group(&|r| r.shape.clone()),
+        by_rate: group(&|r| rate_band(r.rate_hz).to_string()),
+        by_noise: group(&|r| noise_band(r.noise).to_string()),
+        rows,
+        skipped,
+    })
+}

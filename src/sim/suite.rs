@@ -1,0 +1,86 @@
+//! Evaluation suites: many simulated demonstrations whose settings are drawn over the
+//! ranges real demonstrations vary in. The tuning suite is for choosing method settings;
+//! the held-out suite, with other seeds and other draws, is only for reporting.
+
+use super::{InspectionOptions, Shape};
+use rand::{Rng, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Split {
+    Tuning,
+    HeldOut,
+}
+
+impl std::str::FromStr for Split {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tuning" => Ok(Split::Tuning),
+            "heldout" | "held-out" => Ok(Split::HeldOut),
+            _ => Err(format!("unknown split '{s}' (splits: tuning, heldout)")),
+        }
+    }
+}
+
+impl Split {
+    pub fn name(self) -> &'static str {
+        match self {
+            Split::Tuning => "tuning",
+            Split::HeldOut => "heldout",
+        }
+    }
+    fn base(self) -> u64 {
+        match self {
+            Split::Tuning => 1_000_000,
+            Split::HeldOut => 2_000_000,
+        }
+    }
+}
+
+fn log_uniform(rng: &mut Xoshiro256PlusPlus, lo: f64, hi: f64) -> f64 {
+    rng.gen_range(lo.ln()..=hi.ln()).exp()
+}
+
+/// The settings of demo `index` of a suite: sample rate 20-200 Hz, switching at 60-100%
+/// of the way, velocity noise x0.5-x5, per-visit gain spread up to 40%, gains x0.6-1.5,
+/// 2-10 goals 6-20 cm apart, every program shape, up to 22 extra joints, shuffled joint
+/// order, and images in about one demo in six.
+pub fn draw(split: Split, index: usize) -> InspectionOptions {
+    let seed = split.base() + index as u64;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    // Shapes in turn, so every shape is covered evenly in any 6 consecutive demos.
+    let shape = Shape::ALL[(index + rng.gen_range(0..6)) % 6];
+    let goals = match shape {
+        Shape::Inspection => 5,
+        Shape::Nested => rng.gen_range(3..=8),
+        _ => rng.gen_range(2..=10),
+    };
+    let rate = log_uniform(&mut rng, 20.0, 200.0).round();
+    let switch_at = if rng.gen_bool(0.5) { 1.0 } else { rng.gen_range(0.6..0.95) };
+    let images = rng.gen_bool(1.0 / 6.0);
+    InspectionOptions {
+        seed,
+        randomize_objects: if shape == Shape::Inspection { rng.gen_range(0.0..0.06) } else { 0.0 },
+        noise_scale: 1.0,
+        velocity_noise_scale: log_uniform(&mut rng, 0.5, 5.0),
+        gain_scale: log_uniform(&mut rng, 0.6, 1.5),
+        gain_spread: if rng.gen_bool(0.5) { 0.0 } else { rng.gen_range(0.0..0.4) },
+        joint_rate_hz: rate,
+        image_every: ((rate / 15.0).round() as usize).max(1),
+        images,
+        moves: if shape == Shape::Inspection { rng.gen_range(20..=40) } else { 0 },
+        shape,
+        goals,
+        goal_separation: rng.gen_range(0.06..0.20),
+        switch_at,
+        extra_joints: [0, 0, 5, 22][rng.gen_range(0..4)],
+        shuffle_joints: rng.gen_bool(0.5),
+        ..Default::default()
+    }
+}
+
+/// A short name for a demo's file: index, shape and rate.
+pub fn file_name(index: usize, o: &InspectionOptions) -> String {
+    format!("{index:03}-{}-{}hz.mcap", o.shape.name(), o.joint_rate_hz as u64)
+}
