@@ -38,6 +38,37 @@ pub struct Config {
     pub checkpoint_every: usize,
     pub peaks: PeakConfig,
     pub clustering: ClusterConfig,
+    pub segments: SegmentConfig,
+}
+
+/// How switches and controllers are read off the filter (see `symbols`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SymbolMethod {
+    /// The paper's: the MAP controller at each N_eff peak between switch dips, K-means
+    /// with K by `clustering.criterion`.
+    Paper,
+    /// N_eff dips as candidate switches, checked against the controller model: segments
+    /// that one controller explains are merged by BIC, switches moved to where the
+    /// controllers fit best, and segments grouped into shared-goal controllers by BIC.
+    Segments,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SegmentConfig {
+    pub method: SymbolMethod,
+    /// For `segments`: a candidate switch is where N_eff falls below this fraction of N.
+    /// Generous on purpose: the model check removes candidates that are not switches.
+    pub candidate_fraction: f64,
+    /// For `segments`: multiplies the BIC penalty per parameter (1 = textbook BIC).
+    pub penalty_scale: f64,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig { method: SymbolMethod::Segments, candidate_fraction: 0.3, penalty_scale: 1.0 }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -97,6 +128,7 @@ impl Default for Config {
             checkpoint_every: 100,
             peaks: PeakConfig::default(),
             clustering: ClusterConfig::default(),
+            segments: SegmentConfig::default(),
         }
     }
 }
@@ -197,6 +229,10 @@ impl Config {
         if !(0.0..=1.0).contains(&self.clustering.repeat_slack) {
             bail!("clustering.repeat_slack must be in [0, 1], got {}", self.clustering.repeat_slack);
         }
+        if !(self.segments.candidate_fraction > 0.0 && self.segments.candidate_fraction < 1.0) {
+            bail!("segments.candidate_fraction must be in (0, 1), got {}", self.segments.candidate_fraction);
+        }
+        positive("segments.penalty_scale", self.segments.penalty_scale)?;
         if self.clustering.max_k < 1 || self.clustering.k == Some(0) || self.clustering.restarts == 0 {
             bail!("clustering.max_k, clustering.k and clustering.restarts must be at least 1");
         }

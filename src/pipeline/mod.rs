@@ -92,7 +92,7 @@ pub fn run(
     let filter_s = t0.elapsed().as_secs_f64();
     let reports = filter.reports().to_vec();
     let t1 = Instant::now();
-    let symbols = symbols::extract(&reports, demo.sample_interval(), cfg, seed)?;
+    let symbols = symbols::extract(&reports, &demo, filter.scales(), cfg, seed)?;
     let symbols_s = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let program = induce(&symbols.trace);

@@ -4,11 +4,14 @@
 
 mod cluster;
 mod peaks;
+pub mod segments;
 
 pub use cluster::{cluster_controllers, elbow, fewest_repeats, Clustering};
 pub use peaks::{find_dips, peaks_between, smooth};
 
-use crate::inference::{Config, Controller, StepReport};
+use crate::inference::{Config, Controller, DerivedScales, StepReport, SymbolMethod};
+use crate::log::Demo;
+use crate::robot::JointKind;
 use anyhow::Result;
 
 /// The symbolic reading of one run.
@@ -29,9 +32,84 @@ pub struct Symbols {
     pub trace_peaks: Vec<usize>,
     /// Estimated switch samples: the dip between consecutive distinct symbols.
     pub boundaries: Vec<usize>,
+    /// Which method read the symbols.
+    pub method: SymbolMethod,
+    /// With `segments`: the segments, their controllers and the model check's figures.
+    pub segmentation: Option<segments::Segmentation>,
 }
 
-pub fn extract(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed: u64) -> Result<Symbols> {
+/// Read the symbols of a run by the configured method.
+pub fn extract(reports: &[StepReport], demo: &Demo, scales: &DerivedScales, cfg: &Config, seed: u64) -> Result<Symbols> {
+    match cfg.segments.method {
+        SymbolMethod::Paper => extract_paper(reports, demo.sample_interval(), cfg, seed),
+        SymbolMethod::Segments => extract_segments(reports, demo, scales, cfg),
+    }
+}
+
+fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales, cfg: &Config) -> Result<Symbols> {
+    let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
+    let to_samples = |s: f64| ((s / demo.sample_interval()).round() as usize).max(1);
+    let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
+    let separation = to_samples(cfg.peaks.min_separation_seconds);
+    let dips = find_dips(&n_eff, cfg.segments.candidate_fraction * cfg.particles as f64, separation);
+    // The velocity noise itself, before the filter's safety factor.
+    let noise: Vec<f64> = if scales.control_noise_derived {
+        scales.control_noise.iter().map(|s| s / cfg.control_noise_scale).collect()
+    } else {
+        scales.control_noise.clone()
+    };
+    let settings = segments::SegmentSettings {
+        penalty_scale: cfg.segments.penalty_scale,
+        continuous: demo.robot.chain.joints.iter().map(|j| j.kind == JointKind::Continuous).collect(),
+    };
+    let seg = segments::segment(demo, &dips, &noise, &settings);
+    let n = demo.len();
+    let ends: Vec<usize> = seg.starts.iter().skip(1).copied().chain(std::iter::once(n)).collect();
+    // The clearest moment of each segment: its N_eff peak.
+    let peaks: Vec<usize> = seg
+        .starts
+        .iter()
+        .zip(&ends)
+        .map(|(&a, &b)| (a..b).max_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y]).then(y.cmp(&x))).unwrap_or(a))
+        .collect();
+    let controllers: Vec<Controller> =
+        seg.goals.iter().zip(&seg.gains).map(|(g, &k)| Controller { goal: g.clone(), gain: k }).collect();
+    let k = seg.label_goals.len();
+    let centroids = (0..k)
+        .map(|c| {
+            let gains: Vec<f64> = seg.labels.iter().zip(&seg.gains).filter(|(l, _)| **l == c).map(|(_, g)| *g).collect();
+            Controller { goal: seg.label_goals[c].clone(), gain: gains.iter().sum::<f64>() / gains.len().max(1) as f64 }
+        })
+        .collect();
+    let peak_labels = seg.labels.clone();
+    let mut trace = Vec::new();
+    let mut trace_peaks = Vec::new();
+    let mut boundaries = Vec::new();
+    for (i, &l) in peak_labels.iter().enumerate() {
+        if trace.last() != Some(&l) {
+            if i > 0 {
+                boundaries.push(seg.starts[i]);
+            }
+            trace.push(l);
+            trace_peaks.push(i);
+        }
+    }
+    let repeats = vec![peak_labels.windows(2).filter(|w| w[0] == w[1]).count()];
+    Ok(Symbols {
+        dips,
+        peaks,
+        controllers,
+        clustering: Clustering { k, inertia: vec![], repeats, labels: peak_labels.clone(), centroids },
+        peak_labels,
+        trace,
+        trace_peaks,
+        boundaries,
+        method: SymbolMethod::Segments,
+        segmentation: Some(seg),
+    })
+}
+
+fn extract_paper(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed: u64) -> Result<Symbols> {
     let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
     let to_samples = |s: f64| ((s / sample_interval).round() as usize).max(1);
     let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
@@ -62,9 +140,20 @@ pub fn extract(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed:
             dips.iter()
                 .copied()
                 .filter(|&d| d > a && d < b)
-                .min_by(|&x, &y| n_eff[x].partial_cmp(&n_eff[y]).unwrap())
-                .unwrap_or_else(|| (a..=b).min_by(|&x, &y| smoothed[x].partial_cmp(&smoothed[y]).unwrap()).unwrap())
+                .min_by(|&x, &y| n_eff[x].total_cmp(&n_eff[y]))
+                .unwrap_or_else(|| (a..=b).min_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y])).unwrap_or(a))
         })
         .collect();
-    Ok(Symbols { dips, peaks, controllers, clustering, peak_labels, trace, trace_peaks, boundaries })
+    Ok(Symbols {
+        dips,
+        peaks,
+        controllers,
+        clustering,
+        peak_labels,
+        trace,
+        trace_peaks,
+        boundaries,
+        method: SymbolMethod::Paper,
+        segmentation: None,
+    })
 }

@@ -1,0 +1,472 @@
+//! Controller segments: the switches that the particle filter's N_eff dips propose are
+//! checked against the proportional-controller model itself. Between candidate switches
+//! each segment gets its least-squares controller u = k (g − θ) (closed form from
+//! running sums); adjacent segments that one controller explains as well, by the
+//! Bayesian information criterion, are merged; each switch is moved to where the two
+//! controllers on either side fit best; and segments are grouped into controllers that
+//! share a goal (with a gain of their own per visit) by the same criterion. No threshold
+//! here is a fraction of N or a constant in radians: the noise scale comes from the
+//! residuals of the log's own fits, and the penalty from the number of observations.
+
+use crate::log::Demo;
+
+/// Running sums of one stretch of samples, per joint: n, Σθ, Σu, Σθ², Σuθ, Σu². θ is
+/// taken relative to the joint's mean over the demo, for precision.
+#[derive(Debug, Clone)]
+pub struct Sums {
+    pub n: f64,
+    t: Vec<f64>,
+    u: Vec<f64>,
+    tt: Vec<f64>,
+    ut: Vec<f64>,
+    uu: Vec<f64>,
+}
+
+impl Sums {
+    fn zero(d: usize) -> Self {
+        Sums { n: 0.0, t: vec![0.0; d], u: vec![0.0; d], tt: vec![0.0; d], ut: vec![0.0; d], uu: vec![0.0; d] }
+    }
+    fn add(&mut self, o: &Sums) {
+        self.n += o.n;
+        for j in 0..self.t.len() {
+            self.t[j] += o.t[j];
+            self.u[j] += o.u[j];
+            self.tt[j] += o.tt[j];
+            self.ut[j] += o.ut[j];
+            self.uu[j] += o.uu[j];
+        }
+    }
+    /// The same samples with joint `j`'s angle shifted by `c` (a turn of a continuous joint).
+    fn shifted(&self, j: usize, c: f64) -> Sums {
+        let mut s = self.clone();
+        s.tt[j] += 2.0 * c * self.t[j] + self.n * c * c;
+        s.ut[j] += c * self.u[j];
+        s.t[j] += self.n * c;
+        s
+    }
+}
+
+/// Prefix sums over the demo, so any range's sums cost O(d).
+pub struct Prefix {
+    d: usize,
+    /// Per joint mean angle, subtracted from θ.
+    pub offset: Vec<f64>,
+    rows: Vec<f64>,
+}
+
+impl Prefix {
+    pub fn new(demo: &Demo) -> Self {
+        let (n, d) = (demo.len(), demo.dof());
+        let offset: Vec<f64> = (0..d).map(|j| (0..n).map(|t| demo.position(t)[j]).sum::<f64>() / n.max(1) as f64).collect();
+        let mut rows = vec![0.0; (n + 1) * 5 * d];
+        for t in 0..n {
+            let (th, u) = (demo.position(t), demo.velocity(t));
+            for j in 0..d {
+                let x = th[j] - offset[j];
+                let (prev, cur) = rows.split_at_mut((t + 1) * 5 * d);
+                let p = &prev[t * 5 * d..];
+                let c = &mut cur[..5 * d];
+                c[5 * j] = p[5 * j] + x;
+                c[5 * j + 1] = p[5 * j + 1] + u[j];
+                c[5 * j + 2] = p[5 * j + 2] + x * x;
+                c[5 * j + 3] = p[5 * j + 3] + u[j] * x;
+                c[5 * j + 4] = p[5 * j + 4] + u[j] * u[j];
+            }
+        }
+        Prefix { d, offset, rows }
+    }
+
+    /// Sums over samples `a..b`.
+    pub fn range(&self, a: usize, b: usize) -> Sums {
+        let d = self.d;
+        let (pa, pb) = (&self.rows[a * 5 * d..(a + 1) * 5 * d], &self.rows[b * 5 * d..(b + 1) * 5 * d]);
+        let mut s = Sums::zero(d);
+        s.n = (b - a) as f64;
+        for j in 0..d {
+            s.t[j] = pb[5 * j] - pa[5 * j];
+            s.u[j] = pb[5 * j + 1] - pa[5 * j + 1];
+            s.tt[j] = pb[5 * j + 2] - pa[5 * j + 2];
+            s.ut[j] = pb[5 * j + 3] - pa[5 * j + 3];
+            s.uu[j] = pb[5 * j + 4] - pa[5 * j + 4];
+        }
+        s
+    }
+}
+
+/// One segment's best controller: weighted residual sum of squares, gain and goal
+/// (relative to the prefix offsets).
+#[derive(Debug, Clone)]
+pub struct Fit {
+    pub rss: f64,
+    pub gain: f64,
+    pub goal: Vec<f64>,
+}
+
+/// Least squares of u_j = k (g_j − θ_j) with one gain k >= `k_min` for all joints and a
+/// goal per joint, residuals weighted by `w` (1 / noise variance per joint).
+pub fn fit_single(s: &Sums, w: &[f64], k_min: f64) -> Fit {
+    let d = w.len();
+    let n = s.n.max(1.0);
+    let (mut cuu, mut cut, mut ctt) = (0.0, 0.0, 0.0);
+    for j in 0..d {
+        cuu += w[j] * (s.uu[j] - s.u[j] * s.u[j] / n);
+        cut += w[j] * (s.ut[j] - s.u[j] * s.t[j] / n);
+        ctt += w[j] * (s.tt[j] - s.t[j] * s.t[j] / n);
+    }
+    let k_free = if ctt > 0.0 { -cut / ctt } else { k_min };
+    let k = k_free.max(k_min);
+    let rss = (cuu + 2.0 * k * cut + k * k * ctt).max(0.0);
+    let goal = (0..d).map(|j| s.t[j] / n + s.u[j] / n / k).collect();
+    Fit { rss, gain: k, goal }
+}
+
+/// The shared-goal fit of several segments: one goal, a gain per segment (alternating
+/// least squares from the weighted mean of their own goals). Returns the residual sum,
+/// the gains and the goal.
+pub fn fit_shared(segs: &[&Sums], w: &[f64], k_min: f64) -> (f64, Vec<f64>, Vec<f64>) {
+    let d = w.len();
+    let singles: Vec<Fit> = segs.iter().map(|s| fit_single(s, w, k_min)).collect();
+    if segs.len() == 1 {
+        return (singles[0].rss, vec![singles[0].gain], singles[0].goal.clone());
+    }
+    let mut gains: Vec<f64> = singles.iter().map(|f| f.gain).collect();
+    let mut goal = vec![0.0; d];
+    let mut rss = f64::INFINITY;
+    for _ in 0..50 {
+        // Goal given gains.
+        for j in 0..d {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (s, &k) in segs.iter().zip(&gains) {
+                num += k * s.u[j] + k * k * s.t[j];
+                den += k * k * s.n;
+            }
+            goal[j] = num / den;
+        }
+        // Gains given the goal.
+        for (s, k) in segs.iter().zip(gains.iter_mut()) {
+            let (mut num, mut den) = (0.0, 0.0);
+            for j in 0..d {
+                num += w[j] * (goal[j] * s.u[j] - s.ut[j]);
+                den += w[j] * (s.n * goal[j] * goal[j] - 2.0 * goal[j] * s.t[j] + s.tt[j]);
+            }
+            *k = if den > 0.0 { (num / den).max(k_min) } else { k_min };
+        }
+        let mut total = 0.0;
+        for (s, &k) in segs.iter().zip(&gains) {
+            for j in 0..d {
+                let g = goal[j];
+                total += w[j]
+                    * (s.uu[j] + k * k * (s.n * g * g - 2.0 * g * s.t[j] + s.tt[j]) - 2.0 * k * (g * s.u[j] - s.ut[j]));
+            }
+        }
+        let done = total >= rss * (1.0 - 1e-10);
+        rss = rss.min(total.max(0.0));
+        if done {
+            break;
+        }
+    }
+    (rss, gains, goal)
+}
+
+#[derive(Debug, Clone)]
+pub struct SegmentSettings {
+    /// Multiplies the BIC penalty (1 = the textbook criterion).
+    pub penalty_scale: f64,
+    /// Joints whose angle wraps (continuous joints).
+    pub continuous: Vec<bool>,
+}
+
+/// The result: segments, their controllers, and the controllers they share.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Segmentation {
+    /// First sample of every segment (the first is 0).
+    pub starts: Vec<usize>,
+    /// Least-squares controller of each segment: (gain, goal).
+    pub gains: Vec<f64>,
+    pub goals: Vec<Vec<f64>>,
+    /// Shared-goal controller label of each segment, by first appearance.
+    pub labels: Vec<usize>,
+    /// Goal of each label.
+    pub label_goals: Vec<Vec<f64>>,
+    /// Noise standard deviation per joint, from the residuals of the segment fits.
+    pub noise: Vec<f64>,
+    /// Residual autocorrelation at lag 1 and the evidence factor it implies.
+    pub autocorrelation: f64,
+    /// BIC of the grouping for K = number of segments down to 1 (index K − 1), where
+    /// computed.
+    pub bic: Vec<Option<f64>>,
+}
+
+struct Model<'a> {
+    prefix: &'a Prefix,
+    w: Vec<f64>,
+    k_min: f64,
+    /// Evidence per unit of weighted squared residual (autocorrelation correction).
+    evidence: f64,
+    /// BIC penalty per parameter.
+    penalty: f64,
+}
+
+impl Model<'_> {
+    fn rss(&self, a: usize, b: usize) -> f64 {
+        fit_single(&self.prefix.range(a, b), &self.w, self.k_min).rss
+    }
+    /// BIC change when segments a..m and m..b become one controller (negative: merge).
+    fn merge_gain(&self, a: usize, m: usize, b: usize) -> f64 {
+        let d = self.w.len() as f64;
+        self.evidence * 0.5 * (self.rss(a, b) - self.rss(a, m) - self.rss(m, b)) - 0.5 * (d + 1.0) * self.penalty
+    }
+}
+
+/// Merge adjacent segments while one controller explains two as well (by BIC), most
+/// favourable first.
+fn merge_adjacent(model: &Model, starts: &mut Vec<usize>, n: usize) {
+    loop {
+        let mut best: Option<(usize, f64)> = None;
+        for i in 1..starts.len() {
+            let end = starts.get(i + 1).copied().unwrap_or(n);
+            let g = model.merge_gain(starts[i - 1], starts[i], end);
+            if g < 0.0 && best.is_none_or(|(_, b)| g < b) {
+                best = Some((i, g));
+            }
+        }
+        match best {
+            Some((i, _)) => {
+                starts.remove(i);
+            }
+            None => break,
+        }
+    }
+}
+
+/// Split segments where two controllers explain a segment better than one (by BIC),
+/// recursively: binary segmentation, for switches the filter's N_eff did not mark.
+fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
+    let mut out = Vec::with_capacity(starts.len());
+    let mut stack: Vec<(usize, usize)> = Vec::new();
+    for i in (0..starts.len()).rev() {
+        stack.push((starts[i], starts.get(i + 1).copied().unwrap_or(n)));
+    }
+    let d = model.w.len() as f64;
+    while let Some((a, b)) = stack.pop() {
+        if b - a >= 2 * min_len + 1 {
+            let whole = model.rss(a, b);
+            let (m, parts) = (a + min_len..=b - min_len)
+                .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
+                .min_by(|x, y| x.1.total_cmp(&y.1))
+                .expect("non-empty range");
+            if model.evidence * 0.5 * (parts - whole) + 0.5 * (d + 1.0) * model.penalty < 0.0 {
+                // Left part first, so starts stay in order.
+                stack.push((m, b));
+                stack.push((a, m));
+                continue;
+            }
+        }
+        out.push(a);
+    }
+    *starts = out;
+}
+
+/// Move each switch to the sample where the controllers on either side fit best.
+fn refine(model: &Model, starts: &mut [usize], n: usize, min_len: usize) {
+    for i in 1..starts.len() {
+        let (a, b) = (starts[i - 1], starts.get(i + 1).copied().unwrap_or(n));
+        if b - a < 2 * min_len + 1 {
+            continue;
+        }
+        let best = (a + min_len..=b - min_len)
+            .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .map(|(m, _)| m)
+            .unwrap_or(starts[i]);
+        starts[i] = best;
+    }
+}
+
+/// Per-joint residual variance and lag-1 autocorrelation of the segment fits.
+fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_min: f64) -> (Vec<f64>, f64) {
+    let (n, d) = (demo.len(), demo.dof());
+    let mut ss = vec![0.0; d];
+    let (mut lag, mut zero) = (0.0, 0.0);
+    for (i, &a) in starts.iter().enumerate() {
+        let b = starts.get(i + 1).copied().unwrap_or(n);
+        let f = fit_single(&prefix.range(a, b), w, k_min);
+        let mut prev: Option<Vec<f64>> = None;
+        for t in a..b {
+            let (th, u) = (demo.position(t), demo.velocity(t));
+            let r: Vec<f64> = (0..d).map(|j| u[j] - f.gain * (f.goal[j] - (th[j] - prefix.offset[j]))).collect();
+            for j in 0..d {
+                ss[j] += r[j] * r[j];
+                zero += w[j] * r[j] * r[j];
+                if let Some(p) = &prev {
+                    lag += w[j] * r[j] * p[j];
+                }
+            }
+            prev = Some(r);
+        }
+    }
+    let dof = (n as f64 - starts.len() as f64 * 2.0).max(1.0);
+    let var = ss.iter().map(|s| s / dof).collect();
+    (var, if zero > 0.0 { lag / zero } else { 0.0 })
+}
+
+/// Segment the demo starting from candidate switch samples.
+pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &SegmentSettings) -> Segmentation {
+    let (n, d) = (demo.len(), demo.dof());
+    let prefix = Prefix::new(demo);
+    let duration = (demo.times.last().copied().unwrap_or(1.0) - demo.times[0]).max(1e-9);
+    let k_min = 1.0 / duration;
+    let min_len = 2usize;
+    let mut starts: Vec<usize> = std::iter::once(0)
+        .chain(candidates.iter().copied().filter(|&c| c >= min_len && c + min_len <= n))
+        .collect();
+    starts.dedup();
+    let penalty = ((n * d) as f64).ln() * settings.penalty_scale;
+    // Noise scale: first from the log's velocity noise, then twice from the residuals of
+    // the segmentation it gives (which also carry whatever the model misses).
+    let mut w: Vec<f64> = noise_sd.iter().map(|s| 1.0 / (s * s).max(1e-300)).collect();
+    let mut evidence = 1.0;
+    let mut rho = 0.0;
+    let mut var: Vec<f64> = noise_sd.iter().map(|s| s * s).collect();
+    let mut current = starts.clone();
+    for _ in 0..3 {
+        let model = Model { prefix: &prefix, w: w.clone(), k_min, evidence, penalty };
+        current = starts.clone();
+        merge_adjacent(&model, &mut current, n);
+        refine(&model, &mut current, n, min_len);
+        split(&model, &mut current, n, min_len);
+        merge_adjacent(&model, &mut current, n);
+        refine(&model, &mut current, n, min_len);
+        let (v, r) = residual_noise(demo, &prefix, &current, &model.w, k_min);
+        var = v.iter().map(|x| x.max(1e-18)).collect();
+        rho = r.clamp(0.0, 0.95);
+        w = var.iter().map(|v| 1.0 / v).collect();
+        evidence = (1.0 - rho) / (1.0 + rho);
+    }
+    let model = Model { prefix: &prefix, w, k_min, evidence, penalty };
+    let sums: Vec<Sums> =
+        (0..current.len()).map(|i| prefix.range(current[i], current.get(i + 1).copied().unwrap_or(n))).collect();
+    let fits: Vec<Fit> = sums.iter().map(|s| fit_single(s, &model.w, k_min)).collect();
+    let (labels, label_goals, bic) = group(&sums, &fits, &model, &settings.continuous);
+    Segmentation {
+        gains: fits.iter().map(|f| f.gain).collect(),
+        goals: fits.iter().map(|f| f.goal.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
+        starts: current,
+        labels,
+        label_goals: label_goals.iter().map(|g| g.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
+        noise: var.iter().map(|v| v.sqrt()).collect(),
+        autocorrelation: rho,
+        bic,
+    }
+}
+
+struct Group {
+    members: Vec<usize>,
+    /// Member sums, each shifted by whole turns on continuous joints to sit by the goal.
+    sums: Vec<Sums>,
+    rss: f64,
+    goal: Vec<f64>,
+}
+
+/// Sums of `b`'s members shifted by whole turns so that their goals sit by `a`'s.
+fn aligned(a: &Group, b: &Group, continuous: &[bool]) -> Vec<Sums> {
+    let tau = std::f64::consts::TAU;
+    b.sums
+        .iter()
+        .map(|s| {
+            let mut s = s.clone();
+            for (j, &c) in continuous.iter().enumerate() {
+                if c {
+                    let turns = ((a.goal[j] - b.goal[j]) / tau).round();
+                    if turns != 0.0 {
+                        s = s.shifted(j, turns * tau);
+                    }
+                }
+            }
+            s
+        })
+        .collect()
+}
+
+/// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
+/// lowers BIC most until no merge lowers it.
+fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
+    let s = sums.len();
+    let d = model.w.len() as f64;
+    let mut groups: Vec<Group> = (0..s)
+        .map(|i| Group { members: vec![i], sums: vec![sums[i].clone()], rss: fits[i].rss, goal: fits[i].goal.clone() })
+        .collect();
+    let total_rss = |gs: &[Group]| gs.iter().map(|g| g.rss).sum::<f64>();
+    let bic_of = |gs: &[Group]| model.evidence * 0.5 * total_rss(gs) + 0.5 * d * gs.len() as f64 * model.penalty;
+    let mut bic = vec![None; s];
+    if s > 0 {
+        bic[s - 1] = Some(bic_of(&groups));
+    }
+    // Only near pairs are tried (by goal distance in noise units), which keeps long
+    // demos with thousands of segments tractable.
+    const NEAREST: usize = 12;
+    let merged_fit = |a: &Group, b: &Group| -> (f64, Vec<f64>, Vec<Sums>) {
+        let mut all = a.sums.clone();
+        all.extend(aligned(a, b, continuous));
+        let refs: Vec<&Sums> = all.iter().collect();
+        let (rss, _, goal) = fit_shared(&refs, &model.w, model.k_min);
+        (rss, goal, all)
+    };
+    while groups.len() > 1 {
+        let mut best: Option<(usize, usize, f64)> = None;
+        for a in 0..groups.len() {
+            let mut near: Vec<(usize, f64)> = (0..groups.len())
+                .filter(|&b| b != a)
+                .map(|b| {
+                    let dist: f64 = (0..groups[a].goal.len())
+                        .map(|j| {
+                            let mut x = groups[a].goal[j] - groups[b].goal[j];
+                            if continuous.get(j) == Some(&true) {
+                                x -= (x / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+                            }
+                            model.w[j] * x * x
+                        })
+                        .sum();
+                    (b, dist)
+                })
+                .collect();
+            near.sort_by(|x, y| x.1.total_cmp(&y.1));
+            for &(b, _) in near.iter().take(NEAREST) {
+                let (rss, _, _) = merged_fit(&groups[a], &groups[b]);
+                let gain = model.evidence * 0.5 * (rss - groups[a].rss - groups[b].rss) - 0.5 * d * model.penalty;
+                if best.is_none_or(|(_, _, g)| gain < g) {
+                    best = Some((a, b, gain));
+                }
+            }
+        }
+        let Some((a, b, gain)) = best else { break };
+        if gain >= 0.0 {
+            break;
+        }
+        let (rss, goal, all) = merged_fit(&groups[a], &groups[b]);
+        let (lo, hi) = (a.min(b), a.max(b));
+        let gb = groups.remove(hi);
+        let ga = &mut groups[lo];
+        ga.members.extend(gb.members);
+        ga.sums = all;
+        ga.rss = rss;
+        ga.goal = goal;
+        bic[groups.len() - 1] = Some(bic_of(&groups));
+    }
+    // Labels by first appearance.
+    let mut of_segment = vec![0usize; s];
+    for (gi, g) in groups.iter().enumerate() {
+        for &m in &g.members {
+            of_segment[m] = gi;
+        }
+    }
+    let mut order: Vec<usize> = Vec::new();
+    for &g in &of_segment {
+        if !order.contains(&g) {
+            order.push(g);
+        }
+    }
+    let labels = of_segment.iter().map(|g| order.iter().position(|o| o == g).unwrap()).collect();
+    let goals = order.iter().map(|&g| groups[g].goal.clone()).collect();
+    (labels, goals, bic)
+}
