@@ -67,7 +67,7 @@ pub struct SegmentConfig {
 
 impl Default for SegmentConfig {
     fn default() -> Self {
-        SegmentConfig { method: SymbolMethod::Segments, candidate_fraction: 0.3, penalty_scale: 1.0 }
+        SegmentConfig { method: SymbolMethod::Segments, candidate_fraction: 0.3, penalty_scale: 0.5 }
     }
 }
 

@@ -26,16 +26,6 @@ impl Sums {
     fn zero(d: usize) -> Self {
         Sums { n: 0.0, t: vec![0.0; d], u: vec![0.0; d], tt: vec![0.0; d], ut: vec![0.0; d], uu: vec![0.0; d] }
     }
-    fn add(&mut self, o: &Sums) {
-        self.n += o.n;
-        for j in 0..self.t.len() {
-            self.t[j] += o.t[j];
-            self.u[j] += o.u[j];
-            self.tt[j] += o.tt[j];
-            self.ut[j] += o.ut[j];
-            self.uu[j] += o.uu[j];
-        }
-    }
     /// The same samples with joint `j`'s angle shifted by `c` (a turn of a continuous joint).
     fn shifted(&self, j: usize, c: f64) -> Sums {
         let mut s = self.clone();
@@ -267,6 +257,31 @@ fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
     *starts = out;
 }
 
+/// Replace three adjacent segments by the best two where BIC prefers it: removes a
+/// short segment that straddles a switch (one sample of each controller), which neither
+/// merging nor moving one switch can undo.
+fn prune(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
+    let d = model.w.len() as f64;
+    let mut i = 1;
+    while i + 1 < starts.len() {
+        let (a, m1, m2) = (starts[i - 1], starts[i], starts[i + 1]);
+        let b = starts.get(i + 2).copied().unwrap_or(n);
+        let three = model.rss(a, m1) + model.rss(m1, m2) + model.rss(m2, b);
+        let two = (a + min_len..=b.saturating_sub(min_len).max(a + min_len))
+            .filter(|&m| m < b)
+            .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
+            .min_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((m, rss)) = two {
+            if model.evidence * 0.5 * (rss - three) - 0.5 * (d + 1.0) * model.penalty < 0.0 {
+                starts[i] = m;
+                starts.remove(i + 1);
+                continue;
+            }
+        }
+        i += 1;
+    }
+}
+
 /// Move each switch to the sample where the controllers on either side fit best.
 fn refine(model: &Model, starts: &mut [usize], n: usize, min_len: usize) {
     for i in 1..starts.len() {
@@ -333,10 +348,17 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
         let model = Model { prefix: &prefix, w: w.clone(), k_min, evidence, penalty };
         current = starts.clone();
         merge_adjacent(&model, &mut current, n);
-        refine(&model, &mut current, n, min_len);
-        split(&model, &mut current, n, min_len);
-        merge_adjacent(&model, &mut current, n);
-        refine(&model, &mut current, n, min_len);
+        // Split, merge and move switches until nothing changes (a few rounds at most).
+        for _ in 0..6 {
+            let before = current.clone();
+            refine(&model, &mut current, n, min_len);
+            split(&model, &mut current, n, min_len);
+            merge_adjacent(&model, &mut current, n);
+            prune(&model, &mut current, n, min_len);
+            if current == before {
+                break;
+            }
+        }
         let (v, r) = residual_noise(demo, &prefix, &current, &model.w, k_min);
         var = v.iter().map(|x| x.max(1e-18)).collect();
         rho = r.clamp(0.0, 0.95);
@@ -386,6 +408,85 @@ fn aligned(a: &Group, b: &Group, continuous: &[bool]) -> Vec<Sums> {
             s
         })
         .collect()
+}
+
+fn shared_rss(members: &[usize], sums: &[Sums], model: &Model, continuous: &[bool], anchor: &[f64]) -> (f64, Vec<f64>, Vec<Sums>) {
+    let tau = std::f64::consts::TAU;
+    let all: Vec<Sums> = members
+        .iter()
+        .map(|&m| {
+            let mut s = sums[m].clone();
+            for (j, &c) in continuous.iter().enumerate() {
+                if c {
+                    let own = fit_single(&s, &model.w, model.k_min).goal[j];
+                    let turns = ((anchor[j] - own) / tau).round();
+                    if turns != 0.0 {
+                        s = s.shifted(j, turns * tau);
+                    }
+                }
+            }
+            s
+        })
+        .collect();
+    let refs: Vec<&Sums> = all.iter().collect();
+    let (rss, _, goal) = fit_shared(&refs, &model.w, model.k_min);
+    (rss, goal, all)
+}
+
+/// Greedy merging can put a segment in the wrong group early on; move single segments
+/// to the group (or a group of their own) that lowers BIC, until none moves.
+fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) {
+    let d = model.w.len() as f64;
+    for _ in 0..5 {
+        let mut moved = false;
+        for seg in 0..sums.len() {
+            let Some(from) = groups.iter().position(|g| g.members.contains(&seg)) else { continue };
+            if groups[from].members.len() < 2 {
+                continue;
+            }
+            let rest: Vec<usize> = groups[from].members.iter().copied().filter(|&m| m != seg).collect();
+            let (rest_rss, rest_goal, rest_sums) = shared_rss(&rest, sums, model, continuous, &groups[from].goal);
+            let leave = rest_rss - groups[from].rss;
+            // Alone: a new goal costs d parameters.
+            let mut best: (Option<usize>, f64) = (None, leave + fits[seg].rss + d * model.penalty / model.evidence);
+            for to in 0..groups.len() {
+                if to == from {
+                    continue;
+                }
+                let mut members = groups[to].members.clone();
+                members.push(seg);
+                let (rss, _, _) = shared_rss(&members, sums, model, continuous, &groups[to].goal);
+                let change = leave + rss - groups[to].rss;
+                if change < best.1 {
+                    best = (Some(to), change);
+                }
+            }
+            if best.1 < -1e-9 {
+                groups[from].members = rest;
+                groups[from].rss = rest_rss;
+                groups[from].goal = rest_goal;
+                groups[from].sums = rest_sums;
+                match best.0 {
+                    Some(to) => {
+                        let mut members = groups[to].members.clone();
+                        members.push(seg);
+                        let (rss, goal, all) = shared_rss(&members, sums, model, continuous, &groups[to].goal);
+                        groups[to] = Group { members, sums: all, rss, goal };
+                    }
+                    None => groups.push(Group {
+                        members: vec![seg],
+                        sums: vec![sums[seg].clone()],
+                        rss: fits[seg].rss,
+                        goal: fits[seg].goal.clone(),
+                    }),
+                }
+                moved = true;
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
 }
 
 /// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
@@ -453,6 +554,7 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
         ga.goal = goal;
         bic[groups.len() - 1] = Some(bic_of(&groups));
     }
+    reassign(&mut groups, sums, fits, model, continuous);
     // Labels by first appearance.
     let mut of_segment = vec![0usize; s];
     for (gi, g) in groups.iter().enumerate() {
