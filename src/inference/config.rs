@@ -19,6 +19,9 @@ pub struct Config {
     pub particles: usize,
     /// p: probability that a particle switches controller at a step.
     pub switch_probability: f64,
+    /// A switching particle draws a new gain as well as a new goal (the paper's model);
+    /// false keeps its gain.
+    pub switch_redraws_gain: bool,
     /// Q_θ: goal jitter standard deviation per step, as a fraction of each joint's range
     /// of motion in the demonstration.
     pub goal_jitter: f64,
@@ -119,6 +122,7 @@ impl Default for Config {
         Config {
             particles: 1000,
             switch_probability: 0.05,
+            switch_redraws_gain: true,
             goal_jitter: 0.002,
             gain_jitter: 0.01,
             control_noise: vec![],
@@ -261,7 +265,7 @@ fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return 0.0;
     }
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
 }
 

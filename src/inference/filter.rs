@@ -69,6 +69,8 @@ pub struct Filter {
     simd: bool,
     /// Sum of the unnormalised weights in `logw` after a step.
     weight_sum: f64,
+    /// Steps at which no particle could be weighed (non-finite likelihood everywhere).
+    unweighable: Vec<usize>,
     half_inv_var: Vec<f64>,
     log_norm: f64,
 }
@@ -120,6 +122,7 @@ impl Filter {
             ones: vec![1.0; n],
             simd: true,
             weight_sum: 0.0,
+            unweighable: Vec::new(),
             half_inv_var,
             log_norm,
         }
@@ -146,6 +149,10 @@ impl Filter {
     }
     pub fn reports(&self) -> &[StepReport] {
         &self.reports
+    }
+    /// Steps run so far at which no particle gave the observation a finite likelihood.
+    pub fn unweighable_steps(&self) -> &[usize] {
+        &self.unweighable
     }
     /// Goal of particle `k` after the last resampling.
     pub fn particle_goal(&self, k: usize) -> Vec<f64> {
@@ -258,6 +265,12 @@ impl Filter {
                 for j in 0..d {
                     state.goals[j * n + k] = self.goal_row[j];
                 }
+                // A new controller brings its own gain (paper: the gain is redrawn at a
+                // switch), log-uniform over the derived range.
+                if self.cfg.switch_redraws_gain {
+                    let (lo, hi) = self.scales.gain_range;
+                    state.gains[k] = state.rng.gen_range(lo.ln()..=hi.ln()).exp();
+                }
                 next_switch += 1;
             }
             // Reflect at zero: a gain is a rate and stays positive.
@@ -283,6 +296,14 @@ impl Filter {
             }
         }
         let switched = self.switching.len();
+        // No particle gives the observation a finite likelihood (an absurd value in the
+        // log): the step carries no information, so every particle keeps equal weight.
+        let unweighable = !max.is_finite();
+        if unweighable {
+            self.logw.fill(0.0);
+            max = 0.0;
+            self.unweighable.push(t);
+        }
 
         // Unnormalised weights and their sums; resampling works with these.
         let table = exp2_table();
@@ -292,7 +313,8 @@ impl Filter {
         let w = &self.logw;
         let sum = dot(w, &self.ones[..n]);
         let sum_sq = dot(w, w);
-        let log_likelihood = max + sum.ln() - (n as f64).ln() + self.log_norm;
+        let log_likelihood =
+            if unweighable { f64::NEG_INFINITY } else { max + sum.ln() - (n as f64).ln() + self.log_norm };
         self.weight_sum = sum;
         let map = Controller {
             goal: (0..d).map(|j| state.goals[j * n + map_k]).collect(),
@@ -380,6 +402,7 @@ impl Filter {
                 .expect("the initial checkpoint is at t = 0")
                 .clone();
             self.reports.truncate(cp.t);
+            self.unweighable.retain(|&s| s < cp.t);
             self.state = cp;
         }
         while self.state.t < t {

@@ -245,7 +245,7 @@ mod tests {
         assert!((var - 1.0).abs() < 0.005, "{var}");
         assert!((kurt - 3.0).abs() < 0.03, "{kurt}");
         // Kolmogorov–Smirnov distance to the normal CDF; the 1% critical value is 1.63/sqrt(n).
-        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v.sort_by(|a, b| a.total_cmp(b));
         let d = v
             .iter()
             .enumerate()

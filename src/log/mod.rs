@@ -239,7 +239,7 @@ impl Demo {
         if d.is_empty() {
             return 1.0;
         }
-        d.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        d.sort_by(|a, b| a.total_cmp(b));
         d[d.len() / 2]
     }
 }
@@ -377,7 +377,7 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
         Ok(())
     })?;
 
-    let mut notes = Vec::new();
+    let mut notes: Vec<String> = Vec::new();
     let robot = if let Some(urdf) = &opts.urdf {
         notes.push(format!("robot model from {}", urdf.display()));
         RobotModel::from_urdf_file(urdf, opts.chain.as_ref())?
@@ -395,9 +395,30 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
     if raw.is_empty() {
         bail!("the joint channel {joints_topic} has no messages");
     }
-    // Time order; the first message of a stamp wins.
+    // Time order; the first message of a stamp wins. Say what that changed.
+    let mut latest = 0u64;
+    let mut backwards = 0usize;
+    for r in &raw {
+        if r.stamp_ns < latest {
+            backwards += 1;
+        }
+        latest = latest.max(r.stamp_ns);
+    }
     raw.sort_by_key(|r| (r.stamp_ns, r.log_ns));
+    let before = raw.len();
     raw.dedup_by_key(|r| r.stamp_ns);
+    let duplicates = before - raw.len();
+    let mut notes = notes;
+    if backwards > 0 {
+        notes.push(format!(
+            "{backwards} of {before} joint messages on {joints_topic} had a stamp earlier than one before them; samples were put in time order"
+        ));
+    }
+    if duplicates > 0 {
+        notes.push(format!(
+            "{duplicates} of {before} joint messages on {joints_topic} repeated an earlier stamp and were dropped (the first of each stamp is kept)"
+        ));
+    }
 
     let mut index_cache: Option<(Vec<String>, Vec<Option<usize>>)> = None;
     let mut positions = Vec::with_capacity(raw.len() * dof);
@@ -451,18 +472,20 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
     }
     let start_ns = stamps[0];
     let times: Vec<f64> = stamps.iter().map(|s| (s - start_ns) as f64 * 1e-9).collect();
-    let (velocities, velocity_source) = if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
+    let (mut velocities, velocity_source) = if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
         (msg_velocities, VelocitySource::Message)
     } else {
         notes.push("velocities: time-aware finite differences of positions (messages carry none)".into());
         (finite_differences(&times, &positions, dof), VelocitySource::FiniteDifference)
     };
+    let mut positions = positions;
+    repair_glitches(&mut positions, &mut velocities, &times, &joint_names, &joints_topic, &mut notes);
 
     // Images on the joint clock.
     for f in frames.iter_mut() {
         f.time = (f.stamp_ns as f64 - start_ns as f64) * 1e-9;
     }
-    frames.sort_by(|a, b| a.time.partial_cmp(&b.time).unwrap());
+    frames.sort_by(|a, b| a.time.total_cmp(&b.time));
     if image_stride > 1 {
         notes.push(format!("images: kept every {image_stride}th to stay within the memory budget"));
     }
@@ -516,6 +539,73 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
         scene,
         notes,
     })
+}
+
+/// A value this many times the joint's spread away from its median is a glitch (a bit
+/// flip, an uninitialised field), not motion.
+const GLITCH_FACTOR: f64 = 1e3;
+
+/// Replace glitched samples (positions or velocities absurdly far from the rest of the
+/// joint's values) so that one bad number cannot wreck the run: a position takes the
+/// previous good one, a velocity the finite difference of the positions around it. Each
+/// repair is reported with the samples it touched.
+fn repair_glitches(
+    positions: &mut [f64],
+    velocities: &mut [f64],
+    times: &[f64],
+    joint_names: &[String],
+    topic: &str,
+    notes: &mut Vec<String>,
+) {
+    let dof = joint_names.len();
+    let n = times.len();
+    if n < 3 || dof == 0 {
+        return;
+    }
+    let spread = |data: &[f64], j: usize| -> (f64, f64) {
+        let mut v: Vec<f64> = (0..n).map(|t| data[t * dof + j]).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        // The range without the few most extreme samples: a glitch is a handful of
+        // samples, motion is many (a joint that moves in 1% of a long log keeps its range).
+        let k = 10.min(n / 20);
+        let median = v[n / 2];
+        (median, (v[n - 1 - k] - v[k]).max((1.0 + median.abs()) * 1e-6))
+    };
+    let mut report = |what: &str, data: &mut [f64], fix: &dyn Fn(&[f64], usize, usize) -> f64| {
+        let mut bad: Vec<(usize, usize)> = Vec::new();
+        for j in 0..dof {
+            let (median, s) = spread(data, j);
+            for t in 0..n {
+                if (data[t * dof + j] - median).abs() > GLITCH_FACTOR * s {
+                    bad.push((t, j));
+                }
+            }
+        }
+        if bad.is_empty() {
+            return;
+        }
+        for &(t, j) in &bad {
+            data[t * dof + j] = fix(data, t, j);
+        }
+        let shown: Vec<String> = bad
+            .iter()
+            .take(5)
+            .map(|&(t, j)| format!("sample {t} ({})", joint_names[j]))
+            .collect();
+        notes.push(format!(
+            "warning: {} {what} value(s) on {topic} were more than {GLITCH_FACTOR:.0}x the joint's spread from its median and were replaced: {}{}",
+            bad.len(),
+            shown.join(", "),
+            if bad.len() > 5 { ", ..." } else { "" }
+        ));
+    };
+    report("position", positions, &|d, t, j| if t > 0 { d[(t - 1) * dof + j] } else { d[dof + j] });
+    let pos = positions.to_vec();
+    report("velocity", velocities, &|_, t, j| {
+        let (a, b) = (t.saturating_sub(1), (t + 1).min(n - 1));
+        let dt = times[b] - times[a];
+        if dt > 0.0 { (pos[b * dof + j] - pos[a * dof + j]) / dt } else { 0.0 }
+    });
 }
 
 /// Central differences over uneven time steps; one-sided at the ends.

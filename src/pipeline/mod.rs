@@ -23,7 +23,7 @@ pub struct NeffStats {
 impl NeffStats {
     pub fn of(reports: &[StepReport]) -> Self {
         let mut v: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
-        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v.sort_by(|a, b| a.total_cmp(b));
         let q = |f: f64| -> f64 {
             if v.is_empty() {
                 return f64::NAN;
@@ -74,6 +74,41 @@ pub fn make_prior(name: &str, scales: &DerivedScales) -> Result<Box<dyn GoalPrio
     }
 }
 
+/// What the user must be told when the model does not explain the log.
+fn fit_warnings(reports: &[StepReport], unweighable: &[usize], symbols: &Symbols, particles: usize) -> Vec<String> {
+    let mut w = Vec::new();
+    let n = reports.len().max(1);
+    if !unweighable.is_empty() {
+        w.push(format!(
+            "{} step(s) could not be weighed: no controller gives the observed velocity a finite likelihood (first at sample {}); check those samples' values",
+            unweighable.len(),
+            unweighable[0]
+        ));
+    }
+    // A cloud with the weight of one or two particles has lost track of the controller.
+    let collapsed = reports.iter().filter(|r| r.n_eff < 2.0).count();
+    if collapsed * 2 > n {
+        w.push(format!(
+            "the switching-controller model explains this log poorly: N_eff fell below 2 (of N = {particles}) in {:.0}% of steps. \
+             Is the motion goal-directed (reach, pause, reach again)? Check that the modelled joints are the arm's (--chain, --topic joints=...), \
+             or raise control_noise_scale (--set control_noise_scale=10) if the velocities are noisier than their second differences suggest",
+            100.0 * collapsed as f64 / n as f64
+        ));
+    }
+    if let Some(seg) = &symbols.segmentation {
+        if seg.r_squared < 0.5 {
+            w.push(format!(
+                "proportional controllers explain only {:.0}% of the velocity's variance: the program below describes this log loosely",
+                100.0 * seg.r_squared
+            ));
+        }
+    }
+    if symbols.trace.is_empty() {
+        w.push("no controller was found, so the program is empty: the log may be too short or hold no motion".into());
+    }
+    w
+}
+
 /// Derive the log's scales once, build the named prior from them, and run every stage.
 pub fn run(
     demo: Arc<Demo>,
@@ -94,6 +129,7 @@ pub fn run(
     let t1 = Instant::now();
     let symbols = symbols::extract(&reports, &demo, filter.scales(), cfg, seed)?;
     let symbols_s = t1.elapsed().as_secs_f64();
+    let warnings = fit_warnings(&reports, filter.unweighable_steps(), &symbols, cfg.particles);
     let t2 = Instant::now();
     let program = induce(&symbols.trace);
     let induce_s = t2.elapsed().as_secs_f64();
@@ -112,7 +148,7 @@ pub fn run(
         program,
         score,
         timings: Timings { filter_s, symbols_s, induce_s },
-        warnings: vec![],
+        warnings,
         reports,
     })
 }

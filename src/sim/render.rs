@@ -133,7 +133,7 @@ pub fn render_scene(robot: &RobotModel, scene: &Scene, q: &[f64]) -> Vec<u8> {
     let eye = cam.optical_in_base.translation.vector;
     let mut order: Vec<usize> = (0..scene.objects.len()).collect();
     let dist = |i: usize| (Vector3::from(scene.objects[i].position) - eye).norm();
-    order.sort_by(|&a, &b| dist(b).partial_cmp(&dist(a)).unwrap());
+    order.sort_by(|&a, &b| dist(b).total_cmp(&dist(a)));
     for i in order {
         let o = &scene.objects[i];
         let centre = Vector3::from(o.position);

@@ -182,6 +182,9 @@ pub struct Segmentation {
     pub noise: Vec<f64>,
     /// Residual autocorrelation at lag 1 and the evidence factor it implies.
     pub autocorrelation: f64,
+    /// Share of the velocity's variance (noise-weighted) that the segment controllers
+    /// explain.
+    pub r_squared: f64,
     /// BIC of the grouping for K = number of segments down to 1 (index K − 1), where
     /// computed.
     pub bic: Vec<Option<f64>>,
@@ -370,6 +373,10 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
         (0..current.len()).map(|i| prefix.range(current[i], current.get(i + 1).copied().unwrap_or(n))).collect();
     let fits: Vec<Fit> = sums.iter().map(|s| fit_single(s, &model.w, k_min)).collect();
     let (labels, label_goals, bic) = group(&sums, &fits, &model, &settings.continuous);
+    let all = prefix.range(0, n);
+    let tss: f64 = (0..d).map(|j| model.w[j] * (all.uu[j] - all.u[j] * all.u[j] / n.max(1) as f64)).sum();
+    let rss: f64 = fits.iter().map(|f| f.rss).sum();
+    let r_squared = if tss > 0.0 { (1.0 - rss / tss).clamp(0.0, 1.0) } else { 0.0 };
     Segmentation {
         gains: fits.iter().map(|f| f.gain).collect(),
         goals: fits.iter().map(|f| f.goal.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
@@ -378,6 +385,7 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
         label_goals: label_goals.iter().map(|g| g.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
         noise: var.iter().map(|v| v.sqrt()).collect(),
         autocorrelation: rho,
+        r_squared,
         bic,
     }
 }
