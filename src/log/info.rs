@@ -39,7 +39,12 @@ pub struct LogInfo {
 }
 
 pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
-    let cat = mcap_scan::scan(path, |_| false, |_, _, _| Ok(()))
+    describe_log(&mcap_scan::LogData::open(path)?, path, opts)
+}
+
+/// Describe a log whose files are already open (or in memory).
+pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
+    let cat = mcap_scan::scan(log, |_| false, |_, _, _| Ok(()))
         .map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
     let roles = assign_roles(&cat, &opts.topics)?;
     let role_of = |topic: &str| roles.iter().find(|(_, t)| t.as_str() == topic).map(|(r, _)| *r);
@@ -63,7 +68,7 @@ pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
     if let Some(topic) = roles.get(&Role::Joints) {
         let wanted = [Some(topic.clone()), roles.get(&Role::RobotDescription).cloned()];
         let res = mcap_scan::scan(
-            path,
+            log,
             |m| wanted.contains(&Some(m.topic.clone())),
             |m, _, data| {
                 if &m.topic == topic && joints_found.is_empty() {

@@ -122,29 +122,129 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// The bytes of a log's files: memory maps, or bytes already in memory.
+pub struct LogData {
+    pub files: Vec<(PathBuf, Bytes)>,
+}
+
+pub enum Bytes {
+    Map(memmap2::Mmap),
+    Owned(Vec<u8>),
+}
+
+impl std::ops::Deref for Bytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Bytes::Map(m) => m,
+            Bytes::Owned(v) => v,
+        }
+    }
+}
+
+impl LogData {
+    /// Map the MCAP file, or every file of a rosbag2 folder.
+    pub fn open(path: &Path) -> Result<Self> {
+        let files = log_files(path)?;
+        let files = files.into_iter().map(|f| map_file(&f).map(|m| (f, Bytes::Map(m)))).collect::<Result<_>>()?;
+        Ok(LogData { files })
+    }
+
+    /// One MCAP file already in memory, known by `name` in messages.
+    pub fn from_bytes(name: &Path, bytes: Vec<u8>) -> Result<Self> {
+        check_magic(name, &bytes)?;
+        Ok(LogData { files: vec![(name.to_path_buf(), Bytes::Owned(bytes))] })
+    }
+}
+
+fn check_magic(path: &Path, data: &[u8]) -> Result<()> {
+    if data.len() < 8 || &data[..8] != mcap::MAGIC {
+        bail!("{} is not an MCAP file (it does not start with the MCAP magic bytes)", path.display());
+    }
+    Ok(())
+}
+
 fn map_file(path: &Path) -> Result<memmap2::Mmap> {
     let file = std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     // Safety: the map is read-only and Funnel never writes logs it is reading.
     let map = unsafe { memmap2::Mmap::map(&file) }
         .with_context(|| format!("cannot map {}", path.display()))?;
-    if map.len() < 8 || &map[..8] != mcap::MAGIC {
-        bail!("{} is not an MCAP file (it does not start with the MCAP magic bytes)", path.display());
-    }
+    check_magic(path, &map)?;
     Ok(map)
+}
+
+/// The most a chunk may declare as its uncompressed size, whatever the file's size: a
+/// damaged size field must never reach the decompressor, which allocates it up front
+/// (an allocation failure aborts the process; it cannot be caught).
+pub const MAX_CHUNK_BYTES: usize = 4 << 30;
+
+/// Records of one memory-mapped MCAP file in file order, chunks unpacked, chunk CRCs
+/// checked, and every declared length (chunk sizes included) checked against a limit
+/// before anything is allocated for it; errors say where in the file they arose.
+pub struct Records<'a> {
+    data: &'a [u8],
+    offset: usize,
+    reader: mcap::sans_io::LinearReader,
+    limit: usize,
+}
+
+impl<'a> Records<'a> {
+    pub fn new(data: &'a [u8]) -> Self {
+        // A chunk can expand beyond the file (compression), but not without bound.
+        let limit = data.len().saturating_mul(64).clamp(64 << 20, MAX_CHUNK_BYTES);
+        let reader = mcap::sans_io::LinearReader::new_with_options(
+            mcap::sans_io::LinearReaderOptions::default()
+                .with_record_length_limit(limit)
+                .with_validate_chunk_crcs(true),
+        );
+        Records { data, offset: 0, reader, limit }
+    }
+
+    pub fn next_record(&mut self) -> Result<Option<Record<'static>>> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.data.len() - self.offset);
+                    self.reader.insert(len).copy_from_slice(&self.data[self.offset..self.offset + len]);
+                    self.reader.notify_read(len);
+                    self.offset += len;
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    return match mcap::parse_record(opcode, data) {
+                        Ok(r) => Ok(Some(r.into_owned())),
+                        Err(e) => Err(self.damaged(e)),
+                    };
+                }
+                Err(e) => return Err(self.damaged(e)),
+            }
+        }
+        Ok(None)
+    }
+
+    fn damaged(&self, e: mcap::McapError) -> anyhow::Error {
+        match e {
+            mcap::McapError::ChunkTooLarge(n) => anyhow!(
+                "damaged MCAP data before byte {}: a record or chunk declares {n} bytes, more than this file can hold \
+                 (limit {} bytes)",
+                self.offset,
+                self.limit
+            ),
+            e => anyhow!("damaged or truncated MCAP data before byte {} of {}: {e}", self.offset, self.data.len()),
+        }
+    }
 }
 
 /// Scan every file of a log, calling `on_message` for each message (in file order) with
 /// its channel. `want` is asked once per channel whether its messages are needed, so that
 /// unneeded payloads are never handed out.
 pub fn scan(
-    path: &Path,
+    log: &LogData,
     mut want: impl FnMut(&ChannelMeta) -> bool,
     mut on_message: impl FnMut(&ChannelMeta, &MessageHeader, &[u8]) -> Result<()>,
 ) -> Result<Catalogue> {
-    let files = log_files(path)?;
-    let mut cat = Catalogue { files: files.clone(), ..Default::default() };
-    for (file_index, file) in files.iter().enumerate() {
-        scan_file(file, file_index, &mut cat, &mut want, &mut on_message)
+    let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
+    for (file_index, (file, data)) in log.files.iter().enumerate() {
+        scan_file(data, file_index, &mut cat, &mut want, &mut on_message)
             .with_context(|| format!("reading {}", file.display()))?;
     }
     Ok(cat)
@@ -153,11 +253,9 @@ pub fn scan(
 /// The catalogue from the files' summary sections alone, without reading the data: the
 /// channels and message counts that choosing roles needs. `None` when a file has no
 /// summary with statistics (or one the reader rejects); then scan instead.
-pub fn catalogue_from_summaries(path: &Path) -> Result<Option<Catalogue>> {
-    let files = log_files(path)?;
-    let mut cat = Catalogue { files: files.clone(), ..Default::default() };
-    for (file_index, file) in files.iter().enumerate() {
-        let map = map_file(file)?;
+pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
+    let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
+    for (file_index, (_, map)) in log.files.iter().enumerate() {
         let summary = match mcap::Summary::read(&map) {
             Ok(Some(s)) => s,
             _ => return Ok(None),
@@ -192,25 +290,19 @@ pub fn catalogue_from_summaries(path: &Path) -> Result<Option<Catalogue>> {
 }
 
 fn scan_file(
-    file: &Path,
+    map: &[u8],
     file_index: usize,
     cat: &mut Catalogue,
     want: &mut impl FnMut(&ChannelMeta) -> bool,
     on_message: &mut impl FnMut(&ChannelMeta, &MessageHeader, &[u8]) -> Result<()>,
 ) -> Result<()> {
-    let map = map_file(file)?;
-    let reader = mcap::read::ChunkFlattener::new_with_options(
-        &map,
-        enumset::enum_set!(mcap::read::Options::ValidateChunkCrcs),
-    )
-    .map_err(|e| anyhow!("{e}"))?;
+    let mut records = Records::new(map);
     let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
     let mut raw_channels: HashMap<u16, mcap::records::Channel> = HashMap::new();
     // Resolved lazily: a channel's schema may only be found later (in the summary).
     let mut channels: HashMap<u16, (ChannelMeta, bool)> = HashMap::new();
     let mut seen_attachment_offsets = 0u64;
-    for record in reader {
-        let record = record.map_err(|e| anyhow!("damaged or truncated MCAP data: {e}"))?;
+    while let Some(record) = records.next_record()? {
         match record {
             Record::Header(h) => {
                 cat.profile = h.profile;

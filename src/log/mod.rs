@@ -7,7 +7,7 @@ pub mod mcap_scan;
 pub mod ros;
 
 pub use image::Frame;
-pub use info::{describe, LogInfo};
+pub use info::{describe, describe_log, LogInfo};
 
 use crate::robot::{CameraModel, ChainSpec, RobotModel};
 use crate::truth::TruthSample;
@@ -262,15 +262,49 @@ fn stamp_or_log(h: &ros::Header, log_time: u64) -> u64 {
 }
 
 pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
-    load_inner(path, opts).with_context(|| format!("cannot load demonstration {}", path.display()))
+    mcap_scan::LogData::open(path)
+        .and_then(|log| load_inner(&log, path, opts))
+        .with_context(|| format!("cannot load demonstration {}", path.display()))
 }
 
-fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
+/// Load a demonstration from one MCAP file's bytes (`name` is used in messages).
+pub fn load_demo_bytes(name: &Path, bytes: Vec<u8>, opts: &LoadOptions) -> Result<Demo> {
+    mcap_scan::LogData::from_bytes(name, bytes)
+        .and_then(|log| load_inner(&log, name, opts))
+        .with_context(|| format!("cannot load demonstration {}", name.display()))
+}
+
+/// Everything Funnel does with an untrusted file's bytes: describe it, load it, and
+/// decode every message as each ROS 2 type it knows. For fuzzing and damage tests:
+/// whatever the bytes, this returns (errors are expected) and never panics.
+pub fn exercise(bytes: &[u8]) {
+    let name = Path::new("input.mcap");
+    if let Ok(log) = mcap_scan::LogData::from_bytes(name, bytes.to_vec()) {
+        let _ = describe_log(&log, name, &LoadOptions::default());
+        let _ = mcap_scan::scan(&log, |_| true, |_, _, data| {
+            let _ = ros::decode::<ros::JointState>(data, ros::JOINT_STATE);
+            let _ = ros::decode::<ros::Image>(data, ros::IMAGE);
+            let _ = ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE);
+            let _ = ros::decode::<ros::CameraInfo>(data, ros::CAMERA_INFO);
+            let _ = ros::decode::<ros::TFMessage>(data, ros::TF_MESSAGE);
+            let _ = ros::decode::<ros::RosString>(data, ros::STRING);
+            Ok(())
+        });
+    }
+    let _ = load_demo_bytes(name, bytes.to_vec(), &LoadOptions::default());
+    // CDR payloads on their own, as a message's data would arrive.
+    let _ = ros::decode::<ros::JointState>(bytes, ros::JOINT_STATE);
+    let _ = ros::decode::<ros::Image>(bytes, ros::IMAGE);
+    let _ = ros::decode::<ros::CameraInfo>(bytes, ros::CAMERA_INFO);
+    let _ = ros::decode::<ros::TFMessage>(bytes, ros::TF_MESSAGE);
+}
+
+fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Result<Demo> {
     // What is in the log: from the summaries when every file has one, else a first pass
     // that decodes no payload.
-    let cat = match mcap_scan::catalogue_from_summaries(path)? {
+    let cat = match mcap_scan::catalogue_from_summaries(log)? {
         Some(cat) => cat,
-        None => mcap_scan::scan(path, |_| false, |_, _, _| Ok(()))?,
+        None => mcap_scan::scan(log, |_| false, |_, _, _| Ok(()))?,
     };
     let roles = assign_roles(&cat, &opts.topics)?;
     let joints_topic = roles.get(&Role::Joints).cloned().ok_or_else(|| {
@@ -305,7 +339,7 @@ fn load_inner(path: &Path, opts: &LoadOptions) -> Result<Demo> {
         Some(_) => true,
         None => false,
     };
-    mcap_scan::scan(path, want, |meta, header, data| {
+    mcap_scan::scan(log, want, |meta, header, data| {
         let role = topic_role[&meta.topic];
         let ty = ros::normalise_type_name(&meta.schema_name);
         match role {

@@ -131,7 +131,15 @@ pub fn decode<T: DeserializeOwned>(data: &[u8], type_name: &str) -> Result<T, St
             data[0], data[1]
         ));
     }
-    cdr::deserialize::<T>(data).map_err(|e| format!("{type_name}: CDR does not decode: {e}"))
+    // cdr-encoding checks every declared length against the bytes that remain before
+    // taking it; the `cdr` crate allocates a declared length first (up to 4 GiB).
+    let body = &data[4..];
+    let decoded = if data[1] == 1 {
+        cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(body)
+    } else {
+        cdr_encoding::from_bytes::<T, byteorder::BigEndian>(body)
+    };
+    decoded.map(|(m, _)| m).map_err(|e| format!("{type_name}: CDR does not decode: {e}"))
 }
 
 /// Encode little-endian CDR, as rosbag2 records it.
