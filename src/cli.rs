@@ -287,6 +287,10 @@ pub struct LoadArgs {
     /// (default: from /tf_static).
     #[arg(long, value_name = "POSE")]
     camera_pose: Option<String>,
+    /// Ground truth from this JSON file (default: LOG.truth.json beside the log, when the
+    /// log has no ground-truth channel).
+    #[arg(long, value_name = "FILE")]
+    truth: Option<PathBuf>,
 }
 
 impl LoadArgs {
@@ -296,6 +300,7 @@ impl LoadArgs {
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,
             camera_pose: self.camera_pose.as_deref().map(log::parse_pose).transpose()?,
+            truth: self.truth.clone(),
             ..Default::default()
         })
     }

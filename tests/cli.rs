@@ -8,7 +8,7 @@ fn funnel() -> Command {
 
 #[test]
 fn every_command_has_help() {
-    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["info"], vec!["run"], vec!["induce"], vec!["config"]] {
+    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["induce"], vec!["config"]] {
         let mut a = args.clone();
         a.push("--help");
         let out = funnel().args(&a).output().unwrap();
@@ -81,4 +81,32 @@ fn simulate_info_run_and_induce_end_to_end() {
     let out = funnel().args(["run", "--config"]).arg(&bad).arg(&log).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("particles"));
+}
+
+#[test]
+fn eval_prints_rows_and_breakdowns_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = dir.path().join("suite");
+    let out = funnel().args(["simulate", "suite", "--split", "heldout", "--count", "3", "--out"]).arg(&suite).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel().args(["eval", "--particles", "100"]).arg(&suite).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(text.lines().filter(|l| l.contains(".mcap")).count(), 3, "{text}");
+    for group in ["all ", "rate ", "noise "] {
+        assert!(text.lines().any(|l| l.starts_with(group)), "{group}: {text}");
+    }
+    let out = funnel().args(["eval", "--json", "--particles", "100", "--jobs", "1"]).arg(&suite).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), 3);
+    assert_eq!(v["total"]["demos"], 3);
+    // A log without ground truth is skipped with the reason; with nothing left, exit 1.
+    let bare = dir.path().join("bare.mcap");
+    std::fs::write(&bare, b"not an mcap").unwrap();
+    let out = funnel().arg("eval").arg(&bare).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bare.mcap"));
+    // Bad simulator settings name the flag.
+    let out = funnel().args(["simulate", "inspection", "--goals", "12", "--out"]).arg(dir.path().join("x.mcap")).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--goals"));
 }
