@@ -159,7 +159,7 @@ fn real_ros2_samples_read_correctly() {
     // TFMessage and CompressedImage decode through the same message layer.
     use funnel::log::{mcap_scan, ros, Frame};
     let (mut frames, mut transforms) = (0, 0);
-    mcap_scan::scan(&mcap_scan::LogData::open(&dir.join("tf_cimg.mcap")).unwrap(), |_| true, |m, h, data| {
+    mcap_scan::scan(&mcap_scan::LogData::open(&dir.join("tf_cimg.mcap")).unwrap(), |_| true, |m, h, data, _| {
         if m.schema_name.ends_with("CompressedImage") {
             let msg: ros::CompressedImage = ros::decode(data, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
             assert_eq!(msg.format, "jpeg");

@@ -85,7 +85,8 @@ fn a_chunk_declaring_an_absurd_size_is_reported_by_offset() {
     std::fs::write(&path, &bytes).unwrap();
     let e = format!("{:#}", load_demo(&path, &LoadOptions::default()).unwrap_err());
     // Reaching here at all means no allocation of the declared 9e18 bytes was tried.
-    assert!(e.contains("huge-chunk.mcap") && e.contains("damaged") && e.contains("before byte"), "{e}");
+    let expected = format!("damaged chunk at byte {at}: it declares 9223372036854775808 bytes uncompressed");
+    assert!(e.contains("huge-chunk.mcap") && e.contains(&expected), "{e}");
     let e = format!("{:#}", funnel::log::describe(&path, &LoadOptions::default()).unwrap_err());
-    assert!(e.contains("before byte"), "{e}");
+    assert!(e.contains(&expected), "{e}");
 }

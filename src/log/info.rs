@@ -44,7 +44,7 @@ pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
 
 /// Describe a log whose files are already open (or in memory).
 pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
-    let cat = mcap_scan::scan(log, |_| false, |_, _, _| Ok(()))
+    let cat = mcap_scan::scan(log, |_| false, |_, _, _, _| Ok(()))
         .map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
     let roles = assign_roles(&cat, &opts.topics)?;
     let role_of = |topic: &str| roles.iter().find(|(_, t)| t.as_str() == topic).map(|(r, _)| *r);
@@ -70,7 +70,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         let res = mcap_scan::scan(
             log,
             |m| wanted.contains(&Some(m.topic.clone())),
-            |m, _, data| {
+            |m, _, data, _| {
                 if &m.topic == topic && joints_found.is_empty() {
                     let js: ros::JointState = ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
                     joints_found = js.name;

@@ -2,8 +2,9 @@
 //! (unchunked, no summary, summaries that omit schemas), reads chunks one at a time from
 //! a memory map so memory stays bounded, and checks chunk CRCs.
 
+use super::mcap_records::{self, Location, Rec};
 use anyhow::{anyhow, bail, Context, Result};
-use mcap::records::{MessageHeader, Record};
+use mcap::records::MessageHeader;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
@@ -16,20 +17,6 @@ pub struct ChannelMeta {
     pub schema_name: String,
     pub schema_encoding: String,
     pub schema_data: Vec<u8>,
-}
-
-impl ChannelMeta {
-    fn new(ch: &mcap::records::Channel, schema_name: String, schema_encoding: String, schema_data: Vec<u8>) -> Self {
-        ChannelMeta {
-            id: ch.id,
-            topic: ch.topic.clone(),
-            message_encoding: ch.message_encoding.clone(),
-            schema_id: ch.schema_id,
-            schema_name,
-            schema_encoding,
-            schema_data,
-        }
-    }
 }
 
 /// Per-topic statistics gathered while scanning.
@@ -132,6 +119,23 @@ pub enum Bytes {
     Owned(Vec<u8>),
 }
 
+impl Bytes {
+    /// Let the pages of `range` go from memory (they are read again from the file if
+    /// touched); nothing for bytes owned in memory.
+    pub fn release(&self, range: std::ops::Range<usize>) {
+        if let Bytes::Map(m) = self {
+            let page = 4096;
+            let start = range.start / page * page;
+            let len = range.end.saturating_sub(start) / page * page;
+            if len > 0 {
+                // SAFETY: a private read-only file mapping; dropped pages are reloaded from
+                // the file on the next access, and Funnel never writes a log it reads.
+                let _ = unsafe { m.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, len) };
+            }
+        }
+    }
+}
+
 impl std::ops::Deref for Bytes {
     type Target = [u8];
     fn deref(&self) -> &[u8] {
@@ -173,74 +177,13 @@ fn map_file(path: &Path) -> Result<memmap2::Mmap> {
     Ok(map)
 }
 
-/// The most a chunk may declare as its uncompressed size, whatever the file's size: a
-/// damaged size field must never reach the decompressor, which allocates it up front
-/// (an allocation failure aborts the process; it cannot be caught).
-pub const MAX_CHUNK_BYTES: usize = 4 << 30;
-
-/// Records of one memory-mapped MCAP file in file order, chunks unpacked, chunk CRCs
-/// checked, and every declared length (chunk sizes included) checked against a limit
-/// before anything is allocated for it; errors say where in the file they arose.
-pub struct Records<'a> {
-    data: &'a [u8],
-    offset: usize,
-    reader: mcap::sans_io::LinearReader,
-    limit: usize,
-}
-
-impl<'a> Records<'a> {
-    pub fn new(data: &'a [u8]) -> Self {
-        // A chunk can expand beyond the file (compression), but not without bound.
-        let limit = data.len().saturating_mul(64).clamp(64 << 20, MAX_CHUNK_BYTES);
-        let reader = mcap::sans_io::LinearReader::new_with_options(
-            mcap::sans_io::LinearReaderOptions::default()
-                .with_record_length_limit(limit)
-                .with_validate_chunk_crcs(true),
-        );
-        Records { data, offset: 0, reader, limit }
-    }
-
-    pub fn next_record(&mut self) -> Result<Option<Record<'static>>> {
-        while let Some(event) = self.reader.next_event() {
-            match event {
-                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
-                    let len = need.min(self.data.len() - self.offset);
-                    self.reader.insert(len).copy_from_slice(&self.data[self.offset..self.offset + len]);
-                    self.reader.notify_read(len);
-                    self.offset += len;
-                }
-                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
-                    return match mcap::parse_record(opcode, data) {
-                        Ok(r) => Ok(Some(r.into_owned())),
-                        Err(e) => Err(self.damaged(e)),
-                    };
-                }
-                Err(e) => return Err(self.damaged(e)),
-            }
-        }
-        Ok(None)
-    }
-
-    fn damaged(&self, e: mcap::McapError) -> anyhow::Error {
-        match e {
-            mcap::McapError::ChunkTooLarge(n) => anyhow!(
-                "damaged MCAP data before byte {}: a record or chunk declares {n} bytes, more than this file can hold \
-                 (limit {} bytes)",
-                self.offset,
-                self.limit
-            ),
-            e => anyhow!("damaged or truncated MCAP data before byte {} of {}: {e}", self.offset, self.data.len()),
-        }
-    }
-}
-
 /// Scan every file of a log, calling `on_message` for each message (in file order) with
 /// its channel. `want` is asked once per channel whether its messages are needed, so that
 /// unneeded payloads are never handed out.
 pub fn scan(
     log: &LogData,
     mut want: impl FnMut(&ChannelMeta) -> bool,
-    mut on_message: impl FnMut(&ChannelMeta, &MessageHeader, &[u8]) -> Result<()>,
+    mut on_message: impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
 ) -> Result<Catalogue> {
     let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
     for (file_index, (file, data)) in log.files.iter().enumerate() {
@@ -256,127 +199,191 @@ pub fn scan(
 pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
     let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
     for (file_index, (_, map)) in log.files.iter().enumerate() {
-        let summary = match mcap::Summary::read(&map) {
-            Ok(Some(s)) => s,
-            _ => return Ok(None),
-        };
-        let Some(stats) = &summary.stats else { return Ok(None) };
-        let mut ids: Vec<&u16> = summary.channels.keys().collect();
-        ids.sort();
-        for id in ids {
-            let ch = &summary.channels[id];
-            let (name, encoding, data) = ch
-                .schema
-                .as_ref()
-                .map(|s| (s.name.clone(), s.encoding.clone(), s.data.to_vec()))
-                .unwrap_or_default();
+        let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+        let mut channels: Vec<(u16, u16, String, String)> = Vec::new();
+        let mut stats: Option<(u64, Vec<(u16, u64)>)> = None;
+        let read = mcap_records::summary(map, |r| {
+            match r {
+                Rec::Schema { id, name, encoding, data } => {
+                    schemas.entry(id).or_insert((name, encoding, data.to_vec()));
+                }
+                Rec::Channel { id, schema_id, topic, message_encoding } => channels.push((id, schema_id, topic, message_encoding)),
+                Rec::Statistics { message_count, channel_message_counts } => stats = Some((message_count, channel_message_counts)),
+                _ => {}
+            }
+            Ok(())
+        });
+        // Anything short of a whole summary with statistics: scan instead.
+        let (Ok(true), Some((message_count, counts))) = (read, stats) else { return Ok(None) };
+        channels.sort_by_key(|c| c.0);
+        channels.dedup_by_key(|c| c.0);
+        for (id, schema_id, topic, message_encoding) in channels {
+            let (name, encoding, data) = if schema_id == 0 {
+                Default::default()
+            } else {
+                // A summary that repeats channels but not their schemas cannot name them.
+                match schemas.get(&schema_id) {
+                    Some(s) => s.clone(),
+                    None => return Ok(None),
+                }
+            };
             let meta = ChannelMeta {
-                id: ch.id,
-                topic: ch.topic.clone(),
-                message_encoding: ch.message_encoding.clone(),
-                schema_id: ch.schema.as_ref().map_or(0, |s| s.id),
+                id,
+                topic: topic.clone(),
+                message_encoding,
+                schema_id,
                 schema_name: name,
                 schema_encoding: encoding,
                 schema_data: data,
             };
             register(&mut cat, file_index, &meta);
-            let count = stats.channel_message_counts.get(id).copied().unwrap_or(0);
-            cat.channels.get_mut(&ch.topic).expect("registered").count += count;
+            let count = counts.iter().filter(|c| c.0 == id).map(|c| c.1).sum::<u64>();
+            cat.channels.get_mut(&topic).expect("registered").count += count;
         }
-        cat.messages += stats.message_count;
-        cat.schemas += summary.schemas.len();
+        cat.messages += message_count;
+        cat.schemas += schemas.len();
     }
     Ok(Some(cat))
 }
 
+/// Where a message was found: its file (index into the log's files) and place there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MessageAt {
+    pub file: usize,
+    pub location: Location,
+}
+
+impl LogData {
+    /// The payload of a message found by an earlier scan; `cache` keeps the last chunk
+    /// decompressed, so neighbouring messages cost one decompression.
+    pub fn message(&self, at: MessageAt, cache: &mut Option<(usize, u64, std::sync::Arc<Vec<u8>>)>) -> Result<Vec<u8>> {
+        let (path, data) = self.files.get(at.file).ok_or_else(|| anyhow!("no file {} in this log", at.file))?;
+        let mut chunk_of = |offset: u64| -> Result<std::sync::Arc<Vec<u8>>> {
+            if let Some((f, o, records)) = cache {
+                if *f == at.file && *o == offset {
+                    return Ok(records.clone());
+                }
+            }
+            let records = std::sync::Arc::new(mcap_records::chunk_at(data, offset)?);
+            *cache = Some((at.file, offset, records.clone()));
+            Ok(records)
+        };
+        let (_, payload) = mcap_records::message_at(data, at.location, &mut chunk_of)
+            .with_context(|| format!("reading a message again from {}", path.display()))?;
+        Ok(payload)
+    }
+}
+
 fn scan_file(
-    map: &[u8],
+    map: &Bytes,
     file_index: usize,
     cat: &mut Catalogue,
     want: &mut impl FnMut(&ChannelMeta) -> bool,
-    on_message: &mut impl FnMut(&ChannelMeta, &MessageHeader, &[u8]) -> Result<()>,
+    on_message: &mut impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
 ) -> Result<()> {
-    let mut records = Records::new(map);
+    let mut walker = mcap_records::Walker::new(map)?;
     let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
-    let mut raw_channels: HashMap<u16, mcap::records::Channel> = HashMap::new();
+    let mut raw_channels: HashMap<u16, (u16, String, String)> = HashMap::new();
     // Resolved lazily: a channel's schema may only be found later (in the summary).
     let mut channels: HashMap<u16, (ChannelMeta, bool)> = HashMap::new();
     let mut seen_attachment_offsets = 0u64;
-    while let Some(record) = records.next_record()? {
-        match record {
-            Record::Header(h) => {
-                cat.profile = h.profile;
-                cat.library = h.library;
-            }
-            Record::Schema { header, data } => {
-                if header.id == 0 {
-                    bail!("schema '{}' has the reserved id 0", header.name);
+    let mut since_release = 0usize;
+    while walker
+        .next(|rec, location| {
+            match rec {
+                Rec::Header { profile, library } => {
+                    cat.profile = profile;
+                    cat.library = library;
                 }
-                schemas
-                    .entry(header.id)
-                    .or_insert((header.name, header.encoding, data.into_owned()));
-            }
-            Record::Channel(ch) => {
-                raw_channels.entry(ch.id).or_insert(ch);
-            }
-            Record::Message { header, data } => {
-                let entry = match channels.get(&header.channel_id) {
-                    Some(e) => e,
-                    None => {
-                        let ch = raw_channels.get(&header.channel_id).ok_or_else(|| {
-                            anyhow!(
-                                "message (sequence {}) on channel id {} that no Channel record defines",
-                                header.sequence,
-                                header.channel_id
-                            )
-                        })?;
-                        let (schema_name, schema_encoding, schema_data) = if ch.schema_id == 0 {
-                            (String::new(), String::new(), Vec::new())
-                        } else {
-                            schemas.get(&ch.schema_id).cloned().ok_or_else(|| {
-                                anyhow!(
-                                    "channel '{}' names schema id {}, which is not defined before its messages",
-                                    ch.topic,
-                                    ch.schema_id
-                                )
-                            })?
-                        };
-                        let meta = ChannelMeta::new(ch, schema_name, schema_encoding, schema_data);
-                        let wanted = want(&meta);
-                        register(cat, file_index, &meta);
-                        channels.insert(header.channel_id, (meta, wanted));
-                        &channels[&header.channel_id]
+                Rec::Schema { id, name, encoding, data } => {
+                    if id == 0 {
+                        bail!("schema '{name}' has the reserved id 0");
                     }
-                };
-                let (meta, wanted) = entry;
-                let stats = cat.channels.get_mut(&meta.topic).expect("registered");
-                stats.count += 1;
-                stats.first_ns = Some(stats.first_ns.map_or(header.log_time, |t| t.min(header.log_time)));
-                stats.last_ns = Some(stats.last_ns.map_or(header.log_time, |t| t.max(header.log_time)));
-                cat.messages += 1;
-                cat.start_ns = Some(cat.start_ns.map_or(header.log_time, |t| t.min(header.log_time)));
-                cat.end_ns = Some(cat.end_ns.map_or(header.log_time, |t| t.max(header.log_time)));
-                if *wanted {
-                    on_message(meta, &header, &data)
-                        .with_context(|| format!("message at log time {} ns on {}", header.log_time, meta.topic))?;
+                    schemas.entry(id).or_insert((name, encoding, data.to_vec()));
                 }
+                Rec::Channel { id, schema_id, topic, message_encoding } => {
+                    raw_channels.entry(id).or_insert((schema_id, topic, message_encoding));
+                }
+                Rec::Message { channel_id, sequence, log_time, publish_time, data } => {
+                    let entry = match channels.get(&channel_id) {
+                        Some(e) => e,
+                        None => {
+                            let (schema_id, topic, encoding) = raw_channels.get(&channel_id).ok_or_else(|| {
+                                anyhow!("message (sequence {sequence}) on channel id {channel_id} that no Channel record defines")
+                            })?;
+                            let (schema_name, schema_encoding, schema_data) = if *schema_id == 0 {
+                                (String::new(), String::new(), Vec::new())
+                            } else {
+                                schemas.get(schema_id).cloned().ok_or_else(|| {
+                                    anyhow!("channel '{topic}' names schema id {schema_id}, which is not defined before its messages")
+                                })?
+                            };
+                            let meta = ChannelMeta {
+                                id: channel_id,
+                                topic: topic.clone(),
+                                message_encoding: encoding.clone(),
+                                schema_id: *schema_id,
+                                schema_name,
+                                schema_encoding,
+                                schema_data,
+                            };
+                            let wanted = want(&meta);
+                            register(cat, file_index, &meta);
+                            channels.insert(channel_id, (meta, wanted));
+                            &channels[&channel_id]
+                        }
+                    };
+                    let (meta, wanted) = entry;
+                    let stats = cat.channels.get_mut(&meta.topic).expect("registered");
+                    stats.count += 1;
+                    stats.first_ns = Some(stats.first_ns.map_or(log_time, |t| t.min(log_time)));
+                    stats.last_ns = Some(stats.last_ns.map_or(log_time, |t| t.max(log_time)));
+                    cat.messages += 1;
+                    cat.start_ns = Some(cat.start_ns.map_or(log_time, |t| t.min(log_time)));
+                    cat.end_ns = Some(cat.end_ns.map_or(log_time, |t| t.max(log_time)));
+                    if *wanted {
+                        let header = MessageHeader { channel_id, sequence, log_time, publish_time };
+                        on_message(meta, &header, data, MessageAt { file: file_index, location })
+                            .with_context(|| format!("message at log time {log_time} ns on {}", meta.topic))?;
+                    }
+                }
+                Rec::Attachment => seen_attachment_offsets += 1,
+                Rec::Metadata => cat.metadata += 1,
+                _ => {}
             }
-            Record::Attachment { .. } => seen_attachment_offsets += 1,
-            Record::Metadata(_) => cat.metadata += 1,
-            _ => {}
+            Ok(())
+        })?
+        .is_some()
+    {
+        // Pages already read are let go as the scan moves on, so a long log read through
+        // a memory map does not stay resident.
+        let done = walker.take_consumed();
+        since_release += done.len();
+        if since_release > 32 << 20 {
+            map.release(0..done.end);
+            since_release = 0;
         }
     }
     cat.attachments += seen_attachment_offsets;
     cat.schemas += schemas.len();
     // Channels with no messages still belong in the catalogue.
-    let mut silent: Vec<_> = raw_channels.values().filter(|c| !channels.contains_key(&c.id)).collect();
-    silent.sort_by_key(|c| c.id);
-    for ch in silent {
+    let mut silent: Vec<_> = raw_channels.iter().filter(|(id, _)| !channels.contains_key(id)).collect();
+    silent.sort_by_key(|c| *c.0);
+    for (id, (schema_id, topic, message_encoding)) in silent {
         let (schema_name, schema_encoding) = schemas
-            .get(&ch.schema_id)
+            .get(schema_id)
             .map(|s| (s.0.clone(), s.1.clone()))
             .unwrap_or_default();
-        register(cat, file_index, &ChannelMeta::new(ch, schema_name, schema_encoding, vec![]));
+        let meta = ChannelMeta {
+            id: *id,
+            topic: topic.clone(),
+            message_encoding: message_encoding.clone(),
+            schema_id: *schema_id,
+            schema_name,
+            schema_encoding,
+            schema_data: vec![],
+        };
+        register(cat, file_index, &meta);
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 
 mod image;
 mod info;
+pub mod mcap_records;
 pub mod mcap_scan;
 pub mod ros;
 
@@ -281,7 +282,7 @@ pub fn exercise(bytes: &[u8]) {
     let name = Path::new("input.mcap");
     if let Ok(log) = mcap_scan::LogData::from_bytes(name, bytes.to_vec()) {
         let _ = describe_log(&log, name, &LoadOptions::default());
-        let _ = mcap_scan::scan(&log, |_| true, |_, _, data| {
+        let _ = mcap_scan::scan(&log, |_| true, |_, _, data, _| {
             let _ = ros::decode::<ros::JointState>(data, ros::JOINT_STATE);
             let _ = ros::decode::<ros::Image>(data, ros::IMAGE);
             let _ = ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE);
@@ -304,7 +305,7 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
     // that decodes no payload.
     let cat = match mcap_scan::catalogue_from_summaries(log)? {
         Some(cat) => cat,
-        None => mcap_scan::scan(log, |_| false, |_, _, _| Ok(()))?,
+        None => mcap_scan::scan(log, |_| false, |_, _, _, _| Ok(()))?,
     };
     let roles = assign_roles(&cat, &opts.topics)?;
     let joints_topic = roles.get(&Role::Joints).cloned().ok_or_else(|| {
@@ -339,7 +340,7 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
         Some(_) => true,
         None => false,
     };
-    mcap_scan::scan(log, want, |meta, header, data| {
+    mcap_scan::scan(log, want, |meta, header, data, _at| {
         let role = topic_role[&meta.topic];
         let ty = ros::normalise_type_name(&meta.schema_name);
         match role {
