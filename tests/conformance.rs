@@ -148,7 +148,7 @@ fn real_ros2_samples_read_correctly() {
         }
         if info.channels.iter().any(|c| c.schema.ends_with("/Image")) {
             assert!(!demo.images.is_empty(), "{name}: images");
-            let f = &demo.images[0];
+            let f = demo.images.frame(0).unwrap();
             assert_eq!(f.rgb.len(), (f.width * f.height * 3) as usize);
         }
         if info.channels.iter().any(|c| c.schema.ends_with("CameraInfo")) {

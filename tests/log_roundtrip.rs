@@ -38,7 +38,7 @@ fn simulate_then_load_gives_back_the_same_samples_and_truth() {
     }
     assert_eq!(demo.truth.as_ref().unwrap(), &rec.truth);
     assert_eq!(demo.images.len(), rec.frames.len());
-    assert_eq!(demo.images[1].rgb, rec.render_frame(&funnel::robot::RobotModel::bundled_pr2_arm(), &sim::build_scene(&funnel::robot::RobotModel::bundled_pr2_arm(), &small_opts(7)), 1));
+    assert_eq!(demo.images.frame(1).unwrap().rgb, rec.render_frame(&funnel::robot::RobotModel::bundled_pr2_arm(), &sim::build_scene(&funnel::robot::RobotModel::bundled_pr2_arm(), &small_opts(7)), 1));
     // The camera comes back from CameraInfo and /tf_static.
     let robot = RobotModel::bundled_pr2_arm();
     let scene = sim::build_scene(&robot, &small_opts(7));
@@ -51,7 +51,7 @@ fn simulate_then_load_gives_back_the_same_samples_and_truth() {
     // The robot model came from the log's /robot_description.
     assert!(demo.notes.iter().any(|n| n.contains("/robot_description")), "{:?}", demo.notes);
     // Images are found by time.
-    let f = demo.image_at(demo.times[10]).unwrap();
+    let f = demo.image_at(demo.times[10]).unwrap().unwrap();
     assert!(f.time <= demo.times[10] + 1e-12);
 }
 

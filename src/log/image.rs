@@ -106,3 +106,122 @@ fn to_rgb(data: &[u8], ch: usize, step: usize, w: usize, h: usize) -> Vec<u8> {
     }
     rgb
 }
+
+/// The camera frames of a log, indexed at load and decoded when asked: a long recording
+/// never holds its images in memory. Recently decoded frames are cached up to a byte
+/// budget, and the last decompressed chunk is kept so that neighbouring frames cost one
+/// decompression.
+pub struct ImageStore {
+    log: std::sync::Arc<super::mcap_scan::LogData>,
+    entries: Vec<ImageEntry>,
+    cache: std::sync::Mutex<FrameCache>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ImageEntry {
+    stamp_ns: u64,
+    time: f64,
+    at: super::mcap_scan::MessageAt,
+    compressed: bool,
+}
+
+struct FrameCache {
+    budget: usize,
+    bytes: usize,
+    /// Most recently used last.
+    frames: Vec<(usize, std::sync::Arc<Frame>)>,
+    chunk: Option<(usize, u64, std::sync::Arc<Vec<u8>>)>,
+}
+
+impl std::fmt::Debug for ImageStore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ImageStore({} frames)", self.entries.len())
+    }
+}
+
+/// Default byte budget of decoded frames kept in memory.
+pub const FRAME_CACHE_BYTES: usize = 64 << 20;
+
+impl ImageStore {
+    pub fn empty() -> Self {
+        ImageStore {
+            log: std::sync::Arc::new(super::mcap_scan::LogData { files: vec![] }),
+            entries: vec![],
+            cache: std::sync::Mutex::new(FrameCache { budget: 0, bytes: 0, frames: vec![], chunk: None }),
+        }
+    }
+
+    pub(crate) fn new(log: std::sync::Arc<super::mcap_scan::LogData>, cache_bytes: usize) -> Self {
+        ImageStore {
+            log,
+            entries: vec![],
+            cache: std::sync::Mutex::new(FrameCache { budget: cache_bytes, bytes: 0, frames: vec![], chunk: None }),
+        }
+    }
+
+    pub(crate) fn push(&mut self, stamp_ns: u64, at: super::mcap_scan::MessageAt, compressed: bool) {
+        self.entries.push(ImageEntry { stamp_ns, time: 0.0, at, compressed });
+    }
+
+    /// Put frames on the joint clock (seconds since `start_ns`) in time order.
+    pub(crate) fn set_clock(&mut self, start_ns: u64) {
+        for e in self.entries.iter_mut() {
+            e.time = (e.stamp_ns as f64 - start_ns as f64) * 1e-9;
+        }
+        self.entries.sort_by(|a, b| a.time.total_cmp(&b.time));
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+    /// Time of frame `i`, seconds since the first joint sample.
+    pub fn time(&self, i: usize) -> f64 {
+        self.entries[i].time
+    }
+
+    /// The index of the latest frame at or before time `t` (the first frame before it).
+    pub fn index_at(&self, t: f64) -> Option<usize> {
+        if self.entries.is_empty() {
+            return None;
+        }
+        let i = self.entries.partition_point(|e| e.time <= t);
+        Some(i.saturating_sub(1))
+    }
+
+    /// Decode frame `i` (or take it from the cache).
+    pub fn frame(&self, i: usize) -> Result<std::sync::Arc<Frame>> {
+        let e = *self.entries.get(i).with_context(|| format!("no image {i}: the log has {}", self.entries.len()))?;
+        let mut cache = self.cache.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(pos) = cache.frames.iter().position(|(k, _)| *k == i) {
+            let hit = cache.frames.remove(pos);
+            let f = hit.1.clone();
+            cache.frames.push(hit);
+            return Ok(f);
+        }
+        let payload = self.log.message(e.at, &mut cache.chunk)?;
+        let mut frame = if e.compressed {
+            let m: ros::CompressedImage = ros::decode(&payload, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
+            Frame::from_compressed(&m, e.stamp_ns)?
+        } else {
+            let m: ros::Image = ros::decode(&payload, ros::IMAGE).map_err(anyhow::Error::msg)?;
+            Frame::from_raw(&m, e.stamp_ns)?
+        };
+        frame.time = e.time;
+        let frame = std::sync::Arc::new(frame);
+        cache.bytes += frame.rgb.len();
+        cache.frames.push((i, frame.clone()));
+        while cache.bytes > cache.budget && cache.frames.len() > 1 {
+            let (_, old) = cache.frames.remove(0);
+            cache.bytes -= old.rgb.len();
+        }
+        Ok(frame)
+    }
+
+    /// The latest frame at or before time `t`, decoded.
+    pub fn at(&self, t: f64) -> Option<Result<std::sync::Arc<Frame>>> {
+        self.index_at(t).map(|i| self.frame(i))
+    }
+}

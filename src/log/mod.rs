@@ -7,7 +7,7 @@ pub mod mcap_records;
 pub mod mcap_scan;
 pub mod ros;
 
-pub use image::Frame;
+pub use image::{Frame, ImageStore, FRAME_CACHE_BYTES};
 pub use info::{describe, describe_log, LogInfo};
 
 use crate::robot::{CameraModel, ChainSpec, RobotModel};
@@ -157,8 +157,9 @@ pub struct LoadOptions {
     pub urdf: Option<PathBuf>,
     pub chain: Option<ChainSpec>,
     pub topics: TopicOverrides,
-    /// Keep decoded images within this many bytes (every k-th image beyond it).
-    pub image_budget_bytes: Option<usize>,
+    /// Bytes of decoded frames kept in memory (default [`FRAME_CACHE_BYTES`]); frames
+    /// are decoded from the log when asked.
+    pub frame_cache_bytes: Option<usize>,
     pub skip_images: bool,
     /// Camera optical frame pose in the chain's base frame, overriding `/tf_static`.
     pub camera_pose: Option<Isometry3<f64>>,
@@ -197,8 +198,8 @@ pub struct Demo {
     pub positions: Vec<f64>,
     pub velocities: Vec<f64>,
     pub velocity_source: VelocitySource,
-    pub images: Vec<Frame>,
-    pub image_stride: usize,
+    /// Camera frames, decoded on demand.
+    pub images: std::sync::Arc<ImageStore>,
     pub camera: Option<CameraModel>,
     /// Per joint sample, when the log carries Funnel's ground-truth channel.
     pub truth: Option<Vec<TruthSample>>,
@@ -225,14 +226,9 @@ impl Demo {
         let d = self.dof();
         &self.velocities[t * d..(t + 1) * d]
     }
-    /// The latest image at or before time `t` (seconds since the first sample).
-    pub fn image_at(&self, t: f64) -> Option<&Frame> {
-        let i = self.images.partition_point(|f| f.time <= t);
-        if i == 0 {
-            self.images.first()
-        } else {
-            self.images.get(i - 1)
-        }
+    /// The latest image at or before time `t` (seconds since the first sample), decoded.
+    pub fn image_at(&self, t: f64) -> Option<Result<std::sync::Arc<Frame>>> {
+        self.images.at(t)
     }
     /// Median sample interval in seconds.
     pub fn sample_interval(&self) -> f64 {
@@ -264,14 +260,14 @@ fn stamp_or_log(h: &ros::Header, log_time: u64) -> u64 {
 
 pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
     mcap_scan::LogData::open(path)
-        .and_then(|log| load_inner(&log, path, opts))
+        .and_then(|log| load_inner(std::sync::Arc::new(log), path, opts))
         .with_context(|| format!("cannot load demonstration {}", path.display()))
 }
 
 /// Load a demonstration from one MCAP file's bytes (`name` is used in messages).
 pub fn load_demo_bytes(name: &Path, bytes: Vec<u8>, opts: &LoadOptions) -> Result<Demo> {
     mcap_scan::LogData::from_bytes(name, bytes)
-        .and_then(|log| load_inner(&log, name, opts))
+        .and_then(|log| load_inner(std::sync::Arc::new(log), name, opts))
         .with_context(|| format!("cannot load demonstration {}", name.display()))
 }
 
@@ -300,7 +296,8 @@ pub fn exercise(bytes: &[u8]) {
     let _ = ros::decode::<ros::TFMessage>(bytes, ros::TF_MESSAGE);
 }
 
-fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Result<Demo> {
+fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &LoadOptions) -> Result<Demo> {
+    let log = &*log_data;
     // What is in the log: from the summaries when every file has one, else a first pass
     // that decodes no payload.
     let cat = match mcap_scan::catalogue_from_summaries(log)? {
@@ -324,11 +321,8 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
     let topic_role: HashMap<String, Role> = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
 
     let mut raw: Vec<RawJoints> = Vec::new();
-    let mut frames: Vec<Frame> = Vec::new();
-    let mut frame_bytes = 0usize;
-    let mut image_stride = 1usize;
-    let mut images_seen = 0usize;
-    let budget = opts.image_budget_bytes.unwrap_or(2 << 30);
+    let mut images = ImageStore::new(log_data.clone(), opts.frame_cache_bytes.unwrap_or(FRAME_CACHE_BYTES));
+    let mut first_frame: Option<Result<()>> = None;
     let mut camera_info: Option<ros::CameraInfo> = None;
     let mut tfs: Vec<ros::TransformStamped> = Vec::new();
     let mut description: Option<String> = None;
@@ -340,7 +334,7 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
         Some(_) => true,
         None => false,
     };
-    mcap_scan::scan(log, want, |meta, header, data, _at| {
+    mcap_scan::scan(log, want, |meta, header, data, at| {
         let role = topic_role[&meta.topic];
         let ty = ros::normalise_type_name(&meta.schema_name);
         match role {
@@ -362,26 +356,22 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
                 });
             }
             Role::Image => {
-                images_seen += 1;
-                if !(images_seen - 1).is_multiple_of(image_stride) {
-                    return Ok(());
+                // Only the stamp now; pixels are decoded when a frame is asked for. The
+                // first frame is decoded in full, so that a format Funnel cannot read is
+                // reported at load.
+                let compressed = ty == ros::COMPRESSED_IMAGE;
+                let h: ros::HeaderOnly = ros::decode(data, if compressed { ros::COMPRESSED_IMAGE } else { ros::IMAGE }).map_err(|e| anyhow!(e))?;
+                let stamp = stamp_or_log(&h.header, header.log_time);
+                if first_frame.is_none() {
+                    first_frame = Some(if compressed {
+                        ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE)
+                            .map_err(|e| anyhow!(e))
+                            .and_then(|m| Frame::from_compressed(&m, stamp).map(|_| ()))
+                    } else {
+                        ros::decode::<ros::Image>(data, ros::IMAGE).map_err(|e| anyhow!(e)).and_then(|m| Frame::from_raw(&m, stamp).map(|_| ()))
+                    });
                 }
-                let frame = if ty == ros::COMPRESSED_IMAGE {
-                    let m: ros::CompressedImage = ros::decode(data, ros::COMPRESSED_IMAGE).map_err(|e| anyhow!(e))?;
-                    Frame::from_compressed(&m, stamp_or_log(&m.header, header.log_time))?
-                } else {
-                    let m: ros::Image = ros::decode(data, ros::IMAGE).map_err(|e| anyhow!(e))?;
-                    Frame::from_raw(&m, stamp_or_log(&m.header, header.log_time))?
-                };
-                frame_bytes += frame.rgb.len();
-                frames.push(frame);
-                // Over budget: keep every other frame and take half as many from now on.
-                while frame_bytes > budget && frames.len() > 1 {
-                    let kept: Vec<Frame> = frames.drain(..).step_by(2).collect();
-                    frames = kept;
-                    frame_bytes = frames.iter().map(|f| f.rgb.len()).sum();
-                    image_stride *= 2;
-                }
+                images.push(stamp, at, compressed);
             }
             Role::CameraInfo => {
                 if camera_info.is_none() {
@@ -517,15 +507,12 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
     repair_glitches(&mut positions, &mut velocities, &times, &joint_names, &joints_topic, &mut notes);
 
     // Images on the joint clock.
-    for f in frames.iter_mut() {
-        f.time = (f.stamp_ns as f64 - start_ns as f64) * 1e-9;
-    }
-    frames.sort_by(|a, b| a.time.total_cmp(&b.time));
-    if image_stride > 1 {
-        notes.push(format!("images: kept every {image_stride}th to stay within the memory budget"));
+    images.set_clock(start_ns);
+    if let Some(Err(e)) = first_frame {
+        return Err(e.context(format!("the first image on {}", roles[&Role::Image])));
     }
 
-    let camera = match (&camera_info, frames.is_empty()) {
+    let camera = match (&camera_info, images.is_empty()) {
         (Some(ci), _) => match camera_from(ci, &tfs, &robot.chain.base, opts.camera_pose) {
             Ok(c) => Some(c),
             Err(e) => {
@@ -567,8 +554,7 @@ fn load_inner(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Resu
         positions,
         velocities,
         velocity_source,
-        images: frames,
-        image_stride,
+        images: std::sync::Arc::new(images),
         camera,
         truth,
         scene,

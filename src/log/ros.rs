@@ -118,6 +118,13 @@ pub struct RosString {
     pub data: String,
 }
 
+/// The header that Image and CompressedImage (and most stamped messages) start with:
+/// decoding only it reads a frame's stamp without copying its pixels.
+#[derive(Debug, Clone, Deserialize)]
+pub struct HeaderOnly {
+    pub header: Header,
+}
+
 /// Decode a CDR payload (4-byte encapsulation header first), naming the type on failure.
 pub fn decode<T: DeserializeOwned>(data: &[u8], type_name: &str) -> Result<T, String> {
     if data.len() < 4 {
