@@ -201,6 +201,9 @@ struct InspectionArgs {
     /// Record no camera.
     #[arg(long)]
     no_images: bool,
+    /// Camera sensor noise, standard deviation in 8-bit levels.
+    #[arg(long, default_value_t = 0.0)]
+    image_noise: f64,
     /// List this many extra joints that never move (as a full robot's joint_states does).
     #[arg(long, default_value_t = 0)]
     extra_joints: usize,
@@ -225,6 +228,9 @@ impl InspectionArgs {
         positive("--gain-scale", self.gain_scale)?;
         positive("--rate", self.rate)?;
         positive("--goal-separation", self.goal_separation)?;
+        if !(self.image_noise >= 0.0 && self.image_noise.is_finite()) {
+            anyhow::bail!("--image-noise must be >= 0, got {}", self.image_noise);
+        }
         if !(self.noise_scale >= 0.0 && self.velocity_noise >= 0.0 && self.randomize_objects >= 0.0 && self.gain_spread >= 0.0) {
             anyhow::bail!("--noise-scale, --velocity-noise, --randomize-objects and --gain-spread must be >= 0");
         }
@@ -267,6 +273,7 @@ impl InspectionArgs {
             switch_at: self.switch_at,
             extra_joints: self.extra_joints,
             shuffle_joints: self.shuffle_joints,
+            image_noise: self.image_noise,
         })
     }
 }
@@ -493,7 +500,10 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
         );
     }
     let t = &res.timings;
-    println!("time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s", load_s, t.filter_s, t.symbols_s, t.induce_s);
+    println!(
+        "time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
+        load_s, t.filter_s, t.symbols_s, t.induce_s, t.score_s
+    );
     Ok(())
 }
 

@@ -47,6 +47,7 @@ pub struct Timings {
     pub filter_s: f64,
     pub symbols_s: f64,
     pub induce_s: f64,
+    pub score_s: f64,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -133,10 +134,12 @@ pub fn run(
     let t2 = Instant::now();
     let program = induce(&symbols.trace);
     let induce_s = t2.elapsed().as_secs_f64();
+    let t3 = Instant::now();
     let score = demo
         .truth
         .as_ref()
         .map(|truth| eval::score(truth, &symbols.trace, &symbols.boundaries, tolerance));
+    let score_s = t3.elapsed().as_secs_f64();
     Ok(RunResult {
         prior: filter.prior_name().to_string(),
         seed,
@@ -147,7 +150,7 @@ pub fn run(
         symbols,
         program,
         score,
-        timings: Timings { filter_s, symbols_s, induce_s },
+        timings: Timings { filter_s, symbols_s, induce_s, score_s },
         warnings,
         reports,
     })

@@ -98,6 +98,9 @@ pub struct InspectionOptions {
     pub extra_joints: usize,
     /// List joints in a shuffled order in every JointState message.
     pub shuffle_joints: bool,
+    /// Camera sensor noise, standard deviation in 8-bit levels (real cameras have some;
+    /// it also makes frames compress as real ones do).
+    pub image_noise: f64,
 }
 
 impl Default for InspectionOptions {
@@ -121,6 +124,7 @@ impl Default for InspectionOptions {
             switch_at: 1.0,
             extra_joints: 0,
             shuffle_joints: false,
+            image_noise: 0.0,
         }
     }
 }
@@ -146,6 +150,9 @@ pub struct Scene {
     pub camera: CameraModel,
     pub home: Vec<f64>,
     pub table_height: f64,
+    /// Sensor noise of the camera (standard deviation in 8-bit levels), and its seed.
+    pub image_noise: f64,
+    pub noise_seed: u64,
 }
 
 pub use crate::truth::TruthSample;
@@ -171,7 +178,16 @@ pub struct Recording {
 impl Recording {
     /// The camera image of frame `i`.
     pub fn render_frame(&self, robot: &RobotModel, scene: &Scene, i: usize) -> Vec<u8> {
-        render_scene(robot, scene, &self.frames[i].1)
+        let mut px = render_scene(robot, scene, &self.frames[i].1);
+        if scene.image_noise > 0.0 {
+            // Seeded per frame, so frames can be rendered in any order.
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(scene.noise_seed ^ (i as u64).wrapping_mul(0x9e37_79b9));
+            let noise = Normal::new(0.0, scene.image_noise).unwrap();
+            for p in px.iter_mut() {
+                *p = (*p as f64 + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        px
     }
 }
 
@@ -261,7 +277,7 @@ pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
         opts.image_width as f64 * 0.95,
         CameraModel::look_at(eye, target),
     );
-    Scene { objects, camera, home, table_height: TABLE_HEIGHT }
+    Scene { objects, camera, home, table_height: TABLE_HEIGHT, image_noise: opts.image_noise, noise_seed: opts.seed }
 }
 
 fn inspection_objects(

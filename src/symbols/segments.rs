@@ -9,6 +9,7 @@
 //! residuals of the log's own fits, and the penalty from the number of observations.
 
 use crate::log::Demo;
+use nalgebra::{DMatrix, DVector};
 
 /// Running sums of one stretch of samples, per joint: n, Σθ, Σu, Σθ², Σuθ, Σu². θ is
 /// taken relative to the joint's mean over the demo, for precision.
@@ -114,13 +115,35 @@ pub fn fit_single(s: &Sums, w: &[f64], k_min: f64) -> Fit {
 /// least squares from the weighted mean of their own goals). Returns the residual sum,
 /// the gains and the goal.
 pub fn fit_shared(segs: &[&Sums], w: &[f64], k_min: f64) -> (f64, Vec<f64>, Vec<f64>) {
-    let d = w.len();
-    let singles: Vec<Fit> = segs.iter().map(|s| fit_single(s, w, k_min)).collect();
-    if segs.len() == 1 {
-        return (singles[0].rss, vec![singles[0].gain], singles[0].goal.clone());
+    fit_shared_from(segs, w, k_min, None)
+}
+
+/// The best gain and residual of one segment for a given goal.
+pub fn rss_at_goal(s: &Sums, goal: &[f64], w: &[f64], k_min: f64) -> (f64, f64) {
+    let (mut num, mut den, mut uu) = (0.0, 0.0, 0.0);
+    for j in 0..w.len() {
+        let g = goal[j];
+        num += w[j] * (g * s.u[j] - s.ut[j]);
+        den += w[j] * (s.n * g * g - 2.0 * g * s.t[j] + s.tt[j]);
+        uu += w[j] * s.uu[j];
     }
-    let mut gains: Vec<f64> = singles.iter().map(|f| f.gain).collect();
-    let mut goal = vec![0.0; d];
+    let k = if den > 0.0 { (num / den).max(k_min) } else { k_min };
+    ((uu + k * k * den - 2.0 * k * num).max(0.0), k)
+}
+
+/// [`fit_shared`] from a starting goal (a warm start converges in a few rounds).
+pub fn fit_shared_from(segs: &[&Sums], w: &[f64], k_min: f64, start: Option<&[f64]>) -> (f64, Vec<f64>, Vec<f64>) {
+    let d = w.len();
+    let (mut gains, mut goal) = match start {
+        Some(g) => (segs.iter().map(|s| rss_at_goal(s, g, w, k_min).1).collect::<Vec<f64>>(), g.to_vec()),
+        None => {
+            let singles: Vec<Fit> = segs.iter().map(|s| fit_single(s, w, k_min)).collect();
+            if segs.len() == 1 {
+                return (singles[0].rss, vec![singles[0].gain], singles[0].goal.clone());
+            }
+            (singles.iter().map(|f| f.gain).collect(), vec![0.0; d])
+        }
+    };
     let mut rss = f64::INFINITY;
     for _ in 0..50 {
         // Goal given gains.
@@ -149,7 +172,7 @@ pub fn fit_shared(segs: &[&Sums], w: &[f64], k_min: f64) -> (f64, Vec<f64>, Vec<
                     * (s.uu[j] + k * k * (s.n * g * g - 2.0 * g * s.t[j] + s.tt[j]) - 2.0 * k * (g * s.u[j] - s.ut[j]));
             }
         }
-        let done = total >= rss * (1.0 - 1e-10);
+        let done = total >= rss * (1.0 - 1e-9) - 1e-6;
         rss = rss.min(total.max(0.0));
         if done {
             break;
@@ -182,6 +205,9 @@ pub struct Segmentation {
     pub noise: Vec<f64>,
     /// Residual autocorrelation at lag 1 and the evidence factor it implies.
     pub autocorrelation: f64,
+    /// How much more visits to one goal scatter than their fits imply (1 = not at all);
+    /// the grouping's evidence is divided by it.
+    pub dispersion: f64,
     /// Share of the velocity's variance (noise-weighted) that the segment controllers
     /// explain.
     pub r_squared: f64,
@@ -190,6 +216,7 @@ pub struct Segmentation {
     pub bic: Vec<Option<f64>>,
 }
 
+#[derive(Clone)]
 struct Model<'a> {
     prefix: &'a Prefix,
     w: Vec<f64>,
@@ -372,7 +399,31 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
     let sums: Vec<Sums> =
         (0..current.len()).map(|i| prefix.range(current[i], current.get(i + 1).copied().unwrap_or(n))).collect();
     let fits: Vec<Fit> = sums.iter().map(|s| fit_single(s, &model.w, k_min)).collect();
-    let (labels, label_goals, bic) = group(&sums, &fits, &model, &settings.continuous);
+    // Visits to one goal scatter more than each visit's own fit implies (a demonstrator
+    // never stops at exactly the same place, and small misfits add up over many visits):
+    // estimate that over-dispersion from the groups found, as quasi-likelihood does, and
+    // group again with the evidence scaled down by it.
+    let mut dispersion = 1.0;
+    let (mut labels, mut label_goals, mut bic) = group(&sums, &fits, &model, &settings.continuous);
+    for _ in 0..3 {
+        let (mut excess, mut dof) = (0.0, 0.0);
+        for (l, goal) in label_goals.iter().enumerate() {
+            let members: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == l).collect();
+            if members.len() < 2 {
+                continue;
+            }
+            let (rss, _) = shared_rss(&members, &sums, &fits, &model, &settings.continuous, goal);
+            excess += rss - members.iter().map(|&m| fits[m].rss).sum::<f64>();
+            dof += d as f64 * (members.len() - 1) as f64;
+        }
+        let next = if dof > 0.0 { (excess / dof).max(1.0) } else { 1.0 };
+        if (next - dispersion).abs() < 0.05 * dispersion {
+            break;
+        }
+        dispersion = next;
+        let grouping = Model { evidence: model.evidence / dispersion, ..model.clone() };
+        (labels, label_goals, bic) = group(&sums, &fits, &grouping, &settings.continuous);
+    }
     let all = prefix.range(0, n);
     let tss: f64 = (0..d).map(|j| model.w[j] * (all.uu[j] - all.u[j] * all.u[j] / n.max(1) as f64)).sum();
     let rss: f64 = fits.iter().map(|f| f.rss).sum();
@@ -385,6 +436,7 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
         label_goals: label_goals.iter().map(|g| g.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
         noise: var.iter().map(|v| v.sqrt()).collect(),
         autocorrelation: rho,
+        dispersion,
         r_squared,
         bic,
     }
@@ -392,109 +444,132 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
 
 struct Group {
     members: Vec<usize>,
-    /// Member sums, each shifted by whole turns on continuous joints to sit by the goal.
-    sums: Vec<Sums>,
     rss: f64,
     goal: Vec<f64>,
+    /// Fisher information of the goal (d x d), the gains profiled out: the curvature of
+    /// the group's residual sum around its goal.
+    info: DMatrix<f64>,
 }
 
-/// Sums of `b`'s members shifted by whole turns so that their goals sit by `a`'s.
-fn aligned(a: &Group, b: &Group, continuous: &[bool]) -> Vec<Sums> {
-    let tau = std::f64::consts::TAU;
-    b.sums
-        .iter()
-        .map(|s| {
-            let mut s = s.clone();
-            for (j, &c) in continuous.iter().enumerate() {
-                if c {
-                    let turns = ((a.goal[j] - b.goal[j]) / tau).round();
-                    if turns != 0.0 {
-                        s = s.shifted(j, turns * tau);
-                    }
-                }
+/// The information a segment's fit carries about its goal: JᵀWJ for (goal, gain) with
+/// the gain profiled out (Schur complement), plus a ridge so that a segment that says
+/// nothing about a direction still gives an invertible matrix.
+fn segment_info(s: &Sums, fit: &Fit, w: &[f64]) -> DMatrix<f64> {
+    let d = w.len();
+    let k = fit.gain;
+    let mut info = DMatrix::zeros(d, d);
+    let mut cross = vec![0.0; d];
+    let mut kk = 0.0;
+    for j in 0..d {
+        let g = fit.goal[j];
+        info[(j, j)] = w[j] * k * k * s.n;
+        cross[j] = w[j] * k * (s.n * g - s.t[j]);
+        kk += w[j] * (s.n * g * g - 2.0 * g * s.t[j] + s.tt[j]);
+    }
+    if kk > 0.0 {
+        for a in 0..d {
+            for b in 0..d {
+                info[(a, b)] -= cross[a] * cross[b] / kk;
             }
-            s
-        })
+        }
+    }
+    for j in 0..d {
+        info[(j, j)] += 1e-9 * w[j] * k * k * s.n.max(1.0);
+    }
+    info
+}
+
+/// A segment's sums moved by whole turns on continuous joints so that its goal sits by
+/// `anchor` (borrowed when no move is needed).
+fn aligned_to<'s>(s: &'s Sums, own_goal: &[f64], anchor: &[f64], continuous: &[bool]) -> std::borrow::Cow<'s, Sums> {
+    let tau = std::f64::consts::TAU;
+    let mut out = std::borrow::Cow::Borrowed(s);
+    for (j, &c) in continuous.iter().enumerate() {
+        if c {
+            let turns = ((anchor[j] - own_goal[j]) / tau).round();
+            if turns != 0.0 {
+                out = std::borrow::Cow::Owned(out.shifted(j, turns * tau));
+            }
+        }
+    }
+    out
+}
+
+/// The exact shared-goal fit of these segments, from `anchor`: (rss, goal).
+fn shared_rss(members: &[usize], sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool], anchor: &[f64]) -> (f64, Vec<f64>) {
+    let all: Vec<std::borrow::Cow<Sums>> =
+        members.iter().map(|&m| aligned_to(&sums[m], &fits[m].goal, anchor, continuous)).collect();
+    let refs: Vec<&Sums> = all.iter().map(|c| c.as_ref()).collect();
+    let (rss, _, goal) = fit_shared_from(&refs, &model.w, model.k_min, Some(anchor));
+    (rss, goal)
+}
+
+/// `b`'s goal moved by whole turns onto `a`'s on continuous joints.
+fn turned_onto(a: &[f64], b: &[f64], continuous: &[bool]) -> Vec<f64> {
+    let tau = std::f64::consts::TAU;
+    (0..a.len())
+        .map(|j| if continuous.get(j) == Some(&true) { b[j] + ((a[j] - b[j]) / tau).round() * tau } else { b[j] })
         .collect()
 }
 
-fn shared_rss(members: &[usize], sums: &[Sums], model: &Model, continuous: &[bool], anchor: &[f64]) -> (f64, Vec<f64>, Vec<Sums>) {
+/// Greedy merging can put a segment in the wrong group early on: move each segment to
+/// the group whose goal explains it best (with its own best gain), as K-means
+/// reassigns points, then refit the groups that changed; until none moves.
+fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], infos: &[DMatrix<f64>], model: &Model, continuous: &[bool]) {
     let tau = std::f64::consts::TAU;
-    let all: Vec<Sums> = members
-        .iter()
-        .map(|&m| {
-            let mut s = sums[m].clone();
-            for (j, &c) in continuous.iter().enumerate() {
-                if c {
-                    let own = fit_single(&s, &model.w, model.k_min).goal[j];
-                    let turns = ((anchor[j] - own) / tau).round();
-                    if turns != 0.0 {
-                        s = s.shifted(j, turns * tau);
-                    }
-                }
-            }
-            s
-        })
-        .collect();
-    let refs: Vec<&Sums> = all.iter().collect();
-    let (rss, _, goal) = fit_shared(&refs, &model.w, model.k_min);
-    (rss, goal, all)
-}
-
-/// Greedy merging can put a segment in the wrong group early on; move single segments
-/// to the group (or a group of their own) that lowers BIC, until none moves.
-fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) {
-    let d = model.w.len() as f64;
     for _ in 0..5 {
         let mut moved = false;
-        for seg in 0..sums.len() {
-            let Some(from) = groups.iter().position(|g| g.members.contains(&seg)) else { continue };
-            if groups[from].members.len() < 2 {
-                continue;
-            }
-            let rest: Vec<usize> = groups[from].members.iter().copied().filter(|&m| m != seg).collect();
-            let (rest_rss, rest_goal, rest_sums) = shared_rss(&rest, sums, model, continuous, &groups[from].goal);
-            let leave = rest_rss - groups[from].rss;
-            // Alone: a new goal costs d parameters.
-            let mut best: (Option<usize>, f64) = (None, leave + fits[seg].rss + d * model.penalty / model.evidence);
-            for to in 0..groups.len() {
-                if to == from {
-                    continue;
-                }
-                let mut members = groups[to].members.clone();
-                members.push(seg);
-                let (rss, _, _) = shared_rss(&members, sums, model, continuous, &groups[to].goal);
-                let change = leave + rss - groups[to].rss;
-                if change < best.1 {
-                    best = (Some(to), change);
-                }
-            }
-            if best.1 < -1e-9 {
-                groups[from].members = rest;
-                groups[from].rss = rest_rss;
-                groups[from].goal = rest_goal;
-                groups[from].sums = rest_sums;
-                match best.0 {
-                    Some(to) => {
-                        let mut members = groups[to].members.clone();
-                        members.push(seg);
-                        let (rss, goal, all) = shared_rss(&members, sums, model, continuous, &groups[to].goal);
-                        groups[to] = Group { members, sums: all, rss, goal };
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); groups.len()];
+        for (gi, g) in groups.iter().enumerate() {
+            for &seg in &g.members {
+                let cost = |h: &Group| -> f64 {
+                    let mut goal = h.goal.clone();
+                    // On continuous joints the segment's own angle decides the turn.
+                    for (j, &c) in continuous.iter().enumerate() {
+                        if c {
+                            let own = sums[seg].t[j] / sums[seg].n.max(1.0);
+                            goal[j] += ((own - goal[j]) / tau).round() * tau;
+                        }
                     }
-                    None => groups.push(Group {
-                        members: vec![seg],
-                        sums: vec![sums[seg].clone()],
-                        rss: fits[seg].rss,
-                        goal: fits[seg].goal.clone(),
-                    }),
-                }
-                moved = true;
+                    rss_at_goal(&sums[seg], &goal, &model.w, model.k_min).0
+                };
+                let here = cost(g);
+                let best = groups
+                    .iter()
+                    .enumerate()
+                    .map(|(hi, h)| (hi, if hi == gi { here } else { cost(h) }))
+                    .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+                    .expect("a group");
+                // Only a clear improvement moves a segment, so ties never oscillate.
+                let to = if best.1 < here - 1e-9 * (1.0 + here.abs()) { best.0 } else { gi };
+                moved |= to != gi;
+                members[to].push(seg);
             }
         }
         if !moved {
             break;
         }
+        let mut next = Vec::new();
+        for (g, m) in groups.iter().zip(members) {
+            if m.is_empty() {
+                continue;
+            }
+            let (rss, goal) = shared_rss(&m, sums, fits, model, continuous, &g.goal);
+            let info = m.iter().fold(DMatrix::zeros(goal.len(), goal.len()), |acc, &i| acc + &infos[i]);
+            next.push(Group { members: m, rss, goal, info });
+        }
+        *groups = next;
     }
+}
+
+/// What a merge of two groups into one goal may cost (in log-likelihood units) and still
+/// be taken: the BIC penalty of a goal's d parameters, or, for groups of many visits,
+/// one unit per goal coordinate per visit, whichever is larger. With hard assignments
+/// the best split of one goal's many visits always looks better by a margin that grows
+/// with the number of visits (the classification likelihood's known bias towards more
+/// clusters); two goals that a single visit cannot tell apart are one controller.
+fn merge_allowance(d: f64, visits: usize, penalty: f64) -> f64 {
+    (0.5 * d * penalty).max(0.5 * d * visits as f64)
 }
 
 /// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
@@ -502,67 +577,135 @@ fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], model: &Model,
 fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
     let s = sums.len();
     let d = model.w.len() as f64;
-    let mut groups: Vec<Group> = (0..s)
-        .map(|i| Group { members: vec![i], sums: vec![sums[i].clone()], rss: fits[i].rss, goal: fits[i].goal.clone() })
+    let infos: Vec<DMatrix<f64>> = sums.iter().zip(fits).map(|(s, f)| segment_info(s, f, &model.w)).collect();
+    let groups: Vec<Group> = (0..s)
+        .map(|i| Group { members: vec![i], rss: fits[i].rss, goal: fits[i].goal.clone(), info: infos[i].clone() })
         .collect();
-    let total_rss = |gs: &[Group]| gs.iter().map(|g| g.rss).sum::<f64>();
-    let bic_of = |gs: &[Group]| model.evidence * 0.5 * total_rss(gs) + 0.5 * d * gs.len() as f64 * model.penalty;
     let mut bic = vec![None; s];
     if s > 0 {
-        bic[s - 1] = Some(bic_of(&groups));
+        bic[s - 1] = Some(model.evidence * 0.5 * groups.iter().map(|g| g.rss).sum::<f64>() + 0.5 * d * s as f64 * model.penalty);
     }
     // Only near pairs are tried (by goal distance in noise units), which keeps long
     // demos with thousands of segments tractable.
     const NEAREST: usize = 12;
-    let merged_fit = |a: &Group, b: &Group| -> (f64, Vec<f64>, Vec<Sums>) {
-        let mut all = a.sums.clone();
-        all.extend(aligned(a, b, continuous));
-        let refs: Vec<&Sums> = all.iter().collect();
-        let (rss, _, goal) = fit_shared(&refs, &model.w, model.k_min);
-        (rss, goal, all)
+    // Merges of small groups are fitted exactly; beyond this many visits, by the
+    // quadratic (information) approximation of each group's residual around its goal,
+    // which costs O(d³) whatever the groups' sizes, so long demos stay linear in length.
+    const EXACT_UP_TO: usize = 24;
+    let merged_fit = |a: &Group, b: &Group| -> (f64, Vec<f64>, DMatrix<f64>) {
+        let gb = turned_onto(&a.goal, &b.goal, continuous);
+        let info = &a.info + &b.info;
+        let rhs = &a.info * DVector::from_column_slice(&a.goal) + &b.info * DVector::from_column_slice(&gb);
+        let goal: Vec<f64> = match info.clone().lu().solve(&rhs) {
+            Some(g) => g.iter().copied().collect(),
+            None => a.goal.clone(),
+        };
+        if a.members.len() + b.members.len() <= EXACT_UP_TO {
+            let members: Vec<usize> = a.members.iter().chain(&b.members).copied().collect();
+            let (rss, goal) = shared_rss(&members, sums, fits, model, continuous, &goal);
+            return (rss, goal, info);
+        }
+        let diff = DVector::from_iterator(a.goal.len(), a.goal.iter().zip(&gb).map(|(x, y)| x - y));
+        // (I_a⁻¹ + I_b⁻¹)⁻¹ = I_a (I_a + I_b)⁻¹ I_b
+        let cost = match info.clone().lu().solve(&(&b.info * &diff)) {
+            Some(x) => (diff.transpose() * &a.info * x)[(0, 0)].max(0.0),
+            None => f64::INFINITY,
+        };
+        (a.rss + b.rss + cost, goal, info)
     };
-    while groups.len() > 1 {
-        let mut best: Option<(usize, usize, f64)> = None;
-        for a in 0..groups.len() {
-            let mut near: Vec<(usize, f64)> = (0..groups.len())
-                .filter(|&b| b != a)
-                .map(|b| {
-                    let dist: f64 = (0..groups[a].goal.len())
-                        .map(|j| {
-                            let mut x = groups[a].goal[j] - groups[b].goal[j];
-                            if continuous.get(j) == Some(&true) {
-                                x -= (x / std::f64::consts::TAU).round() * std::f64::consts::TAU;
-                            }
-                            model.w[j] * x * x
-                        })
-                        .sum();
-                    (b, dist)
-                })
-                .collect();
-            near.sort_by(|x, y| x.1.total_cmp(&y.1));
-            for &(b, _) in near.iter().take(NEAREST) {
-                let (rss, _, _) = merged_fit(&groups[a], &groups[b]);
-                let gain = model.evidence * 0.5 * (rss - groups[a].rss - groups[b].rss) - 0.5 * d * model.penalty;
-                if best.is_none_or(|(_, _, g)| gain < g) {
-                    best = Some((a, b, gain));
+    let distance = |x: &Group, y: &Group| -> f64 {
+        (0..x.goal.len())
+            .map(|j| {
+                let mut v = x.goal[j] - y.goal[j];
+                if continuous.get(j) == Some(&true) {
+                    v -= (v / std::f64::consts::TAU).round() * std::f64::consts::TAU;
                 }
+                model.w[j] * v * v
+            })
+            .sum()
+    };
+    let gain_of = |x: &Group, y: &Group| -> f64 {
+        let (rss, _, _) = merged_fit(x, y);
+        model.evidence * 0.5 * (rss - x.rss - y.rss) - merge_allowance(d, x.members.len() + y.members.len(), model.penalty)
+    };
+    // Candidate pairs and their BIC change, kept between merges: a merge only changes the
+    // pairs of the group it makes. Groups keep their index; merged-away ones become None.
+    let mut alive: Vec<Option<Group>> = groups.into_iter().map(Some).collect();
+    let mut pairs: std::collections::BTreeMap<(usize, usize), f64> = std::collections::BTreeMap::new();
+    let nearest = |alive: &[Option<Group>], a: usize| -> Vec<usize> {
+        let ga = alive[a].as_ref().expect("alive");
+        let mut near: Vec<(usize, f64)> = alive
+            .iter()
+            .enumerate()
+            .filter_map(|(b, g)| g.as_ref().filter(|_| b != a).map(|g| (b, distance(ga, g))))
+            .collect();
+        near.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+        near.into_iter().take(NEAREST).map(|(b, _)| b).collect()
+    };
+    for a in 0..alive.len() {
+        for b in nearest(&alive, a) {
+            let key = (a.min(b), a.max(b));
+            if !pairs.contains_key(&key) {
+                let g = gain_of(alive[key.0].as_ref().unwrap(), alive[key.1].as_ref().unwrap());
+                pairs.insert(key, g);
             }
         }
-        let Some((a, b, gain)) = best else { break };
+    }
+    let mut count = alive.len();
+    while count > 1 {
+        let Some((&(a, b), &gain)) = pairs.iter().min_by(|x, y| x.1.total_cmp(y.1).then(x.0.cmp(y.0))) else { break };
         if gain >= 0.0 {
             break;
         }
-        let (rss, goal, all) = merged_fit(&groups[a], &groups[b]);
-        let (lo, hi) = (a.min(b), a.max(b));
-        let gb = groups.remove(hi);
-        let ga = &mut groups[lo];
+        let gb = alive[b].take().expect("alive");
+        let (rss, goal, info) = merged_fit(alive[a].as_ref().unwrap(), &gb);
+        let ga = alive[a].as_mut().unwrap();
         ga.members.extend(gb.members);
-        ga.sums = all;
         ga.rss = rss;
         ga.goal = goal;
-        bic[groups.len() - 1] = Some(bic_of(&groups));
+        ga.info = info;
+        count -= 1;
+        // Every pair that involved a or b is refitted against the merged group, and the
+        // merged group gets its own nearest neighbours.
+        let mut partners: Vec<usize> = pairs
+            .keys()
+            .filter(|k| k.0 == a || k.1 == a || k.0 == b || k.1 == b)
+            .map(|k| if k.0 == a || k.0 == b { k.1 } else { k.0 })
+            .filter(|&x| x != a && x != b)
+            .collect();
+        pairs.retain(|k, _| k.0 != a && k.1 != a && k.0 != b && k.1 != b);
+        // Those, and the merged group's own nearest, but only the nearest of them all:
+        // far groups were never going to merge with it, and refitting them all would make
+        // the cost grow with the square of the number of visits.
+        partners.extend(nearest(&alive, a));
+        partners.sort_unstable();
+        partners.dedup();
+        let merged = alive[a].as_ref().unwrap();
+        partners.sort_by(|&x, &y| {
+            distance(merged, alive[x].as_ref().unwrap()).total_cmp(&distance(merged, alive[y].as_ref().unwrap())).then(x.cmp(&y))
+        });
+        partners.truncate(NEAREST);
+        for x in partners {
+            let key = (a.min(x), a.max(x));
+            let g = gain_of(alive[key.0].as_ref().unwrap(), alive[key.1].as_ref().unwrap());
+            pairs.insert(key, g);
+        }
+        bic[count - 1] = Some(
+            model.evidence * 0.5 * alive.iter().flatten().map(|g| g.rss).sum::<f64>() + 0.5 * d * count as f64 * model.penalty,
+        );
     }
-    reassign(&mut groups, sums, fits, model, continuous);
+    // Exact fits of the groups found, then single segments moved where they fit best.
+    let mut groups: Vec<Group> = alive
+        .into_iter()
+        .flatten()
+        .map(|mut g| {
+            if g.members.len() > EXACT_UP_TO {
+                (g.rss, g.goal) = shared_rss(&g.members, sums, fits, model, continuous, &g.goal);
+            }
+            g
+        })
+        .collect();
+    reassign(&mut groups, sums, fits, &infos, model, continuous);
     // Labels by first appearance.
     let mut of_segment = vec![0usize; s];
     for (gi, g) in groups.iter().enumerate() {
