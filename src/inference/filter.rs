@@ -45,6 +45,18 @@ struct State {
     rng: Xoshiro256PlusPlus,
 }
 
+/// The most memory all of a run's checkpoints may take together.
+pub const CHECKPOINT_BUDGET_BYTES: usize = 16 << 20;
+
+/// Checkpoint spacing for a demo of `len` steps: at least `every`, and wide enough that
+/// the checkpoints (N x (d + 1) numbers each) fit the budget. Seeking replays at most
+/// this many steps.
+pub fn checkpoint_spacing(every: usize, len: usize, particles: usize, dof: usize) -> usize {
+    let state = particles * (dof + 1) * 8 + 64;
+    let fit = CHECKPOINT_BUDGET_BYTES / state.max(1);
+    every.max(len.div_ceil(fit.max(1)))
+}
+
 /// Sequential importance resampling over controllers (paper, Algorithm 1), one step at a
 /// time. Checkpoints let any earlier step be revisited: `seek` restores the nearest one
 /// and replays, giving bit-identical reports.
@@ -71,6 +83,9 @@ pub struct Filter {
     weight_sum: f64,
     /// Steps at which no particle could be weighed (non-finite likelihood everywhere).
     unweighable: Vec<usize>,
+    /// Steps between checkpoints: the configured spacing, widened on long demos so that
+    /// all checkpoints together stay within [`CHECKPOINT_BUDGET_BYTES`].
+    checkpoint_every: usize,
     half_inv_var: Vec<f64>,
     log_norm: f64,
 }
@@ -123,6 +138,7 @@ impl Filter {
             simd: true,
             weight_sum: 0.0,
             unweighable: Vec::new(),
+            checkpoint_every: checkpoint_spacing(cfg.checkpoint_every, demo_len, n, d),
             half_inv_var,
             log_norm,
         }
@@ -150,6 +166,14 @@ impl Filter {
     pub fn reports(&self) -> &[StepReport] {
         &self.reports
     }
+    /// Hand over the reports of a finished run without copying them.
+    pub fn take_reports(&mut self) -> Vec<StepReport> {
+        std::mem::take(&mut self.reports)
+    }
+    /// Steps between checkpoints in this run.
+    pub fn checkpoint_every(&self) -> usize {
+        self.checkpoint_every
+    }
     /// Steps run so far at which no particle gave the observation a finite likelihood.
     pub fn unweighable_steps(&self) -> &[usize] {
         &self.unweighable
@@ -171,7 +195,7 @@ impl Filter {
         }
         let report = self.advance_dispatch();
         self.state.t += 1;
-        if self.state.t.is_multiple_of(self.cfg.checkpoint_every)
+        if self.state.t.is_multiple_of(self.checkpoint_every)
             && self.checkpoints.last().is_none_or(|c| c.t < self.state.t)
         {
             self.checkpoints.push(self.state.clone());

@@ -241,10 +241,12 @@ impl Demo {
     }
 }
 
+/// One JointState message, before joints are matched to the model. Messages usually
+/// repeat one list of names: it is kept once and shared.
 struct RawJoints {
     stamp_ns: u64,
     log_ns: u64,
-    names: Vec<String>,
+    names: std::sync::Arc<Vec<String>>,
     position: Vec<f64>,
     velocity: Vec<f64>,
 }
@@ -347,10 +349,14 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
                         m.position.len()
                     );
                 }
+                let names = match raw.last() {
+                    Some(prev) if *prev.names == m.name => prev.names.clone(),
+                    _ => std::sync::Arc::new(m.name),
+                };
                 raw.push(RawJoints {
                     stamp_ns: stamp_or_log(&m.header, header.log_time),
                     log_ns: header.log_time,
-                    names: m.name,
+                    names,
                     position: m.position,
                     velocity: m.velocity,
                 });
@@ -445,7 +451,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         ));
     }
 
-    let mut index_cache: Option<(Vec<String>, Vec<Option<usize>>)> = None;
+    let mut index_cache: Option<(std::sync::Arc<Vec<String>>, Vec<Option<usize>>)> = None;
     let mut positions = Vec::with_capacity(raw.len() * dof);
     let mut msg_velocities = Vec::with_capacity(raw.len() * dof);
     let mut all_velocities = true;
@@ -454,7 +460,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     let mut skipped = 0usize;
     for r in &raw {
         let idx = match &index_cache {
-            Some((names, idx)) if *names == r.names => idx.clone(),
+            Some((names, idx)) if std::sync::Arc::ptr_eq(names, &r.names) || **names == *r.names => idx.clone(),
             _ => {
                 let pos: HashMap<&str, usize> = r.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
                 let idx: Vec<Option<usize>> = joint_names.iter().map(|n| pos.get(n.as_str()).copied()).collect();

@@ -126,7 +126,7 @@ pub fn run(
     let mut filter = Filter::with_scales(demo.clone(), prior, cfg, scales, seed);
     filter.run(progress);
     let filter_s = t0.elapsed().as_secs_f64();
-    let reports = filter.reports().to_vec();
+    let reports = filter.take_reports();
     let t1 = Instant::now();
     let symbols = symbols::extract(&reports, &demo, filter.scales(), cfg, seed)?;
     let symbols_s = t1.elapsed().as_secs_f64();
