@@ -300,9 +300,28 @@ pub struct LoadArgs {
     truth: Option<PathBuf>,
 }
 
+/// Progress of reading a long log, on stderr when it is a terminal.
+fn read_progress(label: &str) -> log::mcap_scan::Progress {
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return log::mcap_scan::Progress::none();
+    }
+    let label = label.to_string();
+    log::mcap_scan::Progress(Some(std::sync::Arc::new(move |done: u64, total: u64| {
+        // Small logs read in a blink: say nothing.
+        if total < 64 << 20 {
+            return;
+        }
+        eprint!("\r\x1b[2K{label}: {:.0}% ({} of {} MB)", 100.0 * done as f64 / total as f64, done >> 20, total >> 20);
+        if done >= total {
+            eprintln!();
+        }
+    })))
+}
+
 impl LoadArgs {
     fn options(&self) -> Result<LoadOptions> {
         Ok(LoadOptions {
+            progress: read_progress("reading"),
             urdf: self.urdf.clone(),
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,

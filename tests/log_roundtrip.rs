@@ -217,3 +217,23 @@ fn a_given_camera_pose_overrides_tf_static() {
         assert!(funnel::log::parse_pose(bad).unwrap_err().to_string().contains("--camera-pose"), "{bad}");
     }
 }
+
+#[test]
+fn frames_decode_on_demand_in_any_order_whatever_the_cache() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.mcap");
+    let opts = InspectionOptions { seed: 4, moves: 5, image_every: 7, image_noise: 3.0, ..Default::default() };
+    let rec = simulate_to(&path, &opts);
+    let robot = RobotModel::bundled_pr2_arm();
+    let scene = sim::build_scene(&robot, &opts);
+    for cache in [1usize, 1 << 30] {
+        let demo = load_demo(&path, &LoadOptions { frame_cache_bytes: Some(cache), ..Default::default() }).unwrap();
+        assert_eq!(demo.images.len(), rec.frames.len(), "no frame dropped");
+        for i in (0..demo.images.len()).rev().chain([3, 0, 3]) {
+            let f = demo.images.frame(i).unwrap();
+            assert_eq!(f.rgb, rec.render_frame(&robot, &scene, i), "frame {i}, cache {cache}");
+            assert!((f.time - demo.times[rec.frames[i].0]).abs() < 1e-9, "{} vs {}", f.time, demo.times[rec.frames[i].0]);
+        }
+        assert!(demo.images.frame(demo.images.len()).is_err());
+    }
+}

@@ -166,7 +166,8 @@ impl ImageStore {
     /// Put frames on the joint clock (seconds since `start_ns`) in time order.
     pub(crate) fn set_clock(&mut self, start_ns: u64) {
         for e in self.entries.iter_mut() {
-            e.time = (e.stamp_ns as f64 - start_ns as f64) * 1e-9;
+            // In integers first: nanosecond stamps near 1.7e18 lose 256 ns as f64.
+            e.time = (e.stamp_ns as i128 - start_ns as i128) as f64 * 1e-9;
         }
         self.entries.sort_by(|a, b| a.time.total_cmp(&b.time));
     }

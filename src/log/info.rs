@@ -44,7 +44,7 @@ pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
 
 /// Describe a log whose files are already open (or in memory).
 pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
-    let cat = mcap_scan::scan(log, |_| false, |_, _, _, _| Ok(()))
+    let cat = mcap_scan::scan_with_progress(log, |_| false, |_, _, _, _| Ok(()), &opts.progress)
         .map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
     let roles = assign_roles(&cat, &opts.topics)?;
     let role_of = |topic: &str| roles.iter().find(|(_, t)| t.as_str() == topic).map(|(r, _)| *r);

@@ -311,6 +311,49 @@ pub fn message_at(data: &[u8], loc: Location, chunk_records_of: &mut dyn FnMut(u
     }
 }
 
+/// The chunk's records at file offset `at`, decompressed only as far as the record at
+/// `offset` reaches (a frame near the start of a chunk does not pay for the rest). The
+/// chunk's CRC was checked when the log was scanned.
+pub fn chunk_prefix(data: &[u8], at: u64, offset: u64) -> Result<Vec<u8>> {
+    let Some((op::CHUNK, body, _)) = frame(data, at as usize)? else { bail!("no chunk record at byte {at}") };
+    let mut c = Cursor { b: body, pos: 0, what: "Chunk" };
+    let (_, _, size) = (c.u64()?, c.u64()?, c.u64()?);
+    c.u32()?;
+    let compression = c.string()?;
+    let n = c.u64()?;
+    let room = (body.len() - c.pos) as u64;
+    if n > room || offset + 9 > size {
+        bail!("damaged chunk at byte {at}");
+    }
+    let records = c.take(n as usize)?;
+    let mut out = Vec::new();
+    let read_to = |r: &mut dyn Read, out: &mut Vec<u8>| -> Result<()> {
+        let fill = |r: &mut dyn Read, out: &mut Vec<u8>, upto: u64| -> Result<()> {
+            let have = out.len() as u64;
+            if upto > have {
+                r.take(upto - have).read_to_end(out)?;
+            }
+            if (out.len() as u64) < upto {
+                bail!("damaged chunk at byte {at}: it ends before byte {upto} of its records");
+            }
+            Ok(())
+        };
+        fill(r, out, offset + 9)?;
+        let len = u64::from_le_bytes(out[offset as usize + 1..offset as usize + 9].try_into().unwrap());
+        if len > size - offset - 9 {
+            bail!("damaged chunk at byte {at}: a record runs past its end");
+        }
+        fill(r, out, offset + 9 + len)
+    };
+    match compression.as_str() {
+        "" => out.extend_from_slice(records),
+        "zstd" => read_to(&mut zstd::stream::read::Decoder::new(records)?, &mut out)?,
+        "lz4" => read_to(&mut lz4::Decoder::new(records)?, &mut out)?,
+        other => bail!("chunk at byte {at}: compression '{other}' is not supported"),
+    }
+    Ok(out)
+}
+
 /// The records of the chunk at file offset `at`.
 pub fn chunk_at(data: &[u8], at: u64) -> Result<Vec<u8>> {
     let limit = data.len().saturating_mul(64).clamp(64 << 20, MAX_CHUNK_BYTES);

@@ -182,14 +182,56 @@ fn map_file(path: &Path) -> Result<memmap2::Mmap> {
 /// unneeded payloads are never handed out.
 pub fn scan(
     log: &LogData,
+    want: impl FnMut(&ChannelMeta) -> bool,
+    on_message: impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
+) -> Result<Catalogue> {
+    scan_with_progress(log, want, on_message, &Progress::none())
+}
+
+/// Reports how far a long read has come: (bytes done, bytes in all).
+#[derive(Clone)]
+pub struct Progress(pub Option<std::sync::Arc<dyn Fn(u64, u64) + Send + Sync>>);
+
+impl Progress {
+    pub fn none() -> Self {
+        Progress(None)
+    }
+    fn report(&self, done: u64, total: u64) {
+        if let Some(f) = &self.0 {
+            f(done, total);
+        }
+    }
+}
+
+impl std::fmt::Debug for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "Progress(on)" } else { "Progress(off)" })
+    }
+}
+
+impl Default for Progress {
+    fn default() -> Self {
+        Progress::none()
+    }
+}
+
+/// [`scan`], calling `progress` as the files are read.
+pub fn scan_with_progress(
+    log: &LogData,
     mut want: impl FnMut(&ChannelMeta) -> bool,
     mut on_message: impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
+    progress: &Progress,
 ) -> Result<Catalogue> {
     let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
+    let total: u64 = log.files.iter().map(|f| f.1.len() as u64).sum();
+    let mut before = 0u64;
     for (file_index, (file, data)) in log.files.iter().enumerate() {
-        scan_file(data, file_index, &mut cat, &mut want, &mut on_message)
+        let report = |done: usize| progress.report(before + done as u64, total);
+        scan_file(data, file_index, &mut cat, &mut want, &mut on_message, &report)
             .with_context(|| format!("reading {}", file.display()))?;
+        before += data.len() as u64;
     }
+    progress.report(total, total);
     Ok(cat)
 }
 
@@ -258,13 +300,18 @@ impl LogData {
     /// decompressed, so neighbouring messages cost one decompression.
     pub fn message(&self, at: MessageAt, cache: &mut Option<(usize, u64, std::sync::Arc<Vec<u8>>)>) -> Result<Vec<u8>> {
         let (path, data) = self.files.get(at.file).ok_or_else(|| anyhow!("no file {} in this log", at.file))?;
+        let need = at.location.offset + 9;
         let mut chunk_of = |offset: u64| -> Result<std::sync::Arc<Vec<u8>>> {
             if let Some((f, o, records)) = cache {
-                if *f == at.file && *o == offset {
-                    return Ok(records.clone());
+                // The cached prefix must reach the record's body (checked again below).
+                if *f == at.file && *o == offset && records.len() as u64 >= need {
+                    let len = u64::from_le_bytes(records[need as usize - 8..need as usize].try_into().unwrap());
+                    if records.len() as u64 >= need + len {
+                        return Ok(records.clone());
+                    }
                 }
             }
-            let records = std::sync::Arc::new(mcap_records::chunk_at(data, offset)?);
+            let records = std::sync::Arc::new(mcap_records::chunk_prefix(data, offset, at.location.offset)?);
             *cache = Some((at.file, offset, records.clone()));
             Ok(records)
         };
@@ -280,6 +327,7 @@ fn scan_file(
     cat: &mut Catalogue,
     want: &mut impl FnMut(&ChannelMeta) -> bool,
     on_message: &mut impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
+    report: &dyn Fn(usize),
 ) -> Result<()> {
     let mut walker = mcap_records::Walker::new(map)?;
     let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
@@ -362,6 +410,7 @@ fn scan_file(
         if since_release > 32 << 20 {
             map.release(0..done.end);
             since_release = 0;
+            report(done.end);
         }
     }
     cat.attachments += seen_attachment_offsets;

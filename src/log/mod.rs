@@ -163,6 +163,8 @@ pub struct LoadOptions {
     pub skip_images: bool,
     /// Camera optical frame pose in the chain's base frame, overriding `/tf_static`.
     pub camera_pose: Option<Isometry3<f64>>,
+    /// Told how far the read of a long log has come.
+    pub progress: mcap_scan::Progress,
     /// Ground truth from this sidecar file (default: `LOG.truth.json` when the log has no
     /// ground-truth channel and that file exists).
     pub truth: Option<PathBuf>,
@@ -336,7 +338,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         Some(_) => true,
         None => false,
     };
-    mcap_scan::scan(log, want, |meta, header, data, at| {
+    mcap_scan::scan_with_progress(log, want, |meta, header, data, at| {
         let role = topic_role[&meta.topic];
         let ty = ros::normalise_type_name(&meta.schema_name);
         match role {
@@ -406,7 +408,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
             }
         }
         Ok(())
-    })?;
+    }, &opts.progress)?;
 
     let mut notes: Vec<String> = Vec::new();
     let robot = if let Some(urdf) = &opts.urdf {

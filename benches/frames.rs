@@ -1,0 +1,59 @@
+//! Fetching one camera frame from a log on demand (decompress its chunk, decode the
+//! image). Uses FUNNEL_BENCH_LOG when set (e.g. the 1 GB log of
+//! `funnel simulate inspection --moves 67 --image-size 640x480 --fps 30 --image-noise 4`),
+//! else writes a short 640x480 log. Prints the median and worst of fetching every frame
+//! once in a shuffled order with a cache too small to help, then criterion's figure.
+use criterion::{criterion_group, criterion_main, Criterion};
+use funnel::log::{load_demo, LoadOptions};
+use funnel::robot::RobotModel;
+use funnel::sim::{self, InspectionOptions};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use std::time::Instant;
+
+fn frames(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = match std::env::var("FUNNEL_BENCH_LOG") {
+        Ok(p) => std::path::PathBuf::from(p),
+        Err(_) => {
+            let p = dir.path().join("vga.mcap");
+            let robot = RobotModel::bundled_pr2_arm();
+            let opts = InspectionOptions { moves: 4, image_width: 640, image_height: 480, image_every: 3, image_noise: 4.0, ..Default::default() };
+            let (scene, rec) = sim::simulate_inspection(&robot, &opts);
+            sim::write_mcap(&p, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
+            p
+        }
+    };
+    // A cache of one frame: every fetch in a shuffled order decodes from the log.
+    let demo = load_demo(&path, &LoadOptions { frame_cache_bytes: Some(1), ..Default::default() }).unwrap();
+    let n = demo.images.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1));
+    let mut ms: Vec<f64> = order
+        .iter()
+        .map(|&i| {
+            let t = Instant::now();
+            let f = demo.images.frame(i).unwrap();
+            assert!(!f.rgb.is_empty());
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    ms.sort_by(|a, b| a.total_cmp(b));
+    eprintln!(
+        "{}: {n} frames fetched once each in shuffled order: median {:.2} ms, p99 {:.2} ms, worst {:.2} ms",
+        path.display(),
+        ms[n / 2],
+        ms[(n * 99 / 100).min(n - 1)],
+        ms[n - 1]
+    );
+    let mut k = 0;
+    c.bench_function("frame_fetch_shuffled", |b| {
+        b.iter(|| {
+            k = (k + 1) % n;
+            demo.images.frame(order[k]).unwrap().rgb.len()
+        })
+    });
+}
+
+criterion_group!(benches, frames);
+criterion_main!(benches);
