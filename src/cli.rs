@@ -201,6 +201,9 @@ struct InspectionArgs {
     /// Record no camera.
     #[arg(long)]
     no_images: bool,
+    /// Leave joint velocities out of the JointState messages (as many recorders do).
+    #[arg(long)]
+    no_velocities: bool,
     /// Camera sensor noise, standard deviation in 8-bit levels.
     #[arg(long, default_value_t = 0.0)]
     image_noise: f64,
@@ -274,6 +277,7 @@ impl InspectionArgs {
             extra_joints: self.extra_joints,
             shuffle_joints: self.shuffle_joints,
             image_noise: self.image_noise,
+            velocities: !self.no_velocities,
         })
     }
 }

@@ -101,6 +101,8 @@ pub struct InspectionOptions {
     /// Camera sensor noise, standard deviation in 8-bit levels (real cameras have some;
     /// it also makes frames compress as real ones do).
     pub image_noise: f64,
+    /// Write joint velocities in each JointState (many recorders leave them out).
+    pub velocities: bool,
 }
 
 impl Default for InspectionOptions {
@@ -125,6 +127,7 @@ impl Default for InspectionOptions {
             extra_joints: 0,
             shuffle_joints: false,
             image_noise: 0.0,
+            velocities: true,
         }
     }
 }
@@ -477,5 +480,10 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
         }
     }
     debug_assert_eq!(rec.positions.len(), rec.truth.len());
+    if !opts.velocities {
+        for v in rec.velocities.iter_mut() {
+            v.clear();
+        }
+    }
     (scene, rec)
 }

@@ -146,12 +146,16 @@ pub fn write_mcap(
             let names = rec.joint_names.iter().cloned().chain(rec.extra_joints.iter().map(|e| e.0.clone()));
             let names: Vec<String> = names.collect();
             let pos: Vec<f64> = rec.positions[i].iter().copied().chain(rec.extra_joints.iter().map(|e| e.1)).collect();
-            let vel: Vec<f64> = rec.velocities[i].iter().copied().chain(rec.extra_joints.iter().map(|_| 0.0)).collect();
+            let vel: Vec<f64> = if rec.velocities[i].is_empty() {
+                vec![]
+            } else {
+                rec.velocities[i].iter().copied().chain(rec.extra_joints.iter().map(|_| 0.0)).collect()
+            };
             JointState {
                 header: header(t, ""),
                 name: rec.message_order.iter().map(|&k| names[k].clone()).collect(),
                 position: rec.message_order.iter().map(|&k| pos[k]).collect(),
-                velocity: rec.message_order.iter().map(|&k| vel[k]).collect(),
+                velocity: if vel.is_empty() { vec![] } else { rec.message_order.iter().map(|&k| vel[k]).collect() },
                 effort: vec![],
             }
         };

@@ -45,7 +45,8 @@ fn log_uniform(rng: &mut Xoshiro256PlusPlus, lo: f64, hi: f64) -> f64 {
 /// The settings of demo `index` of a suite: sample rate 20-200 Hz, switching at 60-100%
 /// of the way, velocity noise x0.5-x5, per-visit gain spread up to 40%, gains x0.6-1.5,
 /// 2-10 goals 6-20 cm apart, every program shape, up to 22 extra joints, shuffled joint
-/// order, and images in about one demo in six.
+/// order, images in about one demo in six, and no velocities in the messages in one
+/// in three (the loader then takes finite differences of positions).
 pub fn draw(split: Split, index: usize) -> InspectionOptions {
     let seed = split.base() + index as u64;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
@@ -59,6 +60,7 @@ pub fn draw(split: Split, index: usize) -> InspectionOptions {
     let rate = log_uniform(&mut rng, 20.0, 200.0).round();
     let switch_at = if rng.gen_bool(0.5) { 1.0 } else { rng.gen_range(0.6..0.95) };
     let images = rng.gen_bool(1.0 / 6.0);
+    let velocities = rng.gen_bool(2.0 / 3.0);
     InspectionOptions {
         seed,
         randomize_objects: if shape == Shape::Inspection { rng.gen_range(0.0..0.06) } else { 0.0 },
@@ -76,6 +78,7 @@ pub fn draw(split: Split, index: usize) -> InspectionOptions {
         switch_at,
         extra_joints: [0, 0, 5, 22][rng.gen_range(0..4)],
         shuffle_joints: rng.gen_bool(0.5),
+        velocities,
         ..Default::default()
     }
 }

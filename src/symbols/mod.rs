@@ -61,6 +61,10 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     let settings = segments::SegmentSettings {
         penalty_scale: cfg.segments.penalty_scale,
         continuous: demo.robot.chain.joints.iter().map(|j| j.kind == JointKind::Continuous).collect(),
+        halo: match demo.velocity_source {
+            crate::log::VelocitySource::Message => 0,
+            crate::log::VelocitySource::FiniteDifference => 1,
+        },
     };
     let seg = segments::segment(demo, &dips, &noise, &settings);
     let n = demo.len();

@@ -187,6 +187,19 @@ pub struct SegmentSettings {
     pub penalty_scale: f64,
     /// Joints whose angle wraps (continuous joints).
     pub continuous: Vec<bool>,
+    /// Samples next to each switch that belong to neither controller and are left out of
+    /// both fits: 1 when velocities are central differences of positions (the sample at
+    /// a switch mixes the two controls), 0 when the log carries velocities.
+    pub halo: usize,
+}
+
+/// Samples `a..b` without `halo` at each end, when the segment is long enough to spare them.
+fn inner(a: usize, b: usize, halo: usize) -> (usize, usize) {
+    if b - a > 2 * halo + 2 {
+        (a + halo, b - halo)
+    } else {
+        (a, b)
+    }
 }
 
 /// The result: segments, their controllers, and the controllers they share.
@@ -225,10 +238,12 @@ struct Model<'a> {
     evidence: f64,
     /// BIC penalty per parameter.
     penalty: f64,
+    halo: usize,
 }
 
 impl Model<'_> {
     fn rss(&self, a: usize, b: usize) -> f64 {
+        let (a, b) = inner(a, b, self.halo);
         fit_single(&self.prefix.range(a, b), &self.w, self.k_min).rss
     }
     /// BIC change when segments a..m and m..b become one controller (negative: merge).
@@ -329,12 +344,14 @@ fn refine(model: &Model, starts: &mut [usize], n: usize, min_len: usize) {
 }
 
 /// Per-joint residual variance and lag-1 autocorrelation of the segment fits.
-fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_min: f64) -> (Vec<f64>, f64) {
+fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_min: f64, halo: usize) -> (Vec<f64>, f64) {
     let (n, d) = (demo.len(), demo.dof());
     let mut ss = vec![0.0; d];
     let (mut lag, mut zero) = (0.0, 0.0);
+    let mut used = 0usize;
     for (i, &a) in starts.iter().enumerate() {
-        let b = starts.get(i + 1).copied().unwrap_or(n);
+        let (a, b) = inner(a, starts.get(i + 1).copied().unwrap_or(n), halo);
+        used += b - a;
         let f = fit_single(&prefix.range(a, b), w, k_min);
         let mut prev: Option<Vec<f64>> = None;
         for t in a..b {
@@ -350,7 +367,7 @@ fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_m
             prev = Some(r);
         }
     }
-    let dof = (n as f64 - starts.len() as f64 * 2.0).max(1.0);
+    let dof = (used as f64 - starts.len() as f64 * 2.0).max(1.0);
     let var = ss.iter().map(|s| s / dof).collect();
     (var, if zero > 0.0 { lag / zero } else { 0.0 })
 }
@@ -375,7 +392,7 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
     let mut var: Vec<f64> = noise_sd.iter().map(|s| s * s).collect();
     let mut current = starts.clone();
     for _ in 0..3 {
-        let model = Model { prefix: &prefix, w: w.clone(), k_min, evidence, penalty };
+        let model = Model { prefix: &prefix, w: w.clone(), k_min, evidence, penalty, halo: settings.halo };
         current = starts.clone();
         merge_adjacent(&model, &mut current, n);
         // Split, merge and move switches until nothing changes (a few rounds at most).
@@ -389,15 +406,20 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
                 break;
             }
         }
-        let (v, r) = residual_noise(demo, &prefix, &current, &model.w, k_min);
+        let (v, r) = residual_noise(demo, &prefix, &current, &model.w, k_min, settings.halo);
         var = v.iter().map(|x| x.max(1e-18)).collect();
         rho = r.clamp(0.0, 0.95);
         w = var.iter().map(|v| 1.0 / v).collect();
         evidence = (1.0 - rho) / (1.0 + rho);
     }
-    let model = Model { prefix: &prefix, w, k_min, evidence, penalty };
+    let model = Model { prefix: &prefix, w, k_min, evidence, penalty, halo: settings.halo };
     let sums: Vec<Sums> =
-        (0..current.len()).map(|i| prefix.range(current[i], current.get(i + 1).copied().unwrap_or(n))).collect();
+        (0..current.len())
+            .map(|i| {
+                let (a, b) = inner(current[i], current.get(i + 1).copied().unwrap_or(n), settings.halo);
+                prefix.range(a, b)
+            })
+            .collect();
     let fits: Vec<Fit> = sums.iter().map(|s| fit_single(s, &model.w, k_min)).collect();
     // Visits to one goal scatter more than each visit's own fit implies (a demonstrator
     // never stops at exactly the same place, and small misfits add up over many visits):
