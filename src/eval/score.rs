@@ -39,14 +39,19 @@ pub fn true_trace(truth: &[TruthSample]) -> (Vec<usize>, Vec<usize>) {
 
 /// One-to-one matching of boundaries within `tol` samples, greedily in time order.
 fn match_boundaries(truth: &[usize], found: &[usize], tol: usize) -> usize {
+    let mut order: Vec<(usize, usize)> = found.iter().copied().enumerate().map(|(i, f)| (f, i)).collect();
+    order.sort_unstable();
     let mut used = vec![false; found.len()];
     let mut matched = 0;
     for &b in truth {
-        let best = found
+        // Only the found boundaries within the tolerance: a binary search, then a few.
+        let from = order.partition_point(|&(f, _)| f + tol < b);
+        let best = order[from..]
             .iter()
-            .enumerate()
-            .filter(|(i, f)| !used[*i] && f.abs_diff(b) <= tol)
-            .min_by_key(|(_, f)| f.abs_diff(b));
+            .take_while(|&&(f, _)| f <= b + tol)
+            .map(|&(f, i)| (i, f))
+            .filter(|(i, _)| !used[*i])
+            .min_by_key(|(i, f)| (f.abs_diff(b), *i));
         if let Some((i, _)) = best {
             used[i] = true;
             matched += 1;
@@ -55,7 +60,50 @@ fn match_boundaries(truth: &[usize], found: &[usize], tol: usize) -> usize {
     matched
 }
 
+/// Edit distance, in O(n d) for a distance d (Ukkonen's band, doubled until the answer
+/// fits inside it): near-identical traces of thousands of symbols cost little.
 pub fn levenshtein(a: &[usize], b: &[usize]) -> usize {
+    let mut band = 8usize;
+    loop {
+        if let Some(d) = banded(a, b, band) {
+            return d;
+        }
+        if band >= a.len().max(b.len()) {
+            return full_levenshtein(a, b);
+        }
+        band *= 2;
+    }
+}
+
+/// The edit distance if it is at most `k` (cells outside |i − j| <= k are never reached
+/// by such an alignment), else None.
+fn banded(a: &[usize], b: &[usize], k: usize) -> Option<usize> {
+    let (n, m) = (a.len(), b.len());
+    if n.abs_diff(m) > k {
+        return None;
+    }
+    const FAR: usize = usize::MAX / 2;
+    let mut prev = vec![FAR; m + 1];
+    let mut cur = vec![FAR; m + 1];
+    for (j, p) in prev.iter_mut().enumerate().take(k.min(m) + 1) {
+        *p = j;
+    }
+    for i in 1..=n {
+        let (lo, hi) = (i.saturating_sub(k), (i + k).min(m));
+        cur.iter_mut().for_each(|c| *c = FAR);
+        if lo == 0 {
+            cur[0] = i;
+        }
+        for j in lo.max(1)..=hi {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    (prev[m] <= k).then_some(prev[m])
+}
+
+fn full_levenshtein(a: &[usize], b: &[usize]) -> usize {
     let mut prev: Vec<usize> = (0..=b.len()).collect();
     let mut cur = vec![0; b.len() + 1];
     for i in 1..=a.len() {
@@ -186,6 +234,34 @@ mod tests {
             best
         }
         go(0, &fl, &tl, &mut vec![false; tl.len()], &mut vec![None; fl.len()], found, truth)
+    }
+
+    #[test]
+    fn banded_edit_distance_equals_the_full_one() {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        for _ in 0..500 {
+            let n = rng.gen_range(0..60);
+            let a: Vec<usize> = (0..n).map(|_| rng.gen_range(0..4)).collect();
+            let mut b = a.clone();
+            for _ in 0..rng.gen_range(0..30) {
+                match rng.gen_range(0..3) {
+                    0 if !b.is_empty() => {
+                        let i = rng.gen_range(0..b.len());
+                        b.remove(i);
+                    }
+                    1 => {
+                        let i = rng.gen_range(0..=b.len());
+                        b.insert(i, rng.gen_range(0..4));
+                    }
+                    _ if !b.is_empty() => {
+                        let i = rng.gen_range(0..b.len());
+                        b[i] = rng.gen_range(0..4);
+                    }
+                    _ => {}
+                }
+            }
+            assert_eq!(levenshtein(&a, &b), full_levenshtein(&a, &b), "{a:?} {b:?}");
+        }
     }
 
     #[test]
