@@ -36,6 +36,12 @@ enum Command {
     /// Explain a demonstration: filter, symbols, program, and a score when the log has
     /// ground truth.
     Run(RunArgs),
+    /// Train the end-to-end network of the attribution prior on the camera frames of one
+    /// or more logs (each frame with the joint state and velocity nearest in time).
+    Train(TrainArgs),
+    /// Write the network's saliency map of every camera frame of a log as a sidecar MCAP
+    /// (channel /funnel/saliency, sensor_msgs/msg/Image 32FC1, the frames' stamps).
+    Saliency(SaliencyArgs),
     /// Evaluate the pipeline on labelled logs (ground truth from the simulator's channel
     /// or a LOG.truth.json sidecar): one row per log, the aggregate, and breakdowns by
     /// program shape, sample rate and noise level.
@@ -88,12 +94,55 @@ struct EvalArgs {
     json: bool,
 }
 
+#[derive(Args)]
+struct TrainArgs {
+    /// MCAP files or rosbag2 folders with camera images.
+    #[arg(required = true)]
+    logs: Vec<PathBuf>,
+    /// Model to write: MODEL.safetensors (weights) and MODEL.json (metadata).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 15)]
+    epochs: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    learning_rate: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+#[derive(Args)]
+struct SaliencyArgs {
+    log: PathBuf,
+    /// The model (MODEL.json beside MODEL.safetensors); default the bundled one.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Sidecar MCAP file to write.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
 /// The method settings shared by `run` and `eval`.
 #[derive(Args)]
 struct MethodArgs {
-    /// Goal prior for switching particles.
+    /// Goal prior for switching particles: baseline (the next M demonstration states) or
+    /// attribution (the same draws weighed by the end-to-end network's saliency).
     #[arg(long, default_value = "baseline")]
     prior: String,
+    /// Attribution prior: saliency maps from this MCAP file (a sidecar from `funnel
+    /// saliency`, or any log with a 32FC1 saliency channel).
+    #[arg(long)]
+    saliency: Option<PathBuf>,
+    /// The saliency channel's topic.
+    #[arg(long, default_value = "/funnel/saliency")]
+    saliency_topic: String,
+    /// Attribution prior: make saliency with this model (default: the bundled one).
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Number of particles (overrides the config).
     #[arg(long)]
     particles: Option<usize>,
@@ -112,6 +161,24 @@ struct MethodArgs {
 }
 
 impl MethodArgs {
+    fn prior(&self) -> Result<funnel::pipeline::PriorSpec> {
+        use funnel::pipeline::PriorSpec;
+        let spec = PriorSpec::parse(&self.prior)?;
+        Ok(match spec {
+            PriorSpec::Attribution { .. } => PriorSpec::Attribution {
+                saliency: self.saliency.clone(),
+                saliency_topic: self.saliency_topic.clone(),
+                model: self.model.clone(),
+            },
+            PriorSpec::Baseline => {
+                if self.saliency.is_some() || self.model.is_some() {
+                    anyhow::bail!("--saliency and --model are for --prior attribution");
+                }
+                PriorSpec::Baseline
+            }
+        })
+    }
+
     fn config(&self) -> Result<funnel::inference::Config> {
         let mut cfg = match &self.config {
             Some(p) => funnel::inference::Config::from_toml_file(p)?,
@@ -354,6 +421,8 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Info { log, load, json } => info(log, load, json),
         Command::Run(a) => run_pipeline(a),
         Command::Eval(a) => evaluate(a),
+        Command::Train(a) => train(a),
+        Command::Saliency(a) => saliency(a),
         Command::Induce { input, format } => induce(&input, format),
         Command::Config => {
             print!("{}", toml::to_string_pretty(&funnel::inference::Config::default())?);
@@ -465,7 +534,7 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
     let demo = std::sync::Arc::new(log::load_demo(&a.log, &a.load.options()?)?);
     let load_s = t0.elapsed().as_secs_f64();
     let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let res = pipeline::run(demo.clone(), &a.method.prior, &cfg, a.method.seed, a.method.tolerance, |done, total| {
+    let res = pipeline::run_with(demo.clone(), &a.method.prior()?, &cfg, a.method.seed, a.method.tolerance, |done, total| {
         if !quiet {
             eprint!("\rfilter: {done}/{total} samples");
             if done == total {
@@ -527,6 +596,86 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
         "time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
         load_s, t.filter_s, t.symbols_s, t.induce_s, t.score_s
     );
+    Ok(())
+}
+
+fn sha256_hex(path: &std::path::Path) -> Result<String> {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    for f in log::mcap_scan::log_files(path)? {
+        let mut file = std::fs::File::open(&f).with_context(|| format!("cannot open {}", f.display()))?;
+        std::io::copy(&mut file, &mut h)?;
+    }
+    Ok(format!("{:x}", h.finalize()))
+}
+
+fn train(a: TrainArgs) -> Result<()> {
+    use funnel::attribution as attr;
+    let mut pairs = Vec::new();
+    let mut logs = Vec::new();
+    let mut joints: Option<Vec<String>> = None;
+    for path in &a.logs {
+        let demo = log::load_demo(path, &a.load.options()?)?;
+        if demo.images.is_empty() {
+            anyhow::bail!("{}: no camera images to train on", path.display());
+        }
+        match &joints {
+            Some(j) if *j != demo.joint_names => anyhow::bail!("{}: models joints {:?}, the first log {:?}", path.display(), demo.joint_names, j),
+            _ => joints = Some(demo.joint_names.clone()),
+        }
+        let p = attr::training_pairs(&demo)?;
+        eprintln!("{}: {} image/velocity pairs", path.display(), p.len());
+        pairs.extend(p);
+        logs.push((path.display().to_string(), sha256_hex(path)?));
+    }
+    let cfg = attr::TrainConfig { epochs: a.epochs, learning_rate: a.learning_rate, seed: a.seed, ..Default::default() };
+    if !(cfg.learning_rate > 0.0 && cfg.learning_rate.is_finite()) || cfg.epochs == 0 {
+        anyhow::bail!("--learning-rate must be positive and --epochs at least 1");
+    }
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let (model, report) = attr::train(&pairs, joints.unwrap_or_default(), logs, &cfg, |epoch, total, loss| {
+        let bar = "#".repeat(20 * epoch / total) + &".".repeat(20 - 20 * epoch / total);
+        if tty {
+            eprintln!("[{bar}] epoch {epoch}/{total}: loss {loss:.4}");
+        } else {
+            eprintln!("epoch {epoch}/{total}: loss {loss:.4}");
+        }
+    })?;
+    model.save(&a.out)?;
+    let (w, m) = attr::Model::files(&a.out);
+    println!(
+        "trained on {} pairs in {:.1} s, final loss {:.4}; wrote {} and {}",
+        pairs.len(),
+        report.seconds,
+        model.meta.final_loss,
+        w.display(),
+        m.display()
+    );
+    Ok(())
+}
+
+fn saliency(a: SaliencyArgs) -> Result<()> {
+    use funnel::attribution as attr;
+    let demo = log::load_demo(&a.log, &a.load.options()?)?;
+    let path = a.model.clone().unwrap_or_else(attr::bundled_model_path);
+    let model = attr::Model::load(&path).with_context(|| format!("loading the model {}", path.display()))?;
+    let t0 = std::time::Instant::now();
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let maps = model.saliency_of(&demo, |done, total| {
+        if tty && (done % 50 == 0 || done == total) {
+            eprint!("\r\x1b[2Ksaliency: {done}/{total} frames");
+            if done == total {
+                eprintln!();
+            }
+        }
+    })?;
+    let per = t0.elapsed().as_secs_f64() * 1e3 / maps.maps.len().max(1) as f64;
+    let frame_id = demo.camera.as_ref().map(|c| c.frame_id.clone()).unwrap_or_default();
+    attr::write_saliency(&a.out, &maps, &frame_id)?;
+    println!("wrote {} saliency maps ({}x{}) to {} ({per:.1} ms a frame)", maps.maps.len(), maps.width, maps.height, a.out.display());
+    if let Some(focus) = attr::object_focus(&demo, &maps) {
+        println!("saliency on the scene's objects: {focus:.2}x their share of the image");
+    }
     Ok(())
 }
 

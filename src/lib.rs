@@ -6,6 +6,7 @@
 //! [`symbols`] (N_eff peaks, K-means, symbol trace) → [`program`] (loops, palindromes,
 //! sequences). [`sim`] records the paper's running example as a ROS 2 log.
 
+pub mod attribution;
 pub mod eval;
 pub mod inference;
 pub mod log;

@@ -76,7 +76,8 @@ pub struct Filter {
     noise: Vec<f64>,
     switching: Vec<usize>,
     ancestors: Vec<usize>,
-    goal_row: Vec<f64>,
+    /// Goals the prior drew for this step's switching particles, row-major.
+    switch_goals: Vec<f64>,
     ones: Vec<f64>,
     simd: bool,
     /// Sum of the unnormalised weights in `logw` after a step.
@@ -133,7 +134,7 @@ impl Filter {
             noise: vec![0.0; (d + 1) * BLOCK.min(n)],
             switching: Vec::with_capacity(n),
             ancestors: vec![0; n],
-            goal_row: vec![0.0; d],
+            switch_goals: Vec::with_capacity(n * d / 10 + d),
             ones: vec![1.0; n],
             simd: true,
             weight_sum: 0.0,
@@ -264,6 +265,12 @@ impl Filter {
         // The jitters come in batches from a stream seeded from the filter's RNG, so a
         // step is still replayed exactly from a checkpoint. Particles are taken a block
         // at a time so that the jitters stay in L1 cache between drawing and use.
+        // The prior answers every switching particle of the step at once (Algorithm 2
+        // weighs a batch of candidates per step).
+        self.switch_goals.resize(self.switching.len() * d, 0.0);
+        if !self.switching.is_empty() {
+            self.prior.sample(&self.demo, t, &mut state.rng, &mut self.switch_goals);
+        }
         let mut noise = NoiseStream::new(state.rng.next_u64());
         if !self.simd {
             noise = noise.portable();
@@ -285,9 +292,9 @@ impl Filter {
             }
             while next_switch < self.switching.len() && self.switching[next_switch] < k1 {
                 let k = self.switching[next_switch];
-                self.prior.sample(&self.demo, t, &mut state.rng, &mut self.goal_row);
+                let row = &self.switch_goals[next_switch * d..(next_switch + 1) * d];
                 for j in 0..d {
-                    state.goals[j * n + k] = self.goal_row[j];
+                    state.goals[j * n + k] = row[j];
                 }
                 // A new controller brings its own gain (paper: the gain is redrawn at a
                 // switch), log-uniform over the derived range.

@@ -11,4 +11,4 @@ mod prior;
 
 pub use config::{ClusterConfig, Config, DerivedScales, KCriterion, PeakConfig, Resampling, SegmentConfig, SymbolMethod};
 pub use filter::{Controller, Filter, StepReport};
-pub use prior::{BaselinePrior, GoalPrior};
+pub use prior::{Attribution, AttributionPrior, BaselinePrior, GoalPrior};

@@ -34,3 +34,79 @@ impl GoalPrior for BaselinePrior {
         Box::new(self.clone())
     }
 }
+
+/// Saliency at the image projection of every demonstration state, per camera frame:
+/// what the attribution prior weighs candidate goals by. Plain numbers, so the filter
+/// never touches the network.
+#[derive(Debug, Clone)]
+pub struct Attribution {
+    /// Joint sample index of each frame's time (frames in time order).
+    pub frame_sample: Vec<usize>,
+    /// Row-major saliency maps (`width` x `height`), one per frame.
+    pub maps: Vec<Vec<f32>>,
+    pub width: usize,
+    pub height: usize,
+    /// Map pixel (x, y) of each demonstration state's tool frame, `None` where it is
+    /// behind the camera or outside the image.
+    pub pixel: Vec<Option<(u16, u16)>>,
+}
+
+impl Attribution {
+    /// The frame shown at joint sample `t`: the latest at or before it.
+    fn frame_at(&self, t: usize) -> usize {
+        self.frame_sample.partition_point(|&s| s <= t).saturating_sub(1)
+    }
+    /// Saliency of demonstration state `s` in the frame shown at `t`.
+    pub fn weight(&self, t: usize, s: usize) -> f64 {
+        match self.pixel[s] {
+            Some((x, y)) => self.maps[self.frame_at(t)][y as usize * self.width + x as usize] as f64,
+            None => 0.0,
+        }
+    }
+}
+
+/// The paper's attribution prior (Algorithm 2): draw candidates from the next M
+/// demonstration states as the baseline does, weigh each by the end-to-end network's
+/// saliency at its goal's image projection, and resample the switching particles' goals
+/// from those weights. Candidates that project behind the camera or outside the image
+/// weigh nothing; where every candidate weighs nothing the draw is the baseline's.
+/// The filter's goal jitter follows at the next step. The prior keeps no state between
+/// steps, so checkpoints replay it exactly.
+#[derive(Debug, Clone)]
+pub struct AttributionPrior {
+    pub horizon: usize,
+    /// Candidates drawn per step.
+    pub candidates: usize,
+    pub attribution: std::sync::Arc<Attribution>,
+}
+
+impl GoalPrior for AttributionPrior {
+    fn name(&self) -> &'static str {
+        "attribution"
+    }
+
+    fn sample(&mut self, demo: &Demo, t: usize, rng: &mut Xoshiro256PlusPlus, goals: &mut [f64]) {
+        let d = demo.dof();
+        let last = (t + self.horizon).min(demo.len() - 1);
+        let candidates: Vec<usize> = (0..self.candidates.max(1)).map(|_| rng.gen_range(t..=last)).collect();
+        let mut cdf = Vec::with_capacity(candidates.len());
+        let mut total = 0.0;
+        for &s in &candidates {
+            total += self.attribution.weight(t, s);
+            cdf.push(total);
+        }
+        for g in goals.chunks_exact_mut(d) {
+            let pick = if total > 0.0 {
+                let r = rng.gen::<f64>() * total;
+                candidates[cdf.partition_point(|&c| c <= r).min(candidates.len() - 1)]
+            } else {
+                candidates[rng.gen_range(0..candidates.len())]
+            };
+            g.copy_from_slice(demo.position(pick));
+        }
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalPrior> {
+        Box::new(self.clone())
+    }
+}

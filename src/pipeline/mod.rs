@@ -7,7 +7,7 @@ use crate::log::Demo;
 use crate::program::{induce, Program};
 use crate::eval::{self, Score};
 use crate::symbols::{self, Symbols};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -68,10 +68,71 @@ pub struct RunResult {
     pub reports: Vec<StepReport>,
 }
 
+/// Which prior a run uses, and for the attribution prior where its saliency comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PriorSpec {
+    Baseline,
+    Attribution {
+        /// Saliency maps from this MCAP file (a sidecar or the log itself)...
+        saliency: Option<std::path::PathBuf>,
+        saliency_topic: String,
+        /// ...or made with this model (default: the bundled one).
+        model: Option<std::path::PathBuf>,
+    },
+}
+
+impl PriorSpec {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "baseline" => Ok(PriorSpec::Baseline),
+            "attribution" => Ok(PriorSpec::Attribution {
+                saliency: None,
+                saliency_topic: crate::attribution::SALIENCY_TOPIC.into(),
+                model: None,
+            }),
+            other => bail!("unknown prior '{other}' (available: baseline, attribution)"),
+        }
+    }
+}
+
 pub fn make_prior(name: &str, scales: &DerivedScales) -> Result<Box<dyn GoalPrior>> {
     match name {
         "baseline" => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
-        other => bail!("unknown prior '{other}' (available: baseline)"),
+        other => bail!("unknown prior '{other}' (available: baseline; the attribution prior needs its saliency: see make_prior_for)"),
+    }
+}
+
+/// Build the prior of a spec for this demo: for attribution, saliency maps from a file,
+/// from the log's own saliency channel, or made by the model.
+pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg: &Config) -> Result<Box<dyn GoalPrior>> {
+    use crate::attribution as attr;
+    match spec {
+        PriorSpec::Baseline => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
+        PriorSpec::Attribution { saliency, saliency_topic, model } => {
+            if demo.images.is_empty() && saliency.is_none() {
+                bail!(
+                    "the attribution prior weighs goals by the saliency of camera images, and this log has none; \
+                     the baseline prior (--prior baseline) needs no images"
+                );
+            }
+            let maps = match (saliency, model) {
+                (Some(path), _) => attr::read_saliency(path, saliency_topic)?,
+                (None, m) => match attr::read_saliency(&demo.source, saliency_topic) {
+                    Ok(maps) if m.is_none() => maps,
+                    _ => {
+                        let path = m.clone().unwrap_or_else(attr::bundled_model_path);
+                        let model = attr::Model::load(&path).with_context(|| format!("loading the attribution model {}", path.display()))?;
+                        model.saliency_of(demo, |_, _| {})?
+                    }
+                },
+            };
+            let attribution = attr::attribution_for(demo, &maps)?;
+            Ok(Box::new(crate::inference::AttributionPrior {
+                horizon: scales.horizon,
+                candidates: cfg.particles.min(1000),
+                attribution: Arc::new(attribution),
+            }))
+        }
     }
 }
 
@@ -119,9 +180,21 @@ pub fn run(
     tolerance: usize,
     progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
+    run_with(demo, &PriorSpec::parse(prior)?, cfg, seed, tolerance, progress)
+}
+
+/// [`run`] with a full prior spec.
+pub fn run_with(
+    demo: Arc<Demo>,
+    prior: &PriorSpec,
+    cfg: &Config,
+    seed: u64,
+    tolerance: usize,
+    progress: impl FnMut(usize, usize),
+) -> Result<RunResult> {
     cfg.validate()?;
     let scales = DerivedScales::derive(&demo, cfg)?;
-    let prior = make_prior(prior, &scales)?;
+    let prior = make_prior_for(prior, &demo, &scales, cfg)?;
     let t0 = Instant::now();
     let mut filter = Filter::with_scales(demo.clone(), prior, cfg, scales, seed);
     filter.run(progress);

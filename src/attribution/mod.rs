@@ -1,0 +1,152 @@
+//! The end-to-end visuomotor network of the paper's attribution prior, g(I, θ) → u, and
+//! its saliency: where in the image the network looks when it chooses the arm's
+//! velocity. Trained on the CPU with candle. The prior itself (Algorithm 2) lives with
+//! the other priors in `inference` and reads only saliency values, never the network.
+
+mod net;
+mod saliency;
+
+pub use net::{train, Model, ModelMeta, TrainConfig, TrainReport, INPUT_SIZE};
+pub use saliency::{read_saliency, write_saliency, SaliencyMaps, SALIENCY_TOPIC};
+
+use crate::log::{Demo, Frame};
+
+/// Image/velocity pairs of a demo: each camera frame with the joint state and velocity
+/// of the nearest joint sample in time.
+pub fn training_pairs(demo: &Demo) -> anyhow::Result<Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>> {
+    let mut out = Vec::with_capacity(demo.images.len());
+    for i in 0..demo.images.len() {
+        let frame = demo.images.frame(i)?;
+        let s = nearest_sample(demo, frame.time);
+        out.push((
+            image_input(&frame),
+            demo.position(s).iter().map(|&x| x as f32).collect(),
+            demo.velocity(s).iter().map(|&x| x as f32).collect(),
+        ));
+    }
+    Ok(out)
+}
+
+/// The joint sample nearest in time to `t`.
+pub fn nearest_sample(demo: &Demo, t: f64) -> usize {
+    let i = demo.times.partition_point(|&x| x < t).min(demo.len() - 1);
+    if i > 0 && (demo.times[i - 1] - t).abs() <= (demo.times[i] - t).abs() {
+        i - 1
+    } else {
+        i
+    }
+}
+
+/// A frame as the network's input: area-averaged to INPUT_SIZE x INPUT_SIZE, channels
+/// first, scaled to [-0.5, 0.5].
+pub fn image_input(f: &Frame) -> Vec<f32> {
+    let (w, h, s) = (f.width as usize, f.height as usize, INPUT_SIZE);
+    let mut out = vec![0f32; 3 * s * s];
+    for oy in 0..s {
+        let (y0, y1) = (oy * h / s, ((oy + 1) * h / s).max(oy * h / s + 1).min(h));
+        for ox in 0..s {
+            let (x0, x1) = (ox * w / s, ((ox + 1) * w / s).max(ox * w / s + 1).min(w));
+            let mut acc = [0u32; 3];
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let p = (y * w + x) * 3;
+                    for c in 0..3 {
+                        acc[c] += f.rgb[p + c] as u32;
+                    }
+                }
+            }
+            let n = ((y1 - y0) * (x1 - x0)).max(1) as f32;
+            for c in 0..3 {
+                out[c * s * s + oy * s + ox] = acc[c] as f32 / n / 255.0 - 0.5;
+            }
+        }
+    }
+    out
+}
+
+/// The numbers the attribution prior needs from a demo and its saliency maps: each
+/// demonstration state's tool frame projected into the maps, and each map's frame time.
+pub fn attribution_for(demo: &Demo, maps: &SaliencyMaps) -> anyhow::Result<crate::inference::Attribution> {
+    use anyhow::bail;
+    let camera = match &demo.camera {
+        Some(c) => c,
+        None => bail!(
+            "the attribution prior projects goals into the camera image, but this log has no usable camera model \
+             (CameraInfo and a /tf_static path to the base, or --camera-pose); the baseline prior (--prior baseline) needs neither"
+        ),
+    };
+    if maps.maps.is_empty() {
+        bail!("no saliency maps to weigh goals by");
+    }
+    let frame_sample: Vec<usize> = maps
+        .maps
+        .iter()
+        .map(|(stamp, _)| nearest_sample(demo, (*stamp as i128 - demo.start_ns as i128) as f64 * 1e-9))
+        .collect();
+    let (sx, sy) = (maps.width as f64 / camera.width as f64, maps.height as f64 / camera.height as f64);
+    let pixel = (0..demo.len())
+        .map(|t| match camera.project(&demo.robot.chain.tool_position(demo.position(t))) {
+            crate::robot::Projection::Visible { u, v } => {
+                let (x, y) = ((u * sx).floor(), (v * sy).floor());
+                (x >= 0.0 && y >= 0.0 && (x as usize) < maps.width && (y as usize) < maps.height).then_some((x as u16, y as u16))
+            }
+            _ => None,
+        })
+        .collect();
+    Ok(crate::inference::Attribution {
+        frame_sample,
+        maps: maps.maps.iter().map(|m| m.1.clone()).collect(),
+        width: maps.width,
+        height: maps.height,
+        pixel,
+    })
+}
+
+/// The model that ships for the bundled inspection demo (`scripts/train-attribution.sh`).
+pub fn bundled_model_path() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/attribution.json")
+}
+
+/// How much of the saliency falls on the scene's objects: the share of saliency mass on
+/// object pixels divided by the share of the image those pixels cover (1 = no better than
+/// uniform), averaged over frames. Objects come from the simulator's scene record (each
+/// a disc at its projected centre, radius its projected half-size); `None` without one.
+pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
+    let camera = demo.camera.as_ref()?;
+    let objects = demo.scene.as_ref()?.get("objects")?.as_array()?;
+    let (sx, sy) = (maps.width as f64 / camera.width as f64, maps.height as f64 / camera.height as f64);
+    let discs: Vec<(f64, f64, f64)> = objects
+        .iter()
+        .filter_map(|o| {
+            let p: Vec<f64> = o.get("position")?.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
+            let size = o.get("size")?.as_f64()?;
+            let c = nalgebra::Vector3::new(p[0], p[1], p[2]);
+            let (u, v) = camera.project(&c).pixel()?;
+            let (ue, _) = camera.project(&(c + nalgebra::Vector3::new(0.0, size / 2.0, 0.0))).pixel()?;
+            let r = ((ue - u).abs().max(1.0)) * sx;
+            Some((u * sx, v * sy, r))
+        })
+        .collect();
+    if discs.is_empty() {
+        return None;
+    }
+    let mask: Vec<bool> = (0..maps.width * maps.height)
+        .map(|i| {
+            let (x, y) = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
+            discs.iter().any(|&(u, v, r)| (x - u).powi(2) + (y - v).powi(2) <= r * r)
+        })
+        .collect();
+    let area = mask.iter().filter(|&&m| m).count() as f64 / mask.len() as f64;
+    if area == 0.0 {
+        return None;
+    }
+    let ratios: Vec<f64> = maps
+        .maps
+        .iter()
+        .filter_map(|(_, m)| {
+            let total: f64 = m.iter().map(|&v| v as f64).sum();
+            (total > 0.0).then(|| m.iter().zip(&mask).filter(|(_, &k)| k).map(|(&v, _)| v as f64).sum::<f64>() / total / area)
+        })
+        .collect();
+    (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64)
+}
