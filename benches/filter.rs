@@ -28,5 +28,38 @@ fn filter(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, filter);
+/// A filter step with the attribution prior against one with the baseline prior, at the
+/// paper's N = 50 and at N = 1000, over the whole fixture (saliency computed beforehand,
+/// as a sidecar would give it).
+fn priors(c: &mut Criterion) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    let demo = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
+    let model = funnel::attribution::Model::load(&funnel::attribution::bundled_model_path()).unwrap();
+    let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
+    let attribution = Arc::new(funnel::attribution::attribution_for(&demo, &maps).unwrap());
+    let mut g = c.benchmark_group("prior_step");
+    g.sample_size(10);
+    for n in [50usize, 1000] {
+        let cfg = Config { particles: n, checkpoint_every: 1_000_000, ..Default::default() };
+        let scales = DerivedScales::derive(&demo, &cfg).unwrap();
+        g.throughput(Throughput::Elements((n * demo.len()) as u64));
+        for name in ["baseline", "attribution"] {
+            g.bench_function(format!("{name}_n{n}"), |b| {
+                b.iter(|| {
+                    let prior: Box<dyn funnel::inference::GoalPrior> = if name == "baseline" {
+                        Box::new(BaselinePrior { horizon: scales.horizon })
+                    } else {
+                        Box::new(funnel::inference::AttributionPrior { horizon: scales.horizon, candidates: n, attribution: attribution.clone() })
+                    };
+                    let mut f = Filter::with_scales(demo.clone(), prior, &cfg, scales.clone(), 0);
+                    f.run(|_, _| {});
+                    f.t()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, filter, priors);
 criterion_main!(benches);

@@ -1,0 +1,103 @@
+//! The attribution prior: training, saliency, its sidecar, Algorithm 2 and its errors.
+
+use funnel::attribution::{self as attr, Model, TrainConfig};
+use funnel::inference::{Attribution, AttributionPrior, Config, DerivedScales, Filter, GoalPrior};
+use funnel::log::{load_demo, LoadOptions};
+use funnel::robot::RobotModel;
+use funnel::sim::{self, InspectionOptions};
+use rand::SeedableRng;
+use std::sync::Arc;
+
+fn small_log(dir: &std::path::Path, images: bool) -> std::path::PathBuf {
+    let path = dir.join(if images { "cam.mcap" } else { "nocam.mcap" });
+    let robot = RobotModel::bundled_pr2_arm();
+    let opts = InspectionOptions { moves: 3, image_every: 10, images, ..Default::default() };
+    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
+    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
+    path
+}
+
+#[test]
+fn training_is_repeatable_and_a_saved_model_gives_the_same_saliency() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = load_demo(&small_log(dir.path(), true), &LoadOptions::default()).unwrap();
+    let pairs = attr::training_pairs(&demo).unwrap();
+    assert_eq!(pairs.len(), demo.images.len());
+    assert_eq!(pairs[0].0.len(), 3 * attr::INPUT_SIZE * attr::INPUT_SIZE);
+    let cfg = TrainConfig { epochs: 2, ..Default::default() };
+    let train = || attr::train(&pairs, demo.joint_names.clone(), vec![("cam.mcap".into(), "0".into())], &cfg, |_, _, _| {}).unwrap();
+    let (a, ra) = train();
+    let (b, _) = train();
+    assert_eq!(ra.epoch_losses.len(), 2);
+    assert!(ra.epoch_losses.iter().all(|l| l.is_finite()));
+    let (img, th) = (&pairs[5].0, &pairs[5].1);
+    let sa = a.saliency(img, th).unwrap();
+    assert_eq!(sa, b.saliency(img, th).unwrap(), "same seed, same model");
+    assert_eq!(sa.len(), attr::INPUT_SIZE * attr::INPUT_SIZE);
+    assert!((sa.iter().sum::<f32>() - 1.0).abs() < 1e-3 && sa.iter().all(|v| *v >= 0.0));
+    assert!(sa.iter().filter(|v| **v > 0.0).count() > 100, "the saliency is alive");
+    let path = dir.path().join("m");
+    a.save(&path).unwrap();
+    let back = Model::load(&path).unwrap();
+    assert_eq!(back.meta, a.meta);
+    assert_eq!(back.saliency(img, th).unwrap(), sa);
+    // Saliency of every frame, through the sidecar and back.
+    let maps = back.saliency_of(&demo, |_, _| {}).unwrap();
+    let side = dir.path().join("sal.mcap");
+    attr::write_saliency(&side, &maps, "cam").unwrap();
+    let read = attr::read_saliency(&side, attr::SALIENCY_TOPIC).unwrap();
+    assert_eq!(read.maps, maps.maps);
+    let e = format!("{:#}", attr::read_saliency(&side, "/other").unwrap_err());
+    assert!(e.contains("/other") && e.contains(attr::SALIENCY_TOPIC), "{e}");
+    // A bad model file is an error that names it.
+    std::fs::write(path.with_extension("json"), "{}").unwrap();
+    let e = format!("{:#}", Model::load(&path).err().unwrap());
+    assert!(e.contains("m.json"), "{e}");
+}
+
+#[test]
+fn algorithm_2_draws_goals_where_the_network_looks() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = Arc::new(load_demo(&small_log(dir.path(), true), &LoadOptions::default()).unwrap());
+    let n = demo.len();
+    // One map whose only salient pixel is where state 40 projects.
+    let mut a = Attribution { frame_sample: vec![0], maps: vec![vec![0.0; 16]], width: 4, height: 4, pixel: vec![None; n] };
+    a.pixel[40] = Some((1, 2));
+    a.pixel[41] = Some((3, 3));
+    a.maps[0][2 * 4 + 1] = 1.0;
+    let mut prior = AttributionPrior { horizon: 50, candidates: 400, attribution: Arc::new(a) };
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    let d = demo.dof();
+    let mut goals = vec![0.0; 30 * d];
+    prior.sample(&demo, 0, &mut rng, &mut goals);
+    for g in goals.chunks(d) {
+        assert_eq!(g, demo.position(40));
+    }
+    // Nothing salient among the candidates: the baseline's draw, from the next M states.
+    prior.sample(&demo, 100, &mut rng, &mut goals);
+    for g in goals.chunks(d) {
+        assert!((100..=150).any(|s| demo.position(s) == g));
+    }
+}
+
+#[test]
+fn attribution_runs_replay_exactly_and_need_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = Arc::new(load_demo(&small_log(dir.path(), true), &LoadOptions::default()).unwrap());
+    let cfg = Config { particles: 40, checkpoint_every: 30, ..Default::default() };
+    let scales = DerivedScales::derive(&demo, &cfg).unwrap();
+    let spec = funnel::pipeline::PriorSpec::parse("attribution").unwrap();
+    let make = || funnel::pipeline::make_prior_for(&spec, &demo, &scales, &cfg).unwrap();
+    let mut f = Filter::with_scales(demo.clone(), make(), &cfg, scales.clone(), 3);
+    f.run(|_, _| {});
+    let all = f.reports().to_vec();
+    f.seek(47);
+    f.run(|_, _| {});
+    assert_eq!(f.reports(), &all[..], "seek replays the attribution prior bit-identically");
+    let res = funnel::pipeline::run(demo.clone(), "attribution", &cfg, 3, 5, |_, _| {}).unwrap();
+    assert_eq!(res.prior, "attribution");
+    assert!(res.score.unwrap().f1 > 0.9);
+    let no_cam = Arc::new(load_demo(&small_log(dir.path(), false), &LoadOptions::default()).unwrap());
+    let e = format!("{:#}", funnel::pipeline::run(no_cam, "attribution", &cfg, 0, 5, |_, _| {}).unwrap_err());
+    assert!(e.contains("has none") && e.contains("--prior baseline"), "{e}");
+}
