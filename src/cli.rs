@@ -146,6 +146,10 @@ struct MethodArgs {
     /// Number of particles (overrides the config).
     #[arg(long)]
     particles: Option<usize>,
+    /// Where switches come from: filter (N_eff dips of the particle filter, checked
+    /// against the controller model) or changepoint (PELT on the controller model alone).
+    #[arg(long)]
+    segmenter: Option<String>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// TOML config; flags override it.
@@ -187,6 +191,13 @@ impl MethodArgs {
         cfg = cfg.with_overrides(&self.set)?;
         if let Some(n) = self.particles {
             cfg.particles = n;
+        }
+        if let Some(s) = &self.segmenter {
+            cfg.segments.segmenter = match s.as_str() {
+                "filter" => funnel::inference::Segmenter::Filter,
+                "changepoint" => funnel::inference::Segmenter::Changepoint,
+                other => anyhow::bail!("--segmenter: '{other}' is not a segmenter (filter, changepoint)"),
+            };
         }
         cfg.validate()?;
         Ok(cfg)

@@ -61,6 +61,10 @@ pub enum SymbolMethod {
 #[serde(default, deny_unknown_fields)]
 pub struct SegmentConfig {
     pub method: SymbolMethod,
+    /// Where candidate switches come from: the particle filter's N_eff dips (`filter`,
+    /// the paper's model), or exact change-point detection on the controller model alone
+    /// (`changepoint`, PELT; the filter is not run).
+    pub segmenter: Segmenter,
     /// For `segments`: a candidate switch is where N_eff falls below this fraction of N.
     /// Generous on purpose: the model check removes candidates that are not switches.
     pub candidate_fraction: f64,
@@ -68,9 +72,16 @@ pub struct SegmentConfig {
     pub penalty_scale: f64,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Segmenter {
+    Filter,
+    Changepoint,
+}
+
 impl Default for SegmentConfig {
     fn default() -> Self {
-        SegmentConfig { method: SymbolMethod::Segments, candidate_fraction: 0.3, penalty_scale: 0.5 }
+        SegmentConfig { method: SymbolMethod::Segments, segmenter: Segmenter::Filter, candidate_fraction: 0.3, penalty_scale: 0.5 }
     }
 }
 
@@ -232,6 +243,9 @@ impl Config {
         }
         if !(0.0..=1.0).contains(&self.clustering.repeat_slack) {
             bail!("clustering.repeat_slack must be in [0, 1], got {}", self.clustering.repeat_slack);
+        }
+        if self.segments.segmenter == Segmenter::Changepoint && self.segments.method == SymbolMethod::Paper {
+            bail!("segments.segmenter = changepoint segments the log itself; it goes with segments.method = segments");
         }
         if !(self.segments.candidate_fraction > 0.0 && self.segments.candidate_fraction < 1.0) {
             bail!("segments.candidate_fraction must be in (0, 1), got {}", self.segments.candidate_fraction);

@@ -9,6 +9,6 @@ mod filter;
 mod normal;
 mod prior;
 
-pub use config::{ClusterConfig, Config, DerivedScales, KCriterion, PeakConfig, Resampling, SegmentConfig, SymbolMethod};
+pub use config::{ClusterConfig, Config, DerivedScales, KCriterion, PeakConfig, Resampling, SegmentConfig, Segmenter, SymbolMethod};
 pub use filter::{Controller, Filter, StepReport};
 pub use prior::{Attribution, AttributionPrior, BaselinePrior, GoalPrior};

@@ -197,7 +197,10 @@ pub fn run_with(
     let prior = make_prior_for(prior, &demo, &scales, cfg)?;
     let t0 = Instant::now();
     let mut filter = Filter::with_scales(demo.clone(), prior, cfg, scales, seed);
-    filter.run(progress);
+    // The change-point segmenter works on the controller model alone.
+    if cfg.segments.segmenter == crate::inference::Segmenter::Filter {
+        filter.run(progress);
+    }
     let filter_s = t0.elapsed().as_secs_f64();
     let reports = filter.take_reports();
     let t1 = Instant::now();

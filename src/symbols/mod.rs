@@ -61,6 +61,7 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     let settings = segments::SegmentSettings {
         penalty_scale: cfg.segments.penalty_scale,
         continuous: demo.robot.chain.joints.iter().map(|j| j.kind == JointKind::Continuous).collect(),
+        changepoint: cfg.segments.segmenter == crate::inference::Segmenter::Changepoint,
         halo: match demo.velocity_source {
             crate::log::VelocitySource::Message => 0,
             crate::log::VelocitySource::FiniteDifference => 1,
@@ -74,7 +75,10 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
         .starts
         .iter()
         .zip(&ends)
-        .map(|(&a, &b)| (a..b).max_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y]).then(y.cmp(&x))).unwrap_or(a))
+        .map(|(&a, &b)| {
+            // Without a filter (change-point segmentation) there is no N_eff: the start.
+            (a..b.min(smoothed.len())).max_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y]).then(y.cmp(&x))).unwrap_or(a)
+        })
         .collect();
     let controllers: Vec<Controller> =
         seg.goals.iter().zip(&seg.gains).map(|(g, &k)| Controller { goal: g.clone(), gain: k }).collect();

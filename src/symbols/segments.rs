@@ -187,6 +187,8 @@ pub struct SegmentSettings {
     pub penalty_scale: f64,
     /// Joints whose angle wraps (continuous joints).
     pub continuous: Vec<bool>,
+    /// Segment by exact change-point detection (PELT) instead of refining candidates.
+    pub changepoint: bool,
     /// Samples next to each switch that belong to neither controller and are left out of
     /// both fits: 1 when velocities are central differences of positions (the sample at
     /// a switch mixes the two controls), 0 when the log carries velocities.
@@ -272,6 +274,56 @@ fn merge_adjacent(model: &Model, starts: &mut Vec<usize>, n: usize) {
             None => break,
         }
     }
+}
+
+/// Exact change-point detection by PELT (Killick et al. 2012) with the same segment cost
+/// (the least-squares controller's residual) and the same BIC penalty per segment: the
+/// optimal partition, pruned so that the cost stays near linear in the length.
+fn pelt(model: &Model, n: usize, min_len: usize) -> Vec<usize> {
+    let d = model.w.len() as f64;
+    let beta = 0.5 * (d + 1.0) * model.penalty;
+    let cost = |a: usize, b: usize| model.evidence * 0.5 * model.rss(a, b);
+    let mut f = vec![f64::INFINITY; n + 1];
+    let mut last = vec![0usize; n + 1];
+    f[0] = -beta;
+    let mut alive: Vec<usize> = vec![0];
+    for t in min_len..=n {
+        let mut best = (f64::INFINITY, 0usize);
+        let mut costs = Vec::with_capacity(alive.len());
+        for &s in &alive {
+            let c = if t - s >= min_len { f[s] + cost(s, t) + beta } else { f64::INFINITY };
+            costs.push(c);
+            if c < best.0 {
+                best = (c, s);
+            }
+        }
+        f[t] = best.0;
+        last[t] = best.1;
+        // Prune: a start that is already worse than the best by more than the penalty
+        // can never become optimal later.
+        let keep: Vec<usize> = alive
+            .iter()
+            .zip(&costs)
+            .filter(|(&s, &c)| t - s < min_len || c - beta <= f[t])
+            .map(|(&s, _)| s)
+            .collect();
+        alive = keep;
+        if t + min_len <= n || t == n {
+            alive.push(t);
+        }
+    }
+    let mut starts = Vec::new();
+    let mut t = n;
+    while t > 0 {
+        let s = last[t];
+        starts.push(s);
+        t = s;
+    }
+    starts.reverse();
+    if starts.first() != Some(&0) {
+        starts.insert(0, 0);
+    }
+    starts
 }
 
 /// Split segments where two controllers explain a segment better than one (by BIC),
@@ -394,9 +446,13 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
     for _ in 0..3 {
         let model = Model { prefix: &prefix, w: w.clone(), k_min, evidence, penalty, halo: settings.halo };
         current = starts.clone();
-        merge_adjacent(&model, &mut current, n);
+        if settings.changepoint {
+            current = pelt(&model, n, min_len);
+        } else {
+            merge_adjacent(&model, &mut current, n);
+        }
         // Split, merge and move switches until nothing changes (a few rounds at most).
-        for _ in 0..6 {
+        for _ in 0..if settings.changepoint { 0 } else { 6 } {
             let before = current.clone();
             refine(&model, &mut current, n, min_len);
             split(&model, &mut current, n, min_len);
