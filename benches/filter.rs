@@ -36,7 +36,7 @@ fn priors(c: &mut Criterion) {
     let demo = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
     let model = funnel::attribution::Model::load(&funnel::attribution::bundled_model_path()).unwrap();
     let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
-    let attribution = Arc::new(funnel::attribution::attribution_for(&demo, &maps).unwrap());
+    let attribution = Arc::new(funnel::attribution::attribution_for(&demo, &maps, DerivedScales::derive(&demo, &Config::default()).unwrap().horizon).unwrap());
     let mut g = c.benchmark_group("prior_step");
     g.sample_size(10);
     for n in [50usize, 1000] {

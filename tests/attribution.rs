@@ -60,11 +60,10 @@ fn algorithm_2_draws_goals_where_the_network_looks() {
     let dir = tempfile::tempdir().unwrap();
     let demo = Arc::new(load_demo(&small_log(dir.path(), true), &LoadOptions::default()).unwrap());
     let n = demo.len();
-    // One map whose only salient pixel is where state 40 projects.
-    let mut a = Attribution { frame_sample: vec![0], maps: vec![vec![0.0; 16]], width: 4, height: 4, pixel: vec![None; n] };
-    a.pixel[40] = Some((1, 2));
-    a.pixel[41] = Some((3, 3));
-    a.maps[0][2 * 4 + 1] = 1.0;
+    // One frame whose only salient state is 40.
+    let mut weights = vec![0.0f32; n];
+    weights[40] = 1.0;
+    let a = Attribution { frame_sample: vec![0], window_start: vec![0], weights: vec![weights] };
     let mut prior = AttributionPrior { horizon: 50, candidates: 400, attribution: Arc::new(a) };
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
     let d = demo.dof();
@@ -96,6 +95,17 @@ fn attribution_runs_replay_exactly_and_need_images() {
     assert_eq!(f.reports(), &all[..], "seek replays the attribution prior bit-identically");
     let res = funnel::pipeline::run(demo.clone(), "attribution", &cfg, 3, 5, |_, _| {}).unwrap();
     assert_eq!(res.prior, "attribution");
+    // Weights from a sidecar equal those the network makes on the fly.
+    let model = Model::load(&attr::bundled_model_path()).unwrap();
+    let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
+    let side = dir.path().join("side.mcap");
+    attr::write_saliency(&side, &maps, "cam").unwrap();
+    let spec_file = funnel::pipeline::PriorSpec::Attribution { saliency: Some(side), saliency_topic: attr::SALIENCY_TOPIC.into(), model: None };
+    let mut g = Filter::with_scales(demo.clone(), funnel::pipeline::make_prior_for(&spec_file, &demo, &scales, &cfg).unwrap(), &cfg, scales.clone(), 3);
+    g.run(|_, _| {});
+    assert_eq!(g.reports(), &all[..]);
+    let direct = attr::attribution_for(&demo, &maps, scales.horizon).unwrap();
+    assert_eq!(direct.frame_sample.len(), demo.images.len());
     assert!(res.score.unwrap().f1 > 0.9);
     let no_cam = Arc::new(load_demo(&small_log(dir.path(), false), &LoadOptions::default()).unwrap());
     let e = format!("{:#}", funnel::pipeline::run(no_cam, "attribution", &cfg, 0, 5, |_, _| {}).unwrap_err());

@@ -7,7 +7,7 @@ mod net;
 mod saliency;
 
 pub use net::{train, Model, ModelMeta, TrainConfig, TrainReport, INPUT_SIZE};
-pub use saliency::{read_saliency, write_saliency, SaliencyMaps, SALIENCY_TOPIC};
+pub use saliency::{read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SALIENCY_TOPIC};
 
 use crate::log::{Demo, Frame};
 
@@ -64,42 +64,98 @@ pub fn image_input(f: &Frame) -> Vec<f32> {
     out
 }
 
-/// The numbers the attribution prior needs from a demo and its saliency maps: each
-/// demonstration state's tool frame projected into the maps, and each map's frame time.
-pub fn attribution_for(demo: &Demo, maps: &SaliencyMaps) -> anyhow::Result<crate::inference::Attribution> {
-    use anyhow::bail;
-    let camera = match &demo.camera {
-        Some(c) => c,
-        None => bail!(
-            "the attribution prior projects goals into the camera image, but this log has no usable camera model \
-             (CameraInfo and a /tf_static path to the base, or --camera-pose); the baseline prior (--prior baseline) needs neither"
-        ),
-    };
-    if maps.maps.is_empty() {
-        bail!("no saliency maps to weigh goals by");
-    }
-    let frame_sample: Vec<usize> = maps
-        .maps
-        .iter()
-        .map(|(stamp, _)| nearest_sample(demo, (*stamp as i128 - demo.start_ns as i128) as f64 * 1e-9))
-        .collect();
-    let (sx, sy) = (maps.width as f64 / camera.width as f64, maps.height as f64 / camera.height as f64);
-    let pixel = (0..demo.len())
-        .map(|t| match camera.project(&demo.robot.chain.tool_position(demo.position(t))) {
-            crate::robot::Projection::Visible { u, v } => {
-                let (x, y) = ((u * sx).floor(), (v * sy).floor());
-                (x >= 0.0 && y >= 0.0 && (x as usize) < maps.width && (y as usize) < maps.height).then_some((x as u16, y as u16))
-            }
-            _ => None,
+/// Builds the attribution prior's weights from saliency maps arriving one at a time in
+/// time order (from a sidecar, or as the network makes them), so no more than two maps
+/// are held at once.
+pub struct AttributionBuilder<'a> {
+    demo: &'a Demo,
+    horizon: usize,
+    /// Camera pixel of each demonstration state's tool frame (None: behind the camera or
+    /// outside the image).
+    pixel: Vec<Option<(f64, f64)>>,
+    camera_size: (f64, f64),
+    pending: Option<(usize, usize, usize, Vec<f32>)>,
+    out: crate::inference::Attribution,
+}
+
+impl<'a> AttributionBuilder<'a> {
+    pub fn new(demo: &'a Demo, horizon: usize) -> anyhow::Result<Self> {
+        let Some(camera) = &demo.camera else {
+            anyhow::bail!(
+                "the attribution prior projects goals into the camera image, but this log has no usable camera model \
+                 (CameraInfo and a /tf_static path to the base, or --camera-pose); the baseline prior (--prior baseline) needs neither"
+            )
+        };
+        let pixel = (0..demo.len())
+            .map(|t| match camera.project(&demo.robot.chain.tool_position(demo.position(t))) {
+                crate::robot::Projection::Visible { u, v } => Some((u, v)),
+                _ => None,
+            })
+            .collect();
+        Ok(AttributionBuilder {
+            demo,
+            horizon,
+            pixel,
+            camera_size: (camera.width as f64, camera.height as f64),
+            pending: None,
+            out: Default::default(),
         })
-        .collect();
-    Ok(crate::inference::Attribution {
-        frame_sample,
-        maps: maps.maps.iter().map(|m| m.1.clone()).collect(),
-        width: maps.width,
-        height: maps.height,
-        pixel,
-    })
+    }
+
+    /// Add the `width` x `height` map of the frame stamped `stamp_ns`.
+    pub fn push(&mut self, stamp_ns: u64, width: usize, height: usize, map: Vec<f32>) -> anyhow::Result<()> {
+        let t = (stamp_ns as i128 - self.demo.start_ns as i128) as f64 * 1e-9;
+        let sample = nearest_sample(self.demo, t);
+        if let Some(p) = &self.pending {
+            if sample < p.0 {
+                anyhow::bail!("saliency maps must come in time order (a map at {t:.3} s follows a later one)");
+            }
+        }
+        if let Some(p) = self.pending.take() {
+            self.close(p, sample + self.horizon);
+        }
+        self.pending = Some((sample, width, height, map));
+        Ok(())
+    }
+
+    fn close(&mut self, (sample, w, h, map): (usize, usize, usize, Vec<f32>), reach: usize) {
+        let start = if self.out.frame_sample.is_empty() { 0 } else { sample };
+        let end = reach.min(self.demo.len() - 1);
+        let (sx, sy) = (w as f64 / self.camera_size.0, h as f64 / self.camera_size.1);
+        let weights = (start..=end)
+            .map(|s| match self.pixel[s] {
+                Some((u, v)) => {
+                    let (x, y) = ((u * sx).floor(), (v * sy).floor());
+                    if x >= 0.0 && y >= 0.0 && (x as usize) < w && (y as usize) < h {
+                        map[y as usize * w + x as usize]
+                    } else {
+                        0.0
+                    }
+                }
+                None => 0.0,
+            })
+            .collect();
+        self.out.frame_sample.push(sample);
+        self.out.window_start.push(start);
+        self.out.weights.push(weights);
+    }
+
+    pub fn finish(mut self) -> anyhow::Result<crate::inference::Attribution> {
+        match self.pending.take() {
+            Some(p) => self.close(p, usize::MAX),
+            None => anyhow::bail!("no saliency maps to weigh goals by"),
+        }
+        Ok(self.out)
+    }
+}
+
+/// The attribution prior's weights from maps already in memory.
+pub fn attribution_for(demo: &Demo, maps: &SaliencyMaps, horizon: usize) -> anyhow::Result<crate::inference::Attribution> {
+    let mut b = AttributionBuilder::new(demo, horizon)?;
+    for (stamp, map) in &maps.maps {
+        b.push(*stamp, maps.width, maps.height, map.clone())?;
+    }
+    b.finish()
 }
 
 /// The model that ships for the bundled inspection demo (`scripts/train-attribution.sh`).

@@ -44,21 +44,35 @@ impl Model {
     }
 
     /// Maps for every frame of a demo; `progress(done, total)` as they are made.
-    pub fn saliency_of(&self, demo: &Demo, mut progress: impl FnMut(usize, usize)) -> Result<SaliencyMaps> {
+    pub fn saliency_of(&self, demo: &Demo, progress: impl FnMut(usize, usize)) -> Result<SaliencyMaps> {
+        let mut maps = Vec::with_capacity(demo.images.len());
+        self.saliency_each(demo, progress, |stamp, map| {
+            maps.push((stamp, map));
+            Ok(())
+        })?;
+        Ok(SaliencyMaps { width: INPUT_SIZE, height: INPUT_SIZE, maps })
+    }
+
+    /// The map of every frame in time order, handed to `each` as it is made.
+    pub fn saliency_each(
+        &self,
+        demo: &Demo,
+        mut progress: impl FnMut(usize, usize),
+        mut each: impl FnMut(u64, Vec<f32>) -> Result<()>,
+    ) -> Result<()> {
         if demo.images.is_empty() {
             bail!("the log has no camera images, so there is nothing to take saliency of");
         }
         if demo.joint_names != self.meta.joints {
             bail!("the model was trained on joints {:?}, the log models {:?}", self.meta.joints, demo.joint_names);
         }
-        let mut maps = Vec::with_capacity(demo.images.len());
         for i in 0..demo.images.len() {
             let f = demo.images.frame(i)?;
             let theta: Vec<f32> = demo.position(nearest_sample(demo, f.time)).iter().map(|&x| x as f32).collect();
-            maps.push((f.stamp_ns, self.saliency(&image_input(&f), &theta)?));
+            each(f.stamp_ns, self.saliency(&image_input(&f), &theta)?)?;
             progress(i + 1, demo.images.len());
         }
-        Ok(SaliencyMaps { width: INPUT_SIZE, height: INPUT_SIZE, maps })
+        Ok(())
     }
 }
 
@@ -91,8 +105,22 @@ pub fn write_saliency(path: &Path, maps: &SaliencyMaps, frame_id: &str) -> Resul
 
 /// Read 32FC1 saliency maps from `topic` of an MCAP file (a sidecar, or the log itself).
 pub fn read_saliency(path: &Path, topic: &str) -> Result<SaliencyMaps> {
-    let log = LogData::open(path)?;
     let mut out = SaliencyMaps::default();
+    read_saliency_each(path, topic, |stamp, w, h, map| {
+        if !out.maps.is_empty() && (out.width, out.height) != (w, h) {
+            bail!("{topic}: a {w}x{h} map among {}x{} ones", out.width, out.height);
+        }
+        (out.width, out.height) = (w, h);
+        out.maps.push((stamp, map));
+        Ok(())
+    })?;
+    out.maps.sort_by_key(|m| m.0);
+    Ok(out)
+}
+
+/// Each 32FC1 map on `topic` in file order, with its stamp and size, one at a time.
+pub fn read_saliency_each(path: &Path, topic: &str, mut each: impl FnMut(u64, usize, usize, Vec<f32>) -> Result<()>) -> Result<()> {
+    let log = LogData::open(path)?;
     let mut found = false;
     let cat = mcap_scan::scan(&log, |m| m.topic == topic, |_, h, data, _| {
         found = true;
@@ -101,8 +129,8 @@ pub fn read_saliency(path: &Path, topic: &str) -> Result<SaliencyMaps> {
             bail!("{topic}: saliency maps must be 32FC1 images, found '{}'", m.encoding);
         }
         let (w, hgt) = (m.width as usize, m.height as usize);
-        if m.data.len() < w * hgt * 4 || (out.width, out.height) != (w, hgt) && !out.maps.is_empty() {
-            bail!("{topic}: a {w}x{hgt} map with {} bytes (or a size unlike the others)", m.data.len());
+        if m.data.len() < w * hgt * 4 || w == 0 || hgt == 0 {
+            bail!("{topic}: a {w}x{hgt} map needs {} bytes, has {}", w * hgt * 4, m.data.len());
         }
         let big = m.is_bigendian != 0;
         let map: Vec<f32> = m.data[..w * hgt * 4]
@@ -113,11 +141,8 @@ pub fn read_saliency(path: &Path, topic: &str) -> Result<SaliencyMaps> {
                 if v.is_finite() { v.max(0.0) } else { 0.0 }
             })
             .collect();
-        out.width = w;
-        out.height = hgt;
         let stamp = if m.header.stamp.as_nanos() > 0 { m.header.stamp.as_nanos() as u64 } else { h.log_time };
-        out.maps.push((stamp, map));
-        Ok(())
+        each(stamp, w, hgt, map)
     })
     .with_context(|| format!("reading saliency from {}", path.display()))?;
     if !found {
@@ -127,6 +152,5 @@ pub fn read_saliency(path: &Path, topic: &str) -> Result<SaliencyMaps> {
             cat.channels.keys().cloned().collect::<Vec<_>>().join(", ")
         );
     }
-    out.maps.sort_by_key(|m| m.0);
-    Ok(out)
+    Ok(())
 }

@@ -35,20 +35,18 @@ impl GoalPrior for BaselinePrior {
     }
 }
 
-/// Saliency at the image projection of every demonstration state, per camera frame:
-/// what the attribution prior weighs candidate goals by. Plain numbers, so the filter
-/// never touches the network.
-#[derive(Debug, Clone)]
+/// Saliency at the image projection of the demonstration states a frame's steps can
+/// draw: what the attribution prior weighs candidate goals by. Plain numbers, so the
+/// filter never touches the network; per frame only the states within reach of its steps
+/// (from the frame to the next one, plus the horizon) are kept, so memory grows with the
+/// number of frames times the horizon, not with the maps' pixels.
+#[derive(Debug, Clone, Default)]
 pub struct Attribution {
     /// Joint sample index of each frame's time (frames in time order).
     pub frame_sample: Vec<usize>,
-    /// Row-major saliency maps (`width` x `height`), one per frame.
-    pub maps: Vec<Vec<f32>>,
-    pub width: usize,
-    pub height: usize,
-    /// Map pixel (x, y) of each demonstration state's tool frame, `None` where it is
-    /// behind the camera or outside the image.
-    pub pixel: Vec<Option<(u16, u16)>>,
+    /// First state of each frame's window, and the saliency of each state in it.
+    pub window_start: Vec<usize>,
+    pub weights: Vec<Vec<f32>>,
 }
 
 impl Attribution {
@@ -58,10 +56,11 @@ impl Attribution {
     }
     /// Saliency of demonstration state `s` in the frame shown at `t`.
     pub fn weight(&self, t: usize, s: usize) -> f64 {
-        match self.pixel[s] {
-            Some((x, y)) => self.maps[self.frame_at(t)][y as usize * self.width + x as usize] as f64,
-            None => 0.0,
+        if self.weights.is_empty() {
+            return 0.0;
         }
+        let f = self.frame_at(t);
+        s.checked_sub(self.window_start[f]).and_then(|i| self.weights[f].get(i)).map_or(0.0, |&w| w as f64)
     }
 }
 

@@ -115,18 +115,25 @@ pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg
                      the baseline prior (--prior baseline) needs no images"
                 );
             }
-            let maps = match (saliency, model) {
-                (Some(path), _) => attr::read_saliency(path, saliency_topic)?,
-                (None, m) => match attr::read_saliency(&demo.source, saliency_topic) {
-                    Ok(maps) if m.is_none() => maps,
-                    _ => {
+            // Maps stream into the prior's weights one at a time: a long log's maps are
+            // never all in memory.
+            let mut builder = attr::AttributionBuilder::new(demo, scales.horizon)?;
+            let from_file = |path: &std::path::Path, builder: &mut attr::AttributionBuilder| {
+                attr::read_saliency_each(path, saliency_topic, |stamp, w, h, map| builder.push(stamp, w, h, map))
+            };
+            match (saliency, model) {
+                (Some(path), _) => from_file(path, &mut builder)?,
+                (None, m) => {
+                    let in_log = m.is_none() && demo.source.is_file() && from_file(&demo.source, &mut builder).is_ok();
+                    if !in_log {
+                        builder = attr::AttributionBuilder::new(demo, scales.horizon)?;
                         let path = m.clone().unwrap_or_else(attr::bundled_model_path);
                         let model = attr::Model::load(&path).with_context(|| format!("loading the attribution model {}", path.display()))?;
-                        model.saliency_of(demo, |_, _| {})?
+                        model.saliency_each(demo, |_, _| {}, |stamp, map| builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map))?;
                     }
-                },
-            };
-            let attribution = attr::attribution_for(demo, &maps)?;
+                }
+            }
+            let attribution = builder.finish()?;
             Ok(Box::new(crate::inference::AttributionPrior {
                 horizon: scales.horizon,
                 candidates: cfg.particles.min(1000),
