@@ -3,7 +3,7 @@
 # attribution prior for the bundled inspection demo. Recipe: three simulated inspection
 # demos of 24 moves with the objects moved by up to 8 cm (seeds 101-103), so the network
 # must find the objects in the image rather than memorise one scene; ~1,700
-# image/velocity pairs (the paper's count); Adam at 1e-3 for 15 epochs, seed 0.
+# image/velocity pairs (the paper's count); Adam at 1e-3 for 20 epochs, seed 0.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
@@ -14,4 +14,4 @@ for seed in 101 102 103; do
   ./target/release/funnel simulate inspection --seed "$seed" --moves 24 --randomize-objects 0.08 --out "$work/train-$seed.mcap" >/dev/null
   logs+=("$work/train-$seed.mcap")
 done
-./target/release/funnel train "${logs[@]}" --out fixtures/attribution --epochs "${EPOCHS:-15}"
+./target/release/funnel train "${logs[@]}" --out fixtures/attribution --epochs "${EPOCHS:-20}"

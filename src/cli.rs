@@ -102,7 +102,7 @@ struct TrainArgs {
     /// Model to write: MODEL.safetensors (weights) and MODEL.json (metadata).
     #[arg(long)]
     out: PathBuf,
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = 20)]
     epochs: usize,
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-3)]

@@ -57,7 +57,7 @@ impl Default for TrainConfig {
         // Adam at 1e-3 rather than the paper's 1e-2: at 1e-2 the loss diverged or units
         // died on these images (see dependency notes), and 1e-3 reaches a lower loss in
         // the same epochs.
-        TrainConfig { epochs: 15, learning_rate: 1e-3, batch: 32, seed: 0 }
+        TrainConfig { epochs: 20, learning_rate: 1e-3, batch: 32, seed: 0 }
     }
 }
 
