@@ -11,9 +11,12 @@ pub use saliency::{read_saliency, read_saliency_each, write_saliency, SaliencyMa
 
 use crate::log::{Demo, Frame};
 
+/// One training example: the network's input image, the joint state and the velocity.
+pub type Pair = (Vec<f32>, Vec<f32>, Vec<f32>);
+
 /// Image/velocity pairs of a demo: each camera frame with the joint state and velocity
 /// of the nearest joint sample in time.
-pub fn training_pairs(demo: &Demo) -> anyhow::Result<Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>> {
+pub fn training_pairs(demo: &Demo) -> anyhow::Result<Vec<Pair>> {
     let mut out = Vec::with_capacity(demo.images.len());
     for i in 0..demo.images.len() {
         let frame = demo.images.frame(i)?;

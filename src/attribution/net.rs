@@ -167,7 +167,7 @@ fn mean_sd(rows: &[&[f32]], d: usize) -> (Vec<f32>, Vec<f32>) {
 /// Train on (image, θ, u) pairs with Adam (no weight decay) on mean squared error of the
 /// normalised velocity; `progress(epoch, loss)` after each epoch.
 pub fn train(
-    pairs: &[(Vec<f32>, Vec<f32>, Vec<f32>)],
+    pairs: &[super::Pair],
     joints: Vec<String>,
     training_logs: Vec<(String, String)>,
     cfg: &TrainConfig,

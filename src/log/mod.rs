@@ -441,7 +441,6 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     let before = raw.len();
     raw.dedup_by_key(|r| r.stamp_ns);
     let duplicates = before - raw.len();
-    let mut notes = notes;
     if backwards > 0 {
         notes.push(format!(
             "{backwards} of {before} joint messages on {joints_topic} had a stamp earlier than one before them; samples were put in time order"
@@ -511,7 +510,6 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         notes.push("velocities: time-aware finite differences of positions (messages carry none)".into());
         (finite_differences(&times, &positions, dof), VelocitySource::FiniteDifference)
     };
-    let mut positions = positions;
     repair_glitches(&mut positions, &mut velocities, &times, &joint_names, &joints_topic, &mut notes);
 
     // Images on the joint clock.

@@ -336,7 +336,7 @@ fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
     }
     let d = model.w.len() as f64;
     while let Some((a, b)) = stack.pop() {
-        if b - a >= 2 * min_len + 1 {
+        if b - a > 2 * min_len {
             let whole = model.rss(a, b);
             let (m, parts) = (a + min_len..=b - min_len)
                 .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
@@ -723,9 +723,8 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
     for a in 0..alive.len() {
         for b in nearest(&alive, a) {
             let key = (a.min(b), a.max(b));
-            if !pairs.contains_key(&key) {
-                let g = gain_of(alive[key.0].as_ref().unwrap(), alive[key.1].as_ref().unwrap());
-                pairs.insert(key, g);
+            if let std::collections::btree_map::Entry::Vacant(e) = pairs.entry(key) {
+                e.insert(gain_of(alive[key.0].as_ref().unwrap(), alive[key.1].as_ref().unwrap()));
             }
         }
     }
