@@ -42,6 +42,11 @@ enum Command {
     /// Write the network's saliency map of every camera frame of a log as a sidecar MCAP
     /// (channel /funnel/saliency, sensor_msgs/msg/Image 32FC1, the frames' stamps).
     Saliency(SaliencyArgs),
+    /// Segment a log by another method, for comparison with Funnel's.
+    Baseline {
+        #[command(subcommand)]
+        method: BaselineMethod,
+    },
     /// Evaluate the pipeline on labelled logs (ground truth from the simulator's channel
     /// or a LOG.truth.json sidecar): one row per log, the aggregate, and breakdowns by
     /// program shape, sample rate and noise level.
@@ -92,6 +97,29 @@ struct EvalArgs {
     /// Print machine-readable JSON.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Subcommand)]
+enum BaselineMethod {
+    /// A mixture of linear-Gaussian models (guided policy search's dynamical primitives),
+    /// the number of models chosen by BIC.
+    Lgs {
+        log: PathBuf,
+        /// next-state: θ(t) = A θ(t−1) + B u(t−1) + c (the paper's); velocity:
+        /// u(t) = A θ(t) + b.
+        #[arg(long, default_value = "next-state")]
+        form: String,
+        /// Largest number of models tried.
+        #[arg(long, default_value_t = 20)]
+        max_k: usize,
+        /// Boundary tolerance in samples when scoring against ground truth.
+        #[arg(long, default_value_t = 5)]
+        tolerance: usize,
+        #[command(flatten)]
+        load: LoadArgs,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
@@ -433,6 +461,9 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Run(a) => run_pipeline(a),
         Command::Eval(a) => evaluate(a),
         Command::Train(a) => train(a),
+        Command::Baseline { method: BaselineMethod::Lgs { log, form, max_k, tolerance, load, json } } => {
+            lgs(log, form, max_k, tolerance, load, json)
+        }
         Command::Saliency(a) => saliency(a),
         Command::Induce { input, format } => induce(&input, format),
         Command::Config => {
@@ -618,6 +649,40 @@ fn sha256_hex(path: &std::path::Path) -> Result<String> {
         std::io::copy(&mut file, &mut h)?;
     }
     Ok(format!("{:x}", h.finalize()))
+}
+
+fn lgs(path: PathBuf, form: String, max_k: usize, tolerance: usize, load: LoadArgs, json: bool) -> Result<()> {
+    use funnel::baselines::lgs;
+    let form: lgs::Form = form.parse().map_err(|e: String| anyhow::anyhow!("--form: {e}"))?;
+    if max_k == 0 {
+        anyhow::bail!("--max-k must be at least 1");
+    }
+    let mut opts = load.options()?;
+    opts.skip_images = true;
+    let demo = log::load_demo(&path, &opts)?;
+    let fit = lgs::fit(&demo, form, max_k)?;
+    // The same boundary score as Funnel's runs, with each run of one model as a symbol.
+    let mut trace: Vec<usize> = Vec::new();
+    for &l in &fit.labels {
+        if trace.last() != Some(&l) {
+            trace.push(l);
+        }
+    }
+    let score = demo.truth.as_ref().map(|t| funnel::eval::score(t, &trace, &fit.boundaries, tolerance));
+    if json {
+        println!("{}", serde_json::to_string(&serde_json::json!({"fit": fit, "score": score}))?);
+        return Ok(());
+    }
+    println!("{}: {} samples; linear-Gaussian models ({:?} form), K by BIC", path.display(), demo.len(), form);
+    println!("BIC for K = 1..{}: {}", fit.bic.len(), fit.bic.iter().map(|b| format!("{b:.0}")).collect::<Vec<_>>().join(" "));
+    println!("models chosen: {}; segments: {}", fit.k, fit.boundaries.len() + 1);
+    if let Some(s) = score {
+        println!(
+            "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3}; models {} (true controllers {})",
+            s.precision, s.recall, s.f1, s.found_controllers, s.true_controllers
+        );
+    }
+    Ok(())
 }
 
 fn train(a: TrainArgs) -> Result<()> {

@@ -7,6 +7,7 @@
 //! sequences). [`sim`] records the paper's running example as a ROS 2 log.
 
 pub mod attribution;
+pub mod baselines;
 pub mod eval;
 pub mod inference;
 pub mod log;

@@ -8,7 +8,7 @@ fn funnel() -> Command {
 
 #[test]
 fn every_command_has_help() {
-    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["induce"], vec!["config"]] {
+    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["baseline", "lgs"], vec!["induce"], vec!["config"]] {
         let mut a = args.clone();
         a.push("--help");
         let out = funnel().args(&a).output().unwrap();

@@ -123,3 +123,26 @@ fn held_out_demos_are_explained_exactly() {
         assert_eq!(report.by_shape.iter().map(|g| g.demos).sum::<usize>(), 12);
     }
 }
+
+#[test]
+fn linear_gaussian_baseline_picks_k_by_bic() {
+    use funnel::baselines::lgs::{fit, Form};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("lgs.mcap");
+    let opts = InspectionOptions { shape: Shape::Loop, goals: 3, moves: 6, images: false, ..Default::default() };
+    write(&path, &opts);
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    // The simulated arm integrates its velocity exactly: one linear model of the next
+    // state explains every sample, and BIC says so.
+    let next = fit(&demo, Form::NextState, 6).unwrap();
+    assert_eq!(next.k, 1);
+    assert_eq!(next.bic.len(), 6);
+    assert!(next.bic[0] < next.bic[1]);
+    // Velocity as an affine function of the state: at least one model per goal.
+    let vel = fit(&demo, Form::Velocity, 6).unwrap();
+    assert!(vel.k >= 3, "K = {}", vel.k);
+    let truth = demo.truth.as_ref().unwrap();
+    let switches = funnel::truth::TrueSegmentation::of_samples(truth).switches;
+    let found = switches.iter().filter(|s| vel.boundaries.iter().any(|b| b.abs_diff(**s) <= 5)).count();
+    assert!(found * 10 >= switches.len() * 8, "{found} of {} switches found", switches.len());
+}

@@ -1,0 +1,167 @@
+//! A mixture of linear-Gaussian models, fitted by hard EM with the number of models
+//! chosen by BIC: the kind of dynamical primitives guided policy search fits. Two forms:
+//! the paper's θ(t) = A_j θ(t−1) + B_j u(t−1) + c_j ("next-state"), and
+//! u(t) = A_j θ(t) + b_j ("velocity", affine controllers without the shared-goal
+//! structure). Each model has its own noise variance per joint.
+
+use crate::log::Demo;
+use anyhow::{bail, Result};
+use nalgebra::{DMatrix, DVector};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Form {
+    NextState,
+    Velocity,
+}
+
+impl std::str::FromStr for Form {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "next-state" => Ok(Form::NextState),
+            "velocity" => Ok(Form::Velocity),
+            _ => Err(format!("unknown form '{s}' (next-state, velocity)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LgsFit {
+    pub form: Form,
+    /// Models chosen by BIC.
+    pub k: usize,
+    /// BIC for K = 1, 2, ... (lower is better).
+    pub bic: Vec<f64>,
+    /// Model of each regression sample (sample t of the demo for t >= `first`).
+    pub labels: Vec<usize>,
+    pub first: usize,
+    /// Samples where the model changes.
+    pub boundaries: Vec<usize>,
+}
+
+fn design(demo: &Demo, form: Form) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usize) {
+    let d = demo.dof();
+    match form {
+        Form::NextState => {
+            let xs = (1..demo.len())
+                .map(|t| {
+                    let mut v: Vec<f64> = demo.position(t - 1).to_vec();
+                    v.extend_from_slice(demo.velocity(t - 1));
+                    v.push(1.0);
+                    DVector::from_vec(v)
+                })
+                .collect();
+            let ys = (1..demo.len()).map(|t| DVector::from_column_slice(demo.position(t))).collect();
+            (xs, ys, 1)
+        }
+        Form::Velocity => {
+            let xs = (0..demo.len())
+                .map(|t| {
+                    let mut v: Vec<f64> = demo.position(t).to_vec();
+                    v.push(1.0);
+                    DVector::from_vec(v)
+                })
+                .collect();
+            let ys = (0..demo.len()).map(|t| DVector::from_column_slice(demo.velocity(t))).collect();
+            let _ = d;
+            (xs, ys, 0)
+        }
+    }
+}
+
+struct Component {
+    w: DMatrix<f64>,
+    var: Vec<f64>,
+    log_weight: f64,
+}
+
+fn fit_component(xs: &[DVector<f64>], ys: &[DVector<f64>], members: &[usize], n_total: usize, floor: &[f64]) -> Component {
+    let (p, d) = (xs[0].len(), ys[0].len());
+    let mut xtx = DMatrix::<f64>::zeros(p, p);
+    let mut xty = DMatrix::<f64>::zeros(p, d);
+    for &i in members {
+        xtx += &xs[i] * xs[i].transpose();
+        xty += &xs[i] * ys[i].transpose();
+    }
+    for j in 0..p {
+        xtx[(j, j)] += 1e-9 * (1.0 + xtx[(j, j)]);
+    }
+    let w = xtx.lu().solve(&xty).unwrap_or_else(|| DMatrix::zeros(p, d)).transpose();
+    let mut var = vec![0.0; d];
+    for &i in members {
+        let r = &ys[i] - &w * &xs[i];
+        for j in 0..d {
+            var[j] += r[j] * r[j];
+        }
+    }
+    let m = members.len().max(1) as f64;
+    let var = var.iter().zip(floor).map(|(v, f)| (v / m).max(*f)).collect();
+    Component { w, var, log_weight: (m / n_total as f64).ln() }
+}
+
+fn log_lik(c: &Component, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
+    let r = y - &c.w * x;
+    c.log_weight
+        - 0.5 * (0..y.len()).map(|j| r[j] * r[j] / c.var[j] + (2.0 * std::f64::consts::PI * c.var[j]).ln()).sum::<f64>()
+}
+
+/// Fit K = 1..=max_k models and keep the K of lowest BIC.
+pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
+    if demo.len() < 10 {
+        bail!("the demonstration has {} samples; the linear-Gaussian baseline needs at least 10", demo.len());
+    }
+    let (xs, ys, first) = design(demo, form);
+    let n = xs.len();
+    let (p, d) = (xs[0].len(), ys[0].len());
+    // A variance floor relative to each output's spread keeps a model that fits a few
+    // samples exactly from an infinite likelihood.
+    let floor: Vec<f64> = (0..d)
+        .map(|j| {
+            let mean = ys.iter().map(|y| y[j]).sum::<f64>() / n as f64;
+            (ys.iter().map(|y| (y[j] - mean).powi(2)).sum::<f64>() / n as f64 * 1e-8).max(1e-18)
+        })
+        .collect();
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    let mut bic = Vec::new();
+    for k in 1..=max_k.min(n / (p + 1)).max(1) {
+        // Start from k equal stretches of time, then alternate fits and assignments.
+        let mut labels: Vec<usize> = (0..n).map(|i| i * k / n).collect();
+        let mut comps = Vec::new();
+        for _ in 0..30 {
+            comps = (0..k)
+                .map(|c| {
+                    let members: Vec<usize> = (0..n).filter(|&i| labels[i] == c).collect();
+                    fit_component(&xs, &ys, &members, n, &floor)
+                })
+                .collect();
+            let next: Vec<usize> = (0..n)
+                .map(|i| {
+                    (0..k).max_by(|&a, &b| log_lik(&comps[a], &xs[i], &ys[i]).total_cmp(&log_lik(&comps[b], &xs[i], &ys[i]))).unwrap()
+                })
+                .collect();
+            if next == labels {
+                break;
+            }
+            labels = next;
+        }
+        let ll: f64 = (0..n).map(|i| log_lik(&comps[labels[i]], &xs[i], &ys[i])).sum();
+        let params = k * (d * p + d) + (k - 1);
+        let b = -2.0 * ll + params as f64 * ((n * d) as f64).ln();
+        bic.push(b);
+        if best.as_ref().is_none_or(|(bb, _)| b < *bb) {
+            best = Some((b, labels));
+        }
+    }
+    let (_, raw) = best.expect("K = 1 was fitted");
+    // Labels by first appearance.
+    let mut order: Vec<usize> = Vec::new();
+    for &l in &raw {
+        if !order.contains(&l) {
+            order.push(l);
+        }
+    }
+    let labels: Vec<usize> = raw.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect();
+    let boundaries = (1..labels.len()).filter(|&i| labels[i] != labels[i - 1]).map(|i| i + first).collect();
+    Ok(LgsFit { form, k: order.len(), bic, labels, first, boundaries })
+}
