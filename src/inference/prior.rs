@@ -54,14 +54,16 @@ impl Attribution {
     fn frame_at(&self, t: usize) -> usize {
         self.frame_sample.partition_point(|&s| s <= t).saturating_sub(1)
     }
-    /// Saliency of demonstration state `s` in the frame shown at `t`.
-    pub fn weight(&self, t: usize, s: usize) -> f64 {
+    /// The weights of the frame shown at `t`: its first state and the saliency of each
+    /// state from there (empty without frames).
+    pub fn window(&self, t: usize) -> (usize, &[f32]) {
         if self.weights.is_empty() {
-            return 0.0;
+            return (0, &[]);
         }
         let f = self.frame_at(t);
-        s.checked_sub(self.window_start[f]).and_then(|i| self.weights[f].get(i)).map_or(0.0, |&w| w as f64)
+        (self.window_start[f], &self.weights[f])
     }
+
 }
 
 /// The paper's attribution prior (Algorithm 2): draw candidates from the next M
@@ -88,10 +90,12 @@ impl GoalPrior for AttributionPrior {
         let d = demo.dof();
         let last = (t + self.horizon).min(demo.len() - 1);
         let candidates: Vec<usize> = (0..self.candidates.max(1)).map(|_| rng.gen_range(t..=last)).collect();
+        // One frame serves the whole step: look its weights up once.
+        let (start, weights) = self.attribution.window(t);
         let mut cdf = Vec::with_capacity(candidates.len());
         let mut total = 0.0;
         for &s in &candidates {
-            total += self.attribution.weight(t, s);
+            total += s.checked_sub(start).and_then(|i| weights.get(i)).map_or(0.0, |&v| v as f64);
             cdf.push(total);
         }
         for g in goals.chunks_exact_mut(d) {

@@ -152,9 +152,15 @@ fn frame(data: &[u8], at: usize) -> Result<Option<(u8, &[u8], usize)>> {
     Ok(Some((opcode, &data[at + 9..end], end)))
 }
 
-/// The records of a chunk, decompressed and checked against its CRC. `limit` bounds the
-/// uncompressed size the chunk may declare.
-pub fn chunk_records(body: &[u8], limit: usize, at: usize) -> Result<Vec<u8>> {
+/// A chunk record's fields, its records still compressed.
+struct ChunkBody<'a> {
+    size: u64,
+    crc: u32,
+    compression: String,
+    records: &'a [u8],
+}
+
+fn chunk_body(body: &[u8], at: usize) -> Result<ChunkBody<'_>> {
     let mut c = Cursor { b: body, pos: 0, what: "Chunk" };
     let (_, _, size, crc) = (c.u64()?, c.u64()?, c.u64()?, c.u32()?);
     let compression = c.string()?;
@@ -163,29 +169,46 @@ pub fn chunk_records(body: &[u8], limit: usize, at: usize) -> Result<Vec<u8>> {
     if n > room {
         bail!("damaged chunk at byte {at}: it declares {n} bytes of records but holds {room}");
     }
-    let data = c.take(n as usize)?;
+    Ok(ChunkBody { size, crc, compression, records: c.take(n as usize)? })
+}
+
+/// A reader of the chunk's decompressed records.
+fn decompressed<'a>(chunk: &ChunkBody<'a>, at: usize) -> Result<Box<dyn Read + 'a>> {
+    Ok(match chunk.compression.as_str() {
+        "" => Box::new(chunk.records),
+        "zstd" => Box::new(zstd::stream::read::Decoder::new(chunk.records).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?),
+        "lz4" => Box::new(lz4::Decoder::new(chunk.records).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?),
+        other => bail!("chunk at byte {at}: compression '{other}' is not supported (zstd, lz4 or none)"),
+    })
+}
+
+/// The largest uncompressed chunk accepted in a file of `len` bytes: a chunk can
+/// expand beyond the file (compression), but not without bound.
+fn chunk_limit(len: usize) -> usize {
+    len.saturating_mul(64).clamp(64 << 20, MAX_CHUNK_BYTES)
+}
+
+/// The records of a chunk, decompressed and checked against its CRC. `limit` bounds the
+/// uncompressed size the chunk may declare.
+pub fn chunk_records(body: &[u8], limit: usize, at: usize) -> Result<Vec<u8>> {
+    let chunk = chunk_body(body, at)?;
+    let size = chunk.size;
     if size > limit as u64 {
         bail!("damaged chunk at byte {at}: it declares {size} bytes uncompressed, more than Funnel accepts ({limit})");
     }
     // Grown as data arrives, never sized from the declared length alone.
-    let mut out = Vec::with_capacity((size as usize).min(data.len().saturating_mul(16)).min(limit));
-    let read = |r: &mut dyn Read, out: &mut Vec<u8>| -> Result<()> {
-        r.take(size + 1).read_to_end(out).map_err(|e| anyhow!("damaged chunk at byte {at}: {compression} data does not decompress: {e}"))?;
-        Ok(())
-    };
-    match compression.as_str() {
-        "" => out.extend_from_slice(data),
-        "zstd" => read(&mut zstd::stream::read::Decoder::new(data).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?, &mut out)?,
-        "lz4" => read(&mut lz4::Decoder::new(data).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?, &mut out)?,
-        other => bail!("chunk at byte {at}: compression '{other}' is not supported (zstd, lz4 or none)"),
-    }
+    let mut out = Vec::with_capacity((size as usize).min(chunk.records.len().saturating_mul(16)).min(limit));
+    decompressed(&chunk, at)?
+        .take(size + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| anyhow!("damaged chunk at byte {at}: {} data does not decompress: {e}", chunk.compression))?;
     if out.len() as u64 != size {
         bail!("damaged chunk at byte {at}: it declares {size} bytes uncompressed but holds {}", out.len());
     }
-    if crc != 0 {
+    if chunk.crc != 0 {
         let actual = crc32fast::hash(&out);
-        if actual != crc {
-            bail!("damaged chunk at byte {at}: CRC {actual:08x} where the chunk says {crc:08x}");
+        if actual != chunk.crc {
+            bail!("damaged chunk at byte {at}: CRC {actual:08x} where the chunk says {:08x}", chunk.crc);
         }
     }
     Ok(out)
@@ -210,8 +233,7 @@ impl<'a> Walker<'a> {
         if data.len() < 8 || &data[..8] != MAGIC {
             bail!("not an MCAP file (it does not start with the MCAP magic bytes)");
         }
-        // A chunk can expand beyond the file (compression), but not without bound.
-        let limit = data.len().saturating_mul(64).clamp(64 << 20, MAX_CHUNK_BYTES);
+        let limit = chunk_limit(data.len());
         Ok(Walker { data, at: 8, limit, chunk: None, done: false, consumed_from: 8 })
     }
 
@@ -316,49 +338,28 @@ pub fn message_at(data: &[u8], loc: Location, chunk_records_of: &mut dyn FnMut(u
 /// chunk's CRC was checked when the log was scanned.
 pub fn chunk_prefix(data: &[u8], at: u64, offset: u64) -> Result<Vec<u8>> {
     let Some((op::CHUNK, body, _)) = frame(data, at as usize)? else { bail!("no chunk record at byte {at}") };
-    let mut c = Cursor { b: body, pos: 0, what: "Chunk" };
-    let (_, _, size) = (c.u64()?, c.u64()?, c.u64()?);
-    c.u32()?;
-    let compression = c.string()?;
-    let n = c.u64()?;
-    let room = (body.len() - c.pos) as u64;
-    if n > room || offset + 9 > size {
-        bail!("damaged chunk at byte {at}");
+    let chunk = chunk_body(body, at as usize)?;
+    let size = chunk.size;
+    if offset + 9 > size {
+        bail!("damaged chunk at byte {at}: no record at offset {offset} of its {size} bytes");
     }
-    let records = c.take(n as usize)?;
+    let mut reader = decompressed(&chunk, at as usize)?;
     let mut out = Vec::new();
-    let read_to = |r: &mut dyn Read, out: &mut Vec<u8>| -> Result<()> {
-        let fill = |r: &mut dyn Read, out: &mut Vec<u8>, upto: u64| -> Result<()> {
-            let have = out.len() as u64;
-            if upto > have {
-                r.take(upto - have).read_to_end(out)?;
-            }
-            if (out.len() as u64) < upto {
-                bail!("damaged chunk at byte {at}: it ends before byte {upto} of its records");
-            }
-            Ok(())
-        };
-        fill(r, out, offset + 9)?;
-        let len = u64::from_le_bytes(out[offset as usize + 1..offset as usize + 9].try_into().unwrap());
-        if len > size - offset - 9 {
-            bail!("damaged chunk at byte {at}: a record runs past its end");
+    let mut fill = |out: &mut Vec<u8>, upto: u64| -> Result<()> {
+        let have = out.len() as u64;
+        if upto > have {
+            (&mut reader).take(upto - have).read_to_end(out)?;
         }
-        fill(r, out, offset + 9 + len)
+        if (out.len() as u64) < upto {
+            bail!("damaged chunk at byte {at}: it ends before byte {upto} of its records");
+        }
+        Ok(())
     };
-    match compression.as_str() {
-        "" => out.extend_from_slice(records),
-        "zstd" => read_to(&mut zstd::stream::read::Decoder::new(records)?, &mut out)?,
-        "lz4" => read_to(&mut lz4::Decoder::new(records)?, &mut out)?,
-        other => bail!("chunk at byte {at}: compression '{other}' is not supported"),
+    fill(&mut out, offset + 9)?;
+    let len = u64::from_le_bytes(out[offset as usize + 1..offset as usize + 9].try_into().unwrap());
+    if len > size - offset - 9 {
+        bail!("damaged chunk at byte {at}: a record runs past its end");
     }
+    fill(&mut out, offset + 9 + len)?;
     Ok(out)
-}
-
-/// The records of the chunk at file offset `at`.
-pub fn chunk_at(data: &[u8], at: u64) -> Result<Vec<u8>> {
-    let limit = data.len().saturating_mul(64).clamp(64 << 20, MAX_CHUNK_BYTES);
-    match frame(data, at as usize)? {
-        Some((op::CHUNK, body, _)) => chunk_records(body, limit, at as usize),
-        _ => bail!("no chunk record at byte {at}"),
-    }
 }

@@ -208,6 +208,8 @@ pub struct Demo {
     pub scene: Option<serde_json::Value>,
     /// Human-readable facts about how the log was interpreted.
     pub notes: Vec<String>,
+    /// Every topic of the log.
+    pub topics: Vec<String>,
 }
 
 impl Demo {
@@ -561,6 +563,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         velocities,
         velocity_source,
         images: std::sync::Arc::new(images),
+        topics: cat.channels.keys().cloned().collect(),
         camera,
         truth,
         scene,

@@ -95,13 +95,6 @@ impl PriorSpec {
     }
 }
 
-pub fn make_prior(name: &str, scales: &DerivedScales) -> Result<Box<dyn GoalPrior>> {
-    match name {
-        "baseline" => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
-        other => bail!("unknown prior '{other}' (available: baseline; the attribution prior needs its saliency: see make_prior_for)"),
-    }
-}
-
 /// Build the prior of a spec for this demo: for attribution, saliency maps from a file,
 /// from the log's own saliency channel, or made by the model.
 pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg: &Config) -> Result<Box<dyn GoalPrior>> {
@@ -123,14 +116,13 @@ pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg
             };
             match (saliency, model) {
                 (Some(path), _) => from_file(path, &mut builder)?,
+                // The log's own saliency channel, when it has one and no model was named;
+                // the catalogue says so without another pass over the log.
+                (None, None) if demo.topics.iter().any(|t| t == saliency_topic) => from_file(&demo.source, &mut builder)?,
                 (None, m) => {
-                    let in_log = m.is_none() && demo.source.is_file() && from_file(&demo.source, &mut builder).is_ok();
-                    if !in_log {
-                        builder = attr::AttributionBuilder::new(demo, scales.horizon)?;
-                        let path = m.clone().unwrap_or_else(attr::bundled_model_path);
-                        let model = attr::Model::load(&path).with_context(|| format!("loading the attribution model {}", path.display()))?;
-                        model.saliency_each(demo, |_, _| {}, |stamp, map| builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map))?;
-                    }
+                    let path = m.clone().unwrap_or_else(attr::bundled_model_path);
+                    let model = attr::Model::load(&path).with_context(|| format!("loading the attribution model {}", path.display()))?;
+                    model.saliency_each(demo, |_, _| {}, |stamp, map| builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map))?;
                 }
             }
             let attribution = builder.finish()?;

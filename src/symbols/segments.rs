@@ -111,13 +111,6 @@ pub fn fit_single(s: &Sums, w: &[f64], k_min: f64) -> Fit {
     Fit { rss, gain: k, goal }
 }
 
-/// The shared-goal fit of several segments: one goal, a gain per segment (alternating
-/// least squares from the weighted mean of their own goals). Returns the residual sum,
-/// the gains and the goal.
-pub fn fit_shared(segs: &[&Sums], w: &[f64], k_min: f64) -> (f64, Vec<f64>, Vec<f64>) {
-    fit_shared_from(segs, w, k_min, None)
-}
-
 /// The best gain and residual of one segment for a given goal.
 pub fn rss_at_goal(s: &Sums, goal: &[f64], w: &[f64], k_min: f64) -> (f64, f64) {
     let (mut num, mut den, mut uu) = (0.0, 0.0, 0.0);
@@ -131,19 +124,13 @@ pub fn rss_at_goal(s: &Sums, goal: &[f64], w: &[f64], k_min: f64) -> (f64, f64) 
     ((uu + k * k * den - 2.0 * k * num).max(0.0), k)
 }
 
-/// [`fit_shared`] from a starting goal (a warm start converges in a few rounds).
-pub fn fit_shared_from(segs: &[&Sums], w: &[f64], k_min: f64, start: Option<&[f64]>) -> (f64, Vec<f64>, Vec<f64>) {
+/// The shared-goal fit of several segments: one goal, a gain per segment, by
+/// alternating least squares from `start` (a warm start converges in a few rounds).
+/// Returns the residual sum, the gains and the goal.
+pub fn fit_shared(segs: &[&Sums], w: &[f64], k_min: f64, start: &[f64]) -> (f64, Vec<f64>, Vec<f64>) {
     let d = w.len();
-    let (mut gains, mut goal) = match start {
-        Some(g) => (segs.iter().map(|s| rss_at_goal(s, g, w, k_min).1).collect::<Vec<f64>>(), g.to_vec()),
-        None => {
-            let singles: Vec<Fit> = segs.iter().map(|s| fit_single(s, w, k_min)).collect();
-            if segs.len() == 1 {
-                return (singles[0].rss, vec![singles[0].gain], singles[0].goal.clone());
-            }
-            (singles.iter().map(|f| f.gain).collect(), vec![0.0; d])
-        }
-    };
+    let mut goal = start.to_vec();
+    let mut gains: Vec<f64> = segs.iter().map(|s| rss_at_goal(s, &goal, w, k_min).1).collect();
     let mut rss = f64::INFINITY;
     for _ in 0..50 {
         // Goal given gains.
@@ -155,25 +142,15 @@ pub fn fit_shared_from(segs: &[&Sums], w: &[f64], k_min: f64, start: Option<&[f6
             }
             goal[j] = num / den;
         }
-        // Gains given the goal.
-        for (s, k) in segs.iter().zip(gains.iter_mut()) {
-            let (mut num, mut den) = (0.0, 0.0);
-            for j in 0..d {
-                num += w[j] * (goal[j] * s.u[j] - s.ut[j]);
-                den += w[j] * (s.n * goal[j] * goal[j] - 2.0 * goal[j] * s.t[j] + s.tt[j]);
-            }
-            *k = if den > 0.0 { (num / den).max(k_min) } else { k_min };
-        }
+        // Gains given the goal, and the residual they leave.
         let mut total = 0.0;
-        for (s, &k) in segs.iter().zip(&gains) {
-            for j in 0..d {
-                let g = goal[j];
-                total += w[j]
-                    * (s.uu[j] + k * k * (s.n * g * g - 2.0 * g * s.t[j] + s.tt[j]) - 2.0 * k * (g * s.u[j] - s.ut[j]));
-            }
+        for (s, k) in segs.iter().zip(gains.iter_mut()) {
+            let (r, best) = rss_at_goal(s, &goal, w, k_min);
+            *k = best;
+            total += r;
         }
         let done = total >= rss * (1.0 - 1e-9) - 1e-6;
-        rss = rss.min(total.max(0.0));
+        rss = rss.min(total);
         if done {
             break;
         }
@@ -326,6 +303,15 @@ fn pelt(model: &Model, n: usize, min_len: usize) -> Vec<usize> {
     starts
 }
 
+/// The switch inside `a..b` where two controllers fit best, and their residual sum;
+/// `None` when the stretch is too short for two segments of `min_len`.
+fn best_split(model: &Model, a: usize, b: usize, min_len: usize) -> Option<(usize, f64)> {
+    if b - a <= 2 * min_len {
+        return None;
+    }
+    (a + min_len..=b - min_len).map(|m| (m, model.rss(a, m) + model.rss(m, b))).min_by(|x, y| x.1.total_cmp(&y.1))
+}
+
 /// Split segments where two controllers explain a segment better than one (by BIC),
 /// recursively: binary segmentation, for switches the filter's N_eff did not mark.
 fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
@@ -336,12 +322,8 @@ fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
     }
     let d = model.w.len() as f64;
     while let Some((a, b)) = stack.pop() {
-        if b - a > 2 * min_len {
+        if let Some((m, parts)) = best_split(model, a, b, min_len) {
             let whole = model.rss(a, b);
-            let (m, parts) = (a + min_len..=b - min_len)
-                .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
-                .min_by(|x, y| x.1.total_cmp(&y.1))
-                .expect("non-empty range");
             if model.evidence * 0.5 * (parts - whole) + 0.5 * (d + 1.0) * model.penalty < 0.0 {
                 // Left part first, so starts stay in order.
                 stack.push((m, b));
@@ -364,11 +346,7 @@ fn prune(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
         let (a, m1, m2) = (starts[i - 1], starts[i], starts[i + 1]);
         let b = starts.get(i + 2).copied().unwrap_or(n);
         let three = model.rss(a, m1) + model.rss(m1, m2) + model.rss(m2, b);
-        let two = (a + min_len..=b.saturating_sub(min_len).max(a + min_len))
-            .filter(|&m| m < b)
-            .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
-            .min_by(|x, y| x.1.total_cmp(&y.1));
-        if let Some((m, rss)) = two {
+        if let Some((m, rss)) = best_split(model, a, b, min_len) {
             if model.evidence * 0.5 * (rss - three) - 0.5 * (d + 1.0) * model.penalty < 0.0 {
                 starts[i] = m;
                 starts.remove(i + 1);
@@ -383,15 +361,9 @@ fn prune(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
 fn refine(model: &Model, starts: &mut [usize], n: usize, min_len: usize) {
     for i in 1..starts.len() {
         let (a, b) = (starts[i - 1], starts.get(i + 1).copied().unwrap_or(n));
-        if b - a < 2 * min_len + 1 {
-            continue;
+        if let Some((m, _)) = best_split(model, a, b, min_len) {
+            starts[i] = m;
         }
-        let best = (a + min_len..=b - min_len)
-            .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
-            .min_by(|x, y| x.1.total_cmp(&y.1))
-            .map(|(m, _)| m)
-            .unwrap_or(starts[i]);
-        starts[i] = best;
     }
 }
 
@@ -578,7 +550,7 @@ fn shared_rss(members: &[usize], sums: &[Sums], fits: &[Fit], model: &Model, con
     let all: Vec<std::borrow::Cow<Sums>> =
         members.iter().map(|&m| aligned_to(&sums[m], &fits[m].goal, anchor, continuous)).collect();
     let refs: Vec<&Sums> = all.iter().map(|c| c.as_ref()).collect();
-    let (rss, _, goal) = fit_shared_from(&refs, &model.w, model.k_min, Some(anchor));
+    let (rss, _, goal) = fit_shared(&refs, &model.w, model.k_min, anchor);
     (rss, goal)
 }
 
@@ -594,23 +566,14 @@ fn turned_onto(a: &[f64], b: &[f64], continuous: &[bool]) -> Vec<f64> {
 /// the group whose goal explains it best (with its own best gain), as K-means
 /// reassigns points, then refit the groups that changed; until none moves.
 fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], infos: &[DMatrix<f64>], model: &Model, continuous: &[bool]) {
-    let tau = std::f64::consts::TAU;
     for _ in 0..5 {
         let mut moved = false;
         let mut members: Vec<Vec<usize>> = vec![Vec::new(); groups.len()];
         for (gi, g) in groups.iter().enumerate() {
             for &seg in &g.members {
-                let cost = |h: &Group| -> f64 {
-                    let mut goal = h.goal.clone();
-                    // On continuous joints the segment's own angle decides the turn.
-                    for (j, &c) in continuous.iter().enumerate() {
-                        if c {
-                            let own = sums[seg].t[j] / sums[seg].n.max(1.0);
-                            goal[j] += ((own - goal[j]) / tau).round() * tau;
-                        }
-                    }
-                    rss_at_goal(&sums[seg], &goal, &model.w, model.k_min).0
-                };
+                // On continuous joints the segment's own angle decides the turn.
+                let own: Vec<f64> = sums[seg].t.iter().map(|t| t / sums[seg].n.max(1.0)).collect();
+                let cost = |h: &Group| rss_at_goal(&sums[seg], &turned_onto(&own, &h.goal, continuous), &model.w, model.k_min).0;
                 let here = cost(g);
                 let best = groups
                     .iter()
