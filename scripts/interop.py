@@ -120,11 +120,11 @@ for path in (p1, p2):
     counts = {c["topic"]: c["count"] for c in info["channels"]}
     check(counts.get("/joint_states") == N and counts.get("/cam/image_raw") == N // 5, f"{name}: message counts {counts}")
     check(info["modelled_joints"] == PR2 and info["demonstration_problem"] is None, f"{name}: the 8 PR2 arm joints are modelled")
-    out = subprocess.run([funnel, "run", "--particles", "100", "--json", path], capture_output=True, text=True)
+    out = subprocess.run([funnel, "run", "--no-save", "--particles", "100", "--json", path], capture_output=True, text=True)
     check(out.returncode == 0, f"funnel run {name}: {out.stderr.strip()[:300]}")
     if out.returncode == 0:
         r = json.loads(out.stdout)
-        check(r["samples"] == N, f"{name}: {r['samples']} samples loaded")
+        check(r["summary"]["samples"] == N, f"{name}: {r['summary']['samples']} samples loaded")
         check(any("finite differences" in n for n in r["notes"]), f"{name}: velocities derived and said so")
 
 # 3. The Python reader reads Funnel's simulator output.
@@ -154,9 +154,9 @@ with open(fixture, "rb") as f:
             check(schema.encoding == "jsonschema" and set(gt) >= {"sample", "segment", "object", "gain"}, f"ground truth {gt}")
 check(truth == joints, f"one ground-truth message per joint sample ({truth})")
 
-out = subprocess.run([funnel, "run", "--particles", "50", "--json", fixture], capture_output=True, text=True)
+out = subprocess.run([funnel, "run", "--no-save", "--particles", "50", "--json", fixture], capture_output=True, text=True)
 if out.returncode == 0:
-    load_s = json.loads(out.stdout)["load_s"]
+    load_s = json.loads(out.stdout)["timings"]["load_s"]
     print(f"load time of {fixture}: funnel {load_s:.3f} s (JointState, Image, CameraInfo, tf, truth decoded), "
           f"Python mcap-ros2-support {python_s:.3f} s (JointState + Image decoded): ratio {python_s / load_s:.1f}x")
 

@@ -59,8 +59,145 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Format::Python)]
         format: Format,
     },
+    /// List, show or remove stored runs (sessions).
+    Sessions(SessionsArgs),
+    /// Compare stored runs in a table: N_eff mean, max, min and IQR (the paper's Table
+    /// I), controllers, K, program size, boundary F1, exact-program rate and runtime per
+    /// group, as mean ± sd (count), and with two groups their difference over paired
+    /// runs and whether it holds (sign test).
+    Compare(CompareArgs),
+    /// Run every log x prior x seed in parallel, saving each run as a session; an
+    /// interrupted sweep, run again, skips the runs already stored.
+    Sweep(SweepArgs),
+    /// Write a stored run's trace, steps, controllers, clusters, elbow curve or program
+    /// as CSV, Parquet, JSON or Python, or its N_eff, MAP controller and symbol per step as
+    /// MCAP channels on the log's own timestamps.
+    Export(ExportArgs),
     /// Print the default configuration as TOML.
     Config,
+}
+
+#[derive(Args)]
+struct SessionsArgs {
+    #[command(subcommand)]
+    action: Option<SessionsAction>,
+    #[command(flatten)]
+    store: StoreArgs,
+}
+
+#[derive(Subcommand)]
+enum SessionsAction {
+    /// One line per stored run, oldest first (the default action).
+    List {
+        #[command(flatten)]
+        filter: RunFilterArgs,
+        #[command(flatten)]
+        store: StoreArgs,
+        /// Print machine-readable JSON (one object per run, without step tables).
+        #[arg(long)]
+        json: bool,
+    },
+    /// One run in full: spec, derived scales, summary, trace, program, score.
+    Show {
+        /// Run id, a unique part of it, or `last`.
+        run: String,
+        #[command(flatten)]
+        store: StoreArgs,
+        /// Print the whole record as JSON (the same as `funnel run --json`).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Remove stored runs.
+    Rm {
+        /// Run ids, unique parts of them, or `last`.
+        #[arg(required = true)]
+        runs: Vec<String>,
+        #[command(flatten)]
+        store: StoreArgs,
+    },
+    /// Delete saves left unfinished by runs killed while saving (untouched for 10 minutes).
+    Clean {
+        #[command(flatten)]
+        store: StoreArgs,
+    },
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    /// Run ids (or unique parts of them); default: every run the filters select.
+    runs: Vec<String>,
+    /// Every stored run the filters select (the default when no run is named).
+    #[arg(long)]
+    all: bool,
+    /// Group by prior, seed, log or N; several as prior,N.
+    #[arg(long, default_value = "prior")]
+    by: String,
+    #[arg(long, value_enum, default_value_t = TableFormat::Table)]
+    format: TableFormat,
+    #[command(flatten)]
+    filter: RunFilterArgs,
+    #[command(flatten)]
+    store: StoreArgs,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TableFormat {
+    Table,
+    Csv,
+    Markdown,
+    Json,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// MCAP files, rosbag2 folders, or folders of them.
+    #[arg(required = true)]
+    logs: Vec<PathBuf>,
+    /// Priors, comma separated.
+    #[arg(long, default_value = "baseline")]
+    priors: String,
+    /// Seeds: A..B (inclusive) or A,B,C.
+    #[arg(long, default_value = "0")]
+    seeds: String,
+    #[command(flatten)]
+    source: SaliencySourceArgs,
+    #[command(flatten)]
+    settings: SettingsArgs,
+    /// Runs at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only share I of N of the sweep's runs (1 <= I <= N), for spreading a sweep
+    /// over machines; the shards' stores merge by copying their runs/ folders together.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// Tag every run (repeatable); `funnel sessions list --tag T` selects them.
+    #[arg(long)]
+    tag: Vec<String>,
+    #[command(flatten)]
+    load: LoadArgs,
+    #[command(flatten)]
+    store: StoreArgs,
+    /// Print the sweep's report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    /// Run id, a unique part of it, or `last`.
+    run: String,
+    /// trace, steps, controllers, clusters, elbow or program (ignored for mcap, which
+    /// writes N_eff, the MAP controller and the symbol per step).
+    #[arg(long, default_value = "trace")]
+    what: String,
+    /// csv, parquet, json, python or mcap.
+    #[arg(long, default_value = "csv")]
+    format: String,
+    /// Output file, or - for standard output.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    store: StoreArgs,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -77,7 +214,15 @@ struct RunArgs {
     method: MethodArgs,
     #[command(flatten)]
     load: LoadArgs,
-    /// Print machine-readable JSON (program as JSON and as Python text).
+    #[command(flatten)]
+    store: StoreArgs,
+    /// Do not save the run as a session.
+    #[arg(long)]
+    no_save: bool,
+    /// Tag the saved run (repeatable).
+    #[arg(long)]
+    tag: Vec<String>,
+    /// Print the run's record as JSON (the session store's schema).
     #[arg(long)]
     json: bool,
 }
@@ -94,6 +239,14 @@ struct EvalArgs {
     jobs: Option<usize>,
     #[command(flatten)]
     load: LoadArgs,
+    #[command(flatten)]
+    store: StoreArgs,
+    /// Do not save the runs as sessions.
+    #[arg(long)]
+    no_save: bool,
+    /// The suite's name in the tag suite:NAME of its runs (default: the folder's name).
+    #[arg(long)]
+    suite: Option<String>,
     /// Print machine-readable JSON.
     #[arg(long)]
     json: bool,
@@ -154,23 +307,9 @@ struct SaliencyArgs {
     load: LoadArgs,
 }
 
-/// The method settings shared by `run` and `eval`.
+/// The method settings shared by `run`, `eval` and `sweep`.
 #[derive(Args)]
-struct MethodArgs {
-    /// Goal prior for switching particles: baseline (the next M demonstration states) or
-    /// attribution (the same draws weighed by the end-to-end network's saliency).
-    #[arg(long, default_value = "baseline")]
-    prior: String,
-    /// Attribution prior: saliency maps from this MCAP file (a sidecar from `funnel
-    /// saliency`, or any log with a 32FC1 saliency channel).
-    #[arg(long)]
-    saliency: Option<PathBuf>,
-    /// The saliency channel's topic.
-    #[arg(long, default_value = "/funnel/saliency")]
-    saliency_topic: String,
-    /// Attribution prior: make saliency with this model (default: the bundled one).
-    #[arg(long)]
-    model: Option<PathBuf>,
+struct SettingsArgs {
     /// Number of particles (overrides the config).
     #[arg(long)]
     particles: Option<usize>,
@@ -178,8 +317,6 @@ struct MethodArgs {
     /// against the controller model) or changepoint (PELT on the controller model alone).
     #[arg(long)]
     segmenter: Option<String>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
     /// TOML config; flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -192,25 +329,60 @@ struct MethodArgs {
     tolerance: usize,
 }
 
-impl MethodArgs {
-    fn prior(&self) -> Result<funnel::pipeline::PriorSpec> {
+/// Where the attribution prior's saliency comes from.
+#[derive(Args)]
+struct SaliencySourceArgs {
+    /// Attribution prior: saliency maps from this MCAP file (a sidecar from `funnel
+    /// saliency`, or any log with a 32FC1 saliency channel).
+    #[arg(long)]
+    saliency: Option<PathBuf>,
+    /// The saliency channel's topic.
+    #[arg(long, default_value = "/funnel/saliency")]
+    saliency_topic: String,
+    /// Attribution prior: make saliency with this model (default: the bundled one).
+    #[arg(long)]
+    model: Option<PathBuf>,
+}
+
+impl SaliencySourceArgs {
+    fn prior(&self, name: &str) -> Result<funnel::pipeline::PriorSpec> {
         use funnel::pipeline::PriorSpec;
-        let spec = PriorSpec::parse(&self.prior)?;
-        Ok(match spec {
+        Ok(match PriorSpec::parse(name)? {
             PriorSpec::Attribution { .. } => PriorSpec::Attribution {
                 saliency: self.saliency.clone(),
                 saliency_topic: self.saliency_topic.clone(),
                 model: self.model.clone(),
             },
-            PriorSpec::Baseline => {
-                if self.saliency.is_some() || self.model.is_some() {
-                    anyhow::bail!("--saliency and --model are for --prior attribution");
-                }
-                PriorSpec::Baseline
-            }
+            PriorSpec::Baseline => PriorSpec::Baseline,
         })
     }
+}
 
+#[derive(Args)]
+struct MethodArgs {
+    /// Goal prior for switching particles: baseline (the next M demonstration states) or
+    /// attribution (the same draws weighed by the end-to-end network's saliency).
+    #[arg(long, default_value = "baseline")]
+    prior: String,
+    #[command(flatten)]
+    source: SaliencySourceArgs,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[command(flatten)]
+    settings: SettingsArgs,
+}
+
+impl MethodArgs {
+    fn prior(&self) -> Result<funnel::pipeline::PriorSpec> {
+        let spec = self.source.prior(&self.prior)?;
+        if spec == funnel::pipeline::PriorSpec::Baseline && (self.source.saliency.is_some() || self.source.model.is_some()) {
+            anyhow::bail!("--saliency and --model are for --prior attribution");
+        }
+        Ok(spec)
+    }
+}
+
+impl SettingsArgs {
     fn config(&self) -> Result<funnel::inference::Config> {
         let mut cfg = match &self.config {
             Some(p) => funnel::inference::Config::from_toml_file(p)?,
@@ -229,6 +401,49 @@ impl MethodArgs {
         }
         cfg.validate()?;
         Ok(cfg)
+    }
+}
+
+/// Where sessions are stored.
+#[derive(Args, Clone)]
+struct StoreArgs {
+    /// Session store folder (default: $FUNNEL_SESSIONS, else ./sessions).
+    #[arg(long, value_name = "DIR")]
+    sessions: Option<PathBuf>,
+}
+
+impl StoreArgs {
+    fn store(&self) -> funnel::session::Store {
+        let root = self
+            .sessions
+            .clone()
+            .or_else(|| std::env::var_os("FUNNEL_SESSIONS").filter(|v| !v.is_empty()).map(PathBuf::from))
+            .unwrap_or_else(|| PathBuf::from(funnel::session::DEFAULT_STORE));
+        funnel::session::Store::new(root)
+    }
+}
+
+/// Which stored runs: filters shared by `sessions list` and `compare`.
+#[derive(Args, Clone, Default)]
+struct RunFilterArgs {
+    /// Runs of logs whose path contains TEXT, or whose content hash starts with it.
+    #[arg(long, value_name = "TEXT")]
+    log: Option<String>,
+    #[arg(long)]
+    prior: Option<String>,
+    /// Runs with this many particles.
+    #[arg(long = "particles", short = 'N', value_name = "N")]
+    particles: Option<usize>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Runs carrying this tag (`funnel eval` tags its runs suite:NAME).
+    #[arg(long)]
+    tag: Option<String>,
+}
+
+impl RunFilterArgs {
+    fn filter(&self) -> funnel::session::Filter {
+        funnel::session::Filter { log: self.log.clone(), prior: self.prior.clone(), particles: self.particles, seed: self.seed, tag: self.tag.clone() }
     }
 }
 
@@ -466,6 +681,10 @@ fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Saliency(a) => saliency(a),
         Command::Induce { input, format } => induce(&input, format),
+        Command::Sessions(a) => sessions(a),
+        Command::Compare(a) => compare(a),
+        Command::Sweep(a) => sweep(a),
+        Command::Export(a) => export(a),
         Command::Config => {
             print!("{}", toml::to_string_pretty(&funnel::inference::Config::default())?);
             Ok(())
@@ -570,13 +789,15 @@ fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
 }
 
 fn run_pipeline(a: RunArgs) -> Result<()> {
-    use funnel::pipeline;
-    let cfg = a.method.config()?;
+    use funnel::pipeline::{self, record::{RunRecord, RunSpec}};
+    let cfg = a.method.settings.config()?;
+    let prior = a.method.prior()?;
     let t0 = std::time::Instant::now();
     let demo = std::sync::Arc::new(log::load_demo(&a.log, &a.load.options()?)?);
     let load_s = t0.elapsed().as_secs_f64();
+    let hash = log::mcap_scan::content_hash(&a.log)?;
     let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let res = pipeline::run_with(demo.clone(), &a.method.prior()?, &cfg, a.method.seed, a.method.tolerance, |done, total| {
+    let res = pipeline::run_with(demo.clone(), &prior, &cfg, a.method.seed, a.method.settings.tolerance, |done, total| {
         if !quiet {
             eprint!("\rfilter: {done}/{total} samples");
             if done == total {
@@ -584,22 +805,29 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
             }
         }
     })?;
-    let python = funnel::program::to_python(&res.program);
+    let spec = RunSpec::new(&a.log.display().to_string(), &hash, &prior, &cfg, a.method.seed, a.method.settings.tolerance);
+    let mut record = RunRecord::new(spec, &demo, res, load_s);
+    record.tags = a.tag.clone();
+    let saved = if a.no_save { None } else { Some(a.store.store().save(&record)?) };
     if a.json {
-        let mut v = serde_json::to_value(&res)?;
-        v["program_python"] = serde_json::Value::String(python);
-        v["load_s"] = serde_json::json!(load_s);
-        v["notes"] = serde_json::json!(demo.notes);
-        v["n_eff_series"] = serde_json::json!(res.reports.iter().map(|r| r.n_eff).collect::<Vec<_>>());
-        println!("{}", serde_json::to_string(&v)?);
-        return Ok(());
+        println!("{}", serde_json::to_string(&record)?);
+    } else {
+        print_record(&record);
     }
-    let d = &res.derived;
-    println!("{}: {} samples of {} joints, prior {}, N = {}, seed {}", a.log.display(), res.samples, demo.dof(), res.prior, res.particles, res.seed);
-    for w in &res.warnings {
+    if let Some(dir) = saved {
+        eprintln!("saved run {} to {}", record.id, dir.display());
+    }
+    Ok(())
+}
+
+/// A run as text: what was derived, found and scored.
+fn print_record(r: &funnel::pipeline::record::RunRecord) {
+    let (s, m, d) = (&r.spec, &r.summary, &r.derived);
+    println!("{}: {} samples of {} joints, prior {}, N = {}, seed {} (run {})", s.log, m.samples, m.dof, s.prior, s.particles, s.seed, r.id);
+    for w in &r.warnings {
         println!("  warning: {w}");
     }
-    for n in &demo.notes {
+    for n in &r.notes {
         println!("  note: {n}");
     }
     println!(
@@ -612,43 +840,228 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
         d.control_noise.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" "),
         if d.control_noise_derived { "velocity noise x control_noise_scale" } else { "from config" }
     );
-    let s = &res.n_eff;
-    println!("N_eff: mean {:.2}  max {:.2}  min {:.2}  IQR {:.2}", s.mean, s.max, s.min, s.iqr);
-    let sy = &res.symbols;
+    let n = &m.n_eff;
+    println!("N_eff: mean {:.2}  max {:.2}  min {:.2}  IQR {:.2}", n.mean, n.max, n.min, n.iqr);
+    // The curve's first points, where K is chosen.
+    let mut curve = r.elbow.iter().take(12).map(|e| e.value.map_or("-".into(), |v| format!("{v:.3}"))).collect::<Vec<_>>().join(" ");
+    if r.elbow.len() > 12 {
+        curve.push_str(" ...");
+    }
     println!(
-        "switch dips: {}; peaks (controllers found): {}; K = {} by {} (inertia {}; consecutive repeats {})",
-        sy.dips.len(),
-        sy.peaks.len(),
-        sy.clustering.k,
-        format!("{:?}", cfg.clustering.criterion).to_lowercase(),
-        sy.clustering.inertia.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" "),
-        sy.clustering.repeats.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ")
+        "switch dips: {}; controllers found: {}; K = {} ({} method; {} for K = 1..{}: {})",
+        m.switch_dips,
+        m.controllers,
+        m.k,
+        s.method,
+        r.elbow.first().map_or("curve", |e| e.measure.as_str()),
+        r.elbow.len(),
+        if curve.is_empty() { "-".into() } else { curve }
     );
-    println!("trace ({}): {}", sy.trace.len(), sy.trace.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(","));
-    println!("\nprogram:\n{python}");
-    if let Some(sc) = &res.score {
+    println!("trace ({}): {}", m.trace_len, r.symbols().iter().map(|x| x.to_string()).collect::<Vec<_>>().join(","));
+    println!("\nprogram:\n{}", r.program_text);
+    if let Some(sc) = &r.score {
         println!(
             "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3} (tolerance {} samples, {}/{} matched); controllers {} (true {}); trace edit distance {} (lengths {} vs {}); program matches: {}",
             sc.precision, sc.recall, sc.f1, sc.tolerance, sc.matched, sc.true_boundaries, sc.found_controllers, sc.true_controllers,
             sc.edit_distance, sc.trace_len, sc.true_trace_len, if sc.program_matches { "yes" } else { "no" }
         );
     }
-    let t = &res.timings;
+    let t = &r.timings;
     println!(
         "time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
-        load_s, t.filter_s, t.symbols_s, t.induce_s, t.score_s
+        t.load_s, t.stages.filter_s, t.stages.symbols_s, t.stages.induce_s, t.stages.score_s
     );
+}
+
+fn sessions(a: SessionsArgs) -> Result<()> {
+    let action = a.action.unwrap_or(SessionsAction::List { filter: RunFilterArgs::default(), store: a.store.clone(), json: false });
+    match action {
+        SessionsAction::List { filter, store, json } => {
+            let store = pick_store(&a.store, &store);
+            let listing = store.list()?;
+            report_problems(&listing);
+            let f = filter.filter();
+            let runs: Vec<_> = listing.runs.iter().filter(|r| f.matches(r)).collect();
+            if json {
+                println!("{}", serde_json::to_string(&runs)?);
+                return Ok(());
+            }
+            if runs.is_empty() {
+                println!("no runs in {}{}", store.root().display(), if listing.runs.is_empty() { "" } else { " match the filters" });
+                return Ok(());
+            }
+            println!("{:<28} {:<12} {:>5} {:>5} {:>8} {:>3} {:>6} {:>6}  {:<24} log", "run", "prior", "N", "seed", "N_eff", "K", "F1", "time s", "tags");
+            for r in &runs {
+                println!(
+                    "{:<28} {:<12} {:>5} {:>5} {:>8.2} {:>3} {:>6} {:>6.2}  {:<24} {}",
+                    r.id,
+                    r.spec.prior,
+                    r.spec.particles,
+                    r.spec.seed,
+                    r.summary.n_eff.mean,
+                    r.summary.k,
+                    r.score.as_ref().map_or("-".into(), |s| format!("{:.3}", s.f1)),
+                    r.runtime_s(),
+                    r.tags.join(","),
+                    r.spec.log
+                );
+            }
+            println!("{} of {} runs in {}", runs.len(), listing.runs.len(), store.root().display());
+            Ok(())
+        }
+        SessionsAction::Show { run, store, json } => {
+            let store = pick_store(&a.store, &store);
+            let record = store.load(&store.resolve(&run)?)?;
+            if json {
+                println!("{}", serde_json::to_string(&record)?);
+            } else {
+                print_record(&record);
+                println!("config:\n{}", record.spec.config_toml.trim_end());
+                println!("stored in {} ({} bytes)", store.session_dir(&record.id).display(), store.size_of(&record.id));
+            }
+            Ok(())
+        }
+        SessionsAction::Rm { runs, store } => {
+            let store = pick_store(&a.store, &store);
+            let ids = runs.iter().map(|r| store.resolve(r)).collect::<Result<Vec<_>>>()?;
+            for id in ids {
+                store.remove(&id)?;
+                println!("removed {id}");
+            }
+            Ok(())
+        }
+        SessionsAction::Clean { store } => {
+            let store = pick_store(&a.store, &store);
+            let n = store.clean(std::time::Duration::from_secs(600))?;
+            println!("removed {n} unfinished save(s) from {}", store.root().display());
+            Ok(())
+        }
+    }
+}
+
+/// `--sessions` may come before or after the action's name.
+fn pick_store(outer: &StoreArgs, inner: &StoreArgs) -> funnel::session::Store {
+    if inner.sessions.is_some() { inner.store() } else { outer.store() }
+}
+
+fn report_problems(listing: &funnel::session::Listing) {
+    for p in &listing.problems {
+        eprintln!("warning: skipped {}: {}", p.path, p.error);
+    }
+    if listing.unfinished > 0 {
+        eprintln!(
+            "note: {} save(s) in progress or left unfinished by interrupted runs are not listed (`funnel sessions clean` removes old ones)",
+            listing.unfinished
+        );
+    }
+}
+
+fn compare(a: CompareArgs) -> Result<()> {
+    use funnel::session::compare::{self as cmp, By};
+    let by: Vec<By> = a.by.split(',').map(|b| b.trim().parse::<By>()).collect::<Result<_, String>>().map_err(|e| anyhow::anyhow!("--by: {e}"))?;
+    let store = a.store.store();
+    let listing = store.list()?;
+    report_problems(&listing);
+    let f = a.filter.filter();
+    let runs: Vec<_> = if a.runs.is_empty() || a.all {
+        listing.runs.into_iter().filter(|r| f.matches(r)).collect()
+    } else {
+        let ids = a.runs.iter().map(|r| store.resolve(r)).collect::<Result<Vec<_>>>()?;
+        listing.runs.into_iter().filter(|r| ids.contains(&r.id)).collect()
+    };
+    if runs.is_empty() {
+        anyhow::bail!("no stored runs in {} match", store.root().display());
+    }
+    let c = cmp::compare(&runs, &by)?;
+    match a.format {
+        TableFormat::Table => print!("{}", cmp::to_table(&c)),
+        TableFormat::Markdown => print!("{}", cmp::to_markdown(&c)),
+        TableFormat::Csv => print!("{}", cmp::to_csv(&c)),
+        TableFormat::Json => println!("{}", serde_json::to_string_pretty(&c)?),
+    }
     Ok(())
 }
 
-fn sha256_hex(path: &std::path::Path) -> Result<String> {
-    use sha2::Digest;
-    let mut h = sha2::Sha256::new();
-    for f in log::mcap_scan::log_files(path)? {
-        let mut file = std::fs::File::open(&f).with_context(|| format!("cannot open {}", f.display()))?;
-        std::io::copy(&mut file, &mut h)?;
+fn sweep(a: SweepArgs) -> Result<()> {
+    use funnel::session::sweep;
+    let cfg = a.settings.config()?;
+    let logs = funnel::pipeline::suite::collect_logs(&a.logs)?;
+    let priors = a.priors.split(',').map(|p| a.source.prior(p.trim())).collect::<Result<Vec<_>>>().context("--priors")?;
+    let seeds = sweep::parse_seeds(&a.seeds).map_err(|e| anyhow::anyhow!("--seeds: {e}"))?;
+    let shard = match &a.shard {
+        Some(s) => s.parse().map_err(|e: String| anyhow::anyhow!("--shard: {e}"))?,
+        None => sweep::Shard::default(),
+    };
+    let mut load = a.load.options()?;
+    load.skip_images = priors.iter().all(|p| *p == funnel::pipeline::PriorSpec::Baseline);
+    let mut tags = a.tag.clone();
+    if !tags.iter().any(|t| t == "sweep") {
+        tags.push("sweep".into());
     }
-    Ok(format!("{:x}", h.finalize()))
+    let spec = sweep::SweepSpec { logs, priors, seeds, config: cfg, tolerance: a.settings.tolerance, load, tags, shard };
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let store = a.store.store();
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let started = std::time::Instant::now();
+    let report = sweep::run(&store, &spec, jobs, |p| {
+        let todo = p.total - p.already;
+        let finished = p.done + p.failed;
+        let rate = finished as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let eta = if finished > 0 { format!(", about {:.0} s left", (todo - finished) as f64 / rate) } else { String::new() };
+        let line = format!(
+            "{}/{} runs{}{}, {:.2} runs/s{eta}",
+            finished,
+            todo,
+            if p.already > 0 { format!(" ({} already stored)", p.already) } else { String::new() },
+            if p.failed > 0 { format!(", {} failed", p.failed) } else { String::new() },
+            rate
+        );
+        if tty {
+            let width = 24;
+            let filled = if todo == 0 { width } else { width * finished / todo };
+            eprint!("\r\x1b[2K[{}{}] {line}", "#".repeat(filled), ".".repeat(width - filled));
+            if finished == todo {
+                eprintln!();
+            }
+        } else if finished == todo || (todo >= 10 && finished % (todo / 10).max(1) == 0 && finished > 0) {
+            eprintln!("sweep: {line}");
+        }
+    })?;
+    for f in &report.failures {
+        eprintln!("failed: {}: {}", f.path, f.error);
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "sweep: {} runs planned{}, {} already stored, {} run and saved to {} in {:.1} s ({:.2} runs/s), {} failed",
+            report.planned,
+            if shard.count > 1 { format!(" in shard {}/{}", shard.index, shard.count) } else { String::new() },
+            report.already_done,
+            report.ran,
+            store.root().display(),
+            report.seconds,
+            report.ran as f64 / report.seconds.max(1e-9),
+            report.failures.len()
+        );
+    }
+    if !report.failures.is_empty() {
+        anyhow::bail!("{} of {} runs failed", report.failures.len(), report.planned - report.already_done);
+    }
+    Ok(())
+}
+
+fn export(a: ExportArgs) -> Result<()> {
+    use funnel::session::export::{self, Format, What};
+    let what: What = a.what.parse().map_err(|e: String| anyhow::anyhow!("--what: {e}"))?;
+    let format: Format = a.format.parse().map_err(|e: String| anyhow::anyhow!("--format: {e}"))?;
+    let store = a.store.store();
+    let record = store.load(&store.resolve(&a.run)?)?;
+    export::write(&record, what, format, &a.out)?;
+    if a.out != std::path::Path::new("-") {
+        eprintln!("wrote {}", a.out.display());
+    }
+    Ok(())
 }
 
 fn lgs(path: PathBuf, form: String, max_k: usize, tolerance: usize, load: LoadArgs, json: bool) -> Result<()> {
@@ -702,7 +1115,7 @@ fn train(a: TrainArgs) -> Result<()> {
         let p = attr::training_pairs(&demo)?;
         eprintln!("{}: {} image/velocity pairs", path.display(), p.len());
         pairs.extend(p);
-        logs.push((path.display().to_string(), sha256_hex(path)?));
+        logs.push((path.display().to_string(), log::mcap_scan::content_hash(path)?));
     }
     let cfg = attr::TrainConfig { epochs: a.epochs, learning_rate: a.learning_rate, seed: a.seed, ..Default::default() };
     if !(cfg.learning_rate > 0.0 && cfg.learning_rate.is_finite()) || cfg.epochs == 0 {
@@ -757,21 +1170,44 @@ fn saliency(a: SaliencyArgs) -> Result<()> {
 
 fn evaluate(a: EvalArgs) -> Result<()> {
     use funnel::pipeline::suite;
-    let cfg = a.method.config()?;
+    let cfg = a.method.settings.config()?;
     let logs = suite::collect_logs(&a.logs)?;
+    let prior = a.method.prior()?;
     let mut load = a.load.options()?;
-    load.skip_images = a.method.prior == "baseline";
-    let spec = suite::EvalSpec { prior: a.method.prior.clone(), config: cfg, seed: a.method.seed, tolerance: a.method.tolerance, load };
+    load.skip_images = prior == funnel::pipeline::PriorSpec::Baseline;
+    let spec = suite::EvalSpec { prior, config: cfg, seed: a.method.seed, tolerance: a.method.settings.tolerance, load };
+    // The suite's runs are sessions, tagged with its name.
+    let suite_name = a.suite.clone().unwrap_or_else(|| {
+        let p = &a.logs[0];
+        let named = if p.is_dir() { Some(p.as_path()) } else { p.parent() };
+        named.and_then(|d| d.file_name()).map_or("-".into(), |n| n.to_string_lossy().into_owned())
+    });
+    let store = (!a.no_save).then(|| a.store.store());
+    let tags = vec!["eval".to_string(), format!("suite:{suite_name}")];
     let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let show = !a.json && std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let report = suite::evaluate(&logs, &spec, jobs, |done, total, log| {
-        if show {
-            eprint!("\r\x1b[2K[{done}/{total}] {}", log.display());
-            if done == total {
-                eprintln!();
+    let report = suite::evaluate(
+        &logs,
+        &spec,
+        jobs,
+        |done, total, log| {
+            if show {
+                eprint!("\r\x1b[2K[{done}/{total}] {}", log.display());
+                if done == total {
+                    eprintln!();
+                }
             }
-        }
-    })?;
+        },
+        |mut record| {
+            let Some(store) = &store else { return Ok(None) };
+            record.tags = tags.clone();
+            store.save(&record)?;
+            Ok(Some(record.id))
+        },
+    )?;
+    if let Some(store) = &store {
+        eprintln!("saved {} runs to {} (tag suite:{suite_name})", report.rows.len(), store.root().display());
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());

@@ -14,6 +14,7 @@ pub mod log;
 pub mod pipeline;
 pub mod program;
 pub mod robot;
+pub mod session;
 pub mod sim;
 pub mod symbols;
 pub mod truth;

@@ -3,12 +3,14 @@ use std::process::{Command, Stdio};
 fn funnel() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_funnel"));
     c.env("NO_COLOR", "1");
+    // Runs save sessions: into a scratch store, never the repository's sessions/.
+    c.env("FUNNEL_SESSIONS", std::env::temp_dir().join(format!("funnel-cli-test-{}", std::process::id())));
     c
 }
 
 #[test]
 fn every_command_has_help() {
-    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["baseline", "lgs"], vec!["induce"], vec!["config"]] {
+    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["baseline", "lgs"], vec!["induce"], vec!["config"], vec!["sessions"], vec!["sessions", "list"], vec!["sessions", "show"], vec!["sessions", "rm"], vec!["sessions", "clean"], vec!["compare"], vec!["sweep"], vec!["export"]] {
         let mut a = args.clone();
         a.push("--help");
         let out = funnel().args(&a).output().unwrap();
@@ -46,24 +48,28 @@ fn simulate_info_run_and_induce_end_to_end() {
     assert_eq!(v["modelled_joints"].as_array().unwrap().len(), 8);
     assert!(v["demonstration_problem"].is_null());
 
-    let out = funnel().args(["run", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+    let out = funnel().args(["run", "--no-save", "--particles", "100", "--json"]).arg(&log).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["particles"], 100);
-    assert!(v["program_python"].as_str().unwrap().contains("def execute(c):"));
+    assert_eq!(v["spec"]["particles"], 100);
+    assert_eq!(v["schema_version"], 1);
+    assert!(v["program_text"].as_str().unwrap().contains("def execute(c):"));
     assert_eq!(v["score"]["true_boundaries"], 4);
-    assert!(v["n_eff"]["mean"].as_f64().unwrap() > 1.0);
-    let again = funnel().args(["run", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+    assert!(v["summary"]["n_eff"]["mean"].as_f64().unwrap() > 1.0);
+    assert_eq!(v["steps"].as_array().unwrap().len(), v["summary"]["samples"].as_u64().unwrap() as usize);
+    let again = funnel().args(["run", "--no-save", "--particles", "100", "--json"]).arg(&log).output().unwrap();
     let w: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
-    assert_eq!(v["n_eff_series"], w["n_eff_series"], "same seed, same run");
-    assert_eq!(v["symbols"], w["symbols"]);
+    assert_eq!(v["steps"], w["steps"], "same seed, same run");
+    assert_eq!(v["trace"], w["trace"]);
+    assert_eq!(v["controllers"], w["controllers"]);
     // Whatever the thread count (linfa's K-means runs on rayon).
     let mut outputs = Vec::new();
     for threads in ["1", "4"] {
-        let out = funnel().env("RAYON_NUM_THREADS", threads).args(["run", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+        let out = funnel().env("RAYON_NUM_THREADS", threads).args(["run", "--no-save", "--particles", "100", "--json"]).arg(&log).output().unwrap();
         let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        v.as_object_mut().unwrap().remove("timings");
-        v.as_object_mut().unwrap().remove("load_s");
+        for volatile in ["timings", "id", "created_ms"] {
+            v.as_object_mut().unwrap().remove(volatile);
+        }
         outputs.push(v);
     }
     assert_eq!(outputs[0], outputs[1]);

@@ -110,13 +110,13 @@ fn held_out_demos_are_explained_exactly() {
     assert_eq!(logs.len(), 12);
     for particles in [1000, 50] {
         let spec = EvalSpec {
-            prior: "baseline".into(),
+            prior: funnel::pipeline::PriorSpec::Baseline,
             config: Config { particles, ..Default::default() },
             seed: 0,
             tolerance: 5,
             load: LoadOptions { skip_images: true, ..Default::default() },
         };
-        let report = evaluate(&logs, &spec, 2, |_, _, _| {}).unwrap();
+        let report = evaluate(&logs, &spec, 2, |_, _, _| {}, |_| Ok(None)).unwrap();
         assert!(report.skipped.is_empty(), "{:?}", report.skipped);
         assert!(report.total.exact >= 11, "N = {particles}: {:#?}", report.rows);
         assert!(report.total.f1_mean >= 0.97, "N = {particles}: F1 {}", report.total.f1_mean);

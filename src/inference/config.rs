@@ -259,7 +259,7 @@ impl Config {
 }
 
 /// Scales the filter needs that Funnel reads off the log rather than assuming.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DerivedScales {
     /// R: control noise standard deviation per joint.
     pub control_noise: Vec<f64>,

@@ -447,3 +447,15 @@ fn register(cat: &mut Catalogue, file_index: usize, meta: &ChannelMeta) {
     });
     stats.ids.push((file_index, meta.id));
 }
+
+/// SHA-256 of a log's bytes, every file of a rosbag2 folder in order: names the content a
+/// run explained, wherever the file was moved.
+pub fn content_hash(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    for f in log_files(path)? {
+        let mut file = std::fs::File::open(&f).with_context(|| format!("cannot open {}", f.display()))?;
+        std::io::copy(&mut file, &mut h).with_context(|| format!("cannot read {}", f.display()))?;
+    }
+    Ok(format!("{:x}", h.finalize()))
+}

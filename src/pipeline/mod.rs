@@ -1,5 +1,6 @@
 //! The whole headless pipeline on a loaded demo: filter, symbols, program, score.
 
+pub mod record;
 pub mod suite;
 
 use crate::inference::{BaselinePrior, Config, DerivedScales, Filter, GoalPrior, StepReport};
@@ -12,7 +13,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// Summary statistics of N_eff over a run (the paper's Table I).
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct NeffStats {
     pub mean: f64,
     pub max: f64,
@@ -42,7 +43,7 @@ impl NeffStats {
     }
 }
 
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Timings {
     pub filter_s: f64,
     pub symbols_s: f64,
@@ -82,6 +83,13 @@ pub enum PriorSpec {
 }
 
 impl PriorSpec {
+    pub fn name(&self) -> &'static str {
+        match self {
+            PriorSpec::Baseline => "baseline",
+            PriorSpec::Attribution { .. } => "attribution",
+        }
+    }
+
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "baseline" => Ok(PriorSpec::Baseline),
@@ -182,6 +190,28 @@ pub fn run(
     run_with(demo, &PriorSpec::parse(prior)?, cfg, seed, tolerance, progress)
 }
 
+/// What every seed of one (log, prior, config) shares: the log's derived scales and the
+/// prior, whose saliency maps are the expensive part. Built once, run many times.
+pub struct Prepared {
+    pub scales: DerivedScales,
+    prior: Box<dyn GoalPrior>,
+}
+
+impl Clone for Prepared {
+    fn clone(&self) -> Self {
+        Prepared { scales: self.scales.clone(), prior: self.prior.clone_box() }
+    }
+}
+
+impl Prepared {
+    pub fn new(demo: &Demo, prior: &PriorSpec, cfg: &Config) -> Result<Self> {
+        cfg.validate()?;
+        let scales = DerivedScales::derive(demo, cfg)?;
+        let prior = make_prior_for(prior, demo, &scales, cfg)?;
+        Ok(Prepared { scales, prior })
+    }
+}
+
 /// [`run`] with a full prior spec.
 pub fn run_with(
     demo: Arc<Demo>,
@@ -191,11 +221,21 @@ pub fn run_with(
     tolerance: usize,
     progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
-    cfg.validate()?;
-    let scales = DerivedScales::derive(&demo, cfg)?;
-    let prior = make_prior_for(prior, &demo, &scales, cfg)?;
+    let prepared = Prepared::new(&demo, prior, cfg)?;
+    run_prepared(demo, &prepared, cfg, seed, tolerance, progress)
+}
+
+/// One seed of a prepared run. `cfg` must be the config `prepared` was made with.
+pub fn run_prepared(
+    demo: Arc<Demo>,
+    prepared: &Prepared,
+    cfg: &Config,
+    seed: u64,
+    tolerance: usize,
+    progress: impl FnMut(usize, usize),
+) -> Result<RunResult> {
     let t0 = Instant::now();
-    let mut filter = Filter::with_scales(demo.clone(), prior, cfg, scales, seed);
+    let mut filter = Filter::with_scales(demo.clone(), prepared.prior.clone_box(), cfg, prepared.scales.clone(), seed);
     // The change-point segmenter works on the controller model alone.
     if cfg.segments.segmenter == crate::inference::Segmenter::Filter {
         filter.run(progress);

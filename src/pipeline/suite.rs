@@ -1,7 +1,8 @@
 //! Running the pipeline over many labelled logs (`funnel eval`): one row per log, and
 //! aggregates by program shape, sample rate and noise level.
 
-use super::run;
+use super::record::{RunRecord, RunSpec};
+use super::{run_with, PriorSpec};
 use crate::inference::Config;
 use crate::log::{load_demo, LoadOptions};
 use anyhow::{bail, Context, Result};
@@ -13,7 +14,7 @@ use std::time::Instant;
 /// What to run on every log.
 #[derive(Debug, Clone)]
 pub struct EvalSpec {
-    pub prior: String,
+    pub prior: PriorSpec,
     pub config: Config,
     pub seed: u64,
     pub tolerance: usize,
@@ -40,6 +41,8 @@ pub struct EvalRow {
     pub n_eff_min: f64,
     pub time_s: f64,
     pub warnings: Vec<String>,
+    /// The stored session of this run, when it was kept.
+    pub run_id: Option<String>,
 }
 
 /// A log that could not be evaluated, and why.
@@ -135,7 +138,7 @@ fn noise_band(noise: Option<f64>) -> &'static str {
     }
 }
 
-fn evaluate_one(path: &Path, spec: &EvalSpec) -> Result<EvalRow> {
+fn evaluate_one(path: &Path, spec: &EvalSpec, keep: &(dyn Fn(RunRecord) -> Result<Option<String>> + Sync)) -> Result<EvalRow> {
     let t0 = Instant::now();
     let demo = Arc::new(load_demo(path, &spec.load)?);
     if demo.truth.is_none() {
@@ -158,8 +161,13 @@ fn evaluate_one(path: &Path, spec: &EvalSpec) -> Result<EvalRow> {
         }
         None => demo.scene.is_some().then_some(1.0),
     };
-    let res = run(demo.clone(), &spec.prior, &spec.config, spec.seed, spec.tolerance, |_, _| {})?;
-    let score = res.score.as_ref().expect("truth was checked");
+    let load_s = t0.elapsed().as_secs_f64();
+    let res = run_with(demo.clone(), &spec.prior, &spec.config, spec.seed, spec.tolerance, |_, _| {})?;
+    let score = res.score.clone().expect("truth was checked");
+    let (n_eff, warnings) = (res.n_eff.clone(), res.warnings.clone());
+    let hash = crate::log::mcap_scan::content_hash(path)?;
+    let run_spec = RunSpec::new(&path.display().to_string(), &hash, &spec.prior, &spec.config, spec.seed, spec.tolerance);
+    let run_id = keep(RunRecord::new(run_spec, &demo, res, load_s))?;
     Ok(EvalRow {
         log: path.display().to_string(),
         shape,
@@ -173,20 +181,23 @@ fn evaluate_one(path: &Path, spec: &EvalSpec) -> Result<EvalRow> {
         k_true: score.true_controllers,
         edit_distance: score.edit_distance,
         exact: score.program_matches,
-        n_eff_mean: res.n_eff.mean,
-        n_eff_min: res.n_eff.min,
+        n_eff_mean: n_eff.mean,
+        n_eff_min: n_eff.min,
         time_s: t0.elapsed().as_secs_f64(),
-        warnings: res.warnings.clone(),
+        warnings,
+        run_id,
     })
 }
 
-/// Evaluate every log on `jobs` threads; rows come back in the order of `logs`, and
-/// `progress(done, total, log)` is called as each finishes.
+/// Evaluate every log on `jobs` threads; rows come back in the order of `logs`,
+/// `progress(done, total, log)` is called as each finishes, and `keep` is given each
+/// run's record (to store it; it returns the stored id).
 pub fn evaluate(
     logs: &[PathBuf],
     spec: &EvalSpec,
     jobs: usize,
     progress: impl Fn(usize, usize, &Path) + Sync,
+    keep: impl Fn(RunRecord) -> Result<Option<String>> + Sync,
 ) -> Result<EvalReport> {
     spec.config.validate()?;
     let next = AtomicUsize::new(0);
@@ -199,7 +210,7 @@ pub fn evaluate(
                 if i >= logs.len() {
                     break;
                 }
-                let r = evaluate_one(&logs[i], spec).map_err(|e| format!("{e:#}"));
+                let r = evaluate_one(&logs[i], spec, &keep).map_err(|e| format!("{e:#}"));
                 results.lock().unwrap()[i] = Some(r);
                 progress(done.fetch_add(1, Ordering::SeqCst) + 1, logs.len(), &logs[i]);
             });
@@ -223,7 +234,7 @@ pub fn evaluate(
             .collect()
     };
     Ok(EvalReport {
-        prior: spec.prior.clone(),
+        prior: spec.prior.name().to_string(),
         particles: spec.config.particles,
         seed: spec.seed,
         total: Aggregate::of("all", &all),

@@ -1,0 +1,357 @@
+//! A finished run as one typed record: what `funnel run` prints, what `--json` writes and
+//! what the session store keeps. One schema, versioned by [`RECORD_SCHEMA`].
+
+use super::{NeffStats, RunResult, Timings};
+use crate::eval::Score;
+use crate::inference::{Config, DerivedScales};
+use crate::log::Demo;
+use crate::program::{self, Program};
+use serde::{Deserialize, Serialize};
+
+/// Bumped whenever a field of the record, or a column of the store, changes meaning.
+pub const RECORD_SCHEMA: u32 = 1;
+
+/// What was run: enough to run it again and to know whether two runs are the same job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    pub log: String,
+    /// SHA-256 of the log's bytes (every file of a rosbag2 folder, in order).
+    pub log_hash: String,
+    pub prior: String,
+    pub saliency: Option<String>,
+    pub model: Option<String>,
+    pub particles: usize,
+    pub seed: u64,
+    /// Boundary tolerance in samples when scoring.
+    pub tolerance: usize,
+    /// `segments.method` and `segments.segmenter`, spelled as in the config.
+    pub method: String,
+    pub segmenter: String,
+    /// The whole configuration, as TOML.
+    pub config_toml: String,
+}
+
+impl RunSpec {
+    pub fn new(log: &str, log_hash: &str, prior: &super::PriorSpec, cfg: &Config, seed: u64, tolerance: usize) -> Self {
+        let (name, saliency, model) = match prior {
+            super::PriorSpec::Baseline => ("baseline", None, None),
+            super::PriorSpec::Attribution { saliency, model, .. } => (
+                "attribution",
+                saliency.as_ref().map(|p| p.display().to_string()),
+                model.as_ref().map(|p| p.display().to_string()),
+            ),
+        };
+        RunSpec {
+            log: log.to_string(),
+            log_hash: log_hash.to_string(),
+            prior: name.into(),
+            saliency,
+            model,
+            particles: cfg.particles,
+            seed,
+            tolerance,
+            method: word(&cfg.segments.method),
+            segmenter: word(&cfg.segments.segmenter),
+            config_toml: toml::to_string(cfg).unwrap_or_default(),
+        }
+    }
+
+    /// Identifies the job: runs with equal keys did the same work on the same bytes.
+    pub fn key(&self) -> String {
+        use sha2::Digest;
+        let mut h = sha2::Sha256::new();
+        for part in [
+            self.log_hash.as_str(),
+            &self.prior,
+            self.saliency.as_deref().unwrap_or(""),
+            self.model.as_deref().unwrap_or(""),
+            &self.particles.to_string(),
+            &self.seed.to_string(),
+            &self.tolerance.to_string(),
+            &self.config_toml,
+        ] {
+            h.update(part.as_bytes());
+            h.update([0u8]);
+        }
+        format!("{:x}", h.finalize())[..16].to_string()
+    }
+}
+
+/// A config enum as the word its TOML uses.
+fn word<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+}
+
+/// The run's headline figures, one value each.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub samples: usize,
+    pub dof: usize,
+    pub duration_s: f64,
+    pub n_eff: NeffStats,
+    pub switch_dips: usize,
+    /// Controllers found (N_eff peaks, or segments).
+    pub controllers: usize,
+    /// Distinct controllers (clusters).
+    pub k: usize,
+    pub trace_len: usize,
+    /// Instructions in the program, each node counted once.
+    pub program_size: usize,
+    /// Share of the velocity's variance the segment controllers explain (segments method).
+    pub r_squared: Option<f64>,
+}
+
+/// One filter step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRow {
+    pub sample: usize,
+    /// The sample's own timestamp in the log, nanoseconds.
+    pub stamp_ns: u64,
+    pub n_eff: f64,
+    pub log_likelihood: f64,
+    /// Goal of the particle of highest weight, one value per modelled joint.
+    pub map_goal: Vec<f64>,
+    pub map_gain: f64,
+    /// Particles that drew a new goal from the prior at this step.
+    pub switched: usize,
+}
+
+/// One controller found: an N_eff peak (paper's method) or a segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerRow {
+    pub index: usize,
+    /// First sample of the controller's segment (segments method).
+    pub start: Option<usize>,
+    /// The N_eff peak: the clearest moment of the controller.
+    pub peak: usize,
+    pub peak_stamp_ns: u64,
+    pub goal: Vec<f64>,
+    pub gain: f64,
+    pub cluster: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClusterRow {
+    pub cluster: usize,
+    pub goal: Vec<f64>,
+    pub gain: f64,
+    /// Controllers in the cluster.
+    pub size: usize,
+}
+
+/// One point of the curve K is chosen on: K-means inertia (paper's method) or the
+/// grouping's BIC (segments method), where computed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ElbowRow {
+    pub k: usize,
+    pub measure: String,
+    pub value: Option<f64>,
+}
+
+/// One symbol of the trace and where it starts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TraceRow {
+    pub position: usize,
+    pub symbol: usize,
+    pub start: usize,
+    pub start_ns: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunTimings {
+    pub load_s: f64,
+    #[serde(flatten)]
+    pub stages: Timings,
+}
+
+/// A finished run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    pub schema_version: u32,
+    pub funnel_version: String,
+    /// Unique across machines: creation time, then a random part.
+    pub id: String,
+    /// Milliseconds since the Unix epoch.
+    pub created_ms: i64,
+    pub tags: Vec<String>,
+    pub spec: RunSpec,
+    pub joints: Vec<String>,
+    pub derived: DerivedScales,
+    pub summary: RunSummary,
+    pub steps: Vec<StepRow>,
+    pub controllers: Vec<ControllerRow>,
+    pub clusters: Vec<ClusterRow>,
+    pub elbow: Vec<ElbowRow>,
+    pub trace: Vec<TraceRow>,
+    pub program: Program,
+    /// The program as Python, in the style of the paper's Listing 1.
+    pub program_text: String,
+    pub score: Option<Score>,
+    pub timings: RunTimings,
+    pub warnings: Vec<String>,
+    pub notes: Vec<String>,
+}
+
+impl RunRecord {
+    /// The record of a finished run on `demo`.
+    pub fn new(spec: RunSpec, demo: &Demo, res: RunResult, load_s: f64) -> Self {
+        let stamp = |t: usize| -> u64 { demo.start_ns + (demo.times.get(t).copied().unwrap_or(0.0) * 1e9).round() as u64 };
+        let steps = res
+            .reports
+            .iter()
+            .map(|r| StepRow {
+                sample: r.t,
+                stamp_ns: stamp(r.t),
+                n_eff: r.n_eff,
+                log_likelihood: r.log_likelihood,
+                map_goal: r.map.goal.clone(),
+                map_gain: r.map.gain,
+                switched: r.switched,
+            })
+            .collect();
+        let sy = &res.symbols;
+        let starts = sy.segmentation.as_ref().map(|s| s.starts.clone());
+        let controllers = sy
+            .controllers
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ControllerRow {
+                index: i,
+                start: starts.as_ref().and_then(|s| s.get(i).copied()),
+                peak: sy.peaks.get(i).copied().unwrap_or(0),
+                peak_stamp_ns: stamp(sy.peaks.get(i).copied().unwrap_or(0)),
+                goal: c.goal.clone(),
+                gain: c.gain,
+                cluster: sy.peak_labels.get(i).copied().unwrap_or(0),
+            })
+            .collect();
+        let clusters = sy
+            .clustering
+            .centroids
+            .iter()
+            .enumerate()
+            .map(|(c, centroid)| ClusterRow {
+                cluster: c,
+                goal: centroid.goal.clone(),
+                gain: centroid.gain,
+                size: sy.peak_labels.iter().filter(|&&l| l == c).count(),
+            })
+            .collect();
+        let elbow = match &sy.segmentation {
+            Some(seg) => seg
+                .bic
+                .iter()
+                .enumerate()
+                .map(|(i, b)| ElbowRow { k: i + 1, measure: "bic".into(), value: *b })
+                .collect(),
+            None => sy
+                .clustering
+                .inertia
+                .iter()
+                .enumerate()
+                .map(|(i, v)| ElbowRow { k: i + 1, measure: "inertia".into(), value: Some(*v) })
+                .collect(),
+        };
+        let trace = sy
+            .trace
+            .iter()
+            .enumerate()
+            .map(|(i, &symbol)| {
+                let start = if i == 0 { 0 } else { sy.boundaries.get(i - 1).copied().unwrap_or(0) };
+                TraceRow { position: i, symbol, start, start_ns: stamp(start) }
+            })
+            .collect();
+        let summary = RunSummary {
+            samples: res.samples,
+            dof: demo.dof(),
+            duration_s: demo.times.last().copied().unwrap_or(0.0),
+            n_eff: res.n_eff.clone(),
+            switch_dips: sy.dips.len(),
+            controllers: sy.controllers.len(),
+            k: sy.clustering.k,
+            trace_len: sy.trace.len(),
+            program_size: program::size(&res.program),
+            r_squared: sy.segmentation.as_ref().map(|s| s.r_squared),
+        };
+        RunRecord {
+            schema_version: RECORD_SCHEMA,
+            funnel_version: env!("CARGO_PKG_VERSION").to_string(),
+            id: new_run_id(),
+            created_ms: now_ms(),
+            tags: Vec::new(),
+            spec,
+            joints: demo.joint_names.clone(),
+            derived: res.derived.clone(),
+            summary,
+            steps,
+            controllers,
+            clusters,
+            elbow,
+            trace,
+            program_text: program::to_python(&res.program),
+            program: res.program,
+            score: res.score,
+            timings: RunTimings { load_s, stages: res.timings },
+            warnings: res.warnings,
+            notes: demo.notes.clone(),
+        }
+    }
+
+    /// The trace's symbols alone.
+    pub fn symbols(&self) -> Vec<usize> {
+        self.trace.iter().map(|t| t.symbol).collect()
+    }
+
+    /// Time the run took, load included.
+    pub fn runtime_s(&self) -> f64 {
+        let t = &self.timings;
+        t.load_s + t.stages.filter_s + t.stages.symbols_s + t.stages.induce_s + t.stages.score_s
+    }
+}
+
+fn now_ms() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64)
+}
+
+/// `YYYYMMDDTHHMMSSZ-` and 10 hex digits from the clock, the process, a counter and the
+/// host: sortable by time, and two machines or processes never make the same one.
+pub fn new_run_id() -> String {
+    use sha2::Digest;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    let mut h = sha2::Sha256::new();
+    h.update(now.as_nanos().to_le_bytes());
+    h.update(std::process::id().to_le_bytes());
+    h.update(COUNTER.fetch_add(1, Ordering::Relaxed).to_le_bytes());
+    h.update(std::fs::read("/etc/hostname").unwrap_or_default());
+    h.update(std::fs::read("/proc/sys/kernel/random/boot_id").unwrap_or_default());
+    let rand = format!("{:x}", h.finalize());
+    format!("{}-{}", utc_stamp(now.as_secs() as i64), &rand[..10])
+}
+
+/// `YYYYMMDDTHHMMSSZ` of a Unix time.
+pub fn utc_stamp(secs: i64) -> String {
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_stamps() {
+        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
+        assert_eq!(super::utc_stamp(951_782_400), "20000229T000000Z");
+        assert_eq!(super::utc_stamp(1_797_251_349), "20261214T122909Z");
+    }
+}
