@@ -868,8 +868,8 @@ fn print_record(r: &funnel::pipeline::record::RunRecord) {
     }
     let t = &r.timings;
     println!(
-        "time: load {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
-        t.load_s, t.stages.filter_s, t.stages.symbols_s, t.stages.induce_s, t.stages.score_s
+        "time: load {:.3} s, prior {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
+        t.load_s, t.stages.prior_s, t.stages.filter_s, t.stages.symbols_s, t.stages.induce_s, t.stages.score_s
     );
 }
 

@@ -45,6 +45,9 @@ impl NeffStats {
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Timings {
+    /// Building the prior (for attribution, its saliency maps). Runs that share a prepared
+    /// prior (a sweep's seeds) each record the time it took once.
+    pub prior_s: f64,
     pub filter_s: f64,
     pub symbols_s: f64,
     pub induce_s: f64,
@@ -195,20 +198,23 @@ pub fn run(
 pub struct Prepared {
     pub scales: DerivedScales,
     prior: Box<dyn GoalPrior>,
+    /// Seconds it took to build.
+    pub seconds: f64,
 }
 
 impl Clone for Prepared {
     fn clone(&self) -> Self {
-        Prepared { scales: self.scales.clone(), prior: self.prior.clone_box() }
+        Prepared { scales: self.scales.clone(), prior: self.prior.clone_box(), seconds: self.seconds }
     }
 }
 
 impl Prepared {
     pub fn new(demo: &Demo, prior: &PriorSpec, cfg: &Config) -> Result<Self> {
         cfg.validate()?;
+        let t = Instant::now();
         let scales = DerivedScales::derive(demo, cfg)?;
         let prior = make_prior_for(prior, demo, &scales, cfg)?;
-        Ok(Prepared { scales, prior })
+        Ok(Prepared { scales, prior, seconds: t.elapsed().as_secs_f64() })
     }
 }
 
@@ -265,7 +271,7 @@ pub fn run_prepared(
         symbols,
         program,
         score,
-        timings: Timings { filter_s, symbols_s, induce_s, score_s },
+        timings: Timings { prior_s: prepared.seconds, filter_s, symbols_s, induce_s, score_s },
         warnings,
         reports,
     })

@@ -305,7 +305,7 @@ impl RunRecord {
     /// Time the run took, load included.
     pub fn runtime_s(&self) -> f64 {
         let t = &self.timings;
-        t.load_s + t.stages.filter_s + t.stages.symbols_s + t.stages.induce_s + t.stages.score_s
+        t.load_s + t.stages.prior_s + t.stages.filter_s + t.stages.symbols_s + t.stages.induce_s + t.stages.score_s
     }
 }
 

@@ -268,7 +268,7 @@ fn cells(c: &Comparison) -> (Vec<String>, Vec<Vec<String>>) {
                     num(d.diff),
                     d.pairs.to_string(),
                     format!("{} / {}", d.a_higher, d.b_higher),
-                    d.sign_test_p.map_or("-".into(), |p| format!("{p:.3}")),
+                    d.sign_test_p.map_or("-".into(), |p| if p < 0.001 { "<0.001".into() } else { format!("{p:.3}") }),
                     if d.holds { "yes".into() } else { "no".into() },
                 ]),
                 None => row.extend(std::iter::repeat_n("-".to_string(), 5)),

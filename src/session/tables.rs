@@ -216,6 +216,7 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .opt_u64("edit_distance", u(|s| s.edit_distance))
         .opt_bool("exact", [sc.map(|s| s.program_matches)]);
     c.f64("load_s", [t.load_s])
+        .f64("prior_s", [t.stages.prior_s])
         .f64("filter_s", [t.stages.filter_s])
         .f64("symbols_s", [t.stages.symbols_s])
         .f64("induce_s", [t.stages.induce_s])
@@ -383,7 +384,7 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         score,
         timings: RunTimings {
             load_s: one_f("load_s")?,
-            stages: Timings { filter_s: one_f("filter_s")?, symbols_s: one_f("symbols_s")?, induce_s: one_f("induce_s")?, score_s: one_f("score_s")? },
+            stages: Timings { prior_s: one_f("prior_s")?, filter_s: one_f("filter_s")?, symbols_s: one_f("symbols_s")?, induce_s: one_f("induce_s")?, score_s: one_f("score_s")? },
         },
         warnings: r.one(r.list_str("warnings")?, "warnings")?,
         notes: r.one(r.list_str("notes")?, "notes")?,
