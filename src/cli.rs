@@ -12,12 +12,16 @@ use std::process::ExitCode;
 #[derive(Parser)]
 #[command(name = "funnel", version, about = "Explain a robot demonstration as an interpretable program")]
 struct Cli {
+    /// With no command: the workbench on the bundled demo (`funnel tui`).
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// The workbench: step through inference on a log in the terminal, watch the
+    /// program form, compare two priors side by side (default log: the bundled demo).
+    Tui(TuiArgs),
     /// Record a simulated demonstration as a ROS 2 MCAP log.
     Simulate {
         #[command(subcommand)]
@@ -75,6 +79,26 @@ enum Command {
     Export(ExportArgs),
     /// Print the default configuration as TOML.
     Config,
+}
+
+#[derive(Args, Default)]
+struct TuiArgs {
+    /// MCAP file or rosbag2 folder (default: the bundled demo).
+    log: Option<PathBuf>,
+    #[command(flatten)]
+    method: MethodArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+    #[command(flatten)]
+    store: StoreArgs,
+    /// Colours: auto (256, or 24-bit when COLORTERM says so), 256, truecolor, none.
+    /// NO_COLOR turns colour off whatever this says.
+    #[arg(long, default_value = "auto")]
+    color: String,
+    /// Start with the mouse off (it blocks the terminal's text selection over SSH); m
+    /// toggles it.
+    #[arg(long)]
+    no_mouse: bool,
 }
 
 #[derive(Args)]
@@ -308,7 +332,7 @@ struct SaliencyArgs {
 }
 
 /// The method settings shared by `run`, `eval` and `sweep`.
-#[derive(Args)]
+#[derive(Args, Default)]
 struct SettingsArgs {
     /// Number of particles (overrides the config).
     #[arg(long)]
@@ -330,7 +354,7 @@ struct SettingsArgs {
 }
 
 /// Where the attribution prior's saliency comes from.
-#[derive(Args)]
+#[derive(Args, Default)]
 struct SaliencySourceArgs {
     /// Attribution prior: saliency maps from this MCAP file (a sidecar from `funnel
     /// saliency`, or any log with a 32FC1 saliency channel).
@@ -358,7 +382,7 @@ impl SaliencySourceArgs {
     }
 }
 
-#[derive(Args)]
+#[derive(Args, Default)]
 struct MethodArgs {
     /// Goal prior for switching particles: baseline (the next M demonstration states) or
     /// attribution (the same draws weighed by the end-to-end network's saliency).
@@ -405,7 +429,7 @@ impl SettingsArgs {
 }
 
 /// Where sessions are stored.
-#[derive(Args, Clone)]
+#[derive(Args, Clone, Default)]
 struct StoreArgs {
     /// Session store folder (default: $FUNNEL_SESSIONS, else ./sessions).
     #[arg(long, value_name = "DIR")]
@@ -669,7 +693,18 @@ pub fn run() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<()> {
-    match cli.command {
+    let Some(command) = cli.command else {
+        if !std::io::IsTerminal::is_terminal(&std::io::stdout()) || !std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+            anyhow::bail!(
+                "`funnel` with no command opens the workbench, which needs a terminal. Without one, run \
+                 `funnel run {}` (or `funnel --help` for every command)",
+                bundled_demo().display()
+            );
+        }
+        return tui(TuiArgs { method: MethodArgs { prior: "baseline".into(), source: SaliencySourceArgs { saliency_topic: funnel::attribution::SALIENCY_TOPIC.into(), ..Default::default() }, settings: SettingsArgs { tolerance: 5, ..Default::default() }, ..Default::default() }, color: "auto".into(), ..Default::default() });
+    };
+    match command {
+        Command::Tui(a) => tui(a),
         Command::Simulate { task: SimTask::Inspection(a) } => simulate(a),
         Command::Simulate { task: SimTask::Suite(a) } => simulate_suite(a),
         Command::Info { log, load, json } => info(log, load, json),
@@ -871,6 +906,24 @@ fn print_record(r: &funnel::pipeline::record::RunRecord) {
         "time: load {:.3} s, prior {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
         t.load_s, t.stages.prior_s, t.stages.filter_s, t.stages.symbols_s, t.stages.induce_s, t.stages.score_s
     );
+}
+
+/// The demo the repository ships.
+fn bundled_demo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
+}
+
+fn tui(a: TuiArgs) -> Result<()> {
+    use funnel::pipeline::stepper::RunInputs;
+    let color = funnel::tui::theme::ColorMode::detect(Some(&a.color)).map_err(|e| anyhow::anyhow!("--color: {e}"))?;
+    if !std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+        anyhow::bail!("the workbench needs a terminal; for a log without one, use `funnel run LOG`");
+    }
+    let log = a.log.clone().unwrap_or_else(bundled_demo);
+    let inputs = RunInputs { prior: a.method.prior()?, config: a.method.settings.config()?, seed: a.method.seed, tolerance: a.method.settings.tolerance };
+    eprintln!("loading {}...", log.display());
+    let demo = std::sync::Arc::new(log::load_demo(&log, &a.load.options()?)?);
+    funnel::tui::run(funnel::tui::Options { demo, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse })
 }
 
 fn sessions(a: SessionsArgs) -> Result<()> {

@@ -18,3 +18,4 @@ pub mod session;
 pub mod sim;
 pub mod symbols;
 pub mod truth;
+pub mod tui;

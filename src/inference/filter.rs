@@ -45,6 +45,26 @@ struct State {
     rng: Xoshiro256PlusPlus,
 }
 
+/// The particles of one step, borrowed from the filter.
+#[derive(Debug, Clone, Copy)]
+pub struct Particles<'a> {
+    pub n: usize,
+    pub goals: &'a [f64],
+    pub gains: &'a [f64],
+    pub weights: &'a [f64],
+    pub weight_sum: f64,
+}
+
+impl Particles<'_> {
+    pub fn goal(&self, k: usize, j: usize) -> f64 {
+        self.goals[j * self.n + k]
+    }
+    /// Normalised weight of particle `k`.
+    pub fn weight(&self, k: usize) -> f64 {
+        self.weights[k] / self.weight_sum
+    }
+}
+
 /// The most memory all of a run's checkpoints may take together.
 pub const CHECKPOINT_BUDGET_BYTES: usize = 16 << 20;
 
@@ -187,6 +207,19 @@ impl Filter {
     /// Gains of all particles after the last resampling.
     pub fn gains(&self) -> &[f64] {
         &self.state.gains
+    }
+
+    /// The weighted cloud of the last step run (before its resampling), borrowed: goals
+    /// joint-major (`goals[j * n + k]`), gains and unnormalised weights per particle.
+    /// `None` before the first step.
+    pub fn particles(&self) -> Option<Particles<'_>> {
+        (self.state.t > 0).then_some(Particles {
+            n: self.cfg.particles,
+            goals: &self.new_goals,
+            gains: &self.new_gains,
+            weights: &self.logw,
+            weight_sum: self.weight_sum,
+        })
     }
 
     /// Run one step; `None` at the end of the demonstration.
@@ -425,11 +458,12 @@ impl Filter {
     pub fn seek(&mut self, t: usize) {
         let t = t.min(self.demo.len());
         if t < self.state.t {
+            // Replay at least one step, so the cloud of step t - 1 is the one in view.
             let cp = self
                 .checkpoints
                 .iter()
                 .rev()
-                .find(|c| c.t <= t)
+                .find(|c| c.t < t || c.t == 0)
                 .expect("the initial checkpoint is at t = 0")
                 .clone();
             self.reports.truncate(cp.t);

@@ -213,6 +213,19 @@ pub struct Demo {
 }
 
 impl Demo {
+    /// The first `n` samples (images and notes shared), for reading a run part-way.
+    pub fn prefix(&self, n: usize) -> Demo {
+        let n = n.min(self.len());
+        let d = self.dof();
+        Demo {
+            times: self.times[..n].to_vec(),
+            positions: self.positions[..n * d].to_vec(),
+            velocities: self.velocities[..n * d].to_vec(),
+            truth: self.truth.as_ref().map(|t| t.iter().filter(|s| s.sample < n).cloned().collect()),
+            ..self.clone()
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.times.len()
     }

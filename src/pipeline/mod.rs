@@ -1,13 +1,14 @@
 //! The whole headless pipeline on a loaded demo: filter, symbols, program, score.
 
 pub mod record;
+pub mod stepper;
 pub mod suite;
 
-use crate::inference::{BaselinePrior, Config, DerivedScales, Filter, GoalPrior, StepReport};
+use crate::inference::{BaselinePrior, Config, DerivedScales, GoalPrior, StepReport};
 use crate::log::Demo;
-use crate::program::{induce, Program};
-use crate::eval::{self, Score};
-use crate::symbols::{self, Symbols};
+use crate::program::Program;
+use crate::eval::Score;
+use crate::symbols::Symbols;
 use anyhow::{bail, Context, Result};
 use std::sync::Arc;
 use std::time::Instant;
@@ -198,13 +199,14 @@ pub fn run(
 pub struct Prepared {
     pub scales: DerivedScales,
     prior: Box<dyn GoalPrior>,
+    pub spec: PriorSpec,
     /// Seconds it took to build.
     pub seconds: f64,
 }
 
 impl Clone for Prepared {
     fn clone(&self) -> Self {
-        Prepared { scales: self.scales.clone(), prior: self.prior.clone_box(), seconds: self.seconds }
+        Prepared { scales: self.scales.clone(), prior: self.prior.clone_box(), spec: self.spec.clone(), seconds: self.seconds }
     }
 }
 
@@ -213,8 +215,8 @@ impl Prepared {
         cfg.validate()?;
         let t = Instant::now();
         let scales = DerivedScales::derive(demo, cfg)?;
-        let prior = make_prior_for(prior, demo, &scales, cfg)?;
-        Ok(Prepared { scales, prior, seconds: t.elapsed().as_secs_f64() })
+        let built = make_prior_for(prior, demo, &scales, cfg)?;
+        Ok(Prepared { scales, prior: built, spec: prior.clone(), seconds: t.elapsed().as_secs_f64() })
     }
 }
 
@@ -240,39 +242,10 @@ pub fn run_prepared(
     tolerance: usize,
     progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
-    let t0 = Instant::now();
-    let mut filter = Filter::with_scales(demo.clone(), prepared.prior.clone_box(), cfg, prepared.scales.clone(), seed);
-    // The change-point segmenter works on the controller model alone.
-    if cfg.segments.segmenter == crate::inference::Segmenter::Filter {
-        filter.run(progress);
-    }
-    let filter_s = t0.elapsed().as_secs_f64();
-    let reports = filter.take_reports();
-    let t1 = Instant::now();
-    let symbols = symbols::extract(&reports, &demo, filter.scales(), cfg, seed)?;
-    let symbols_s = t1.elapsed().as_secs_f64();
-    let warnings = fit_warnings(&reports, filter.unweighable_steps(), &symbols, cfg.particles);
-    let t2 = Instant::now();
-    let program = induce(&symbols.trace);
-    let induce_s = t2.elapsed().as_secs_f64();
-    let t3 = Instant::now();
-    let score = demo
-        .truth
-        .as_ref()
-        .map(|truth| eval::score(truth, &symbols.trace, &symbols.boundaries, tolerance));
-    let score_s = t3.elapsed().as_secs_f64();
-    Ok(RunResult {
-        prior: filter.prior_name().to_string(),
-        seed,
-        samples: demo.len(),
-        particles: cfg.particles,
-        derived: filter.scales().clone(),
-        n_eff: NeffStats::of(&reports),
-        symbols,
-        program,
-        score,
-        timings: Timings { prior_s: prepared.seconds, filter_s, symbols_s, induce_s, score_s },
-        warnings,
-        reports,
-    })
+    stepper::Stepper::with_prepared(
+        demo,
+        stepper::RunInputs { prior: prepared.spec.clone(), config: cfg.clone(), seed, tolerance },
+        prepared.clone(),
+    )
+    .finish_with_progress(progress)
 }

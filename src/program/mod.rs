@@ -2,9 +2,11 @@
 //! repeated consecutive sub-sequences, palindromes walked up and back, and simple
 //! sequences for what remains.
 
+mod cursor;
 mod export;
 mod induce;
 
+pub use cursor::{cursor, listing, Cursor, ListingLine};
 pub use export::{to_json, to_python};
 pub use induce::{find_best_repeat, find_best_repeat_naive, induce, Repeat};
 

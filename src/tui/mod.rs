@@ -1,0 +1,529 @@
+//! The workbench: step through inference on a log in the terminal, one run or two side
+//! by side. The engine runs on worker threads ([`worker`]); this thread owns the
+//! [`state::State`], turns keys into commands, and redraws from the latest snapshots
+//! only when something changed, at most ~30 times a second.
+
+pub mod keymap;
+pub mod panes;
+pub mod plot;
+pub mod state;
+pub mod theme;
+pub mod worker;
+
+use crate::log::Demo;
+use crate::pipeline::stepper::RunInputs;
+use crate::pipeline::PriorSpec;
+use crate::session::export::{Format, What};
+use anyhow::{anyhow, bail, Context, Result};
+use keymap::Action;
+use ratatui::backend::{Backend, CrosstermBackend};
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, MouseButton, MouseEventKind};
+use ratatui::crossterm::{execute, terminal};
+use ratatui::Terminal;
+use state::{CompareRow, Mode, PromptKind, State, SPEEDS};
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use theme::{ColorMode, Theme};
+use worker::{Command, Msg, Worker};
+
+/// How the workbench starts.
+pub struct Options {
+    pub demo: Arc<Demo>,
+    pub inputs: RunInputs,
+    pub store: PathBuf,
+    pub color: ColorMode,
+    pub mouse: bool,
+}
+
+/// Frames while playing: at most this often.
+const FRAME: Duration = Duration::from_millis(33);
+
+/// The workbench's logic without a terminal: state, workers, and what each key does.
+pub struct App {
+    pub state: State,
+    demo: Arc<Demo>,
+    workers: Vec<Option<Worker>>,
+    generation: u64,
+    tx: Sender<Msg>,
+    carry: f64,
+    pub quit: bool,
+}
+
+/// Parse `prior=P seed=S N=K segmenter=X KEY=VALUE ...` onto a run's inputs.
+pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
+    let mut out = inputs.clone();
+    let mut overrides = Vec::new();
+    for item in text.split_whitespace() {
+        let (k, v) = item.split_once('=').ok_or_else(|| anyhow!("'{item}' is not KEY=VALUE"))?;
+        match k {
+            "prior" => {
+                out.prior = match PriorSpec::parse(v)? {
+                    PriorSpec::Attribution { .. } => match &inputs.prior {
+                        a @ PriorSpec::Attribution { .. } => a.clone(),
+                        _ => PriorSpec::parse("attribution")?,
+                    },
+                    b => b,
+                }
+            }
+            "seed" => out.seed = v.parse().map_err(|_| anyhow!("seed: '{v}' is not a whole number"))?,
+            "N" | "n" | "particles" => overrides.push(format!("particles={v}")),
+            "segmenter" => overrides.push(format!("segments.segmenter=\"{v}\"")),
+            _ => overrides.push(item.to_string()),
+        }
+    }
+    out.config = out.config.with_overrides(&overrides)?;
+    out.config.validate()?;
+    Ok(out)
+}
+
+/// The other prior, for A/B mode.
+fn other_prior(p: &PriorSpec) -> PriorSpec {
+    match p {
+        PriorSpec::Baseline => PriorSpec::parse("attribution").expect("known prior"),
+        PriorSpec::Attribution { .. } => PriorSpec::Baseline,
+    }
+}
+
+/// Export format from a file name's extension.
+fn format_of(path: &std::path::Path) -> Result<Format> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("csv") => Ok(Format::Csv),
+        Some("json") => Ok(Format::Json),
+        Some("py") => Ok(Format::Python),
+        Some("parquet") => Ok(Format::Parquet),
+        Some("mcap") => Ok(Format::Mcap),
+        _ => bail!("{}: name a .csv, .json, .py, .parquet or .mcap file", path.display()),
+    }
+}
+
+impl App {
+    pub fn new(demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, mouse: bool, tx: Sender<Msg>) -> Self {
+        let name = demo.source.file_name().map_or_else(|| demo.source.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let mut app = App { state: State::new(name, inputs, store, mouse), demo, workers: vec![None, None], generation: 0, tx, carry: 0.0, quit: false };
+        app.restart(0);
+        app
+    }
+
+    fn restart(&mut self, side: usize) {
+        self.generation += 1;
+        let inputs = if side == 0 { self.state.a.inputs.clone() } else { self.state.b.as_ref().expect("B is on").inputs.clone() };
+        let s = if side == 0 { &mut self.state.a } else { self.state.b.as_mut().expect("B is on") };
+        *s = state::Side::new(inputs.clone());
+        self.workers[side] = Some(worker::spawn(side, self.generation, self.demo.clone(), inputs, self.state.store.clone(), self.tx.clone()));
+    }
+
+    fn send_all(&mut self, c: Command) {
+        for (i, w) in self.workers.iter().enumerate() {
+            if let Some(w) = w {
+                w.send(c.clone());
+                let side = if i == 0 { Some(&mut self.state.a) } else { self.state.b.as_mut() };
+                if let Some(s) = side {
+                    s.in_flight = true;
+                }
+            }
+        }
+    }
+
+    /// Peaks of the A run, for jumping between them.
+    fn peaks(&self) -> Vec<usize> {
+        self.state.a.snap.as_ref().and_then(|s| s.so_far.as_ref()).map(|s| s.symbols.peaks.clone()).unwrap_or_default()
+    }
+
+    /// Apply a message; returns whether the screen changed.
+    pub fn handle(&mut self, msg: Msg) -> bool {
+        match msg {
+            Msg::Key(k) if k.kind != KeyEventKind::Release => self.key(k),
+            Msg::Key(_) => false,
+            Msg::Mouse(m) => self.mouse(m),
+            Msg::Resize => true,
+            Msg::Snapshot(side, g, snap) => {
+                let Some(s) = self.side_of(side, g) else { return false };
+                s.busy = None;
+                s.in_flight = false;
+                s.snap = Some(*snap);
+                if self.state.playing && self.state.a.snap.as_ref().is_some_and(|s| s.done) {
+                    self.state.playing = false;
+                }
+                true
+            }
+            Msg::Busy(side, g, what) => {
+                let Some(s) = self.side_of(side, g) else { return false };
+                s.busy = Some(what);
+                true
+            }
+            Msg::Failed(side, g, e) => {
+                let Some(s) = self.side_of(side, g) else { return false };
+                s.busy = None;
+                s.error = Some(e);
+                true
+            }
+            Msg::Info(m) => {
+                self.state.message = Some(m);
+                true
+            }
+            Msg::Compare(rows, problems) => {
+                self.state.compare.rows = rows;
+                self.state.compare.problems = problems;
+                self.state.compare.loading = false;
+                true
+            }
+        }
+    }
+
+    fn side_of(&mut self, side: usize, generation: u64) -> Option<&mut state::Side> {
+        if self.workers.get(side)?.as_ref()?.generation != generation {
+            return None;
+        }
+        if side == 0 {
+            Some(&mut self.state.a)
+        } else {
+            self.state.b.as_mut()
+        }
+    }
+
+    /// While playing: the steps due since the last tick, to every run in lockstep.
+    pub fn tick(&mut self, dt: Duration) {
+        if !self.state.playing || self.state.sides().any(|s| s.in_flight) {
+            return;
+        }
+        self.carry += self.state.speed * dt.as_secs_f64();
+        let n = self.carry.floor() as usize;
+        if n > 0 {
+            self.carry -= n as f64;
+            self.send_all(Command::Forward(n));
+        }
+    }
+
+    fn key(&mut self, k: ratatui::crossterm::event::KeyEvent) -> bool {
+        if let Some((kind, text)) = self.state.prompt.as_mut() {
+            match k.code {
+                KeyCode::Esc => self.state.prompt = None,
+                KeyCode::Backspace => {
+                    text.pop();
+                }
+                KeyCode::Enter => {
+                    let (kind, text) = (kind.clone(), text.clone());
+                    self.state.prompt = None;
+                    self.submit(kind, text.trim());
+                }
+                KeyCode::Char(c) => text.push(c),
+                _ => {}
+            }
+            return true;
+        }
+        let action = keymap::action_of(&k);
+        self.state.message = None;
+        match self.state.mode {
+            Mode::Help => {
+                self.state.mode = Mode::Main;
+                if action == Some(Action::Quit) {
+                    return true;
+                }
+                return true;
+            }
+            Mode::Compare => return self.compare_key(k.code, action),
+            Mode::Main => {}
+        }
+        let Some(action) = action else { return false };
+        match action {
+            Action::Quit => self.quit = true,
+            Action::Help => self.state.mode = Mode::Help,
+            Action::Forward(n) => self.send_all(Command::Forward(n)),
+            Action::Back(n) => self.send_all(Command::Back(n)),
+            Action::PlayPause => {
+                self.state.playing = !self.state.playing;
+                self.carry = 0.0;
+                if self.state.playing && self.state.a.snap.as_ref().is_some_and(|s| s.done) {
+                    self.send_all(Command::Seek(0));
+                }
+            }
+            Action::Faster | Action::Slower => {
+                let i = SPEEDS.iter().position(|&s| s >= self.state.speed).unwrap_or(SPEEDS.len() - 1);
+                let j = if action == Action::Faster { (i + 1).min(SPEEDS.len() - 1) } else { i.saturating_sub(1) };
+                self.state.speed = SPEEDS[j];
+            }
+            Action::Start => self.send_all(Command::Seek(0)),
+            Action::End => self.send_all(Command::Seek(usize::MAX)),
+            Action::NextPeak => {
+                let t = self.state.t();
+                match self.peaks().into_iter().find(|&p| p + 1 > t) {
+                    Some(p) => self.send_all(Command::Seek(p + 1)),
+                    None => self.state.message = Some("no confirmed peak after this step yet".into()),
+                }
+            }
+            Action::PrevPeak => {
+                let t = self.state.t();
+                match self.peaks().into_iter().rev().find(|&p| p + 1 < t) {
+                    Some(p) => self.send_all(Command::Seek(p + 1)),
+                    None => self.state.message = Some("no peak before this step".into()),
+                }
+            }
+            Action::JumpTime => self.state.prompt = Some((PromptKind::Time, String::new())),
+            Action::Settings => self.state.prompt = Some((PromptKind::Settings, String::new())),
+            Action::ExportTrace => self.state.prompt = Some((PromptKind::ExportTrace, "trace.csv".into())),
+            Action::ExportProgram => self.state.prompt = Some((PromptKind::ExportProgram, "program.py".into())),
+            Action::NextJoint | Action::PrevJoint => {
+                let d = self.demo.dof().max(1);
+                self.state.joint = if action == Action::NextJoint { (self.state.joint + 1) % d } else { (self.state.joint + d - 1) % d };
+            }
+            Action::ToggleAb => {
+                if self.state.b.is_some() {
+                    self.state.b = None;
+                    self.workers[1] = None;
+                } else {
+                    let mut b = self.state.a.inputs.clone();
+                    b.prior = other_prior(&b.prior);
+                    self.state.b = Some(state::Side::new(b));
+                    self.restart(1);
+                    // Lockstep: B catches up with A.
+                    let t = self.state.t();
+                    if let Some(w) = &self.workers[1] {
+                        w.send(Command::Seek(t));
+                    }
+                }
+            }
+            Action::Save => {
+                self.state.message = Some("saving...".into());
+                if let Some(w) = &self.workers[0] {
+                    w.send(Command::Save);
+                }
+            }
+            Action::Compare => self.open_compare(),
+            Action::ToggleMouse => {
+                self.state.mouse = !self.state.mouse;
+                self.state.message = Some(format!("mouse {}", if self.state.mouse { "on" } else { "off: the terminal selects text" }));
+            }
+        }
+        true
+    }
+
+    fn submit(&mut self, kind: PromptKind, text: &str) {
+        let result: Result<()> = (|| {
+            match kind {
+                PromptKind::Time => {
+                    let secs: f64 = text.parse().map_err(|_| anyhow!("'{text}' is not a time in seconds"))?;
+                    let t = self.demo.times.partition_point(|&x| x < secs);
+                    self.send_all(Command::Seek(t + 1));
+                }
+                PromptKind::Settings => {
+                    let (which, rest) = match text.split_once(':') {
+                        Some(("a" | "A", r)) => (vec![0], r),
+                        Some(("b" | "B", r)) => (vec![1], r),
+                        _ => ((0..if self.state.b.is_some() { 2 } else { 1 }).collect(), text),
+                    };
+                    for side in which {
+                        let current = if side == 0 { &self.state.a.inputs } else { &self.state.b.as_ref().ok_or_else(|| anyhow!("b: A/B mode is off (press b)"))?.inputs };
+                        let new = apply_settings(current, rest)?;
+                        if side == 0 {
+                            self.state.a.inputs = new;
+                        } else if let Some(b) = self.state.b.as_mut() {
+                            b.inputs = new;
+                        }
+                        self.restart(side);
+                    }
+                    self.state.playing = false;
+                }
+                PromptKind::ExportTrace | PromptKind::ExportProgram => {
+                    let path = PathBuf::from(text);
+                    let format = format_of(&path)?;
+                    let what = if kind == PromptKind::ExportTrace { What::Trace } else { What::Program };
+                    if let Some(w) = &self.workers[0] {
+                        w.send(Command::Export { what, format, path });
+                    }
+                }
+                PromptKind::Filter => {
+                    self.state.compare.filter = text.to_string();
+                    self.state.compare.selected = 0;
+                }
+            }
+            Ok(())
+        })();
+        if let Err(e) = result {
+            self.state.message = Some(format!("{e:#}"));
+        }
+    }
+
+    fn open_compare(&mut self) {
+        self.state.mode = Mode::Compare;
+        self.state.compare.loading = true;
+        let (tx, store) = (self.tx.clone(), self.state.store.clone());
+        std::thread::spawn(move || {
+            let (rows, problems) = match crate::session::Store::new(&store).list() {
+                Ok(l) => (
+                    l.runs
+                        .iter()
+                        .map(|r| CompareRow {
+                            id: r.id.clone(),
+                            prior: r.spec.prior.clone(),
+                            particles: r.spec.particles,
+                            seed: r.spec.seed,
+                            n_eff_mean: r.summary.n_eff.mean,
+                            k: r.summary.k,
+                            f1: r.score.as_ref().map(|s| s.f1),
+                            runtime_s: r.runtime_s(),
+                            tags: r.tags.join(","),
+                            log: r.spec.log.clone(),
+                        })
+                        .collect(),
+                    l.problems.iter().map(|p| format!("{}: {}", p.path, p.error)).collect(),
+                ),
+                Err(e) => (Vec::new(), vec![format!("{e:#}")]),
+            };
+            let _ = tx.send(Msg::Compare(rows, problems));
+        });
+    }
+
+    fn compare_key(&mut self, code: KeyCode, action: Option<Action>) -> bool {
+        let cv = &mut self.state.compare;
+        let n = cv.visible().len();
+        match code {
+            KeyCode::Char('q') | KeyCode::Esc | KeyCode::Char('c') => self.state.mode = Mode::Main,
+            KeyCode::Char('s') => cv.sort = (cv.sort + 1) % state::COMPARE_COLUMNS.len(),
+            KeyCode::Char('S') => cv.descending = !cv.descending,
+            KeyCode::Char('/') => self.state.prompt = Some((PromptKind::Filter, cv.filter.clone())),
+            KeyCode::Down | KeyCode::Char('j') => cv.selected = (cv.selected + 1).min(n.saturating_sub(1)),
+            KeyCode::Up | KeyCode::Char('k') => cv.selected = cv.selected.saturating_sub(1),
+            KeyCode::PageDown => cv.selected = (cv.selected + 20).min(n.saturating_sub(1)),
+            KeyCode::PageUp => cv.selected = cv.selected.saturating_sub(20),
+            _ => return action == Some(Action::Help),
+        }
+        true
+    }
+
+    /// Clicks on a plot go to that step; the wheel steps.
+    fn mouse(&mut self, m: ratatui::crossterm::event::MouseEvent) -> bool {
+        if !self.state.mouse || self.state.mode != Mode::Main {
+            return false;
+        }
+        match m.kind {
+            MouseEventKind::ScrollDown => self.send_all(Command::Forward(1)),
+            MouseEventKind::ScrollUp => self.send_all(Command::Back(1)),
+            MouseEventKind::Down(MouseButton::Left) => {
+                // The plots fill the left 64% of the top 62%, inside a border.
+                let (w, h) = terminal::size().unwrap_or((80, 24));
+                let left = (w as u32 * 64 / 100) as u16;
+                let top = ((h.saturating_sub(2)) as u32 * 62 / 100) as u16;
+                if m.column >= 1 && m.column + 1 < left && m.row < top {
+                    let len = self.state.len();
+                    let x = (m.column - 1) as usize * len / (left - 2).max(1) as usize;
+                    self.send_all(Command::Seek(x + 1));
+                }
+            }
+            _ => return false,
+        }
+        true
+    }
+}
+
+/// Put the terminal back: raw mode off, main screen, mouse released, cursor shown.
+fn restore_terminal() {
+    let _ = terminal::disable_raw_mode();
+    let _ = execute!(
+        std::io::stdout(),
+        event::DisableMouseCapture,
+        terminal::EndSynchronizedUpdate,
+        terminal::LeaveAlternateScreen,
+        ratatui::crossterm::cursor::Show
+    );
+}
+
+struct TerminalGuard;
+
+impl Drop for TerminalGuard {
+    fn drop(&mut self) {
+        restore_terminal();
+    }
+}
+
+/// Open the workbench; returns when the user quits.
+pub fn run(opts: Options) -> Result<()> {
+    let theme = Theme::new(opts.color);
+    // A panic anywhere restores the terminal before the message is printed.
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        restore_terminal();
+        hook(info);
+    }));
+    terminal::enable_raw_mode().context("cannot put the terminal in raw mode")?;
+    let _guard = TerminalGuard;
+    let mut stdout = std::io::stdout();
+    execute!(stdout, terminal::EnterAlternateScreen, ratatui::crossterm::cursor::Hide).context("cannot open the alternate screen")?;
+    if opts.mouse {
+        execute!(stdout, event::EnableMouseCapture)?;
+    }
+    let mut term = Terminal::new(CrosstermBackend::new(stdout))?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    spawn_input(tx.clone());
+    let mut app = App::new(opts.demo, opts.inputs, opts.store, opts.mouse, tx);
+    event_loop(&mut app, &mut term, &rx, &theme)
+}
+
+fn spawn_input(tx: Sender<Msg>) {
+    std::thread::spawn(move || loop {
+        let msg = match event::read() {
+            Ok(Event::Key(k)) => Msg::Key(k),
+            Ok(Event::Mouse(m)) => Msg::Mouse(m),
+            Ok(Event::Resize(..)) => Msg::Resize,
+            Ok(_) => continue,
+            Err(_) => return,
+        };
+        if tx.send(msg).is_err() {
+            return;
+        }
+    });
+}
+
+/// Draw one frame inside a synchronized update, so the terminal shows it whole.
+pub fn draw<B: Backend + std::io::Write>(term: &mut Terminal<B>, app: &App, theme: &Theme) -> Result<()> {
+    execute!(term.backend_mut(), terminal::BeginSynchronizedUpdate)?;
+    term.draw(|f| panes::render(f, &app.state, theme)).map_err(|e| anyhow!("drawing: {e}"))?;
+    execute!(term.backend_mut(), terminal::EndSynchronizedUpdate)?;
+    Ok(())
+}
+
+fn event_loop<B: Backend + std::io::Write>(app: &mut App, term: &mut Terminal<B>, rx: &Receiver<Msg>, theme: &Theme) -> Result<()> {
+    let mut mouse_on = app.state.mouse;
+    draw(term, app, theme)?;
+    let mut last_tick = Instant::now();
+    let mut last_draw = Instant::now();
+    let mut dirty = false;
+    while !app.quit {
+        // Idle: block until something happens. Playing: wake every frame to step.
+        let msg = if app.state.playing || dirty {
+            match rx.recv_timeout(FRAME.saturating_sub(last_draw.elapsed())) {
+                Ok(m) => Some(m),
+                Err(RecvTimeoutError::Timeout) => None,
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+            }
+        } else {
+            match rx.recv() {
+                Ok(m) => Some(m),
+                Err(_) => return Ok(()),
+            }
+        };
+        if let Some(m) = msg {
+            dirty |= app.handle(m);
+            while let Ok(m) = rx.try_recv() {
+                dirty |= app.handle(m);
+            }
+        }
+        if app.state.mouse != mouse_on {
+            mouse_on = app.state.mouse;
+            if mouse_on {
+                execute!(term.backend_mut(), event::EnableMouseCapture)?;
+            } else {
+                execute!(term.backend_mut(), event::DisableMouseCapture)?;
+            }
+        }
+        app.tick(last_tick.elapsed());
+        last_tick = Instant::now();
+        if dirty && last_draw.elapsed() >= FRAME {
+            draw(term, app, theme)?;
+            last_draw = Instant::now();
+            dirty = false;
+        }
+    }
+    Ok(())
+}

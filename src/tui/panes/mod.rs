@@ -1,0 +1,79 @@
+//! One file per pane; each renders the state's snapshots and nothing else.
+
+pub mod camera;
+pub mod clusters;
+pub mod compare;
+pub mod help;
+pub mod joints;
+pub mod neff;
+pub mod program;
+pub mod status;
+
+use super::state::{Mode, State};
+use super::theme::Theme;
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Borders, Clear, Paragraph, Wrap};
+use ratatui::Frame;
+
+/// The smallest terminal the workbench draws in.
+pub const MIN_SIZE: (u16, u16) = (80, 24);
+
+/// A bordered block with a title.
+pub fn block<'a>(title: impl Into<Line<'a>>, theme: &Theme) -> Block<'a> {
+    Block::default().borders(Borders::ALL).title(title.into().style(theme.title()))
+}
+
+/// The whole screen.
+pub fn render(f: &mut Frame, st: &State, theme: &Theme) {
+    let area = f.area();
+    if area.width < MIN_SIZE.0 || area.height < MIN_SIZE.1 {
+        let text = format!(
+            "The terminal is {}x{}; the workbench needs at least {}x{}. Enlarge it, or press q to quit.",
+            area.width, area.height, MIN_SIZE.0, MIN_SIZE.1
+        );
+        f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), area);
+        return;
+    }
+    let rows = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Min(10), Constraint::Length(1), Constraint::Length(1)])
+        .split(area);
+    match st.mode {
+        Mode::Compare => compare::render(f, rows[0], st, theme),
+        _ => main_view(f, rows[0], st, theme),
+    }
+    status::render(f, rows[1], st, theme);
+    status::render_message(f, rows[2], st, theme);
+    if st.mode == Mode::Help {
+        let w = area.width.min(100);
+        let h = area.height.saturating_sub(4).min(help::height());
+        let r = Rect::new(area.x + (area.width - w) / 2, area.y + 2, w, h);
+        f.render_widget(Clear, r);
+        help::render(f, r, theme);
+    }
+}
+
+fn main_view(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
+    let rows = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Percentage(62), Constraint::Percentage(38)])
+        .split(area);
+    let top = Layout::default()
+        .direction(Direction::Horizontal)
+        .constraints([Constraint::Percentage(64), Constraint::Percentage(36)])
+        .split(rows[0]);
+    let plots = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+        .split(top[0]);
+    neff::render(f, plots[0], st, theme);
+    joints::render(f, plots[1], st, theme);
+    camera::render(f, top[1], st, theme);
+    let bottom = Layout::default()
+        .direction(Direction::Horizontal)
+        .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+        .split(rows[1]);
+    clusters::render(f, bottom[0], st, theme);
+    program::render(f, bottom[1], st, theme);
+}

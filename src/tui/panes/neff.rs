@@ -1,0 +1,46 @@
+//! N_eff over the whole log: the steps run so far, the cursor, the candidate-switch
+//! threshold and the controllers' peaks; in A/B mode both runs overlaid.
+
+use super::block;
+use crate::tui::plot::{Marker, Plot, Series};
+use crate::tui::state::State;
+use crate::tui::theme::Theme;
+use ratatui::layout::Rect;
+use ratatui::text::{Line, Span};
+use ratatui::Frame;
+
+pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
+    let Some(a) = st.a.snap.as_ref() else {
+        f.render_widget(block("N_eff", theme), area);
+        return;
+    };
+    let b = st.b.as_ref().and_then(|s| s.snap.as_ref());
+    let at = |s: &crate::pipeline::stepper::Snapshot| s.n_eff.last().map_or("-".into(), |v| format!("{v:.1}"));
+    let mut title = vec![Span::raw(format!("N_eff (N = {}) ", a.particles)), Span::styled(format!("A {}", at(a)), theme.series_a())];
+    if let Some(b) = b {
+        title.push(Span::raw(" "));
+        title.push(Span::styled(format!("B {}", at(b)), theme.series_b()));
+    }
+    let blk = block(Line::from(title), theme);
+    let inner = blk.inner(area);
+    f.render_widget(blk, area);
+    let mut series = vec![Series { values: &a.n_eff, style: theme.series_a() }];
+    if let Some(b) = b {
+        series.push(Series { values: &b.n_eff, style: theme.series_b() });
+    }
+    let top = a.particles.max(b.map_or(0, |b| b.particles)) as f64;
+    let marks = a
+        .so_far
+        .as_ref()
+        .map(|s| s.symbols.peaks.iter().map(|&p| Marker { x: p, style: theme.mark(), symbol: '▲' }).collect())
+        .unwrap_or_default();
+    Plot {
+        series,
+        x_len: a.len,
+        y_range: (0.0, top),
+        cursor: (a.t > 0).then(|| (a.t - 1, theme.cursor())),
+        marks,
+        hline: Some((a.threshold, theme.dim())),
+    }
+    .render(inner, f.buffer_mut());
+}

@@ -1,0 +1,159 @@
+//! The engine off the UI thread: one worker per run on screen owns a stepper, takes
+//! commands, and sends back snapshots. Steps queued while it is busy are merged, so the
+//! UI never waits and never floods it.
+
+use crate::log::Demo;
+use crate::pipeline::record::{RunRecord, RunSpec};
+use crate::pipeline::stepper::{RunInputs, Snapshot, Stepper};
+use crate::pipeline::PriorSpec;
+use crate::session::export::{self, Format, What};
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, Sender, TryRecvError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone)]
+pub enum Command {
+    Forward(usize),
+    Back(usize),
+    Seek(usize),
+    Save,
+    Export { what: What, format: Format, path: PathBuf },
+}
+
+/// What comes back to the UI thread: from the terminal or from a worker.
+pub enum Msg {
+    Key(ratatui::crossterm::event::KeyEvent),
+    Mouse(ratatui::crossterm::event::MouseEvent),
+    Resize,
+    /// (side, generation, snapshot)
+    Snapshot(usize, u64, Box<Snapshot>),
+    Busy(usize, u64, String),
+    Failed(usize, u64, String),
+    Info(String),
+    Compare(Vec<super::state::CompareRow>, Vec<String>),
+}
+
+pub struct Worker {
+    pub generation: u64,
+    tx: Sender<Command>,
+}
+
+impl Worker {
+    pub fn send(&self, c: Command) {
+        let _ = self.tx.send(c);
+    }
+}
+
+/// Start a run on its own thread; it stops when the Worker is dropped.
+pub fn spawn(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, out: Sender<Msg>) -> Worker {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || run(side, generation, demo, inputs, store, rx, out));
+    Worker { generation, tx }
+}
+
+fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, rx: Receiver<Command>, out: Sender<Msg>) {
+    let prior = inputs.prior.name();
+    let what = if matches!(inputs.prior, PriorSpec::Attribution { .. }) {
+        format!("preparing the attribution prior: saliency of {} camera frames", demo.images.len())
+    } else {
+        "preparing the baseline prior".to_string()
+    };
+    let _ = out.send(Msg::Busy(side, generation, what));
+    let mut stepper = match Stepper::new(demo.clone(), inputs.clone()) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = out.send(Msg::Failed(side, generation, format!("{prior} prior: {e:#}")));
+            return;
+        }
+    };
+    if let PriorSpec::Attribution { model, .. } = &inputs.prior {
+        let path = model.clone().unwrap_or_else(crate::attribution::bundled_model_path);
+        if let Ok(m) = crate::attribution::Model::load(&path) {
+            stepper.set_saliency_model(m);
+        }
+    }
+    let send = |s: &mut Stepper| out.send(Msg::Snapshot(side, generation, Box::new(s.snapshot()))).is_ok();
+    if !send(&mut stepper) {
+        return;
+    }
+    let mut pending: Vec<Command> = Vec::new();
+    loop {
+        if pending.is_empty() {
+            match rx.recv() {
+                Ok(c) => pending.push(c),
+                Err(_) => return,
+            }
+        }
+        // Merge every step command waiting into one target step.
+        let mut target = stepper.t();
+        let mut others = Vec::new();
+        for c in pending.drain(..).chain(std::iter::from_fn(|| rx.try_recv().ok())) {
+            match c {
+                Command::Forward(n) => target = (target + n).min(stepper.len()),
+                Command::Back(n) => target = target.saturating_sub(n),
+                Command::Seek(t) => target = t.min(stepper.len()),
+                other => others.push(other),
+            }
+        }
+        // Long runs go in slices, showing progress and taking new commands between them.
+        let mut last_sent = Instant::now();
+        let mut interrupted = false;
+        if target < stepper.t() {
+            stepper.seek(target);
+        } else {
+            while stepper.t() < target {
+                let slice = (target - stepper.t()).min(250);
+                stepper.step(slice);
+                match rx.try_recv() {
+                    Ok(c) => {
+                        pending.push(c);
+                        interrupted = true;
+                        break;
+                    }
+                    Err(TryRecvError::Disconnected) => return,
+                    Err(TryRecvError::Empty) => {}
+                }
+                if last_sent.elapsed() > Duration::from_millis(100) {
+                    if !send(&mut stepper) {
+                        return;
+                    }
+                    last_sent = Instant::now();
+                }
+            }
+        }
+        if !send(&mut stepper) {
+            return;
+        }
+        if interrupted {
+            pending.extend(others);
+            continue;
+        }
+        for c in others {
+            let msg = match c {
+                Command::Save => record_of(&stepper).and_then(|r| {
+                    let dir = crate::session::Store::new(&store).save(&r)?;
+                    Ok(format!("saved run {} to {}", r.id, dir.display()))
+                }),
+                Command::Export { what, format, path } => record_of(&stepper).and_then(|r| {
+                    export::write(&r, what, format, &path)?;
+                    Ok(format!("wrote {}", path.display()))
+                }),
+                _ => continue,
+            };
+            let _ = out.send(Msg::Info(msg.unwrap_or_else(|e| format!("{e:#}"))));
+        }
+    }
+}
+
+/// The finished run as a record, as `funnel run` would store it.
+fn record_of(s: &Stepper) -> anyhow::Result<RunRecord> {
+    let res = s.result()?;
+    let demo = s.demo();
+    let hash = crate::log::mcap_scan::content_hash(&demo.source)?;
+    let i = s.inputs();
+    let spec = RunSpec::new(&demo.source.display().to_string(), &hash, &i.prior, &i.config, i.seed, i.tolerance);
+    let mut r = RunRecord::new(spec, demo, res, 0.0);
+    r.tags = vec!["workbench".into()];
+    Ok(r)
+}

@@ -1,0 +1,129 @@
+//! The stepping engine: stepped, seeked and finished, it gives the batch run's result bit
+//! for bit; symbols so far follow the stated rule; the program cursor names the symbol in
+//! force; the particle view is the weighted cloud; a run can be cancelled.
+
+use funnel::inference::Config;
+use funnel::log::{load_demo, LoadOptions};
+use funnel::pipeline::stepper::{RunInputs, Stepper};
+use funnel::pipeline::{run_with, PriorSpec};
+use funnel::robot::RobotModel;
+use funnel::sim::{self, InspectionOptions};
+use std::sync::Arc;
+
+fn demo(moves: usize) -> (tempfile::TempDir, Arc<funnel::log::Demo>) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("d.mcap");
+    let opts = InspectionOptions { moves, ..Default::default() };
+    let robot = RobotModel::bundled_pr2_arm();
+    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
+    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts)).unwrap();
+    let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
+    (dir, d)
+}
+
+fn inputs(particles: usize, seed: u64) -> RunInputs {
+    RunInputs { prior: PriorSpec::Baseline, config: Config { particles, ..Default::default() }, seed, tolerance: 5 }
+}
+
+#[test]
+fn stepping_and_seeking_give_the_batch_result() {
+    let (_dir, demo) = demo(8);
+    let batch = run_with(demo.clone(), &PriorSpec::Baseline, &inputs(150, 4).config, 4, 5, |_, _| {}).unwrap();
+    let mut s = Stepper::new(demo.clone(), inputs(150, 4)).unwrap();
+    s.step(333);
+    s.seek(100);
+    s.step(1);
+    s.seek(demo.len() - 7);
+    s.seek(17);
+    while s.step(97) > 0 {}
+    assert!(s.is_done());
+    let so_far = s.so_far().unwrap().clone();
+    assert!(so_far.is_final);
+    assert_eq!(so_far.symbols.trace, batch.symbols.trace);
+    assert_eq!(so_far.program, batch.program);
+    assert_eq!(so_far.score, batch.score);
+    let r = s.result().unwrap();
+    assert_eq!(r.reports, batch.reports, "every step's report, bit for bit");
+    assert_eq!(r.symbols.boundaries, batch.symbols.boundaries);
+    // The final result stays in view when going back, with the cursor moving through it.
+    s.seek(10);
+    assert!(s.so_far().unwrap().is_final);
+}
+
+#[test]
+fn symbols_so_far_are_read_only_before_the_last_confirmed_dip() {
+    let (_dir, demo) = demo(10);
+    let cfg = inputs(150, 1).config;
+    let dt = demo.sample_interval();
+    let settle = ((cfg.peaks.min_separation_seconds / dt).round() as usize).max(1) + ((cfg.peaks.smoothing_seconds / dt).round() as usize).max(1);
+    let mut s = Stepper::new(demo.clone(), inputs(150, 1)).unwrap();
+    let mut readings = 0;
+    let mut last_upto = 0;
+    let mut grew = 0;
+    while !s.is_done() {
+        s.step(25);
+        if s.is_done() {
+            break;
+        }
+        if let Some(f) = s.so_far() {
+            assert!(!f.is_final);
+            assert!(f.upto + settle < s.t(), "upto {} settle {settle} t {}", f.upto, s.t());
+            if f.upto != last_upto {
+                readings += 1;
+                if f.symbols.trace.len() >= 2 {
+                    grew += 1;
+                }
+                last_upto = f.upto;
+            }
+            // Earlier trace symbols start before the frontier.
+            assert!(f.symbols.boundaries.iter().all(|&b| b < f.upto));
+        }
+    }
+    assert!(readings >= 5, "the program formed as steps arrived ({readings} readings)");
+    assert!(grew >= 3);
+}
+
+#[test]
+fn the_cursor_names_the_symbol_in_force_and_particles_are_the_weighted_cloud() {
+    let (_dir, demo) = demo(6);
+    let mut s = Stepper::new(demo.clone(), inputs(120, 2)).unwrap();
+    s.seek(demo.len());
+    let f = s.so_far().unwrap().clone();
+    for t in (0..demo.len()).step_by(37) {
+        let p = f.position_at(t).unwrap();
+        let c = funnel::program::cursor(&f.program, p).unwrap();
+        assert_eq!(c.symbol, f.symbols.trace[p], "step {t}");
+        assert!(p == 0 || f.symbols.boundaries[p - 1] <= t);
+    }
+    s.seek(300);
+    let snap = s.snapshot();
+    assert_eq!((snap.t, snap.n_eff.len(), snap.map_goal.len()), (300, 300, 300 * demo.dof()));
+    let p = s.particles().unwrap();
+    let sum: f64 = (0..p.n).map(|k| p.weight(k)).sum();
+    assert!((sum - 1.0).abs() < 1e-9);
+    // N_eff of the step is that of the cloud in view.
+    let n_eff = 1.0 / (0..p.n).map(|k| p.weight(k).powi(2)).sum::<f64>();
+    assert!((n_eff - snap.n_eff[299]).abs() < 1e-6 * n_eff, "{n_eff} vs {}", snap.n_eff[299]);
+    // Goals the camera sees are drawn on the frame.
+    assert!(snap.frame.is_some());
+    assert!(!snap.projected.is_empty());
+}
+
+#[test]
+fn a_run_can_be_paused_and_cancelled_from_another_thread() {
+    let (_dir, demo) = demo(8);
+    let mut s = Stepper::new(demo.clone(), inputs(2000, 0)).unwrap();
+    let control = s.control();
+    control.pause(true);
+    assert_eq!(s.step(10), 0, "paused: no steps");
+    control.pause(false);
+    assert_eq!(s.step(10), 10);
+    let c = control.clone();
+    let h = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        c.cancel();
+    });
+    let err = s.finish().unwrap_err();
+    h.join().unwrap();
+    assert!(format!("{err}").contains("cancelled"), "{err}");
+}

@@ -1,0 +1,159 @@
+//! The workbench's panes, rendered with ratatui's TestBackend, and its key handling with
+//! real workers: what each pane shows, that stepping back is exact, and the terminal
+//! conventions (no colour under NO_COLOR, a too-small terminal says so).
+
+use funnel::inference::Config;
+use funnel::log::{load_demo, LoadOptions};
+use funnel::pipeline::stepper::{RunInputs, Stepper};
+use funnel::pipeline::PriorSpec;
+use funnel::tui::state::{Mode, State};
+use funnel::tui::theme::{ColorMode, Theme};
+use funnel::tui::worker::Msg;
+use funnel::tui::{panes, App};
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use ratatui::style::Color;
+use ratatui::Terminal;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+fn fixture() -> Arc<funnel::log::Demo> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    Arc::new(load_demo(&path, &LoadOptions::default()).unwrap())
+}
+
+fn inputs() -> RunInputs {
+    RunInputs { prior: PriorSpec::Baseline, config: Config { particles: 100, ..Default::default() }, seed: 0, tolerance: 5 }
+}
+
+fn screen(st: &State, theme: &Theme, w: u16, h: u16) -> (Vec<String>, ratatui::buffer::Buffer) {
+    let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
+    term.draw(|f| panes::render(f, st, theme)).unwrap();
+    let buf = term.backend().buffer().clone();
+    let lines = (0..h).map(|y| (0..w).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>()).collect();
+    (lines, buf)
+}
+
+fn state_at(demo: &Arc<funnel::log::Demo>, t: usize) -> State {
+    let mut s = Stepper::new(demo.clone(), inputs()).unwrap();
+    s.seek(t);
+    let mut st = State::new("inspection.mcap".into(), inputs(), "store".into(), false);
+    st.a.snap = Some(s.snapshot());
+    st.a.busy = None;
+    st
+}
+
+#[test]
+fn panes_show_the_run_so_far_and_the_final_program_with_its_cursor() {
+    let demo = fixture();
+    let theme = Theme::new(ColorMode::Indexed256);
+    // Part-way: N_eff so far, the status line, a program forming.
+    let st = state_at(&demo, 1500);
+    let (lines, _) = screen(&st, &theme, 200, 60);
+    let text = lines.join("\n");
+    assert!(lines[0].contains("N_eff (N = 100) A "), "{}", lines[0]);
+    assert!(text.contains("inspection.mcap | baseline N=100 seed 0 t 1500/4597 (14.99 s)"), "{text}");
+    assert!(text.contains("program so far, samples <"), "{text}");
+    assert!(text.contains("camera t = 14.9"), "{text}");
+    assert!(text.contains("joint 1/8 torso_lift_joint"));
+    // The half-block image.
+    assert!(text.matches('▀').count() > 1000);
+    // At the end: the paper's program, the running instruction marked, K = 5.
+    let st = state_at(&demo, demo.len());
+    let (lines, _) = screen(&st, &theme, 200, 60);
+    let text = lines.join("\n");
+    assert!(text.contains("clusters: K = 5 of 65 controllers"), "{text}");
+    assert!(text.contains("for _ in range(6):") && text.contains("palindrome([0, 1, 2, 3, 4])"), "{text}");
+    assert!(text.contains("▶ execute(4)"), "{text}");
+    assert!(text.contains("symbol 4 at trace position 65/65"), "{text}");
+    assert!(text.contains(" done |"));
+    // Peaks are marked under the N_eff plot.
+    assert!(lines.iter().take(20).any(|l| l.matches('▲').count() >= 20));
+}
+
+#[test]
+fn help_is_generated_from_the_keymap_and_small_terminals_are_told() {
+    let demo = fixture();
+    let theme = Theme::new(ColorMode::Indexed256);
+    let mut st = state_at(&demo, 10);
+    st.mode = Mode::Help;
+    let (lines, _) = screen(&st, &theme, 120, 50);
+    let text = lines.join("\n");
+    for (keys, what) in funnel::tui::keymap::help_lines() {
+        assert!(text.contains(what), "help lacks '{what}'");
+        assert!(text.contains(&keys), "help lacks keys '{keys}'");
+    }
+    let (lines, _) = screen(&st, &theme, 60, 20);
+    assert!(lines.join(" ").contains("needs at least 80x24"), "{lines:?}");
+}
+
+#[test]
+fn no_color_uses_modifiers_only() {
+    let demo = fixture();
+    let theme = Theme::new(ColorMode::None);
+    let st = state_at(&demo, 2000);
+    let (lines, buf) = screen(&st, &theme, 160, 48);
+    for cell in buf.content() {
+        assert_eq!((cell.fg, cell.bg), (Color::Reset, Color::Reset), "a coloured cell under NO_COLOR");
+    }
+    // The image as a luminance ramp, the running instruction reversed.
+    assert!(!lines.join("").contains('▀'));
+    assert!(buf.content().iter().any(|c| c.modifier.contains(ratatui::style::Modifier::REVERSED)));
+}
+
+fn key(app: &mut App, c: char) {
+    app.handle(Msg::Key(KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE)));
+}
+
+/// Handle messages until the A side's snapshot is at step `t` (and nothing is in flight).
+fn settle(app: &mut App, rx: &std::sync::mpsc::Receiver<Msg>, t: usize) {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while app.state.a.snap.as_ref().is_none_or(|s| s.t != t) || app.state.sides().any(|s| s.in_flight) {
+        let m = rx.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())).expect("the worker answers");
+        app.handle(m);
+    }
+}
+
+#[test]
+fn keys_step_forward_and_back_exactly_with_ab_in_lockstep() {
+    let demo = fixture();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut app = App::new(demo.clone(), inputs(), std::env::temp_dir().join("funnel-tui-test-store"), false, tx);
+    settle(&mut app, &rx, 0);
+    for _ in 0..3 {
+        key(&mut app, ']');
+    }
+    key(&mut app, 'L');
+    settle(&mut app, &rx, 310);
+    let forward = app.state.a.snap.as_ref().unwrap().n_eff.clone();
+    key(&mut app, 'H');
+    key(&mut app, 'h');
+    settle(&mut app, &rx, 299);
+    let back = app.state.a.snap.as_ref().unwrap().n_eff.clone();
+    assert_eq!(&forward[..299], &back[..], "stepping back replays exactly");
+    // A second run with another seed steps in lockstep.
+    app.state.a.inputs.seed = 0;
+    app.handle(Msg::Key(KeyEvent::new(KeyCode::Char(':'), KeyModifiers::NONE)));
+    for c in "b: seed=9".chars() {
+        key(&mut app, c);
+    }
+    app.handle(Msg::Key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE)));
+    assert!(app.state.message.as_deref().unwrap_or("").contains("A/B mode is off"), "{:?}", app.state.message);
+    key(&mut app, 'b');
+    assert!(app.state.b.is_some());
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    // B prepares the attribution prior (saliency of every frame), then catches up.
+    while app.state.b.as_ref().unwrap().snap.as_ref().is_none_or(|s| s.t != 299) {
+        app.handle(rx.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())).unwrap());
+    }
+    key(&mut app, 'l');
+    while app.state.sides().any(|s| s.snap.as_ref().is_none_or(|s| s.t != 300)) {
+        app.handle(rx.recv_timeout(Duration::from_secs(30)).unwrap());
+    }
+    let status = panes::status::status_text(&app.state);
+    assert!(status.contains("B attribution N=100 seed 0 t 300/4597") && status.contains("A−B: N_eff"), "{status}");
+    // Quit.
+    key(&mut app, 'q');
+    assert!(app.quit);
+}
