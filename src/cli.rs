@@ -99,6 +99,11 @@ struct TuiArgs {
     /// toggles it.
     #[arg(long)]
     no_mouse: bool,
+    /// Camera frames: auto (a terminal image protocol, kitty, sixel or iTerm2, when the
+    /// terminal answers with one; not asked inside tmux), halfblocks, or protocol (ask
+    /// even inside tmux).
+    #[arg(long, default_value = "auto")]
+    images: String,
 }
 
 #[derive(Args)]
@@ -701,7 +706,7 @@ fn dispatch(cli: Cli) -> Result<()> {
                 bundled_demo().display()
             );
         }
-        return tui(TuiArgs { method: MethodArgs { prior: "baseline".into(), source: SaliencySourceArgs { saliency_topic: funnel::attribution::SALIENCY_TOPIC.into(), ..Default::default() }, settings: SettingsArgs { tolerance: 5, ..Default::default() }, ..Default::default() }, color: "auto".into(), ..Default::default() });
+        return tui(TuiArgs { method: MethodArgs { prior: "baseline".into(), source: SaliencySourceArgs { saliency_topic: funnel::attribution::SALIENCY_TOPIC.into(), ..Default::default() }, settings: SettingsArgs { tolerance: 5, ..Default::default() }, ..Default::default() }, color: "auto".into(), images: "auto".into(), ..Default::default() });
     };
     match command {
         Command::Tui(a) => tui(a),
@@ -923,7 +928,8 @@ fn tui(a: TuiArgs) -> Result<()> {
     let inputs = RunInputs { prior: a.method.prior()?, config: a.method.settings.config()?, seed: a.method.seed, tolerance: a.method.settings.tolerance };
     eprintln!("loading {}...", log.display());
     let demo = std::sync::Arc::new(log::load_demo(&log, &a.load.options()?)?);
-    funnel::tui::run(funnel::tui::Options { demo, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse })
+    let images = a.images.parse().map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
+    funnel::tui::run(funnel::tui::Options { demo, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse, images })
 }
 
 fn sessions(a: SessionsArgs) -> Result<()> {
@@ -1071,7 +1077,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         );
         if tty {
             let width = 24;
-            let filled = if todo == 0 { width } else { width * finished / todo };
+            let filled = (width * finished).checked_div(todo).unwrap_or(width);
             eprint!("\r\x1b[2K[{}{}] {line}", "#".repeat(filled), ".".repeat(width - filled));
             if finished == todo {
                 eprintln!();

@@ -157,3 +157,25 @@ fn keys_step_forward_and_back_exactly_with_ab_in_lockstep() {
     key(&mut app, 'q');
     assert!(app.quit);
 }
+
+#[test]
+fn a_terminal_image_protocol_carries_the_frame_where_one_is_offered() {
+    use ratatui_image::picker::{Picker, ProtocolType};
+    let demo = fixture();
+    let theme = Theme::new(ColorMode::TrueColor);
+    let mut st = state_at(&demo, 900);
+    let mut picker = Picker::halfblocks();
+    picker.set_protocol_type(ProtocolType::Kitty);
+    st.graphics = Some(funnel::tui::graphics::Graphics::with_picker(picker));
+    let (lines, buf) = screen(&st, &theme, 200, 60);
+    assert!(lines[0].contains("[kitty]"), "{}", lines[0]);
+    // The kitty graphics escape sits in the camera pane's cells; no half blocks are drawn.
+    assert!(buf.content().iter().any(|c| c.symbol().contains("\x1b_G")), "no kitty escape in the buffer");
+    assert!(!lines.join("").contains('▀'));
+    // The composed image carries the saliency-free frame and the particle goals' crosses.
+    let snap = st.a.snap.as_ref().unwrap();
+    let view = funnel::tui::panes::camera::View { frame: snap.frame.as_deref().unwrap(), saliency: None, side: 64, projected: &snap.projected };
+    let img = funnel::tui::graphics::compose(&view).to_rgb8();
+    let g = snap.projected[0];
+    assert_eq!(img.get_pixel(g.u.round() as u32, g.v.round() as u32).0, [120, 255, 0]);
+}

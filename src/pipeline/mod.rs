@@ -110,6 +110,17 @@ impl PriorSpec {
 /// Build the prior of a spec for this demo: for attribution, saliency maps from a file,
 /// from the log's own saliency channel, or made by the model.
 pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg: &Config) -> Result<Box<dyn GoalPrior>> {
+    make_prior_with_progress(spec, demo, scales, cfg, &|_, _| {})
+}
+
+/// [`make_prior_for`], telling `progress(done, total)` how many saliency maps are made.
+pub fn make_prior_with_progress(
+    spec: &PriorSpec,
+    demo: &Demo,
+    scales: &DerivedScales,
+    cfg: &Config,
+    progress: &dyn Fn(usize, usize),
+) -> Result<Box<dyn GoalPrior>> {
     use crate::attribution as attr;
     match spec {
         PriorSpec::Baseline => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
@@ -134,7 +145,7 @@ pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg
                 (None, m) => {
                     let path = m.clone().unwrap_or_else(attr::bundled_model_path);
                     let model = attr::Model::load(&path).with_context(|| format!("loading the attribution model {}", path.display()))?;
-                    model.saliency_each(demo, |_, _| {}, |stamp, map| builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map))?;
+                    model.saliency_each(demo, progress, |stamp, map| builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map))?;
                 }
             }
             let attribution = builder.finish()?;
@@ -212,10 +223,15 @@ impl Clone for Prepared {
 
 impl Prepared {
     pub fn new(demo: &Demo, prior: &PriorSpec, cfg: &Config) -> Result<Self> {
+        Self::with_progress(demo, prior, cfg, &|_, _| {})
+    }
+
+    /// [`Prepared::new`], telling `progress(done, total)` how the saliency maps come on.
+    pub fn with_progress(demo: &Demo, prior: &PriorSpec, cfg: &Config, progress: &dyn Fn(usize, usize)) -> Result<Self> {
         cfg.validate()?;
         let t = Instant::now();
         let scales = DerivedScales::derive(demo, cfg)?;
-        let built = make_prior_for(prior, demo, &scales, cfg)?;
+        let built = make_prior_with_progress(prior, demo, &scales, cfg, progress)?;
         Ok(Prepared { scales, prior: built, spec: prior.clone(), seconds: t.elapsed().as_secs_f64() })
     }
 }

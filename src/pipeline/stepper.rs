@@ -264,7 +264,7 @@ impl Stepper {
         let settle = separation + to_samples(cfg.peaks.smoothing_seconds);
         let n_eff: Vec<f64> = self.filter.reports().iter().map(|r| r.n_eff).collect();
         let t = n_eff.len();
-        symbols::find_dips(&n_eff, self.threshold(), separation).into_iter().filter(|&d| d + settle < t).last().unwrap_or(0)
+        symbols::find_dips(&n_eff, self.threshold(), separation).into_iter().rfind(|&d| d + settle < t).unwrap_or(0)
     }
 
     fn update_symbols(&mut self) {

@@ -3,6 +3,7 @@
 //! [`state::State`], turns keys into commands, and redraws from the latest snapshots
 //! only when something changed, at most ~30 times a second.
 
+pub mod graphics;
 pub mod keymap;
 pub mod panes;
 pub mod plot;
@@ -35,6 +36,7 @@ pub struct Options {
     pub store: PathBuf,
     pub color: ColorMode,
     pub mouse: bool,
+    pub images: graphics::ImageMode,
 }
 
 /// Frames while playing: at most this often.
@@ -406,7 +408,7 @@ impl App {
                 let left = (w as u32 * 64 / 100) as u16;
                 let top = ((h.saturating_sub(2)) as u32 * 62 / 100) as u16;
                 if m.column >= 1 && m.column + 1 < left && m.row < top {
-                    let len = self.state.len();
+                    let len = self.state.steps_total();
                     let x = (m.column - 1) as usize * len / (left - 2).max(1) as usize;
                     self.send_all(Command::Seek(x + 1));
                 }
@@ -453,10 +455,13 @@ pub fn run(opts: Options) -> Result<()> {
     if opts.mouse {
         execute!(stdout, event::EnableMouseCapture)?;
     }
+    // Before anything reads the terminal's input: the image protocol query reads replies.
+    let graphics = if theme.has_color() { graphics::Graphics::query(opts.images) } else { None };
     let mut term = Terminal::new(CrosstermBackend::new(stdout))?;
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
     let mut app = App::new(opts.demo, opts.inputs, opts.store, opts.mouse, tx);
+    app.state.graphics = graphics;
     event_loop(&mut app, &mut term, &rx, &theme)
 }
 

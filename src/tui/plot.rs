@@ -161,8 +161,8 @@ mod tests {
         Plot { series: vec![Series { values: &v, style: Style::default() }], x_len: v.len(), y_range: (0.0, 1.0), cursor: None, marks: vec![], hline: None }
             .render(area, &mut buf);
         // The top row is blank but for the spike's column.
-        let top: Vec<usize> = (0..40).filter(|&x| buf[(x, 0)].symbol() != " ").collect();
-        assert_eq!(top, vec![Plot::column_of(54_321, 100_000, 40) as usize]);
+        let top: Vec<u16> = (0..40u16).filter(|&x| buf[(x, 0)].symbol() != " ").collect();
+        assert_eq!(top, vec![Plot::column_of(54_321, 100_000, 40)]);
         // The bottom row holds the flat line everywhere.
         assert!((0..40).all(|x| buf[(x, 3)].symbol() != " "));
     }

@@ -126,6 +126,8 @@ pub struct State {
     pub mouse: bool,
     pub compare: CompareView,
     pub store: std::path::PathBuf,
+    /// A terminal image protocol for camera frames, when the terminal offers one.
+    pub graphics: Option<super::graphics::Graphics>,
 }
 
 pub const SPEEDS: [f64; 8] = [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0];
@@ -145,6 +147,7 @@ impl State {
             mouse,
             compare: CompareView::default(),
             store,
+            graphics: None,
         }
     }
 
@@ -157,7 +160,7 @@ impl State {
         self.a.snap.as_ref().map_or(0, |s| s.t)
     }
 
-    pub fn len(&self) -> usize {
+    pub fn steps_total(&self) -> usize {
         self.a.snap.as_ref().map_or(0, |s| s.len)
     }
 }

@@ -60,7 +60,17 @@ fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: 
         "preparing the baseline prior".to_string()
     };
     let _ = out.send(Msg::Busy(side, generation, what));
-    let mut stepper = match Stepper::new(demo.clone(), inputs.clone()) {
+    // Saliency maps take a while: say how far they are, a few times a second.
+    let last = std::sync::Mutex::new(Instant::now());
+    let progress = |done: usize, total: usize| {
+        let mut l = last.lock().unwrap();
+        if l.elapsed() > Duration::from_millis(200) || done == total {
+            *l = Instant::now();
+            let _ = out.send(Msg::Busy(side, generation, format!("preparing the attribution prior: saliency of frame {done} of {total}")));
+        }
+    };
+    let prepared = crate::pipeline::Prepared::with_progress(&demo, &inputs.prior, &inputs.config, &progress);
+    let mut stepper = match prepared.map(|p| Stepper::with_prepared(demo.clone(), inputs.clone(), p).started()) {
         Ok(s) => s,
         Err(e) => {
             let _ = out.send(Msg::Failed(side, generation, format!("{prior} prior: {e:#}")));

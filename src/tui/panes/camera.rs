@@ -41,14 +41,17 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                 _ => "",
             },
             if v.projected.is_empty() { "" } else { ", + particle goals" }
-        ),
+        ) + &st.graphics.as_ref().map_or(String::new(), |g| format!(" [{}]", g.name())),
         None => "camera".to_string(),
     };
     let blk = block(title, theme);
     let inner = blk.inner(area);
     f.render_widget(blk, area);
     match view {
-        Some(v) => draw(&v, inner, f.buffer_mut(), theme),
+        Some(v) => match &st.graphics {
+            Some(g) => g.render(f, inner, &v),
+            None => draw(&v, inner, f.buffer_mut(), theme),
+        },
         None if a.is_some() => f.render_widget(Paragraph::new("no camera image at this step (the log has none, or none yet)").style(theme.dim()), inner),
         None => {}
     }
