@@ -77,8 +77,69 @@ enum Command {
     /// as CSV, Parquet, JSON or Python, or its N_eff, MAP controller and symbol per step as
     /// MCAP channels on the log's own timestamps.
     Export(ExportArgs),
+    /// Ground a stored run's symbols: train one perception network per controller symbol
+    /// (goal from image) on augmented demo images, then measure the goals' projection error
+    /// on rearranged simulated scenes (table and SVG box plot).
+    Ground(GroundArgs),
+    /// Run a stored run's program in the simulator on a scene, goals read off the images by
+    /// the grounding networks: a new log (MCAP with ground truth), the objects visited, and
+    /// for the end-to-end network alone the same; over many scenes, success rates.
+    Execute(ExecuteArgs),
     /// Print the default configuration as TOML.
     Config,
+}
+
+#[derive(Args)]
+struct GroundArgs {
+    /// Run id (or a unique part of it, or `last`).
+    run: String,
+    /// Folder for the networks (symbolN.safetensors + symbolN.json, grounding.json).
+    #[arg(long)]
+    out: PathBuf,
+    /// Training images per symbol (the paper used 3,200 in all).
+    #[arg(long, default_value_t = 640)]
+    per_symbol: usize,
+    #[arg(long, default_value_t = 12)]
+    epochs: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Rearranged test scenes for the projection-error measurement (0: none).
+    #[arg(long, default_value_t = 400)]
+    test_scenes: usize,
+    #[command(flatten)]
+    store: StoreArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct ExecuteArgs {
+    /// Run id (or a unique part of it, or `last`) whose program is executed.
+    run: String,
+    /// Grounding networks from `funnel ground`.
+    #[arg(long)]
+    grounding: PathBuf,
+    /// The scene: `original` (the demo's), or a seed for a rearranged one.
+    #[arg(long, default_value = "original")]
+    scene: String,
+    /// Instead of one scene: this many rearranged scenes (seeds 1..N), both methods, each
+    /// execution explained and stored as a session (tags execute, method:M).
+    #[arg(long)]
+    scenes: Option<usize>,
+    /// Write the execution as an MCAP log.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// The end-to-end network for the comparison (default: the bundled one).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    #[command(flatten)]
+    store: StoreArgs,
+    #[command(flatten)]
+    load: LoadArgs,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Default)]
@@ -104,6 +165,10 @@ struct TuiArgs {
     /// even inside tmux).
     #[arg(long, default_value = "auto")]
     images: String,
+    /// Grounding networks (from `funnel ground`): the camera pane marks G where the
+    /// symbol in force reads its goal off the frame.
+    #[arg(long, value_name = "DIR")]
+    grounding: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -724,6 +789,8 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Sessions(a) => sessions(a),
         Command::Compare(a) => compare(a),
         Command::Sweep(a) => sweep(a),
+        Command::Ground(a) => ground(a),
+        Command::Execute(a) => execute(a),
         Command::Export(a) => export(a),
         Command::Config => {
             print!("{}", toml::to_string_pretty(&funnel::inference::Config::default())?);
@@ -929,7 +996,230 @@ fn tui(a: TuiArgs) -> Result<()> {
     eprintln!("loading {}...", log.display());
     let demo = std::sync::Arc::new(log::load_demo(&log, &a.load.options()?)?);
     let images = a.images.parse().map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
-    funnel::tui::run(funnel::tui::Options { demo, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse, images })
+    funnel::tui::run(funnel::tui::Options { demo, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse, images, grounding: a.grounding.clone() })
+}
+
+/// The stored run and its demo, checked to be the same bytes.
+fn run_and_demo(store: &funnel::session::Store, run: &str, load: &LoadArgs) -> Result<(funnel::pipeline::record::RunRecord, std::sync::Arc<log::Demo>)> {
+    let record = store.load(&store.resolve(run)?)?;
+    let path = PathBuf::from(&record.spec.log);
+    let demo = log::load_demo(&path, &load.options()?).with_context(|| format!("loading the run's log {}", path.display()))?;
+    if log::mcap_scan::content_hash(&path)? != record.spec.log_hash {
+        anyhow::bail!("{} has changed since run {} explained it (content hash differs)", path.display(), record.id);
+    }
+    Ok((record, std::sync::Arc::new(demo)))
+}
+
+/// The simulator scene a demo was recorded in (the paper's, or its recorded settings).
+fn demo_scene(demo: &log::Demo) -> Result<sim::Scene> {
+    let Some(scene) = &demo.scene else {
+        anyhow::bail!("{} has no /funnel/scene record: execution runs in the simulator's inspection scenes", demo.source.display());
+    };
+    let opts = match scene.get("params") {
+        Some(p) => serde_json::from_value(p.clone()).context("the log's scene parameters")?,
+        None => sim::InspectionOptions::default(),
+    };
+    Ok(sim::build_scene(&RobotModel::bundled_pr2_arm(), &opts))
+}
+
+fn ground(a: GroundArgs) -> Result<()> {
+    use funnel::grounding::{self, execute as ex, BoxStats, NetTraining, Recipe};
+    if a.per_symbol < 2 || a.epochs == 0 {
+        anyhow::bail!("--per-symbol must be at least 2 and --epochs at least 1");
+    }
+    let store = a.store.store();
+    let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
+    let t0 = std::time::Instant::now();
+    let recipe = Recipe { per_symbol: a.per_symbol, seed: a.seed, ..Default::default() };
+    let training = NetTraining { epochs: a.epochs, seed: a.seed, ..Default::default() };
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let nets = grounding::ground(&demo, &record, &recipe, &training, &a.out, |line| {
+        if tty || !line.starts_with("training images") {
+            eprintln!("{line}");
+        }
+    })?;
+    let train_s = t0.elapsed().as_secs_f64();
+    eprintln!("trained {} networks on {} images in {train_s:.1} s; wrote {}", nets.len(), nets.len() * a.per_symbol, a.out.display());
+    if a.test_scenes == 0 {
+        return Ok(());
+    }
+    let robot = RobotModel::bundled_pr2_arm();
+    let objects = ex::symbol_objects(&demo_scene(&demo)?, &grounding::symbol_goals(&record));
+    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); nets.len()];
+    for i in 0..a.test_scenes {
+        let scene = ex::rearranged_scene(&robot, 1000 + i as u64);
+        for (s, e) in ex::projection_errors(&robot, &scene, &nets, &objects)?.into_iter().enumerate() {
+            errors[s].push(e);
+        }
+    }
+    let stats: Vec<BoxStats> = errors.iter().map(|e| BoxStats::of(e)).collect();
+    let all: Vec<f64> = errors.concat();
+    let overall = BoxStats::of(&all);
+    let names: Vec<String> = (0..nets.len()).map(|s| format!("symbol {s}")).collect();
+    let svg = grounding::box_plot_svg(
+        &format!("goal projection error on {} rearranged scenes", a.test_scenes),
+        &names,
+        &stats,
+        "pixels (160x120 image)",
+    );
+    std::fs::write(a.out.join("projection-error.svg"), svg)?;
+    let report = serde_json::json!({"run": record.id, "train_s": train_s, "images": nets.len() * a.per_symbol, "test_scenes": a.test_scenes, "objects": objects, "per_symbol": stats, "all": overall});
+    std::fs::write(a.out.join("projection-error.json"), serde_json::to_string_pretty(&report)?)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("goal projection error (pixels) on {} rearranged scenes, {} trained in {train_s:.1} s:", a.test_scenes, a.out.display());
+    println!("{:<10} {:>7} {:>6} {:>7} {:>6} {:>9} {:>9} {:>7}", "symbol", "object", "n", "median", "q1", "q3", "whiskers", "max");
+    for (s, st) in stats.iter().enumerate() {
+        println!(
+            "{:<10} {:>7} {:>6} {:>7.2} {:>6.2} {:>9.2} {:>9} {:>7.1}",
+            s,
+            objects[s],
+            st.n,
+            st.median,
+            st.q1,
+            st.q3,
+            format!("{:.1}-{:.1}", st.whisker_lo, st.whisker_hi),
+            st.max
+        );
+    }
+    println!("{:<10} {:>7} {:>6} {:>7.2} {:>6.2} {:>9.2}", "all", "-", overall.n, overall.median, overall.q1, overall.q3);
+    println!("box plot: {}", a.out.join("projection-error.svg").display());
+    Ok(())
+}
+
+fn execute(a: ExecuteArgs) -> Result<()> {
+    use funnel::grounding::{self, execute as ex};
+    use funnel::pipeline::record::{ExecutionOutcome, RunRecord, RunSpec};
+    let store = a.store.store();
+    let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
+    let nets = grounding::load_all(&a.grounding)?;
+    let robot = RobotModel::bundled_pr2_arm();
+    let goals = grounding::symbol_goals(&record);
+    if nets.len() != goals.len() {
+        anyhow::bail!("{} holds {} grounding networks, run {} has {} symbols", a.grounding.display(), nets.len(), record.id, goals.len());
+    }
+    let original = demo_scene(&demo)?;
+    let objects = ex::symbol_objects(&original, &goals);
+    let trace = funnel::program::expand(&record.program);
+    let gains: Vec<f64> = { let mut c = record.clusters.clone(); c.sort_by_key(|c| c.cluster); c.iter().map(|c| c.gain).collect() };
+    let write = |rec: &sim::Recording, scene: &sim::Scene, path: &std::path::Path| sim::write_mcap(path, &robot, funnel::robot::PR2_ARM_URDF, scene, rec, None);
+    // Explain an executed log like any demo, and keep it as a session.
+    let explain = |path: &std::path::Path, outcome: &ex::Outcome, seed: Option<u64>| -> Result<RunRecord> {
+        let d = std::sync::Arc::new(log::load_demo(path, &LoadOptions { skip_images: true, ..Default::default() })?);
+        let cfg = funnel::inference::Config::from_toml_str(&record.spec.config_toml).unwrap_or_default();
+        let res = funnel::pipeline::run_with(d.clone(), &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, record.spec.tolerance, |_, _| {})?;
+        let spec = RunSpec::new(&path.display().to_string(), &log::mcap_scan::content_hash(path)?, &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, record.spec.tolerance);
+        let mut r = RunRecord::new(spec, &d, res, 0.0);
+        r.tags = vec!["execute".into(), format!("method:{}", outcome.method)];
+        r.execution = Some(ExecutionOutcome { method: outcome.method.clone(), source_run: record.id.clone(), scene_seed: seed, intended: outcome.intended.clone(), visited: outcome.visited.clone(), success: outcome.success });
+        Ok(r)
+    };
+    if let Some(n) = a.scenes {
+        let model_path = a.model.clone().unwrap_or_else(funnel::attribution::bundled_model_path);
+        let model = funnel::attribution::Model::load(&model_path).with_context(|| format!("loading the end-to-end network {}", model_path.display()))?;
+        let dir = tempfile_dir()?;
+        let (mut ok_g, mut ok_e) = (0, 0);
+        let t0 = std::time::Instant::now();
+        for i in 1..=n as u64 {
+            let scene = ex::rearranged_scene(&robot, i);
+            let (rec_g, out_g) = ex::run_grounded(&robot, &scene, &trace, &gains, &nets, &objects)?;
+            let intended: Vec<usize> = trace.iter().map(|&s| objects[s]).collect();
+            let (rec_e, out_e) = ex::run_end_to_end(&robot, &scene, &model, &intended, demo.times.last().copied().unwrap_or(40.0))?;
+            for (rec, out) in [(&rec_g, &out_g), (&rec_e, &out_e)] {
+                let path = dir.join(format!("scene{i}-{}.mcap", out.method));
+                write(rec, &scene, &path)?;
+                let mut r = explain(&path, out, Some(i))?;
+                r.spec.log = format!("execute:{}:scene{i}:{}", record.id, out.method);
+                store.save(&r)?;
+                let _ = std::fs::remove_file(&path);
+            }
+            ok_g += out_g.success as usize;
+            ok_e += out_e.success as usize;
+            let right = out_g.visited.iter().zip(&out_g.intended).filter(|(a, b)| a == b).count();
+            eprintln!(
+                "[{i}/{n}] scene {i}: grounded {} ({right}/{} moves right, reach error {:.1} cm), end-to-end {} ({} visits, {} intended)",
+                if out_g.success { "ok" } else { "FAILED" },
+                out_g.intended.len(),
+                100.0 * out_g.reach_error_m,
+                if out_e.success { "ok" } else { "failed" },
+                out_e.visited.len(),
+                out_e.intended.len()
+            );
+        }
+        let per = t0.elapsed().as_secs_f64() / n as f64;
+        let report = serde_json::json!({"scenes": n, "grounded_success": ok_g as f64 / n as f64, "end_to_end_success": ok_e as f64 / n as f64, "seconds_per_scene": per});
+        if a.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            println!("over {n} rearranged scenes: program with grounded goals visits the objects in the program's order in {ok_g}/{n} ({:.0}%); the end-to-end network alone in {ok_e}/{n} ({:.0}%); {per:.1} s per scene for both. Stored as sessions: funnel compare --tag execute --by method", 100.0 * ok_g as f64 / n as f64, 100.0 * ok_e as f64 / n as f64);
+        }
+        return Ok(());
+    }
+    let (scene, seed) = match a.scene.as_str() {
+        "original" => (original.clone(), None),
+        s => {
+            let seed: u64 = s.parse().map_err(|_| anyhow::anyhow!("--scene: '{s}' is neither `original` nor a seed"))?;
+            (ex::rearranged_scene(&robot, seed), Some(seed))
+        }
+    };
+    let t0 = std::time::Instant::now();
+    let (rec, outcome) = ex::run_grounded(&robot, &scene, &trace, &gains, &nets, &objects)?;
+    let exec_s = t0.elapsed().as_secs_f64();
+    let tmp;
+    let path = match &a.out {
+        Some(p) => p.clone(),
+        None => {
+            tmp = tempfile_dir()?;
+            tmp.join("execution.mcap")
+        }
+    };
+    write(&rec, &scene, &path)?;
+    let explained = explain(&path, &outcome, seed)?;
+    let saved = store.save(&explained)?;
+    let mut report = serde_json::json!({"outcome": outcome, "execute_s": exec_s, "log": path, "session": explained.id, "program_matches": explained.score.as_ref().map(|s| s.program_matches)});
+    if seed.is_none() {
+        let step = 10;
+        let a_traj: Vec<Vec<f64>> = rec.positions.iter().step_by(step).cloned().collect();
+        let b_traj: Vec<Vec<f64>> = (0..demo.len()).step_by(step).map(|t| demo.position(t).to_vec()).collect();
+        let (dtw, rmse) = ex::dtw(&a_traj, &b_traj);
+        let same = funnel::program::expand(&explained.program).len() == trace.len() && explained.score.as_ref().is_some_and(|s| s.program_matches);
+        report["fidelity"] = serde_json::json!({"dtw_mean_rad": dtw, "joint_rmse_rad": rmse, "same_program": same, "demo_program": record.program_text, "executed_program": explained.program_text});
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    let show = |v: &[usize]| v.iter().map(|&o| if o == usize::MAX { "-".to_string() } else { o.to_string() }).collect::<Vec<_>>().join(",");
+    let right = outcome.visited.iter().zip(&outcome.intended).filter(|(a, b)| a == b).count();
+    println!(
+        "executed run {}'s program ({} instructions) on {}: {}/{} moves reached the intended object (mean reach error {:.1} cm): {}; {} samples in {exec_s:.2} s\n  visited  {}\n  intended {}",
+        record.id,
+        trace.len(),
+        seed.map_or("the demo's scene".to_string(), |s| format!("rearranged scene {s}")),
+        right,
+        trace.len(),
+        100.0 * outcome.reach_error_m,
+        if outcome.success { "success" } else { "FAILED" },
+        outcome.samples,
+        show(&outcome.visited),
+        show(&outcome.intended)
+    );
+    if let Some(f) = report.get("fidelity") {
+        println!("fidelity to the demonstration: DTW {:.4} rad mean, joint RMSE {:.4} rad along the DTW path; the explanation of the execution gives the same program: {}", f["dtw_mean_rad"].as_f64().unwrap_or(f64::NAN), f["joint_rmse_rad"].as_f64().unwrap_or(f64::NAN), f["same_program"]);
+    }
+    if a.out.is_some() {
+        println!("wrote {}; explained as session {} ({})", path.display(), explained.id, saved.display());
+    }
+    Ok(())
+}
+
+/// A scratch folder for executions that are explained and then dropped.
+fn tempfile_dir() -> Result<PathBuf> {
+    let d = std::env::temp_dir().join(format!("funnel-execute-{}", std::process::id()));
+    std::fs::create_dir_all(&d).with_context(|| format!("cannot create {}", d.display()))?;
+    Ok(d)
 }
 
 fn sessions(a: SessionsArgs) -> Result<()> {

@@ -9,6 +9,7 @@
 pub mod attribution;
 pub mod baselines;
 pub mod eval;
+pub mod grounding;
 pub mod inference;
 pub mod log;
 pub mod pipeline;

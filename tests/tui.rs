@@ -174,7 +174,7 @@ fn a_terminal_image_protocol_carries_the_frame_where_one_is_offered() {
     assert!(!lines.join("").contains('▀'));
     // The composed image carries the saliency-free frame and the particle goals' crosses.
     let snap = st.a.snap.as_ref().unwrap();
-    let view = funnel::tui::panes::camera::View { frame: snap.frame.as_deref().unwrap(), saliency: None, side: 64, projected: &snap.projected };
+    let view = funnel::tui::panes::camera::View { frame: snap.frame.as_deref().unwrap(), saliency: None, side: 64, projected: &snap.projected, grounded: None };
     let img = funnel::tui::graphics::compose(&view).to_rgb8();
     let g = snap.projected[0];
     assert_eq!(img.get_pixel(g.u.round() as u32, g.v.round() as u32).0, [120, 255, 0]);

@@ -170,6 +170,13 @@ impl Config {
         Ok(cfg)
     }
 
+    /// A config from TOML text (as a stored run keeps it).
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let cfg: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("config: {e}"))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// Apply `key=value` overrides, with dotted keys for sections
     /// (`peaks.dip_fraction=0.3`) and values in TOML syntax.
     pub fn with_overrides(&self, items: &[String]) -> Result<Self> {

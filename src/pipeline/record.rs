@@ -164,6 +164,20 @@ pub struct RunTimings {
     pub stages: Timings,
 }
 
+/// When the run explains a log made by executing a program (`funnel execute`): how the
+/// execution went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExecutionOutcome {
+    /// grounded or end-to-end.
+    pub method: String,
+    /// The executed program's source run.
+    pub source_run: String,
+    pub scene_seed: Option<u64>,
+    pub intended: Vec<usize>,
+    pub visited: Vec<usize>,
+    pub success: bool,
+}
+
 /// A finished run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -190,6 +204,7 @@ pub struct RunRecord {
     pub timings: RunTimings,
     pub warnings: Vec<String>,
     pub notes: Vec<String>,
+    pub execution: Option<ExecutionOutcome>,
 }
 
 impl RunRecord {
@@ -294,6 +309,7 @@ impl RunRecord {
             timings: RunTimings { load_s, stages: res.timings },
             warnings: res.warnings,
             notes: demo.notes.clone(),
+            execution: None,
         }
     }
 

@@ -113,6 +113,9 @@ pub struct Snapshot {
     pub saliency: Option<Arc<Vec<f32>>>,
     pub saliency_side: usize,
     pub projected: Vec<ProjectedGoal>,
+    /// With grounding networks loaded: the goal the symbol in force reads off this frame,
+    /// projected (symbol, pixel).
+    pub grounded: Option<(usize, ProjectedGoal)>,
     pub done: bool,
 }
 
@@ -140,6 +143,7 @@ pub struct Stepper {
     /// The attribution model, for the saliency of the frame in view.
     model: Option<crate::attribution::Model>,
     saliency_cache: Option<(usize, Arc<Vec<f32>>)>,
+    grounding: Vec<crate::grounding::GroundingNet>,
     filter_s: f64,
 }
 
@@ -165,6 +169,7 @@ impl Stepper {
             final_result: None,
             model: None,
             saliency_cache: None,
+            grounding: Vec::new(),
             filter_s: 0.0,
         }
     }
@@ -181,6 +186,19 @@ impl Stepper {
     /// Show the saliency of the frame in view with this model.
     pub fn set_saliency_model(&mut self, model: crate::attribution::Model) {
         self.model = Some(model);
+    }
+
+    /// Show the goal each symbol's grounding network reads off the frame in view.
+    pub fn set_grounding(&mut self, nets: Vec<crate::grounding::GroundingNet>) {
+        self.grounding = nets;
+    }
+
+    fn grounded_goal(&self, sample: usize, frame: Option<&Arc<Frame>>) -> Option<(usize, ProjectedGoal)> {
+        let (f, cam, so_far) = (frame?, self.demo.camera.as_ref()?, self.so_far.as_ref()?);
+        let symbol = *so_far.symbols.trace.get(so_far.position_at(sample)?)?;
+        let q = self.grounding.get(symbol)?.predict(&crate::attribution::image_input(f)).ok()?;
+        let (u, v) = cam.project(&self.demo.robot.chain.tool_position(&q)).pixel()?;
+        Some((symbol, ProjectedGoal { u: u as f32, v: v as f32, weight: 1.0 }))
     }
 
     pub fn control(&self) -> Arc<Control> {
@@ -348,6 +366,7 @@ impl Stepper {
             },
             _ => None,
         };
+        let grounded = self.grounded_goal(sample, frame.as_ref());
         Snapshot {
             t,
             len: self.len(),
@@ -366,6 +385,7 @@ impl Stepper {
             saliency,
             saliency_side: crate::attribution::INPUT_SIZE,
             projected: self.projected_goals(),
+            grounded,
             done: self.is_done(),
         }
     }

@@ -15,6 +15,8 @@ pub enum By {
     Log,
     #[serde(rename = "N")]
     Particles,
+    /// How an executed program was driven (grounded, end-to-end), for `funnel execute` runs.
+    Method,
 }
 
 impl std::str::FromStr for By {
@@ -25,7 +27,8 @@ impl std::str::FromStr for By {
             "seed" => Ok(By::Seed),
             "log" => Ok(By::Log),
             "N" | "n" | "particles" => Ok(By::Particles),
-            other => Err(format!("'{other}' is not a grouping (prior, seed, log, N)")),
+            "method" => Ok(By::Method),
+            other => Err(format!("'{other}' is not a grouping (prior, seed, log, N, method)")),
         }
     }
 }
@@ -37,6 +40,7 @@ impl By {
             By::Seed => "seed",
             By::Log => "log",
             By::Particles => "N",
+            By::Method => "method",
         }
     }
     fn value(self, r: &RunRecord) -> String {
@@ -45,13 +49,14 @@ impl By {
             By::Seed => r.spec.seed.to_string(),
             By::Log => r.spec.log.clone(),
             By::Particles => r.spec.particles.to_string(),
+            By::Method => r.execution.as_ref().map_or("-".into(), |e| e.method.clone()),
         }
     }
 }
 
 /// The figures compared, in table order: (key, label, value of a run).
 type Metric = (&'static str, &'static str, fn(&RunRecord) -> Option<f64>);
-pub const METRICS: [Metric; 10] = [
+pub const METRICS: [Metric; 11] = [
     ("n_eff_mean", "N_eff mean", |r| Some(r.summary.n_eff.mean)),
     ("n_eff_max", "N_eff max", |r| Some(r.summary.n_eff.max)),
     ("n_eff_min", "N_eff min", |r| Some(r.summary.n_eff.min)),
@@ -62,6 +67,7 @@ pub const METRICS: [Metric; 10] = [
     ("f1", "boundary F1", |r| r.score.as_ref().map(|s| s.f1)),
     ("exact", "exact-program rate", |r| r.score.as_ref().map(|s| if s.program_matches { 1.0 } else { 0.0 })),
     ("runtime_s", "runtime s", |r| Some(r.runtime_s())),
+    ("execution_success", "execution success", |r| r.execution.as_ref().map(|e| if e.success { 1.0 } else { 0.0 })),
 ];
 
 #[derive(Debug, Clone, Serialize)]
@@ -143,7 +149,13 @@ fn pair_key(r: &RunRecord, by: &[By]) -> String {
         (By::Particles, s.particles.to_string()),
         (By::Seed, s.seed.to_string()),
     ];
-    let mut k: Vec<String> = dims.into_iter().filter(|(d, _)| !by.contains(d)).map(|(_, v)| v).collect();
+    // Executions of one program on one scene by two methods are different logs: pair
+    // them by source run and scene instead.
+    let exec = by.contains(&By::Method);
+    let mut k: Vec<String> = dims.into_iter().filter(|(d, _)| !by.contains(d) && !(exec && *d == By::Log)).map(|(_, v)| v).collect();
+    if let (true, Some(e)) = (exec, &r.execution) {
+        k.extend([e.source_run.clone(), format!("{:?}", e.scene_seed)]);
+    }
     // The config repeats N: compare the rest of it.
     let config = match s.config_toml.parse::<toml::Table>() {
         Ok(mut t) => {

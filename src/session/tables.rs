@@ -224,6 +224,13 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .f64("runtime_s", [r.runtime_s()]);
     c.list_str("warnings", [r.warnings.clone()])?;
     c.list_str("notes", [r.notes.clone()])?;
+    let e = r.execution.as_ref();
+    c.opt_str("exec_method", [e.map(|e| e.method.clone())])
+        .opt_str("exec_source_run", [e.map(|e| e.source_run.clone())])
+        .opt_u64("exec_scene_seed", [e.and_then(|e| e.scene_seed)])
+        .opt_bool("exec_success", [e.map(|e| e.success)]);
+    c.list_u64("exec_intended", [e.map_or(vec![], |e| e.intended.iter().map(|&x| x as u64).collect())])?;
+    c.list_u64("exec_visited", [e.map_or(vec![], |e| e.visited.iter().map(|&x| x as u64).collect())])?;
     c.frame()
 }
 
@@ -388,6 +395,17 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         },
         warnings: r.one(r.list_str("warnings")?, "warnings")?,
         notes: r.one(r.list_str("notes")?, "notes")?,
+        execution: match r.one(r.opt_str("exec_method")?, "exec_method")? {
+            None => None,
+            Some(method) => Some(crate::pipeline::record::ExecutionOutcome {
+                method,
+                source_run: r.one(r.opt_str("exec_source_run")?, "exec_source_run")?.unwrap_or_default(),
+                scene_seed: r.one(r.opt_u64("exec_scene_seed")?, "exec_scene_seed")?,
+                intended: r.one(r.list_u64("exec_intended")?, "exec_intended")?.into_iter().map(|x| x as usize).collect(),
+                visited: r.one(r.list_u64("exec_visited")?, "exec_visited")?.into_iter().map(|x| x as usize).collect(),
+                success: r.one(r.opt_bool("exec_success")?, "exec_success")?.unwrap_or(false),
+            }),
+        },
     })
 }
 

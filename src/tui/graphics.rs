@@ -65,6 +65,7 @@ impl Graphics {
             let mut h = std::collections::hash_map::DefaultHasher::new();
             v.frame.stamp_ns.hash(&mut h);
             v.saliency.map(|s| s.as_ptr() as usize).hash(&mut h);
+            v.grounded.map(|(s, g)| (s, g.u.to_bits(), g.v.to_bits())).hash(&mut h);
             for g in v.projected.iter().take(8) {
                 g.u.to_bits().hash(&mut h);
                 g.v.to_bits().hash(&mut h);
@@ -97,12 +98,13 @@ pub fn compose(v: &View) -> DynamicImage {
             }
         }
     }
-    for g in v.projected {
+    let marks = v.projected.iter().map(|g| (g, [120, 255, 0])).chain(v.grounded.as_ref().map(|(_, g)| (g, [255, 0, 60])));
+    for (g, colour) in marks {
         let (cx, cy) = (g.u.round() as i64, g.v.round() as i64);
         for d in -2i64..=2 {
             for (x, y) in [(cx + d, cy), (cx, cy + d)] {
                 if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
-                    img.put_pixel(x as u32, y as u32, image::Rgb([120, 255, 0]));
+                    img.put_pixel(x as u32, y as u32, image::Rgb(colour));
                 }
             }
         }

@@ -37,6 +37,8 @@ pub struct Options {
     pub color: ColorMode,
     pub mouse: bool,
     pub images: graphics::ImageMode,
+    /// Grounding networks whose goals are drawn on the camera image.
+    pub grounding: Option<PathBuf>,
 }
 
 /// Frames while playing: at most this often.
@@ -51,6 +53,7 @@ pub struct App {
     tx: Sender<Msg>,
     carry: f64,
     pub quit: bool,
+    pub grounding: Option<PathBuf>,
 }
 
 /// Parse `prior=P seed=S N=K segmenter=X KEY=VALUE ...` onto a run's inputs.
@@ -102,8 +105,13 @@ fn format_of(path: &std::path::Path) -> Result<Format> {
 
 impl App {
     pub fn new(demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, mouse: bool, tx: Sender<Msg>) -> Self {
+        Self::with_grounding(demo, inputs, store, mouse, None, tx)
+    }
+
+    /// [`App::new`], drawing the goals of the grounding networks in `grounding`.
+    pub fn with_grounding(demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, mouse: bool, grounding: Option<PathBuf>, tx: Sender<Msg>) -> Self {
         let name = demo.source.file_name().map_or_else(|| demo.source.display().to_string(), |n| n.to_string_lossy().into_owned());
-        let mut app = App { state: State::new(name, inputs, store, mouse), demo, workers: vec![None, None], generation: 0, tx, carry: 0.0, quit: false };
+        let mut app = App { state: State::new(name, inputs, store, mouse), demo, workers: vec![None, None], generation: 0, tx, carry: 0.0, quit: false, grounding };
         app.restart(0);
         app
     }
@@ -113,7 +121,7 @@ impl App {
         let inputs = if side == 0 { self.state.a.inputs.clone() } else { self.state.b.as_ref().expect("B is on").inputs.clone() };
         let s = if side == 0 { &mut self.state.a } else { self.state.b.as_mut().expect("B is on") };
         *s = state::Side::new(inputs.clone());
-        self.workers[side] = Some(worker::spawn(side, self.generation, self.demo.clone(), inputs, self.state.store.clone(), self.tx.clone()));
+        self.workers[side] = Some(worker::spawn(side, self.generation, self.demo.clone(), inputs, self.state.store.clone(), self.grounding.clone(), self.tx.clone()));
     }
 
     fn send_all(&mut self, c: Command) {
@@ -460,7 +468,7 @@ pub fn run(opts: Options) -> Result<()> {
     let mut term = Terminal::new(CrosstermBackend::new(stdout))?;
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
-    let mut app = App::new(opts.demo, opts.inputs, opts.store, opts.mouse, tx);
+    let mut app = App::with_grounding(opts.demo, opts.inputs, opts.store, opts.mouse, opts.grounding, tx);
     app.state.graphics = graphics;
     event_loop(&mut app, &mut term, &rx, &theme)
 }

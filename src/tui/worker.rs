@@ -46,13 +46,14 @@ impl Worker {
 }
 
 /// Start a run on its own thread; it stops when the Worker is dropped.
-pub fn spawn(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, out: Sender<Msg>) -> Worker {
+pub fn spawn(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, grounding: Option<PathBuf>, out: Sender<Msg>) -> Worker {
     let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || run(side, generation, demo, inputs, store, rx, out));
+    std::thread::spawn(move || run(side, generation, demo, inputs, store, grounding, rx, out));
     Worker { generation, tx }
 }
 
-fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, rx: Receiver<Command>, out: Sender<Msg>) {
+#[allow(clippy::too_many_arguments)]
+fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, grounding: Option<PathBuf>, rx: Receiver<Command>, out: Sender<Msg>) {
     let prior = inputs.prior.name();
     let what = if matches!(inputs.prior, PriorSpec::Attribution { .. }) {
         format!("preparing the attribution prior: saliency of {} camera frames", demo.images.len())
@@ -81,6 +82,14 @@ fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: 
         let path = model.clone().unwrap_or_else(crate::attribution::bundled_model_path);
         if let Ok(m) = crate::attribution::Model::load(&path) {
             stepper.set_saliency_model(m);
+        }
+    }
+    if let Some(dir) = &grounding {
+        match crate::grounding::load_all(dir) {
+            Ok(nets) => stepper.set_grounding(nets),
+            Err(e) => {
+                let _ = out.send(Msg::Info(format!("grounding: {e:#}")));
+            }
         }
     }
     let send = |s: &mut Stepper| out.send(Msg::Snapshot(side, generation, Box::new(s.snapshot()))).is_ok();

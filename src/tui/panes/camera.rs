@@ -18,6 +18,7 @@ pub struct View<'a> {
     pub saliency: Option<&'a [f32]>,
     pub side: usize,
     pub projected: &'a [ProjectedGoal],
+    pub grounded: Option<(usize, ProjectedGoal)>,
 }
 
 pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
@@ -30,6 +31,7 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         saliency: overlay.and_then(|s| s.saliency.as_deref().map(|v| v.as_slice())),
         side: overlay.map_or(64, |s| s.saliency_side),
         projected: overlay.map_or(&[][..], |s| s.projected.as_slice()),
+        grounded: a.and_then(|a| a.grounded),
     });
     let title = match &view {
         Some(v) => format!(
@@ -41,7 +43,7 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                 _ => "",
             },
             if v.projected.is_empty() { "" } else { ", + particle goals" }
-        ) + &st.graphics.as_ref().map_or(String::new(), |g| format!(" [{}]", g.name())),
+        ) + &v.grounded.map_or(String::new(), |(s, _)| format!(", G grounded goal of symbol {s}")) + &st.graphics.as_ref().map_or(String::new(), |g| format!(" [{}]", g.name())),
         None => "camera".to_string(),
     };
     let blk = block(title, theme);
@@ -96,11 +98,12 @@ pub fn draw(v: &View, area: Rect, buf: &mut Buffer, theme: &Theme) {
             }
         }
     }
-    for g in v.projected {
+    let marks = v.projected.iter().map(|g| (g, '+', theme.mark())).chain(v.grounded.as_ref().map(|(_, g)| (g, 'G', theme.cursor())));
+    for (g, ch, style) in marks {
         let (x, y) = ((g.u as f64 * scale) as usize, (g.v as f64 * scale / 2.0) as usize);
         if x < cols.min(area.width as usize) && y < rows.min(area.height as usize) {
             let cell = &mut buf[(area.x + x as u16, area.y + y as u16)];
-            cell.set_char('+').set_style(theme.mark());
+            cell.set_char(ch).set_style(style);
             if theme.has_color() {
                 cell.set_bg(ratatui::style::Color::Reset);
             }

@@ -1,0 +1,372 @@
+//! Symbol grounding and synthesis (paper, Symbol grounding; From explanation to
+//! synthesis): a perception network per controller symbol reads that controller's goal
+//! off an image, so the induced program can run in scenes it has never seen.
+//!
+//! Training images, by the paper's augmentation: for each symbol, a patch is cropped
+//! around the projection of its goal (tool frame at the goal, through forward
+//! kinematics and the camera) in the demo frame where the arm is farthest from it. New
+//! images start from demo frames with every symbol's patch region filled with the median
+//! colour of that region's border (a crude inpainting), then the symbol's patch is
+//! pasted at the projection of a joint state sampled from the workspace, and the other
+//! symbols' patches elsewhere as distractors. Workspace states are inverse-kinematics
+//! solutions for tool positions drawn uniformly over the goals' bounding box (widened by
+//! `margin`) at the goals' mean height, so every label is known exactly.
+//!
+//! Limits: a patch is cut from one frame, so lighting, scale and perspective do not
+//! change with position (fine for a fixed overhead camera and a flat table, not for
+//! objects that move in depth); the inpainting leaves a flat-coloured square where the
+//! object was; goals are assumed to lie on one height above the table.
+
+pub mod execute;
+pub mod net;
+
+use crate::attribution::{image_input, INPUT_SIZE};
+use crate::log::{Demo, Frame};
+use crate::pipeline::record::RunRecord;
+use crate::robot::RobotModel;
+use anyhow::{bail, Result};
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use std::path::Path;
+
+pub use net::{GroundingNet, NetTraining};
+
+/// How training images are made.
+#[derive(Debug, Clone)]
+pub struct Recipe {
+    /// Images per symbol.
+    pub per_symbol: usize,
+    /// Side of the cropped patch, pixels of the demo's camera.
+    pub patch: usize,
+    /// Metres added around the goals' bounding box when sampling workspace positions.
+    pub margin: f64,
+    pub seed: u64,
+}
+
+impl Default for Recipe {
+    fn default() -> Self {
+        // 640 x 5 symbols: the paper's 3,200 images.
+        Recipe { per_symbol: 640, patch: 18, margin: 0.10, seed: 0 }
+    }
+}
+
+/// The symbols' goals of a run, by symbol.
+pub fn symbol_goals(r: &RunRecord) -> Vec<Vec<f64>> {
+    let mut c = r.clusters.clone();
+    c.sort_by_key(|c| c.cluster);
+    c.into_iter().map(|c| c.goal).collect()
+}
+
+fn project(robot: &RobotModel, cam: &crate::robot::CameraModel, q: &[f64]) -> Option<(f64, f64)> {
+    let p = cam.project(&robot.chain.tool_position(q));
+    match p {
+        crate::robot::Projection::Visible { u, v } | crate::robot::Projection::OutOfFrame { u, v } => Some((u, v)),
+        crate::robot::Projection::Behind => None,
+    }
+}
+
+/// A rectangle of pixels: (x0, y0, side).
+fn patch_box(u: f64, v: f64, side: usize, w: usize, h: usize) -> (usize, usize) {
+    let x0 = (u.round() as i64 - side as i64 / 2).clamp(0, (w - side) as i64) as usize;
+    let y0 = (v.round() as i64 - side as i64 / 2).clamp(0, (h - side) as i64) as usize;
+    (x0, y0)
+}
+
+/// Where goals can be: the goals' tool positions' bounding box (plus a margin), at their
+/// mean height.
+pub struct Workspace {
+    pub lo: [f64; 2],
+    pub hi: [f64; 2],
+    pub z: f64,
+}
+
+impl Workspace {
+    pub fn of(robot: &RobotModel, goals: &[Vec<f64>], margin: f64) -> Self {
+        let ps: Vec<Vector3<f64>> = goals.iter().map(|g| robot.chain.tool_position(g)).collect();
+        let lo = [ps.iter().map(|p| p.x).fold(f64::INFINITY, f64::min) - margin, ps.iter().map(|p| p.y).fold(f64::INFINITY, f64::min) - margin];
+        let hi = [ps.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max) + margin, ps.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max) + margin];
+        let z = ps.iter().map(|p| p.z).sum::<f64>() / ps.len().max(1) as f64;
+        Workspace { lo, hi, z }
+    }
+    /// A goal with the tool at (x, y), solved near `rest`.
+    pub fn goal_at(&self, robot: &RobotModel, x: f64, y: f64, rest: &[f64]) -> Vec<f64> {
+        crate::sim::position_ik(robot, &Vector3::new(x, y, self.z), rest)
+    }
+}
+
+/// Training examples for every symbol of a run: (64x64 input, goal) per image.
+pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<(Vec<f32>, Vec<f64>)>>> {
+    let cam = demo.camera.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no camera calibration, so goals cannot be projected into images", demo.source.display()))?;
+    if demo.images.is_empty() {
+        bail!("{}: no camera images to crop goal patches from", demo.source.display());
+    }
+    let goals = symbol_goals(run);
+    if goals.is_empty() {
+        bail!("run {} found no controllers to ground", run.id);
+    }
+    let robot = &demo.robot;
+    let frames: Vec<std::sync::Arc<Frame>> = (0..demo.images.len()).step_by((demo.images.len() / 64).max(1)).map(|i| demo.images.frame(i)).collect::<Result<_>>()?;
+    let (w, h) = (frames[0].width as usize, frames[0].height as usize);
+    let side = recipe.patch.min(w).min(h);
+    let tool_uv = |f: &Frame| project(robot, cam, demo.position(crate::attribution::nearest_sample(demo, f.time)));
+    let goal_uv: Vec<(f64, f64)> = goals.iter().map(|g| project(robot, cam, g).unwrap_or((w as f64 / 2.0, h as f64 / 2.0))).collect();
+    // Each symbol's patch from the frame where the arm is farthest from its goal, centred
+    // on the object near the goal's projection: the pixels of a window around it that
+    // differ most from the window's median colour (the table). The offset from the goal's
+    // projection to that centre is kept, so pasted patches sit where the object would.
+        let chosen: Vec<&std::sync::Arc<Frame>> = goal_uv
+        .iter()
+        .map(|&(u, v)| {
+            frames
+                .iter()
+                .max_by(|a, b| {
+                    let d = |f: &Frame| tool_uv(f).map_or(0.0, |(x, y)| (x - u).powi(2) + (y - v).powi(2));
+                    d(a).total_cmp(&d(b))
+                })
+                .expect("frames")
+        })
+        .collect();
+    let chroma = |p: &[u8]| p.iter().max().unwrap() - p.iter().min().unwrap();
+    let centres: Vec<(f64, f64)> = goal_uv
+        .iter()
+        .zip(&chosen)
+        .map(|(&(u, v), f)| {
+            let win = (3 * side).min(w).min(h);
+            let (x0, y0) = patch_box(u, v, win, w, h);
+            let px = |x: usize, y: usize| &f.rgb[(y * w + x) * 3..(y * w + x) * 3 + 3];
+            // The most colourful pixels (objects are; table, floor and arm are not), the
+            // one nearest the goal's projection, and the centre of its blob.
+            let coloured: Vec<(usize, usize)> = (y0..y0 + win).flat_map(|y| (x0..x0 + win).map(move |x| (x, y))).filter(|&(x, y)| chroma(px(x, y)) > 110).collect();
+            let d2 = |(x, y): (usize, usize), (a, b): (f64, f64)| (x as f64 - a).powi(2) + (y as f64 - b).powi(2);
+            match coloured.iter().copied().min_by(|&a, &b| d2(a, (u, v)).total_cmp(&d2(b, (u, v)))) {
+                Some(seed) => {
+                    let blob: Vec<(usize, usize)> = coloured.iter().copied().filter(|&p| d2(p, (seed.0 as f64, seed.1 as f64)) <= 64.0).collect();
+                    let n = blob.len() as f64;
+                    (blob.iter().map(|p| p.0 as f64).sum::<f64>() / n, blob.iter().map(|p| p.1 as f64).sum::<f64>() / n)
+                }
+                None => (u, v),
+            }
+        })
+        .collect();
+    let offsets: Vec<(f64, f64)> = centres.iter().zip(&goal_uv).map(|(c, g)| (c.0 - g.0, c.1 - g.1)).collect();
+    let patches: Vec<Vec<u8>> = centres
+        .iter()
+        .zip(&chosen)
+        .map(|(&(u, v), f)| {
+            let (x0, y0) = patch_box(u, v, side, w, h);
+            let mut p = Vec::with_capacity(side * side * 3);
+            for y in y0..y0 + side {
+                p.extend_from_slice(&f.rgb[(y * w + x0) * 3..(y * w + x0 + side) * 3]);
+            }
+            p
+        })
+        .collect();
+    // Backgrounds: demo frames with every object's region filled with its border's median.
+    let fill_side = (side + 6).min(w).min(h);
+    let backgrounds: Vec<Vec<u8>> = frames
+        .iter()
+        .map(|f| {
+            let mut img = f.rgb.clone();
+            for &(u, v) in &centres {
+                let (x0, y0) = patch_box(u, v, fill_side, w, h);
+                let side = fill_side;
+                let mut border: [Vec<u8>; 3] = Default::default();
+                for i in 0..side {
+                    for (x, y) in [(x0 + i, y0), (x0 + i, y0 + side - 1), (x0, y0 + i), (x0 + side - 1, y0 + i)] {
+                        for c in 0..3 {
+                            border[c].push(f.rgb[(y * w + x) * 3 + c]);
+                        }
+                    }
+                }
+                let fill: Vec<u8> = border.iter_mut().map(|b| {
+                    b.sort_unstable();
+                    b[b.len() / 2]
+                }).collect();
+                for y in y0..y0 + side {
+                    for x in x0..x0 + side {
+                        img[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&fill);
+                    }
+                }
+            }
+            img
+        })
+        .collect();
+    let ws = Workspace::of(robot, &goals, recipe.margin);
+    let cam_uv = |x: f64, y: f64| cam.project(&Vector3::new(x, y, ws.z)).pixel();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(recipe.seed ^ 0x9a0d);
+    let total = goals.len() * recipe.per_symbol;
+    let mut out = vec![Vec::with_capacity(recipe.per_symbol); goals.len()];
+    let paste = |img: &mut Vec<u8>, patch: &[u8], u: f64, v: f64| {
+        let (x0, y0) = patch_box(u, v, side, w, h);
+        for y in 0..side {
+            img[((y0 + y) * w + x0) * 3..((y0 + y) * w + x0 + side) * 3].copy_from_slice(&patch[y * side * 3..(y + 1) * side * 3]);
+        }
+    };
+    let mut done = 0;
+    for (s, goal) in goals.iter().enumerate() {
+        for _ in 0..recipe.per_symbol {
+            let mut img = backgrounds[rng.gen_range(0..backgrounds.len())].clone();
+            // Distractors first, then the symbol's own patch on top, away from them.
+            let mut placed: Vec<(f64, f64)> = Vec::new();
+            let clear = |placed: &[(f64, f64)], uv: (f64, f64)| {
+                uv.0 >= 0.0 && uv.1 >= 0.0 && uv.0 < w as f64 && uv.1 < h as f64 && placed.iter().all(|p| (p.0 - uv.0).abs() > side as f64 || (p.1 - uv.1).abs() > side as f64)
+            };
+            // The symbol's own position: a workspace goal, solved by IK for its label.
+            let (mut q, mut uv) = (goal.clone(), centres[s]);
+            for _ in 0..100 {
+                let (x, y) = (rng.gen_range(ws.lo[0]..ws.hi[0]), rng.gen_range(ws.lo[1]..ws.hi[1]));
+                if let Some(p) = cam_uv(x, y).map(|p| (p.0 + offsets[s].0, p.1 + offsets[s].1)).filter(|&p| clear(&placed, p)) {
+                    let cand = ws.goal_at(robot, x, y, goal);
+                    // Only reachable positions: the IK must put the tool where asked.
+                    if (robot.chain.tool_position(&cand) - Vector3::new(x, y, ws.z)).norm() > 1e-3 {
+                        continue;
+                    }
+                    q = cand;
+                    uv = project(robot, cam, &q).map_or(p, |g| (g.0 + offsets[s].0, g.1 + offsets[s].1));
+                    break;
+                }
+            }
+            placed.push(uv);
+            // Distractors: the other symbols' patches elsewhere (no label, so no IK).
+            for (o, patch) in patches.iter().enumerate() {
+                if o == s || !rng.gen_bool(0.8) {
+                    continue;
+                }
+                for _ in 0..50 {
+                    let (x, y) = (rng.gen_range(ws.lo[0]..ws.hi[0]), rng.gen_range(ws.lo[1]..ws.hi[1]));
+                    if let Some(p) = cam_uv(x, y).map(|p| (p.0 + offsets[o].0, p.1 + offsets[o].1)).filter(|&p| clear(&placed, p)) {
+                        paste(&mut img, patch, p.0, p.1);
+                        placed.push(p);
+                        break;
+                    }
+                }
+            }
+            paste(&mut img, &patches[s], uv.0, uv.1);
+            if let Some(dir) = std::env::var_os("FUNNEL_GROUNDING_DUMP") {
+                if out[s].len() < 3 {
+                    let path = std::path::Path::new(&dir).join(format!("train-s{s}-{}.png", out[s].len()));
+                    if let Ok(f) = std::fs::File::create(&path) {
+                        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), w as u32, h as u32);
+                        enc.set_color(png::ColorType::Rgb);
+                        enc.set_depth(png::BitDepth::Eight);
+                        if let Ok(mut wr) = enc.write_header() {
+                            let _ = wr.write_image_data(&img);
+                        }
+                    }
+                }
+            }
+            let frame = Frame { stamp_ns: 0, time: 0.0, width: w as u32, height: h as u32, rgb: img };
+            out[s].push((image_input(&frame), q));
+            done += 1;
+            if done % 64 == 0 || done == total {
+                progress(done, total);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Train every symbol's network and save them in `dir`; `progress` gets a line per epoch.
+pub fn ground(
+    demo: &Demo,
+    run: &RunRecord,
+    recipe: &Recipe,
+    training: &NetTraining,
+    dir: &Path,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<GroundingNet>> {
+    let data = training_images(demo, run, recipe, |d, t| progress(&format!("training images: {d}/{t}")))?;
+    let mut nets = Vec::new();
+    for (s, examples) in data.iter().enumerate() {
+        let net = net::train(examples, s, run.joints.clone(), &run.id, training, |e, n, loss| progress(&format!("symbol {s}: epoch {e}/{n}: loss {loss:.4}")))?;
+        net.save(dir)?;
+        nets.push(net);
+    }
+    std::fs::write(dir.join("grounding.json"), serde_json::to_string_pretty(&serde_json::json!({
+        "run_id": run.id, "log": run.spec.log, "symbols": nets.len(), "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
+    }))?)?;
+    Ok(nets)
+}
+
+/// Every symbol's network from a folder written by [`ground`].
+pub fn load_all(dir: &Path) -> Result<Vec<GroundingNet>> {
+    let text = std::fs::read_to_string(dir.join("grounding.json")).map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text)?;
+    let n = v["symbols"].as_u64().ok_or_else(|| anyhow::anyhow!("{}/grounding.json: no 'symbols'", dir.display()))? as usize;
+    (0..n).map(|s| GroundingNet::load(dir, s)).collect()
+}
+
+/// The 64x64 input of a rendered rgb8 image.
+pub fn input_of(rgb: Vec<u8>, w: u32, h: u32) -> Vec<f32> {
+    image_input(&Frame { stamp_ns: 0, time: 0.0, width: w, height: h, rgb })
+}
+
+/// Projection of a goal into the image, pixels.
+pub fn goal_pixel(robot: &RobotModel, cam: &crate::robot::CameraModel, q: &[f64]) -> Option<(f64, f64)> {
+    project(robot, cam, q)
+}
+
+pub const INPUT: usize = INPUT_SIZE;
+
+/// Five-number summary for a box plot: whiskers at the furthest points within 1.5 IQR.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BoxStats {
+    pub n: usize,
+    pub median: f64,
+    pub q1: f64,
+    pub q3: f64,
+    pub whisker_lo: f64,
+    pub whisker_hi: f64,
+    pub max: f64,
+}
+
+impl BoxStats {
+    pub fn of(values: &[f64]) -> Self {
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let q = |f: f64| -> f64 {
+            if v.is_empty() {
+                return f64::NAN;
+            }
+            let pos = f * (v.len() - 1) as f64;
+            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+        };
+        let (q1, q3) = (q(0.25), q(0.75));
+        let iqr = q3 - q1;
+        let whisker_lo = v.iter().copied().find(|&x| x >= q1 - 1.5 * iqr).unwrap_or(f64::NAN);
+        let whisker_hi = v.iter().rev().copied().find(|&x| x <= q3 + 1.5 * iqr).unwrap_or(f64::NAN);
+        BoxStats { n: v.len(), median: q(0.5), q1, q3, whisker_lo, whisker_hi, max: v.last().copied().unwrap_or(f64::NAN) }
+    }
+}
+
+/// A box plot as SVG (written directly: plotting crates need a font file for any text,
+/// and this needs none).
+pub fn box_plot_svg(title: &str, labels: &[String], stats: &[BoxStats], unit: &str) -> String {
+    let (w, h, left, bottom, top) = (120.0 + 110.0 * stats.len() as f64, 360.0, 70.0, 50.0, 40.0);
+    let ymax = stats.iter().map(|s| s.whisker_hi.max(s.q3)).fold(1.0f64, f64::max) * 1.15;
+    let y = |v: f64| top + (h - top - bottom) * (1.0 - v / ymax);
+    let mut s = format!(r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#);
+    s += &format!(r#"<rect width="{w}" height="{h}" fill="white"/><text x="{}" y="22" text-anchor="middle" font-size="14">{title}</text>"#, w / 2.0);
+    // Axis and ticks.
+    s += &format!(r#"<line x1="{left}" y1="{top}" x2="{left}" y2="{}" stroke="black"/>"#, h - bottom);
+    for i in 0..=5 {
+        let v = ymax * i as f64 / 5.0;
+        s += &format!(r##"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{v:.1}</text>"##, left, w - 20.0, left - 6.0, y(v) + 4.0, yy = y(v));
+    }
+    s += &format!(r#"<text x="18" y="{}" transform="rotate(-90 18 {})" text-anchor="middle">{unit}</text>"#, h / 2.0, h / 2.0);
+    for (i, (st, label)) in stats.iter().zip(labels).enumerate() {
+        let cx = left + 60.0 + 110.0 * i as f64;
+        s += &format!(r#"<line x1="{cx}" y1="{}" x2="{cx}" y2="{}" stroke="black"/>"#, y(st.whisker_lo), y(st.q1));
+        s += &format!(r#"<line x1="{cx}" y1="{}" x2="{cx}" y2="{}" stroke="black"/>"#, y(st.q3), y(st.whisker_hi));
+        for v in [st.whisker_lo, st.whisker_hi] {
+            s += &format!(r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black"/>"#, cx - 12.0, cx + 12.0, yy = y(v));
+        }
+        s += &format!(r##"<rect x="{}" y="{}" width="48" height="{}" fill="#9cf" stroke="black"/>"##, cx - 24.0, y(st.q3), (y(st.q1) - y(st.q3)).max(0.5));
+        s += &format!(r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black" stroke-width="2"/>"#, cx - 24.0, cx + 24.0, yy = y(st.median));
+        s += &format!(r#"<text x="{cx}" y="{}" text-anchor="middle">{label}</text>"#, h - bottom + 18.0);
+        s += &format!(r#"<text x="{cx}" y="{}" text-anchor="middle" fill="gray">n={}</text>"#, h - bottom + 34.0, st.n);
+    }
+    s + "</svg>\n"
+}
