@@ -106,6 +106,9 @@ struct GroundArgs {
     /// Rearranged test scenes for the projection-error measurement (0: none).
     #[arg(long, default_value_t = 400)]
     test_scenes: usize,
+    /// Measure the networks already in --out instead of training them.
+    #[arg(long)]
+    test_only: bool,
     #[command(flatten)]
     store: StoreArgs,
     #[command(flatten)]
@@ -1033,13 +1036,19 @@ fn ground(a: GroundArgs) -> Result<()> {
     let recipe = Recipe { per_symbol: a.per_symbol, seed: a.seed, ..Default::default() };
     let training = NetTraining { epochs: a.epochs, seed: a.seed, ..Default::default() };
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let nets = grounding::ground(&demo, &record, &recipe, &training, &a.out, |line| {
-        if tty || !line.starts_with("training images") {
-            eprintln!("{line}");
-        }
-    })?;
-    let train_s = t0.elapsed().as_secs_f64();
-    eprintln!("trained {} networks on {} images in {train_s:.1} s; wrote {}", nets.len(), nets.len() * a.per_symbol, a.out.display());
+    let nets = if a.test_only {
+        grounding::load_all(&a.out)?
+    } else {
+        grounding::ground(&demo, &record, &recipe, &training, &a.out, |line| {
+            if tty || !line.starts_with("training images") {
+                eprintln!("{line}");
+            }
+        })?
+    };
+    let train_s = if a.test_only { nets.iter().map(|n| n.meta.seconds).sum() } else { t0.elapsed().as_secs_f64() };
+    if !a.test_only {
+        eprintln!("trained {} networks on {} images in {train_s:.1} s; wrote {}", nets.len(), nets.len() * a.per_symbol, a.out.display());
+    }
     if a.test_scenes == 0 {
         return Ok(());
     }

@@ -118,6 +118,8 @@ fn a_run_can_be_paused_and_cancelled_from_another_thread() {
     assert_eq!(s.step(10), 0, "paused: no steps");
     control.pause(false);
     assert_eq!(s.step(10), 10);
+    // finish() waits while paused; a cancel from another thread ends it.
+    control.pause(true);
     let c = control.clone();
     let h = std::thread::spawn(move || {
         std::thread::sleep(std::time::Duration::from_millis(30));

@@ -3,7 +3,7 @@
 //! velocity. Trained on the CPU with candle. The prior itself (Algorithm 2) lives with
 //! the other priors in `inference` and reads only saliency values, never the network.
 
-mod net;
+pub(crate) mod net;
 mod saliency;
 
 pub use net::{train, Model, ModelMeta, TrainConfig, TrainReport, INPUT_SIZE};

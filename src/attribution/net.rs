@@ -90,24 +90,7 @@ impl Model {
     /// Fresh weights from Funnel's own seeded RNG (He-normal), so that training is
     /// repeatable whatever candle's generator does.
     fn initialise(&self, seed: u64) -> Result<()> {
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x1417);
-        let data = self.varmap.data().lock().unwrap();
-        let mut names: Vec<&String> = data.keys().collect();
-        names.sort();
-        for name in names {
-            let var = &data[name];
-            let dims = var.dims().to_vec();
-            let count: usize = dims.iter().product();
-            let values: Vec<f32> = if name.ends_with("bias") {
-                vec![0.0; count]
-            } else {
-                let fan_in: usize = dims[1..].iter().product();
-                let normal = Normal::new(0.0, (2.0 / fan_in.max(1) as f64).sqrt()).unwrap();
-                (0..count).map(|_| normal.sample(&mut rng) as f32).collect()
-            };
-            var.set(&Tensor::from_vec(values, dims, &self.device)?)?;
-        }
-        Ok(())
+        he_initialise(&self.varmap, &self.device, seed ^ 0x1417)
     }
 
     pub fn forward(&self, images: &Tensor, theta: &Tensor) -> Result<Tensor> {
@@ -155,6 +138,35 @@ impl Model {
     }
 }
 
+/// He-normal weights and zero biases from a seeded RNG, variables in name order.
+pub(crate) fn he_initialise(varmap: &VarMap, device: &Device, seed: u64) -> Result<()> {
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let data = varmap.data().lock().unwrap();
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    for name in names {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        let count: usize = dims.iter().product();
+        let values: Vec<f32> = if name.ends_with("bias") {
+            vec![0.0; count]
+        } else {
+            let fan_in: usize = dims[1..].iter().product();
+            let normal = Normal::new(0.0, (2.0 / fan_in.max(1) as f64).sqrt()).unwrap();
+            (0..count).map(|_| normal.sample(&mut rng) as f32).collect()
+        };
+        var.set(&Tensor::from_vec(values, dims, device)?)?;
+    }
+    Ok(())
+}
+
+/// Adam without weight decay over every variable, in name order.
+pub(crate) fn adam(varmap: &VarMap, learning_rate: f64) -> Result<candle_nn::AdamW> {
+    let mut vars: Vec<(String, Var)> = varmap.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(candle_nn::AdamW::new(vars.into_iter().map(|v| v.1).collect(), candle_nn::ParamsAdamW { lr: learning_rate, weight_decay: 0.0, ..Default::default() })?)
+}
+
 fn mean_sd(rows: &[&[f32]], d: usize) -> (Vec<f32>, Vec<f32>) {
     let n = rows.len().max(1) as f64;
     let mean: Vec<f64> = (0..d).map(|j| rows.iter().map(|r| r[j] as f64).sum::<f64>() / n).collect();
@@ -197,12 +209,7 @@ pub fn train(
     };
     let mut model = Model::build(meta)?;
     model.initialise(cfg.seed)?;
-    let mut vars: Vec<(String, Var)> = model.varmap.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
-    let mut opt = candle_nn::AdamW::new(
-        vars.into_iter().map(|v| v.1).collect(),
-        candle_nn::ParamsAdamW { lr: cfg.learning_rate, weight_decay: 0.0, ..Default::default() },
-    )?;
+    let mut opt = adam(&model.varmap, cfg.learning_rate)?;
     let s = INPUT_SIZE;
     let mut order: Vec<usize> = (0..pairs.len()).collect();
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed);

@@ -91,10 +91,12 @@ pub struct Outcome {
     pub seconds: f64,
 }
 
-/// A recording under construction.
+/// A recording under construction. Sensors are noisy as in the simulator's demos (seeded),
+/// so the log reads like a recorded one and the filter's noise scales are derived from it.
 struct Recorder {
     rec: Recording,
     t: usize,
+    rng: Xoshiro256PlusPlus,
 }
 
 impl Recorder {
@@ -112,12 +114,17 @@ impl Recorder {
                 message_order: (0..robot.dof()).collect(),
             },
             t: 0,
+            rng: Xoshiro256PlusPlus::seed_from_u64(0xe8ec),
         }
     }
     fn push(&mut self, q: &[f64], u: &[f64], segment: usize, object: usize, gain: f64) {
+        use rand_distr::{Distribution, Normal};
+        let (pn, vn) = (Normal::new(0.0, sim::POSITION_NOISE).unwrap(), Normal::new(0.0, sim::VELOCITY_NOISE).unwrap());
         self.rec.stamps_ns.push((self.t as f64 * 1e9 / RATE_HZ).round() as u64);
-        self.rec.positions.push(q.to_vec());
-        self.rec.velocities.push(u.to_vec());
+        let noisy_q: Vec<f64> = q.iter().map(|x| x + pn.sample(&mut self.rng)).collect();
+        let noisy_u: Vec<f64> = u.iter().map(|x| x + vn.sample(&mut self.rng)).collect();
+        self.rec.positions.push(noisy_q);
+        self.rec.velocities.push(noisy_u);
         self.rec.truth.push(TruthSample { sample: self.t, segment, object, gain });
         if self.t.is_multiple_of(IMAGE_EVERY) {
             self.rec.frames.push((self.t, q.to_vec()));
@@ -218,8 +225,10 @@ pub fn run_end_to_end(robot: &RobotModel, scene: &Scene, model: &crate::attribut
             u = out.iter().zip(&model.meta.velocity_sd).map(|(y, sd)| (y * sd) as f64).collect();
         }
         let near = near_object(robot, scene, &q);
-        rec.push(&q, &u, 0, near.unwrap_or(0), 0.0);
-        // A visit: near an object and nearly still.
+        // What happened, as ground truth: one segment per visit (an object reached and
+        // nearly still at), labelled by the object.
+        let segment = merged(at.iter().copied()).len();
+        rec.push(&q, &u, segment, at.last().copied().unwrap_or(scene.objects.len()), 0.0);
         let speed = u.iter().map(|v| v * v).sum::<f64>().sqrt();
         if let (Some(o), true) = (near, speed < 0.15) {
             at.push(o);

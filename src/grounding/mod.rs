@@ -10,7 +10,9 @@
 //! pasted at the projection of a joint state sampled from the workspace, and the other
 //! symbols' patches elsewhere as distractors. Workspace states are inverse-kinematics
 //! solutions for tool positions drawn uniformly over the goals' bounding box (widened by
-//! `margin`) at the goals' mean height, so every label is known exactly.
+//! `margin`) at the goals' mean height; the patch goes where the solution projects, so
+//! every label is known exactly (for points the arm cannot reach, the label is the IK's
+//! nearest answer, off the goal plane).
 //!
 //! Limits: a patch is cut from one frame, so lighting, scale and perspective do not
 //! change with position (fine for a fixed overhead camera and a flat table, not for
@@ -217,12 +219,11 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
             for _ in 0..100 {
                 let (x, y) = (rng.gen_range(ws.lo[0]..ws.hi[0]), rng.gen_range(ws.lo[1]..ws.hi[1]));
                 if let Some(p) = cam_uv(x, y).map(|p| (p.0 + offsets[s].0, p.1 + offsets[s].1)).filter(|&p| clear(&placed, p)) {
-                    let cand = ws.goal_at(robot, x, y, goal);
-                    // Only reachable positions: the IK must put the tool where asked.
-                    if (robot.chain.tool_position(&cand) - Vector3::new(x, y, ws.z)).norm() > 1e-3 {
-                        continue;
-                    }
-                    q = cand;
+                    // Where the IK cannot reach (x, y) its answer is the label, and the patch
+                    // goes to that answer's projection: image and label always agree.
+                    // (Drawing unreachable samples again was tried: 18.2 px median error
+                    // against 9.8, as it leaves the edges of the table unseen.)
+                    q = ws.goal_at(robot, x, y, goal);
                     uv = project(robot, cam, &q).map_or(p, |g| (g.0 + offsets[s].0, g.1 + offsets[s].1));
                     break;
                 }
@@ -325,14 +326,7 @@ impl BoxStats {
     pub fn of(values: &[f64]) -> Self {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
         v.sort_by(|a, b| a.total_cmp(b));
-        let q = |f: f64| -> f64 {
-            if v.is_empty() {
-                return f64::NAN;
-            }
-            let pos = f * (v.len() - 1) as f64;
-            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
-        };
+        let q = |f: f64| crate::pipeline::quantile(&v, f);
         let (q1, q3) = (q(0.25), q(0.75));
         let iqr = q3 - q1;
         let whisker_lo = v.iter().copied().find(|&x| x >= q1 - 1.5 * iqr).unwrap_or(f64::NAN);

@@ -4,11 +4,10 @@
 
 use crate::attribution::INPUT_SIZE;
 use anyhow::{bail, Context, Result};
-use candle_core::{DType, Device, Tensor, Var};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, Linear, Module, Optimizer, VarBuilder, VarMap};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -76,24 +75,7 @@ impl GroundingNet {
     }
 
     fn initialise(&self, seed: u64) -> Result<()> {
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x6a0d);
-        let data = self.varmap.data().lock().unwrap();
-        let mut names: Vec<&String> = data.keys().collect();
-        names.sort();
-        for name in names {
-            let var = &data[name];
-            let dims = var.dims().to_vec();
-            let count: usize = dims.iter().product();
-            let values: Vec<f32> = if name.ends_with("bias") {
-                vec![0.0; count]
-            } else {
-                let fan_in: usize = dims[1..].iter().product();
-                let normal = Normal::new(0.0, (2.0 / fan_in.max(1) as f64).sqrt()).unwrap();
-                (0..count).map(|_| normal.sample(&mut rng) as f32).collect()
-            };
-            var.set(&Tensor::from_vec(values, dims, &self.device)?)?;
-        }
-        Ok(())
+        crate::attribution::net::he_initialise(&self.varmap, &self.device, seed ^ 0x6a0d)
     }
 
     fn forward(&self, images: &Tensor) -> Result<Tensor> {
@@ -180,12 +162,7 @@ pub fn train(
     };
     let mut net = GroundingNet::build(meta)?;
     net.initialise(cfg.seed ^ symbol as u64)?;
-    let mut vars: Vec<(String, Var)> = net.varmap.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
-    let mut opt = candle_nn::AdamW::new(
-        vars.into_iter().map(|v| v.1).collect(),
-        candle_nn::ParamsAdamW { lr: cfg.learning_rate, weight_decay: 0.0, ..Default::default() },
-    )?;
+    let mut opt = crate::attribution::net::adam(&net.varmap, cfg.learning_rate)?;
     let s = INPUT_SIZE;
     let mut order: Vec<usize> = (0..examples.len()).collect();
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ (symbol as u64) << 8);

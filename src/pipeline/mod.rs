@@ -22,19 +22,22 @@ pub struct NeffStats {
     pub iqr: f64,
 }
 
+/// The `f` quantile of sorted values, interpolating linearly between closest ranks; NaN
+/// for none.
+pub fn quantile(sorted: &[f64], f: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = f * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
 impl NeffStats {
     pub fn of(reports: &[StepReport]) -> Self {
         let mut v: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
         v.sort_by(|a, b| a.total_cmp(b));
-        let q = |f: f64| -> f64 {
-            if v.is_empty() {
-                return f64::NAN;
-            }
-            // Linear interpolation between closest ranks.
-            let pos = f * (v.len() - 1) as f64;
-            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
-        };
+        let q = |f: f64| quantile(&v, f);
         NeffStats {
             mean: v.iter().sum::<f64>() / v.len().max(1) as f64,
             max: v.last().copied().unwrap_or(f64::NAN),
