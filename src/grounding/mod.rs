@@ -97,8 +97,11 @@ impl Workspace {
     }
 }
 
-/// Training examples for every symbol of a run: (64x64 input, goal) per image.
-pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<(Vec<f32>, Vec<f64>)>>> {
+/// One training image (the network's 64x64 input) and its goal.
+pub type Example = (Vec<f32>, Vec<f64>);
+
+/// Training examples for every symbol of a run, by symbol.
+pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<Example>>> {
     let cam = demo.camera.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no camera calibration, so goals cannot be projected into images", demo.source.display()))?;
     if demo.images.is_empty() {
         bail!("{}: no camera images to crop goal patches from", demo.source.display());

@@ -152,7 +152,7 @@ fn pair_key(r: &RunRecord, by: &[By]) -> String {
     // Executions of one program on one scene by two methods are different logs: pair
     // them by source run and scene instead.
     let exec = by.contains(&By::Method);
-    let mut k: Vec<String> = dims.into_iter().filter(|(d, _)| !by.contains(d) && !(exec && *d == By::Log)).map(|(_, v)| v).collect();
+    let mut k: Vec<String> = dims.into_iter().filter(|(d, _)| !by.contains(d) && (!exec || *d != By::Log)).map(|(_, v)| v).collect();
     if let (true, Some(e)) = (exec, &r.execution) {
         k.extend([e.source_run.clone(), format!("{:?}", e.scene_seed)]);
     }
