@@ -365,6 +365,16 @@ enum BaselineMethod {
         /// Boundary tolerance in samples when scoring against ground truth.
         #[arg(long, default_value_t = 5)]
         tolerance: usize,
+        /// Write ground truth, Funnel's segmentation and this baseline's on one time axis
+        /// (SVG).
+        #[arg(long, value_name = "FILE.svg")]
+        plot: Option<PathBuf>,
+        /// Funnel's segmentation from this stored run (default: a fresh run with the
+        /// default settings).
+        #[arg(long)]
+        run: Option<String>,
+        #[command(flatten)]
+        store: StoreArgs,
         #[command(flatten)]
         load: LoadArgs,
         #[arg(long)]
@@ -784,8 +794,8 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Run(a) => run_pipeline(a),
         Command::Eval(a) => evaluate(a),
         Command::Train(a) => train(a),
-        Command::Baseline { method: BaselineMethod::Lgs { log, form, max_k, tolerance, load, json } } => {
-            lgs(log, form, max_k, tolerance, load, json)
+        Command::Baseline { method: BaselineMethod::Lgs { log, form, max_k, tolerance, plot, run, store, load, json } } => {
+            lgs(log, form, max_k, tolerance, load, json, plot.map(|p| (p, run, store)))
         }
         Command::Saliency(a) => saliency(a),
         Command::Induce { input, format } => induce(&input, format),
@@ -1422,7 +1432,7 @@ fn export(a: ExportArgs) -> Result<()> {
     Ok(())
 }
 
-fn lgs(path: PathBuf, form: String, max_k: usize, tolerance: usize, load: LoadArgs, json: bool) -> Result<()> {
+fn lgs(path: PathBuf, form: String, max_k: usize, tolerance: usize, load: LoadArgs, json: bool, plot: Option<(PathBuf, Option<String>, StoreArgs)>) -> Result<()> {
     use funnel::baselines::lgs;
     let form: lgs::Form = form.parse().map_err(|e: String| anyhow::anyhow!("--form: {e}"))?;
     if max_k == 0 {
@@ -1440,6 +1450,31 @@ fn lgs(path: PathBuf, form: String, max_k: usize, tolerance: usize, load: LoadAr
         }
     }
     let score = demo.truth.as_ref().map(|t| funnel::eval::score(t, &trace, &fit.boundaries, tolerance));
+    if let Some((out, run, store)) = plot {
+        use funnel::baselines::timeline::{segments_of, timeline_svg, Row};
+        // Funnel's controllers: a stored run, or a fresh one with the defaults.
+        let (funnel_segments, k) = match run {
+            Some(r) => {
+                let st = store.store();
+                let rec = st.load(&st.resolve(&r)?)?;
+                (rec.trace.iter().map(|t| (t.start, t.symbol)).collect::<Vec<_>>(), rec.summary.k)
+            }
+            None => {
+                let cfg = funnel::inference::Config::default();
+                let res = funnel::pipeline::run_with(std::sync::Arc::new(demo.clone()), &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, tolerance, |_, _| {})?;
+                let starts = std::iter::once(0).chain(res.symbols.boundaries.iter().copied());
+                (starts.zip(res.symbols.trace.iter().copied()).collect(), res.symbols.clustering.k)
+            }
+        };
+        let mut rows = Vec::new();
+        if let Some(t) = &demo.truth {
+            rows.push(Row { name: "ground truth".into(), segments: segments_of(&t.iter().map(|s| s.object).collect::<Vec<_>>(), 0) });
+        }
+        rows.push(Row { name: format!("Funnel (K = {k})"), segments: funnel_segments });
+        rows.push(Row { name: format!("LGS {form:?} (K = {})", fit.k), segments: segments_of(&fit.labels, fit.first) });
+        std::fs::write(&out, timeline_svg(&format!("{}: segmentations", path.display()), &demo.times, &rows)).with_context(|| format!("cannot write {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
     if json {
         println!("{}", serde_json::to_string(&serde_json::json!({"fit": fit, "score": score}))?);
         return Ok(());

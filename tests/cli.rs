@@ -116,3 +116,20 @@ fn eval_prints_rows_and_breakdowns_and_json() {
     let out = funnel().args(["simulate", "inspection", "--goals", "12", "--out"]).arg(dir.path().join("x.mcap")).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--goals"));
 }
+
+#[test]
+fn baseline_segmentations_plot_on_one_time_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("demo.mcap");
+    let out = funnel().args(["simulate", "inspection", "--moves", "6", "--no-images", "--out"]).arg(&log).output().unwrap();
+    assert!(out.status.success());
+    let svg = dir.path().join("seg.svg");
+    let out = funnel().args(["baseline", "lgs", "--form", "velocity", "--plot"]).arg(&svg).arg(&log).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    for row in ["ground truth", "Funnel (K = ", "LGS Velocity (K = "] {
+        assert!(text.contains(row), "{row}");
+    }
+    // Ground truth has the simulator's 6 moves.
+    assert!(text.contains(">6 segments,"), "{text}");
+}

@@ -4,3 +4,4 @@
 //! segments (`symbols::segments`), since it shares their cost.
 
 pub mod lgs;
+pub mod timeline;
