@@ -179,3 +179,20 @@ fn a_terminal_image_protocol_carries_the_frame_where_one_is_offered() {
     let g = snap.projected[0];
     assert_eq!(img.get_pixel(g.u.round() as u32, g.v.round() as u32).0, [120, 255, 0]);
 }
+
+#[test]
+fn the_segment_strip_puts_funnel_and_the_baseline_on_the_plot_axis() {
+    let demo = fixture();
+    let theme = Theme::new(ColorMode::Indexed256);
+    let mut st = state_at(&demo, demo.len());
+    st.strip = true;
+    let fit = funnel::baselines::lgs::fit(&demo, funnel::baselines::lgs::Form::Velocity, 8).unwrap();
+    st.baseline = Some((format!("LGS K={}", fit.k), funnel::baselines::timeline::segments_of(&fit.labels, fit.first)));
+    let (lines, buf) = screen(&st, &theme, 200, 60);
+    let funnel_row = lines.iter().position(|l| l.contains(" Funnel ")).expect("Funnel row");
+    assert!(lines[funnel_row + 1].contains(&format!(" LGS K={} ", fit.k)));
+    // Both rows are filled across the plot, in as many colours as labels in view.
+    let colours = |y: usize| buf.content()[y * 200..(y + 1) * 200].iter().filter(|c| c.symbol() == "█").map(|c| c.fg).collect::<std::collections::HashSet<_>>().len();
+    assert_eq!(colours(funnel_row), 5);
+    assert!(colours(funnel_row + 1) >= 2);
+}

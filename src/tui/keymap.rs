@@ -26,6 +26,7 @@ pub enum Action {
     ExportTrace,
     ExportProgram,
     ToggleMouse,
+    ToggleBaseline,
 }
 
 impl Action {
@@ -56,6 +57,7 @@ impl Action {
             Action::ExportTrace => "export the trace (CSV)",
             Action::ExportProgram => "export the program (Python)",
             Action::ToggleMouse => "mouse on/off (off lets the terminal select text)",
+            Action::ToggleBaseline => "segment strip: Funnel against the linear-Gaussian baseline",
         }
     }
 }
@@ -112,6 +114,7 @@ pub const BINDINGS: &[Binding] = &[
     k('e', Action::ExportTrace),
     k('E', Action::ExportProgram),
     k('m', Action::ToggleMouse),
+    k('v', Action::ToggleBaseline),
 ];
 
 /// The action of a key press, if any.

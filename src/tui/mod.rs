@@ -173,6 +173,13 @@ impl App {
                 self.state.message = Some(m);
                 true
             }
+            Msg::Baseline(r) => {
+                match r {
+                    Ok(b) => self.state.baseline = Some(b),
+                    Err(e) => self.state.message = Some(format!("baseline: {e}")),
+                }
+                true
+            }
             Msg::Compare(rows, problems) => {
                 self.state.compare.rows = rows;
                 self.state.compare.problems = problems;
@@ -301,6 +308,19 @@ impl App {
                 }
             }
             Action::Compare => self.open_compare(),
+            Action::ToggleBaseline => {
+                self.state.strip = !self.state.strip;
+                if self.state.strip && self.state.baseline.is_none() {
+                    self.state.message = Some("fitting the linear-Gaussian baseline (velocity form, K by BIC)...".into());
+                    let (tx, demo) = (self.tx.clone(), self.demo.clone());
+                    std::thread::spawn(move || {
+                        let r = crate::baselines::lgs::fit(&demo, crate::baselines::lgs::Form::Velocity, 20)
+                            .map(|f| (format!("LGS K={}", f.k), crate::baselines::timeline::segments_of(&f.labels, f.first)))
+                            .map_err(|e| format!("{e:#}"));
+                        let _ = tx.send(Msg::Baseline(r));
+                    });
+                }
+            }
             Action::ToggleMouse => {
                 self.state.mouse = !self.state.mouse;
                 self.state.message = Some(format!("mouse {}", if self.state.mouse { "on" } else { "off: the terminal selects text" }));

@@ -126,6 +126,10 @@ pub struct State {
     pub mouse: bool,
     pub compare: CompareView,
     pub store: std::path::PathBuf,
+    /// The segment strip: shown, and the baseline's segmentation once computed
+    /// (name, (first sample, label) per segment).
+    pub strip: bool,
+    pub baseline: Option<(String, Vec<(usize, usize)>)>,
     /// A terminal image protocol for camera frames, when the terminal offers one.
     pub graphics: Option<super::graphics::Graphics>,
 }
@@ -147,6 +151,8 @@ impl State {
             mouse,
             compare: CompareView::default(),
             store,
+            strip: false,
+            baseline: None,
             graphics: None,
         }
     }

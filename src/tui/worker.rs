@@ -32,6 +32,8 @@ pub enum Msg {
     Failed(usize, u64, String),
     Info(String),
     Compare(Vec<super::state::CompareRow>, Vec<String>),
+    /// The baseline's segmentation for the strip: (name, segments) or an error.
+    Baseline(Result<(String, Vec<(usize, usize)>), String>),
 }
 
 pub struct Worker {

@@ -8,6 +8,7 @@ pub mod joints;
 pub mod neff;
 pub mod program;
 pub mod status;
+pub mod strip;
 
 use super::state::{Mode, State};
 use super::theme::Theme;
@@ -67,7 +68,16 @@ fn main_view(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         .direction(Direction::Vertical)
         .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
         .split(top[0]);
-    neff::render(f, plots[0], st, theme);
+    if st.strip {
+        // Two rows under the N_eff plot, inside its frame's width.
+        let r = plots[0];
+        // Columns line up with the N_eff plot's inside.
+        let strip = Rect { x: r.x + 1, y: r.y + r.height.saturating_sub(2), width: r.width.saturating_sub(2), height: 2 };
+        neff::render(f, Rect { height: r.height.saturating_sub(2), ..r }, st, theme);
+        strip::render(f, strip, st, theme);
+    } else {
+        neff::render(f, plots[0], st, theme);
+    }
     joints::render(f, plots[1], st, theme);
     camera::render(f, top[1], st, theme);
     let bottom = Layout::default()
