@@ -1044,7 +1044,7 @@ fn ground(a: GroundArgs) -> Result<()> {
     let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
     let t0 = std::time::Instant::now();
     let recipe = Recipe { per_symbol: a.per_symbol, seed: a.seed, ..Default::default() };
-    let training = NetTraining { epochs: a.epochs, seed: a.seed, ..Default::default() };
+    let training = NetTraining { epochs: a.epochs, seed: a.seed, ..grounding::training_defaults() };
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let nets = if a.test_only {
         grounding::load_all(&a.out)?

@@ -51,7 +51,7 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
     assert_eq!(again[2][5], data[2][5]);
     // Train briefly, save, load: the same predictions.
     let dir = tempfile::tempdir().unwrap();
-    let nets = grounding::ground(&demo, &run, &Recipe { per_symbol: 16, ..Default::default() }, &NetTraining { epochs: 1, ..Default::default() }, dir.path(), |_| {}).unwrap();
+    let nets = grounding::ground(&demo, &run, &Recipe { per_symbol: 16, ..Default::default() }, &NetTraining { epochs: 1, ..grounding::training_defaults() }, dir.path(), |_| {}).unwrap();
     let loaded = grounding::load_all(dir.path()).unwrap();
     assert_eq!(loaded.len(), 5);
     let img = &data[0][0].0;

@@ -32,7 +32,7 @@ use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::path::Path;
 
-pub use net::{GroundingNet, NetTraining};
+pub use net::{training_defaults, GroundingNet, NetTraining};
 
 /// How training images are made.
 #[derive(Debug, Clone)]
