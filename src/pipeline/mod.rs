@@ -39,7 +39,8 @@ impl NeffStats {
         v.sort_by(|a, b| a.total_cmp(b));
         let q = |f: f64| quantile(&v, f);
         NeffStats {
-            mean: v.iter().sum::<f64>() / v.len().max(1) as f64,
+            // No steps (change-point segmentation): no N_eff, not a mean of zero.
+            mean: if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 },
             max: v.last().copied().unwrap_or(f64::NAN),
             min: v.first().copied().unwrap_or(f64::NAN),
             iqr: q(0.75) - q(0.25),

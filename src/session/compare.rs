@@ -17,6 +17,8 @@ pub enum By {
     Particles,
     /// How an executed program was driven (grounded, end-to-end), for `funnel execute` runs.
     Method,
+    /// Where switches came from: the filter or change-point detection.
+    Segmenter,
 }
 
 impl std::str::FromStr for By {
@@ -28,7 +30,8 @@ impl std::str::FromStr for By {
             "log" => Ok(By::Log),
             "N" | "n" | "particles" => Ok(By::Particles),
             "method" => Ok(By::Method),
-            other => Err(format!("'{other}' is not a grouping (prior, seed, log, N, method)")),
+            "segmenter" => Ok(By::Segmenter),
+            other => Err(format!("'{other}' is not a grouping (prior, seed, log, N, method, segmenter)")),
         }
     }
 }
@@ -41,6 +44,7 @@ impl By {
             By::Log => "log",
             By::Particles => "N",
             By::Method => "method",
+            By::Segmenter => "segmenter",
         }
     }
     fn value(self, r: &RunRecord) -> String {
@@ -50,6 +54,7 @@ impl By {
             By::Log => r.spec.log.clone(),
             By::Particles => r.spec.particles.to_string(),
             By::Method => r.execution.as_ref().map_or("-".into(), |e| e.method.clone()),
+            By::Segmenter => r.spec.segmenter.clone(),
         }
     }
 }
@@ -157,14 +162,21 @@ fn pair_key(r: &RunRecord, by: &[By]) -> String {
         k.extend([e.source_run.clone(), format!("{:?}", e.scene_seed)]);
     }
     // The config repeats N: compare the rest of it.
+    // The config repeats N and the segmenter: compare the rest of it.
     let config = match s.config_toml.parse::<toml::Table>() {
         Ok(mut t) => {
             t.remove("particles");
+            if let Some(toml::Value::Table(seg)) = t.get_mut("segments") {
+                seg.remove("segmenter");
+            }
             t.to_string()
         }
         Err(_) => s.config_toml.clone(),
     };
-    k.extend([s.method.clone(), s.segmenter.clone(), s.tolerance.to_string(), config]);
+    if !by.contains(&By::Segmenter) {
+        k.push(s.segmenter.clone());
+    }
+    k.extend([s.method.clone(), s.tolerance.to_string(), config]);
     k.join("\u{1f}")
 }
 
