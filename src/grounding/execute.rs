@@ -36,7 +36,7 @@ pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
     }
     let home = scene.home.clone();
     for (o, p) in scene.objects.iter_mut().zip(&xy) {
-        let hover = o.goal_height(robot);
+        let hover = o.goal_height();
         o.position[0] = p[0];
         o.position[1] = p[1];
         o.goal = sim::position_ik(robot, &Vector3::new(p[0], p[1], hover), &home);
@@ -102,17 +102,7 @@ struct Recorder {
 impl Recorder {
     fn new(robot: &RobotModel) -> Self {
         Recorder {
-            rec: Recording {
-                joint_names: robot.joint_names(),
-                stamps_ns: vec![],
-                positions: vec![],
-                velocities: vec![],
-                truth: vec![],
-                frames: vec![],
-                visits: vec![],
-                extra_joints: vec![],
-                message_order: (0..robot.dof()).collect(),
-            },
+            rec: Recording::empty(robot.joint_names(), vec![], vec![], (0..robot.dof()).collect()),
             t: 0,
             rng: Xoshiro256PlusPlus::seed_from_u64(0xe8ec),
         }

@@ -22,7 +22,7 @@
 pub mod execute;
 pub mod net;
 
-use crate::attribution::{image_input, INPUT_SIZE};
+use crate::attribution::image_input;
 use crate::log::{Demo, Frame};
 use crate::pipeline::record::RunRecord;
 use crate::robot::RobotModel;
@@ -311,7 +311,6 @@ pub fn goal_pixel(robot: &RobotModel, cam: &crate::robot::CameraModel, q: &[f64]
     project(robot, cam, q)
 }
 
-pub const INPUT: usize = INPUT_SIZE;
 
 /// Five-number summary for a box plot: whiskers at the furthest points within 1.5 IQR.
 #[derive(Debug, Clone, serde::Serialize)]

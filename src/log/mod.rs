@@ -218,11 +218,20 @@ impl Demo {
         let n = n.min(self.len());
         let d = self.dof();
         Demo {
+            source: self.source.clone(),
+            robot: self.robot.clone(),
+            joint_names: self.joint_names.clone(),
             times: self.times[..n].to_vec(),
+            start_ns: self.start_ns,
             positions: self.positions[..n * d].to_vec(),
             velocities: self.velocities[..n * d].to_vec(),
+            velocity_source: self.velocity_source,
+            images: self.images.clone(),
+            camera: self.camera.clone(),
             truth: self.truth.as_ref().map(|t| t.iter().filter(|s| s.sample < n).cloned().collect()),
-            ..self.clone()
+            scene: self.scene.clone(),
+            notes: self.notes.clone(),
+            topics: self.topics.clone(),
         }
     }
 

@@ -15,7 +15,7 @@
 
 use super::{fit_warnings, NeffStats, PriorSpec, Prepared, RunResult, Timings};
 use crate::eval::{self, Score};
-use crate::inference::{Config, Controller, Filter, Particles, Segmenter, StepReport, SymbolMethod};
+use crate::inference::{Config, Filter, Particles, Segmenter, StepReport, SymbolMethod};
 use crate::log::{Demo, Frame};
 use crate::program::{self, ListingLine, Program};
 use crate::symbols::{self, Symbols};
@@ -209,9 +209,6 @@ impl Stepper {
     }
     pub fn inputs(&self) -> &RunInputs {
         &self.inputs
-    }
-    pub fn prepared(&self) -> &Prepared {
-        &self.prepared
     }
     /// Steps run so far.
     pub fn t(&self) -> usize {
@@ -411,41 +408,27 @@ impl Stepper {
     }
 
     /// Run to the end (waiting while paused) and read the result, as a batch run would.
-    pub fn finish(mut self) -> Result<RunResult> {
+    pub fn finish(self) -> Result<RunResult> {
+        self.finish_with_progress(|_, _| {})
+    }
+
+    /// [`Stepper::finish`] with `progress(done, total)` every 250 steps (no symbols so
+    /// far: the result is read once at the end).
+    pub fn finish_with_progress(mut self, mut progress: impl FnMut(usize, usize)) -> Result<RunResult> {
         if !self.skips_filter() {
             let t0 = Instant::now();
-            loop {
+            let total = self.len();
+            while !self.filter.is_done() {
                 if self.control.is_cancelled() {
-                    bail!("the run was cancelled at step {} of {}", self.filter.t(), self.len());
+                    bail!("the run was cancelled at step {} of {}", self.filter.t(), total);
                 }
                 if self.control.is_paused() {
                     std::thread::sleep(std::time::Duration::from_millis(5));
                     continue;
                 }
-                if self.filter.step().is_none() {
-                    break;
-                }
+                while self.filter.step().is_some() && !self.filter.t().is_multiple_of(250) {}
+                progress(self.filter.t(), total);
             }
-            self.filter_s += t0.elapsed().as_secs_f64();
-        }
-        self.into_result()
-    }
-
-    /// Run to the end with `progress(done, total)` now and then (no symbols so far: the
-    /// result is read once at the end).
-    pub fn finish_with_progress(mut self, mut progress: impl FnMut(usize, usize)) -> Result<RunResult> {
-        if !self.skips_filter() {
-            let t0 = Instant::now();
-            let total = self.len();
-            while self.filter.step().is_some() {
-                if self.filter.t().is_multiple_of(250) {
-                    if self.control.is_cancelled() {
-                        bail!("the run was cancelled at step {} of {}", self.filter.t(), total);
-                    }
-                    progress(self.filter.t(), total);
-                }
-            }
-            progress(total, total);
             self.filter_s += t0.elapsed().as_secs_f64();
         }
         self.into_result()
@@ -492,10 +475,4 @@ impl Stepper {
             reports,
         })
     }
-}
-
-/// The MAP controller at a step of a snapshot.
-pub fn map_at(s: &Snapshot, step: usize) -> Option<Controller> {
-    let d = s.dof();
-    (step < s.n_eff.len()).then(|| Controller { goal: s.map_goal[step * d..(step + 1) * d].to_vec(), gain: s.map_gain[step] })
 }

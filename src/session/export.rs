@@ -62,11 +62,7 @@ pub const CONTROLLER_TOPIC: &str = "/funnel/map_controller";
 pub const SYMBOL_TOPIC: &str = "/funnel/symbol";
 
 fn csv_line(fields: impl IntoIterator<Item = String>) -> String {
-    let mut s = fields
-        .into_iter()
-        .map(|f| if f.contains([',', '"', '\n']) { format!("\"{}\"", f.replace('"', "\"\"")) } else { f })
-        .collect::<Vec<_>>()
-        .join(",");
+    let mut s = fields.into_iter().map(|f| super::compare::csv_field(&f)).collect::<Vec<_>>().join(",");
     s.push('\n');
     s
 }

@@ -149,7 +149,7 @@ pub struct SceneObject {
 
 impl SceneObject {
     /// Height of the tool frame at this object's goal: just above it.
-    pub fn goal_height(&self, _robot: &RobotModel) -> f64 {
+    pub fn goal_height(&self) -> f64 {
         self.position[2] + self.size / 2.0 + HOVER
     }
 }
@@ -186,6 +186,11 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// A recording with no samples yet.
+    pub fn empty(joint_names: Vec<String>, visits: Vec<usize>, extra_joints: Vec<(String, f64)>, message_order: Vec<usize>) -> Self {
+        Recording { joint_names, stamps_ns: vec![], positions: vec![], velocities: vec![], truth: vec![], frames: vec![], visits, extra_joints, message_order }
+    }
+
     /// The camera image of frame `i`.
     pub fn render_frame(&self, robot: &RobotModel, scene: &Scene, i: usize) -> Vec<u8> {
         let mut px = render_scene(robot, scene, &self.frames[i].1);
@@ -439,17 +444,7 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
     }
 
     let mut q = scene.home.clone();
-    let mut rec = Recording {
-        joint_names: robot.joint_names(),
-        stamps_ns: vec![],
-        positions: vec![],
-        velocities: vec![],
-        truth: vec![],
-        frames: vec![],
-        visits: visits.clone(),
-        extra_joints,
-        message_order,
-    };
+    let mut rec = Recording::empty(robot.joint_names(), visits.clone(), extra_joints, message_order);
     let mut sample = 0usize;
     for (segment, &object) in visits.iter().enumerate() {
         let goal = &scene.objects[object].goal;

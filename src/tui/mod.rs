@@ -233,11 +233,9 @@ impl App {
         let action = keymap::action_of(&k);
         self.state.message = None;
         match self.state.mode {
+            // Any key closes the help.
             Mode::Help => {
                 self.state.mode = Mode::Main;
-                if action == Some(Action::Quit) {
-                    return true;
-                }
                 return true;
             }
             Mode::Compare => return self.compare_key(k.code, action),
