@@ -559,8 +559,13 @@ enum SimTask {
     /// A PR2 visiting objects on a table: by default the paper's running example (four
     /// blocks and a duck, reversing at the duck); `--shape` and `--goals` give others.
     Inspection(InspectionArgs),
+    /// The paper's tower task: the PR2 moves blocks from one tower to another with its
+    /// gripper (above block, lower, close, lift, above goal, lower, open, raise); the
+    /// gripper joint is in the log, and each stage of each block move is a controller.
+    Tower(TowerArgs),
     /// Write an evaluation suite: demos whose settings are drawn over the ranges real
-    /// demonstrations vary in (rate, noise, gains, early switches, shapes, joints).
+    /// demonstrations vary in (rate, noise, gains, early switches, shapes, joints), then
+    /// tower-task demos drawn the same way.
     Suite(SuiteArgs),
 }
 
@@ -572,30 +577,22 @@ struct SuiteArgs {
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
-    /// Number of demos.
+    /// Number of demos of the inspection task's shapes.
     #[arg(long, default_value_t = 42)]
     count: usize,
+    /// Number of tower-task demos, written after them.
+    #[arg(long, default_value_t = sim::suite::TOWERS)]
+    towers: usize,
 }
 
+/// Settings every simulated task shares.
 #[derive(Args)]
-struct InspectionArgs {
+struct SimArgs {
     /// Output MCAP file.
     #[arg(long)]
     out: PathBuf,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Program the demonstrator follows: inspection, loop, patrol, sequence, nested, random.
-    #[arg(long, default_value = "inspection")]
-    shape: String,
-    /// Distinct goals (objects) for shapes other than inspection, 2 to 10.
-    #[arg(long, default_value_t = 5)]
-    goals: usize,
-    /// Least distance between generated objects, metres.
-    #[arg(long, default_value_t = 0.12)]
-    goal_separation: f64,
-    /// Jitter object positions by up to this many metres (training scenes).
-    #[arg(long, default_value_t = 0.0)]
-    randomize_objects: f64,
     /// Multiply measurement and actuation noise.
     #[arg(long, default_value_t = 1.0)]
     noise_scale: f64,
@@ -614,9 +611,6 @@ struct InspectionArgs {
     /// Joint sample rate, Hz.
     #[arg(long, default_value_t = 100.0)]
     rate: f64,
-    /// Number of moves the demonstrator makes (default: the shape's own length).
-    #[arg(long)]
-    moves: Option<usize>,
     /// One image every this many joint samples.
     #[arg(long, default_value_t = 3)]
     image_every: usize,
@@ -635,21 +629,53 @@ struct InspectionArgs {
     /// Camera sensor noise, standard deviation in 8-bit levels.
     #[arg(long, default_value_t = 0.0)]
     image_noise: f64,
+    /// Also write the image at joint sample N as a PNG, to check the scene by eye.
+    #[arg(long, value_names = ["FILE", "N"], num_args = 2)]
+    preview: Option<Vec<String>>,
+}
+
+#[derive(Args)]
+struct InspectionArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Program the demonstrator follows: inspection, loop, patrol, sequence, nested, random.
+    #[arg(long, default_value = "inspection")]
+    shape: String,
+    /// Distinct goals (objects) for shapes other than inspection, 2 to 10.
+    #[arg(long, default_value_t = 5)]
+    goals: usize,
+    /// Least distance between generated objects, metres.
+    #[arg(long, default_value_t = 0.12)]
+    goal_separation: f64,
+    /// Jitter object positions by up to this many metres (training scenes).
+    #[arg(long, default_value_t = 0.0)]
+    randomize_objects: f64,
+    /// Number of moves the demonstrator makes (default: the shape's own length).
+    #[arg(long)]
+    moves: Option<usize>,
     /// List this many extra joints that never move (as a full robot's joint_states does).
     #[arg(long, default_value_t = 0)]
     extra_joints: usize,
     /// List the joints in a shuffled order.
     #[arg(long)]
     shuffle_joints: bool,
-    /// Also write the image at joint sample N as a PNG, to check the scene by eye.
-    #[arg(long, value_names = ["FILE", "N"], num_args = 2)]
-    preview: Option<Vec<String>>,
 }
 
-impl InspectionArgs {
-    /// The simulator's options, checked.
+#[derive(Args)]
+struct TowerArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Blocks on the first tower, 2 to 6 (the paper's demo moved four).
+    #[arg(long, default_value_t = 4)]
+    blocks: usize,
+    /// Jitter both towers' positions by up to this many metres.
+    #[arg(long, default_value_t = 0.0)]
+    randomize_towers: f64,
+}
+
+impl SimArgs {
+    /// The settings shared by every task, checked; task settings are filled in after.
     fn options(&self) -> Result<sim::InspectionOptions> {
-        let shape: sim::Shape = self.shape.parse().map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
         let positive = |name: &str, v: f64| -> Result<()> {
             if !(v.is_finite() && v > 0.0) {
                 anyhow::bail!("{name} must be a positive number, got {v}");
@@ -658,18 +684,14 @@ impl InspectionArgs {
         };
         positive("--gain-scale", self.gain_scale)?;
         positive("--rate", self.rate)?;
-        positive("--goal-separation", self.goal_separation)?;
         if !(self.image_noise >= 0.0 && self.image_noise.is_finite()) {
             anyhow::bail!("--image-noise must be >= 0, got {}", self.image_noise);
         }
-        if !(self.noise_scale >= 0.0 && self.velocity_noise >= 0.0 && self.randomize_objects >= 0.0 && self.gain_spread >= 0.0) {
-            anyhow::bail!("--noise-scale, --velocity-noise, --randomize-objects and --gain-spread must be >= 0");
+        if !(self.noise_scale >= 0.0 && self.velocity_noise >= 0.0 && self.gain_spread >= 0.0) {
+            anyhow::bail!("--noise-scale, --velocity-noise and --gain-spread must be >= 0");
         }
         if !(self.switch_at > 0.0 && self.switch_at <= 1.0) {
             anyhow::bail!("--switch-at must be in (0, 1], got {}", self.switch_at);
-        }
-        if !(2..=10).contains(&self.goals) {
-            anyhow::bail!("--goals must be 2 to 10, got {}", self.goals);
         }
         if self.image_every == 0 {
             anyhow::bail!("--image-every must be at least 1");
@@ -687,7 +709,6 @@ impl InspectionArgs {
         };
         Ok(sim::InspectionOptions {
             seed: self.seed,
-            randomize_objects: self.randomize_objects,
             noise_scale: self.noise_scale,
             velocity_noise_scale: self.velocity_noise,
             gain_scale: self.gain_scale,
@@ -697,16 +718,49 @@ impl InspectionArgs {
             images: !self.no_images,
             image_width: w,
             image_height: h,
+            switch_at: self.switch_at,
+            image_noise: self.image_noise,
+            velocities: !self.no_velocities,
+            ..Default::default()
+        })
+    }
+}
+
+impl InspectionArgs {
+    /// The simulator's options, checked.
+    fn options(&self) -> Result<sim::InspectionOptions> {
+        let shape: sim::Shape = self.shape.parse().map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
+        if !(self.goal_separation.is_finite() && self.goal_separation > 0.0) {
+            anyhow::bail!("--goal-separation must be a positive number, got {}", self.goal_separation);
+        }
+        if !(self.randomize_objects >= 0.0) {
+            anyhow::bail!("--randomize-objects must be >= 0, got {}", self.randomize_objects);
+        }
+        if !(2..=10).contains(&self.goals) {
+            anyhow::bail!("--goals must be 2 to 10, got {}", self.goals);
+        }
+        Ok(sim::InspectionOptions {
+            randomize_objects: self.randomize_objects,
             moves: self.moves.unwrap_or(if shape == sim::Shape::Inspection { sim::MOVES } else { 0 }),
             shape,
             goals: self.goals,
             goal_separation: self.goal_separation,
-            switch_at: self.switch_at,
             extra_joints: self.extra_joints,
             shuffle_joints: self.shuffle_joints,
-            image_noise: self.image_noise,
-            velocities: !self.no_velocities,
+            ..self.sim.options()?
         })
+    }
+}
+
+impl TowerArgs {
+    fn options(&self) -> Result<sim::InspectionOptions> {
+        if !(2..=6).contains(&self.blocks) {
+            anyhow::bail!("--blocks must be 2 to 6, got {}", self.blocks);
+        }
+        if !(self.randomize_towers >= 0.0 && self.randomize_towers <= 0.1) {
+            anyhow::bail!("--randomize-towers must be 0 to 0.1 metres, got {}", self.randomize_towers);
+        }
+        Ok(sim::InspectionOptions { shape: sim::Shape::Tower, goals: self.blocks, randomize_objects: self.randomize_towers, moves: 0, ..self.sim.options()? })
     }
 }
 
@@ -788,7 +842,8 @@ fn dispatch(cli: Cli) -> Result<()> {
     };
     match command {
         Command::Tui(a) => tui(a),
-        Command::Simulate { task: SimTask::Inspection(a) } => simulate(a),
+        Command::Simulate { task: SimTask::Inspection(a) } => simulate(a.options()?, &a.sim),
+        Command::Simulate { task: SimTask::Tower(a) } => simulate(a.options()?, &a.sim),
         Command::Simulate { task: SimTask::Suite(a) } => simulate_suite(a),
         Command::Info { log, load, json } => info(log, load, json),
         Command::Run(a) => run_pipeline(a),
@@ -812,8 +867,7 @@ fn dispatch(cli: Cli) -> Result<()> {
     }
 }
 
-fn simulate(a: InspectionArgs) -> Result<()> {
-    let opts = a.options()?;
+fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> {
     let robot = RobotModel::bundled_pr2_arm();
     eprintln!("simulating {} (seed {})...", opts.shape.name(), opts.seed);
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
@@ -840,8 +894,9 @@ fn simulate_suite(a: SuiteArgs) -> Result<()> {
     let split: sim::suite::Split = a.split.parse().map_err(|e: String| anyhow::anyhow!("--split: {e}"))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let robot = RobotModel::bundled_pr2_arm();
-    for i in 0..a.count {
-        let opts = sim::suite::draw(split, i);
+    let total = a.count + a.towers;
+    for i in 0..total {
+        let opts = if i < a.count { sim::suite::draw(split, i) } else { sim::suite::draw_tower(split, i - a.count) };
         let path = a.out.join(sim::suite::file_name(i, &opts));
         let (scene, rec) = sim::simulate_inspection(&robot, &opts);
         // Written under a temporary name and renamed, so an interrupted run leaves no
@@ -849,9 +904,9 @@ fn simulate_suite(a: SuiteArgs) -> Result<()> {
         let tmp = path.with_extension("mcap.part");
         sim::write_mcap(&tmp, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts))?;
         std::fs::rename(&tmp, &path).with_context(|| format!("cannot rename {}", tmp.display()))?;
-        eprintln!("[{}/{}] {}: {} samples, {} moves", i + 1, a.count, path.display(), rec.positions.len(), rec.visits.len());
+        eprintln!("[{}/{}] {}: {} samples, {} moves", i + 1, total, path.display(), rec.positions.len(), rec.visits.len());
     }
-    println!("wrote {} {} demos to {}", a.count, split.name(), a.out.display());
+    println!("wrote {} {} demos ({} tower) to {}", total, split.name(), a.towers, a.out.display());
     Ok(())
 }
 
@@ -890,6 +945,9 @@ fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
     if !info.joints_found.is_empty() {
         writeln!(out, "\njoints found ({}): {}", info.joints_found.len(), info.joints_found.join(", ")).unwrap();
         writeln!(out, "modelled ({}): {}", info.modelled_joints.len(), info.modelled_joints.join(", ")).unwrap();
+        if !info.end_joints.is_empty() {
+            writeln!(out, "end joints (modelled when they move): {}", info.end_joints.join(", ")).unwrap();
+        }
     }
     match &info.demonstration_problem {
         None => writeln!(out, "\ndemonstration: loadable").unwrap(),
@@ -933,11 +991,33 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
         println!("{}", serde_json::to_string(&record)?);
     } else {
         print_record(&record);
+        let starts: Vec<usize> = record.trace.iter().map(|t| t.start).collect();
+        if let Some(rep) = funnel::eval::stages::stage_report(&demo, &starts, &record.symbols()) {
+            print_stage_report(&rep);
+        }
     }
     if let Some(dir) = saved {
         eprintln!("saved run {} to {}", record.id, dir.display());
     }
     Ok(())
+}
+
+/// How the found controllers cover the task's named stages (the tower task's rubric).
+fn print_stage_report(rep: &funnel::eval::stages::StageReport) {
+    let per_move: Vec<usize> = rep.moves.iter().map(|m| m.controllers.len()).collect();
+    println!(
+        "\nstages: {} named stages, {} controllers found over {} block moves ({} per move), {} unique symbols{}",
+        rep.stage_names.len(),
+        rep.found.len(),
+        rep.moves.len(),
+        per_move.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" "),
+        rep.unique_symbols,
+        if rep.splits > 0 { format!(", {} controllers inside a stage (splits)", rep.splits) } else { String::new() }
+    );
+    println!("how the stages combine (each | is one controller):");
+    for (pattern, count) in &rep.patterns {
+        println!("  {count} move(s): {pattern}");
+    }
 }
 
 /// A run as text: what was derived, found and scored.
@@ -1619,7 +1699,7 @@ fn evaluate(a: EvalArgs) -> Result<()> {
             format!("{}/{}", r.k_found, r.k_true),
             r.edit_distance,
             if r.exact { "yes" } else { "no" },
-            format!("{:.0}/{:.1}", r.n_eff_mean, r.n_eff_min),
+            if r.n_eff_mean.is_finite() { format!("{:.0}/{:.1}", r.n_eff_mean, r.n_eff_min) } else { "-".into() },
             r.time_s
         );
         for w in &r.warnings {

@@ -33,6 +33,8 @@ pub struct LogInfo {
     pub joints_found: Vec<String>,
     /// The modelled chain's joints, when a robot model could be had.
     pub modelled_joints: Vec<String>,
+    /// A gripper's joints below the chain that the messages list: modelled if they move.
+    pub end_joints: Vec<String>,
     pub missing_joints: Vec<String>,
     /// `None` when the log holds a demonstration Funnel can load, else why not.
     pub demonstration_problem: Option<String>,
@@ -93,6 +95,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
 
     let mut modelled = Vec::new();
     let mut missing = Vec::new();
+    let mut end = Vec::new();
     if problem.is_none() {
         let robot = match (&opts.urdf, &description) {
             (Some(p), _) => RobotModel::from_urdf_file(p, opts.chain.as_ref()),
@@ -108,6 +111,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
                         missing.push(n);
                     }
                 }
+                end = r.end_joints.iter().filter(|j| joints_found.contains(&j.name)).map(|j| j.name.clone()).collect();
                 if !missing.is_empty() {
                     problem = Some(format!(
                         "the joint messages lack modelled joint(s) {}; choose another chain with --chain",
@@ -136,6 +140,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         channels,
         joints_found,
         modelled_joints: modelled,
+        end_joints: end,
         missing_joints: missing,
         demonstration_problem: problem,
     })

@@ -244,6 +244,17 @@ impl Demo {
     pub fn dof(&self) -> usize {
         self.joint_names.len()
     }
+    /// Joints of the kinematic chain: the first entries of every state; any after them
+    /// are end joints (a gripper).
+    pub fn arm_dof(&self) -> usize {
+        self.robot.dof()
+    }
+    /// Per modelled joint, whether it is continuous (its angle wraps).
+    pub fn continuous_joints(&self) -> Vec<bool> {
+        let kinds = self.robot.chain.joints.iter().chain(&self.robot.end_joints);
+        let kind = |name: &str| kinds.clone().find(|j| j.name == name).map(|j| j.kind);
+        self.joint_names.iter().map(|n| kind(n) == Some(crate::robot::JointKind::Continuous)).collect()
+    }
     pub fn position(&self, t: usize) -> &[f64] {
         let d = self.dof();
         &self.positions[t * d..(t + 1) * d]
@@ -284,6 +295,37 @@ fn stamp_or_log(h: &ros::Header, log_time: u64) -> u64 {
     } else {
         log_time
     }
+}
+
+/// The chain's joints, then every end joint (a gripper) the messages list and that moves:
+/// a joint that never moves says nothing about the controllers.
+fn modelled_joints(robot: &RobotModel, raw: &[RawJoints], topic: &str, notes: &mut Vec<String>) -> Vec<String> {
+    let mut names = robot.joint_names();
+    for j in &robot.end_joints {
+        let mut range = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut listed = false;
+        for r in raw {
+            if let Some(i) = r.names.iter().position(|n| n == &j.name) {
+                if let Some(&p) = r.position.get(i) {
+                    listed = true;
+                    if p.is_finite() {
+                        range = (range.0.min(p), range.1.max(p));
+                    }
+                }
+            }
+        }
+        if !listed {
+            continue;
+        }
+        let span = range.1 - range.0;
+        if span > 1e-6 {
+            notes.push(format!("end joint {} (gripper) is modelled beside the chain: it moves over {span:.3} on {topic}", j.name));
+            names.push(j.name.clone());
+        } else {
+            notes.push(format!("end joint {} is listed on {topic} but never moves: not modelled", j.name));
+        }
+    }
+    names
 }
 
 pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
@@ -446,12 +488,12 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         notes.push("robot model: bundled PR2 torso + right arm (the log has no robot_description)".into());
         RobotModel::from_urdf_str(crate::robot::PR2_ARM_URDF, opts.chain.as_ref())?
     };
-    let joint_names = robot.joint_names();
-    let dof = joint_names.len();
-
     if raw.is_empty() {
         bail!("the joint channel {joints_topic} has no messages");
     }
+    let joint_names = modelled_joints(&robot, &raw, &joints_topic, &mut notes);
+    let dof = joint_names.len();
+
     // Time order; the first message of a stamp wins. Say what that changed.
     let mut latest = 0u64;
     let mut backwards = 0usize;

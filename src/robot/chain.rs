@@ -25,6 +25,40 @@ pub struct ChainJoint {
     pub child_link: String,
 }
 
+/// Movable joints that hang below the chain's last movable joint without being on the
+/// chain and without mimicking another joint: a gripper's actuated joint. `origin` is in
+/// the frame of the chain's last movable joint.
+pub fn end_joints(robot: &urdf_rs::Robot, chain: &Chain) -> Result<Vec<ChainJoint>> {
+    let last = chain.joints.len() - 1;
+    let on_chain: std::collections::HashSet<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
+    let mut out = Vec::new();
+    for (link, frame, offset) in &chain.links {
+        if *frame != Some(last) {
+            continue;
+        }
+        for j in robot.joints.iter().filter(|j| &j.parent.link == link && !on_chain.contains(j.name.as_str()) && j.mimic.is_none()) {
+            let kind = match j.joint_type {
+                urdf_rs::JointType::Revolute => JointKind::Revolute,
+                urdf_rs::JointType::Continuous => JointKind::Continuous,
+                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+                _ => continue,
+            };
+            let [ax, ay, az] = j.axis.xyz.0;
+            let axis = Vector3::new(ax, ay, az);
+            if axis.norm() < 1e-12 {
+                bail!("joint '{}' has a zero axis", j.name);
+            }
+            let limits = match kind {
+                JointKind::Continuous => None,
+                _ if j.limit.lower < j.limit.upper => Some((j.limit.lower, j.limit.upper)),
+                _ => None,
+            };
+            out.push(ChainJoint { name: j.name.clone(), kind, origin: offset * pose_of(&j.origin), axis: Unit::new_normalize(axis), limits, child_link: j.child.link.clone() });
+        }
+    }
+    Ok(out)
+}
+
 /// A serial chain from `base` to `tip`.
 #[derive(Debug, Clone)]
 pub struct Chain {
@@ -141,9 +175,10 @@ impl Chain {
         }
     }
 
-    /// Pose of each movable joint's frame (after its motion) in the base frame.
+    /// Pose of each movable joint's frame (after its motion) in the base frame. A
+    /// state may carry end-effector joints after the chain's: they are ignored here.
     pub fn joint_frames(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
-        assert_eq!(q.len(), self.joints.len(), "joint vector length");
+        assert!(q.len() >= self.joints.len(), "joint vector length");
         let mut t = Isometry3::identity();
         self.joints
             .iter()
@@ -157,7 +192,7 @@ impl Chain {
 
     /// Tool (tip link) pose in the base frame.
     pub fn forward(&self, q: &[f64]) -> Isometry3<f64> {
-        debug_assert_eq!(q.len(), self.joints.len());
+        debug_assert!(q.len() >= self.joints.len());
         let mut t = Isometry3::identity();
         for (j, &qi) in self.joints.iter().zip(q) {
             t = t * j.origin * Self::joint_motion(j, qi);

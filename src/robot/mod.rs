@@ -43,6 +43,9 @@ impl std::str::FromStr for ChainSpec {
 pub struct RobotModel {
     pub name: String,
     pub chain: Chain,
+    /// A gripper's actuated joints below the chain's end (see [`chain::end_joints`]):
+    /// modelled beside the chain when a log lists them and they move.
+    pub end_joints: Vec<ChainJoint>,
     /// Every joint name in the URDF (movable or not), to tell modelled joints from others.
     pub all_joints: Vec<String>,
 }
@@ -94,9 +97,11 @@ impl RobotModel {
             }
         }
         let chain = Chain::from_urdf(robot, &spec.base, &spec.tip)?;
+        let end_joints = chain::end_joints(robot, &chain)?;
         Ok(RobotModel {
             name: robot.name.clone(),
             chain,
+            end_joints,
             all_joints: robot.joints.iter().map(|j| j.name.clone()).collect(),
         })
     }
@@ -107,6 +112,20 @@ impl RobotModel {
 
     pub fn dof(&self) -> usize {
         self.chain.joints.len()
+    }
+
+    /// The chain's joints then the end joints: the state of a robot with its gripper.
+    pub fn joint_names_with_end(&self) -> Vec<String> {
+        self.chain.joints.iter().chain(&self.end_joints).map(|j| j.name.clone()).collect()
+    }
+
+    /// Clamp a state (chain joints, then any end joints) into the joint limits.
+    pub fn clamp(&self, q: &mut [f64]) {
+        for (j, qi) in self.chain.joints.iter().chain(&self.end_joints).zip(q.iter_mut()) {
+            if let Some((lo, hi)) = j.limits {
+                *qi = qi.clamp(lo, hi);
+            }
+        }
     }
 }
 

@@ -5,8 +5,10 @@
 mod record;
 mod render;
 pub mod suite;
+pub mod tower;
 
 pub use record::write_mcap;
+pub use tower::{simulate_tower, Stage, RUBRIC};
 pub use render::render_scene;
 
 use crate::robot::{CameraModel, RobotModel};
@@ -37,11 +39,17 @@ pub enum Shape {
     Nested,
     /// A random walk over the goals, never the same goal twice in a row.
     Random,
+    /// The paper's tower task: blocks moved one by one from one tower to another with
+    /// the gripper (`goals` blocks), eight rubric stages per block; `funnel simulate tower`.
+    Tower,
 }
 
 impl std::str::FromStr for Shape {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
+        if s == "tower" {
+            return Err("the tower task is its own simulation: funnel simulate tower".into());
+        }
         Shape::ALL
             .into_iter()
             .find(|x| x.name() == s)
@@ -50,6 +58,7 @@ impl std::str::FromStr for Shape {
 }
 
 impl Shape {
+    /// The shapes of the inspection task (the tower task is simulated on its own).
     pub const ALL: [Shape; 6] = [Shape::Inspection, Shape::Loop, Shape::Patrol, Shape::Sequence, Shape::Nested, Shape::Random];
 
     pub fn name(self) -> &'static str {
@@ -60,6 +69,7 @@ impl Shape {
             Shape::Sequence => "sequence",
             Shape::Nested => "nested",
             Shape::Random => "random",
+            Shape::Tower => "tower",
         }
     }
 }
@@ -163,6 +173,8 @@ pub struct Scene {
     /// Sensor noise of the camera (standard deviation in 8-bit levels), and its seed.
     pub image_noise: f64,
     pub noise_seed: u64,
+    /// The tower task's rubric stages, each a controller goal (empty for inspection).
+    pub stages: Vec<Stage>,
 }
 
 pub use crate::truth::TruthSample;
@@ -183,17 +195,29 @@ pub struct Recording {
     pub extra_joints: Vec<(String, f64)>,
     /// Position in each message of every joint (modelled first, then extras).
     pub message_order: Vec<usize>,
+    /// Where every scene object is in each camera frame, when objects move (the tower
+    /// task's carried blocks); empty when they stay put.
+    pub frame_objects: Vec<Vec<[f64; 3]>>,
 }
 
 impl Recording {
     /// A recording with no samples yet.
     pub fn empty(joint_names: Vec<String>, visits: Vec<usize>, extra_joints: Vec<(String, f64)>, message_order: Vec<usize>) -> Self {
-        Recording { joint_names, stamps_ns: vec![], positions: vec![], velocities: vec![], truth: vec![], frames: vec![], visits, extra_joints, message_order }
+        Recording { joint_names, stamps_ns: vec![], positions: vec![], velocities: vec![], truth: vec![], frames: vec![], visits, extra_joints, message_order, frame_objects: vec![] }
     }
 
     /// The camera image of frame `i`.
     pub fn render_frame(&self, robot: &RobotModel, scene: &Scene, i: usize) -> Vec<u8> {
-        let mut px = render_scene(robot, scene, &self.frames[i].1);
+        let mut px = match self.frame_objects.get(i) {
+            Some(places) => {
+                let mut moved = scene.clone();
+                for (o, p) in moved.objects.iter_mut().zip(places) {
+                    o.position = *p;
+                }
+                render_scene(robot, &moved, &self.frames[i].1)
+            }
+            None => render_scene(robot, scene, &self.frames[i].1),
+        };
         if scene.image_noise > 0.0 {
             // Seeded per frame, so frames can be rendered in any order.
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(scene.noise_seed ^ (i as u64).wrapping_mul(0x9e37_79b9));
@@ -279,10 +303,11 @@ fn generated_objects(robot: &RobotModel, opts: &InspectionOptions, home: &[f64])
 pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5ce9e);
     let home = home_posture();
-    let objects = if opts.shape != Shape::Inspection {
-        generated_objects(robot, opts, &home)
-    } else {
-        inspection_objects(robot, opts, &home, &mut rng)
+    let objects = match opts.shape {
+        Shape::Inspection => inspection_objects(robot, opts, &home, &mut rng),
+        // The tower task places its blocks itself (`tower::simulate_tower`).
+        Shape::Tower => vec![],
+        _ => generated_objects(robot, opts, &home),
     };
     let eye = Point3::new(0.05, -0.20, 1.45);
     let target = Point3::new(0.66, -0.22, TABLE_HEIGHT);
@@ -292,7 +317,7 @@ pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
         opts.image_width as f64 * 0.95,
         CameraModel::look_at(eye, target),
     );
-    Scene { objects, camera, home, table_height: TABLE_HEIGHT, image_noise: opts.image_noise, noise_seed: opts.seed }
+    Scene { objects, camera, home, table_height: TABLE_HEIGHT, image_noise: opts.image_noise, noise_seed: opts.seed, stages: vec![] }
 }
 
 fn inspection_objects(
@@ -394,6 +419,8 @@ pub fn shape_visits(shape: Shape, goals: usize, moves: usize, seed: u64) -> Vec<
             let len = cycle.len();
             take(cycle, 2 * len)
         }
+        // Every rubric stage of every block move is its own goal.
+        Shape::Tower => (0..tower::RUBRIC.len() * g).collect(),
         Shape::Random => {
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x7a11);
             let n = if moves == 0 { 4 * g } else { moves };
@@ -420,7 +447,11 @@ const OTHER_PR2_JOINTS: [&str; 22] = [
     "r_gripper_l_finger_joint", "r_gripper_r_finger_joint",
 ];
 
+/// Simulate a demonstration; the tower shape runs [`simulate_tower`].
 pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Scene, Recording) {
+    if opts.shape == Shape::Tower {
+        return simulate_tower(robot, opts);
+    }
     let scene = build_scene(robot, opts);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
     let dof = robot.dof();

@@ -106,6 +106,9 @@ pub fn write_mcap(
         "visits": rec.visits,
         "joint_names": rec.joint_names,
     });
+    if !scene.stages.is_empty() {
+        scene_json["stages"] = serde_json::to_value(&scene.stages)?;
+    }
     // How the demo was generated, for evaluation breakdowns; the paper's scene has none.
     if let Some(p) = params {
         scene_json["params"] = serde_json::to_value(p)?;

@@ -184,6 +184,19 @@ pub fn render_scene(robot: &RobotModel, scene: &Scene, q: &[f64]) -> Vec<u8> {
     if let Some(tip) = pts.last().and_then(|t| uv(cam.project(t))) {
         c.disc(tip, 2.0, [20, 20, 20]);
     }
+    // A gripper joint after the chain's: two fingers, apart by its angle.
+    if let Some(&angle) = q.get(robot.dof()) {
+        let tool = robot.chain.forward(q);
+        let half = 0.008 + 0.04 * (angle / 0.548).clamp(0.0, 1.0);
+        for side in [-1.0, 1.0] {
+            let a = tool * nalgebra::Point3::new(-0.07, side * half, 0.0);
+            let b = tool * nalgebra::Point3::new(0.01, side * half, 0.0);
+            if let (Some(pa), Some(pb)) = (uv(cam.project(&a.coords)), uv(cam.project(&b.coords))) {
+                let r = (0.012 * cam.p[(0, 0)] / (a.coords - eye).norm()).max(0.8);
+                c.thick_line(pa, pb, r, [60, 60, 70]);
+            }
+        }
+    }
     c.px
 }
 

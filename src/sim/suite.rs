@@ -83,6 +83,34 @@ pub fn draw(split: Split, index: usize) -> InspectionOptions {
     }
 }
 
+/// Tower demos in each suite, after the inspection-task demos.
+pub const TOWERS: usize = 6;
+
+/// The settings of tower demo `index` (0-based among a suite's tower demos): 2-4 blocks,
+/// towers moved by up to 4 cm, and rate, noise, gains, early switches, images and
+/// velocities drawn as for the other demos.
+pub fn draw_tower(split: Split, index: usize) -> InspectionOptions {
+    let seed = split.base() + 10_000 + index as u64;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let rate = log_uniform(&mut rng, 20.0, 200.0).round();
+    InspectionOptions {
+        seed,
+        shape: Shape::Tower,
+        goals: rng.gen_range(2..=4),
+        randomize_objects: rng.gen_range(0.0..0.04),
+        velocity_noise_scale: log_uniform(&mut rng, 0.5, 5.0),
+        gain_scale: log_uniform(&mut rng, 0.6, 1.5),
+        gain_spread: if rng.gen_bool(0.5) { 0.0 } else { rng.gen_range(0.0..0.4) },
+        joint_rate_hz: rate,
+        image_every: ((rate / 15.0).round() as usize).max(1),
+        switch_at: if rng.gen_bool(0.5) { 1.0 } else { rng.gen_range(0.6..0.95) },
+        images: rng.gen_bool(1.0 / 6.0),
+        velocities: rng.gen_bool(2.0 / 3.0),
+        moves: 0,
+        ..Default::default()
+    }
+}
+
 /// A short name for a demo's file: index, shape and rate.
 pub fn file_name(index: usize, o: &InspectionOptions) -> String {
     format!("{index:03}-{}-{}hz.mcap", o.shape.name(), o.joint_rate_hz as u64)

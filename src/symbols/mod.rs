@@ -11,7 +11,6 @@ pub use peaks::{find_dips, peaks_between, smooth};
 
 use crate::inference::{Config, Controller, DerivedScales, StepReport, SymbolMethod};
 use crate::log::Demo;
-use crate::robot::JointKind;
 use anyhow::Result;
 
 /// The symbolic reading of one run.
@@ -60,7 +59,7 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     };
     let settings = segments::SegmentSettings {
         penalty_scale: cfg.segments.penalty_scale,
-        continuous: demo.robot.chain.joints.iter().map(|j| j.kind == JointKind::Continuous).collect(),
+        continuous: demo.continuous_joints(),
         changepoint: cfg.segments.segmenter == crate::inference::Segmenter::Changepoint,
         halo: match demo.velocity_source {
             crate::log::VelocitySource::Message => 0,
