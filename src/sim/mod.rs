@@ -351,12 +351,28 @@ fn inspection_objects(
 }
 
 /// Damped least-squares position IK, pulled towards `rest` in the null space so that
-/// the answer is unique and repeatable.
+/// the answer is unique and repeatable. Against a joint limit it can stall short of the
+/// target; the inspection scenes keep its answers, so that their logs stay as recorded.
 pub fn position_ik(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64]) -> Vec<f64> {
+    ik_steps(robot, target, rest, false)
+}
+
+/// [`position_ik`], solved again where it stalls against a joint limit (a low target with
+/// the torso at its bottom) with the joints held at their limits left out of each step,
+/// so the other joints take up the motion.
+pub fn position_ik_within_limits(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64]) -> Vec<f64> {
+    let q = ik_steps(robot, target, rest, false);
+    if (robot.chain.tool_position(&q) - target).norm() < 1e-6 {
+        return q;
+    }
+    ik_steps(robot, target, rest, true)
+}
+
+fn ik_steps(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64], respect_limits: bool) -> Vec<f64> {
     let chain = &robot.chain;
     let n = chain.dof();
     let mut q = rest.to_vec();
-    for _ in 0..400 {
+    for _ in 0..if respect_limits { 2000 } else { 400 } {
         let p = chain.tool_position(&q);
         let err = target - p;
         let mut jac = nalgebra::DMatrix::<f64>::zeros(3, n);
@@ -366,14 +382,27 @@ pub fn position_ik(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64]) -> V
             let d = (chain.tool_position(&qd) - p) / 1e-6;
             jac.set_column(j, &d);
         }
-        let lambda = 1e-3;
-        let jjt = &jac * jac.transpose() + nalgebra::DMatrix::identity(3, 3) * lambda;
-        let inv = jjt.try_inverse().expect("damped matrix is invertible");
-        let pinv = jac.transpose() * inv;
-        let dq_task = &pinv * nalgebra::DVector::from_column_slice(err.as_slice());
-        let to_rest = nalgebra::DVector::from_iterator(n, rest.iter().zip(&q).map(|(r, x)| r - x));
-        let null = nalgebra::DMatrix::identity(n, n) - &pinv * &jac;
-        let dq = dq_task + null * to_rest * 0.1;
+        let mut dq = ik_step(&jac, &err, rest, &q);
+        if respect_limits {
+            // Joints at a limit that the step pushes further are held, and the step redone.
+            for _ in 0..n {
+                let held: Vec<usize> = (0..n)
+                    .filter(|&j| {
+                        chain.joints[j].limits.is_some_and(|(lo, hi)| (q[j] <= lo + 1e-9 && dq[j] < 0.0) || (q[j] >= hi - 1e-9 && dq[j] > 0.0))
+                    })
+                    .collect();
+                if held.is_empty() {
+                    break;
+                }
+                for &j in &held {
+                    jac.column_mut(j).fill(0.0);
+                }
+                dq = ik_step(&jac, &err, rest, &q);
+                for &j in &held {
+                    dq[j] = 0.0;
+                }
+            }
+        }
         for j in 0..n {
             q[j] += dq[j].clamp(-0.2, 0.2);
         }
@@ -383,6 +412,18 @@ pub fn position_ik(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64]) -> V
         }
     }
     q
+}
+
+fn ik_step(jac: &nalgebra::DMatrix<f64>, err: &Vector3<f64>, rest: &[f64], q: &[f64]) -> nalgebra::DVector<f64> {
+    let n = q.len();
+    let lambda = 1e-3;
+    let jjt = jac * jac.transpose() + nalgebra::DMatrix::identity(3, 3) * lambda;
+    let inv = jjt.try_inverse().expect("damped matrix is invertible");
+    let pinv = jac.transpose() * inv;
+    let dq_task = &pinv * nalgebra::DVector::from_column_slice(err.as_slice());
+    let to_rest = nalgebra::DVector::from_iterator(n, rest.iter().zip(q).map(|(r, x)| r - x));
+    let null = nalgebra::DMatrix::identity(n, n) - &pinv * jac;
+    dq_task + null * to_rest * 0.1
 }
 
 /// Distance to the goal (joint-space norm) at which the demonstrator switches on.

@@ -4,7 +4,7 @@
 //! Each stage is a proportional controller towards a goal over the arm's joints and the
 //! gripper's, so the gripper joint is in the log and in the model's state.
 
-use super::{position_ik, InspectionOptions, Recording, Scene, SceneObject, TruthSample};
+use super::{position_ik_within_limits, InspectionOptions, Recording, Scene, SceneObject, TruthSample};
 use super::{ACTUATION_NOISE, POSITION_NOISE, SWITCH_RADIUS, VELOCITY_NOISE};
 use crate::robot::RobotModel;
 use nalgebra::Vector3;
@@ -59,7 +59,7 @@ pub fn tower_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
     let (from, to) = (jitter(&mut rng, TOWER_FROM), jitter(&mut rng, TOWER_TO));
     let table = scene.table_height;
     let with_gripper = |arm: Vec<f64>, g: f64| -> Vec<f64> { arm.into_iter().chain([g]).collect() };
-    let ik = |p: Vector3<f64>| position_ik(robot, &p, &scene.home);
+    let ik = |p: Vector3<f64>| position_ik_within_limits(robot, &p, &scene.home);
     let lift = Vector3::new(0.0, 0.0, ABOVE);
     scene.objects = (0..blocks)
         .map(|b| {
