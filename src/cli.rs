@@ -1122,6 +1122,7 @@ fn ground(a: GroundArgs) -> Result<()> {
     }
     let store = a.store.store();
     let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
+    grounding::check_supported(&demo)?;
     let t0 = std::time::Instant::now();
     let recipe = Recipe { per_symbol: a.per_symbol, seed: a.seed, ..Default::default() };
     let training = NetTraining { epochs: a.epochs, seed: a.seed, ..grounding::training_defaults() };
@@ -1193,6 +1194,7 @@ fn execute(a: ExecuteArgs) -> Result<()> {
     use funnel::pipeline::record::{ExecutionOutcome, RunRecord, RunSpec};
     let store = a.store.store();
     let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
+    grounding::check_supported(&demo)?;
     let nets = grounding::load_all(&a.grounding)?;
     let robot = RobotModel::bundled_pr2_arm();
     let goals = grounding::symbol_goals(&record);

@@ -132,4 +132,31 @@ fn the_tower_cli_checks_its_settings() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("stages: 16 named stages"), "{text}");
     assert!(text.contains("2 move(s): above block | lower | close gripper | lift | above goal | lower | open gripper | raise"), "{text}");
+
+    // Grounding covers reaching scenes: a tower run is refused by name, not half-done.
+    let store = dir.path().join("sessions");
+    let out = funnel().env("FUNNEL_SESSIONS", &store).args(["run", "--json"]).arg(&log).output().unwrap();
+    assert!(out.status.success());
+    let id = serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()["id"].as_str().unwrap().to_string();
+    let out = funnel().env("FUNNEL_SESSIONS", &store).args(["ground", &id, "--out"]).arg(dir.path().join("g")).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("r_gripper_l_finger_joint") && err.contains("tower task"), "{err}");
+    assert!(!dir.path().join("g").exists());
+}
+
+#[test]
+fn end_joints_are_the_grippers_actuated_joints() {
+    let robot = RobotModel::bundled_pr2_arm();
+    let names: Vec<&str> = robot.end_joints.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["r_gripper_l_finger_joint"]);
+    assert_eq!(robot.end_joints[0].limits, Some((0.0, 0.548)));
+    // The full public PR2 description, when it is at hand: its mimic finger joints and
+    // the other arm's and head's joints are not end joints of the right arm.
+    let full = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/pr2.urdf");
+    if full.exists() {
+        let robot = RobotModel::from_urdf_file(&full, None).unwrap();
+        let names: Vec<&str> = robot.end_joints.iter().map(|j| j.name.as_str()).collect();
+        assert_eq!(names, ["r_gripper_l_finger_joint"]);
+    }
 }

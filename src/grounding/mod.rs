@@ -271,6 +271,19 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
     Ok(out)
 }
 
+/// Grounding and execution are built for reaching scenes (objects to move above); a run
+/// whose log models a gripper beside the arm (the tower task) is refused by name.
+pub fn check_supported(demo: &Demo) -> Result<()> {
+    if demo.dof() > demo.arm_dof() {
+        bail!(
+            "{} models {} beside the arm: grounding and execution cover the inspection task's reaching scenes, not gripper tasks such as the tower task",
+            demo.source.display(),
+            demo.joint_names[demo.arm_dof()..].join(", ")
+        );
+    }
+    Ok(())
+}
+
 /// Train every symbol's network and save them in `dir`; `progress` gets a line per epoch.
 pub fn ground(
     demo: &Demo,

@@ -25,6 +25,21 @@ pub struct ChainJoint {
     pub child_link: String,
 }
 
+/// A movable URDF joint as the chain models it, `origin` already folded.
+fn movable(j: &urdf_rs::Joint, kind: JointKind, origin: Isometry3<f64>) -> Result<ChainJoint> {
+    let [ax, ay, az] = j.axis.xyz.0;
+    let axis = Vector3::new(ax, ay, az);
+    if axis.norm() < 1e-12 {
+        bail!("joint '{}' has a zero axis", j.name);
+    }
+    let limits = match kind {
+        JointKind::Continuous => None,
+        _ if j.limit.lower < j.limit.upper => Some((j.limit.lower, j.limit.upper)),
+        _ => None,
+    };
+    Ok(ChainJoint { name: j.name.clone(), kind, origin, axis: Unit::new_normalize(axis), limits, child_link: j.child.link.clone() })
+}
+
 /// Movable joints that hang below the chain's last movable joint without being on the
 /// chain and without mimicking another joint: a gripper's actuated joint. `origin` is in
 /// the frame of the chain's last movable joint.
@@ -43,17 +58,7 @@ pub fn end_joints(robot: &urdf_rs::Robot, chain: &Chain) -> Result<Vec<ChainJoin
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 _ => continue,
             };
-            let [ax, ay, az] = j.axis.xyz.0;
-            let axis = Vector3::new(ax, ay, az);
-            if axis.norm() < 1e-12 {
-                bail!("joint '{}' has a zero axis", j.name);
-            }
-            let limits = match kind {
-                JointKind::Continuous => None,
-                _ if j.limit.lower < j.limit.upper => Some((j.limit.lower, j.limit.upper)),
-                _ => None,
-            };
-            out.push(ChainJoint { name: j.name.clone(), kind, origin: offset * pose_of(&j.origin), axis: Unit::new_normalize(axis), limits, child_link: j.child.link.clone() });
+            out.push(movable(j, kind, offset * pose_of(&j.origin))?);
         }
     }
     Ok(out)
@@ -126,24 +131,7 @@ impl Chain {
                     j.name
                 ),
             };
-            let [ax, ay, az] = j.axis.xyz.0;
-            let axis = Vector3::new(ax, ay, az);
-            if axis.norm() < 1e-12 {
-                bail!("joint '{}' has a zero axis", j.name);
-            }
-            let limits = match kind {
-                JointKind::Continuous => None,
-                _ if j.limit.lower < j.limit.upper => Some((j.limit.lower, j.limit.upper)),
-                _ => None,
-            };
-            joints.push(ChainJoint {
-                name: j.name.clone(),
-                kind,
-                origin,
-                axis: Unit::new_normalize(axis),
-                limits,
-                child_link: j.child.link.clone(),
-            });
+            joints.push(movable(j, kind, origin)?);
             links.push((j.child.link.clone(), Some(joints.len() - 1), Isometry3::identity()));
             pending = Isometry3::identity();
         }
