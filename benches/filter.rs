@@ -61,5 +61,28 @@ fn priors(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, filter, priors);
+/// The whole pipeline (filter, symbols, induction, score) on the tower task's 9-joint
+/// demo (arm and gripper) against the 8-joint inspection fixture, in samples per second.
+fn pipeline_by_task(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let tower = dir.path().join("tower.mcap");
+    let robot = funnel::robot::RobotModel::bundled_pr2_arm();
+    let opts = funnel::sim::InspectionOptions { shape: funnel::sim::Shape::Tower, goals: 4, moves: 0, images: false, ..Default::default() };
+    let (scene, rec) = funnel::sim::simulate_inspection(&robot, &opts);
+    funnel::sim::write_mcap(&tower, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts)).unwrap();
+    let inspection = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    let mut g = c.benchmark_group("pipeline_by_task");
+    g.sample_size(10);
+    for (name, path) in [("tower", tower.as_path()), ("inspection", inspection.as_path())] {
+        let demo = Arc::new(load_demo(path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap());
+        let cfg = Config::default();
+        g.throughput(Throughput::Elements(demo.len() as u64));
+        g.bench_function(format!("{name}_{}joints_n{}", demo.dof(), cfg.particles), |b| {
+            b.iter(|| funnel::pipeline::run_with(demo.clone(), &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap().symbols.trace.len())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, filter, priors, pipeline_by_task);
 criterion_main!(benches);
