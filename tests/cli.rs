@@ -10,7 +10,7 @@ fn funnel() -> Command {
 
 #[test]
 fn every_command_has_help() {
-    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["baseline", "lgs"], vec!["induce"], vec!["config"], vec!["sessions"], vec!["sessions", "list"], vec!["sessions", "show"], vec!["sessions", "rm"], vec!["sessions", "clean"], vec!["compare"], vec!["sweep"], vec!["export"], vec!["tui"], vec!["ground"], vec!["execute"]] {
+    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "tower"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["baseline", "lgs"], vec!["induce"], vec!["config"], vec!["sessions"], vec!["sessions", "list"], vec!["sessions", "show"], vec!["sessions", "rm"], vec!["sessions", "clean"], vec!["compare"], vec!["sweep"], vec!["export"], vec!["tui"], vec!["ground"], vec!["execute"]] {
         let mut a = args.clone();
         a.push("--help");
         let out = funnel().args(&a).output().unwrap();
