@@ -304,8 +304,18 @@ fn modelled_joints(robot: &RobotModel, raw: &[RawJoints], topic: &str, notes: &m
     for j in &robot.end_joints {
         let mut range = (f64::INFINITY, f64::NEG_INFINITY);
         let mut listed = false;
+        // Messages share their list of names: find the joint once per list.
+        let mut index: Option<(&std::sync::Arc<Vec<String>>, Option<usize>)> = None;
         for r in raw {
-            if let Some(i) = r.names.iter().position(|n| n == &j.name) {
+            let i = match index {
+                Some((names, i)) if std::sync::Arc::ptr_eq(names, &r.names) => i,
+                _ => {
+                    let i = r.names.iter().position(|n| n == &j.name);
+                    index = Some((&r.names, i));
+                    i
+                }
+            };
+            if let Some(i) = i {
                 if let Some(&p) = r.position.get(i) {
                     listed = true;
                     if p.is_finite() {

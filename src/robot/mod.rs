@@ -113,20 +113,6 @@ impl RobotModel {
     pub fn dof(&self) -> usize {
         self.chain.joints.len()
     }
-
-    /// The chain's joints then the end joints: the state of a robot with its gripper.
-    pub fn joint_names_with_end(&self) -> Vec<String> {
-        self.chain.joints.iter().chain(&self.end_joints).map(|j| j.name.clone()).collect()
-    }
-
-    /// Clamp a state (chain joints, then any end joints) into the joint limits.
-    pub fn clamp(&self, q: &mut [f64]) {
-        for (j, qi) in self.chain.joints.iter().chain(&self.end_joints).zip(q.iter_mut()) {
-            if let Some((lo, hi)) = j.limits {
-                *qi = qi.clamp(lo, hi);
-            }
-        }
-    }
 }
 
 fn root_link(robot: &urdf_rs::Robot) -> Option<&str> {
