@@ -421,7 +421,8 @@ struct SettingsArgs {
     #[arg(long)]
     particles: Option<usize>,
     /// Where switches come from: filter (N_eff dips of the particle filter, checked
-    /// against the controller model) or changepoint (PELT on the controller model alone).
+    /// against the controller model), changepoint (PELT on the controller model alone) or
+    /// rests (zero-velocity crossings: moves between rests, a classic baseline).
     #[arg(long)]
     segmenter: Option<String>,
     /// TOML config; flags override it.
@@ -503,7 +504,8 @@ impl SettingsArgs {
             cfg.segments.segmenter = match s.as_str() {
                 "filter" => funnel::inference::Segmenter::Filter,
                 "changepoint" => funnel::inference::Segmenter::Changepoint,
-                other => anyhow::bail!("--segmenter: '{other}' is not a segmenter (filter, changepoint)"),
+                "rests" => funnel::inference::Segmenter::Rests,
+                other => anyhow::bail!("--segmenter: '{other}' is not a segmenter (filter, changepoint, rests)"),
             };
         }
         cfg.validate()?;
@@ -563,6 +565,12 @@ enum SimTask {
     /// gripper (above block, lower, close, lift, above goal, lower, open, raise); the
     /// gripper joint is in the log, and each stage of each block move is a controller.
     Tower(TowerArgs),
+    /// An arm with a trajectory controller, as ROS 2 users record one: a UR5, Franka
+    /// Panda, Unitree Z1 or the PR2 arm moving between joint-space goals with minimum-jerk,
+    /// trapezoidal, lagging-servo or curved via-point profiles, resting at each goal, from
+    /// a park pose, optionally closing and opening its gripper while the arm rests; stamp
+    /// jitter, drops, encoder noise, the driver's joint order.
+    Arm(ArmArgs),
     /// Write an evaluation suite: demos whose settings are drawn over the ranges real
     /// demonstrations vary in (rate, noise, gains, early switches, shapes, joints), then
     /// tower-task demos drawn the same way.
@@ -583,6 +591,144 @@ struct SuiteArgs {
     /// Number of tower-task demos, written after them.
     #[arg(long, default_value_t = sim::suite::TOWERS)]
     towers: usize,
+    /// Number of arm demos (other robots, trajectory profiles, rests, grippers), written
+    /// after the tower demos.
+    #[arg(long, default_value_t = sim::suite::ARMS)]
+    arms: usize,
+}
+
+#[derive(Args)]
+struct ArmArgs {
+    /// Output MCAP file.
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Bundled robot: ur5, panda, z1 or pr2.
+    #[arg(long, default_value = "ur5")]
+    robot: String,
+    /// Speed profile of each move: minjerk, trapezoid, lag, via or mixed (one per move).
+    #[arg(long, default_value = "mixed")]
+    profile: String,
+    /// Program shape over the goals: loop, patrol, sequence, nested or random.
+    #[arg(long, default_value = "loop")]
+    shape: String,
+    /// Distinct goals, 2 to 10.
+    #[arg(long, default_value_t = 4)]
+    goals: usize,
+    /// Visits (0: the shape's default).
+    #[arg(long, default_value_t = 0)]
+    moves: usize,
+    /// Joint-state rate in Hz.
+    #[arg(long, default_value_t = 250.0)]
+    rate: f64,
+    /// Stamp jitter as a share of the sample interval.
+    #[arg(long, default_value_t = 0.02)]
+    jitter: f64,
+    /// Share of messages dropped at random.
+    #[arg(long, default_value_t = 0.01)]
+    drop_rate: f64,
+    /// No burst of dropped messages.
+    #[arg(long)]
+    no_drop_burst: bool,
+    /// Encoder noise (radians, standard deviation).
+    #[arg(long, default_value_t = 3e-4)]
+    encoder_noise: f64,
+    /// Seconds per move, MIN..MAX.
+    #[arg(long, default_value = "0.8..4")]
+    move_seconds: String,
+    /// Seconds of rest at each goal, MIN..MAX (0..0 sets off again at once).
+    #[arg(long, default_value = "0..1.5")]
+    rest_seconds: String,
+    /// Start at the goal of the first move rather than from a park pose.
+    #[arg(long)]
+    no_park: bool,
+    /// Close and open the gripper (panda, z1) while the arm rests after each move.
+    #[arg(long)]
+    gripper: bool,
+    /// Leave velocities out of the joint messages.
+    #[arg(long)]
+    no_velocities: bool,
+    /// Leave the robot description out of the log.
+    #[arg(long)]
+    no_description: bool,
+    /// List joints alphabetically in the messages, as the UR driver does.
+    #[arg(long)]
+    alphabetical: bool,
+}
+
+fn parse_range(flag: &str, s: &str) -> Result<(f64, f64)> {
+    let (a, b) = s.split_once("..").ok_or_else(|| anyhow::anyhow!("{flag} takes MIN..MAX, got '{s}'"))?;
+    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| anyhow::anyhow!("{flag}: '{a}' is not a number"))?, b.trim().parse().map_err(|_| anyhow::anyhow!("{flag}: '{b}' is not a number"))?);
+    if !(a.is_finite() && b.is_finite() && a >= 0.0 && a <= b) {
+        anyhow::bail!("{flag} takes MIN..MAX with 0 <= MIN <= MAX, got '{s}'");
+    }
+    Ok((a, b))
+}
+
+impl ArmArgs {
+    fn options(&self) -> Result<sim::ArmOptions> {
+        if funnel::robot::select::bundled(&self.robot).is_none() {
+            anyhow::bail!("--robot: '{}' is not a bundled robot (ur5, panda, z1, pr2)", self.robot);
+        }
+        let profile: sim::Profile = self.profile.parse().map_err(|e: String| anyhow::anyhow!("--profile: {e}"))?;
+        let shape: sim::Shape = self.shape.parse().map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
+        if shape == sim::Shape::Inspection {
+            anyhow::bail!("--shape: inspection is the PR2 task of `simulate inspection`; arm shapes are loop, patrol, sequence, nested, random");
+        }
+        if !(2..=10).contains(&self.goals) {
+            anyhow::bail!("--goals must be 2 to 10, got {}", self.goals);
+        }
+        if !(self.rate.is_finite() && (10.0..=2000.0).contains(&self.rate)) {
+            anyhow::bail!("--rate must be 10 to 2000 Hz, got {}", self.rate);
+        }
+        if !(0.0..=0.2).contains(&self.jitter) || !(0.0..=0.5).contains(&self.drop_rate) || !(0.0..=0.1).contains(&self.encoder_noise) {
+            anyhow::bail!("--jitter must be in [0, 0.2], --drop-rate in [0, 0.5] and --encoder-noise in [0, 0.1]");
+        }
+        let move_seconds = parse_range("--move-seconds", &self.move_seconds)?;
+        if move_seconds.0 < 0.05 {
+            anyhow::bail!("--move-seconds: moves take at least 0.05 s");
+        }
+        Ok(sim::ArmOptions {
+            seed: self.seed,
+            robot: self.robot.clone(),
+            profile,
+            shape,
+            goals: self.goals,
+            moves: self.moves,
+            rate_hz: self.rate,
+            stamp_jitter: self.jitter,
+            drop_rate: self.drop_rate,
+            drop_burst: !self.no_drop_burst,
+            encoder_noise: self.encoder_noise,
+            velocities: !self.no_velocities,
+            move_seconds,
+            rest_seconds: parse_range("--rest-seconds", &self.rest_seconds)?,
+            park: !self.no_park,
+            gripper: self.gripper,
+            description: !self.no_description,
+            alphabetical: self.alphabetical,
+            ..Default::default()
+        })
+    }
+}
+
+fn simulate_arm(a: &ArmArgs) -> Result<()> {
+    let opts = a.options()?;
+    let (path, rec) = write_arm_demo(&a.out, &opts)?;
+    println!("wrote {}: {} joint samples of {} joints, {} moves", path.display(), rec.positions.len(), rec.joint_names.len(), rec.truth.last().map_or(0, |t| t.segment + 1));
+    Ok(())
+}
+
+fn write_arm_demo(out: &std::path::Path, opts: &sim::ArmOptions) -> Result<(PathBuf, sim::Recording)> {
+    let bundled = funnel::robot::select::bundled(&opts.robot).context("a bundled robot")?;
+    let robot = RobotModel::bundled(&opts.robot)?;
+    let (scene, rec) = sim::simulate_arm(&robot, opts);
+    let mut params = serde_json::to_value(opts)?;
+    params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
+    params["program_shape"] = serde_json::Value::String(opts.shape.name().into());
+    sim::write_mcap_with(out, &robot, opts.description.then_some(bundled.text), &scene, &rec, Some(params))?;
+    Ok((out.to_path_buf(), rec))
 }
 
 /// Settings every simulated task shares.
@@ -766,10 +912,12 @@ impl TowerArgs {
 
 #[derive(Args, Clone, Default)]
 pub struct LoadArgs {
-    /// URDF file (default: the log's /robot_description, else the bundled PR2 arm).
+    /// URDF file (default: the log's robot_description topic, else the bundled robot
+    /// whose arm the joint messages name: PR2 arm, UR5, Franka Panda, Unitree Z1).
     #[arg(long)]
     urdf: Option<PathBuf>,
-    /// Serial chain to model, BASE:TIP (default base_link:r_gripper_tool_frame).
+    /// Serial chain to model, BASE:TIP (default: the chain with the most arm joints the
+    /// messages name, to its tool link; base_link:r_gripper_tool_frame on a PR2).
     #[arg(long)]
     chain: Option<ChainSpec>,
     /// Use TOPIC for ROLE (joints, image, camera_info, tf_static, robot_description,
@@ -845,6 +993,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Simulate { task: SimTask::Inspection(a) } => simulate(a.options()?, &a.sim),
         Command::Simulate { task: SimTask::Tower(a) } => simulate(a.options()?, &a.sim),
         Command::Simulate { task: SimTask::Suite(a) } => simulate_suite(a),
+        Command::Simulate { task: SimTask::Arm(a) } => simulate_arm(&a),
         Command::Info { log, load, json } => info(log, load, json),
         Command::Run(a) => run_pipeline(a),
         Command::Eval(a) => evaluate(a),
@@ -894,27 +1043,41 @@ fn simulate_suite(a: SuiteArgs) -> Result<()> {
     let split: sim::suite::Split = a.split.parse().map_err(|e: String| anyhow::anyhow!("--split: {e}"))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let robot = RobotModel::bundled_pr2_arm();
-    let total = a.count + a.towers;
+    let total = a.count + a.towers + a.arms;
     for i in 0..total {
+        // Written under a temporary name and renamed, so an interrupted run leaves no
+        // half-written demo in the suite.
+        if i >= a.count + a.towers {
+            let opts = sim::suite::draw_arm(split, i - a.count - a.towers);
+            let path = a.out.join(sim::suite::arm_file_name(i, &opts));
+            let tmp = path.with_extension("mcap.part");
+            let (_, rec) = write_arm_demo(&tmp, &opts)?;
+            std::fs::rename(&tmp, &path).with_context(|| format!("cannot rename {}", tmp.display()))?;
+            eprintln!("[{}/{}] {}: {} samples, {} moves", i + 1, total, path.display(), rec.positions.len(), rec.truth.last().map_or(0, |t| t.segment + 1));
+            continue;
+        }
         let opts = if i < a.count { sim::suite::draw(split, i) } else { sim::suite::draw_tower(split, i - a.count) };
         let path = a.out.join(sim::suite::file_name(i, &opts));
         let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-        // Written under a temporary name and renamed, so an interrupted run leaves no
-        // half-written demo in the suite.
         let tmp = path.with_extension("mcap.part");
         sim::write_mcap(&tmp, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts))?;
         std::fs::rename(&tmp, &path).with_context(|| format!("cannot rename {}", tmp.display()))?;
         eprintln!("[{}/{}] {}: {} samples, {} moves", i + 1, total, path.display(), rec.positions.len(), rec.visits.len());
     }
-    println!("wrote {} {} demos ({} tower) to {}", total, split.name(), a.towers, a.out.display());
+    println!("wrote {} {} demos ({} tower, {} arm) to {}", total, split.name(), a.towers, a.arms, a.out.display());
     Ok(())
 }
 
 fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
     let info = log::describe(&path, &load.options()?)?;
+    // A log that holds no loadable demonstration is described in full, then fails.
+    let verdict = match &info.demonstration_problem {
+        None => Ok(()),
+        Some(p) => Err(anyhow::anyhow!("{}: the demonstration cannot be loaded: {p}", path.display())),
+    };
     if json {
         println!("{}", serde_json::to_string_pretty(&info).context("JSON")?);
-        return Ok(());
+        return verdict;
     }
     let mut out = String::new();
     use std::fmt::Write as _;
@@ -949,12 +1112,15 @@ fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
             writeln!(out, "end joints (modelled when they move): {}", info.end_joints.join(", ")).unwrap();
         }
     }
+    for n in &info.notes {
+        writeln!(out, "{n}").unwrap();
+    }
     match &info.demonstration_problem {
         None => writeln!(out, "\ndemonstration: loadable").unwrap(),
-        Some(p) => writeln!(out, "\ndemonstration: {p}").unwrap(),
+        Some(_) => writeln!(out, "\ndemonstration: not loadable (see below)").unwrap(),
     }
     print!("{out}");
-    Ok(())
+    verdict
 }
 
 fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {

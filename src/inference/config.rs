@@ -77,6 +77,9 @@ pub struct SegmentConfig {
 pub enum Segmenter {
     Filter,
     Changepoint,
+    /// Zero-velocity crossings: the moves between rests, goals where the arm rests,
+    /// grouped by place (a classic baseline; the filter is not run).
+    Rests,
 }
 
 impl Default for SegmentConfig {
@@ -251,8 +254,8 @@ impl Config {
         if !(0.0..=1.0).contains(&self.clustering.repeat_slack) {
             bail!("clustering.repeat_slack must be in [0, 1], got {}", self.clustering.repeat_slack);
         }
-        if self.segments.segmenter == Segmenter::Changepoint && self.segments.method == SymbolMethod::Paper {
-            bail!("segments.segmenter = changepoint segments the log itself; it goes with segments.method = segments");
+        if self.segments.segmenter != Segmenter::Filter && self.segments.method == SymbolMethod::Paper {
+            bail!("segments.segmenter = changepoint or rests segments the log itself; it goes with segments.method = segments");
         }
         if !(self.segments.candidate_fraction > 0.0 && self.segments.candidate_fraction < 1.0) {
             bail!("segments.candidate_fraction must be in (0, 1), got {}", self.segments.candidate_fraction);

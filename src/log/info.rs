@@ -1,7 +1,6 @@
 //! `funnel info`: what a log holds and what Funnel would make of it.
 
 use super::{assign_roles, mcap_scan, ros, LoadOptions, Role};
-use crate::robot::RobotModel;
 use anyhow::{anyhow, Result};
 use std::path::Path;
 
@@ -38,6 +37,8 @@ pub struct LogInfo {
     pub missing_joints: Vec<String>,
     /// `None` when the log holds a demonstration Funnel can load, else why not.
     pub demonstration_problem: Option<String>,
+    /// Where the robot model came from and how its chain was chosen.
+    pub notes: Vec<String>,
 }
 
 pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
@@ -93,15 +94,23 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         ));
     }
 
+    let mut notes = Vec::new();
     let mut modelled = Vec::new();
     let mut missing = Vec::new();
     let mut end = Vec::new();
+    if problem.is_none() && joints_found.is_empty() {
+        problem = Some(format!("the first message on {} names no joints", roles[&Role::Joints]));
+    }
     if problem.is_none() {
-        let robot = match (&opts.urdf, &description) {
-            (Some(p), _) => RobotModel::from_urdf_file(p, opts.chain.as_ref()),
-            (None, Some(text)) => RobotModel::from_urdf_str(text, opts.chain.as_ref()),
-            (None, None) => RobotModel::from_urdf_str(crate::robot::PR2_ARM_URDF, opts.chain.as_ref()),
-        };
+        let named: std::collections::HashSet<String> = joints_found.iter().cloned().collect();
+        let robot = super::choose_robot(
+            opts.urdf.as_deref(),
+            description.as_deref(),
+            roles.get(&Role::RobotDescription).map(String::as_str),
+            opts.chain.as_ref(),
+            &named,
+            &mut notes,
+        );
         match robot {
             Ok(r) => {
                 for n in r.joint_names() {
@@ -114,7 +123,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
                 end = r.end_joints.iter().filter(|j| joints_found.contains(&j.name)).map(|j| j.name.clone()).collect();
                 if !missing.is_empty() {
                     problem = Some(format!(
-                        "the joint messages lack modelled joint(s) {}; choose another chain with --chain",
+                        "the joint messages lack modelled joint(s) {}; choose another chain with --chain BASE:TIP or give the robot's URDF with --urdf FILE",
                         missing.join(", ")
                     ));
                 }
@@ -143,5 +152,6 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         end_joints: end,
         missing_joints: missing,
         demonstration_problem: problem,
+        notes,
     })
 }

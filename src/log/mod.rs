@@ -3,6 +3,7 @@
 
 mod image;
 mod info;
+pub mod velocity;
 pub mod mcap_records;
 pub mod mcap_scan;
 pub mod ros;
@@ -200,6 +201,8 @@ pub struct Demo {
     pub positions: Vec<f64>,
     pub velocities: Vec<f64>,
     pub velocity_source: VelocitySource,
+    /// Samples either side that went into each estimated velocity (0: from the messages).
+    pub velocity_half_window: usize,
     /// Camera frames, decoded on demand.
     pub images: std::sync::Arc<ImageStore>,
     pub camera: Option<CameraModel>,
@@ -226,6 +229,7 @@ impl Demo {
             positions: self.positions[..n * d].to_vec(),
             velocities: self.velocities[..n * d].to_vec(),
             velocity_source: self.velocity_source,
+            velocity_half_window: self.velocity_half_window,
             images: self.images.clone(),
             camera: self.camera.clone(),
             truth: self.truth.as_ref().map(|t| t.iter().filter(|s| s.sample < n).cloned().collect()),
@@ -269,13 +273,18 @@ impl Demo {
     }
     /// Median sample interval in seconds.
     pub fn sample_interval(&self) -> f64 {
-        let mut d: Vec<f64> = self.times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
-        if d.is_empty() {
-            return 1.0;
-        }
-        d.sort_by(|a, b| a.total_cmp(b));
-        d[d.len() / 2]
+        sample_interval_of(&self.times)
     }
+}
+
+/// Median interval between increasing stamps (1 s when there are none).
+pub fn sample_interval_of(times: &[f64]) -> f64 {
+    let mut d: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    if d.is_empty() {
+        return 1.0;
+    }
+    d.sort_by(|a, b| a.total_cmp(b));
+    d[d.len() / 2]
 }
 
 /// One JointState message, before joints are matched to the model. Messages usually
@@ -336,6 +345,42 @@ fn modelled_joints(robot: &RobotModel, raw: &[RawJoints], topic: &str, notes: &m
         }
     }
     names
+}
+
+/// The robot model for a log: a URDF file the user gave, else the log's own description,
+/// else the bundled robot whose arm the messages name; the chain from `chain`, else from
+/// the joint names. Says in `notes` where the model came from and how the chain was chosen.
+pub fn choose_robot(
+    urdf: Option<&Path>,
+    description: Option<&str>,
+    description_topic: Option<&str>,
+    chain: Option<&ChainSpec>,
+    named: &std::collections::HashSet<String>,
+    notes: &mut Vec<String>,
+) -> Result<RobotModel> {
+    let (robot, why) = if let Some(path) = urdf {
+        let text = crate::robot::read_urdf_file(path)?;
+        let (robot, why) = RobotModel::for_joints(&text, chain, named).with_context(|| format!("in URDF file {}", path.display()))?;
+        notes.push(format!("robot model from {}", path.display()));
+        (robot, why)
+    } else if let Some(text) = description {
+        let topic = description_topic.unwrap_or("robot_description");
+        let (robot, why) = RobotModel::for_joints(text, chain, named).with_context(|| {
+            format!("in the URDF on {topic} (to use another description, pass --urdf FILE; to pick the chain, --chain BASE:TIP)")
+        })?;
+        notes.push(format!("robot model from the log's {topic} topic"));
+        (robot, why)
+    } else {
+        let (robot, bundled, why) = crate::robot::select::match_bundled(named, chain)?;
+        notes.push(format!(
+            "robot model: bundled {} ({}), whose arm joints the messages name; the log has no robot_description \
+             (for another model of this arm, pass --urdf FILE)",
+            bundled.name, bundled.file
+        ));
+        (robot, why)
+    };
+    notes.push(format!("{why}: {}", robot.joint_names().join(", ")));
+    Ok(robot)
 }
 
 pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
@@ -487,20 +532,20 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     }, &opts.progress)?;
 
     let mut notes: Vec<String> = Vec::new();
-    let robot = if let Some(urdf) = &opts.urdf {
-        notes.push(format!("robot model from {}", urdf.display()));
-        RobotModel::from_urdf_file(urdf, opts.chain.as_ref())?
-    } else if let Some(text) = &description {
-        notes.push(format!("robot model from the log's {} topic", roles[&Role::RobotDescription]));
-        RobotModel::from_urdf_str(text, opts.chain.as_ref())
-            .with_context(|| format!("in the URDF on {}", roles[&Role::RobotDescription]))?
-    } else {
-        notes.push("robot model: bundled PR2 torso + right arm (the log has no robot_description)".into());
-        RobotModel::from_urdf_str(crate::robot::PR2_ARM_URDF, opts.chain.as_ref())?
-    };
     if raw.is_empty() {
         bail!("the joint channel {joints_topic} has no messages");
     }
+    // Every joint name the messages use (they usually share one list).
+    let mut named: std::collections::HashSet<String> = std::collections::HashSet::new();
+    let mut last_list: Option<&std::sync::Arc<Vec<String>>> = None;
+    for r in &raw {
+        if last_list.is_none_or(|l| !std::sync::Arc::ptr_eq(l, &r.names)) {
+            named.extend(r.names.iter().cloned());
+            last_list = Some(&r.names);
+        }
+    }
+    let description_topic = roles.get(&Role::RobotDescription).cloned();
+    let robot = choose_robot(opts.urdf.as_deref(), description.as_deref(), description_topic.as_deref(), opts.chain.as_ref(), &named, &mut notes)?;
     let joint_names = modelled_joints(&robot, &raw, &joints_topic, &mut notes);
     let dof = joint_names.len();
 
@@ -567,7 +612,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         let missing: Vec<&String> = joint_names.iter().filter(|n| !names.contains(n)).collect();
         bail!(
             "no message on {joints_topic} has every modelled joint; missing {:?} (messages name {:?}); \
-             choose the chain with --chain BASE:TIP",
+             choose the chain with --chain BASE:TIP or give the robot's URDF with --urdf FILE",
             missing,
             names
         );
@@ -580,11 +625,21 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     }
     let start_ns = stamps[0];
     let times: Vec<f64> = stamps.iter().map(|s| (s - start_ns) as f64 * 1e-9).collect();
-    let (mut velocities, velocity_source) = if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
-        (msg_velocities, VelocitySource::Message)
+    let (mut velocities, velocity_source, velocity_half_window) = if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
+        (msg_velocities, VelocitySource::Message, 0)
     } else {
-        notes.push("velocities: time-aware finite differences of positions (messages carry none)".into());
-        (finite_differences(&times, &positions, dof), VelocitySource::FiniteDifference)
+        let e = velocity::estimate(&times, &positions, dof);
+        let noise = e.position_noise.iter().fold(0.0f64, |a, &b| a.max(b));
+        notes.push(if e.half_window == 1 {
+            format!("velocities: central differences of positions on their stamps (messages carry none; position noise up to {noise:.1e} derived from the log)")
+        } else {
+            format!(
+                "velocities: local quadratic fits of positions on their stamps over ±{} samples (±{:.0} ms), chosen from the log's position noise (up to {noise:.1e}) and speeds (messages carry none)",
+                e.half_window,
+                e.half_window as f64 * sample_interval_of(&times) * 1e3
+            )
+        });
+        (e.velocities, VelocitySource::FiniteDifference, e.half_window)
     };
     repair_glitches(&mut positions, &mut velocities, &times, &joint_names, &joints_topic, &mut notes);
 
@@ -636,6 +691,7 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         positions,
         velocities,
         velocity_source,
+        velocity_half_window,
         images: std::sync::Arc::new(images),
         topics: cat.channels.keys().cloned().collect(),
         camera,
@@ -710,23 +766,6 @@ fn repair_glitches(
         let dt = times[b] - times[a];
         if dt > 0.0 { (pos[b * dof + j] - pos[a * dof + j]) / dt } else { 0.0 }
     });
-}
-
-/// Central differences over uneven time steps; one-sided at the ends.
-pub fn finite_differences(times: &[f64], positions: &[f64], dof: usize) -> Vec<f64> {
-    let n = times.len();
-    let mut v = vec![0.0; n * dof];
-    if n < 2 {
-        return v;
-    }
-    for t in 0..n {
-        let (a, b) = if t == 0 { (0, 1) } else if t == n - 1 { (n - 2, n - 1) } else { (t - 1, t + 1) };
-        let dt = times[b] - times[a];
-        for j in 0..dof {
-            v[t * dof + j] = if dt > 0.0 { (positions[b * dof + j] - positions[a * dof + j]) / dt } else { 0.0 };
-        }
-    }
-    v
 }
 
 fn iso_of(t: &ros::Transform) -> Isometry3<f64> {

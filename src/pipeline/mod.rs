@@ -191,6 +191,7 @@ fn fit_warnings(reports: &[StepReport], unweighable: &[usize], symbols: &Symbols
             ));
         }
     }
+    w.extend(symbols.warnings.iter().cloned());
     if symbols.trace.is_empty() {
         w.push("no controller was found, so the program is empty: the log may be too short or hold no motion".into());
     }

@@ -308,7 +308,7 @@ impl RunRecord {
             score: res.score,
             timings: RunTimings { load_s, stages: res.timings },
             warnings: res.warnings,
-            notes: demo.notes.clone(),
+            notes: demo.notes.iter().chain(&sy.remarks).cloned().collect(),
             execution: None,
         }
     }

@@ -235,9 +235,9 @@ impl Stepper {
         self.filter.particles()
     }
 
-    /// The change-point segmenter reads the log without the filter.
+    /// The change-point and rests segmenters read the log without the filter.
     fn skips_filter(&self) -> bool {
-        self.inputs.config.segments.segmenter == Segmenter::Changepoint
+        self.inputs.config.segments.segmenter != Segmenter::Filter
     }
 
     /// Run up to `n` steps; stops early at the end, or when paused or cancelled. Returns

@@ -41,18 +41,24 @@ fn movable(j: &urdf_rs::Joint, kind: JointKind, origin: Isometry3<f64>) -> Resul
 }
 
 /// Movable joints that hang below the chain's last movable joint without being on the
-/// chain and without mimicking another joint: a gripper's actuated joint. `origin` is in
-/// the frame of the chain's last movable joint.
+/// chain and without mimicking another joint: a gripper's actuated joint. They are found
+/// on every link fixed below that joint (on the chain to the tip or beside it), and
+/// `origin` is in the frame of the chain's last movable joint.
 pub fn end_joints(robot: &urdf_rs::Robot, chain: &Chain) -> Result<Vec<ChainJoint>> {
-    let last = chain.joints.len() - 1;
+    let last = chain.joints.last().expect("a chain has a movable joint");
     let on_chain: std::collections::HashSet<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
     let mut out = Vec::new();
-    for (link, frame, offset) in &chain.links {
-        if *frame != Some(last) {
-            continue;
-        }
-        for j in robot.joints.iter().filter(|j| &j.parent.link == link && !on_chain.contains(j.name.as_str()) && j.mimic.is_none()) {
+    let mut fixed: Vec<(&str, Isometry3<f64>, usize)> = vec![(last.child_link.as_str(), Isometry3::identity(), 0)];
+    while let Some((link, offset, depth)) = fixed.pop() {
+        for j in robot.joints.iter().filter(|j| j.parent.link == link && !on_chain.contains(j.name.as_str())) {
             let kind = match j.joint_type {
+                // Fixed links below the last joint hang from its frame too (bounded depth:
+                // the tree came from an untrusted description).
+                urdf_rs::JointType::Fixed if depth < 64 => {
+                    fixed.push((j.child.link.as_str(), offset * pose_of(&j.origin), depth + 1));
+                    continue;
+                }
+                _ if j.mimic.is_some() => continue,
                 urdf_rs::JointType::Revolute => JointKind::Revolute,
                 urdf_rs::JointType::Continuous => JointKind::Continuous,
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
@@ -61,6 +67,7 @@ pub fn end_joints(robot: &urdf_rs::Robot, chain: &Chain) -> Result<Vec<ChainJoin
             out.push(movable(j, kind, offset * pose_of(&j.origin))?);
         }
     }
+    out.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(out)
 }
 

@@ -3,12 +3,13 @@
 
 mod camera;
 mod chain;
+pub mod select;
 
 pub use camera::{CameraModel, Projection};
 pub use chain::{Chain, ChainJoint, JointKind};
 
 use anyhow::{bail, Context, Result};
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::Path;
 
 /// The PR2 right-arm chain, used when a URDF has both links and no `--chain` is given.
@@ -52,46 +53,53 @@ pub struct RobotModel {
 
 impl RobotModel {
     pub fn from_urdf_file(path: &Path, spec: Option<&ChainSpec>) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read URDF file {}", path.display()))?;
+        let text = read_urdf_file(path)?;
         Self::from_urdf_str(&text, spec)
             .with_context(|| format!("in URDF file {}", path.display()))
     }
 
     pub fn from_urdf_str(text: &str, spec: Option<&ChainSpec>) -> Result<Self> {
+        Ok(Self::for_joints(text, spec, &HashSet::new())?.0)
+    }
+
+    /// The model of a description for a log whose messages name `named` joints: the
+    /// given chain, else the one [`select::auto_chain`] finds. Also says how the chain was
+    /// chosen. The text is bounded before it is parsed.
+    pub fn for_joints(text: &str, spec: Option<&ChainSpec>, named: &HashSet<String>) -> Result<(Self, String)> {
+        select::check_urdf_text(text)?;
         let robot = urdf_rs::read_from_string(text)
             .map_err(|e| anyhow::anyhow!("URDF does not parse: {e}"))?;
-        Self::from_urdf(&robot, spec)
+        let (spec, why) = match spec {
+            Some(s) => (s.clone(), format!("chain {} -> {} as given", s.base, s.tip)),
+            None => select::auto_chain(&robot, named)?,
+        };
+        Ok((Self::from_urdf(&robot, Some(&spec))?, why))
     }
 
     pub fn bundled_pr2_arm() -> Self {
         Self::from_urdf_str(PR2_ARM_URDF, None).expect("bundled PR2 arm URDF is valid")
     }
 
+    /// One of the bundled robots by short name (`pr2`, `ur5`, `panda`, `z1`).
+    pub fn bundled(short: &str) -> Result<Self> {
+        let b = select::bundled(short)
+            .ok_or_else(|| anyhow::anyhow!("no bundled robot '{short}' (bundled: pr2, ur5, panda, z1)"))?;
+        Self::from_urdf_str(b.text, None).with_context(|| format!("bundled {}", b.file))
+    }
+
     pub fn from_urdf(robot: &urdf_rs::Robot, spec: Option<&ChainSpec>) -> Result<Self> {
         let links: BTreeSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
         let spec = match spec {
             Some(s) => s.clone(),
-            None if links.contains(DEFAULT_BASE) && links.contains(DEFAULT_TIP) => ChainSpec {
-                base: DEFAULT_BASE.into(),
-                tip: DEFAULT_TIP.into(),
-            },
-            None => {
-                let tips = leaf_links(robot);
-                bail!(
-                    "this URDF has no {DEFAULT_BASE} -> {DEFAULT_TIP} chain; choose one with \
-                     --chain BASE:TIP (root link: {}; candidate tip links: {})",
-                    root_link(robot).unwrap_or("?"),
-                    tips.join(", ")
-                )
-            }
+            None => select::auto_chain(robot, &HashSet::new())?.0,
         };
         for link in [&spec.base, &spec.tip] {
             if !links.contains(link.as_str()) {
                 bail!(
                     "link '{link}' named in the chain is not in the URDF (it has {} links; \
-                     leaf links: {})",
+                     root link: {}; leaf links: {})",
                     links.len(),
+                    root_link(robot).unwrap_or("?"),
                     leaf_links(robot).join(", ")
                 );
             }
@@ -113,6 +121,15 @@ impl RobotModel {
     pub fn dof(&self) -> usize {
         self.chain.joints.len()
     }
+}
+
+/// A URDF file's text, refused before reading when it is larger than any description.
+pub fn read_urdf_file(path: &Path) -> Result<String> {
+    let len = std::fs::metadata(path).with_context(|| format!("cannot read URDF file {}", path.display()))?.len();
+    if len > select::MAX_URDF_BYTES as u64 {
+        bail!("URDF file {} is {len} bytes; at most {} are read", path.display(), select::MAX_URDF_BYTES);
+    }
+    std::fs::read_to_string(path).with_context(|| format!("cannot read URDF file {}", path.display()))
 }
 
 fn root_link(robot: &urdf_rs::Robot) -> Option<&str> {

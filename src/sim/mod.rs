@@ -2,12 +2,14 @@
 //! table, driven by the hand-written program of the paper's Listing 2 through switching
 //! proportional controllers, recorded as a ROS 2 MCAP log.
 
+pub mod arm;
 mod record;
 mod render;
 pub mod suite;
 pub mod tower;
 
-pub use record::write_mcap;
+pub use arm::{simulate_arm, ArmOptions, Profile};
+pub use record::{write_mcap, write_mcap_with};
 pub use tower::{simulate_tower, Stage, RUBRIC};
 pub use render::render_scene;
 

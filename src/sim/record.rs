@@ -35,6 +35,20 @@ pub fn write_mcap(
     rec: &Recording,
     params: Option<&super::InspectionOptions>,
 ) -> Result<()> {
+    let params = params.map(serde_json::to_value).transpose()?;
+    write_mcap_with(path, robot, Some(urdf_text), scene, rec, params)
+}
+
+/// [`write_mcap`] with the description optional (a log without /robot_description) and
+/// any generation parameters, recorded in the scene for evaluation breakdowns.
+pub fn write_mcap_with(
+    path: &Path,
+    robot: &RobotModel,
+    urdf_text: Option<&str>,
+    scene: &Scene,
+    rec: &Recording,
+    params: Option<serde_json::Value>,
+) -> Result<()> {
     let file = std::fs::File::create(path)
         .with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = mcap::WriteOptions::new()
@@ -59,7 +73,7 @@ pub fn write_mcap(
         (channel("/camera/image_raw", IMAGE, false)?, channel("/camera/camera_info", CAMERA_INFO, false)?)
     };
     let tf_static = channel("/tf_static", TF_MESSAGE, true)?;
-    let description = channel("/robot_description", STRING, true)?;
+    let description = urdf_text.map(|_| channel("/robot_description", STRING, true)).transpose()?;
     let gt_schema = w.add_schema(GROUND_TRUTH_SCHEMA, "jsonschema", GROUND_TRUTH_JSON_SCHEMA.as_bytes())?;
     let truth = w.add_channel(gt_schema, GROUND_TRUTH_TOPIC, "json", &BTreeMap::new())?;
     let scene_schema = w.add_schema(SCENE_SCHEMA, "jsonschema", SCENE_JSON_SCHEMA.as_bytes())?;
@@ -78,7 +92,9 @@ pub fn write_mcap(
     let header = |t: u64, frame: &str| Header { stamp: Time::from_nanos(t), frame_id: frame.into() };
 
     // Latched topics first, as a recorder that subscribed before the run would see them.
-    put(&mut w, description, START_NS, &encode(&RosString { data: urdf_text.to_string() }))?;
+    if let (Some(ch), Some(text)) = (description, urdf_text) {
+        put(&mut w, ch, START_NS, &encode(&RosString { data: text.to_string() }))?;
+    }
     let cam = &scene.camera;
     let pose = cam.optical_in_base;
     let tf = TFMessage {
@@ -111,7 +127,7 @@ pub fn write_mcap(
     }
     // How the demo was generated, for evaluation breakdowns; the paper's scene has none.
     if let Some(p) = params {
-        scene_json["params"] = serde_json::to_value(p)?;
+        scene_json["params"] = p;
     }
     put(&mut w, scene_ch, START_NS, scene_json.to_string().as_bytes())?;
 

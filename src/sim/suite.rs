@@ -2,7 +2,7 @@
 //! ranges real demonstrations vary in. The tuning suite is for choosing method settings;
 //! the held-out suite, with other seeds and other draws, is only for reporting.
 
-use super::{InspectionOptions, Shape};
+use super::{ArmOptions, InspectionOptions, Profile, Shape};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -114,4 +114,54 @@ pub fn draw_tower(split: Split, index: usize) -> InspectionOptions {
 /// A short name for a demo's file: index, shape and rate.
 pub fn file_name(index: usize, o: &InspectionOptions) -> String {
     format!("{index:03}-{}-{}hz.mcap", o.shape.name(), o.joint_rate_hz as u64)
+}
+
+/// Arm demos in each suite, after the tower demos.
+pub const ARMS: usize = 24;
+
+/// The settings of arm demo `index` (0-based among a suite's arm demos): the UR5, Panda
+/// and Z1 in turn (and the PR2 arm now and then), every profile in turn, 100-500 Hz,
+/// stamp jitter 1-4%, drops and a burst of them, encoder noise 1e-4 to 1e-3 rad,
+/// velocities in half, rests of 0 to 1.5 s (none at all in one in four), a park pose in
+/// most, the gripper acting in half of the gripper robots' demos, the description on its
+/// topic in half, and the UR driver's alphabetical joint order.
+pub fn draw_arm(split: Split, index: usize) -> ArmOptions {
+    let seed = split.base() + 20_000 + index as u64;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let robot = if rng.gen_bool(0.1) { "pr2" } else { ["ur5", "panda", "z1"][index % 3] };
+    let profile = Profile::ALL[(index / 3 + rng.gen_range(0..5)) % 5];
+    let shapes = [Shape::Loop, Shape::Patrol, Shape::Sequence, Shape::Nested, Shape::Random];
+    let shape = shapes[rng.gen_range(0..shapes.len())];
+    let goals = match shape {
+        Shape::Nested => rng.gen_range(3..=6),
+        _ => rng.gen_range(2..=6),
+    };
+    let rest_max = if rng.gen_bool(0.25) { 0.0 } else { rng.gen_range(0.3..1.5) };
+    let has_gripper = robot == "panda" || robot == "z1";
+    ArmOptions {
+        seed,
+        robot: robot.into(),
+        profile,
+        shape,
+        goals,
+        moves: 0,
+        rate_hz: log_uniform(&mut rng, 100.0, 500.0).round(),
+        stamp_jitter: rng.gen_range(0.01..0.04),
+        drop_rate: rng.gen_range(0.0..0.02),
+        drop_burst: rng.gen_bool(0.5),
+        encoder_noise: log_uniform(&mut rng, 1e-4, 1e-3),
+        velocities: rng.gen_bool(0.5),
+        move_seconds: (0.8, 4.0),
+        rest_seconds: (0.0, rest_max),
+        park: rng.gen_bool(0.75),
+        gripper: has_gripper && rng.gen_bool(0.5),
+        description: rng.gen_bool(0.5),
+        alphabetical: robot == "ur5",
+        goal_separation: 0.6,
+    }
+}
+
+/// A short name for an arm demo's file: index, robot, profile and rate.
+pub fn arm_file_name(index: usize, o: &ArmOptions) -> String {
+    format!("{index:03}-{}-{}-{}hz.mcap", o.robot, o.profile.name(), o.rate_hz as u64)
 }

@@ -3,6 +3,7 @@
 //! K-means with an elbow criterion turns it into symbols.
 
 mod cluster;
+pub mod motions;
 mod peaks;
 pub mod segments;
 
@@ -35,6 +36,13 @@ pub struct Symbols {
     pub method: SymbolMethod,
     /// With `segments`: the segments, their controllers and the model check's figures.
     pub segmentation: Option<segments::Segmentation>,
+    /// With `segments`: when the arm comes to rest between moves, how each segment ends
+    /// (see [`motions`]); empty when the proportional segmentation stands.
+    pub segment_ends: Vec<motions::SegmentEnd>,
+    /// What the reading found about the motion, and what it did about it.
+    pub remarks: Vec<String>,
+    /// Of `remarks`, those a user must see as warnings.
+    pub warnings: Vec<String>,
 }
 
 /// Read the symbols of a run by the configured method.
@@ -61,12 +69,20 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
         penalty_scale: cfg.segments.penalty_scale,
         continuous: demo.continuous_joints(),
         changepoint: cfg.segments.segmenter == crate::inference::Segmenter::Changepoint,
-        halo: match demo.velocity_source {
-            crate::log::VelocitySource::Message => 0,
-            crate::log::VelocitySource::FiniteDifference => 1,
-        },
+        // Estimated velocities mix the controls on either side of a switch over their window.
+        halo: demo.velocity_half_window,
     };
-    let seg = segments::segment(demo, &dips, &noise, &settings);
+    let prof = motions::profile(demo);
+    let mut remarks = Vec::new();
+    let mut warnings = Vec::new();
+    let (seg, segment_ends) = if cfg.segments.segmenter == crate::inference::Segmenter::Rests {
+        let (m, ends) = motions::segment(demo, &prof, &[], &noise);
+        remarks.push(format!("rests segmenter: {} rest(s); controllers are the moves between them", prof.rests.len()));
+        (m, ends)
+    } else {
+        let seg = segments::segment(demo, &dips, &noise, &settings);
+        choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings)
+    };
     let n = demo.len();
     let ends: Vec<usize> = seg.starts.iter().skip(1).copied().chain(std::iter::once(n)).collect();
     // The clearest moment of each segment: its N_eff peak.
@@ -113,7 +129,57 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
         boundaries,
         method: SymbolMethod::Segments,
         segmentation: Some(seg),
+        segment_ends,
+        remarks,
+        warnings,
     })
+}
+
+/// The proportional segmentation, or the motions between rests when the arm comes to
+/// rest between its moves (the rests then account for most switches).
+fn choose_reading(
+    demo: &Demo,
+    prof: &motions::MotionProfile,
+    seg: segments::Segmentation,
+    noise: &[f64],
+    remarks: &mut Vec<String>,
+    warnings: &mut Vec<String>,
+) -> (segments::Segmentation, Vec<motions::SegmentEnd>) {
+    let proportional = seg.starts.len();
+    let inner_rests = prof.inner_rests(demo.len()).count();
+    if inner_rests >= 1 {
+        let (m, ends) = motions::segment(demo, prof, &seg.starts, noise);
+        let at_rest = ends.iter().filter(|e| **e == motions::SegmentEnd::Rest).count();
+        if at_rest * 2 >= ends.len() {
+            remarks.push(format!(
+                "motion: the arm comes to rest {} time(s) between moves, so each move with the rest after it is one controller, \
+                 its goal where the arm rested ({} controller(s), {} of them switching on the fly where the velocity jumps); \
+                 the proportional model alone made {proportional} controller(s)",
+                inner_rests,
+                ends.len(),
+                ends.len() - at_rest
+            ));
+            if proportional > 3 * ends.len() {
+                remarks.push(format!(
+                    "motion: {:.1} proportional controllers per move: the moves' speed profiles are not proportional control \
+                     (a trajectory controller or planner); the goals above are where each move came to rest",
+                    proportional as f64 / ends.len() as f64
+                ));
+            }
+            return (m, ends);
+        }
+    }
+    // No rests to anchor the moves: say so when the switches found look smooth (a planner
+    // that never stops), since the proportional reading may then split moves.
+    let smooth = seg.starts.iter().skip(1).filter(|&&c| !motions::velocity_jumps(demo, prof, c)).count();
+    if proportional > 4 && smooth * 2 > proportional {
+        warnings.push(format!(
+            "{smooth} of the {} switches found show no jump in velocity: the motion may come from a trajectory controller whose moves do not \
+             come to rest, and the proportional model may split such moves into several controllers",
+            proportional - 1
+        ));
+    }
+    (seg, vec![])
 }
 
 fn extract_paper(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed: u64) -> Result<Symbols> {
@@ -162,5 +228,8 @@ fn extract_paper(reports: &[StepReport], sample_interval: f64, cfg: &Config, see
         boundaries,
         method: SymbolMethod::Paper,
         segmentation: None,
+        segment_ends: vec![],
+        remarks: vec![],
+        warnings: vec![],
     })
 }

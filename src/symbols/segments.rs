@@ -27,6 +27,12 @@ impl Sums {
     fn zero(d: usize) -> Self {
         Sums { n: 0.0, t: vec![0.0; d], u: vec![0.0; d], tt: vec![0.0; d], ut: vec![0.0; d], uu: vec![0.0; d] }
     }
+    /// The velocity's noise-weighted sum of squares about its mean: what no controller
+    /// explains is measured against it.
+    pub fn weighted_tss(&self, w: &[f64]) -> f64 {
+        let n = self.n.max(1.0);
+        (0..w.len()).map(|j| w[j] * (self.uu[j] - self.u[j] * self.u[j] / n)).sum()
+    }
     /// The same samples with joint `j`'s angle shifted by `c` (a turn of a continuous joint).
     fn shifted(&self, j: usize, c: f64) -> Sums {
         let mut s = self.clone();
@@ -475,7 +481,7 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
         (labels, label_goals, bic) = group(&sums, &fits, &grouping, &settings.continuous);
     }
     let all = prefix.range(0, n);
-    let tss: f64 = (0..d).map(|j| model.w[j] * (all.uu[j] - all.u[j] * all.u[j] / n.max(1) as f64)).sum();
+    let tss = all.weighted_tss(&model.w);
     let rss: f64 = fits.iter().map(|f| f.rss).sum();
     let r_squared = if tss > 0.0 { (1.0 - rss / tss).clamp(0.0, 1.0) } else { 0.0 };
     Segmentation {

@@ -1,0 +1,191 @@
+//! Velocities from positions, for logs whose messages carry none: a local quadratic fit
+//! on the actual stamps (Savitzky-Golay on an uneven grid), over a window chosen from the
+//! log's own rate, position noise and speeds. Central differences of noisy positions at
+//! hundreds of hertz are mostly noise; a wider window trades that for a little smearing
+//! at a switch, so the window is as narrow as the noise allows and never wider than
+//! [`MAX_HALF_WINDOW_S`].
+
+/// Widest half-window in seconds: wider would blur the switches between controllers.
+pub const MAX_HALF_WINDOW_S: f64 = 0.05;
+/// The velocity noise the window aims for, as a share of the joint's fast speeds.
+pub const TARGET_NOISE_SHARE: f64 = 0.02;
+
+/// How the velocities were estimated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    pub velocities: Vec<f64>,
+    /// Samples each side of a sample in its fit.
+    pub half_window: usize,
+    /// Per joint, the position noise read off the log (standard deviation).
+    pub position_noise: Vec<f64>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Per joint position noise: the median absolute third difference, which a smooth motion
+/// hardly moves at these rates, scaled to a standard deviation (white noise gives third
+/// differences of variance 20 σ²).
+fn position_noise(positions: &[f64], n: usize, dof: usize) -> Vec<f64> {
+    (0..dof)
+        .map(|j| {
+            let x = |t: usize| positions[t * dof + j];
+            let d3: Vec<f64> = (3..n).map(|t| (x(t) - 3.0 * x(t - 1) + 3.0 * x(t - 2) - x(t - 3)).abs()).collect();
+            median(d3) / 0.6745 / 20f64.sqrt()
+        })
+        .collect()
+}
+
+/// The slope at `times[i]` of the least-squares quadratic through samples `a..=b` of joint
+/// `j` (times relative to `times[i]`, for conditioning).
+fn local_slope(times: &[f64], positions: &[f64], dof: usize, j: usize, i: usize, a: usize, b: usize) -> f64 {
+    let (mut s0, mut s1, mut s2, mut s3, mut s4) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut y0, mut y1, mut y2) = (0.0, 0.0, 0.0);
+    let x0 = positions[i * dof + j];
+    for t in a..=b {
+        let dt = times[t] - times[i];
+        let y = positions[t * dof + j] - x0;
+        let d2 = dt * dt;
+        s0 += 1.0;
+        s1 += dt;
+        s2 += d2;
+        s3 += d2 * dt;
+        s4 += d2 * d2;
+        y0 += y;
+        y1 += y * dt;
+        y2 += y * d2;
+    }
+    let m = nalgebra::Matrix3::new(s0, s1, s2, s1, s2, s3, s2, s3, s4);
+    let r = nalgebra::Vector3::new(y0, y1, y2);
+    match m.lu().solve(&r) {
+        Some(c) if c[1].is_finite() => c[1],
+        // Too few distinct stamps for a quadratic: a straight line through the ends.
+        _ => {
+            let dt = times[b] - times[a];
+            if dt > 0.0 {
+                (positions[b * dof + j] - positions[a * dof + j]) / dt
+            } else {
+                0.0
+            }
+        }
+    }
+}
+
+/// Estimate velocities of `positions` (row-major `n x dof`) sampled at `times` (seconds).
+pub fn estimate(times: &[f64], positions: &[f64], dof: usize) -> Estimate {
+    estimate_with(times, positions, dof, TARGET_NOISE_SHARE, MAX_HALF_WINDOW_S)
+}
+
+/// [`estimate`] aiming for velocity noise of `target_share` of each joint's fast speeds,
+/// with half-windows of at most `max_half_window_s`.
+pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share: f64, max_half_window_s: f64) -> Estimate {
+    let n = times.len();
+    if n < 2 || dof == 0 {
+        return Estimate { velocities: vec![0.0; n * dof], half_window: 1, position_noise: vec![0.0; dof] };
+    }
+    let mut dts: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    if dts.is_empty() {
+        dts.push(1.0);
+    }
+    let dt = median(dts);
+    let noise = position_noise(positions, n, dof);
+    let max_h = ((max_half_window_s / dt).floor() as usize).clamp(1, n.saturating_sub(1).max(1));
+    // Fast speeds from differences over the widest window (little noise in them).
+    let lag = max_h;
+    let speed: Vec<f64> = (0..dof)
+        .map(|j| {
+            let v: Vec<f64> = (lag..n.saturating_sub(lag))
+                .map(|t| {
+                    let span = times[t + lag] - times[t - lag];
+                    if span > 0.0 {
+                        ((positions[(t + lag) * dof + j] - positions[(t - lag) * dof + j]) / span).abs()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            quantile(v, 0.95)
+        })
+        .collect();
+    // A quadratic's slope over 2h + 1 evenly spaced samples has the straight line's
+    // variance, σ² / (dt² Σ k²) with Σ k² = h (h + 1) (2h + 1) / 3.
+    let slope_sd = |sigma: f64, h: usize| {
+        let hk = h as f64;
+        sigma / (dt * (hk * (hk + 1.0) * (2.0 * hk + 1.0) / 3.0).sqrt())
+    };
+    let mut half_window = 1;
+    for j in 0..dof {
+        // Joints that do not move beyond their noise set no requirement.
+        if speed[j] <= 10.0 * slope_sd(noise[j], max_h) {
+            continue;
+        }
+        let target = target_share * speed[j];
+        let h = (1..=max_h).find(|&h| slope_sd(noise[j], h) <= target).unwrap_or(max_h);
+        half_window = half_window.max(h);
+    }
+    let mut velocities = vec![0.0; n * dof];
+    for i in 0..n {
+        let (a, b) = (i.saturating_sub(half_window), (i + half_window).min(n - 1));
+        for j in 0..dof {
+            velocities[i * dof + j] = if half_window == 1 {
+                // Central (one-sided at the ends) differences: the quadratic through three
+                // samples, written out.
+                let (a, b) = if i == 0 { (0, 1) } else if i == n - 1 { (n - 2, n - 1) } else { (i - 1, i + 1) };
+                let span = times[b] - times[a];
+                if span > 0.0 {
+                    (positions[b * dof + j] - positions[a * dof + j]) / span
+                } else {
+                    0.0
+                }
+            } else {
+                local_slope(times, positions, dof, j, i, a, b)
+            };
+        }
+    }
+    Estimate { velocities, half_window, position_noise: noise }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_on_a_quadratic_with_uneven_stamps() {
+        let times: Vec<f64> = (0..200).map(|i| i as f64 * 0.002 + if i % 3 == 0 { 0.0004 } else { 0.0 }).collect();
+        let positions: Vec<f64> = times.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
+        let e = estimate(&times, &positions, 1);
+        for (t, v) in times.iter().zip(&e.velocities).skip(1).take(197) {
+            assert!((v - (1.5 - 4.0 * t)).abs() < 1e-6, "{v} at {t}");
+        }
+    }
+
+    #[test]
+    fn noisy_fast_logs_get_a_wider_window_and_less_noise() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let noise = Normal::new(0.0, 1e-3).unwrap();
+        let times: Vec<f64> = (0..5000).map(|i| i as f64 / 500.0).collect();
+        let truth = |t: f64| (t * 1.3).sin();
+        let positions: Vec<f64> = times.iter().map(|&t| truth(t) + noise.sample(&mut rng)).collect();
+        let e = estimate(&times, &positions, 1);
+        assert!(e.half_window > 5 && e.half_window <= 25, "{}", e.half_window);
+        assert!((e.position_noise[0] - 1e-3).abs() < 2e-4, "{:?}", e.position_noise);
+        let err: f64 = (100..4900).map(|i| (e.velocities[i] - 1.3 * (times[i] * 1.3).cos()).powi(2)).sum::<f64>() / 4800.0;
+        // Central differences would leave about 0.7 rad/s of noise here.
+        assert!(err.sqrt() < 0.05, "rms error {}", err.sqrt());
+    }
+}

@@ -1,0 +1,370 @@
+//! Demonstrations as arms with trajectory controllers record them: a UR5, Franka Panda,
+//! Unitree Z1 or the PR2 arm moves between joint-space goals with the speed profiles of
+//! planners and trajectory controllers (minimum-jerk, trapezoidal velocity, a servo that
+//! lags behind a trapezoid, curved via-point paths), rests at each goal, starts from a
+//! park pose, may close and open its gripper while the arm holds still, and is recorded
+//! at 100-500 Hz with stamp jitter, dropped messages, encoder noise, velocities or none,
+//! the driver's joint order, and a robot description on its topic or not.
+//!
+//! Ground truth: each move, with the rest after it, is one controller (the park rest
+//! belongs to the first move); a goal's label is its index, and the gripper's close and
+//! open are labels of their own after the arm's goals.
+
+use super::{shape_visits, Recording, Scene, SceneObject, Shape};
+use crate::robot::RobotModel;
+use crate::truth::TruthSample;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Speed profiles of one move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// Minimum jerk: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵.
+    MinJerk,
+    /// Trapezoidal velocity: ramp, cruise, ramp.
+    Trapezoid,
+    /// A first-order servo lagging behind a trapezoidal reference.
+    Lag,
+    /// A curved path through a via point (a quadratic Bézier in joint space), minimum-jerk
+    /// timed.
+    Via,
+    /// Each move draws one of the above.
+    Mixed,
+}
+
+impl Profile {
+    pub const ALL: [Profile; 5] = [Profile::MinJerk, Profile::Trapezoid, Profile::Lag, Profile::Via, Profile::Mixed];
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::MinJerk => "minjerk",
+            Profile::Trapezoid => "trapezoid",
+            Profile::Lag => "lag",
+            Profile::Via => "via",
+            Profile::Mixed => "mixed",
+        }
+    }
+}
+
+impl std::str::FromStr for Profile {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Profile::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("unknown profile '{s}' (profiles: {})", Profile::ALL.map(|p| p.name()).join(", ")))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ArmOptions {
+    pub seed: u64,
+    /// Bundled robot: pr2, ur5, panda, z1.
+    pub robot: String,
+    pub profile: Profile,
+    pub shape: Shape,
+    pub goals: usize,
+    /// Visits; 0 takes the shape's default.
+    pub moves: usize,
+    pub rate_hz: f64,
+    /// Stamp jitter, standard deviation as a share of the sample interval.
+    pub stamp_jitter: f64,
+    /// Share of messages dropped at random, and whether one burst of drops (0.1-0.3 s)
+    /// happens too.
+    pub drop_rate: f64,
+    pub drop_burst: bool,
+    /// Encoder noise, standard deviation in radians (metres for prismatic joints / 10).
+    pub encoder_noise: f64,
+    pub velocities: bool,
+    /// Seconds of each move, drawn uniformly.
+    pub move_seconds: (f64, f64),
+    /// Seconds of rest at each goal, drawn uniformly (0 sets off again at once).
+    pub rest_seconds: (f64, f64),
+    /// Start from a park pose and rest there first.
+    pub park: bool,
+    /// Close and open the gripper while the arm rests at a goal (robots with a gripper
+    /// joint).
+    pub gripper: bool,
+    /// Write the URDF on /robot_description.
+    pub description: bool,
+    /// Joint order in the messages: the driver's (alphabetical, as the UR driver does)
+    /// rather than the chain's.
+    pub alphabetical: bool,
+    /// Least joint-space distance between goals (radians, Euclidean over the arm).
+    pub goal_separation: f64,
+}
+
+impl Default for ArmOptions {
+    fn default() -> Self {
+        ArmOptions {
+            seed: 0,
+            robot: "ur5".into(),
+            profile: Profile::Mixed,
+            shape: Shape::Loop,
+            goals: 4,
+            moves: 0,
+            rate_hz: 250.0,
+            stamp_jitter: 0.02,
+            drop_rate: 0.01,
+            drop_burst: true,
+            encoder_noise: 3e-4,
+            velocities: true,
+            move_seconds: (0.8, 4.0),
+            rest_seconds: (0.0, 1.5),
+            park: true,
+            gripper: false,
+            description: true,
+            alphabetical: false,
+            goal_separation: 0.6,
+        }
+    }
+}
+
+/// Label of the gripper's close and open after `goals` arm goals.
+pub fn gripper_labels(goals: usize) -> (usize, usize) {
+    (goals, goals + 1)
+}
+
+/// A joint's usable span for goals: inside its limits, at most ±2 rad around the middle.
+fn span(robot: &RobotModel, j: usize) -> (f64, f64) {
+    let joints: Vec<&crate::robot::ChainJoint> = robot.chain.joints.iter().chain(&robot.end_joints).collect();
+    match joints[j].limits {
+        Some((lo, hi)) => {
+            let mid = 0.5 * (lo + hi);
+            let half = (0.4 * (hi - lo)).min(2.0);
+            (mid - half, mid + half)
+        }
+        None => (-2.0, 2.0),
+    }
+}
+
+/// Where a move is at time `t` since it began (clamped at its end), for the reference
+/// profiles; the lagging servo filters the trapezoid afterwards.
+fn reference(profile: Profile, from: &[f64], to: &[f64], via: &[f64], accel_share: f64, duration: f64, t: f64) -> Vec<f64> {
+    let tau = (t / duration).clamp(0.0, 1.0);
+    let minjerk = 10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5);
+    match profile {
+        Profile::MinJerk | Profile::Mixed => from.iter().zip(to).map(|(a, b)| a + (b - a) * minjerk).collect(),
+        Profile::Trapezoid | Profile::Lag => {
+            // Ramps of `accel_share` of the time each way; cruise speed so that the area is 1.
+            let f = accel_share;
+            let v = 1.0 / (1.0 - f);
+            let s = if tau < f {
+                0.5 * v / f * tau * tau
+            } else if tau <= 1.0 - f {
+                0.5 * v * f + v * (tau - f)
+            } else {
+                let r = 1.0 - tau;
+                1.0 - 0.5 * v / f * r * r
+            };
+            from.iter().zip(to).map(|(a, b)| a + (b - a) * s).collect()
+        }
+        Profile::Via => (0..from.len())
+            .map(|j| {
+                let s = minjerk;
+                (1.0 - s) * (1.0 - s) * from[j] + 2.0 * (1.0 - s) * s * via[j] + s * s * to[j]
+            })
+            .collect(),
+    }
+}
+
+/// Simulate an arm demonstration. The robot's modelled joints are the chain's, plus its
+/// gripper joint when `gripper` is set and it has one.
+pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording) {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0xa4a4);
+    let arm = robot.dof();
+    let gripper = if opts.gripper { robot.end_joints.first() } else { None };
+    let dof = arm + usize::from(gripper.is_some());
+    let mut names = robot.joint_names();
+    if let Some(g) = gripper {
+        names.push(g.name.clone());
+    }
+    // Goals: random postures far enough apart.
+    let mut goals: Vec<Vec<f64>> = Vec::new();
+    let mut sep = opts.goal_separation;
+    let mut tries = 0;
+    while goals.len() < opts.goals.max(1) {
+        let g: Vec<f64> = (0..arm).map(|j| {
+            let (lo, hi) = span(robot, j);
+            rng.gen_range(lo..hi)
+        }).collect();
+        let far = goals.iter().all(|h| g.iter().zip(h).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() >= sep);
+        if far {
+            goals.push(g);
+        }
+        tries += 1;
+        if tries % 2000 == 0 {
+            sep *= 0.9;
+        }
+    }
+    let (closed, open) = match gripper.and_then(|g| g.limits) {
+        Some((lo, hi)) => (lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)),
+        None => (0.0, 0.0),
+    };
+    let park: Vec<f64> = (0..arm).map(|j| {
+        let (lo, hi) = span(robot, j);
+        0.5 * (lo + hi)
+    }).collect();
+    let mut q: Vec<f64> = if opts.park { park.clone() } else { goals[0].clone() };
+    if gripper.is_some() {
+        q.push(open);
+    }
+    let visits = shape_visits(opts.shape, opts.goals, opts.moves, opts.seed);
+    // The plan: arm moves to each visit's goal, each followed (with a gripper) by a close
+    // or an open, alternating, while the arm rests.
+    struct Move {
+        target: Vec<f64>,
+        label: usize,
+        profile: Profile,
+        duration: f64,
+        rest: f64,
+    }
+    let pick_profile = |rng: &mut Xoshiro256PlusPlus| match opts.profile {
+        Profile::Mixed => [Profile::MinJerk, Profile::Trapezoid, Profile::Lag, Profile::Via][rng.gen_range(0..4)],
+        p => p,
+    };
+    let mut plan: Vec<Move> = Vec::new();
+    let mut grip_closed = false;
+    let mut state = q.clone();
+    let (close_label, open_label) = gripper_labels(opts.goals);
+    for &v in &visits {
+        let mut target = goals[v].clone();
+        if gripper.is_some() {
+            target.push(state[arm]);
+        }
+        plan.push(Move {
+            target: target.clone(),
+            label: v,
+            profile: pick_profile(&mut rng),
+            duration: rng.gen_range(opts.move_seconds.0..=opts.move_seconds.1),
+            rest: rng.gen_range(opts.rest_seconds.0..=opts.rest_seconds.1),
+        });
+        state = target;
+        if gripper.is_some() {
+            grip_closed = !grip_closed;
+            let mut t = state.clone();
+            t[arm] = if grip_closed { closed } else { open };
+            plan.push(Move {
+                target: t.clone(),
+                label: if grip_closed { close_label } else { open_label },
+                profile: Profile::MinJerk,
+                duration: rng.gen_range(0.4..1.0),
+                rest: rng.gen_range(opts.rest_seconds.0.max(0.2)..=opts.rest_seconds.1.max(0.3)),
+            });
+            state = t;
+        }
+    }
+
+    let dt = 1.0 / opts.rate_hz;
+    let noise = Normal::new(0.0, opts.encoder_noise.max(0.0)).unwrap();
+    // A driver's velocity is its own derivative estimate: a little noisier than positions.
+    let velocity_noise = Normal::new(0.0, (0.2 * opts.encoder_noise * opts.rate_hz).max(0.0)).unwrap();
+    let jitter = Normal::new(0.0, (opts.stamp_jitter * dt).max(0.0)).unwrap();
+    let prismatic: Vec<bool> = robot
+        .chain
+        .joints
+        .iter()
+        .chain(gripper)
+        .map(|j| j.kind == crate::robot::JointKind::Prismatic)
+        .collect();
+    let mut rec = Recording::empty(names.clone(), visits.clone(), vec![], (0..dof).collect());
+    let mut step = 0usize;
+    let mut true_q = q.clone();
+    let mut true_v = vec![0.0; dof];
+    let burst = if opts.drop_burst { Some(rng.gen_range(0.2..0.8)) } else { None };
+    let mut samples: Vec<(f64, Vec<f64>, Vec<f64>, usize, usize)> = Vec::new();
+    let servo_tau = rng.gen_range(0.03..0.12);
+    let mut emit = |t: f64, qq: &[f64], vv: &[f64], segment: usize, label: usize| {
+        samples.push((t, qq.to_vec(), vv.to_vec(), segment, label));
+    };
+    // The park rest, which belongs to the first move.
+    if opts.park {
+        let rest = rng.gen_range(0.5..1.5);
+        let n = (rest / dt).round() as usize;
+        for _ in 0..n {
+            emit(step as f64 * dt, &true_q, &true_v, 0, plan.first().map_or(0, |m| m.label));
+            step += 1;
+        }
+    }
+    for (segment, m) in plan.iter().enumerate() {
+        let from = true_q.clone();
+        let dist: f64 = from.iter().zip(&m.target).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        // The via point: off the straight line by 30-60% of the move's length.
+        let via: Vec<f64> = {
+            let mid: Vec<f64> = from.iter().zip(&m.target).map(|(a, b)| 0.5 * (a + b)).collect();
+            let dir: Vec<f64> = (0..dof).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-9);
+            let off = rng.gen_range(0.3..0.6) * dist;
+            mid.iter().zip(&dir).enumerate().map(|(j, (c, d))| if j < arm { c + off * d / norm } else { *c }).collect()
+        };
+        let accel_share = rng.gen_range(0.15..0.4);
+        let total = m.duration + m.rest;
+        let n = (total / dt).round().max(1.0) as usize;
+        for k in 0..n {
+            let t = (k + 1) as f64 * dt;
+            let r = reference(m.profile, &from, &m.target, &via, accel_share, m.duration, t);
+            let next: Vec<f64> = if m.profile == Profile::Lag {
+                // The servo follows the reference with a first-order lag (sub-stepped).
+                let mut x = true_q.clone();
+                for _ in 0..4 {
+                    for j in 0..dof {
+                        x[j] += (r[j] - x[j]) * (dt / 4.0) / servo_tau;
+                    }
+                }
+                x
+            } else {
+                r.clone()
+            };
+            true_v = next.iter().zip(&true_q).map(|(a, b)| (a - b) / dt).collect();
+            true_q = next;
+            emit(step as f64 * dt, &true_q, &true_v, segment, m.label);
+            step += 1;
+        }
+    }
+    let duration = step as f64 * dt;
+    let burst_at = burst.map(|b| (b * duration, b * duration + rng.gen_range(0.1..0.3)));
+    let mut written = 0usize;
+    let mut last_stamp: i64 = -1;
+    for (t, qq, vv, segment, label) in samples {
+        if rng.gen_bool(opts.drop_rate.clamp(0.0, 0.5)) || burst_at.is_some_and(|(a, b)| t >= a && t < b) {
+            continue;
+        }
+        let stamp = ((t + jitter.sample(&mut rng)).max(0.0) * 1e9).round() as i64;
+        // Jitter never reorders messages: a recorder stamps them in order.
+        let stamp = stamp.max(last_stamp + 1);
+        last_stamp = stamp;
+        rec.stamps_ns.push(stamp as u64);
+        rec.positions.push(qq.iter().zip(&prismatic).map(|(x, &p)| x + noise.sample(&mut rng) * if p { 0.1 } else { 1.0 }).collect());
+        rec.velocities.push(if opts.velocities { vv.iter().map(|v| v + velocity_noise.sample(&mut rng)).collect() } else { vec![] });
+        rec.truth.push(TruthSample { sample: written, segment, object: label, gain: 0.0 });
+        written += 1;
+    }
+    // Listed joints: a gripper the demo does not use is listed (constant), as drivers do.
+    if gripper.is_none() {
+        for j in &robot.end_joints {
+            rec.extra_joints.push((j.name.clone(), j.limits.map_or(0.0, |(lo, _)| lo)));
+        }
+        // Panda lists its mimic finger joint too.
+        if opts.robot == "panda" {
+            rec.extra_joints.push(("panda_finger_joint2".into(), 0.0));
+        }
+    }
+    let listed: Vec<String> = names.iter().cloned().chain(rec.extra_joints.iter().map(|e| e.0.clone())).collect();
+    let mut order: Vec<usize> = (0..listed.len()).collect();
+    if opts.alphabetical {
+        order.sort_by(|&a, &b| listed[a].cmp(&listed[b]));
+    }
+    rec.message_order = order;
+    let objects: Vec<SceneObject> = goals
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            let p = robot.chain.tool_position(g);
+            SceneObject { name: format!("goal {i}"), rgb: [200, 200, 200], position: [p.x, p.y, p.z], size: 0.0, goal: g.clone(), gain: 0.0, round: false }
+        })
+        .collect();
+    let camera = crate::robot::CameraModel::ideal(160, 120, 152.0, crate::robot::CameraModel::look_at(nalgebra::Point3::new(1.5, 0.0, 1.2), nalgebra::Point3::new(0.0, 0.0, 0.4)));
+    let scene = Scene { objects, camera, home: park, table_height: 0.0, image_noise: 0.0, noise_seed: opts.seed, stages: vec![] };
+    (scene, rec)
+}

@@ -1,0 +1,563 @@
+//! Motions between rests. Trajectory controllers and planners (minimum-jerk,
+//! trapezoidal, lagging servos, via-point paths) do not follow the proportional law:
+//! fitted to u = k (g − θ), one such move becomes many controllers whose goals lie far
+//! beyond where it ends. What they share with proportional control is that a move ends
+//! where the arm comes to rest. So when a demonstration comes to rest between its moves,
+//! each move and the rest after it is one controller whose goal is where it rested, a
+//! rest is never a controller of its own, and a switch inside a move is kept only where
+//! the velocity jumps (a proportional controller switching on the fly does that; a
+//! planner's smooth profile never does). Goals are then grouped by where they are.
+//! Demonstrations that never rest keep the proportional segmentation unchanged.
+//!
+//! Every scale here is read off the log: speeds relative to the joint's own fast speeds,
+//! noise from the positions, goal repeatability relative to the joint's range.
+
+use super::segments::{fit_single, rss_at_goal, Prefix, Segmentation};
+use crate::log::{velocity, Demo};
+
+/// Below this share of a joint's fast speed (95th percentile) the arm counts as still...
+pub const STILL_SHARE: f64 = 0.05;
+/// ...and it is moving again above this share (hysteresis, so noise does not chatter).
+pub const MOVING_SHARE: f64 = 0.10;
+/// The velocity noise aimed for when reading rests, as a share of fast speeds, and the
+/// widest half-window allowed for it.
+pub const REST_NOISE_SHARE: f64 = 0.005;
+pub const REST_MAX_HALF_WINDOW_S: f64 = 0.1;
+/// A velocity change at a candidate switch of at least this share of the velocity on
+/// either side (in units of each joint's fast speed), beyond what the acceleration on
+/// either side explains, is a switch.
+pub const JUMP_SHARE: f64 = 0.5;
+/// Visits to one goal are taken to scatter by at least this share of each joint's range
+/// of motion (more when the visits themselves say so).
+pub const REPEATABILITY_SHARE: f64 = 0.01;
+/// A jump between consecutive merge heights this large separates one goal's visits from
+/// distinct goals.
+pub const GAP_RATIO: f64 = 25.0;
+
+/// Where the arm is at rest: samples `start..end`; `end` is where it sets off again.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Rest {
+    pub start: usize,
+    pub end: usize,
+}
+
+/// What the motion of a demo looks like.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct MotionProfile {
+    /// Per joint, the fast speed (95th percentile of |velocity|) its shares refer to.
+    pub fast_speed: Vec<f64>,
+    /// The fast speed of the velocity vector (95th percentile of its norm).
+    pub fast_norm: f64,
+    /// Per joint, whether it moves beyond its noise at all.
+    pub moving: Vec<bool>,
+    /// Per joint, its range of motion in the demo.
+    pub range: Vec<f64>,
+    /// Per joint, the position noise read off the log.
+    pub position_noise: Vec<f64>,
+    pub rests: Vec<Rest>,
+    /// Samples either side in the velocity estimate used here.
+    pub half_window: usize,
+}
+
+impl MotionProfile {
+    /// A rest the demo starts in (a park pose): it belongs to the first move. The velocity
+    /// estimate's window blurs the first samples, so "starts" allows for it.
+    pub fn is_initial(&self, r: &Rest) -> bool {
+        r.start <= self.half_window + 1
+    }
+    /// A rest the demo ends in.
+    pub fn is_final(&self, r: &Rest, n: usize) -> bool {
+        r.end + self.half_window + 1 >= n
+    }
+    /// Rests between moves: not the one the demo starts in, nor one it ends in.
+    pub fn inner_rests(&self, n: usize) -> impl Iterator<Item = &Rest> {
+        self.rests.iter().filter(move |r| !self.is_initial(r) && !self.is_final(r, n))
+    }
+}
+
+fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Read the demo's rests. Velocities come from the positions (whatever the messages say),
+/// so that rests are found the same way with and without velocity fields.
+pub fn profile(demo: &Demo) -> MotionProfile {
+    let (n, d) = (demo.len(), demo.dof());
+    // Rests are read off a smoother estimate than the one the filter uses: a switch's
+    // exact sample matters less here than telling a rest from a slow move.
+    let est = velocity::estimate_with(&demo.times, &demo.positions, d, REST_NOISE_SHARE, REST_MAX_HALF_WINDOW_S);
+    let v = &est.velocities;
+    let dt = demo.sample_interval();
+    let h = est.half_window as f64;
+    let fast_speed: Vec<f64> = (0..d).map(|j| quantile((0..n).map(|t| v[t * d + j].abs()).collect(), 0.95)).collect();
+    let range: Vec<f64> = (0..d)
+        .map(|j| {
+            let (lo, hi) = (0..n).map(|t| demo.position(t)[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+            if n == 0 { 0.0 } else { hi - lo }
+        })
+        .collect();
+    let moving: Vec<bool> = (0..d)
+        .map(|j| {
+            let slope_sd = est.position_noise[j] / (dt * (h * (h + 1.0) * (2.0 * h + 1.0) / 3.0).sqrt());
+            fast_speed[j] > 10.0 * slope_sd && range[j] > 20.0 * est.position_noise[j] && fast_speed[j] > 0.0
+        })
+        .collect();
+    let share = |t: usize| -> f64 {
+        (0..d).filter(|&j| moving[j]).map(|j| v[t * d + j].abs() / fast_speed[j]).fold(0.0, f64::max)
+    };
+    let shares: Vec<f64> = (0..n).map(share).collect();
+    let fast_norm = quantile((0..n).map(|t| (0..d).filter(|&j| moving[j]).map(|j| v[t * d + j].powi(2)).sum::<f64>().sqrt()).collect(), 0.95);
+    let mut rests = Vec::new();
+    if moving.iter().any(|m| *m) {
+        let mut still_from: Option<usize> = None;
+        for t in 0..n {
+            match still_from {
+                None if shares[t] < STILL_SHARE => still_from = Some(t),
+                Some(a) if shares[t] > MOVING_SHARE => {
+                    rests.push(Rest { start: a, end: departure(&demo.times, &shares, a, t) });
+                    still_from = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(a) = still_from {
+            rests.push(Rest { start: a, end: n });
+        }
+    }
+    MotionProfile { fast_speed, fast_norm, moving, range, position_noise: est.position_noise, rests, half_window: est.half_window }
+}
+
+/// Where a move sets off from a rest that the speed threshold left at `moving_at`: the
+/// speed's rise, extrapolated back to zero (a planner's ramp starts well before the speed
+/// crosses a threshold). A trapezoid's speed rises linearly, a jerk-limited one's as the
+/// square of time: both are tried, and the straighter line wins.
+fn departure(times: &[f64], shares: &[f64], rest_start: usize, moving_at: usize) -> usize {
+    let n = shares.len();
+    // The rise up to half the move's own peak speed (a short move never gets fast).
+    let mut peak = 0.0f64;
+    let mut t = moving_at;
+    while t < n && shares[t] >= 0.8 * peak {
+        peak = peak.max(shares[t]);
+        t += 1;
+    }
+    // And back down the rise into the still samples, as far as it keeps falling.
+    let mut from = moving_at;
+    while from > rest_start + 1 && shares[from - 1] < shares[from] && shares[from - 1] >= 0.5 * STILL_SHARE {
+        from -= 1;
+    }
+    let pts: Vec<(f64, f64)> = (from..t)
+        .filter(|&k| shares[k] >= 0.5 * STILL_SHARE && shares[k] <= 0.5 * peak)
+        .map(|k| (times[k], shares[k]))
+        .collect();
+    if pts.len() < 3 {
+        return moving_at;
+    }
+    // A straight line through (t, y): its zero and its residual relative to its rise.
+    let line = |ys: &[(f64, f64)]| -> Option<(f64, f64)> {
+        let m = ys.len() as f64;
+        let (sx, sy) = ys.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+        let (mx, my) = (sx / m, sy / m);
+        let (sxy, sxx) = ys.iter().fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx).powi(2)));
+        if sxx <= 0.0 || sxy <= 0.0 {
+            return None;
+        }
+        let slope = sxy / sxx;
+        let rss: f64 = ys.iter().map(|p| (p.1 - my - slope * (p.0 - mx)).powi(2)).sum();
+        let spread: f64 = ys.iter().map(|p| (p.1 - my).powi(2)).sum();
+        Some((mx - my / slope, rss / spread.max(1e-300)))
+    };
+    let linear = line(&pts);
+    let root: Vec<(f64, f64)> = pts.iter().map(|&(t, y)| (t, y.sqrt())).collect();
+    let square = line(&root);
+    let t0 = match (linear, square) {
+        (Some(a), Some(b)) => if b.1 < a.1 { b.0 } else { a.0 },
+        (Some(a), None) | (None, Some(a)) => a.0,
+        (None, None) => return moving_at,
+    };
+    let first = times.partition_point(|&x| x < t0);
+    first.clamp(rest_start + 1, moving_at)
+}
+
+/// Whether the velocity jumps at sample `c` by more than the motion on either side
+/// explains: straight lines through the velocities before and after (outside the
+/// estimate's window) are extrapolated to `c` and compared. The jump must be a fair share
+/// of the joint's fast speed and well beyond what the velocities' own scatter allows;
+/// across a gap in the messages nothing can be told, so nothing jumps there.
+pub fn velocity_jumps(demo: &Demo, prof: &MotionProfile, c: usize) -> bool {
+    let (n, d) = (demo.len(), demo.dof());
+    let dt = demo.sample_interval();
+    let halo = demo.velocity_half_window.max(1);
+    let w = 5usize.max(halo).max((0.02 / dt).round() as usize);
+    if c < halo + w || c + halo + w > n {
+        return false;
+    }
+    if demo.times[c + halo + w - 1] - demo.times[c - halo - w] > (2 * (halo + w) + 2) as f64 * dt * 1.5 {
+        return false;
+    }
+    let at = demo.times[c];
+    // The line's value at `c` and its standard error.
+    let line_at = |a: usize, b: usize, j: usize| -> (f64, f64) {
+        let m = (b - a) as f64;
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for t in a..b {
+            sx += demo.times[t] - at;
+            sy += demo.velocity(t)[j];
+        }
+        let (mx, my) = (sx / m, sy / m);
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for t in a..b {
+            let x = demo.times[t] - at - mx;
+            sxy += x * (demo.velocity(t)[j] - my);
+            sxx += x * x;
+        }
+        let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        let rss: f64 = (a..b).map(|t| (demo.velocity(t)[j] - my - slope * (demo.times[t] - at - mx)).powi(2)).sum();
+        let var = rss / (m - 2.0).max(1.0);
+        let se = (var * (1.0 / m + if sxx > 0.0 { mx * mx / sxx } else { 0.0 })).sqrt();
+        (my - mx * slope, se)
+    };
+    // The velocity vector before and after (joints in their own units: slow joints are
+    // not blown up to the size of fast ones, nor their noise with them).
+    let (mut db, mut da, mut dd, mut chi2, mut k) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    for j in (0..d).filter(|&j| prof.moving[j]) {
+        let (before, se_b) = line_at(c - halo - w, c - halo, j);
+        let (after, se_a) = line_at(c + halo, c + halo + w, j);
+        db += before * before;
+        da += after * after;
+        dd += (after - before).powi(2);
+        chi2 += (after - before).powi(2) / (se_a * se_a + se_b * se_b).max(1e-300);
+        k += 1;
+    }
+    if k == 0 {
+        return false;
+    }
+    let k = k as f64;
+    // A switch changes the velocity by a good part of itself at once (of the demo's fast
+    // speed, at least, when it is slow on both sides), and by far more than its scatter.
+    let scale = db.sqrt().max(da.sqrt()).max(JUMP_SHARE * prof.fast_norm);
+    dd.sqrt() > JUMP_SHARE * scale && chi2 > k + 6.0 * (2.0 * k).sqrt()
+}
+
+/// Agglomerative (Ward) grouping of goal points, K by BIC with a variance per dimension
+/// of `var` times a dispersion estimated from the groups found (visits to one goal may
+/// scatter more than the floor). Returns a label per point, by first appearance.
+pub fn group_goals(points: &[Vec<f64>], var: &[f64]) -> Vec<usize> {
+    let n = points.len();
+    if n <= 1 {
+        return vec![0; n];
+    }
+    let d = var.len();
+    let limit = d as f64 * (n as f64).ln();
+    let whiten = |dispersion: f64| -> Vec<Vec<f64>> {
+        points.iter().map(|p| p.iter().zip(var).map(|(x, v)| x / (v * dispersion).sqrt()).collect()).collect()
+    };
+    // Visits that scatter well beyond the floor show as a gap in the merge heights: many
+    // small merges (one goal's visits), then a jump of more than an order of magnitude to
+    // the merges between goals. Start the dispersion there, then refine it below.
+    let mut dispersion = 1.0;
+    {
+        let heights: Vec<f64> = ward(&whiten(1.0)).iter().map(|m| m.2).collect();
+        let gap = (0..heights.len().saturating_sub(1))
+            .filter(|&m| heights[m] >= limit)
+            .map(|m| (m, heights[m + 1] / heights[m].max(1e-300)))
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((m, ratio)) = gap {
+            if ratio > GAP_RATIO {
+                dispersion = heights[..=m].iter().sum::<f64>() / ((m + 1) * d) as f64;
+            }
+        }
+    }
+    let mut labels = vec![0; n];
+    for _ in 0..5 {
+        let merges = ward(&whiten(dispersion));
+        // Ward's merge heights are the increase in the (whitened) residual sum: a merge
+        // pays for itself while it costs less than the d parameters it saves.
+        let k = n - merges.iter().take_while(|m| m.2 < limit).count();
+        labels = labels_at(n, &merges, k);
+        // Dispersion from the within-group scatter, in units of the floor.
+        let (mut ss, mut dof) = (0.0, 0.0);
+        for g in 0..k {
+            let members: Vec<usize> = (0..n).filter(|&i| labels[i] == g).collect();
+            if members.len() < 2 {
+                continue;
+            }
+            for j in 0..d {
+                let mean = members.iter().map(|&i| points[i][j]).sum::<f64>() / members.len() as f64;
+                ss += members.iter().map(|&i| (points[i][j] - mean).powi(2) / var[j]).sum::<f64>();
+            }
+            dof += (d * (members.len() - 1)) as f64;
+        }
+        let next = if dof > 0.0 { (ss / dof).max(1.0) } else { 1.0 };
+        if (next - dispersion).abs() <= 0.05 * dispersion {
+            break;
+        }
+        dispersion = next;
+    }
+    labels
+}
+
+/// Ward's hierarchical clustering by the nearest-neighbour chain: the n − 1 merges as
+/// (cluster a, cluster b, increase in the residual sum), in increasing order of height.
+/// Clusters are numbered as in SciPy: points 0..n, then n + i for the i-th merge.
+fn ward(points: &[Vec<f64>]) -> Vec<(usize, usize, f64)> {
+    let n = points.len();
+    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
+    // Ward distance between clusters: (|A||B| / (|A| + |B|)) |μA − μB|², kept by
+    // Lance-Williams updates in a full matrix.
+    let mut dm = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..i {
+            let x = 0.5 * dist(&points[i], &points[j]);
+            dm[i * n + j] = x;
+            dm[j * n + i] = x;
+        }
+    }
+    let mut size = vec![1usize; n];
+    let mut alive = vec![true; n];
+    let mut id: Vec<usize> = (0..n).collect();
+    let mut merges = Vec::with_capacity(n.saturating_sub(1));
+    let mut chain: Vec<usize> = Vec::new();
+    let mut remaining = n;
+    while remaining > 1 {
+        if chain.is_empty() {
+            chain.push((0..n).find(|&i| alive[i]).expect("a cluster"));
+        }
+        loop {
+            let a = *chain.last().unwrap();
+            let prev = if chain.len() >= 2 { Some(chain[chain.len() - 2]) } else { None };
+            // Nearest alive neighbour of a; ties go to the previous element, so the chain ends.
+            let mut best: Option<(usize, f64)> = prev.map(|p| (p, dm[a * n + p]));
+            for b in 0..n {
+                if b != a && alive[b] && best.is_none_or(|(_, x)| dm[a * n + b] < x) {
+                    best = Some((b, dm[a * n + b]));
+                }
+            }
+            let (b, x) = best.expect("another cluster");
+            if Some(b) == prev {
+                chain.pop();
+                chain.pop();
+                merges.push((a.min(b), a.max(b), x));
+                let (keep, gone) = (a.min(b), a.max(b));
+                for k in 0..n {
+                    if alive[k] && k != keep && k != gone {
+                        let (sa, sb, sk) = (size[keep] as f64, size[gone] as f64, size[k] as f64);
+                        let v = ((sa + sk) * dm[keep * n + k] + (sb + sk) * dm[gone * n + k] - sk * x) / (sa + sb + sk);
+                        dm[keep * n + k] = v;
+                        dm[k * n + keep] = v;
+                    }
+                }
+                size[keep] += size[gone];
+                alive[gone] = false;
+                remaining -= 1;
+                break;
+            }
+            chain.push(b);
+        }
+    }
+    // Heights in order, with SciPy's cluster numbering (slots stand for their latest cluster).
+    let mut order: Vec<usize> = (0..merges.len()).collect();
+    order.sort_by(|&x, &y| merges[x].2.total_cmp(&merges[y].2).then(x.cmp(&y)));
+    let mut out = Vec::with_capacity(merges.len());
+    let mut owner: Vec<usize> = (0..n).collect();
+    for (i, &m) in order.iter().enumerate() {
+        let (a, b, x) = merges[m];
+        out.push((id[find(&mut owner, a)], id[find(&mut owner, b)], x));
+        let (ra, rb) = (find(&mut owner, a), find(&mut owner, b));
+        owner[rb] = ra;
+        id[ra] = n + i;
+    }
+    out
+}
+
+fn find(owner: &mut [usize], mut x: usize) -> usize {
+    while owner[x] != x {
+        owner[x] = owner[owner[x]];
+        x = owner[x];
+    }
+    x
+}
+
+/// Labels (by first appearance) after the first `n − k` merges.
+fn labels_at(n: usize, merges: &[(usize, usize, f64)], k: usize) -> Vec<usize> {
+    let mut owner: Vec<usize> = (0..2 * n).collect();
+    for (i, &(a, b, _)) in merges.iter().take(n - k).enumerate() {
+        owner[a] = n + i;
+        owner[b] = n + i;
+    }
+    let root = |mut x: usize| {
+        while owner[x] != x {
+            x = owner[x];
+        }
+        x
+    };
+    let mut seen: Vec<usize> = Vec::new();
+    (0..n)
+        .map(|i| {
+            let r = root(i);
+            match seen.iter().position(|&s| s == r) {
+                Some(p) => p,
+                None => {
+                    seen.push(r);
+                    seen.len() - 1
+                }
+            }
+        })
+        .collect()
+}
+
+/// How each segment of a motion segmentation ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmentEnd {
+    /// At a rest: its goal is where the arm rested.
+    Rest,
+    /// At a switch on the fly (or the end of the log): its goal is the proportional fit's.
+    Switch,
+}
+
+/// The motion segmentation: the moves between rests, split where the velocity jumps at
+/// one of `candidates` (a proportional segmentation's switches; none for the plain
+/// zero-velocity segmenter), grouped by goal. Arm moves are grouped on the arm's joints;
+/// moves in which only end joints (a gripper) move, on those joints alone.
+pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &[f64]) -> (Segmentation, Vec<SegmentEnd>) {
+    let (n, d) = (demo.len(), demo.dof());
+    let rest_margin = demo.velocity_half_window.max(1) + prof.half_window + 2;
+    let mut starts: Vec<usize> = vec![0];
+    for r in prof.inner_rests(n) {
+        starts.push(r.end);
+    }
+    let near_rest = |c: usize| prof.rests.iter().any(|r| c + rest_margin >= r.start && c <= r.end + rest_margin);
+    for &c in candidates {
+        if c > 0 && c < n && !near_rest(c) && velocity_jumps(demo, prof, c) {
+            starts.push(c);
+        }
+    }
+    starts.sort_unstable();
+    starts.dedup();
+    let ends: Vec<usize> = starts.iter().skip(1).copied().chain(std::iter::once(n)).collect();
+    let prefix = Prefix::new(demo);
+    let w: Vec<f64> = noise.iter().map(|s| 1.0 / (s * s).max(1e-300)).collect();
+    let duration = (demo.times.last().copied().unwrap_or(1.0) - demo.times.first().copied().unwrap_or(0.0)).max(1e-9);
+    let k_min = 1.0 / duration;
+    let mut goals = Vec::with_capacity(starts.len());
+    let mut gains = Vec::with_capacity(starts.len());
+    let mut kinds = Vec::with_capacity(starts.len());
+    for (&a, &b) in starts.iter().zip(&ends) {
+        // The rest the segment ends in (a park rest at the start is not one).
+        let rest = prof.rests.iter().find(|r| (r.end == b || (b == n && prof.is_final(r, n))) && r.start > a && !prof.is_initial(r));
+        let sums = prefix.range(a, b);
+        let (goal, kind) = match rest {
+            Some(r) => {
+                let m = (r.end - r.start) as f64;
+                let g: Vec<f64> = (0..d).map(|j| (r.start..r.end).map(|t| demo.position(t)[j]).sum::<f64>() / m).collect();
+                (g, SegmentEnd::Rest)
+            }
+            None => {
+                let f = fit_single(&sums, &w, k_min);
+                (f.goal.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect(), SegmentEnd::Switch)
+            }
+        };
+        let rel: Vec<f64> = goal.iter().zip(&prefix.offset).map(|(g, o)| g - o).collect();
+        gains.push(rss_at_goal(&sums, &rel, &w, k_min).1);
+        goals.push(goal);
+        kinds.push(kind);
+    }
+    // Arm moves and end-joint moves, grouped apart on their own joints.
+    let arm = demo.arm_dof().min(d);
+    let moved = |i: usize, joints: std::ops::Range<usize>| -> bool {
+        let from = if i == 0 { demo.position(0).to_vec() } else { goals[i - 1].clone() };
+        joints.into_iter().any(|j| prof.moving[j] && (goals[i][j] - from[j]).abs() > 0.05 * prof.range[j])
+    };
+    let end_only: Vec<bool> = (0..goals.len()).map(|i| arm < d && !moved(i, 0..arm) && moved(i, arm..d)).collect();
+    let floor: Vec<f64> = (0..d)
+        .map(|j| (REPEATABILITY_SHARE * prof.range[j]).powi(2).max(prof.position_noise[j].powi(2)).max(1e-18))
+        .collect();
+    let mut labels = vec![0usize; goals.len()];
+    let mut next_label = 0usize;
+    for (members, joints) in [
+        ((0..goals.len()).filter(|&i| !end_only[i]).collect::<Vec<_>>(), 0..arm),
+        ((0..goals.len()).filter(|&i| end_only[i]).collect::<Vec<_>>(), arm..d),
+    ] {
+        if members.is_empty() {
+            continue;
+        }
+        let pts: Vec<Vec<f64>> = members.iter().map(|&i| goals[i][joints.clone()].to_vec()).collect();
+        let l = group_goals(&pts, &floor[joints.clone()]);
+        for (&i, &g) in members.iter().zip(&l) {
+            labels[i] = next_label + g;
+        }
+        next_label += l.iter().max().map_or(0, |m| m + 1);
+    }
+    // Relabel by first appearance.
+    let mut order: Vec<usize> = Vec::new();
+    for &l in &labels {
+        if !order.contains(&l) {
+            order.push(l);
+        }
+    }
+    let labels: Vec<usize> = labels.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect();
+    let k = order.len();
+    let label_goals: Vec<Vec<f64>> = (0..k)
+        .map(|c| {
+            let m: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == c).collect();
+            (0..d).map(|j| m.iter().map(|&i| goals[i][j]).sum::<f64>() / m.len() as f64).collect()
+        })
+        .collect();
+    let all = prefix.range(0, n);
+    let tss = all.weighted_tss(&w);
+    let rss: f64 = starts
+        .iter()
+        .zip(&ends)
+        .zip(&goals)
+        .map(|((&a, &b), g)| {
+            let rel: Vec<f64> = g.iter().zip(&prefix.offset).map(|(g, o)| g - o).collect();
+            rss_at_goal(&prefix.range(a, b), &rel, &w, k_min).0
+        })
+        .sum();
+    let seg = Segmentation {
+        starts,
+        gains,
+        goals,
+        labels,
+        label_goals,
+        noise: noise.to_vec(),
+        autocorrelation: 0.0,
+        dispersion: 1.0,
+        r_squared: if tss > 0.0 { (1.0 - rss / tss).clamp(0.0, 1.0) } else { 0.0 },
+        bic: vec![],
+    };
+    (seg, kinds)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ward_groups_well_separated_points_and_keeps_singletons() {
+        let pts = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.001, 0.0], vec![5.0, 5.0], vec![1.0, 0.002], vec![0.0, 0.001]];
+        let labels = group_goals(&pts, &[1e-4, 1e-4]);
+        assert_eq!(labels, vec![0, 1, 0, 2, 1, 0]);
+        // A sequence of distinct goals stays distinct.
+        let seq: Vec<Vec<f64>> = (0..6).map(|i| vec![i as f64 * 0.3, 0.0]).collect();
+        assert_eq!(group_goals(&seq, &[1e-4, 1e-4]), vec![0, 1, 2, 3, 4, 5]);
+    }
+
+    #[test]
+    fn visits_that_scatter_more_than_the_floor_still_group() {
+        // Three goals, each visited four times with a scatter ten times the floor's.
+        let mut pts = Vec::new();
+        for v in 0..4 {
+            for g in 0..3 {
+                let e = [0.01, -0.012, 0.008, -0.005][v];
+                pts.push(vec![g as f64 + e, -(g as f64) + 0.7 * e]);
+            }
+        }
+        let labels = group_goals(&pts, &[1e-6, 1e-6]);
+        assert_eq!(labels, (0..12).map(|i| i % 3).collect::<Vec<_>>());
+    }
+}
