@@ -640,7 +640,7 @@ struct ArmArgs {
     /// Seconds of rest at each goal, MIN..MAX (0..0 sets off again at once).
     #[arg(long, default_value = "0..1.5")]
     rest_seconds: String,
-    /// Start at the goal of the first move rather than from a park pose.
+    /// Set off from the start pose at once rather than resting at it first (a park pose).
     #[arg(long)]
     no_park: bool,
     /// Close and open the gripper (panda, z1) while the arm rests after each move.

@@ -114,12 +114,13 @@ fn a_log_without_a_description_loads_the_bundled_arm_its_joints_name() {
 fn velocities_from_noisy_fast_positions_keep_their_noise_low() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("fast.mcap");
-    let opts = ArmOptions { rate_hz: 500.0, encoder_noise: 1e-3, velocities: false, goals: 3, ..Default::default() };
+    // 2 mrad of encoder noise at 500 Hz: central differences would be mostly noise.
+    let opts = ArmOptions { rate_hz: 500.0, encoder_noise: 2e-3, velocities: false, goals: 3, ..Default::default() };
     write(&path, &opts);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert!(demo.velocity_half_window > 3, "{}", demo.velocity_half_window);
     assert!(demo.notes.iter().any(|n| n.contains("local quadratic fits")), "{:?}", demo.notes);
-    // At rest the estimated velocity is small: central differences would give ~0.35 rad/s.
+    // At rest the estimated velocity is small: central differences would give ~0.7 rad/s.
     let still: Vec<f64> = (0..demo.len()).filter(|&t| demo.times[t] < 0.4).map(|t| demo.velocity(t)[0]).collect();
     let rms = (still.iter().map(|v| v * v).sum::<f64>() / still.len() as f64).sqrt();
     assert!(rms < 0.05, "velocity noise at rest {rms}");

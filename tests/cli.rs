@@ -93,19 +93,19 @@ fn simulate_info_run_and_induce_end_to_end() {
 fn eval_prints_rows_and_breakdowns_and_json() {
     let dir = tempfile::tempdir().unwrap();
     let suite = dir.path().join("suite");
-    let out = funnel().args(["simulate", "suite", "--split", "heldout", "--count", "3", "--towers", "1", "--out"]).arg(&suite).output().unwrap();
+    let out = funnel().args(["simulate", "suite", "--split", "heldout", "--count", "3", "--towers", "1", "--arms", "2", "--out"]).arg(&suite).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let out = funnel().args(["eval", "--particles", "100"]).arg(&suite).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(text.lines().filter(|l| l.contains(".mcap")).count(), 4, "{text}");
-    for group in ["all ", "rate ", "noise ", "tower "] {
+    assert_eq!(text.lines().filter(|l| l.contains(".mcap")).count(), 6, "{text}");
+    for group in ["all ", "rate ", "noise ", "tower ", "arm-lag ", "arm-minjerk "] {
         assert!(text.lines().any(|l| l.starts_with(group)), "{group}: {text}");
     }
     let out = funnel().args(["eval", "--json", "--particles", "100", "--jobs", "1"]).arg(&suite).output().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["rows"].as_array().unwrap().len(), 4);
-    assert_eq!(v["total"]["demos"], 4);
+    assert_eq!(v["rows"].as_array().unwrap().len(), 6);
+    assert_eq!(v["total"]["demos"], 6);
     // A log without ground truth is skipped with the reason; with nothing left, exit 1.
     let bare = dir.path().join("bare.mcap");
     std::fs::write(&bare, b"not an mcap").unwrap();

@@ -171,7 +171,7 @@ fn joints_are_matched_by_name_in_any_order_and_velocities_derived_when_absent() 
     assert!((demo.position(2)[7] - 0.2).abs() < 1e-12, "r_wrist_roll_joint is first");
     // 0.1 per 20 ms = 5 per second.
     assert!((demo.velocity(5)[0] - 5.0).abs() < 1e-9, "{}", demo.velocity(5)[0]);
-    assert!(demo.notes.iter().any(|n| n.contains("finite differences")));
+    assert!(demo.notes.iter().any(|n| n.contains("central differences")), "{:?}", demo.notes);
     // Joint states only (no images, no camera, no URDF in the log): the baseline runs.
     assert!(demo.camera.is_none() && demo.images.is_empty());
     let cfg = funnel::inference::Config { particles: 50, ..Default::default() };

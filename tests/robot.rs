@@ -41,14 +41,15 @@ fn link_poses_run_from_base_to_tool() {
 }
 
 #[test]
-fn a_urdf_without_the_default_chain_asks_for_one_and_lists_tips() {
+fn a_urdf_without_the_default_chain_gets_its_longest_chain_or_the_one_asked_for() {
     let urdf = r#"<robot name="two"><link name="a"/><link name="b"/><link name="c"/>
       <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
       <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
       <joint name="j2" type="continuous"><parent link="b"/><child link="c"/><origin xyz="1 0 0"/></joint>
     </robot>"#;
-    let err = RobotModel::from_urdf_str(urdf, None).unwrap_err().to_string();
-    assert!(err.contains("--chain") && err.contains("c"), "{err}");
+    // Without names to go by, the longest chain of movable joints: a -> c.
+    let robot = RobotModel::from_urdf_str(urdf, None).unwrap();
+    assert_eq!((robot.chain.base.as_str(), robot.chain.tip.as_str()), ("a", "c"));
     let spec: ChainSpec = "a:c".parse().unwrap();
     let robot = RobotModel::from_urdf_str(urdf, Some(&spec)).unwrap();
     assert_eq!(robot.joint_names(), vec!["j1", "j2"]);

@@ -7,8 +7,10 @@
 
 /// Widest half-window in seconds: wider would blur the switches between controllers.
 pub const MAX_HALF_WINDOW_S: f64 = 0.05;
-/// The velocity noise the window aims for, as a share of the joint's fast speeds.
+/// The velocity noise the window aims for, as a share of the joint's fast speeds...
 pub const TARGET_NOISE_SHARE: f64 = 0.02;
+/// ...once central differences leave more noise than this share.
+pub const WIDEN_ABOVE_SHARE: f64 = 0.3;
 
 /// How the velocities were estimated.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,12 +88,13 @@ fn local_slope(times: &[f64], positions: &[f64], dof: usize, j: usize, i: usize,
 
 /// Estimate velocities of `positions` (row-major `n x dof`) sampled at `times` (seconds).
 pub fn estimate(times: &[f64], positions: &[f64], dof: usize) -> Estimate {
-    estimate_with(times, positions, dof, TARGET_NOISE_SHARE, MAX_HALF_WINDOW_S)
+    estimate_with(times, positions, dof, TARGET_NOISE_SHARE, MAX_HALF_WINDOW_S, WIDEN_ABOVE_SHARE)
 }
 
 /// [`estimate`] aiming for velocity noise of `target_share` of each joint's fast speeds,
-/// with half-windows of at most `max_half_window_s`.
-pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share: f64, max_half_window_s: f64) -> Estimate {
+/// with half-windows of at most `max_half_window_s`, widened only where central
+/// differences leave more than `widen_above_share` (0: always).
+pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share: f64, max_half_window_s: f64, widen_above_share: f64) -> Estimate {
     let n = times.len();
     if n < 2 || dof == 0 {
         return Estimate { velocities: vec![0.0; n * dof], half_window: 1, position_noise: vec![0.0; dof] };
@@ -126,15 +129,22 @@ pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share:
         let hk = h as f64;
         sigma / (dt * (hk * (hk + 1.0) * (2.0 * hk + 1.0) / 3.0).sqrt())
     };
+    // Central differences stand unless they are mostly noise for most moving joints (a
+    // joint that hardly moves says little): a wider window blurs the switches the
+    // controller model looks for, so it is only worth it when the noise would drown the
+    // motion. The window is then the one most joints need.
+    let moving: Vec<usize> = (0..dof).filter(|&j| speed[j] > 10.0 * slope_sd(noise[j], max_h)).collect();
+    let noise_share: Vec<f64> = moving.iter().map(|&j| slope_sd(noise[j], 1) / speed[j]).collect();
     let mut half_window = 1;
-    for j in 0..dof {
-        // Joints that do not move beyond their noise set no requirement.
-        if speed[j] <= 10.0 * slope_sd(noise[j], max_h) {
-            continue;
-        }
-        let target = target_share * speed[j];
-        let h = (1..=max_h).find(|&h| slope_sd(noise[j], h) <= target).unwrap_or(max_h);
-        half_window = half_window.max(h);
+    if !moving.is_empty() && median(noise_share) > widen_above_share {
+        let needed: Vec<f64> = moving
+            .iter()
+            .map(|&j| {
+                let target = target_share * speed[j];
+                (1..=max_h).find(|&h| slope_sd(noise[j], h) <= target).unwrap_or(max_h) as f64
+            })
+            .collect();
+        half_window = (median(needed) as usize).max(1);
     }
     let mut velocities = vec![0.0; n * dof];
     for i in 0..n {
@@ -166,10 +176,16 @@ mod tests {
     fn exact_on_a_quadratic_with_uneven_stamps() {
         let times: Vec<f64> = (0..200).map(|i| i as f64 * 0.002 + if i % 3 == 0 { 0.0004 } else { 0.0 }).collect();
         let positions: Vec<f64> = times.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
-        let e = estimate(&times, &positions, 1);
-        for (t, v) in times.iter().zip(&e.velocities).skip(1).take(197) {
-            assert!((v - (1.5 - 4.0 * t)).abs() < 1e-6, "{v} at {t}");
+        for i in [5, 50, 99, 150] {
+            let v = local_slope(&times, &positions, 1, 0, i, i - 4, i + 4);
+            assert!((v - (1.5 - 4.0 * times[i])).abs() < 1e-6, "{v} at {}", times[i]);
         }
+        // Without noise central differences stand, exact on even stamps.
+        let even: Vec<f64> = (0..200).map(|i| i as f64 * 0.002).collect();
+        let p: Vec<f64> = even.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
+        let e = estimate(&even, &p, 1);
+        assert_eq!(e.half_window, 1);
+        assert!((e.velocities[100] - (1.5 - 4.0 * even[100])).abs() < 1e-9);
     }
 
     #[test]
@@ -177,15 +193,15 @@ mod tests {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Normal};
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
-        let noise = Normal::new(0.0, 1e-3).unwrap();
+        let noise = Normal::new(0.0, 2e-3).unwrap();
         let times: Vec<f64> = (0..5000).map(|i| i as f64 / 500.0).collect();
         let truth = |t: f64| (t * 1.3).sin();
         let positions: Vec<f64> = times.iter().map(|&t| truth(t) + noise.sample(&mut rng)).collect();
         let e = estimate(&times, &positions, 1);
         assert!(e.half_window > 5 && e.half_window <= 25, "{}", e.half_window);
-        assert!((e.position_noise[0] - 1e-3).abs() < 2e-4, "{:?}", e.position_noise);
+        assert!((e.position_noise[0] - 2e-3).abs() < 4e-4, "{:?}", e.position_noise);
         let err: f64 = (100..4900).map(|i| (e.velocities[i] - 1.3 * (times[i] * 1.3).cos()).powi(2)).sum::<f64>() / 4800.0;
-        // Central differences would leave about 0.7 rad/s of noise here.
+        // Central differences would leave about 1.4 rad/s of noise here.
         assert!(err.sqrt() < 0.05, "rms error {}", err.sqrt());
     }
 }

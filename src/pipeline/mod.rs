@@ -183,7 +183,8 @@ fn fit_warnings(reports: &[StepReport], unweighable: &[usize], symbols: &Symbols
             100.0 * collapsed as f64 / n as f64
         ));
     }
-    if let Some(seg) = &symbols.segmentation {
+    // The motion reading says itself that the moves are not proportional control.
+    if let Some(seg) = symbols.segmentation.as_ref().filter(|_| symbols.segment_ends.is_empty()) {
         if seg.r_squared < 0.5 {
             w.push(format!(
                 "proportional controllers explain only {:.0}% of the velocity's variance: the program below describes this log loosely",

@@ -81,7 +81,7 @@ pub struct ArmOptions {
     pub move_seconds: (f64, f64),
     /// Seconds of rest at each goal, drawn uniformly (0 sets off again at once).
     pub rest_seconds: (f64, f64),
-    /// Start from a park pose and rest there first.
+    /// Rest at the park pose first (else set off from it at once).
     pub park: bool,
     /// Close and open the gripper while the arm rests at a goal (robots with a gripper
     /// joint).
@@ -202,11 +202,24 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         Some((lo, hi)) => (lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)),
         None => (0.0, 0.0),
     };
-    let park: Vec<f64> = (0..arm).map(|j| {
+    // The park pose: the middle of the joints' spans, moved away from every goal (a park
+    // pose is out of the task's way).
+    let mut park: Vec<f64> = (0..arm).map(|j| {
         let (lo, hi) = span(robot, j);
         0.5 * (lo + hi)
     }).collect();
-    let mut q: Vec<f64> = if opts.park { park.clone() } else { goals[0].clone() };
+    for _ in 0..2000 {
+        if goals.iter().all(|g| g.iter().zip(&park).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() >= 0.5 * sep) {
+            break;
+        }
+        park = (0..arm).map(|j| {
+            let (lo, hi) = span(robot, j);
+            rng.gen_range(lo..hi)
+        }).collect();
+    }
+    // Without a park pose the demo starts moving at once, from a pose away from the goals
+    // (starting at a goal would make the first move one that never moves).
+    let mut q: Vec<f64> = park.clone();
     if gripper.is_some() {
         q.push(open);
     }
@@ -287,7 +300,12 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             step += 1;
         }
     }
+    let mut servo = false;
     for (segment, m) in plan.iter().enumerate() {
+        let gripper_move = m.label >= opts.goals;
+        if !gripper_move {
+            servo = m.profile == Profile::Lag;
+        }
         let from = true_q.clone();
         let dist: f64 = from.iter().zip(&m.target).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
         // The via point: off the straight line by 30-60% of the move's length.
@@ -304,18 +322,20 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         for k in 0..n {
             let t = (k + 1) as f64 * dt;
             let r = reference(m.profile, &from, &m.target, &via, accel_share, m.duration, t);
-            let next: Vec<f64> = if m.profile == Profile::Lag {
-                // The servo follows the reference with a first-order lag (sub-stepped).
-                let mut x = true_q.clone();
-                for _ in 0..4 {
-                    for j in 0..dof {
-                        x[j] += (r[j] - x[j]) * (dt / 4.0) / servo_tau;
+            // A lagging servo follows its reference with a first-order lag (sub-stepped);
+            // while the gripper acts, the arm's servo keeps settling onto its goal.
+            let lagging: Vec<bool> = (0..dof).map(|j| m.profile == Profile::Lag || (gripper_move && servo && j < arm)).collect();
+            let reference_now: Vec<f64> = (0..dof).map(|j| if gripper_move && j < arm { m.target[j] } else { r[j] }).collect();
+            let mut next = true_q.clone();
+            for j in 0..dof {
+                if lagging[j] {
+                    for _ in 0..4 {
+                        next[j] += (reference_now[j] - next[j]) * (dt / 4.0) / servo_tau;
                     }
+                } else {
+                    next[j] = r[j];
                 }
-                x
-            } else {
-                r.clone()
-            };
+            }
             true_v = next.iter().zip(&true_q).map(|(a, b)| (a - b) / dt).collect();
             true_q = next;
             emit(step as f64 * dt, &true_q, &true_v, segment, m.label);

@@ -135,6 +135,10 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     })
 }
 
+/// The proportional model makes at least this many controllers per move between rests
+/// before the moves are taken as the controllers.
+pub const OVERSPLIT: usize = 2;
+
 /// The proportional segmentation, or the motions between rests when the arm comes to
 /// rest between its moves (the rests then account for most switches).
 fn choose_reading(
@@ -146,20 +150,23 @@ fn choose_reading(
     warnings: &mut Vec<String>,
 ) -> (segments::Segmentation, Vec<motions::SegmentEnd>) {
     let proportional = seg.starts.len();
-    let inner_rests = prof.inner_rests(demo.len()).count();
+    let inner_rests = prof.departures(demo.len()).len();
     if inner_rests >= 1 {
         let (m, ends) = motions::segment(demo, prof, &seg.starts, noise);
-        let at_rest = ends.iter().filter(|e| **e == motions::SegmentEnd::Rest).count();
-        if at_rest * 2 >= ends.len() {
+        let at_rest = ends.iter().filter(|e| **e != motions::SegmentEnd::Switch).count();
+        // Proportional control slows to a near stop at its goal too; what tells a
+        // trajectory controller is that the proportional model cuts its moves into many
+        // controllers (the paper's model fits a proportional demonstrator move for move).
+        if at_rest * 2 >= ends.len() && proportional >= OVERSPLIT * ends.len() {
             remarks.push(format!(
-                "motion: the arm comes to rest {} time(s) between moves, so each move with the rest after it is one controller, \
+                "motion: the arm comes to rest (or stops) {} time(s) between moves, so each move with the rest after it is one controller, \
                  its goal where the arm rested ({} controller(s), {} of them switching on the fly where the velocity jumps); \
                  the proportional model alone made {proportional} controller(s)",
                 inner_rests,
                 ends.len(),
                 ends.len() - at_rest
             ));
-            if proportional > 3 * ends.len() {
+            {
                 remarks.push(format!(
                     "motion: {:.1} proportional controllers per move: the moves' speed profiles are not proportional control \
                      (a trajectory controller or planner); the goals above are where each move came to rest",

@@ -19,6 +19,8 @@ use crate::log::{velocity, Demo};
 pub const STILL_SHARE: f64 = 0.05;
 /// ...and it is moving again above this share (hysteresis, so noise does not chatter).
 pub const MOVING_SHARE: f64 = 0.10;
+/// A speed minimum below this share of the peaks on either side is a stop, rest or not.
+pub const STOP_RATIO: f64 = 0.15;
 /// The velocity noise aimed for when reading rests, as a share of fast speeds, and the
 /// widest half-window allowed for it.
 pub const REST_NOISE_SHARE: f64 = 0.005;
@@ -54,7 +56,15 @@ pub struct MotionProfile {
     pub range: Vec<f64>,
     /// Per joint, the position noise read off the log.
     pub position_noise: Vec<f64>,
+    /// Where every modelled joint is still.
     pub rests: Vec<Rest>,
+    /// Joints that rest apart (the arm's, then any end joints'), and each group's rests.
+    pub groups: Vec<Vec<usize>>,
+    pub group_rests: Vec<Vec<Rest>>,
+    /// Stops without a rest: speed minima far below the moves on either side.
+    pub stops: Vec<usize>,
+    /// The speed share at the log's last sample.
+    pub end_share: f64,
     /// Samples either side in the velocity estimate used here.
     pub half_window: usize,
 }
@@ -73,6 +83,30 @@ impl MotionProfile {
     pub fn inner_rests(&self, n: usize) -> impl Iterator<Item = &Rest> {
         self.rests.iter().filter(move |r| !self.is_initial(r) && !self.is_final(r, n))
     }
+    /// Where a move sets off: from an inner rest of any joint group, or from a stop.
+    pub fn departures(&self, n: usize) -> Vec<usize> {
+        let mut out: Vec<usize> = self
+            .group_rests
+            .iter()
+            .flatten()
+            .filter(|r| !self.is_final(r, n))
+            // A group's rest from the start ends the park rest only when nothing moved
+            // during it; a gripper that waits while the arm moves sets off a move of its own.
+            .filter(|r| !self.is_initial(r) || !self.rests.iter().any(|p| self.is_initial(p) && p.end + self.half_window + 1 >= r.end))
+            .map(|r| r.end)
+            .chain(self.stops.iter().copied())
+            .collect();
+        out.sort_unstable();
+        // One departure where groups set off together.
+        let margin = self.half_window + 1;
+        let mut kept: Vec<usize> = Vec::new();
+        for d in out {
+            if kept.last().is_none_or(|&k| d > k + margin) {
+                kept.push(d);
+            }
+        }
+        kept
+    }
 }
 
 fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
@@ -89,7 +123,7 @@ pub fn profile(demo: &Demo) -> MotionProfile {
     let (n, d) = (demo.len(), demo.dof());
     // Rests are read off a smoother estimate than the one the filter uses: a switch's
     // exact sample matters less here than telling a rest from a slow move.
-    let est = velocity::estimate_with(&demo.times, &demo.positions, d, REST_NOISE_SHARE, REST_MAX_HALF_WINDOW_S);
+    let est = velocity::estimate_with(&demo.times, &demo.positions, d, REST_NOISE_SHARE, REST_MAX_HALF_WINDOW_S, 0.0);
     let v = &est.velocities;
     let dt = demo.sample_interval();
     let h = est.half_window as f64;
@@ -106,29 +140,123 @@ pub fn profile(demo: &Demo) -> MotionProfile {
             fast_speed[j] > 10.0 * slope_sd && range[j] > 20.0 * est.position_noise[j] && fast_speed[j] > 0.0
         })
         .collect();
-    let share = |t: usize| -> f64 {
-        (0..d).filter(|&j| moving[j]).map(|j| v[t * d + j].abs() / fast_speed[j]).fold(0.0, f64::max)
+    let share_of = |joints: &[usize], t: usize| -> f64 {
+        joints.iter().filter(|&&j| moving[j]).map(|&j| v[t * d + j].abs() / fast_speed[j]).fold(0.0, f64::max)
     };
-    let shares: Vec<f64> = (0..n).map(share).collect();
+    let all: Vec<usize> = (0..d).collect();
+    let shares: Vec<f64> = (0..n).map(|t| share_of(&all, t)).collect();
     let fast_norm = quantile((0..n).map(|t| (0..d).filter(|&j| moving[j]).map(|j| v[t * d + j].powi(2)).sum::<f64>().sqrt()).collect(), 0.95);
+    let rests = rests_of(&demo.times, &shares);
+    // The arm's joints and the end joints (a gripper) rest apart: a gripper closes while
+    // the arm holds still.
+    let arm = demo.arm_dof().min(d);
+    let groups: Vec<Vec<usize>> =
+        if arm < d && (arm..d).any(|j| moving[j]) { vec![(0..arm).collect(), (arm..d).collect()] } else { vec![all.clone()] };
+    let group_rests: Vec<Vec<Rest>> = if groups.len() == 1 {
+        vec![rests.clone()]
+    } else {
+        groups.iter().map(|g| rests_of(&demo.times, &(0..n).map(|t| share_of(g, t)).collect::<Vec<_>>())).collect()
+    };
+    let stops = stops_between(&shares, &rests);
+    let mut prof = MotionProfile {
+        fast_speed,
+        fast_norm,
+        moving,
+        range,
+        position_noise: est.position_noise,
+        rests,
+        groups,
+        group_rests,
+        stops,
+        end_share: shares.last().copied().unwrap_or(0.0),
+        half_window: est.half_window,
+    };
+    // A proportional controller switching on the fly also slows to a minimum, but its
+    // velocity jumps there: that is a switch for the proportional reading, not a stop.
+    // A stop beside a group's rest is that rest's arrival or departure, seen in the other
+    // group's speed (an arm arriving as the gripper sets off): not a stop of its own.
+    let near = (2 * (prof.half_window + 1)).max((0.05 / dt).round() as usize);
+    let stops = std::mem::take(&mut prof.stops);
+    prof.stops = stops
+        .into_iter()
+        .filter(|&s| !prof.group_rests.iter().flatten().any(|r| s.abs_diff(r.start) <= near || s.abs_diff(r.end) <= near))
+        .filter(|&s| !velocity_jumps(demo, &prof, s))
+        .collect();
+    prof
+}
+
+/// Rests of a speed-share series: below [`STILL_SHARE`] until above [`MOVING_SHARE`].
+fn rests_of(times: &[f64], shares: &[f64]) -> Vec<Rest> {
     let mut rests = Vec::new();
-    if moving.iter().any(|m| *m) {
-        let mut still_from: Option<usize> = None;
-        for t in 0..n {
-            match still_from {
-                None if shares[t] < STILL_SHARE => still_from = Some(t),
-                Some(a) if shares[t] > MOVING_SHARE => {
-                    rests.push(Rest { start: a, end: departure(&demo.times, &shares, a, t) });
-                    still_from = None;
-                }
-                _ => {}
+    if shares.iter().all(|s| *s == 0.0) {
+        return rests;
+    }
+    let mut still_from: Option<usize> = None;
+    for t in 0..shares.len() {
+        match still_from {
+            None if shares[t] < STILL_SHARE => still_from = Some(t),
+            Some(a) if shares[t] > MOVING_SHARE => {
+                rests.push(Rest { start: a, end: departure(times, shares, a, t) });
+                still_from = None;
             }
-        }
-        if let Some(a) = still_from {
-            rests.push(Rest { start: a, end: n });
+            _ => {}
         }
     }
-    MotionProfile { fast_speed, fast_norm, moving, range, position_noise: est.position_noise, rests, half_window: est.half_window }
+    if let Some(a) = still_from {
+        rests.push(Rest { start: a, end: shares.len() });
+    }
+    rests
+}
+
+/// Where the arm stops without resting: a speed minimum far below the peaks of the moves
+/// on either side (a move that ends as the next begins; a lagging servo that never quite
+/// settles). The deepest first, then within the parts it leaves.
+fn stops_between(shares: &[f64], rests: &[Rest]) -> Vec<usize> {
+    let n = shares.len();
+    let mut moving: Vec<(usize, usize)> = Vec::new();
+    let mut from = 0;
+    for r in rests {
+        if r.start > from {
+            moving.push((from, r.start));
+        }
+        from = r.end;
+    }
+    if from < n {
+        moving.push((from, n));
+    }
+    let mut stops = Vec::new();
+    while let Some((lo, hi)) = moving.pop() {
+        if hi < lo + 3 {
+            continue;
+        }
+        // Peak before and after every interior point, in two passes.
+        let mut left = vec![0.0f64; hi - lo];
+        let mut right = vec![0.0f64; hi - lo];
+        let mut m = 0.0f64;
+        for t in lo..hi {
+            m = m.max(shares[t]);
+            left[t - lo] = m;
+        }
+        m = 0.0;
+        for t in (lo..hi).rev() {
+            m = m.max(shares[t]);
+            right[t - lo] = m;
+        }
+        let best = (lo + 1..hi - 1)
+            .filter(|&t| shares[t] <= shares[t - 1] && shares[t] <= shares[t + 1])
+            .map(|t| (t, shares[t] / left[t - lo].min(right[t - lo]).max(1e-300)))
+            .filter(|&(t, _)| left[t - lo].min(right[t - lo]) > 2.0 * MOVING_SHARE)
+            .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+        if let Some((t, ratio)) = best {
+            if ratio < STOP_RATIO {
+                stops.push(t);
+                moving.push((lo, t));
+                moving.push((t, hi));
+            }
+        }
+    }
+    stops.sort_unstable();
+    stops
 }
 
 /// Where a move sets off from a rest that the speed threshold left at `moving_at`: the
@@ -257,20 +385,23 @@ pub fn group_goals(points: &[Vec<f64>], var: &[f64]) -> Vec<usize> {
     };
     // Visits that scatter well beyond the floor show as a gap in the merge heights: many
     // small merges (one goal's visits), then a jump of more than an order of magnitude to
-    // the merges between goals. Start the dispersion there, then refine it below.
-    let mut dispersion = 1.0;
-    {
-        let heights: Vec<f64> = ward(&whiten(1.0)).iter().map(|m| m.2).collect();
-        let gap = (0..heights.len().saturating_sub(1))
-            .filter(|&m| heights[m] >= limit)
-            .map(|m| (m, heights[m + 1] / heights[m].max(1e-300)))
-            .max_by(|x, y| x.1.total_cmp(&y.1));
-        if let Some((m, ratio)) = gap {
-            if ratio > GAP_RATIO {
-                dispersion = heights[..=m].iter().sum::<f64>() / ((m + 1) * d) as f64;
-            }
+    // the merges between goals. Where there is one, the groups are those below it.
+    let merges = ward(&whiten(1.0));
+    let heights: Vec<f64> = merges.iter().map(|m| m.2).collect();
+    let gap = (0..heights.len().saturating_sub(1))
+        .filter(|&m| heights[m] >= limit)
+        .map(|m| (m, heights[m + 1] / heights[m].max(1e-300)))
+        .max_by(|x, y| x.1.total_cmp(&y.1));
+    if let Some((m, ratio)) = gap {
+        // Many merges beyond the floor below the gap: scatter, not one close pair of goals.
+        let scattered = heights[..=m].iter().filter(|&&h| h >= limit).count();
+        if ratio > GAP_RATIO && scattered >= 2.max(n / 4) {
+            return labels_at(n, &merges, n - (m + 1));
         }
     }
+    // Otherwise K by BIC, the floor raised by whatever scatter the groups found show
+    // (never lowered: an over-split grouping would understate it).
+    let mut dispersion = 1.0;
     let mut labels = vec![0; n];
     for _ in 0..5 {
         let merges = ward(&whiten(dispersion));
@@ -278,7 +409,6 @@ pub fn group_goals(points: &[Vec<f64>], var: &[f64]) -> Vec<usize> {
         // pays for itself while it costs less than the d parameters it saves.
         let k = n - merges.iter().take_while(|m| m.2 < limit).count();
         labels = labels_at(n, &merges, k);
-        // Dispersion from the within-group scatter, in units of the floor.
         let (mut ss, mut dof) = (0.0, 0.0);
         for g in 0..k {
             let members: Vec<usize> = (0..n).filter(|&i| labels[i] == g).collect();
@@ -291,13 +421,63 @@ pub fn group_goals(points: &[Vec<f64>], var: &[f64]) -> Vec<usize> {
             }
             dof += (d * (members.len() - 1)) as f64;
         }
-        let next = if dof > 0.0 { (ss / dof).max(1.0) } else { 1.0 };
-        if (next - dispersion).abs() <= 0.05 * dispersion {
+        let next = if dof > 0.0 { (ss / dof).max(dispersion) } else { dispersion };
+        if next <= 1.05 * dispersion {
             break;
         }
         dispersion = next;
     }
     labels
+}
+
+/// Group goal points of which some are precise (where the arm rested) and some are not
+/// (where it stopped, or a proportional fit's): the precise ones are grouped by
+/// [`group_goals`]; each other one joins the group it is clearly nearest (at most half as
+/// far as the next), and those that join none are grouped among themselves.
+pub fn group_with_anchors(points: &[Vec<f64>], precise: &[bool], var: &[f64]) -> Vec<usize> {
+    let anchors: Vec<usize> = (0..points.len()).filter(|&i| precise[i]).collect();
+    if anchors.is_empty() || anchors.len() == points.len() {
+        return group_goals(points, var);
+    }
+    let anchor_pts: Vec<Vec<f64>> = anchors.iter().map(|&i| points[i].clone()).collect();
+    let anchor_labels = group_goals(&anchor_pts, var);
+    let k = anchor_labels.iter().max().map_or(0, |m| m + 1);
+    let means: Vec<Vec<f64>> = (0..k)
+        .map(|c| {
+            let m: Vec<&Vec<f64>> = anchor_pts.iter().zip(&anchor_labels).filter(|(_, l)| **l == c).map(|(p, _)| p).collect();
+            (0..var.len()).map(|j| m.iter().map(|p| p[j]).sum::<f64>() / m.len() as f64).collect()
+        })
+        .collect();
+    let dist = |p: &[f64], q: &[f64]| p.iter().zip(q).zip(var).map(|((a, b), v)| (a - b).powi(2) / v).sum::<f64>();
+    let mut labels = vec![usize::MAX; points.len()];
+    for (&i, &l) in anchors.iter().zip(&anchor_labels) {
+        labels[i] = l;
+    }
+    let mut leftover = Vec::new();
+    for i in (0..points.len()).filter(|&i| !precise[i]) {
+        let mut d: Vec<(usize, f64)> = means.iter().enumerate().map(|(c, m)| (c, dist(&points[i], m))).collect();
+        d.sort_by(|x, y| x.1.total_cmp(&y.1));
+        // Distances are squared: "half as far" is a quarter.
+        if d.len() == 1 || d[0].1 <= 0.25 * d[1].1 {
+            labels[i] = d[0].0;
+        } else {
+            leftover.push(i);
+        }
+    }
+    if !leftover.is_empty() {
+        let pts: Vec<Vec<f64>> = leftover.iter().map(|&i| points[i].clone()).collect();
+        for (&i, l) in leftover.iter().zip(group_goals(&pts, var)) {
+            labels[i] = k + l;
+        }
+    }
+    // By first appearance.
+    let mut order: Vec<usize> = Vec::new();
+    for &l in &labels {
+        if !order.contains(&l) {
+            order.push(l);
+        }
+    }
+    labels.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect()
 }
 
 /// Ward's hierarchical clustering by the nearest-neighbour chain: the n − 1 merges as
@@ -409,12 +589,52 @@ fn labels_at(n: usize, merges: &[(usize, usize, f64)], k: usize) -> Vec<usize> {
         .collect()
 }
 
+/// Where segment `a..b` came to rest: each joint group's mean position over its rest at
+/// the segment's end (a group that did not move rests throughout), or the position at a
+/// stop without rest; `None` when the segment ends moving (a switch on the fly).
+fn goal_at_rest(demo: &Demo, prof: &MotionProfile, a: usize, b: usize, next: usize, margin: usize) -> Option<(Vec<f64>, SegmentEnd)> {
+    let (n, d) = (demo.len(), demo.dof());
+    let mut goal = vec![0.0; d];
+    let mut all_rest = true;
+    for (joints, rests) in prof.groups.iter().zip(&prof.group_rests) {
+        let at_end = rests
+            .iter()
+            .filter(|r| r.start <= b + margin && r.end + margin >= b && r.end > a)
+            .filter(|r| !(prof.is_initial(r) && r.end + margin < b))
+            .max_by_key(|r| r.end.min(b).saturating_sub(r.start.max(a)))
+            // A group still settling as the next move sets off (a lagging servo while the
+            // gripper acts) comes to rest during it: that rest ends its move.
+            .or_else(|| rests.iter().find(|r| r.start >= b && r.start < next));
+        let Some(r) = at_end else {
+            all_rest = false;
+            break;
+        };
+        let from = r.start.max(a).min(n - 1);
+        let to = if r.start >= b { r.end.min(r.start + margin + 1) } else { r.end.min(b) }.max(from + 1).min(n);
+        for &j in joints {
+            goal[j] = (from..to).map(|t| demo.position(t)[j]).sum::<f64>() / (to - from) as f64;
+        }
+    }
+    if all_rest {
+        return Some((goal, SegmentEnd::Rest));
+    }
+    // The log ends as the arm comes to a halt: where it stopped.
+    if b == n && prof.end_share < 3.0 * STILL_SHARE {
+        return Some((demo.position(n - 1).to_vec(), SegmentEnd::Stop));
+    }
+    // A stop without rest at the segment's end: where the arm was at the stop.
+    prof.stops.iter().find(|&&s| s.abs_diff(b) <= margin).map(|&s| (demo.position(s.min(n - 1)).to_vec(), SegmentEnd::Stop))
+}
+
 /// How each segment of a motion segmentation ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SegmentEnd {
     /// At a rest: its goal is where the arm rested.
     Rest,
+    /// At a stop without rest (or the log's end): its goal is where the arm stopped,
+    /// which a lagging servo may not have reached.
+    Stop,
     /// At a switch on the fly (or the end of the log): its goal is the proportional fit's.
     Switch,
 }
@@ -427,10 +647,11 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
     let (n, d) = (demo.len(), demo.dof());
     let rest_margin = demo.velocity_half_window.max(1) + prof.half_window + 2;
     let mut starts: Vec<usize> = vec![0];
-    for r in prof.inner_rests(n) {
-        starts.push(r.end);
-    }
-    let near_rest = |c: usize| prof.rests.iter().any(|r| c + rest_margin >= r.start && c <= r.end + rest_margin);
+    starts.extend(prof.departures(n));
+    let near_rest = |c: usize| {
+        prof.group_rests.iter().flatten().any(|r| c + rest_margin >= r.start && c <= r.end + rest_margin)
+            || prof.stops.iter().any(|&s| c.abs_diff(s) <= rest_margin)
+    };
     for &c in candidates {
         if c > 0 && c < n && !near_rest(c) && velocity_jumps(demo, prof, c) {
             starts.push(c);
@@ -446,16 +667,11 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
     let mut goals = Vec::with_capacity(starts.len());
     let mut gains = Vec::with_capacity(starts.len());
     let mut kinds = Vec::with_capacity(starts.len());
-    for (&a, &b) in starts.iter().zip(&ends) {
-        // The rest the segment ends in (a park rest at the start is not one).
-        let rest = prof.rests.iter().find(|r| (r.end == b || (b == n && prof.is_final(r, n))) && r.start > a && !prof.is_initial(r));
+    for (i, (&a, &b)) in starts.iter().zip(&ends).enumerate() {
         let sums = prefix.range(a, b);
-        let (goal, kind) = match rest {
-            Some(r) => {
-                let m = (r.end - r.start) as f64;
-                let g: Vec<f64> = (0..d).map(|j| (r.start..r.end).map(|t| demo.position(t)[j]).sum::<f64>() / m).collect();
-                (g, SegmentEnd::Rest)
-            }
+        let next = ends.get(i + 1).copied().unwrap_or(n);
+        let (goal, kind) = match goal_at_rest(demo, prof, a, b, next, rest_margin) {
+            Some(g) => g,
             None => {
                 let f = fit_single(&sums, &w, k_min);
                 (f.goal.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect(), SegmentEnd::Switch)
@@ -486,7 +702,8 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
             continue;
         }
         let pts: Vec<Vec<f64>> = members.iter().map(|&i| goals[i][joints.clone()].to_vec()).collect();
-        let l = group_goals(&pts, &floor[joints.clone()]);
+        let precise: Vec<bool> = members.iter().map(|&i| kinds[i] == SegmentEnd::Rest).collect();
+        let l = group_with_anchors(&pts, &precise, &floor[joints.clone()]);
         for (&i, &g) in members.iter().zip(&l) {
             labels[i] = next_label + g;
         }
@@ -549,15 +766,14 @@ mod tests {
 
     #[test]
     fn visits_that_scatter_more_than_the_floor_still_group() {
-        // Three goals, each visited four times with a scatter ten times the floor's.
-        let mut pts = Vec::new();
-        for v in 0..4 {
-            for g in 0..3 {
-                let e = [0.01, -0.012, 0.008, -0.005][v];
-                pts.push(vec![g as f64 + e, -(g as f64) + 0.7 * e]);
-            }
-        }
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // Three goals a unit apart, each visited six times with a scatter ten times the
+        // floor's (a teleoperator never stops at exactly the same place).
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+        let e = Normal::new(0.0, 0.01).unwrap();
+        let pts: Vec<Vec<f64>> = (0..18).map(|i| vec![(i % 3) as f64 + e.sample(&mut rng), -((i % 3) as f64) + e.sample(&mut rng)]).collect();
         let labels = group_goals(&pts, &[1e-6, 1e-6]);
-        assert_eq!(labels, (0..12).map(|i| i % 3).collect::<Vec<_>>());
+        assert_eq!(labels, (0..18).map(|i| i % 3).collect::<Vec<_>>());
     }
 }
