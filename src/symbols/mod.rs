@@ -76,8 +76,9 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     let mut remarks = Vec::new();
     let mut warnings = Vec::new();
     let (seg, segment_ends) = if cfg.segments.segmenter == crate::inference::Segmenter::Rests {
-        let (m, ends) = motions::segment(demo, &prof, &[], &noise);
+        let (m, ends, end_only) = motions::segment(demo, &prof, &[], &noise);
         remarks.push(format!("rests segmenter: {} rest(s); controllers are the moves between them", prof.rests.len()));
+        name_end_symbols(demo, &m, &end_only, &mut remarks);
         (m, ends)
     } else {
         let seg = segments::segment(demo, &dips, &noise, &settings);
@@ -135,6 +136,29 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     })
 }
 
+/// Say which symbols move only the end joints (a gripper) and whether they open or close
+/// it: towards the low end of the joint's travel in the demo is "closing" (fingers and
+/// gripper joints close towards their lower limit in the descriptions we know).
+fn name_end_symbols(demo: &Demo, seg: &segments::Segmentation, end_only: &[bool], remarks: &mut Vec<String>) {
+    let arm = demo.arm_dof().min(demo.dof());
+    for (label, goal) in seg.label_goals.iter().enumerate() {
+        let members: Vec<usize> = (0..seg.labels.len()).filter(|&i| seg.labels[i] == label).collect();
+        if members.is_empty() || !members.iter().all(|&i| end_only[i]) {
+            continue;
+        }
+        for j in arm..demo.dof() {
+            let (lo, hi) = (0..demo.len()).map(|t| demo.position(t)[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+            let what = if goal[j] < 0.5 * (lo + hi) { "close" } else { "open" };
+            remarks.push(format!(
+                "symbol {label}: {what} the gripper ({} to {:.3}, the {} end of its travel here) while the arm holds still",
+                demo.joint_names[j],
+                goal[j],
+                if what == "close" { "low" } else { "high" }
+            ));
+        }
+    }
+}
+
 /// The proportional model makes at least this many controllers per move between rests
 /// before the moves are taken as the controllers.
 pub const OVERSPLIT: usize = 2;
@@ -152,7 +176,7 @@ fn choose_reading(
     let proportional = seg.starts.len();
     let inner_rests = prof.departures(demo.len()).len();
     if inner_rests >= 1 {
-        let (m, ends) = motions::segment(demo, prof, &seg.starts, noise);
+        let (m, ends, end_only) = motions::segment(demo, prof, &seg.starts, noise);
         let at_rest = ends.iter().filter(|e| **e != motions::SegmentEnd::Switch).count();
         // Proportional control slows to a near stop at its goal too; what tells a
         // trajectory controller is that the proportional model cuts its moves into many
@@ -173,6 +197,7 @@ fn choose_reading(
                     proportional as f64 / ends.len() as f64
                 ));
             }
+            name_end_symbols(demo, &m, &end_only, remarks);
             return (m, ends);
         }
     }

@@ -643,7 +643,8 @@ pub enum SegmentEnd {
 /// one of `candidates` (a proportional segmentation's switches; none for the plain
 /// zero-velocity segmenter), grouped by goal. Arm moves are grouped on the arm's joints;
 /// moves in which only end joints (a gripper) move, on those joints alone.
-pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &[f64]) -> (Segmentation, Vec<SegmentEnd>) {
+/// Also returns how each segment ends and whether only end joints (a gripper) moved in it.
+pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &[f64]) -> (Segmentation, Vec<SegmentEnd>, Vec<bool>) {
     let (n, d) = (demo.len(), demo.dof());
     let rest_margin = demo.velocity_half_window.max(1) + prof.half_window + 2;
     let mut starts: Vec<usize> = vec![0];
@@ -747,7 +748,7 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
         r_squared: if tss > 0.0 { (1.0 - rss / tss).clamp(0.0, 1.0) } else { 0.0 },
         bic: vec![],
     };
-    (seg, kinds)
+    (seg, kinds, end_only)
 }
 
 #[cfg(test)]
