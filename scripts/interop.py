@@ -125,7 +125,7 @@ for path in (p1, p2):
     if out.returncode == 0:
         r = json.loads(out.stdout)
         check(r["summary"]["samples"] == N, f"{name}: {r['summary']['samples']} samples loaded")
-        check(any("finite differences" in n for n in r["notes"]), f"{name}: velocities derived and said so")
+        check(any("velocities:" in n and "differences" in n for n in r["notes"]), f"{name}: velocities derived and said so")
 
 # 3. The Python reader reads Funnel's simulator output.
 t0 = time.perf_counter()
