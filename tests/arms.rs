@@ -17,63 +17,133 @@ fn write(path: &Path, opts: &ArmOptions) -> sim::Recording {
     let text = select::bundled(&opts.robot).unwrap().text;
     let mut params = serde_json::to_value(opts).unwrap();
     params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
-    sim::write_mcap_with(path, &robot, opts.description.then_some(text), &scene, &rec, Some(params)).unwrap();
+    sim::write_mcap_with(
+        path,
+        &robot,
+        opts.description.then_some(text),
+        &scene,
+        &rec,
+        Some(params),
+    )
+    .unwrap();
     rec
 }
 
 fn explain(path: &Path, seed: u64) -> funnel::pipeline::RunResult {
     let demo = std::sync::Arc::new(load_demo(path, &LoadOptions::default()).unwrap());
-    let cfg = funnel::inference::Config { particles: 200, ..Default::default() };
-    run_with(demo, &PriorSpec::parse("baseline").unwrap(), &cfg, seed, 5, |_, _| {}).unwrap()
+    let cfg = funnel::inference::Config {
+        particles: 200,
+        ..Default::default()
+    };
+    run_with(
+        demo,
+        &PriorSpec::parse("baseline").unwrap(),
+        &cfg,
+        seed,
+        5,
+        |_, _| {},
+    )
+    .unwrap()
 }
 
 #[test]
 fn the_chain_of_each_bundled_arm_is_found_from_its_urdf() {
     let expect = [
         ("ur5", "base_link", "tool0", 6, vec![]),
-        ("panda", "panda_link0", "panda_hand_tcp", 7, vec!["panda_finger_joint1"]),
+        (
+            "panda",
+            "panda_link0",
+            "panda_hand_tcp",
+            7,
+            vec!["panda_finger_joint1"],
+        ),
         ("z1", "link00", "link06", 6, vec!["jointGripper"]),
-        ("pr2", "base_link", "r_gripper_tool_frame", 8, vec!["r_gripper_l_finger_joint"]),
+        (
+            "pr2",
+            "base_link",
+            "r_gripper_tool_frame",
+            8,
+            vec!["r_gripper_l_finger_joint"],
+        ),
     ];
     for (name, base, tip, dof, ends) in expect {
         let r = RobotModel::bundled(name).unwrap();
-        assert_eq!((r.chain.base.as_str(), r.chain.tip.as_str(), r.dof()), (base, tip, dof), "{name}");
+        assert_eq!(
+            (r.chain.base.as_str(), r.chain.tip.as_str(), r.dof()),
+            (base, tip, dof),
+            "{name}"
+        );
         let e: Vec<&str> = r.end_joints.iter().map(|j| j.name.as_str()).collect();
         assert_eq!(e, ends, "{name}");
     }
     // With the joint names of a log, the chain is the longest serial run they name.
     let text = select::bundled("panda").unwrap().text;
-    let named: HashSet<String> = (1..=7).map(|i| format!("panda_joint{i}")).chain(["panda_finger_joint1".to_string(), "panda_finger_joint2".to_string()]).collect();
+    let named: HashSet<String> = (1..=7)
+        .map(|i| format!("panda_joint{i}"))
+        .chain([
+            "panda_finger_joint1".to_string(),
+            "panda_finger_joint2".to_string(),
+        ])
+        .collect();
     let (r, why) = RobotModel::for_joints(text, None, &named).unwrap();
     assert_eq!(r.dof(), 7);
     assert!(why.contains("panda_link0 -> panda_hand_tcp"), "{why}");
-    let err = RobotModel::for_joints(text, None, &["a".to_string()].into_iter().collect()).unwrap_err().to_string();
-    assert!(err.contains("none of the URDF's") && err.contains("panda_joint1"), "{err}");
+    let err = RobotModel::for_joints(text, None, &["a".to_string()].into_iter().collect())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("none of the URDF's") && err.contains("panda_joint1"),
+        "{err}"
+    );
 }
 
 #[test]
 fn the_full_pr2_description_still_gives_the_right_arm() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/pr2.urdf");
     let Ok(text) = std::fs::read_to_string(&path) else {
-        eprintln!("skipped: {} is absent (the shared reference folder is optional)", path.display());
+        eprintln!(
+            "skipped: {} is absent (the shared reference folder is optional)",
+            path.display()
+        );
         return;
     };
-    let named: HashSet<String> = RobotModel::bundled_pr2_arm().joint_names().into_iter().collect();
+    let named: HashSet<String> = RobotModel::bundled_pr2_arm()
+        .joint_names()
+        .into_iter()
+        .collect();
     let (r, _) = RobotModel::for_joints(&text, None, &named).unwrap();
-    assert_eq!((r.chain.base.as_str(), r.chain.tip.as_str()), ("base_link", "r_gripper_tool_frame"));
+    assert_eq!(
+        (r.chain.base.as_str(), r.chain.tip.as_str()),
+        ("base_link", "r_gripper_tool_frame")
+    );
 }
 
 #[test]
 fn descriptions_are_bounded_before_they_are_parsed() {
-    let deep = format!("<robot name=\"x\">{}{}</robot>", "<a>".repeat(20_000), "</a>".repeat(20_000));
-    let err = RobotModel::from_urdf_str(&deep, None).unwrap_err().to_string();
+    let deep = format!(
+        "<robot name=\"x\">{}{}</robot>",
+        "<a>".repeat(20_000),
+        "</a>".repeat(20_000)
+    );
+    let err = RobotModel::from_urdf_str(&deep, None)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("nests elements more than 64 deep"), "{err}");
     let busy = format!("<robot name=\"x\">{}</robot>", "<a/>".repeat(300_000));
-    let err = RobotModel::from_urdf_str(&busy, None).unwrap_err().to_string();
+    let err = RobotModel::from_urdf_str(&busy, None)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("more than 200000 elements"), "{err}");
     let entities = "<!DOCTYPE r [<!ENTITY a \"aaaa\">]><robot name=\"x\"/>";
-    assert!(RobotModel::from_urdf_str(entities, None).unwrap_err().to_string().contains("DOCTYPE"));
-    for bad in ["<robot name=\"x\"><link name=\"a\"", "<!-- open", "<robot name='x'><link name='a>'/></robot>"] {
+    assert!(RobotModel::from_urdf_str(entities, None)
+        .unwrap_err()
+        .to_string()
+        .contains("DOCTYPE"));
+    for bad in [
+        "<robot name=\"x\"><link name=\"a\"",
+        "<!-- open",
+        "<robot name='x'><link name='a>'/></robot>",
+    ] {
         assert!(RobotModel::from_urdf_str(bad, None).is_err(), "{bad}");
     }
     // Every bundled description passes.
@@ -86,13 +156,28 @@ fn descriptions_are_bounded_before_they_are_parsed() {
 fn a_log_without_a_description_loads_the_bundled_arm_its_joints_name() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("ur5.mcap");
-    let opts = ArmOptions { robot: "ur5".into(), description: false, alphabetical: true, goals: 3, rate_hz: 125.0, ..Default::default() };
+    let opts = ArmOptions {
+        robot: "ur5".into(),
+        description: false,
+        alphabetical: true,
+        goals: 3,
+        rate_hz: 125.0,
+        ..Default::default()
+    };
     write(&path, &opts);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert_eq!(demo.dof(), 6);
     assert_eq!(demo.joint_names[0], "shoulder_pan_joint");
-    assert!(demo.notes.iter().any(|n| n.contains("bundled UR5")), "{:?}", demo.notes);
-    assert!(demo.notes.iter().any(|n| n.contains("base_link -> tool0")), "{:?}", demo.notes);
+    assert!(
+        demo.notes.iter().any(|n| n.contains("bundled UR5")),
+        "{:?}",
+        demo.notes
+    );
+    assert!(
+        demo.notes.iter().any(|n| n.contains("base_link -> tool0")),
+        "{:?}",
+        demo.notes
+    );
 
     // Joints no bundled robot has, and no description: an error that says what to pass.
     let robot = RobotModel::bundled("ur5").unwrap();
@@ -100,13 +185,27 @@ fn a_log_without_a_description_loads_the_bundled_arm_its_joints_name() {
     rec.joint_names = (0..6).map(|i| format!("my_joint_{i}")).collect();
     let odd = dir.path().join("odd.mcap");
     sim::write_mcap_with(&odd, &robot, None, &scene, &rec, None).unwrap();
-    let err = format!("{:#}", load_demo(&odd, &LoadOptions::default()).unwrap_err());
-    assert!(err.contains("--urdf") && err.contains("my_joint_0"), "{err}");
+    let err = format!(
+        "{:#}",
+        load_demo(&odd, &LoadOptions::default()).unwrap_err()
+    );
+    assert!(
+        err.contains("--urdf") && err.contains("my_joint_0"),
+        "{err}"
+    );
     // `funnel info` describes it and fails.
-    let out = Command::new(env!("CARGO_BIN_EXE_funnel")).arg("info").arg(&odd).env("NO_COLOR", "1").output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_funnel"))
+        .arg("info")
+        .arg(&odd)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("cannot be loaded") && stderr.contains("--urdf"), "{stderr}");
+    assert!(
+        stderr.contains("cannot be loaded") && stderr.contains("--urdf"),
+        "{stderr}"
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("joints found (6)"));
 }
 
@@ -115,13 +214,32 @@ fn velocities_from_noisy_fast_positions_keep_their_noise_low() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("fast.mcap");
     // 2 mrad of encoder noise at 500 Hz: central differences would be mostly noise.
-    let opts = ArmOptions { rate_hz: 500.0, encoder_noise: 2e-3, velocities: false, goals: 3, ..Default::default() };
+    let opts = ArmOptions {
+        rate_hz: 500.0,
+        encoder_noise: 2e-3,
+        velocities: false,
+        goals: 3,
+        ..Default::default()
+    };
     write(&path, &opts);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
-    assert!(demo.velocity_half_window > 3, "{}", demo.velocity_half_window);
-    assert!(demo.notes.iter().any(|n| n.contains("local quadratic fits")), "{:?}", demo.notes);
+    assert!(
+        demo.velocity_half_window > 3,
+        "{}",
+        demo.velocity_half_window
+    );
+    assert!(
+        demo.notes
+            .iter()
+            .any(|n| n.contains("local quadratic fits")),
+        "{:?}",
+        demo.notes
+    );
     // At rest the estimated velocity is small: central differences would give ~0.7 rad/s.
-    let still: Vec<f64> = (0..demo.len()).filter(|&t| demo.times[t] < 0.4).map(|t| demo.velocity(t)[0]).collect();
+    let still: Vec<f64> = (0..demo.len())
+        .filter(|&t| demo.times[t] < 0.4)
+        .map(|t| demo.velocity(t)[0])
+        .collect();
     let rms = (still.iter().map(|v| v * v).sum::<f64>() / still.len() as f64).sqrt();
     assert!(rms < 0.05, "velocity noise at rest {rms}");
 }
@@ -138,12 +256,28 @@ fn trajectory_profiles_with_rests_give_one_controller_per_move() {
     ];
     for (i, (robot, profile, shape, rests, velocities)) in cases.into_iter().enumerate() {
         let path = dir.path().join(format!("{i}.mcap"));
-        let opts = ArmOptions { seed: 40 + i as u64, robot: robot.into(), profile, shape, goals: 3, rest_seconds: rests, velocities, rate_hz: 200.0, ..Default::default() };
+        let opts = ArmOptions {
+            seed: 40 + i as u64,
+            robot: robot.into(),
+            profile,
+            shape,
+            goals: 3,
+            rest_seconds: rests,
+            velocities,
+            rate_hz: 200.0,
+            ..Default::default()
+        };
         let rec = write(&path, &opts);
         let moves = rec.truth.last().unwrap().segment + 1;
         let res = explain(&path, 1);
         let score = res.score.unwrap();
-        assert!(score.program_matches, "{robot} {profile:?}: K {} of {}, {} controllers for {moves} moves", score.found_controllers, score.true_controllers, res.symbols.controllers.len());
+        assert!(
+            score.program_matches,
+            "{robot} {profile:?}: K {} of {}, {} controllers for {moves} moves",
+            score.found_controllers,
+            score.true_controllers,
+            res.symbols.controllers.len()
+        );
         assert_eq!(res.symbols.controllers.len(), moves, "{robot} {profile:?}");
     }
 }
@@ -152,10 +286,23 @@ fn trajectory_profiles_with_rests_give_one_controller_per_move() {
 fn a_gripper_that_acts_while_the_arm_rests_is_a_controller_of_its_own() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("grip.mcap");
-    let opts = ArmOptions { seed: 5, robot: "z1".into(), profile: Profile::MinJerk, gripper: true, goals: 2, rest_seconds: (0.3, 0.8), ..Default::default() };
+    let opts = ArmOptions {
+        seed: 5,
+        robot: "z1".into(),
+        profile: Profile::MinJerk,
+        gripper: true,
+        goals: 2,
+        rest_seconds: (0.3, 0.8),
+        ..Default::default()
+    };
     write(&path, &opts);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
-    assert_eq!(demo.dof(), 7, "the gripper joint is modelled: {:?}", demo.notes);
+    assert_eq!(
+        demo.dof(),
+        7,
+        "the gripper joint is modelled: {:?}",
+        demo.notes
+    );
     let res = explain(&path, 2);
     let score = res.score.unwrap();
     // Two goals and the gripper's close and open.

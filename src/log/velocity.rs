@@ -45,7 +45,9 @@ fn position_noise(positions: &[f64], n: usize, dof: usize) -> Vec<f64> {
     (0..dof)
         .map(|j| {
             let x = |t: usize| positions[t * dof + j];
-            let d3: Vec<f64> = (3..n).map(|t| (x(t) - 3.0 * x(t - 1) + 3.0 * x(t - 2) - x(t - 3)).abs()).collect();
+            let d3: Vec<f64> = (3..n)
+                .map(|t| (x(t) - 3.0 * x(t - 1) + 3.0 * x(t - 2) - x(t - 3)).abs())
+                .collect();
             median(d3) / 0.6745 / 20f64.sqrt()
         })
         .collect()
@@ -53,7 +55,15 @@ fn position_noise(positions: &[f64], n: usize, dof: usize) -> Vec<f64> {
 
 /// The slope at `times[i]` of the least-squares quadratic through samples `a..=b` of joint
 /// `j` (times relative to `times[i]`, for conditioning).
-fn local_slope(times: &[f64], positions: &[f64], dof: usize, j: usize, i: usize, a: usize, b: usize) -> f64 {
+fn local_slope(
+    times: &[f64],
+    positions: &[f64],
+    dof: usize,
+    j: usize,
+    i: usize,
+    a: usize,
+    b: usize,
+) -> f64 {
     let (mut s0, mut s1, mut s2, mut s3, mut s4) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let (mut y0, mut y1, mut y2) = (0.0, 0.0, 0.0);
     let x0 = positions[i * dof + j];
@@ -88,18 +98,40 @@ fn local_slope(times: &[f64], positions: &[f64], dof: usize, j: usize, i: usize,
 
 /// Estimate velocities of `positions` (row-major `n x dof`) sampled at `times` (seconds).
 pub fn estimate(times: &[f64], positions: &[f64], dof: usize) -> Estimate {
-    estimate_with(times, positions, dof, TARGET_NOISE_SHARE, MAX_HALF_WINDOW_S, WIDEN_ABOVE_SHARE)
+    estimate_with(
+        times,
+        positions,
+        dof,
+        TARGET_NOISE_SHARE,
+        MAX_HALF_WINDOW_S,
+        WIDEN_ABOVE_SHARE,
+    )
 }
 
 /// [`estimate`] aiming for velocity noise of `target_share` of each joint's fast speeds,
 /// with half-windows of at most `max_half_window_s`, widened only where central
 /// differences leave more than `widen_above_share` (0: always).
-pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share: f64, max_half_window_s: f64, widen_above_share: f64) -> Estimate {
+pub fn estimate_with(
+    times: &[f64],
+    positions: &[f64],
+    dof: usize,
+    target_share: f64,
+    max_half_window_s: f64,
+    widen_above_share: f64,
+) -> Estimate {
     let n = times.len();
     if n < 2 || dof == 0 {
-        return Estimate { velocities: vec![0.0; n * dof], half_window: 1, position_noise: vec![0.0; dof] };
+        return Estimate {
+            velocities: vec![0.0; n * dof],
+            half_window: 1,
+            position_noise: vec![0.0; dof],
+        };
     }
-    let mut dts: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    let mut dts: Vec<f64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
     if dts.is_empty() {
         dts.push(1.0);
     }
@@ -114,7 +146,8 @@ pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share:
                 .map(|t| {
                     let span = times[t + lag] - times[t - lag];
                     if span > 0.0 {
-                        ((positions[(t + lag) * dof + j] - positions[(t - lag) * dof + j]) / span).abs()
+                        ((positions[(t + lag) * dof + j] - positions[(t - lag) * dof + j]) / span)
+                            .abs()
                     } else {
                         0.0
                     }
@@ -133,15 +166,22 @@ pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share:
     // joint that hardly moves says little): a wider window blurs the switches the
     // controller model looks for, so it is only worth it when the noise would drown the
     // motion. The window is then the one most joints need.
-    let moving: Vec<usize> = (0..dof).filter(|&j| speed[j] > 10.0 * slope_sd(noise[j], max_h)).collect();
-    let noise_share: Vec<f64> = moving.iter().map(|&j| slope_sd(noise[j], 1) / speed[j]).collect();
+    let moving: Vec<usize> = (0..dof)
+        .filter(|&j| speed[j] > 10.0 * slope_sd(noise[j], max_h))
+        .collect();
+    let noise_share: Vec<f64> = moving
+        .iter()
+        .map(|&j| slope_sd(noise[j], 1) / speed[j])
+        .collect();
     let mut half_window = 1;
     if !moving.is_empty() && median(noise_share) > widen_above_share {
         let needed: Vec<f64> = moving
             .iter()
             .map(|&j| {
                 let target = target_share * speed[j];
-                (1..=max_h).find(|&h| slope_sd(noise[j], h) <= target).unwrap_or(max_h) as f64
+                (1..=max_h)
+                    .find(|&h| slope_sd(noise[j], h) <= target)
+                    .unwrap_or(max_h) as f64
             })
             .collect();
         half_window = (median(needed) as usize).max(1);
@@ -153,7 +193,13 @@ pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share:
             velocities[i * dof + j] = if half_window == 1 {
                 // Central (one-sided at the ends) differences: the quadratic through three
                 // samples, written out.
-                let (a, b) = if i == 0 { (0, 1) } else if i == n - 1 { (n - 2, n - 1) } else { (i - 1, i + 1) };
+                let (a, b) = if i == 0 {
+                    (0, 1)
+                } else if i == n - 1 {
+                    (n - 2, n - 1)
+                } else {
+                    (i - 1, i + 1)
+                };
                 let span = times[b] - times[a];
                 if span > 0.0 {
                     (positions[b * dof + j] - positions[a * dof + j]) / span
@@ -165,7 +211,11 @@ pub fn estimate_with(times: &[f64], positions: &[f64], dof: usize, target_share:
             };
         }
     }
-    Estimate { velocities, half_window, position_noise: noise }
+    Estimate {
+        velocities,
+        half_window,
+        position_noise: noise,
+    }
 }
 
 #[cfg(test)]
@@ -174,11 +224,17 @@ mod tests {
 
     #[test]
     fn exact_on_a_quadratic_with_uneven_stamps() {
-        let times: Vec<f64> = (0..200).map(|i| i as f64 * 0.002 + if i % 3 == 0 { 0.0004 } else { 0.0 }).collect();
+        let times: Vec<f64> = (0..200)
+            .map(|i| i as f64 * 0.002 + if i % 3 == 0 { 0.0004 } else { 0.0 })
+            .collect();
         let positions: Vec<f64> = times.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
         for i in [5, 50, 99, 150] {
             let v = local_slope(&times, &positions, 1, 0, i, i - 4, i + 4);
-            assert!((v - (1.5 - 4.0 * times[i])).abs() < 1e-6, "{v} at {}", times[i]);
+            assert!(
+                (v - (1.5 - 4.0 * times[i])).abs() < 1e-6,
+                "{v} at {}",
+                times[i]
+            );
         }
         // Without noise central differences stand, exact on even stamps.
         let even: Vec<f64> = (0..200).map(|i| i as f64 * 0.002).collect();
@@ -196,11 +252,25 @@ mod tests {
         let noise = Normal::new(0.0, 2e-3).unwrap();
         let times: Vec<f64> = (0..5000).map(|i| i as f64 / 500.0).collect();
         let truth = |t: f64| (t * 1.3).sin();
-        let positions: Vec<f64> = times.iter().map(|&t| truth(t) + noise.sample(&mut rng)).collect();
+        let positions: Vec<f64> = times
+            .iter()
+            .map(|&t| truth(t) + noise.sample(&mut rng))
+            .collect();
         let e = estimate(&times, &positions, 1);
-        assert!(e.half_window > 5 && e.half_window <= 25, "{}", e.half_window);
-        assert!((e.position_noise[0] - 2e-3).abs() < 4e-4, "{:?}", e.position_noise);
-        let err: f64 = (100..4900).map(|i| (e.velocities[i] - 1.3 * (times[i] * 1.3).cos()).powi(2)).sum::<f64>() / 4800.0;
+        assert!(
+            e.half_window > 5 && e.half_window <= 25,
+            "{}",
+            e.half_window
+        );
+        assert!(
+            (e.position_noise[0] - 2e-3).abs() < 4e-4,
+            "{:?}",
+            e.position_noise
+        );
+        let err: f64 = (100..4900)
+            .map(|i| (e.velocities[i] - 1.3 * (times[i] * 1.3).cos()).powi(2))
+            .sum::<f64>()
+            / 4800.0;
         // Central differences would leave about 1.4 rad/s of noise here.
         assert!(err.sqrt() < 0.05, "rms error {}", err.sqrt());
     }

@@ -17,11 +17,19 @@ pub const MAX_URDF_ELEMENTS: usize = 200_000;
 /// parser recurses per level and slows with nesting, and the text may come from a log.
 pub fn check_urdf_text(text: &str) -> Result<()> {
     if text.len() > MAX_URDF_BYTES {
-        bail!("the robot description is {} bytes; at most {MAX_URDF_BYTES} are read", text.len());
+        bail!(
+            "the robot description is {} bytes; at most {MAX_URDF_BYTES} are read",
+            text.len()
+        );
     }
     let b = text.as_bytes();
     let (mut depth, mut elements, mut i) = (0usize, 0usize, 0usize);
-    let find = |from: usize, pat: &[u8]| -> Option<usize> { b[from..].windows(pat.len()).position(|w| w == pat).map(|p| from + p) };
+    let find = |from: usize, pat: &[u8]| -> Option<usize> {
+        b[from..]
+            .windows(pat.len())
+            .position(|w| w == pat)
+            .map(|p| from + p)
+    };
     while i < b.len() {
         if b[i] != b'<' {
             i += 1;
@@ -29,7 +37,9 @@ pub fn check_urdf_text(text: &str) -> Result<()> {
         }
         let rest = &b[i..];
         let skip_to = |pat: &[u8], what: &str| -> Result<usize> {
-            find(i, pat).map(|p| p + pat.len()).ok_or_else(|| anyhow::anyhow!("the robot description has an unterminated {what}"))
+            find(i, pat)
+                .map(|p| p + pat.len())
+                .ok_or_else(|| anyhow::anyhow!("the robot description has an unterminated {what}"))
         };
         if rest.starts_with(b"<!--") {
             i = skip_to(b"-->", "comment")?;
@@ -88,13 +98,21 @@ pub fn is_end_effector_joint(robot: &urdf_rs::Robot, j: &urdf_rs::Joint) -> bool
         WORDS.iter().any(|w| s.contains(w))
     };
     j.mimic.is_some()
-        || robot.joints.iter().any(|o| o.mimic.as_ref().is_some_and(|m| m.joint == j.name))
+        || robot
+            .joints
+            .iter()
+            .any(|o| o.mimic.as_ref().is_some_and(|m| m.joint == j.name))
         || named(&j.name)
         || named(&j.child.link)
 }
 
 fn is_movable(j: &urdf_rs::Joint) -> bool {
-    matches!(j.joint_type, urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic)
+    matches!(
+        j.joint_type,
+        urdf_rs::JointType::Revolute
+            | urdf_rs::JointType::Continuous
+            | urdf_rs::JointType::Prismatic
+    )
 }
 
 /// How well a link's name says "this is the tool point": a TCP beats a tool frame beats
@@ -121,17 +139,26 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
     // Without names (no log yet), every joint counts.
     let named = |j: &str| names.is_empty() || names.contains(j);
     let links: BTreeSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
-    let by_parent: HashMap<&str, Vec<&urdf_rs::Joint>> = robot.joints.iter().fold(HashMap::new(), |mut m, j| {
-        m.entry(j.parent.link.as_str()).or_insert_with(Vec::new).push(j);
-        m
-    });
+    let by_parent: HashMap<&str, Vec<&urdf_rs::Joint>> =
+        robot.joints.iter().fold(HashMap::new(), |mut m, j| {
+            m.entry(j.parent.link.as_str())
+                .or_insert_with(Vec::new)
+                .push(j);
+            m
+        });
     let children: HashSet<&str> = robot.joints.iter().map(|j| j.child.link.as_str()).collect();
     // The PR2 right arm keeps its historical chain when the log names its joints.
     if links.contains(DEFAULT_BASE) && links.contains(DEFAULT_TIP) {
-        let spec = ChainSpec { base: DEFAULT_BASE.into(), tip: DEFAULT_TIP.into() };
+        let spec = ChainSpec {
+            base: DEFAULT_BASE.into(),
+            tip: DEFAULT_TIP.into(),
+        };
         if let Ok(chain) = super::Chain::from_urdf(robot, &spec.base, &spec.tip) {
             if chain.joints.iter().all(|j| named(&j.name)) {
-                return Ok((spec, format!("chain {DEFAULT_BASE} -> {DEFAULT_TIP} (the PR2 right arm)")));
+                return Ok((
+                    spec,
+                    format!("chain {DEFAULT_BASE} -> {DEFAULT_TIP} (the PR2 right arm)"),
+                ));
             }
         }
     }
@@ -142,8 +169,12 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
     }
     let mut best: Option<Best> = None;
     let mut ties: Vec<&str> = Vec::new();
-    let mut stack: Vec<(&str, Vec<&urdf_rs::Joint>, usize)> =
-        robot.links.iter().filter(|l| !children.contains(l.name.as_str())).map(|l| (l.name.as_str(), Vec::new(), 0)).collect();
+    let mut stack: Vec<(&str, Vec<&urdf_rs::Joint>, usize)> = robot
+        .links
+        .iter()
+        .filter(|l| !children.contains(l.name.as_str()))
+        .map(|l| (l.name.as_str(), Vec::new(), 0))
+        .collect();
     let mut visited = 0usize;
     while let Some((link, path, count)) = stack.pop() {
         visited += 1;
@@ -154,7 +185,16 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
             Some(b) if count < b.count => {}
             Some(b) if count == b.count && count > 0 => {
                 // Only a tie between different joints matters (not the fixed links below one).
-                if path.iter().filter(|j| is_movable(j)).map(|j| j.name.as_str()).ne(b.path.iter().filter(|j| is_movable(j)).map(|j| j.name.as_str())) {
+                if path
+                    .iter()
+                    .filter(|j| is_movable(j))
+                    .map(|j| j.name.as_str())
+                    .ne(b
+                        .path
+                        .iter()
+                        .filter(|j| is_movable(j))
+                        .map(|j| j.name.as_str()))
+                {
                     ties.push(link);
                 }
             }
@@ -162,7 +202,10 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
                 if count > 0 {
                     ties.clear();
                 }
-                best = Some(Best { count, path: path.clone() });
+                best = Some(Best {
+                    count,
+                    path: path.clone(),
+                });
             }
         }
         for j in by_parent.get(link).into_iter().flatten() {
@@ -172,11 +215,20 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
             }
             let mut p = path.clone();
             p.push(j);
-            stack.push((j.child.link.as_str(), p, count + usize::from(arm && named(&j.name))));
+            stack.push((
+                j.child.link.as_str(),
+                p,
+                count + usize::from(arm && named(&j.name)),
+            ));
         }
     }
     let Some(best) = best.filter(|b| b.count > 0) else {
-        let movable: Vec<&str> = robot.joints.iter().filter(|j| is_movable(j)).map(|j| j.name.as_str()).collect();
+        let movable: Vec<&str> = robot
+            .joints
+            .iter()
+            .filter(|j| is_movable(j))
+            .map(|j| j.name.as_str())
+            .collect();
         let mut seen: Vec<&String> = names.iter().collect();
         seen.sort();
         bail!(
@@ -187,7 +239,12 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
             seen.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
         );
     };
-    let arm: Vec<&urdf_rs::Joint> = best.path.iter().copied().filter(|j| is_movable(j) && named(&j.name)).collect();
+    let arm: Vec<&urdf_rs::Joint> = best
+        .path
+        .iter()
+        .copied()
+        .filter(|j| is_movable(j) && named(&j.name))
+        .collect();
     let first = arm.first().expect("count > 0");
     let last = arm.last().expect("count > 0");
     let base = first.parent.link.clone();
@@ -195,11 +252,18 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
     let mut tip = (tip_score(&last.child.link), 0usize, last.child.link.clone());
     let mut fixed: Vec<(&str, usize)> = vec![(last.child.link.as_str(), 0)];
     while let Some((link, depth)) = fixed.pop() {
-        for j in by_parent.get(link).into_iter().flatten().filter(|j| j.joint_type == urdf_rs::JointType::Fixed) {
+        for j in by_parent
+            .get(link)
+            .into_iter()
+            .flatten()
+            .filter(|j| j.joint_type == urdf_rs::JointType::Fixed)
+        {
             let c = j.child.link.as_str();
             let cand = (tip_score(c), depth + 1, c.to_string());
             // Higher score, then nearer the arm (a TCP beats the fingertip pads), then name.
-            if cand.0 > tip.0 || (cand.0 == tip.0 && cand.0 > 0 && (cand.1, &cand.2) < (tip.1, &tip.2)) {
+            if cand.0 > tip.0
+                || (cand.0 == tip.0 && cand.0 > 0 && (cand.1, &cand.2) < (tip.1, &tip.2))
+            {
                 tip = cand;
             }
             if depth < 64 {
@@ -213,7 +277,10 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
         spec.base, spec.tip, best.count
     );
     if !ties.is_empty() {
-        why.push_str(&format!(" (as many as the chain to {}; choose with --chain)", ties[0]));
+        why.push_str(&format!(
+            " (as many as the chain to {}; choose with --chain)",
+            ties[0]
+        ));
     }
     Ok((spec, why))
 }
@@ -226,31 +293,58 @@ pub struct Bundled {
 }
 
 pub const BUNDLED: [Bundled; 4] = [
-    Bundled { name: "PR2 torso + right arm", file: "fixtures/pr2_arm.urdf", text: super::PR2_ARM_URDF },
-    Bundled { name: "UR5", file: "fixtures/robots/ur5.urdf", text: include_str!("../../fixtures/robots/ur5.urdf") },
-    Bundled { name: "Franka Panda", file: "fixtures/robots/panda.urdf", text: include_str!("../../fixtures/robots/panda.urdf") },
-    Bundled { name: "Unitree Z1", file: "fixtures/robots/z1.urdf", text: include_str!("../../fixtures/robots/z1.urdf") },
+    Bundled {
+        name: "PR2 torso + right arm",
+        file: "fixtures/pr2_arm.urdf",
+        text: super::PR2_ARM_URDF,
+    },
+    Bundled {
+        name: "UR5",
+        file: "fixtures/robots/ur5.urdf",
+        text: include_str!("../../fixtures/robots/ur5.urdf"),
+    },
+    Bundled {
+        name: "Franka Panda",
+        file: "fixtures/robots/panda.urdf",
+        text: include_str!("../../fixtures/robots/panda.urdf"),
+    },
+    Bundled {
+        name: "Unitree Z1",
+        file: "fixtures/robots/z1.urdf",
+        text: include_str!("../../fixtures/robots/z1.urdf"),
+    },
 ];
 
 /// A bundled robot by short name (`pr2`, `ur5`, `panda`, `z1`).
 pub fn bundled(short: &str) -> Option<&'static Bundled> {
-    let i = ["pr2", "ur5", "panda", "z1"].iter().position(|s| *s == short)?;
+    let i = ["pr2", "ur5", "panda", "z1"]
+        .iter()
+        .position(|s| *s == short)?;
     Some(&BUNDLED[i])
 }
 
 /// The bundled robot whose arm the messages name in full (the most joints wins), for a
 /// log without a description.
-pub fn match_bundled(named: &HashSet<String>, spec: Option<&ChainSpec>) -> Result<(RobotModel, &'static Bundled, String)> {
+pub fn match_bundled(
+    named: &HashSet<String>,
+    spec: Option<&ChainSpec>,
+) -> Result<(RobotModel, &'static Bundled, String)> {
     let mut best: Option<(usize, RobotModel, &'static Bundled, String)> = None;
     for b in &BUNDLED {
-        let Ok(robot) = urdf_rs::read_from_string(b.text) else { continue };
+        let Ok(robot) = urdf_rs::read_from_string(b.text) else {
+            continue;
+        };
         let chosen = match spec {
             Some(s) => Some((s.clone(), format!("chain {} -> {} as given", s.base, s.tip))),
             None => auto_chain(&robot, named).ok(),
         };
         let Some((chain, why)) = chosen else { continue };
-        let Ok(model) = RobotModel::from_urdf(&robot, Some(&chain)) else { continue };
-        if model.joint_names().iter().all(|n| named.contains(n)) && best.as_ref().is_none_or(|(n, ..)| model.dof() > *n) {
+        let Ok(model) = RobotModel::from_urdf(&robot, Some(&chain)) else {
+            continue;
+        };
+        if model.joint_names().iter().all(|n| named.contains(n))
+            && best.as_ref().is_none_or(|(n, ..)| model.dof() > *n)
+        {
             best = Some((model.dof(), model, b, why));
         }
     }
@@ -272,8 +366,13 @@ pub fn match_bundled(named: &HashSet<String>, spec: Option<&ChainSpec>) -> Resul
 /// Everything Funnel does with a description's text, for fuzzing: whatever the bytes,
 /// this returns (errors are expected) and never panics.
 pub fn exercise(bytes: &[u8]) {
-    let Ok(text) = std::str::from_utf8(bytes) else { return };
-    let names: HashSet<String> = ["joint1", "shoulder_pan_joint", "torso_lift_joint"].iter().map(|s| s.to_string()).collect();
+    let Ok(text) = std::str::from_utf8(bytes) else {
+        return;
+    };
+    let names: HashSet<String> = ["joint1", "shoulder_pan_joint", "torso_lift_joint"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     let _ = RobotModel::for_joints(text, None, &names);
     let _ = RobotModel::for_joints(text, None, &HashSet::new());
 }

@@ -35,7 +35,13 @@ pub enum Profile {
 }
 
 impl Profile {
-    pub const ALL: [Profile; 5] = [Profile::MinJerk, Profile::Trapezoid, Profile::Lag, Profile::Via, Profile::Mixed];
+    pub const ALL: [Profile; 5] = [
+        Profile::MinJerk,
+        Profile::Trapezoid,
+        Profile::Lag,
+        Profile::Via,
+        Profile::Mixed,
+    ];
     pub fn name(self) -> &'static str {
         match self {
             Profile::MinJerk => "minjerk",
@@ -53,7 +59,12 @@ impl std::str::FromStr for Profile {
         Profile::ALL
             .into_iter()
             .find(|p| p.name() == s)
-            .ok_or_else(|| format!("unknown profile '{s}' (profiles: {})", Profile::ALL.map(|p| p.name()).join(", ")))
+            .ok_or_else(|| {
+                format!(
+                    "unknown profile '{s}' (profiles: {})",
+                    Profile::ALL.map(|p| p.name()).join(", ")
+                )
+            })
     }
 }
 
@@ -128,7 +139,8 @@ pub fn gripper_labels(goals: usize) -> (usize, usize) {
 
 /// A joint's usable span for goals: inside its limits, at most ±2 rad around the middle.
 fn span(robot: &RobotModel, j: usize) -> (f64, f64) {
-    let joints: Vec<&crate::robot::ChainJoint> = robot.chain.joints.iter().chain(&robot.end_joints).collect();
+    let joints: Vec<&crate::robot::ChainJoint> =
+        robot.chain.joints.iter().chain(&robot.end_joints).collect();
     match joints[j].limits {
         Some((lo, hi)) => {
             let mid = 0.5 * (lo + hi);
@@ -141,11 +153,23 @@ fn span(robot: &RobotModel, j: usize) -> (f64, f64) {
 
 /// Where a move is at time `t` since it began (clamped at its end), for the reference
 /// profiles; the lagging servo filters the trapezoid afterwards.
-fn reference(profile: Profile, from: &[f64], to: &[f64], via: &[f64], accel_share: f64, duration: f64, t: f64) -> Vec<f64> {
+fn reference(
+    profile: Profile,
+    from: &[f64],
+    to: &[f64],
+    via: &[f64],
+    accel_share: f64,
+    duration: f64,
+    t: f64,
+) -> Vec<f64> {
     let tau = (t / duration).clamp(0.0, 1.0);
     let minjerk = 10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5);
     match profile {
-        Profile::MinJerk | Profile::Mixed => from.iter().zip(to).map(|(a, b)| a + (b - a) * minjerk).collect(),
+        Profile::MinJerk | Profile::Mixed => from
+            .iter()
+            .zip(to)
+            .map(|(a, b)| a + (b - a) * minjerk)
+            .collect(),
         Profile::Trapezoid | Profile::Lag => {
             // Ramps of `accel_share` of the time each way; cruise speed so that the area is 1.
             let f = accel_share;
@@ -174,7 +198,11 @@ fn reference(profile: Profile, from: &[f64], to: &[f64], via: &[f64], accel_shar
 pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording) {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0xa4a4);
     let arm = robot.dof();
-    let gripper = if opts.gripper { robot.end_joints.first() } else { None };
+    let gripper = if opts.gripper {
+        robot.end_joints.first()
+    } else {
+        None
+    };
     let dof = arm + usize::from(gripper.is_some());
     let mut names = robot.joint_names();
     if let Some(g) = gripper {
@@ -185,11 +213,20 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     let mut sep = opts.goal_separation;
     let mut tries = 0;
     while goals.len() < opts.goals.max(1) {
-        let g: Vec<f64> = (0..arm).map(|j| {
-            let (lo, hi) = span(robot, j);
-            rng.gen_range(lo..hi)
-        }).collect();
-        let far = goals.iter().all(|h| g.iter().zip(h).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() >= sep);
+        let g: Vec<f64> = (0..arm)
+            .map(|j| {
+                let (lo, hi) = span(robot, j);
+                rng.gen_range(lo..hi)
+            })
+            .collect();
+        let far = goals.iter().all(|h| {
+            g.iter()
+                .zip(h)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                >= sep
+        });
         if far {
             goals.push(g);
         }
@@ -204,18 +241,29 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     };
     // The park pose: the middle of the joints' spans, moved away from every goal (a park
     // pose is out of the task's way).
-    let mut park: Vec<f64> = (0..arm).map(|j| {
-        let (lo, hi) = span(robot, j);
-        0.5 * (lo + hi)
-    }).collect();
+    let mut park: Vec<f64> = (0..arm)
+        .map(|j| {
+            let (lo, hi) = span(robot, j);
+            0.5 * (lo + hi)
+        })
+        .collect();
     for _ in 0..2000 {
-        if goals.iter().all(|g| g.iter().zip(&park).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() >= 0.5 * sep) {
+        if goals.iter().all(|g| {
+            g.iter()
+                .zip(&park)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                >= 0.5 * sep
+        }) {
             break;
         }
-        park = (0..arm).map(|j| {
-            let (lo, hi) = span(robot, j);
-            rng.gen_range(lo..hi)
-        }).collect();
+        park = (0..arm)
+            .map(|j| {
+                let (lo, hi) = span(robot, j);
+                rng.gen_range(lo..hi)
+            })
+            .collect();
     }
     // Without a park pose the demo starts moving at once, from a pose away from the goals
     // (starting at a goal would make the first move one that never moves).
@@ -234,7 +282,12 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         rest: f64,
     }
     let pick_profile = |rng: &mut Xoshiro256PlusPlus| match opts.profile {
-        Profile::Mixed => [Profile::MinJerk, Profile::Trapezoid, Profile::Lag, Profile::Via][rng.gen_range(0..4)],
+        Profile::Mixed => [
+            Profile::MinJerk,
+            Profile::Trapezoid,
+            Profile::Lag,
+            Profile::Via,
+        ][rng.gen_range(0..4)],
         p => p,
     };
     let mut plan: Vec<Move> = Vec::new();
@@ -272,7 +325,8 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     let dt = 1.0 / opts.rate_hz;
     let noise = Normal::new(0.0, opts.encoder_noise.max(0.0)).unwrap();
     // A driver's velocity is its own derivative estimate: a little noisier than positions.
-    let velocity_noise = Normal::new(0.0, (0.2 * opts.encoder_noise * opts.rate_hz).max(0.0)).unwrap();
+    let velocity_noise =
+        Normal::new(0.0, (0.2 * opts.encoder_noise * opts.rate_hz).max(0.0)).unwrap();
     let jitter = Normal::new(0.0, (opts.stamp_jitter * dt).max(0.0)).unwrap();
     let prismatic: Vec<bool> = robot
         .chain
@@ -285,7 +339,11 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     let mut step = 0usize;
     let mut true_q = q.clone();
     let mut true_v = vec![0.0; dof];
-    let burst = if opts.drop_burst { Some(rng.gen_range(0.2..0.8)) } else { None };
+    let burst = if opts.drop_burst {
+        Some(rng.gen_range(0.2..0.8))
+    } else {
+        None
+    };
     let mut samples: Vec<(f64, Vec<f64>, Vec<f64>, usize, usize)> = Vec::new();
     let servo_tau = rng.gen_range(0.03..0.12);
     let mut emit = |t: f64, qq: &[f64], vv: &[f64], segment: usize, label: usize| {
@@ -296,7 +354,13 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         let rest = rng.gen_range(0.5..1.5);
         let n = (rest / dt).round() as usize;
         for _ in 0..n {
-            emit(step as f64 * dt, &true_q, &true_v, 0, plan.first().map_or(0, |m| m.label));
+            emit(
+                step as f64 * dt,
+                &true_q,
+                &true_v,
+                0,
+                plan.first().map_or(0, |m| m.label),
+            );
             step += 1;
         }
     }
@@ -307,25 +371,56 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             servo = m.profile == Profile::Lag;
         }
         let from = true_q.clone();
-        let dist: f64 = from.iter().zip(&m.target).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+        let dist: f64 = from
+            .iter()
+            .zip(&m.target)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
         // The via point: off the straight line by 30-60% of the move's length.
         let via: Vec<f64> = {
-            let mid: Vec<f64> = from.iter().zip(&m.target).map(|(a, b)| 0.5 * (a + b)).collect();
+            let mid: Vec<f64> = from
+                .iter()
+                .zip(&m.target)
+                .map(|(a, b)| 0.5 * (a + b))
+                .collect();
             let dir: Vec<f64> = (0..dof).map(|_| rng.gen_range(-1.0..1.0)).collect();
             let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-9);
             let off = rng.gen_range(0.3..0.6) * dist;
-            mid.iter().zip(&dir).enumerate().map(|(j, (c, d))| if j < arm { c + off * d / norm } else { *c }).collect()
+            mid.iter()
+                .zip(&dir)
+                .enumerate()
+                .map(|(j, (c, d))| if j < arm { c + off * d / norm } else { *c })
+                .collect()
         };
         let accel_share = rng.gen_range(0.15..0.4);
         let total = m.duration + m.rest;
         let n = (total / dt).round().max(1.0) as usize;
         for k in 0..n {
             let t = (k + 1) as f64 * dt;
-            let r = reference(m.profile, &from, &m.target, &via, accel_share, m.duration, t);
+            let r = reference(
+                m.profile,
+                &from,
+                &m.target,
+                &via,
+                accel_share,
+                m.duration,
+                t,
+            );
             // A lagging servo follows its reference with a first-order lag (sub-stepped);
             // while the gripper acts, the arm's servo keeps settling onto its goal.
-            let lagging: Vec<bool> = (0..dof).map(|j| m.profile == Profile::Lag || (gripper_move && servo && j < arm)).collect();
-            let reference_now: Vec<f64> = (0..dof).map(|j| if gripper_move && j < arm { m.target[j] } else { r[j] }).collect();
+            let lagging: Vec<bool> = (0..dof)
+                .map(|j| m.profile == Profile::Lag || (gripper_move && servo && j < arm))
+                .collect();
+            let reference_now: Vec<f64> = (0..dof)
+                .map(|j| {
+                    if gripper_move && j < arm {
+                        m.target[j]
+                    } else {
+                        r[j]
+                    }
+                })
+                .collect();
             let mut next = true_q.clone();
             for j in 0..dof {
                 if lagging[j] {
@@ -336,7 +431,11 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                     next[j] = r[j];
                 }
             }
-            true_v = next.iter().zip(&true_q).map(|(a, b)| (a - b) / dt).collect();
+            true_v = next
+                .iter()
+                .zip(&true_q)
+                .map(|(a, b)| (a - b) / dt)
+                .collect();
             true_q = next;
             emit(step as f64 * dt, &true_q, &true_v, segment, m.label);
             step += 1;
@@ -347,7 +446,9 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     let mut written = 0usize;
     let mut last_stamp: i64 = -1;
     for (t, qq, vv, segment, label) in samples {
-        if rng.gen_bool(opts.drop_rate.clamp(0.0, 0.5)) || burst_at.is_some_and(|(a, b)| t >= a && t < b) {
+        if rng.gen_bool(opts.drop_rate.clamp(0.0, 0.5))
+            || burst_at.is_some_and(|(a, b)| t >= a && t < b)
+        {
             continue;
         }
         let stamp = ((t + jitter.sample(&mut rng)).max(0.0) * 1e9).round() as i64;
@@ -355,22 +456,43 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         let stamp = stamp.max(last_stamp + 1);
         last_stamp = stamp;
         rec.stamps_ns.push(stamp as u64);
-        rec.positions.push(qq.iter().zip(&prismatic).map(|(x, &p)| x + noise.sample(&mut rng) * if p { 0.1 } else { 1.0 }).collect());
-        rec.velocities.push(if opts.velocities { vv.iter().map(|v| v + velocity_noise.sample(&mut rng)).collect() } else { vec![] });
-        rec.truth.push(TruthSample { sample: written, segment, object: label, gain: 0.0 });
+        rec.positions.push(
+            qq.iter()
+                .zip(&prismatic)
+                .map(|(x, &p)| x + noise.sample(&mut rng) * if p { 0.1 } else { 1.0 })
+                .collect(),
+        );
+        rec.velocities.push(if opts.velocities {
+            vv.iter()
+                .map(|v| v + velocity_noise.sample(&mut rng))
+                .collect()
+        } else {
+            vec![]
+        });
+        rec.truth.push(TruthSample {
+            sample: written,
+            segment,
+            object: label,
+            gain: 0.0,
+        });
         written += 1;
     }
     // Listed joints: a gripper the demo does not use is listed (constant), as drivers do.
     if gripper.is_none() {
         for j in &robot.end_joints {
-            rec.extra_joints.push((j.name.clone(), j.limits.map_or(0.0, |(lo, _)| lo)));
+            rec.extra_joints
+                .push((j.name.clone(), j.limits.map_or(0.0, |(lo, _)| lo)));
         }
         // Panda lists its mimic finger joint too.
         if opts.robot == "panda" {
             rec.extra_joints.push(("panda_finger_joint2".into(), 0.0));
         }
     }
-    let listed: Vec<String> = names.iter().cloned().chain(rec.extra_joints.iter().map(|e| e.0.clone())).collect();
+    let listed: Vec<String> = names
+        .iter()
+        .cloned()
+        .chain(rec.extra_joints.iter().map(|e| e.0.clone()))
+        .collect();
     let mut order: Vec<usize> = (0..listed.len()).collect();
     if opts.alphabetical {
         order.sort_by(|&a, &b| listed[a].cmp(&listed[b]));
@@ -381,10 +503,34 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         .enumerate()
         .map(|(i, g)| {
             let p = robot.chain.tool_position(g);
-            SceneObject { name: format!("goal {i}"), rgb: [200, 200, 200], position: [p.x, p.y, p.z], size: 0.0, goal: g.clone(), gain: 0.0, round: false }
+            SceneObject {
+                name: format!("goal {i}"),
+                rgb: [200, 200, 200],
+                position: [p.x, p.y, p.z],
+                size: 0.0,
+                goal: g.clone(),
+                gain: 0.0,
+                round: false,
+            }
         })
         .collect();
-    let camera = crate::robot::CameraModel::ideal(160, 120, 152.0, crate::robot::CameraModel::look_at(nalgebra::Point3::new(1.5, 0.0, 1.2), nalgebra::Point3::new(0.0, 0.0, 0.4)));
-    let scene = Scene { objects, camera, home: park, table_height: 0.0, image_noise: 0.0, noise_seed: opts.seed, stages: vec![] };
+    let camera = crate::robot::CameraModel::ideal(
+        160,
+        120,
+        152.0,
+        crate::robot::CameraModel::look_at(
+            nalgebra::Point3::new(1.5, 0.0, 1.2),
+            nalgebra::Point3::new(0.0, 0.0, 0.4),
+        ),
+    );
+    let scene = Scene {
+        objects,
+        camera,
+        home: park,
+        table_height: 0.0,
+        image_noise: 0.0,
+        noise_seed: opts.seed,
+        stages: vec![],
+    };
     (scene, rec)
 }

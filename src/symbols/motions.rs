@@ -81,7 +81,9 @@ impl MotionProfile {
     }
     /// Rests between moves: not the one the demo starts in, nor one it ends in.
     pub fn inner_rests(&self, n: usize) -> impl Iterator<Item = &Rest> {
-        self.rests.iter().filter(move |r| !self.is_initial(r) && !self.is_final(r, n))
+        self.rests
+            .iter()
+            .filter(move |r| !self.is_initial(r) && !self.is_final(r, n))
     }
     /// Where a move sets off: from an inner rest of any joint group, or from a stop.
     pub fn departures(&self, n: usize) -> Vec<usize> {
@@ -92,7 +94,13 @@ impl MotionProfile {
             .filter(|r| !self.is_final(r, n))
             // A group's rest from the start ends the park rest only when nothing moved
             // during it; a gripper that waits while the arm moves sets off a move of its own.
-            .filter(|r| !self.is_initial(r) || !self.rests.iter().any(|p| self.is_initial(p) && p.end + self.half_window + 1 >= r.end))
+            .filter(|r| {
+                !self.is_initial(r)
+                    || !self
+                        .rests
+                        .iter()
+                        .any(|p| self.is_initial(p) && p.end + self.half_window + 1 >= r.end)
+            })
             .map(|r| r.end)
             .chain(self.stops.iter().copied())
             .collect();
@@ -123,39 +131,85 @@ pub fn profile(demo: &Demo) -> MotionProfile {
     let (n, d) = (demo.len(), demo.dof());
     // Rests are read off a smoother estimate than the one the filter uses: a switch's
     // exact sample matters less here than telling a rest from a slow move.
-    let est = velocity::estimate_with(&demo.times, &demo.positions, d, REST_NOISE_SHARE, REST_MAX_HALF_WINDOW_S, 0.0);
+    let est = velocity::estimate_with(
+        &demo.times,
+        &demo.positions,
+        d,
+        REST_NOISE_SHARE,
+        REST_MAX_HALF_WINDOW_S,
+        0.0,
+    );
     let v = &est.velocities;
     let dt = demo.sample_interval();
     let h = est.half_window as f64;
-    let fast_speed: Vec<f64> = (0..d).map(|j| quantile((0..n).map(|t| v[t * d + j].abs()).collect(), 0.95)).collect();
+    let fast_speed: Vec<f64> = (0..d)
+        .map(|j| quantile((0..n).map(|t| v[t * d + j].abs()).collect(), 0.95))
+        .collect();
     let range: Vec<f64> = (0..d)
         .map(|j| {
-            let (lo, hi) = (0..n).map(|t| demo.position(t)[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
-            if n == 0 { 0.0 } else { hi - lo }
+            let (lo, hi) = (0..n)
+                .map(|t| demo.position(t)[j])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(x), b.max(x))
+                });
+            if n == 0 {
+                0.0
+            } else {
+                hi - lo
+            }
         })
         .collect();
     let moving: Vec<bool> = (0..d)
         .map(|j| {
-            let slope_sd = est.position_noise[j] / (dt * (h * (h + 1.0) * (2.0 * h + 1.0) / 3.0).sqrt());
-            fast_speed[j] > 10.0 * slope_sd && range[j] > 20.0 * est.position_noise[j] && fast_speed[j] > 0.0
+            let slope_sd =
+                est.position_noise[j] / (dt * (h * (h + 1.0) * (2.0 * h + 1.0) / 3.0).sqrt());
+            fast_speed[j] > 10.0 * slope_sd
+                && range[j] > 20.0 * est.position_noise[j]
+                && fast_speed[j] > 0.0
         })
         .collect();
     let share_of = |joints: &[usize], t: usize| -> f64 {
-        joints.iter().filter(|&&j| moving[j]).map(|&j| v[t * d + j].abs() / fast_speed[j]).fold(0.0, f64::max)
+        joints
+            .iter()
+            .filter(|&&j| moving[j])
+            .map(|&j| v[t * d + j].abs() / fast_speed[j])
+            .fold(0.0, f64::max)
     };
     let all: Vec<usize> = (0..d).collect();
     let shares: Vec<f64> = (0..n).map(|t| share_of(&all, t)).collect();
-    let fast_norm = quantile((0..n).map(|t| (0..d).filter(|&j| moving[j]).map(|j| v[t * d + j].powi(2)).sum::<f64>().sqrt()).collect(), 0.95);
+    let fast_norm = quantile(
+        (0..n)
+            .map(|t| {
+                (0..d)
+                    .filter(|&j| moving[j])
+                    .map(|j| v[t * d + j].powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect(),
+        0.95,
+    );
     let rests = rests_of(&demo.times, &shares);
     // The arm's joints and the end joints (a gripper) rest apart: a gripper closes while
     // the arm holds still.
     let arm = demo.arm_dof().min(d);
-    let groups: Vec<Vec<usize>> =
-        if arm < d && (arm..d).any(|j| moving[j]) { vec![(0..arm).collect(), (arm..d).collect()] } else { vec![all.clone()] };
+    let groups: Vec<Vec<usize>> = if arm < d && (arm..d).any(|j| moving[j]) {
+        vec![(0..arm).collect(), (arm..d).collect()]
+    } else {
+        vec![all.clone()]
+    };
     let group_rests: Vec<Vec<Rest>> = if groups.len() == 1 {
         vec![rests.clone()]
     } else {
-        groups.iter().map(|g| rests_of(&demo.times, &(0..n).map(|t| share_of(g, t)).collect::<Vec<_>>())).collect()
+        groups
+            .iter()
+            .map(|g| {
+                rests_of(
+                    &demo.times,
+                    &(0..n).map(|t| share_of(g, t)).collect::<Vec<_>>(),
+                )
+            })
+            .collect()
     };
     let stops = stops_between(&shares, &rests);
     let mut prof = MotionProfile {
@@ -179,7 +233,13 @@ pub fn profile(demo: &Demo) -> MotionProfile {
     let stops = std::mem::take(&mut prof.stops);
     prof.stops = stops
         .into_iter()
-        .filter(|&s| !prof.group_rests.iter().flatten().any(|r| s.abs_diff(r.start) <= near || s.abs_diff(r.end) <= near))
+        .filter(|&s| {
+            !prof
+                .group_rests
+                .iter()
+                .flatten()
+                .any(|r| s.abs_diff(r.start) <= near || s.abs_diff(r.end) <= near)
+        })
         .filter(|&s| !velocity_jumps(demo, &prof, s))
         .collect();
     prof
@@ -196,14 +256,20 @@ fn rests_of(times: &[f64], shares: &[f64]) -> Vec<Rest> {
         match still_from {
             None if shares[t] < STILL_SHARE => still_from = Some(t),
             Some(a) if shares[t] > MOVING_SHARE => {
-                rests.push(Rest { start: a, end: departure(times, shares, a, t) });
+                rests.push(Rest {
+                    start: a,
+                    end: departure(times, shares, a, t),
+                });
                 still_from = None;
             }
             _ => {}
         }
     }
     if let Some(a) = still_from {
-        rests.push(Rest { start: a, end: shares.len() });
+        rests.push(Rest {
+            start: a,
+            end: shares.len(),
+        });
     }
     rests
 }
@@ -274,7 +340,10 @@ fn departure(times: &[f64], shares: &[f64], rest_start: usize, moving_at: usize)
     }
     // And back down the rise into the still samples, as far as it keeps falling.
     let mut from = moving_at;
-    while from > rest_start + 1 && shares[from - 1] < shares[from] && shares[from - 1] >= 0.5 * STILL_SHARE {
+    while from > rest_start + 1
+        && shares[from - 1] < shares[from]
+        && shares[from - 1] >= 0.5 * STILL_SHARE
+    {
         from -= 1;
     }
     let pts: Vec<(f64, f64)> = (from..t)
@@ -289,12 +358,17 @@ fn departure(times: &[f64], shares: &[f64], rest_start: usize, moving_at: usize)
         let m = ys.len() as f64;
         let (sx, sy) = ys.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
         let (mx, my) = (sx / m, sy / m);
-        let (sxy, sxx) = ys.iter().fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx).powi(2)));
+        let (sxy, sxx) = ys.iter().fold((0.0, 0.0), |(a, b), p| {
+            (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx).powi(2))
+        });
         if sxx <= 0.0 || sxy <= 0.0 {
             return None;
         }
         let slope = sxy / sxx;
-        let rss: f64 = ys.iter().map(|p| (p.1 - my - slope * (p.0 - mx)).powi(2)).sum();
+        let rss: f64 = ys
+            .iter()
+            .map(|p| (p.1 - my - slope * (p.0 - mx)).powi(2))
+            .sum();
         let spread: f64 = ys.iter().map(|p| (p.1 - my).powi(2)).sum();
         Some((mx - my / slope, rss / spread.max(1e-300)))
     };
@@ -302,7 +376,13 @@ fn departure(times: &[f64], shares: &[f64], rest_start: usize, moving_at: usize)
     let root: Vec<(f64, f64)> = pts.iter().map(|&(t, y)| (t, y.sqrt())).collect();
     let square = line(&root);
     let t0 = match (linear, square) {
-        (Some(a), Some(b)) => if b.1 < a.1 { b.0 } else { a.0 },
+        (Some(a), Some(b)) => {
+            if b.1 < a.1 {
+                b.0
+            } else {
+                a.0
+            }
+        }
         (Some(a), None) | (None, Some(a)) => a.0,
         (None, None) => return moving_at,
     };
@@ -323,7 +403,9 @@ pub fn velocity_jumps(demo: &Demo, prof: &MotionProfile, c: usize) -> bool {
     if c < halo + w || c + halo + w > n {
         return false;
     }
-    if demo.times[c + halo + w - 1] - demo.times[c - halo - w] > (2 * (halo + w) + 2) as f64 * dt * 1.5 {
+    if demo.times[c + halo + w - 1] - demo.times[c - halo - w]
+        > (2 * (halo + w) + 2) as f64 * dt * 1.5
+    {
         return false;
     }
     let at = demo.times[c];
@@ -343,7 +425,9 @@ pub fn velocity_jumps(demo: &Demo, prof: &MotionProfile, c: usize) -> bool {
             sxx += x * x;
         }
         let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-        let rss: f64 = (a..b).map(|t| (demo.velocity(t)[j] - my - slope * (demo.times[t] - at - mx)).powi(2)).sum();
+        let rss: f64 = (a..b)
+            .map(|t| (demo.velocity(t)[j] - my - slope * (demo.times[t] - at - mx)).powi(2))
+            .sum();
         let var = rss / (m - 2.0).max(1.0);
         let se = (var * (1.0 / m + if sxx > 0.0 { mx * mx / sxx } else { 0.0 })).sqrt();
         (my - mx * slope, se)
@@ -381,7 +465,15 @@ pub fn group_goals(points: &[Vec<f64>], var: &[f64]) -> Vec<usize> {
     let d = var.len();
     let limit = d as f64 * (n as f64).ln();
     let whiten = |dispersion: f64| -> Vec<Vec<f64>> {
-        points.iter().map(|p| p.iter().zip(var).map(|(x, v)| x / (v * dispersion).sqrt()).collect()).collect()
+        points
+            .iter()
+            .map(|p| {
+                p.iter()
+                    .zip(var)
+                    .map(|(x, v)| x / (v * dispersion).sqrt())
+                    .collect()
+            })
+            .collect()
     };
     // Visits that scatter well beyond the floor show as a gap in the merge heights: many
     // small merges (one goal's visits), then a jump of more than an order of magnitude to
@@ -416,12 +508,20 @@ pub fn group_goals(points: &[Vec<f64>], var: &[f64]) -> Vec<usize> {
                 continue;
             }
             for j in 0..d {
-                let mean = members.iter().map(|&i| points[i][j]).sum::<f64>() / members.len() as f64;
-                ss += members.iter().map(|&i| (points[i][j] - mean).powi(2) / var[j]).sum::<f64>();
+                let mean =
+                    members.iter().map(|&i| points[i][j]).sum::<f64>() / members.len() as f64;
+                ss += members
+                    .iter()
+                    .map(|&i| (points[i][j] - mean).powi(2) / var[j])
+                    .sum::<f64>();
             }
             dof += (d * (members.len() - 1)) as f64;
         }
-        let next = if dof > 0.0 { (ss / dof).max(dispersion) } else { dispersion };
+        let next = if dof > 0.0 {
+            (ss / dof).max(dispersion)
+        } else {
+            dispersion
+        };
         if next <= 1.05 * dispersion {
             break;
         }
@@ -444,18 +544,35 @@ pub fn group_with_anchors(points: &[Vec<f64>], precise: &[bool], var: &[f64]) ->
     let k = anchor_labels.iter().max().map_or(0, |m| m + 1);
     let means: Vec<Vec<f64>> = (0..k)
         .map(|c| {
-            let m: Vec<&Vec<f64>> = anchor_pts.iter().zip(&anchor_labels).filter(|(_, l)| **l == c).map(|(p, _)| p).collect();
-            (0..var.len()).map(|j| m.iter().map(|p| p[j]).sum::<f64>() / m.len() as f64).collect()
+            let m: Vec<&Vec<f64>> = anchor_pts
+                .iter()
+                .zip(&anchor_labels)
+                .filter(|(_, l)| **l == c)
+                .map(|(p, _)| p)
+                .collect();
+            (0..var.len())
+                .map(|j| m.iter().map(|p| p[j]).sum::<f64>() / m.len() as f64)
+                .collect()
         })
         .collect();
-    let dist = |p: &[f64], q: &[f64]| p.iter().zip(q).zip(var).map(|((a, b), v)| (a - b).powi(2) / v).sum::<f64>();
+    let dist = |p: &[f64], q: &[f64]| {
+        p.iter()
+            .zip(q)
+            .zip(var)
+            .map(|((a, b), v)| (a - b).powi(2) / v)
+            .sum::<f64>()
+    };
     let mut labels = vec![usize::MAX; points.len()];
     for (&i, &l) in anchors.iter().zip(&anchor_labels) {
         labels[i] = l;
     }
     let mut leftover = Vec::new();
     for i in (0..points.len()).filter(|&i| !precise[i]) {
-        let mut d: Vec<(usize, f64)> = means.iter().enumerate().map(|(c, m)| (c, dist(&points[i], m))).collect();
+        let mut d: Vec<(usize, f64)> = means
+            .iter()
+            .enumerate()
+            .map(|(c, m)| (c, dist(&points[i], m)))
+            .collect();
         d.sort_by(|x, y| x.1.total_cmp(&y.1));
         // Distances are squared: "half as far" is a quarter.
         if d.len() == 1 || d[0].1 <= 0.25 * d[1].1 {
@@ -477,7 +594,10 @@ pub fn group_with_anchors(points: &[Vec<f64>], precise: &[bool], var: &[f64]) ->
             order.push(l);
         }
     }
-    labels.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect()
+    labels
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).unwrap())
+        .collect()
 }
 
 /// Ward's hierarchical clustering by the nearest-neighbour chain: the n − 1 merges as
@@ -508,7 +628,11 @@ fn ward(points: &[Vec<f64>]) -> Vec<(usize, usize, f64)> {
         }
         loop {
             let a = *chain.last().unwrap();
-            let prev = if chain.len() >= 2 { Some(chain[chain.len() - 2]) } else { None };
+            let prev = if chain.len() >= 2 {
+                Some(chain[chain.len() - 2])
+            } else {
+                None
+            };
             // Nearest alive neighbour of a; ties go to the previous element, so the chain ends.
             let mut best: Option<(usize, f64)> = prev.map(|p| (p, dm[a * n + p]));
             for b in 0..n {
@@ -525,7 +649,9 @@ fn ward(points: &[Vec<f64>]) -> Vec<(usize, usize, f64)> {
                 for k in 0..n {
                     if alive[k] && k != keep && k != gone {
                         let (sa, sb, sk) = (size[keep] as f64, size[gone] as f64, size[k] as f64);
-                        let v = ((sa + sk) * dm[keep * n + k] + (sb + sk) * dm[gone * n + k] - sk * x) / (sa + sb + sk);
+                        let v = ((sa + sk) * dm[keep * n + k] + (sb + sk) * dm[gone * n + k]
+                            - sk * x)
+                            / (sa + sb + sk);
                         dm[keep * n + k] = v;
                         dm[k * n + keep] = v;
                     }
@@ -592,7 +718,14 @@ fn labels_at(n: usize, merges: &[(usize, usize, f64)], k: usize) -> Vec<usize> {
 /// Where segment `a..b` came to rest: each joint group's mean position over its rest at
 /// the segment's end (a group that did not move rests throughout), or the position at a
 /// stop without rest; `None` when the segment ends moving (a switch on the fly).
-fn goal_at_rest(demo: &Demo, prof: &MotionProfile, a: usize, b: usize, next: usize, margin: usize) -> Option<(Vec<f64>, SegmentEnd)> {
+fn goal_at_rest(
+    demo: &Demo,
+    prof: &MotionProfile,
+    a: usize,
+    b: usize,
+    next: usize,
+    margin: usize,
+) -> Option<(Vec<f64>, SegmentEnd)> {
     let (n, d) = (demo.len(), demo.dof());
     let mut goal = vec![0.0; d];
     let mut all_rest = true;
@@ -610,7 +743,13 @@ fn goal_at_rest(demo: &Demo, prof: &MotionProfile, a: usize, b: usize, next: usi
             break;
         };
         let from = r.start.max(a).min(n - 1);
-        let to = if r.start >= b { r.end.min(r.start + margin + 1) } else { r.end.min(b) }.max(from + 1).min(n);
+        let to = if r.start >= b {
+            r.end.min(r.start + margin + 1)
+        } else {
+            r.end.min(b)
+        }
+        .max(from + 1)
+        .min(n);
         for &j in joints {
             goal[j] = (from..to).map(|t| demo.position(t)[j]).sum::<f64>() / (to - from) as f64;
         }
@@ -623,7 +762,10 @@ fn goal_at_rest(demo: &Demo, prof: &MotionProfile, a: usize, b: usize, next: usi
         return Some((demo.position(n - 1).to_vec(), SegmentEnd::Stop));
     }
     // A stop without rest at the segment's end: where the arm was at the stop.
-    prof.stops.iter().find(|&&s| s.abs_diff(b) <= margin).map(|&s| (demo.position(s.min(n - 1)).to_vec(), SegmentEnd::Stop))
+    prof.stops
+        .iter()
+        .find(|&&s| s.abs_diff(b) <= margin)
+        .map(|&s| (demo.position(s.min(n - 1)).to_vec(), SegmentEnd::Stop))
 }
 
 /// How each segment of a motion segmentation ends.
@@ -644,13 +786,21 @@ pub enum SegmentEnd {
 /// zero-velocity segmenter), grouped by goal. Arm moves are grouped on the arm's joints;
 /// moves in which only end joints (a gripper) move, on those joints alone.
 /// Also returns how each segment ends and whether only end joints (a gripper) moved in it.
-pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &[f64]) -> (Segmentation, Vec<SegmentEnd>, Vec<bool>) {
+pub fn segment(
+    demo: &Demo,
+    prof: &MotionProfile,
+    candidates: &[usize],
+    noise: &[f64],
+) -> (Segmentation, Vec<SegmentEnd>, Vec<bool>) {
     let (n, d) = (demo.len(), demo.dof());
     let rest_margin = demo.velocity_half_window.max(1) + prof.half_window + 2;
     let mut starts: Vec<usize> = vec![0];
     starts.extend(prof.departures(n));
     let near_rest = |c: usize| {
-        prof.group_rests.iter().flatten().any(|r| c + rest_margin >= r.start && c <= r.end + rest_margin)
+        prof.group_rests
+            .iter()
+            .flatten()
+            .any(|r| c + rest_margin >= r.start && c <= r.end + rest_margin)
             || prof.stops.iter().any(|&s| c.abs_diff(s) <= rest_margin)
     };
     for &c in candidates {
@@ -660,10 +810,17 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
     }
     starts.sort_unstable();
     starts.dedup();
-    let ends: Vec<usize> = starts.iter().skip(1).copied().chain(std::iter::once(n)).collect();
+    let ends: Vec<usize> = starts
+        .iter()
+        .skip(1)
+        .copied()
+        .chain(std::iter::once(n))
+        .collect();
     let prefix = Prefix::new(demo);
     let w: Vec<f64> = noise.iter().map(|s| 1.0 / (s * s).max(1e-300)).collect();
-    let duration = (demo.times.last().copied().unwrap_or(1.0) - demo.times.first().copied().unwrap_or(0.0)).max(1e-9);
+    let duration = (demo.times.last().copied().unwrap_or(1.0)
+        - demo.times.first().copied().unwrap_or(0.0))
+    .max(1e-9);
     let k_min = 1.0 / duration;
     let mut goals = Vec::with_capacity(starts.len());
     let mut gains = Vec::with_capacity(starts.len());
@@ -675,10 +832,21 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
             Some(g) => g,
             None => {
                 let f = fit_single(&sums, &w, k_min);
-                (f.goal.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect(), SegmentEnd::Switch)
+                (
+                    f.goal
+                        .iter()
+                        .zip(&prefix.offset)
+                        .map(|(g, o)| g + o)
+                        .collect(),
+                    SegmentEnd::Switch,
+                )
             }
         };
-        let rel: Vec<f64> = goal.iter().zip(&prefix.offset).map(|(g, o)| g - o).collect();
+        let rel: Vec<f64> = goal
+            .iter()
+            .zip(&prefix.offset)
+            .map(|(g, o)| g - o)
+            .collect();
         gains.push(rss_at_goal(&sums, &rel, &w, k_min).1);
         goals.push(goal);
         kinds.push(kind);
@@ -686,24 +854,53 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
     // Arm moves and end-joint moves, grouped apart on their own joints.
     let arm = demo.arm_dof().min(d);
     let moved = |i: usize, joints: std::ops::Range<usize>| -> bool {
-        let from = if i == 0 { demo.position(0).to_vec() } else { goals[i - 1].clone() };
-        joints.into_iter().any(|j| prof.moving[j] && (goals[i][j] - from[j]).abs() > 0.05 * prof.range[j])
+        let from = if i == 0 {
+            demo.position(0).to_vec()
+        } else {
+            goals[i - 1].clone()
+        };
+        joints
+            .into_iter()
+            .any(|j| prof.moving[j] && (goals[i][j] - from[j]).abs() > 0.05 * prof.range[j])
     };
-    let end_only: Vec<bool> = (0..goals.len()).map(|i| arm < d && !moved(i, 0..arm) && moved(i, arm..d)).collect();
+    let end_only: Vec<bool> = (0..goals.len())
+        .map(|i| arm < d && !moved(i, 0..arm) && moved(i, arm..d))
+        .collect();
     let floor: Vec<f64> = (0..d)
-        .map(|j| (REPEATABILITY_SHARE * prof.range[j]).powi(2).max(prof.position_noise[j].powi(2)).max(1e-18))
+        .map(|j| {
+            (REPEATABILITY_SHARE * prof.range[j])
+                .powi(2)
+                .max(prof.position_noise[j].powi(2))
+                .max(1e-18)
+        })
         .collect();
     let mut labels = vec![0usize; goals.len()];
     let mut next_label = 0usize;
     for (members, joints) in [
-        ((0..goals.len()).filter(|&i| !end_only[i]).collect::<Vec<_>>(), 0..arm),
-        ((0..goals.len()).filter(|&i| end_only[i]).collect::<Vec<_>>(), arm..d),
+        (
+            (0..goals.len())
+                .filter(|&i| !end_only[i])
+                .collect::<Vec<_>>(),
+            0..arm,
+        ),
+        (
+            (0..goals.len())
+                .filter(|&i| end_only[i])
+                .collect::<Vec<_>>(),
+            arm..d,
+        ),
     ] {
         if members.is_empty() {
             continue;
         }
-        let pts: Vec<Vec<f64>> = members.iter().map(|&i| goals[i][joints.clone()].to_vec()).collect();
-        let precise: Vec<bool> = members.iter().map(|&i| kinds[i] == SegmentEnd::Rest).collect();
+        let pts: Vec<Vec<f64>> = members
+            .iter()
+            .map(|&i| goals[i][joints.clone()].to_vec())
+            .collect();
+        let precise: Vec<bool> = members
+            .iter()
+            .map(|&i| kinds[i] == SegmentEnd::Rest)
+            .collect();
         let l = group_with_anchors(&pts, &precise, &floor[joints.clone()]);
         for (&i, &g) in members.iter().zip(&l) {
             labels[i] = next_label + g;
@@ -717,12 +914,17 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
             order.push(l);
         }
     }
-    let labels: Vec<usize> = labels.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect();
+    let labels: Vec<usize> = labels
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).unwrap())
+        .collect();
     let k = order.len();
     let label_goals: Vec<Vec<f64>> = (0..k)
         .map(|c| {
             let m: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == c).collect();
-            (0..d).map(|j| m.iter().map(|&i| goals[i][j]).sum::<f64>() / m.len() as f64).collect()
+            (0..d)
+                .map(|j| m.iter().map(|&i| goals[i][j]).sum::<f64>() / m.len() as f64)
+                .collect()
         })
         .collect();
     let all = prefix.range(0, n);
@@ -745,7 +947,11 @@ pub fn segment(demo: &Demo, prof: &MotionProfile, candidates: &[usize], noise: &
         noise: noise.to_vec(),
         autocorrelation: 0.0,
         dispersion: 1.0,
-        r_squared: if tss > 0.0 { (1.0 - rss / tss).clamp(0.0, 1.0) } else { 0.0 },
+        r_squared: if tss > 0.0 {
+            (1.0 - rss / tss).clamp(0.0, 1.0)
+        } else {
+            0.0
+        },
         bic: vec![],
     };
     (seg, kinds, end_only)
@@ -757,7 +963,14 @@ mod tests {
 
     #[test]
     fn ward_groups_well_separated_points_and_keeps_singletons() {
-        let pts = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.001, 0.0], vec![5.0, 5.0], vec![1.0, 0.002], vec![0.0, 0.001]];
+        let pts = vec![
+            vec![0.0, 0.0],
+            vec![1.0, 0.0],
+            vec![0.001, 0.0],
+            vec![5.0, 5.0],
+            vec![1.0, 0.002],
+            vec![0.0, 0.001],
+        ];
         let labels = group_goals(&pts, &[1e-4, 1e-4]);
         assert_eq!(labels, vec![0, 1, 0, 2, 1, 0]);
         // A sequence of distinct goals stays distinct.
@@ -773,7 +986,14 @@ mod tests {
         // floor's (a teleoperator never stops at exactly the same place).
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
         let e = Normal::new(0.0, 0.01).unwrap();
-        let pts: Vec<Vec<f64>> = (0..18).map(|i| vec![(i % 3) as f64 + e.sample(&mut rng), -((i % 3) as f64) + e.sample(&mut rng)]).collect();
+        let pts: Vec<Vec<f64>> = (0..18)
+            .map(|i| {
+                vec![
+                    (i % 3) as f64 + e.sample(&mut rng),
+                    -((i % 3) as f64) + e.sample(&mut rng),
+                ]
+            })
+            .collect();
         let labels = group_goals(&pts, &[1e-6, 1e-6]);
         assert_eq!(labels, (0..18).map(|i| i % 3).collect::<Vec<_>>());
     }
