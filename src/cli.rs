@@ -96,11 +96,19 @@ struct GroundArgs {
     /// Folder for the networks (symbolN.safetensors + symbolN.json, grounding.json).
     #[arg(long)]
     out: PathBuf,
-    /// Training images per symbol (the paper used 3,200 in all).
+    /// How: `keypoint` (default: a keypoint network finds each object in the full image,
+    /// the camera and inverse kinematics turn its pixel into the goal), `paper` (the
+    /// paper's regression of the goal from a 64x64 image, a network per symbol), or
+    /// `both` (each in its own subfolder, measured side by side).
+    #[arg(long, default_value = "keypoint", value_parser = ["keypoint", "paper", "both"])]
+    method: String,
+    /// Training images per symbol (the paper used 3,200 in all; a keypoint image holds
+    /// every symbol's object, so it trains on this many images in all).
     #[arg(long, default_value_t = 640)]
     per_symbol: usize,
-    #[arg(long, default_value_t = 12)]
-    epochs: usize,
+    /// Training epochs (default: 10 for keypoint, 12 for paper).
+    #[arg(long)]
+    epochs: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Rearranged test scenes for the projection-error measurement (0: none).
@@ -124,11 +132,16 @@ struct ExecuteArgs {
     /// Grounding networks from `funnel ground`.
     #[arg(long)]
     grounding: PathBuf,
+    /// Which grounding in --grounding runs on one scene: keypoint (the default when the
+    /// folder has it) or paper. With --scenes, every grounding in the folder runs.
+    #[arg(long, value_parser = ["keypoint", "paper"])]
+    method: Option<String>,
     /// The scene: `original` (the demo's), or a seed for a rearranged one.
     #[arg(long, default_value = "original")]
     scene: String,
-    /// Instead of one scene: this many rearranged scenes (seeds 1..N), both methods, each
-    /// execution explained and stored as a session (tags execute, method:M).
+    /// Instead of one scene: this many rearranged scenes (seeds 1..N), every grounding in
+    /// --grounding and the end-to-end network alone, each execution explained and stored
+    /// as a session (tags execute, method:M).
     #[arg(long)]
     scenes: Option<usize>,
     /// Write the execution as an MCAP log.
@@ -1282,95 +1295,126 @@ fn demo_scene(demo: &log::Demo) -> Result<sim::Scene> {
 }
 
 fn ground(a: GroundArgs) -> Result<()> {
-    use funnel::grounding::{self, execute as ex, BoxStats, NetTraining, Recipe};
-    if a.per_symbol < 2 || a.epochs == 0 {
+    use funnel::grounding::{self, execute as ex, keypoint, BoxStats, Method, Recipe};
+    if a.per_symbol < 2 || a.epochs == Some(0) {
         anyhow::bail!("--per-symbol must be at least 2 and --epochs at least 1");
     }
+    let methods: Vec<Method> = match a.method.as_str() {
+        "both" => Method::ALL.to_vec(),
+        m => vec![Method::parse(m).expect("clap checked --method")],
+    };
     let store = a.store.store();
     let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
     grounding::check_supported(&demo)?;
     let t0 = std::time::Instant::now();
     let recipe = Recipe { per_symbol: a.per_symbol, seed: a.seed, ..Default::default() };
-    let training = NetTraining { epochs: a.epochs, seed: a.seed, ..grounding::training_defaults() };
+    let mut training = std::collections::BTreeMap::new();
+    for (m, base) in [(Method::Keypoint, keypoint::training_defaults()), (Method::Paper, grounding::training_defaults())] {
+        training.insert(m.name(), grounding::NetTraining { epochs: a.epochs.unwrap_or(base.epochs), seed: a.seed, ..base });
+    }
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let nets = if a.test_only {
-        grounding::load_all(&a.out)?
+    let groundings = if a.test_only {
+        grounding::load_groundings(&a.out)?
     } else {
-        grounding::ground(&demo, &record, &recipe, &training, &a.out, |line| {
-            if tty || !line.starts_with("training images") {
+        let g = grounding::ground_methods(&demo, &record, &methods, &recipe, &training, &a.out, |line| {
+            if tty || !line.starts_with("training images:") || !line.contains('/') {
                 eprintln!("{line}");
             }
-        })?
+        })?;
+        eprintln!("trained {} in {:.1} s; wrote {}", g.iter().map(|g| format!("{} ({:.1} s)", g.method().name(), g.training_seconds())).collect::<Vec<_>>().join(" and "), t0.elapsed().as_secs_f64(), a.out.display());
+        g
     };
-    let train_s = if a.test_only { nets.iter().map(|n| n.meta.seconds).sum() } else { t0.elapsed().as_secs_f64() };
-    if !a.test_only {
-        eprintln!("trained {} networks on {} images in {train_s:.1} s; wrote {}", nets.len(), nets.len() * a.per_symbol, a.out.display());
-    }
     if a.test_scenes == 0 {
         return Ok(());
     }
     let robot = RobotModel::bundled_pr2_arm();
     let objects = ex::symbol_objects(&demo_scene(&demo)?, &grounding::symbol_goals(&record));
-    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); nets.len()];
-    for i in 0..a.test_scenes {
-        let scene = ex::rearranged_scene(&robot, 1000 + i as u64);
-        for (s, e) in ex::projection_errors(&robot, &scene, &nets, &objects)?.into_iter().enumerate() {
-            errors[s].push(e);
+    let errors = ex::projection_study(&robot, &groundings, &objects, a.test_scenes, |d, n| {
+        if tty && (d % 20 == 0 || d == n) {
+            eprint!("\rprojection error: scene {d}/{n}");
+            if d == n {
+                eprintln!();
+            }
+        }
+    })?;
+    let mut labels = Vec::new();
+    let mut boxes = Vec::new();
+    let mut fills = Vec::new();
+    let symbols = groundings.iter().map(|g| g.symbols()).max().unwrap_or(0);
+    for s in 0..symbols {
+        for (g, e) in groundings.iter().zip(&errors) {
+            if let Some(e) = e.get(s) {
+                labels.push(if groundings.len() > 1 { format!("s{s} {}", g.method().name()) } else { format!("symbol {s}") });
+                boxes.push(BoxStats::of(e));
+                fills.push(if g.method() == Method::Keypoint { "#9cf" } else { "#fc9" });
+            }
         }
     }
-    let stats: Vec<BoxStats> = errors.iter().map(|e| BoxStats::of(e)).collect();
-    let all: Vec<f64> = errors.concat();
-    let overall = BoxStats::of(&all);
-    let names: Vec<String> = (0..nets.len()).map(|s| format!("symbol {s}")).collect();
-    let svg = grounding::box_plot_svg(
-        &format!("goal projection error on {} rearranged scenes", a.test_scenes),
-        &names,
-        &stats,
-        "pixels (160x120 image)",
-    );
+    let svg = grounding::box_plot_svg_filled(&format!("goal projection error on {} rearranged scenes", a.test_scenes), &labels, &boxes, &fills, "pixels (160x120 image)");
     std::fs::write(a.out.join("projection-error.svg"), svg)?;
-    let report = serde_json::json!({"run": record.id, "train_s": train_s, "images": nets.len() * a.per_symbol, "test_scenes": a.test_scenes, "objects": objects, "per_symbol": stats, "all": overall});
+    let per_method: Vec<serde_json::Value> = groundings
+        .iter()
+        .zip(&errors)
+        .map(|(g, e)| {
+            let stats: Vec<BoxStats> = e.iter().map(|e| BoxStats::of(e)).collect();
+            let not_found: Vec<usize> = e.iter().map(|e| e.iter().filter(|x| !x.is_finite()).count()).collect();
+            serde_json::json!({"method": g.method().name(), "train_s": g.training_seconds(), "per_symbol": stats, "not_found": not_found, "all": BoxStats::of(&e.concat())})
+        })
+        .collect();
+    let report = serde_json::json!({"run": record.id, "images_per_symbol": a.per_symbol, "test_scenes": a.test_scenes, "objects": objects, "methods": per_method});
     std::fs::write(a.out.join("projection-error.json"), serde_json::to_string_pretty(&report)?)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("goal projection error (pixels) on {} rearranged scenes, {} trained in {train_s:.1} s:", a.test_scenes, a.out.display());
-    println!("{:<10} {:>7} {:>6} {:>7} {:>6} {:>9} {:>9} {:>7}", "symbol", "object", "n", "median", "q1", "q3", "whiskers", "max");
-    for (s, st) in stats.iter().enumerate() {
-        println!(
-            "{:<10} {:>7} {:>6} {:>7.2} {:>6.2} {:>9.2} {:>9} {:>7.1}",
-            s,
-            objects[s],
-            st.n,
-            st.median,
-            st.q1,
-            st.q3,
-            format!("{:.1}-{:.1}", st.whisker_lo, st.whisker_hi),
-            st.max
-        );
+    println!("goal projection error (pixels) on {} rearranged scenes, {}:", a.test_scenes, a.out.display());
+    println!("{:<9} {:<8} {:>7} {:>6} {:>7} {:>6} {:>7} {:>11} {:>7} {:>9}", "method", "symbol", "object", "n", "median", "q1", "q3", "whiskers", "max", "not found");
+    for (g, e) in groundings.iter().zip(&errors) {
+        for (s, e) in e.iter().enumerate() {
+            let st = BoxStats::of(e);
+            println!(
+                "{:<9} {:<8} {:>7} {:>6} {:>7.2} {:>6.2} {:>7.2} {:>11} {:>7.1} {:>9}",
+                g.method().name(),
+                s,
+                objects[s],
+                st.n,
+                st.median,
+                st.q1,
+                st.q3,
+                format!("{:.1}-{:.1}", st.whisker_lo, st.whisker_hi),
+                st.max,
+                e.len() - st.n
+            );
+        }
+        let all = BoxStats::of(&e.concat());
+        println!("{:<9} {:<8} {:>7} {:>6} {:>7.2} {:>6.2} {:>7.2}   (trained in {:.1} s)", g.method().name(), "all", "-", all.n, all.median, all.q1, all.q3, g.training_seconds());
     }
-    println!("{:<10} {:>7} {:>6} {:>7.2} {:>6.2} {:>9.2}", "all", "-", overall.n, overall.median, overall.q1, overall.q3);
     println!("box plot: {}", a.out.join("projection-error.svg").display());
     Ok(())
 }
 
 fn execute(a: ExecuteArgs) -> Result<()> {
-    use funnel::grounding::{self, execute as ex};
+    use funnel::grounding::{self, execute as ex, Method};
     use funnel::pipeline::record::{ExecutionOutcome, RunRecord, RunSpec};
     let store = a.store.store();
     let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
     grounding::check_supported(&demo)?;
-    let nets = grounding::load_all(&a.grounding)?;
     let robot = RobotModel::bundled_pr2_arm();
     let goals = grounding::symbol_goals(&record);
-    if nets.len() != goals.len() {
-        anyhow::bail!("{} holds {} grounding networks, run {} has {} symbols", a.grounding.display(), nets.len(), record.id, goals.len());
+    let groundings = grounding::load_groundings(&a.grounding)?;
+    for g in &groundings {
+        if g.symbols() != goals.len() {
+            anyhow::bail!("{}: the {} grounding has {} symbols, run {} has {}", a.grounding.display(), g.method().name(), g.symbols(), record.id, goals.len());
+        }
     }
     let original = demo_scene(&demo)?;
     let objects = ex::symbol_objects(&original, &goals);
     let trace = funnel::program::expand(&record.program);
-    let gains: Vec<f64> = { let mut c = record.clusters.clone(); c.sort_by_key(|c| c.cluster); c.iter().map(|c| c.gain).collect() };
+    let gains: Vec<f64> = {
+        let mut c = record.clusters.clone();
+        c.sort_by_key(|c| c.cluster);
+        c.iter().map(|c| c.gain).collect()
+    };
     let write = |rec: &sim::Recording, scene: &sim::Scene, path: &std::path::Path| sim::write_mcap(path, &robot, funnel::robot::PR2_ARM_URDF, scene, rec, None);
     // Explain an executed log like any demo, and keep it as a session.
     let explain = |path: &std::path::Path, outcome: &ex::Outcome, seed: Option<u64>| -> Result<RunRecord> {
@@ -1380,50 +1424,82 @@ fn execute(a: ExecuteArgs) -> Result<()> {
         let spec = RunSpec::new(&path.display().to_string(), &log::mcap_scan::content_hash(path)?, &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, record.spec.tolerance);
         let mut r = RunRecord::new(spec, &d, res, 0.0);
         r.tags = vec!["execute".into(), format!("method:{}", outcome.method)];
-        r.execution = Some(ExecutionOutcome { method: outcome.method.clone(), source_run: record.id.clone(), scene_seed: seed, intended: outcome.intended.clone(), visited: outcome.visited.clone(), success: outcome.success });
+        r.execution = Some(ExecutionOutcome {
+            method: outcome.method.clone(),
+            source_run: record.id.clone(),
+            scene_seed: seed,
+            intended: outcome.intended.clone(),
+            visited: outcome.visited.clone(),
+            success: outcome.success,
+            reach_errors_m: outcome.reach_errors_m.clone(),
+        });
         Ok(r)
     };
     if let Some(n) = a.scenes {
         let model_path = a.model.clone().unwrap_or_else(funnel::attribution::bundled_model_path);
         let model = funnel::attribution::Model::load(&model_path).with_context(|| format!("loading the end-to-end network {}", model_path.display()))?;
         let dir = tempfile_dir()?;
-        let (mut ok_g, mut ok_e) = (0, 0);
+        let names: Vec<String> = groundings.iter().map(|g| g.method().name().to_string()).chain(["end-to-end".to_string()]).collect();
+        let mut tally: Vec<ex::Tally> = names.iter().map(|m| ex::Tally::new(m)).collect();
         let t0 = std::time::Instant::now();
+        let intended: Vec<usize> = trace.iter().map(|&s| objects[s]).collect();
         for i in 1..=n as u64 {
             let scene = ex::rearranged_scene(&robot, i);
-            let (rec_g, out_g) = ex::run_grounded(&robot, &scene, &trace, &gains, &nets, &objects)?;
-            let intended: Vec<usize> = trace.iter().map(|&s| objects[s]).collect();
-            let (rec_e, out_e) = ex::run_end_to_end(&robot, &scene, &model, &intended, demo.times.last().copied().unwrap_or(40.0))?;
-            for (rec, out) in [(&rec_g, &out_g), (&rec_e, &out_e)] {
+            let mut runs = Vec::new();
+            for g in &groundings {
+                match ex::run_grounded(&robot, &scene, &trace, &gains, g, &objects) {
+                    Ok(run) => runs.push(Some(run)),
+                    Err(e) => {
+                        eprintln!("[{i}/{n}] scene {i}: {e:#}");
+                        runs.push(None);
+                    }
+                }
+            }
+            runs.push(Some(ex::run_end_to_end(&robot, &scene, &model, &intended, demo.times.last().copied().unwrap_or(40.0))?));
+            let mut line = Vec::new();
+            for (k, run) in runs.iter_mut().enumerate() {
+                let Some((rec, out)) = run.as_mut() else {
+                    tally[k].add_unread(intended.len());
+                    line.push(format!("{} not read", names[k]));
+                    continue;
+                };
                 let path = dir.join(format!("scene{i}-{}.mcap", out.method));
+                rec.frames.clear();
                 write(rec, &scene, &path)?;
                 let mut r = explain(&path, out, Some(i))?;
                 r.spec.log = format!("execute:{}:scene{i}:{}", record.id, out.method);
                 store.save(&r)?;
                 let _ = std::fs::remove_file(&path);
+                tally[k].add(out);
+                line.push(format!("{} {} ({}/{} moves)", out.method, if out.success { "ok" } else { "FAILED" }, out.moves_right(), out.intended.len()));
             }
-            ok_g += out_g.success as usize;
-            ok_e += out_e.success as usize;
-            let right = out_g.visited.iter().zip(&out_g.intended).filter(|(a, b)| a == b).count();
-            eprintln!(
-                "[{i}/{n}] scene {i}: grounded {} ({right}/{} moves right, reach error {:.1} cm), end-to-end {} ({} visits, {} intended)",
-                if out_g.success { "ok" } else { "FAILED" },
-                out_g.intended.len(),
-                100.0 * out_g.reach_error_m,
-                if out_e.success { "ok" } else { "failed" },
-                out_e.visited.len(),
-                out_e.intended.len()
-            );
+            eprintln!("[{i}/{n}] scene {i}: {}", line.join(", "));
         }
         let per = t0.elapsed().as_secs_f64() / n as f64;
-        let report = serde_json::json!({"scenes": n, "grounded_success": ok_g as f64 / n as f64, "end_to_end_success": ok_e as f64 / n as f64, "seconds_per_scene": per});
         if a.json {
-            println!("{}", serde_json::to_string_pretty(&report)?);
+            println!("{}", serde_json::to_string_pretty(&serde_json::json!({"scenes": n, "methods": tally, "seconds_per_scene": per}))?);
         } else {
-            println!("over {n} rearranged scenes: program with grounded goals visits the objects in the program's order in {ok_g}/{n} ({:.0}%); the end-to-end network alone in {ok_e}/{n} ({:.0}%); {per:.1} s per scene for both. Stored as sessions: funnel compare --tag execute --by method", 100.0 * ok_g as f64 / n as f64, 100.0 * ok_e as f64 / n as f64);
+            println!("over {n} rearranged scenes ({per:.1} s per scene for all methods):");
+            println!("{:<11} {:>13} {:>16} {:>22} {:>22}", "method", "scenes ok", "moves right", "goal error cm med/max", "reach error cm med/max");
+            let cm = |(m, w): (f64, f64)| if m.is_finite() { format!("{:.2} / {:.2}", 100.0 * m, 100.0 * w) } else { "-".into() };
+            for t in &tally {
+                println!(
+                    "{:<11} {:>13} {:>16} {:>22} {:>22}",
+                    t.method,
+                    format!("{}/{} ({:.0}%)", t.scenes_ok, t.scenes, 100.0 * t.scenes_ok as f64 / t.scenes.max(1) as f64),
+                    format!("{}/{} ({:.0}%)", t.moves_right, t.moves, 100.0 * t.moves_right as f64 / t.moves.max(1) as f64),
+                    cm(ex::Tally::median_worst(&t.goal_errors_m)),
+                    cm(ex::Tally::median_worst(&t.reach_errors_m))
+                );
+            }
+            println!("goal error: from a move's grounded goal to its object's true goal (tool frame); reach error: from where the move ended (within the switching radius of its goal, as the demonstrator's moves end) to that goal; a move is right when the arm ends within {} cm of its object's goal and nearer it than any other", 100.0 * ex::VISIT_RADIUS_M);
+            println!("stored as sessions: funnel compare --tag execute --by method");
         }
         return Ok(());
     }
+    let method = a.method.as_deref().map(|m| Method::parse(m).expect("clap checked --method"));
+    let want = method.unwrap_or(if groundings.iter().any(|g| g.method() == Method::Keypoint) { Method::Keypoint } else { Method::Paper });
+    let grounding = groundings.iter().find(|g| g.method() == want).ok_or_else(|| anyhow::anyhow!("{} holds no {} grounding", a.grounding.display(), want.name()))?;
     let (scene, seed) = match a.scene.as_str() {
         "original" => (original.clone(), None),
         s => {
@@ -1432,8 +1508,13 @@ fn execute(a: ExecuteArgs) -> Result<()> {
         }
     };
     let t0 = std::time::Instant::now();
-    let (rec, outcome) = ex::run_grounded(&robot, &scene, &trace, &gains, &nets, &objects)?;
+    let (mut rec, outcome) = ex::run_grounded(&robot, &scene, &trace, &gains, grounding, &objects)?;
     let exec_s = t0.elapsed().as_secs_f64();
+    // Rendering and compressing the camera frames is most of the writing; the explanation
+    // does not read them, so only a log the user keeps has them.
+    if a.out.is_none() {
+        rec.frames.clear();
+    }
     let tmp;
     let path = match &a.out {
         Some(p) => p.clone(),
@@ -1445,36 +1526,46 @@ fn execute(a: ExecuteArgs) -> Result<()> {
     write(&rec, &scene, &path)?;
     let explained = explain(&path, &outcome, seed)?;
     let saved = store.save(&explained)?;
-    let mut report = serde_json::json!({"outcome": outcome, "execute_s": exec_s, "log": path, "session": explained.id, "program_matches": explained.score.as_ref().map(|s| s.program_matches)});
+    let total_s = t0.elapsed().as_secs_f64();
+    let same = ex::same_program(&trace, &funnel::program::expand(&explained.program));
+    let mut report = serde_json::json!({"outcome": outcome, "execute_s": exec_s, "execute_and_explain_s": total_s, "log": path, "session": explained.id, "same_program": same, "k_demo": goals.len(), "k_executed": explained.summary.k});
     if seed.is_none() {
         let step = 10;
         let a_traj: Vec<Vec<f64>> = rec.positions.iter().step_by(step).cloned().collect();
         let b_traj: Vec<Vec<f64>> = (0..demo.len()).step_by(step).map(|t| demo.position(t).to_vec()).collect();
         let (dtw, rmse) = ex::dtw(&a_traj, &b_traj);
-        let same = funnel::program::expand(&explained.program).len() == trace.len() && explained.score.as_ref().is_some_and(|s| s.program_matches);
-        report["fidelity"] = serde_json::json!({"dtw_mean_rad": dtw, "joint_rmse_rad": rmse, "same_program": same, "demo_program": record.program_text, "executed_program": explained.program_text});
+        report["fidelity"] = serde_json::json!({"dtw_mean_rad": dtw, "joint_rmse_rad": rmse, "demo_program": record.program_text, "executed_program": explained.program_text});
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     let show = |v: &[usize]| v.iter().map(|&o| if o == usize::MAX { "-".to_string() } else { o.to_string() }).collect::<Vec<_>>().join(",");
-    let right = outcome.visited.iter().zip(&outcome.intended).filter(|(a, b)| a == b).count();
     println!(
-        "executed run {}'s program ({} instructions) on {}: {}/{} moves reached the intended object (mean reach error {:.1} cm): {}; {} samples in {exec_s:.2} s\n  visited  {}\n  intended {}",
+        "executed run {}'s program ({} instructions, {} grounding) on {}: {}/{} moves reached the intended object (goal error median {:.2} cm, worst {:.2} cm; reach error median {:.2} cm, worst {:.2} cm): {}; {} samples in {exec_s:.2} s, {total_s:.2} s with the explanation\n  visited  {}\n  intended {}",
         record.id,
         trace.len(),
+        want.name(),
         seed.map_or("the demo's scene".to_string(), |s| format!("rearranged scene {s}")),
-        right,
+        outcome.moves_right(),
         trace.len(),
-        100.0 * outcome.reach_error_m,
+        100.0 * ex::Tally::median_worst(&outcome.goal_errors_m).0,
+        100.0 * ex::Tally::median_worst(&outcome.goal_errors_m).1,
+        100.0 * ex::Tally::median_worst(&outcome.reach_errors_m).0,
+        100.0 * ex::Tally::median_worst(&outcome.reach_errors_m).1,
         if outcome.success { "success" } else { "FAILED" },
         outcome.samples,
         show(&outcome.visited),
         show(&outcome.intended)
     );
+    println!(
+        "explaining the execution: K = {} (demo {}), {}",
+        explained.summary.k,
+        goals.len(),
+        if same { "the same program (trace equal up to relabelling)".to_string() } else { format!("a different program: {}", explained.program_text) }
+    );
     if let Some(f) = report.get("fidelity") {
-        println!("fidelity to the demonstration: DTW {:.4} rad mean, joint RMSE {:.4} rad along the DTW path; the explanation of the execution gives the same program: {}", f["dtw_mean_rad"].as_f64().unwrap_or(f64::NAN), f["joint_rmse_rad"].as_f64().unwrap_or(f64::NAN), f["same_program"]);
+        println!("fidelity to the demonstration: DTW {:.4} rad mean, joint RMSE {:.4} rad along the DTW path", f["dtw_mean_rad"].as_f64().unwrap_or(f64::NAN), f["joint_rmse_rad"].as_f64().unwrap_or(f64::NAN));
     }
     if a.out.is_some() {
         println!("wrote {}; explained as session {} ({})", path.display(), explained.id, saved.display());

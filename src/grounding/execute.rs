@@ -1,10 +1,10 @@
-//! Synthesis: the induced program run in the simulator on a scene, each instruction's
-//! goal read off the current image by its symbol's grounding network and reached with
+//! Synthesis: the induced program run in the simulator on a scene, each symbol's goal
+//! read once off the scene's image by its grounding and reached with
 //! the proportional law and the symbol's inferred gain; and, for comparison, the
 //! end-to-end network driving the arm alone. Also the projection-error test of the
 //! grounding networks on rearranged scenes.
 
-use super::{goal_pixel, input_of, GroundingNet};
+use super::{goal_pixel, Grounding};
 use crate::robot::RobotModel;
 use crate::sim::{self, Recording, Scene, TruthSample};
 use anyhow::{bail, Result};
@@ -20,10 +20,15 @@ const ARRIVED: f64 = sim::SWITCH_RADIUS;
 const MOVE_LIMIT_S: f64 = 8.0;
 /// A visit: the tool within this distance of an object's hover point (objects are at
 /// least 12 cm apart, so the nearest object within it is unambiguous).
-const VISIT_RADIUS_M: f64 = 0.06;
+pub const VISIT_RADIUS_M: f64 = 0.06;
 
 /// The paper's scene with its objects placed anew: uniformly over the table, at least 12
-/// cm apart (seeded), goals solved again by inverse kinematics.
+/// cm apart (seeded). Each object's goal keeps the relation to the object it has in the
+/// demo's scene (the tool where the demonstrator held it, relative to the object), solved
+/// again by inverse kinematics within the joint limits. (Solving for the nominal hover
+/// height instead makes the truth depend on where the arm happens to stall: the demo's
+/// goals sit 3 to 6 cm above that height, against a joint limit, and a moved object's
+/// anywhere from 2 to 8 cm.)
 pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
     let mut scene = sim::build_scene(robot, &sim::InspectionOptions::default());
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5eed_5ce2e);
@@ -34,12 +39,11 @@ pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
             xy.push(p);
         }
     }
-    let home = scene.home.clone();
     for (o, p) in scene.objects.iter_mut().zip(&xy) {
-        let hover = o.goal_height();
+        let held = robot.chain.tool_position(&o.goal) - Vector3::from(o.position);
         o.position[0] = p[0];
         o.position[1] = p[1];
-        o.goal = sim::position_ik(robot, &Vector3::new(p[0], p[1], hover), &home);
+        o.goal = sim::position_ik_within_limits(robot, &(Vector3::from(o.position) + held), &o.goal);
     }
     scene
 }
@@ -61,19 +65,106 @@ fn dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt()
 }
 
-/// Projection error of each symbol's predicted goal on one scene (arm at home), pixels.
-pub fn projection_errors(robot: &RobotModel, scene: &Scene, nets: &[GroundingNet], objects: &[usize]) -> Result<Vec<f64>> {
+/// Every symbol's goal in one scene, read once and held for every visit (the objects do
+/// not move). A symbol whose object the arm hides in one view is read from the next.
+pub struct SceneGoals {
+    pub goals: Vec<Option<Vec<f64>>>,
+    /// Why each symbol still unread was not found, from the last look.
+    pub missing: Vec<Option<String>>,
+    /// Views taken.
+    pub looks: usize,
+}
+
+impl SceneGoals {
+    pub fn new(symbols: usize) -> Self {
+        SceneGoals { goals: vec![None; symbols], missing: vec![None; symbols], looks: 0 }
+    }
+
+    pub fn complete(&self) -> bool {
+        self.goals.iter().all(Option::is_some)
+    }
+
+    /// Look at the scene with the arm at `q` and read every goal not yet read.
+    pub fn look(&mut self, robot: &RobotModel, scene: &Scene, grounding: &Grounding, q: &[f64]) -> Result<()> {
+        if self.complete() {
+            return Ok(());
+        }
+        self.looks += 1;
+        let readings = grounding.readings(robot, &scene.camera, &sim::render_scene(robot, scene, q))?;
+        for (s, r) in readings.into_iter().enumerate().take(self.goals.len()) {
+            if self.goals[s].is_some() {
+                continue;
+            }
+            match r.not_found {
+                None => {
+                    self.goals[s] = Some(r.goal);
+                    self.missing[s] = None;
+                }
+                Some(why) => self.missing[s] = Some(why),
+            }
+        }
+        Ok(())
+    }
+
+    /// Symbol `s`'s goal, or an error naming it.
+    pub fn goal(&self, s: usize, method: &str) -> Result<&[f64]> {
+        match self.goals.get(s) {
+            Some(Some(g)) => Ok(g),
+            Some(None) => bail!("{method} grounding: {}", self.missing[s].as_deref().unwrap_or("symbol not read")),
+            None => bail!("no grounded goal for symbol {s}"),
+        }
+    }
+
+    /// Look from home, then from each goal already read (the arm goes there anyway),
+    /// until every goal is read or the views run out.
+    pub fn read(robot: &RobotModel, scene: &Scene, grounding: &Grounding) -> Result<Self> {
+        let mut g = SceneGoals::new(grounding.symbols());
+        g.look(robot, scene, grounding, &scene.home)?;
+        let mut tried = 0;
+        while !g.complete() {
+            let Some(q) = g.goals.iter().flatten().nth(tried).cloned() else { break };
+            g.look(robot, scene, grounding, &q)?;
+            tried += 1;
+        }
+        Ok(g)
+    }
+}
+
+/// Projection error of each symbol's goal as read on one scene (by [`SceneGoals::read`]),
+/// pixels; NaN for a symbol not found in any view.
+pub fn projection_errors(robot: &RobotModel, scene: &Scene, grounding: &Grounding, objects: &[usize]) -> Result<Vec<f64>> {
     let cam = &scene.camera;
-    let img = input_of(sim::render_scene(robot, scene, &scene.home), cam.width, cam.height);
-    nets.iter()
+    let read = SceneGoals::read(robot, scene, grounding)?;
+    read.goals
+        .iter()
         .zip(objects)
-        .map(|(net, &o)| {
-            let q = net.predict(&img)?;
-            let p = goal_pixel(robot, cam, &q).ok_or_else(|| anyhow::anyhow!("predicted goal behind the camera"))?;
+        .map(|(g, &o)| {
+            let Some(g) = g else { return Ok(f64::NAN) };
+            let p = goal_pixel(robot, cam, g).ok_or_else(|| anyhow::anyhow!("predicted goal behind the camera"))?;
             let t = goal_pixel(robot, cam, &scene.objects[o].goal).ok_or_else(|| anyhow::anyhow!("true goal behind the camera"))?;
             Ok(((p.0 - t.0).powi(2) + (p.1 - t.1).powi(2)).sqrt())
         })
         .collect()
+}
+
+/// Rearranged test scenes of the projection-error study: seeds from 1000, apart from the
+/// executions' 1..N.
+pub const STUDY_SEED0: u64 = 1000;
+
+/// Projection errors of each grounding's goals on `scenes` rearranged scenes: by
+/// grounding, by symbol, one error per scene (pixels); `progress(done, total)`.
+pub fn projection_study(robot: &RobotModel, groundings: &[Grounding], objects: &[usize], scenes: usize, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<Vec<f64>>>> {
+    let mut out: Vec<Vec<Vec<f64>>> = groundings.iter().map(|g| vec![Vec::with_capacity(scenes); g.symbols()]).collect();
+    for i in 0..scenes {
+        let scene = rearranged_scene(robot, STUDY_SEED0 + i as u64);
+        for (g, errs) in groundings.iter().zip(out.iter_mut()) {
+            for (s, e) in projection_errors(robot, &scene, g, objects)?.into_iter().enumerate() {
+                errs[s].push(e);
+            }
+        }
+        progress(i + 1, scenes);
+    }
+    Ok(out)
 }
 
 /// How an execution went.
@@ -87,8 +178,73 @@ pub struct Outcome {
     pub success: bool,
     /// Mean distance from where each move ended to its intended object's goal (tool frame).
     pub reach_error_m: f64,
+    /// That distance for each move, metres (empty for the end-to-end network, which has no
+    /// moves of its own). A move ends, as the demonstrator's do, once within the switching
+    /// radius of its goal, so this is at least the few centimetres that radius leaves.
+    pub reach_errors_m: Vec<f64>,
+    /// For each move, metres from its goal's tool position to its object's true goal's:
+    /// how precisely the grounding placed the goal.
+    pub goal_errors_m: Vec<f64>,
     pub samples: usize,
     pub seconds: f64,
+}
+
+impl Outcome {
+    /// Moves that reached the object they were meant for, in order.
+    pub fn moves_right(&self) -> usize {
+        self.visited.iter().zip(&self.intended).filter(|(a, b)| a == b).count()
+    }
+}
+
+/// One method's results over many scenes.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Tally {
+    pub method: String,
+    pub scenes: usize,
+    /// Scenes where every move reached its object (the objects visited in the program's
+    /// order, nothing else).
+    pub scenes_ok: usize,
+    pub moves: usize,
+    pub moves_right: usize,
+    /// Scenes whose goals could not be read (a symbol not found): every move counts wrong.
+    pub scenes_unread: usize,
+    pub reach_errors_m: Vec<f64>,
+    pub goal_errors_m: Vec<f64>,
+}
+
+impl Tally {
+    pub fn new(method: &str) -> Self {
+        Tally { method: method.into(), scenes: 0, scenes_ok: 0, moves: 0, moves_right: 0, scenes_unread: 0, reach_errors_m: vec![], goal_errors_m: vec![] }
+    }
+    pub fn add(&mut self, o: &Outcome) {
+        self.scenes += 1;
+        self.scenes_ok += o.success as usize;
+        self.moves += o.intended.len();
+        self.moves_right += o.moves_right();
+        self.reach_errors_m.extend(o.reach_errors_m.iter().copied().filter(|x| x.is_finite()));
+        self.goal_errors_m.extend(o.goal_errors_m.iter().copied().filter(|x| x.is_finite()));
+    }
+    pub fn add_unread(&mut self, moves: usize) {
+        self.scenes += 1;
+        self.scenes_unread += 1;
+        self.moves += moves;
+    }
+    /// (median, worst) of per-move errors; NaN when there are none.
+    pub fn median_worst(errors: &[f64]) -> (f64, f64) {
+        if errors.is_empty() {
+            return (f64::NAN, f64::NAN);
+        }
+        (super::BoxStats::of(errors).median, errors.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    }
+}
+
+/// Whether two symbol traces are the same up to a one-to-one relabelling.
+pub fn same_program(a: &[usize], b: &[usize]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    let (mut ab, mut ba) = (std::collections::HashMap::new(), std::collections::HashMap::new());
+    a.iter().zip(b).all(|(x, y)| *ab.entry(x).or_insert(y) == y && *ba.entry(y).or_insert(x) == x)
 }
 
 /// A recording under construction. Sensors are noisy as in the simulator's demos (seeded),
@@ -146,19 +302,23 @@ fn merged(v: impl IntoIterator<Item = usize>) -> Vec<usize> {
     out
 }
 
-/// Run the program's trace on `scene` with grounded goals and inferred gains.
-pub fn run_grounded(robot: &RobotModel, scene: &Scene, trace: &[usize], gains: &[f64], nets: &[GroundingNet], objects: &[usize]) -> Result<(Recording, Outcome)> {
+/// Run the program's trace on `scene` with each symbol's goal read once by `grounding`
+/// (from home, and for a symbol the arm hid there, from where the arm is when the
+/// program first needs it) and its inferred gain. A symbol not found is an error naming it.
+pub fn run_grounded(robot: &RobotModel, scene: &Scene, trace: &[usize], gains: &[f64], grounding: &Grounding, objects: &[usize]) -> Result<(Recording, Outcome)> {
+    let method = grounding.method().name();
+    let mut goals = SceneGoals::new(grounding.symbols());
+    goals.look(robot, scene, grounding, &scene.home)?;
     let t0 = std::time::Instant::now();
-    let cam = &scene.camera;
     let dt = 1.0 / RATE_HZ;
     let mut q = scene.home.clone();
     let mut rec = Recorder::new(robot);
     let mut visited = Vec::new();
     let mut reach = Vec::new();
+    let mut goal_err = Vec::new();
     for (segment, &s) in trace.iter().enumerate() {
-        let net = nets.get(s).ok_or_else(|| anyhow::anyhow!("no grounding network for symbol {s}"))?;
-        let img = input_of(sim::render_scene(robot, scene, &q), cam.width, cam.height);
-        let goal = net.predict(&img)?;
+        goals.look(robot, scene, grounding, &q)?;
+        let goal = goals.goal(s, method)?.to_vec();
         let k = gains.get(s).copied().unwrap_or(2.0);
         let steps = (MOVE_LIMIT_S * RATE_HZ) as usize;
         for _ in 0..steps {
@@ -175,19 +335,23 @@ pub fn run_grounded(robot: &RobotModel, scene: &Scene, trace: &[usize], gains: &
         visited.push(near_object(robot, scene, &q).unwrap_or(usize::MAX));
         if let Some(o) = objects.get(s).and_then(|&o| scene.objects.get(o)) {
             reach.push((robot.chain.tool_position(&o.goal) - robot.chain.tool_position(&q)).norm());
+            goal_err.push((robot.chain.tool_position(&o.goal) - robot.chain.tool_position(&goal)).norm());
         }
     }
     let intended: Vec<usize> = trace.iter().map(|&s| objects.get(s).copied().unwrap_or(usize::MAX)).collect();
     rec.rec.visits = visited.clone();
     let outcome = Outcome {
-        method: "grounded".into(),
+        method: method.into(),
         success: visited == intended,
         reach_error_m: reach.iter().sum::<f64>() / reach.len().max(1) as f64,
+        reach_errors_m: reach,
+        goal_errors_m: goal_err,
         intended,
         visited,
         samples: rec.t,
         seconds: t0.elapsed().as_secs_f64(),
     };
+    rec.rec.execution = serde_json::to_value(&outcome).ok();
     Ok((rec.rec, outcome))
 }
 
@@ -206,7 +370,7 @@ pub fn run_end_to_end(robot: &RobotModel, scene: &Scene, model: &crate::attribut
     let steps = (duration_s * RATE_HZ) as usize;
     for t in 0..steps {
         if t % IMAGE_EVERY == 0 {
-            let img = input_of(sim::render_scene(robot, scene, &q), cam.width, cam.height);
+            let img = super::input_of(sim::render_scene(robot, scene, &q), cam.width, cam.height);
             let s = crate::attribution::INPUT_SIZE;
             let x = candle_core::Tensor::from_vec(img, (1, 3, s, s), model.device())?;
             let th: Vec<f32> = q.iter().map(|&v| v as f32).collect();
@@ -235,11 +399,14 @@ pub fn run_end_to_end(robot: &RobotModel, scene: &Scene, model: &crate::attribut
         method: "end-to-end".into(),
         success: visited == intended,
         reach_error_m: f64::NAN,
+        reach_errors_m: vec![],
+        goal_errors_m: vec![],
         intended,
         visited,
         samples: rec.t,
         seconds: t0.elapsed().as_secs_f64(),
     };
+    rec.rec.execution = serde_json::to_value(&outcome).ok();
     Ok((rec.rec, outcome))
 }
 

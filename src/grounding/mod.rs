@@ -20,18 +20,20 @@
 //! object was; goals are assumed to lie on one height above the table.
 
 pub mod execute;
+pub mod keypoint;
 pub mod net;
 
 use crate::attribution::image_input;
 use crate::log::{Demo, Frame};
 use crate::pipeline::record::RunRecord;
 use crate::robot::RobotModel;
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::path::Path;
 
+pub use keypoint::KeypointNet;
 pub use net::{training_defaults, GroundingNet, NetTraining};
 
 /// How training images are made.
@@ -100,8 +102,26 @@ impl Workspace {
 /// One training image (the network's 64x64 input) and its goal.
 pub type Example = (Vec<f32>, Vec<f64>);
 
-/// Training examples for every symbol of a run, by symbol.
-pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<Example>>> {
+/// What both methods' augmentations start from: each symbol's object cut from the demo,
+/// and demo frames with every object painted out.
+pub struct Cutouts {
+    pub width: usize,
+    pub height: usize,
+    /// Side of a patch, pixels.
+    pub side: usize,
+    pub goals: Vec<Vec<f64>>,
+    /// Each symbol's object in the frame it was cut from: the centre of its blob (pixel
+    /// indices, so +0.5 in the camera's continuous coordinates).
+    pub centres: Vec<(f64, f64)>,
+    /// From each goal's projection to its object's centre, pixels.
+    pub offsets: Vec<(f64, f64)>,
+    /// rgb8 patches, `side` x `side`, centred on `centres`.
+    pub patches: Vec<Vec<u8>>,
+    pub backgrounds: Vec<Vec<u8>>,
+}
+
+/// Cut each symbol's object out of the demo and paint every object out of its frames.
+pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts> {
     let cam = demo.camera.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no camera calibration, so goals cannot be projected into images", demo.source.display()))?;
     if demo.images.is_empty() {
         bail!("{}: no camera images to crop goal patches from", demo.source.display());
@@ -120,7 +140,7 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
     // on the object near the goal's projection: the pixels of a window around it that
     // differ most from the window's median colour (the table). The offset from the goal's
     // projection to that centre is kept, so pasted patches sit where the object would.
-        let chosen: Vec<&std::sync::Arc<Frame>> = goal_uv
+    let chosen: Vec<&std::sync::Arc<Frame>> = goal_uv
         .iter()
         .map(|&(u, v)| {
             frames
@@ -184,10 +204,13 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
                         }
                     }
                 }
-                let fill: Vec<u8> = border.iter_mut().map(|b| {
-                    b.sort_unstable();
-                    b[b.len() / 2]
-                }).collect();
+                let fill: Vec<u8> = border
+                    .iter_mut()
+                    .map(|b| {
+                        b.sort_unstable();
+                        b[b.len() / 2]
+                    })
+                    .collect();
                 for y in y0..y0 + side {
                     for x in x0..x0 + side {
                         img[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&fill);
@@ -197,6 +220,15 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
             img
         })
         .collect();
+    Ok(Cutouts { width: w, height: h, side, goals, centres, offsets, patches, backgrounds })
+}
+
+/// Training examples for every symbol of a run, by symbol (the paper's regression).
+pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<Example>>> {
+    let cut = cutouts(demo, run, recipe)?;
+    let cam = demo.camera.as_ref().expect("cutouts checked the camera");
+    let robot = &demo.robot;
+    let Cutouts { width: w, height: h, side, goals, centres, offsets, patches, backgrounds } = cut;
     let ws = Workspace::of(robot, &goals, recipe.margin);
     let cam_uv = |x: f64, y: f64| cam.project(&Vector3::new(x, y, ws.z)).pixel();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(recipe.seed ^ 0x9a0d);
@@ -306,6 +338,190 @@ pub fn ground(
     Ok(nets)
 }
 
+/// How symbols are grounded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Funnel's default: a keypoint network finds the object, geometry gives the goal.
+    Keypoint,
+    /// The paper's: a network per symbol regresses the joint-angle goal from 64x64.
+    Paper,
+}
+
+impl Method {
+    pub const ALL: [Method; 2] = [Method::Keypoint, Method::Paper];
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Keypoint => "keypoint",
+            Method::Paper => "paper",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
+/// A symbol's goal as one grounding reads it off an image.
+#[derive(Debug, Clone)]
+pub struct GoalReading {
+    pub goal: Vec<f64>,
+    /// Where the object was seen (keypoint grounding), continuous pixels.
+    pub object_pixel: Option<(f64, f64)>,
+    /// Why the symbol counts as not found in the image, if it does.
+    pub not_found: Option<String>,
+}
+
+/// The trained grounding of a run's symbols, by either method.
+pub enum Grounding {
+    Keypoint(KeypointNet),
+    Paper(Vec<GroundingNet>),
+}
+
+impl Grounding {
+    pub fn method(&self) -> Method {
+        match self {
+            Grounding::Keypoint(_) => Method::Keypoint,
+            Grounding::Paper(_) => Method::Paper,
+        }
+    }
+
+    pub fn symbols(&self) -> usize {
+        match self {
+            Grounding::Keypoint(k) => k.meta.symbols,
+            Grounding::Paper(n) => n.len(),
+        }
+    }
+
+    /// Seconds its training took.
+    pub fn training_seconds(&self) -> f64 {
+        match self {
+            Grounding::Keypoint(k) => k.meta.seconds,
+            Grounding::Paper(n) => n.iter().map(|n| n.meta.seconds).sum(),
+        }
+    }
+
+    /// Every symbol's goal read off one rgb8 image, found or not.
+    pub fn readings(&self, robot: &RobotModel, cam: &crate::robot::CameraModel, rgb: &[u8]) -> Result<Vec<GoalReading>> {
+        match self {
+            Grounding::Keypoint(net) => {
+                let found = net.detect(rgb, cam.width, cam.height)?;
+                Ok(found
+                    .iter()
+                    .zip(&net.meta.geometry)
+                    .enumerate()
+                    .map(|(s, (d, g))| {
+                        let goal = g.goal_at(robot, cam, d.u, d.v);
+                        let goal = if d.found() { goal } else { None };
+                        let not_found = if !d.found() {
+                            Some(format!(
+                                "symbol {s}: its object is not in the image (largest blob {} pixels, {:.0}% of its size in the demo; at least {:.0}% needed)",
+                                d.pixels,
+                                100.0 * d.share,
+                                100.0 * keypoint::NOT_FOUND_SHARE
+                            ))
+                        } else if goal.is_none() {
+                            Some(format!("symbol {s}: the camera ray through pixel ({:.1}, {:.1}) does not meet the object's height", d.u, d.v))
+                        } else {
+                            None
+                        };
+                        GoalReading { goal: goal.unwrap_or_else(|| g.goal.clone()), object_pixel: Some((d.u, d.v)), not_found }
+                    })
+                    .collect())
+            }
+            Grounding::Paper(nets) => {
+                let img = input_of(rgb.to_vec(), cam.width, cam.height);
+                nets.iter().map(|n| Ok(GoalReading { goal: n.predict(&img)?, object_pixel: None, not_found: None })).collect()
+            }
+        }
+    }
+
+    /// Every symbol's goal read off one image; a symbol not found is an error naming it.
+    pub fn read_goals(&self, robot: &RobotModel, cam: &crate::robot::CameraModel, rgb: &[u8]) -> Result<Vec<Vec<f64>>> {
+        let r = self.readings(robot, cam, rgb)?;
+        let missing: Vec<&str> = r.iter().filter_map(|g| g.not_found.as_deref()).collect();
+        if !missing.is_empty() {
+            bail!("{} grounding cannot read every goal: {}", self.method().name(), missing.join("; "));
+        }
+        Ok(r.into_iter().map(|g| g.goal).collect())
+    }
+
+    fn dir_of(dir: &Path, method: Method) -> std::path::PathBuf {
+        dir.join(method.name())
+    }
+}
+
+/// Train the chosen methods' networks for a run and save them in `dir` (a folder per
+/// method, and `grounding.json` naming them); `progress` gets a line per epoch.
+pub fn ground_methods(
+    demo: &Demo,
+    run: &RunRecord,
+    methods: &[Method],
+    recipe: &Recipe,
+    training: &std::collections::BTreeMap<&'static str, NetTraining>,
+    dir: &Path,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<Grounding>> {
+    check_supported(demo)?;
+    let mut out = Vec::new();
+    for &m in methods {
+        let cfg = training.get(m.name()).cloned().unwrap_or_else(|| match m {
+            Method::Keypoint => keypoint::training_defaults(),
+            Method::Paper => training_defaults(),
+        });
+        let sub = Grounding::dir_of(dir, m);
+        let g = match m {
+            Method::Keypoint => {
+                let net = keypoint::ground(demo, run, recipe, &cfg, &mut progress)?;
+                net.save(&sub)?;
+                Grounding::Keypoint(net)
+            }
+            Method::Paper => Grounding::Paper(ground(demo, run, recipe, &cfg, &sub, &mut progress)?),
+        };
+        out.push(g);
+    }
+    let names: Vec<&str> = out.iter().map(|g| g.method().name()).collect();
+    std::fs::write(
+        dir.join("grounding.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "run_id": run.id, "log": run.spec.log, "methods": names, "symbols": out.first().map_or(0, |g| g.symbols()),
+            "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
+        }))?,
+    )
+    .with_context(|| format!("cannot write {}", dir.join("grounding.json").display()))?;
+    Ok(out)
+}
+
+/// Every method's grounding in a folder written by [`ground_methods`] (a folder of the
+/// paper's networks alone, as earlier versions wrote, loads as the paper's method).
+pub fn load_groundings(dir: &Path) -> Result<Vec<Grounding>> {
+    let path = dir.join("grounding.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let Some(methods) = v.get("methods").and_then(|m| m.as_array()) else {
+        return Ok(vec![Grounding::Paper(load_all(dir)?)]);
+    };
+    methods
+        .iter()
+        .map(|m| {
+            let name = m.as_str().unwrap_or("");
+            match Method::parse(name) {
+                Some(Method::Keypoint) => Ok(Grounding::Keypoint(KeypointNet::load(&Grounding::dir_of(dir, Method::Keypoint))?)),
+                Some(Method::Paper) => Ok(Grounding::Paper(load_all(&Grounding::dir_of(dir, Method::Paper))?)),
+                None => bail!("{}: unknown grounding method {m} (expected keypoint or paper)", path.display()),
+            }
+        })
+        .collect()
+}
+
+/// One method's grounding from a folder; `None` picks the default (keypoint when present).
+pub fn load_grounding(dir: &Path, method: Option<Method>) -> Result<Grounding> {
+    let all = load_groundings(dir)?;
+    let have: Vec<&str> = all.iter().map(|g| g.method().name()).collect::<Vec<_>>();
+    let have = have.join(", ");
+    let want = method.unwrap_or(if all.iter().any(|g| g.method() == Method::Keypoint) { Method::Keypoint } else { Method::Paper });
+    all.into_iter().find(|g| g.method() == want).ok_or_else(|| anyhow::anyhow!("{} holds no {} grounding (it holds: {have})", dir.display(), want.name()))
+}
+
 /// Every symbol's network from a folder written by [`ground`].
 pub fn load_all(dir: &Path) -> Result<Vec<GroundingNet>> {
     let text = std::fs::read_to_string(dir.join("grounding.json")).map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
@@ -353,6 +569,11 @@ impl BoxStats {
 /// A box plot as SVG (written directly: plotting crates need a font file for any text,
 /// and this needs none).
 pub fn box_plot_svg(title: &str, labels: &[String], stats: &[BoxStats], unit: &str) -> String {
+    box_plot_svg_filled(title, labels, stats, &vec!["#9cf"; stats.len()], unit)
+}
+
+/// [`box_plot_svg`] with a fill colour per box (a method's, say).
+pub fn box_plot_svg_filled(title: &str, labels: &[String], stats: &[BoxStats], fills: &[&str], unit: &str) -> String {
     let (w, h, left, bottom, top) = (120.0 + 110.0 * stats.len() as f64, 360.0, 70.0, 50.0, 40.0);
     let ymax = stats.iter().map(|s| s.whisker_hi.max(s.q3)).fold(1.0f64, f64::max) * 1.15;
     let y = |v: f64| top + (h - top - bottom) * (1.0 - v / ymax);
@@ -372,7 +593,7 @@ pub fn box_plot_svg(title: &str, labels: &[String], stats: &[BoxStats], unit: &s
         for v in [st.whisker_lo, st.whisker_hi] {
             s += &format!(r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black"/>"#, cx - 12.0, cx + 12.0, yy = y(v));
         }
-        s += &format!(r##"<rect x="{}" y="{}" width="48" height="{}" fill="#9cf" stroke="black"/>"##, cx - 24.0, y(st.q3), (y(st.q1) - y(st.q3)).max(0.5));
+        s += &format!(r##"<rect x="{}" y="{}" width="48" height="{}" fill="{}" stroke="black"/>"##, cx - 24.0, y(st.q3), (y(st.q1) - y(st.q3)).max(0.5), fills.get(i).copied().unwrap_or("#9cf"));
         s += &format!(r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black" stroke-width="2"/>"#, cx - 24.0, cx + 24.0, yy = y(st.median));
         s += &format!(r#"<text x="{cx}" y="{}" text-anchor="middle">{label}</text>"#, h - bottom + 18.0);
         s += &format!(r#"<text x="{cx}" y="{}" text-anchor="middle" fill="gray">n={}</text>"#, h - bottom + 34.0, st.n);

@@ -168,7 +168,7 @@ pub struct RunTimings {
 /// execution went.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExecutionOutcome {
-    /// grounded or end-to-end.
+    /// keypoint, paper (the grounded program) or end-to-end.
     pub method: String,
     /// The executed program's source run.
     pub source_run: String,
@@ -176,6 +176,9 @@ pub struct ExecutionOutcome {
     pub intended: Vec<usize>,
     pub visited: Vec<usize>,
     pub success: bool,
+    /// Per move, metres from where it ended to its object's goal (grounded methods).
+    #[serde(default)]
+    pub reach_errors_m: Vec<f64>,
 }
 
 /// A finished run.

@@ -64,6 +64,29 @@ impl CameraModel {
         )
     }
 
+    /// The ray through pixel (u, v) (continuous coordinates, as [`Self::project`] gives
+    /// them): its origin, the camera's centre, and its unit direction, in the base frame.
+    pub fn ray(&self, u: f64, v: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let m = self.p.fixed_view::<3, 3>(0, 0).into_owned();
+        let inv = m.try_inverse()?;
+        let centre = -(inv * self.p.column(3));
+        let dir = inv * Vector3::new(u, v, 1.0);
+        let origin = self.optical_in_base.transform_point(&Point3::from(centre)).coords;
+        let dir = self.optical_in_base.transform_vector(&dir).try_normalize(1e-12)?;
+        Some((origin, dir))
+    }
+
+    /// Where the ray through pixel (u, v) meets the horizontal plane at height `z`, when
+    /// it meets it in front of the camera.
+    pub fn pixel_on_plane(&self, u: f64, v: f64, z: f64) -> Option<Vector3<f64>> {
+        let (o, d) = self.ray(u, v)?;
+        if d.z.abs() < 1e-9 {
+            return None;
+        }
+        let t = (z - o.z) / d.z;
+        (t > 0.0).then(|| o + d * t)
+    }
+
     /// Project a point given in the robot's base frame.
     pub fn project(&self, point_in_base: &Vector3<f64>) -> Projection {
         let pc = self.optical_in_base.inverse_transform_point(&Point3::from(*point_in_base));

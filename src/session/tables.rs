@@ -231,6 +231,7 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .opt_bool("exec_success", [e.map(|e| e.success)]);
     c.list_u64("exec_intended", [e.map_or(vec![], |e| e.intended.iter().map(|&x| x as u64).collect())])?;
     c.list_u64("exec_visited", [e.map_or(vec![], |e| e.visited.iter().map(|&x| x as u64).collect())])?;
+    c.list_f64("exec_reach_errors_m", [e.map_or(vec![], |e| e.reach_errors_m.clone())])?;
     c.frame()
 }
 
@@ -404,6 +405,8 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
                 intended: r.one(r.list_u64("exec_intended")?, "exec_intended")?.into_iter().map(|x| x as usize).collect(),
                 visited: r.one(r.list_u64("exec_visited")?, "exec_visited")?.into_iter().map(|x| x as usize).collect(),
                 success: r.one(r.opt_bool("exec_success")?, "exec_success")?.unwrap_or(false),
+                // Sessions saved before reach errors were kept have no such column.
+                reach_errors_m: if r.df.column("exec_reach_errors_m").is_ok() { r.one(r.list_f64("exec_reach_errors_m")?, "exec_reach_errors_m")? } else { vec![] },
             }),
         },
     })

@@ -200,12 +200,15 @@ pub struct Recording {
     /// Where every scene object is in each camera frame, when objects move (the tower
     /// task's carried blocks); empty when they stay put.
     pub frame_objects: Vec<Vec<[f64; 3]>>,
+    /// How an execution of a program went (`funnel execute`), kept in the log's scene
+    /// record so a viewer of the log can show it.
+    pub execution: Option<serde_json::Value>,
 }
 
 impl Recording {
     /// A recording with no samples yet.
     pub fn empty(joint_names: Vec<String>, visits: Vec<usize>, extra_joints: Vec<(String, f64)>, message_order: Vec<usize>) -> Self {
-        Recording { joint_names, stamps_ns: vec![], positions: vec![], velocities: vec![], truth: vec![], frames: vec![], visits, extra_joints, message_order, frame_objects: vec![] }
+        Recording { joint_names, stamps_ns: vec![], positions: vec![], velocities: vec![], truth: vec![], frames: vec![], visits, extra_joints, message_order, frame_objects: vec![], execution: None }
     }
 
     /// The camera image of frame `i`.

@@ -129,6 +129,9 @@ pub fn write_mcap_with(
     if let Some(p) = params {
         scene_json["params"] = p;
     }
+    if let Some(e) = &rec.execution {
+        scene_json["execution"] = e.clone();
+    }
     put(&mut w, scene_ch, START_NS, scene_json.to_string().as_bytes())?;
 
     let row_major = |m: &dyn Fn(usize, usize) -> f64, rows: usize, cols: usize| -> Vec<f64> {
