@@ -1,5 +1,6 @@
 //! Grounding and synthesis: training images carry exact labels, networks save and load
-//! bit-identically, executions are loadable logs with ground truth, and the figures'
+//! bit-identically, the keypoint grounding finds objects to a pixel and its programs
+//! reach every object, executions are loadable logs with ground truth, and the figures'
 //! arithmetic (box-plot statistics, DTW) is right.
 
 use funnel::grounding::{self, execute as ex, BoxStats, NetTraining, Recipe, Workspace};
@@ -59,7 +60,7 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
     assert_eq!(loaded[3].meta.epoch_losses.len(), 1);
     // The workbench marks the grounded goal of the symbol in force.
     let mut stepper = funnel::pipeline::stepper::Stepper::new(demo.clone(), funnel::pipeline::stepper::RunInputs { prior: PriorSpec::Baseline, config: Config { particles: 200, ..Default::default() }, seed: 0, tolerance: 5 }).unwrap();
-    stepper.set_grounding(loaded);
+    stepper.set_grounding(grounding::Grounding::Paper(loaded));
     stepper.seek(demo.len());
     stepper.seek(1200);
     let snap = stepper.snapshot();
@@ -122,4 +123,91 @@ fn box_stats_and_dtw() {
     assert!((d - 0.1).abs() < 0.02 && (rmse - 0.1 / 2f64.sqrt()).abs() < 0.02, "{d} {rmse}");
     let svg = grounding::box_plot_svg("t", &["a".into()], &[s], "px");
     assert!(svg.starts_with("<svg") && svg.contains("n=5"));
+}
+
+#[test]
+fn camera_rays_invert_projection() {
+    let scene = funnel::sim::build_scene(&RobotModel::bundled_pr2_arm(), &funnel::sim::InspectionOptions::default());
+    let cam = &scene.camera;
+    for p in [nalgebra::Vector3::new(0.6, -0.3, 0.57), nalgebra::Vector3::new(0.75, 0.1, 0.7)] {
+        let (u, v) = cam.project(&p).pixel().unwrap();
+        let back = cam.pixel_on_plane(u, v, p.z).unwrap();
+        assert!((back - p).norm() < 1e-9, "{back:?} vs {p:?}");
+    }
+}
+
+#[test]
+fn traces_match_up_to_relabelling() {
+    assert!(ex::same_program(&[0, 1, 2, 1, 0], &[2, 0, 1, 0, 2]));
+    assert!(!ex::same_program(&[0, 1, 2, 1, 0], &[2, 0, 1, 0, 1]));
+    assert!(!ex::same_program(&[0, 1, 0], &[0, 0, 0]), "two symbols cannot become one");
+    assert!(!ex::same_program(&[0, 0, 0], &[0, 1, 0]));
+    assert!(!ex::same_program(&[0, 1], &[0, 1, 0]));
+}
+
+/// The default grounding, trained briefly on the fixture: objects found to a pixel in
+/// rearranged scenes, an object that is not there named, the program run on the demo's
+/// scene and on rearranged ones reaching every object, and its execution explained as
+/// the same program.
+#[test]
+fn keypoint_grounding_finds_objects_and_programs_reach_them() {
+    use grounding::{Grounding, Method};
+    let (demo, run) = fixture_run();
+    let dir = tempfile::tempdir().unwrap();
+    let training = [("keypoint", NetTraining { epochs: 6, ..grounding::keypoint::training_defaults() })].into_iter().collect();
+    let trained = grounding::ground_methods(&demo, &run, &[Method::Keypoint], &Recipe { per_symbol: 160, ..Default::default() }, &training, dir.path(), |_| {}).unwrap();
+    assert_eq!(trained.len(), 1);
+    let g = grounding::load_grounding(dir.path(), None).unwrap();
+    assert_eq!(g.method(), Method::Keypoint);
+    assert!(grounding::load_grounding(dir.path(), Some(Method::Paper)).err().unwrap().to_string().contains("no paper grounding"));
+    let robot = RobotModel::bundled_pr2_arm();
+    let goals = grounding::symbol_goals(&run);
+    let original = funnel::sim::build_scene(&robot, &funnel::sim::InspectionOptions::default());
+    let objects = ex::symbol_objects(&original, &goals);
+    let errors = ex::projection_study(&robot, std::slice::from_ref(&g), &objects, 12, |_, _| {}).unwrap();
+    let all: Vec<f64> = errors[0].concat();
+    let stats = BoxStats::of(&all);
+    assert_eq!(stats.n, 60, "every object found in every scene");
+    assert!(stats.median < 1.0 && stats.q3 < 2.0, "projection error median {:.2} q3 {:.2} px", stats.median, stats.q3);
+    // Loaded from disk, the same detections.
+    let img = funnel::sim::render_scene(&robot, &original, &original.home);
+    let (Grounding::Keypoint(a), Grounding::Keypoint(b)) = (&trained[0], &g) else { panic!("keypoint") };
+    // (Debug text, as a hidden object's NaN centre never equals itself.)
+    assert_eq!(format!("{:?}", a.detect(&img, 160, 120).unwrap()), format!("{:?}", b.detect(&img, 160, 120).unwrap()));
+    // An object taken off the table is named, not guessed.
+    let mut bare = original.clone();
+    bare.objects.remove(objects[2]);
+    let err = g.read_goals(&robot, &bare.camera, &funnel::sim::render_scene(&robot, &bare, &bare.home)).err().expect("symbol 2 missing");
+    assert!(format!("{err:#}").contains("symbol 2: its object is not in the image"), "{err:#}");
+    // On the demo's scene every move reaches its object, goals within a centimetre; the
+    // executed log explains as the same program.
+    let trace = funnel::program::expand(&run.program);
+    let gains: Vec<f64> = {
+        let mut c = run.clusters.clone();
+        c.sort_by_key(|c| c.cluster);
+        c.iter().map(|c| c.gain).collect()
+    };
+    let (rec, out) = ex::run_grounded(&robot, &original, &trace, &gains, &g, &objects).unwrap();
+    assert!(out.success, "visited {:?}", out.visited);
+    assert!(out.goal_errors_m.iter().all(|&e| e < 0.01), "{:?}", out.goal_errors_m);
+    let path = dir.path().join("exec.mcap");
+    let mut rec = rec;
+    rec.frames.clear();
+    funnel::sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &original, &rec, None).unwrap();
+    let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
+    let logged = ex::LoggedExecution::of(&d).expect("the log keeps the outcome");
+    assert_eq!(logged.goal_errors_m.len(), out.goal_errors_m.len());
+    assert!(logged.goal_errors_m.iter().zip(&out.goal_errors_m).all(|(a, b)| (a - b).abs() < 1e-12));
+    assert!(logged.summary().contains(&format!("{}/{} moves", trace.len(), trace.len())));
+    let cfg = Config { particles: 200, ..Default::default() };
+    let res = run_with(d.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
+    let again = RunRecord::new(RunSpec::new(&path.display().to_string(), "x", &PriorSpec::Baseline, &cfg, 0, 5), &d, res, 0.0);
+    assert_eq!(again.summary.k, goals.len());
+    assert!(ex::same_program(&trace, &funnel::program::expand(&again.program)));
+    // Rearranged scenes: every move right.
+    for seed in 1..=3 {
+        let scene = ex::rearranged_scene(&robot, seed);
+        let (_, out) = ex::run_grounded(&robot, &scene, &trace, &gains, &g, &objects).unwrap();
+        assert!(out.success, "scene {seed}: visited {:?} intended {:?}", out.visited, out.intended);
+    }
 }

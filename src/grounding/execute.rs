@@ -189,6 +189,38 @@ pub struct Outcome {
     pub seconds: f64,
 }
 
+/// An execution's outcome as its log keeps it (the scene record's `execution`).
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+#[serde(default)]
+pub struct LoggedExecution {
+    pub method: String,
+    pub intended: Vec<usize>,
+    pub visited: Vec<usize>,
+    pub success: bool,
+    pub reach_errors_m: Vec<f64>,
+    pub goal_errors_m: Vec<f64>,
+}
+
+impl LoggedExecution {
+    /// The outcome of the execution a log records, if it is one.
+    pub fn of(demo: &crate::log::Demo) -> Option<Self> {
+        serde_json::from_value(demo.scene.as_ref()?.get("execution")?.clone()).ok()
+    }
+
+    /// One line: moves right, goal and reach errors.
+    pub fn summary(&self) -> String {
+        let right = self.visited.iter().zip(&self.intended).filter(|(a, b)| a == b).count();
+        let mut s = format!("executed ({}): {right}/{} moves reached their objects", self.method, self.intended.len());
+        for (name, e) in [("goal error", &self.goal_errors_m), ("reach error", &self.reach_errors_m)] {
+            let (m, w) = Tally::median_worst(e);
+            if m.is_finite() {
+                s += &format!(", {name} {:.1} cm (worst {:.1})", 100.0 * m, 100.0 * w);
+            }
+        }
+        s
+    }
+}
+
 impl Outcome {
     /// Moves that reached the object they were meant for, in order.
     pub fn moves_right(&self) -> usize {

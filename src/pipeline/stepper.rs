@@ -143,7 +143,7 @@ pub struct Stepper {
     /// The attribution model, for the saliency of the frame in view.
     model: Option<crate::attribution::Model>,
     saliency_cache: Option<(usize, Arc<Vec<f32>>)>,
-    grounding: Vec<crate::grounding::GroundingNet>,
+    grounding: Option<crate::grounding::Grounding>,
     filter_s: f64,
 }
 
@@ -169,7 +169,7 @@ impl Stepper {
             final_result: None,
             model: None,
             saliency_cache: None,
-            grounding: Vec::new(),
+            grounding: None,
             filter_s: 0.0,
         }
     }
@@ -188,15 +188,20 @@ impl Stepper {
         self.model = Some(model);
     }
 
-    /// Show the goal each symbol's grounding network reads off the frame in view.
-    pub fn set_grounding(&mut self, nets: Vec<crate::grounding::GroundingNet>) {
-        self.grounding = nets;
+    /// Show the goal the symbol in force reads off the frame in view.
+    pub fn set_grounding(&mut self, grounding: crate::grounding::Grounding) {
+        self.grounding = Some(grounding);
     }
 
     fn grounded_goal(&self, sample: usize, frame: Option<&Arc<Frame>>) -> Option<(usize, ProjectedGoal)> {
         let (f, cam, so_far) = (frame?, self.demo.camera.as_ref()?, self.so_far.as_ref()?);
         let symbol = *so_far.symbols.trace.get(so_far.position_at(sample)?)?;
-        let q = self.grounding.get(symbol)?.predict(&crate::attribution::image_input(f)).ok()?;
+        let reading = self.grounding.as_ref()?.readings(&self.demo.robot, cam, &f.rgb).ok()?.into_iter().nth(symbol)?;
+        // A symbol whose object this frame hides (the arm over it) has no goal to show.
+        if reading.not_found.is_some() {
+            return None;
+        }
+        let q = reading.goal;
         let (u, v) = cam.project(&self.demo.robot.chain.tool_position(&q)).pixel()?;
         Some((symbol, ProjectedGoal { u: u as f32, v: v as f32, weight: 1.0 }))
     }

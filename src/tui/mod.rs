@@ -111,7 +111,9 @@ impl App {
     /// [`App::new`], drawing the goals of the grounding networks in `grounding`.
     pub fn with_grounding(demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, mouse: bool, grounding: Option<PathBuf>, tx: Sender<Msg>) -> Self {
         let name = demo.source.file_name().map_or_else(|| demo.source.display().to_string(), |n| n.to_string_lossy().into_owned());
-        let mut app = App { state: State::new(name, inputs, store, mouse), demo, workers: vec![None, None], generation: 0, tx, carry: 0.0, quit: false, grounding };
+        let mut state = State::new(name, inputs, store, mouse);
+        state.execution = crate::grounding::execute::LoggedExecution::of(&demo).map(|e| e.summary());
+        let mut app = App { state, demo, workers: vec![None, None], generation: 0, tx, carry: 0.0, quit: false, grounding };
         app.restart(0);
         app
     }

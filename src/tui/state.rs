@@ -132,6 +132,8 @@ pub struct State {
     pub baseline: Option<(String, Vec<(usize, usize)>)>,
     /// A terminal image protocol for camera frames, when the terminal offers one.
     pub graphics: Option<super::graphics::Graphics>,
+    /// When the log is an execution of a program (`funnel execute --out`): how it went.
+    pub execution: Option<String>,
 }
 
 pub const SPEEDS: [f64; 8] = [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0];
@@ -154,6 +156,7 @@ impl State {
             strip: false,
             baseline: None,
             graphics: None,
+            execution: None,
         }
     }
 

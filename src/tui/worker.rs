@@ -87,8 +87,8 @@ fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: 
         }
     }
     if let Some(dir) = &grounding {
-        match crate::grounding::load_all(dir) {
-            Ok(nets) => stepper.set_grounding(nets),
+        match crate::grounding::load_grounding(dir, None) {
+            Ok(g) => stepper.set_grounding(g),
             Err(e) => {
                 let _ = out.send(Msg::Info(format!("grounding: {e:#}")));
             }

@@ -21,6 +21,9 @@ pub fn status_text(st: &State) -> String {
         }
     };
     let mut text = format!("{} | {}", st.log_name, side(&st.a));
+    if let Some(e) = &st.execution {
+        text.push_str(&format!(" | {e}"));
+    }
     if let Some(b) = &st.b {
         text.push_str(&format!(" | B {}", side(b)));
         if let (Some(x), Some(y)) = (&st.a.snap, &b.snap) {
