@@ -177,7 +177,7 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     // An object taken off the table is named, not guessed.
     let mut bare = original.clone();
     bare.objects.remove(objects[2]);
-    let err = g.read_goals(&robot, &bare.camera, &funnel::sim::render_scene(&robot, &bare, &bare.home)).err().expect("symbol 2 missing");
+    let err = g.read_goals(&robot, &bare.camera, &funnel::sim::render_scene(&robot, &bare, &bare.home)).expect_err("symbol 2 missing");
     assert!(format!("{err:#}").contains("symbol 2: its object is not in the image"), "{err:#}");
     // On the demo's scene every move reaches its object, goals within a centimetre; the
     // executed log explains as the same program.

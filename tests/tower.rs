@@ -65,8 +65,7 @@ fn the_gripper_is_modelled_and_the_pipeline_finds_every_stage() {
     let (lo, hi) = gripper.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
     assert!(lo < 0.15 && hi > 0.42, "gripper spans closed to open: {lo}..{hi}");
 
-    let mut cfg = funnel::inference::Config::default();
-    cfg.particles = 300;
+    let cfg = funnel::inference::Config { particles: 300, ..Default::default() };
     let demo = std::sync::Arc::new(demo);
     let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
     let score = res.score.as_ref().expect("the log has ground truth");

@@ -373,7 +373,7 @@ pub struct GoalReading {
 
 /// The trained grounding of a run's symbols, by either method.
 pub enum Grounding {
-    Keypoint(KeypointNet),
+    Keypoint(Box<KeypointNet>),
     Paper(Vec<GroundingNet>),
 }
 
@@ -473,7 +473,7 @@ pub fn ground_methods(
             Method::Keypoint => {
                 let net = keypoint::ground(demo, run, recipe, &cfg, &mut progress)?;
                 net.save(&sub)?;
-                Grounding::Keypoint(net)
+                Grounding::Keypoint(Box::new(net))
             }
             Method::Paper => Grounding::Paper(ground(demo, run, recipe, &cfg, &sub, &mut progress)?),
         };
@@ -505,7 +505,7 @@ pub fn load_groundings(dir: &Path) -> Result<Vec<Grounding>> {
         .map(|m| {
             let name = m.as_str().unwrap_or("");
             match Method::parse(name) {
-                Some(Method::Keypoint) => Ok(Grounding::Keypoint(KeypointNet::load(&Grounding::dir_of(dir, Method::Keypoint))?)),
+                Some(Method::Keypoint) => Ok(Grounding::Keypoint(Box::new(KeypointNet::load(&Grounding::dir_of(dir, Method::Keypoint))?))),
                 Some(Method::Paper) => Ok(Grounding::Paper(load_all(&Grounding::dir_of(dir, Method::Paper))?)),
                 None => bail!("{}: unknown grounding method {m} (expected keypoint or paper)", path.display()),
             }

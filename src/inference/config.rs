@@ -198,7 +198,7 @@ impl Config {
                     .as_table_mut()
                     .ok_or_else(|| anyhow::anyhow!("--set {key}: '{}' is not a section", parts[..i].join(".")))?;
                 if i + 1 == parts.len() {
-                    if !table.contains_key(*part) && !(parts.len() == 2 && parts[0] == "clustering" && *part == "k") {
+                    if !table.contains_key(*part) && (parts.len() != 2 || parts[0] != "clustering" || *part != "k") {
                         bail!("--set {key}: no such setting (see `funnel config`)");
                     }
                     table.insert(part.to_string(), value.clone());

@@ -502,11 +502,13 @@ fn exp2_table() -> &'static [f64; 1 << EXP_TABLE_BITS] {
     T.get_or_init(|| std::array::from_fn(|i| (i as f64 / (1 << EXP_TABLE_BITS) as f64).exp2()))
 }
 
-/// e^x for x <= 0, inlined so the weight loop has no libm call: x = (256 k + i) ln2/256
-/// + r with |r| <= ln2/512, e^x = 2^k 2^(i/256) e^r, and e^r from five Taylor terms
+/// e^x for x <= 0, inlined so the weight loop has no libm call: x = (256 k + i) ln2/256 +
+/// r with |r| <= ln2/512, e^x = 2^k 2^(i/256) e^r, and e^r from five Taylor terms
 /// (error below 1e-17 at |r| = 0.00136). Within 2 ulps of `f64::exp`. Below -708 the
 /// value is under f64's normal range and, next to the largest weight (1), adds nothing
 /// to any sum: 0.
+// The ln 2 split is fdlibm's, digit for digit.
+#[allow(clippy::excessive_precision)]
 #[inline(always)]
 fn exp_nonpositive(x_in: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
     // Branch-free, so the weight loop vectorises: out-of-range inputs (and NaN) are

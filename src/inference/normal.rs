@@ -7,6 +7,7 @@ use rand::{Rng, RngCore};
 use std::sync::OnceLock;
 
 const LAYERS: usize = 256;
+#[allow(clippy::excessive_precision)] // Marsaglia and Tsang's constant as published
 const R: f64 = 3.6541528853610088; // start of the tail
 const V: f64 = 0.00492867323399; // area of each layer
 const M: f64 = (1u32 << 23) as f64; // magnitude bits: 32 less 8 for the layer, 1 for the sign

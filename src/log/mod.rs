@@ -573,7 +573,9 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         ));
     }
 
-    let mut index_cache: Option<(std::sync::Arc<Vec<String>>, Vec<Option<usize>>)> = None;
+    // The last message's joint names and where each modelled joint sits in them.
+    type NameIndex = (std::sync::Arc<Vec<String>>, Vec<Option<usize>>);
+    let mut index_cache: Option<NameIndex> = None;
     let mut positions = Vec::with_capacity(raw.len() * dof);
     let mut msg_velocities = Vec::with_capacity(raw.len() * dof);
     let mut all_velocities = true;

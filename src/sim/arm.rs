@@ -344,7 +344,9 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     } else {
         None
     };
-    let mut samples: Vec<(f64, Vec<f64>, Vec<f64>, usize, usize)> = Vec::new();
+    // (time, positions, velocities, segment, goal) per sample.
+    type Sample = (f64, Vec<f64>, Vec<f64>, usize, usize);
+    let mut samples: Vec<Sample> = Vec::new();
     let servo_tau = rng.gen_range(0.03..0.12);
     let mut emit = |t: f64, qq: &[f64], vv: &[f64], segment: usize, label: usize| {
         samples.push((t, qq.to_vec(), vv.to_vec(), segment, label));
