@@ -18,14 +18,28 @@ fn frames(c: &mut Criterion) {
         Err(_) => {
             let p = dir.path().join("vga.mcap");
             let robot = RobotModel::bundled_pr2_arm();
-            let opts = InspectionOptions { moves: 4, image_width: 640, image_height: 480, image_every: 3, image_noise: 4.0, ..Default::default() };
+            let opts = InspectionOptions {
+                moves: 4,
+                image_width: 640,
+                image_height: 480,
+                image_every: 3,
+                image_noise: 4.0,
+                ..Default::default()
+            };
             let (scene, rec) = sim::simulate_inspection(&robot, &opts);
             sim::write_mcap(&p, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
             p
         }
     };
     // A cache of one frame: every fetch in a shuffled order decodes from the log.
-    let demo = load_demo(&path, &LoadOptions { frame_cache_bytes: Some(1), ..Default::default() }).unwrap();
+    let demo = load_demo(
+        &path,
+        &LoadOptions {
+            frame_cache_bytes: Some(1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let n = demo.images.len();
     let mut order: Vec<usize> = (0..n).collect();
     order.shuffle(&mut rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1));

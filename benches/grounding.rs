@@ -14,19 +14,63 @@ use std::sync::Arc;
 fn grounding(c: &mut Criterion) {
     let log = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
     let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
-    let cfg = Config { particles: 200, ..Default::default() };
+    let cfg = Config {
+        particles: 200,
+        ..Default::default()
+    };
     let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    let run = RunRecord::new(RunSpec::new(&log.display().to_string(), "bench", &PriorSpec::Baseline, &cfg, 0, 5), &demo, res, 0.0);
+    let run = RunRecord::new(
+        RunSpec::new(
+            &log.display().to_string(),
+            "bench",
+            &PriorSpec::Baseline,
+            &cfg,
+            0,
+            5,
+        ),
+        &demo,
+        res,
+        0.0,
+    );
     let dir = tempfile::tempdir().unwrap();
-    let training = [("keypoint", grounding::NetTraining { epochs: 1, ..keypoint::training_defaults() })].into_iter().collect();
+    let training = [(
+        "keypoint",
+        grounding::NetTraining {
+            epochs: 1,
+            ..keypoint::training_defaults()
+        },
+    )]
+    .into_iter()
+    .collect();
     let t0 = std::time::Instant::now();
-    let g = grounding::ground_methods(&demo, &run, &[Method::Keypoint], &Recipe { per_symbol: 64, ..Default::default() }, &training, dir.path(), |_| {}).unwrap().remove(0);
-    eprintln!("keypoint training: {:.1} ms per image per epoch (64 images, 1 epoch)", 1e3 * g.training_seconds() / 64.0);
-    eprintln!("(setup with the images and the explanation: {:.1} s)", t0.elapsed().as_secs_f64());
+    let g = grounding::ground_methods(
+        &demo,
+        &run,
+        &[Method::Keypoint],
+        &Recipe {
+            per_symbol: 64,
+            ..Default::default()
+        },
+        &training,
+        dir.path(),
+        |_| {},
+    )
+    .unwrap()
+    .remove(0);
+    eprintln!(
+        "keypoint training: {:.1} ms per image per epoch (64 images, 1 epoch)",
+        1e3 * g.training_seconds() / 64.0
+    );
+    eprintln!(
+        "(setup with the images and the explanation: {:.1} s)",
+        t0.elapsed().as_secs_f64()
+    );
     let robot = RobotModel::bundled_pr2_arm();
     let scene = grounding::execute::rearranged_scene(&robot, 7);
     let img = funnel::sim::render_scene(&robot, &scene, &scene.home);
-    c.bench_function("keypoint readings of one 160x120 image (5 symbols)", |b| b.iter(|| g.readings(&robot, &scene.camera, &img).unwrap()));
+    c.bench_function("keypoint readings of one 160x120 image (5 symbols)", |b| {
+        b.iter(|| g.readings(&robot, &scene.camera, &img).unwrap())
+    });
 }
 
 criterion_group! { name = benches; config = Criterion::default().sample_size(20); targets = grounding }

@@ -8,7 +8,16 @@ fn traces() -> Vec<(&'static str, Vec<usize>)> {
     let paper: Vec<usize> = unit.iter().cycle().take(10_000).copied().collect();
     // Demonstration-like: the pattern with occasional wrong symbols.
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
-    let noisy: Vec<usize> = paper.iter().map(|&s| if rng.gen_bool(0.02) { rng.gen_range(0..5) } else { s }).collect();
+    let noisy: Vec<usize> = paper
+        .iter()
+        .map(|&s| {
+            if rng.gen_bool(0.02) {
+                rng.gen_range(0..5)
+            } else {
+                s
+            }
+        })
+        .collect();
     // No structure at all: five symbols, no immediate repeats.
     let mut random = vec![0usize];
     while random.len() < 10_000 {
@@ -17,7 +26,11 @@ fn traces() -> Vec<(&'static str, Vec<usize>)> {
             random.push(s);
         }
     }
-    vec![("paper_pattern", paper), ("noisy_pattern", noisy), ("random", random)]
+    vec![
+        ("paper_pattern", paper),
+        ("noisy_pattern", noisy),
+        ("random", random),
+    ]
 }
 
 fn bench(c: &mut Criterion) {

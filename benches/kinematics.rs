@@ -6,7 +6,16 @@ fn fk(c: &mut Criterion) {
     let poses: Vec<[f64; 8]> = (0..1000)
         .map(|i| {
             let x = i as f64 * 0.001;
-            [0.1 * x, -x, 0.5 * x, x, -1.2 * x, 2.0 * x, -0.7 * x, 3.0 * x]
+            [
+                0.1 * x,
+                -x,
+                0.5 * x,
+                x,
+                -1.2 * x,
+                2.0 * x,
+                -0.7 * x,
+                3.0 * x,
+            ]
         })
         .collect();
     let mut g = c.benchmark_group("fk");

@@ -12,10 +12,34 @@ use std::sync::Arc;
 
 fn record() -> RunRecord {
     let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
-    let demo = Arc::new(load_demo(&log, &LoadOptions { skip_images: true, ..Default::default() }).unwrap());
-    let cfg = Config { particles: 50, ..Default::default() };
+    let demo = Arc::new(
+        load_demo(
+            &log,
+            &LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    );
+    let cfg = Config {
+        particles: 50,
+        ..Default::default()
+    };
     let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    RunRecord::new(RunSpec::new(&log.display().to_string(), "bench", &PriorSpec::Baseline, &cfg, 0, 5), &demo, res, 0.0)
+    RunRecord::new(
+        RunSpec::new(
+            &log.display().to_string(),
+            "bench",
+            &PriorSpec::Baseline,
+            &cfg,
+            0,
+            5,
+        ),
+        &demo,
+        res,
+        0.0,
+    )
 }
 
 fn bench(c: &mut Criterion) {
@@ -38,7 +62,9 @@ fn bench(c: &mut Criterion) {
         store.save(&r).unwrap();
         r.id
     };
-    g.bench_function("load_run_4597_steps", |b| b.iter(|| store.load(&id).unwrap()));
+    g.bench_function("load_run_4597_steps", |b| {
+        b.iter(|| store.load(&id).unwrap())
+    });
     g.finish();
     // Listing reads each run's one-row table: cost per run in a store of 200.
     let many = Store::new(dir.path().join("many"));

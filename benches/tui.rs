@@ -21,7 +21,12 @@ fn demo() -> Arc<funnel::log::Demo> {
 }
 
 fn inputs() -> RunInputs {
-    RunInputs { prior: PriorSpec::Baseline, config: Config::default(), seed: 0, tolerance: 5 }
+    RunInputs {
+        prior: PriorSpec::Baseline,
+        config: Config::default(),
+        seed: 0,
+        tolerance: 5,
+    }
 }
 
 /// Counts what the backend writes.
@@ -54,19 +59,28 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tui");
     g.sample_size(30);
     let mut term = Terminal::new(TestBackend::new(200, 60)).unwrap();
-    g.bench_function("render_frame_200x60", |b| b.iter(|| term.draw(|f| funnel::tui::panes::render(f, &full, &theme)).unwrap().area));
+    g.bench_function("render_frame_200x60", |b| {
+        b.iter(|| {
+            term.draw(|f| funnel::tui::panes::render(f, &full, &theme))
+                .unwrap()
+                .area
+        })
+    });
     // Bytes for one step: draw at t, then at t + 1, and count the second frame's output;
     // over 300 consecutive steps, a new camera frame every third.
     let counter = Counter::default();
     let mut term = Terminal::new(CrosstermBackend::new(counter.clone())).unwrap();
-    term.resize(ratatui::layout::Rect::new(0, 0, 200, 60)).unwrap();
+    term.resize(ratatui::layout::Rect::new(0, 0, 200, 60))
+        .unwrap();
     let first = state_at(&mut stepper, 1999);
-    term.draw(|f| funnel::tui::panes::render(f, &first, &theme)).unwrap();
+    term.draw(|f| funnel::tui::panes::render(f, &first, &theme))
+        .unwrap();
     let mut per_step = Vec::new();
     for t in 2000..2300 {
         let st = state_at(&mut stepper, t);
         *counter.0.lock().unwrap() = 0;
-        term.draw(|f| funnel::tui::panes::render(f, &st, &theme)).unwrap();
+        term.draw(|f| funnel::tui::panes::render(f, &st, &theme))
+            .unwrap();
         per_step.push(*counter.0.lock().unwrap());
     }
     per_step.sort();

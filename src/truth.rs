@@ -81,9 +81,13 @@ pub fn sidecar_path(log: &Path) -> PathBuf {
 
 impl SidecarTruth {
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read ground truth {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read ground truth {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| {
-            format!("ground truth {}: expected {{\"switch_samples\": [..], \"labels\": [..]}}", path.display())
+            format!(
+                "ground truth {}: expected {{\"switch_samples\": [..], \"labels\": [..]}}",
+                path.display()
+            )
         })
     }
 
@@ -92,8 +96,14 @@ impl SidecarTruth {
         let n = times.len();
         let switches: Vec<usize> = match (&self.switch_samples, &self.switch_times) {
             (Some(s), None) => s.clone(),
-            (None, Some(ts)) => ts.iter().map(|&t| times.partition_point(|&x| x < t)).collect(),
-            _ => bail!("ground truth {}: give exactly one of switch_samples and switch_times", path.display()),
+            (None, Some(ts)) => ts
+                .iter()
+                .map(|&t| times.partition_point(|&x| x < t))
+                .collect(),
+            _ => bail!(
+                "ground truth {}: give exactly one of switch_samples and switch_times",
+                path.display()
+            ),
         };
         if self.labels.len() != switches.len() + 1 {
             bail!(
@@ -105,10 +115,19 @@ impl SidecarTruth {
             );
         }
         if let Some(w) = switches.windows(2).find(|w| w[0] >= w[1]) {
-            bail!("ground truth {}: switches must increase, found {} then {}", path.display(), w[0], w[1]);
+            bail!(
+                "ground truth {}: switches must increase, found {} then {}",
+                path.display(),
+                w[0],
+                w[1]
+            );
         }
         if let Some(&s) = switches.iter().find(|&&s| s == 0 || s >= n) {
-            bail!("ground truth {}: switch at sample {s} is outside 1..{} (the demo has {n} samples)", path.display(), n);
+            bail!(
+                "ground truth {}: switch at sample {s} is outside 1..{} (the demo has {n} samples)",
+                path.display(),
+                n
+            );
         }
         let mut out = Vec::with_capacity(n);
         let mut seg = 0;
@@ -116,7 +135,12 @@ impl SidecarTruth {
             while seg < switches.len() && switches[seg] <= i {
                 seg += 1;
             }
-            out.push(TruthSample { sample: i, segment: seg, object: self.labels[seg], gain: 0.0 });
+            out.push(TruthSample {
+                sample: i,
+                segment: seg,
+                object: self.labels[seg],
+                gain: 0.0,
+            });
         }
         Ok(out)
     }

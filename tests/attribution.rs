@@ -11,9 +11,22 @@ use std::sync::Arc;
 fn small_log(dir: &std::path::Path, images: bool) -> std::path::PathBuf {
     let path = dir.join(if images { "cam.mcap" } else { "nocam.mcap" });
     let robot = RobotModel::bundled_pr2_arm();
-    let opts = InspectionOptions { moves: 3, image_every: 10, images, ..Default::default() };
+    let opts = InspectionOptions {
+        moves: 3,
+        image_every: 10,
+        images,
+        ..Default::default()
+    };
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
+    sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        None,
+    )
+    .unwrap();
     path
 }
 
@@ -24,8 +37,20 @@ fn training_is_repeatable_and_a_saved_model_gives_the_same_saliency() {
     let pairs = attr::training_pairs(&demo).unwrap();
     assert_eq!(pairs.len(), demo.images.len());
     assert_eq!(pairs[0].0.len(), 3 * attr::INPUT_SIZE * attr::INPUT_SIZE);
-    let cfg = TrainConfig { epochs: 2, ..Default::default() };
-    let train = || attr::train(&pairs, demo.joint_names.clone(), vec![("cam.mcap".into(), "0".into())], &cfg, |_, _, _| {}).unwrap();
+    let cfg = TrainConfig {
+        epochs: 2,
+        ..Default::default()
+    };
+    let train = || {
+        attr::train(
+            &pairs,
+            demo.joint_names.clone(),
+            vec![("cam.mcap".into(), "0".into())],
+            &cfg,
+            |_, _, _| {},
+        )
+        .unwrap()
+    };
     let (a, ra) = train();
     let (b, _) = train();
     assert_eq!(ra.epoch_losses.len(), 2);
@@ -35,7 +60,10 @@ fn training_is_repeatable_and_a_saved_model_gives_the_same_saliency() {
     assert_eq!(sa, b.saliency(img, th).unwrap(), "same seed, same model");
     assert_eq!(sa.len(), attr::INPUT_SIZE * attr::INPUT_SIZE);
     assert!((sa.iter().sum::<f32>() - 1.0).abs() < 1e-3 && sa.iter().all(|v| *v >= 0.0));
-    assert!(sa.iter().filter(|v| **v > 0.0).count() > 100, "the saliency is alive");
+    assert!(
+        sa.iter().filter(|v| **v > 0.0).count() > 100,
+        "the saliency is alive"
+    );
     let path = dir.path().join("m");
     a.save(&path).unwrap();
     let back = Model::load(&path).unwrap();
@@ -48,7 +76,10 @@ fn training_is_repeatable_and_a_saved_model_gives_the_same_saliency() {
     let read = attr::read_saliency(&side, attr::SALIENCY_TOPIC).unwrap();
     assert_eq!(read.maps, maps.maps);
     let e = format!("{:#}", attr::read_saliency(&side, "/other").unwrap_err());
-    assert!(e.contains("/other") && e.contains(attr::SALIENCY_TOPIC), "{e}");
+    assert!(
+        e.contains("/other") && e.contains(attr::SALIENCY_TOPIC),
+        "{e}"
+    );
     // A bad model file is an error that names it.
     std::fs::write(path.with_extension("json"), "{}").unwrap();
     let e = format!("{:#}", Model::load(&path).err().unwrap());
@@ -63,8 +94,16 @@ fn algorithm_2_draws_goals_where_the_network_looks() {
     // One frame whose only salient state is 40.
     let mut weights = vec![0.0f32; n];
     weights[40] = 1.0;
-    let a = Attribution { frame_sample: vec![0], window_start: vec![0], weights: vec![weights] };
-    let mut prior = AttributionPrior { horizon: 50, candidates: 400, attribution: Arc::new(a) };
+    let a = Attribution {
+        frame_sample: vec![0],
+        window_start: vec![0],
+        weights: vec![weights],
+    };
+    let mut prior = AttributionPrior {
+        horizon: 50,
+        candidates: 400,
+        attribution: Arc::new(a),
+    };
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
     let d = demo.dof();
     let mut goals = vec![0.0; 30 * d];
@@ -83,7 +122,11 @@ fn algorithm_2_draws_goals_where_the_network_looks() {
 fn attribution_runs_replay_exactly_and_need_images() {
     let dir = tempfile::tempdir().unwrap();
     let demo = Arc::new(load_demo(&small_log(dir.path(), true), &LoadOptions::default()).unwrap());
-    let cfg = Config { particles: 40, checkpoint_every: 30, ..Default::default() };
+    let cfg = Config {
+        particles: 40,
+        checkpoint_every: 30,
+        ..Default::default()
+    };
     let scales = DerivedScales::derive(&demo, &cfg).unwrap();
     let spec = funnel::pipeline::PriorSpec::parse("attribution").unwrap();
     let make = || funnel::pipeline::make_prior_for(&spec, &demo, &scales, &cfg).unwrap();
@@ -92,7 +135,11 @@ fn attribution_runs_replay_exactly_and_need_images() {
     let all = f.reports().to_vec();
     f.seek(47);
     f.run(|_, _| {});
-    assert_eq!(f.reports(), &all[..], "seek replays the attribution prior bit-identically");
+    assert_eq!(
+        f.reports(),
+        &all[..],
+        "seek replays the attribution prior bit-identically"
+    );
     let res = funnel::pipeline::run(demo.clone(), "attribution", &cfg, 3, 5, |_, _| {}).unwrap();
     assert_eq!(res.prior, "attribution");
     // Weights from a sidecar equal those the network makes on the fly.
@@ -100,14 +147,31 @@ fn attribution_runs_replay_exactly_and_need_images() {
     let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
     let side = dir.path().join("side.mcap");
     attr::write_saliency(&side, &maps, "cam").unwrap();
-    let spec_file = funnel::pipeline::PriorSpec::Attribution { saliency: Some(side), saliency_topic: attr::SALIENCY_TOPIC.into(), model: None };
-    let mut g = Filter::with_scales(demo.clone(), funnel::pipeline::make_prior_for(&spec_file, &demo, &scales, &cfg).unwrap(), &cfg, scales.clone(), 3);
+    let spec_file = funnel::pipeline::PriorSpec::Attribution {
+        saliency: Some(side),
+        saliency_topic: attr::SALIENCY_TOPIC.into(),
+        model: None,
+    };
+    let mut g = Filter::with_scales(
+        demo.clone(),
+        funnel::pipeline::make_prior_for(&spec_file, &demo, &scales, &cfg).unwrap(),
+        &cfg,
+        scales.clone(),
+        3,
+    );
     g.run(|_, _| {});
     assert_eq!(g.reports(), &all[..]);
     let direct = attr::attribution_for(&demo, &maps, scales.horizon).unwrap();
     assert_eq!(direct.frame_sample.len(), demo.images.len());
     assert!(res.score.unwrap().f1 > 0.9);
-    let no_cam = Arc::new(load_demo(&small_log(dir.path(), false), &LoadOptions::default()).unwrap());
-    let e = format!("{:#}", funnel::pipeline::run(no_cam, "attribution", &cfg, 0, 5, |_, _| {}).unwrap_err());
-    assert!(e.contains("has none") && e.contains("--prior baseline"), "{e}");
+    let no_cam =
+        Arc::new(load_demo(&small_log(dir.path(), false), &LoadOptions::default()).unwrap());
+    let e = format!(
+        "{:#}",
+        funnel::pipeline::run(no_cam, "attribution", &cfg, 0, 5, |_, _| {}).unwrap_err()
+    );
+    assert!(
+        e.contains("has none") && e.contains("--prior baseline"),
+        "{e}"
+    );
 }

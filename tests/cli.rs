@@ -4,30 +4,73 @@ fn funnel() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_funnel"));
     c.env("NO_COLOR", "1");
     // Runs save sessions: into a scratch store, never the repository's sessions/.
-    c.env("FUNNEL_SESSIONS", std::env::temp_dir().join(format!("funnel-cli-test-{}", std::process::id())));
+    c.env(
+        "FUNNEL_SESSIONS",
+        std::env::temp_dir().join(format!("funnel-cli-test-{}", std::process::id())),
+    );
     c
 }
 
 #[test]
 fn every_command_has_help() {
-    for args in [vec![], vec!["simulate"], vec!["simulate", "inspection"], vec!["simulate", "tower"], vec!["simulate", "suite"], vec!["info"], vec!["run"], vec!["eval"], vec!["train"], vec!["saliency"], vec!["baseline", "lgs"], vec!["induce"], vec!["config"], vec!["sessions"], vec!["sessions", "list"], vec!["sessions", "show"], vec!["sessions", "rm"], vec!["sessions", "clean"], vec!["compare"], vec!["sweep"], vec!["export"], vec!["tui"], vec!["ground"], vec!["execute"]] {
+    for args in [
+        vec![],
+        vec!["simulate"],
+        vec!["simulate", "inspection"],
+        vec!["simulate", "tower"],
+        vec!["simulate", "suite"],
+        vec!["info"],
+        vec!["run"],
+        vec!["eval"],
+        vec!["train"],
+        vec!["saliency"],
+        vec!["baseline", "lgs"],
+        vec!["induce"],
+        vec!["config"],
+        vec!["sessions"],
+        vec!["sessions", "list"],
+        vec!["sessions", "show"],
+        vec!["sessions", "rm"],
+        vec!["sessions", "clean"],
+        vec!["compare"],
+        vec!["sweep"],
+        vec!["export"],
+        vec!["tui"],
+        vec!["ground"],
+        vec!["execute"],
+    ] {
         let mut a = args.clone();
         a.push("--help");
         let out = funnel().args(&a).output().unwrap();
         assert!(out.status.success(), "{a:?}");
-        assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{a:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stdout).contains("Usage"),
+            "{a:?}"
+        );
     }
 }
 
 #[test]
 fn errors_go_to_stderr_with_a_nonzero_exit() {
-    let out = funnel().args(["info", "/definitely/not/here.mcap"]).output().unwrap();
+    let out = funnel()
+        .args(["info", "/definitely/not/here.mcap"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(out.stdout.is_empty());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.starts_with("error:") && err.contains("/definitely/not/here.mcap"), "{err}");
+    assert!(
+        err.starts_with("error:") && err.contains("/definitely/not/here.mcap"),
+        "{err}"
+    );
 
-    let mut child = funnel().args(["induce", "-"]).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut child = funnel()
+        .args(["induce", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     use std::io::Write;
     child.stdin.take().unwrap().write_all(b"1, 2, x").unwrap();
     let out = child.wait_with_output().unwrap();
@@ -39,25 +82,63 @@ fn errors_go_to_stderr_with_a_nonzero_exit() {
 fn simulate_info_run_and_induce_end_to_end() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("d.mcap");
-    let out = funnel().args(["simulate", "inspection", "--moves", "5", "--seed", "1", "--out"]).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel()
+        .args([
+            "simulate",
+            "inspection",
+            "--moves",
+            "5",
+            "--seed",
+            "1",
+            "--out",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 
-    let out = funnel().args(["info", "--json"]).arg(&log).output().unwrap();
+    let out = funnel()
+        .args(["info", "--json"])
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["modelled_joints"].as_array().unwrap().len(), 8);
     assert!(v["demonstration_problem"].is_null());
 
-    let out = funnel().args(["run", "--no-save", "--particles", "100", "--json"]).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel()
+        .args(["run", "--no-save", "--particles", "100", "--json"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["spec"]["particles"], 100);
     assert_eq!(v["schema_version"], 1);
-    assert!(v["program_text"].as_str().unwrap().contains("def execute(c):"));
+    assert!(v["program_text"]
+        .as_str()
+        .unwrap()
+        .contains("def execute(c):"));
     assert_eq!(v["score"]["true_boundaries"], 4);
     assert!(v["summary"]["n_eff"]["mean"].as_f64().unwrap() > 1.0);
-    assert_eq!(v["steps"].as_array().unwrap().len(), v["summary"]["samples"].as_u64().unwrap() as usize);
-    let again = funnel().args(["run", "--no-save", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+    assert_eq!(
+        v["steps"].as_array().unwrap().len(),
+        v["summary"]["samples"].as_u64().unwrap() as usize
+    );
+    let again = funnel()
+        .args(["run", "--no-save", "--particles", "100", "--json"])
+        .arg(&log)
+        .output()
+        .unwrap();
     let w: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
     assert_eq!(v["steps"], w["steps"], "same seed, same run");
     assert_eq!(v["trace"], w["trace"]);
@@ -65,7 +146,12 @@ fn simulate_info_run_and_induce_end_to_end() {
     // Whatever the thread count (linfa's K-means runs on rayon).
     let mut outputs = Vec::new();
     for threads in ["1", "4"] {
-        let out = funnel().env("RAYON_NUM_THREADS", threads).args(["run", "--no-save", "--particles", "100", "--json"]).arg(&log).output().unwrap();
+        let out = funnel()
+            .env("RAYON_NUM_THREADS", threads)
+            .args(["run", "--no-save", "--particles", "100", "--json"])
+            .arg(&log)
+            .output()
+            .unwrap();
         let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         for volatile in ["timings", "id", "created_ms"] {
             v.as_object_mut().unwrap().remove(volatile);
@@ -74,9 +160,19 @@ fn simulate_info_run_and_induce_end_to_end() {
     }
     assert_eq!(outputs[0], outputs[1]);
 
-    let mut child = funnel().args(["induce", "--format", "json"]).stdin(Stdio::piped()).stdout(Stdio::piped()).spawn().unwrap();
+    let mut child = funnel()
+        .args(["induce", "--format", "json"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
     use std::io::Write;
-    child.stdin.take().unwrap().write_all(b"1 2 1 2 1 2").unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"1 2 1 2 1 2")
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v[0]["type"], "loop");
@@ -84,7 +180,12 @@ fn simulate_info_run_and_induce_end_to_end() {
 
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "particles = 0").unwrap();
-    let out = funnel().args(["run", "--config"]).arg(&bad).arg(&log).output().unwrap();
+    let out = funnel()
+        .args(["run", "--config"])
+        .arg(&bad)
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("particles"));
 }
@@ -93,16 +194,53 @@ fn simulate_info_run_and_induce_end_to_end() {
 fn eval_prints_rows_and_breakdowns_and_json() {
     let dir = tempfile::tempdir().unwrap();
     let suite = dir.path().join("suite");
-    let out = funnel().args(["simulate", "suite", "--split", "heldout", "--count", "3", "--towers", "1", "--arms", "2", "--out"]).arg(&suite).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = funnel().args(["eval", "--particles", "100"]).arg(&suite).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel()
+        .args([
+            "simulate", "suite", "--split", "heldout", "--count", "3", "--towers", "1", "--arms",
+            "2", "--out",
+        ])
+        .arg(&suite)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = funnel()
+        .args(["eval", "--particles", "100"])
+        .arg(&suite)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(text.lines().filter(|l| l.contains(".mcap")).count(), 6, "{text}");
-    for group in ["all ", "rate ", "noise ", "tower ", "arm-lag ", "arm-minjerk "] {
-        assert!(text.lines().any(|l| l.starts_with(group)), "{group}: {text}");
+    assert_eq!(
+        text.lines().filter(|l| l.contains(".mcap")).count(),
+        6,
+        "{text}"
+    );
+    for group in [
+        "all ",
+        "rate ",
+        "noise ",
+        "tower ",
+        "arm-lag ",
+        "arm-minjerk ",
+    ] {
+        assert!(
+            text.lines().any(|l| l.starts_with(group)),
+            "{group}: {text}"
+        );
     }
-    let out = funnel().args(["eval", "--json", "--particles", "100", "--jobs", "1"]).arg(&suite).output().unwrap();
+    let out = funnel()
+        .args(["eval", "--json", "--particles", "100", "--jobs", "1"])
+        .arg(&suite)
+        .output()
+        .unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["rows"].as_array().unwrap().len(), 6);
     assert_eq!(v["total"]["demos"], 6);
@@ -113,7 +251,11 @@ fn eval_prints_rows_and_breakdowns_and_json() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("bare.mcap"));
     // Bad simulator settings name the flag.
-    let out = funnel().args(["simulate", "inspection", "--goals", "12", "--out"]).arg(dir.path().join("x.mcap")).output().unwrap();
+    let out = funnel()
+        .args(["simulate", "inspection", "--goals", "12", "--out"])
+        .arg(dir.path().join("x.mcap"))
+        .output()
+        .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--goals"));
 }
 
@@ -121,11 +263,31 @@ fn eval_prints_rows_and_breakdowns_and_json() {
 fn baseline_segmentations_plot_on_one_time_axis() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("demo.mcap");
-    let out = funnel().args(["simulate", "inspection", "--moves", "6", "--no-images", "--out"]).arg(&log).output().unwrap();
+    let out = funnel()
+        .args([
+            "simulate",
+            "inspection",
+            "--moves",
+            "6",
+            "--no-images",
+            "--out",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let svg = dir.path().join("seg.svg");
-    let out = funnel().args(["baseline", "lgs", "--form", "velocity", "--plot"]).arg(&svg).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel()
+        .args(["baseline", "lgs", "--form", "velocity", "--plot"])
+        .arg(&svg)
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&svg).unwrap();
     for row in ["ground truth", "Funnel (K = ", "LGS Velocity (K = "] {
         assert!(text.contains(row), "{row}");

@@ -22,11 +22,18 @@ struct Expected {
 }
 
 fn field<'a>(rec: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
-    rec["fields"].as_array().unwrap().iter().find(|f| f[0] == name).map(|f| &f[1]).unwrap()
+    rec["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f[0] == name)
+        .map(|f| &f[1])
+        .unwrap()
 }
 
 fn expected(json: &Path) -> Expected {
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
     let mut schemas = BTreeMap::new();
     let mut channels = BTreeMap::new();
     let mut e = Expected::default();
@@ -34,7 +41,10 @@ fn expected(json: &Path) -> Expected {
     for r in v["records"].as_array().unwrap() {
         match r["type"].as_str().unwrap() {
             "Schema" => {
-                schemas.insert(num(field(r, "id")), field(r, "name").as_str().unwrap().to_string());
+                schemas.insert(
+                    num(field(r, "id")),
+                    field(r, "name").as_str().unwrap().to_string(),
+                );
             }
             "Channel" => {
                 channels.insert(
@@ -62,7 +72,9 @@ fn expected(json: &Path) -> Expected {
     }
     for (topic, enc, sid) in channels.values() {
         let schema = schemas.get(sid).cloned().unwrap_or_default();
-        e.topics.entry(topic.clone()).or_insert((enc.clone(), schema, 0));
+        e.topics
+            .entry(topic.clone())
+            .or_insert((enc.clone(), schema, 0));
     }
     e
 }
@@ -98,7 +110,16 @@ fn info_agrees_with_every_conformance_file() {
             }
         };
         let got = Expected {
-            topics: info.channels.iter().map(|c| (c.topic.clone(), (c.message_encoding.clone(), c.schema.clone(), c.count))).collect(),
+            topics: info
+                .channels
+                .iter()
+                .map(|c| {
+                    (
+                        c.topic.clone(),
+                        (c.message_encoding.clone(), c.schema.clone(), c.count),
+                    )
+                })
+                .collect(),
             messages: info.messages,
             attachments: info.attachments,
             metadata: info.metadata,
@@ -109,11 +130,20 @@ fn info_agrees_with_every_conformance_file() {
             disagreements.push(format!("{}: got {got:?}, want {want:?}", f.display()));
         }
         // None of them is a demonstration, and loading says so plainly.
-        assert!(info.demonstration_problem.as_deref().unwrap().contains("holds no demonstration"));
+        assert!(info
+            .demonstration_problem
+            .as_deref()
+            .unwrap()
+            .contains("holds no demonstration"));
         let e = format!("{:#}", load_demo(f, &LoadOptions::default()).unwrap_err());
         assert!(e.contains("holds no demonstration"), "{e}");
     }
-    assert!(disagreements.is_empty(), "{} of 416 disagree:\n{}", disagreements.len(), disagreements.join("\n"));
+    assert!(
+        disagreements.is_empty(),
+        "{} of 416 disagree:\n{}",
+        disagreements.len(),
+        disagreements.join("\n")
+    );
 }
 
 const THREE_JOINTS: &str = r#"<robot name="three"><link name="base"/><link name="a"/><link name="b"/><link name="tip"/>
@@ -132,17 +162,37 @@ fn real_ros2_samples_read_correctly() {
     let tmp = tempfile::tempdir().unwrap();
     let urdf = tmp.path().join("three.urdf");
     std::fs::write(&urdf, THREE_JOINTS).unwrap();
-    let opts = LoadOptions { urdf: Some(urdf), chain: Some("base:tip".parse().unwrap()), ..Default::default() };
-    for name in ["mcap_ros2.mcap", "no_repeat.mcap", "no_summary.mcap", "unchunked.mcap", "rosbags_bag"] {
+    let opts = LoadOptions {
+        urdf: Some(urdf),
+        chain: Some("base:tip".parse().unwrap()),
+        ..Default::default()
+    };
+    for name in [
+        "mcap_ros2.mcap",
+        "no_repeat.mcap",
+        "no_summary.mcap",
+        "unchunked.mcap",
+        "rosbags_bag",
+    ] {
         let path = dir.join(name);
         let info = describe(&path, &opts).unwrap_or_else(|e| panic!("{name}: {e:#}"));
-        if info.channels.iter().all(|c| !c.schema.ends_with("JointState")) {
+        if info
+            .channels
+            .iter()
+            .all(|c| !c.schema.ends_with("JointState"))
+        {
             continue;
         }
         let demo = load_demo(&path, &opts).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         assert_eq!(demo.joint_names, vec!["j1", "j2", "j3"], "{name}");
         assert!(demo.len() >= 2, "{name}");
-        assert!(demo.positions.iter().chain(&demo.velocities).all(|p| p.is_finite()), "{name}");
+        assert!(
+            demo.positions
+                .iter()
+                .chain(&demo.velocities)
+                .all(|p| p.is_finite()),
+            "{name}"
+        );
         for t in 1..demo.len() {
             assert!(demo.times[t] > demo.times[t - 1], "{name}: time order");
         }
@@ -151,33 +201,50 @@ fn real_ros2_samples_read_correctly() {
             let f = demo.images.frame(0).unwrap();
             assert_eq!(f.rgb.len(), (f.width * f.height * 3) as usize);
         }
-        if info.channels.iter().any(|c| c.schema.ends_with("CameraInfo")) {
+        if info
+            .channels
+            .iter()
+            .any(|c| c.schema.ends_with("CameraInfo"))
+        {
             // No /tf_static in these samples: the camera is reported, not guessed.
-            assert!(demo.camera.is_some() || demo.notes.iter().any(|n| n.contains("camera")), "{name}: {:?}", demo.notes);
+            assert!(
+                demo.camera.is_some() || demo.notes.iter().any(|n| n.contains("camera")),
+                "{name}: {:?}",
+                demo.notes
+            );
         }
     }
     // TFMessage and CompressedImage decode through the same message layer.
     use funnel::log::{mcap_scan, ros, Frame};
     let (mut frames, mut transforms) = (0, 0);
-    mcap_scan::scan(&mcap_scan::LogData::open(&dir.join("tf_cimg.mcap")).unwrap(), |_| true, |m, h, data, _| {
-        if m.schema_name.ends_with("CompressedImage") {
-            let msg: ros::CompressedImage = ros::decode(data, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
-            assert_eq!(msg.format, "jpeg");
-            assert_eq!(&msg.data[..2], &[0xff, 0xd8]);
-            // The sample's payload is a 12-byte stand-in, not a real JPEG: decoding it must
-            // fail with a message, not panic.
-            let e = format!("{:#}", Frame::from_compressed(&msg, h.log_time).unwrap_err());
-            assert!(e.contains("JPEG"), "{e}");
-            frames += 1;
-        } else if m.schema_name.ends_with("TFMessage") {
-            let msg: ros::TFMessage = ros::decode(data, ros::TF_MESSAGE).map_err(anyhow::Error::msg)?;
-            assert!(!msg.transforms.is_empty());
-            let q = &msg.transforms[0].transform.rotation;
-            assert!(((q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w) - 1.0).abs() < 1e-6);
-            transforms += 1;
-        }
-        Ok(())
-    })
+    mcap_scan::scan(
+        &mcap_scan::LogData::open(&dir.join("tf_cimg.mcap")).unwrap(),
+        |_| true,
+        |m, h, data, _| {
+            if m.schema_name.ends_with("CompressedImage") {
+                let msg: ros::CompressedImage =
+                    ros::decode(data, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
+                assert_eq!(msg.format, "jpeg");
+                assert_eq!(&msg.data[..2], &[0xff, 0xd8]);
+                // The sample's payload is a 12-byte stand-in, not a real JPEG: decoding it must
+                // fail with a message, not panic.
+                let e = format!(
+                    "{:#}",
+                    Frame::from_compressed(&msg, h.log_time).unwrap_err()
+                );
+                assert!(e.contains("JPEG"), "{e}");
+                frames += 1;
+            } else if m.schema_name.ends_with("TFMessage") {
+                let msg: ros::TFMessage =
+                    ros::decode(data, ros::TF_MESSAGE).map_err(anyhow::Error::msg)?;
+                assert!(!msg.transforms.is_empty());
+                let q = &msg.transforms[0].transform.rotation;
+                assert!(((q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w) - 1.0).abs() < 1e-6);
+                transforms += 1;
+            }
+            Ok(())
+        },
+    )
     .unwrap();
     assert_eq!((frames, transforms), (3, 3));
 }

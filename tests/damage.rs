@@ -10,9 +10,21 @@ fn small_log() -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
     let robot = RobotModel::bundled_pr2_arm();
-    let opts = InspectionOptions { moves: 3, image_every: 40, ..Default::default() };
+    let opts = InspectionOptions {
+        moves: 3,
+        image_every: 40,
+        ..Default::default()
+    };
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
+    sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        None,
+    )
+    .unwrap();
     std::fs::read(&path).unwrap()
 }
 
@@ -48,19 +60,31 @@ fn damage(bytes: &[u8], rng: &mut impl Rng) -> Vec<u8> {
 #[test]
 fn damaged_logs_give_errors_not_panics() {
     let good = small_log();
-    let cases: usize = std::env::var("FUNNEL_DAMAGE_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(1500);
+    let cases: usize = std::env::var("FUNNEL_DAMAGE_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1500);
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(2026);
     let mut errors = 0;
     for case in 0..cases {
         let bad = damage(&good, &mut rng);
         let result = std::panic::catch_unwind(|| funnel::log::exercise(&bad));
         assert!(result.is_ok(), "case {case} panicked");
-        if funnel::log::load_demo_bytes(std::path::Path::new("x.mcap"), bad, &LoadOptions::default()).is_err() {
+        if funnel::log::load_demo_bytes(
+            std::path::Path::new("x.mcap"),
+            bad,
+            &LoadOptions::default(),
+        )
+        .is_err()
+        {
             errors += 1;
         }
     }
     // Most damage is caught (chunk CRCs, record framing), not silently accepted.
-    assert!(errors * 2 > cases, "{errors} of {cases} damaged logs were rejected");
+    assert!(
+        errors * 2 > cases,
+        "{errors} of {cases} damaged logs were rejected"
+    );
 }
 
 #[test]
@@ -83,10 +107,20 @@ fn a_chunk_declaring_an_absurd_size_is_reported_by_offset() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("huge-chunk.mcap");
     std::fs::write(&path, &bytes).unwrap();
-    let e = format!("{:#}", load_demo(&path, &LoadOptions::default()).unwrap_err());
+    let e = format!(
+        "{:#}",
+        load_demo(&path, &LoadOptions::default()).unwrap_err()
+    );
     // Reaching here at all means no allocation of the declared 9e18 bytes was tried.
-    let expected = format!("damaged chunk at byte {at}: it declares 9223372036854775808 bytes uncompressed");
-    assert!(e.contains("huge-chunk.mcap") && e.contains(&expected), "{e}");
-    let e = format!("{:#}", funnel::log::describe(&path, &LoadOptions::default()).unwrap_err());
+    let expected =
+        format!("damaged chunk at byte {at}: it declares 9223372036854775808 bytes uncompressed");
+    assert!(
+        e.contains("huge-chunk.mcap") && e.contains(&expected),
+        "{e}"
+    );
+    let e = format!(
+        "{:#}",
+        funnel::log::describe(&path, &LoadOptions::default()).unwrap_err()
+    );
     assert!(e.contains(&expected), "{e}");
 }

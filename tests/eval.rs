@@ -11,16 +11,36 @@ use std::path::Path;
 fn write(path: &Path, opts: &InspectionOptions) -> sim::Recording {
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = sim::simulate_inspection(&robot, opts);
-    sim::write_mcap(path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(opts)).unwrap();
+    sim::write_mcap(
+        path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        Some(opts),
+    )
+    .unwrap();
     rec
 }
 
 #[test]
 fn shapes_visit_goals_as_named() {
-    assert_eq!(sim::shape_visits(Shape::Loop, 3, 0, 0), vec![0, 1, 2, 0, 1, 2, 0, 1, 2]);
-    assert_eq!(sim::shape_visits(Shape::Patrol, 3, 7, 0), vec![0, 1, 2, 1, 0, 1, 2]);
-    assert_eq!(sim::shape_visits(Shape::Sequence, 4, 0, 0), vec![0, 1, 2, 3]);
-    assert_eq!(&sim::shape_visits(Shape::Nested, 4, 0, 0)[..8], &[0, 1, 0, 1, 0, 1, 2, 3]);
+    assert_eq!(
+        sim::shape_visits(Shape::Loop, 3, 0, 0),
+        vec![0, 1, 2, 0, 1, 2, 0, 1, 2]
+    );
+    assert_eq!(
+        sim::shape_visits(Shape::Patrol, 3, 7, 0),
+        vec![0, 1, 2, 1, 0, 1, 2]
+    );
+    assert_eq!(
+        sim::shape_visits(Shape::Sequence, 4, 0, 0),
+        vec![0, 1, 2, 3]
+    );
+    assert_eq!(
+        &sim::shape_visits(Shape::Nested, 4, 0, 0)[..8],
+        &[0, 1, 0, 1, 0, 1, 2, 3]
+    );
     let r = sim::shape_visits(Shape::Random, 5, 40, 9);
     assert!(r.windows(2).all(|w| w[0] != w[1]) && r.iter().all(|&g| g < 5));
 }
@@ -44,8 +64,15 @@ fn knobs_reach_the_log_extra_and_shuffled_joints_load_by_name() {
     let rec = write(&path, &opts);
     let info = funnel::log::describe(&path, &LoadOptions::default()).unwrap();
     assert_eq!(info.joints_found.len(), 30);
-    assert_ne!(&info.joints_found[..8], &RobotModel::bundled_pr2_arm().joint_names()[..], "shuffled");
-    assert!(info.channels.iter().all(|c| c.topic != "/camera/image_raw"), "no camera channel");
+    assert_ne!(
+        &info.joints_found[..8],
+        &RobotModel::bundled_pr2_arm().joint_names()[..],
+        "shuffled"
+    );
+    assert!(
+        info.channels.iter().all(|c| c.topic != "/camera/image_raw"),
+        "no camera channel"
+    );
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert_eq!(demo.dof(), 8);
     assert!((demo.sample_interval() - 0.02).abs() < 1e-9);
@@ -66,9 +93,13 @@ fn suites_differ_between_splits_and_are_reproducible() {
     let a = suite::draw(suite::Split::Tuning, 3);
     assert_eq!(a, suite::draw(suite::Split::Tuning, 3));
     assert_ne!(a, suite::draw(suite::Split::HeldOut, 3));
-    let shapes: std::collections::BTreeSet<&str> = (0..42).map(|i| suite::draw(suite::Split::HeldOut, i).shape.name()).collect();
+    let shapes: std::collections::BTreeSet<&str> = (0..42)
+        .map(|i| suite::draw(suite::Split::HeldOut, i).shape.name())
+        .collect();
     assert_eq!(shapes.len(), 6, "every shape");
-    let rates: Vec<f64> = (0..42).map(|i| suite::draw(suite::Split::HeldOut, i).joint_rate_hz).collect();
+    let rates: Vec<f64> = (0..42)
+        .map(|i| suite::draw(suite::Split::HeldOut, i).joint_rate_hz)
+        .collect();
     assert!(rates.iter().any(|&r| r < 40.0) && rates.iter().any(|&r| r > 120.0));
 }
 
@@ -76,23 +107,70 @@ fn suites_differ_between_splits_and_are_reproducible() {
 fn sidecar_ground_truth_scores_a_users_log() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("mine.mcap");
-    let opts = InspectionOptions { shape: Shape::Patrol, goals: 3, moves: 5, images: false, ..Default::default() };
+    let opts = InspectionOptions {
+        shape: Shape::Patrol,
+        goals: 3,
+        moves: 5,
+        images: false,
+        ..Default::default()
+    };
     let rec = write(&path, &opts);
     // Rewrite without the truth channel: simulate to a log, then give the truth by file.
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     let seg = funnel::truth::TrueSegmentation::of_samples(demo.truth.as_ref().unwrap());
     let sidecar = dir.path().join("labels.json");
-    std::fs::write(&sidecar, serde_json::json!({"switch_samples": seg.switches, "labels": seg.labels}).to_string()).unwrap();
-    let from_file = load_demo(&path, &LoadOptions { truth: Some(sidecar.clone()), ..Default::default() }).unwrap();
-    let a: Vec<usize> = from_file.truth.as_ref().unwrap().iter().map(|t| t.object).collect();
+    std::fs::write(
+        &sidecar,
+        serde_json::json!({"switch_samples": seg.switches, "labels": seg.labels}).to_string(),
+    )
+    .unwrap();
+    let from_file = load_demo(
+        &path,
+        &LoadOptions {
+            truth: Some(sidecar.clone()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let a: Vec<usize> = from_file
+        .truth
+        .as_ref()
+        .unwrap()
+        .iter()
+        .map(|t| t.object)
+        .collect();
     let b: Vec<usize> = rec.truth.iter().map(|t| t.object).collect();
     assert_eq!(a, b);
     // Bad sidecars name the file and the field.
-    std::fs::write(&sidecar, r#"{"switch_samples": [5, 3], "labels": [0, 1, 0]}"#).unwrap();
-    let e = format!("{:#}", load_demo(&path, &LoadOptions { truth: Some(sidecar.clone()), ..Default::default() }).unwrap_err());
+    std::fs::write(
+        &sidecar,
+        r#"{"switch_samples": [5, 3], "labels": [0, 1, 0]}"#,
+    )
+    .unwrap();
+    let e = format!(
+        "{:#}",
+        load_demo(
+            &path,
+            &LoadOptions {
+                truth: Some(sidecar.clone()),
+                ..Default::default()
+            }
+        )
+        .unwrap_err()
+    );
     assert!(e.contains("labels.json") && e.contains("increase"), "{e}");
     std::fs::write(&sidecar, r#"{"switch_samples": [5], "labels": [0]}"#).unwrap();
-    let e = format!("{:#}", load_demo(&path, &LoadOptions { truth: Some(sidecar), ..Default::default() }).unwrap_err());
+    let e = format!(
+        "{:#}",
+        load_demo(
+            &path,
+            &LoadOptions {
+                truth: Some(sidecar),
+                ..Default::default()
+            }
+        )
+        .unwrap_err()
+    );
     assert!(e.contains("2 labels"), "{e}");
 }
 
@@ -111,15 +189,29 @@ fn held_out_demos_are_explained_exactly() {
     for particles in [1000, 50] {
         let spec = EvalSpec {
             prior: funnel::pipeline::PriorSpec::Baseline,
-            config: Config { particles, ..Default::default() },
+            config: Config {
+                particles,
+                ..Default::default()
+            },
             seed: 0,
             tolerance: 5,
-            load: LoadOptions { skip_images: true, ..Default::default() },
+            load: LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
         };
         let report = evaluate(&logs, &spec, 2, |_, _, _| {}, |_| Ok(None)).unwrap();
         assert!(report.skipped.is_empty(), "{:?}", report.skipped);
-        assert!(report.total.exact >= 11, "N = {particles}: {:#?}", report.rows);
-        assert!(report.total.f1_mean >= 0.97, "N = {particles}: F1 {}", report.total.f1_mean);
+        assert!(
+            report.total.exact >= 11,
+            "N = {particles}: {:#?}",
+            report.rows
+        );
+        assert!(
+            report.total.f1_mean >= 0.97,
+            "N = {particles}: F1 {}",
+            report.total.f1_mean
+        );
         assert_eq!(report.by_shape.iter().map(|g| g.demos).sum::<usize>(), 12);
     }
 }
@@ -129,7 +221,13 @@ fn linear_gaussian_baseline_picks_k_by_bic() {
     use funnel::baselines::lgs::{fit, Form};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("lgs.mcap");
-    let opts = InspectionOptions { shape: Shape::Loop, goals: 3, moves: 6, images: false, ..Default::default() };
+    let opts = InspectionOptions {
+        shape: Shape::Loop,
+        goals: 3,
+        moves: 6,
+        images: false,
+        ..Default::default()
+    };
     write(&path, &opts);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     // The simulated arm integrates its velocity exactly: one linear model of the next
@@ -143,6 +241,13 @@ fn linear_gaussian_baseline_picks_k_by_bic() {
     assert!(vel.k >= 3, "K = {}", vel.k);
     let truth = demo.truth.as_ref().unwrap();
     let switches = funnel::truth::TrueSegmentation::of_samples(truth).switches;
-    let found = switches.iter().filter(|s| vel.boundaries.iter().any(|b| b.abs_diff(**s) <= 5)).count();
-    assert!(found * 10 >= switches.len() * 8, "{found} of {} switches found", switches.len());
+    let found = switches
+        .iter()
+        .filter(|s| vel.boundaries.iter().any(|b| b.abs_diff(**s) <= 5))
+        .count();
+    assert!(
+        found * 10 >= switches.len() * 8,
+        "{found} of {} switches found",
+        switches.len()
+    );
 }

@@ -15,9 +15,19 @@ use std::sync::Arc;
 fn fixture_run() -> (Arc<funnel::log::Demo>, RunRecord) {
     let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
     let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
-    let cfg = Config { particles: 200, ..Default::default() };
+    let cfg = Config {
+        particles: 200,
+        ..Default::default()
+    };
     let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    let spec = RunSpec::new(&log.display().to_string(), "test", &PriorSpec::Baseline, &cfg, 0, 5);
+    let spec = RunSpec::new(
+        &log.display().to_string(),
+        "test",
+        &PriorSpec::Baseline,
+        &cfg,
+        0,
+        5,
+    );
     (demo.clone(), RunRecord::new(spec, &demo, res, 0.0))
 }
 
@@ -26,7 +36,10 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
     let (demo, run) = fixture_run();
     let goals = grounding::symbol_goals(&run);
     assert_eq!(goals.len(), 5);
-    let recipe = Recipe { per_symbol: 24, ..Default::default() };
+    let recipe = Recipe {
+        per_symbol: 24,
+        ..Default::default()
+    };
     let data = grounding::training_images(&demo, &run, &recipe, |_, _| {}).unwrap();
     assert_eq!(data.len(), 5);
     let ws = Workspace::of(&demo.robot, &goals, recipe.margin);
@@ -38,42 +51,113 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
             // IK cannot reach a sampled point its answer is the label, and the patch is
             // pasted at that answer's projection).
             let p = demo.robot.chain.tool_position(q);
-            assert!(p.x >= ws.lo[0] - 0.05 && p.x <= ws.hi[0] + 0.05 && p.y >= ws.lo[1] - 0.05 && p.y <= ws.hi[1] + 0.05);
+            assert!(
+                p.x >= ws.lo[0] - 0.05
+                    && p.x <= ws.hi[0] + 0.05
+                    && p.y >= ws.lo[1] - 0.05
+                    && p.y <= ws.hi[1] + 0.05
+            );
         }
         // Most labels are on the goal plane; the rest are the IK's nearest answers.
-        let on_plane = examples.iter().filter(|e| (demo.robot.chain.tool_position(&e.1).z - ws.z).abs() < 1e-3).count();
-        assert!(on_plane * 3 >= examples.len(), "symbol {s}: {on_plane}/{} labels on the goal plane", examples.len());
+        let on_plane = examples
+            .iter()
+            .filter(|e| (demo.robot.chain.tool_position(&e.1).z - ws.z).abs() < 1e-3)
+            .count();
+        assert!(
+            on_plane * 3 >= examples.len(),
+            "symbol {s}: {on_plane}/{} labels on the goal plane",
+            examples.len()
+        );
         // Labels vary: the patch moves.
-        let xs: Vec<f64> = examples.iter().map(|e| demo.robot.chain.tool_position(&e.1).x).collect();
-        assert!(xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - xs.iter().cloned().fold(f64::INFINITY, f64::min) > 0.1);
+        let xs: Vec<f64> = examples
+            .iter()
+            .map(|e| demo.robot.chain.tool_position(&e.1).x)
+            .collect();
+        assert!(
+            xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                - xs.iter().cloned().fold(f64::INFINITY, f64::min)
+                > 0.1
+        );
     }
     // Same seed, same images.
     let again = grounding::training_images(&demo, &run, &recipe, |_, _| {}).unwrap();
     assert_eq!(again[2][5], data[2][5]);
     // Train briefly, save, load: the same predictions.
     let dir = tempfile::tempdir().unwrap();
-    let nets = grounding::ground(&demo, &run, &Recipe { per_symbol: 16, ..Default::default() }, &NetTraining { epochs: 1, ..grounding::training_defaults() }, dir.path(), |_| {}).unwrap();
+    let nets = grounding::ground(
+        &demo,
+        &run,
+        &Recipe {
+            per_symbol: 16,
+            ..Default::default()
+        },
+        &NetTraining {
+            epochs: 1,
+            ..grounding::training_defaults()
+        },
+        dir.path(),
+        |_| {},
+    )
+    .unwrap();
     let loaded = grounding::load_all(dir.path()).unwrap();
     assert_eq!(loaded.len(), 5);
     let img = &data[0][0].0;
-    assert_eq!(nets[3].predict(img).unwrap(), loaded[3].predict(img).unwrap());
+    assert_eq!(
+        nets[3].predict(img).unwrap(),
+        loaded[3].predict(img).unwrap()
+    );
     assert_eq!(loaded[3].meta.epoch_losses.len(), 1);
     // The workbench marks the grounded goal of the symbol in force.
-    let mut stepper = funnel::pipeline::stepper::Stepper::new(demo.clone(), funnel::pipeline::stepper::RunInputs { prior: PriorSpec::Baseline, config: Config { particles: 200, ..Default::default() }, seed: 0, tolerance: 5 }).unwrap();
+    let mut stepper = funnel::pipeline::stepper::Stepper::new(
+        demo.clone(),
+        funnel::pipeline::stepper::RunInputs {
+            prior: PriorSpec::Baseline,
+            config: Config {
+                particles: 200,
+                ..Default::default()
+            },
+            seed: 0,
+            tolerance: 5,
+        },
+    )
+    .unwrap();
     stepper.set_grounding(grounding::Grounding::Paper(loaded));
     stepper.seek(demo.len());
     stepper.seek(1200);
     let snap = stepper.snapshot();
     let (symbol, _) = snap.grounded.expect("a grounded goal at step 1200");
     let so_far = snap.so_far.as_ref().unwrap();
-    assert_eq!(symbol, so_far.symbols.trace[so_far.position_at(1199).unwrap()]);
-    let mut st = funnel::tui::state::State::new("inspection.mcap".into(), funnel::pipeline::stepper::RunInputs { prior: PriorSpec::Baseline, config: Config::default(), seed: 0, tolerance: 5 }, "s".into(), false);
+    assert_eq!(
+        symbol,
+        so_far.symbols.trace[so_far.position_at(1199).unwrap()]
+    );
+    let mut st = funnel::tui::state::State::new(
+        "inspection.mcap".into(),
+        funnel::pipeline::stepper::RunInputs {
+            prior: PriorSpec::Baseline,
+            config: Config::default(),
+            seed: 0,
+            tolerance: 5,
+        },
+        "s".into(),
+        false,
+    );
     st.a.snap = Some(snap);
     let mut term = ratatui::Terminal::new(ratatui::backend::TestBackend::new(200, 60)).unwrap();
     let theme = funnel::tui::theme::Theme::new(funnel::tui::theme::ColorMode::Indexed256);
-    term.draw(|f| funnel::tui::panes::render(f, &st, &theme)).unwrap();
-    let text: String = term.backend().buffer().content().iter().map(|c| c.symbol().to_string()).collect();
-    assert!(text.contains(&format!("G grounded goal of symbol {symbol}")), "camera title");
+    term.draw(|f| funnel::tui::panes::render(f, &st, &theme))
+        .unwrap();
+    let text: String = term
+        .backend()
+        .buffer()
+        .content()
+        .iter()
+        .map(|c| c.symbol().to_string())
+        .collect();
+    assert!(
+        text.contains(&format!("G grounded goal of symbol {symbol}")),
+        "camera title"
+    );
     // A missing folder is named.
     let err = grounding::load_all(&dir.path().join("nope")).err().unwrap();
     assert!(format!("{err:#}").contains("nope"));
@@ -91,12 +175,18 @@ fn executions_are_logs_with_ground_truth_and_rearranged_scenes_are_new() {
             let t = robot.chain.tool_position(&o.goal);
             assert!((t.x - o.position[0]).abs() < 1e-3 && (t.y - o.position[1]).abs() < 1e-3);
             for p in &s.objects[i + 1..] {
-                assert!(((o.position[0] - p.position[0]).powi(2) + (o.position[1] - p.position[1]).powi(2)).sqrt() >= 0.12 - 1e-9);
+                assert!(
+                    ((o.position[0] - p.position[0]).powi(2)
+                        + (o.position[1] - p.position[1]).powi(2))
+                    .sqrt()
+                        >= 0.12 - 1e-9
+                );
             }
         }
     }
     // The end-to-end network acting alone writes a loadable log too.
-    let model = funnel::attribution::Model::load(&funnel::attribution::bundled_model_path()).unwrap();
+    let model =
+        funnel::attribution::Model::load(&funnel::attribution::bundled_model_path()).unwrap();
     let (rec, out) = ex::run_end_to_end(&robot, &a, &model, &[0, 1, 2], 2.0).unwrap();
     assert_eq!(out.samples, 200);
     let dir = tempfile::tempdir().unwrap();
@@ -112,24 +202,39 @@ fn box_stats_and_dtw() {
     let s = BoxStats::of(&[1.0, 2.0, 3.0, 4.0, 100.0]);
     assert_eq!((s.median, s.q1, s.q3), (3.0, 2.0, 4.0));
     assert_eq!((s.whisker_lo, s.whisker_hi, s.max), (1.0, 4.0, 100.0));
-    let a: Vec<Vec<f64>> = (0..50).map(|i| vec![(i as f64 / 10.0).sin(), 0.0]).collect();
+    let a: Vec<Vec<f64>> = (0..50)
+        .map(|i| vec![(i as f64 / 10.0).sin(), 0.0])
+        .collect();
     assert_eq!(ex::dtw(&a, &a), (0.0, 0.0));
     // The same path at half speed: DTW aligns it; an offset in another joint remains.
-    let slow: Vec<Vec<f64>> = (0..100).map(|i| vec![(i as f64 / 20.0).sin(), 0.0]).collect();
+    let slow: Vec<Vec<f64>> = (0..100)
+        .map(|i| vec![(i as f64 / 20.0).sin(), 0.0])
+        .collect();
     let (d, _) = ex::dtw(&a, &slow);
     assert!(d < 0.03, "{d}");
-    let offset: Vec<Vec<f64>> = (0..100).map(|i| vec![(i as f64 / 20.0).sin(), 0.1]).collect();
+    let offset: Vec<Vec<f64>> = (0..100)
+        .map(|i| vec![(i as f64 / 20.0).sin(), 0.1])
+        .collect();
     let (d, rmse) = ex::dtw(&a, &offset);
-    assert!((d - 0.1).abs() < 0.02 && (rmse - 0.1 / 2f64.sqrt()).abs() < 0.02, "{d} {rmse}");
+    assert!(
+        (d - 0.1).abs() < 0.02 && (rmse - 0.1 / 2f64.sqrt()).abs() < 0.02,
+        "{d} {rmse}"
+    );
     let svg = grounding::box_plot_svg("t", &["a".into()], &[s], "px");
     assert!(svg.starts_with("<svg") && svg.contains("n=5"));
 }
 
 #[test]
 fn camera_rays_invert_projection() {
-    let scene = funnel::sim::build_scene(&RobotModel::bundled_pr2_arm(), &funnel::sim::InspectionOptions::default());
+    let scene = funnel::sim::build_scene(
+        &RobotModel::bundled_pr2_arm(),
+        &funnel::sim::InspectionOptions::default(),
+    );
     let cam = &scene.camera;
-    for p in [nalgebra::Vector3::new(0.6, -0.3, 0.57), nalgebra::Vector3::new(0.75, 0.1, 0.7)] {
+    for p in [
+        nalgebra::Vector3::new(0.6, -0.3, 0.57),
+        nalgebra::Vector3::new(0.75, 0.1, 0.7),
+    ] {
         let (u, v) = cam.project(&p).pixel().unwrap();
         let back = cam.pixel_on_plane(u, v, p.z).unwrap();
         assert!((back - p).norm() < 1e-9, "{back:?} vs {p:?}");
@@ -140,7 +245,10 @@ fn camera_rays_invert_projection() {
 fn traces_match_up_to_relabelling() {
     assert!(ex::same_program(&[0, 1, 2, 1, 0], &[2, 0, 1, 0, 2]));
     assert!(!ex::same_program(&[0, 1, 2, 1, 0], &[2, 0, 1, 0, 1]));
-    assert!(!ex::same_program(&[0, 1, 0], &[0, 0, 0]), "two symbols cannot become one");
+    assert!(
+        !ex::same_program(&[0, 1, 0], &[0, 0, 0]),
+        "two symbols cannot become one"
+    );
     assert!(!ex::same_program(&[0, 0, 0], &[0, 1, 0]));
     assert!(!ex::same_program(&[0, 1], &[0, 1, 0]));
 }
@@ -154,31 +262,75 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     use grounding::{Grounding, Method};
     let (demo, run) = fixture_run();
     let dir = tempfile::tempdir().unwrap();
-    let training = [("keypoint", NetTraining { epochs: 6, ..grounding::keypoint::training_defaults() })].into_iter().collect();
-    let trained = grounding::ground_methods(&demo, &run, &[Method::Keypoint], &Recipe { per_symbol: 160, ..Default::default() }, &training, dir.path(), |_| {}).unwrap();
+    let training = [(
+        "keypoint",
+        NetTraining {
+            epochs: 6,
+            ..grounding::keypoint::training_defaults()
+        },
+    )]
+    .into_iter()
+    .collect();
+    let trained = grounding::ground_methods(
+        &demo,
+        &run,
+        &[Method::Keypoint],
+        &Recipe {
+            per_symbol: 160,
+            ..Default::default()
+        },
+        &training,
+        dir.path(),
+        |_| {},
+    )
+    .unwrap();
     assert_eq!(trained.len(), 1);
     let g = grounding::load_grounding(dir.path(), None).unwrap();
     assert_eq!(g.method(), Method::Keypoint);
-    assert!(grounding::load_grounding(dir.path(), Some(Method::Paper)).err().unwrap().to_string().contains("no paper grounding"));
+    assert!(grounding::load_grounding(dir.path(), Some(Method::Paper))
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("no paper grounding"));
     let robot = RobotModel::bundled_pr2_arm();
     let goals = grounding::symbol_goals(&run);
     let original = funnel::sim::build_scene(&robot, &funnel::sim::InspectionOptions::default());
     let objects = ex::symbol_objects(&original, &goals);
-    let errors = ex::projection_study(&robot, std::slice::from_ref(&g), &objects, 12, |_, _| {}).unwrap();
+    let errors =
+        ex::projection_study(&robot, std::slice::from_ref(&g), &objects, 12, |_, _| {}).unwrap();
     let all: Vec<f64> = errors[0].concat();
     let stats = BoxStats::of(&all);
     assert_eq!(stats.n, 60, "every object found in every scene");
-    assert!(stats.median < 1.0 && stats.q3 < 2.0, "projection error median {:.2} q3 {:.2} px", stats.median, stats.q3);
+    assert!(
+        stats.median < 1.0 && stats.q3 < 2.0,
+        "projection error median {:.2} q3 {:.2} px",
+        stats.median,
+        stats.q3
+    );
     // Loaded from disk, the same detections.
     let img = funnel::sim::render_scene(&robot, &original, &original.home);
-    let (Grounding::Keypoint(a), Grounding::Keypoint(b)) = (&trained[0], &g) else { panic!("keypoint") };
+    let (Grounding::Keypoint(a), Grounding::Keypoint(b)) = (&trained[0], &g) else {
+        panic!("keypoint")
+    };
     // (Debug text, as a hidden object's NaN centre never equals itself.)
-    assert_eq!(format!("{:?}", a.detect(&img, 160, 120).unwrap()), format!("{:?}", b.detect(&img, 160, 120).unwrap()));
+    assert_eq!(
+        format!("{:?}", a.detect(&img, 160, 120).unwrap()),
+        format!("{:?}", b.detect(&img, 160, 120).unwrap())
+    );
     // An object taken off the table is named, not guessed.
     let mut bare = original.clone();
     bare.objects.remove(objects[2]);
-    let err = g.read_goals(&robot, &bare.camera, &funnel::sim::render_scene(&robot, &bare, &bare.home)).expect_err("symbol 2 missing");
-    assert!(format!("{err:#}").contains("symbol 2: its object is not in the image"), "{err:#}");
+    let err = g
+        .read_goals(
+            &robot,
+            &bare.camera,
+            &funnel::sim::render_scene(&robot, &bare, &bare.home),
+        )
+        .expect_err("symbol 2 missing");
+    assert!(
+        format!("{err:#}").contains("symbol 2: its object is not in the image"),
+        "{err:#}"
+    );
     // On the demo's scene every move reaches its object, goals within a centimetre; the
     // executed log explains as the same program.
     let trace = funnel::program::expand(&run.program);
@@ -189,25 +341,65 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     };
     let (rec, out) = ex::run_grounded(&robot, &original, &trace, &gains, &g, &objects).unwrap();
     assert!(out.success, "visited {:?}", out.visited);
-    assert!(out.goal_errors_m.iter().all(|&e| e < 0.01), "{:?}", out.goal_errors_m);
+    assert!(
+        out.goal_errors_m.iter().all(|&e| e < 0.01),
+        "{:?}",
+        out.goal_errors_m
+    );
     let path = dir.path().join("exec.mcap");
     let mut rec = rec;
     rec.frames.clear();
-    funnel::sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &original, &rec, None).unwrap();
+    funnel::sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &original,
+        &rec,
+        None,
+    )
+    .unwrap();
     let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
     let logged = ex::LoggedExecution::of(&d).expect("the log keeps the outcome");
     assert_eq!(logged.goal_errors_m.len(), out.goal_errors_m.len());
-    assert!(logged.goal_errors_m.iter().zip(&out.goal_errors_m).all(|(a, b)| (a - b).abs() < 1e-12));
-    assert!(logged.summary().contains(&format!("{}/{} moves", trace.len(), trace.len())));
-    let cfg = Config { particles: 200, ..Default::default() };
+    assert!(logged
+        .goal_errors_m
+        .iter()
+        .zip(&out.goal_errors_m)
+        .all(|(a, b)| (a - b).abs() < 1e-12));
+    assert!(logged
+        .summary()
+        .contains(&format!("{}/{} moves", trace.len(), trace.len())));
+    let cfg = Config {
+        particles: 200,
+        ..Default::default()
+    };
     let res = run_with(d.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    let again = RunRecord::new(RunSpec::new(&path.display().to_string(), "x", &PriorSpec::Baseline, &cfg, 0, 5), &d, res, 0.0);
+    let again = RunRecord::new(
+        RunSpec::new(
+            &path.display().to_string(),
+            "x",
+            &PriorSpec::Baseline,
+            &cfg,
+            0,
+            5,
+        ),
+        &d,
+        res,
+        0.0,
+    );
     assert_eq!(again.summary.k, goals.len());
-    assert!(ex::same_program(&trace, &funnel::program::expand(&again.program)));
+    assert!(ex::same_program(
+        &trace,
+        &funnel::program::expand(&again.program)
+    ));
     // Rearranged scenes: every move right.
     for seed in 1..=3 {
         let scene = ex::rearranged_scene(&robot, seed);
         let (_, out) = ex::run_grounded(&robot, &scene, &trace, &gains, &g, &objects).unwrap();
-        assert!(out.success, "scene {seed}: visited {:?} intended {:?}", out.visited, out.intended);
+        assert!(
+            out.success,
+            "scene {seed}: visited {:?} intended {:?}",
+            out.visited, out.intended
+        );
     }
 }

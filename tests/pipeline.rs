@@ -10,16 +10,49 @@ fn small_demo(moves: usize) -> Arc<funnel::log::Demo> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
     let robot = RobotModel::bundled_pr2_arm();
-    let opts = InspectionOptions { moves, image_every: 50, ..Default::default() };
+    let opts = InspectionOptions {
+        moves,
+        image_every: 50,
+        ..Default::default()
+    };
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, None).unwrap();
-    Arc::new(load_demo(&path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap())
+    sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        None,
+    )
+    .unwrap();
+    Arc::new(
+        load_demo(
+            &path,
+            &LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    )
 }
 
 fn filter(demo: &Arc<funnel::log::Demo>, n: usize, seed: u64) -> Filter {
-    let cfg = Config { particles: n, checkpoint_every: 37, ..Default::default() };
-    let horizon = funnel::inference::DerivedScales::derive(demo, &cfg).unwrap().horizon;
-    Filter::new(demo.clone(), Box::new(BaselinePrior { horizon }), &cfg, seed).unwrap()
+    let cfg = Config {
+        particles: n,
+        checkpoint_every: 37,
+        ..Default::default()
+    };
+    let horizon = funnel::inference::DerivedScales::derive(demo, &cfg)
+        .unwrap()
+        .horizon;
+    Filter::new(
+        demo.clone(),
+        Box::new(BaselinePrior { horizon }),
+        &cfg,
+        seed,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -39,7 +72,11 @@ fn same_seed_same_reports_and_different_seed_different_reports() {
     assert!((rate - 0.05).abs() < 0.006, "switch rate {rate}");
     assert_eq!(a.reports().len(), demo.len());
     for r in a.reports() {
-        assert!(r.n_eff >= 1.0 - 1e-9 && r.n_eff <= 64.0 + 1e-9, "{}", r.n_eff);
+        assert!(
+            r.n_eff >= 1.0 - 1e-9 && r.n_eff <= 64.0 + 1e-9,
+            "{}",
+            r.n_eff
+        );
         assert!(r.log_likelihood.is_finite());
         assert!(r.map.gain > 0.0);
         assert!(r.switched <= 64);
@@ -79,7 +116,10 @@ fn seeking_back_replays_bit_identically() {
 #[test]
 fn derived_scales_recover_the_simulators_noise() {
     let demo = small_demo(10);
-    let cfg = Config { control_noise_scale: 1.0, ..Default::default() };
+    let cfg = Config {
+        control_noise_scale: 1.0,
+        ..Default::default()
+    };
     let s = funnel::inference::DerivedScales::derive(&demo, &cfg).unwrap();
     // Measured velocity noise is 0.02 rad/s plus 0.01 of actuation noise: sd ~0.022.
     for r in &s.control_noise {
@@ -92,7 +132,10 @@ fn derived_scales_recover_the_simulators_noise() {
 #[test]
 fn the_pipeline_finds_switches_on_the_simulated_task() {
     let demo = small_demo(12);
-    let cfg = Config { particles: 200, ..Default::default() };
+    let cfg = Config {
+        particles: 200,
+        ..Default::default()
+    };
     let res = pipeline::run(demo.clone(), "baseline", &cfg, 0, 5, |_, _| {}).unwrap();
     let score = res.score.unwrap();
     assert_eq!(score.true_boundaries, 11);
@@ -100,7 +143,9 @@ fn the_pipeline_finds_switches_on_the_simulated_task() {
     assert!(score.precision >= 0.8, "{score:?}");
     assert!(!res.symbols.trace.is_empty());
     assert_eq!(funnel::program::expand(&res.program), res.symbols.trace);
-    let e = pipeline::run(demo.clone(), "nonsense", &cfg, 0, 5, |_, _| {}).unwrap_err().to_string();
+    let e = pipeline::run(demo.clone(), "nonsense", &cfg, 0, 5, |_, _| {})
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("nonsense") && e.contains("baseline"), "{e}");
 }
 
@@ -121,19 +166,30 @@ fn bad_config_values_are_rejected_with_their_name() {
         assert!(e.contains(field) && e.contains("c.toml"), "{toml}: {e}");
     }
     let demo = small_demo(2);
-    let cfg = Config { control_noise: vec![0.1; 3], ..Default::default() };
-    let e = funnel::inference::DerivedScales::derive(&demo, &cfg).unwrap_err().to_string();
+    let cfg = Config {
+        control_noise: vec![0.1; 3],
+        ..Default::default()
+    };
+    let e = funnel::inference::DerivedScales::derive(&demo, &cfg)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("control_noise") && e.contains("8 joints"), "{e}");
 }
 
 #[test]
 fn dips_mark_switches_and_one_peak_sits_between_each_pair() {
     //        0    1    2    3    4    5    6    7    8    9   10   11   12
-    let x = [50.0, 9.0, 2.0, 30.0, 45.0, 40.0, 8.0, 6.0, 7.0, 44.0, 48.0, 3.0, 20.0];
+    let x = [
+        50.0, 9.0, 2.0, 30.0, 45.0, 40.0, 8.0, 6.0, 7.0, 44.0, 48.0, 3.0, 20.0,
+    ];
     let dips = find_dips(&x, 10.0, 2);
     assert_eq!(dips, vec![2, 7, 11]);
     assert_eq!(peaks_between(&x, &x, &dips, 1, 0.0), vec![0, 4, 10, 12]);
-    assert_eq!(peaks_between(&x, &x, &dips, 2, 0.0), vec![0, 4, 10], "short intervals are skipped");
+    assert_eq!(
+        peaks_between(&x, &x, &dips, 2, 0.0),
+        vec![0, 4, 10],
+        "short intervals are skipped"
+    );
     // Prominence over the higher bounding dip: sample 12 stands 17 above dip 11, sample 4
     // stands 39 above the higher of dips 2 and 7 (values 2 and 6), sample 10 stands 42.
     assert_eq!(peaks_between(&x, &x, &dips, 1, 20.0), vec![0, 4, 10]);
@@ -146,14 +202,23 @@ fn dips_mark_switches_and_one_peak_sits_between_each_pair() {
 #[test]
 fn the_elbow_finds_the_bend() {
     assert_eq!(elbow(&[100.0, 60.0, 25.0, 3.0, 2.5, 2.0, 1.8]), 4);
-    assert_eq!(elbow(&[10.0, 9.0, 8.0, 7.0, 6.0]), 1, "a straight line has no elbow");
+    assert_eq!(
+        elbow(&[10.0, 9.0, 8.0, 7.0, 6.0]),
+        1,
+        "a straight line has no elbow"
+    );
     assert_eq!(elbow(&[5.0]), 1);
 }
 
 #[test]
 fn set_overrides_any_setting_and_rejects_unknown_ones() {
     let cfg = Config::default()
-        .with_overrides(&["switch_probability=0.2".into(), "peaks.dip_fraction=0.3".into(), "clustering.k=5".into(), "resampling=multinomial".into()])
+        .with_overrides(&[
+            "switch_probability=0.2".into(),
+            "peaks.dip_fraction=0.3".into(),
+            "clustering.k=5".into(),
+            "resampling=multinomial".into(),
+        ])
         .unwrap();
     assert_eq!(cfg.switch_probability, 0.2);
     assert_eq!(cfg.peaks.dip_fraction, 0.3);
@@ -166,7 +231,10 @@ fn set_overrides_any_setting_and_rejects_unknown_ones() {
         ("particles", "KEY=VALUE"),
         ("particles=lots", "particles"),
     ] {
-        let e = format!("{:#}", Config::default().with_overrides(&[bad.into()]).unwrap_err());
+        let e = format!(
+            "{:#}",
+            Config::default().with_overrides(&[bad.into()]).unwrap_err()
+        );
         assert!(e.contains(needle), "{bad}: {e}");
     }
 }
@@ -184,13 +252,24 @@ fn fewest_repeats_picks_the_smallest_k_that_keeps_neighbours_apart() {
 #[test]
 fn the_bundled_demo_gives_the_papers_program_with_defaults() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
-    let demo = Arc::new(load_demo(&path, &LoadOptions { skip_images: true, ..Default::default() }).unwrap());
+    let demo = Arc::new(
+        load_demo(
+            &path,
+            &LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    );
     let res = pipeline::run(demo, "baseline", &Config::default(), 0, 5, |_, _| {}).unwrap();
     let score = res.score.unwrap();
     assert!(score.f1 >= 0.95, "{score:?}");
     assert_eq!(res.symbols.clustering.k, 5);
     assert!(score.program_matches, "{:?}", res.program);
     use funnel::program::Node;
-    let Node::Loop { count: 6, body } = &res.program[0] else { panic!("{:?}", res.program) };
+    let Node::Loop { count: 6, body } = &res.program[0] else {
+        panic!("{:?}", res.program)
+    };
     assert!(matches!(body[0], Node::Palindrome { ref list } if list.len() == 5));
 }

@@ -1,4 +1,6 @@
-use funnel::program::{expand, find_best_repeat, find_best_repeat_naive, induce, to_json, to_python, Node};
+use funnel::program::{
+    expand, find_best_repeat, find_best_repeat_naive, induce, to_json, to_python, Node,
+};
 use proptest::prelude::*;
 
 fn paper_trace() -> Vec<usize> {
@@ -14,7 +16,12 @@ fn the_papers_trace_gives_the_papers_program() {
     let expected = vec![
         Node::Loop {
             count: 6,
-            body: vec![Node::Palindrome { list: vec![2, 1, 4, 0, 3] }, Node::Execute { symbol: 3 }],
+            body: vec![
+                Node::Palindrome {
+                    list: vec![2, 1, 4, 0, 3],
+                },
+                Node::Execute { symbol: 3 },
+            ],
         },
         Node::Execute { symbol: 2 },
         Node::Execute { symbol: 1 },
@@ -27,13 +34,18 @@ fn the_papers_trace_gives_the_papers_program() {
     let json = to_json(&p);
     assert_eq!(json[0]["type"], "loop");
     assert_eq!(json[0]["count"], 6);
-    assert_eq!(json[0]["body"][0]["list"], serde_json::json!([2, 1, 4, 0, 3]));
+    assert_eq!(
+        json[0]["body"][0]["list"],
+        serde_json::json!([2, 1, 4, 0, 3])
+    );
 }
 
 #[test]
 fn short_palindromes_stay_sequences_and_nested_loops_form() {
     // 1 2 3 2 1 is a palindrome of 5: too short.
-    assert!(induce(&[1, 2, 3, 2, 1]).iter().all(|n| matches!(n, Node::Execute { .. })));
+    assert!(induce(&[1, 2, 3, 2, 1])
+        .iter()
+        .all(|n| matches!(n, Node::Execute { .. })));
     // (1 2)x3 3 (1 2)x3 3 -> loop 2 [loop 3 [1 2], 3]
     let t = [1, 2, 1, 2, 1, 2, 3, 1, 2, 1, 2, 1, 2, 3];
     let p = induce(&t);
@@ -42,7 +54,10 @@ fn short_palindromes_stay_sequences_and_nested_loops_form() {
         vec![Node::Loop {
             count: 2,
             body: vec![
-                Node::Loop { count: 3, body: vec![Node::Execute { symbol: 1 }, Node::Execute { symbol: 2 }] },
+                Node::Loop {
+                    count: 3,
+                    body: vec![Node::Execute { symbol: 1 }, Node::Execute { symbol: 2 }]
+                },
                 Node::Execute { symbol: 3 }
             ]
         }]
@@ -56,10 +71,25 @@ fn short_palindromes_stay_sequences_and_nested_loops_form() {
 fn python_export_runs_and_replays_the_trace() {
     let trace = paper_trace();
     let src = to_python(&induce(&trace));
-    assert!(src.contains("for j1 in range(6):") && src.contains("c_list2 = [2,1,4,0,3]"), "{src}");
-    let out = std::process::Command::new("python3").arg("-c").arg(&src).output().expect("python3 runs");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let printed: Vec<usize> = String::from_utf8(out.stdout).unwrap().lines().map(|l| l.trim().parse().unwrap()).collect();
+    assert!(
+        src.contains("for j1 in range(6):") && src.contains("c_list2 = [2,1,4,0,3]"),
+        "{src}"
+    );
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(&src)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let printed: Vec<usize> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| l.trim().parse().unwrap())
+        .collect();
     assert_eq!(printed, trace);
 }
 

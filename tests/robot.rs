@@ -8,7 +8,10 @@ fn tool_frame_at_zero_joints_matches_the_pr2_fact() {
     assert_eq!(robot.joint_names()[0], "torso_lift_joint");
     assert_eq!(robot.joint_names()[7], "r_wrist_roll_joint");
     let p = robot.chain.tool_position(&[0.0; 8]);
-    assert!((p - Vector3::new(0.951, -0.188, 0.739675)).norm() < 1e-9, "{p}");
+    assert!(
+        (p - Vector3::new(0.951, -0.188, 0.739675)).norm() < 1e-9,
+        "{p}"
+    );
 }
 
 #[test]
@@ -21,11 +24,17 @@ fn joints_move_the_tool_the_right_way() {
     let mut q = [0.0; 8];
     q[1] = std::f64::consts::FRAC_PI_2; // shoulder pan swings the arm to +y
     let p = robot.chain.tool_position(&q);
-    assert!((p - Vector3::new(-0.05, -0.188 + 1.001, 0.739675)).norm() < 1e-9, "{p}");
+    assert!(
+        (p - Vector3::new(-0.05, -0.188 + 1.001, 0.739675)).norm() < 1e-9,
+        "{p}"
+    );
     let mut q = [0.0; 8];
     q[4] = -std::f64::consts::FRAC_PI_2; // elbow flex (y axis) lifts the forearm
     let p = robot.chain.tool_position(&q);
-    assert!((p - Vector3::new(0.45, -0.188, 0.739675 + 0.501)).norm() < 1e-9, "{p}");
+    assert!(
+        (p - Vector3::new(0.45, -0.188, 0.739675 + 0.501)).norm() < 1e-9,
+        "{p}"
+    );
 }
 
 #[test]
@@ -49,16 +58,26 @@ fn a_urdf_without_the_default_chain_gets_its_longest_chain_or_the_one_asked_for(
     </robot>"#;
     // Without names to go by, the longest chain of movable joints: a -> c.
     let robot = RobotModel::from_urdf_str(urdf, None).unwrap();
-    assert_eq!((robot.chain.base.as_str(), robot.chain.tip.as_str()), ("a", "c"));
+    assert_eq!(
+        (robot.chain.base.as_str(), robot.chain.tip.as_str()),
+        ("a", "c")
+    );
     let spec: ChainSpec = "a:c".parse().unwrap();
     let robot = RobotModel::from_urdf_str(urdf, Some(&spec)).unwrap();
     assert_eq!(robot.joint_names(), vec!["j1", "j2"]);
-    assert_eq!(robot.chain.joints[1].limits, None, "continuous joints are not clamped");
-    let p = robot.chain.tool_position(&[std::f64::consts::FRAC_PI_2, 0.0]);
+    assert_eq!(
+        robot.chain.joints[1].limits, None,
+        "continuous joints are not clamped"
+    );
+    let p = robot
+        .chain
+        .tool_position(&[std::f64::consts::FRAC_PI_2, 0.0]);
     assert!((p - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
     let bad: Result<ChainSpec, _> = "nocolon".parse();
     assert!(bad.is_err());
-    let err = RobotModel::from_urdf_str(urdf, Some(&"a:zzz".parse().unwrap())).unwrap_err().to_string();
+    let err = RobotModel::from_urdf_str(urdf, Some(&"a:zzz".parse().unwrap()))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("zzz"), "{err}");
 }
 
@@ -68,13 +87,24 @@ fn projection_follows_the_ros_optical_convention() {
     let cam = CameraModel::ideal(640, 480, 500.0, pose);
     // Straight ahead: the principal point.
     match cam.project(&Vector3::new(2.0, 0.0, 1.0)) {
-        Projection::Visible { u, v } => assert!((u - 320.0).abs() < 1e-9 && (v - 240.0).abs() < 1e-9),
+        Projection::Visible { u, v } => {
+            assert!((u - 320.0).abs() < 1e-9 && (v - 240.0).abs() < 1e-9)
+        }
         p => panic!("{p:?}"),
     }
     // To the robot's right (-y) is image right (+u); up (+z) is image up (-v).
     let p = cam.project(&Vector3::new(2.0, -0.2, 1.1)).pixel().unwrap();
-    assert!((p.0 - (320.0 + 500.0 * 0.1)).abs() < 1e-9 && (p.1 - (240.0 - 500.0 * 0.05)).abs() < 1e-9, "{p:?}");
+    assert!(
+        (p.0 - (320.0 + 500.0 * 0.1)).abs() < 1e-9 && (p.1 - (240.0 - 500.0 * 0.05)).abs() < 1e-9,
+        "{p:?}"
+    );
     // Behind the camera is never divided through.
-    assert_eq!(cam.project(&Vector3::new(-1.0, 0.0, 1.0)), Projection::Behind);
-    assert!(matches!(cam.project(&Vector3::new(1.0, 5.0, 1.0)), Projection::OutOfFrame { .. }));
+    assert_eq!(
+        cam.project(&Vector3::new(-1.0, 0.0, 1.0)),
+        Projection::Behind
+    );
+    assert!(matches!(
+        cam.project(&Vector3::new(1.0, 5.0, 1.0)),
+        Projection::OutOfFrame { .. }
+    ));
 }

@@ -10,21 +10,42 @@ use std::sync::Arc;
 
 /// Write a JointState-only log of the bundled arm's joints: `stamps_ns[i]`, then one
 /// position row and (when given) one velocity row per sample.
-fn write_joint_log(path: &Path, stamps_ns: &[u64], positions: &[Vec<f64>], velocities: Option<&[Vec<f64>]>) {
+fn write_joint_log(
+    path: &Path,
+    stamps_ns: &[u64],
+    positions: &[Vec<f64>],
+    velocities: Option<&[Vec<f64>]>,
+) {
     let names = RobotModel::bundled_pr2_arm().joint_names();
     let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut w = mcap::WriteOptions::new().profile("ros2").create(f).unwrap();
-    let sid = w.add_schema(ros::JOINT_STATE, "ros2msg", ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes()).unwrap();
-    let ch = w.add_channel(sid, "/joint_states", "cdr", &Default::default()).unwrap();
+    let sid = w
+        .add_schema(
+            ros::JOINT_STATE,
+            "ros2msg",
+            ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes(),
+        )
+        .unwrap();
+    let ch = w
+        .add_channel(sid, "/joint_states", "cdr", &Default::default())
+        .unwrap();
     for (i, &t) in stamps_ns.iter().enumerate() {
         let js = JointState {
-            header: Header { stamp: Time::from_nanos(t), frame_id: String::new() },
+            header: Header {
+                stamp: Time::from_nanos(t),
+                frame_id: String::new(),
+            },
             name: names.clone(),
             position: positions[i].clone(),
             velocity: velocities.map_or(vec![], |v| v[i].clone()),
             effort: vec![],
         };
-        let h = MessageHeader { channel_id: ch, sequence: i as u32, log_time: 1_000_000_000 + i as u64, publish_time: t };
+        let h = MessageHeader {
+            channel_id: ch,
+            sequence: i as u32,
+            log_time: 1_000_000_000 + i as u64,
+            publish_time: t,
+        };
         w.write_to_known_channel(&h, &ros::encode(&js)).unwrap();
     }
     w.finish().unwrap();
@@ -32,14 +53,22 @@ fn write_joint_log(path: &Path, stamps_ns: &[u64], positions: &[Vec<f64>], veloc
 
 /// Two controllers in turn, 50 Hz: reach one goal, then the other, three times.
 fn reaching(n_moves: usize) -> (Vec<u64>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
-    let goals = [[0.1, -0.3, 0.2, -0.8, -1.1, 0.3, -0.7, 0.2], [0.2, -0.6, 0.5, -0.4, -1.5, 0.0, -1.1, 0.0]];
+    let goals = [
+        [0.1, -0.3, 0.2, -0.8, -1.1, 0.3, -0.7, 0.2],
+        [0.2, -0.6, 0.5, -0.4, -1.5, 0.0, -1.1, 0.0],
+    ];
     let mut q = goals[1].to_vec();
     let (mut t, mut p, mut v) = (vec![], vec![], vec![]);
     let mut i = 0u64;
     for m in 0..n_moves {
         let g = goals[m % 2];
         for _ in 0..100 {
-            let u: Vec<f64> = g.iter().zip(&q).enumerate().map(|(j, (g, x))| 2.0 * (g - x) + 0.01 * ((i * 7 + j as u64) % 11) as f64 - 0.05).collect();
+            let u: Vec<f64> = g
+                .iter()
+                .zip(&q)
+                .enumerate()
+                .map(|(j, (g, x))| 2.0 * (g - x) + 0.01 * ((i * 7 + j as u64) % 11) as f64 - 0.05)
+                .collect();
             t.push(1_000_000_000 + i * 20_000_000);
             p.push(q.clone());
             v.push(u.clone());
@@ -54,7 +83,10 @@ fn reaching(n_moves: usize) -> (Vec<u64>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
 
 fn run(path: &Path, particles: usize) -> anyhow::Result<funnel::pipeline::RunResult> {
     let demo = Arc::new(load_demo(path, &LoadOptions::default())?);
-    let cfg = Config { particles, ..Default::default() };
+    let cfg = Config {
+        particles,
+        ..Default::default()
+    };
     funnel::pipeline::run(demo, "baseline", &cfg, 0, 5, |_, _| {})
 }
 
@@ -63,12 +95,35 @@ fn a_log_the_model_cannot_explain_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("sine.mcap");
     let n = 1500;
-    let stamps: Vec<u64> = (0..n as u64).map(|i| 1_000_000_000 + i * 10_000_000).collect();
-    let pos: Vec<Vec<f64>> = (0..n).map(|i| (0..8).map(|j| 0.3 * ((i as f64) * 0.01 * (1.0 + j as f64 * 0.37)).sin()).collect()).collect();
-    let vel: Vec<Vec<f64>> = (0..n).map(|i| (0..8).map(|j| 0.3 * (1.0 + j as f64 * 0.37) * ((i as f64) * 0.01 * (1.0 + j as f64 * 0.37)).cos()).collect()).collect();
+    let stamps: Vec<u64> = (0..n as u64)
+        .map(|i| 1_000_000_000 + i * 10_000_000)
+        .collect();
+    let pos: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..8)
+                .map(|j| 0.3 * ((i as f64) * 0.01 * (1.0 + j as f64 * 0.37)).sin())
+                .collect()
+        })
+        .collect();
+    let vel: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..8)
+                .map(|j| {
+                    0.3 * (1.0 + j as f64 * 0.37)
+                        * ((i as f64) * 0.01 * (1.0 + j as f64 * 0.37)).cos()
+                })
+                .collect()
+        })
+        .collect();
     write_joint_log(&path, &stamps, &pos, Some(&vel));
     let res = run(&path, 200).unwrap();
-    assert!(res.warnings.iter().any(|w| w.contains("explains this log poorly")), "{:?}", res.warnings);
+    assert!(
+        res.warnings
+            .iter()
+            .any(|w| w.contains("explains this log poorly")),
+        "{:?}",
+        res.warnings
+    );
 }
 
 #[test]
@@ -87,8 +142,20 @@ fn duplicate_and_backward_stamps_are_counted_in_the_notes() {
     write_joint_log(&path, &t, &p, Some(&v));
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert_eq!(demo.len(), 600);
-    assert!(demo.notes.iter().any(|n| n.contains("4 of 604") && n.contains("dropped")), "{:?}", demo.notes);
-    assert!(demo.notes.iter().any(|n| n.contains("2 of 604") && n.contains("time order")), "{:?}", demo.notes);
+    assert!(
+        demo.notes
+            .iter()
+            .any(|n| n.contains("4 of 604") && n.contains("dropped")),
+        "{:?}",
+        demo.notes
+    );
+    assert!(
+        demo.notes
+            .iter()
+            .any(|n| n.contains("2 of 604") && n.contains("time order")),
+        "{:?}",
+        demo.notes
+    );
 }
 
 #[test]
@@ -100,10 +167,21 @@ fn one_absurd_velocity_is_repaired_and_named() {
     write_joint_log(&path, &t, &p, Some(&v));
     let res = run(&path, 100).unwrap();
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
-    assert!(demo.notes.iter().any(|n| n.contains("sample 123 (r_elbow_flex_joint)")), "{:?}", demo.notes);
+    assert!(
+        demo.notes
+            .iter()
+            .any(|n| n.contains("sample 123 (r_elbow_flex_joint)")),
+        "{:?}",
+        demo.notes
+    );
     assert!(res.n_eff.mean.is_finite() && res.n_eff.min >= 1.0 - 1e-9);
     // Two goals visited in turn: the trace alternates.
-    assert_eq!(res.symbols.trace, vec![0, 1, 0, 1, 0, 1], "{:?}", res.symbols.trace);
+    assert_eq!(
+        res.symbols.trace,
+        vec![0, 1, 0, 1, 0, 1],
+        "{:?}",
+        res.symbols.trace
+    );
 }
 
 #[test]
@@ -156,7 +234,9 @@ fn damaged_numbers_never_panic() {
         let (mut p, mut v) = (p.clone(), v.clone());
         damage(&mut p, &mut v);
         for with_velocity in [true, false] {
-            let path = dir.path().join(format!("{}-{with_velocity}.mcap", name.replace(' ', "-")));
+            let path = dir
+                .path()
+                .join(format!("{}-{with_velocity}.mcap", name.replace(' ', "-")));
             write_joint_log(&path, &t, &p, with_velocity.then_some(&v[..]));
             for particles in [50, 300] {
                 match run(&path, particles) {

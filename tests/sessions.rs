@@ -22,19 +22,55 @@ fn funnel(store: &Path) -> Command {
 
 fn small_log(dir: &Path, moves: usize, images: bool) -> PathBuf {
     let path = dir.join(format!("demo-{moves}-{images}.mcap"));
-    let opts = InspectionOptions { moves, images, ..Default::default() };
+    let opts = InspectionOptions {
+        moves,
+        images,
+        ..Default::default()
+    };
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts)).unwrap();
+    sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        Some(&opts),
+    )
+    .unwrap();
     path
 }
 
 fn record_of(log: &Path, particles: usize, seed: u64) -> RunRecord {
-    let demo = Arc::new(load_demo(log, &LoadOptions { skip_images: true, ..Default::default() }).unwrap());
-    let cfg = Config { particles, ..Default::default() };
+    let demo = Arc::new(
+        load_demo(
+            log,
+            &LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    );
+    let cfg = Config {
+        particles,
+        ..Default::default()
+    };
     let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, seed, 5, |_, _| {}).unwrap();
     let hash = funnel::log::mcap_scan::content_hash(log).unwrap();
-    RunRecord::new(RunSpec::new(&log.display().to_string(), &hash, &PriorSpec::Baseline, &cfg, seed, 5), &demo, res, 0.01)
+    RunRecord::new(
+        RunSpec::new(
+            &log.display().to_string(),
+            &hash,
+            &PriorSpec::Baseline,
+            &cfg,
+            seed,
+            5,
+        ),
+        &demo,
+        res,
+        0.01,
+    )
 }
 
 #[test]
@@ -43,7 +79,12 @@ fn a_record_round_trips_through_the_store() {
     let log = small_log(dir.path(), 6, false);
     let mut rec = record_of(&log, 60, 3);
     rec.tags = vec!["a".into(), "b,c".into()];
-    assert!(!rec.steps.is_empty() && !rec.controllers.is_empty() && !rec.clusters.is_empty() && !rec.elbow.is_empty());
+    assert!(
+        !rec.steps.is_empty()
+            && !rec.controllers.is_empty()
+            && !rec.clusters.is_empty()
+            && !rec.elbow.is_empty()
+    );
     assert!(rec.score.is_some());
     let store = Store::new(dir.path().join("store"));
     store.save(&rec).unwrap();
@@ -83,22 +124,50 @@ fn damaged_and_foreign_sessions_are_reported_by_name_and_the_rest_load() {
 
     let listing = store.list().unwrap();
     let ids: Vec<&str> = listing.runs.iter().map(|r| r.id.as_str()).collect();
-    assert_eq!(ids, vec![recs[1].id.as_str(), &recs[2].id, &recs[3].id], "the readable run rows, in time order");
+    assert_eq!(
+        ids,
+        vec![recs[1].id.as_str(), &recs[2].id, &recs[3].id],
+        "the readable run rows, in time order"
+    );
     assert_eq!(listing.problems.len(), 3, "{:?}", listing.problems);
-    let problem = |id: &str| listing.problems.iter().find(|p| p.path.contains(id)).unwrap_or_else(|| panic!("{id} not reported"));
+    let problem = |id: &str| {
+        listing
+            .problems
+            .iter()
+            .find(|p| p.path.contains(id))
+            .unwrap_or_else(|| panic!("{id} not reported"))
+    };
     assert!(problem(&recs[0].id).path.ends_with("run.parquet"));
-    assert!(problem(&newer.id).error.contains("schema 2") && problem(&newer.id).error.contains("newer"), "{:?}", problem(&newer.id));
-    assert!(problem(&older.id).error.contains("schema 0") && problem(&older.id).error.contains("older"));
+    assert!(
+        problem(&newer.id).error.contains("schema 2") && problem(&newer.id).error.contains("newer"),
+        "{:?}",
+        problem(&newer.id)
+    );
+    assert!(
+        problem(&older.id).error.contains("schema 0") && problem(&older.id).error.contains("older")
+    );
     // The damaged step table names itself when the run is opened; the others open whole.
     let err = format!("{:#}", store.load(&recs[1].id).unwrap_err());
     assert!(err.contains("steps.parquet"), "{err}");
     assert_eq!(store.load(&recs[2].id).unwrap(), recs[2]);
     // The CLI lists the good ones, warns about the rest by name, and exits 0.
-    let out = funnel(store.root()).args(["sessions", "list"]).output().unwrap();
+    let out = funnel(store.root())
+        .args(["sessions", "list"])
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains(&recs[0].id) && stderr.contains(&newer.id), "{stderr}");
-    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().filter(|l| l.starts_with("20")).count(), 3);
+    assert!(
+        stderr.contains(&recs[0].id) && stderr.contains(&newer.id),
+        "{stderr}"
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .filter(|l| l.starts_with("20"))
+            .count(),
+        3
+    );
 }
 
 /// SIGKILL a `funnel run` at many moments, the save included: the store never holds a
@@ -110,8 +179,16 @@ fn kill_9_while_saving_leaves_a_whole_session_or_none() {
     let store_dir = dir.path().join("store");
     // How long one run takes here, to spread the kills over all of it.
     let t = std::time::Instant::now();
-    let out = funnel(&store_dir).args(["run", "--particles", "200"]).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel(&store_dir)
+        .args(["run", "--particles", "200"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let whole = t.elapsed().as_micros() as u64;
     let mut state = 0x2545F4914F6CDD1Du64;
     let mut finished = 1;
@@ -120,8 +197,19 @@ fn kill_9_while_saving_leaves_a_whole_session_or_none() {
         state ^= state >> 7;
         state ^= state << 17;
         // The second half of the run's time, where the save is, gets most of the kills.
-        let at = if i % 4 == 0 { state % whole } else { whole / 2 + state % (whole / 2 + whole / 4) };
-        let mut child = funnel(&store_dir).args(["run", "--particles", "200", "--seed"]).arg(i.to_string()).arg(&log).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+        let at = if i % 4 == 0 {
+            state % whole
+        } else {
+            whole / 2 + state % (whole / 2 + whole / 4)
+        };
+        let mut child = funnel(&store_dir)
+            .args(["run", "--particles", "200", "--seed"])
+            .arg(i.to_string())
+            .arg(&log)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
         std::thread::sleep(std::time::Duration::from_micros(at));
         let _ = child.kill();
         if child.wait().unwrap().success() {
@@ -131,13 +219,23 @@ fn kill_9_while_saving_leaves_a_whole_session_or_none() {
     let store = Store::new(&store_dir);
     let listing = store.list().unwrap();
     assert!(listing.problems.is_empty(), "{:?}", listing.problems);
-    assert!(listing.runs.len() >= finished, "every run that exited 0 is stored");
+    assert!(
+        listing.runs.len() >= finished,
+        "every run that exited 0 is stored"
+    );
     for r in &listing.runs {
         let full = store.load(&r.id).unwrap();
         assert_eq!(full.steps.len(), full.summary.samples);
     }
-    eprintln!("{} whole sessions, {} unfinished saves left by kills", listing.runs.len(), listing.unfinished);
-    assert!(listing.unfinished > 0, "no kill landed while saving: the test did not test the save");
+    eprintln!(
+        "{} whole sessions, {} unfinished saves left by kills",
+        listing.runs.len(),
+        listing.unfinished
+    );
+    assert!(
+        listing.unfinished > 0,
+        "no kill landed while saving: the test did not test the save"
+    );
     // `sessions clean` with age 0 clears the leftovers; the listing is unchanged.
     let n = store.clean(std::time::Duration::ZERO).unwrap();
     assert_eq!(n, listing.unfinished);
@@ -151,7 +249,15 @@ fn concurrent_sweeps_into_one_store_lose_nothing_and_a_rerun_resumes() {
     let store_dir = dir.path().join("store");
     let sweep = |seeds: &str| {
         funnel(&store_dir)
-            .args(["sweep", "--particles", "40", "--jobs", "2", "--seeds", seeds])
+            .args([
+                "sweep",
+                "--particles",
+                "40",
+                "--jobs",
+                "2",
+                "--seeds",
+                seeds,
+            ])
             .arg(&log)
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
@@ -161,7 +267,11 @@ fn concurrent_sweeps_into_one_store_lose_nothing_and_a_rerun_resumes() {
     let (a, b) = (sweep("1..8"), sweep("5..12"));
     for c in [a, b] {
         let out = c.wait_with_output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let store = Store::new(&store_dir);
     let listing = store.list().unwrap();
@@ -169,14 +279,22 @@ fn concurrent_sweeps_into_one_store_lose_nothing_and_a_rerun_resumes() {
     let mut seeds: Vec<u64> = listing.runs.iter().map(|r| r.spec.seed).collect();
     seeds.sort();
     seeds.dedup();
-    assert_eq!(seeds, (1..=12).collect::<Vec<_>>(), "every seed of both sweeps is stored");
+    assert_eq!(
+        seeds,
+        (1..=12).collect::<Vec<_>>(),
+        "every seed of both sweeps is stored"
+    );
     for r in &listing.runs {
         assert!(r.tags.contains(&"sweep".to_string()));
         store.load(&r.id).unwrap();
     }
     // Run again: nothing is redone.
     let before = listing.runs.len();
-    let out = funnel(&store_dir).args(["sweep", "--particles", "40", "--seeds", "1..12", "--json"]).arg(&log).output().unwrap();
+    let out = funnel(&store_dir)
+        .args(["sweep", "--particles", "40", "--seeds", "1..12", "--json"])
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["ran"], 0);
@@ -189,7 +307,20 @@ fn a_killed_sweep_resumes_and_shards_merge_into_the_full_sweep() {
     let dir = tempfile::tempdir().unwrap();
     let log = small_log(dir.path(), 5, false);
     let full = dir.path().join("full");
-    let mut child = funnel(&full).args(["sweep", "--particles", "40", "--jobs", "1", "--seeds", "0..9"]).arg(&log).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = funnel(&full)
+        .args([
+            "sweep",
+            "--particles",
+            "40",
+            "--jobs",
+            "1",
+            "--seeds",
+            "0..9",
+        ])
+        .arg(&log)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     // Kill it once some runs are stored.
     let store = Store::new(&full);
     let t = std::time::Instant::now();
@@ -200,13 +331,27 @@ fn a_killed_sweep_resumes_and_shards_merge_into_the_full_sweep() {
     child.wait().unwrap();
     let stored = store.list().unwrap().runs.len();
     assert!(stored >= 3);
-    let out = funnel(&full).args(["sweep", "--particles", "40", "--seeds", "0..9", "--json"]).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel(&full)
+        .args(["sweep", "--particles", "40", "--seeds", "0..9", "--json"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["already_done"].as_u64().unwrap() as usize, stored);
     assert_eq!(v["ran"].as_u64().unwrap() as usize, 10 - stored);
     let keys = |s: &Store| {
-        let mut k: Vec<String> = s.list().unwrap().runs.iter().map(|r| r.spec.key()).collect();
+        let mut k: Vec<String> = s
+            .list()
+            .unwrap()
+            .runs
+            .iter()
+            .map(|r| r.spec.key())
+            .collect();
         k.sort();
         k
     };
@@ -215,8 +360,17 @@ fn a_killed_sweep_resumes_and_shards_merge_into_the_full_sweep() {
     let gathered = dir.path().join("gathered");
     for i in 1..=3 {
         let shard = dir.path().join(format!("shard{i}"));
-        let out = funnel(&shard).args(["sweep", "--particles", "40", "--seeds", "0..9", "--shard"]).arg(format!("{i}/3")).arg(&log).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = funnel(&shard)
+            .args(["sweep", "--particles", "40", "--seeds", "0..9", "--shard"])
+            .arg(format!("{i}/3"))
+            .arg(&log)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         for e in std::fs::read_dir(shard.join("runs")).unwrap() {
             let e = e.unwrap();
             let dest = gathered.join("runs").join(e.file_name());
@@ -227,13 +381,26 @@ fn a_killed_sweep_resumes_and_shards_merge_into_the_full_sweep() {
             }
         }
     }
-    assert_eq!(keys(&Store::new(&gathered)), keys(&store), "the shards together are the sweep");
+    assert_eq!(
+        keys(&Store::new(&gathered)),
+        keys(&store),
+        "the shards together are the sweep"
+    );
     // Same job, same figures, on any machine.
     let by_key = |s: &Store| -> std::collections::BTreeMap<String, f64> {
-        s.list().unwrap().runs.iter().map(|r| (r.spec.key(), r.summary.n_eff.mean)).collect()
+        s.list()
+            .unwrap()
+            .runs
+            .iter()
+            .map(|r| (r.spec.key(), r.summary.n_eff.mean))
+            .collect()
     };
     assert_eq!(by_key(&Store::new(&gathered)), by_key(&store));
-    let out = funnel(&full).args(["sweep", "--shard", "4/3", "--seeds", "0"]).arg(&log).output().unwrap();
+    let out = funnel(&full)
+        .args(["sweep", "--shard", "4/3", "--seeds", "0"])
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--shard"));
 }
 
@@ -243,14 +410,32 @@ fn compare_groups_runs_and_tests_the_difference_over_pairs() {
     let log = small_log(dir.path(), 6, false);
     let store_dir = dir.path().join("store");
     for n in ["30", "200"] {
-        let out = funnel(&store_dir).args(["sweep", "--particles", n, "--seeds", "1..6"]).arg(&log).output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let out = funnel(&store_dir)
+            .args(["sweep", "--particles", n, "--seeds", "1..6"])
+            .arg(&log)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let runs = Store::new(&store_dir).list().unwrap().runs;
     assert_eq!(runs.len(), 12);
     let c = compare::compare(&runs, &[compare::By::Particles]).unwrap();
-    assert_eq!(c.groups.iter().map(|g| g.group.as_str()).collect::<Vec<_>>(), vec!["30", "200"]);
-    let small: Vec<f64> = runs.iter().filter(|r| r.spec.particles == 30).map(|r| r.summary.n_eff.mean).collect();
+    assert_eq!(
+        c.groups
+            .iter()
+            .map(|g| g.group.as_str())
+            .collect::<Vec<_>>(),
+        vec!["30", "200"]
+    );
+    let small: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.spec.particles == 30)
+        .map(|r| r.summary.n_eff.mean)
+        .collect();
     let mean = small.iter().sum::<f64>() / 6.0;
     let g = &c.groups[0].metrics["n_eff_mean"];
     assert!((g.mean - mean).abs() < 1e-12 && g.count == 6);
@@ -259,16 +444,54 @@ fn compare_groups_runs_and_tests_the_difference_over_pairs() {
     assert_eq!((d.pairs, d.a_higher, d.b_higher), (6, 0, 6));
     assert!((d.sign_test_p.unwrap() - 0.03125).abs() < 1e-12 && d.holds);
     // The CLI's JSON is the same comparison; csv and markdown carry the same figures.
-    let out = funnel(&store_dir).args(["compare", "--by", "N", "--format", "json"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel(&store_dir)
+        .args(["compare", "--by", "N", "--format", "json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["groups"][0]["metrics"]["n_eff_mean"]["mean"].as_f64().unwrap(), g.mean);
+    assert_eq!(
+        v["groups"][0]["metrics"]["n_eff_mean"]["mean"]
+            .as_f64()
+            .unwrap(),
+        g.mean
+    );
     assert_eq!(v["difference"]["n_eff_mean"]["holds"], true);
-    let csv = String::from_utf8(funnel(&store_dir).args(["compare", "--by", "N", "--format", "csv"]).output().unwrap().stdout).unwrap();
-    assert!(csv.lines().any(|l| l.starts_with(&format!("group,30,n_eff_mean,{},", g.mean))), "{csv}");
-    let md = String::from_utf8(funnel(&store_dir).args(["compare", "--by", "N", "--format", "markdown", "--seed", "1"]).output().unwrap().stdout).unwrap();
-    assert!(md.starts_with("| metric |") && md.contains("30 (1 runs)"), "{md}");
-    let out = funnel(&store_dir).args(["compare", "--by", "colour"]).output().unwrap();
+    let csv = String::from_utf8(
+        funnel(&store_dir)
+            .args(["compare", "--by", "N", "--format", "csv"])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    assert!(
+        csv.lines()
+            .any(|l| l.starts_with(&format!("group,30,n_eff_mean,{},", g.mean))),
+        "{csv}"
+    );
+    let md = String::from_utf8(
+        funnel(&store_dir)
+            .args([
+                "compare", "--by", "N", "--format", "markdown", "--seed", "1",
+            ])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    assert!(
+        md.starts_with("| metric |") && md.contains("30 (1 runs)"),
+        "{md}"
+    );
+    let out = funnel(&store_dir)
+        .args(["compare", "--by", "colour"])
+        .output()
+        .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--by"));
 }
 
@@ -277,14 +500,28 @@ fn exports_carry_the_stored_figures() {
     let dir = tempfile::tempdir().unwrap();
     let log = small_log(dir.path(), 5, false);
     let store_dir = dir.path().join("store");
-    let out = funnel(&store_dir).args(["run", "--particles", "80"]).arg(&log).output().unwrap();
+    let out = funnel(&store_dir)
+        .args(["run", "--particles", "80"])
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let store = Store::new(&store_dir);
     let rec = store.load(&store.resolve("last").unwrap()).unwrap();
     let ex = |what: &str, format: &str, name: &str| -> PathBuf {
         let p = dir.path().join(name);
-        let out = funnel(&store_dir).args(["export", "last", "--what", what, "--format", format, "--out"]).arg(&p).output().unwrap();
-        assert!(out.status.success(), "{what} {format}: {}", String::from_utf8_lossy(&out.stderr));
+        let out = funnel(&store_dir)
+            .args([
+                "export", "last", "--what", what, "--format", format, "--out",
+            ])
+            .arg(&p)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{what} {format}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         p
     };
     let csv = std::fs::read_to_string(ex("steps", "csv", "steps.csv")).unwrap();
@@ -298,12 +535,18 @@ fn exports_carry_the_stored_figures() {
     assert_eq!(df.height(), rec.controllers.len());
     let py = std::fs::read_to_string(ex("program", "python", "p.py")).unwrap();
     assert_eq!(py, rec.program_text);
-    let trace: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ex("trace", "json", "t.json")).unwrap()).unwrap();
+    let trace: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ex("trace", "json", "t.json")).unwrap())
+            .unwrap();
     assert_eq!(trace.as_array().unwrap().len(), rec.trace.len());
     // MCAP: three channels, a message per step on the log's own stamps.
     let m = ex("trace", "mcap", "run.mcap");
     let info = funnel::log::describe(&m, &LoadOptions::default()).unwrap();
-    for topic in [export::N_EFF_TOPIC, export::CONTROLLER_TOPIC, export::SYMBOL_TOPIC] {
+    for topic in [
+        export::N_EFF_TOPIC,
+        export::CONTROLLER_TOPIC,
+        export::SYMBOL_TOPIC,
+    ] {
         let c = info.channels.iter().find(|c| c.topic == topic).unwrap();
         assert_eq!(c.count as usize, rec.steps.len(), "{topic}");
     }
@@ -312,9 +555,20 @@ fn exports_carry_the_stored_figures() {
     assert!(log_info.start_ns.unwrap() <= rec.steps[0].stamp_ns);
     // Bad requests name what was wrong and write nothing.
     let bad = dir.path().join("bad.csv");
-    let out = funnel(&store_dir).args(["export", "last", "--what", "program", "--format", "csv", "--out"]).arg(&bad).output().unwrap();
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("python or json"));
+    let out = funnel(&store_dir)
+        .args([
+            "export", "last", "--what", "program", "--format", "csv", "--out",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("python or json")
+    );
     assert!(!bad.exists());
-    let out = funnel(&store_dir).args(["export", "nosuchrun", "--out", "-"]).output().unwrap();
+    let out = funnel(&store_dir)
+        .args(["export", "nosuchrun", "--out", "-"])
+        .output()
+        .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("nosuchrun"));
 }

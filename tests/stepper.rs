@@ -13,22 +13,49 @@ use std::sync::Arc;
 fn demo(moves: usize) -> (tempfile::TempDir, Arc<funnel::log::Demo>) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("d.mcap");
-    let opts = InspectionOptions { moves, ..Default::default() };
+    let opts = InspectionOptions {
+        moves,
+        ..Default::default()
+    };
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(&path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(&opts)).unwrap();
+    sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        Some(&opts),
+    )
+    .unwrap();
     let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
     (dir, d)
 }
 
 fn inputs(particles: usize, seed: u64) -> RunInputs {
-    RunInputs { prior: PriorSpec::Baseline, config: Config { particles, ..Default::default() }, seed, tolerance: 5 }
+    RunInputs {
+        prior: PriorSpec::Baseline,
+        config: Config {
+            particles,
+            ..Default::default()
+        },
+        seed,
+        tolerance: 5,
+    }
 }
 
 #[test]
 fn stepping_and_seeking_give_the_batch_result() {
     let (_dir, demo) = demo(8);
-    let batch = run_with(demo.clone(), &PriorSpec::Baseline, &inputs(150, 4).config, 4, 5, |_, _| {}).unwrap();
+    let batch = run_with(
+        demo.clone(),
+        &PriorSpec::Baseline,
+        &inputs(150, 4).config,
+        4,
+        5,
+        |_, _| {},
+    )
+    .unwrap();
     let mut s = Stepper::new(demo.clone(), inputs(150, 4)).unwrap();
     s.step(333);
     s.seek(100);
@@ -55,7 +82,8 @@ fn symbols_so_far_are_read_only_before_the_last_confirmed_dip() {
     let (_dir, demo) = demo(10);
     let cfg = inputs(150, 1).config;
     let dt = demo.sample_interval();
-    let settle = ((cfg.peaks.min_separation_seconds / dt).round() as usize).max(1) + ((cfg.peaks.smoothing_seconds / dt).round() as usize).max(1);
+    let settle = ((cfg.peaks.min_separation_seconds / dt).round() as usize).max(1)
+        + ((cfg.peaks.smoothing_seconds / dt).round() as usize).max(1);
     let mut s = Stepper::new(demo.clone(), inputs(150, 1)).unwrap();
     let mut readings = 0;
     let mut last_upto = 0;
@@ -67,7 +95,12 @@ fn symbols_so_far_are_read_only_before_the_last_confirmed_dip() {
         }
         if let Some(f) = s.so_far() {
             assert!(!f.is_final);
-            assert!(f.upto + settle < s.t(), "upto {} settle {settle} t {}", f.upto, s.t());
+            assert!(
+                f.upto + settle < s.t(),
+                "upto {} settle {settle} t {}",
+                f.upto,
+                s.t()
+            );
             if f.upto != last_upto {
                 readings += 1;
                 if f.symbols.trace.len() >= 2 {
@@ -79,7 +112,10 @@ fn symbols_so_far_are_read_only_before_the_last_confirmed_dip() {
             assert!(f.symbols.boundaries.iter().all(|&b| b < f.upto));
         }
     }
-    assert!(readings >= 5, "the program formed as steps arrived ({readings} readings)");
+    assert!(
+        readings >= 5,
+        "the program formed as steps arrived ({readings} readings)"
+    );
     assert!(grew >= 3);
 }
 
@@ -97,13 +133,20 @@ fn the_cursor_names_the_symbol_in_force_and_particles_are_the_weighted_cloud() {
     }
     s.seek(300);
     let snap = s.snapshot();
-    assert_eq!((snap.t, snap.n_eff.len(), snap.map_goal.len()), (300, 300, 300 * demo.dof()));
+    assert_eq!(
+        (snap.t, snap.n_eff.len(), snap.map_goal.len()),
+        (300, 300, 300 * demo.dof())
+    );
     let p = s.particles().unwrap();
     let sum: f64 = (0..p.n).map(|k| p.weight(k)).sum();
     assert!((sum - 1.0).abs() < 1e-9);
     // N_eff of the step is that of the cloud in view.
     let n_eff = 1.0 / (0..p.n).map(|k| p.weight(k).powi(2)).sum::<f64>();
-    assert!((n_eff - snap.n_eff[299]).abs() < 1e-6 * n_eff, "{n_eff} vs {}", snap.n_eff[299]);
+    assert!(
+        (n_eff - snap.n_eff[299]).abs() < 1e-6 * n_eff,
+        "{n_eff} vs {}",
+        snap.n_eff[299]
+    );
     // Goals the camera sees are drawn on the frame.
     assert!(snap.frame.is_some());
     assert!(!snap.projected.is_empty());

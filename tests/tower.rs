@@ -8,13 +8,30 @@ use funnel::sim::{self, InspectionOptions, Shape};
 use std::path::Path;
 
 fn tower_options(blocks: usize) -> InspectionOptions {
-    InspectionOptions { shape: Shape::Tower, goals: blocks, moves: 0, joint_rate_hz: 60.0, image_every: 4, image_width: 80, image_height: 60, ..Default::default() }
+    InspectionOptions {
+        shape: Shape::Tower,
+        goals: blocks,
+        moves: 0,
+        joint_rate_hz: 60.0,
+        image_every: 4,
+        image_width: 80,
+        image_height: 60,
+        ..Default::default()
+    }
 }
 
 fn write(path: &Path, opts: &InspectionOptions) -> (sim::Scene, sim::Recording) {
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = sim::simulate_inspection(&robot, opts);
-    sim::write_mcap(path, &robot, funnel::robot::PR2_ARM_URDF, &scene, &rec, Some(opts)).unwrap();
+    sim::write_mcap(
+        path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        Some(opts),
+    )
+    .unwrap();
     (scene, rec)
 }
 
@@ -23,10 +40,18 @@ fn the_stages_reach_their_targets_and_carry_the_blocks() {
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = sim::simulate_inspection(&robot, &tower_options(3));
     assert_eq!(scene.stages.len(), 3 * sim::RUBRIC.len());
-    assert_eq!(rec.joint_names.last().map(String::as_str), Some("r_gripper_l_finger_joint"));
+    assert_eq!(
+        rec.joint_names.last().map(String::as_str),
+        Some("r_gripper_l_finger_joint")
+    );
     let arm = robot.dof();
     for s in &scene.stages {
-        assert_eq!(s.goal.len(), arm + 1, "{}: goal over arm and gripper", s.name);
+        assert_eq!(
+            s.goal.len(),
+            arm + 1,
+            "{}: goal over arm and gripper",
+            s.name
+        );
         assert_eq!(s.rubric, sim::RUBRIC[s.step]);
     }
     // Top block first; "lower" over a block puts the tool at its centre (IK within 1 mm).
@@ -34,19 +59,32 @@ fn the_stages_reach_their_targets_and_carry_the_blocks() {
     assert_eq!(first_lower.block, 2);
     let tool = robot.chain.tool_position(&first_lower.goal);
     let centre = nalgebra::Vector3::from(scene.objects[2].position);
-    assert!((tool - centre).norm() < 1e-3, "tool {tool:?} vs block {centre:?}");
+    assert!(
+        (tool - centre).norm() < 1e-3,
+        "tool {tool:?} vs block {centre:?}"
+    );
     // The gripper closes on the block and opens to let it go.
     let grip = |step: usize| scene.stages[step].goal[arm];
     assert!(grip(1) > grip(2) + 0.3 && grip(6) > grip(5) + 0.3);
     // Each block ends on the other tower, in reverse order: the last frame shows block 0
     // on top, above block 2 at the bottom.
     let last = rec.frame_objects.last().unwrap();
-    assert!(last[0][2] > last[1][2] && last[1][2] > last[2][2], "stacked in reverse: {last:?}");
+    assert!(
+        last[0][2] > last[1][2] && last[1][2] > last[2][2],
+        "stacked in reverse: {last:?}"
+    );
     let first = &rec.frame_objects[0];
-    assert!(((last[2][0] - first[2][0]).powi(2) + (last[2][1] - first[2][1]).powi(2)).sqrt() > 0.2, "block 2 moved to the other tower");
+    assert!(
+        ((last[2][0] - first[2][0]).powi(2) + (last[2][1] - first[2][1]).powi(2)).sqrt() > 0.2,
+        "block 2 moved to the other tower"
+    );
     // While it is lifted the block moves with the tool.
     let lift_sample = rec.truth.iter().find(|t| t.segment == 3).unwrap().sample + 8;
-    let i = rec.frames.iter().position(|(s, _)| *s >= lift_sample).unwrap();
+    let i = rec
+        .frames
+        .iter()
+        .position(|(s, _)| *s >= lift_sample)
+        .unwrap();
     let tool = robot.chain.tool_position(&rec.frames[i].1);
     assert!((tool - nalgebra::Vector3::from(rec.frame_objects[i][2])).norm() < 1e-9);
 }
@@ -60,12 +98,27 @@ fn the_gripper_is_modelled_and_the_pipeline_finds_every_stage() {
     assert_eq!(demo.dof(), 9);
     assert_eq!(demo.arm_dof(), 8);
     assert_eq!(demo.joint_names[8], "r_gripper_l_finger_joint");
-    assert!(demo.notes.iter().any(|n| n.contains("r_gripper_l_finger_joint") && n.contains("modelled beside the chain")), "{:?}", demo.notes);
+    assert!(
+        demo.notes
+            .iter()
+            .any(|n| n.contains("r_gripper_l_finger_joint")
+                && n.contains("modelled beside the chain")),
+        "{:?}",
+        demo.notes
+    );
     let gripper: Vec<f64> = (0..demo.len()).map(|t| demo.position(t)[8]).collect();
-    let (lo, hi) = gripper.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-    assert!(lo < 0.15 && hi > 0.42, "gripper spans closed to open: {lo}..{hi}");
+    let (lo, hi) = gripper
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    assert!(
+        lo < 0.15 && hi > 0.42,
+        "gripper spans closed to open: {lo}..{hi}"
+    );
 
-    let cfg = funnel::inference::Config { particles: 300, ..Default::default() };
+    let cfg = funnel::inference::Config {
+        particles: 300,
+        ..Default::default()
+    };
     let demo = std::sync::Arc::new(demo);
     let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
     let score = res.score.as_ref().expect("the log has ground truth");
@@ -74,8 +127,11 @@ fn the_gripper_is_modelled_and_the_pipeline_finds_every_stage() {
     assert_eq!(score.found_controllers, 16);
     assert!(score.program_matches);
 
-    let starts: Vec<usize> = std::iter::once(0).chain(res.symbols.boundaries.iter().copied()).collect();
-    let rep = funnel::eval::stages::stage_report(&demo, &starts, &res.symbols.trace).expect("the scene names its stages");
+    let starts: Vec<usize> = std::iter::once(0)
+        .chain(res.symbols.boundaries.iter().copied())
+        .collect();
+    let rep = funnel::eval::stages::stage_report(&demo, &starts, &res.symbols.trace)
+        .expect("the scene names its stages");
     assert_eq!(rep.stage_names.len(), 16);
     assert_eq!(rep.moves.len(), 2);
     assert_eq!(rep.patterns, vec![(sim::RUBRIC.join(" | "), 2)]);
@@ -88,10 +144,18 @@ fn stage_report_names_merged_stages() {
     // says that controller covers "lower+close gripper".
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tower.mcap");
-    let (_, rec) = write(&path, &InspectionOptions { images: false, ..tower_options(2) });
+    let (_, rec) = write(
+        &path,
+        &InspectionOptions {
+            images: false,
+            ..tower_options(2)
+        },
+    );
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     let truth = funnel::truth::TrueSegmentation::of_samples(&rec.truth);
-    let mut starts: Vec<usize> = std::iter::once(0).chain(truth.switches.iter().copied()).collect();
+    let mut starts: Vec<usize> = std::iter::once(0)
+        .chain(truth.switches.iter().copied())
+        .collect();
     starts.remove(2); // the start of block 1's "close gripper"
     let symbols: Vec<usize> = (0..starts.len()).collect();
     let rep = funnel::eval::stages::stage_report(&demo, &starts, &symbols).unwrap();
@@ -106,41 +170,101 @@ fn a_gripper_joint_that_never_moves_is_not_modelled() {
     // A full robot's joint_states lists the gripper even when a demo never uses it.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("inspection.mcap");
-    let opts = InspectionOptions { moves: 4, extra_joints: 22, images: false, ..Default::default() };
+    let opts = InspectionOptions {
+        moves: 4,
+        extra_joints: 22,
+        images: false,
+        ..Default::default()
+    };
     write(&path, &opts);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert_eq!(demo.dof(), 8);
-    assert!(demo.notes.iter().any(|n| n.contains("r_gripper_l_finger_joint") && n.contains("never moves")), "{:?}", demo.notes);
+    assert!(
+        demo.notes
+            .iter()
+            .any(|n| n.contains("r_gripper_l_finger_joint") && n.contains("never moves")),
+        "{:?}",
+        demo.notes
+    );
 }
 
 #[test]
 fn the_tower_cli_checks_its_settings() {
     let funnel = || std::process::Command::new(env!("CARGO_BIN_EXE_funnel"));
     let dir = tempfile::tempdir().unwrap();
-    let out = funnel().args(["simulate", "tower", "--blocks", "7", "--out"]).arg(dir.path().join("t.mcap")).output().unwrap();
+    let out = funnel()
+        .args(["simulate", "tower", "--blocks", "7", "--out"])
+        .arg(dir.path().join("t.mcap"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--blocks must be 2 to 6"));
-    let out = funnel().args(["simulate", "inspection", "--shape", "tower", "--out"]).arg(dir.path().join("t.mcap")).output().unwrap();
+    let out = funnel()
+        .args(["simulate", "inspection", "--shape", "tower", "--out"])
+        .arg(dir.path().join("t.mcap"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("funnel simulate tower"));
     let log = dir.path().join("t.mcap");
-    let out = funnel().args(["simulate", "tower", "--blocks", "2", "--rate", "50", "--no-images", "--out"]).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = funnel().args(["run", "--no-save"]).arg(&log).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = funnel()
+        .args([
+            "simulate",
+            "tower",
+            "--blocks",
+            "2",
+            "--rate",
+            "50",
+            "--no-images",
+            "--out",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = funnel()
+        .args(["run", "--no-save"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("stages: 16 named stages"), "{text}");
     assert!(text.contains("2 move(s): above block | lower | close gripper | lift | above goal | lower | open gripper | raise"), "{text}");
 
     // Grounding covers reaching scenes: a tower run is refused by name, not half-done.
     let store = dir.path().join("sessions");
-    let out = funnel().env("FUNNEL_SESSIONS", &store).args(["run", "--json"]).arg(&log).output().unwrap();
+    let out = funnel()
+        .env("FUNNEL_SESSIONS", &store)
+        .args(["run", "--json"])
+        .arg(&log)
+        .output()
+        .unwrap();
     assert!(out.status.success());
-    let id = serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()["id"].as_str().unwrap().to_string();
-    let out = funnel().env("FUNNEL_SESSIONS", &store).args(["ground", &id, "--out"]).arg(dir.path().join("g")).output().unwrap();
+    let id = serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let out = funnel()
+        .env("FUNNEL_SESSIONS", &store)
+        .args(["ground", &id, "--out"])
+        .arg(dir.path().join("g"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("r_gripper_l_finger_joint") && err.contains("tower task"), "{err}");
+    assert!(
+        err.contains("r_gripper_l_finger_joint") && err.contains("tower task"),
+        "{err}"
+    );
     assert!(!dir.path().join("g").exists());
 }
 

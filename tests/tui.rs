@@ -24,14 +24,28 @@ fn fixture() -> Arc<funnel::log::Demo> {
 }
 
 fn inputs() -> RunInputs {
-    RunInputs { prior: PriorSpec::Baseline, config: Config { particles: 100, ..Default::default() }, seed: 0, tolerance: 5 }
+    RunInputs {
+        prior: PriorSpec::Baseline,
+        config: Config {
+            particles: 100,
+            ..Default::default()
+        },
+        seed: 0,
+        tolerance: 5,
+    }
 }
 
 fn screen(st: &State, theme: &Theme, w: u16, h: u16) -> (Vec<String>, ratatui::buffer::Buffer) {
     let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
     term.draw(|f| panes::render(f, st, theme)).unwrap();
     let buf = term.backend().buffer().clone();
-    let lines = (0..h).map(|y| (0..w).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>()).collect();
+    let lines = (0..h)
+        .map(|y| {
+            (0..w)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+        })
+        .collect();
     (lines, buf)
 }
 
@@ -53,7 +67,10 @@ fn panes_show_the_run_so_far_and_the_final_program_with_its_cursor() {
     let (lines, _) = screen(&st, &theme, 200, 60);
     let text = lines.join("\n");
     assert!(lines[0].contains("N_eff (N = 100) A "), "{}", lines[0]);
-    assert!(text.contains("inspection.mcap | baseline N=100 seed 0 t 1500/4597 (14.99 s)"), "{text}");
+    assert!(
+        text.contains("inspection.mcap | baseline N=100 seed 0 t 1500/4597 (14.99 s)"),
+        "{text}"
+    );
     assert!(text.contains("program so far, samples <"), "{text}");
     assert!(text.contains("camera t = 14.9"), "{text}");
     assert!(text.contains("joint 1/8 torso_lift_joint"));
@@ -64,7 +81,10 @@ fn panes_show_the_run_so_far_and_the_final_program_with_its_cursor() {
     let (lines, _) = screen(&st, &theme, 200, 60);
     let text = lines.join("\n");
     assert!(text.contains("clusters: K = 5 of 65 controllers"), "{text}");
-    assert!(text.contains("for _ in range(6):") && text.contains("palindrome([0, 1, 2, 3, 4])"), "{text}");
+    assert!(
+        text.contains("for _ in range(6):") && text.contains("palindrome([0, 1, 2, 3, 4])"),
+        "{text}"
+    );
     assert!(text.contains("▶ execute(4)"), "{text}");
     assert!(text.contains("symbol 4 at trace position 65/65"), "{text}");
     assert!(text.contains(" done |"));
@@ -85,7 +105,10 @@ fn help_is_generated_from_the_keymap_and_small_terminals_are_told() {
         assert!(text.contains(&keys), "help lacks keys '{keys}'");
     }
     let (lines, _) = screen(&st, &theme, 60, 20);
-    assert!(lines.join(" ").contains("needs at least 80x24"), "{lines:?}");
+    assert!(
+        lines.join(" ").contains("needs at least 80x24"),
+        "{lines:?}"
+    );
 }
 
 #[test]
@@ -95,22 +118,36 @@ fn no_color_uses_modifiers_only() {
     let st = state_at(&demo, 2000);
     let (lines, buf) = screen(&st, &theme, 160, 48);
     for cell in buf.content() {
-        assert_eq!((cell.fg, cell.bg), (Color::Reset, Color::Reset), "a coloured cell under NO_COLOR");
+        assert_eq!(
+            (cell.fg, cell.bg),
+            (Color::Reset, Color::Reset),
+            "a coloured cell under NO_COLOR"
+        );
     }
     // The image as a luminance ramp, the running instruction reversed.
     assert!(!lines.join("").contains('▀'));
-    assert!(buf.content().iter().any(|c| c.modifier.contains(ratatui::style::Modifier::REVERSED)));
+    assert!(buf
+        .content()
+        .iter()
+        .any(|c| c.modifier.contains(ratatui::style::Modifier::REVERSED)));
 }
 
 fn key(app: &mut App, c: char) {
-    app.handle(Msg::Key(KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE)));
+    app.handle(Msg::Key(KeyEvent::new(
+        KeyCode::Char(c),
+        KeyModifiers::NONE,
+    )));
 }
 
 /// Handle messages until the A side's snapshot is at step `t` (and nothing is in flight).
 fn settle(app: &mut App, rx: &std::sync::mpsc::Receiver<Msg>, t: usize) {
     let deadline = std::time::Instant::now() + Duration::from_secs(60);
-    while app.state.a.snap.as_ref().is_none_or(|s| s.t != t) || app.state.sides().any(|s| s.in_flight) {
-        let m = rx.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())).expect("the worker answers");
+    while app.state.a.snap.as_ref().is_none_or(|s| s.t != t)
+        || app.state.sides().any(|s| s.in_flight)
+    {
+        let m = rx
+            .recv_timeout(deadline.saturating_duration_since(std::time::Instant::now()))
+            .expect("the worker answers");
         app.handle(m);
     }
 }
@@ -119,7 +156,13 @@ fn settle(app: &mut App, rx: &std::sync::mpsc::Receiver<Msg>, t: usize) {
 fn keys_step_forward_and_back_exactly_with_ab_in_lockstep() {
     let demo = fixture();
     let (tx, rx) = std::sync::mpsc::channel();
-    let mut app = App::new(demo.clone(), inputs(), std::env::temp_dir().join("funnel-tui-test-store"), false, tx);
+    let mut app = App::new(
+        demo.clone(),
+        inputs(),
+        std::env::temp_dir().join("funnel-tui-test-store"),
+        false,
+        tx,
+    );
     settle(&mut app, &rx, 0);
     for _ in 0..3 {
         key(&mut app, ']');
@@ -134,25 +177,54 @@ fn keys_step_forward_and_back_exactly_with_ab_in_lockstep() {
     assert_eq!(&forward[..299], &back[..], "stepping back replays exactly");
     // A second run with another seed steps in lockstep.
     app.state.a.inputs.seed = 0;
-    app.handle(Msg::Key(KeyEvent::new(KeyCode::Char(':'), KeyModifiers::NONE)));
+    app.handle(Msg::Key(KeyEvent::new(
+        KeyCode::Char(':'),
+        KeyModifiers::NONE,
+    )));
     for c in "b: seed=9".chars() {
         key(&mut app, c);
     }
     app.handle(Msg::Key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE)));
-    assert!(app.state.message.as_deref().unwrap_or("").contains("A/B mode is off"), "{:?}", app.state.message);
+    assert!(
+        app.state
+            .message
+            .as_deref()
+            .unwrap_or("")
+            .contains("A/B mode is off"),
+        "{:?}",
+        app.state.message
+    );
     key(&mut app, 'b');
     assert!(app.state.b.is_some());
     let deadline = std::time::Instant::now() + Duration::from_secs(120);
     // B prepares the attribution prior (saliency of every frame), then catches up.
-    while app.state.b.as_ref().unwrap().snap.as_ref().is_none_or(|s| s.t != 299) {
-        app.handle(rx.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())).unwrap());
+    while app
+        .state
+        .b
+        .as_ref()
+        .unwrap()
+        .snap
+        .as_ref()
+        .is_none_or(|s| s.t != 299)
+    {
+        app.handle(
+            rx.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now()))
+                .unwrap(),
+        );
     }
     key(&mut app, 'l');
-    while app.state.sides().any(|s| s.snap.as_ref().is_none_or(|s| s.t != 300)) {
+    while app
+        .state
+        .sides()
+        .any(|s| s.snap.as_ref().is_none_or(|s| s.t != 300))
+    {
         app.handle(rx.recv_timeout(Duration::from_secs(30)).unwrap());
     }
     let status = panes::status::status_text(&app.state);
-    assert!(status.contains("B attribution N=100 seed 0 t 300/4597") && status.contains("A−B: N_eff"), "{status}");
+    assert!(
+        status.contains("B attribution N=100 seed 0 t 300/4597") && status.contains("A−B: N_eff"),
+        "{status}"
+    );
     // Quit.
     key(&mut app, 'q');
     assert!(app.quit);
@@ -170,14 +242,26 @@ fn a_terminal_image_protocol_carries_the_frame_where_one_is_offered() {
     let (lines, buf) = screen(&st, &theme, 200, 60);
     assert!(lines[0].contains("[kitty]"), "{}", lines[0]);
     // The kitty graphics escape sits in the camera pane's cells; no half blocks are drawn.
-    assert!(buf.content().iter().any(|c| c.symbol().contains("\x1b_G")), "no kitty escape in the buffer");
+    assert!(
+        buf.content().iter().any(|c| c.symbol().contains("\x1b_G")),
+        "no kitty escape in the buffer"
+    );
     assert!(!lines.join("").contains('▀'));
     // The composed image carries the saliency-free frame and the particle goals' crosses.
     let snap = st.a.snap.as_ref().unwrap();
-    let view = funnel::tui::panes::camera::View { frame: snap.frame.as_deref().unwrap(), saliency: None, side: 64, projected: &snap.projected, grounded: None };
+    let view = funnel::tui::panes::camera::View {
+        frame: snap.frame.as_deref().unwrap(),
+        saliency: None,
+        side: 64,
+        projected: &snap.projected,
+        grounded: None,
+    };
     let img = funnel::tui::graphics::compose(&view).to_rgb8();
     let g = snap.projected[0];
-    assert_eq!(img.get_pixel(g.u.round() as u32, g.v.round() as u32).0, [120, 255, 0]);
+    assert_eq!(
+        img.get_pixel(g.u.round() as u32, g.v.round() as u32).0,
+        [120, 255, 0]
+    );
 }
 
 #[test]
@@ -186,13 +270,27 @@ fn the_segment_strip_puts_funnel_and_the_baseline_on_the_plot_axis() {
     let theme = Theme::new(ColorMode::Indexed256);
     let mut st = state_at(&demo, demo.len());
     st.strip = true;
-    let fit = funnel::baselines::lgs::fit(&demo, funnel::baselines::lgs::Form::Velocity, 8).unwrap();
-    st.baseline = Some((format!("LGS K={}", fit.k), funnel::baselines::timeline::segments_of(&fit.labels, fit.first)));
+    let fit =
+        funnel::baselines::lgs::fit(&demo, funnel::baselines::lgs::Form::Velocity, 8).unwrap();
+    st.baseline = Some((
+        format!("LGS K={}", fit.k),
+        funnel::baselines::timeline::segments_of(&fit.labels, fit.first),
+    ));
     let (lines, buf) = screen(&st, &theme, 200, 60);
-    let funnel_row = lines.iter().position(|l| l.contains(" Funnel ")).expect("Funnel row");
+    let funnel_row = lines
+        .iter()
+        .position(|l| l.contains(" Funnel "))
+        .expect("Funnel row");
     assert!(lines[funnel_row + 1].contains(&format!(" LGS K={} ", fit.k)));
     // Both rows are filled across the plot, in as many colours as labels in view.
-    let colours = |y: usize| buf.content()[y * 200..(y + 1) * 200].iter().filter(|c| c.symbol() == "█").map(|c| c.fg).collect::<std::collections::HashSet<_>>().len();
+    let colours = |y: usize| {
+        buf.content()[y * 200..(y + 1) * 200]
+            .iter()
+            .filter(|c| c.symbol() == "█")
+            .map(|c| c.fg)
+            .collect::<std::collections::HashSet<_>>()
+            .len()
+    };
     assert_eq!(colours(funnel_row), 5);
     assert!(colours(funnel_row + 1) >= 2);
 }

@@ -7,7 +7,9 @@ pub(crate) mod net;
 mod saliency;
 
 pub use net::{train, Model, ModelMeta, TrainConfig, TrainReport, INPUT_SIZE};
-pub use saliency::{read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SALIENCY_TOPIC};
+pub use saliency::{
+    read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SALIENCY_TOPIC,
+};
 
 use crate::log::{Demo, Frame};
 
@@ -90,10 +92,12 @@ impl<'a> AttributionBuilder<'a> {
             )
         };
         let pixel = (0..demo.len())
-            .map(|t| match camera.project(&demo.robot.chain.tool_position(demo.position(t))) {
-                crate::robot::Projection::Visible { u, v } => Some((u, v)),
-                _ => None,
-            })
+            .map(
+                |t| match camera.project(&demo.robot.chain.tool_position(demo.position(t))) {
+                    crate::robot::Projection::Visible { u, v } => Some((u, v)),
+                    _ => None,
+                },
+            )
             .collect();
         Ok(AttributionBuilder {
             demo,
@@ -106,12 +110,20 @@ impl<'a> AttributionBuilder<'a> {
     }
 
     /// Add the `width` x `height` map of the frame stamped `stamp_ns`.
-    pub fn push(&mut self, stamp_ns: u64, width: usize, height: usize, map: Vec<f32>) -> anyhow::Result<()> {
+    pub fn push(
+        &mut self,
+        stamp_ns: u64,
+        width: usize,
+        height: usize,
+        map: Vec<f32>,
+    ) -> anyhow::Result<()> {
         let t = (stamp_ns as i128 - self.demo.start_ns as i128) as f64 * 1e-9;
         let sample = nearest_sample(self.demo, t);
         if let Some(p) = &self.pending {
             if sample < p.0 {
-                anyhow::bail!("saliency maps must come in time order (a map at {t:.3} s follows a later one)");
+                anyhow::bail!(
+                    "saliency maps must come in time order (a map at {t:.3} s follows a later one)"
+                );
             }
         }
         if let Some(p) = self.pending.take() {
@@ -122,7 +134,11 @@ impl<'a> AttributionBuilder<'a> {
     }
 
     fn close(&mut self, (sample, w, h, map): (usize, usize, usize, Vec<f32>), reach: usize) {
-        let start = if self.out.frame_sample.is_empty() { 0 } else { sample };
+        let start = if self.out.frame_sample.is_empty() {
+            0
+        } else {
+            sample
+        };
         let end = reach.min(self.demo.len() - 1);
         let (sx, sy) = (w as f64 / self.camera_size.0, h as f64 / self.camera_size.1);
         let weights = (start..=end)
@@ -153,7 +169,11 @@ impl<'a> AttributionBuilder<'a> {
 }
 
 /// The attribution prior's weights from maps already in memory.
-pub fn attribution_for(demo: &Demo, maps: &SaliencyMaps, horizon: usize) -> anyhow::Result<crate::inference::Attribution> {
+pub fn attribution_for(
+    demo: &Demo,
+    maps: &SaliencyMaps,
+    horizon: usize,
+) -> anyhow::Result<crate::inference::Attribution> {
     let mut b = AttributionBuilder::new(demo, horizon)?;
     for (stamp, map) in &maps.maps {
         b.push(*stamp, maps.width, maps.height, map.clone())?;
@@ -173,15 +193,25 @@ pub fn bundled_model_path() -> std::path::PathBuf {
 pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
     let camera = demo.camera.as_ref()?;
     let objects = demo.scene.as_ref()?.get("objects")?.as_array()?;
-    let (sx, sy) = (maps.width as f64 / camera.width as f64, maps.height as f64 / camera.height as f64);
+    let (sx, sy) = (
+        maps.width as f64 / camera.width as f64,
+        maps.height as f64 / camera.height as f64,
+    );
     let discs: Vec<(f64, f64, f64)> = objects
         .iter()
         .filter_map(|o| {
-            let p: Vec<f64> = o.get("position")?.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
+            let p: Vec<f64> = o
+                .get("position")?
+                .as_array()?
+                .iter()
+                .filter_map(|x| x.as_f64())
+                .collect();
             let size = o.get("size")?.as_f64()?;
             let c = nalgebra::Vector3::new(p[0], p[1], p[2]);
             let (u, v) = camera.project(&c).pixel()?;
-            let (ue, _) = camera.project(&(c + nalgebra::Vector3::new(0.0, size / 2.0, 0.0))).pixel()?;
+            let (ue, _) = camera
+                .project(&(c + nalgebra::Vector3::new(0.0, size / 2.0, 0.0)))
+                .pixel()?;
             let r = ((ue - u).abs().max(1.0)) * sx;
             Some((u * sx, v * sy, r))
         })
@@ -192,7 +222,9 @@ pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
     let mask: Vec<bool> = (0..maps.width * maps.height)
         .map(|i| {
             let (x, y) = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
-            discs.iter().any(|&(u, v, r)| (x - u).powi(2) + (y - v).powi(2) <= r * r)
+            discs
+                .iter()
+                .any(|&(u, v, r)| (x - u).powi(2) + (y - v).powi(2) <= r * r)
         })
         .collect();
     let area = mask.iter().filter(|&&m| m).count() as f64 / mask.len() as f64;
@@ -204,7 +236,15 @@ pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
         .iter()
         .filter_map(|(_, m)| {
             let total: f64 = m.iter().map(|&v| v as f64).sum();
-            (total > 0.0).then(|| m.iter().zip(&mask).filter(|(_, &k)| k).map(|(&v, _)| v as f64).sum::<f64>() / total / area)
+            (total > 0.0).then(|| {
+                m.iter()
+                    .zip(&mask)
+                    .filter(|(_, &k)| k)
+                    .map(|(&v, _)| v as f64)
+                    .sum::<f64>()
+                    / total
+                    / area
+            })
         })
         .collect();
     (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64)

@@ -57,7 +57,12 @@ impl Default for TrainConfig {
         // Adam at 1e-3 rather than the paper's 1e-2: at 1e-2 the loss diverged or units
         // died on these images (see dependency notes), and 1e-3 reaches a lower loss in
         // the same epochs.
-        TrainConfig { epochs: 20, learning_rate: 1e-3, batch: 32, seed: 0 }
+        TrainConfig {
+            epochs: 20,
+            learning_rate: 1e-3,
+            batch: 32,
+            seed: 0,
+        }
     }
 }
 
@@ -67,7 +72,8 @@ pub struct TrainReport {
     pub seconds: f64,
 }
 
-const ARCHITECTURE: &str = "conv5x5/2(3->16) lrelu, conv3x3/2(16->32) lrelu, conv3x3/2(32->32) lrelu, \
+const ARCHITECTURE: &str =
+    "conv5x5/2(3->16) lrelu, conv3x3/2(16->32) lrelu, conv3x3/2(32->32) lrelu, \
     concat theta, dense(2048+d->64) lrelu, dense(64->d); input 64x64 rgb";
 
 impl Model {
@@ -76,15 +82,28 @@ impl Model {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let d = meta.joints.len();
-        let cfg = |stride, padding| Conv2dConfig { stride, padding, ..Default::default() };
+        let cfg = |stride, padding| Conv2dConfig {
+            stride,
+            padding,
+            ..Default::default()
+        };
         let conv = [
             candle_nn::conv2d(3, 16, 5, cfg(2, 2), vb.pp("conv1"))?,
             candle_nn::conv2d(16, 32, 3, cfg(2, 1), vb.pp("conv2"))?,
             candle_nn::conv2d(32, 32, 3, cfg(2, 1), vb.pp("conv3"))?,
         ];
         let flat = 32 * (INPUT_SIZE / 8) * (INPUT_SIZE / 8);
-        let dense = [candle_nn::linear(flat + d, 64, vb.pp("dense1"))?, candle_nn::linear(64, d, vb.pp("dense2"))?];
-        Ok(Model { meta, varmap, conv, dense, device })
+        let dense = [
+            candle_nn::linear(flat + d, 64, vb.pp("dense1"))?,
+            candle_nn::linear(64, d, vb.pp("dense2"))?,
+        ];
+        Ok(Model {
+            meta,
+            varmap,
+            conv,
+            dense,
+            device,
+        })
     }
 
     /// Fresh weights from Funnel's own seeded RNG (He-normal), so that training is
@@ -109,31 +128,51 @@ impl Model {
 
     /// A joint state as the network's input.
     pub fn theta_input(&self, theta: &[f32]) -> Vec<f32> {
-        theta.iter().zip(&self.meta.theta_mean).zip(&self.meta.theta_sd).map(|((x, m), s)| (x - m) / s).collect()
+        theta
+            .iter()
+            .zip(&self.meta.theta_mean)
+            .zip(&self.meta.theta_sd)
+            .map(|((x, m), s)| (x - m) / s)
+            .collect()
     }
 
     /// `PATH.safetensors` and `PATH.json` for a model called PATH.
     pub fn files(path: &Path) -> (PathBuf, PathBuf) {
         let base = path.with_extension("");
-        (base.with_extension("safetensors"), base.with_extension("json"))
+        (
+            base.with_extension("safetensors"),
+            base.with_extension("json"),
+        )
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
         let (weights, meta) = Model::files(path);
-        self.varmap.save(&weights).with_context(|| format!("cannot write {}", weights.display()))?;
-        std::fs::write(&meta, serde_json::to_string_pretty(&self.meta)?).with_context(|| format!("cannot write {}", meta.display()))?;
+        self.varmap
+            .save(&weights)
+            .with_context(|| format!("cannot write {}", weights.display()))?;
+        std::fs::write(&meta, serde_json::to_string_pretty(&self.meta)?)
+            .with_context(|| format!("cannot write {}", meta.display()))?;
         Ok(())
     }
 
     pub fn load(path: &Path) -> Result<Self> {
         let (weights, meta_path) = Model::files(path);
-        let text = std::fs::read_to_string(&meta_path).with_context(|| format!("cannot read model metadata {}", meta_path.display()))?;
-        let meta: ModelMeta = serde_json::from_str(&text).with_context(|| format!("{}: not Funnel model metadata", meta_path.display()))?;
+        let text = std::fs::read_to_string(&meta_path)
+            .with_context(|| format!("cannot read model metadata {}", meta_path.display()))?;
+        let meta: ModelMeta = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not Funnel model metadata", meta_path.display()))?;
         if meta.input_size != INPUT_SIZE {
-            bail!("{}: input size {} (this Funnel builds {INPUT_SIZE})", meta_path.display(), meta.input_size);
+            bail!(
+                "{}: input size {} (this Funnel builds {INPUT_SIZE})",
+                meta_path.display(),
+                meta.input_size
+            );
         }
         let mut model = Model::build(meta)?;
-        model.varmap.load(&weights).with_context(|| format!("cannot load weights {}", weights.display()))?;
+        model
+            .varmap
+            .load(&weights)
+            .with_context(|| format!("cannot load weights {}", weights.display()))?;
         Ok(model)
     }
 }
@@ -162,16 +201,39 @@ pub(crate) fn he_initialise(varmap: &VarMap, device: &Device, seed: u64) -> Resu
 
 /// Adam without weight decay over every variable, in name order.
 pub(crate) fn adam(varmap: &VarMap, learning_rate: f64) -> Result<candle_nn::AdamW> {
-    let mut vars: Vec<(String, Var)> = varmap.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    let mut vars: Vec<(String, Var)> = varmap
+        .data()
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
     vars.sort_by(|a, b| a.0.cmp(&b.0));
-    Ok(candle_nn::AdamW::new(vars.into_iter().map(|v| v.1).collect(), candle_nn::ParamsAdamW { lr: learning_rate, weight_decay: 0.0, ..Default::default() })?)
+    Ok(candle_nn::AdamW::new(
+        vars.into_iter().map(|v| v.1).collect(),
+        candle_nn::ParamsAdamW {
+            lr: learning_rate,
+            weight_decay: 0.0,
+            ..Default::default()
+        },
+    )?)
 }
 
 fn mean_sd(rows: &[&[f32]], d: usize) -> (Vec<f32>, Vec<f32>) {
     let n = rows.len().max(1) as f64;
-    let mean: Vec<f64> = (0..d).map(|j| rows.iter().map(|r| r[j] as f64).sum::<f64>() / n).collect();
+    let mean: Vec<f64> = (0..d)
+        .map(|j| rows.iter().map(|r| r[j] as f64).sum::<f64>() / n)
+        .collect();
     let sd = (0..d)
-        .map(|j| ((rows.iter().map(|r| (r[j] as f64 - mean[j]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)) as f32)
+        .map(|j| {
+            ((rows
+                .iter()
+                .map(|r| (r[j] as f64 - mean[j]).powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt()
+                .max(1e-6)) as f32
+        })
         .collect();
     (mean.iter().map(|&m| m as f32).collect(), sd)
 }
@@ -186,11 +248,15 @@ pub fn train(
     mut progress: impl FnMut(usize, usize, f64),
 ) -> Result<(Model, TrainReport)> {
     if pairs.len() < 2 {
-        bail!("training needs at least 2 image/velocity pairs, found {}", pairs.len());
+        bail!(
+            "training needs at least 2 image/velocity pairs, found {}",
+            pairs.len()
+        );
     }
     let d = joints.len();
     let t0 = std::time::Instant::now();
-    let (theta_mean, theta_sd) = mean_sd(&pairs.iter().map(|p| p.1.as_slice()).collect::<Vec<_>>(), d);
+    let (theta_mean, theta_sd) =
+        mean_sd(&pairs.iter().map(|p| p.1.as_slice()).collect::<Vec<_>>(), d);
     let (_, velocity_sd) = mean_sd(&pairs.iter().map(|p| p.2.as_slice()).collect::<Vec<_>>(), d);
     let meta = ModelMeta {
         architecture: ARCHITECTURE.into(),
@@ -219,11 +285,24 @@ pub fn train(
         let (mut total, mut batches) = (0.0, 0);
         for batch in order.chunks(cfg.batch) {
             let b = batch.len();
-            let img: Vec<f32> = batch.iter().flat_map(|&i| pairs[i].0.iter().copied()).collect();
-            let th: Vec<f32> = batch.iter().flat_map(|&i| model.theta_input(&pairs[i].1)).collect();
+            let img: Vec<f32> = batch
+                .iter()
+                .flat_map(|&i| pairs[i].0.iter().copied())
+                .collect();
+            let th: Vec<f32> = batch
+                .iter()
+                .flat_map(|&i| model.theta_input(&pairs[i].1))
+                .collect();
             let u: Vec<f32> = batch
                 .iter()
-                .flat_map(|&i| pairs[i].2.iter().zip(&model.meta.velocity_sd).map(|(u, s)| u / s).collect::<Vec<_>>())
+                .flat_map(|&i| {
+                    pairs[i]
+                        .2
+                        .iter()
+                        .zip(&model.meta.velocity_sd)
+                        .map(|(u, s)| u / s)
+                        .collect::<Vec<_>>()
+                })
                 .collect();
             let img = Tensor::from_vec(img, (b, 3, s, s), &model.device)?;
             let th = Tensor::from_vec(th, (b, d), &model.device)?;
@@ -235,11 +314,20 @@ pub fn train(
         }
         let mean = total / batches.max(1) as f64;
         if !mean.is_finite() {
-            bail!("training diverged at epoch {} (loss {mean}); try a lower learning rate", epoch + 1);
+            bail!(
+                "training diverged at epoch {} (loss {mean}); try a lower learning rate",
+                epoch + 1
+            );
         }
         losses.push(mean);
         progress(epoch + 1, cfg.epochs, mean);
     }
     model.meta.final_loss = losses.last().copied().unwrap_or(f64::NAN);
-    Ok((model, TrainReport { epoch_losses: losses, seconds: t0.elapsed().as_secs_f64() }))
+    Ok((
+        model,
+        TrainReport {
+            epoch_losses: losses,
+            seconds: t0.elapsed().as_secs_f64(),
+        },
+    ))
 }

@@ -29,13 +29,23 @@ impl Model {
     /// The saliency map of one frame with the arm at `theta`.
     pub fn saliency(&self, image: &[f32], theta: &[f32]) -> Result<Vec<f32>> {
         let s = INPUT_SIZE;
-        let x = Var::from_tensor(&Tensor::from_vec(image.to_vec(), (1, 3, s, s), self.device())?)?;
+        let x = Var::from_tensor(&Tensor::from_vec(
+            image.to_vec(),
+            (1, 3, s, s),
+            self.device(),
+        )?)?;
         let th = Tensor::from_vec(self.theta_input(theta), (1, theta.len()), self.device())?;
         let out = self.forward(x.as_tensor(), &th)?;
         let objective = (out.sqr()?.sum_all()? * 0.5)?;
         let grads = objective.backward()?;
-        let g = grads.get(&x).ok_or_else(|| anyhow!("no gradient reached the image"))?;
-        let mut sm: Vec<f32> = (g * x.as_tensor())?.abs()?.sum_keepdim(1)?.flatten_all()?.to_vec1()?;
+        let g = grads
+            .get(&x)
+            .ok_or_else(|| anyhow!("no gradient reached the image"))?;
+        let mut sm: Vec<f32> = (g * x.as_tensor())?
+            .abs()?
+            .sum_keepdim(1)?
+            .flatten_all()?
+            .to_vec1()?;
         let total: f32 = sm.iter().sum();
         if total > 0.0 && total.is_finite() {
             sm.iter_mut().for_each(|v| *v /= total);
@@ -44,13 +54,21 @@ impl Model {
     }
 
     /// Maps for every frame of a demo; `progress(done, total)` as they are made.
-    pub fn saliency_of(&self, demo: &Demo, progress: impl FnMut(usize, usize)) -> Result<SaliencyMaps> {
+    pub fn saliency_of(
+        &self,
+        demo: &Demo,
+        progress: impl FnMut(usize, usize),
+    ) -> Result<SaliencyMaps> {
         let mut maps = Vec::with_capacity(demo.images.len());
         self.saliency_each(demo, progress, |stamp, map| {
             maps.push((stamp, map));
             Ok(())
         })?;
-        Ok(SaliencyMaps { width: INPUT_SIZE, height: INPUT_SIZE, maps })
+        Ok(SaliencyMaps {
+            width: INPUT_SIZE,
+            height: INPUT_SIZE,
+            maps,
+        })
     }
 
     /// The map of every frame in time order, handed to `each` as it is made.
@@ -64,11 +82,19 @@ impl Model {
             bail!("the log has no camera images, so there is nothing to take saliency of");
         }
         if demo.joint_names != self.meta.joints {
-            bail!("the model was trained on joints {:?}, the log models {:?}", self.meta.joints, demo.joint_names);
+            bail!(
+                "the model was trained on joints {:?}, the log models {:?}",
+                self.meta.joints,
+                demo.joint_names
+            );
         }
         for i in 0..demo.images.len() {
             let f = demo.images.frame(i)?;
-            let theta: Vec<f32> = demo.position(nearest_sample(demo, f.time)).iter().map(|&x| x as f32).collect();
+            let theta: Vec<f32> = demo
+                .position(nearest_sample(demo, f.time))
+                .iter()
+                .map(|&x| x as f32)
+                .collect();
             each(f.stamp_ns, self.saliency(&image_input(&f), &theta)?)?;
             progress(i + 1, demo.images.len());
         }
@@ -78,17 +104,25 @@ impl Model {
 
 /// Write maps as an MCAP file with one 32FC1 Image channel.
 pub fn write_saliency(path: &Path, maps: &SaliencyMaps, frame_id: &str) -> Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
         .library(format!("funnel {}", env!("CARGO_PKG_VERSION")))
         .compression(Some(mcap::Compression::Zstd))
         .create(std::io::BufWriter::new(file))?;
-    let sid = w.add_schema(ros::IMAGE, "ros2msg", ros::schema_text(ros::IMAGE).expect("known").as_bytes())?;
+    let sid = w.add_schema(
+        ros::IMAGE,
+        "ros2msg",
+        ros::schema_text(ros::IMAGE).expect("known").as_bytes(),
+    )?;
     let ch = w.add_channel(sid, SALIENCY_TOPIC, "cdr", &Default::default())?;
     for (i, (stamp, map)) in maps.maps.iter().enumerate() {
         let img = ros::Image {
-            header: ros::Header { stamp: ros::Time::from_nanos(*stamp), frame_id: frame_id.into() },
+            header: ros::Header {
+                stamp: ros::Time::from_nanos(*stamp),
+                frame_id: frame_id.into(),
+            },
             height: maps.height as u32,
             width: maps.width as u32,
             encoding: "32FC1".into(),
@@ -96,7 +130,12 @@ pub fn write_saliency(path: &Path, maps: &SaliencyMaps, frame_id: &str) -> Resul
             step: maps.width as u32 * 4,
             data: map.iter().flat_map(|v| v.to_le_bytes()).collect(),
         };
-        let h = mcap::records::MessageHeader { channel_id: ch, sequence: i as u32 + 1, log_time: *stamp, publish_time: *stamp };
+        let h = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: i as u32 + 1,
+            log_time: *stamp,
+            publish_time: *stamp,
+        };
         w.write_to_known_channel(&h, &ros::encode(&img))?;
     }
     w.finish()?;
@@ -108,7 +147,11 @@ pub fn read_saliency(path: &Path, topic: &str) -> Result<SaliencyMaps> {
     let mut out = SaliencyMaps::default();
     read_saliency_each(path, topic, |stamp, w, h, map| {
         if !out.maps.is_empty() && (out.width, out.height) != (w, h) {
-            bail!("{topic}: a {w}x{h} map among {}x{} ones", out.width, out.height);
+            bail!(
+                "{topic}: a {w}x{h} map among {}x{} ones",
+                out.width,
+                out.height
+            );
         }
         (out.width, out.height) = (w, h);
         out.maps.push((stamp, map));
@@ -119,31 +162,58 @@ pub fn read_saliency(path: &Path, topic: &str) -> Result<SaliencyMaps> {
 }
 
 /// Each 32FC1 map on `topic` in file order, with its stamp and size, one at a time.
-pub fn read_saliency_each(path: &Path, topic: &str, mut each: impl FnMut(u64, usize, usize, Vec<f32>) -> Result<()>) -> Result<()> {
+pub fn read_saliency_each(
+    path: &Path,
+    topic: &str,
+    mut each: impl FnMut(u64, usize, usize, Vec<f32>) -> Result<()>,
+) -> Result<()> {
     let log = LogData::open(path)?;
     let mut found = false;
-    let cat = mcap_scan::scan(&log, |m| m.topic == topic, |_, h, data, _| {
-        found = true;
-        let m: ros::Image = ros::decode(data, ros::IMAGE).map_err(|e| anyhow!(e))?;
-        if m.encoding != "32FC1" {
-            bail!("{topic}: saliency maps must be 32FC1 images, found '{}'", m.encoding);
-        }
-        let (w, hgt) = (m.width as usize, m.height as usize);
-        if m.data.len() < w * hgt * 4 || w == 0 || hgt == 0 {
-            bail!("{topic}: a {w}x{hgt} map needs {} bytes, has {}", w * hgt * 4, m.data.len());
-        }
-        let big = m.is_bigendian != 0;
-        let map: Vec<f32> = m.data[..w * hgt * 4]
-            .chunks_exact(4)
-            .map(|b| {
-                let b = [b[0], b[1], b[2], b[3]];
-                let v = if big { f32::from_be_bytes(b) } else { f32::from_le_bytes(b) };
-                if v.is_finite() { v.max(0.0) } else { 0.0 }
-            })
-            .collect();
-        let stamp = if m.header.stamp.as_nanos() > 0 { m.header.stamp.as_nanos() as u64 } else { h.log_time };
-        each(stamp, w, hgt, map)
-    })
+    let cat = mcap_scan::scan(
+        &log,
+        |m| m.topic == topic,
+        |_, h, data, _| {
+            found = true;
+            let m: ros::Image = ros::decode(data, ros::IMAGE).map_err(|e| anyhow!(e))?;
+            if m.encoding != "32FC1" {
+                bail!(
+                    "{topic}: saliency maps must be 32FC1 images, found '{}'",
+                    m.encoding
+                );
+            }
+            let (w, hgt) = (m.width as usize, m.height as usize);
+            if m.data.len() < w * hgt * 4 || w == 0 || hgt == 0 {
+                bail!(
+                    "{topic}: a {w}x{hgt} map needs {} bytes, has {}",
+                    w * hgt * 4,
+                    m.data.len()
+                );
+            }
+            let big = m.is_bigendian != 0;
+            let map: Vec<f32> = m.data[..w * hgt * 4]
+                .chunks_exact(4)
+                .map(|b| {
+                    let b = [b[0], b[1], b[2], b[3]];
+                    let v = if big {
+                        f32::from_be_bytes(b)
+                    } else {
+                        f32::from_le_bytes(b)
+                    };
+                    if v.is_finite() {
+                        v.max(0.0)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let stamp = if m.header.stamp.as_nanos() > 0 {
+                m.header.stamp.as_nanos() as u64
+            } else {
+                h.log_time
+            };
+            each(stamp, w, hgt, map)
+        },
+    )
     .with_context(|| format!("reading saliency from {}", path.display()))?;
     if !found {
         bail!(

@@ -52,7 +52,9 @@ fn design(demo: &Demo, form: Form) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usi
                     DVector::from_vec(v)
                 })
                 .collect();
-            let ys = (1..demo.len()).map(|t| DVector::from_column_slice(demo.position(t))).collect();
+            let ys = (1..demo.len())
+                .map(|t| DVector::from_column_slice(demo.position(t)))
+                .collect();
             (xs, ys, 1)
         }
         Form::Velocity => {
@@ -63,7 +65,9 @@ fn design(demo: &Demo, form: Form) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usi
                     DVector::from_vec(v)
                 })
                 .collect();
-            let ys = (0..demo.len()).map(|t| DVector::from_column_slice(demo.velocity(t))).collect();
+            let ys = (0..demo.len())
+                .map(|t| DVector::from_column_slice(demo.velocity(t)))
+                .collect();
             let _ = d;
             (xs, ys, 0)
         }
@@ -76,7 +80,13 @@ struct Component {
     log_weight: f64,
 }
 
-fn fit_component(xs: &[DVector<f64>], ys: &[DVector<f64>], members: &[usize], n_total: usize, floor: &[f64]) -> Component {
+fn fit_component(
+    xs: &[DVector<f64>],
+    ys: &[DVector<f64>],
+    members: &[usize],
+    n_total: usize,
+    floor: &[f64],
+) -> Component {
     let (p, d) = (xs[0].len(), ys[0].len());
     let mut xtx = DMatrix::<f64>::zeros(p, p);
     let mut xty = DMatrix::<f64>::zeros(p, d);
@@ -87,7 +97,11 @@ fn fit_component(xs: &[DVector<f64>], ys: &[DVector<f64>], members: &[usize], n_
     for j in 0..p {
         xtx[(j, j)] += 1e-9 * (1.0 + xtx[(j, j)]);
     }
-    let w = xtx.lu().solve(&xty).unwrap_or_else(|| DMatrix::zeros(p, d)).transpose();
+    let w = xtx
+        .lu()
+        .solve(&xty)
+        .unwrap_or_else(|| DMatrix::zeros(p, d))
+        .transpose();
     let mut var = vec![0.0; d];
     for &i in members {
         let r = &ys[i] - &w * &xs[i];
@@ -96,20 +110,34 @@ fn fit_component(xs: &[DVector<f64>], ys: &[DVector<f64>], members: &[usize], n_
         }
     }
     let m = members.len().max(1) as f64;
-    let var = var.iter().zip(floor).map(|(v, f)| (v / m).max(*f)).collect();
-    Component { w, var, log_weight: (m / n_total as f64).ln() }
+    let var = var
+        .iter()
+        .zip(floor)
+        .map(|(v, f)| (v / m).max(*f))
+        .collect();
+    Component {
+        w,
+        var,
+        log_weight: (m / n_total as f64).ln(),
+    }
 }
 
 fn log_lik(c: &Component, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
     let r = y - &c.w * x;
     c.log_weight
-        - 0.5 * (0..y.len()).map(|j| r[j] * r[j] / c.var[j] + (2.0 * std::f64::consts::PI * c.var[j]).ln()).sum::<f64>()
+        - 0.5
+            * (0..y.len())
+                .map(|j| r[j] * r[j] / c.var[j] + (2.0 * std::f64::consts::PI * c.var[j]).ln())
+                .sum::<f64>()
 }
 
 /// Fit K = 1..=max_k models and keep the K of lowest BIC.
 pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
     if demo.len() < 10 {
-        bail!("the demonstration has {} samples; the linear-Gaussian baseline needs at least 10", demo.len());
+        bail!(
+            "the demonstration has {} samples; the linear-Gaussian baseline needs at least 10",
+            demo.len()
+        );
     }
     let (xs, ys, first) = design(demo, form);
     let n = xs.len();
@@ -137,7 +165,12 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
                 .collect();
             let next: Vec<usize> = (0..n)
                 .map(|i| {
-                    (0..k).max_by(|&a, &b| log_lik(&comps[a], &xs[i], &ys[i]).total_cmp(&log_lik(&comps[b], &xs[i], &ys[i]))).unwrap()
+                    (0..k)
+                        .max_by(|&a, &b| {
+                            log_lik(&comps[a], &xs[i], &ys[i])
+                                .total_cmp(&log_lik(&comps[b], &xs[i], &ys[i]))
+                        })
+                        .unwrap()
                 })
                 .collect();
             if next == labels {
@@ -145,7 +178,9 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
             }
             labels = next;
         }
-        let ll: f64 = (0..n).map(|i| log_lik(&comps[labels[i]], &xs[i], &ys[i])).sum();
+        let ll: f64 = (0..n)
+            .map(|i| log_lik(&comps[labels[i]], &xs[i], &ys[i]))
+            .sum();
         let params = k * (d * p + d) + (k - 1);
         let b = -2.0 * ll + params as f64 * ((n * d) as f64).ln();
         bic.push(b);
@@ -161,7 +196,20 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
             order.push(l);
         }
     }
-    let labels: Vec<usize> = raw.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect();
-    let boundaries = (1..labels.len()).filter(|&i| labels[i] != labels[i - 1]).map(|i| i + first).collect();
-    Ok(LgsFit { form, k: order.len(), bic, labels, first, boundaries })
+    let labels: Vec<usize> = raw
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).unwrap())
+        .collect();
+    let boundaries = (1..labels.len())
+        .filter(|&i| labels[i] != labels[i - 1])
+        .map(|i| i + first)
+        .collect();
+    Ok(LgsFit {
+        form,
+        k: order.len(),
+        bic,
+        labels,
+        first,
+        boundaries,
+    })
 }

@@ -39,7 +39,12 @@ pub fn true_trace(truth: &[TruthSample]) -> (Vec<usize>, Vec<usize>) {
 
 /// One-to-one matching of boundaries within `tol` samples, greedily in time order.
 fn match_boundaries(truth: &[usize], found: &[usize], tol: usize) -> usize {
-    let mut order: Vec<(usize, usize)> = found.iter().copied().enumerate().map(|(i, f)| (f, i)).collect();
+    let mut order: Vec<(usize, usize)> = found
+        .iter()
+        .copied()
+        .enumerate()
+        .map(|(i, f)| (f, i))
+        .collect();
     order.sort_unstable();
     let mut used = vec![false; found.len()];
     let mut matched = 0;
@@ -163,7 +168,11 @@ pub fn per_sample(trace: &[usize], boundaries: &[usize], n: usize) -> Vec<usize>
 
 /// The found trace relabelled into the truth's labels by the best sample assignment;
 /// labels with no partner get fresh labels that match nothing true.
-pub fn relabel(found_trace: &[usize], found_samples: &[usize], true_samples: &[usize]) -> Vec<usize> {
+pub fn relabel(
+    found_trace: &[usize],
+    found_samples: &[usize],
+    true_samples: &[usize],
+) -> Vec<usize> {
     let fl = distinct(found_samples);
     let (map, _) = best_assignment(found_samples, true_samples);
     let fresh = true_samples.iter().copied().max().map_or(0, |m| m + 1);
@@ -176,12 +185,29 @@ pub fn relabel(found_trace: &[usize], found_samples: &[usize], true_samples: &[u
         .collect()
 }
 
-pub fn score(truth: &[TruthSample], found_trace: &[usize], found_boundaries: &[usize], tol: usize) -> Score {
+pub fn score(
+    truth: &[TruthSample],
+    found_trace: &[usize],
+    found_boundaries: &[usize],
+    tol: usize,
+) -> Score {
     let (ttrace, tb) = true_trace(truth);
     let matched = match_boundaries(&tb, found_boundaries, tol);
-    let precision = if found_boundaries.is_empty() { 0.0 } else { matched as f64 / found_boundaries.len() as f64 };
-    let recall = if tb.is_empty() { 0.0 } else { matched as f64 / tb.len() as f64 };
-    let f1 = if precision + recall > 0.0 { 2.0 * precision * recall / (precision + recall) } else { 0.0 };
+    let precision = if found_boundaries.is_empty() {
+        0.0
+    } else {
+        matched as f64 / found_boundaries.len() as f64
+    };
+    let recall = if tb.is_empty() {
+        0.0
+    } else {
+        matched as f64 / tb.len() as f64
+    };
+    let f1 = if precision + recall > 0.0 {
+        2.0 * precision * recall / (precision + recall)
+    } else {
+        0.0
+    };
     let true_samples: Vec<usize> = truth.iter().map(|t| t.object).collect();
     let found_samples = per_sample(found_trace, found_boundaries, truth.len());
     let relabelled = relabel(found_trace, &found_samples, &true_samples);
@@ -212,7 +238,15 @@ mod tests {
     /// Every injective map of found labels to true labels (or to nothing), by brute force.
     fn brute_force_agreement(found: &[usize], truth: &[usize]) -> i64 {
         let (fl, tl) = (distinct(found), distinct(truth));
-        fn go(i: usize, fl: &[usize], tl: &[usize], used: &mut Vec<bool>, map: &mut Vec<Option<usize>>, f: &[usize], t: &[usize]) -> i64 {
+        fn go(
+            i: usize,
+            fl: &[usize],
+            tl: &[usize],
+            used: &mut Vec<bool>,
+            map: &mut Vec<Option<usize>>,
+            f: &[usize],
+            t: &[usize],
+        ) -> i64 {
             if i == fl.len() {
                 return f
                     .iter()
@@ -233,7 +267,15 @@ mod tests {
             map[i] = None;
             best
         }
-        go(0, &fl, &tl, &mut vec![false; tl.len()], &mut vec![None; fl.len()], found, truth)
+        go(
+            0,
+            &fl,
+            &tl,
+            &mut vec![false; tl.len()],
+            &mut vec![None; fl.len()],
+            found,
+            truth,
+        )
     }
 
     #[test]
@@ -273,13 +315,28 @@ mod tests {
             let truth: Vec<usize> = (0..n).map(|_| rng.gen_range(0..kt)).collect();
             // Found labels mostly follow the truth through a hidden permutation.
             let perm: Vec<usize> = (0..kt).map(|i| (i * 3 + case) % kf.max(1)).collect();
-            let found: Vec<usize> =
-                truth.iter().map(|&t| if rng.gen_bool(0.7) { perm[t] } else { rng.gen_range(0..kf) }).collect();
+            let found: Vec<usize> = truth
+                .iter()
+                .map(|&t| {
+                    if rng.gen_bool(0.7) {
+                        perm[t]
+                    } else {
+                        rng.gen_range(0..kf)
+                    }
+                })
+                .collect();
             let (map, total) = best_assignment(&found, &truth);
             assert_eq!(total, brute_force_agreement(&found, &truth), "case {case}");
             let fl = distinct(&found);
-            let agree = found.iter().zip(&truth).filter(|(f, t)| map[fl.binary_search(f).unwrap()] == Some(**t)).count();
-            assert_eq!(agree as i64, total, "case {case}: the map reaches the total");
+            let agree = found
+                .iter()
+                .zip(&truth)
+                .filter(|(f, t)| map[fl.binary_search(f).unwrap()] == Some(**t))
+                .count();
+            assert_eq!(
+                agree as i64, total,
+                "case {case}: the map reaches the total"
+            );
         }
     }
 
@@ -289,7 +346,14 @@ mod tests {
         let truth: Vec<TruthSample> = [0usize, 1, 2, 1, 0]
             .iter()
             .enumerate()
-            .flat_map(|(seg, &o)| (0..50).map(move |i| TruthSample { sample: seg * 50 + i, segment: seg, object: o, gain: 1.0 }))
+            .flat_map(|(seg, &o)| {
+                (0..50).map(move |i| TruthSample {
+                    sample: seg * 50 + i,
+                    segment: seg,
+                    object: o,
+                    gain: 1.0,
+                })
+            })
             .collect();
         let s = score(&truth, &[7, 3, 5, 3, 7], &[50, 101, 150, 199], 3);
         assert_eq!(s.edit_distance, 0);
@@ -311,7 +375,12 @@ mod tests {
                 continue;
             }
             for _ in 0..3 {
-                truth.push(TruthSample { sample: truth.len(), segment: seg, object: o, gain: 1.0 });
+                truth.push(TruthSample {
+                    sample: truth.len(),
+                    segment: seg,
+                    object: o,
+                    gain: 1.0,
+                });
             }
             seg += 1;
         }

@@ -48,30 +48,59 @@ struct StageRecord {
 /// record) and has ground truth; `None` otherwise. `starts` are the samples where each
 /// found controller begins (the first is 0) and `symbols` their trace symbols.
 pub fn stage_report(demo: &Demo, starts: &[usize], symbols: &[usize]) -> Option<StageReport> {
-    let stages: Vec<StageRecord> = serde_json::from_value(demo.scene.as_ref()?.get("stages")?.clone()).ok()?;
+    let stages: Vec<StageRecord> =
+        serde_json::from_value(demo.scene.as_ref()?.get("stages")?.clone()).ok()?;
     let truth = TrueSegmentation::of_samples(demo.truth.as_ref()?);
     let n = demo.len();
     let bounds = |cuts: &[usize], i: usize| -> (usize, usize) {
-        (if i == 0 { 0 } else { cuts[i - 1] }, cuts.get(i).copied().unwrap_or(n))
+        (
+            if i == 0 { 0 } else { cuts[i - 1] },
+            cuts.get(i).copied().unwrap_or(n),
+        )
     };
     let mut found: Vec<FoundController> = (0..starts.len())
-        .map(|i| FoundController { start: starts[i], end: starts.get(i + 1).copied().unwrap_or(n), symbol: symbols.get(i).copied().unwrap_or(0), stages: vec![] })
+        .map(|i| FoundController {
+            start: starts[i],
+            end: starts.get(i + 1).copied().unwrap_or(n),
+            symbol: symbols.get(i).copied().unwrap_or(0),
+            stages: vec![],
+        })
         .collect();
     // Each true segment goes to the found controller that holds most of its samples.
     for (seg, &label) in truth.labels.iter().enumerate() {
         let (a, b) = bounds(&truth.switches, seg);
-        let best = found.iter().enumerate().max_by_key(|(_, f)| f.end.min(b).saturating_sub(f.start.max(a))).map(|(i, _)| i)?;
+        let best = found
+            .iter()
+            .enumerate()
+            .max_by_key(|(_, f)| f.end.min(b).saturating_sub(f.start.max(a)))
+            .map(|(i, _)| i)?;
         found[best].stages.push(label);
     }
-    let name = |i: usize| stages.get(i).map_or_else(|| format!("stage {i}"), |s| s.name.clone());
-    let step_name = |i: usize| stages.get(i).map_or_else(|| format!("stage {i}"), |s| s.rubric.clone());
+    let name = |i: usize| {
+        stages
+            .get(i)
+            .map_or_else(|| format!("stage {i}"), |s| s.name.clone())
+    };
+    let step_name = |i: usize| {
+        stages
+            .get(i)
+            .map_or_else(|| format!("stage {i}"), |s| s.rubric.clone())
+    };
     let mut moves: Vec<MovePattern> = Vec::new();
     for f in found.iter().filter(|f| !f.stages.is_empty()) {
         let block = stages.get(f.stages[0]).map_or(0, |s| s.block);
-        let text = f.stages.iter().map(|&i| step_name(i)).collect::<Vec<_>>().join("+");
+        let text = f
+            .stages
+            .iter()
+            .map(|&i| step_name(i))
+            .collect::<Vec<_>>()
+            .join("+");
         match moves.last_mut() {
             Some(m) if m.block == block => m.controllers.push(text),
-            _ => moves.push(MovePattern { block, controllers: vec![text] }),
+            _ => moves.push(MovePattern {
+                block,
+                controllers: vec![text],
+            }),
         }
     }
     let mut counts: BTreeMap<String, usize> = BTreeMap::new();

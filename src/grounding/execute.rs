@@ -35,7 +35,10 @@ pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
     let mut xy: Vec<[f64; 2]> = Vec::new();
     while xy.len() < scene.objects.len() {
         let p = [rng.gen_range(0.52..0.80), rng.gen_range(-0.60..0.20)];
-        if xy.iter().all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= 0.12) {
+        if xy
+            .iter()
+            .all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= 0.12)
+        {
             xy.push(p);
         }
     }
@@ -43,7 +46,8 @@ pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
         let held = robot.chain.tool_position(&o.goal) - Vector3::from(o.position);
         o.position[0] = p[0];
         o.position[1] = p[1];
-        o.goal = sim::position_ik_within_limits(robot, &(Vector3::from(o.position) + held), &o.goal);
+        o.goal =
+            sim::position_ik_within_limits(robot, &(Vector3::from(o.position) + held), &o.goal);
     }
     scene
 }
@@ -55,14 +59,21 @@ pub fn symbol_objects(demo_scene: &Scene, goals: &[Vec<f64>]) -> Vec<usize> {
         .iter()
         .map(|g| {
             (0..demo_scene.objects.len())
-                .min_by(|&a, &b| dist(&demo_scene.objects[a].goal, g).total_cmp(&dist(&demo_scene.objects[b].goal, g)))
+                .min_by(|&a, &b| {
+                    dist(&demo_scene.objects[a].goal, g)
+                        .total_cmp(&dist(&demo_scene.objects[b].goal, g))
+                })
                 .unwrap_or(0)
         })
         .collect()
 }
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Every symbol's goal in one scene, read once and held for every visit (the objects do
@@ -77,7 +88,11 @@ pub struct SceneGoals {
 
 impl SceneGoals {
     pub fn new(symbols: usize) -> Self {
-        SceneGoals { goals: vec![None; symbols], missing: vec![None; symbols], looks: 0 }
+        SceneGoals {
+            goals: vec![None; symbols],
+            missing: vec![None; symbols],
+            looks: 0,
+        }
     }
 
     pub fn complete(&self) -> bool {
@@ -85,12 +100,19 @@ impl SceneGoals {
     }
 
     /// Look at the scene with the arm at `q` and read every goal not yet read.
-    pub fn look(&mut self, robot: &RobotModel, scene: &Scene, grounding: &Grounding, q: &[f64]) -> Result<()> {
+    pub fn look(
+        &mut self,
+        robot: &RobotModel,
+        scene: &Scene,
+        grounding: &Grounding,
+        q: &[f64],
+    ) -> Result<()> {
         if self.complete() {
             return Ok(());
         }
         self.looks += 1;
-        let readings = grounding.readings(robot, &scene.camera, &sim::render_scene(robot, scene, q))?;
+        let readings =
+            grounding.readings(robot, &scene.camera, &sim::render_scene(robot, scene, q))?;
         for (s, r) in readings.into_iter().enumerate().take(self.goals.len()) {
             if self.goals[s].is_some() {
                 continue;
@@ -110,7 +132,10 @@ impl SceneGoals {
     pub fn goal(&self, s: usize, method: &str) -> Result<&[f64]> {
         match self.goals.get(s) {
             Some(Some(g)) => Ok(g),
-            Some(None) => bail!("{method} grounding: {}", self.missing[s].as_deref().unwrap_or("symbol not read")),
+            Some(None) => bail!(
+                "{method} grounding: {}",
+                self.missing[s].as_deref().unwrap_or("symbol not read")
+            ),
             None => bail!("no grounded goal for symbol {s}"),
         }
     }
@@ -122,7 +147,9 @@ impl SceneGoals {
         g.look(robot, scene, grounding, &scene.home)?;
         let mut tried = 0;
         while !g.complete() {
-            let Some(q) = g.goals.iter().flatten().nth(tried).cloned() else { break };
+            let Some(q) = g.goals.iter().flatten().nth(tried).cloned() else {
+                break;
+            };
             g.look(robot, scene, grounding, &q)?;
             tried += 1;
         }
@@ -132,7 +159,12 @@ impl SceneGoals {
 
 /// Projection error of each symbol's goal as read on one scene (by [`SceneGoals::read`]),
 /// pixels; NaN for a symbol not found in any view.
-pub fn projection_errors(robot: &RobotModel, scene: &Scene, grounding: &Grounding, objects: &[usize]) -> Result<Vec<f64>> {
+pub fn projection_errors(
+    robot: &RobotModel,
+    scene: &Scene,
+    grounding: &Grounding,
+    objects: &[usize],
+) -> Result<Vec<f64>> {
     let cam = &scene.camera;
     let read = SceneGoals::read(robot, scene, grounding)?;
     read.goals
@@ -140,8 +172,10 @@ pub fn projection_errors(robot: &RobotModel, scene: &Scene, grounding: &Groundin
         .zip(objects)
         .map(|(g, &o)| {
             let Some(g) = g else { return Ok(f64::NAN) };
-            let p = goal_pixel(robot, cam, g).ok_or_else(|| anyhow::anyhow!("predicted goal behind the camera"))?;
-            let t = goal_pixel(robot, cam, &scene.objects[o].goal).ok_or_else(|| anyhow::anyhow!("true goal behind the camera"))?;
+            let p = goal_pixel(robot, cam, g)
+                .ok_or_else(|| anyhow::anyhow!("predicted goal behind the camera"))?;
+            let t = goal_pixel(robot, cam, &scene.objects[o].goal)
+                .ok_or_else(|| anyhow::anyhow!("true goal behind the camera"))?;
             Ok(((p.0 - t.0).powi(2) + (p.1 - t.1).powi(2)).sqrt())
         })
         .collect()
@@ -153,12 +187,24 @@ pub const STUDY_SEED0: u64 = 1000;
 
 /// Projection errors of each grounding's goals on `scenes` rearranged scenes: by
 /// grounding, by symbol, one error per scene (pixels); `progress(done, total)`.
-pub fn projection_study(robot: &RobotModel, groundings: &[Grounding], objects: &[usize], scenes: usize, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<Vec<f64>>>> {
-    let mut out: Vec<Vec<Vec<f64>>> = groundings.iter().map(|g| vec![Vec::with_capacity(scenes); g.symbols()]).collect();
+pub fn projection_study(
+    robot: &RobotModel,
+    groundings: &[Grounding],
+    objects: &[usize],
+    scenes: usize,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<Vec<Vec<f64>>>> {
+    let mut out: Vec<Vec<Vec<f64>>> = groundings
+        .iter()
+        .map(|g| vec![Vec::with_capacity(scenes); g.symbols()])
+        .collect();
     for i in 0..scenes {
         let scene = rearranged_scene(robot, STUDY_SEED0 + i as u64);
         for (g, errs) in groundings.iter().zip(out.iter_mut()) {
-            for (s, e) in projection_errors(robot, &scene, g, objects)?.into_iter().enumerate() {
+            for (s, e) in projection_errors(robot, &scene, g, objects)?
+                .into_iter()
+                .enumerate()
+            {
                 errs[s].push(e);
             }
         }
@@ -209,9 +255,21 @@ impl LoggedExecution {
 
     /// One line: moves right, goal and reach errors.
     pub fn summary(&self) -> String {
-        let right = self.visited.iter().zip(&self.intended).filter(|(a, b)| a == b).count();
-        let mut s = format!("executed ({}): {right}/{} moves reached their objects", self.method, self.intended.len());
-        for (name, e) in [("goal error", &self.goal_errors_m), ("reach error", &self.reach_errors_m)] {
+        let right = self
+            .visited
+            .iter()
+            .zip(&self.intended)
+            .filter(|(a, b)| a == b)
+            .count();
+        let mut s = format!(
+            "executed ({}): {right}/{} moves reached their objects",
+            self.method,
+            self.intended.len()
+        );
+        for (name, e) in [
+            ("goal error", &self.goal_errors_m),
+            ("reach error", &self.reach_errors_m),
+        ] {
             let (m, w) = Tally::median_worst(e);
             if m.is_finite() {
                 s += &format!(", {name} {:.1} cm (worst {:.1})", 100.0 * m, 100.0 * w);
@@ -224,7 +282,11 @@ impl LoggedExecution {
 impl Outcome {
     /// Moves that reached the object they were meant for, in order.
     pub fn moves_right(&self) -> usize {
-        self.visited.iter().zip(&self.intended).filter(|(a, b)| a == b).count()
+        self.visited
+            .iter()
+            .zip(&self.intended)
+            .filter(|(a, b)| a == b)
+            .count()
     }
 }
 
@@ -246,15 +308,26 @@ pub struct Tally {
 
 impl Tally {
     pub fn new(method: &str) -> Self {
-        Tally { method: method.into(), scenes: 0, scenes_ok: 0, moves: 0, moves_right: 0, scenes_unread: 0, reach_errors_m: vec![], goal_errors_m: vec![] }
+        Tally {
+            method: method.into(),
+            scenes: 0,
+            scenes_ok: 0,
+            moves: 0,
+            moves_right: 0,
+            scenes_unread: 0,
+            reach_errors_m: vec![],
+            goal_errors_m: vec![],
+        }
     }
     pub fn add(&mut self, o: &Outcome) {
         self.scenes += 1;
         self.scenes_ok += o.success as usize;
         self.moves += o.intended.len();
         self.moves_right += o.moves_right();
-        self.reach_errors_m.extend(o.reach_errors_m.iter().copied().filter(|x| x.is_finite()));
-        self.goal_errors_m.extend(o.goal_errors_m.iter().copied().filter(|x| x.is_finite()));
+        self.reach_errors_m
+            .extend(o.reach_errors_m.iter().copied().filter(|x| x.is_finite()));
+        self.goal_errors_m
+            .extend(o.goal_errors_m.iter().copied().filter(|x| x.is_finite()));
     }
     pub fn add_unread(&mut self, moves: usize) {
         self.scenes += 1;
@@ -266,7 +339,10 @@ impl Tally {
         if errors.is_empty() {
             return (f64::NAN, f64::NAN);
         }
-        (super::BoxStats::of(errors).median, errors.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+        (
+            super::BoxStats::of(errors).median,
+            errors.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
     }
 }
 
@@ -275,8 +351,13 @@ pub fn same_program(a: &[usize], b: &[usize]) -> bool {
     if a.len() != b.len() {
         return false;
     }
-    let (mut ab, mut ba) = (std::collections::HashMap::new(), std::collections::HashMap::new());
-    a.iter().zip(b).all(|(x, y)| *ab.entry(x).or_insert(y) == y && *ba.entry(y).or_insert(x) == x)
+    let (mut ab, mut ba) = (
+        std::collections::HashMap::new(),
+        std::collections::HashMap::new(),
+    );
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| *ab.entry(x).or_insert(y) == y && *ba.entry(y).or_insert(x) == x)
 }
 
 /// A recording under construction. Sensors are noisy as in the simulator's demos (seeded),
@@ -290,20 +371,35 @@ struct Recorder {
 impl Recorder {
     fn new(robot: &RobotModel) -> Self {
         Recorder {
-            rec: Recording::empty(robot.joint_names(), vec![], vec![], (0..robot.dof()).collect()),
+            rec: Recording::empty(
+                robot.joint_names(),
+                vec![],
+                vec![],
+                (0..robot.dof()).collect(),
+            ),
             t: 0,
             rng: Xoshiro256PlusPlus::seed_from_u64(0xe8ec),
         }
     }
     fn push(&mut self, q: &[f64], u: &[f64], segment: usize, object: usize, gain: f64) {
         use rand_distr::{Distribution, Normal};
-        let (pn, vn) = (Normal::new(0.0, sim::POSITION_NOISE).unwrap(), Normal::new(0.0, sim::VELOCITY_NOISE).unwrap());
-        self.rec.stamps_ns.push((self.t as f64 * 1e9 / RATE_HZ).round() as u64);
+        let (pn, vn) = (
+            Normal::new(0.0, sim::POSITION_NOISE).unwrap(),
+            Normal::new(0.0, sim::VELOCITY_NOISE).unwrap(),
+        );
+        self.rec
+            .stamps_ns
+            .push((self.t as f64 * 1e9 / RATE_HZ).round() as u64);
         let noisy_q: Vec<f64> = q.iter().map(|x| x + pn.sample(&mut self.rng)).collect();
         let noisy_u: Vec<f64> = u.iter().map(|x| x + vn.sample(&mut self.rng)).collect();
         self.rec.positions.push(noisy_q);
         self.rec.velocities.push(noisy_u);
-        self.rec.truth.push(TruthSample { sample: self.t, segment, object, gain });
+        self.rec.truth.push(TruthSample {
+            sample: self.t,
+            segment,
+            object,
+            gain,
+        });
         if self.t.is_multiple_of(IMAGE_EVERY) {
             self.rec.frames.push((self.t, q.to_vec()));
         }
@@ -337,7 +433,14 @@ fn merged(v: impl IntoIterator<Item = usize>) -> Vec<usize> {
 /// Run the program's trace on `scene` with each symbol's goal read once by `grounding`
 /// (from home, and for a symbol the arm hid there, from where the arm is when the
 /// program first needs it) and its inferred gain. A symbol not found is an error naming it.
-pub fn run_grounded(robot: &RobotModel, scene: &Scene, trace: &[usize], gains: &[f64], grounding: &Grounding, objects: &[usize]) -> Result<(Recording, Outcome)> {
+pub fn run_grounded(
+    robot: &RobotModel,
+    scene: &Scene,
+    trace: &[usize],
+    gains: &[f64],
+    grounding: &Grounding,
+    objects: &[usize],
+) -> Result<(Recording, Outcome)> {
     let method = grounding.method().name();
     let mut goals = SceneGoals::new(grounding.symbols());
     goals.look(robot, scene, grounding, &scene.home)?;
@@ -367,10 +470,15 @@ pub fn run_grounded(robot: &RobotModel, scene: &Scene, trace: &[usize], gains: &
         visited.push(near_object(robot, scene, &q).unwrap_or(usize::MAX));
         if let Some(o) = objects.get(s).and_then(|&o| scene.objects.get(o)) {
             reach.push((robot.chain.tool_position(&o.goal) - robot.chain.tool_position(&q)).norm());
-            goal_err.push((robot.chain.tool_position(&o.goal) - robot.chain.tool_position(&goal)).norm());
+            goal_err.push(
+                (robot.chain.tool_position(&o.goal) - robot.chain.tool_position(&goal)).norm(),
+            );
         }
     }
-    let intended: Vec<usize> = trace.iter().map(|&s| objects.get(s).copied().unwrap_or(usize::MAX)).collect();
+    let intended: Vec<usize> = trace
+        .iter()
+        .map(|&s| objects.get(s).copied().unwrap_or(usize::MAX))
+        .collect();
     rec.rec.visits = visited.clone();
     let outcome = Outcome {
         method: method.into(),
@@ -388,11 +496,21 @@ pub fn run_grounded(robot: &RobotModel, scene: &Scene, trace: &[usize], gains: &
 }
 
 /// The end-to-end network g(I, θ) → u driving the arm alone for `duration_s`.
-pub fn run_end_to_end(robot: &RobotModel, scene: &Scene, model: &crate::attribution::Model, intended: &[usize], duration_s: f64) -> Result<(Recording, Outcome)> {
+pub fn run_end_to_end(
+    robot: &RobotModel,
+    scene: &Scene,
+    model: &crate::attribution::Model,
+    intended: &[usize],
+    duration_s: f64,
+) -> Result<(Recording, Outcome)> {
     let t0 = std::time::Instant::now();
     let cam = &scene.camera;
     if model.meta.joints.len() != robot.dof() {
-        bail!("the end-to-end network models {} joints, the robot {}", model.meta.joints.len(), robot.dof());
+        bail!(
+            "the end-to-end network models {} joints, the robot {}",
+            model.meta.joints.len(),
+            robot.dof()
+        );
     }
     let dt = 1.0 / RATE_HZ;
     let mut q = scene.home.clone();
@@ -406,15 +524,29 @@ pub fn run_end_to_end(robot: &RobotModel, scene: &Scene, model: &crate::attribut
             let s = crate::attribution::INPUT_SIZE;
             let x = candle_core::Tensor::from_vec(img, (1, 3, s, s), model.device())?;
             let th: Vec<f32> = q.iter().map(|&v| v as f32).collect();
-            let th = candle_core::Tensor::from_vec(model.theta_input(&th), (1, q.len()), model.device())?;
+            let th = candle_core::Tensor::from_vec(
+                model.theta_input(&th),
+                (1, q.len()),
+                model.device(),
+            )?;
             let out: Vec<f32> = model.forward(&x, &th)?.flatten_all()?.to_vec1()?;
-            u = out.iter().zip(&model.meta.velocity_sd).map(|(y, sd)| (y * sd) as f64).collect();
+            u = out
+                .iter()
+                .zip(&model.meta.velocity_sd)
+                .map(|(y, sd)| (y * sd) as f64)
+                .collect();
         }
         let near = near_object(robot, scene, &q);
         // What happened, as ground truth: one segment per visit (an object reached and
         // nearly still at), labelled by the object.
         let segment = merged(at.iter().copied()).len();
-        rec.push(&q, &u, segment, at.last().copied().unwrap_or(scene.objects.len()), 0.0);
+        rec.push(
+            &q,
+            &u,
+            segment,
+            at.last().copied().unwrap_or(scene.objects.len()),
+            0.0,
+        );
         let speed = u.iter().map(|v| v * v).sum::<f64>().sqrt();
         if let (Some(o), true) = (near, speed < 0.15) {
             at.push(o);
@@ -456,9 +588,16 @@ pub fn dtw(a: &[Vec<f64>], b: &[Vec<f64>]) -> (f64, f64) {
     let at = |i: usize, j: usize| i * (m + 1) + j;
     for i in 1..=n {
         for j in 1..=m {
-            let d2: f64 = a[i - 1].iter().zip(&b[j - 1]).map(|(x, y)| (x - y).powi(2)).sum();
+            let d2: f64 = a[i - 1]
+                .iter()
+                .zip(&b[j - 1])
+                .map(|(x, y)| (x - y).powi(2))
+                .sum();
             let d = d2.sqrt();
-            let best = [at(i - 1, j - 1), at(i - 1, j), at(i, j - 1)].into_iter().min_by(|&x, &y| cost[x].total_cmp(&cost[y])).expect("three");
+            let best = [at(i - 1, j - 1), at(i - 1, j), at(i, j - 1)]
+                .into_iter()
+                .min_by(|&x, &y| cost[x].total_cmp(&cost[y]))
+                .expect("three");
             cost[at(i, j)] = cost[best] + d;
             len[at(i, j)] = len[best] + 1;
             sq[at(i, j)] = sq[best] + d2;
@@ -466,5 +605,8 @@ pub fn dtw(a: &[Vec<f64>], b: &[Vec<f64>]) -> (f64, f64) {
     }
     let k = at(n, m);
     let dof = a[0].len().max(1) as f64;
-    (cost[k] / len[k] as f64, (sq[k] / (len[k] as f64 * dof)).sqrt())
+    (
+        cost[k] / len[k] as f64,
+        (sq[k] / (len[k] as f64 * dof)).sqrt(),
+    )
 }

@@ -63,28 +63,56 @@ pub struct SymbolGeometry {
 }
 
 impl SymbolGeometry {
-    pub fn of(robot: &RobotModel, cam: &CameraModel, goal: &[f64], object_pixel: (f64, f64)) -> Result<Self> {
+    pub fn of(
+        robot: &RobotModel,
+        cam: &CameraModel,
+        goal: &[f64],
+        object_pixel: (f64, f64),
+    ) -> Result<Self> {
         let g = robot.chain.tool_position(goal);
-        let (o, d) = cam.ray(object_pixel.0, object_pixel.1).ok_or_else(|| anyhow::anyhow!("the camera's projection matrix cannot be inverted"))?;
+        let (o, d) = cam
+            .ray(object_pixel.0, object_pixel.1)
+            .ok_or_else(|| anyhow::anyhow!("the camera's projection matrix cannot be inverted"))?;
         // The object's depth along its ray is unknown from one image; take the point
         // nearest the vertical through the goal (goals sit above what they are for). For
         // a camera looking straight down that is ill-posed, and the goal's height is used.
         let dxy = (d.x * d.x + d.y * d.y).sqrt();
-        let t = if dxy > 0.05 { ((g.x - o.x) * d.x + (g.y - o.y) * d.y) / (dxy * dxy) } else { (g.z - o.z) / d.z };
+        let t = if dxy > 0.05 {
+            ((g.x - o.x) * d.x + (g.y - o.y) * d.y) / (dxy * dxy)
+        } else {
+            (g.z - o.z) / d.z
+        };
         if !(t.is_finite() && t > 0.0) {
-            bail!("the object at pixel ({:.1}, {:.1}) lies behind the camera", object_pixel.0, object_pixel.1);
+            bail!(
+                "the object at pixel ({:.1}, {:.1}) lies behind the camera",
+                object_pixel.0,
+                object_pixel.1
+            );
         }
         let p = o + d * t;
         let off = g - p;
-        Ok(SymbolGeometry { goal: goal.to_vec(), object_pixel: [object_pixel.0, object_pixel.1], object_point: [p.x, p.y, p.z], goal_offset: [off.x, off.y, off.z] })
+        Ok(SymbolGeometry {
+            goal: goal.to_vec(),
+            object_pixel: [object_pixel.0, object_pixel.1],
+            object_point: [p.x, p.y, p.z],
+            goal_offset: [off.x, off.y, off.z],
+        })
     }
 
     /// The joint-angle goal for this symbol's object seen at pixel (u, v): on the object's
     /// height, plus the demo's offset, solved by inverse kinematics.
-    pub fn goal_at(&self, robot: &RobotModel, cam: &CameraModel, u: f64, v: f64) -> Option<Vec<f64>> {
+    pub fn goal_at(
+        &self,
+        robot: &RobotModel,
+        cam: &CameraModel,
+        u: f64,
+        v: f64,
+    ) -> Option<Vec<f64>> {
         let p = cam.pixel_on_plane(u, v, self.object_point[2])?;
         let target = p + Vector3::from(self.goal_offset);
-        Some(crate::sim::position_ik_within_limits(robot, &target, &self.goal))
+        Some(crate::sim::position_ik_within_limits(
+            robot, &target, &self.goal,
+        ))
     }
 }
 
@@ -135,7 +163,12 @@ pub struct KeypointNet {
 
 /// Training settings (the attribution network's type, with defaults of its own).
 pub fn training_defaults() -> super::NetTraining {
-    super::NetTraining { epochs: 10, learning_rate: 3e-3, batch: 8, seed: 0 }
+    super::NetTraining {
+        epochs: 10,
+        learning_rate: 3e-3,
+        batch: 8,
+        seed: 0,
+    }
 }
 
 impl KeypointNet {
@@ -148,7 +181,12 @@ impl KeypointNet {
             candle_nn::linear(HIDDEN, HIDDEN, vb.pp("dense2"))?,
             candle_nn::linear(HIDDEN, meta.symbols + 1, vb.pp("classes"))?,
         ];
-        Ok(KeypointNet { meta, varmap, dense, device })
+        Ok(KeypointNet {
+            meta,
+            varmap,
+            dense,
+            device,
+        })
     }
 
     /// Class logits (background, then each symbol) of rows of pixel features.
@@ -162,8 +200,14 @@ impl KeypointNet {
 
     /// Every symbol's object in one rgb8 image of the camera's size.
     pub fn detect(&self, rgb: &[u8], width: u32, height: u32) -> Result<Vec<Detection>> {
-        if (width, height) != (self.meta.width, self.meta.height) || rgb.len() != width as usize * height as usize * 3 {
-            bail!("the keypoint network was trained on {}x{} images, this one is {width}x{height}", self.meta.width, self.meta.height);
+        if (width, height) != (self.meta.width, self.meta.height)
+            || rgb.len() != width as usize * height as usize * 3
+        {
+            bail!(
+                "the keypoint network was trained on {}x{} images, this one is {width}x{height}",
+                self.meta.width,
+                self.meta.height
+            );
         }
         let (w, h) = (width as usize, height as usize);
         let x = Tensor::from_vec(pixel_features(rgb, w, h), (w * h, FEATURES), &self.device)?;
@@ -172,10 +216,18 @@ impl KeypointNet {
         let classes = self.meta.symbols + 1;
         Ok((0..self.meta.symbols)
             .map(|s| {
-                let on: Vec<bool> = (0..w * h).map(|i| p[i * classes + s + 1] >= PIXEL_THRESHOLD).collect();
+                let on: Vec<bool> = (0..w * h)
+                    .map(|i| p[i * classes + s + 1] >= PIXEL_THRESHOLD)
+                    .collect();
                 let (u, v, pixels) = largest_blob_centre(&on, w, h);
-                let share = pixels as f64 / self.meta.object_pixels.get(s).copied().unwrap_or(1).max(1) as f64;
-                Detection { u, v, pixels, share }
+                let share = pixels as f64
+                    / self.meta.object_pixels.get(s).copied().unwrap_or(1).max(1) as f64;
+                Detection {
+                    u,
+                    v,
+                    pixels,
+                    share,
+                }
             })
             .collect())
     }
@@ -187,20 +239,42 @@ impl KeypointNet {
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let (w, m) = Self::files(dir);
-        self.varmap.save(&w).with_context(|| format!("cannot write {}", w.display()))?;
-        std::fs::write(&m, serde_json::to_string_pretty(&self.meta)?).with_context(|| format!("cannot write {}", m.display()))?;
+        self.varmap
+            .save(&w)
+            .with_context(|| format!("cannot write {}", w.display()))?;
+        std::fs::write(&m, serde_json::to_string_pretty(&self.meta)?)
+            .with_context(|| format!("cannot write {}", m.display()))?;
         Ok(())
     }
 
     pub fn load(dir: &Path) -> Result<Self> {
         let (w, m) = Self::files(dir);
-        let text = std::fs::read_to_string(&m).with_context(|| format!("cannot read keypoint model metadata {}", m.display()))?;
-        let meta: KeypointMeta = serde_json::from_str(&text).with_context(|| format!("{}: not a Funnel keypoint model", m.display()))?;
-        if meta.symbols == 0 || meta.symbols > 250 || meta.geometry.len() != meta.symbols || meta.object_pixels.len() != meta.symbols || meta.width < 2 || meta.height < 2 || meta.width > 8192 || meta.height > 8192 {
-            bail!("{}: {} symbols with {} geometries at {}x{}: not a usable keypoint model", m.display(), meta.symbols, meta.geometry.len(), meta.width, meta.height);
+        let text = std::fs::read_to_string(&m)
+            .with_context(|| format!("cannot read keypoint model metadata {}", m.display()))?;
+        let meta: KeypointMeta = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a Funnel keypoint model", m.display()))?;
+        if meta.symbols == 0
+            || meta.symbols > 250
+            || meta.geometry.len() != meta.symbols
+            || meta.object_pixels.len() != meta.symbols
+            || meta.width < 2
+            || meta.height < 2
+            || meta.width > 8192
+            || meta.height > 8192
+        {
+            bail!(
+                "{}: {} symbols with {} geometries at {}x{}: not a usable keypoint model",
+                m.display(),
+                meta.symbols,
+                meta.geometry.len(),
+                meta.width,
+                meta.height
+            );
         }
         let mut net = Self::build(meta)?;
-        net.varmap.load(&w).with_context(|| format!("cannot load weights {}", w.display()))?;
+        net.varmap
+            .load(&w)
+            .with_context(|| format!("cannot load weights {}", w.display()))?;
         Ok(net)
     }
 }
@@ -216,7 +290,8 @@ fn pixel_features(rgb: &[u8], w: usize, h: usize) -> Vec<f32> {
         for x in 0..w {
             for c in 0..3 {
                 row[c] += rgb[(y * w + x) * 3 + c] as u32;
-                integral[((y + 1) * iw + x + 1) * 3 + c] = integral[(y * iw + x + 1) * 3 + c] + row[c];
+                integral[((y + 1) * iw + x + 1) * 3 + c] =
+                    integral[(y * iw + x + 1) * 3 + c] + row[c];
             }
         }
     }
@@ -227,7 +302,12 @@ fn pixel_features(rgb: &[u8], w: usize, h: usize) -> Vec<f32> {
                 out.push(rgb[(y * w + x) * 3 + c] as f32 / 255.0 - 0.5);
             }
             for r in BOX_RADII {
-                let (x0, x1, y0, y1) = (x.saturating_sub(r), (x + r + 1).min(w), y.saturating_sub(r), (y + r + 1).min(h));
+                let (x0, x1, y0, y1) = (
+                    x.saturating_sub(r),
+                    (x + r + 1).min(w),
+                    y.saturating_sub(r),
+                    (y + r + 1).min(h),
+                );
                 let n = ((x1 - x0) * (y1 - y0)) as f32;
                 for c in 0..3 {
                     let at = |xx: usize, yy: usize| integral[(yy * iw + xx) * 3 + c] as i64;
@@ -264,10 +344,18 @@ fn largest_blob_centre(on: &[bool], w: usize, h: usize) -> (f64, f64, usize) {
                     stack.push(j);
                 }
             };
-            if x > 0 { visit(i - 1); }
-            if x + 1 < w { visit(i + 1); }
-            if y > 0 { visit(i - w); }
-            if y + 1 < h { visit(i + w); }
+            if x > 0 {
+                visit(i - 1);
+            }
+            if x + 1 < w {
+                visit(i + 1);
+            }
+            if y > 0 {
+                visit(i - w);
+            }
+            if y + 1 < h {
+                visit(i + w);
+            }
         }
         if n > best {
             best = n;
@@ -288,15 +376,27 @@ fn object_mask(patch: &[u8], side: usize) -> Vec<bool> {
             }
         }
     }
-    let median: Vec<i32> = border.iter_mut().map(|b| {
-        b.sort_unstable();
-        b[b.len() / 2] as i32
-    }).collect();
-    let differs: Vec<bool> = (0..side * side).map(|i| (0..3).map(|c| (patch[i * 3 + c] as i32 - median[c]).abs()).sum::<i32>() > OBJECT_CONTRAST).collect();
+    let median: Vec<i32> = border
+        .iter_mut()
+        .map(|b| {
+            b.sort_unstable();
+            b[b.len() / 2] as i32
+        })
+        .collect();
+    let differs: Vec<bool> = (0..side * side)
+        .map(|i| {
+            (0..3)
+                .map(|c| (patch[i * 3 + c] as i32 - median[c]).abs())
+                .sum::<i32>()
+                > OBJECT_CONTRAST
+        })
+        .collect();
     // Keep the blob nearest the centre (a neighbour's corner may show at the edge).
     let c = side as f64 / 2.0;
     let Some(seed) = (0..side * side).filter(|&i| differs[i]).min_by(|&a, &b| {
-        let d = |i: usize| ((i % side) as f64 + 0.5 - c).powi(2) + ((i / side) as f64 + 0.5 - c).powi(2);
+        let d = |i: usize| {
+            ((i % side) as f64 + 0.5 - c).powi(2) + ((i / side) as f64 + 0.5 - c).powi(2)
+        };
         d(a).total_cmp(&d(b))
     }) else {
         return differs;
@@ -307,10 +407,18 @@ fn object_mask(patch: &[u8], side: usize) -> Vec<bool> {
     while let Some(i) = stack.pop() {
         let (x, y) = (i % side, i / side);
         let mut near = Vec::with_capacity(4);
-        if x > 0 { near.push(i - 1); }
-        if x + 1 < side { near.push(i + 1); }
-        if y > 0 { near.push(i - side); }
-        if y + 1 < side { near.push(i + side); }
+        if x > 0 {
+            near.push(i - 1);
+        }
+        if x + 1 < side {
+            near.push(i + 1);
+        }
+        if y > 0 {
+            near.push(i - side);
+        }
+        if y + 1 < side {
+            near.push(i + side);
+        }
         for j in near {
             if differs[j] && !keep[j] {
                 keep[j] = true;
@@ -327,7 +435,12 @@ pub type KeypointExample = (Vec<u8>, Vec<u8>);
 /// Training images: demo frames with the objects painted out and every symbol's object
 /// pasted anywhere in the frame (apart from the others), brightness jittered per object;
 /// a pixel's label is the object pasted over it.
-pub fn training_images(cut: &Cutouts, masks: &[Vec<bool>], count: usize, seed: u64) -> Vec<KeypointExample> {
+pub fn training_images(
+    cut: &Cutouts,
+    masks: &[Vec<bool>],
+    count: usize,
+    seed: u64,
+) -> Vec<KeypointExample> {
     let (w, h, side) = (cut.width, cut.height, cut.side);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x6b9e_7015);
     let mut out = Vec::with_capacity(count);
@@ -339,7 +452,10 @@ pub fn training_images(cut: &Cutouts, masks: &[Vec<bool>], count: usize, seed: u
             let mut corner = (0, 0);
             for _ in 0..200 {
                 corner = (rng.gen_range(0..=w - side), rng.gen_range(0..=h - side));
-                if placed.iter().all(|p| p.0.abs_diff(corner.0) > side || p.1.abs_diff(corner.1) > side) {
+                if placed
+                    .iter()
+                    .all(|p| p.0.abs_diff(corner.0) > side || p.1.abs_diff(corner.1) > side)
+                {
                     break;
                 }
             }
@@ -354,7 +470,9 @@ pub fn training_images(cut: &Cutouts, masks: &[Vec<bool>], count: usize, seed: u
                     }
                     let at = (corner.1 + y) * w + corner.0 + x;
                     for c in 0..3 {
-                        img[at * 3 + c] = (patch[(y * side + x) * 3 + c] as f32 * gain).round().clamp(0.0, 255.0) as u8;
+                        img[at * 3 + c] = (patch[(y * side + x) * 3 + c] as f32 * gain)
+                            .round()
+                            .clamp(0.0, 255.0) as u8;
                     }
                     labels[at] = s as u8 + 1;
                 }
@@ -366,12 +484,26 @@ pub fn training_images(cut: &Cutouts, masks: &[Vec<bool>], count: usize, seed: u
 }
 
 /// Train the keypoint network; `progress(epoch, epochs, loss)`.
-pub fn train(examples: &[KeypointExample], meta: KeypointMeta, cfg: &super::NetTraining, mut progress: impl FnMut(usize, usize, f64)) -> Result<KeypointNet> {
+pub fn train(
+    examples: &[KeypointExample],
+    meta: KeypointMeta,
+    cfg: &super::NetTraining,
+    mut progress: impl FnMut(usize, usize, f64),
+) -> Result<KeypointNet> {
     if examples.len() < 2 {
-        bail!("the keypoint network needs at least 2 training images, found {}", examples.len());
+        bail!(
+            "the keypoint network needs at least 2 training images, found {}",
+            examples.len()
+        );
     }
     let t0 = std::time::Instant::now();
-    let mut net = KeypointNet::build(KeypointMeta { images: examples.len(), epochs: cfg.epochs, learning_rate: cfg.learning_rate, seed: cfg.seed, ..meta })?;
+    let mut net = KeypointNet::build(KeypointMeta {
+        images: examples.len(),
+        epochs: cfg.epochs,
+        learning_rate: cfg.learning_rate,
+        seed: cfg.seed,
+        ..meta
+    })?;
     crate::attribution::net::he_initialise(&net.varmap, &net.device, cfg.seed ^ 0x6b9e)?;
     let mut opt = crate::attribution::net::adam(&net.varmap, cfg.learning_rate)?;
     let (w, h) = (net.meta.width as usize, net.meta.height as usize);
@@ -410,7 +542,10 @@ pub fn train(examples: &[KeypointExample], meta: KeypointMeta, cfg: &super::NetT
         }
         let mean_loss = total / batches.max(1) as f64;
         if !mean_loss.is_finite() {
-            bail!("keypoint network: training diverged at epoch {} (loss {mean_loss})", epoch + 1);
+            bail!(
+                "keypoint network: training diverged at epoch {} (loss {mean_loss})",
+                epoch + 1
+            );
         }
         net.meta.epoch_losses.push(mean_loss);
         progress(epoch + 1, cfg.epochs, mean_loss);
@@ -420,21 +555,57 @@ pub fn train(examples: &[KeypointExample], meta: KeypointMeta, cfg: &super::NetT
 }
 
 /// Train on a demo's cutouts and the geometry of its goals; `progress` gets a line per epoch.
-pub fn ground(demo: &crate::log::Demo, run: &crate::pipeline::record::RunRecord, recipe: &Recipe, cfg: &super::NetTraining, mut progress: impl FnMut(&str)) -> Result<KeypointNet> {
+pub fn ground(
+    demo: &crate::log::Demo,
+    run: &crate::pipeline::record::RunRecord,
+    recipe: &Recipe,
+    cfg: &super::NetTraining,
+    mut progress: impl FnMut(&str),
+) -> Result<KeypointNet> {
     let cut = super::cutouts(demo, run, recipe)?;
     let cam = demo.camera.as_ref().expect("cutouts checked the camera");
-    let masks: Vec<Vec<bool>> = cut.patches.iter().map(|p| object_mask(p, cut.side)).collect();
+    let masks: Vec<Vec<bool>> = cut
+        .patches
+        .iter()
+        .map(|p| object_mask(p, cut.side))
+        .collect();
     // Each object's keypoint in the demo: its mask's centre, where the patch was cut.
     let mut geometry = Vec::new();
     for (s, (g, mask)) in cut.goals.iter().zip(&masks).enumerate() {
-        let (x0, y0) = super::patch_box(cut.centres[s].0, cut.centres[s].1, cut.side, cut.width, cut.height);
-        let (n, sx, sy) = mask.iter().enumerate().filter(|(_, &m)| m).fold((0usize, 0.0, 0.0), |(n, sx, sy), (i, _)| (n + 1, sx + (i % cut.side) as f64, sy + (i / cut.side) as f64));
+        let (x0, y0) = super::patch_box(
+            cut.centres[s].0,
+            cut.centres[s].1,
+            cut.side,
+            cut.width,
+            cut.height,
+        );
+        let (n, sx, sy) = mask.iter().enumerate().filter(|(_, &m)| m).fold(
+            (0usize, 0.0, 0.0),
+            |(n, sx, sy), (i, _)| {
+                (
+                    n + 1,
+                    sx + (i % cut.side) as f64,
+                    sy + (i / cut.side) as f64,
+                )
+            },
+        );
         if n < 4 {
             bail!("symbol {s}: no object stands out from the table near its goal's projection in the demo's images, so it cannot be grounded by keypoints (try --method paper)");
         }
-        geometry.push(SymbolGeometry::of(&demo.robot, cam, g, (x0 as f64 + sx / n as f64 + 0.5, y0 as f64 + sy / n as f64 + 0.5))?);
+        geometry.push(SymbolGeometry::of(
+            &demo.robot,
+            cam,
+            g,
+            (
+                x0 as f64 + sx / n as f64 + 0.5,
+                y0 as f64 + sy / n as f64 + 0.5,
+            ),
+        )?);
     }
-    progress(&format!("training images: {} of {}x{}", recipe.per_symbol, cut.width, cut.height));
+    progress(&format!(
+        "training images: {} of {}x{}",
+        recipe.per_symbol, cut.width, cut.height
+    ));
     let examples = training_images(&cut, &masks, recipe.per_symbol, recipe.seed);
     let meta = KeypointMeta {
         architecture: ARCHITECTURE.into(),
@@ -443,7 +614,10 @@ pub fn ground(demo: &crate::log::Demo, run: &crate::pipeline::record::RunRecord,
         height: cut.height as u32,
         joints: run.joints.clone(),
         geometry,
-        object_pixels: masks.iter().map(|m| m.iter().filter(|&&x| x).count()).collect(),
+        object_pixels: masks
+            .iter()
+            .map(|m| m.iter().filter(|&&x| x).count())
+            .collect(),
         run_id: run.id.clone(),
         images: 0,
         epochs: 0,
@@ -453,5 +627,7 @@ pub fn ground(demo: &crate::log::Demo, run: &crate::pipeline::record::RunRecord,
         seconds: 0.0,
         funnel_version: env!("CARGO_PKG_VERSION").into(),
     };
-    train(&examples, meta, cfg, |e, n, loss| progress(&format!("keypoint network: epoch {e}/{n}: loss {loss:.4}")))
+    train(&examples, meta, cfg, |e, n, loss| {
+        progress(&format!("keypoint network: epoch {e}/{n}: loss {loss:.4}"))
+    })
 }

@@ -51,7 +51,12 @@ pub struct Recipe {
 impl Default for Recipe {
     fn default() -> Self {
         // 640 x 5 symbols: the paper's 3,200 images.
-        Recipe { per_symbol: 640, patch: 18, margin: 0.10, seed: 0 }
+        Recipe {
+            per_symbol: 640,
+            patch: 18,
+            margin: 0.10,
+            seed: 0,
+        }
     }
 }
 
@@ -65,7 +70,8 @@ pub fn symbol_goals(r: &RunRecord) -> Vec<Vec<f64>> {
 fn project(robot: &RobotModel, cam: &crate::robot::CameraModel, q: &[f64]) -> Option<(f64, f64)> {
     let p = cam.project(&robot.chain.tool_position(q));
     match p {
-        crate::robot::Projection::Visible { u, v } | crate::robot::Projection::OutOfFrame { u, v } => Some((u, v)),
+        crate::robot::Projection::Visible { u, v }
+        | crate::robot::Projection::OutOfFrame { u, v } => Some((u, v)),
         crate::robot::Projection::Behind => None,
     }
 }
@@ -88,8 +94,14 @@ pub struct Workspace {
 impl Workspace {
     pub fn of(robot: &RobotModel, goals: &[Vec<f64>], margin: f64) -> Self {
         let ps: Vec<Vector3<f64>> = goals.iter().map(|g| robot.chain.tool_position(g)).collect();
-        let lo = [ps.iter().map(|p| p.x).fold(f64::INFINITY, f64::min) - margin, ps.iter().map(|p| p.y).fold(f64::INFINITY, f64::min) - margin];
-        let hi = [ps.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max) + margin, ps.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max) + margin];
+        let lo = [
+            ps.iter().map(|p| p.x).fold(f64::INFINITY, f64::min) - margin,
+            ps.iter().map(|p| p.y).fold(f64::INFINITY, f64::min) - margin,
+        ];
+        let hi = [
+            ps.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max) + margin,
+            ps.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max) + margin,
+        ];
         let z = ps.iter().map(|p| p.z).sum::<f64>() / ps.len().max(1) as f64;
         Workspace { lo, hi, z }
     }
@@ -122,20 +134,40 @@ pub struct Cutouts {
 
 /// Cut each symbol's object out of the demo and paint every object out of its frames.
 pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts> {
-    let cam = demo.camera.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no camera calibration, so goals cannot be projected into images", demo.source.display()))?;
+    let cam = demo.camera.as_ref().ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no camera calibration, so goals cannot be projected into images",
+            demo.source.display()
+        )
+    })?;
     if demo.images.is_empty() {
-        bail!("{}: no camera images to crop goal patches from", demo.source.display());
+        bail!(
+            "{}: no camera images to crop goal patches from",
+            demo.source.display()
+        );
     }
     let goals = symbol_goals(run);
     if goals.is_empty() {
         bail!("run {} found no controllers to ground", run.id);
     }
     let robot = &demo.robot;
-    let frames: Vec<std::sync::Arc<Frame>> = (0..demo.images.len()).step_by((demo.images.len() / 64).max(1)).map(|i| demo.images.frame(i)).collect::<Result<_>>()?;
+    let frames: Vec<std::sync::Arc<Frame>> = (0..demo.images.len())
+        .step_by((demo.images.len() / 64).max(1))
+        .map(|i| demo.images.frame(i))
+        .collect::<Result<_>>()?;
     let (w, h) = (frames[0].width as usize, frames[0].height as usize);
     let side = recipe.patch.min(w).min(h);
-    let tool_uv = |f: &Frame| project(robot, cam, demo.position(crate::attribution::nearest_sample(demo, f.time)));
-    let goal_uv: Vec<(f64, f64)> = goals.iter().map(|g| project(robot, cam, g).unwrap_or((w as f64 / 2.0, h as f64 / 2.0))).collect();
+    let tool_uv = |f: &Frame| {
+        project(
+            robot,
+            cam,
+            demo.position(crate::attribution::nearest_sample(demo, f.time)),
+        )
+    };
+    let goal_uv: Vec<(f64, f64)> = goals
+        .iter()
+        .map(|g| project(robot, cam, g).unwrap_or((w as f64 / 2.0, h as f64 / 2.0)))
+        .collect();
     // Each symbol's patch from the frame where the arm is farthest from its goal, centred
     // on the object near the goal's projection: the pixels of a window around it that
     // differ most from the window's median colour (the table). The offset from the goal's
@@ -146,7 +178,9 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
             frames
                 .iter()
                 .max_by(|a, b| {
-                    let d = |f: &Frame| tool_uv(f).map_or(0.0, |(x, y)| (x - u).powi(2) + (y - v).powi(2));
+                    let d = |f: &Frame| {
+                        tool_uv(f).map_or(0.0, |(x, y)| (x - u).powi(2) + (y - v).powi(2))
+                    };
                     d(a).total_cmp(&d(b))
                 })
                 .expect("frames")
@@ -162,19 +196,39 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
             let px = |x: usize, y: usize| &f.rgb[(y * w + x) * 3..(y * w + x) * 3 + 3];
             // The most colourful pixels (objects are; table, floor and arm are not), the
             // one nearest the goal's projection, and the centre of its blob.
-            let coloured: Vec<(usize, usize)> = (y0..y0 + win).flat_map(|y| (x0..x0 + win).map(move |x| (x, y))).filter(|&(x, y)| chroma(px(x, y)) > 110).collect();
-            let d2 = |(x, y): (usize, usize), (a, b): (f64, f64)| (x as f64 - a).powi(2) + (y as f64 - b).powi(2);
-            match coloured.iter().copied().min_by(|&a, &b| d2(a, (u, v)).total_cmp(&d2(b, (u, v)))) {
+            let coloured: Vec<(usize, usize)> = (y0..y0 + win)
+                .flat_map(|y| (x0..x0 + win).map(move |x| (x, y)))
+                .filter(|&(x, y)| chroma(px(x, y)) > 110)
+                .collect();
+            let d2 = |(x, y): (usize, usize), (a, b): (f64, f64)| {
+                (x as f64 - a).powi(2) + (y as f64 - b).powi(2)
+            };
+            match coloured
+                .iter()
+                .copied()
+                .min_by(|&a, &b| d2(a, (u, v)).total_cmp(&d2(b, (u, v))))
+            {
                 Some(seed) => {
-                    let blob: Vec<(usize, usize)> = coloured.iter().copied().filter(|&p| d2(p, (seed.0 as f64, seed.1 as f64)) <= 64.0).collect();
+                    let blob: Vec<(usize, usize)> = coloured
+                        .iter()
+                        .copied()
+                        .filter(|&p| d2(p, (seed.0 as f64, seed.1 as f64)) <= 64.0)
+                        .collect();
                     let n = blob.len() as f64;
-                    (blob.iter().map(|p| p.0 as f64).sum::<f64>() / n, blob.iter().map(|p| p.1 as f64).sum::<f64>() / n)
+                    (
+                        blob.iter().map(|p| p.0 as f64).sum::<f64>() / n,
+                        blob.iter().map(|p| p.1 as f64).sum::<f64>() / n,
+                    )
                 }
                 None => (u, v),
             }
         })
         .collect();
-    let offsets: Vec<(f64, f64)> = centres.iter().zip(&goal_uv).map(|(c, g)| (c.0 - g.0, c.1 - g.1)).collect();
+    let offsets: Vec<(f64, f64)> = centres
+        .iter()
+        .zip(&goal_uv)
+        .map(|(c, g)| (c.0 - g.0, c.1 - g.1))
+        .collect();
     let patches: Vec<Vec<u8>> = centres
         .iter()
         .zip(&chosen)
@@ -198,7 +252,12 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
                 let side = fill_side;
                 let mut border: [Vec<u8>; 3] = Default::default();
                 for i in 0..side {
-                    for (x, y) in [(x0 + i, y0), (x0 + i, y0 + side - 1), (x0, y0 + i), (x0 + side - 1, y0 + i)] {
+                    for (x, y) in [
+                        (x0 + i, y0),
+                        (x0 + i, y0 + side - 1),
+                        (x0, y0 + i),
+                        (x0 + side - 1, y0 + i),
+                    ] {
                         for c in 0..3 {
                             border[c].push(f.rgb[(y * w + x) * 3 + c]);
                         }
@@ -220,15 +279,38 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
             img
         })
         .collect();
-    Ok(Cutouts { width: w, height: h, side, goals, centres, offsets, patches, backgrounds })
+    Ok(Cutouts {
+        width: w,
+        height: h,
+        side,
+        goals,
+        centres,
+        offsets,
+        patches,
+        backgrounds,
+    })
 }
 
 /// Training examples for every symbol of a run, by symbol (the paper's regression).
-pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progress: impl FnMut(usize, usize)) -> Result<Vec<Vec<Example>>> {
+pub fn training_images(
+    demo: &Demo,
+    run: &RunRecord,
+    recipe: &Recipe,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<Vec<Example>>> {
     let cut = cutouts(demo, run, recipe)?;
     let cam = demo.camera.as_ref().expect("cutouts checked the camera");
     let robot = &demo.robot;
-    let Cutouts { width: w, height: h, side, goals, centres, offsets, patches, backgrounds } = cut;
+    let Cutouts {
+        width: w,
+        height: h,
+        side,
+        goals,
+        centres,
+        offsets,
+        patches,
+        backgrounds,
+    } = cut;
     let ws = Workspace::of(robot, &goals, recipe.margin);
     let cam_uv = |x: f64, y: f64| cam.project(&Vector3::new(x, y, ws.z)).pixel();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(recipe.seed ^ 0x9a0d);
@@ -237,7 +319,8 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
     let paste = |img: &mut Vec<u8>, patch: &[u8], u: f64, v: f64| {
         let (x0, y0) = patch_box(u, v, side, w, h);
         for y in 0..side {
-            img[((y0 + y) * w + x0) * 3..((y0 + y) * w + x0 + side) * 3].copy_from_slice(&patch[y * side * 3..(y + 1) * side * 3]);
+            img[((y0 + y) * w + x0) * 3..((y0 + y) * w + x0 + side) * 3]
+                .copy_from_slice(&patch[y * side * 3..(y + 1) * side * 3]);
         }
     };
     let mut done = 0;
@@ -247,19 +330,32 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
             // Distractors first, then the symbol's own patch on top, away from them.
             let mut placed: Vec<(f64, f64)> = Vec::new();
             let clear = |placed: &[(f64, f64)], uv: (f64, f64)| {
-                uv.0 >= 0.0 && uv.1 >= 0.0 && uv.0 < w as f64 && uv.1 < h as f64 && placed.iter().all(|p| (p.0 - uv.0).abs() > side as f64 || (p.1 - uv.1).abs() > side as f64)
+                uv.0 >= 0.0
+                    && uv.1 >= 0.0
+                    && uv.0 < w as f64
+                    && uv.1 < h as f64
+                    && placed.iter().all(|p| {
+                        (p.0 - uv.0).abs() > side as f64 || (p.1 - uv.1).abs() > side as f64
+                    })
             };
             // The symbol's own position: a workspace goal, solved by IK for its label.
             let (mut q, mut uv) = (goal.clone(), centres[s]);
             for _ in 0..100 {
-                let (x, y) = (rng.gen_range(ws.lo[0]..ws.hi[0]), rng.gen_range(ws.lo[1]..ws.hi[1]));
-                if let Some(p) = cam_uv(x, y).map(|p| (p.0 + offsets[s].0, p.1 + offsets[s].1)).filter(|&p| clear(&placed, p)) {
+                let (x, y) = (
+                    rng.gen_range(ws.lo[0]..ws.hi[0]),
+                    rng.gen_range(ws.lo[1]..ws.hi[1]),
+                );
+                if let Some(p) = cam_uv(x, y)
+                    .map(|p| (p.0 + offsets[s].0, p.1 + offsets[s].1))
+                    .filter(|&p| clear(&placed, p))
+                {
                     // Where the IK cannot reach (x, y) its answer is the label, and the patch
                     // goes to that answer's projection: image and label always agree.
                     // (Drawing unreachable samples again was tried: 18.2 px median error
                     // against 9.8, as it leaves the edges of the table unseen.)
                     q = ws.goal_at(robot, x, y, goal);
-                    uv = project(robot, cam, &q).map_or(p, |g| (g.0 + offsets[s].0, g.1 + offsets[s].1));
+                    uv = project(robot, cam, &q)
+                        .map_or(p, |g| (g.0 + offsets[s].0, g.1 + offsets[s].1));
                     break;
                 }
             }
@@ -270,8 +366,14 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
                     continue;
                 }
                 for _ in 0..50 {
-                    let (x, y) = (rng.gen_range(ws.lo[0]..ws.hi[0]), rng.gen_range(ws.lo[1]..ws.hi[1]));
-                    if let Some(p) = cam_uv(x, y).map(|p| (p.0 + offsets[o].0, p.1 + offsets[o].1)).filter(|&p| clear(&placed, p)) {
+                    let (x, y) = (
+                        rng.gen_range(ws.lo[0]..ws.hi[0]),
+                        rng.gen_range(ws.lo[1]..ws.hi[1]),
+                    );
+                    if let Some(p) = cam_uv(x, y)
+                        .map(|p| (p.0 + offsets[o].0, p.1 + offsets[o].1))
+                        .filter(|&p| clear(&placed, p))
+                    {
                         paste(&mut img, patch, p.0, p.1);
                         placed.push(p);
                         break;
@@ -281,9 +383,11 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
             paste(&mut img, &patches[s], uv.0, uv.1);
             if let Some(dir) = std::env::var_os("FUNNEL_GROUNDING_DUMP") {
                 if out[s].len() < 3 {
-                    let path = std::path::Path::new(&dir).join(format!("train-s{s}-{}.png", out[s].len()));
+                    let path =
+                        std::path::Path::new(&dir).join(format!("train-s{s}-{}.png", out[s].len()));
                     if let Ok(f) = std::fs::File::create(&path) {
-                        let mut enc = png::Encoder::new(std::io::BufWriter::new(f), w as u32, h as u32);
+                        let mut enc =
+                            png::Encoder::new(std::io::BufWriter::new(f), w as u32, h as u32);
                         enc.set_color(png::ColorType::Rgb);
                         enc.set_depth(png::BitDepth::Eight);
                         if let Ok(mut wr) = enc.write_header() {
@@ -292,7 +396,13 @@ pub fn training_images(demo: &Demo, run: &RunRecord, recipe: &Recipe, mut progre
                     }
                 }
             }
-            let frame = Frame { stamp_ns: 0, time: 0.0, width: w as u32, height: h as u32, rgb: img };
+            let frame = Frame {
+                stamp_ns: 0,
+                time: 0.0,
+                width: w as u32,
+                height: h as u32,
+                rgb: img,
+            };
             out[s].push((image_input(&frame), q));
             done += 1;
             if done % 64 == 0 || done == total {
@@ -325,16 +435,28 @@ pub fn ground(
     dir: &Path,
     mut progress: impl FnMut(&str),
 ) -> Result<Vec<GroundingNet>> {
-    let data = training_images(demo, run, recipe, |d, t| progress(&format!("training images: {d}/{t}")))?;
+    let data = training_images(demo, run, recipe, |d, t| {
+        progress(&format!("training images: {d}/{t}"))
+    })?;
     let mut nets = Vec::new();
     for (s, examples) in data.iter().enumerate() {
-        let net = net::train(examples, s, run.joints.clone(), &run.id, training, |e, n, loss| progress(&format!("symbol {s}: epoch {e}/{n}: loss {loss:.4}")))?;
+        let net = net::train(
+            examples,
+            s,
+            run.joints.clone(),
+            &run.id,
+            training,
+            |e, n, loss| progress(&format!("symbol {s}: epoch {e}/{n}: loss {loss:.4}")),
+        )?;
         net.save(dir)?;
         nets.push(net);
     }
-    std::fs::write(dir.join("grounding.json"), serde_json::to_string_pretty(&serde_json::json!({
-        "run_id": run.id, "log": run.spec.log, "symbols": nets.len(), "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
-    }))?)?;
+    std::fs::write(
+        dir.join("grounding.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "run_id": run.id, "log": run.spec.log, "symbols": nets.len(), "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
+        }))?,
+    )?;
     Ok(nets)
 }
 
@@ -401,7 +523,12 @@ impl Grounding {
     }
 
     /// Every symbol's goal read off one rgb8 image, found or not.
-    pub fn readings(&self, robot: &RobotModel, cam: &crate::robot::CameraModel, rgb: &[u8]) -> Result<Vec<GoalReading>> {
+    pub fn readings(
+        &self,
+        robot: &RobotModel,
+        cam: &crate::robot::CameraModel,
+        rgb: &[u8],
+    ) -> Result<Vec<GoalReading>> {
         match self {
             Grounding::Keypoint(net) => {
                 let found = net.detect(rgb, cam.width, cam.height)?;
@@ -430,17 +557,34 @@ impl Grounding {
             }
             Grounding::Paper(nets) => {
                 let img = input_of(rgb.to_vec(), cam.width, cam.height);
-                nets.iter().map(|n| Ok(GoalReading { goal: n.predict(&img)?, object_pixel: None, not_found: None })).collect()
+                nets.iter()
+                    .map(|n| {
+                        Ok(GoalReading {
+                            goal: n.predict(&img)?,
+                            object_pixel: None,
+                            not_found: None,
+                        })
+                    })
+                    .collect()
             }
         }
     }
 
     /// Every symbol's goal read off one image; a symbol not found is an error naming it.
-    pub fn read_goals(&self, robot: &RobotModel, cam: &crate::robot::CameraModel, rgb: &[u8]) -> Result<Vec<Vec<f64>>> {
+    pub fn read_goals(
+        &self,
+        robot: &RobotModel,
+        cam: &crate::robot::CameraModel,
+        rgb: &[u8],
+    ) -> Result<Vec<Vec<f64>>> {
         let r = self.readings(robot, cam, rgb)?;
         let missing: Vec<&str> = r.iter().filter_map(|g| g.not_found.as_deref()).collect();
         if !missing.is_empty() {
-            bail!("{} grounding cannot read every goal: {}", self.method().name(), missing.join("; "));
+            bail!(
+                "{} grounding cannot read every goal: {}",
+                self.method().name(),
+                missing.join("; ")
+            );
         }
         Ok(r.into_iter().map(|g| g.goal).collect())
     }
@@ -475,7 +619,9 @@ pub fn ground_methods(
                 net.save(&sub)?;
                 Grounding::Keypoint(Box::new(net))
             }
-            Method::Paper => Grounding::Paper(ground(demo, run, recipe, &cfg, &sub, &mut progress)?),
+            Method::Paper => {
+                Grounding::Paper(ground(demo, run, recipe, &cfg, &sub, &mut progress)?)
+            }
         };
         out.push(g);
     }
@@ -495,8 +641,10 @@ pub fn ground_methods(
 /// paper's networks alone, as earlier versions wrote, loads as the paper's method).
 pub fn load_groundings(dir: &Path) -> Result<Vec<Grounding>> {
     let path = dir.join("grounding.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     let Some(methods) = v.get("methods").and_then(|m| m.as_array()) else {
         return Ok(vec![Grounding::Paper(load_all(dir)?)]);
     };
@@ -505,9 +653,17 @@ pub fn load_groundings(dir: &Path) -> Result<Vec<Grounding>> {
         .map(|m| {
             let name = m.as_str().unwrap_or("");
             match Method::parse(name) {
-                Some(Method::Keypoint) => Ok(Grounding::Keypoint(Box::new(KeypointNet::load(&Grounding::dir_of(dir, Method::Keypoint))?))),
-                Some(Method::Paper) => Ok(Grounding::Paper(load_all(&Grounding::dir_of(dir, Method::Paper))?)),
-                None => bail!("{}: unknown grounding method {m} (expected keypoint or paper)", path.display()),
+                Some(Method::Keypoint) => Ok(Grounding::Keypoint(Box::new(KeypointNet::load(
+                    &Grounding::dir_of(dir, Method::Keypoint),
+                )?))),
+                Some(Method::Paper) => Ok(Grounding::Paper(load_all(&Grounding::dir_of(
+                    dir,
+                    Method::Paper,
+                ))?)),
+                None => bail!(
+                    "{}: unknown grounding method {m} (expected keypoint or paper)",
+                    path.display()
+                ),
             }
         })
         .collect()
@@ -518,28 +674,51 @@ pub fn load_grounding(dir: &Path, method: Option<Method>) -> Result<Grounding> {
     let all = load_groundings(dir)?;
     let have: Vec<&str> = all.iter().map(|g| g.method().name()).collect::<Vec<_>>();
     let have = have.join(", ");
-    let want = method.unwrap_or(if all.iter().any(|g| g.method() == Method::Keypoint) { Method::Keypoint } else { Method::Paper });
-    all.into_iter().find(|g| g.method() == want).ok_or_else(|| anyhow::anyhow!("{} holds no {} grounding (it holds: {have})", dir.display(), want.name()))
+    let want = method.unwrap_or(if all.iter().any(|g| g.method() == Method::Keypoint) {
+        Method::Keypoint
+    } else {
+        Method::Paper
+    });
+    all.into_iter().find(|g| g.method() == want).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{} holds no {} grounding (it holds: {have})",
+            dir.display(),
+            want.name()
+        )
+    })
 }
 
 /// Every symbol's network from a folder written by [`ground`].
 pub fn load_all(dir: &Path) -> Result<Vec<GroundingNet>> {
-    let text = std::fs::read_to_string(dir.join("grounding.json")).map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
+    let text = std::fs::read_to_string(dir.join("grounding.json"))
+        .map_err(|e| anyhow::anyhow!("{}: not a grounding folder ({e})", dir.display()))?;
     let v: serde_json::Value = serde_json::from_str(&text)?;
-    let n = v["symbols"].as_u64().ok_or_else(|| anyhow::anyhow!("{}/grounding.json: no 'symbols'", dir.display()))? as usize;
+    let n = v["symbols"]
+        .as_u64()
+        .ok_or_else(|| anyhow::anyhow!("{}/grounding.json: no 'symbols'", dir.display()))?
+        as usize;
     (0..n).map(|s| GroundingNet::load(dir, s)).collect()
 }
 
 /// The 64x64 input of a rendered rgb8 image.
 pub fn input_of(rgb: Vec<u8>, w: u32, h: u32) -> Vec<f32> {
-    image_input(&Frame { stamp_ns: 0, time: 0.0, width: w, height: h, rgb })
+    image_input(&Frame {
+        stamp_ns: 0,
+        time: 0.0,
+        width: w,
+        height: h,
+        rgb,
+    })
 }
 
 /// Projection of a goal into the image, pixels.
-pub fn goal_pixel(robot: &RobotModel, cam: &crate::robot::CameraModel, q: &[f64]) -> Option<(f64, f64)> {
+pub fn goal_pixel(
+    robot: &RobotModel,
+    cam: &crate::robot::CameraModel,
+    q: &[f64],
+) -> Option<(f64, f64)> {
     project(robot, cam, q)
 }
-
 
 /// Five-number summary for a box plot: whiskers at the furthest points within 1.5 IQR.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -560,9 +739,26 @@ impl BoxStats {
         let q = |f: f64| crate::pipeline::quantile(&v, f);
         let (q1, q3) = (q(0.25), q(0.75));
         let iqr = q3 - q1;
-        let whisker_lo = v.iter().copied().find(|&x| x >= q1 - 1.5 * iqr).unwrap_or(f64::NAN);
-        let whisker_hi = v.iter().rev().copied().find(|&x| x <= q3 + 1.5 * iqr).unwrap_or(f64::NAN);
-        BoxStats { n: v.len(), median: q(0.5), q1, q3, whisker_lo, whisker_hi, max: v.last().copied().unwrap_or(f64::NAN) }
+        let whisker_lo = v
+            .iter()
+            .copied()
+            .find(|&x| x >= q1 - 1.5 * iqr)
+            .unwrap_or(f64::NAN);
+        let whisker_hi = v
+            .iter()
+            .rev()
+            .copied()
+            .find(|&x| x <= q3 + 1.5 * iqr)
+            .unwrap_or(f64::NAN);
+        BoxStats {
+            n: v.len(),
+            median: q(0.5),
+            q1,
+            q3,
+            whisker_lo,
+            whisker_hi,
+            max: v.last().copied().unwrap_or(f64::NAN),
+        }
     }
 }
 
@@ -573,30 +769,90 @@ pub fn box_plot_svg(title: &str, labels: &[String], stats: &[BoxStats], unit: &s
 }
 
 /// [`box_plot_svg`] with a fill colour per box (a method's, say).
-pub fn box_plot_svg_filled(title: &str, labels: &[String], stats: &[BoxStats], fills: &[&str], unit: &str) -> String {
+pub fn box_plot_svg_filled(
+    title: &str,
+    labels: &[String],
+    stats: &[BoxStats],
+    fills: &[&str],
+    unit: &str,
+) -> String {
     let (w, h, left, bottom, top) = (120.0 + 110.0 * stats.len() as f64, 360.0, 70.0, 50.0, 40.0);
-    let ymax = stats.iter().map(|s| s.whisker_hi.max(s.q3)).fold(1.0f64, f64::max) * 1.15;
+    let ymax = stats
+        .iter()
+        .map(|s| s.whisker_hi.max(s.q3))
+        .fold(1.0f64, f64::max)
+        * 1.15;
     let y = |v: f64| top + (h - top - bottom) * (1.0 - v / ymax);
-    let mut s = format!(r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#);
-    s += &format!(r#"<rect width="{w}" height="{h}" fill="white"/><text x="{}" y="22" text-anchor="middle" font-size="14">{title}</text>"#, w / 2.0);
+    let mut s = format!(
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+    );
+    s += &format!(
+        r#"<rect width="{w}" height="{h}" fill="white"/><text x="{}" y="22" text-anchor="middle" font-size="14">{title}</text>"#,
+        w / 2.0
+    );
     // Axis and ticks.
-    s += &format!(r#"<line x1="{left}" y1="{top}" x2="{left}" y2="{}" stroke="black"/>"#, h - bottom);
+    s += &format!(
+        r#"<line x1="{left}" y1="{top}" x2="{left}" y2="{}" stroke="black"/>"#,
+        h - bottom
+    );
     for i in 0..=5 {
         let v = ymax * i as f64 / 5.0;
-        s += &format!(r##"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{v:.1}</text>"##, left, w - 20.0, left - 6.0, y(v) + 4.0, yy = y(v));
+        s += &format!(
+            r##"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="#ddd"/><text x="{}" y="{}" text-anchor="end">{v:.1}</text>"##,
+            left,
+            w - 20.0,
+            left - 6.0,
+            y(v) + 4.0,
+            yy = y(v)
+        );
     }
-    s += &format!(r#"<text x="18" y="{}" transform="rotate(-90 18 {})" text-anchor="middle">{unit}</text>"#, h / 2.0, h / 2.0);
+    s += &format!(
+        r#"<text x="18" y="{}" transform="rotate(-90 18 {})" text-anchor="middle">{unit}</text>"#,
+        h / 2.0,
+        h / 2.0
+    );
     for (i, (st, label)) in stats.iter().zip(labels).enumerate() {
         let cx = left + 60.0 + 110.0 * i as f64;
-        s += &format!(r#"<line x1="{cx}" y1="{}" x2="{cx}" y2="{}" stroke="black"/>"#, y(st.whisker_lo), y(st.q1));
-        s += &format!(r#"<line x1="{cx}" y1="{}" x2="{cx}" y2="{}" stroke="black"/>"#, y(st.q3), y(st.whisker_hi));
+        s += &format!(
+            r#"<line x1="{cx}" y1="{}" x2="{cx}" y2="{}" stroke="black"/>"#,
+            y(st.whisker_lo),
+            y(st.q1)
+        );
+        s += &format!(
+            r#"<line x1="{cx}" y1="{}" x2="{cx}" y2="{}" stroke="black"/>"#,
+            y(st.q3),
+            y(st.whisker_hi)
+        );
         for v in [st.whisker_lo, st.whisker_hi] {
-            s += &format!(r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black"/>"#, cx - 12.0, cx + 12.0, yy = y(v));
+            s += &format!(
+                r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black"/>"#,
+                cx - 12.0,
+                cx + 12.0,
+                yy = y(v)
+            );
         }
-        s += &format!(r##"<rect x="{}" y="{}" width="48" height="{}" fill="{}" stroke="black"/>"##, cx - 24.0, y(st.q3), (y(st.q1) - y(st.q3)).max(0.5), fills.get(i).copied().unwrap_or("#9cf"));
-        s += &format!(r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black" stroke-width="2"/>"#, cx - 24.0, cx + 24.0, yy = y(st.median));
-        s += &format!(r#"<text x="{cx}" y="{}" text-anchor="middle">{label}</text>"#, h - bottom + 18.0);
-        s += &format!(r#"<text x="{cx}" y="{}" text-anchor="middle" fill="gray">n={}</text>"#, h - bottom + 34.0, st.n);
+        s += &format!(
+            r##"<rect x="{}" y="{}" width="48" height="{}" fill="{}" stroke="black"/>"##,
+            cx - 24.0,
+            y(st.q3),
+            (y(st.q1) - y(st.q3)).max(0.5),
+            fills.get(i).copied().unwrap_or("#9cf")
+        );
+        s += &format!(
+            r#"<line x1="{}" y1="{yy}" x2="{}" y2="{yy}" stroke="black" stroke-width="2"/>"#,
+            cx - 24.0,
+            cx + 24.0,
+            yy = y(st.median)
+        );
+        s += &format!(
+            r#"<text x="{cx}" y="{}" text-anchor="middle">{label}</text>"#,
+            h - bottom + 18.0
+        );
+        s += &format!(
+            r#"<text x="{cx}" y="{}" text-anchor="middle" fill="gray">n={}</text>"#,
+            h - bottom + 34.0,
+            st.n
+        );
     }
     s + "</svg>\n"
 }

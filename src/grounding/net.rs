@@ -49,7 +49,12 @@ pub type NetTraining = crate::attribution::TrainConfig;
 /// then, and more epochs only fit the training images closer (25 epochs: 39 px on test
 /// scenes against 10).
 pub fn training_defaults() -> NetTraining {
-    NetTraining { epochs: 12, learning_rate: 2e-3, batch: 32, seed: 0 }
+    NetTraining {
+        epochs: 12,
+        learning_rate: 2e-3,
+        batch: 32,
+        seed: 0,
+    }
 }
 
 impl GroundingNet {
@@ -58,7 +63,11 @@ impl GroundingNet {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let d = meta.joints.len();
-        let cfg = |stride, padding| Conv2dConfig { stride, padding, ..Default::default() };
+        let cfg = |stride, padding| Conv2dConfig {
+            stride,
+            padding,
+            ..Default::default()
+        };
         let conv = [
             candle_nn::conv2d(5, 16, 5, cfg(2, 2), vb.pp("conv1"))?,
             candle_nn::conv2d(16, 32, 3, cfg(2, 1), vb.pp("conv2"))?,
@@ -66,8 +75,17 @@ impl GroundingNet {
             candle_nn::conv2d(32, 64, 3, cfg(2, 1), vb.pp("conv4"))?,
         ];
         let flat = 64 * (INPUT_SIZE / 16) * (INPUT_SIZE / 16);
-        let dense = [candle_nn::linear(flat, 64, vb.pp("dense1"))?, candle_nn::linear(64, d, vb.pp("dense2"))?];
-        Ok(GroundingNet { meta, varmap, conv, dense, device })
+        let dense = [
+            candle_nn::linear(flat, 64, vb.pp("dense1"))?,
+            candle_nn::linear(64, d, vb.pp("dense2"))?,
+        ];
+        Ok(GroundingNet {
+            meta,
+            varmap,
+            conv,
+            dense,
+            device,
+        })
     }
 
     fn initialise(&self, seed: u64) -> Result<()> {
@@ -81,7 +99,8 @@ impl GroundingNet {
         let ramp: Vec<f32> = (0..s).map(|i| (i as f32 + 0.5) / s as f32 - 0.5).collect();
         let xs: Vec<f32> = (0..s * s).map(|i| ramp[i % s]).collect();
         let ys: Vec<f32> = (0..s * s).map(|i| ramp[i / s]).collect();
-        let coords = Tensor::from_vec([xs, ys].concat(), (1, 2, s, s), &self.device)?.repeat((b, 1, 1, 1))?;
+        let coords = Tensor::from_vec([xs, ys].concat(), (1, 2, s, s), &self.device)?
+            .repeat((b, 1, 1, 1))?;
         let mut h = Tensor::cat(&[images, &coords], 1)?;
         for c in &self.conv {
             h = candle_nn::ops::leaky_relu(&c.forward(&h)?, LEAK)?;
@@ -95,30 +114,50 @@ impl GroundingNet {
         let s = INPUT_SIZE;
         let x = Tensor::from_vec(image.to_vec(), (1, 3, s, s), &self.device)?;
         let out: Vec<f32> = self.forward(&x)?.flatten_all()?.to_vec1()?;
-        Ok(out.iter().zip(&self.meta.goal_mean).zip(&self.meta.goal_sd).map(|((y, m), sd)| (y * sd + m) as f64).collect())
+        Ok(out
+            .iter()
+            .zip(&self.meta.goal_mean)
+            .zip(&self.meta.goal_sd)
+            .map(|((y, m), sd)| (y * sd + m) as f64)
+            .collect())
     }
 
     pub fn files(dir: &Path, symbol: usize) -> (PathBuf, PathBuf) {
-        (dir.join(format!("symbol{symbol}.safetensors")), dir.join(format!("symbol{symbol}.json")))
+        (
+            dir.join(format!("symbol{symbol}.safetensors")),
+            dir.join(format!("symbol{symbol}.json")),
+        )
     }
 
     pub fn save(&self, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let (w, m) = Self::files(dir, self.meta.symbol);
-        self.varmap.save(&w).with_context(|| format!("cannot write {}", w.display()))?;
-        std::fs::write(&m, serde_json::to_string_pretty(&self.meta)?).with_context(|| format!("cannot write {}", m.display()))?;
+        self.varmap
+            .save(&w)
+            .with_context(|| format!("cannot write {}", w.display()))?;
+        std::fs::write(&m, serde_json::to_string_pretty(&self.meta)?)
+            .with_context(|| format!("cannot write {}", m.display()))?;
         Ok(())
     }
 
     pub fn load(dir: &Path, symbol: usize) -> Result<Self> {
         let (w, m) = Self::files(dir, symbol);
-        let text = std::fs::read_to_string(&m).with_context(|| format!("cannot read grounding model metadata {}", m.display()))?;
-        let meta: GroundingMeta = serde_json::from_str(&text).with_context(|| format!("{}: not a Funnel grounding model", m.display()))?;
+        let text = std::fs::read_to_string(&m)
+            .with_context(|| format!("cannot read grounding model metadata {}", m.display()))?;
+        let meta: GroundingMeta = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a Funnel grounding model", m.display()))?;
         if meta.input_size != INPUT_SIZE || meta.symbol != symbol {
-            bail!("{}: input size {} symbol {} (expected {INPUT_SIZE}, {symbol})", m.display(), meta.input_size, meta.symbol);
+            bail!(
+                "{}: input size {} symbol {} (expected {INPUT_SIZE}, {symbol})",
+                m.display(),
+                meta.input_size,
+                meta.symbol
+            );
         }
         let mut net = Self::build(meta)?;
-        net.varmap.load(&w).with_context(|| format!("cannot load weights {}", w.display()))?;
+        net.varmap
+            .load(&w)
+            .with_context(|| format!("cannot load weights {}", w.display()))?;
         Ok(net)
     }
 }
@@ -133,13 +172,28 @@ pub fn train(
     mut progress: impl FnMut(usize, usize, f64),
 ) -> Result<GroundingNet> {
     if examples.len() < 2 {
-        bail!("grounding symbol {symbol} needs at least 2 training images, found {}", examples.len());
+        bail!(
+            "grounding symbol {symbol} needs at least 2 training images, found {}",
+            examples.len()
+        );
     }
     let t0 = std::time::Instant::now();
     let d = joints.len();
     let n = examples.len() as f64;
-    let mean: Vec<f64> = (0..d).map(|j| examples.iter().map(|e| e.1[j]).sum::<f64>() / n).collect();
-    let sd: Vec<f64> = (0..d).map(|j| (examples.iter().map(|e| (e.1[j] - mean[j]).powi(2)).sum::<f64>() / n).sqrt().max(1e-4)).collect();
+    let mean: Vec<f64> = (0..d)
+        .map(|j| examples.iter().map(|e| e.1[j]).sum::<f64>() / n)
+        .collect();
+    let sd: Vec<f64> = (0..d)
+        .map(|j| {
+            (examples
+                .iter()
+                .map(|e| (e.1[j] - mean[j]).powi(2))
+                .sum::<f64>()
+                / n)
+                .sqrt()
+                .max(1e-4)
+        })
+        .collect();
     let meta = GroundingMeta {
         architecture: ARCHITECTURE.into(),
         input_size: INPUT_SIZE,
@@ -167,9 +221,15 @@ pub fn train(
         let (mut total, mut batches) = (0.0, 0);
         for batch in order.chunks(cfg.batch) {
             let b = batch.len();
-            let img: Vec<f32> = batch.iter().flat_map(|&i| examples[i].0.iter().copied()).collect();
+            let img: Vec<f32> = batch
+                .iter()
+                .flat_map(|&i| examples[i].0.iter().copied())
+                .collect();
             let (mean, sd) = (&mean, &sd);
-            let y: Vec<f32> = batch.iter().flat_map(|&i| (0..d).map(move |j| ((examples[i].1[j] - mean[j]) / sd[j]) as f32)).collect();
+            let y: Vec<f32> = batch
+                .iter()
+                .flat_map(|&i| (0..d).map(move |j| ((examples[i].1[j] - mean[j]) / sd[j]) as f32))
+                .collect();
             let img = Tensor::from_vec(img, (b, 3, s, s), &net.device)?;
             let y = Tensor::from_vec(y, (b, d), &net.device)?;
             let loss = (net.forward(&img)? - y)?.sqr()?.mean_all()?;
@@ -179,7 +239,10 @@ pub fn train(
         }
         let mean_loss = total / batches.max(1) as f64;
         if !mean_loss.is_finite() {
-            bail!("grounding symbol {symbol}: training diverged at epoch {} (loss {mean_loss})", epoch + 1);
+            bail!(
+                "grounding symbol {symbol}: training diverged at epoch {} (loss {mean_loss})",
+                epoch + 1
+            );
         }
         net.meta.epoch_losses.push(mean_loss);
         progress(epoch + 1, cfg.epochs, mean_loss);

@@ -84,7 +84,12 @@ pub enum Segmenter {
 
 impl Default for SegmentConfig {
     fn default() -> Self {
-        SegmentConfig { method: SymbolMethod::Segments, segmenter: Segmenter::Filter, candidate_fraction: 0.3, penalty_scale: 0.5 }
+        SegmentConfig {
+            method: SymbolMethod::Segments,
+            segmenter: Segmenter::Filter,
+            candidate_fraction: 0.3,
+            penalty_scale: 0.5,
+        }
     }
 }
 
@@ -153,13 +158,24 @@ impl Default for Config {
 
 impl Default for PeakConfig {
     fn default() -> Self {
-        PeakConfig { smoothing_seconds: 0.2, min_separation_seconds: 0.2, dip_fraction: 0.05, min_prominence: 0.1 }
+        PeakConfig {
+            smoothing_seconds: 0.2,
+            min_separation_seconds: 0.2,
+            dip_fraction: 0.05,
+            min_prominence: 0.1,
+        }
     }
 }
 
 impl Default for ClusterConfig {
     fn default() -> Self {
-        ClusterConfig { max_k: 10, k: None, criterion: KCriterion::Switches, repeat_slack: 0.05, restarts: 10 }
+        ClusterConfig {
+            max_k: 10,
+            k: None,
+            criterion: KCriterion::Switches,
+            repeat_slack: 0.05,
+            restarts: 10,
+        }
     }
 }
 
@@ -167,9 +183,10 @@ impl Config {
     pub fn from_toml_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
-        let cfg: Config = toml::from_str(&text)
-            .map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
-        cfg.validate().with_context(|| format!("config {}", path.display()))?;
+        let cfg: Config =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
+        cfg.validate()
+            .with_context(|| format!("config {}", path.display()))?;
         Ok(cfg)
     }
 
@@ -194,19 +211,21 @@ impl Config {
             let mut at = &mut doc;
             let parts: Vec<&str> = key.trim().split('.').collect();
             for (i, part) in parts.iter().enumerate() {
-                let table = at
-                    .as_table_mut()
-                    .ok_or_else(|| anyhow::anyhow!("--set {key}: '{}' is not a section", parts[..i].join(".")))?;
+                let table = at.as_table_mut().ok_or_else(|| {
+                    anyhow::anyhow!("--set {key}: '{}' is not a section", parts[..i].join("."))
+                })?;
                 if i + 1 == parts.len() {
-                    if !table.contains_key(*part) && (parts.len() != 2 || parts[0] != "clustering" || *part != "k") {
+                    if !table.contains_key(*part)
+                        && (parts.len() != 2 || parts[0] != "clustering" || *part != "k")
+                    {
                         bail!("--set {key}: no such setting (see `funnel config`)");
                     }
                     table.insert(part.to_string(), value.clone());
                     break;
                 }
-                at = table
-                    .get_mut(*part)
-                    .ok_or_else(|| anyhow::anyhow!("--set {key}: no section '{part}' (see `funnel config`)"))?;
+                at = table.get_mut(*part).ok_or_else(|| {
+                    anyhow::anyhow!("--set {key}: no section '{part}' (see `funnel config`)")
+                })?;
             }
         }
         let cfg: Config = doc.try_into().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
@@ -225,7 +244,10 @@ impl Config {
             bail!("particles must be at least 2, got {}", self.particles);
         }
         if !(0.0..=1.0).contains(&self.switch_probability) {
-            bail!("switch_probability must be in [0, 1], got {}", self.switch_probability);
+            bail!(
+                "switch_probability must be in [0, 1], got {}",
+                self.switch_probability
+            );
         }
         if !(self.goal_jitter.is_finite() && self.goal_jitter >= 0.0) {
             bail!("goal_jitter must be >= 0, got {}", self.goal_jitter);
@@ -246,22 +268,39 @@ impl Config {
             bail!("peaks.min_separation_seconds must be >= 0");
         }
         if !(0.0..=1.0).contains(&self.peaks.min_prominence) {
-            bail!("peaks.min_prominence must be in [0, 1], got {}", self.peaks.min_prominence);
+            bail!(
+                "peaks.min_prominence must be in [0, 1], got {}",
+                self.peaks.min_prominence
+            );
         }
         if !(self.peaks.dip_fraction > 0.0 && self.peaks.dip_fraction < 1.0) {
-            bail!("peaks.dip_fraction must be in (0, 1), got {}", self.peaks.dip_fraction);
+            bail!(
+                "peaks.dip_fraction must be in (0, 1), got {}",
+                self.peaks.dip_fraction
+            );
         }
         if !(0.0..=1.0).contains(&self.clustering.repeat_slack) {
-            bail!("clustering.repeat_slack must be in [0, 1], got {}", self.clustering.repeat_slack);
+            bail!(
+                "clustering.repeat_slack must be in [0, 1], got {}",
+                self.clustering.repeat_slack
+            );
         }
-        if self.segments.segmenter != Segmenter::Filter && self.segments.method == SymbolMethod::Paper {
+        if self.segments.segmenter != Segmenter::Filter
+            && self.segments.method == SymbolMethod::Paper
+        {
             bail!("segments.segmenter = changepoint or rests segments the log itself; it goes with segments.method = segments");
         }
         if !(self.segments.candidate_fraction > 0.0 && self.segments.candidate_fraction < 1.0) {
-            bail!("segments.candidate_fraction must be in (0, 1), got {}", self.segments.candidate_fraction);
+            bail!(
+                "segments.candidate_fraction must be in (0, 1), got {}",
+                self.segments.candidate_fraction
+            );
         }
         positive("segments.penalty_scale", self.segments.penalty_scale)?;
-        if self.clustering.max_k < 1 || self.clustering.k == Some(0) || self.clustering.restarts == 0 {
+        if self.clustering.max_k < 1
+            || self.clustering.k == Some(0)
+            || self.clustering.restarts == 0
+        {
             bail!("clustering.max_k, clustering.k and clustering.restarts must be at least 1");
         }
         Ok(())
@@ -315,7 +354,10 @@ impl DerivedScales {
         let mut noise = Vec::with_capacity(d);
         for j in 0..d {
             let mut dd: Vec<f64> = (1..n - 1)
-                .map(|t| (demo.velocity(t + 1)[j] - 2.0 * demo.velocity(t)[j] + demo.velocity(t - 1)[j]).abs())
+                .map(|t| {
+                    (demo.velocity(t + 1)[j] - 2.0 * demo.velocity(t)[j] + demo.velocity(t - 1)[j])
+                        .abs()
+                })
                 .collect();
             let sigma = median(&mut dd) / 0.6745 / 6f64.sqrt();
             let mut speeds: Vec<f64> = (0..n).map(|t| demo.velocity(t)[j].abs()).collect();
@@ -325,7 +367,13 @@ impl DerivedScales {
         // A joint that never moves and has no noise would make the likelihood singular.
         let floor = (scale_max * 1e-3).max(1e-9);
         let (control_noise, derived) = if cfg.control_noise.is_empty() {
-            (noise.iter().map(|s| s.max(floor) * cfg.control_noise_scale).collect(), true)
+            (
+                noise
+                    .iter()
+                    .map(|s| s.max(floor) * cfg.control_noise_scale)
+                    .collect(),
+                true,
+            )
         } else {
             (cfg.control_noise.clone(), false)
         };
@@ -346,7 +394,12 @@ impl DerivedScales {
                 let v: f64 = demo.velocity(t).iter().map(|x| x * x).sum::<f64>().sqrt();
                 let a = demo.position(t);
                 let b = demo.position(t + horizon);
-                let dist: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+                let dist: f64 = a
+                    .iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
                 (dist > 1e-9).then(|| v / dist)
             })
             .collect();

@@ -1,9 +1,9 @@
 use super::config::{Config, DerivedScales, Resampling};
+use super::normal::NoiseStream;
 use super::prior::GoalPrior;
 use crate::log::Demo;
 use anyhow::Result;
 use rand::{Rng, RngCore, SeedableRng};
-use super::normal::NoiseStream;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use std::sync::Arc;
 
@@ -112,7 +112,12 @@ pub struct Filter {
 }
 
 impl Filter {
-    pub fn new(demo: Arc<Demo>, prior: Box<dyn GoalPrior>, cfg: &Config, seed: u64) -> Result<Self> {
+    pub fn new(
+        demo: Arc<Demo>,
+        prior: Box<dyn GoalPrior>,
+        cfg: &Config,
+        seed: u64,
+    ) -> Result<Self> {
         cfg.validate()?;
         let scales = DerivedScales::derive(&demo, cfg)?;
         Ok(Self::with_scales(demo, prior, cfg, scales, seed))
@@ -131,14 +136,21 @@ impl Filter {
         prior.sample(&demo, 0, &mut rng, &mut rows);
         let goals = (0..d * n).map(|i| rows[(i % n) * d + i / n]).collect();
         let (lo, hi) = scales.gain_range;
-        let gains = (0..n).map(|_| (rng.gen_range(lo.ln()..=hi.ln())).exp()).collect();
+        let gains = (0..n)
+            .map(|_| (rng.gen_range(lo.ln()..=hi.ln())).exp())
+            .collect();
         let half_inv_var = scales.control_noise.iter().map(|s| 0.5 / (s * s)).collect();
         let log_norm = -scales
             .control_noise
             .iter()
             .map(|s| (s * (2.0 * std::f64::consts::PI).sqrt()).ln())
             .sum::<f64>();
-        let state = State { t: 0, goals, gains, rng };
+        let state = State {
+            t: 0,
+            goals,
+            gains,
+            rng,
+        };
         let demo_len = demo.len();
         Filter {
             demo,
@@ -202,7 +214,9 @@ impl Filter {
     /// Goal of particle `k` after the last resampling.
     pub fn particle_goal(&self, k: usize) -> Vec<f64> {
         let n = self.cfg.particles;
-        (0..self.demo.dof()).map(|j| self.state.goals[j * n + k]).collect()
+        (0..self.demo.dof())
+            .map(|j| self.state.goals[j * n + k])
+            .collect()
     }
     /// Gains of all particles after the last resampling.
     pub fn gains(&self) -> &[f64] {
@@ -302,7 +316,8 @@ impl Filter {
         // weighs a batch of candidates per step).
         self.switch_goals.resize(self.switching.len() * d, 0.0);
         if !self.switching.is_empty() {
-            self.prior.sample(&self.demo, t, &mut state.rng, &mut self.switch_goals);
+            self.prior
+                .sample(&self.demo, t, &mut state.rng, &mut self.switch_goals);
         }
         let mut noise = NoiseStream::new(state.rng.next_u64());
         if !self.simd {
@@ -319,7 +334,10 @@ impl Filter {
             noise.fill(z);
             for j in 0..d {
                 let q = self.scales.goal_jitter[j];
-                for (g, z) in state.goals[j * n + k0..j * n + k1].iter_mut().zip(&z[j * b..(j + 1) * b]) {
+                for (g, z) in state.goals[j * n + k0..j * n + k1]
+                    .iter_mut()
+                    .zip(&z[j * b..(j + 1) * b])
+                {
                     *g += q * z;
                 }
             }
@@ -347,7 +365,11 @@ impl Filter {
             logw.fill(0.0);
             for j in 0..d {
                 let (uj, xj, h) = (u[j], theta[j], self.half_inv_var[j]);
-                for ((ll, &gj), &gain) in logw.iter_mut().zip(&state.goals[j * n + k0..j * n + k1]).zip(&*gains) {
+                for ((ll, &gj), &gain) in logw
+                    .iter_mut()
+                    .zip(&state.goals[j * n + k0..j * n + k1])
+                    .zip(&*gains)
+                {
                     let r = uj - gain * (gj - xj);
                     *ll -= r * r * h;
                 }
@@ -377,8 +399,11 @@ impl Filter {
         let w = &self.logw;
         let sum = dot(w, &self.ones[..n]);
         let sum_sq = dot(w, w);
-        let log_likelihood =
-            if unweighable { f64::NEG_INFINITY } else { max + sum.ln() - (n as f64).ln() + self.log_norm };
+        let log_likelihood = if unweighable {
+            f64::NEG_INFINITY
+        } else {
+            max + sum.ln() - (n as f64).ln() + self.log_norm
+        };
         self.weight_sum = sum;
         let map = Controller {
             goal: (0..d).map(|j| state.goals[j * n + map_k]).collect(),
@@ -386,7 +411,14 @@ impl Filter {
         };
         // Resampling reads every goal once more; the weighted means are taken on the way.
         let mean = self.resample();
-        StepReport { t, n_eff: sum * sum / sum_sq, log_likelihood, map, mean, switched }
+        StepReport {
+            t,
+            n_eff: sum * sum / sum_sq,
+            log_likelihood,
+            map,
+            mean,
+            switched,
+        }
     }
 
     /// Draw the next generation; returns the weighted mean controller of this one.
@@ -429,7 +461,10 @@ impl Filter {
         for j in 0..d {
             let src = &self.state.goals[j * n..(j + 1) * n];
             mean_goal.push(dot(src, w) / sum);
-            for (dst, &a) in self.new_goals[j * n..(j + 1) * n].iter_mut().zip(&self.ancestors) {
+            for (dst, &a) in self.new_goals[j * n..(j + 1) * n]
+                .iter_mut()
+                .zip(&self.ancestors)
+            {
                 *dst = src[a];
             }
         }
@@ -439,7 +474,10 @@ impl Filter {
         }
         std::mem::swap(&mut self.state.goals, &mut self.new_goals);
         std::mem::swap(&mut self.state.gains, &mut self.new_gains);
-        Controller { goal: mean_goal, gain: mean_gain }
+        Controller {
+            goal: mean_goal,
+            gain: mean_gain,
+        }
     }
 
     /// Run to the end, calling `progress(done, total)` now and then.
@@ -475,7 +513,6 @@ impl Filter {
         }
     }
 }
-
 
 /// Dot product with four independent partial sums: a single running sum is one long
 /// chain of dependent additions, four let the CPU overlap them. The order is fixed, so
@@ -527,7 +564,10 @@ fn exp_nonpositive(x_in: f64, table: &[f64; 1 << EXP_TABLE_BITS]) -> f64 {
     // conversion, which AVX2 lacks for 64-bit integers.
     let mi = shifted.to_bits() as i64 - SHIFT.to_bits() as i64;
     let r = (x - m * LN2_HI) - m * LN2_LO;
-    let (k, i) = (mi >> EXP_TABLE_BITS, (mi & ((1 << EXP_TABLE_BITS) - 1)) as usize);
+    let (k, i) = (
+        mi >> EXP_TABLE_BITS,
+        (mi & ((1 << EXP_TABLE_BITS) - 1)) as usize,
+    );
     let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0)))));
     // k >= -1022 here, so 2^k is a normal number.
     let e = p * table[i] * f64::from_bits(((k + 1023) as u64) << 52);

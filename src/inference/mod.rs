@@ -9,6 +9,9 @@ mod filter;
 mod normal;
 mod prior;
 
-pub use config::{ClusterConfig, Config, DerivedScales, KCriterion, PeakConfig, Resampling, SegmentConfig, Segmenter, SymbolMethod};
+pub use config::{
+    ClusterConfig, Config, DerivedScales, KCriterion, PeakConfig, Resampling, SegmentConfig,
+    Segmenter, SymbolMethod,
+};
 pub use filter::{Controller, Filter, Particles, StepReport};
 pub use prior::{Attribution, AttributionPrior, BaselinePrior, GoalPrior};

@@ -21,7 +21,11 @@ struct Tables {
 fn tables() -> &'static Tables {
     static T: OnceLock<Tables> = OnceLock::new();
     T.get_or_init(|| {
-        let mut t = Tables { k: [0; LAYERS], w: [0.0; LAYERS], f: [0.0; LAYERS] };
+        let mut t = Tables {
+            k: [0; LAYERS],
+            w: [0.0; LAYERS],
+            f: [0.0; LAYERS],
+        };
         let mut dn = R;
         let mut tn = dn;
         let q = V / (-0.5 * dn * dn).exp();
@@ -93,7 +97,11 @@ impl NoiseStream {
                 *lane = sm.next_u64();
             }
         }
-        NoiseStream { s, fallback: sm, simd: true }
+        NoiseStream {
+            s,
+            fallback: sm,
+            simd: true,
+        }
     }
 
     /// Use the portable code even where AVX2 is available (to check they agree).
@@ -119,7 +127,10 @@ impl NoiseStream {
             let [s0, s1, s2, s3] = &mut self.s;
             let mut bits = [0u32; 8];
             for l in 0..4 {
-                let r = s0[l].wrapping_add(s3[l]).rotate_left(23).wrapping_add(s0[l]);
+                let r = s0[l]
+                    .wrapping_add(s3[l])
+                    .rotate_left(23)
+                    .wrapping_add(s0[l]);
                 bits[2 * l] = r as u32;
                 bits[2 * l + 1] = (r >> 32) as u32;
                 let tt = s1[l] << 17;
@@ -134,7 +145,11 @@ impl NoiseStream {
                 let i = (b & 255) as usize;
                 let j = b >> 9;
                 let x = j as f64 * t.w[i];
-                let x = if j < t.k[i] { x } else { slow(t, i, x, &mut self.fallback) };
+                let x = if j < t.k[i] {
+                    x
+                } else {
+                    slow(t, i, x, &mut self.fallback)
+                };
                 batch[l] = with_sign(x, b);
             }
             // A fixed-size copy for whole batches: a variable one is a memcpy call.
@@ -151,14 +166,22 @@ impl NoiseStream {
         use std::arch::x86_64::*;
         let t = tables();
         let load = |w: &[u64; 4]| _mm256_loadu_si256(w.as_ptr() as *const __m256i);
-        let (mut s0, mut s1, mut s2, mut s3) = (load(&self.s[0]), load(&self.s[1]), load(&self.s[2]), load(&self.s[3]));
+        let (mut s0, mut s1, mut s2, mut s3) = (
+            load(&self.s[0]),
+            load(&self.s[1]),
+            load(&self.s[2]),
+            load(&self.s[3]),
+        );
         let mask_layer = _mm256_set1_epi32(255);
         let mask_sign = _mm256_set1_epi32(256);
         let mut batch = [0.0f64; 8];
         let mut bits = [0u32; 8];
         for chunk in out.chunks_mut(8) {
             let sum = _mm256_add_epi64(s0, s3);
-            let r = _mm256_add_epi64(_mm256_or_si256(_mm256_slli_epi64::<23>(sum), _mm256_srli_epi64::<41>(sum)), s0);
+            let r = _mm256_add_epi64(
+                _mm256_or_si256(_mm256_slli_epi64::<23>(sum), _mm256_srli_epi64::<41>(sum)),
+                s0,
+            );
             let tt = _mm256_slli_epi64::<17>(s1);
             s2 = _mm256_xor_si256(s2, s0);
             s3 = _mm256_xor_si256(s3, s1);
@@ -173,7 +196,13 @@ impl NoiseStream {
             // k and j are below 2^31, so the signed compare is the unsigned one.
             let hit = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(k, j))) as u32;
             let sign = _mm256_and_si256(r, mask_sign);
-            let half = |v: __m256i, hi: bool| if hi { _mm256_extracti128_si256::<1>(v) } else { _mm256_castsi256_si128(v) };
+            let half = |v: __m256i, hi: bool| {
+                if hi {
+                    _mm256_extracti128_si256::<1>(v)
+                } else {
+                    _mm256_castsi256_si128(v)
+                }
+            };
             for (hi, at) in [(false, 0usize), (true, 4)] {
                 let w = _mm256_i32gather_pd::<8>(t.w.as_ptr(), half(layer, hi));
                 let x = _mm256_mul_pd(_mm256_cvtepi32_pd(half(j, hi)), w);
@@ -199,7 +228,8 @@ impl NoiseStream {
                 Err(_) => chunk.copy_from_slice(&batch[..chunk.len()]),
             }
         }
-        let store = |w: &mut [u64; 4], v: __m256i| _mm256_storeu_si256(w.as_mut_ptr() as *mut __m256i, v);
+        let store =
+            |w: &mut [u64; 4], v: __m256i| _mm256_storeu_si256(w.as_mut_ptr() as *mut __m256i, v);
         store(&mut self.s[0], s0);
         store(&mut self.s[1], s1);
         store(&mut self.s[2], s2);
@@ -215,7 +245,11 @@ mod tests {
         // Abramowitz–Stegun 7.1.26 erf, |error| < 1.5e-7.
         let z = x.abs() / std::f64::consts::SQRT_2;
         let t = 1.0 / (1.0 + 0.3275911 * z);
-        let y = 1.0 - (((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t + 0.254829592) * t * (-z * z).exp();
+        let y = 1.0
+            - (((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t
+                + 0.254829592)
+                * t
+                * (-z * z).exp();
         0.5 * (1.0 + if x >= 0.0 { y } else { -y })
     }
 
@@ -252,7 +286,9 @@ mod tests {
             .enumerate()
             .map(|(i, &x)| {
                 let c = phi(x);
-                (c - i as f64 / n as f64).abs().max(((i + 1) as f64 / n as f64 - c).abs())
+                (c - i as f64 / n as f64)
+                    .abs()
+                    .max(((i + 1) as f64 / n as f64 - c).abs())
             })
             .fold(0.0, f64::max);
         assert!(d < 1.63 / (n as f64).sqrt(), "KS distance {d}");

@@ -52,7 +52,9 @@ pub struct Attribution {
 impl Attribution {
     /// The frame shown at joint sample `t`: the latest at or before it.
     fn frame_at(&self, t: usize) -> usize {
-        self.frame_sample.partition_point(|&s| s <= t).saturating_sub(1)
+        self.frame_sample
+            .partition_point(|&s| s <= t)
+            .saturating_sub(1)
     }
     /// The weights of the frame shown at `t`: its first state and the saliency of each
     /// state from there (empty without frames).
@@ -63,7 +65,6 @@ impl Attribution {
         let f = self.frame_at(t);
         (self.window_start[f], &self.weights[f])
     }
-
 }
 
 /// The paper's attribution prior (Algorithm 2): draw candidates from the next M
@@ -89,13 +90,18 @@ impl GoalPrior for AttributionPrior {
     fn sample(&mut self, demo: &Demo, t: usize, rng: &mut Xoshiro256PlusPlus, goals: &mut [f64]) {
         let d = demo.dof();
         let last = (t + self.horizon).min(demo.len() - 1);
-        let candidates: Vec<usize> = (0..self.candidates.max(1)).map(|_| rng.gen_range(t..=last)).collect();
+        let candidates: Vec<usize> = (0..self.candidates.max(1))
+            .map(|_| rng.gen_range(t..=last))
+            .collect();
         // One frame serves the whole step: look its weights up once.
         let (start, weights) = self.attribution.window(t);
         let mut cdf = Vec::with_capacity(candidates.len());
         let mut total = 0.0;
         for &s in &candidates {
-            total += s.checked_sub(start).and_then(|i| weights.get(i)).map_or(0.0, |&v| v as f64);
+            total += s
+                .checked_sub(start)
+                .and_then(|i| weights.get(i))
+                .map_or(0.0, |&v| v as f64);
             cdf.push(total);
         }
         for g in goals.chunks_exact_mut(d) {

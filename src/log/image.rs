@@ -19,7 +19,9 @@ impl Frame {
             "rgb8" | "bgr8" => 3,
             "rgba8" | "bgra8" => 4,
             "mono8" | "8UC1" => 1,
-            other => bail!("Image encoding '{other}' is not supported (rgb8, bgr8, rgba8, bgra8, mono8)"),
+            other => {
+                bail!("Image encoding '{other}' is not supported (rgb8, bgr8, rgba8, bgra8, mono8)")
+            }
         };
         let step = m.step as usize;
         if step < w * channels || m.data.len() < step * h {
@@ -38,9 +40,18 @@ impl Frame {
             let rgb = if step == w * 3 {
                 m.data[..w * h * 3].to_vec()
             } else {
-                (0..h).flat_map(|y| &m.data[y * step..y * step + w * 3]).copied().collect()
+                (0..h)
+                    .flat_map(|y| &m.data[y * step..y * step + w * 3])
+                    .copied()
+                    .collect()
             };
-            return Ok(Frame { stamp_ns, time: 0.0, width: m.width, height: m.height, rgb });
+            return Ok(Frame {
+                stamp_ns,
+                time: 0.0,
+                width: m.width,
+                height: m.height,
+                rgb,
+            });
         }
         let mut rgb = Vec::with_capacity(w * h * 3);
         for y in 0..h {
@@ -53,7 +64,13 @@ impl Frame {
                 }
             }
         }
-        Ok(Frame { stamp_ns, time: 0.0, width: m.width, height: m.height, rgb })
+        Ok(Frame {
+            stamp_ns,
+            time: 0.0,
+            width: m.width,
+            height: m.height,
+            rgb,
+        })
     }
 
     pub fn from_compressed(m: &ros::CompressedImage, stamp_ns: u64) -> Result<Frame> {
@@ -62,14 +79,31 @@ impl Frame {
             let decoder = png::Decoder::new(std::io::Cursor::new(&m.data));
             let mut reader = decoder.read_info().context("CompressedImage: PNG header")?;
             let mut buf = vec![0; reader.output_buffer_size()];
-            let info = reader.next_frame(&mut buf).context("CompressedImage: PNG data")?;
+            let info = reader
+                .next_frame(&mut buf)
+                .context("CompressedImage: PNG data")?;
             if info.bit_depth != png::BitDepth::Eight {
-                bail!("CompressedImage: PNG bit depth {:?} is not supported (8-bit only)", info.bit_depth);
+                bail!(
+                    "CompressedImage: PNG bit depth {:?} is not supported (8-bit only)",
+                    info.bit_depth
+                );
             }
             let ch = info.color_type.samples();
             let data = &buf[..info.buffer_size()];
-            let rgb = to_rgb(data, ch, info.width as usize * ch, info.width as usize, info.height as usize);
-            Ok(Frame { stamp_ns, time: 0.0, width: info.width, height: info.height, rgb })
+            let rgb = to_rgb(
+                data,
+                ch,
+                info.width as usize * ch,
+                info.width as usize,
+                info.height as usize,
+            );
+            Ok(Frame {
+                stamp_ns,
+                time: 0.0,
+                width: info.width,
+                height: info.height,
+                rgb,
+            })
         } else if fmt.contains("jpeg") || fmt.contains("jpg") {
             let mut d = jpeg_decoder::Decoder::new(std::io::Cursor::new(&m.data));
             let pixels = d.decode().context("CompressedImage: JPEG data")?;
@@ -81,9 +115,18 @@ impl Frame {
             };
             let (w, h) = (info.width as usize, info.height as usize);
             let rgb = to_rgb(&pixels, ch, w * ch, w, h);
-            Ok(Frame { stamp_ns, time: 0.0, width: w as u32, height: h as u32, rgb })
+            Ok(Frame {
+                stamp_ns,
+                time: 0.0,
+                width: w as u32,
+                height: h as u32,
+                rgb,
+            })
         } else {
-            bail!("CompressedImage format '{}' is not supported (png, jpeg)", m.format)
+            bail!(
+                "CompressedImage format '{}' is not supported (png, jpeg)",
+                m.format
+            )
         }
     }
 
@@ -147,7 +190,12 @@ impl ImageStore {
         ImageStore {
             log: std::sync::Arc::new(super::mcap_scan::LogData { files: vec![] }),
             entries: vec![],
-            cache: std::sync::Mutex::new(FrameCache { budget: 0, bytes: 0, frames: vec![], chunk: None }),
+            cache: std::sync::Mutex::new(FrameCache {
+                budget: 0,
+                bytes: 0,
+                frames: vec![],
+                chunk: None,
+            }),
         }
     }
 
@@ -155,12 +203,27 @@ impl ImageStore {
         ImageStore {
             log,
             entries: vec![],
-            cache: std::sync::Mutex::new(FrameCache { budget: cache_bytes, bytes: 0, frames: vec![], chunk: None }),
+            cache: std::sync::Mutex::new(FrameCache {
+                budget: cache_bytes,
+                bytes: 0,
+                frames: vec![],
+                chunk: None,
+            }),
         }
     }
 
-    pub(crate) fn push(&mut self, stamp_ns: u64, at: super::mcap_scan::MessageAt, compressed: bool) {
-        self.entries.push(ImageEntry { stamp_ns, time: 0.0, at, compressed });
+    pub(crate) fn push(
+        &mut self,
+        stamp_ns: u64,
+        at: super::mcap_scan::MessageAt,
+        compressed: bool,
+    ) {
+        self.entries.push(ImageEntry {
+            stamp_ns,
+            time: 0.0,
+            at,
+            compressed,
+        });
     }
 
     /// Put frames on the joint clock (seconds since `start_ns`) in time order.
@@ -194,7 +257,10 @@ impl ImageStore {
 
     /// Decode frame `i` (or take it from the cache).
     pub fn frame(&self, i: usize) -> Result<std::sync::Arc<Frame>> {
-        let e = *self.entries.get(i).with_context(|| format!("no image {i}: the log has {}", self.entries.len()))?;
+        let e = *self
+            .entries
+            .get(i)
+            .with_context(|| format!("no image {i}: the log has {}", self.entries.len()))?;
         let mut cache = self.cache.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(pos) = cache.frames.iter().position(|(k, _)| *k == i) {
             let hit = cache.frames.remove(pos);
@@ -204,7 +270,8 @@ impl ImageStore {
         }
         let payload = self.log.message(e.at, &mut cache.chunk)?;
         let mut frame = if e.compressed {
-            let m: ros::CompressedImage = ros::decode(&payload, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
+            let m: ros::CompressedImage =
+                ros::decode(&payload, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
             Frame::from_compressed(&m, e.stamp_ns)?
         } else {
             let m: ros::Image = ros::decode(&payload, ros::IMAGE).map_err(anyhow::Error::msg)?;

@@ -50,7 +50,12 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
     let cat = mcap_scan::scan_with_progress(log, |_| false, |_, _, _, _| Ok(()), &opts.progress)
         .map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
     let roles = assign_roles(&cat, &opts.topics)?;
-    let role_of = |topic: &str| roles.iter().find(|(_, t)| t.as_str() == topic).map(|(r, _)| *r);
+    let role_of = |topic: &str| {
+        roles
+            .iter()
+            .find(|(_, t)| t.as_str() == topic)
+            .map(|(r, _)| *r)
+    };
     let channels = cat
         .channels
         .values()
@@ -69,16 +74,23 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
     let mut description = None;
     let mut problem = None;
     if let Some(topic) = roles.get(&Role::Joints) {
-        let wanted = [Some(topic.clone()), roles.get(&Role::RobotDescription).cloned()];
+        let wanted = [
+            Some(topic.clone()),
+            roles.get(&Role::RobotDescription).cloned(),
+        ];
         let res = mcap_scan::scan(
             log,
             |m| wanted.contains(&Some(m.topic.clone())),
             |m, _, data, _| {
                 if &m.topic == topic && joints_found.is_empty() {
-                    let js: ros::JointState = ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
+                    let js: ros::JointState =
+                        ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
                     joints_found = js.name;
-                } else if Some(&m.topic) == roles.get(&Role::RobotDescription) && description.is_none() {
-                    let s: ros::RosString = ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
+                } else if Some(&m.topic) == roles.get(&Role::RobotDescription)
+                    && description.is_none()
+                {
+                    let s: ros::RosString =
+                        ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
                     description = Some(s.data);
                 }
                 Ok(())
@@ -99,7 +111,10 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
     let mut missing = Vec::new();
     let mut end = Vec::new();
     if problem.is_none() && joints_found.is_empty() {
-        problem = Some(format!("the first message on {} names no joints", roles[&Role::Joints]));
+        problem = Some(format!(
+            "the first message on {} names no joints",
+            roles[&Role::Joints]
+        ));
     }
     if problem.is_none() {
         let named: std::collections::HashSet<String> = joints_found.iter().cloned().collect();
@@ -120,7 +135,12 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
                         missing.push(n);
                     }
                 }
-                end = r.end_joints.iter().filter(|j| joints_found.contains(&j.name)).map(|j| j.name.clone()).collect();
+                end = r
+                    .end_joints
+                    .iter()
+                    .filter(|j| joints_found.contains(&j.name))
+                    .map(|j| j.name.clone())
+                    .collect();
                 if !missing.is_empty() {
                     problem = Some(format!(
                         "the joint messages lack modelled joint(s) {}; choose another chain with --chain BASE:TIP or give the robot's URDF with --urdf FILE",

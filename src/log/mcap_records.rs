@@ -36,14 +36,38 @@ pub struct Location {
 
 #[derive(Debug)]
 pub enum Rec<'a> {
-    Header { profile: String, library: String },
-    Schema { id: u16, name: String, encoding: String, data: &'a [u8] },
-    Channel { id: u16, schema_id: u16, topic: String, message_encoding: String },
-    Message { channel_id: u16, sequence: u32, log_time: u64, publish_time: u64, data: &'a [u8] },
+    Header {
+        profile: String,
+        library: String,
+    },
+    Schema {
+        id: u16,
+        name: String,
+        encoding: String,
+        data: &'a [u8],
+    },
+    Channel {
+        id: u16,
+        schema_id: u16,
+        topic: String,
+        message_encoding: String,
+    },
+    Message {
+        channel_id: u16,
+        sequence: u32,
+        log_time: u64,
+        publish_time: u64,
+        data: &'a [u8],
+    },
     Attachment,
     Metadata,
-    Statistics { message_count: u64, channel_message_counts: Vec<(u16, u64)> },
-    Footer { summary_start: u64 },
+    Statistics {
+        message_count: u64,
+        channel_message_counts: Vec<(u16, u64)>,
+    },
+    Footer {
+        summary_start: u64,
+    },
     Other,
 }
 
@@ -56,7 +80,11 @@ struct Cursor<'a> {
 impl<'a> Cursor<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8]> {
         if n > self.b.len() - self.pos {
-            bail!("{} record: a field needs {n} bytes but only {} remain", self.what, self.b.len() - self.pos);
+            bail!(
+                "{} record: a field needs {n} bytes but only {} remain",
+                self.what,
+                self.b.len() - self.pos
+            );
         }
         let s = &self.b[self.pos..self.pos + n];
         self.pos += n;
@@ -74,7 +102,8 @@ impl<'a> Cursor<'a> {
     fn string(&mut self) -> Result<String> {
         let n = self.u32()? as usize;
         let what = self.what;
-        String::from_utf8(self.take(n)?.to_vec()).map_err(|_| anyhow!("{what} record: a string is not UTF-8"))
+        String::from_utf8(self.take(n)?.to_vec())
+            .map_err(|_| anyhow!("{what} record: a string is not UTF-8"))
     }
     fn bytes32(&mut self) -> Result<&'a [u8]> {
         let n = self.u32()? as usize;
@@ -97,15 +126,33 @@ pub fn parse(opcode: u8, body: &[u8]) -> Result<Rec<'_>> {
         op::FOOTER => "Footer",
         _ => "",
     };
-    let mut c = Cursor { b: body, pos: 0, what: name };
+    let mut c = Cursor {
+        b: body,
+        pos: 0,
+        what: name,
+    };
     Ok(match opcode {
-        op::HEADER => Rec::Header { profile: c.string()?, library: c.string()? },
-        op::SCHEMA => Rec::Schema { id: c.u16()?, name: c.string()?, encoding: c.string()?, data: c.bytes32()? },
+        op::HEADER => Rec::Header {
+            profile: c.string()?,
+            library: c.string()?,
+        },
+        op::SCHEMA => Rec::Schema {
+            id: c.u16()?,
+            name: c.string()?,
+            encoding: c.string()?,
+            data: c.bytes32()?,
+        },
         op::CHANNEL => {
-            let (id, schema_id, topic, message_encoding) = (c.u16()?, c.u16()?, c.string()?, c.string()?);
+            let (id, schema_id, topic, message_encoding) =
+                (c.u16()?, c.u16()?, c.string()?, c.string()?);
             // The metadata map must be whole, though Funnel does not use it.
             c.bytes32()?;
-            Rec::Channel { id, schema_id, topic, message_encoding }
+            Rec::Channel {
+                id,
+                schema_id,
+                topic,
+                message_encoding,
+            }
         }
         op::MESSAGE => Rec::Message {
             channel_id: c.u16()?,
@@ -121,15 +168,28 @@ pub fn parse(opcode: u8, body: &[u8]) -> Result<Rec<'_>> {
             c.take(2 + 4 * 4 + 8 * 2)?;
             let map = c.bytes32()?;
             if map.len() % 10 != 0 {
-                bail!("Statistics record: channel message counts of {} bytes are not whole entries", map.len());
+                bail!(
+                    "Statistics record: channel message counts of {} bytes are not whole entries",
+                    map.len()
+                );
             }
             let channel_message_counts = map
                 .chunks_exact(10)
-                .map(|e| (u16::from_le_bytes([e[0], e[1]]), u64::from_le_bytes(e[2..10].try_into().unwrap())))
+                .map(|e| {
+                    (
+                        u16::from_le_bytes([e[0], e[1]]),
+                        u64::from_le_bytes(e[2..10].try_into().unwrap()),
+                    )
+                })
                 .collect();
-            Rec::Statistics { message_count, channel_message_counts }
+            Rec::Statistics {
+                message_count,
+                channel_message_counts,
+            }
         }
-        op::FOOTER => Rec::Footer { summary_start: c.u64()? },
+        op::FOOTER => Rec::Footer {
+            summary_start: c.u64()?,
+        },
         _ => Rec::Other,
     })
 }
@@ -140,7 +200,10 @@ fn frame(data: &[u8], at: usize) -> Result<Option<(u8, &[u8], usize)>> {
         return Ok(None);
     }
     if data.len() - at < 9 {
-        bail!("truncated MCAP data at byte {at}: {} bytes cannot hold a record header", data.len() - at);
+        bail!(
+            "truncated MCAP data at byte {at}: {} bytes cannot hold a record header",
+            data.len() - at
+        );
     }
     let opcode = data[at];
     let len = u64::from_le_bytes(data[at + 1..at + 9].try_into().unwrap());
@@ -161,7 +224,11 @@ struct ChunkBody<'a> {
 }
 
 fn chunk_body(body: &[u8], at: usize) -> Result<ChunkBody<'_>> {
-    let mut c = Cursor { b: body, pos: 0, what: "Chunk" };
+    let mut c = Cursor {
+        b: body,
+        pos: 0,
+        what: "Chunk",
+    };
     let (_, _, size, crc) = (c.u64()?, c.u64()?, c.u64()?, c.u32()?);
     let compression = c.string()?;
     let n = c.u64()?;
@@ -169,16 +236,28 @@ fn chunk_body(body: &[u8], at: usize) -> Result<ChunkBody<'_>> {
     if n > room {
         bail!("damaged chunk at byte {at}: it declares {n} bytes of records but holds {room}");
     }
-    Ok(ChunkBody { size, crc, compression, records: c.take(n as usize)? })
+    Ok(ChunkBody {
+        size,
+        crc,
+        compression,
+        records: c.take(n as usize)?,
+    })
 }
 
 /// A reader of the chunk's decompressed records.
 fn decompressed<'a>(chunk: &ChunkBody<'a>, at: usize) -> Result<Box<dyn Read + 'a>> {
     Ok(match chunk.compression.as_str() {
         "" => Box::new(chunk.records),
-        "zstd" => Box::new(zstd::stream::read::Decoder::new(chunk.records).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?),
-        "lz4" => Box::new(lz4::Decoder::new(chunk.records).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?),
-        other => bail!("chunk at byte {at}: compression '{other}' is not supported (zstd, lz4 or none)"),
+        "zstd" => Box::new(
+            zstd::stream::read::Decoder::new(chunk.records)
+                .map_err(|e| anyhow!("chunk at byte {at}: {e}"))?,
+        ),
+        "lz4" => Box::new(
+            lz4::Decoder::new(chunk.records).map_err(|e| anyhow!("chunk at byte {at}: {e}"))?,
+        ),
+        other => {
+            bail!("chunk at byte {at}: compression '{other}' is not supported (zstd, lz4 or none)")
+        }
     })
 }
 
@@ -197,18 +276,33 @@ pub fn chunk_records(body: &[u8], limit: usize, at: usize) -> Result<Vec<u8>> {
         bail!("damaged chunk at byte {at}: it declares {size} bytes uncompressed, more than Funnel accepts ({limit})");
     }
     // Grown as data arrives, never sized from the declared length alone.
-    let mut out = Vec::with_capacity((size as usize).min(chunk.records.len().saturating_mul(16)).min(limit));
+    let mut out = Vec::with_capacity(
+        (size as usize)
+            .min(chunk.records.len().saturating_mul(16))
+            .min(limit),
+    );
     decompressed(&chunk, at)?
         .take(size + 1)
         .read_to_end(&mut out)
-        .map_err(|e| anyhow!("damaged chunk at byte {at}: {} data does not decompress: {e}", chunk.compression))?;
+        .map_err(|e| {
+            anyhow!(
+                "damaged chunk at byte {at}: {} data does not decompress: {e}",
+                chunk.compression
+            )
+        })?;
     if out.len() as u64 != size {
-        bail!("damaged chunk at byte {at}: it declares {size} bytes uncompressed but holds {}", out.len());
+        bail!(
+            "damaged chunk at byte {at}: it declares {size} bytes uncompressed but holds {}",
+            out.len()
+        );
     }
     if chunk.crc != 0 {
         let actual = crc32fast::hash(&out);
         if actual != chunk.crc {
-            bail!("damaged chunk at byte {at}: CRC {actual:08x} where the chunk says {:08x}", chunk.crc);
+            bail!(
+                "damaged chunk at byte {at}: CRC {actual:08x} where the chunk says {:08x}",
+                chunk.crc
+            );
         }
     }
     Ok(out)
@@ -234,7 +328,14 @@ impl<'a> Walker<'a> {
             bail!("not an MCAP file (it does not start with the MCAP magic bytes)");
         }
         let limit = chunk_limit(data.len());
-        Ok(Walker { data, at: 8, limit, chunk: None, done: false, consumed_from: 8 })
+        Ok(Walker {
+            data,
+            at: 8,
+            limit,
+            chunk: None,
+            done: false,
+            consumed_from: 8,
+        })
     }
 
     /// The byte range of the file fully read since the last call (so a memory map can
@@ -246,15 +347,24 @@ impl<'a> Walker<'a> {
     }
 
     /// The next record and its location; `f` sees it while its bytes are borrowed.
-    pub fn next<T>(&mut self, mut f: impl FnMut(Rec<'_>, Location) -> Result<T>) -> Result<Option<T>> {
+    pub fn next<T>(
+        &mut self,
+        mut f: impl FnMut(Rec<'_>, Location) -> Result<T>,
+    ) -> Result<Option<T>> {
         loop {
             if let Some((chunk_at, records, pos)) = &mut self.chunk {
-                match frame(records, *pos).map_err(|e| anyhow!("in the chunk at byte {chunk_at}: {e}"))? {
+                match frame(records, *pos)
+                    .map_err(|e| anyhow!("in the chunk at byte {chunk_at}: {e}"))?
+                {
                     Some((opcode, body, end)) => {
-                        let loc = Location { chunk: Some(*chunk_at), offset: *pos as u64 };
+                        let loc = Location {
+                            chunk: Some(*chunk_at),
+                            offset: *pos as u64,
+                        };
                         *pos = end;
                         let at = *chunk_at;
-                        let rec = parse(opcode, body).map_err(|e| anyhow!("in the chunk at byte {at}: {e}"))?;
+                        let rec = parse(opcode, body)
+                            .map_err(|e| anyhow!("in the chunk at byte {at}: {e}"))?;
                         return f(rec, loc).map(Some);
                     }
                     None => self.chunk = None,
@@ -264,7 +374,10 @@ impl<'a> Walker<'a> {
                 return Ok(None);
             }
             let Some((opcode, body, end)) = frame(self.data, self.at)? else {
-                bail!("truncated MCAP file: it ends at byte {} without a footer", self.data.len());
+                bail!(
+                    "truncated MCAP file: it ends at byte {} without a footer",
+                    self.data.len()
+                );
             };
             let at = self.at;
             self.at = end;
@@ -279,11 +392,25 @@ impl<'a> Walker<'a> {
                         bail!("truncated or damaged MCAP file: no closing magic after the footer at byte {at}");
                     }
                     let rec = parse(opcode, body)?;
-                    return f(rec, Location { chunk: None, offset: at as u64 }).map(Some);
+                    return f(
+                        rec,
+                        Location {
+                            chunk: None,
+                            offset: at as u64,
+                        },
+                    )
+                    .map(Some);
                 }
                 _ => {
                     let rec = parse(opcode, body).map_err(|e| anyhow!("at byte {at}: {e}"))?;
-                    return f(rec, Location { chunk: None, offset: at as u64 }).map(Some);
+                    return f(
+                        rec,
+                        Location {
+                            chunk: None,
+                            offset: at as u64,
+                        },
+                    )
+                    .map(Some);
                 }
             }
         }
@@ -300,7 +427,9 @@ pub fn summary<'a>(data: &'a [u8], mut f: impl FnMut(Rec<'a>) -> Result<()>) -> 
     if data[at] != op::FOOTER {
         return Ok(false);
     }
-    let Rec::Footer { summary_start } = parse(op::FOOTER, &data[at + 9..at + footer_len])? else { unreachable!() };
+    let Rec::Footer { summary_start } = parse(op::FOOTER, &data[at + 9..at + footer_len])? else {
+        unreachable!()
+    };
     if summary_start == 0 || summary_start as usize >= at {
         return Ok(false);
     }
@@ -314,7 +443,11 @@ pub fn summary<'a>(data: &'a [u8], mut f: impl FnMut(Rec<'a>) -> Result<()>) -> 
 }
 
 /// Fetch the message at `loc` again: its log time and payload.
-pub fn message_at(data: &[u8], loc: Location, chunk_records_of: &mut dyn FnMut(u64) -> Result<std::sync::Arc<Vec<u8>>>) -> Result<(u64, Vec<u8>)> {
+pub fn message_at(
+    data: &[u8],
+    loc: Location,
+    chunk_records_of: &mut dyn FnMut(u64) -> Result<std::sync::Arc<Vec<u8>>>,
+) -> Result<(u64, Vec<u8>)> {
     let get = |buf: &[u8], at: usize| -> Result<(u64, Vec<u8>)> {
         match frame(buf, at)? {
             Some((op::MESSAGE, body, _)) => match parse(op::MESSAGE, body)? {
@@ -337,7 +470,9 @@ pub fn message_at(data: &[u8], loc: Location, chunk_records_of: &mut dyn FnMut(u
 /// `offset` reaches (a frame near the start of a chunk does not pay for the rest). The
 /// chunk's CRC was checked when the log was scanned.
 pub fn chunk_prefix(data: &[u8], at: u64, offset: u64) -> Result<Vec<u8>> {
-    let Some((op::CHUNK, body, _)) = frame(data, at as usize)? else { bail!("no chunk record at byte {at}") };
+    let Some((op::CHUNK, body, _)) = frame(data, at as usize)? else {
+        bail!("no chunk record at byte {at}")
+    };
     let chunk = chunk_body(body, at as usize)?;
     let size = chunk.size;
     if offset + 9 > size {
@@ -356,7 +491,11 @@ pub fn chunk_prefix(data: &[u8], at: u64, offset: u64) -> Result<Vec<u8>> {
         Ok(())
     };
     fill(&mut out, offset + 9)?;
-    let len = u64::from_le_bytes(out[offset as usize + 1..offset as usize + 9].try_into().unwrap());
+    let len = u64::from_le_bytes(
+        out[offset as usize + 1..offset as usize + 9]
+            .try_into()
+            .unwrap(),
+    );
     if len > size - offset - 9 {
         bail!("damaged chunk at byte {at}: a record runs past its end");
     }

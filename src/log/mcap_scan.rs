@@ -64,7 +64,8 @@ pub struct Catalogue {
 /// The MCAP files of a log: the file itself, or a rosbag2 folder's files in the order its
 /// `metadata.yaml` lists them.
 pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
-    let meta = std::fs::metadata(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let meta =
+        std::fs::metadata(path).with_context(|| format!("cannot open {}", path.display()))?;
     if !meta.is_dir() {
         return Ok(vec![path.to_path_buf()]);
     }
@@ -92,7 +93,11 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
         }
         for f in &files {
             if !f.exists() {
-                bail!("{} lists {}, which does not exist", yaml.display(), f.display());
+                bail!(
+                    "{} lists {}, which does not exist",
+                    yaml.display(),
+                    f.display()
+                );
             }
         }
     } else {
@@ -102,7 +107,10 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
             .collect();
         found.sort();
         if found.is_empty() {
-            bail!("{} is a folder with neither metadata.yaml nor .mcap files", path.display());
+            bail!(
+                "{} is a folder with neither metadata.yaml nor .mcap files",
+                path.display()
+            );
         }
         files = found;
     }
@@ -130,7 +138,9 @@ impl Bytes {
             if len > 0 {
                 // SAFETY: a private read-only file mapping; dropped pages are reloaded from
                 // the file on the next access, and Funnel never writes a log it reads.
-                let _ = unsafe { m.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, len) };
+                let _ = unsafe {
+                    m.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, start, len)
+                };
             }
         }
     }
@@ -150,26 +160,35 @@ impl LogData {
     /// Map the MCAP file, or every file of a rosbag2 folder.
     pub fn open(path: &Path) -> Result<Self> {
         let files = log_files(path)?;
-        let files = files.into_iter().map(|f| map_file(&f).map(|m| (f, Bytes::Map(m)))).collect::<Result<_>>()?;
+        let files = files
+            .into_iter()
+            .map(|f| map_file(&f).map(|m| (f, Bytes::Map(m))))
+            .collect::<Result<_>>()?;
         Ok(LogData { files })
     }
 
     /// One MCAP file already in memory, known by `name` in messages.
     pub fn from_bytes(name: &Path, bytes: Vec<u8>) -> Result<Self> {
         check_magic(name, &bytes)?;
-        Ok(LogData { files: vec![(name.to_path_buf(), Bytes::Owned(bytes))] })
+        Ok(LogData {
+            files: vec![(name.to_path_buf(), Bytes::Owned(bytes))],
+        })
     }
 }
 
 fn check_magic(path: &Path, data: &[u8]) -> Result<()> {
     if data.len() < 8 || &data[..8] != mcap::MAGIC {
-        bail!("{} is not an MCAP file (it does not start with the MCAP magic bytes)", path.display());
+        bail!(
+            "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
+            path.display()
+        );
     }
     Ok(())
 }
 
 fn map_file(path: &Path) -> Result<memmap2::Mmap> {
-    let file = std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     // Safety: the map is read-only and Funnel never writes logs it is reading.
     let map = unsafe { memmap2::Mmap::map(&file) }
         .with_context(|| format!("cannot map {}", path.display()))?;
@@ -205,7 +224,11 @@ impl Progress {
 
 impl std::fmt::Debug for Progress {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(if self.0.is_some() { "Progress(on)" } else { "Progress(off)" })
+        f.write_str(if self.0.is_some() {
+            "Progress(on)"
+        } else {
+            "Progress(off)"
+        })
     }
 }
 
@@ -222,13 +245,23 @@ pub fn scan_with_progress(
     mut on_message: impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
     progress: &Progress,
 ) -> Result<Catalogue> {
-    let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
+    let mut cat = Catalogue {
+        files: log.files.iter().map(|f| f.0.clone()).collect(),
+        ..Default::default()
+    };
     let total: u64 = log.files.iter().map(|f| f.1.len() as u64).sum();
     let mut before = 0u64;
     for (file_index, (file, data)) in log.files.iter().enumerate() {
         let report = |done: usize| progress.report(before + done as u64, total);
-        scan_file(data, file_index, &mut cat, &mut want, &mut on_message, &report)
-            .with_context(|| format!("reading {}", file.display()))?;
+        scan_file(
+            data,
+            file_index,
+            &mut cat,
+            &mut want,
+            &mut on_message,
+            &report,
+        )
+        .with_context(|| format!("reading {}", file.display()))?;
         before += data.len() as u64;
     }
     progress.report(total, total);
@@ -239,24 +272,42 @@ pub fn scan_with_progress(
 /// channels and message counts that choosing roles needs. `None` when a file has no
 /// summary with statistics (or one the reader rejects); then scan instead.
 pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
-    let mut cat = Catalogue { files: log.files.iter().map(|f| f.0.clone()).collect(), ..Default::default() };
+    let mut cat = Catalogue {
+        files: log.files.iter().map(|f| f.0.clone()).collect(),
+        ..Default::default()
+    };
     for (file_index, (_, map)) in log.files.iter().enumerate() {
         let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
         let mut channels: Vec<(u16, u16, String, String)> = Vec::new();
         let mut stats: Option<(u64, Vec<(u16, u64)>)> = None;
         let read = mcap_records::summary(map, |r| {
             match r {
-                Rec::Schema { id, name, encoding, data } => {
+                Rec::Schema {
+                    id,
+                    name,
+                    encoding,
+                    data,
+                } => {
                     schemas.entry(id).or_insert((name, encoding, data.to_vec()));
                 }
-                Rec::Channel { id, schema_id, topic, message_encoding } => channels.push((id, schema_id, topic, message_encoding)),
-                Rec::Statistics { message_count, channel_message_counts } => stats = Some((message_count, channel_message_counts)),
+                Rec::Channel {
+                    id,
+                    schema_id,
+                    topic,
+                    message_encoding,
+                } => channels.push((id, schema_id, topic, message_encoding)),
+                Rec::Statistics {
+                    message_count,
+                    channel_message_counts,
+                } => stats = Some((message_count, channel_message_counts)),
                 _ => {}
             }
             Ok(())
         });
         // Anything short of a whole summary with statistics: scan instead.
-        let (Ok(true), Some((message_count, counts))) = (read, stats) else { return Ok(None) };
+        let (Ok(true), Some((message_count, counts))) = (read, stats) else {
+            return Ok(None);
+        };
         channels.sort_by_key(|c| c.0);
         channels.dedup_by_key(|c| c.0);
         for (id, schema_id, topic, message_encoding) in channels {
@@ -279,7 +330,11 @@ pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
                 schema_data: data,
             };
             register(&mut cat, file_index, &meta);
-            let count = counts.iter().filter(|c| c.0 == id).map(|c| c.1).sum::<u64>();
+            let count = counts
+                .iter()
+                .filter(|c| c.0 == id)
+                .map(|c| c.1)
+                .sum::<u64>();
             cat.channels.get_mut(&topic).expect("registered").count += count;
         }
         cat.messages += message_count;
@@ -298,20 +353,35 @@ pub struct MessageAt {
 impl LogData {
     /// The payload of a message found by an earlier scan; `cache` keeps the last chunk
     /// decompressed, so neighbouring messages cost one decompression.
-    pub fn message(&self, at: MessageAt, cache: &mut Option<(usize, u64, std::sync::Arc<Vec<u8>>)>) -> Result<Vec<u8>> {
-        let (path, data) = self.files.get(at.file).ok_or_else(|| anyhow!("no file {} in this log", at.file))?;
+    pub fn message(
+        &self,
+        at: MessageAt,
+        cache: &mut Option<(usize, u64, std::sync::Arc<Vec<u8>>)>,
+    ) -> Result<Vec<u8>> {
+        let (path, data) = self
+            .files
+            .get(at.file)
+            .ok_or_else(|| anyhow!("no file {} in this log", at.file))?;
         let need = at.location.offset + 9;
         let mut chunk_of = |offset: u64| -> Result<std::sync::Arc<Vec<u8>>> {
             if let Some((f, o, records)) = cache {
                 // The cached prefix must reach the record's body (checked again below).
                 if *f == at.file && *o == offset && records.len() as u64 >= need {
-                    let len = u64::from_le_bytes(records[need as usize - 8..need as usize].try_into().unwrap());
+                    let len = u64::from_le_bytes(
+                        records[need as usize - 8..need as usize]
+                            .try_into()
+                            .unwrap(),
+                    );
                     if records.len() as u64 >= need + len {
                         return Ok(records.clone());
                     }
                 }
             }
-            let records = std::sync::Arc::new(mcap_records::chunk_prefix(data, offset, at.location.offset)?);
+            let records = std::sync::Arc::new(mcap_records::chunk_prefix(
+                data,
+                offset,
+                at.location.offset,
+            )?);
             *cache = Some((at.file, offset, records.clone()));
             Ok(records)
         };
@@ -416,7 +486,10 @@ fn scan_file(
     cat.attachments += seen_attachment_offsets;
     cat.schemas += schemas.len();
     // Channels with no messages still belong in the catalogue.
-    let mut silent: Vec<_> = raw_channels.iter().filter(|(id, _)| !channels.contains_key(id)).collect();
+    let mut silent: Vec<_> = raw_channels
+        .iter()
+        .filter(|(id, _)| !channels.contains_key(id))
+        .collect();
     silent.sort_by_key(|c| *c.0);
     for (id, (schema_id, topic, message_encoding)) in silent {
         let (schema_name, schema_encoding) = schemas
@@ -438,13 +511,16 @@ fn scan_file(
 }
 
 fn register(cat: &mut Catalogue, file_index: usize, meta: &ChannelMeta) {
-    let stats = cat.channels.entry(meta.topic.clone()).or_insert_with(|| ChannelStats {
-        topic: meta.topic.clone(),
-        schema: meta.schema_name.clone(),
-        schema_encoding: meta.schema_encoding.clone(),
-        message_encoding: meta.message_encoding.clone(),
-        ..Default::default()
-    });
+    let stats = cat
+        .channels
+        .entry(meta.topic.clone())
+        .or_insert_with(|| ChannelStats {
+            topic: meta.topic.clone(),
+            schema: meta.schema_name.clone(),
+            schema_encoding: meta.schema_encoding.clone(),
+            message_encoding: meta.message_encoding.clone(),
+            ..Default::default()
+        });
     stats.ids.push((file_index, meta.id));
 }
 
@@ -454,7 +530,8 @@ pub fn content_hash(path: &Path) -> Result<String> {
     use sha2::Digest;
     let mut h = sha2::Sha256::new();
     for f in log_files(path)? {
-        let mut file = std::fs::File::open(&f).with_context(|| format!("cannot open {}", f.display()))?;
+        let mut file =
+            std::fs::File::open(&f).with_context(|| format!("cannot open {}", f.display()))?;
         std::io::copy(&mut file, &mut h).with_context(|| format!("cannot read {}", f.display()))?;
     }
     Ok(format!("{:x}", h.finalize()))

@@ -3,10 +3,10 @@
 
 mod image;
 mod info;
-pub mod velocity;
 pub mod mcap_records;
 pub mod mcap_scan;
 pub mod ros;
+pub mod velocity;
 
 pub use image::{Frame, ImageStore, FRAME_CACHE_BYTES};
 pub use info::{describe, describe_log, LogInfo};
@@ -19,7 +19,6 @@ use mcap_scan::ChannelMeta;
 use nalgebra::{Isometry3, Matrix3, Matrix3x4, Quaternion, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-
 
 pub fn camera_parent_frame() -> String {
     crate::robot::DEFAULT_BASE.to_string()
@@ -98,10 +97,14 @@ impl TopicOverrides {
         let mut map = BTreeMap::new();
         for item in items {
             let (role, topic) = item.split_once('=').ok_or_else(|| {
-                anyhow!("--topic takes ROLE=TOPIC (roles: {}), got '{item}'", role_names())
+                anyhow!(
+                    "--topic takes ROLE=TOPIC (roles: {}), got '{item}'",
+                    role_names()
+                )
             })?;
-            let role = Role::parse(role)
-                .ok_or_else(|| anyhow!("--topic: unknown role '{role}' (roles: {})", role_names()))?;
+            let role = Role::parse(role).ok_or_else(|| {
+                anyhow!("--topic: unknown role '{role}' (roles: {})", role_names())
+            })?;
             map.insert(role, topic.to_string());
         }
         Ok(TopicOverrides(map))
@@ -109,7 +112,11 @@ impl TopicOverrides {
 }
 
 fn role_names() -> String {
-    Role::ALL.iter().map(|r| r.name()).collect::<Vec<_>>().join(", ")
+    Role::ALL
+        .iter()
+        .map(|r| r.name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Which topic serves each role, after overrides; checks overrides name real topics.
@@ -138,7 +145,10 @@ pub fn assign_roles(
                 continue;
             }
             // The busiest channel wins a role, so /camera/image_raw beats a thumbnail.
-            if roles.get(&role).is_none_or(|t: &String| cat.channels[t].count < st.count) {
+            if roles
+                .get(&role)
+                .is_none_or(|t: &String| cat.channels[t].count < st.count)
+            {
                 roles.insert(role, topic.clone());
             }
         }
@@ -185,7 +195,10 @@ pub fn parse_pose(s: &str) -> Result<Isometry3<f64>> {
     if q.norm() < 1e-9 {
         bail!("--camera-pose: the quaternion is zero");
     }
-    Ok(Isometry3::from_parts(Translation3::new(v[0], v[1], v[2]), UnitQuaternion::from_quaternion(q)))
+    Ok(Isometry3::from_parts(
+        Translation3::new(v[0], v[1], v[2]),
+        UnitQuaternion::from_quaternion(q),
+    ))
 }
 
 /// A loaded demonstration: joint samples of the modelled chain, in time order.
@@ -232,7 +245,10 @@ impl Demo {
             velocity_half_window: self.velocity_half_window,
             images: self.images.clone(),
             camera: self.camera.clone(),
-            truth: self.truth.as_ref().map(|t| t.iter().filter(|s| s.sample < n).cloned().collect()),
+            truth: self
+                .truth
+                .as_ref()
+                .map(|t| t.iter().filter(|s| s.sample < n).cloned().collect()),
             scene: self.scene.clone(),
             notes: self.notes.clone(),
             topics: self.topics.clone(),
@@ -257,7 +273,10 @@ impl Demo {
     pub fn continuous_joints(&self) -> Vec<bool> {
         let kinds = self.robot.chain.joints.iter().chain(&self.robot.end_joints);
         let kind = |name: &str| kinds.clone().find(|j| j.name == name).map(|j| j.kind);
-        self.joint_names.iter().map(|n| kind(n) == Some(crate::robot::JointKind::Continuous)).collect()
+        self.joint_names
+            .iter()
+            .map(|n| kind(n) == Some(crate::robot::JointKind::Continuous))
+            .collect()
     }
     pub fn position(&self, t: usize) -> &[f64] {
         let d = self.dof();
@@ -279,7 +298,11 @@ impl Demo {
 
 /// Median interval between increasing stamps (1 s when there are none).
 pub fn sample_interval_of(times: &[f64]) -> f64 {
-    let mut d: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    let mut d: Vec<f64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
     if d.is_empty() {
         return 1.0;
     }
@@ -308,7 +331,12 @@ fn stamp_or_log(h: &ros::Header, log_time: u64) -> u64 {
 
 /// The chain's joints, then every end joint (a gripper) the messages list and that moves:
 /// a joint that never moves says nothing about the controllers.
-fn modelled_joints(robot: &RobotModel, raw: &[RawJoints], topic: &str, notes: &mut Vec<String>) -> Vec<String> {
+fn modelled_joints(
+    robot: &RobotModel,
+    raw: &[RawJoints],
+    topic: &str,
+    notes: &mut Vec<String>,
+) -> Vec<String> {
     let mut names = robot.joint_names();
     for j in &robot.end_joints {
         let mut range = (f64::INFINITY, f64::NEG_INFINITY);
@@ -341,7 +369,10 @@ fn modelled_joints(robot: &RobotModel, raw: &[RawJoints], topic: &str, notes: &m
             notes.push(format!("end joint {} (gripper) is modelled beside the chain: it moves over {span:.3} on {topic}", j.name));
             names.push(j.name.clone());
         } else {
-            notes.push(format!("end joint {} is listed on {topic} but never moves: not modelled", j.name));
+            notes.push(format!(
+                "end joint {} is listed on {topic} but never moves: not modelled",
+                j.name
+            ));
         }
     }
     names
@@ -360,7 +391,8 @@ pub fn choose_robot(
 ) -> Result<RobotModel> {
     let (robot, why) = if let Some(path) = urdf {
         let text = crate::robot::read_urdf_file(path)?;
-        let (robot, why) = RobotModel::for_joints(&text, chain, named).with_context(|| format!("in URDF file {}", path.display()))?;
+        let (robot, why) = RobotModel::for_joints(&text, chain, named)
+            .with_context(|| format!("in URDF file {}", path.display()))?;
         notes.push(format!("robot model from {}", path.display()));
         (robot, why)
     } else if let Some(text) = description {
@@ -403,15 +435,19 @@ pub fn exercise(bytes: &[u8]) {
     let name = Path::new("input.mcap");
     if let Ok(log) = mcap_scan::LogData::from_bytes(name, bytes.to_vec()) {
         let _ = describe_log(&log, name, &LoadOptions::default());
-        let _ = mcap_scan::scan(&log, |_| true, |_, _, data, _| {
-            let _ = ros::decode::<ros::JointState>(data, ros::JOINT_STATE);
-            let _ = ros::decode::<ros::Image>(data, ros::IMAGE);
-            let _ = ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE);
-            let _ = ros::decode::<ros::CameraInfo>(data, ros::CAMERA_INFO);
-            let _ = ros::decode::<ros::TFMessage>(data, ros::TF_MESSAGE);
-            let _ = ros::decode::<ros::RosString>(data, ros::STRING);
-            Ok(())
-        });
+        let _ = mcap_scan::scan(
+            &log,
+            |_| true,
+            |_, _, data, _| {
+                let _ = ros::decode::<ros::JointState>(data, ros::JOINT_STATE);
+                let _ = ros::decode::<ros::Image>(data, ros::IMAGE);
+                let _ = ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE);
+                let _ = ros::decode::<ros::CameraInfo>(data, ros::CAMERA_INFO);
+                let _ = ros::decode::<ros::TFMessage>(data, ros::TF_MESSAGE);
+                let _ = ros::decode::<ros::RosString>(data, ros::STRING);
+                Ok(())
+            },
+        );
     }
     let _ = load_demo_bytes(name, bytes.to_vec(), &LoadOptions::default());
     // CDR payloads on their own, as a message's data would arrive.
@@ -421,7 +457,11 @@ pub fn exercise(bytes: &[u8]) {
     let _ = ros::decode::<ros::TFMessage>(bytes, ros::TF_MESSAGE);
 }
 
-fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &LoadOptions) -> Result<Demo> {
+fn load_inner(
+    log_data: std::sync::Arc<mcap_scan::LogData>,
+    path: &Path,
+    opts: &LoadOptions,
+) -> Result<Demo> {
     let log = &*log_data;
     // What is in the log: from the summaries when every file has one, else a first pass
     // that decodes no payload.
@@ -438,7 +478,15 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
             cat.channels.len(),
             cat.channels
                 .values()
-                .map(|c| format!("{} [{}]", c.topic, if c.schema.is_empty() { "no schema" } else { &c.schema }))
+                .map(|c| format!(
+                    "{} [{}]",
+                    c.topic,
+                    if c.schema.is_empty() {
+                        "no schema"
+                    } else {
+                        &c.schema
+                    }
+                ))
                 .collect::<Vec<_>>()
                 .join(", ")
         )
@@ -446,7 +494,10 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     let topic_role: HashMap<String, Role> = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
 
     let mut raw: Vec<RawJoints> = Vec::new();
-    let mut images = ImageStore::new(log_data.clone(), opts.frame_cache_bytes.unwrap_or(FRAME_CACHE_BYTES));
+    let mut images = ImageStore::new(
+        log_data.clone(),
+        opts.frame_cache_bytes.unwrap_or(FRAME_CACHE_BYTES),
+    );
     let mut first_frame: Option<Result<()>> = None;
     let mut camera_info: Option<ros::CameraInfo> = None;
     let mut tfs: Vec<ros::TransformStamped> = Vec::new();
@@ -459,77 +510,97 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         Some(_) => true,
         None => false,
     };
-    mcap_scan::scan_with_progress(log, want, |meta, header, data, at| {
-        let role = topic_role[&meta.topic];
-        let ty = ros::normalise_type_name(&meta.schema_name);
-        match role {
-            Role::Joints => {
-                let m: ros::JointState = ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
-                if m.position.len() != m.name.len() {
-                    bail!(
-                        "JointState has {} names but {} positions",
-                        m.name.len(),
-                        m.position.len()
-                    );
-                }
-                let names = match raw.last() {
-                    Some(prev) if *prev.names == m.name => prev.names.clone(),
-                    _ => std::sync::Arc::new(m.name),
-                };
-                raw.push(RawJoints {
-                    stamp_ns: stamp_or_log(&m.header, header.log_time),
-                    log_ns: header.log_time,
-                    names,
-                    position: m.position,
-                    velocity: m.velocity,
-                });
-            }
-            Role::Image => {
-                // Only the stamp now; pixels are decoded when a frame is asked for. The
-                // first frame is decoded in full, so that a format Funnel cannot read is
-                // reported at load.
-                let compressed = ty == ros::COMPRESSED_IMAGE;
-                let h: ros::HeaderOnly = ros::decode(data, if compressed { ros::COMPRESSED_IMAGE } else { ros::IMAGE }).map_err(|e| anyhow!(e))?;
-                let stamp = stamp_or_log(&h.header, header.log_time);
-                if first_frame.is_none() {
-                    first_frame = Some(if compressed {
-                        ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE)
-                            .map_err(|e| anyhow!(e))
-                            .and_then(|m| Frame::from_compressed(&m, stamp).map(|_| ()))
-                    } else {
-                        ros::decode::<ros::Image>(data, ros::IMAGE).map_err(|e| anyhow!(e)).and_then(|m| Frame::from_raw(&m, stamp).map(|_| ()))
+    mcap_scan::scan_with_progress(
+        log,
+        want,
+        |meta, header, data, at| {
+            let role = topic_role[&meta.topic];
+            let ty = ros::normalise_type_name(&meta.schema_name);
+            match role {
+                Role::Joints => {
+                    let m: ros::JointState =
+                        ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
+                    if m.position.len() != m.name.len() {
+                        bail!(
+                            "JointState has {} names but {} positions",
+                            m.name.len(),
+                            m.position.len()
+                        );
+                    }
+                    let names = match raw.last() {
+                        Some(prev) if *prev.names == m.name => prev.names.clone(),
+                        _ => std::sync::Arc::new(m.name),
+                    };
+                    raw.push(RawJoints {
+                        stamp_ns: stamp_or_log(&m.header, header.log_time),
+                        log_ns: header.log_time,
+                        names,
+                        position: m.position,
+                        velocity: m.velocity,
                     });
                 }
-                images.push(stamp, at, compressed);
-            }
-            Role::CameraInfo => {
-                if camera_info.is_none() {
-                    camera_info = Some(ros::decode(data, ros::CAMERA_INFO).map_err(|e| anyhow!(e))?);
+                Role::Image => {
+                    // Only the stamp now; pixels are decoded when a frame is asked for. The
+                    // first frame is decoded in full, so that a format Funnel cannot read is
+                    // reported at load.
+                    let compressed = ty == ros::COMPRESSED_IMAGE;
+                    let h: ros::HeaderOnly = ros::decode(
+                        data,
+                        if compressed {
+                            ros::COMPRESSED_IMAGE
+                        } else {
+                            ros::IMAGE
+                        },
+                    )
+                    .map_err(|e| anyhow!(e))?;
+                    let stamp = stamp_or_log(&h.header, header.log_time);
+                    if first_frame.is_none() {
+                        first_frame = Some(if compressed {
+                            ros::decode::<ros::CompressedImage>(data, ros::COMPRESSED_IMAGE)
+                                .map_err(|e| anyhow!(e))
+                                .and_then(|m| Frame::from_compressed(&m, stamp).map(|_| ()))
+                        } else {
+                            ros::decode::<ros::Image>(data, ros::IMAGE)
+                                .map_err(|e| anyhow!(e))
+                                .and_then(|m| Frame::from_raw(&m, stamp).map(|_| ()))
+                        });
+                    }
+                    images.push(stamp, at, compressed);
+                }
+                Role::CameraInfo => {
+                    if camera_info.is_none() {
+                        camera_info =
+                            Some(ros::decode(data, ros::CAMERA_INFO).map_err(|e| anyhow!(e))?);
+                    }
+                }
+                Role::TfStatic => {
+                    let m: ros::TFMessage =
+                        ros::decode(data, ros::TF_MESSAGE).map_err(|e| anyhow!(e))?;
+                    tfs.extend(m.transforms);
+                }
+                Role::RobotDescription => {
+                    if description.is_none() {
+                        let m: ros::RosString =
+                            ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
+                        description = Some(m.data);
+                    }
+                }
+                Role::GroundTruth => {
+                    let t: TruthSample = serde_json::from_slice(data)
+                        .map_err(|e| anyhow!("ground truth is not the expected JSON: {e}"))?;
+                    truth_by_time.insert(header.log_time, t);
+                }
+                Role::Scene => {
+                    scene = Some(
+                        serde_json::from_slice(data)
+                            .map_err(|e| anyhow!("scene is not JSON: {e}"))?,
+                    );
                 }
             }
-            Role::TfStatic => {
-                let m: ros::TFMessage = ros::decode(data, ros::TF_MESSAGE).map_err(|e| anyhow!(e))?;
-                tfs.extend(m.transforms);
-            }
-            Role::RobotDescription => {
-                if description.is_none() {
-                    let m: ros::RosString = ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
-                    description = Some(m.data);
-                }
-            }
-            Role::GroundTruth => {
-                let t: TruthSample = serde_json::from_slice(data)
-                    .map_err(|e| anyhow!("ground truth is not the expected JSON: {e}"))?;
-                truth_by_time.insert(header.log_time, t);
-            }
-            Role::Scene => {
-                scene = Some(
-                    serde_json::from_slice(data).map_err(|e| anyhow!("scene is not JSON: {e}"))?,
-                );
-            }
-        }
-        Ok(())
-    }, &opts.progress)?;
+            Ok(())
+        },
+        &opts.progress,
+    )?;
 
     let mut notes: Vec<String> = Vec::new();
     if raw.is_empty() {
@@ -545,7 +616,14 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         }
     }
     let description_topic = roles.get(&Role::RobotDescription).cloned();
-    let robot = choose_robot(opts.urdf.as_deref(), description.as_deref(), description_topic.as_deref(), opts.chain.as_ref(), &named, &mut notes)?;
+    let robot = choose_robot(
+        opts.urdf.as_deref(),
+        description.as_deref(),
+        description_topic.as_deref(),
+        opts.chain.as_ref(),
+        &named,
+        &mut notes,
+    )?;
     let joint_names = modelled_joints(&robot, &raw, &joints_topic, &mut notes);
     let dof = joint_names.len();
 
@@ -584,10 +662,22 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     let mut skipped = 0usize;
     for r in &raw {
         let idx = match &index_cache {
-            Some((names, idx)) if std::sync::Arc::ptr_eq(names, &r.names) || **names == *r.names => idx.clone(),
+            Some((names, idx))
+                if std::sync::Arc::ptr_eq(names, &r.names) || **names == *r.names =>
+            {
+                idx.clone()
+            }
             _ => {
-                let pos: HashMap<&str, usize> = r.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
-                let idx: Vec<Option<usize>> = joint_names.iter().map(|n| pos.get(n.as_str()).copied()).collect();
+                let pos: HashMap<&str, usize> = r
+                    .names
+                    .iter()
+                    .enumerate()
+                    .map(|(i, n)| (n.as_str(), i))
+                    .collect();
+                let idx: Vec<Option<usize>> = joint_names
+                    .iter()
+                    .map(|n| pos.get(n.as_str()).copied())
+                    .collect();
                 index_cache = Some((r.names.clone(), idx.clone()));
                 idx
             }
@@ -620,14 +710,21 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
         );
     }
     if skipped > 0 {
-        notes.push(format!("{skipped} joint message(s) lacked a modelled joint and were skipped"));
+        notes.push(format!(
+            "{skipped} joint message(s) lacked a modelled joint and were skipped"
+        ));
     }
     if positions.iter().any(|p| !p.is_finite()) {
         bail!("{joints_topic} has non-finite joint positions");
     }
     let start_ns = stamps[0];
-    let times: Vec<f64> = stamps.iter().map(|s| (s - start_ns) as f64 * 1e-9).collect();
-    let (mut velocities, velocity_source, velocity_half_window) = if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
+    let times: Vec<f64> = stamps
+        .iter()
+        .map(|s| (s - start_ns) as f64 * 1e-9)
+        .collect();
+    let (mut velocities, velocity_source, velocity_half_window) = if all_velocities
+        && msg_velocities.iter().all(|v| v.is_finite())
+    {
         (msg_velocities, VelocitySource::Message, 0)
     } else {
         let e = velocity::estimate(&times, &positions, dof);
@@ -641,9 +738,20 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
                 e.half_window as f64 * sample_interval_of(&times) * 1e3
             )
         });
-        (e.velocities, VelocitySource::FiniteDifference, e.half_window)
+        (
+            e.velocities,
+            VelocitySource::FiniteDifference,
+            e.half_window,
+        )
     };
-    repair_glitches(&mut positions, &mut velocities, &times, &joint_names, &joints_topic, &mut notes);
+    repair_glitches(
+        &mut positions,
+        &mut velocities,
+        &times,
+        &joint_names,
+        &joints_topic,
+        &mut notes,
+    );
 
     // Images on the joint clock.
     images.set_clock(start_ns);
@@ -677,7 +785,10 @@ fn load_inner(log_data: std::sync::Arc<mcap_scan::LogData>, path: &Path, opts: &
     } else if truth_by_time.is_empty() {
         None
     } else {
-        let t: Option<Vec<TruthSample>> = log_times.iter().map(|lt| truth_by_time.get(lt).cloned()).collect();
+        let t: Option<Vec<TruthSample>> = log_times
+            .iter()
+            .map(|lt| truth_by_time.get(lt).cloned())
+            .collect();
         if t.is_none() {
             notes.push("ground truth does not cover every joint sample; ignored".into());
         }
@@ -731,7 +842,10 @@ fn repair_glitches(
         // samples, motion is many (a joint that moves in 1% of a long log keeps its range).
         let k = 10.min(n / 20);
         let median = v[n / 2];
-        (median, (v[n - 1 - k] - v[k]).max((1.0 + median.abs()) * 1e-6))
+        (
+            median,
+            (v[n - 1 - k] - v[k]).max((1.0 + median.abs()) * 1e-6),
+        )
     };
     let mut report = |what: &str, data: &mut [f64], fix: &dyn Fn(&[f64], usize, usize) -> f64| {
         let mut bad: Vec<(usize, usize)> = Vec::new();
@@ -761,12 +875,22 @@ fn repair_glitches(
             if bad.len() > 5 { ", ..." } else { "" }
         ));
     };
-    report("position", positions, &|d, t, j| if t > 0 { d[(t - 1) * dof + j] } else { d[dof + j] });
+    report("position", positions, &|d, t, j| {
+        if t > 0 {
+            d[(t - 1) * dof + j]
+        } else {
+            d[dof + j]
+        }
+    });
     let pos = positions.to_vec();
     report("velocity", velocities, &|_, t, j| {
         let (a, b) = (t.saturating_sub(1), (t + 1).min(n - 1));
         let dt = times[b] - times[a];
-        if dt > 0.0 { (pos[b * dof + j] - pos[a * dof + j]) / dt } else { 0.0 }
+        if dt > 0.0 {
+            (pos[b * dof + j] - pos[a * dof + j]) / dt
+        } else {
+            0.0
+        }
     });
 }
 
@@ -792,14 +916,26 @@ fn camera_from(
     let mut p = Matrix3x4::from_row_slice(&ci.p);
     if p.iter().all(|x| *x == 0.0) {
         // Some drivers leave P empty; K is then the projection.
-        p = Matrix3x4::from_columns(&[k.column(0).into(), k.column(1).into(), k.column(2).into(), nalgebra::Vector3::zeros()]);
+        p = Matrix3x4::from_columns(&[
+            k.column(0).into(),
+            k.column(1).into(),
+            k.column(2).into(),
+            nalgebra::Vector3::zeros(),
+        ]);
     }
     if p[(2, 2)] == 0.0 {
         bail!("CameraInfo P has no depth row (p[10] is 0)");
     }
     let frame = ci.header.frame_id.trim_start_matches('/').to_string();
     if let Some(pose) = given {
-        return Ok(CameraModel { width: ci.width, height: ci.height, k, p, frame_id: frame, optical_in_base: pose });
+        return Ok(CameraModel {
+            width: ci.width,
+            height: ci.height,
+            k,
+            p,
+            frame_id: frame,
+            optical_in_base: pose,
+        });
     }
     let by_child: HashMap<&str, &ros::TransformStamped> = tfs
         .iter()

@@ -128,7 +128,10 @@ pub struct HeaderOnly {
 /// Decode a CDR payload (4-byte encapsulation header first), naming the type on failure.
 pub fn decode<T: DeserializeOwned>(data: &[u8], type_name: &str) -> Result<T, String> {
     if data.len() < 4 {
-        return Err(format!("{type_name}: payload of {} bytes is shorter than the CDR header", data.len()));
+        return Err(format!(
+            "{type_name}: payload of {} bytes is shorter than the CDR header",
+            data.len()
+        ));
     }
     // Representation ids 0x0000/0x0001 are plain CDR big/little endian; others (XCDR2,
     // PL_CDR) are not what rosbag2 writes for these types.
@@ -146,15 +149,19 @@ pub fn decode<T: DeserializeOwned>(data: &[u8], type_name: &str) -> Result<T, St
     } else {
         cdr_encoding::from_bytes::<T, byteorder::BigEndian>(body)
     };
-    decoded.map(|(m, _)| m).map_err(|e| format!("{type_name}: CDR does not decode: {e}"))
+    decoded
+        .map(|(m, _)| m)
+        .map_err(|e| format!("{type_name}: CDR does not decode: {e}"))
 }
 
 /// Encode little-endian CDR, as rosbag2 records it.
 pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
-    cdr::serialize::<_, _, cdr::CdrLe>(msg, cdr::Infinite).expect("CDR encoding of an in-memory message")
+    cdr::serialize::<_, _, cdr::CdrLe>(msg, cdr::Infinite)
+        .expect("CDR encoding of an in-memory message")
 }
 
-const SEP: &str = "================================================================================";
+const SEP: &str =
+    "================================================================================";
 
 const TIME: &str = "int32 sec\nuint32 nanosec\n";
 const HEADER: &str = "builtin_interfaces/Time stamp\nstring frame_id\n";
@@ -173,7 +180,10 @@ fn with_deps(main: &str, deps: &[(&str, &str)]) -> String {
 
 /// The ROS 2 schema names Funnel understands, with their `ros2msg` definitions.
 pub fn schema_text(name: &str) -> Option<String> {
-    let header_deps = [("std_msgs/Header", HEADER), ("builtin_interfaces/Time", TIME)];
+    let header_deps = [
+        ("std_msgs/Header", HEADER),
+        ("builtin_interfaces/Time", TIME),
+    ];
     Some(match name {
         JOINT_STATE => with_deps(
             "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n",

@@ -4,10 +4,10 @@ pub mod record;
 pub mod stepper;
 pub mod suite;
 
+use crate::eval::Score;
 use crate::inference::{BaselinePrior, Config, DerivedScales, GoalPrior, StepReport};
 use crate::log::Demo;
 use crate::program::Program;
-use crate::eval::Score;
 use crate::symbols::Symbols;
 use anyhow::{bail, Context, Result};
 use std::sync::Arc;
@@ -40,7 +40,11 @@ impl NeffStats {
         let q = |f: f64| quantile(&v, f);
         NeffStats {
             // No steps (change-point segmentation): no N_eff, not a mean of zero.
-            mean: if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 },
+            mean: if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            },
             max: v.last().copied().unwrap_or(f64::NAN),
             min: v.first().copied().unwrap_or(f64::NAN),
             iqr: q(0.75) - q(0.25),
@@ -113,7 +117,12 @@ impl PriorSpec {
 
 /// Build the prior of a spec for this demo: for attribution, saliency maps from a file,
 /// from the log's own saliency channel, or made by the model.
-pub fn make_prior_for(spec: &PriorSpec, demo: &Demo, scales: &DerivedScales, cfg: &Config) -> Result<Box<dyn GoalPrior>> {
+pub fn make_prior_for(
+    spec: &PriorSpec,
+    demo: &Demo,
+    scales: &DerivedScales,
+    cfg: &Config,
+) -> Result<Box<dyn GoalPrior>> {
     make_prior_with_progress(spec, demo, scales, cfg, &|_, _| {})
 }
 
@@ -127,8 +136,14 @@ pub fn make_prior_with_progress(
 ) -> Result<Box<dyn GoalPrior>> {
     use crate::attribution as attr;
     match spec {
-        PriorSpec::Baseline => Ok(Box::new(BaselinePrior { horizon: scales.horizon })),
-        PriorSpec::Attribution { saliency, saliency_topic, model } => {
+        PriorSpec::Baseline => Ok(Box::new(BaselinePrior {
+            horizon: scales.horizon,
+        })),
+        PriorSpec::Attribution {
+            saliency,
+            saliency_topic,
+            model,
+        } => {
             if demo.images.is_empty() && saliency.is_none() {
                 bail!(
                     "the attribution prior weighs goals by the saliency of camera images, and this log has none; \
@@ -139,17 +154,25 @@ pub fn make_prior_with_progress(
             // never all in memory.
             let mut builder = attr::AttributionBuilder::new(demo, scales.horizon)?;
             let from_file = |path: &std::path::Path, builder: &mut attr::AttributionBuilder| {
-                attr::read_saliency_each(path, saliency_topic, |stamp, w, h, map| builder.push(stamp, w, h, map))
+                attr::read_saliency_each(path, saliency_topic, |stamp, w, h, map| {
+                    builder.push(stamp, w, h, map)
+                })
             };
             match (saliency, model) {
                 (Some(path), _) => from_file(path, &mut builder)?,
                 // The log's own saliency channel, when it has one and no model was named;
                 // the catalogue says so without another pass over the log.
-                (None, None) if demo.topics.iter().any(|t| t == saliency_topic) => from_file(&demo.source, &mut builder)?,
+                (None, None) if demo.topics.iter().any(|t| t == saliency_topic) => {
+                    from_file(&demo.source, &mut builder)?
+                }
                 (None, m) => {
                     let path = m.clone().unwrap_or_else(attr::bundled_model_path);
-                    let model = attr::Model::load(&path).with_context(|| format!("loading the attribution model {}", path.display()))?;
-                    model.saliency_each(demo, progress, |stamp, map| builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map))?;
+                    let model = attr::Model::load(&path).with_context(|| {
+                        format!("loading the attribution model {}", path.display())
+                    })?;
+                    model.saliency_each(demo, progress, |stamp, map| {
+                        builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map)
+                    })?;
                 }
             }
             let attribution = builder.finish()?;
@@ -163,7 +186,12 @@ pub fn make_prior_with_progress(
 }
 
 /// What the user must be told when the model does not explain the log.
-fn fit_warnings(reports: &[StepReport], unweighable: &[usize], symbols: &Symbols, particles: usize) -> Vec<String> {
+fn fit_warnings(
+    reports: &[StepReport],
+    unweighable: &[usize],
+    symbols: &Symbols,
+    particles: usize,
+) -> Vec<String> {
     let mut w = Vec::new();
     let n = reports.len().max(1);
     if !unweighable.is_empty() {
@@ -184,7 +212,11 @@ fn fit_warnings(reports: &[StepReport], unweighable: &[usize], symbols: &Symbols
         ));
     }
     // The motion reading says itself that the moves are not proportional control.
-    if let Some(seg) = symbols.segmentation.as_ref().filter(|_| symbols.segment_ends.is_empty()) {
+    if let Some(seg) = symbols
+        .segmentation
+        .as_ref()
+        .filter(|_| symbols.segment_ends.is_empty())
+    {
         if seg.r_squared < 0.5 {
             w.push(format!(
                 "proportional controllers explain only {:.0}% of the velocity's variance: the program below describes this log loosely",
@@ -208,7 +240,14 @@ pub fn run(
     tolerance: usize,
     progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
-    run_with(demo, &PriorSpec::parse(prior)?, cfg, seed, tolerance, progress)
+    run_with(
+        demo,
+        &PriorSpec::parse(prior)?,
+        cfg,
+        seed,
+        tolerance,
+        progress,
+    )
 }
 
 /// What every seed of one (log, prior, config) shares: the log's derived scales and the
@@ -223,7 +262,12 @@ pub struct Prepared {
 
 impl Clone for Prepared {
     fn clone(&self) -> Self {
-        Prepared { scales: self.scales.clone(), prior: self.prior.clone_box(), spec: self.spec.clone(), seconds: self.seconds }
+        Prepared {
+            scales: self.scales.clone(),
+            prior: self.prior.clone_box(),
+            spec: self.spec.clone(),
+            seconds: self.seconds,
+        }
     }
 }
 
@@ -233,12 +277,22 @@ impl Prepared {
     }
 
     /// [`Prepared::new`], telling `progress(done, total)` how the saliency maps come on.
-    pub fn with_progress(demo: &Demo, prior: &PriorSpec, cfg: &Config, progress: &dyn Fn(usize, usize)) -> Result<Self> {
+    pub fn with_progress(
+        demo: &Demo,
+        prior: &PriorSpec,
+        cfg: &Config,
+        progress: &dyn Fn(usize, usize),
+    ) -> Result<Self> {
         cfg.validate()?;
         let t = Instant::now();
         let scales = DerivedScales::derive(demo, cfg)?;
         let built = make_prior_with_progress(prior, demo, &scales, cfg, progress)?;
-        Ok(Prepared { scales, prior: built, spec: prior.clone(), seconds: t.elapsed().as_secs_f64() })
+        Ok(Prepared {
+            scales,
+            prior: built,
+            spec: prior.clone(),
+            seconds: t.elapsed().as_secs_f64(),
+        })
     }
 }
 
@@ -266,7 +320,12 @@ pub fn run_prepared(
 ) -> Result<RunResult> {
     stepper::Stepper::with_prepared(
         demo,
-        stepper::RunInputs { prior: prepared.spec.clone(), config: cfg.clone(), seed, tolerance },
+        stepper::RunInputs {
+            prior: prepared.spec.clone(),
+            config: cfg.clone(),
+            seed,
+            tolerance,
+        },
         prepared.clone(),
     )
     .finish_with_progress(progress)

@@ -32,10 +32,19 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    pub fn new(log: &str, log_hash: &str, prior: &super::PriorSpec, cfg: &Config, seed: u64, tolerance: usize) -> Self {
+    pub fn new(
+        log: &str,
+        log_hash: &str,
+        prior: &super::PriorSpec,
+        cfg: &Config,
+        seed: u64,
+        tolerance: usize,
+    ) -> Self {
         let (name, saliency, model) = match prior {
             super::PriorSpec::Baseline => ("baseline", None, None),
-            super::PriorSpec::Attribution { saliency, model, .. } => (
+            super::PriorSpec::Attribution {
+                saliency, model, ..
+            } => (
                 "attribution",
                 saliency.as_ref().map(|p| p.display().to_string()),
                 model.as_ref().map(|p| p.display().to_string()),
@@ -79,7 +88,10 @@ impl RunSpec {
 
 /// A config enum as the word its TOML uses.
 fn word<T: Serialize>(v: &T) -> String {
-    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
 }
 
 /// The run's headline figures, one value each.
@@ -213,7 +225,9 @@ pub struct RunRecord {
 impl RunRecord {
     /// The record of a finished run on `demo`.
     pub fn new(spec: RunSpec, demo: &Demo, res: RunResult, load_s: f64) -> Self {
-        let stamp = |t: usize| -> u64 { demo.start_ns + (demo.times.get(t).copied().unwrap_or(0.0) * 1e9).round() as u64 };
+        let stamp = |t: usize| -> u64 {
+            demo.start_ns + (demo.times.get(t).copied().unwrap_or(0.0) * 1e9).round() as u64
+        };
         let steps = res
             .reports
             .iter()
@@ -260,14 +274,22 @@ impl RunRecord {
                 .bic
                 .iter()
                 .enumerate()
-                .map(|(i, b)| ElbowRow { k: i + 1, measure: "bic".into(), value: *b })
+                .map(|(i, b)| ElbowRow {
+                    k: i + 1,
+                    measure: "bic".into(),
+                    value: *b,
+                })
                 .collect(),
             None => sy
                 .clustering
                 .inertia
                 .iter()
                 .enumerate()
-                .map(|(i, v)| ElbowRow { k: i + 1, measure: "inertia".into(), value: Some(*v) })
+                .map(|(i, v)| ElbowRow {
+                    k: i + 1,
+                    measure: "inertia".into(),
+                    value: Some(*v),
+                })
                 .collect(),
         };
         let trace = sy
@@ -275,8 +297,17 @@ impl RunRecord {
             .iter()
             .enumerate()
             .map(|(i, &symbol)| {
-                let start = if i == 0 { 0 } else { sy.boundaries.get(i - 1).copied().unwrap_or(0) };
-                TraceRow { position: i, symbol, start, start_ns: stamp(start) }
+                let start = if i == 0 {
+                    0
+                } else {
+                    sy.boundaries.get(i - 1).copied().unwrap_or(0)
+                };
+                TraceRow {
+                    position: i,
+                    symbol,
+                    start,
+                    start_ns: stamp(start),
+                }
             })
             .collect();
         let summary = RunSummary {
@@ -309,7 +340,10 @@ impl RunRecord {
             program_text: program::to_python(&res.program),
             program: res.program,
             score: res.score,
-            timings: RunTimings { load_s, stages: res.timings },
+            timings: RunTimings {
+                load_s,
+                stages: res.timings,
+            },
             warnings: res.warnings,
             notes: demo.notes.iter().chain(&sy.remarks).cloned().collect(),
             execution: None,
@@ -324,12 +358,19 @@ impl RunRecord {
     /// Time the run took, load included.
     pub fn runtime_s(&self) -> f64 {
         let t = &self.timings;
-        t.load_s + t.stages.prior_s + t.stages.filter_s + t.stages.symbols_s + t.stages.induce_s + t.stages.score_s
+        t.load_s
+            + t.stages.prior_s
+            + t.stages.filter_s
+            + t.stages.symbols_s
+            + t.stages.induce_s
+            + t.stages.score_s
     }
 }
 
 fn now_ms() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64)
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
 }
 
 /// `YYYYMMDDTHHMMSSZ-` and 10 hex digits from the clock, the process, a counter and the
@@ -338,7 +379,9 @@ pub fn new_run_id() -> String {
     use sha2::Digest;
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
     let mut h = sha2::Sha256::new();
     h.update(now.as_nanos().to_le_bytes());
     h.update(std::process::id().to_le_bytes());
@@ -362,7 +405,12 @@ pub fn utc_stamp(secs: i64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@
 //! dip; the interval after it is open. They are re-read only when a new dip is confirmed.
 //! At the end of the log they are read once on the whole log, exactly as a batch run.
 
-use super::{fit_warnings, NeffStats, PriorSpec, Prepared, RunResult, Timings};
+use super::{fit_warnings, NeffStats, Prepared, PriorSpec, RunResult, Timings};
 use crate::eval::{self, Score};
 use crate::inference::{Config, Filter, Particles, Segmenter, StepReport, SymbolMethod};
 use crate::log::{Demo, Frame};
@@ -155,7 +155,13 @@ impl Stepper {
     }
 
     pub fn with_prepared(demo: Arc<Demo>, inputs: RunInputs, prepared: Prepared) -> Self {
-        let filter = Filter::with_scales(demo.clone(), prepared.prior.clone_box(), &inputs.config, prepared.scales.clone(), inputs.seed);
+        let filter = Filter::with_scales(
+            demo.clone(),
+            prepared.prior.clone_box(),
+            &inputs.config,
+            prepared.scales.clone(),
+            inputs.seed,
+        );
         Stepper {
             times: Arc::new(demo.times.clone()),
             positions: Arc::new(demo.positions.clone()),
@@ -193,17 +199,36 @@ impl Stepper {
         self.grounding = Some(grounding);
     }
 
-    fn grounded_goal(&self, sample: usize, frame: Option<&Arc<Frame>>) -> Option<(usize, ProjectedGoal)> {
+    fn grounded_goal(
+        &self,
+        sample: usize,
+        frame: Option<&Arc<Frame>>,
+    ) -> Option<(usize, ProjectedGoal)> {
         let (f, cam, so_far) = (frame?, self.demo.camera.as_ref()?, self.so_far.as_ref()?);
         let symbol = *so_far.symbols.trace.get(so_far.position_at(sample)?)?;
-        let reading = self.grounding.as_ref()?.readings(&self.demo.robot, cam, &f.rgb).ok()?.into_iter().nth(symbol)?;
+        let reading = self
+            .grounding
+            .as_ref()?
+            .readings(&self.demo.robot, cam, &f.rgb)
+            .ok()?
+            .into_iter()
+            .nth(symbol)?;
         // A symbol whose object this frame hides (the arm over it) has no goal to show.
         if reading.not_found.is_some() {
             return None;
         }
         let q = reading.goal;
-        let (u, v) = cam.project(&self.demo.robot.chain.tool_position(&q)).pixel()?;
-        Some((symbol, ProjectedGoal { u: u as f32, v: v as f32, weight: 1.0 }))
+        let (u, v) = cam
+            .project(&self.demo.robot.chain.tool_position(&q))
+            .pixel()?;
+        Some((
+            symbol,
+            ProjectedGoal {
+                u: u as f32,
+                v: v as f32,
+                weight: 1.0,
+            },
+        ))
     }
 
     pub fn control(&self) -> Arc<Control> {
@@ -250,7 +275,11 @@ impl Stepper {
     pub fn step(&mut self, n: usize) -> usize {
         let t0 = Instant::now();
         let mut done = 0;
-        while done < n && !self.control.is_paused() && !self.control.is_cancelled() && self.filter.step().is_some() {
+        while done < n
+            && !self.control.is_paused()
+            && !self.control.is_cancelled()
+            && self.filter.step().is_some()
+        {
             done += 1;
         }
         self.filter_s += t0.elapsed().as_secs_f64();
@@ -284,7 +313,10 @@ impl Stepper {
         let settle = separation + to_samples(cfg.peaks.smoothing_seconds);
         let n_eff: Vec<f64> = self.filter.reports().iter().map(|r| r.n_eff).collect();
         let t = n_eff.len();
-        symbols::find_dips(&n_eff, self.threshold(), separation).into_iter().rfind(|&d| d + settle < t).unwrap_or(0)
+        symbols::find_dips(&n_eff, self.threshold(), separation)
+            .into_iter()
+            .rfind(|&d| d + settle < t)
+            .unwrap_or(0)
     }
 
     fn update_symbols(&mut self) {
@@ -322,17 +354,43 @@ impl Stepper {
         let cfg = &self.inputs.config;
         let reports = &self.filter.reports()[..upto.min(self.filter.reports().len())];
         let symbols = if is_final {
-            symbols::extract(reports, &self.demo, self.filter.scales(), cfg, self.inputs.seed)?
+            symbols::extract(
+                reports,
+                &self.demo,
+                self.filter.scales(),
+                cfg,
+                self.inputs.seed,
+            )?
         } else {
-            symbols::extract(reports, &self.demo.prefix(upto), self.filter.scales(), cfg, self.inputs.seed)?
+            symbols::extract(
+                reports,
+                &self.demo.prefix(upto),
+                self.filter.scales(),
+                cfg,
+                self.inputs.seed,
+            )?
         };
         let program = program::induce(&symbols.trace);
         let score = if is_final {
-            self.demo.truth.as_ref().map(|truth| eval::score(truth, &symbols.trace, &symbols.boundaries, self.inputs.tolerance))
+            self.demo.truth.as_ref().map(|truth| {
+                eval::score(
+                    truth,
+                    &symbols.trace,
+                    &symbols.boundaries,
+                    self.inputs.tolerance,
+                )
+            })
         } else {
             None
         };
-        Ok(SoFar { upto, is_final, listing: program::listing(&program), symbols, program, score })
+        Ok(SoFar {
+            upto,
+            is_final,
+            listing: program::listing(&program),
+            symbols,
+            program,
+            score,
+        })
     }
 
     /// The symbols known so far (the final ones after the last step).
@@ -358,8 +416,16 @@ impl Stepper {
             (Some(model), Some(i), Some(f)) => match &self.saliency_cache {
                 Some((j, map)) if *j == i => Some(map.clone()),
                 _ => {
-                    let theta: Vec<f32> = self.demo.position(sample).iter().map(|&x| x as f32).collect();
-                    let map = model.saliency(&crate::attribution::image_input(f), &theta).ok().map(Arc::new);
+                    let theta: Vec<f32> = self
+                        .demo
+                        .position(sample)
+                        .iter()
+                        .map(|&x| x as f32)
+                        .collect();
+                    let map = model
+                        .saliency(&crate::attribution::image_input(f), &theta)
+                        .ok()
+                        .map(Arc::new);
                     if let Some(m) = &map {
                         self.saliency_cache = Some((i, m.clone()));
                     }
@@ -394,7 +460,9 @@ impl Stepper {
 
     /// The heaviest particles' goals as image pixels, where the camera sees them.
     fn projected_goals(&self) -> Vec<ProjectedGoal> {
-        let (Some(p), Some(cam)) = (self.filter.particles(), self.demo.camera.as_ref()) else { return Vec::new() };
+        let (Some(p), Some(cam)) = (self.filter.particles(), self.demo.camera.as_ref()) else {
+            return Vec::new();
+        };
         let d = self.demo.dof();
         let mut order: Vec<usize> = (0..p.n).collect();
         order.sort_by(|&a, &b| p.weights[b].total_cmp(&p.weights[a]).then(a.cmp(&b)));
@@ -406,8 +474,14 @@ impl Stepper {
                 for (j, x) in q.iter_mut().enumerate() {
                     *x = p.goal(k, j);
                 }
-                let (u, v) = cam.project(&self.demo.robot.chain.tool_position(&q)).pixel()?;
-                Some(ProjectedGoal { u: u as f32, v: v as f32, weight: p.weight(k) as f32 })
+                let (u, v) = cam
+                    .project(&self.demo.robot.chain.tool_position(&q))
+                    .pixel()?;
+                Some(ProjectedGoal {
+                    u: u as f32,
+                    v: v as f32,
+                    weight: p.weight(k) as f32,
+                })
             })
             .collect()
     }
@@ -419,13 +493,20 @@ impl Stepper {
 
     /// [`Stepper::finish`] with `progress(done, total)` every 250 steps (no symbols so
     /// far: the result is read once at the end).
-    pub fn finish_with_progress(mut self, mut progress: impl FnMut(usize, usize)) -> Result<RunResult> {
+    pub fn finish_with_progress(
+        mut self,
+        mut progress: impl FnMut(usize, usize),
+    ) -> Result<RunResult> {
         if !self.skips_filter() {
             let t0 = Instant::now();
             let total = self.len();
             while !self.filter.is_done() {
                 if self.control.is_cancelled() {
-                    bail!("the run was cancelled at step {} of {}", self.filter.t(), total);
+                    bail!(
+                        "the run was cancelled at step {} of {}",
+                        self.filter.t(),
+                        total
+                    );
                 }
                 if self.control.is_paused() {
                     std::thread::sleep(std::time::Duration::from_millis(5));
@@ -448,7 +529,11 @@ impl Stepper {
     /// save it, or step back through it).
     pub fn result(&self) -> Result<RunResult> {
         if !self.is_done() {
-            bail!("the run is at step {} of {}: run it to the end first", self.t(), self.len());
+            bail!(
+                "the run is at step {} of {}: run it to the end first",
+                self.t(),
+                self.len()
+            );
         }
         self.result_from(self.filter.reports().to_vec())
     }
@@ -456,14 +541,32 @@ impl Stepper {
     fn result_from(&self, reports: Vec<StepReport>) -> Result<RunResult> {
         let cfg = self.inputs.config.clone();
         let t1 = Instant::now();
-        let symbols = symbols::extract(&reports, &self.demo, self.filter.scales(), &cfg, self.inputs.seed)?;
+        let symbols = symbols::extract(
+            &reports,
+            &self.demo,
+            self.filter.scales(),
+            &cfg,
+            self.inputs.seed,
+        )?;
         let symbols_s = t1.elapsed().as_secs_f64();
-        let warnings = fit_warnings(&reports, self.filter.unweighable_steps(), &symbols, cfg.particles);
+        let warnings = fit_warnings(
+            &reports,
+            self.filter.unweighable_steps(),
+            &symbols,
+            cfg.particles,
+        );
         let t2 = Instant::now();
         let program = program::induce(&symbols.trace);
         let induce_s = t2.elapsed().as_secs_f64();
         let t3 = Instant::now();
-        let score = self.demo.truth.as_ref().map(|truth| eval::score(truth, &symbols.trace, &symbols.boundaries, self.inputs.tolerance));
+        let score = self.demo.truth.as_ref().map(|truth| {
+            eval::score(
+                truth,
+                &symbols.trace,
+                &symbols.boundaries,
+                self.inputs.tolerance,
+            )
+        });
         let score_s = t3.elapsed().as_secs_f64();
         Ok(RunResult {
             prior: self.filter.prior_name().to_string(),
@@ -475,7 +578,13 @@ impl Stepper {
             symbols,
             program,
             score,
-            timings: Timings { prior_s: self.prepared.seconds, filter_s: self.filter_s, symbols_s, induce_s, score_s },
+            timings: Timings {
+                prior_s: self.prepared.seconds,
+                filter_s: self.filter_s,
+                symbols_s,
+                induce_s,
+                score_s,
+            },
             warnings,
             reports,
         })

@@ -69,7 +69,10 @@ impl Aggregate {
     pub fn of(group: &str, rows: &[&EvalRow]) -> Self {
         let n = rows.len();
         if n == 0 {
-            return Aggregate { group: group.into(), ..Default::default() };
+            return Aggregate {
+                group: group.into(),
+                ..Default::default()
+            };
         }
         let exact = rows.iter().filter(|r| r.exact).count();
         Aggregate {
@@ -109,7 +112,9 @@ pub fn collect_logs(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
             let mut found: Vec<PathBuf> = std::fs::read_dir(p)
                 .with_context(|| format!("cannot list {}", p.display()))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|q| q.extension().is_some_and(|e| e == "mcap") || q.join("metadata.yaml").exists())
+                .filter(|q| {
+                    q.extension().is_some_and(|e| e == "mcap") || q.join("metadata.yaml").exists()
+                })
                 .collect();
             found.sort();
             if found.is_empty() {
@@ -124,21 +129,36 @@ pub fn collect_logs(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
 }
 
 fn band(value: f64, edges: &[(f64, &'static str)], last: &'static str) -> &'static str {
-    edges.iter().find(|(e, _)| value < *e).map_or(last, |(_, name)| name)
+    edges
+        .iter()
+        .find(|(e, _)| value < *e)
+        .map_or(last, |(_, name)| name)
 }
 
 fn rate_band(hz: f64) -> &'static str {
-    band(hz, &[(40.0, "rate < 40 Hz"), (100.0, "rate 40-100 Hz")], "rate >= 100 Hz")
+    band(
+        hz,
+        &[(40.0, "rate < 40 Hz"), (100.0, "rate 40-100 Hz")],
+        "rate >= 100 Hz",
+    )
 }
 
 fn noise_band(noise: Option<f64>) -> &'static str {
     match noise {
         None => "noise unknown",
-        Some(x) => band(x, &[(1.0, "noise < x1"), (2.5, "noise x1-2.5")], "noise >= x2.5"),
+        Some(x) => band(
+            x,
+            &[(1.0, "noise < x1"), (2.5, "noise x1-2.5")],
+            "noise >= x2.5",
+        ),
     }
 }
 
-fn evaluate_one(path: &Path, spec: &EvalSpec, keep: &(dyn Fn(RunRecord) -> Result<Option<String>> + Sync)) -> Result<EvalRow> {
+fn evaluate_one(
+    path: &Path,
+    spec: &EvalSpec,
+    keep: &(dyn Fn(RunRecord) -> Result<Option<String>> + Sync),
+) -> Result<EvalRow> {
     let t0 = Instant::now();
     let demo = Arc::new(load_demo(path, &spec.load)?);
     if demo.truth.is_none() {
@@ -153,7 +173,13 @@ fn evaluate_one(path: &Path, spec: &EvalSpec, keep: &(dyn Fn(RunRecord) -> Resul
         .and_then(|p| p.get("shape"))
         .and_then(|s| s.as_str())
         .map(str::to_string)
-        .unwrap_or_else(|| if demo.scene.is_some() { "inspection".into() } else { "-".into() });
+        .unwrap_or_else(|| {
+            if demo.scene.is_some() {
+                "inspection".into()
+            } else {
+                "-".into()
+            }
+        });
     let noise = match params {
         Some(p) => {
             let f = |k: &str| p.get(k).and_then(|x| x.as_f64()).unwrap_or(1.0);
@@ -162,11 +188,25 @@ fn evaluate_one(path: &Path, spec: &EvalSpec, keep: &(dyn Fn(RunRecord) -> Resul
         None => demo.scene.is_some().then_some(1.0),
     };
     let load_s = t0.elapsed().as_secs_f64();
-    let res = run_with(demo.clone(), &spec.prior, &spec.config, spec.seed, spec.tolerance, |_, _| {})?;
+    let res = run_with(
+        demo.clone(),
+        &spec.prior,
+        &spec.config,
+        spec.seed,
+        spec.tolerance,
+        |_, _| {},
+    )?;
     let score = res.score.clone().expect("truth was checked");
     let (n_eff, warnings) = (res.n_eff.clone(), res.warnings.clone());
     let hash = crate::log::mcap_scan::content_hash(path)?;
-    let run_spec = RunSpec::new(&path.display().to_string(), &hash, &spec.prior, &spec.config, spec.seed, spec.tolerance);
+    let run_spec = RunSpec::new(
+        &path.display().to_string(),
+        &hash,
+        &spec.prior,
+        &spec.config,
+        spec.seed,
+        spec.tolerance,
+    );
     let run_id = keep(RunRecord::new(run_spec, &demo, res, load_s))?;
     Ok(EvalRow {
         log: path.display().to_string(),
@@ -212,7 +252,11 @@ pub fn evaluate(
                 }
                 let r = evaluate_one(&logs[i], spec, &keep).map_err(|e| format!("{e:#}"));
                 results.lock().unwrap()[i] = Some(r);
-                progress(done.fetch_add(1, Ordering::SeqCst) + 1, logs.len(), &logs[i]);
+                progress(
+                    done.fetch_add(1, Ordering::SeqCst) + 1,
+                    logs.len(),
+                    &logs[i],
+                );
             });
         }
     });
@@ -221,7 +265,10 @@ pub fn evaluate(
     for (i, r) in results.into_inner().unwrap().into_iter().enumerate() {
         match r.expect("every log was run") {
             Ok(row) => rows.push(row),
-            Err(error) => skipped.push(EvalFailure { log: logs[i].display().to_string(), error }),
+            Err(error) => skipped.push(EvalFailure {
+                log: logs[i].display().to_string(),
+                error,
+            }),
         }
     }
     let all: Vec<&EvalRow> = rows.iter().collect();

@@ -37,7 +37,12 @@ fn length(node: &Node) -> usize {
 
 /// The instruction that executes trace position `position`, or `None` past the end.
 pub fn cursor(program: &Program, position: usize) -> Option<Cursor> {
-    let mut c = Cursor { path: Vec::new(), iterations: Vec::new(), walk: None, symbol: 0 };
+    let mut c = Cursor {
+        path: Vec::new(),
+        iterations: Vec::new(),
+        walk: None,
+        symbol: 0,
+    };
     locate(program, position, &mut c).then_some(c)
 }
 
@@ -55,7 +60,11 @@ fn locate(program: &[Node], mut p: usize, c: &mut Cursor) -> bool {
                 true
             }
             Node::Palindrome { list } => {
-                let k = if p < list.len() { p } else { 2 * (list.len() - 1) - p };
+                let k = if p < list.len() {
+                    p
+                } else {
+                    2 * (list.len() - 1) - p
+                };
                 c.walk = Some(p);
                 c.symbol = list[k];
                 true
@@ -84,10 +93,20 @@ fn list_into(program: &[Node], depth: usize, path: &mut Vec<usize>, out: &mut Ve
             Node::Execute { symbol } => format!("execute({symbol})"),
             Node::Loop { count, .. } => format!("for _ in range({count}):"),
             Node::Palindrome { list } => {
-                format!("palindrome([{}])", list.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "))
+                format!(
+                    "palindrome([{}])",
+                    list.iter()
+                        .map(|s| s.to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
             }
         };
-        out.push(ListingLine { depth, text, path: path.clone() });
+        out.push(ListingLine {
+            depth,
+            text,
+            path: path.clone(),
+        });
         if let Node::Loop { body, .. } = node {
             list_into(body, depth + 1, path, out);
         }
@@ -102,7 +121,13 @@ mod tests {
 
     #[test]
     fn the_cursor_runs_through_the_expanded_trace() {
-        let trace: Vec<usize> = [2, 1, 4, 0, 3, 0, 4, 1, 2, 3].iter().cycle().take(60).copied().chain([7, 8]).collect();
+        let trace: Vec<usize> = [2, 1, 4, 0, 3, 0, 4, 1, 2, 3]
+            .iter()
+            .cycle()
+            .take(60)
+            .copied()
+            .chain([7, 8])
+            .collect();
         let p = induce(&trace);
         assert_eq!(expand(&p), trace);
         for (i, &s) in trace.iter().enumerate() {

@@ -16,8 +16,17 @@ impl Repeat {
     /// Which of two repeats is replaced first: the one that repeats most; then the one
     /// covering more of the trace; then the earliest; then the shorter period.
     fn better_than(&self, other: &Repeat) -> bool {
-        (self.count, self.count * self.period, std::cmp::Reverse(self.start), std::cmp::Reverse(self.period))
-            > (other.count, other.count * other.period, std::cmp::Reverse(other.start), std::cmp::Reverse(other.period))
+        (
+            self.count,
+            self.count * self.period,
+            std::cmp::Reverse(self.start),
+            std::cmp::Reverse(self.period),
+        ) > (
+            other.count,
+            other.count * other.period,
+            std::cmp::Reverse(other.start),
+            std::cmp::Reverse(other.period),
+        )
     }
 }
 
@@ -30,11 +39,16 @@ pub fn find_best_repeat_naive<T: PartialEq>(seq: &[T]) -> Option<Repeat> {
         for start in 0..n {
             let mut count = 1;
             while start + (count + 1) * period <= n
-                && seq[start + count * period..start + (count + 1) * period] == seq[start..start + period]
+                && seq[start + count * period..start + (count + 1) * period]
+                    == seq[start..start + period]
             {
                 count += 1;
             }
-            let r = Repeat { start, period, count };
+            let r = Repeat {
+                start,
+                period,
+                count,
+            };
             if count >= 2 && best.is_none_or(|b| r.better_than(&b)) {
                 best = Some(r);
             }
@@ -74,7 +88,11 @@ pub fn find_best_repeat(seq: &[u32]) -> Option<Repeat> {
             let span = hi + 1 + period - lo;
             let count = span / period;
             if count >= 2 {
-                let r = Repeat { start: lo, period, count };
+                let r = Repeat {
+                    start: lo,
+                    period,
+                    count,
+                };
                 if best.is_none_or(|b| r.better_than(&b)) {
                     best = Some(r);
                 }
@@ -111,7 +129,10 @@ fn compress_loops(mut seq: Vec<u32>, interner: &mut Interner) -> Vec<u32> {
     while let Some(r) = find_best_repeat(&seq) {
         let body_ids = compress_loops(seq[r.start..r.start + r.period].to_vec(), interner);
         let body = finish(&body_ids, interner);
-        let id = interner.id(Node::Loop { count: r.count, body });
+        let id = interner.id(Node::Loop {
+            count: r.count,
+            body,
+        });
         seq.splice(r.start..r.start + r.count * r.period, [id]);
     }
     seq
@@ -124,7 +145,11 @@ fn longest_palindrome(s: &[usize]) -> Option<(usize, usize)> {
     let mut rad = vec![0usize; n];
     let (mut l, mut r) = (0usize, 0usize); // rightmost palindrome [l, r)
     for i in 0..n {
-        let mut k = if i < r { rad[l + r - 1 - i].min(r - i - 1) } else { 0 };
+        let mut k = if i < r {
+            rad[l + r - 1 - i].min(r - i - 1)
+        } else {
+            0
+        };
         while i + k + 1 < n && i > k && s[i + k + 1] == s[i - k - 1] {
             k += 1;
         }
@@ -149,7 +174,9 @@ fn palindromes(run: &[usize], out: &mut Program) {
     match longest_palindrome(run) {
         Some((start, len)) => {
             palindromes(&run[..start], out);
-            out.push(Node::Palindrome { list: run[start..start + len / 2 + 1].to_vec() });
+            out.push(Node::Palindrome {
+                list: run[start..start + len / 2 + 1].to_vec(),
+            });
             palindromes(&run[start + len..], out);
         }
         None => out.extend(run.iter().map(|&symbol| Node::Execute { symbol })),
@@ -177,7 +204,10 @@ fn finish(ids: &[u32], interner: &Interner) -> Program {
 /// Induce a program from a symbol trace.
 pub fn induce(trace: &[usize]) -> Program {
     let mut interner = Interner::default();
-    let ids: Vec<u32> = trace.iter().map(|&symbol| interner.id(Node::Execute { symbol })).collect();
+    let ids: Vec<u32> = trace
+        .iter()
+        .map(|&symbol| interner.id(Node::Execute { symbol }))
+        .collect();
     let ids = compress_loops(ids, &mut interner);
     finish(&ids, &interner)
 }

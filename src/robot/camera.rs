@@ -71,8 +71,14 @@ impl CameraModel {
         let inv = m.try_inverse()?;
         let centre = -(inv * self.p.column(3));
         let dir = inv * Vector3::new(u, v, 1.0);
-        let origin = self.optical_in_base.transform_point(&Point3::from(centre)).coords;
-        let dir = self.optical_in_base.transform_vector(&dir).try_normalize(1e-12)?;
+        let origin = self
+            .optical_in_base
+            .transform_point(&Point3::from(centre))
+            .coords;
+        let dir = self
+            .optical_in_base
+            .transform_vector(&dir)
+            .try_normalize(1e-12)?;
         Some((origin, dir))
     }
 
@@ -89,7 +95,9 @@ impl CameraModel {
 
     /// Project a point given in the robot's base frame.
     pub fn project(&self, point_in_base: &Vector3<f64>) -> Projection {
-        let pc = self.optical_in_base.inverse_transform_point(&Point3::from(*point_in_base));
+        let pc = self
+            .optical_in_base
+            .inverse_transform_point(&Point3::from(*point_in_base));
         let h = self.p * pc.to_homogeneous();
         // Points on or behind the image plane have no meaningful pixel.
         if pc.z <= 1e-9 || h.z <= 1e-12 {

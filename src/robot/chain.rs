@@ -37,7 +37,14 @@ fn movable(j: &urdf_rs::Joint, kind: JointKind, origin: Isometry3<f64>) -> Resul
         _ if j.limit.lower < j.limit.upper => Some((j.limit.lower, j.limit.upper)),
         _ => None,
     };
-    Ok(ChainJoint { name: j.name.clone(), kind, origin, axis: Unit::new_normalize(axis), limits, child_link: j.child.link.clone() })
+    Ok(ChainJoint {
+        name: j.name.clone(),
+        kind,
+        origin,
+        axis: Unit::new_normalize(axis),
+        limits,
+        child_link: j.child.link.clone(),
+    })
 }
 
 /// Movable joints that hang below the chain's last movable joint without being on the
@@ -46,16 +53,26 @@ fn movable(j: &urdf_rs::Joint, kind: JointKind, origin: Isometry3<f64>) -> Resul
 /// `origin` is in the frame of the chain's last movable joint.
 pub fn end_joints(robot: &urdf_rs::Robot, chain: &Chain) -> Result<Vec<ChainJoint>> {
     let last = chain.joints.last().expect("a chain has a movable joint");
-    let on_chain: std::collections::HashSet<&str> = chain.joints.iter().map(|j| j.name.as_str()).collect();
+    let on_chain: std::collections::HashSet<&str> =
+        chain.joints.iter().map(|j| j.name.as_str()).collect();
     let mut out = Vec::new();
-    let mut fixed: Vec<(&str, Isometry3<f64>, usize)> = vec![(last.child_link.as_str(), Isometry3::identity(), 0)];
+    let mut fixed: Vec<(&str, Isometry3<f64>, usize)> =
+        vec![(last.child_link.as_str(), Isometry3::identity(), 0)];
     while let Some((link, offset, depth)) = fixed.pop() {
-        for j in robot.joints.iter().filter(|j| j.parent.link == link && !on_chain.contains(j.name.as_str())) {
+        for j in robot
+            .joints
+            .iter()
+            .filter(|j| j.parent.link == link && !on_chain.contains(j.name.as_str()))
+        {
             let kind = match j.joint_type {
                 // Fixed links below the last joint hang from its frame too (bounded depth:
                 // the tree came from an untrusted description).
                 urdf_rs::JointType::Fixed if depth < 64 => {
-                    fixed.push((j.child.link.as_str(), offset * pose_of(&j.origin), depth + 1));
+                    fixed.push((
+                        j.child.link.as_str(),
+                        offset * pose_of(&j.origin),
+                        depth + 1,
+                    ));
                     continue;
                 }
                 _ if j.mimic.is_some() => continue,
@@ -125,7 +142,11 @@ impl Chain {
             let kind = match j.joint_type {
                 urdf_rs::JointType::Fixed => {
                     pending = origin;
-                    let frame = if joints.is_empty() { None } else { Some(joints.len() - 1) };
+                    let frame = if joints.is_empty() {
+                        None
+                    } else {
+                        Some(joints.len() - 1)
+                    };
                     links.push((j.child.link.clone(), frame, pending));
                     continue;
                 }
@@ -139,7 +160,11 @@ impl Chain {
                 ),
             };
             joints.push(movable(j, kind, origin)?);
-            links.push((j.child.link.clone(), Some(joints.len() - 1), Isometry3::identity()));
+            links.push((
+                j.child.link.clone(),
+                Some(joints.len() - 1),
+                Isometry3::identity(),
+            ));
             pending = Isometry3::identity();
         }
         if joints.is_empty() {
@@ -160,9 +185,10 @@ impl Chain {
 
     fn joint_motion(j: &ChainJoint, q: f64) -> Isometry3<f64> {
         match j.kind {
-            JointKind::Prismatic => {
-                Isometry3::from_parts(Translation3::from(j.axis.into_inner() * q), UnitQuaternion::identity())
-            }
+            JointKind::Prismatic => Isometry3::from_parts(
+                Translation3::from(j.axis.into_inner() * q),
+                UnitQuaternion::identity(),
+            ),
             _ => Isometry3::from_parts(
                 Translation3::identity(),
                 UnitQuaternion::from_axis_angle(&j.axis, q),

@@ -54,8 +54,7 @@ pub struct RobotModel {
 impl RobotModel {
     pub fn from_urdf_file(path: &Path, spec: Option<&ChainSpec>) -> Result<Self> {
         let text = read_urdf_file(path)?;
-        Self::from_urdf_str(&text, spec)
-            .with_context(|| format!("in URDF file {}", path.display()))
+        Self::from_urdf_str(&text, spec).with_context(|| format!("in URDF file {}", path.display()))
     }
 
     pub fn from_urdf_str(text: &str, spec: Option<&ChainSpec>) -> Result<Self> {
@@ -65,7 +64,11 @@ impl RobotModel {
     /// The model of a description for a log whose messages name `named` joints: the
     /// given chain, else the one [`select::auto_chain`] finds. Also says how the chain was
     /// chosen. The text is bounded before it is parsed.
-    pub fn for_joints(text: &str, spec: Option<&ChainSpec>, named: &HashSet<String>) -> Result<(Self, String)> {
+    pub fn for_joints(
+        text: &str,
+        spec: Option<&ChainSpec>,
+        named: &HashSet<String>,
+    ) -> Result<(Self, String)> {
         select::check_urdf_text(text)?;
         let robot = urdf_rs::read_from_string(text)
             .map_err(|e| anyhow::anyhow!("URDF does not parse: {e}"))?;
@@ -82,8 +85,9 @@ impl RobotModel {
 
     /// One of the bundled robots by short name (`pr2`, `ur5`, `panda`, `z1`).
     pub fn bundled(short: &str) -> Result<Self> {
-        let b = select::bundled(short)
-            .ok_or_else(|| anyhow::anyhow!("no bundled robot '{short}' (bundled: pr2, ur5, panda, z1)"))?;
+        let b = select::bundled(short).ok_or_else(|| {
+            anyhow::anyhow!("no bundled robot '{short}' (bundled: pr2, ur5, panda, z1)")
+        })?;
         Self::from_urdf_str(b.text, None).with_context(|| format!("bundled {}", b.file))
     }
 
@@ -125,11 +129,18 @@ impl RobotModel {
 
 /// A URDF file's text, refused before reading when it is larger than any description.
 pub fn read_urdf_file(path: &Path) -> Result<String> {
-    let len = std::fs::metadata(path).with_context(|| format!("cannot read URDF file {}", path.display()))?.len();
+    let len = std::fs::metadata(path)
+        .with_context(|| format!("cannot read URDF file {}", path.display()))?
+        .len();
     if len > select::MAX_URDF_BYTES as u64 {
-        bail!("URDF file {} is {len} bytes; at most {} are read", path.display(), select::MAX_URDF_BYTES);
+        bail!(
+            "URDF file {} is {len} bytes; at most {} are read",
+            path.display(),
+            select::MAX_URDF_BYTES
+        );
     }
-    std::fs::read_to_string(path).with_context(|| format!("cannot read URDF file {}", path.display()))
+    std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read URDF file {}", path.display()))
 }
 
 fn root_link(robot: &urdf_rs::Robot) -> Option<&str> {

@@ -31,7 +31,9 @@ impl std::str::FromStr for By {
             "N" | "n" | "particles" => Ok(By::Particles),
             "method" => Ok(By::Method),
             "segmenter" => Ok(By::Segmenter),
-            other => Err(format!("'{other}' is not a grouping (prior, seed, log, N, method, segmenter)")),
+            other => Err(format!(
+                "'{other}' is not a grouping (prior, seed, log, N, method, segmenter)"
+            )),
         }
     }
 }
@@ -53,7 +55,10 @@ impl By {
             By::Seed => r.spec.seed.to_string(),
             By::Log => r.spec.log.clone(),
             By::Particles => r.spec.particles.to_string(),
-            By::Method => r.execution.as_ref().map_or("-".into(), |e| e.method.clone()),
+            By::Method => r
+                .execution
+                .as_ref()
+                .map_or("-".into(), |e| e.method.clone()),
             By::Segmenter => r.spec.segmenter.clone(),
         }
     }
@@ -66,13 +71,25 @@ pub const METRICS: [Metric; 11] = [
     ("n_eff_max", "N_eff max", |r| Some(r.summary.n_eff.max)),
     ("n_eff_min", "N_eff min", |r| Some(r.summary.n_eff.min)),
     ("n_eff_iqr", "N_eff IQR", |r| Some(r.summary.n_eff.iqr)),
-    ("controllers", "controllers", |r| Some(r.summary.controllers as f64)),
+    ("controllers", "controllers", |r| {
+        Some(r.summary.controllers as f64)
+    }),
     ("k", "K", |r| Some(r.summary.k as f64)),
-    ("program_size", "program size", |r| Some(r.summary.program_size as f64)),
+    ("program_size", "program size", |r| {
+        Some(r.summary.program_size as f64)
+    }),
     ("f1", "boundary F1", |r| r.score.as_ref().map(|s| s.f1)),
-    ("exact", "exact-program rate", |r| r.score.as_ref().map(|s| if s.program_matches { 1.0 } else { 0.0 })),
+    ("exact", "exact-program rate", |r| {
+        r.score
+            .as_ref()
+            .map(|s| if s.program_matches { 1.0 } else { 0.0 })
+    }),
     ("runtime_s", "runtime s", |r| Some(r.runtime_s())),
-    ("execution_success", "execution success", |r| r.execution.as_ref().map(|e| if e.success { 1.0 } else { 0.0 })),
+    ("execution_success", "execution success", |r| {
+        r.execution
+            .as_ref()
+            .map(|e| if e.success { 1.0 } else { 0.0 })
+    }),
 ];
 
 #[derive(Debug, Clone, Serialize)]
@@ -89,8 +106,16 @@ impl Stat {
         }
         let n = v.len() as f64;
         let mean = v.iter().sum::<f64>() / n;
-        let sd = if v.len() > 1 { (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
-        Some(Stat { mean, sd, count: v.len() })
+        let sd = if v.len() > 1 {
+            (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        Some(Stat {
+            mean,
+            sd,
+            count: v.len(),
+        })
     }
 }
 
@@ -157,7 +182,11 @@ fn pair_key(r: &RunRecord, by: &[By]) -> String {
     // Executions of one program on one scene by two methods are different logs: pair
     // them by source run and scene instead.
     let exec = by.contains(&By::Method);
-    let mut k: Vec<String> = dims.into_iter().filter(|(d, _)| !by.contains(d) && (!exec || *d != By::Log)).map(|(_, v)| v).collect();
+    let mut k: Vec<String> = dims
+        .into_iter()
+        .filter(|(d, _)| !by.contains(d) && (!exec || *d != By::Log))
+        .map(|(_, v)| v)
+        .collect();
     if let (true, Some(e)) = (exec, &r.execution) {
         k.extend([e.source_run.clone(), format!("{:?}", e.scene_seed)]);
     }
@@ -187,7 +216,18 @@ pub fn compare(runs: &[RunRecord], by: &[By]) -> Result<Comparison> {
     if by.is_empty() {
         bail!("group by at least one of prior, seed, log, N");
     }
-    let label = |r: &RunRecord| by.iter().map(|b| if by.len() == 1 { b.value(r) } else { format!("{}={}", b.name(), b.value(r)) }).collect::<Vec<_>>().join(",");
+    let label = |r: &RunRecord| {
+        by.iter()
+            .map(|b| {
+                if by.len() == 1 {
+                    b.value(r)
+                } else {
+                    format!("{}={}", b.name(), b.value(r))
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     let mut members: BTreeMap<String, Vec<&RunRecord>> = BTreeMap::new();
     for r in runs {
         members.entry(label(r)).or_default().push(r);
@@ -205,11 +245,19 @@ pub fn compare(runs: &[RunRecord], by: &[By]) -> Result<Comparison> {
             let metrics = METRICS
                 .iter()
                 .filter_map(|(key, _, f)| {
-                    let v: Vec<f64> = rs.iter().filter_map(|r| f(r)).filter(|x| x.is_finite()).collect();
+                    let v: Vec<f64> = rs
+                        .iter()
+                        .filter_map(|r| f(r))
+                        .filter(|x| x.is_finite())
+                        .collect();
                     Stat::of(&v).map(|s| (key.to_string(), s))
                 })
                 .collect();
-            Group { group: g.clone(), runs: rs.len(), metrics }
+            Group {
+                group: g.clone(),
+                runs: rs.len(),
+                metrics,
+            }
         })
         .collect();
     let mut difference = BTreeMap::new();
@@ -235,8 +283,15 @@ pub fn compare(runs: &[RunRecord], by: &[By]) -> Result<Comparison> {
             })
             .collect();
         for (key, _, f) in METRICS {
-            let (Some(sa), Some(sb)) = (groups[0].metrics.get(key), groups[1].metrics.get(key)) else { continue };
-            let d: Vec<f64> = pairs.iter().filter_map(|(x, y)| Some(f(x)? - f(y)?)).filter(|v| v.is_finite()).collect();
+            let (Some(sa), Some(sb)) = (groups[0].metrics.get(key), groups[1].metrics.get(key))
+            else {
+                continue;
+            };
+            let d: Vec<f64> = pairs
+                .iter()
+                .filter_map(|(x, y)| Some(f(x)? - f(y)?))
+                .filter(|v| v.is_finite())
+                .collect();
             let a_higher = d.iter().filter(|v| **v > 0.0).count();
             let b_higher = d.iter().filter(|v| **v < 0.0).count();
             let st = Stat::of(&d);
@@ -256,7 +311,14 @@ pub fn compare(runs: &[RunRecord], by: &[By]) -> Result<Comparison> {
             );
         }
     }
-    Ok(Comparison { by: by.to_vec(), runs: runs.len(), groups, a: a_name, b: b_name, difference })
+    Ok(Comparison {
+        by: by.to_vec(),
+        runs: runs.len(),
+        groups,
+        a: a_name,
+        b: b_name,
+        difference,
+    })
 }
 
 fn num(x: f64) -> String {
@@ -272,10 +334,20 @@ fn num(x: f64) -> String {
 /// Rows of the comparison, metric by metric: cells for each group, then the difference.
 fn cells(c: &Comparison) -> (Vec<String>, Vec<Vec<String>>) {
     let mut header = vec!["metric".to_string()];
-    header.extend(c.groups.iter().map(|g| format!("{} ({} runs)", g.group, g.runs)));
+    header.extend(
+        c.groups
+            .iter()
+            .map(|g| format!("{} ({} runs)", g.group, g.runs)),
+    );
     let two = c.groups.len() == 2;
     if two {
-        header.extend(["A − B".into(), "pairs".into(), "A>B / B>A".into(), "sign p".into(), "holds".into()]);
+        header.extend([
+            "A − B".into(),
+            "pairs".into(),
+            "A>B / B>A".into(),
+            "sign p".into(),
+            "holds".into(),
+        ]);
     }
     let mut rows = Vec::new();
     for (key, label, _) in METRICS {
@@ -284,7 +356,13 @@ fn cells(c: &Comparison) -> (Vec<String>, Vec<Vec<String>>) {
         }
         let mut row = vec![label.to_string()];
         for g in &c.groups {
-            row.push(g.metrics.get(key).map_or("-".into(), |s| if s.count > 1 { format!("{} ± {} ({})", num(s.mean), num(s.sd), s.count) } else { format!("{} ({})", num(s.mean), s.count) }));
+            row.push(g.metrics.get(key).map_or("-".into(), |s| {
+                if s.count > 1 {
+                    format!("{} ± {} ({})", num(s.mean), num(s.sd), s.count)
+                } else {
+                    format!("{} ({})", num(s.mean), s.count)
+                }
+            }));
         }
         if two {
             match c.difference.get(key) {
@@ -292,7 +370,13 @@ fn cells(c: &Comparison) -> (Vec<String>, Vec<Vec<String>>) {
                     num(d.diff),
                     d.pairs.to_string(),
                     format!("{} / {}", d.a_higher, d.b_higher),
-                    d.sign_test_p.map_or("-".into(), |p| if p < 0.001 { "<0.001".into() } else { format!("{p:.3}") }),
+                    d.sign_test_p.map_or("-".into(), |p| {
+                        if p < 0.001 {
+                            "<0.001".into()
+                        } else {
+                            format!("{p:.3}")
+                        }
+                    }),
                     if d.holds { "yes".into() } else { "no".into() },
                 ]),
                 None => row.extend(std::iter::repeat_n("-".to_string(), 5)),
@@ -305,16 +389,32 @@ fn cells(c: &Comparison) -> (Vec<String>, Vec<Vec<String>>) {
 
 pub fn to_table(c: &Comparison) -> String {
     let (header, rows) = cells(c);
-    let width = |i: usize| std::iter::once(&header[i]).chain(rows.iter().map(|r| &r[i])).map(|s| s.chars().count()).max().unwrap_or(0);
+    let width = |i: usize| {
+        std::iter::once(&header[i])
+            .chain(rows.iter().map(|r| &r[i]))
+            .map(|s| s.chars().count())
+            .max()
+            .unwrap_or(0)
+    };
     let widths: Vec<usize> = (0..header.len()).map(width).collect();
     let line = |r: &[String]| {
         r.iter()
             .enumerate()
-            .map(|(i, s)| if i == 0 { format!("{s:<w$}", w = widths[i]) } else { format!("{s:>w$}", w = widths[i]) })
+            .map(|(i, s)| {
+                if i == 0 {
+                    format!("{s:<w$}", w = widths[i])
+                } else {
+                    format!("{s:>w$}", w = widths[i])
+                }
+            })
             .collect::<Vec<_>>()
             .join("  ")
     };
-    let mut out = format!("{} runs grouped by {}\n", c.runs, c.by.iter().map(|b| b.name()).collect::<Vec<_>>().join(","));
+    let mut out = format!(
+        "{} runs grouped by {}\n",
+        c.runs,
+        c.by.iter().map(|b| b.name()).collect::<Vec<_>>().join(",")
+    );
     out.push_str(&line(&header));
     out.push('\n');
     for r in &rows {
@@ -332,7 +432,14 @@ pub fn to_table(c: &Comparison) -> String {
 pub fn to_markdown(c: &Comparison) -> String {
     let (header, rows) = cells(c);
     let mut out = format!("| {} |\n", header.join(" | "));
-    out.push_str(&format!("|{}\n", header.iter().enumerate().map(|(i, _)| if i == 0 { "---|" } else { "---:|" }).collect::<String>()));
+    out.push_str(&format!(
+        "|{}\n",
+        header
+            .iter()
+            .enumerate()
+            .map(|(i, _)| if i == 0 { "---|" } else { "---:|" })
+            .collect::<String>()
+    ));
     for r in rows {
         out.push_str(&format!("| {} |\n", r.join(" | ")));
     }
@@ -350,11 +457,18 @@ pub(crate) fn csv_field(s: &str) -> String {
 
 /// Long form: one line per group and metric, then one per difference.
 pub fn to_csv(c: &Comparison) -> String {
-    let mut out = String::from("kind,group,metric,mean,sd,count,pairs,a_higher,b_higher,sign_test_p,holds\n");
+    let mut out =
+        String::from("kind,group,metric,mean,sd,count,pairs,a_higher,b_higher,sign_test_p,holds\n");
     for g in &c.groups {
         for (key, _, _) in METRICS {
             if let Some(s) = g.metrics.get(key) {
-                out.push_str(&format!("group,{},{key},{},{},{},,,,,\n", csv_field(&g.group), s.mean, s.sd, s.count));
+                out.push_str(&format!(
+                    "group,{},{key},{},{},{},,,,,\n",
+                    csv_field(&g.group),
+                    s.mean,
+                    s.sd,
+                    s.count
+                ));
             }
         }
     }

@@ -28,7 +28,11 @@ impl std::str::FromStr for What {
             "clusters" => What::Clusters,
             "elbow" => What::Elbow,
             "program" => What::Program,
-            other => return Err(format!("'{other}' is not a table (trace, steps, controllers, clusters, elbow, program)")),
+            other => {
+                return Err(format!(
+                "'{other}' is not a table (trace, steps, controllers, clusters, elbow, program)"
+            ))
+            }
         })
     }
 }
@@ -51,7 +55,11 @@ impl std::str::FromStr for Format {
             "json" => Format::Json,
             "python" => Format::Python,
             "mcap" => Format::Mcap,
-            other => return Err(format!("'{other}' is not a format (csv, parquet, json, python, mcap)")),
+            other => {
+                return Err(format!(
+                    "'{other}' is not a format (csv, parquet, json, python, mcap)"
+                ))
+            }
         })
     }
 }
@@ -62,7 +70,11 @@ pub const CONTROLLER_TOPIC: &str = "/funnel/map_controller";
 pub const SYMBOL_TOPIC: &str = "/funnel/symbol";
 
 fn csv_line(fields: impl IntoIterator<Item = String>) -> String {
-    let mut s = fields.into_iter().map(|f| super::compare::csv_field(&f)).collect::<Vec<_>>().join(",");
+    let mut s = fields
+        .into_iter()
+        .map(|f| super::compare::csv_field(&f))
+        .collect::<Vec<_>>()
+        .join(",");
     s.push('\n');
     s
 }
@@ -70,62 +82,120 @@ fn csv_line(fields: impl IntoIterator<Item = String>) -> String {
 fn trace_frame(r: &RunRecord) -> Result<DataFrame> {
     let t = &r.trace;
     Ok(DataFrame::new_infer_height(vec![
-        Series::new("run_id".into(), t.iter().map(|_| r.id.clone()).collect::<Vec<_>>()).into(),
-        Series::new("position".into(), t.iter().map(|x| x.position as u64).collect::<Vec<_>>()).into(),
-        Series::new("symbol".into(), t.iter().map(|x| x.symbol as u64).collect::<Vec<_>>()).into(),
-        Series::new("start".into(), t.iter().map(|x| x.start as u64).collect::<Vec<_>>()).into(),
-        Series::new("start_ns".into(), t.iter().map(|x| x.start_ns).collect::<Vec<_>>()).into(),
+        Series::new(
+            "run_id".into(),
+            t.iter().map(|_| r.id.clone()).collect::<Vec<_>>(),
+        )
+        .into(),
+        Series::new(
+            "position".into(),
+            t.iter().map(|x| x.position as u64).collect::<Vec<_>>(),
+        )
+        .into(),
+        Series::new(
+            "symbol".into(),
+            t.iter().map(|x| x.symbol as u64).collect::<Vec<_>>(),
+        )
+        .into(),
+        Series::new(
+            "start".into(),
+            t.iter().map(|x| x.start as u64).collect::<Vec<_>>(),
+        )
+        .into(),
+        Series::new(
+            "start_ns".into(),
+            t.iter().map(|x| x.start_ns).collect::<Vec<_>>(),
+        )
+        .into(),
     ])?)
 }
 
 /// CSV with one column per joint for goals, named after the joints.
 fn csv(r: &RunRecord, what: What) -> Result<String> {
-    let goal_cols = |prefix: &str| -> Vec<String> { r.joints.iter().map(|j| format!("{prefix}{j}")).collect() };
+    let goal_cols =
+        |prefix: &str| -> Vec<String> { r.joints.iter().map(|j| format!("{prefix}{j}")).collect() };
     let f = |x: f64| x.to_string();
     let mut out = String::new();
     match what {
         What::Trace => {
             out += &csv_line(["position", "symbol", "start", "start_ns"].map(String::from));
             for t in &r.trace {
-                out += &csv_line([t.position.to_string(), t.symbol.to_string(), t.start.to_string(), t.start_ns.to_string()]);
+                out += &csv_line([
+                    t.position.to_string(),
+                    t.symbol.to_string(),
+                    t.start.to_string(),
+                    t.start_ns.to_string(),
+                ]);
             }
         }
         What::Steps => {
             out += &csv_line(
-                ["sample", "stamp_ns", "n_eff", "log_likelihood"].map(String::from).into_iter().chain(goal_cols("goal_")).chain(["map_gain".into(), "switched".into()]),
+                ["sample", "stamp_ns", "n_eff", "log_likelihood"]
+                    .map(String::from)
+                    .into_iter()
+                    .chain(goal_cols("goal_"))
+                    .chain(["map_gain".into(), "switched".into()]),
             );
             for s in &r.steps {
                 out += &csv_line(
-                    [s.sample.to_string(), s.stamp_ns.to_string(), f(s.n_eff), f(s.log_likelihood)]
-                        .into_iter()
-                        .chain(s.map_goal.iter().map(|g| f(*g)))
-                        .chain([f(s.map_gain), s.switched.to_string()]),
+                    [
+                        s.sample.to_string(),
+                        s.stamp_ns.to_string(),
+                        f(s.n_eff),
+                        f(s.log_likelihood),
+                    ]
+                    .into_iter()
+                    .chain(s.map_goal.iter().map(|g| f(*g)))
+                    .chain([f(s.map_gain), s.switched.to_string()]),
                 );
             }
         }
         What::Controllers => {
             out += &csv_line(
-                ["index", "start", "peak", "peak_stamp_ns"].map(String::from).into_iter().chain(goal_cols("goal_")).chain(["gain".into(), "cluster".into()]),
+                ["index", "start", "peak", "peak_stamp_ns"]
+                    .map(String::from)
+                    .into_iter()
+                    .chain(goal_cols("goal_"))
+                    .chain(["gain".into(), "cluster".into()]),
             );
             for c in &r.controllers {
                 out += &csv_line(
-                    [c.index.to_string(), c.start.map_or(String::new(), |v| v.to_string()), c.peak.to_string(), c.peak_stamp_ns.to_string()]
-                        .into_iter()
-                        .chain(c.goal.iter().map(|g| f(*g)))
-                        .chain([f(c.gain), c.cluster.to_string()]),
+                    [
+                        c.index.to_string(),
+                        c.start.map_or(String::new(), |v| v.to_string()),
+                        c.peak.to_string(),
+                        c.peak_stamp_ns.to_string(),
+                    ]
+                    .into_iter()
+                    .chain(c.goal.iter().map(|g| f(*g)))
+                    .chain([f(c.gain), c.cluster.to_string()]),
                 );
             }
         }
         What::Clusters => {
-            out += &csv_line(["cluster".to_string()].into_iter().chain(goal_cols("goal_")).chain(["gain".into(), "size".into()]));
+            out += &csv_line(
+                ["cluster".to_string()]
+                    .into_iter()
+                    .chain(goal_cols("goal_"))
+                    .chain(["gain".into(), "size".into()]),
+            );
             for c in &r.clusters {
-                out += &csv_line([c.cluster.to_string()].into_iter().chain(c.goal.iter().map(|g| f(*g))).chain([f(c.gain), c.size.to_string()]));
+                out += &csv_line(
+                    [c.cluster.to_string()]
+                        .into_iter()
+                        .chain(c.goal.iter().map(|g| f(*g)))
+                        .chain([f(c.gain), c.size.to_string()]),
+                );
             }
         }
         What::Elbow => {
             out += &csv_line(["k", "measure", "value"].map(String::from));
             for e in &r.elbow {
-                out += &csv_line([e.k.to_string(), e.measure.clone(), e.value.map_or(String::new(), f)]);
+                out += &csv_line([
+                    e.k.to_string(),
+                    e.measure.clone(),
+                    e.value.map_or(String::new(), f),
+                ]);
             }
         }
         What::Program => bail!("a program is a tree, not a table: export it as python or json"),
@@ -140,7 +210,9 @@ fn to_json(r: &RunRecord, what: What) -> Result<String> {
         What::Controllers => json!({"joints": r.joints, "controllers": r.controllers}),
         What::Clusters => json!({"joints": r.joints, "clusters": r.clusters}),
         What::Elbow => serde_json::to_value(&r.elbow)?,
-        What::Program => json!({"program": crate::program::to_json(&r.program), "trace": r.symbols()}),
+        What::Program => {
+            json!({"program": crate::program::to_json(&r.program), "trace": r.symbols()})
+        }
     };
     Ok(serde_json::to_string_pretty(&v)? + "\n")
 }
@@ -190,16 +262,28 @@ fn mcap(r: &RunRecord) -> Result<Vec<u8>> {
             .create(&mut buf)?;
         let mut channel = |topic: &str, name: &str, schema: &str| -> Result<u16> {
             let sid = w.add_schema(name, "jsonschema", schema.as_bytes())?;
-            let meta = [("funnel_run".to_string(), r.id.clone())].into_iter().collect();
+            let meta = [("funnel_run".to_string(), r.id.clone())]
+                .into_iter()
+                .collect();
             Ok(w.add_channel(sid, topic, "json", &meta)?)
         };
         let n_eff = channel(N_EFF_TOPIC, "funnel.NEff", N_EFF_SCHEMA)?;
         let ctrl = channel(CONTROLLER_TOPIC, "funnel.Controller", CONTROLLER_SCHEMA)?;
         let sym = channel(SYMBOL_TOPIC, "funnel.Symbol", SYMBOL_SCHEMA)?;
         let mut seq = [0u32; 3];
-        let mut put = |w: &mut mcap::Writer<_>, which: usize, ch: u16, stamp: u64, v: serde_json::Value| -> Result<()> {
+        let mut put = |w: &mut mcap::Writer<_>,
+                       which: usize,
+                       ch: u16,
+                       stamp: u64,
+                       v: serde_json::Value|
+         -> Result<()> {
             seq[which] += 1;
-            let h = mcap::records::MessageHeader { channel_id: ch, sequence: seq[which], log_time: stamp, publish_time: stamp };
+            let h = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: seq[which],
+                log_time: stamp,
+                publish_time: stamp,
+            };
             w.write_to_known_channel(&h, v.to_string().as_bytes())?;
             Ok(())
         };
@@ -207,17 +291,41 @@ fn mcap(r: &RunRecord) -> Result<Vec<u8>> {
         let symbol_at = |sample: usize| r.trace.iter().rposition(|t| t.start <= sample);
         let mut last_symbol = None;
         for s in &r.steps {
-            put(&mut w, 0, n_eff, s.stamp_ns, json!({"sample": s.sample, "n_eff": s.n_eff, "log_likelihood": s.log_likelihood, "switched": s.switched}))?;
-            put(&mut w, 1, ctrl, s.stamp_ns, json!({"sample": s.sample, "joints": r.joints, "goal": s.map_goal, "gain": s.map_gain}))?;
+            put(
+                &mut w,
+                0,
+                n_eff,
+                s.stamp_ns,
+                json!({"sample": s.sample, "n_eff": s.n_eff, "log_likelihood": s.log_likelihood, "switched": s.switched}),
+            )?;
+            put(
+                &mut w,
+                1,
+                ctrl,
+                s.stamp_ns,
+                json!({"sample": s.sample, "joints": r.joints, "goal": s.map_goal, "gain": s.map_gain}),
+            )?;
             if let Some(p) = symbol_at(s.sample) {
-                put(&mut w, 2, sym, s.stamp_ns, json!({"sample": s.sample, "symbol": r.trace[p].symbol, "position": p}))?;
+                put(
+                    &mut w,
+                    2,
+                    sym,
+                    s.stamp_ns,
+                    json!({"sample": s.sample, "symbol": r.trace[p].symbol, "position": p}),
+                )?;
                 last_symbol = Some(p);
             }
         }
         // Without filter steps (change-point segmentation), one symbol message per switch.
         if r.steps.is_empty() || last_symbol.is_none() {
             for t in &r.trace {
-                put(&mut w, 2, sym, t.start_ns, json!({"sample": t.start, "symbol": t.symbol, "position": t.position}))?;
+                put(
+                    &mut w,
+                    2,
+                    sym,
+                    t.start_ns,
+                    json!({"sample": t.start, "symbol": t.symbol, "position": t.position}),
+                )?;
             }
         }
         w.finish()?;
@@ -242,14 +350,22 @@ pub fn write(r: &RunRecord, what: What, format: Format, out: &Path) -> Result<()
     let bytes = render(r, what, format)?;
     if out == Path::new("-") {
         use std::io::Write;
-        if matches!(format, Format::Parquet | Format::Mcap) && std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+        if matches!(format, Format::Parquet | Format::Mcap)
+            && std::io::IsTerminal::is_terminal(&std::io::stdout())
+        {
             bail!("{format:?} is binary and standard output is a terminal: write it to a file");
         }
         std::io::stdout().write_all(&bytes)?;
         return Ok(());
     }
-    let name = out.file_name().with_context(|| format!("the output path {} names no file", out.display()))?;
-    let tmp = out.with_file_name(format!(".{}.part{}", name.to_string_lossy(), std::process::id()));
+    let name = out
+        .file_name()
+        .with_context(|| format!("the output path {} names no file", out.display()))?;
+    let tmp = out.with_file_name(format!(
+        ".{}.part{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     std::fs::write(&tmp, &bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))?;
     Ok(())

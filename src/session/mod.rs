@@ -63,26 +63,39 @@ pub struct Filter {
 
 impl Filter {
     pub fn matches(&self, r: &RunRecord) -> bool {
-        self.log.as_ref().is_none_or(|l| r.spec.log.contains(l.as_str()) || r.spec.log_hash.starts_with(l.as_str()))
-            && self.prior.as_ref().is_none_or(|p| &r.spec.prior == p)
+        self.log.as_ref().is_none_or(|l| {
+            r.spec.log.contains(l.as_str()) || r.spec.log_hash.starts_with(l.as_str())
+        }) && self.prior.as_ref().is_none_or(|p| &r.spec.prior == p)
             && self.particles.is_none_or(|n| r.spec.particles == n)
             && self.seed.is_none_or(|s| r.spec.seed == s)
-            && self.tag.as_ref().is_none_or(|t| r.tags.iter().any(|x| x == t))
+            && self
+                .tag
+                .as_ref()
+                .is_none_or(|t| r.tags.iter().any(|x| x == t))
     }
 }
 
 fn write_parquet(path: &Path, mut df: DataFrame) -> Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
-    ParquetWriter::new(&mut w).finish(&mut df).map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
-    let file = w.into_inner().map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error()))?;
-    file.sync_all().with_context(|| format!("cannot sync {}", path.display()))?;
+    ParquetWriter::new(&mut w)
+        .finish(&mut df)
+        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    let file = w
+        .into_inner()
+        .map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error()))?;
+    file.sync_all()
+        .with_context(|| format!("cannot sync {}", path.display()))?;
     Ok(())
 }
 
 pub fn read_parquet(path: &Path) -> Result<DataFrame> {
-    let file = std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    ParquetReader::new(file).finish().map_err(|e| anyhow!("{}: not a readable Parquet file ({e})", path.display()))
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    ParquetReader::new(file)
+        .finish()
+        .map_err(|e| anyhow!("{}: not a readable Parquet file ({e})", path.display()))
 }
 
 fn sync_dir(path: &Path) {
@@ -95,9 +108,18 @@ fn sync_dir(path: &Path) {
 /// Read a run table, refusing one written by another store schema.
 fn read_run_table(path: &Path) -> Result<RunRecord> {
     let df = read_parquet(path)?;
-    let version = tables::schema_of(&df, path).map_err(|_| anyhow!("{}: not a Funnel run table (no schema_version)", path.display()))?;
+    let version = tables::schema_of(&df, path).map_err(|_| {
+        anyhow!(
+            "{}: not a Funnel run table (no schema_version)",
+            path.display()
+        )
+    })?;
     if version != RECORD_SCHEMA as u64 {
-        let who = if version > RECORD_SCHEMA as u64 { "a newer Funnel; upgrade Funnel to read it" } else { "an older Funnel; this version cannot read it, re-run it" };
+        let who = if version > RECORD_SCHEMA as u64 {
+            "a newer Funnel; upgrade Funnel to read it"
+        } else {
+            "an older Funnel; this version cannot read it, re-run it"
+        };
         bail!("{}: written with store schema {version} by {who} (this Funnel {} reads schema {RECORD_SCHEMA})", path.display(), env!("CARGO_PKG_VERSION"));
     }
     tables::record_from_run(&df, path)
@@ -123,13 +145,18 @@ impl Store {
     /// Write a session whole, or not at all.
     pub fn save(&self, record: &RunRecord) -> Result<PathBuf> {
         let incoming = self.root.join(".incoming");
-        std::fs::create_dir_all(&incoming).with_context(|| format!("cannot create the session store {}", self.root.display()))?;
-        std::fs::create_dir_all(self.runs_dir()).with_context(|| format!("cannot create {}", self.runs_dir().display()))?;
+        std::fs::create_dir_all(&incoming)
+            .with_context(|| format!("cannot create the session store {}", self.root.display()))?;
+        std::fs::create_dir_all(self.runs_dir())
+            .with_context(|| format!("cannot create {}", self.runs_dir().display()))?;
         let tmp = incoming.join(format!("{}.{}", record.id, std::process::id()));
         std::fs::create_dir(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         let written = (|| -> Result<()> {
             for t in tables::TABLES {
-                write_parquet(&tmp.join(format!("{t}.parquet")), tables::frame_of(t, record)?)?;
+                write_parquet(
+                    &tmp.join(format!("{t}.parquet")),
+                    tables::frame_of(t, record)?,
+                )?;
             }
             Ok(())
         })();
@@ -141,7 +168,8 @@ impl Store {
         let dest = self.session_dir(&record.id);
         // rename(2) does not replace a non-empty folder: a second session with this id
         // (which only a clock going backwards could give) fails rather than clobbers.
-        std::fs::rename(&tmp, &dest).with_context(|| format!("cannot move the session into {}", dest.display()))?;
+        std::fs::rename(&tmp, &dest)
+            .with_context(|| format!("cannot move the session into {}", dest.display()))?;
         sync_dir(&self.runs_dir());
         Ok(dest)
     }
@@ -163,16 +191,26 @@ impl Store {
             }
             Err(e) => return Err(anyhow!("cannot list {}: {e}", dir.display())),
         };
-        let mut dirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect();
+        let mut dirs: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir())
+            .collect();
         dirs.sort();
         for d in dirs {
             let path = d.join("run.parquet");
             match read_run_table(&path) {
                 Ok(r) => listing.runs.push(r),
-                Err(e) => listing.problems.push(Problem { path: path.display().to_string(), error: format!("{e:#}") }),
+                Err(e) => listing.problems.push(Problem {
+                    path: path.display().to_string(),
+                    error: format!("{e:#}"),
+                }),
             }
         }
-        listing.runs.sort_by(|a, b| a.created_ms.cmp(&b.created_ms).then_with(|| a.id.cmp(&b.id)));
+        listing.runs.sort_by(|a, b| {
+            a.created_ms
+                .cmp(&b.created_ms)
+                .then_with(|| a.id.cmp(&b.id))
+        });
         Ok(listing)
     }
 
@@ -180,16 +218,30 @@ impl Store {
     pub fn resolve(&self, name: &str) -> Result<String> {
         let listing = self.list()?;
         if name == "last" || name == "latest" {
-            return listing.runs.last().map(|r| r.id.clone()).ok_or_else(|| anyhow!("the store {} holds no runs", self.root.display()));
+            return listing
+                .runs
+                .last()
+                .map(|r| r.id.clone())
+                .ok_or_else(|| anyhow!("the store {} holds no runs", self.root.display()));
         }
         if self.session_dir(name).join("run.parquet").exists() {
             return Ok(name.to_string());
         }
-        let hits: Vec<&RunRecord> = listing.runs.iter().filter(|r| r.id.starts_with(name) || r.id.ends_with(name)).collect();
+        let hits: Vec<&RunRecord> = listing
+            .runs
+            .iter()
+            .filter(|r| r.id.starts_with(name) || r.id.ends_with(name))
+            .collect();
         match hits.len() {
             1 => Ok(hits[0].id.clone()),
-            0 => bail!("no run '{name}' in {} (see `funnel sessions list`)", self.root.display()),
-            n => bail!("'{name}' names {n} runs in {}; give more of the id", self.root.display()),
+            0 => bail!(
+                "no run '{name}' in {} (see `funnel sessions list`)",
+                self.root.display()
+            ),
+            n => bail!(
+                "'{name}' names {n} runs in {}; give more of the id",
+                self.root.display()
+            ),
         }
     }
 
@@ -219,10 +271,12 @@ impl Store {
             bail!("no run '{id}' in {}", self.root.display());
         }
         let trash = self.root.join(".trash");
-        std::fs::create_dir_all(&trash).with_context(|| format!("cannot create {}", trash.display()))?;
+        std::fs::create_dir_all(&trash)
+            .with_context(|| format!("cannot create {}", trash.display()))?;
         let gone = trash.join(format!("{id}.{}", std::process::id()));
         std::fs::rename(&dir, &gone).with_context(|| format!("cannot remove {}", dir.display()))?;
-        std::fs::remove_dir_all(&gone).with_context(|| format!("cannot delete {}", gone.display()))?;
+        std::fs::remove_dir_all(&gone)
+            .with_context(|| format!("cannot delete {}", gone.display()))?;
         Ok(())
     }
 
@@ -231,9 +285,16 @@ impl Store {
     pub fn clean(&self, min_age: std::time::Duration) -> Result<usize> {
         let mut n = 0;
         for sub in [".incoming", ".trash"] {
-            let Ok(rd) = std::fs::read_dir(self.root.join(sub)) else { continue };
+            let Ok(rd) = std::fs::read_dir(self.root.join(sub)) else {
+                continue;
+            };
             for e in rd.filter_map(|e| e.ok()) {
-                let old = e.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_some_and(|a| a >= min_age);
+                let old = e
+                    .metadata()
+                    .and_then(|m| m.modified())
+                    .ok()
+                    .and_then(|t| t.elapsed().ok())
+                    .is_some_and(|a| a >= min_age);
                 if old && std::fs::remove_dir_all(e.path()).is_ok() {
                     n += 1;
                 }
@@ -245,7 +306,11 @@ impl Store {
     /// Bytes on disk of one session.
     pub fn size_of(&self, id: &str) -> u64 {
         std::fs::read_dir(self.session_dir(id))
-            .map(|rd| rd.filter_map(|e| e.ok()?.metadata().ok()).map(|m| m.len()).sum())
+            .map(|rd| {
+                rd.filter_map(|e| e.ok()?.metadata().ok())
+                    .map(|m| m.len())
+                    .sum()
+            })
             .unwrap_or(0)
     }
 }

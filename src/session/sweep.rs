@@ -6,7 +6,7 @@ use super::Store;
 use crate::inference::Config;
 use crate::log::{load_demo, Demo, LoadOptions};
 use crate::pipeline::record::{RunRecord, RunSpec};
-use crate::pipeline::{run_prepared, PriorSpec, Prepared};
+use crate::pipeline::{run_prepared, Prepared, PriorSpec};
 use anyhow::{bail, Result};
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -32,7 +32,10 @@ impl std::str::FromStr for Shard {
     fn from_str(s: &str) -> Result<Self, String> {
         let bad = || format!("'{s}' is not a shard: I/N with 1 <= I <= N, e.g. 2/8");
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (i.trim().parse::<usize>().map_err(|_| bad())?, n.trim().parse::<usize>().map_err(|_| bad())?);
+        let (index, count) = (
+            i.trim().parse::<usize>().map_err(|_| bad())?,
+            n.trim().parse::<usize>().map_err(|_| bad())?,
+        );
         if index == 0 || count == 0 || index > count {
             return Err(bad());
         }
@@ -45,13 +48,19 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
     let bad = || format!("'{s}' is not a seed list: A..B (inclusive) or A,B,C");
     if let Some((a, b)) = s.split_once("..") {
         let b = b.strip_prefix('=').unwrap_or(b);
-        let (a, b) = (a.trim().parse::<u64>().map_err(|_| bad())?, b.trim().parse::<u64>().map_err(|_| bad())?);
+        let (a, b) = (
+            a.trim().parse::<u64>().map_err(|_| bad())?,
+            b.trim().parse::<u64>().map_err(|_| bad())?,
+        );
         if b < a || b - a >= 1_000_000 {
             return Err(bad());
         }
         return Ok((a..=b).collect());
     }
-    let v: Vec<u64> = s.split(',').map(|x| x.trim().parse::<u64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
+    let v: Vec<u64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<u64>().map_err(|_| bad()))
+        .collect::<Result<_, _>>()?;
     if v.is_empty() {
         return Err(bad());
     }
@@ -87,7 +96,11 @@ pub fn plan(spec: &SweepSpec) -> Vec<Job> {
             }
         }
     }
-    all.into_iter().enumerate().filter(|(i, _)| i % spec.shard.count == spec.shard.index - 1).map(|(_, j)| j).collect()
+    all.into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % spec.shard.count == spec.shard.index - 1)
+        .map(|(_, j)| j)
+        .collect()
 }
 
 /// How far a sweep has come.
@@ -116,30 +129,55 @@ struct LogCache {
     prepared: Vec<Mutex<Option<Prepared>>>,
 }
 
-pub fn run(store: &Store, spec: &SweepSpec, jobs: usize, progress: impl Fn(&Progress) + Sync) -> Result<SweepReport> {
+pub fn run(
+    store: &Store,
+    spec: &SweepSpec,
+    jobs: usize,
+    progress: impl Fn(&Progress) + Sync,
+) -> Result<SweepReport> {
     spec.config.validate()?;
     if spec.logs.is_empty() || spec.priors.is_empty() || spec.seeds.is_empty() {
         bail!("a sweep needs at least one log, one prior and one seed");
     }
     let t0 = std::time::Instant::now();
     // Job keys need each log's content hash; a log that cannot be read fails its jobs.
-    let hashes: Vec<Result<String, String>> =
-        spec.logs.iter().map(|l| crate::log::mcap_scan::content_hash(l).map_err(|e| format!("{e:#}"))).collect();
+    let hashes: Vec<Result<String, String>> = spec
+        .logs
+        .iter()
+        .map(|l| crate::log::mcap_scan::content_hash(l).map_err(|e| format!("{e:#}")))
+        .collect();
     let planned = plan(spec);
     let key_of = |j: &Job| -> Option<RunSpec> {
         let h = hashes[j.log].as_ref().ok()?;
-        Some(RunSpec::new(&spec.logs[j.log].display().to_string(), h, &spec.priors[j.prior], &spec.config, j.seed, spec.tolerance))
+        Some(RunSpec::new(
+            &spec.logs[j.log].display().to_string(),
+            h,
+            &spec.priors[j.prior],
+            &spec.config,
+            j.seed,
+            spec.tolerance,
+        ))
     };
     let listing = store.list()?;
     let done_keys: HashSet<String> = listing.runs.iter().map(|r| r.spec.key()).collect();
-    let todo: Vec<(Job, Option<RunSpec>)> =
-        planned.iter().map(|j| (*j, key_of(j))).filter(|(_, s)| s.as_ref().is_none_or(|s| !done_keys.contains(&s.key()))).collect();
-    let state = Mutex::new(Progress { total: planned.len(), already: planned.len() - todo.len(), ..Default::default() });
+    let todo: Vec<(Job, Option<RunSpec>)> = planned
+        .iter()
+        .map(|j| (*j, key_of(j)))
+        .filter(|(_, s)| s.as_ref().is_none_or(|s| !done_keys.contains(&s.key())))
+        .collect();
+    let state = Mutex::new(Progress {
+        total: planned.len(),
+        already: planned.len() - todo.len(),
+        ..Default::default()
+    });
     progress(&state.lock().unwrap());
     let caches: Vec<LogCache> = spec
         .logs
         .iter()
-        .map(|_| LogCache { demo: Mutex::new(None), prepared: spec.priors.iter().map(|_| Mutex::new(None)).collect() })
+        .map(|_| LogCache {
+            demo: Mutex::new(None),
+            prepared: spec.priors.iter().map(|_| Mutex::new(None)).collect(),
+        })
         .collect();
     let next = AtomicUsize::new(0);
     let ids = Mutex::new(Vec::new());
@@ -147,7 +185,10 @@ pub fn run(store: &Store, spec: &SweepSpec, jobs: usize, progress: impl Fn(&Prog
     let run_one = |job: &Job, run_spec: &Option<RunSpec>| -> Result<String> {
         let run_spec = match run_spec {
             Some(s) => s.clone(),
-            None => bail!("{}", hashes[job.log].as_ref().err().cloned().unwrap_or_default()),
+            None => bail!(
+                "{}",
+                hashes[job.log].as_ref().err().cloned().unwrap_or_default()
+            ),
         };
         let cache = &caches[job.log];
         let t = std::time::Instant::now();
@@ -167,7 +208,14 @@ pub fn run(store: &Store, spec: &SweepSpec, jobs: usize, progress: impl Fn(&Prog
             }
             p.clone().expect("prepared")
         };
-        let res = run_prepared(demo.clone(), &prepared, &spec.config, job.seed, spec.tolerance, |_, _| {})?;
+        let res = run_prepared(
+            demo.clone(),
+            &prepared,
+            &spec.config,
+            job.seed,
+            spec.tolerance,
+            |_, _| {},
+        )?;
         let mut record = RunRecord::new(run_spec, &demo, res, load_s);
         record.tags = spec.tags.clone();
         store.save(&record)?;
@@ -177,7 +225,9 @@ pub fn run(store: &Store, spec: &SweepSpec, jobs: usize, progress: impl Fn(&Prog
         for _ in 0..jobs.clamp(1, todo.len().max(1)) {
             s.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::SeqCst);
-                let Some((job, run_spec)) = todo.get(i) else { break };
+                let Some((job, run_spec)) = todo.get(i) else {
+                    break;
+                };
                 let outcome = run_one(job, run_spec);
                 let mut st = state.lock().unwrap();
                 match outcome {
@@ -191,7 +241,11 @@ pub fn run(store: &Store, spec: &SweepSpec, jobs: usize, progress: impl Fn(&Prog
                         failures.lock().unwrap().push((
                             i,
                             super::Problem {
-                                path: format!("{} (prior {name}, seed {})", spec.logs[job.log].display(), job.seed),
+                                path: format!(
+                                    "{} (prior {name}, seed {})",
+                                    spec.logs[job.log].display(),
+                                    job.seed
+                                ),
                                 error: format!("{e:#}"),
                             },
                         ));

@@ -29,31 +29,58 @@ impl Cols {
         self
     }
     fn u64(&mut self, name: &str, v: impl IntoIterator<Item = u64>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<u64>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<u64>>(),
+        ))
     }
     fn opt_u64(&mut self, name: &str, v: impl IntoIterator<Item = Option<u64>>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<Option<u64>>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<Option<u64>>>(),
+        ))
     }
     fn i64(&mut self, name: &str, v: impl IntoIterator<Item = i64>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<i64>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<i64>>(),
+        ))
     }
     fn f64(&mut self, name: &str, v: impl IntoIterator<Item = f64>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<f64>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<f64>>(),
+        ))
     }
     fn opt_f64(&mut self, name: &str, v: impl IntoIterator<Item = Option<f64>>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<Option<f64>>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<Option<f64>>>(),
+        ))
     }
     fn bool(&mut self, name: &str, v: impl IntoIterator<Item = bool>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<bool>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<bool>>(),
+        ))
     }
     fn opt_bool(&mut self, name: &str, v: impl IntoIterator<Item = Option<bool>>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<Option<bool>>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<Option<bool>>>(),
+        ))
     }
     fn str(&mut self, name: &str, v: impl IntoIterator<Item = String>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<String>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<String>>(),
+        ))
     }
     fn opt_str(&mut self, name: &str, v: impl IntoIterator<Item = Option<String>>) -> &mut Self {
-        self.push(Series::new(name.into(), v.into_iter().collect::<Vec<Option<String>>>()))
+        self.push(Series::new(
+            name.into(),
+            v.into_iter().collect::<Vec<Option<String>>>(),
+        ))
     }
     fn list_f64(&mut self, name: &str, v: impl IntoIterator<Item = Vec<f64>>) -> Result<&mut Self> {
         let rows = v.into_iter().map(|r| Series::new("".into(), r)).collect();
@@ -63,7 +90,11 @@ impl Cols {
         let rows = v.into_iter().map(|r| Series::new("".into(), r)).collect();
         Ok(self.push(list_series(name, DataType::UInt64, rows)?))
     }
-    fn list_str(&mut self, name: &str, v: impl IntoIterator<Item = Vec<String>>) -> Result<&mut Self> {
+    fn list_str(
+        &mut self,
+        name: &str,
+        v: impl IntoIterator<Item = Vec<String>>,
+    ) -> Result<&mut Self> {
         let rows = v.into_iter().map(|r| Series::new("".into(), r)).collect();
         Ok(self.push(list_series(name, DataType::String, rows)?))
     }
@@ -89,7 +120,14 @@ macro_rules! getter {
             self.$opt(col)?
                 .into_iter()
                 .enumerate()
-                .map(|(i, v)| v.ok_or_else(|| anyhow!("{}: column '{col}' is empty in row {i}", self.file.display())))
+                .map(|(i, v)| {
+                    v.ok_or_else(|| {
+                        anyhow!(
+                            "{}: column '{col}' is empty in row {i}",
+                            self.file.display()
+                        )
+                    })
+                })
                 .collect()
         }
     };
@@ -100,7 +138,11 @@ impl Read<'_> {
         anyhow!("{}: column '{col}': {e}", self.file.display())
     }
     fn column(&self, col: &str) -> Result<&Series> {
-        Ok(self.df.column(col).map_err(|_| anyhow!("{}: has no column '{col}'", self.file.display()))?.as_materialized_series())
+        Ok(self
+            .df
+            .column(col)
+            .map_err(|_| anyhow!("{}: has no column '{col}'", self.file.display()))?
+            .as_materialized_series())
     }
     getter!(u64, opt_u64, u64, u64);
     getter!(i64, opt_i64, i64, i64);
@@ -117,35 +159,69 @@ impl Read<'_> {
         self.opt_str(col)?
             .into_iter()
             .enumerate()
-            .map(|(i, v)| v.ok_or_else(|| anyhow!("{}: column '{col}' is empty in row {i}", self.file.display())))
+            .map(|(i, v)| {
+                v.ok_or_else(|| {
+                    anyhow!(
+                        "{}: column '{col}' is empty in row {i}",
+                        self.file.display()
+                    )
+                })
+            })
             .collect()
     }
     fn lists(&self, col: &str) -> Result<Vec<Series>> {
         let ca = self.column(col)?.list().map_err(|e| self.err(col, e))?;
         (0..ca.len())
-            .map(|i| ca.get_as_series(i).ok_or_else(|| anyhow!("{}: column '{col}' is empty in row {i}", self.file.display())))
+            .map(|i| {
+                ca.get_as_series(i).ok_or_else(|| {
+                    anyhow!(
+                        "{}: column '{col}' is empty in row {i}",
+                        self.file.display()
+                    )
+                })
+            })
             .collect()
     }
     fn list_f64(&self, col: &str) -> Result<Vec<Vec<f64>>> {
         self.lists(col)?
             .iter()
-            .map(|s| Ok(s.f64().map_err(|e| self.err(col, e))?.iter().map(|v| v.unwrap_or(f64::NAN)).collect()))
+            .map(|s| {
+                Ok(s.f64()
+                    .map_err(|e| self.err(col, e))?
+                    .iter()
+                    .map(|v| v.unwrap_or(f64::NAN))
+                    .collect())
+            })
             .collect()
     }
     fn list_u64(&self, col: &str) -> Result<Vec<Vec<u64>>> {
         self.lists(col)?
             .iter()
-            .map(|s| Ok(s.u64().map_err(|e| self.err(col, e))?.iter().map(|v| v.unwrap_or(0)).collect()))
+            .map(|s| {
+                Ok(s.u64()
+                    .map_err(|e| self.err(col, e))?
+                    .iter()
+                    .map(|v| v.unwrap_or(0))
+                    .collect())
+            })
             .collect()
     }
     fn list_str(&self, col: &str) -> Result<Vec<Vec<String>>> {
         self.lists(col)?
             .iter()
-            .map(|s| Ok(s.str().map_err(|e| self.err(col, e))?.iter().map(|v| v.unwrap_or("").to_string()).collect()))
+            .map(|s| {
+                Ok(s.str()
+                    .map_err(|e| self.err(col, e))?
+                    .iter()
+                    .map(|v| v.unwrap_or("").to_string())
+                    .collect())
+            })
             .collect()
     }
     fn one<T>(&self, v: Vec<T>, col: &str) -> Result<T> {
-        v.into_iter().next().ok_or_else(|| anyhow!("{}: column '{col}' has no row", self.file.display()))
+        v.into_iter()
+            .next()
+            .ok_or_else(|| anyhow!("{}: column '{col}' has no row", self.file.display()))
     }
 }
 
@@ -199,9 +275,16 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .u64("program_size", [m.program_size as u64])
         .opt_f64("r_squared", [m.r_squared]);
     c.list_u64("trace", [r.trace.iter().map(|x| x.symbol as u64).collect()])?;
-    c.list_u64("trace_start", [r.trace.iter().map(|x| x.start as u64).collect()])?;
-    c.list_u64("trace_start_ns", [r.trace.iter().map(|x| x.start_ns).collect()])?;
-    c.str("program_json", [serde_json::to_string(&r.program)?]).str("program_text", [r.program_text.clone()]);
+    c.list_u64(
+        "trace_start",
+        [r.trace.iter().map(|x| x.start as u64).collect()],
+    )?;
+    c.list_u64(
+        "trace_start_ns",
+        [r.trace.iter().map(|x| x.start_ns).collect()],
+    )?;
+    c.str("program_json", [serde_json::to_string(&r.program)?])
+        .str("program_text", [r.program_text.clone()]);
     let u = |f: fn(&Score) -> usize| [sc.map(|s| f(s) as u64)];
     c.opt_u64("true_boundaries", u(|s| s.true_boundaries))
         .opt_u64("found_boundaries", u(|s| s.found_boundaries))
@@ -229,9 +312,18 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .opt_str("exec_source_run", [e.map(|e| e.source_run.clone())])
         .opt_u64("exec_scene_seed", [e.and_then(|e| e.scene_seed)])
         .opt_bool("exec_success", [e.map(|e| e.success)]);
-    c.list_u64("exec_intended", [e.map_or(vec![], |e| e.intended.iter().map(|&x| x as u64).collect())])?;
-    c.list_u64("exec_visited", [e.map_or(vec![], |e| e.visited.iter().map(|&x| x as u64).collect())])?;
-    c.list_f64("exec_reach_errors_m", [e.map_or(vec![], |e| e.reach_errors_m.clone())])?;
+    c.list_u64(
+        "exec_intended",
+        [e.map_or(vec![], |e| e.intended.iter().map(|&x| x as u64).collect())],
+    )?;
+    c.list_u64(
+        "exec_visited",
+        [e.map_or(vec![], |e| e.visited.iter().map(|&x| x as u64).collect())],
+    )?;
+    c.list_f64(
+        "exec_reach_errors_m",
+        [e.map_or(vec![], |e| e.reach_errors_m.clone())],
+    )?;
     c.frame()
 }
 
@@ -244,7 +336,8 @@ pub fn steps_frame(r: &RunRecord) -> Result<DataFrame> {
         .f64("n_eff", s.iter().map(|x| x.n_eff))
         .f64("log_likelihood", s.iter().map(|x| x.log_likelihood));
     c.list_f64("map_goal", s.iter().map(|x| x.map_goal.clone()))?;
-    c.f64("map_gain", s.iter().map(|x| x.map_gain)).u64("switched", s.iter().map(|x| x.switched as u64));
+    c.f64("map_gain", s.iter().map(|x| x.map_gain))
+        .u64("switched", s.iter().map(|x| x.switched as u64));
     c.frame()
 }
 
@@ -257,16 +350,19 @@ pub fn controllers_frame(r: &RunRecord) -> Result<DataFrame> {
         .u64("peak", s.iter().map(|x| x.peak as u64))
         .u64("peak_stamp_ns", s.iter().map(|x| x.peak_stamp_ns));
     c.list_f64("goal", s.iter().map(|x| x.goal.clone()))?;
-    c.f64("gain", s.iter().map(|x| x.gain)).u64("cluster", s.iter().map(|x| x.cluster as u64));
+    c.f64("gain", s.iter().map(|x| x.gain))
+        .u64("cluster", s.iter().map(|x| x.cluster as u64));
     c.frame()
 }
 
 pub fn clusters_frame(r: &RunRecord) -> Result<DataFrame> {
     let mut c = Cols::default();
     let s = &r.clusters;
-    c.str("run_id", s.iter().map(|_| r.id.clone())).u64("cluster", s.iter().map(|x| x.cluster as u64));
+    c.str("run_id", s.iter().map(|_| r.id.clone()))
+        .u64("cluster", s.iter().map(|x| x.cluster as u64));
     c.list_f64("goal", s.iter().map(|x| x.goal.clone()))?;
-    c.f64("gain", s.iter().map(|x| x.gain)).u64("size", s.iter().map(|x| x.size as u64));
+    c.f64("gain", s.iter().map(|x| x.gain))
+        .u64("size", s.iter().map(|x| x.size as u64));
     c.frame()
 }
 
@@ -301,13 +397,18 @@ pub fn schema_of(df: &DataFrame, file: &Path) -> Result<u64> {
 pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
     let r = Read { df, file };
     if df.height() != 1 {
-        bail!("{}: a run table holds one row, this one {}", file.display(), df.height());
+        bail!(
+            "{}: a run table holds one row, this one {}",
+            file.display(),
+            df.height()
+        );
     }
     let one_u = |c: &str| -> Result<u64> { r.one(r.u64(c)?, c) };
     let one_us = |c: &str| -> Result<usize> { Ok(one_u(c)? as usize) };
     let one_f = |c: &str| -> Result<f64> { r.one(r.f64(c)?, c) };
     let one_s = |c: &str| -> Result<String> { r.one(r.str(c)?, c) };
-    let one_ou = |c: &str| -> Result<Option<usize>> { Ok(r.one(r.opt_u64(c)?, c)?.map(|v| v as usize)) };
+    let one_ou =
+        |c: &str| -> Result<Option<usize>> { Ok(r.one(r.opt_u64(c)?, c)?.map(|v| v as usize)) };
     let one_of = |c: &str| -> Result<Option<f64>> { r.one(r.opt_f64(c)?, c) };
     let spec = RunSpec {
         log: one_s("log")?,
@@ -336,7 +437,12 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         samples: one_us("samples")?,
         dof: one_us("dof")?,
         duration_s: one_f("duration_s")?,
-        n_eff: NeffStats { mean: one_f("n_eff_mean")?, max: one_f("n_eff_max")?, min: one_f("n_eff_min")?, iqr: one_f("n_eff_iqr")? },
+        n_eff: NeffStats {
+            mean: one_f("n_eff_mean")?,
+            max: one_f("n_eff_max")?,
+            min: one_f("n_eff_min")?,
+            iqr: one_f("n_eff_iqr")?,
+        },
         switch_dips: one_us("switch_dips")?,
         controllers: one_us("controllers")?,
         k: one_us("k")?,
@@ -348,12 +454,21 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
     let starts = r.one(r.list_u64("trace_start")?, "trace_start")?;
     let starts_ns = r.one(r.list_u64("trace_start_ns")?, "trace_start_ns")?;
     if starts.len() != symbols.len() || starts_ns.len() != symbols.len() {
-        bail!("{}: trace, trace_start and trace_start_ns differ in length", file.display());
+        bail!(
+            "{}: trace, trace_start and trace_start_ns differ in length",
+            file.display()
+        );
     }
     let trace = (0..symbols.len())
-        .map(|i| TraceRow { position: i, symbol: symbols[i] as usize, start: starts[i] as usize, start_ns: starts_ns[i] })
+        .map(|i| TraceRow {
+            position: i,
+            symbol: symbols[i] as usize,
+            start: starts[i] as usize,
+            start_ns: starts_ns[i],
+        })
         .collect();
-    let program = serde_json::from_str(&one_s("program_json")?).with_context(|| format!("{}: column 'program_json'", file.display()))?;
+    let program = serde_json::from_str(&one_s("program_json")?)
+        .with_context(|| format!("{}: column 'program_json'", file.display()))?;
     let score = match one_of("f1")? {
         None => None,
         Some(f1) => Some(Score {
@@ -392,7 +507,13 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         score,
         timings: RunTimings {
             load_s: one_f("load_s")?,
-            stages: Timings { prior_s: one_f("prior_s")?, filter_s: one_f("filter_s")?, symbols_s: one_f("symbols_s")?, induce_s: one_f("induce_s")?, score_s: one_f("score_s")? },
+            stages: Timings {
+                prior_s: one_f("prior_s")?,
+                filter_s: one_f("filter_s")?,
+                symbols_s: one_f("symbols_s")?,
+                induce_s: one_f("induce_s")?,
+                score_s: one_f("score_s")?,
+            },
         },
         warnings: r.one(r.list_str("warnings")?, "warnings")?,
         notes: r.one(r.list_str("notes")?, "notes")?,
@@ -400,13 +521,29 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
             None => None,
             Some(method) => Some(crate::pipeline::record::ExecutionOutcome {
                 method,
-                source_run: r.one(r.opt_str("exec_source_run")?, "exec_source_run")?.unwrap_or_default(),
+                source_run: r
+                    .one(r.opt_str("exec_source_run")?, "exec_source_run")?
+                    .unwrap_or_default(),
                 scene_seed: r.one(r.opt_u64("exec_scene_seed")?, "exec_scene_seed")?,
-                intended: r.one(r.list_u64("exec_intended")?, "exec_intended")?.into_iter().map(|x| x as usize).collect(),
-                visited: r.one(r.list_u64("exec_visited")?, "exec_visited")?.into_iter().map(|x| x as usize).collect(),
-                success: r.one(r.opt_bool("exec_success")?, "exec_success")?.unwrap_or(false),
+                intended: r
+                    .one(r.list_u64("exec_intended")?, "exec_intended")?
+                    .into_iter()
+                    .map(|x| x as usize)
+                    .collect(),
+                visited: r
+                    .one(r.list_u64("exec_visited")?, "exec_visited")?
+                    .into_iter()
+                    .map(|x| x as usize)
+                    .collect(),
+                success: r
+                    .one(r.opt_bool("exec_success")?, "exec_success")?
+                    .unwrap_or(false),
                 // Sessions saved before reach errors were kept have no such column.
-                reach_errors_m: if r.df.column("exec_reach_errors_m").is_ok() { r.one(r.list_f64("exec_reach_errors_m")?, "exec_reach_errors_m")? } else { vec![] },
+                reach_errors_m: if r.df.column("exec_reach_errors_m").is_ok() {
+                    r.one(r.list_f64("exec_reach_errors_m")?, "exec_reach_errors_m")?
+                } else {
+                    vec![]
+                },
             }),
         },
     })
@@ -438,8 +575,15 @@ pub fn steps_from(df: &DataFrame, file: &Path) -> Result<Vec<StepRow>> {
 
 pub fn controllers_from(df: &DataFrame, file: &Path) -> Result<Vec<ControllerRow>> {
     let r = Read { df, file };
-    let (index, start, peak, stamp, goal, gain, cluster) =
-        (r.usize("index")?, r.opt_u64("start")?, r.usize("peak")?, r.u64("peak_stamp_ns")?, r.list_f64("goal")?, r.f64("gain")?, r.usize("cluster")?);
+    let (index, start, peak, stamp, goal, gain, cluster) = (
+        r.usize("index")?,
+        r.opt_u64("start")?,
+        r.usize("peak")?,
+        r.u64("peak_stamp_ns")?,
+        r.list_f64("goal")?,
+        r.f64("gain")?,
+        r.usize("cluster")?,
+    );
     Ok((0..index.len())
         .map(|i| ControllerRow {
             index: index[i],
@@ -455,12 +599,30 @@ pub fn controllers_from(df: &DataFrame, file: &Path) -> Result<Vec<ControllerRow
 
 pub fn clusters_from(df: &DataFrame, file: &Path) -> Result<Vec<ClusterRow>> {
     let r = Read { df, file };
-    let (cluster, goal, gain, size) = (r.usize("cluster")?, r.list_f64("goal")?, r.f64("gain")?, r.usize("size")?);
-    Ok((0..cluster.len()).map(|i| ClusterRow { cluster: cluster[i], goal: goal[i].clone(), gain: gain[i], size: size[i] }).collect())
+    let (cluster, goal, gain, size) = (
+        r.usize("cluster")?,
+        r.list_f64("goal")?,
+        r.f64("gain")?,
+        r.usize("size")?,
+    );
+    Ok((0..cluster.len())
+        .map(|i| ClusterRow {
+            cluster: cluster[i],
+            goal: goal[i].clone(),
+            gain: gain[i],
+            size: size[i],
+        })
+        .collect())
 }
 
 pub fn elbow_from(df: &DataFrame, file: &Path) -> Result<Vec<ElbowRow>> {
     let r = Read { df, file };
     let (k, measure, value) = (r.usize("k")?, r.str("measure")?, r.opt_f64("value")?);
-    Ok((0..k.len()).map(|i| ElbowRow { k: k[i], measure: measure[i].clone(), value: value[i] }).collect())
+    Ok((0..k.len())
+        .map(|i| ElbowRow {
+            k: k[i],
+            measure: measure[i].clone(),
+            value: value[i],
+        })
+        .collect())
 }

@@ -10,8 +10,8 @@ pub mod tower;
 
 pub use arm::{simulate_arm, ArmOptions, Profile};
 pub use record::{write_mcap, write_mcap_with};
-pub use tower::{simulate_tower, Stage, RUBRIC};
 pub use render::render_scene;
+pub use tower::{simulate_tower, Stage, RUBRIC};
 
 use crate::robot::{CameraModel, RobotModel};
 use nalgebra::{Point3, Vector3};
@@ -55,13 +55,25 @@ impl std::str::FromStr for Shape {
         Shape::ALL
             .into_iter()
             .find(|x| x.name() == s)
-            .ok_or_else(|| format!("unknown shape '{s}' (shapes: {})", Shape::ALL.map(|x| x.name()).join(", ")))
+            .ok_or_else(|| {
+                format!(
+                    "unknown shape '{s}' (shapes: {})",
+                    Shape::ALL.map(|x| x.name()).join(", ")
+                )
+            })
     }
 }
 
 impl Shape {
     /// The shapes of the inspection task (the tower task is simulated on its own).
-    pub const ALL: [Shape; 6] = [Shape::Inspection, Shape::Loop, Shape::Patrol, Shape::Sequence, Shape::Nested, Shape::Random];
+    pub const ALL: [Shape; 6] = [
+        Shape::Inspection,
+        Shape::Loop,
+        Shape::Patrol,
+        Shape::Sequence,
+        Shape::Nested,
+        Shape::Random,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -207,8 +219,25 @@ pub struct Recording {
 
 impl Recording {
     /// A recording with no samples yet.
-    pub fn empty(joint_names: Vec<String>, visits: Vec<usize>, extra_joints: Vec<(String, f64)>, message_order: Vec<usize>) -> Self {
-        Recording { joint_names, stamps_ns: vec![], positions: vec![], velocities: vec![], truth: vec![], frames: vec![], visits, extra_joints, message_order, frame_objects: vec![], execution: None }
+    pub fn empty(
+        joint_names: Vec<String>,
+        visits: Vec<usize>,
+        extra_joints: Vec<(String, f64)>,
+        message_order: Vec<usize>,
+    ) -> Self {
+        Recording {
+            joint_names,
+            stamps_ns: vec![],
+            positions: vec![],
+            velocities: vec![],
+            truth: vec![],
+            frames: vec![],
+            visits,
+            extra_joints,
+            message_order,
+            frame_objects: vec![],
+            execution: None,
+        }
     }
 
     /// The camera image of frame `i`.
@@ -225,10 +254,14 @@ impl Recording {
         };
         if scene.image_noise > 0.0 {
             // Seeded per frame, so frames can be rendered in any order.
-            let mut rng = Xoshiro256PlusPlus::seed_from_u64(scene.noise_seed ^ (i as u64).wrapping_mul(0x9e37_79b9));
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(
+                scene.noise_seed ^ (i as u64).wrapping_mul(0x9e37_79b9),
+            );
             let noise = Normal::new(0.0, scene.image_noise).unwrap();
             for p in px.iter_mut() {
-                *p = (*p as f64 + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8;
+                *p = (*p as f64 + noise.sample(&mut rng))
+                    .round()
+                    .clamp(0.0, 255.0) as u8;
             }
         }
         px
@@ -252,9 +285,27 @@ pub fn visit_order(moves: usize) -> Vec<usize> {
         .collect()
 }
 
-const OBJECT_NAMES: [&str; 5] = ["red block", "green block", "blue block", "duck", "orange block"];
-const OBJECT_RGB: [[u8; 3]; 5] = [[200, 30, 30], [30, 170, 50], [40, 70, 210], [240, 210, 20], [240, 130, 20]];
-const OBJECT_XY: [[f64; 2]; 5] = [[0.72, -0.02], [0.62, -0.38], [0.56, -0.58], [0.60, 0.16], [0.76, -0.22]];
+const OBJECT_NAMES: [&str; 5] = [
+    "red block",
+    "green block",
+    "blue block",
+    "duck",
+    "orange block",
+];
+const OBJECT_RGB: [[u8; 3]; 5] = [
+    [200, 30, 30],
+    [30, 170, 50],
+    [40, 70, 210],
+    [240, 210, 20],
+    [240, 130, 20],
+];
+const OBJECT_XY: [[f64; 2]; 5] = [
+    [0.72, -0.02],
+    [0.62, -0.38],
+    [0.56, -0.58],
+    [0.60, 0.16],
+    [0.76, -0.22],
+];
 const OBJECT_GAIN: [f64; 5] = [2.4, 3.4, 2.9, 2.2, 3.7];
 const TABLE_HEIGHT: f64 = 0.55;
 const HOVER: f64 = 0.10;
@@ -266,19 +317,34 @@ pub fn home_posture() -> Vec<f64> {
 
 /// Colours for generated scenes: distinct under the half-block terminal renderer too.
 const PALETTE: [[u8; 3]; 10] = [
-    [200, 30, 30], [30, 170, 50], [40, 70, 210], [240, 210, 20], [240, 130, 20],
-    [160, 40, 200], [20, 190, 190], [240, 240, 240], [120, 60, 20], [250, 100, 170],
+    [200, 30, 30],
+    [30, 170, 50],
+    [40, 70, 210],
+    [240, 210, 20],
+    [240, 130, 20],
+    [160, 40, 200],
+    [20, 190, 190],
+    [240, 240, 240],
+    [120, 60, 20],
+    [250, 100, 170],
 ];
 
 /// Objects on the table at random places at least `goal_separation` apart.
-fn generated_objects(robot: &RobotModel, opts: &InspectionOptions, home: &[f64]) -> Vec<SceneObject> {
+fn generated_objects(
+    robot: &RobotModel,
+    opts: &InspectionOptions,
+    home: &[f64],
+) -> Vec<SceneObject> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x9e7a);
     let mut xy: Vec<[f64; 2]> = Vec::new();
     let mut sep = opts.goal_separation;
     let mut tries = 0;
     while xy.len() < opts.goals {
         let p = [rng.gen_range(0.50..0.82), rng.gen_range(-0.62..0.22)];
-        if xy.iter().all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= sep) {
+        if xy
+            .iter()
+            .all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= sep)
+        {
             xy.push(p);
         }
         tries += 1;
@@ -322,7 +388,15 @@ pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
         opts.image_width as f64 * 0.95,
         CameraModel::look_at(eye, target),
     );
-    Scene { objects, camera, home, table_height: TABLE_HEIGHT, image_noise: opts.image_noise, noise_seed: opts.seed, stages: vec![] }
+    Scene {
+        objects,
+        camera,
+        home,
+        table_height: TABLE_HEIGHT,
+        image_noise: opts.image_noise,
+        noise_seed: opts.seed,
+        stages: vec![],
+    }
 }
 
 fn inspection_objects(
@@ -365,7 +439,11 @@ pub fn position_ik(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64]) -> V
 /// [`position_ik`], solved again where it stalls against a joint limit (a low target with
 /// the torso at its bottom) with the joints held at their limits left out of each step,
 /// so the other joints take up the motion.
-pub fn position_ik_within_limits(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64]) -> Vec<f64> {
+pub fn position_ik_within_limits(
+    robot: &RobotModel,
+    target: &Vector3<f64>,
+    rest: &[f64],
+) -> Vec<f64> {
     let q = ik_steps(robot, target, rest, false);
     if (robot.chain.tool_position(&q) - target).norm() < 1e-6 {
         return q;
@@ -373,7 +451,12 @@ pub fn position_ik_within_limits(robot: &RobotModel, target: &Vector3<f64>, rest
     ik_steps(robot, target, rest, true)
 }
 
-fn ik_steps(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64], respect_limits: bool) -> Vec<f64> {
+fn ik_steps(
+    robot: &RobotModel,
+    target: &Vector3<f64>,
+    rest: &[f64],
+    respect_limits: bool,
+) -> Vec<f64> {
     let chain = &robot.chain;
     let n = chain.dof();
     let mut q = rest.to_vec();
@@ -393,7 +476,9 @@ fn ik_steps(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64], respect_lim
             for _ in 0..n {
                 let held: Vec<usize> = (0..n)
                     .filter(|&j| {
-                        chain.joints[j].limits.is_some_and(|(lo, hi)| (q[j] <= lo + 1e-9 && dq[j] < 0.0) || (q[j] >= hi - 1e-9 && dq[j] > 0.0))
+                        chain.joints[j].limits.is_some_and(|(lo, hi)| {
+                            (q[j] <= lo + 1e-9 && dq[j] < 0.0) || (q[j] >= hi - 1e-9 && dq[j] > 0.0)
+                        })
                     })
                     .collect();
                 if held.is_empty() {
@@ -419,7 +504,12 @@ fn ik_steps(robot: &RobotModel, target: &Vector3<f64>, rest: &[f64], respect_lim
     q
 }
 
-fn ik_step(jac: &nalgebra::DMatrix<f64>, err: &Vector3<f64>, rest: &[f64], q: &[f64]) -> nalgebra::DVector<f64> {
+fn ik_step(
+    jac: &nalgebra::DMatrix<f64>,
+    err: &Vector3<f64>,
+    rest: &[f64],
+    q: &[f64],
+) -> nalgebra::DVector<f64> {
     let n = q.len();
     let lambda = 1e-3;
     let jjt = jac * jac.transpose() + nalgebra::DMatrix::identity(3, 3) * lambda;
@@ -484,13 +574,28 @@ pub fn shape_visits(shape: Shape, goals: usize, moves: usize, seed: u64) -> Vec<
 
 /// Names of the joints a real PR2 lists beside the right arm, for `extra_joints`.
 const OTHER_PR2_JOINTS: [&str; 22] = [
-    "fl_caster_rotation_joint", "fl_caster_l_wheel_joint", "fl_caster_r_wheel_joint",
-    "fr_caster_rotation_joint", "bl_caster_rotation_joint", "br_caster_rotation_joint",
-    "head_pan_joint", "head_tilt_joint", "laser_tilt_mount_joint",
-    "l_shoulder_pan_joint", "l_shoulder_lift_joint", "l_upper_arm_roll_joint", "l_elbow_flex_joint",
-    "l_forearm_roll_joint", "l_wrist_flex_joint", "l_wrist_roll_joint", "l_gripper_joint",
-    "l_gripper_motor_slider_joint", "r_gripper_joint", "r_gripper_motor_slider_joint",
-    "r_gripper_l_finger_joint", "r_gripper_r_finger_joint",
+    "fl_caster_rotation_joint",
+    "fl_caster_l_wheel_joint",
+    "fl_caster_r_wheel_joint",
+    "fr_caster_rotation_joint",
+    "bl_caster_rotation_joint",
+    "br_caster_rotation_joint",
+    "head_pan_joint",
+    "head_tilt_joint",
+    "laser_tilt_mount_joint",
+    "l_shoulder_pan_joint",
+    "l_shoulder_lift_joint",
+    "l_upper_arm_roll_joint",
+    "l_elbow_flex_joint",
+    "l_forearm_roll_joint",
+    "l_wrist_flex_joint",
+    "l_wrist_roll_joint",
+    "l_gripper_joint",
+    "l_gripper_motor_slider_joint",
+    "r_gripper_joint",
+    "r_gripper_motor_slider_joint",
+    "r_gripper_l_finger_joint",
+    "r_gripper_r_finger_joint",
 ];
 
 /// Simulate a demonstration; the tower shape runs [`simulate_tower`].
@@ -502,7 +607,11 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
     let dof = robot.dof();
     let dt = 1.0 / opts.joint_rate_hz;
-    let vel_noise = Normal::new(0.0, VELOCITY_NOISE * opts.noise_scale * opts.velocity_noise_scale).unwrap();
+    let vel_noise = Normal::new(
+        0.0,
+        VELOCITY_NOISE * opts.noise_scale * opts.velocity_noise_scale,
+    )
+    .unwrap();
     let pos_noise = Normal::new(0.0, POSITION_NOISE * opts.noise_scale).unwrap();
     let act_noise = Normal::new(0.0, ACTUATION_NOISE * opts.noise_scale).unwrap();
     let visits = shape_visits(opts.shape, opts.goals, opts.moves, opts.seed);
@@ -510,7 +619,9 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
     let mut layout_rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x1a70);
     let extra_joints: Vec<(String, f64)> = (0..opts.extra_joints)
         .map(|i| {
-            let name = OTHER_PR2_JOINTS.get(i).map_or_else(|| format!("extra_joint_{i}"), |s| s.to_string());
+            let name = OTHER_PR2_JOINTS
+                .get(i)
+                .map_or_else(|| format!("extra_joint_{i}"), |s| s.to_string());
             (name, layout_rng.gen_range(-0.5..0.5))
         })
         .collect();
@@ -521,7 +632,12 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
     }
 
     let mut q = scene.home.clone();
-    let mut rec = Recording::empty(robot.joint_names(), visits.clone(), extra_joints, message_order);
+    let mut rec = Recording::empty(
+        robot.joint_names(),
+        visits.clone(),
+        extra_joints,
+        message_order,
+    );
     let mut sample = 0usize;
     for (segment, &object) in visits.iter().enumerate() {
         let goal = &scene.objects[object].goal;
@@ -530,12 +646,22 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
             let s = (1.0 + opts.gain_spread).ln();
             gain *= rng.gen_range(-s..s).exp();
         }
-        let start: f64 = goal.iter().zip(&q).map(|(g, x)| (g - x).powi(2)).sum::<f64>().sqrt();
+        let start: f64 = goal
+            .iter()
+            .zip(&q)
+            .map(|(g, x)| (g - x).powi(2))
+            .sum::<f64>()
+            .sqrt();
         // Where the demonstrator moves on: within the switch radius, or once it has
         // covered `switch_at` of the way.
         let radius = SWITCH_RADIUS.max(start * (1.0 - opts.switch_at));
         loop {
-            let dist: f64 = goal.iter().zip(&q).map(|(g, x)| (g - x).powi(2)).sum::<f64>().sqrt();
+            let dist: f64 = goal
+                .iter()
+                .zip(&q)
+                .map(|(g, x)| (g - x).powi(2))
+                .sum::<f64>()
+                .sqrt();
             if dist < radius {
                 break;
             }
@@ -544,10 +670,18 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
                 .zip(&q)
                 .map(|(g, x)| gain * (g - x) + act_noise.sample(&mut rng))
                 .collect();
-            rec.stamps_ns.push((sample as f64 * dt * 1e9).round() as u64);
-            rec.positions.push(q.iter().map(|x| x + pos_noise.sample(&mut rng)).collect());
-            rec.velocities.push(u.iter().map(|v| v + vel_noise.sample(&mut rng)).collect());
-            rec.truth.push(TruthSample { sample, segment, object, gain });
+            rec.stamps_ns
+                .push((sample as f64 * dt * 1e9).round() as u64);
+            rec.positions
+                .push(q.iter().map(|x| x + pos_noise.sample(&mut rng)).collect());
+            rec.velocities
+                .push(u.iter().map(|v| v + vel_noise.sample(&mut rng)).collect());
+            rec.truth.push(TruthSample {
+                sample,
+                segment,
+                object,
+                gain,
+            });
             if opts.images && sample.is_multiple_of(opts.image_every) {
                 rec.frames.push((sample, q.clone()));
             }

@@ -2,9 +2,12 @@
 //! ros2msg schemas, zstd chunks, plus Funnel's JSON ground-truth channels.
 
 use super::{Recording, Scene};
-use crate::robot::RobotModel;
 use crate::log::ros::{self, *};
-use crate::truth::{GROUND_TRUTH_JSON_SCHEMA, GROUND_TRUTH_SCHEMA, GROUND_TRUTH_TOPIC, SCENE_JSON_SCHEMA, SCENE_SCHEMA, SCENE_TOPIC};
+use crate::robot::RobotModel;
+use crate::truth::{
+    GROUND_TRUTH_JSON_SCHEMA, GROUND_TRUTH_SCHEMA, GROUND_TRUTH_TOPIC, SCENE_JSON_SCHEMA,
+    SCENE_SCHEMA, SCENE_TOPIC,
+};
 use anyhow::{Context, Result};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
@@ -24,7 +27,6 @@ fn qos(latched: bool) -> BTreeMap<String, String> {
     };
     BTreeMap::from([("offered_qos_profiles".to_string(), text)])
 }
-
 
 /// Write the recording; camera frames are rendered one at a time as they are written.
 pub fn write_mcap(
@@ -49,8 +51,8 @@ pub fn write_mcap_with(
     rec: &Recording,
     params: Option<serde_json::Value>,
 ) -> Result<()> {
-    let file = std::fs::File::create(path)
-        .with_context(|| format!("cannot create {}", path.display()))?;
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
         .library(format!("funnel {}", env!("CARGO_PKG_VERSION")))
@@ -70,11 +72,20 @@ pub fn write_mcap_with(
     let (image, info) = if rec.frames.is_empty() {
         (0, 0)
     } else {
-        (channel("/camera/image_raw", IMAGE, false)?, channel("/camera/camera_info", CAMERA_INFO, false)?)
+        (
+            channel("/camera/image_raw", IMAGE, false)?,
+            channel("/camera/camera_info", CAMERA_INFO, false)?,
+        )
     };
     let tf_static = channel("/tf_static", TF_MESSAGE, true)?;
-    let description = urdf_text.map(|_| channel("/robot_description", STRING, true)).transpose()?;
-    let gt_schema = w.add_schema(GROUND_TRUTH_SCHEMA, "jsonschema", GROUND_TRUTH_JSON_SCHEMA.as_bytes())?;
+    let description = urdf_text
+        .map(|_| channel("/robot_description", STRING, true))
+        .transpose()?;
+    let gt_schema = w.add_schema(
+        GROUND_TRUTH_SCHEMA,
+        "jsonschema",
+        GROUND_TRUTH_JSON_SCHEMA.as_bytes(),
+    )?;
     let truth = w.add_channel(gt_schema, GROUND_TRUTH_TOPIC, "json", &BTreeMap::new())?;
     let scene_schema = w.add_schema(SCENE_SCHEMA, "jsonschema", SCENE_JSON_SCHEMA.as_bytes())?;
     let scene_ch = w.add_channel(scene_schema, SCENE_TOPIC, "json", &BTreeMap::new())?;
@@ -84,16 +95,31 @@ pub fn write_mcap_with(
         let s = seq.entry(ch).or_insert(0);
         *s += 1;
         w.write_to_known_channel(
-            &MessageHeader { channel_id: ch, sequence: *s, log_time: t, publish_time: t },
+            &MessageHeader {
+                channel_id: ch,
+                sequence: *s,
+                log_time: t,
+                publish_time: t,
+            },
             data,
         )?;
         Ok(())
     };
-    let header = |t: u64, frame: &str| Header { stamp: Time::from_nanos(t), frame_id: frame.into() };
+    let header = |t: u64, frame: &str| Header {
+        stamp: Time::from_nanos(t),
+        frame_id: frame.into(),
+    };
 
     // Latched topics first, as a recorder that subscribed before the run would see them.
     if let (Some(ch), Some(text)) = (description, urdf_text) {
-        put(&mut w, ch, START_NS, &encode(&RosString { data: text.to_string() }))?;
+        put(
+            &mut w,
+            ch,
+            START_NS,
+            &encode(&RosString {
+                data: text.to_string(),
+            }),
+        )?;
     }
     let cam = &scene.camera;
     let pose = cam.optical_in_base;
@@ -132,10 +158,17 @@ pub fn write_mcap_with(
     if let Some(e) = &rec.execution {
         scene_json["execution"] = e.clone();
     }
-    put(&mut w, scene_ch, START_NS, scene_json.to_string().as_bytes())?;
+    put(
+        &mut w,
+        scene_ch,
+        START_NS,
+        scene_json.to_string().as_bytes(),
+    )?;
 
     let row_major = |m: &dyn Fn(usize, usize) -> f64, rows: usize, cols: usize| -> Vec<f64> {
-        (0..rows).flat_map(|r| (0..cols).map(move |c| m(r, c))).collect()
+        (0..rows)
+            .flat_map(|r| (0..cols).map(move |c| m(r, c)))
+            .collect()
     };
     let k: Vec<f64> = row_major(&|r, c| cam.k[(r, c)], 3, 3);
     let p: Vec<f64> = row_major(&|r, c| cam.p[(r, c)], 3, 4);
@@ -156,7 +189,9 @@ pub fn write_mcap_with(
     let mut next_image = 0;
     for i in 0..rec.stamps_ns.len() {
         let t = START_NS + rec.stamps_ns[i];
-        let js = if rec.extra_joints.is_empty() && rec.message_order.iter().enumerate().all(|(i, &o)| i == o) {
+        let js = if rec.extra_joints.is_empty()
+            && rec.message_order.iter().enumerate().all(|(i, &o)| i == o)
+        {
             JointState {
                 header: header(t, ""),
                 name: rec.joint_names.clone(),
@@ -165,24 +200,49 @@ pub fn write_mcap_with(
                 effort: vec![],
             }
         } else {
-            let names = rec.joint_names.iter().cloned().chain(rec.extra_joints.iter().map(|e| e.0.clone()));
+            let names = rec
+                .joint_names
+                .iter()
+                .cloned()
+                .chain(rec.extra_joints.iter().map(|e| e.0.clone()));
             let names: Vec<String> = names.collect();
-            let pos: Vec<f64> = rec.positions[i].iter().copied().chain(rec.extra_joints.iter().map(|e| e.1)).collect();
+            let pos: Vec<f64> = rec.positions[i]
+                .iter()
+                .copied()
+                .chain(rec.extra_joints.iter().map(|e| e.1))
+                .collect();
             let vel: Vec<f64> = if rec.velocities[i].is_empty() {
                 vec![]
             } else {
-                rec.velocities[i].iter().copied().chain(rec.extra_joints.iter().map(|_| 0.0)).collect()
+                rec.velocities[i]
+                    .iter()
+                    .copied()
+                    .chain(rec.extra_joints.iter().map(|_| 0.0))
+                    .collect()
             };
             JointState {
                 header: header(t, ""),
-                name: rec.message_order.iter().map(|&k| names[k].clone()).collect(),
+                name: rec
+                    .message_order
+                    .iter()
+                    .map(|&k| names[k].clone())
+                    .collect(),
                 position: rec.message_order.iter().map(|&k| pos[k]).collect(),
-                velocity: if vel.is_empty() { vec![] } else { rec.message_order.iter().map(|&k| vel[k]).collect() },
+                velocity: if vel.is_empty() {
+                    vec![]
+                } else {
+                    rec.message_order.iter().map(|&k| vel[k]).collect()
+                },
                 effort: vec![],
             }
         };
         put(&mut w, joints, t, &encode(&js))?;
-        put(&mut w, truth, t, serde_json::to_string(&rec.truth[i])?.as_bytes())?;
+        put(
+            &mut w,
+            truth,
+            t,
+            serde_json::to_string(&rec.truth[i])?.as_bytes(),
+        )?;
         while next_image < rec.frames.len() && rec.frames[next_image].0 == i {
             let img = Image {
                 header: header(t, &cam.frame_id),
@@ -198,6 +258,7 @@ pub fn write_mcap_with(
             next_image += 1;
         }
     }
-    w.finish().with_context(|| format!("cannot finish MCAP file {}", path.display()))?;
+    w.finish()
+        .with_context(|| format!("cannot finish MCAP file {}", path.display()))?;
     Ok(())
 }

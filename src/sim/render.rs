@@ -86,7 +86,9 @@ fn convex_hull(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
             Box::new(p.iter().rev())
         };
         for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(q);
@@ -104,7 +106,11 @@ fn inside_convex(hull: &[(f64, f64)], p: (f64, f64)) -> bool {
 pub fn render_scene(robot: &RobotModel, scene: &Scene, q: &[f64]) -> Vec<u8> {
     let cam = &scene.camera;
     let (w, h) = (cam.width as usize, cam.height as usize);
-    let mut c = Canvas { w, h, px: vec![0; w * h * 3] };
+    let mut c = Canvas {
+        w,
+        h,
+        px: vec![0; w * h * 3],
+    };
     // Floor with a vertical gradient so that position in the image is not featureless.
     for y in 0..h {
         let shade = 70 + (40 * y / h.max(1)) as u8;

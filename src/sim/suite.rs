@@ -58,20 +58,36 @@ pub fn draw(split: Split, index: usize) -> InspectionOptions {
         _ => rng.gen_range(2..=10),
     };
     let rate = log_uniform(&mut rng, 20.0, 200.0).round();
-    let switch_at = if rng.gen_bool(0.5) { 1.0 } else { rng.gen_range(0.6..0.95) };
+    let switch_at = if rng.gen_bool(0.5) {
+        1.0
+    } else {
+        rng.gen_range(0.6..0.95)
+    };
     let images = rng.gen_bool(1.0 / 6.0);
     let velocities = rng.gen_bool(2.0 / 3.0);
     InspectionOptions {
         seed,
-        randomize_objects: if shape == Shape::Inspection { rng.gen_range(0.0..0.06) } else { 0.0 },
+        randomize_objects: if shape == Shape::Inspection {
+            rng.gen_range(0.0..0.06)
+        } else {
+            0.0
+        },
         noise_scale: 1.0,
         velocity_noise_scale: log_uniform(&mut rng, 0.5, 5.0),
         gain_scale: log_uniform(&mut rng, 0.6, 1.5),
-        gain_spread: if rng.gen_bool(0.5) { 0.0 } else { rng.gen_range(0.0..0.4) },
+        gain_spread: if rng.gen_bool(0.5) {
+            0.0
+        } else {
+            rng.gen_range(0.0..0.4)
+        },
         joint_rate_hz: rate,
         image_every: ((rate / 15.0).round() as usize).max(1),
         images,
-        moves: if shape == Shape::Inspection { rng.gen_range(20..=40) } else { 0 },
+        moves: if shape == Shape::Inspection {
+            rng.gen_range(20..=40)
+        } else {
+            0
+        },
         shape,
         goals,
         goal_separation: rng.gen_range(0.06..0.20),
@@ -100,10 +116,18 @@ pub fn draw_tower(split: Split, index: usize) -> InspectionOptions {
         randomize_objects: rng.gen_range(0.0..0.04),
         velocity_noise_scale: log_uniform(&mut rng, 0.5, 5.0),
         gain_scale: log_uniform(&mut rng, 0.6, 1.5),
-        gain_spread: if rng.gen_bool(0.5) { 0.0 } else { rng.gen_range(0.0..0.4) },
+        gain_spread: if rng.gen_bool(0.5) {
+            0.0
+        } else {
+            rng.gen_range(0.0..0.4)
+        },
         joint_rate_hz: rate,
         image_every: ((rate / 15.0).round() as usize).max(1),
-        switch_at: if rng.gen_bool(0.5) { 1.0 } else { rng.gen_range(0.6..0.95) },
+        switch_at: if rng.gen_bool(0.5) {
+            1.0
+        } else {
+            rng.gen_range(0.6..0.95)
+        },
         images: rng.gen_bool(1.0 / 6.0),
         velocities: rng.gen_bool(2.0 / 3.0),
         moves: 0,
@@ -113,7 +137,11 @@ pub fn draw_tower(split: Split, index: usize) -> InspectionOptions {
 
 /// A short name for a demo's file: index, shape and rate.
 pub fn file_name(index: usize, o: &InspectionOptions) -> String {
-    format!("{index:03}-{}-{}hz.mcap", o.shape.name(), o.joint_rate_hz as u64)
+    format!(
+        "{index:03}-{}-{}hz.mcap",
+        o.shape.name(),
+        o.joint_rate_hz as u64
+    )
 }
 
 /// Arm demos in each suite, after the tower demos.
@@ -128,15 +156,29 @@ pub const ARMS: usize = 24;
 pub fn draw_arm(split: Split, index: usize) -> ArmOptions {
     let seed = split.base() + 20_000 + index as u64;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-    let robot = if rng.gen_bool(0.1) { "pr2" } else { ["ur5", "panda", "z1"][index % 3] };
+    let robot = if rng.gen_bool(0.1) {
+        "pr2"
+    } else {
+        ["ur5", "panda", "z1"][index % 3]
+    };
     let profile = Profile::ALL[(index / 3 + rng.gen_range(0..5)) % 5];
-    let shapes = [Shape::Loop, Shape::Patrol, Shape::Sequence, Shape::Nested, Shape::Random];
+    let shapes = [
+        Shape::Loop,
+        Shape::Patrol,
+        Shape::Sequence,
+        Shape::Nested,
+        Shape::Random,
+    ];
     let shape = shapes[rng.gen_range(0..shapes.len())];
     let goals = match shape {
         Shape::Nested => rng.gen_range(3..=6),
         _ => rng.gen_range(2..=6),
     };
-    let rest_max = if rng.gen_bool(0.25) { 0.0 } else { rng.gen_range(0.3..1.5) };
+    let rest_max = if rng.gen_bool(0.25) {
+        0.0
+    } else {
+        rng.gen_range(0.3..1.5)
+    };
     let has_gripper = robot == "panda" || robot == "z1";
     ArmOptions {
         seed,
@@ -163,5 +205,10 @@ pub fn draw_arm(split: Split, index: usize) -> ArmOptions {
 
 /// A short name for an arm demo's file: index, robot, profile and rate.
 pub fn arm_file_name(index: usize, o: &ArmOptions) -> String {
-    format!("{index:03}-{}-{}-{}hz.mcap", o.robot, o.profile.name(), o.rate_hz as u64)
+    format!(
+        "{index:03}-{}-{}-{}hz.mcap",
+        o.robot,
+        o.profile.name(),
+        o.rate_hz as u64
+    )
 }

@@ -4,7 +4,9 @@
 //! Each stage is a proportional controller towards a goal over the arm's joints and the
 //! gripper's, so the gripper joint is in the log and in the model's state.
 
-use super::{position_ik_within_limits, InspectionOptions, Recording, Scene, SceneObject, TruthSample};
+use super::{
+    position_ik_within_limits, InspectionOptions, Recording, Scene, SceneObject, TruthSample,
+};
 use super::{ACTUATION_NOISE, POSITION_NOISE, SWITCH_RADIUS, VELOCITY_NOISE};
 use crate::robot::RobotModel;
 use nalgebra::Vector3;
@@ -13,7 +15,16 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// The stages of one block move, in order.
-pub const RUBRIC: [&str; 8] = ["above block", "lower", "close gripper", "lift", "above goal", "lower", "open gripper", "raise"];
+pub const RUBRIC: [&str; 8] = [
+    "above block",
+    "lower",
+    "close gripper",
+    "lift",
+    "above goal",
+    "lower",
+    "open gripper",
+    "raise",
+];
 /// Gripper finger angle (rad) when open, and when closed on a block.
 pub const GRIPPER_OPEN: f64 = 0.45;
 pub const GRIPPER_CLOSED: f64 = 0.12;
@@ -77,7 +88,10 @@ pub fn tower_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
         .collect();
     let mut stages = Vec::new();
     for (level_to, block) in (0..blocks).rev().enumerate() {
-        let (pick, place) = (block_centre(from, block, table), block_centre(to, level_to, table));
+        let (pick, place) = (
+            block_centre(from, block, table),
+            block_centre(to, level_to, table),
+        );
         let goals = [
             (pick + lift, GRIPPER_OPEN),
             (pick, GRIPPER_OPEN),
@@ -110,12 +124,23 @@ pub fn simulate_tower(robot: &RobotModel, opts: &InspectionOptions) -> (Scene, R
     let arm = robot.dof();
     let dof = arm + 1;
     let dt = 1.0 / opts.joint_rate_hz;
-    let vel_noise = Normal::new(0.0, VELOCITY_NOISE * opts.noise_scale * opts.velocity_noise_scale).unwrap();
+    let vel_noise = Normal::new(
+        0.0,
+        VELOCITY_NOISE * opts.noise_scale * opts.velocity_noise_scale,
+    )
+    .unwrap();
     let pos_noise = Normal::new(0.0, POSITION_NOISE * opts.noise_scale).unwrap();
     let act_noise = Normal::new(0.0, ACTUATION_NOISE * opts.noise_scale).unwrap();
     let visits: Vec<usize> = (0..scene.stages.len()).collect();
     let mut names = robot.joint_names();
-    names.push(robot.end_joints.iter().map(|j| j.name.clone()).next().unwrap_or_else(|| GRIPPER_JOINT.into()));
+    names.push(
+        robot
+            .end_joints
+            .iter()
+            .map(|j| j.name.clone())
+            .next()
+            .unwrap_or_else(|| GRIPPER_JOINT.into()),
+    );
     let mut rec = Recording::empty(names, visits.clone(), vec![], (0..dof).collect());
     let mut q: Vec<f64> = scene.home.iter().copied().chain([GRIPPER_OPEN]).collect();
     let mut places: Vec<[f64; 3]> = scene.objects.iter().map(|o| o.position).collect();
@@ -138,14 +163,32 @@ pub fn simulate_tower(robot: &RobotModel, opts: &InspectionOptions) -> (Scene, R
             let s = (1.0 + opts.gain_spread).ln();
             gain *= rng.gen_range(-s..s).exp();
         }
-        let distance = |q: &[f64]| -> f64 { goal.iter().zip(q).map(|(g, x)| (g - x).powi(2)).sum::<f64>().sqrt() };
+        let distance = |q: &[f64]| -> f64 {
+            goal.iter()
+                .zip(q)
+                .map(|(g, x)| (g - x).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
         let radius = SWITCH_RADIUS.max(distance(&q) * (1.0 - opts.switch_at));
         while distance(&q) >= radius {
-            let u: Vec<f64> = goal.iter().zip(&q).map(|(g, x)| gain * (g - x) + act_noise.sample(&mut rng)).collect();
-            rec.stamps_ns.push((sample as f64 * dt * 1e9).round() as u64);
-            rec.positions.push(q.iter().map(|x| x + pos_noise.sample(&mut rng)).collect());
-            rec.velocities.push(u.iter().map(|v| v + vel_noise.sample(&mut rng)).collect());
-            rec.truth.push(TruthSample { sample, segment, object: segment, gain });
+            let u: Vec<f64> = goal
+                .iter()
+                .zip(&q)
+                .map(|(g, x)| gain * (g - x) + act_noise.sample(&mut rng))
+                .collect();
+            rec.stamps_ns
+                .push((sample as f64 * dt * 1e9).round() as u64);
+            rec.positions
+                .push(q.iter().map(|x| x + pos_noise.sample(&mut rng)).collect());
+            rec.velocities
+                .push(u.iter().map(|v| v + vel_noise.sample(&mut rng)).collect());
+            rec.truth.push(TruthSample {
+                sample,
+                segment,
+                object: segment,
+                gain,
+            });
             if opts.images && sample.is_multiple_of(opts.image_every) {
                 if let Some(b) = held {
                     places[b] = robot.chain.tool_position(&q).into();

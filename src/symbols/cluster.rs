@@ -45,15 +45,28 @@ pub fn elbow(inertia: &[f64]) -> usize {
 /// The smallest K (1-based) whose repeat count is within `slack` of the fewest.
 pub fn fewest_repeats(repeats: &[usize], slack: f64) -> usize {
     let fewest = repeats.iter().copied().min().unwrap_or(0);
-    repeats.iter().position(|&r| r as f64 <= fewest as f64 + slack).map_or(1, |i| i + 1)
+    repeats
+        .iter()
+        .position(|&r| r as f64 <= fewest as f64 + slack)
+        .map_or(1, |i| i + 1)
 }
 
 /// Cluster controllers by goal with K-means (K-means++ seeding, seeded RNG), choosing K
 /// by the elbow of the inertia curve unless fixed in the config.
-pub fn cluster_controllers(ctrls: &[Controller], cfg: &ClusterConfig, seed: u64) -> Result<Clustering> {
+pub fn cluster_controllers(
+    ctrls: &[Controller],
+    cfg: &ClusterConfig,
+    seed: u64,
+) -> Result<Clustering> {
     let n = ctrls.len();
     if n == 0 {
-        return Ok(Clustering { k: 0, inertia: vec![], repeats: vec![], labels: vec![], centroids: vec![] });
+        return Ok(Clustering {
+            k: 0,
+            inertia: vec![],
+            repeats: vec![],
+            labels: vec![],
+            centroids: vec![],
+        });
     }
     let d = ctrls[0].goal.len();
     let data = Array2::from_shape_fn((n, d), |(i, j)| ctrls[i].goal[j]);
@@ -89,7 +102,10 @@ pub fn cluster_controllers(ctrls: &[Controller], cfg: &ClusterConfig, seed: u64)
         inertia.push(i);
         fits.push(l);
     }
-    let repeats: Vec<usize> = fits.iter().map(|l| l.windows(2).filter(|w| w[0] == w[1]).count()).collect();
+    let repeats: Vec<usize> = fits
+        .iter()
+        .map(|l| l.windows(2).filter(|w| w[0] == w[1]).count())
+        .collect();
     let k = match (cfg.k, cfg.criterion) {
         (Some(k), _) => k.min(n),
         (None, KCriterion::Elbow) => elbow(&inertia),
@@ -103,16 +119,32 @@ pub fn cluster_controllers(ctrls: &[Controller], cfg: &ClusterConfig, seed: u64)
             order.push(l);
         }
     }
-    let labels: Vec<usize> = raw.iter().map(|l| order.iter().position(|o| o == l).unwrap()).collect();
+    let labels: Vec<usize> = raw
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).unwrap())
+        .collect();
     let centroids = (0..order.len())
         .map(|c| {
-            let members: Vec<&Controller> = labels.iter().zip(ctrls).filter(|(l, _)| **l == c).map(|(_, x)| x).collect();
+            let members: Vec<&Controller> = labels
+                .iter()
+                .zip(ctrls)
+                .filter(|(l, _)| **l == c)
+                .map(|(_, x)| x)
+                .collect();
             let m = members.len() as f64;
             Controller {
-                goal: (0..d).map(|j| members.iter().map(|x| x.goal[j]).sum::<f64>() / m).collect(),
+                goal: (0..d)
+                    .map(|j| members.iter().map(|x| x.goal[j]).sum::<f64>() / m)
+                    .collect(),
                 gain: members.iter().map(|x| x.gain).sum::<f64>() / m,
             }
         })
         .collect();
-    Ok(Clustering { k: order.len(), inertia, repeats, labels, centroids })
+    Ok(Clustering {
+        k: order.len(),
+        inertia,
+        repeats,
+        labels,
+        centroids,
+    })
 }

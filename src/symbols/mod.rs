@@ -46,22 +46,41 @@ pub struct Symbols {
 }
 
 /// Read the symbols of a run by the configured method.
-pub fn extract(reports: &[StepReport], demo: &Demo, scales: &DerivedScales, cfg: &Config, seed: u64) -> Result<Symbols> {
+pub fn extract(
+    reports: &[StepReport],
+    demo: &Demo,
+    scales: &DerivedScales,
+    cfg: &Config,
+    seed: u64,
+) -> Result<Symbols> {
     match cfg.segments.method {
         SymbolMethod::Paper => extract_paper(reports, demo.sample_interval(), cfg, seed),
         SymbolMethod::Segments => extract_segments(reports, demo, scales, cfg),
     }
 }
 
-fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales, cfg: &Config) -> Result<Symbols> {
+fn extract_segments(
+    reports: &[StepReport],
+    demo: &Demo,
+    scales: &DerivedScales,
+    cfg: &Config,
+) -> Result<Symbols> {
     let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
     let to_samples = |s: f64| ((s / demo.sample_interval()).round() as usize).max(1);
     let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
     let separation = to_samples(cfg.peaks.min_separation_seconds);
-    let dips = find_dips(&n_eff, cfg.segments.candidate_fraction * cfg.particles as f64, separation);
+    let dips = find_dips(
+        &n_eff,
+        cfg.segments.candidate_fraction * cfg.particles as f64,
+        separation,
+    );
     // The velocity noise itself, before the filter's safety factor.
     let noise: Vec<f64> = if scales.control_noise_derived {
-        scales.control_noise.iter().map(|s| s / cfg.control_noise_scale).collect()
+        scales
+            .control_noise
+            .iter()
+            .map(|s| s / cfg.control_noise_scale)
+            .collect()
     } else {
         scales.control_noise.clone()
     };
@@ -77,7 +96,10 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
     let mut warnings = Vec::new();
     let (seg, segment_ends) = if cfg.segments.segmenter == crate::inference::Segmenter::Rests {
         let (m, ends, end_only) = motions::segment(demo, &prof, &[], &noise);
-        remarks.push(format!("rests segmenter: {} rest(s); controllers are the moves between them", prof.rests.len()));
+        remarks.push(format!(
+            "rests segmenter: {} rest(s); controllers are the moves between them",
+            prof.rests.len()
+        ));
         name_end_symbols(demo, &m, &end_only, &mut remarks);
         (m, ends)
     } else {
@@ -85,7 +107,13 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
         choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings)
     };
     let n = demo.len();
-    let ends: Vec<usize> = seg.starts.iter().skip(1).copied().chain(std::iter::once(n)).collect();
+    let ends: Vec<usize> = seg
+        .starts
+        .iter()
+        .skip(1)
+        .copied()
+        .chain(std::iter::once(n))
+        .collect();
     // The clearest moment of each segment: its N_eff peak.
     let peaks: Vec<usize> = seg
         .starts
@@ -93,16 +121,34 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
         .zip(&ends)
         .map(|(&a, &b)| {
             // Without a filter (change-point segmentation) there is no N_eff: the start.
-            (a..b.min(smoothed.len())).max_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y]).then(y.cmp(&x))).unwrap_or(a)
+            (a..b.min(smoothed.len()))
+                .max_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y]).then(y.cmp(&x)))
+                .unwrap_or(a)
         })
         .collect();
-    let controllers: Vec<Controller> =
-        seg.goals.iter().zip(&seg.gains).map(|(g, &k)| Controller { goal: g.clone(), gain: k }).collect();
+    let controllers: Vec<Controller> = seg
+        .goals
+        .iter()
+        .zip(&seg.gains)
+        .map(|(g, &k)| Controller {
+            goal: g.clone(),
+            gain: k,
+        })
+        .collect();
     let k = seg.label_goals.len();
     let centroids = (0..k)
         .map(|c| {
-            let gains: Vec<f64> = seg.labels.iter().zip(&seg.gains).filter(|(l, _)| **l == c).map(|(_, g)| *g).collect();
-            Controller { goal: seg.label_goals[c].clone(), gain: gains.iter().sum::<f64>() / gains.len().max(1) as f64 }
+            let gains: Vec<f64> = seg
+                .labels
+                .iter()
+                .zip(&seg.gains)
+                .filter(|(l, _)| **l == c)
+                .map(|(_, g)| *g)
+                .collect();
+            Controller {
+                goal: seg.label_goals[c].clone(),
+                gain: gains.iter().sum::<f64>() / gains.len().max(1) as f64,
+            }
         })
         .collect();
     let peak_labels = seg.labels.clone();
@@ -123,7 +169,13 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
         dips,
         peaks,
         controllers,
-        clustering: Clustering { k, inertia: vec![], repeats, labels: peak_labels.clone(), centroids },
+        clustering: Clustering {
+            k,
+            inertia: vec![],
+            repeats,
+            labels: peak_labels.clone(),
+            centroids,
+        },
         peak_labels,
         trace,
         trace_peaks,
@@ -139,16 +191,31 @@ fn extract_segments(reports: &[StepReport], demo: &Demo, scales: &DerivedScales,
 /// Say which symbols move only the end joints (a gripper) and whether they open or close
 /// it: towards the low end of the joint's travel in the demo is "closing" (fingers and
 /// gripper joints close towards their lower limit in the descriptions we know).
-fn name_end_symbols(demo: &Demo, seg: &segments::Segmentation, end_only: &[bool], remarks: &mut Vec<String>) {
+fn name_end_symbols(
+    demo: &Demo,
+    seg: &segments::Segmentation,
+    end_only: &[bool],
+    remarks: &mut Vec<String>,
+) {
     let arm = demo.arm_dof().min(demo.dof());
     for (label, goal) in seg.label_goals.iter().enumerate() {
-        let members: Vec<usize> = (0..seg.labels.len()).filter(|&i| seg.labels[i] == label).collect();
+        let members: Vec<usize> = (0..seg.labels.len())
+            .filter(|&i| seg.labels[i] == label)
+            .collect();
         if members.is_empty() || !members.iter().all(|&i| end_only[i]) {
             continue;
         }
         for j in arm..demo.dof() {
-            let (lo, hi) = (0..demo.len()).map(|t| demo.position(t)[j]).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
-            let what = if goal[j] < 0.5 * (lo + hi) { "close" } else { "open" };
+            let (lo, hi) = (0..demo.len())
+                .map(|t| demo.position(t)[j])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(x), b.max(x))
+                });
+            let what = if goal[j] < 0.5 * (lo + hi) {
+                "close"
+            } else {
+                "open"
+            };
             remarks.push(format!(
                 "symbol {label}: {what} the gripper ({} to {:.3}, the {} end of its travel here) while the arm holds still",
                 demo.joint_names[j],
@@ -177,7 +244,10 @@ fn choose_reading(
     let inner_rests = prof.departures(demo.len()).len();
     if inner_rests >= 1 {
         let (m, ends, end_only) = motions::segment(demo, prof, &seg.starts, noise);
-        let at_rest = ends.iter().filter(|e| **e != motions::SegmentEnd::Switch).count();
+        let at_rest = ends
+            .iter()
+            .filter(|e| **e != motions::SegmentEnd::Switch)
+            .count();
         // Proportional control slows to a near stop at its goal too; what tells a
         // trajectory controller is that the proportional model cuts its moves into many
         // controllers (the paper's model fits a proportional demonstrator move for move).
@@ -203,7 +273,12 @@ fn choose_reading(
     }
     // No rests to anchor the moves: say so when the switches found look smooth (a planner
     // that never stops), since the proportional reading may then split moves.
-    let smooth = seg.starts.iter().skip(1).filter(|&&c| !motions::velocity_jumps(demo, prof, c)).count();
+    let smooth = seg
+        .starts
+        .iter()
+        .skip(1)
+        .filter(|&&c| !motions::velocity_jumps(demo, prof, c))
+        .count();
     if proportional > 4 && smooth * 2 > proportional {
         warnings.push(format!(
             "{smooth} of the {} switches found show no jump in velocity: the motion may come from a trajectory controller whose moves do not \
@@ -214,7 +289,12 @@ fn choose_reading(
     (seg, vec![])
 }
 
-fn extract_paper(reports: &[StepReport], sample_interval: f64, cfg: &Config, seed: u64) -> Result<Symbols> {
+fn extract_paper(
+    reports: &[StepReport],
+    sample_interval: f64,
+    cfg: &Config,
+    seed: u64,
+) -> Result<Symbols> {
     let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
     let to_samples = |s: f64| ((s / sample_interval).round() as usize).max(1);
     let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
@@ -222,9 +302,19 @@ fn extract_paper(reports: &[StepReport], sample_interval: f64, cfg: &Config, see
     // Dips last a sample or two: find them on the raw series. Peaks on the smoothed one,
     // so that the one-sample spike of a freshly resampled (degenerate) cloud right after
     // a dip does not pass for a clear controller.
-    let dips = find_dips(&n_eff, cfg.peaks.dip_fraction * cfg.particles as f64, separation);
+    let dips = find_dips(
+        &n_eff,
+        cfg.peaks.dip_fraction * cfg.particles as f64,
+        separation,
+    );
     let n_particles = cfg.particles as f64;
-    let peaks = peaks_between(&smoothed, &n_eff, &dips, separation / 2, cfg.peaks.min_prominence * n_particles);
+    let peaks = peaks_between(
+        &smoothed,
+        &n_eff,
+        &dips,
+        separation / 2,
+        cfg.peaks.min_prominence * n_particles,
+    );
     let controllers: Vec<Controller> = peaks.iter().map(|&t| reports[t].map.clone()).collect();
     let clustering = cluster_controllers(&controllers, &cfg.clustering, seed)?;
     let peak_labels = clustering.labels.clone();
@@ -246,7 +336,11 @@ fn extract_paper(reports: &[StepReport], sample_interval: f64, cfg: &Config, see
                 .copied()
                 .filter(|&d| d > a && d < b)
                 .min_by(|&x, &y| n_eff[x].total_cmp(&n_eff[y]))
-                .unwrap_or_else(|| (a..=b).min_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y])).unwrap_or(a))
+                .unwrap_or_else(|| {
+                    (a..=b)
+                        .min_by(|&x, &y| smoothed[x].total_cmp(&smoothed[y]))
+                        .unwrap_or(a)
+                })
         })
         .collect();
     Ok(Symbols {

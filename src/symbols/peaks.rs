@@ -52,7 +52,13 @@ pub fn find_dips(x: &[f64], level: f64, min_separation: usize) -> Vec<usize> {
 /// the first and after the last), keeping intervals at least `min_len` samples long
 /// whose peak stands at least `min_prominence` above the higher of the dips that bound
 /// it (dip values read on `dip_of`).
-pub fn peaks_between(peak_of: &[f64], dip_of: &[f64], dips: &[usize], min_len: usize, min_prominence: f64) -> Vec<usize> {
+pub fn peaks_between(
+    peak_of: &[f64],
+    dip_of: &[f64],
+    dips: &[usize],
+    min_len: usize,
+    min_prominence: f64,
+) -> Vec<usize> {
     let n = peak_of.len();
     // Interval i runs from just after dip i-1 up to and including dip i.
     let mut bounds = vec![0];
@@ -62,7 +68,10 @@ pub fn peaks_between(peak_of: &[f64], dip_of: &[f64], dips: &[usize], min_len: u
         .windows(2)
         .filter(|w| w[1] > w[0] && w[1] - w[0] >= min_len)
         .filter_map(|w| {
-            let top = (w[0]..w[1]).fold(w[0], |best, i| if peak_of[i] > peak_of[best] { i } else { best });
+            let top = (w[0]..w[1]).fold(
+                w[0],
+                |best, i| if peak_of[i] > peak_of[best] { i } else { best },
+            );
             let left = (w[0] > 0).then(|| dip_of[w[0] - 1]);
             let right = (w[1] < n || dips.last() == Some(&(n - 1))).then(|| dip_of[w[1] - 1]);
             let base = match (left, right) {

@@ -25,13 +25,22 @@ pub struct Sums {
 
 impl Sums {
     fn zero(d: usize) -> Self {
-        Sums { n: 0.0, t: vec![0.0; d], u: vec![0.0; d], tt: vec![0.0; d], ut: vec![0.0; d], uu: vec![0.0; d] }
+        Sums {
+            n: 0.0,
+            t: vec![0.0; d],
+            u: vec![0.0; d],
+            tt: vec![0.0; d],
+            ut: vec![0.0; d],
+            uu: vec![0.0; d],
+        }
     }
     /// The velocity's noise-weighted sum of squares about its mean: what no controller
     /// explains is measured against it.
     pub fn weighted_tss(&self, w: &[f64]) -> f64 {
         let n = self.n.max(1.0);
-        (0..w.len()).map(|j| w[j] * (self.uu[j] - self.u[j] * self.u[j] / n)).sum()
+        (0..w.len())
+            .map(|j| w[j] * (self.uu[j] - self.u[j] * self.u[j] / n))
+            .sum()
     }
     /// The same samples with joint `j`'s angle shifted by `c` (a turn of a continuous joint).
     fn shifted(&self, j: usize, c: f64) -> Sums {
@@ -54,7 +63,9 @@ pub struct Prefix {
 impl Prefix {
     pub fn new(demo: &Demo) -> Self {
         let (n, d) = (demo.len(), demo.dof());
-        let offset: Vec<f64> = (0..d).map(|j| (0..n).map(|t| demo.position(t)[j]).sum::<f64>() / n.max(1) as f64).collect();
+        let offset: Vec<f64> = (0..d)
+            .map(|j| (0..n).map(|t| demo.position(t)[j]).sum::<f64>() / n.max(1) as f64)
+            .collect();
         let mut rows = vec![0.0; (n + 1) * 5 * d];
         for t in 0..n {
             let (th, u) = (demo.position(t), demo.velocity(t));
@@ -76,7 +87,10 @@ impl Prefix {
     /// Sums over samples `a..b`.
     pub fn range(&self, a: usize, b: usize) -> Sums {
         let d = self.d;
-        let (pa, pb) = (&self.rows[a * 5 * d..(a + 1) * 5 * d], &self.rows[b * 5 * d..(b + 1) * 5 * d]);
+        let (pa, pb) = (
+            &self.rows[a * 5 * d..(a + 1) * 5 * d],
+            &self.rows[b * 5 * d..(b + 1) * 5 * d],
+        );
         let mut s = Sums::zero(d);
         s.n = (b - a) as f64;
         for j in 0..d {
@@ -126,17 +140,29 @@ pub fn rss_at_goal(s: &Sums, goal: &[f64], w: &[f64], k_min: f64) -> (f64, f64) 
         den += w[j] * (s.n * g * g - 2.0 * g * s.t[j] + s.tt[j]);
         uu += w[j] * s.uu[j];
     }
-    let k = if den > 0.0 { (num / den).max(k_min) } else { k_min };
+    let k = if den > 0.0 {
+        (num / den).max(k_min)
+    } else {
+        k_min
+    };
     ((uu + k * k * den - 2.0 * k * num).max(0.0), k)
 }
 
 /// The shared-goal fit of several segments: one goal, a gain per segment, by
 /// alternating least squares from `start` (a warm start converges in a few rounds).
 /// Returns the residual sum, the gains and the goal.
-pub fn fit_shared(segs: &[&Sums], w: &[f64], k_min: f64, start: &[f64]) -> (f64, Vec<f64>, Vec<f64>) {
+pub fn fit_shared(
+    segs: &[&Sums],
+    w: &[f64],
+    k_min: f64,
+    start: &[f64],
+) -> (f64, Vec<f64>, Vec<f64>) {
     let d = w.len();
     let mut goal = start.to_vec();
-    let mut gains: Vec<f64> = segs.iter().map(|s| rss_at_goal(s, &goal, w, k_min).1).collect();
+    let mut gains: Vec<f64> = segs
+        .iter()
+        .map(|s| rss_at_goal(s, &goal, w, k_min).1)
+        .collect();
     let mut rss = f64::INFINITY;
     for _ in 0..50 {
         // Goal given gains.
@@ -234,7 +260,8 @@ impl Model<'_> {
     /// BIC change when segments a..m and m..b become one controller (negative: merge).
     fn merge_gain(&self, a: usize, m: usize, b: usize) -> f64 {
         let d = self.w.len() as f64;
-        self.evidence * 0.5 * (self.rss(a, b) - self.rss(a, m) - self.rss(m, b)) - 0.5 * (d + 1.0) * self.penalty
+        self.evidence * 0.5 * (self.rss(a, b) - self.rss(a, m) - self.rss(m, b))
+            - 0.5 * (d + 1.0) * self.penalty
     }
 }
 
@@ -274,7 +301,11 @@ fn pelt(model: &Model, n: usize, min_len: usize) -> Vec<usize> {
         let mut best = (f64::INFINITY, 0usize);
         let mut costs = Vec::with_capacity(alive.len());
         for &s in &alive {
-            let c = if t - s >= min_len { f[s] + cost(s, t) + beta } else { f64::INFINITY };
+            let c = if t - s >= min_len {
+                f[s] + cost(s, t) + beta
+            } else {
+                f64::INFINITY
+            };
             costs.push(c);
             if c < best.0 {
                 best = (c, s);
@@ -315,7 +346,9 @@ fn best_split(model: &Model, a: usize, b: usize, min_len: usize) -> Option<(usiz
     if b - a <= 2 * min_len {
         return None;
     }
-    (a + min_len..=b - min_len).map(|m| (m, model.rss(a, m) + model.rss(m, b))).min_by(|x, y| x.1.total_cmp(&y.1))
+    (a + min_len..=b - min_len)
+        .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
+        .min_by(|x, y| x.1.total_cmp(&y.1))
 }
 
 /// Split segments where two controllers explain a segment better than one (by BIC),
@@ -374,7 +407,14 @@ fn refine(model: &Model, starts: &mut [usize], n: usize, min_len: usize) {
 }
 
 /// Per-joint residual variance and lag-1 autocorrelation of the segment fits.
-fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_min: f64, halo: usize) -> (Vec<f64>, f64) {
+fn residual_noise(
+    demo: &Demo,
+    prefix: &Prefix,
+    starts: &[usize],
+    w: &[f64],
+    k_min: f64,
+    halo: usize,
+) -> (Vec<f64>, f64) {
     let (n, d) = (demo.len(), demo.dof());
     let mut ss = vec![0.0; d];
     let (mut lag, mut zero) = (0.0, 0.0);
@@ -386,7 +426,9 @@ fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_m
         let mut prev: Option<Vec<f64>> = None;
         for t in a..b {
             let (th, u) = (demo.position(t), demo.velocity(t));
-            let r: Vec<f64> = (0..d).map(|j| u[j] - f.gain * (f.goal[j] - (th[j] - prefix.offset[j]))).collect();
+            let r: Vec<f64> = (0..d)
+                .map(|j| u[j] - f.gain * (f.goal[j] - (th[j] - prefix.offset[j])))
+                .collect();
             for j in 0..d {
                 ss[j] += r[j] * r[j];
                 zero += w[j] * r[j] * r[j];
@@ -403,14 +445,24 @@ fn residual_noise(demo: &Demo, prefix: &Prefix, starts: &[usize], w: &[f64], k_m
 }
 
 /// Segment the demo starting from candidate switch samples.
-pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &SegmentSettings) -> Segmentation {
+pub fn segment(
+    demo: &Demo,
+    candidates: &[usize],
+    noise_sd: &[f64],
+    settings: &SegmentSettings,
+) -> Segmentation {
     let (n, d) = (demo.len(), demo.dof());
     let prefix = Prefix::new(demo);
     let duration = (demo.times.last().copied().unwrap_or(1.0) - demo.times[0]).max(1e-9);
     let k_min = 1.0 / duration;
     let min_len = 2usize;
     let mut starts: Vec<usize> = std::iter::once(0)
-        .chain(candidates.iter().copied().filter(|&c| c >= min_len && c + min_len <= n))
+        .chain(
+            candidates
+                .iter()
+                .copied()
+                .filter(|&c| c >= min_len && c + min_len <= n),
+        )
         .collect();
     starts.dedup();
     let penalty = ((n * d) as f64).ln() * settings.penalty_scale;
@@ -422,7 +474,14 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
     let mut var: Vec<f64> = noise_sd.iter().map(|s| s * s).collect();
     let mut current = starts.clone();
     for _ in 0..3 {
-        let model = Model { prefix: &prefix, w: w.clone(), k_min, evidence, penalty, halo: settings.halo };
+        let model = Model {
+            prefix: &prefix,
+            w: w.clone(),
+            k_min,
+            evidence,
+            penalty,
+            halo: settings.halo,
+        };
         current = starts.clone();
         if settings.changepoint {
             current = pelt(&model, n, min_len);
@@ -446,15 +505,28 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
         w = var.iter().map(|v| 1.0 / v).collect();
         evidence = (1.0 - rho) / (1.0 + rho);
     }
-    let model = Model { prefix: &prefix, w, k_min, evidence, penalty, halo: settings.halo };
-    let sums: Vec<Sums> =
-        (0..current.len())
-            .map(|i| {
-                let (a, b) = inner(current[i], current.get(i + 1).copied().unwrap_or(n), settings.halo);
-                prefix.range(a, b)
-            })
-            .collect();
-    let fits: Vec<Fit> = sums.iter().map(|s| fit_single(s, &model.w, k_min)).collect();
+    let model = Model {
+        prefix: &prefix,
+        w,
+        k_min,
+        evidence,
+        penalty,
+        halo: settings.halo,
+    };
+    let sums: Vec<Sums> = (0..current.len())
+        .map(|i| {
+            let (a, b) = inner(
+                current[i],
+                current.get(i + 1).copied().unwrap_or(n),
+                settings.halo,
+            );
+            prefix.range(a, b)
+        })
+        .collect();
+    let fits: Vec<Fit> = sums
+        .iter()
+        .map(|s| fit_single(s, &model.w, k_min))
+        .collect();
     // Visits to one goal scatter more than each visit's own fit implies (a demonstrator
     // never stops at exactly the same place, and small misfits add up over many visits):
     // estimate that over-dispersion from the groups found, as quasi-likelihood does, and
@@ -472,24 +544,47 @@ pub fn segment(demo: &Demo, candidates: &[usize], noise_sd: &[f64], settings: &S
             excess += rss - members.iter().map(|&m| fits[m].rss).sum::<f64>();
             dof += d as f64 * (members.len() - 1) as f64;
         }
-        let next = if dof > 0.0 { (excess / dof).max(1.0) } else { 1.0 };
+        let next = if dof > 0.0 {
+            (excess / dof).max(1.0)
+        } else {
+            1.0
+        };
         if (next - dispersion).abs() < 0.05 * dispersion {
             break;
         }
         dispersion = next;
-        let grouping = Model { evidence: model.evidence / dispersion, ..model.clone() };
+        let grouping = Model {
+            evidence: model.evidence / dispersion,
+            ..model.clone()
+        };
         (labels, label_goals, bic) = group(&sums, &fits, &grouping, &settings.continuous);
     }
     let all = prefix.range(0, n);
     let tss = all.weighted_tss(&model.w);
     let rss: f64 = fits.iter().map(|f| f.rss).sum();
-    let r_squared = if tss > 0.0 { (1.0 - rss / tss).clamp(0.0, 1.0) } else { 0.0 };
+    let r_squared = if tss > 0.0 {
+        (1.0 - rss / tss).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     Segmentation {
         gains: fits.iter().map(|f| f.gain).collect(),
-        goals: fits.iter().map(|f| f.goal.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
+        goals: fits
+            .iter()
+            .map(|f| {
+                f.goal
+                    .iter()
+                    .zip(&prefix.offset)
+                    .map(|(g, o)| g + o)
+                    .collect()
+            })
+            .collect(),
         starts: current,
         labels,
-        label_goals: label_goals.iter().map(|g| g.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect()).collect(),
+        label_goals: label_goals
+            .iter()
+            .map(|g| g.iter().zip(&prefix.offset).map(|(g, o)| g + o).collect())
+            .collect(),
         noise: var.iter().map(|v| v.sqrt()).collect(),
         autocorrelation: rho,
         dispersion,
@@ -537,7 +632,12 @@ fn segment_info(s: &Sums, fit: &Fit, w: &[f64]) -> DMatrix<f64> {
 
 /// A segment's sums moved by whole turns on continuous joints so that its goal sits by
 /// `anchor` (borrowed when no move is needed).
-fn aligned_to<'s>(s: &'s Sums, own_goal: &[f64], anchor: &[f64], continuous: &[bool]) -> std::borrow::Cow<'s, Sums> {
+fn aligned_to<'s>(
+    s: &'s Sums,
+    own_goal: &[f64],
+    anchor: &[f64],
+    continuous: &[bool],
+) -> std::borrow::Cow<'s, Sums> {
     let tau = std::f64::consts::TAU;
     let mut out = std::borrow::Cow::Borrowed(s);
     for (j, &c) in continuous.iter().enumerate() {
@@ -552,9 +652,18 @@ fn aligned_to<'s>(s: &'s Sums, own_goal: &[f64], anchor: &[f64], continuous: &[b
 }
 
 /// The exact shared-goal fit of these segments, from `anchor`: (rss, goal).
-fn shared_rss(members: &[usize], sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool], anchor: &[f64]) -> (f64, Vec<f64>) {
-    let all: Vec<std::borrow::Cow<Sums>> =
-        members.iter().map(|&m| aligned_to(&sums[m], &fits[m].goal, anchor, continuous)).collect();
+fn shared_rss(
+    members: &[usize],
+    sums: &[Sums],
+    fits: &[Fit],
+    model: &Model,
+    continuous: &[bool],
+    anchor: &[f64],
+) -> (f64, Vec<f64>) {
+    let all: Vec<std::borrow::Cow<Sums>> = members
+        .iter()
+        .map(|&m| aligned_to(&sums[m], &fits[m].goal, anchor, continuous))
+        .collect();
     let refs: Vec<&Sums> = all.iter().map(|c| c.as_ref()).collect();
     let (rss, _, goal) = fit_shared(&refs, &model.w, model.k_min, anchor);
     (rss, goal)
@@ -564,22 +673,47 @@ fn shared_rss(members: &[usize], sums: &[Sums], fits: &[Fit], model: &Model, con
 fn turned_onto(a: &[f64], b: &[f64], continuous: &[bool]) -> Vec<f64> {
     let tau = std::f64::consts::TAU;
     (0..a.len())
-        .map(|j| if continuous.get(j) == Some(&true) { b[j] + ((a[j] - b[j]) / tau).round() * tau } else { b[j] })
+        .map(|j| {
+            if continuous.get(j) == Some(&true) {
+                b[j] + ((a[j] - b[j]) / tau).round() * tau
+            } else {
+                b[j]
+            }
+        })
         .collect()
 }
 
 /// Greedy merging can put a segment in the wrong group early on: move each segment to
 /// the group whose goal explains it best (with its own best gain), as K-means
 /// reassigns points, then refit the groups that changed; until none moves.
-fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], infos: &[DMatrix<f64>], model: &Model, continuous: &[bool]) {
+fn reassign(
+    groups: &mut Vec<Group>,
+    sums: &[Sums],
+    fits: &[Fit],
+    infos: &[DMatrix<f64>],
+    model: &Model,
+    continuous: &[bool],
+) {
     for _ in 0..5 {
         let mut moved = false;
         let mut members: Vec<Vec<usize>> = vec![Vec::new(); groups.len()];
         for (gi, g) in groups.iter().enumerate() {
             for &seg in &g.members {
                 // On continuous joints the segment's own angle decides the turn.
-                let own: Vec<f64> = sums[seg].t.iter().map(|t| t / sums[seg].n.max(1.0)).collect();
-                let cost = |h: &Group| rss_at_goal(&sums[seg], &turned_onto(&own, &h.goal, continuous), &model.w, model.k_min).0;
+                let own: Vec<f64> = sums[seg]
+                    .t
+                    .iter()
+                    .map(|t| t / sums[seg].n.max(1.0))
+                    .collect();
+                let cost = |h: &Group| {
+                    rss_at_goal(
+                        &sums[seg],
+                        &turned_onto(&own, &h.goal, continuous),
+                        &model.w,
+                        model.k_min,
+                    )
+                    .0
+                };
                 let here = cost(g);
                 let best = groups
                     .iter()
@@ -588,7 +722,11 @@ fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], infos: &[DMatr
                     .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
                     .expect("a group");
                 // Only a clear improvement moves a segment, so ties never oscillate.
-                let to = if best.1 < here - 1e-9 * (1.0 + here.abs()) { best.0 } else { gi };
+                let to = if best.1 < here - 1e-9 * (1.0 + here.abs()) {
+                    best.0
+                } else {
+                    gi
+                };
                 moved |= to != gi;
                 members[to].push(seg);
             }
@@ -602,8 +740,17 @@ fn reassign(groups: &mut Vec<Group>, sums: &[Sums], fits: &[Fit], infos: &[DMatr
                 continue;
             }
             let (rss, goal) = shared_rss(&m, sums, fits, model, continuous, &g.goal);
-            let info = m.iter().fold(DMatrix::zeros(goal.len(), goal.len()), |acc, &i| acc + &infos[i]);
-            next.push(Group { members: m, rss, goal, info });
+            let info = m
+                .iter()
+                .fold(DMatrix::zeros(goal.len(), goal.len()), |acc, &i| {
+                    acc + &infos[i]
+                });
+            next.push(Group {
+                members: m,
+                rss,
+                goal,
+                info,
+            });
         }
         *groups = next;
     }
@@ -621,16 +768,33 @@ fn merge_allowance(d: f64, visits: usize, penalty: f64) -> f64 {
 
 /// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
 /// lowers BIC most until no merge lowers it.
-fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
+fn group(
+    sums: &[Sums],
+    fits: &[Fit],
+    model: &Model,
+    continuous: &[bool],
+) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
     let s = sums.len();
     let d = model.w.len() as f64;
-    let infos: Vec<DMatrix<f64>> = sums.iter().zip(fits).map(|(s, f)| segment_info(s, f, &model.w)).collect();
+    let infos: Vec<DMatrix<f64>> = sums
+        .iter()
+        .zip(fits)
+        .map(|(s, f)| segment_info(s, f, &model.w))
+        .collect();
     let groups: Vec<Group> = (0..s)
-        .map(|i| Group { members: vec![i], rss: fits[i].rss, goal: fits[i].goal.clone(), info: infos[i].clone() })
+        .map(|i| Group {
+            members: vec![i],
+            rss: fits[i].rss,
+            goal: fits[i].goal.clone(),
+            info: infos[i].clone(),
+        })
         .collect();
     let mut bic = vec![None; s];
     if s > 0 {
-        bic[s - 1] = Some(model.evidence * 0.5 * groups.iter().map(|g| g.rss).sum::<f64>() + 0.5 * d * s as f64 * model.penalty);
+        bic[s - 1] = Some(
+            model.evidence * 0.5 * groups.iter().map(|g| g.rss).sum::<f64>()
+                + 0.5 * d * s as f64 * model.penalty,
+        );
     }
     // Only near pairs are tried (by goal distance in noise units), which keeps long
     // demos with thousands of segments tractable.
@@ -642,7 +806,8 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
     let merged_fit = |a: &Group, b: &Group| -> (f64, Vec<f64>, DMatrix<f64>) {
         let gb = turned_onto(&a.goal, &b.goal, continuous);
         let info = &a.info + &b.info;
-        let rhs = &a.info * DVector::from_column_slice(&a.goal) + &b.info * DVector::from_column_slice(&gb);
+        let rhs = &a.info * DVector::from_column_slice(&a.goal)
+            + &b.info * DVector::from_column_slice(&gb);
         let goal: Vec<f64> = match info.clone().lu().solve(&rhs) {
             Some(g) => g.iter().copied().collect(),
             None => a.goal.clone(),
@@ -673,12 +838,14 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
     };
     let gain_of = |x: &Group, y: &Group| -> f64 {
         let (rss, _, _) = merged_fit(x, y);
-        model.evidence * 0.5 * (rss - x.rss - y.rss) - merge_allowance(d, x.members.len() + y.members.len(), model.penalty)
+        model.evidence * 0.5 * (rss - x.rss - y.rss)
+            - merge_allowance(d, x.members.len() + y.members.len(), model.penalty)
     };
     // Candidate pairs and their BIC change, kept between merges: a merge only changes the
     // pairs of the group it makes. Groups keep their index; merged-away ones become None.
     let mut alive: Vec<Option<Group>> = groups.into_iter().map(Some).collect();
-    let mut pairs: std::collections::BTreeMap<(usize, usize), f64> = std::collections::BTreeMap::new();
+    let mut pairs: std::collections::BTreeMap<(usize, usize), f64> =
+        std::collections::BTreeMap::new();
     let nearest = |alive: &[Option<Group>], a: usize| -> Vec<usize> {
         let ga = alive[a].as_ref().expect("alive");
         let mut near: Vec<(usize, f64)> = alive
@@ -693,13 +860,21 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
         for b in nearest(&alive, a) {
             let key = (a.min(b), a.max(b));
             if let std::collections::btree_map::Entry::Vacant(e) = pairs.entry(key) {
-                e.insert(gain_of(alive[key.0].as_ref().unwrap(), alive[key.1].as_ref().unwrap()));
+                e.insert(gain_of(
+                    alive[key.0].as_ref().unwrap(),
+                    alive[key.1].as_ref().unwrap(),
+                ));
             }
         }
     }
     let mut count = alive.len();
     while count > 1 {
-        let Some((&(a, b), &gain)) = pairs.iter().min_by(|x, y| x.1.total_cmp(y.1).then(x.0.cmp(y.0))) else { break };
+        let Some((&(a, b), &gain)) = pairs
+            .iter()
+            .min_by(|x, y| x.1.total_cmp(y.1).then(x.0.cmp(y.0)))
+        else {
+            break;
+        };
         if gain >= 0.0 {
             break;
         }
@@ -728,16 +903,22 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
         partners.dedup();
         let merged = alive[a].as_ref().unwrap();
         partners.sort_by(|&x, &y| {
-            distance(merged, alive[x].as_ref().unwrap()).total_cmp(&distance(merged, alive[y].as_ref().unwrap())).then(x.cmp(&y))
+            distance(merged, alive[x].as_ref().unwrap())
+                .total_cmp(&distance(merged, alive[y].as_ref().unwrap()))
+                .then(x.cmp(&y))
         });
         partners.truncate(NEAREST);
         for x in partners {
             let key = (a.min(x), a.max(x));
-            let g = gain_of(alive[key.0].as_ref().unwrap(), alive[key.1].as_ref().unwrap());
+            let g = gain_of(
+                alive[key.0].as_ref().unwrap(),
+                alive[key.1].as_ref().unwrap(),
+            );
             pairs.insert(key, g);
         }
         bic[count - 1] = Some(
-            model.evidence * 0.5 * alive.iter().flatten().map(|g| g.rss).sum::<f64>() + 0.5 * d * count as f64 * model.penalty,
+            model.evidence * 0.5 * alive.iter().flatten().map(|g| g.rss).sum::<f64>()
+                + 0.5 * d * count as f64 * model.penalty,
         );
     }
     // Exact fits of the groups found, then single segments moved where they fit best.
@@ -765,7 +946,10 @@ fn group(sums: &[Sums], fits: &[Fit], model: &Model, continuous: &[bool]) -> (Ve
             order.push(g);
         }
     }
-    let labels = of_segment.iter().map(|g| order.iter().position(|o| o == g).unwrap()).collect();
+    let labels = of_segment
+        .iter()
+        .map(|g| order.iter().position(|o| o == g).unwrap())
+        .collect();
     let goals = order.iter().map(|&g| groups[g].goal.clone()).collect();
     (labels, goals, bic)
 }

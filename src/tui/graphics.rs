@@ -28,7 +28,9 @@ impl std::str::FromStr for ImageMode {
             "auto" => Ok(ImageMode::Auto),
             "halfblocks" | "blocks" => Ok(ImageMode::HalfBlocks),
             "protocol" => Ok(ImageMode::Protocol),
-            other => Err(format!("'{other}' is not an image mode (auto, halfblocks, protocol)")),
+            other => Err(format!(
+                "'{other}' is not an image mode (auto, halfblocks, protocol)"
+            )),
         }
     }
 }
@@ -51,7 +53,10 @@ impl Graphics {
     }
 
     pub fn with_picker(picker: Picker) -> Self {
-        Graphics { picker, cache: RefCell::new(None) }
+        Graphics {
+            picker,
+            cache: RefCell::new(None),
+        }
     }
 
     pub fn name(&self) -> String {
@@ -65,7 +70,9 @@ impl Graphics {
             let mut h = std::collections::hash_map::DefaultHasher::new();
             v.frame.stamp_ns.hash(&mut h);
             v.saliency.map(|s| s.as_ptr() as usize).hash(&mut h);
-            v.grounded.map(|(s, g)| (s, g.u.to_bits(), g.v.to_bits())).hash(&mut h);
+            v.grounded
+                .map(|(s, g)| (s, g.u.to_bits(), g.v.to_bits()))
+                .hash(&mut h);
             for g in v.projected.iter().take(8) {
                 g.u.to_bits().hash(&mut h);
                 g.v.to_bits().hash(&mut h);
@@ -86,7 +93,8 @@ impl Graphics {
 pub fn compose(v: &View) -> DynamicImage {
     let fr = v.frame;
     let (w, h) = (fr.width, fr.height);
-    let mut img = RgbImage::from_raw(w, h, fr.rgb.clone()).unwrap_or_else(|| RgbImage::new(w.max(1), h.max(1)));
+    let mut img = RgbImage::from_raw(w, h, fr.rgb.clone())
+        .unwrap_or_else(|| RgbImage::new(w.max(1), h.max(1)));
     if let Some(m) = v.saliency {
         let max = m.iter().copied().fold(0f32, f32::max);
         if max > 0.0 {
@@ -94,11 +102,19 @@ pub fn compose(v: &View) -> DynamicImage {
             for (x, y, p) in img.enumerate_pixels_mut() {
                 let s = m[(y as usize * side / h as usize) * side + x as usize * side / w as usize];
                 let a = 0.75 * (s / max).clamp(0.0, 1.0);
-                p.0 = [(p.0[0] as f32 * (1.0 - a) + 255.0 * a) as u8, (p.0[1] as f32 * (1.0 - a)) as u8, (p.0[2] as f32 * (1.0 - a)) as u8];
+                p.0 = [
+                    (p.0[0] as f32 * (1.0 - a) + 255.0 * a) as u8,
+                    (p.0[1] as f32 * (1.0 - a)) as u8,
+                    (p.0[2] as f32 * (1.0 - a)) as u8,
+                ];
             }
         }
     }
-    let marks = v.projected.iter().map(|g| (g, [120, 255, 0])).chain(v.grounded.as_ref().map(|(_, g)| (g, [255, 0, 60])));
+    let marks = v
+        .projected
+        .iter()
+        .map(|g| (g, [120, 255, 0]))
+        .chain(v.grounded.as_ref().map(|(_, g)| (g, [255, 0, 60])));
     for (g, colour) in marks {
         let (cx, cy) = (g.u.round() as i64, g.v.round() as i64);
         for d in -2i64..=2 {

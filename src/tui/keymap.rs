@@ -50,7 +50,9 @@ impl Action {
             Action::JumpTime => "jump to a time (seconds)",
             Action::NextJoint => "next joint in the joint plot",
             Action::PrevJoint => "previous joint",
-            Action::Settings => "rerun with another prior, seed, N or setting (a: or b: for one side)",
+            Action::Settings => {
+                "rerun with another prior, seed, N or setting (a: or b: for one side)"
+            }
             Action::ToggleAb => "A/B: a second run in lockstep (the other prior)",
             Action::Save => "save the run as a session",
             Action::Compare => "compare view of the session store",
@@ -70,10 +72,18 @@ pub struct Binding {
 }
 
 const fn k(c: char, action: Action) -> Binding {
-    Binding { code: KeyCode::Char(c), shift: false, action }
+    Binding {
+        code: KeyCode::Char(c),
+        shift: false,
+        action,
+    }
 }
 const fn key(code: KeyCode, shift: bool, action: Action) -> Binding {
-    Binding { code, shift, action }
+    Binding {
+        code,
+        shift,
+        action,
+    }
 }
 
 pub const BINDINGS: &[Binding] = &[
@@ -167,7 +177,9 @@ pub fn help_lines() -> Vec<(String, &'static str)> {
             None => out.push((b.action, vec![key_name(b)])),
         }
     }
-    out.into_iter().map(|(a, keys)| (keys.join(" "), a.describe())).collect()
+    out.into_iter()
+        .map(|(a, keys)| (keys.join(" "), a.describe()))
+        .collect()
 }
 
 #[cfg(test)]
@@ -182,8 +194,17 @@ mod tests {
             assert!(seen.insert(*text), "{text} twice");
             assert!(!keys.is_empty());
         }
-        assert_eq!(action_of(&KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE)), Some(Action::Forward(1)));
-        assert_eq!(action_of(&KeyEvent::new(KeyCode::Right, KeyModifiers::SHIFT)), Some(Action::Forward(10)));
-        assert_eq!(action_of(&KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)), Some(Action::Quit));
+        assert_eq!(
+            action_of(&KeyEvent::new(KeyCode::Char('l'), KeyModifiers::NONE)),
+            Some(Action::Forward(1))
+        );
+        assert_eq!(
+            action_of(&KeyEvent::new(KeyCode::Right, KeyModifiers::SHIFT)),
+            Some(Action::Forward(10))
+        );
+        assert_eq!(
+            action_of(&KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)),
+            Some(Action::Quit)
+        );
     }
 }

@@ -61,7 +61,9 @@ pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
     let mut out = inputs.clone();
     let mut overrides = Vec::new();
     for item in text.split_whitespace() {
-        let (k, v) = item.split_once('=').ok_or_else(|| anyhow!("'{item}' is not KEY=VALUE"))?;
+        let (k, v) = item
+            .split_once('=')
+            .ok_or_else(|| anyhow!("'{item}' is not KEY=VALUE"))?;
         match k {
             "prior" => {
                 out.prior = match PriorSpec::parse(v)? {
@@ -72,7 +74,11 @@ pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
                     b => b,
                 }
             }
-            "seed" => out.seed = v.parse().map_err(|_| anyhow!("seed: '{v}' is not a whole number"))?,
+            "seed" => {
+                out.seed = v
+                    .parse()
+                    .map_err(|_| anyhow!("seed: '{v}' is not a whole number"))?
+            }
             "N" | "n" | "particles" => overrides.push(format!("particles={v}")),
             "segmenter" => overrides.push(format!("segments.segmenter=\"{v}\"")),
             _ => overrides.push(item.to_string()),
@@ -99,38 +105,87 @@ fn format_of(path: &std::path::Path) -> Result<Format> {
         Some("py") => Ok(Format::Python),
         Some("parquet") => Ok(Format::Parquet),
         Some("mcap") => Ok(Format::Mcap),
-        _ => bail!("{}: name a .csv, .json, .py, .parquet or .mcap file", path.display()),
+        _ => bail!(
+            "{}: name a .csv, .json, .py, .parquet or .mcap file",
+            path.display()
+        ),
     }
 }
 
 impl App {
-    pub fn new(demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, mouse: bool, tx: Sender<Msg>) -> Self {
+    pub fn new(
+        demo: Arc<Demo>,
+        inputs: RunInputs,
+        store: PathBuf,
+        mouse: bool,
+        tx: Sender<Msg>,
+    ) -> Self {
         Self::with_grounding(demo, inputs, store, mouse, None, tx)
     }
 
     /// [`App::new`], drawing the goals of the grounding networks in `grounding`.
-    pub fn with_grounding(demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, mouse: bool, grounding: Option<PathBuf>, tx: Sender<Msg>) -> Self {
-        let name = demo.source.file_name().map_or_else(|| demo.source.display().to_string(), |n| n.to_string_lossy().into_owned());
+    pub fn with_grounding(
+        demo: Arc<Demo>,
+        inputs: RunInputs,
+        store: PathBuf,
+        mouse: bool,
+        grounding: Option<PathBuf>,
+        tx: Sender<Msg>,
+    ) -> Self {
+        let name = demo.source.file_name().map_or_else(
+            || demo.source.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
         let mut state = State::new(name, inputs, store, mouse);
-        state.execution = crate::grounding::execute::LoggedExecution::of(&demo).map(|e| e.summary());
-        let mut app = App { state, demo, workers: vec![None, None], generation: 0, tx, carry: 0.0, quit: false, grounding };
+        state.execution =
+            crate::grounding::execute::LoggedExecution::of(&demo).map(|e| e.summary());
+        let mut app = App {
+            state,
+            demo,
+            workers: vec![None, None],
+            generation: 0,
+            tx,
+            carry: 0.0,
+            quit: false,
+            grounding,
+        };
         app.restart(0);
         app
     }
 
     fn restart(&mut self, side: usize) {
         self.generation += 1;
-        let inputs = if side == 0 { self.state.a.inputs.clone() } else { self.state.b.as_ref().expect("B is on").inputs.clone() };
-        let s = if side == 0 { &mut self.state.a } else { self.state.b.as_mut().expect("B is on") };
+        let inputs = if side == 0 {
+            self.state.a.inputs.clone()
+        } else {
+            self.state.b.as_ref().expect("B is on").inputs.clone()
+        };
+        let s = if side == 0 {
+            &mut self.state.a
+        } else {
+            self.state.b.as_mut().expect("B is on")
+        };
         *s = state::Side::new(inputs.clone());
-        self.workers[side] = Some(worker::spawn(side, self.generation, self.demo.clone(), inputs, self.state.store.clone(), self.grounding.clone(), self.tx.clone()));
+        self.workers[side] = Some(worker::spawn(
+            side,
+            self.generation,
+            self.demo.clone(),
+            inputs,
+            self.state.store.clone(),
+            self.grounding.clone(),
+            self.tx.clone(),
+        ));
     }
 
     fn send_all(&mut self, c: Command) {
         for (i, w) in self.workers.iter().enumerate() {
             if let Some(w) = w {
                 w.send(c.clone());
-                let side = if i == 0 { Some(&mut self.state.a) } else { self.state.b.as_mut() };
+                let side = if i == 0 {
+                    Some(&mut self.state.a)
+                } else {
+                    self.state.b.as_mut()
+                };
                 if let Some(s) = side {
                     s.in_flight = true;
                 }
@@ -140,7 +195,13 @@ impl App {
 
     /// Peaks of the A run, for jumping between them.
     fn peaks(&self) -> Vec<usize> {
-        self.state.a.snap.as_ref().and_then(|s| s.so_far.as_ref()).map(|s| s.symbols.peaks.clone()).unwrap_or_default()
+        self.state
+            .a
+            .snap
+            .as_ref()
+            .and_then(|s| s.so_far.as_ref())
+            .map(|s| s.symbols.peaks.clone())
+            .unwrap_or_default()
     }
 
     /// Apply a message; returns whether the screen changed.
@@ -151,7 +212,9 @@ impl App {
             Msg::Mouse(m) => self.mouse(m),
             Msg::Resize => true,
             Msg::Snapshot(side, g, snap) => {
-                let Some(s) = self.side_of(side, g) else { return false };
+                let Some(s) = self.side_of(side, g) else {
+                    return false;
+                };
                 s.busy = None;
                 s.in_flight = false;
                 s.snap = Some(*snap);
@@ -161,12 +224,16 @@ impl App {
                 true
             }
             Msg::Busy(side, g, what) => {
-                let Some(s) = self.side_of(side, g) else { return false };
+                let Some(s) = self.side_of(side, g) else {
+                    return false;
+                };
                 s.busy = Some(what);
                 true
             }
             Msg::Failed(side, g, e) => {
-                let Some(s) = self.side_of(side, g) else { return false };
+                let Some(s) = self.side_of(side, g) else {
+                    return false;
+                };
                 s.busy = None;
                 s.error = Some(e);
                 true
@@ -257,8 +324,15 @@ impl App {
                 }
             }
             Action::Faster | Action::Slower => {
-                let i = SPEEDS.iter().position(|&s| s >= self.state.speed).unwrap_or(SPEEDS.len() - 1);
-                let j = if action == Action::Faster { (i + 1).min(SPEEDS.len() - 1) } else { i.saturating_sub(1) };
+                let i = SPEEDS
+                    .iter()
+                    .position(|&s| s >= self.state.speed)
+                    .unwrap_or(SPEEDS.len() - 1);
+                let j = if action == Action::Faster {
+                    (i + 1).min(SPEEDS.len() - 1)
+                } else {
+                    i.saturating_sub(1)
+                };
                 self.state.speed = SPEEDS[j];
             }
             Action::Start => self.send_all(Command::Seek(0)),
@@ -267,7 +341,9 @@ impl App {
                 let t = self.state.t();
                 match self.peaks().into_iter().find(|&p| p + 1 > t) {
                     Some(p) => self.send_all(Command::Seek(p + 1)),
-                    None => self.state.message = Some("no confirmed peak after this step yet".into()),
+                    None => {
+                        self.state.message = Some("no confirmed peak after this step yet".into())
+                    }
                 }
             }
             Action::PrevPeak => {
@@ -279,11 +355,19 @@ impl App {
             }
             Action::JumpTime => self.state.prompt = Some((PromptKind::Time, String::new())),
             Action::Settings => self.state.prompt = Some((PromptKind::Settings, String::new())),
-            Action::ExportTrace => self.state.prompt = Some((PromptKind::ExportTrace, "trace.csv".into())),
-            Action::ExportProgram => self.state.prompt = Some((PromptKind::ExportProgram, "program.py".into())),
+            Action::ExportTrace => {
+                self.state.prompt = Some((PromptKind::ExportTrace, "trace.csv".into()))
+            }
+            Action::ExportProgram => {
+                self.state.prompt = Some((PromptKind::ExportProgram, "program.py".into()))
+            }
             Action::NextJoint | Action::PrevJoint => {
                 let d = self.demo.dof().max(1);
-                self.state.joint = if action == Action::NextJoint { (self.state.joint + 1) % d } else { (self.state.joint + d - 1) % d };
+                self.state.joint = if action == Action::NextJoint {
+                    (self.state.joint + 1) % d
+                } else {
+                    (self.state.joint + d - 1) % d
+                };
             }
             Action::ToggleAb => {
                 if self.state.b.is_some() {
@@ -311,19 +395,37 @@ impl App {
             Action::ToggleBaseline => {
                 self.state.strip = !self.state.strip;
                 if self.state.strip && self.state.baseline.is_none() {
-                    self.state.message = Some("fitting the linear-Gaussian baseline (velocity form, K by BIC)...".into());
+                    self.state.message = Some(
+                        "fitting the linear-Gaussian baseline (velocity form, K by BIC)...".into(),
+                    );
                     let (tx, demo) = (self.tx.clone(), self.demo.clone());
                     std::thread::spawn(move || {
-                        let r = crate::baselines::lgs::fit(&demo, crate::baselines::lgs::Form::Velocity, 20)
-                            .map(|f| (format!("LGS K={}", f.k), crate::baselines::timeline::segments_of(&f.labels, f.first)))
-                            .map_err(|e| format!("{e:#}"));
+                        let r = crate::baselines::lgs::fit(
+                            &demo,
+                            crate::baselines::lgs::Form::Velocity,
+                            20,
+                        )
+                        .map(|f| {
+                            (
+                                format!("LGS K={}", f.k),
+                                crate::baselines::timeline::segments_of(&f.labels, f.first),
+                            )
+                        })
+                        .map_err(|e| format!("{e:#}"));
                         let _ = tx.send(Msg::Baseline(r));
                     });
                 }
             }
             Action::ToggleMouse => {
                 self.state.mouse = !self.state.mouse;
-                self.state.message = Some(format!("mouse {}", if self.state.mouse { "on" } else { "off: the terminal selects text" }));
+                self.state.message = Some(format!(
+                    "mouse {}",
+                    if self.state.mouse {
+                        "on"
+                    } else {
+                        "off: the terminal selects text"
+                    }
+                ));
             }
         }
         true
@@ -333,7 +435,9 @@ impl App {
         let result: Result<()> = (|| {
             match kind {
                 PromptKind::Time => {
-                    let secs: f64 = text.parse().map_err(|_| anyhow!("'{text}' is not a time in seconds"))?;
+                    let secs: f64 = text
+                        .parse()
+                        .map_err(|_| anyhow!("'{text}' is not a time in seconds"))?;
                     let t = self.demo.times.partition_point(|&x| x < secs);
                     self.send_all(Command::Seek(t + 1));
                 }
@@ -341,10 +445,22 @@ impl App {
                     let (which, rest) = match text.split_once(':') {
                         Some(("a" | "A", r)) => (vec![0], r),
                         Some(("b" | "B", r)) => (vec![1], r),
-                        _ => ((0..if self.state.b.is_some() { 2 } else { 1 }).collect(), text),
+                        _ => (
+                            (0..if self.state.b.is_some() { 2 } else { 1 }).collect(),
+                            text,
+                        ),
                     };
                     for side in which {
-                        let current = if side == 0 { &self.state.a.inputs } else { &self.state.b.as_ref().ok_or_else(|| anyhow!("b: A/B mode is off (press b)"))?.inputs };
+                        let current = if side == 0 {
+                            &self.state.a.inputs
+                        } else {
+                            &self
+                                .state
+                                .b
+                                .as_ref()
+                                .ok_or_else(|| anyhow!("b: A/B mode is off (press b)"))?
+                                .inputs
+                        };
                         let new = apply_settings(current, rest)?;
                         if side == 0 {
                             self.state.a.inputs = new;
@@ -358,7 +474,11 @@ impl App {
                 PromptKind::ExportTrace | PromptKind::ExportProgram => {
                     let path = PathBuf::from(text);
                     let format = format_of(&path)?;
-                    let what = if kind == PromptKind::ExportTrace { What::Trace } else { What::Program };
+                    let what = if kind == PromptKind::ExportTrace {
+                        What::Trace
+                    } else {
+                        What::Program
+                    };
                     if let Some(w) = &self.workers[0] {
                         w.send(Command::Export { what, format, path });
                     }
@@ -397,7 +517,10 @@ impl App {
                             log: r.spec.log.clone(),
                         })
                         .collect(),
-                    l.problems.iter().map(|p| format!("{}: {}", p.path, p.error)).collect(),
+                    l.problems
+                        .iter()
+                        .map(|p| format!("{}: {}", p.path, p.error))
+                        .collect(),
                 ),
                 Err(e) => (Vec::new(), vec![format!("{e:#}")]),
             };
@@ -413,7 +536,9 @@ impl App {
             KeyCode::Char('s') => cv.sort = (cv.sort + 1) % state::COMPARE_COLUMNS.len(),
             KeyCode::Char('S') => cv.descending = !cv.descending,
             KeyCode::Char('/') => self.state.prompt = Some((PromptKind::Filter, cv.filter.clone())),
-            KeyCode::Down | KeyCode::Char('j') => cv.selected = (cv.selected + 1).min(n.saturating_sub(1)),
+            KeyCode::Down | KeyCode::Char('j') => {
+                cv.selected = (cv.selected + 1).min(n.saturating_sub(1))
+            }
             KeyCode::Up | KeyCode::Char('k') => cv.selected = cv.selected.saturating_sub(1),
             KeyCode::PageDown => cv.selected = (cv.selected + 20).min(n.saturating_sub(1)),
             KeyCode::PageUp => cv.selected = cv.selected.saturating_sub(20),
@@ -479,16 +604,32 @@ pub fn run(opts: Options) -> Result<()> {
     terminal::enable_raw_mode().context("cannot put the terminal in raw mode")?;
     let _guard = TerminalGuard;
     let mut stdout = std::io::stdout();
-    execute!(stdout, terminal::EnterAlternateScreen, ratatui::crossterm::cursor::Hide).context("cannot open the alternate screen")?;
+    execute!(
+        stdout,
+        terminal::EnterAlternateScreen,
+        ratatui::crossterm::cursor::Hide
+    )
+    .context("cannot open the alternate screen")?;
     if opts.mouse {
         execute!(stdout, event::EnableMouseCapture)?;
     }
     // Before anything reads the terminal's input: the image protocol query reads replies.
-    let graphics = if theme.has_color() { graphics::Graphics::query(opts.images) } else { None };
+    let graphics = if theme.has_color() {
+        graphics::Graphics::query(opts.images)
+    } else {
+        None
+    };
     let mut term = Terminal::new(CrosstermBackend::new(stdout))?;
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
-    let mut app = App::with_grounding(opts.demo, opts.inputs, opts.store, opts.mouse, opts.grounding, tx);
+    let mut app = App::with_grounding(
+        opts.demo,
+        opts.inputs,
+        opts.store,
+        opts.mouse,
+        opts.grounding,
+        tx,
+    );
     app.state.graphics = graphics;
     event_loop(&mut app, &mut term, &rx, &theme)
 }
@@ -509,14 +650,24 @@ fn spawn_input(tx: Sender<Msg>) {
 }
 
 /// Draw one frame inside a synchronized update, so the terminal shows it whole.
-pub fn draw<B: Backend + std::io::Write>(term: &mut Terminal<B>, app: &App, theme: &Theme) -> Result<()> {
+pub fn draw<B: Backend + std::io::Write>(
+    term: &mut Terminal<B>,
+    app: &App,
+    theme: &Theme,
+) -> Result<()> {
     execute!(term.backend_mut(), terminal::BeginSynchronizedUpdate)?;
-    term.draw(|f| panes::render(f, &app.state, theme)).map_err(|e| anyhow!("drawing: {e}"))?;
+    term.draw(|f| panes::render(f, &app.state, theme))
+        .map_err(|e| anyhow!("drawing: {e}"))?;
     execute!(term.backend_mut(), terminal::EndSynchronizedUpdate)?;
     Ok(())
 }
 
-fn event_loop<B: Backend + std::io::Write>(app: &mut App, term: &mut Terminal<B>, rx: &Receiver<Msg>, theme: &Theme) -> Result<()> {
+fn event_loop<B: Backend + std::io::Write>(
+    app: &mut App,
+    term: &mut Terminal<B>,
+    rx: &Receiver<Msg>,
+    theme: &Theme,
+) -> Result<()> {
     let mut mouse_on = app.state.mouse;
     draw(term, app, theme)?;
     let mut last_tick = Instant::now();

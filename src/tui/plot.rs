@@ -115,7 +115,9 @@ impl Plot<'_> {
         }
         for m in &self.marks {
             let cx = Self::column_of(m.x, self.x_len, area.width);
-            buf[(area.x + cx, area.y + area.height - 1)].set_char(m.symbol).set_style(m.style);
+            buf[(area.x + cx, area.y + area.height - 1)]
+                .set_char(m.symbol)
+                .set_style(m.style);
         }
         if let Some((x, style)) = self.cursor {
             let cx = Self::column_of(x, self.x_len, area.width);
@@ -158,10 +160,22 @@ mod tests {
         v[54_321] = 1.0;
         let area = Rect::new(0, 0, 40, 4);
         let mut buf = Buffer::empty(area);
-        Plot { series: vec![Series { values: &v, style: Style::default() }], x_len: v.len(), y_range: (0.0, 1.0), cursor: None, marks: vec![], hline: None }
-            .render(area, &mut buf);
+        Plot {
+            series: vec![Series {
+                values: &v,
+                style: Style::default(),
+            }],
+            x_len: v.len(),
+            y_range: (0.0, 1.0),
+            cursor: None,
+            marks: vec![],
+            hline: None,
+        }
+        .render(area, &mut buf);
         // The top row is blank but for the spike's column.
-        let top: Vec<u16> = (0..40u16).filter(|&x| buf[(x, 0)].symbol() != " ").collect();
+        let top: Vec<u16> = (0..40u16)
+            .filter(|&x| buf[(x, 0)].symbol() != " ")
+            .collect();
         assert_eq!(top, vec![Plot::column_of(54_321, 100_000, 40)]);
         // The bottom row holds the flat line everywhere.
         assert!((0..40).all(|x| buf[(x, 3)].symbol() != " "));

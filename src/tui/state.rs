@@ -15,10 +15,21 @@ pub struct Side {
 
 impl Side {
     pub fn new(inputs: RunInputs) -> Self {
-        Side { inputs, snap: None, busy: Some("starting".into()), error: None, in_flight: false }
+        Side {
+            inputs,
+            snap: None,
+            busy: Some("starting".into()),
+            error: None,
+            in_flight: false,
+        }
     }
     pub fn label(&self) -> String {
-        format!("{} N={} seed {}", self.inputs.prior.name(), self.inputs.config.particles, self.inputs.seed)
+        format!(
+            "{} N={} seed {}",
+            self.inputs.prior.name(),
+            self.inputs.config.particles,
+            self.inputs.seed
+        )
     }
 }
 
@@ -35,7 +46,9 @@ impl PromptKind {
     pub fn label(&self) -> &'static str {
         match self {
             PromptKind::Time => "jump to time (s): ",
-            PromptKind::Settings => "rerun with (prior=, seed=, N=, KEY=VALUE; a: or b: first for one side): ",
+            PromptKind::Settings => {
+                "rerun with (prior=, seed=, N=, KEY=VALUE; a: or b: first for one side): "
+            }
             PromptKind::ExportTrace => "export trace to (.csv, .json, .py, .parquet, .mcap): ",
             PromptKind::ExportProgram => "export program to (.py or .json): ",
             PromptKind::Filter => "filter runs (text in log, prior or tags): ",
@@ -65,7 +78,9 @@ pub struct CompareRow {
     pub log: String,
 }
 
-pub const COMPARE_COLUMNS: [&str; 10] = ["run", "prior", "N", "seed", "N_eff", "K", "F1", "time s", "tags", "log"];
+pub const COMPARE_COLUMNS: [&str; 10] = [
+    "run", "prior", "N", "seed", "N_eff", "K", "F1", "time s", "tags", "log",
+];
 
 #[derive(Debug, Default)]
 pub struct CompareView {
@@ -85,7 +100,13 @@ impl CompareView {
         let mut rows: Vec<&CompareRow> = self
             .rows
             .iter()
-            .filter(|r| f.is_empty() || r.log.to_lowercase().contains(&f) || r.prior.contains(&f) || r.tags.to_lowercase().contains(&f) || r.id.contains(&f))
+            .filter(|r| {
+                f.is_empty()
+                    || r.log.to_lowercase().contains(&f)
+                    || r.prior.contains(&f)
+                    || r.tags.to_lowercase().contains(&f)
+                    || r.id.contains(&f)
+            })
             .collect();
         let key = self.sort;
         rows.sort_by(|a, b| {

@@ -25,7 +25,9 @@ impl ColorMode {
                 Ok("truecolor" | "24bit") => ColorMode::TrueColor,
                 _ => ColorMode::Indexed256,
             }),
-            Some(other) => Err(format!("'{other}' is not a colour mode (auto, 256, truecolor, none)")),
+            Some(other) => Err(format!(
+                "'{other}' is not a colour mode (auto, 256, truecolor, none)"
+            )),
         }
     }
 }
@@ -49,11 +51,21 @@ pub fn xterm_index(r: u8, g: u8, b: u8) -> u8 {
     let (lr, lg, lb) = (level(r), level(g), level(b));
     let cube = 16 + 36 * lr + 6 * lg + lb;
     let to = |l: u8| if l == 0 { 0 } else { 55 + 40 * l as i32 };
-    let cube_err = (to(lr) - r as i32).pow(2) + (to(lg) - g as i32).pow(2) + (to(lb) - b as i32).pow(2);
+    let cube_err =
+        (to(lr) - r as i32).pow(2) + (to(lg) - g as i32).pow(2) + (to(lb) - b as i32).pow(2);
     let mean = (r as i32 + g as i32 + b as i32) / 3;
-    let grey = if mean < 8 { 0 } else if mean > 238 { 23 } else { (mean - 8) / 10 };
+    let grey = if mean < 8 {
+        0
+    } else if mean > 238 {
+        23
+    } else {
+        (mean - 8) / 10
+    };
     let gv = 8 + 10 * grey;
-    let grey_err = 3 * (gv - mean).pow(2) + (r as i32 - mean).pow(2) + (g as i32 - mean).pow(2) + (b as i32 - mean).pow(2);
+    let grey_err = 3 * (gv - mean).pow(2)
+        + (r as i32 - mean).pow(2)
+        + (g as i32 - mean).pow(2)
+        + (b as i32 - mean).pow(2);
     if grey_err < cube_err {
         232 + grey as u8
     } else {
@@ -124,21 +136,28 @@ impl Theme {
     /// The instruction running now, the selected row.
     pub fn highlight(&self) -> Style {
         if self.has_color() {
-            Style::default().fg(Color::Indexed(16)).bg(Color::Indexed(214)).add_modifier(Modifier::BOLD)
+            Style::default()
+                .fg(Color::Indexed(16))
+                .bg(Color::Indexed(214))
+                .add_modifier(Modifier::BOLD)
         } else {
             Style::default().add_modifier(Modifier::REVERSED | Modifier::BOLD)
         }
     }
     pub fn status(&self) -> Style {
         if self.has_color() {
-            Style::default().fg(Color::Indexed(255)).bg(Color::Indexed(236))
+            Style::default()
+                .fg(Color::Indexed(255))
+                .bg(Color::Indexed(236))
         } else {
             Style::default().add_modifier(Modifier::REVERSED)
         }
     }
     pub fn warning(&self) -> Style {
         if self.has_color() {
-            Style::default().fg(Color::Indexed(203)).add_modifier(Modifier::BOLD)
+            Style::default()
+                .fg(Color::Indexed(203))
+                .add_modifier(Modifier::BOLD)
         } else {
             Style::default().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)
         }

@@ -18,7 +18,11 @@ pub enum Command {
     Back(usize),
     Seek(usize),
     Save,
-    Export { what: What, format: Format, path: PathBuf },
+    Export {
+        what: What,
+        format: Format,
+        path: PathBuf,
+    },
 }
 
 /// What comes back to the UI thread: from the terminal or from a worker.
@@ -48,17 +52,37 @@ impl Worker {
 }
 
 /// Start a run on its own thread; it stops when the Worker is dropped.
-pub fn spawn(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, grounding: Option<PathBuf>, out: Sender<Msg>) -> Worker {
+pub fn spawn(
+    side: usize,
+    generation: u64,
+    demo: Arc<Demo>,
+    inputs: RunInputs,
+    store: PathBuf,
+    grounding: Option<PathBuf>,
+    out: Sender<Msg>,
+) -> Worker {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || run(side, generation, demo, inputs, store, grounding, rx, out));
     Worker { generation, tx }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: PathBuf, grounding: Option<PathBuf>, rx: Receiver<Command>, out: Sender<Msg>) {
+fn run(
+    side: usize,
+    generation: u64,
+    demo: Arc<Demo>,
+    inputs: RunInputs,
+    store: PathBuf,
+    grounding: Option<PathBuf>,
+    rx: Receiver<Command>,
+    out: Sender<Msg>,
+) {
     let prior = inputs.prior.name();
     let what = if matches!(inputs.prior, PriorSpec::Attribution { .. }) {
-        format!("preparing the attribution prior: saliency of {} camera frames", demo.images.len())
+        format!(
+            "preparing the attribution prior: saliency of {} camera frames",
+            demo.images.len()
+        )
     } else {
         "preparing the baseline prior".to_string()
     };
@@ -69,19 +93,31 @@ fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: 
         let mut l = last.lock().unwrap();
         if l.elapsed() > Duration::from_millis(200) || done == total {
             *l = Instant::now();
-            let _ = out.send(Msg::Busy(side, generation, format!("preparing the attribution prior: saliency of frame {done} of {total}")));
+            let _ = out.send(Msg::Busy(
+                side,
+                generation,
+                format!("preparing the attribution prior: saliency of frame {done} of {total}"),
+            ));
         }
     };
-    let prepared = crate::pipeline::Prepared::with_progress(&demo, &inputs.prior, &inputs.config, &progress);
-    let mut stepper = match prepared.map(|p| Stepper::with_prepared(demo.clone(), inputs.clone(), p).started()) {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = out.send(Msg::Failed(side, generation, format!("{prior} prior: {e:#}")));
-            return;
-        }
-    };
+    let prepared =
+        crate::pipeline::Prepared::with_progress(&demo, &inputs.prior, &inputs.config, &progress);
+    let mut stepper =
+        match prepared.map(|p| Stepper::with_prepared(demo.clone(), inputs.clone(), p).started()) {
+            Ok(s) => s,
+            Err(e) => {
+                let _ = out.send(Msg::Failed(
+                    side,
+                    generation,
+                    format!("{prior} prior: {e:#}"),
+                ));
+                return;
+            }
+        };
     if let PriorSpec::Attribution { model, .. } = &inputs.prior {
-        let path = model.clone().unwrap_or_else(crate::attribution::bundled_model_path);
+        let path = model
+            .clone()
+            .unwrap_or_else(crate::attribution::bundled_model_path);
         if let Ok(m) = crate::attribution::Model::load(&path) {
             stepper.set_saliency_model(m);
         }
@@ -94,7 +130,10 @@ fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: 
             }
         }
     }
-    let send = |s: &mut Stepper| out.send(Msg::Snapshot(side, generation, Box::new(s.snapshot()))).is_ok();
+    let send = |s: &mut Stepper| {
+        out.send(Msg::Snapshot(side, generation, Box::new(s.snapshot())))
+            .is_ok()
+    };
     if !send(&mut stepper) {
         return;
     }
@@ -109,7 +148,10 @@ fn run(side: usize, generation: u64, demo: Arc<Demo>, inputs: RunInputs, store: 
         // Merge every step command waiting into one target step.
         let mut target = stepper.t();
         let mut others = Vec::new();
-        for c in pending.drain(..).chain(std::iter::from_fn(|| rx.try_recv().ok())) {
+        for c in pending
+            .drain(..)
+            .chain(std::iter::from_fn(|| rx.try_recv().ok()))
+        {
             match c {
                 Command::Forward(n) => target = (target + n).min(stepper.len()),
                 Command::Back(n) => target = target.saturating_sub(n),
@@ -173,7 +215,14 @@ fn record_of(s: &Stepper) -> anyhow::Result<RunRecord> {
     let demo = s.demo();
     let hash = crate::log::mcap_scan::content_hash(&demo.source)?;
     let i = s.inputs();
-    let spec = RunSpec::new(&demo.source.display().to_string(), &hash, &i.prior, &i.config, i.seed, i.tolerance);
+    let spec = RunSpec::new(
+        &demo.source.display().to_string(),
+        &hash,
+        &i.prior,
+        &i.config,
+        i.seed,
+        i.tolerance,
+    );
     let mut r = RunRecord::new(spec, demo, res, 0.0);
     r.tags = vec!["workbench".into()];
     Ok(r)

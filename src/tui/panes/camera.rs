@@ -24,7 +24,10 @@ pub struct View<'a> {
 pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let a = st.a.snap.as_ref();
     // A's frame; in A/B mode with only B on the attribution prior, B's saliency and goals.
-    let b = st.b.as_ref().and_then(|b| b.snap.as_ref()).filter(|b| b.saliency.is_some() && a.is_some_and(|a| a.saliency.is_none()));
+    let b =
+        st.b.as_ref()
+            .and_then(|b| b.snap.as_ref())
+            .filter(|b| b.saliency.is_some() && a.is_some_and(|a| a.saliency.is_none()));
     let overlay = b.or(a);
     let view = a.and_then(|a| a.frame.as_deref()).map(|frame| View {
         frame,
@@ -34,16 +37,27 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         grounded: a.and_then(|a| a.grounded),
     });
     let title = match &view {
-        Some(v) => format!(
-            "camera t = {:.2} s{}{}",
-            v.frame.time,
-            match (v.saliency.is_some(), b.is_some()) {
-                (true, true) => ", B's saliency in red",
-                (true, false) => ", saliency in red",
-                _ => "",
-            },
-            if v.projected.is_empty() { "" } else { ", + particle goals" }
-        ) + &v.grounded.map_or(String::new(), |(s, _)| format!(", G grounded goal of symbol {s}")) + &st.graphics.as_ref().map_or(String::new(), |g| format!(" [{}]", g.name())),
+        Some(v) => {
+            format!(
+                "camera t = {:.2} s{}{}",
+                v.frame.time,
+                match (v.saliency.is_some(), b.is_some()) {
+                    (true, true) => ", B's saliency in red",
+                    (true, false) => ", saliency in red",
+                    _ => "",
+                },
+                if v.projected.is_empty() {
+                    ""
+                } else {
+                    ", + particle goals"
+                }
+            ) + &v.grounded.map_or(String::new(), |(s, _)| {
+                format!(", G grounded goal of symbol {s}")
+            }) + &st
+                .graphics
+                .as_ref()
+                .map_or(String::new(), |g| format!(" [{}]", g.name()))
+        }
         None => "camera".to_string(),
     };
     let blk = block(title, theme);
@@ -54,7 +68,11 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
             Some(g) => g.render(f, inner, &v),
             None => draw(&v, inner, f.buffer_mut(), theme),
         },
-        None if a.is_some() => f.render_widget(Paragraph::new("no camera image at this step (the log has none, or none yet)").style(theme.dim()), inner),
+        None if a.is_some() => f.render_widget(
+            Paragraph::new("no camera image at this step (the log has none, or none yet)")
+                .style(theme.dim()),
+            inner,
+        ),
         None => {}
     }
 }
@@ -68,11 +86,20 @@ pub fn draw(v: &View, area: Rect, buf: &mut Buffer, theme: &Theme) {
     }
     // Pixels on screen: one per column, two per row.
     let scale = (area.width as f64 / iw as f64).min(2.0 * area.height as f64 / ih as f64);
-    let (cols, rows) = (((iw as f64 * scale) as usize).max(1), ((ih as f64 * scale / 2.0) as usize).max(1));
-    let sal_max = v.saliency.map(|m| m.iter().copied().fold(0f32, f32::max)).filter(|m| *m > 0.0);
+    let (cols, rows) = (
+        ((iw as f64 * scale) as usize).max(1),
+        ((ih as f64 * scale / 2.0) as usize).max(1),
+    );
+    let sal_max = v
+        .saliency
+        .map(|m| m.iter().copied().fold(0f32, f32::max))
+        .filter(|m| *m > 0.0);
     let side = v.side;
     let pixel = |x: usize, y: usize| -> (u8, u8, u8) {
-        let (px, py) = (((x as f64 + 0.5) / scale) as usize, ((y as f64 + 0.5) / scale) as usize);
+        let (px, py) = (
+            ((x as f64 + 0.5) / scale) as usize,
+            ((y as f64 + 0.5) / scale) as usize,
+        );
         let (px, py) = (px.min(iw - 1), py.min(ih - 1));
         let i = 3 * (py * iw + px);
         let (mut r, mut g, mut b) = (fr.rgb[i] as f32, fr.rgb[i + 1] as f32, fr.rgb[i + 2] as f32);
@@ -90,17 +117,27 @@ pub fn draw(v: &View, area: Rect, buf: &mut Buffer, theme: &Theme) {
             let (top, bottom) = (pixel(cx, 2 * cy), pixel(cx, 2 * cy + 1));
             let cell = &mut buf[(area.x + cx as u16, area.y + cy as u16)];
             if theme.has_color() {
-                cell.set_char('▀').set_fg(theme.rgb(top.0, top.1, top.2)).set_bg(theme.rgb(bottom.0, bottom.1, bottom.2));
+                cell.set_char('▀')
+                    .set_fg(theme.rgb(top.0, top.1, top.2))
+                    .set_bg(theme.rgb(bottom.0, bottom.1, bottom.2));
             } else {
-                let lum = |p: (u8, u8, u8)| 0.299 * p.0 as f32 + 0.587 * p.1 as f32 + 0.114 * p.2 as f32;
+                let lum =
+                    |p: (u8, u8, u8)| 0.299 * p.0 as f32 + 0.587 * p.1 as f32 + 0.114 * p.2 as f32;
                 let l = (lum(top) + lum(bottom)) / 2.0 / 256.0;
                 cell.set_char(RAMP[((l * RAMP.len() as f32) as usize).min(RAMP.len() - 1)] as char);
             }
         }
     }
-    let marks = v.projected.iter().map(|g| (g, '+', theme.mark())).chain(v.grounded.as_ref().map(|(_, g)| (g, 'G', theme.cursor())));
+    let marks = v
+        .projected
+        .iter()
+        .map(|g| (g, '+', theme.mark()))
+        .chain(v.grounded.as_ref().map(|(_, g)| (g, 'G', theme.cursor())));
     for (g, ch, style) in marks {
-        let (x, y) = ((g.u as f64 * scale) as usize, (g.v as f64 * scale / 2.0) as usize);
+        let (x, y) = (
+            (g.u as f64 * scale) as usize,
+            (g.v as f64 * scale / 2.0) as usize,
+        );
         if x < cols.min(area.width as usize) && y < rows.min(area.height as usize) {
             let cell = &mut buf[(area.x + x as u16, area.y + y as u16)];
             cell.set_char(ch).set_style(style);

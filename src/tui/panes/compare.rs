@@ -16,8 +16,16 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         st.store.display(),
         rows.len(),
         cv.rows.len(),
-        if cv.filter.is_empty() { String::new() } else { format!(" matching '{}'", cv.filter) },
-        if cv.problems.is_empty() { String::new() } else { format!(", {} unreadable", cv.problems.len()) },
+        if cv.filter.is_empty() {
+            String::new()
+        } else {
+            format!(" matching '{}'", cv.filter)
+        },
+        if cv.problems.is_empty() {
+            String::new()
+        } else {
+            format!(", {} unreadable", cv.problems.len())
+        },
         COMPARE_COLUMNS[cv.sort],
         if cv.descending { " desc" } else { "" }
     );
@@ -29,7 +37,13 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         return;
     }
     if rows.is_empty() {
-        f.render_widget(Paragraph::new(Line::styled("no runs (press s in the main view to save this one)", theme.dim())), inner);
+        f.render_widget(
+            Paragraph::new(Line::styled(
+                "no runs (press s in the main view to save this one)",
+                theme.dim(),
+            )),
+            inner,
+        );
         return;
     }
     let h = inner.height.saturating_sub(1) as usize;
@@ -73,7 +87,13 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         Constraint::Length(18),
         Constraint::Min(10),
     ];
-    let header = Row::new(COMPARE_COLUMNS.iter().enumerate().map(|(i, c)| Cell::from(if i == cv.sort { format!("{c}{}", if cv.descending { "▼" } else { "▲" }) } else { c.to_string() })))
-        .style(theme.title());
+    let header = Row::new(COMPARE_COLUMNS.iter().enumerate().map(|(i, c)| {
+        Cell::from(if i == cv.sort {
+            format!("{c}{}", if cv.descending { "▼" } else { "▲" })
+        } else {
+            c.to_string()
+        })
+    }))
+    .style(theme.title());
     f.render_widget(Table::new(body, widths).header(header), inner);
 }

@@ -25,9 +25,21 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let now = a.t.saturating_sub(1);
     let title = Line::from(vec![
         Span::raw(format!("joint {}/{} {} (j/k): ", j + 1, d, a.joints[j])),
-        Span::raw(format!("angle {:.3} ", angle.get(now).copied().unwrap_or(f64::NAN))),
-        Span::styled(format!("MAP goal {:.3} ", goal.last().copied().unwrap_or(f64::NAN)), theme.goal()),
-        Span::styled(format!("gain {:.2}/s", a.map_gain.last().copied().unwrap_or(f64::NAN)), theme.series_a()),
+        Span::raw(format!(
+            "angle {:.3} ",
+            angle.get(now).copied().unwrap_or(f64::NAN)
+        )),
+        Span::styled(
+            format!("MAP goal {:.3} ", goal.last().copied().unwrap_or(f64::NAN)),
+            theme.goal(),
+        ),
+        Span::styled(
+            format!(
+                "gain {:.2}/s",
+                a.map_gain.last().copied().unwrap_or(f64::NAN)
+            ),
+            theme.series_a(),
+        ),
     ]);
     let blk = block(title, theme);
     let inner = blk.inner(area);
@@ -39,13 +51,32 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let cursor = (a.t > 0).then(|| (now, theme.cursor()));
     Plot {
         y_range: range_of([angle.as_slice(), goal.as_slice()]),
-        series: vec![Series { values: &angle, style: theme.dim() }, Series { values: &goal, style: theme.goal() }],
+        series: vec![
+            Series {
+                values: &angle,
+                style: theme.dim(),
+            },
+            Series {
+                values: &goal,
+                style: theme.goal(),
+            },
+        ],
         x_len: a.len,
         cursor,
         marks: vec![],
         hline: None,
     }
     .render(parts[0], f.buffer_mut());
-    Plot { y_range: range_of([a.map_gain.as_slice()]), series: vec![Series { values: &a.map_gain, style: theme.series_a() }], x_len: a.len, cursor, marks: vec![], hline: None }
-        .render(parts[1], f.buffer_mut());
+    Plot {
+        y_range: range_of([a.map_gain.as_slice()]),
+        series: vec![Series {
+            values: &a.map_gain,
+            style: theme.series_a(),
+        }],
+        x_len: a.len,
+        cursor,
+        marks: vec![],
+        hline: None,
+    }
+    .render(parts[1], f.buffer_mut());
 }

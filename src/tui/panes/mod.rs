@@ -22,7 +22,9 @@ pub const MIN_SIZE: (u16, u16) = (80, 24);
 
 /// A bordered block with a title.
 pub fn block<'a>(title: impl Into<Line<'a>>, theme: &Theme) -> Block<'a> {
-    Block::default().borders(Borders::ALL).title(title.into().style(theme.title()))
+    Block::default()
+        .borders(Borders::ALL)
+        .title(title.into().style(theme.title()))
 }
 
 /// The whole screen.
@@ -38,7 +40,11 @@ pub fn render(f: &mut Frame, st: &State, theme: &Theme) {
     }
     let rows = Layout::default()
         .direction(Direction::Vertical)
-        .constraints([Constraint::Min(10), Constraint::Length(1), Constraint::Length(1)])
+        .constraints([
+            Constraint::Min(10),
+            Constraint::Length(1),
+            Constraint::Length(1),
+        ])
         .split(area);
     match st.mode {
         Mode::Compare => compare::render(f, rows[0], st, theme),
@@ -72,8 +78,21 @@ fn main_view(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         // Two rows under the N_eff plot, inside its frame's width.
         let r = plots[0];
         // Columns line up with the N_eff plot's inside.
-        let strip = Rect { x: r.x + 1, y: r.y + r.height.saturating_sub(2), width: r.width.saturating_sub(2), height: 2 };
-        neff::render(f, Rect { height: r.height.saturating_sub(2), ..r }, st, theme);
+        let strip = Rect {
+            x: r.x + 1,
+            y: r.y + r.height.saturating_sub(2),
+            width: r.width.saturating_sub(2),
+            height: 2,
+        };
+        neff::render(
+            f,
+            Rect {
+                height: r.height.saturating_sub(2),
+                ..r
+            },
+            st,
+            theme,
+        );
         strip::render(f, strip, st, theme);
     } else {
         neff::render(f, plots[0], st, theme);

@@ -15,8 +15,13 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         return;
     };
     let b = st.b.as_ref().and_then(|s| s.snap.as_ref());
-    let at = |s: &crate::pipeline::stepper::Snapshot| s.n_eff.last().map_or("-".into(), |v| format!("{v:.1}"));
-    let mut title = vec![Span::raw(format!("N_eff (N = {}) ", a.particles)), Span::styled(format!("A {}", at(a)), theme.series_a())];
+    let at = |s: &crate::pipeline::stepper::Snapshot| {
+        s.n_eff.last().map_or("-".into(), |v| format!("{v:.1}"))
+    };
+    let mut title = vec![
+        Span::raw(format!("N_eff (N = {}) ", a.particles)),
+        Span::styled(format!("A {}", at(a)), theme.series_a()),
+    ];
     if let Some(b) = b {
         title.push(Span::raw(" "));
         title.push(Span::styled(format!("B {}", at(b)), theme.series_b()));
@@ -24,15 +29,31 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let blk = block(Line::from(title), theme);
     let inner = blk.inner(area);
     f.render_widget(blk, area);
-    let mut series = vec![Series { values: &a.n_eff, style: theme.series_a() }];
+    let mut series = vec![Series {
+        values: &a.n_eff,
+        style: theme.series_a(),
+    }];
     if let Some(b) = b {
-        series.push(Series { values: &b.n_eff, style: theme.series_b() });
+        series.push(Series {
+            values: &b.n_eff,
+            style: theme.series_b(),
+        });
     }
     let top = a.particles.max(b.map_or(0, |b| b.particles)) as f64;
     let marks = a
         .so_far
         .as_ref()
-        .map(|s| s.symbols.peaks.iter().map(|&p| Marker { x: p, style: theme.mark(), symbol: '▲' }).collect())
+        .map(|s| {
+            s.symbols
+                .peaks
+                .iter()
+                .map(|&p| Marker {
+                    x: p,
+                    style: theme.mark(),
+                    symbol: '▲',
+                })
+                .collect()
+        })
         .unwrap_or_default();
     Plot {
         series,

@@ -15,7 +15,13 @@ pub fn status_text(st: &State) -> String {
             (None, Some(b), _) => format!("{}: {b}...", s.label()),
             (Some(sn), _, _) => {
                 let time = sn.times.get(sn.t.saturating_sub(1)).copied().unwrap_or(0.0);
-                format!("{} t {}/{} ({time:.2} s){}", s.label(), sn.t, sn.len, if sn.done { " done" } else { "" })
+                format!(
+                    "{} t {}/{} ({time:.2} s){}",
+                    s.label(),
+                    sn.t,
+                    sn.len,
+                    if sn.done { " done" } else { "" }
+                )
             }
             (None, None, _) => s.label(),
         }
@@ -27,13 +33,30 @@ pub fn status_text(st: &State) -> String {
     if let Some(b) = &st.b {
         text.push_str(&format!(" | B {}", side(b)));
         if let (Some(x), Some(y)) = (&st.a.snap, &b.snap) {
-            let n = |s: &crate::pipeline::stepper::Snapshot| s.n_eff.last().copied().unwrap_or(f64::NAN);
-            let tr = |s: &crate::pipeline::stepper::Snapshot| s.so_far.as_ref().map_or(0, |f| f.symbols.trace.len());
-            let k = |s: &crate::pipeline::stepper::Snapshot| s.so_far.as_ref().map_or(0, |f| f.symbols.clustering.k);
-            text.push_str(&format!(" | A−B: N_eff {:+.1}, trace {} vs {}, K {} vs {}", n(x) - n(y), tr(x), tr(y), k(x), k(y)));
+            let n = |s: &crate::pipeline::stepper::Snapshot| {
+                s.n_eff.last().copied().unwrap_or(f64::NAN)
+            };
+            let tr = |s: &crate::pipeline::stepper::Snapshot| {
+                s.so_far.as_ref().map_or(0, |f| f.symbols.trace.len())
+            };
+            let k = |s: &crate::pipeline::stepper::Snapshot| {
+                s.so_far.as_ref().map_or(0, |f| f.symbols.clustering.k)
+            };
+            text.push_str(&format!(
+                " | A−B: N_eff {:+.1}, trace {} vs {}, K {} vs {}",
+                n(x) - n(y),
+                tr(x),
+                tr(y),
+                k(x),
+                k(y)
+            ));
         }
     }
-    text.push_str(&format!(" | {} {:.0} steps/s | ? help", if st.playing { "▶ playing" } else { "paused" }, st.speed));
+    text.push_str(&format!(
+        " | {} {:.0} steps/s | ? help",
+        if st.playing { "▶ playing" } else { "paused" },
+        st.speed
+    ));
     text
 }
 
@@ -43,7 +66,11 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
 
 pub fn render_message(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let line = match (&st.prompt, &st.message) {
-        (Some((kind, text)), _) => Line::from(vec![Span::styled(kind.label(), theme.title()), Span::raw(text.clone()), Span::styled("█", theme.dim())]),
+        (Some((kind, text)), _) => Line::from(vec![
+            Span::styled(kind.label(), theme.title()),
+            Span::raw(text.clone()),
+            Span::styled("█", theme.dim()),
+        ]),
         (None, Some(m)) => Line::raw(m.clone()),
         (None, None) => {
             let e = st.sides().find_map(|s| s.error.clone());

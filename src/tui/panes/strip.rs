@@ -16,7 +16,11 @@ fn columns(segments: &[(usize, usize)], len: usize, width: u16, upto: usize) -> 
             if s >= upto {
                 return None;
             }
-            segments.iter().rev().find(|seg| seg.0 <= s).map(|seg| seg.1)
+            segments
+                .iter()
+                .rev()
+                .find(|seg| seg.0 <= s)
+                .map(|seg| seg.1)
         })
         .collect()
 }
@@ -24,16 +28,29 @@ fn columns(segments: &[(usize, usize)], len: usize, width: u16, upto: usize) -> 
 pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let Some(a) = st.a.snap.as_ref() else { return };
     let funnel: Option<Vec<(usize, usize)>> = a.so_far.as_ref().map(|s| {
-        std::iter::once(0).chain(s.symbols.boundaries.iter().copied()).zip(s.symbols.trace.iter().copied()).collect()
+        std::iter::once(0)
+            .chain(s.symbols.boundaries.iter().copied())
+            .zip(s.symbols.trace.iter().copied())
+            .collect()
     });
-    let upto = a.so_far.as_ref().map_or(0, |s| if s.is_final { a.len } else { s.upto });
+    let upto = a
+        .so_far
+        .as_ref()
+        .map_or(0, |s| if s.is_final { a.len } else { s.upto });
     // The same columns as the N_eff plot above; names are written over the first cells.
     let plot = area;
     let rows: Vec<(String, Option<Vec<Option<usize>>>)> = vec![
-        ("Funnel".into(), funnel.map(|s| columns(&s, a.len, plot.width, upto))),
         (
-            st.baseline.as_ref().map_or("LGS ...".into(), |b| b.0.clone()),
-            st.baseline.as_ref().map(|b| columns(&b.1, a.len, plot.width, a.len)),
+            "Funnel".into(),
+            funnel.map(|s| columns(&s, a.len, plot.width, upto)),
+        ),
+        (
+            st.baseline
+                .as_ref()
+                .map_or("LGS ...".into(), |b| b.0.clone()),
+            st.baseline
+                .as_ref()
+                .map(|b| columns(&b.1, a.len, plot.width, a.len)),
         ),
     ];
     let buf = f.buffer_mut();
@@ -44,14 +61,23 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                 let Some(l) = label else { continue };
                 let cell = &mut buf[(plot.x + c as u16, y)];
                 if theme.has_color() {
-                    cell.set_char('█').set_style(Style::default().fg(Color::Indexed([39, 208, 118, 196, 141, 220, 51, 205, 250, 130][l % 10])));
+                    cell.set_char('█')
+                        .set_style(Style::default().fg(Color::Indexed(
+                            [39, 208, 118, 196, 141, 220, 51, 205, 250, 130][l % 10],
+                        )));
                 } else {
                     cell.set_char(char::from_digit((*l % 36) as u32, 36).unwrap_or('?'));
                 }
             }
         }
-        for (i, ch) in format!(" {name} ").chars().take(area.width as usize / 4).enumerate() {
-            buf[(area.x + i as u16, y)].set_char(ch).set_style(theme.status());
+        for (i, ch) in format!(" {name} ")
+            .chars()
+            .take(area.width as usize / 4)
+            .enumerate()
+        {
+            buf[(area.x + i as u16, y)]
+                .set_char(ch)
+                .set_style(theme.status());
         }
     }
     if a.t > 0 && area.height > 0 {
