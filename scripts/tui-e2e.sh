@@ -55,8 +55,13 @@ echo "idle CPU over 5 s: $((after - before)) ticks of 1/$hz s"
 
 tmux send-keys -t "$session" '?'
 expect "step back 1 (exactly)"
+expect "in the compare view"
 tmux send-keys -t "$session" q
 expect "space run/pause"
+# Esc on the main screen never quits: it says how to.
+tmux send-keys -t "$session" Escape
+expect "Esc closes views and prompts; q quits"
+echo "ok   Esc does not quit"
 tmux send-keys -t "$session" G
 expect "t 4597/4597 (45.96 s) done" 60
 expect "palindrome([0, 1, 2, 3, 4])"

@@ -225,7 +225,40 @@ fn keys_step_forward_and_back_exactly_with_ab_in_lockstep() {
         status.contains("B attribution N=100 seed 0 t 300/4597") && status.contains("A−B: N_eff"),
         "{status}"
     );
-    // Quit.
+    // Esc never quits: it closes the help, and on the main screen says how to quit.
+    let esc = |app: &mut App| app.handle(Msg::Key(KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE)));
+    key(&mut app, '?');
+    assert_eq!(app.state.mode, Mode::Help);
+    esc(&mut app);
+    assert_eq!(app.state.mode, Mode::Main);
+    esc(&mut app);
+    assert!(!app.quit, "Esc on the main screen quit");
+    assert!(app
+        .state
+        .message
+        .as_deref()
+        .unwrap_or("")
+        .contains("q quits"));
+    // After a rerun that is not saved, q asks once; the second q quits.
+    app.handle(Msg::Key(KeyEvent::new(
+        KeyCode::Char(':'),
+        KeyModifiers::NONE,
+    )));
+    for c in "a: seed=3".chars() {
+        key(&mut app, c);
+    }
+    app.handle(Msg::Key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE)));
+    key(&mut app, 'q');
+    assert!(!app.quit, "quit with an unsaved rerun without asking");
+    assert!(
+        app.state
+            .message
+            .as_deref()
+            .unwrap_or("")
+            .contains("not saved"),
+        "{:?}",
+        app.state.message
+    );
     key(&mut app, 'q');
     assert!(app.quit);
 }

@@ -6,6 +6,8 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Action {
     Quit,
+    /// Close the open view or prompt; never quits.
+    Close,
     Help,
     Forward(usize),
     Back(usize),
@@ -32,7 +34,8 @@ pub enum Action {
 impl Action {
     pub fn describe(self) -> &'static str {
         match self {
-            Action::Quit => "quit (or close the open view)",
+            Action::Quit => "quit (asks once when a rerun is unsaved; closes the open view)",
+            Action::Close => "close the open view, prompt or message (never quits)",
             Action::Help => "this help",
             Action::Forward(1) => "step forward 1",
             Action::Forward(10) => "step forward 10",
@@ -89,7 +92,7 @@ const fn key(code: KeyCode, shift: bool, action: Action) -> Binding {
 pub const BINDINGS: &[Binding] = &[
     k('?', Action::Help),
     k('q', Action::Quit),
-    key(KeyCode::Esc, false, Action::Quit),
+    key(KeyCode::Esc, false, Action::Close),
     k('l', Action::Forward(1)),
     key(KeyCode::Right, false, Action::Forward(1)),
     k('L', Action::Forward(10)),
@@ -126,6 +129,55 @@ pub const BINDINGS: &[Binding] = &[
     k('m', Action::ToggleMouse),
     k('v', Action::ToggleBaseline),
 ];
+
+/// What a key does in the compare view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CompareAction {
+    Close,
+    NextSortColumn,
+    ReverseSort,
+    Filter,
+    Down(usize),
+    Up(usize),
+}
+
+impl CompareAction {
+    pub fn describe(self) -> &'static str {
+        match self {
+            CompareAction::Close => "back to the run",
+            CompareAction::NextSortColumn => "sort by the next column",
+            CompareAction::ReverseSort => "reverse the sort",
+            CompareAction::Filter => "filter rows (text in any column)",
+            CompareAction::Down(1) => "next row",
+            CompareAction::Down(_) => "20 rows down",
+            CompareAction::Up(1) => "previous row",
+            CompareAction::Up(_) => "20 rows up",
+        }
+    }
+}
+
+pub const COMPARE_BINDINGS: &[(KeyCode, CompareAction)] = &[
+    (KeyCode::Esc, CompareAction::Close),
+    (KeyCode::Char('q'), CompareAction::Close),
+    (KeyCode::Char('c'), CompareAction::Close),
+    (KeyCode::Char('s'), CompareAction::NextSortColumn),
+    (KeyCode::Char('S'), CompareAction::ReverseSort),
+    (KeyCode::Char('/'), CompareAction::Filter),
+    (KeyCode::Down, CompareAction::Down(1)),
+    (KeyCode::Char('j'), CompareAction::Down(1)),
+    (KeyCode::PageDown, CompareAction::Down(20)),
+    (KeyCode::Up, CompareAction::Up(1)),
+    (KeyCode::Char('k'), CompareAction::Up(1)),
+    (KeyCode::PageUp, CompareAction::Up(20)),
+];
+
+/// The compare view's action of a key, if any.
+pub fn compare_action_of(code: KeyCode) -> Option<CompareAction> {
+    COMPARE_BINDINGS
+        .iter()
+        .find(|(c, _)| *c == code)
+        .map(|(_, a)| *a)
+}
 
 /// The action of a key press, if any.
 pub fn action_of(ev: &KeyEvent) -> Option<Action> {
@@ -168,18 +220,39 @@ fn key_name(b: &Binding) -> String {
     }
 }
 
-/// The help text: each action once, with all its keys, in table order.
-pub fn help_lines() -> Vec<(String, &'static str)> {
-    let mut out: Vec<(Action, Vec<String>)> = Vec::new();
-    for b in BINDINGS {
-        match out.iter_mut().find(|(a, _)| *a == b.action) {
-            Some((_, keys)) => keys.push(key_name(b)),
-            None => out.push((b.action, vec![key_name(b)])),
+/// Each action once with all its keys, in table order.
+fn grouped<A: PartialEq + Copy>(
+    keys: impl Iterator<Item = (String, A)>,
+    describe: impl Fn(A) -> &'static str,
+) -> Vec<(String, &'static str)> {
+    let mut out: Vec<(A, Vec<String>)> = Vec::new();
+    for (name, action) in keys {
+        match out.iter_mut().find(|(a, _)| *a == action) {
+            Some((_, keys)) => keys.push(name),
+            None => out.push((action, vec![name])),
         }
     }
     out.into_iter()
-        .map(|(a, keys)| (keys.join(" "), a.describe()))
+        .map(|(a, keys)| (keys.join(" "), describe(a)))
         .collect()
+}
+
+/// The help text of the main screen.
+pub fn help_lines() -> Vec<(String, &'static str)> {
+    grouped(
+        BINDINGS.iter().map(|b| (key_name(b), b.action)),
+        Action::describe,
+    )
+}
+
+/// The help text of the compare view.
+pub fn compare_help_lines() -> Vec<(String, &'static str)> {
+    grouped(
+        COMPARE_BINDINGS
+            .iter()
+            .map(|(c, a)| (key_name(&key(*c, false, Action::Close)), *a)),
+        CompareAction::describe,
+    )
 }
 
 #[cfg(test)]
@@ -206,5 +279,15 @@ mod tests {
             action_of(&KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)),
             Some(Action::Quit)
         );
+        // Esc closes things; it is never a way out of the workbench.
+        assert_eq!(
+            action_of(&KeyEvent::new(KeyCode::Esc, KeyModifiers::NONE)),
+            Some(Action::Close)
+        );
+        let compare = compare_help_lines();
+        assert!(compare
+            .iter()
+            .any(|(k, t)| k.contains('/') && t.contains("filter")));
+        assert_eq!(compare_action_of(KeyCode::Esc), Some(CompareAction::Close));
     }
 }

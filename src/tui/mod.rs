@@ -242,6 +242,11 @@ impl App {
                 self.state.message = Some(m);
                 true
             }
+            Msg::Saved(m) => {
+                self.state.unsaved_rerun = false;
+                self.state.message = Some(m);
+                true
+            }
             Msg::Baseline(r) => {
                 match r {
                     Ok(b) => self.state.baseline = Some(b),
@@ -311,8 +316,23 @@ impl App {
             Mode::Main => {}
         }
         let Some(action) = action else { return false };
+        if action != Action::Quit {
+            self.state.quit_armed = false;
+        }
         match action {
-            Action::Quit => self.quit = true,
+            Action::Quit => {
+                if self.state.unsaved_rerun && !self.state.quit_armed {
+                    self.state.quit_armed = true;
+                    self.state.message = Some(
+                        "a rerun is not saved: s saves it, q again quits without saving".into(),
+                    );
+                } else {
+                    self.quit = true;
+                }
+            }
+            Action::Close => {
+                self.state.message = Some("Esc closes views and prompts; q quits".into());
+            }
             Action::Help => self.state.mode = Mode::Help,
             Action::Forward(n) => self.send_all(Command::Forward(n)),
             Action::Back(n) => self.send_all(Command::Back(n)),
@@ -469,6 +489,7 @@ impl App {
                         }
                         self.restart(side);
                     }
+                    self.state.unsaved_rerun = true;
                     self.state.playing = false;
                 }
                 PromptKind::ExportTrace | PromptKind::ExportProgram => {
@@ -529,20 +550,23 @@ impl App {
     }
 
     fn compare_key(&mut self, code: KeyCode, action: Option<Action>) -> bool {
+        use keymap::CompareAction as C;
         let cv = &mut self.state.compare;
         let n = cv.visible().len();
-        match code {
-            KeyCode::Char('q') | KeyCode::Esc | KeyCode::Char('c') => self.state.mode = Mode::Main,
-            KeyCode::Char('s') => cv.sort = (cv.sort + 1) % state::COMPARE_COLUMNS.len(),
-            KeyCode::Char('S') => cv.descending = !cv.descending,
-            KeyCode::Char('/') => self.state.prompt = Some((PromptKind::Filter, cv.filter.clone())),
-            KeyCode::Down | KeyCode::Char('j') => {
-                cv.selected = (cv.selected + 1).min(n.saturating_sub(1))
+        let Some(a) = keymap::compare_action_of(code) else {
+            if action == Some(Action::Help) {
+                self.state.mode = Mode::Help;
+                return true;
             }
-            KeyCode::Up | KeyCode::Char('k') => cv.selected = cv.selected.saturating_sub(1),
-            KeyCode::PageDown => cv.selected = (cv.selected + 20).min(n.saturating_sub(1)),
-            KeyCode::PageUp => cv.selected = cv.selected.saturating_sub(20),
-            _ => return action == Some(Action::Help),
+            return false;
+        };
+        match a {
+            C::Close => self.state.mode = Mode::Main,
+            C::NextSortColumn => cv.sort = (cv.sort + 1) % state::COMPARE_COLUMNS.len(),
+            C::ReverseSort => cv.descending = !cv.descending,
+            C::Filter => self.state.prompt = Some((PromptKind::Filter, cv.filter.clone())),
+            C::Down(k) => cv.selected = (cv.selected + k).min(n.saturating_sub(1)),
+            C::Up(k) => cv.selected = cv.selected.saturating_sub(k),
         }
         true
     }

@@ -155,6 +155,9 @@ pub struct State {
     pub graphics: Option<super::graphics::Graphics>,
     /// When the log is an execution of a program (`funnel execute --out`): how it went.
     pub execution: Option<String>,
+    /// A rerun (`:` settings) has not been saved since; `q` then asks once.
+    pub unsaved_rerun: bool,
+    pub quit_armed: bool,
 }
 
 pub const SPEEDS: [f64; 8] = [10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0];
@@ -178,6 +181,8 @@ impl State {
             baseline: None,
             graphics: None,
             execution: None,
+            unsaved_rerun: false,
+            quit_armed: false,
         }
     }
 

@@ -35,6 +35,8 @@ pub enum Msg {
     Busy(usize, u64, String),
     Failed(usize, u64, String),
     Info(String),
+    /// A run was saved (the message says where).
+    Saved(String),
     Compare(Vec<super::state::CompareRow>, Vec<String>),
     /// The baseline's segmentation for the strip: (name, segments) or an error.
     Baseline(Result<(String, Vec<(usize, usize)>), String>),
@@ -194,10 +196,17 @@ fn run(
         }
         for c in others {
             let msg = match c {
-                Command::Save => record_of(&stepper).and_then(|r| {
-                    let dir = crate::session::Store::new(&store).save(&r)?;
-                    Ok(format!("saved run {} to {}", r.id, dir.display()))
-                }),
+                Command::Save => {
+                    let saved = record_of(&stepper).and_then(|r| {
+                        let dir = crate::session::Store::new(&store).save(&r)?;
+                        Ok(format!("saved run {} to {}", r.id, dir.display()))
+                    });
+                    let _ = out.send(match saved {
+                        Ok(m) => Msg::Saved(m),
+                        Err(e) => Msg::Info(format!("{e:#}")),
+                    });
+                    continue;
+                }
                 Command::Export { what, format, path } => record_of(&stepper).and_then(|r| {
                     export::write(&r, what, format, &path)?;
                     Ok(format!("wrote {}", path.display()))
