@@ -87,6 +87,11 @@ enum Command {
     Execute(ExecuteArgs),
     /// Print the default configuration as TOML.
     Config,
+    /// Print a shell completion script: `funnel completions bash > ~/.local/share/bash-completion/completions/funnel`
+    /// (zsh: a file `_funnel` on $fpath; fish: ~/.config/fish/completions/funnel.fish).
+    Completions {
+        shell: clap_complete::Shell,
+    },
 }
 
 #[derive(Args)]
@@ -1022,6 +1027,10 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Ground(a) => ground(a),
         Command::Execute(a) => execute(a),
         Command::Export(a) => export(a),
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut <Cli as clap::CommandFactory>::command(), "funnel", &mut std::io::stdout());
+            Ok(())
+        }
         Command::Config => {
             print!("{}", toml::to_string_pretty(&funnel::inference::Config::default())?);
             Ok(())

@@ -38,6 +38,7 @@ fn every_command_has_help() {
         vec!["tui"],
         vec!["ground"],
         vec!["execute"],
+        vec!["completions"],
     ] {
         let mut a = args.clone();
         a.push("--help");
@@ -294,4 +295,23 @@ fn baseline_segmentations_plot_on_one_time_axis() {
     }
     // Ground truth has the simulator's 6 moves.
     assert!(text.contains(">6 segments,"), "{text}");
+}
+
+#[test]
+fn shell_completions_cover_the_commands() {
+    for shell in ["bash", "zsh", "fish"] {
+        let out = funnel().args(["completions", shell]).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{shell}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        for command in ["simulate", "execute", "ground", "sessions"] {
+            assert!(text.contains(command), "{shell} completion lacks {command}");
+        }
+    }
+    let out = funnel().args(["completions", "tcsh"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("possible values"));
 }
