@@ -98,6 +98,10 @@ fn the_chain_of_each_bundled_arm_is_found_from_its_urdf() {
 }
 
 #[test]
+#[cfg_attr(
+    not(funnel_shared),
+    ignore = "needs ../shared (optional: third-party samples and references)"
+)]
 fn the_full_pr2_description_still_gives_the_right_arm() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/pr2.urdf");
     let Ok(text) = std::fs::read_to_string(&path) else {

@@ -1,6 +1,6 @@
 //! `funnel info` against the MCAP conformance suite and real ROS 2 samples in
-//! ../shared. Skips (passing, with a message) where ../shared is absent, as in a user's
-//! fresh clone.
+//! ../shared. Where ../shared is absent, as in a user's fresh clone, the tests are
+//! reported as ignored with the reason (see build.rs).
 
 use funnel::log::{describe, load_demo, LoadOptions};
 use std::collections::BTreeMap;
@@ -80,6 +80,10 @@ fn expected(json: &Path) -> Expected {
 }
 
 #[test]
+#[cfg_attr(
+    not(funnel_shared),
+    ignore = "needs ../shared (optional: third-party samples and references)"
+)]
 fn info_agrees_with_every_conformance_file() {
     let Some(shared) = shared() else {
         eprintln!("skipped: ../shared is absent");
@@ -153,6 +157,10 @@ const THREE_JOINTS: &str = r#"<robot name="three"><link name="base"/><link name=
 </robot>"#;
 
 #[test]
+#[cfg_attr(
+    not(funnel_shared),
+    ignore = "needs ../shared (optional: third-party samples and references)"
+)]
 fn real_ros2_samples_read_correctly() {
     let Some(shared) = shared() else {
         eprintln!("skipped: ../shared is absent");
@@ -250,6 +258,10 @@ fn real_ros2_samples_read_correctly() {
 }
 
 #[test]
+#[cfg_attr(
+    not(funnel_shared),
+    ignore = "needs ../shared (optional: third-party samples and references)"
+)]
 fn the_full_pr2_description_gives_the_same_arm_fk_as_our_fixture() {
     let Some(shared) = shared() else {
         eprintln!("skipped: ../shared is absent");
