@@ -199,6 +199,18 @@ pub(crate) fn he_initialise(varmap: &VarMap, device: &Device, seed: u64) -> Resu
     Ok(())
 }
 
+/// The mean loss of an epoch's batches, or an error naming `what` when it diverged.
+pub(crate) fn epoch_loss(what: &str, total: f64, batches: usize, epoch: usize) -> Result<f64> {
+    let mean = total / batches.max(1) as f64;
+    if !mean.is_finite() {
+        bail!(
+            "{what}: training diverged at epoch {} (loss {mean}); try a lower learning rate",
+            epoch + 1
+        );
+    }
+    Ok(mean)
+}
+
 /// Adam without weight decay over every variable, in name order.
 pub(crate) fn adam(varmap: &VarMap, learning_rate: f64) -> Result<candle_nn::AdamW> {
     let mut vars: Vec<(String, Var)> = varmap
@@ -312,13 +324,7 @@ pub fn train(
             total += loss.to_scalar::<f32>()? as f64;
             batches += 1;
         }
-        let mean = total / batches.max(1) as f64;
-        if !mean.is_finite() {
-            bail!(
-                "training diverged at epoch {} (loss {mean}); try a lower learning rate",
-                epoch + 1
-            );
-        }
+        let mean = epoch_loss("the end-to-end network", total, batches, epoch)?;
         losses.push(mean);
         progress(epoch + 1, cfg.epochs, mean);
     }

@@ -237,13 +237,12 @@ pub fn train(
             total += loss.to_scalar::<f32>()? as f64;
             batches += 1;
         }
-        let mean_loss = total / batches.max(1) as f64;
-        if !mean_loss.is_finite() {
-            bail!(
-                "grounding symbol {symbol}: training diverged at epoch {} (loss {mean_loss})",
-                epoch + 1
-            );
-        }
+        let mean_loss = crate::attribution::net::epoch_loss(
+            &format!("grounding symbol {symbol}"),
+            total,
+            batches,
+            epoch,
+        )?;
         net.meta.epoch_losses.push(mean_loss);
         progress(epoch + 1, cfg.epochs, mean_loss);
     }
