@@ -1,6 +1,8 @@
 //! The evaluation suite and `funnel eval`: simulator knobs, sidecar ground truth, and
 //! the figures the method must reach on held-out demos.
 
+mod common;
+
 use funnel::inference::Config;
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::suite::{collect_logs, evaluate, EvalSpec};
@@ -9,18 +11,7 @@ use funnel::sim::{self, suite, InspectionOptions, Shape};
 use std::path::Path;
 
 fn write(path: &Path, opts: &InspectionOptions) -> sim::Recording {
-    let robot = RobotModel::bundled_pr2_arm();
-    let (scene, rec) = sim::simulate_inspection(&robot, opts);
-    sim::write_mcap(
-        path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        Some(opts),
-    )
-    .unwrap();
-    rec
+    common::write_inspection(path, opts).1
 }
 
 #[test]

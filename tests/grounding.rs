@@ -3,18 +3,19 @@
 //! reach every object, executions are loadable logs with ground truth, and the figures'
 //! arithmetic (box-plot statistics, DTW) is right.
 
+mod common;
+
 use funnel::grounding::{self, execute as ex, BoxStats, NetTraining, Recipe, Workspace};
 use funnel::inference::Config;
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::record::{RunRecord, RunSpec};
 use funnel::pipeline::{run_with, PriorSpec};
 use funnel::robot::RobotModel;
-use std::path::Path;
 use std::sync::Arc;
 
 fn fixture_run() -> (Arc<funnel::log::Demo>, RunRecord) {
-    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
-    let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
+    let log = common::fixture_log();
+    let demo = common::fixture_demo();
     let cfg = Config {
         particles: 200,
         ..Default::default()

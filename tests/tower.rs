@@ -1,6 +1,8 @@
 //! The tower task: the simulator moves blocks with the gripper, the gripper joint is in the
 //! log and in the model's state, and the pipeline recovers the rubric's stages.
 
+mod common;
+
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::{run_with, PriorSpec};
 use funnel::robot::RobotModel;
@@ -21,18 +23,7 @@ fn tower_options(blocks: usize) -> InspectionOptions {
 }
 
 fn write(path: &Path, opts: &InspectionOptions) -> (sim::Scene, sim::Recording) {
-    let robot = RobotModel::bundled_pr2_arm();
-    let (scene, rec) = sim::simulate_inspection(&robot, opts);
-    sim::write_mcap(
-        path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        Some(opts),
-    )
-    .unwrap();
-    (scene, rec)
+    common::write_inspection(path, opts)
 }
 
 #[test]

@@ -2,8 +2,9 @@
 //! real workers: what each pane shows, that stepping back is exact, and the terminal
 //! conventions (no colour under NO_COLOR, a too-small terminal says so).
 
+mod common;
+
 use funnel::inference::Config;
-use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::stepper::{RunInputs, Stepper};
 use funnel::pipeline::PriorSpec;
 use funnel::tui::state::{Mode, State};
@@ -14,13 +15,11 @@ use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::style::Color;
 use ratatui::Terminal;
-use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
 fn fixture() -> Arc<funnel::log::Demo> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
-    Arc::new(load_demo(&path, &LoadOptions::default()).unwrap())
+    common::fixture_demo()
 }
 
 fn inputs() -> RunInputs {

@@ -1,0 +1,36 @@
+//! Helpers the integration tests share: the bundled demo, and a simulated inspection
+//! demo written as a log. (Each test binary uses some of them.)
+#![allow(dead_code)]
+
+use funnel::log::{load_demo, Demo, LoadOptions};
+use funnel::robot::RobotModel;
+use funnel::sim::{self, InspectionOptions};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The bundled demonstration log.
+pub fn fixture_log() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
+}
+
+/// The bundled demonstration, loaded with the default options.
+pub fn fixture_demo() -> Arc<Demo> {
+    Arc::new(load_demo(&fixture_log(), &LoadOptions::default()).unwrap())
+}
+
+/// Simulate an inspection (or tower) demo on the bundled PR2 arm and write it to `path`
+/// with its generation parameters; the scene and recording for the test to compare.
+pub fn write_inspection(path: &Path, opts: &InspectionOptions) -> (sim::Scene, sim::Recording) {
+    let robot = RobotModel::bundled_pr2_arm();
+    let (scene, rec) = sim::simulate_inspection(&robot, opts);
+    sim::write_mcap(
+        path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        Some(opts),
+    )
+    .unwrap();
+    (scene, rec)
+}
