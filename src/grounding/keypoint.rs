@@ -219,7 +219,7 @@ impl KeypointNet {
                 let on: Vec<bool> = (0..w * h)
                     .map(|i| p[i * classes + s + 1] >= PIXEL_THRESHOLD)
                     .collect();
-                let (u, v, pixels) = largest_blob_centre(&on, w, h);
+                let (u, v, pixels) = largest_blob_centre(&on, w);
                 let share = pixels as f64
                     / self.meta.object_pixels.get(s).copied().unwrap_or(1).max(1) as f64;
                 Detection {
@@ -320,69 +320,59 @@ fn pixel_features(rgb: &[u8], w: usize, h: usize) -> Vec<f32> {
     out
 }
 
-/// The centre (continuous pixels) and size of the largest 4-connected blob of `on`
-/// pixels; NaN and 0 when there is none.
-fn largest_blob_centre(on: &[bool], w: usize, h: usize) -> (f64, f64, usize) {
-    let mut seen = vec![false; on.len()];
-    let (mut best, mut best_sum) = (0usize, (f64::NAN, f64::NAN));
-    let mut stack = Vec::new();
-    for start in 0..on.len() {
-        if !on[start] || seen[start] {
-            continue;
-        }
-        let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
-        seen[start] = true;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            n += 1;
-            sx += x as f64;
-            sy += y as f64;
-            let mut visit = |j: usize| {
-                if on[j] && !seen[j] {
-                    seen[j] = true;
-                    stack.push(j);
-                }
-            };
-            if x > 0 {
-                visit(i - 1);
+/// The 4-connected blob of `on` pixels containing `seed`, marking each in `seen`.
+fn flood(on: &[bool], w: usize, seed: usize, seen: &mut [bool]) -> Vec<usize> {
+    let h = on.len() / w;
+    let mut blob = Vec::new();
+    let mut stack = vec![seed];
+    seen[seed] = true;
+    while let Some(i) = stack.pop() {
+        blob.push(i);
+        let (x, y) = (i % w, i / w);
+        let near = [
+            (x > 0).then(|| i - 1),
+            (x + 1 < w).then(|| i + 1),
+            (y > 0).then(|| i - w),
+            (y + 1 < h).then(|| i + w),
+        ];
+        for j in near.into_iter().flatten() {
+            if on[j] && !seen[j] {
+                seen[j] = true;
+                stack.push(j);
             }
-            if x + 1 < w {
-                visit(i + 1);
-            }
-            if y > 0 {
-                visit(i - w);
-            }
-            if y + 1 < h {
-                visit(i + w);
-            }
-        }
-        if n > best {
-            best = n;
-            best_sum = (sx / n as f64 + 0.5, sy / n as f64 + 0.5);
         }
     }
-    (best_sum.0, best_sum.1, best)
+    blob
+}
+
+/// The centre (continuous pixels) and size of the largest 4-connected blob of `on`
+/// pixels; NaN and 0 when there is none.
+fn largest_blob_centre(on: &[bool], w: usize) -> (f64, f64, usize) {
+    let mut seen = vec![false; on.len()];
+    let mut best: Vec<usize> = Vec::new();
+    for start in 0..on.len() {
+        if on[start] && !seen[start] {
+            let blob = flood(on, w, start, &mut seen);
+            if blob.len() > best.len() {
+                best = blob;
+            }
+        }
+    }
+    let n = best.len() as f64;
+    let (sx, sy) = best.iter().fold((0.0, 0.0), |(sx, sy), &i| {
+        (sx + (i % w) as f64, sy + (i / w) as f64)
+    });
+    if best.is_empty() {
+        (f64::NAN, f64::NAN, 0)
+    } else {
+        (sx / n + 0.5, sy / n + 0.5, best.len())
+    }
 }
 
 /// The object's pixels in a patch: those differing from the border's median colour, in
 /// the blob at (or nearest) the patch's centre.
 fn object_mask(patch: &[u8], side: usize) -> Vec<bool> {
-    let mut border: [Vec<u8>; 3] = Default::default();
-    for i in 0..side {
-        for (x, y) in [(i, 0), (i, side - 1), (0, i), (side - 1, i)] {
-            for c in 0..3 {
-                border[c].push(patch[(y * side + x) * 3 + c]);
-            }
-        }
-    }
-    let median: Vec<i32> = border
-        .iter_mut()
-        .map(|b| {
-            b.sort_unstable();
-            b[b.len() / 2] as i32
-        })
-        .collect();
+    let median = super::border_median(patch, side, 0, 0, side).map(i32::from);
     let differs: Vec<bool> = (0..side * side)
         .map(|i| {
             (0..3)
@@ -402,30 +392,7 @@ fn object_mask(patch: &[u8], side: usize) -> Vec<bool> {
         return differs;
     };
     let mut keep = vec![false; side * side];
-    let mut stack = vec![seed];
-    keep[seed] = true;
-    while let Some(i) = stack.pop() {
-        let (x, y) = (i % side, i / side);
-        let mut near = Vec::with_capacity(4);
-        if x > 0 {
-            near.push(i - 1);
-        }
-        if x + 1 < side {
-            near.push(i + 1);
-        }
-        if y > 0 {
-            near.push(i - side);
-        }
-        if y + 1 < side {
-            near.push(i + side);
-        }
-        for j in near {
-            if differs[j] && !keep[j] {
-                keep[j] = true;
-                stack.push(j);
-            }
-        }
-    }
+    flood(&differs, side, seed, &mut keep);
     keep
 }
 

@@ -83,6 +83,28 @@ fn patch_box(u: f64, v: f64, side: usize, w: usize, h: usize) -> (usize, usize) 
     (x0, y0)
 }
 
+/// The median colour, per channel, of the border of the `side` square at (x0, y0) of an
+/// rgb8 image `w` pixels wide.
+fn border_median(rgb: &[u8], w: usize, x0: usize, y0: usize, side: usize) -> [u8; 3] {
+    let mut border: [Vec<u8>; 3] = Default::default();
+    for i in 0..side {
+        for (x, y) in [
+            (x0 + i, y0),
+            (x0 + i, y0 + side - 1),
+            (x0, y0 + i),
+            (x0 + side - 1, y0 + i),
+        ] {
+            for c in 0..3 {
+                border[c].push(rgb[(y * w + x) * 3 + c]);
+            }
+        }
+    }
+    border.map(|mut b| {
+        b.sort_unstable();
+        b[b.len() / 2]
+    })
+}
+
 /// Where goals can be: the goals' tool positions' bounding box (plus a margin), at their
 /// mean height.
 pub struct Workspace {
@@ -249,29 +271,9 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
             let mut img = f.rgb.clone();
             for &(u, v) in &centres {
                 let (x0, y0) = patch_box(u, v, fill_side, w, h);
-                let side = fill_side;
-                let mut border: [Vec<u8>; 3] = Default::default();
-                for i in 0..side {
-                    for (x, y) in [
-                        (x0 + i, y0),
-                        (x0 + i, y0 + side - 1),
-                        (x0, y0 + i),
-                        (x0 + side - 1, y0 + i),
-                    ] {
-                        for c in 0..3 {
-                            border[c].push(f.rgb[(y * w + x) * 3 + c]);
-                        }
-                    }
-                }
-                let fill: Vec<u8> = border
-                    .iter_mut()
-                    .map(|b| {
-                        b.sort_unstable();
-                        b[b.len() / 2]
-                    })
-                    .collect();
-                for y in y0..y0 + side {
-                    for x in x0..x0 + side {
+                let fill = border_median(&f.rgb, w, x0, y0, fill_side);
+                for y in y0..y0 + fill_side {
+                    for x in x0..x0 + fill_side {
                         img[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&fill);
                     }
                 }
@@ -537,8 +539,8 @@ impl Grounding {
                     .zip(&net.meta.geometry)
                     .enumerate()
                     .map(|(s, (d, g))| {
-                        let goal = g.goal_at(robot, cam, d.u, d.v);
-                        let goal = if d.found() { goal } else { None };
+                        // Solving IK for a symbol not found would be wasted work.
+                        let goal = d.found().then(|| g.goal_at(robot, cam, d.u, d.v)).flatten();
                         let not_found = if !d.found() {
                             Some(format!(
                                 "symbol {s}: its object is not in the image (largest blob {} pixels, {:.0}% of its size in the demo; at least {:.0}% needed)",

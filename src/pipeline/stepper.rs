@@ -143,6 +143,10 @@ pub struct Stepper {
     /// The attribution model, for the saliency of the frame in view.
     model: Option<crate::attribution::Model>,
     saliency_cache: Option<(usize, Arc<Vec<f32>>)>,
+    /// Every symbol's reading of the frame in view, by frame index: a reading runs the
+    /// network over the whole image and solves IK per symbol, and the frame in view
+    /// changes far less often than snapshots are taken.
+    grounding_cache: Option<(usize, Arc<Vec<crate::grounding::GoalReading>>)>,
     grounding: Option<crate::grounding::Grounding>,
     filter_s: f64,
 }
@@ -175,6 +179,7 @@ impl Stepper {
             final_result: None,
             model: None,
             saliency_cache: None,
+            grounding_cache: None,
             grounding: None,
             filter_s: 0.0,
         }
@@ -197,29 +202,35 @@ impl Stepper {
     /// Show the goal the symbol in force reads off the frame in view.
     pub fn set_grounding(&mut self, grounding: crate::grounding::Grounding) {
         self.grounding = Some(grounding);
+        self.grounding_cache = None;
     }
 
     fn grounded_goal(
-        &self,
+        &mut self,
         sample: usize,
+        frame_index: Option<usize>,
         frame: Option<&Arc<Frame>>,
     ) -> Option<(usize, ProjectedGoal)> {
-        let (f, cam, so_far) = (frame?, self.demo.camera.as_ref()?, self.so_far.as_ref()?);
+        let (i, f, grounding) = (frame_index?, frame?, self.grounding.as_ref()?);
+        let cam = self.demo.camera.as_ref()?;
+        let so_far = self.so_far.as_ref()?;
         let symbol = *so_far.symbols.trace.get(so_far.position_at(sample)?)?;
-        let reading = self
-            .grounding
-            .as_ref()?
-            .readings(&self.demo.robot, cam, &f.rgb)
-            .ok()?
-            .into_iter()
-            .nth(symbol)?;
+        let readings = match &self.grounding_cache {
+            Some((at, r)) if *at == i => r.clone(),
+            _ => {
+                let r = Arc::new(grounding.readings(&self.demo.robot, cam, &f.rgb).ok()?);
+                self.grounding_cache = Some((i, r.clone()));
+                r
+            }
+        };
+        let reading = readings.get(symbol)?;
         // A symbol whose object this frame hides (the arm over it) has no goal to show.
         if reading.not_found.is_some() {
             return None;
         }
-        let q = reading.goal;
+        let q = &reading.goal;
         let (u, v) = cam
-            .project(&self.demo.robot.chain.tool_position(&q))
+            .project(&self.demo.robot.chain.tool_position(q))
             .pixel()?;
         Some((
             symbol,
@@ -403,15 +414,16 @@ impl Stepper {
     pub fn snapshot(&mut self) -> Snapshot {
         let t = self.t();
         let d = self.demo.dof();
+        let sample = t.saturating_sub(1).min(self.len().saturating_sub(1));
+        let time = self.times.get(sample).copied().unwrap_or(0.0);
+        let frame_index = self.demo.images.index_at(time);
+        let frame = frame_index.and_then(|i| self.demo.images.frame(i).ok());
+        let grounded = self.grounded_goal(sample, frame_index, frame.as_ref());
         let reports = self.filter.reports();
         let mut map_goal = Vec::with_capacity(reports.len() * d);
         for r in reports {
             map_goal.extend_from_slice(&r.map.goal);
         }
-        let sample = t.saturating_sub(1).min(self.len().saturating_sub(1));
-        let time = self.times.get(sample).copied().unwrap_or(0.0);
-        let frame_index = self.demo.images.index_at(time);
-        let frame = frame_index.and_then(|i| self.demo.images.frame(i).ok());
         let saliency = match (&self.model, frame_index, &frame) {
             (Some(model), Some(i), Some(f)) => match &self.saliency_cache {
                 Some((j, map)) if *j == i => Some(map.clone()),
@@ -434,7 +446,6 @@ impl Stepper {
             },
             _ => None,
         };
-        let grounded = self.grounded_goal(sample, frame.as_ref());
         Snapshot {
             t,
             len: self.len(),
