@@ -1507,8 +1507,8 @@ fn execute(a: ExecuteArgs) -> Result<()> {
         return Ok(());
     }
     let method = a.method.as_deref().map(|m| Method::parse(m).expect("clap checked --method"));
-    let want = method.unwrap_or(if groundings.iter().any(|g| g.method() == Method::Keypoint) { Method::Keypoint } else { Method::Paper });
-    let grounding = groundings.iter().find(|g| g.method() == want).ok_or_else(|| anyhow::anyhow!("{} holds no {} grounding", a.grounding.display(), want.name()))?;
+    let grounding = &groundings[grounding::pick_grounding(&groundings, method, &a.grounding)?];
+    let want = grounding.method();
     let (scene, seed) = match a.scene.as_str() {
         "original" => (original.clone(), None),
         s => {

@@ -235,6 +235,11 @@ pub struct Outcome {
     pub seconds: f64,
 }
 
+/// Moves that reached the object they were meant for, in order.
+fn moves_right(visited: &[usize], intended: &[usize]) -> usize {
+    visited.iter().zip(intended).filter(|(a, b)| a == b).count()
+}
+
 /// An execution's outcome as its log keeps it (the scene record's `execution`).
 #[derive(Debug, Clone, Default, serde::Deserialize)]
 #[serde(default)]
@@ -255,12 +260,7 @@ impl LoggedExecution {
 
     /// One line: moves right, goal and reach errors.
     pub fn summary(&self) -> String {
-        let right = self
-            .visited
-            .iter()
-            .zip(&self.intended)
-            .filter(|(a, b)| a == b)
-            .count();
+        let right = moves_right(&self.visited, &self.intended);
         let mut s = format!(
             "executed ({}): {right}/{} moves reached their objects",
             self.method,
@@ -282,11 +282,7 @@ impl LoggedExecution {
 impl Outcome {
     /// Moves that reached the object they were meant for, in order.
     pub fn moves_right(&self) -> usize {
-        self.visited
-            .iter()
-            .zip(&self.intended)
-            .filter(|(a, b)| a == b)
-            .count()
+        moves_right(&self.visited, &self.intended)
     }
 }
 

@@ -673,19 +673,26 @@ pub fn load_groundings(dir: &Path) -> Result<Vec<Grounding>> {
 
 /// One method's grounding from a folder; `None` picks the default (keypoint when present).
 pub fn load_grounding(dir: &Path, method: Option<Method>) -> Result<Grounding> {
-    let all = load_groundings(dir)?;
-    let have: Vec<&str> = all.iter().map(|g| g.method().name()).collect::<Vec<_>>();
-    let have = have.join(", ");
+    let mut all = load_groundings(dir)?;
+    let i = pick_grounding(&all, method, dir)?;
+    Ok(all.swap_remove(i))
+}
+
+/// Which of a folder's groundings `method` names; `None` picks the default (keypoint when
+/// present).
+pub fn pick_grounding(all: &[Grounding], method: Option<Method>, dir: &Path) -> Result<usize> {
     let want = method.unwrap_or(if all.iter().any(|g| g.method() == Method::Keypoint) {
         Method::Keypoint
     } else {
         Method::Paper
     });
-    all.into_iter().find(|g| g.method() == want).ok_or_else(|| {
+    all.iter().position(|g| g.method() == want).ok_or_else(|| {
+        let have: Vec<&str> = all.iter().map(|g| g.method().name()).collect();
         anyhow::anyhow!(
-            "{} holds no {} grounding (it holds: {have})",
+            "{} holds no {} grounding (it holds: {})",
             dir.display(),
-            want.name()
+            want.name(),
+            have.join(", ")
         )
     })
 }
