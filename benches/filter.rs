@@ -22,7 +22,9 @@ fn filter(c: &mut Criterion) {
             particles: n,
             checkpoint_every: 1_000_000,
             ..Default::default()
-        };
+        }
+        .check()
+        .unwrap();
         let scales = DerivedScales::derive(&demo, &cfg).unwrap();
         // Whole fixture at small N; a fixed slice of steps at large N.
         let steps = if n <= 1000 { demo.len() } else { 200 };
@@ -69,7 +71,9 @@ fn priors(c: &mut Criterion) {
             particles: n,
             checkpoint_every: 1_000_000,
             ..Default::default()
-        };
+        }
+        .check()
+        .unwrap();
         let scales = DerivedScales::derive(&demo, &cfg).unwrap();
         g.throughput(Throughput::Elements((n * demo.len()) as u64));
         for name in ["baseline", "attribution"] {

@@ -5,33 +5,20 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use funnel::grounding::{self, keypoint, Method, Recipe};
 use funnel::inference::Config;
-use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::record::{RunRecord, RunSpec};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::log::LoadOptions;
+use funnel::pipeline::{Job, PriorSpec, RunInputs};
 use funnel::robot::RobotModel;
-use std::sync::Arc;
 
 fn grounding(c: &mut Criterion) {
     let log = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
-    let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
-    let cfg = Config {
+    let config = Config {
         particles: 200,
         ..Default::default()
     };
-    let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    let run = RunRecord::new(
-        RunSpec::new(
-            &log.display().to_string(),
-            "bench",
-            &PriorSpec::Baseline,
-            &cfg,
-            0,
-            5,
-        ),
-        &demo,
-        res,
-        0.0,
-    );
+    let inputs = RunInputs::new(PriorSpec::Baseline, config, 0, 5).unwrap();
+    let job = Job::load(&log, &LoadOptions::default(), inputs).unwrap();
+    let demo = job.demo().clone();
+    let run = job.explain(|_, _| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let training = [(
         "keypoint",

@@ -3,43 +3,25 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use funnel::inference::Config;
-use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::record::{new_run_id, RunRecord, RunSpec};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::log::LoadOptions;
+use funnel::pipeline::record::{new_run_id, RunRecord};
+use funnel::pipeline::{Job, PriorSpec, RunInputs};
 use funnel::session::Store;
 use std::path::Path;
-use std::sync::Arc;
 
 fn record() -> RunRecord {
     let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
-    let demo = Arc::new(
-        load_demo(
-            &log,
-            &LoadOptions {
-                skip_images: true,
-                ..Default::default()
-            },
-        )
-        .unwrap(),
-    );
-    let cfg = Config {
+    let config = Config {
         particles: 50,
         ..Default::default()
     };
-    let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    RunRecord::new(
-        RunSpec::new(
-            &log.display().to_string(),
-            "bench",
-            &PriorSpec::Baseline,
-            &cfg,
-            0,
-            5,
-        ),
-        &demo,
-        res,
-        0.0,
-    )
+    let inputs = RunInputs::new(PriorSpec::Baseline, config, 0, 5).unwrap();
+    let opts = LoadOptions {
+        skip_images: true,
+        ..Default::default()
+    };
+    let job = Job::load(&log, &opts, inputs).unwrap();
+    job.explain(|_, _| {}).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

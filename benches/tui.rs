@@ -21,12 +21,7 @@ fn demo() -> Arc<funnel::log::Demo> {
 }
 
 fn inputs() -> RunInputs {
-    RunInputs {
-        prior: PriorSpec::Baseline,
-        config: Config::default(),
-        seed: 0,
-        tolerance: 5,
-    }
+    RunInputs::new(PriorSpec::Baseline, Config::default(), 0, 5).unwrap()
 }
 
 /// Counts what the backend writes.

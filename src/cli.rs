@@ -526,8 +526,14 @@ impl SettingsArgs {
                 other => anyhow::bail!("--segmenter: '{other}' is not a segmenter (filter, changepoint, rests)"),
             };
         }
-        cfg.validate()?;
         Ok(cfg)
+    }
+}
+
+impl MethodArgs {
+    /// The run's settings, checked: the one check of a run's configuration.
+    fn inputs(&self) -> Result<funnel::pipeline::RunInputs> {
+        Ok(funnel::pipeline::RunInputs::new(self.prior()?, self.settings.config()?, self.seed, self.settings.tolerance)?)
     }
 }
 
@@ -1155,15 +1161,10 @@ fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
 }
 
 fn run_pipeline(a: RunArgs) -> Result<()> {
-    use funnel::pipeline::{self, record::{RunRecord, RunSpec}};
-    let cfg = a.method.settings.config()?;
-    let prior = a.method.prior()?;
-    let t0 = std::time::Instant::now();
-    let demo = std::sync::Arc::new(log::load_demo(&a.log, &a.load.options()?)?);
-    let load_s = t0.elapsed().as_secs_f64();
-    let hash = log::mcap_scan::content_hash(&a.log)?;
+    let job = funnel::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
+    let demo = job.demo().clone();
     let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let res = pipeline::run_with(demo.clone(), &prior, &cfg, a.method.seed, a.method.settings.tolerance, |done, total| {
+    let mut record = job.explain(|done, total| {
         if !quiet {
             eprint!("\rfilter: {done}/{total} samples");
             if done == total {
@@ -1171,8 +1172,6 @@ fn run_pipeline(a: RunArgs) -> Result<()> {
             }
         }
     })?;
-    let spec = RunSpec::new(&a.log.display().to_string(), &hash, &prior, &cfg, a.method.seed, a.method.settings.tolerance);
-    let mut record = RunRecord::new(spec, &demo, res, load_s);
     record.tags = a.tag.clone();
     let saved = if a.no_save { None } else { Some(a.store.store().save(&record)?) };
     if a.json {
@@ -1267,28 +1266,27 @@ fn bundled_demo() -> PathBuf {
 }
 
 fn tui(a: TuiArgs) -> Result<()> {
-    use funnel::pipeline::stepper::RunInputs;
     let color = funnel::tui::theme::ColorMode::detect(Some(&a.color)).map_err(|e| anyhow::anyhow!("--color: {e}"))?;
     if !std::io::IsTerminal::is_terminal(&std::io::stdout()) {
         anyhow::bail!("the workbench needs a terminal; for a log without one, use `funnel run LOG`");
     }
     let log = a.log.clone().unwrap_or_else(bundled_demo);
-    let inputs = RunInputs { prior: a.method.prior()?, config: a.method.settings.config()?, seed: a.method.seed, tolerance: a.method.settings.tolerance };
+    let inputs = a.method.inputs()?;
     eprintln!("loading {}...", log.display());
-    let demo = std::sync::Arc::new(log::load_demo(&log, &a.load.options()?)?);
+    let loaded = funnel::pipeline::LoadedLog::read(&log, &a.load.options()?)?;
     let images = a.images.parse().map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
-    funnel::tui::run(funnel::tui::Options { demo, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse, images, grounding: a.grounding.clone() })
+    funnel::tui::run(funnel::tui::Options { log: loaded, inputs, store: a.store.store().root().to_path_buf(), color, mouse: !a.no_mouse, images, grounding: a.grounding.clone() })
 }
 
 /// The stored run and its demo, checked to be the same bytes.
 fn run_and_demo(store: &funnel::session::Store, run: &str, load: &LoadArgs) -> Result<(funnel::pipeline::record::RunRecord, std::sync::Arc<log::Demo>)> {
     let record = store.load(&store.resolve(run)?)?;
     let path = PathBuf::from(&record.spec.log);
-    let demo = log::load_demo(&path, &load.options()?).with_context(|| format!("loading the run's log {}", path.display()))?;
-    if log::mcap_scan::content_hash(&path)? != record.spec.log_hash {
+    let read = log::load_hashed(&path, &load.options()?).with_context(|| format!("loading the run's log {}", path.display()))?;
+    if read.hash != record.spec.log_hash {
         anyhow::bail!("{} has changed since run {} explained it (content hash differs)", path.display(), record.id);
     }
-    Ok((record, std::sync::Arc::new(demo)))
+    Ok((record, std::sync::Arc::new(read.demo)))
 }
 
 /// The simulator scene a demo was recorded in (the paper's, or its recorded settings).
@@ -1404,7 +1402,7 @@ fn ground(a: GroundArgs) -> Result<()> {
 
 fn execute(a: ExecuteArgs) -> Result<()> {
     use funnel::grounding::{self, execute as ex, Method};
-    use funnel::pipeline::record::{ExecutionOutcome, RunRecord, RunSpec};
+    use funnel::pipeline::record::{ExecutionOutcome, RunRecord};
     let store = a.store.store();
     let (record, demo) = run_and_demo(&store, &a.run, &a.load)?;
     grounding::check_supported(&demo)?;
@@ -1425,13 +1423,13 @@ fn execute(a: ExecuteArgs) -> Result<()> {
         c.iter().map(|c| c.gain).collect()
     };
     let write = |rec: &sim::Recording, scene: &sim::Scene, path: &std::path::Path| sim::write_mcap(path, &robot, funnel::robot::PR2_ARM_URDF, scene, rec, None);
+    // An execution is explained with the demo run's own settings and the baseline prior.
+    let cfg = funnel::inference::Config::from_toml_str(&record.spec.config_toml).with_context(|| format!("run {}'s stored configuration", record.id))?;
+    let inputs = funnel::pipeline::RunInputs::new(funnel::pipeline::PriorSpec::Baseline, cfg, 0, record.spec.tolerance)?;
     // Explain an executed log like any demo, and keep it as a session.
     let explain = |path: &std::path::Path, outcome: &ex::Outcome, seed: Option<u64>| -> Result<RunRecord> {
-        let d = std::sync::Arc::new(log::load_demo(path, &LoadOptions { skip_images: true, ..Default::default() })?);
-        let cfg = funnel::inference::Config::from_toml_str(&record.spec.config_toml).unwrap_or_default();
-        let res = funnel::pipeline::run_with(d.clone(), &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, record.spec.tolerance, |_, _| {})?;
-        let spec = RunSpec::new(&path.display().to_string(), &log::mcap_scan::content_hash(path)?, &funnel::pipeline::PriorSpec::Baseline, &cfg, 0, record.spec.tolerance);
-        let mut r = RunRecord::new(spec, &d, res, 0.0);
+        let job = funnel::pipeline::Job::load(path, &LoadOptions { skip_images: true, ..Default::default() }, inputs.clone())?;
+        let mut r = job.explain(|_, _| {})?;
         r.tags = vec!["execute".into(), format!("method:{}", outcome.method)];
         r.execution = Some(ExecutionOutcome {
             method: outcome.method.clone(),
@@ -1911,12 +1909,11 @@ fn saliency(a: SaliencyArgs) -> Result<()> {
 
 fn evaluate(a: EvalArgs) -> Result<()> {
     use funnel::pipeline::suite;
-    let cfg = a.method.settings.config()?;
     let logs = suite::collect_logs(&a.logs)?;
-    let prior = a.method.prior()?;
+    let inputs = a.method.inputs()?;
     let mut load = a.load.options()?;
-    load.skip_images = prior == funnel::pipeline::PriorSpec::Baseline;
-    let spec = suite::EvalSpec { prior, config: cfg, seed: a.method.seed, tolerance: a.method.settings.tolerance, load };
+    load.skip_images = inputs.prior == funnel::pipeline::PriorSpec::Baseline;
+    let spec = suite::EvalSpec { inputs, load };
     // The suite's runs are sessions, tagged with its name.
     let suite_name = a.suite.clone().unwrap_or_else(|| {
         let p = &a.logs[0];
@@ -1953,7 +1950,7 @@ fn evaluate(a: EvalArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("prior {}, N = {}, seed {}, boundary tolerance {} samples", report.prior, report.particles, report.seed, spec.tolerance);
+    println!("prior {}, N = {}, seed {}, boundary tolerance {} samples", report.prior, report.particles, report.seed, spec.inputs.tolerance);
     println!("{:<40} {:>10} {:>6} {:>5} {:>6} {:>6} {:>5} {:>5} {:>8} {:>7}", "log", "shape", "Hz", "noise", "F1", "K/true", "edit", "exact", "Neff", "time s");
     for r in &report.rows {
         let name = std::path::Path::new(&r.log).file_name().map_or(r.log.clone(), |f| f.to_string_lossy().into_owned());

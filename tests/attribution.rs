@@ -126,7 +126,9 @@ fn attribution_runs_replay_exactly_and_need_images() {
         particles: 40,
         checkpoint_every: 30,
         ..Default::default()
-    };
+    }
+    .check()
+    .unwrap();
     let scales = DerivedScales::derive(&demo, &cfg).unwrap();
     let spec = funnel::pipeline::PriorSpec::parse("attribution").unwrap();
     let make = || funnel::pipeline::make_prior_for(&spec, &demo, &scales, &cfg).unwrap();

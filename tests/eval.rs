@@ -178,14 +178,14 @@ fn held_out_demos_are_explained_exactly() {
     let logs = collect_logs(&[dir.path().to_path_buf()]).unwrap();
     assert_eq!(logs.len(), 12);
     for particles in [1000, 50] {
+        let config = Config {
+            particles,
+            ..Default::default()
+        };
+        let inputs =
+            funnel::pipeline::RunInputs::new(funnel::pipeline::PriorSpec::Baseline, config, 0, 5);
         let spec = EvalSpec {
-            prior: funnel::pipeline::PriorSpec::Baseline,
-            config: Config {
-                particles,
-                ..Default::default()
-            },
-            seed: 0,
-            tolerance: 5,
+            inputs: inputs.unwrap(),
             load: LoadOptions {
                 skip_images: true,
                 ..Default::default()

@@ -8,28 +8,19 @@ mod common;
 use funnel::grounding::{self, execute as ex, BoxStats, NetTraining, Recipe, Workspace};
 use funnel::inference::Config;
 use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::record::{RunRecord, RunSpec};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::pipeline::record::RunRecord;
+use funnel::pipeline::{Job, LoadedLog, PriorSpec, RunInputs};
 use funnel::robot::RobotModel;
 use std::sync::Arc;
 
 fn fixture_run() -> (Arc<funnel::log::Demo>, RunRecord) {
-    let log = common::fixture_log();
-    let demo = common::fixture_demo();
-    let cfg = Config {
+    let config = Config {
         particles: 200,
         ..Default::default()
     };
-    let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    let spec = RunSpec::new(
-        &log.display().to_string(),
-        "test",
-        &PriorSpec::Baseline,
-        &cfg,
-        0,
-        5,
-    );
-    (demo.clone(), RunRecord::new(spec, &demo, res, 0.0))
+    let inputs = RunInputs::new(PriorSpec::Baseline, config, 0, 5).unwrap();
+    let job = Job::load(&common::fixture_log(), &LoadOptions::default(), inputs).unwrap();
+    (job.demo().clone(), job.explain(|_, _| {}).unwrap())
 }
 
 #[test]
@@ -111,15 +102,16 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
     // The workbench marks the grounded goal of the symbol in force.
     let mut stepper = funnel::pipeline::stepper::Stepper::new(
         demo.clone(),
-        funnel::pipeline::stepper::RunInputs {
-            prior: PriorSpec::Baseline,
-            config: Config {
+        funnel::pipeline::stepper::RunInputs::new(
+            PriorSpec::Baseline,
+            Config {
                 particles: 200,
                 ..Default::default()
             },
-            seed: 0,
-            tolerance: 5,
-        },
+            0,
+            5,
+        )
+        .unwrap(),
     )
     .unwrap();
     stepper.set_grounding(grounding::Grounding::Paper(loaded));
@@ -134,12 +126,8 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
     );
     let mut st = funnel::tui::state::State::new(
         "inspection.mcap".into(),
-        funnel::pipeline::stepper::RunInputs {
-            prior: PriorSpec::Baseline,
-            config: Config::default(),
-            seed: 0,
-            tolerance: 5,
-        },
+        funnel::pipeline::stepper::RunInputs::new(PriorSpec::Baseline, Config::default(), 0, 5)
+            .unwrap(),
         "s".into(),
         false,
     );
@@ -374,20 +362,18 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
         particles: 200,
         ..Default::default()
     };
-    let res = run_with(d.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
-    let again = RunRecord::new(
-        RunSpec::new(
-            &path.display().to_string(),
-            "x",
-            &PriorSpec::Baseline,
-            &cfg,
-            0,
-            5,
-        ),
-        &d,
-        res,
-        0.0,
-    );
+    let inputs = RunInputs::new(PriorSpec::Baseline, cfg, 0, 5).unwrap();
+    let again = Job::new(
+        LoadedLog {
+            path: path.display().to_string(),
+            hash: "x".into(),
+            demo: d.clone(),
+            load_s: 0.0,
+        },
+        inputs,
+    )
+    .explain(|_, _| {})
+    .unwrap();
     assert_eq!(again.summary.k, goals.len());
     assert!(ex::same_program(
         &trace,

@@ -42,7 +42,9 @@ fn filter(demo: &Arc<funnel::log::Demo>, n: usize, seed: u64) -> Filter {
         particles: n,
         checkpoint_every: 37,
         ..Default::default()
-    };
+    }
+    .check()
+    .unwrap();
     let horizon = funnel::inference::DerivedScales::derive(demo, &cfg)
         .unwrap()
         .horizon;
@@ -162,8 +164,17 @@ fn bad_config_values_are_rejected_with_their_name() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.toml");
         std::fs::write(&p, toml).unwrap();
-        let e = format!("{:#}", Config::from_toml_file(&p).unwrap_err());
-        assert!(e.contains(field) && e.contains("c.toml"), "{toml}: {e}");
+        // A file that does not parse is an error naming the file; values out of range
+        // are found by the one check of a run's settings, naming the setting.
+        let e = match Config::from_toml_file(&p) {
+            Err(e) => {
+                let e = format!("{e:#}");
+                assert!(e.contains("c.toml"), "{toml}: {e}");
+                e
+            }
+            Ok(cfg) => cfg.check().unwrap_err().to_string(),
+        };
+        assert!(e.contains(field), "{toml}: {e}");
     }
     let demo = small_demo(2);
     let cfg = Config {
@@ -231,10 +242,10 @@ fn set_overrides_any_setting_and_rejects_unknown_ones() {
         ("particles", "KEY=VALUE"),
         ("particles=lots", "particles"),
     ] {
-        let e = format!(
-            "{:#}",
-            Config::default().with_overrides(&[bad.into()]).unwrap_err()
-        );
+        let e = match Config::default().with_overrides(&[bad.into()]) {
+            Err(e) => format!("{e:#}"),
+            Ok(cfg) => cfg.check().unwrap_err().to_string(),
+        };
         assert!(e.contains(needle), "{bad}: {e}");
     }
 }

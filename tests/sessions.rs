@@ -4,15 +4,14 @@
 //! agree with the stored runs.
 
 use funnel::inference::Config;
-use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::record::{RunRecord, RunSpec};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::log::LoadOptions;
+use funnel::pipeline::record::RunRecord;
+use funnel::pipeline::{Job, PriorSpec, RunInputs};
 use funnel::robot::RobotModel;
 use funnel::session::{compare, export, Store};
 use funnel::sim::{self, InspectionOptions};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Arc;
 
 fn funnel(store: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_funnel"));
@@ -42,35 +41,19 @@ fn small_log(dir: &Path, moves: usize, images: bool) -> PathBuf {
 }
 
 fn record_of(log: &Path, particles: usize, seed: u64) -> RunRecord {
-    let demo = Arc::new(
-        load_demo(
-            log,
-            &LoadOptions {
-                skip_images: true,
-                ..Default::default()
-            },
-        )
-        .unwrap(),
-    );
-    let cfg = Config {
+    let config = Config {
         particles,
         ..Default::default()
     };
-    let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, seed, 5, |_, _| {}).unwrap();
-    let hash = funnel::log::mcap_scan::content_hash(log).unwrap();
-    RunRecord::new(
-        RunSpec::new(
-            &log.display().to_string(),
-            &hash,
-            &PriorSpec::Baseline,
-            &cfg,
-            seed,
-            5,
-        ),
-        &demo,
-        res,
-        0.01,
-    )
+    let inputs = RunInputs::new(PriorSpec::Baseline, config, seed, 5).unwrap();
+    let opts = LoadOptions {
+        skip_images: true,
+        ..Default::default()
+    };
+    Job::load(log, &opts, inputs)
+        .unwrap()
+        .explain(|_, _| {})
+        .unwrap()
 }
 
 #[test]

@@ -33,15 +33,11 @@ fn demo(moves: usize) -> (tempfile::TempDir, Arc<funnel::log::Demo>) {
 }
 
 fn inputs(particles: usize, seed: u64) -> RunInputs {
-    RunInputs {
-        prior: PriorSpec::Baseline,
-        config: Config {
-            particles,
-            ..Default::default()
-        },
-        seed,
-        tolerance: 5,
-    }
+    let config = Config {
+        particles,
+        ..Default::default()
+    };
+    RunInputs::new(PriorSpec::Baseline, config, seed, 5).unwrap()
 }
 
 #[test]

@@ -23,15 +23,16 @@ fn fixture() -> Arc<funnel::log::Demo> {
 }
 
 fn inputs() -> RunInputs {
-    RunInputs {
-        prior: PriorSpec::Baseline,
-        config: Config {
+    RunInputs::new(
+        PriorSpec::Baseline,
+        Config {
             particles: 100,
             ..Default::default()
         },
-        seed: 0,
-        tolerance: 5,
-    }
+        0,
+        5,
+    )
+    .unwrap()
 }
 
 fn screen(st: &State, theme: &Theme, w: u16, h: u16) -> (Vec<String>, ratatui::buffer::Buffer) {
@@ -153,10 +154,10 @@ fn settle(app: &mut App, rx: &std::sync::mpsc::Receiver<Msg>, t: usize) {
 
 #[test]
 fn keys_step_forward_and_back_exactly_with_ab_in_lockstep() {
-    let demo = fixture();
     let (tx, rx) = std::sync::mpsc::channel();
+    let log = funnel::pipeline::LoadedLog::read(&common::fixture_log(), &Default::default());
     let mut app = App::new(
-        demo.clone(),
+        log.unwrap(),
         inputs(),
         std::env::temp_dir().join("funnel-tui-test-store"),
         false,

@@ -185,15 +185,12 @@ impl Config {
             .with_context(|| format!("cannot read config {}", path.display()))?;
         let cfg: Config =
             toml::from_str(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
-        cfg.validate()
-            .with_context(|| format!("config {}", path.display()))?;
         Ok(cfg)
     }
 
     /// A config from TOML text (as a stored run keeps it).
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let cfg: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("config: {e}"))?;
-        cfg.validate()?;
         Ok(cfg)
     }
 
@@ -229,11 +226,22 @@ impl Config {
             }
         }
         let cfg: Config = doc.try_into().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
-        cfg.validate()?;
         Ok(cfg)
     }
 
-    pub fn validate(&self) -> Result<()> {
+    /// Check every value once, into the config the engine takes. The one place a
+    /// configuration is validated: parsing and overriding only read it.
+    pub fn check(self) -> Result<CheckedConfig, ConfigError> {
+        CHECKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        match self.problem() {
+            Ok(()) => Ok(CheckedConfig(self)),
+            Err(e) => Err(ConfigError {
+                message: e.to_string(),
+            }),
+        }
+    }
+
+    fn problem(&self) -> Result<()> {
         let positive = |name: &str, v: f64| -> Result<()> {
             if !(v.is_finite() && v > 0.0) {
                 bail!("{name} must be a positive number, got {v}");
@@ -304,6 +312,48 @@ impl Config {
             bail!("clustering.max_k, clustering.k and clustering.restarts must be at least 1");
         }
         Ok(())
+    }
+}
+
+/// How many configs have been checked in this process: a test counts the checks per run.
+pub fn checks_so_far() -> usize {
+    CHECKS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+static CHECKS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// A setting outside its range, named as in the config file.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("invalid configuration: {message}")]
+pub struct ConfigError {
+    pub message: String,
+}
+
+/// A [`Config`] whose values have been checked: what the engine's stages take.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct CheckedConfig(Config);
+
+impl CheckedConfig {
+    pub fn config(&self) -> &Config {
+        &self.0
+    }
+    pub fn into_inner(self) -> Config {
+        self.0
+    }
+}
+
+impl std::ops::Deref for CheckedConfig {
+    type Target = Config;
+    fn deref(&self) -> &Config {
+        &self.0
+    }
+}
+
+impl Default for CheckedConfig {
+    /// The defaults, which a test checks are valid.
+    fn default() -> Self {
+        CheckedConfig(Config::default())
     }
 }
 

@@ -1,4 +1,4 @@
-use super::config::{Config, DerivedScales, Resampling};
+use super::config::{CheckedConfig, Config, DerivedScales, Resampling};
 use super::normal::NoiseStream;
 use super::prior::GoalPrior;
 use crate::log::Demo;
@@ -115,10 +115,9 @@ impl Filter {
     pub fn new(
         demo: Arc<Demo>,
         prior: Box<dyn GoalPrior>,
-        cfg: &Config,
+        cfg: &CheckedConfig,
         seed: u64,
     ) -> Result<Self> {
-        cfg.validate()?;
         let scales = DerivedScales::derive(&demo, cfg)?;
         Ok(Self::with_scales(demo, prior, cfg, scales, seed))
     }
@@ -126,7 +125,7 @@ impl Filter {
     pub fn with_scales(
         demo: Arc<Demo>,
         mut prior: Box<dyn GoalPrior>,
-        cfg: &Config,
+        cfg: &CheckedConfig,
         scales: DerivedScales,
         seed: u64,
     ) -> Self {
@@ -155,7 +154,7 @@ impl Filter {
         Filter {
             demo,
             prior,
-            cfg: cfg.clone(),
+            cfg: cfg.config().clone(),
             scales,
             checkpoints: vec![state.clone()],
             state,

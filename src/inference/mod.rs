@@ -10,8 +10,8 @@ mod normal;
 mod prior;
 
 pub use config::{
-    ClusterConfig, Config, DerivedScales, KCriterion, PeakConfig, Resampling, SegmentConfig,
-    Segmenter, SymbolMethod,
+    checks_so_far, CheckedConfig, ClusterConfig, Config, ConfigError, DerivedScales, KCriterion,
+    PeakConfig, Resampling, SegmentConfig, Segmenter, SymbolMethod,
 };
 pub use filter::{Controller, Filter, Particles, StepReport};
 pub use prior::{Attribution, AttributionPrior, BaselinePrior, GoalPrior};

@@ -146,6 +146,21 @@ impl Bytes {
     }
 }
 
+impl Bytes {
+    /// Ask the kernel to start reading `range` from the file now, so a pass over it
+    /// does not wait for each page as it comes to it.
+    pub fn prefetch(&self, range: std::ops::Range<usize>) {
+        if let Bytes::Map(m) = self {
+            let page = 4096;
+            let start = range.start / page * page;
+            let end = range.end.min(m.len());
+            if end > start {
+                let _ = m.advise_range(memmap2::Advice::WillNeed, start, end - start);
+            }
+        }
+    }
+}
+
 impl std::ops::Deref for Bytes {
     type Target = [u8];
     fn deref(&self) -> &[u8] {
@@ -527,12 +542,26 @@ fn register(cat: &mut Catalogue, file_index: usize, meta: &ChannelMeta) {
 /// SHA-256 of a log's bytes, every file of a rosbag2 folder in order: names the content a
 /// run explained, wherever the file was moved.
 pub fn content_hash(path: &Path) -> Result<String> {
-    use sha2::Digest;
-    let mut h = sha2::Sha256::new();
-    for f in log_files(path)? {
-        let mut file =
-            std::fs::File::open(&f).with_context(|| format!("cannot open {}", f.display()))?;
-        std::io::copy(&mut file, &mut h).with_context(|| format!("cannot read {}", f.display()))?;
+    Ok(LogData::open(path)?.content_hash())
+}
+
+impl LogData {
+    /// [`content_hash`] of bytes already mapped. Pages are let go as the hash passes them,
+    /// so hashing a log larger than memory does not hold it all.
+    pub fn content_hash(&self) -> String {
+        use sha2::Digest;
+        let mut h = sha2::Sha256::new();
+        for (_, bytes) in &self.files {
+            let step = 32 << 20;
+            let mut at = 0;
+            while at < bytes.len() {
+                let end = (at + step).min(bytes.len());
+                bytes.prefetch(end..end + step);
+                h.update(&bytes[at..end]);
+                bytes.release(at..end);
+                at = end;
+            }
+        }
+        format!("{:x}", h.finalize())
     }
-    Ok(format!("{:x}", h.finalize()))
 }

@@ -421,6 +421,39 @@ pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
         .with_context(|| format!("cannot load demonstration {}", path.display()))
 }
 
+/// A demonstration with the SHA-256 of the bytes it was read from
+/// ([`mcap_scan::content_hash`]), and how long the read took.
+pub struct HashedDemo {
+    pub demo: Demo,
+    pub hash: String,
+    pub seconds: f64,
+}
+
+/// [`load_demo`] and the log's content hash in one read: the file is mapped once, and
+/// the hash runs over the same pages on a second thread while the loader decodes them.
+pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
+    let t0 = std::time::Instant::now();
+    let loaded = mcap_scan::LogData::open(path).and_then(|log| {
+        let log = std::sync::Arc::new(log);
+        let hashing = {
+            let log = log.clone();
+            std::thread::spawn(move || log.content_hash())
+        };
+        let demo = load_inner(log, path, opts);
+        let hash = hashing
+            .join()
+            .map_err(|_| anyhow!("hashing {} failed", path.display()))?;
+        Ok((demo?, hash))
+    });
+    let (demo, hash) =
+        loaded.with_context(|| format!("cannot load demonstration {}", path.display()))?;
+    Ok(HashedDemo {
+        demo,
+        hash,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
 /// Load a demonstration from one MCAP file's bytes (`name` is used in messages).
 pub fn load_demo_bytes(name: &Path, bytes: Vec<u8>, opts: &LoadOptions) -> Result<Demo> {
     mcap_scan::LogData::from_bytes(name, bytes)

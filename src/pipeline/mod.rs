@@ -1,8 +1,13 @@
 //! The whole headless pipeline on a loaded demo: filter, symbols, program, score.
 
+pub mod batch;
+pub mod job;
 pub mod record;
 pub mod stepper;
 pub mod suite;
+
+pub use job::{Job, LoadedLog};
+pub use stepper::RunInputs;
 
 use crate::eval::Score;
 use crate::inference::{BaselinePrior, Config, DerivedScales, GoalPrior, StepReport};
@@ -272,31 +277,31 @@ impl Clone for Prepared {
 }
 
 impl Prepared {
-    pub fn new(demo: &Demo, prior: &PriorSpec, cfg: &Config) -> Result<Self> {
-        Self::with_progress(demo, prior, cfg, &|_, _| {})
+    pub fn new(demo: &Demo, inputs: &RunInputs) -> Result<Self> {
+        Self::with_progress(demo, inputs, &|_, _| {})
     }
 
     /// [`Prepared::new`], telling `progress(done, total)` how the saliency maps come on.
     pub fn with_progress(
         demo: &Demo,
-        prior: &PriorSpec,
-        cfg: &Config,
+        inputs: &RunInputs,
         progress: &dyn Fn(usize, usize),
     ) -> Result<Self> {
-        cfg.validate()?;
         let t = Instant::now();
-        let scales = DerivedScales::derive(demo, cfg)?;
-        let built = make_prior_with_progress(prior, demo, &scales, cfg, progress)?;
+        let scales = DerivedScales::derive(demo, &inputs.config)?;
+        let built =
+            make_prior_with_progress(&inputs.prior, demo, &scales, &inputs.config, progress)?;
         Ok(Prepared {
             scales,
             prior: built,
-            spec: prior.clone(),
+            spec: inputs.prior.clone(),
             seconds: t.elapsed().as_secs_f64(),
         })
     }
 }
 
-/// [`run`] with a full prior spec.
+/// [`run`] with a full prior spec: checks the settings, prepares the prior and runs.
+/// Without a record; [`Job::explain`] makes one.
 pub fn run_with(
     demo: Arc<Demo>,
     prior: &PriorSpec,
@@ -305,28 +310,7 @@ pub fn run_with(
     tolerance: usize,
     progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
-    let prepared = Prepared::new(&demo, prior, cfg)?;
-    run_prepared(demo, &prepared, cfg, seed, tolerance, progress)
-}
-
-/// One seed of a prepared run. `cfg` must be the config `prepared` was made with.
-pub fn run_prepared(
-    demo: Arc<Demo>,
-    prepared: &Prepared,
-    cfg: &Config,
-    seed: u64,
-    tolerance: usize,
-    progress: impl FnMut(usize, usize),
-) -> Result<RunResult> {
-    stepper::Stepper::with_prepared(
-        demo,
-        stepper::RunInputs {
-            prior: prepared.spec.clone(),
-            config: cfg.clone(),
-            seed,
-            tolerance,
-        },
-        prepared.clone(),
-    )
-    .finish_with_progress(progress)
+    let inputs = RunInputs::new(prior.clone(), cfg.clone(), seed, tolerance)?;
+    let prepared = Prepared::new(&demo, &inputs)?;
+    stepper::Stepper::with_prepared(demo, inputs, prepared).finish_with_progress(progress)
 }

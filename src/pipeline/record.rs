@@ -3,7 +3,7 @@
 
 use super::{NeffStats, RunResult, Timings};
 use crate::eval::Score;
-use crate::inference::{Config, DerivedScales};
+use crate::inference::DerivedScales;
 use crate::log::Demo;
 use crate::program::{self, Program};
 use serde::{Deserialize, Serialize};
@@ -32,15 +32,9 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    pub fn new(
-        log: &str,
-        log_hash: &str,
-        prior: &super::PriorSpec,
-        cfg: &Config,
-        seed: u64,
-        tolerance: usize,
-    ) -> Self {
-        let (name, saliency, model) = match prior {
+    pub fn new(log: &str, log_hash: &str, inputs: &super::RunInputs) -> Self {
+        let (cfg, seed, tolerance) = (&inputs.config, inputs.seed, inputs.tolerance);
+        let (name, saliency, model) = match &inputs.prior {
             super::PriorSpec::Baseline => ("baseline", None, None),
             super::PriorSpec::Attribution {
                 saliency, model, ..
@@ -61,7 +55,7 @@ impl RunSpec {
             tolerance,
             method: word(&cfg.segments.method),
             segmenter: word(&cfg.segments.segmenter),
-            config_toml: toml::to_string(cfg).unwrap_or_default(),
+            config_toml: toml::to_string(cfg.config()).unwrap_or_default(),
         }
     }
 
@@ -224,7 +218,8 @@ pub struct RunRecord {
 
 impl RunRecord {
     /// The record of a finished run on `demo`.
-    pub fn new(spec: RunSpec, demo: &Demo, res: RunResult, load_s: f64) -> Self {
+    /// Made by [`super::Job::record`] only.
+    pub(super) fn new(spec: RunSpec, demo: &Demo, res: RunResult, load_s: f64) -> Self {
         let stamp = |t: usize| -> u64 {
             demo.start_ns + (demo.times.get(t).copied().unwrap_or(0.0) * 1e9).round() as u64
         };

@@ -15,7 +15,7 @@
 
 use super::{fit_warnings, NeffStats, Prepared, PriorSpec, RunResult, Timings};
 use crate::eval::{self, Score};
-use crate::inference::{Config, Filter, Particles, Segmenter, StepReport, SymbolMethod};
+use crate::inference::{CheckedConfig, Filter, Particles, Segmenter, StepReport, SymbolMethod};
 use crate::log::{Demo, Frame};
 use crate::program::{self, ListingLine, Program};
 use crate::symbols::{self, Symbols};
@@ -46,11 +46,11 @@ impl Control {
     }
 }
 
-/// What a run is: checked once, then stepped.
+/// What a run is: checked once ([`RunInputs::new`]), then stepped.
 #[derive(Debug, Clone)]
 pub struct RunInputs {
     pub prior: PriorSpec,
-    pub config: Config,
+    pub config: CheckedConfig,
     pub seed: u64,
     pub tolerance: usize,
 }
@@ -154,7 +154,7 @@ pub struct Stepper {
 impl Stepper {
     /// Prepare the prior (for attribution, its saliency maps: the slow part) and start.
     pub fn new(demo: Arc<Demo>, inputs: RunInputs) -> Result<Self> {
-        let prepared = Prepared::new(&demo, &inputs.prior, &inputs.config)?;
+        let prepared = Prepared::new(&demo, &inputs)?;
         Ok(Self::with_prepared(demo, inputs, prepared).started())
     }
 

@@ -1,23 +1,17 @@
 //! Running the pipeline over many labelled logs (`funnel eval`): one row per log, and
 //! aggregates by program shape, sample rate and noise level.
 
-use super::record::{RunRecord, RunSpec};
-use super::{run_with, PriorSpec};
-use crate::inference::Config;
-use crate::log::{load_demo, LoadOptions};
+use super::record::RunRecord;
+use super::{Job, RunInputs};
+use crate::log::LoadOptions;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// What to run on every log.
 #[derive(Debug, Clone)]
 pub struct EvalSpec {
-    pub prior: PriorSpec,
-    pub config: Config,
-    pub seed: u64,
-    pub tolerance: usize,
+    pub inputs: RunInputs,
     pub load: LoadOptions,
 }
 
@@ -160,7 +154,8 @@ fn evaluate_one(
     keep: &(dyn Fn(RunRecord) -> Result<Option<String>> + Sync),
 ) -> Result<EvalRow> {
     let t0 = Instant::now();
-    let demo = Arc::new(load_demo(path, &spec.load)?);
+    let job = Job::load(path, &spec.load, spec.inputs.clone())?;
+    let demo = job.demo().clone();
     if demo.truth.is_none() {
         bail!(
             "no ground truth: the log has no {} channel and there is no {}",
@@ -187,27 +182,10 @@ fn evaluate_one(
         }
         None => demo.scene.is_some().then_some(1.0),
     };
-    let load_s = t0.elapsed().as_secs_f64();
-    let res = run_with(
-        demo.clone(),
-        &spec.prior,
-        &spec.config,
-        spec.seed,
-        spec.tolerance,
-        |_, _| {},
-    )?;
-    let score = res.score.clone().expect("truth was checked");
-    let (n_eff, warnings) = (res.n_eff.clone(), res.warnings.clone());
-    let hash = crate::log::mcap_scan::content_hash(path)?;
-    let run_spec = RunSpec::new(
-        &path.display().to_string(),
-        &hash,
-        &spec.prior,
-        &spec.config,
-        spec.seed,
-        spec.tolerance,
-    );
-    let run_id = keep(RunRecord::new(run_spec, &demo, res, load_s))?;
+    let record = job.explain(|_, _| {})?;
+    let score = record.score.clone().expect("truth was checked");
+    let (n_eff, warnings) = (record.summary.n_eff.clone(), record.warnings.clone());
+    let run_id = keep(record)?;
     Ok(EvalRow {
         log: path.display().to_string(),
         shape,
@@ -239,31 +217,20 @@ pub fn evaluate(
     progress: impl Fn(usize, usize, &Path) + Sync,
     keep: impl Fn(RunRecord) -> Result<Option<String>> + Sync,
 ) -> Result<EvalReport> {
-    spec.config.validate()?;
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<EvalRow, String>>>> = Mutex::new(vec![None; logs.len()]);
-    std::thread::scope(|s| {
-        for _ in 0..jobs.clamp(1, logs.len().max(1)) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                if i >= logs.len() {
-                    break;
-                }
-                let r = evaluate_one(&logs[i], spec, &keep).map_err(|e| format!("{e:#}"));
-                results.lock().unwrap()[i] = Some(r);
-                progress(
-                    done.fetch_add(1, Ordering::SeqCst) + 1,
-                    logs.len(),
-                    &logs[i],
-                );
-            });
-        }
-    });
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let results = super::batch::run_all(
+        logs.len(),
+        jobs,
+        |i| evaluate_one(&logs[i], spec, &keep).map_err(|e| format!("{e:#}")),
+        |i, _| {
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            progress(n, logs.len(), &logs[i])
+        },
+    );
     let mut rows = Vec::new();
     let mut skipped = Vec::new();
-    for (i, r) in results.into_inner().unwrap().into_iter().enumerate() {
-        match r.expect("every log was run") {
+    for (i, r) in results.into_iter().enumerate() {
+        match r {
             Ok(row) => rows.push(row),
             Err(error) => skipped.push(EvalFailure {
                 log: logs[i].display().to_string(),
@@ -281,9 +248,9 @@ pub fn evaluate(
             .collect()
     };
     Ok(EvalReport {
-        prior: spec.prior.name().to_string(),
-        particles: spec.config.particles,
-        seed: spec.seed,
+        prior: spec.inputs.prior.name().to_string(),
+        particles: spec.inputs.config.particles,
+        seed: spec.inputs.seed,
         total: Aggregate::of("all", &all),
         by_shape: group(&|r| r.shape.clone()),
         by_rate: group(&|r| rate_band(r.rate_hz).to_string()),

@@ -228,8 +228,13 @@ pub fn compare(runs: &[RunRecord], by: &[By]) -> Result<Comparison> {
             .collect::<Vec<_>>()
             .join(",")
     };
+    // Runs in the order of their jobs, not of when they finished (a parallel sweep saves
+    // them in any order): sums over a group then add in the same order every time, and
+    // the same runs give the same table to the last bit.
+    let mut ordered: Vec<&RunRecord> = runs.iter().collect();
+    ordered.sort_by_cached_key(|r| (r.spec.key(), r.id.clone()));
     let mut members: BTreeMap<String, Vec<&RunRecord>> = BTreeMap::new();
-    for r in runs {
+    for r in ordered {
         members.entry(label(r)).or_default().push(r);
     }
     // Numeric groups (seed, N) in numeric order.

@@ -4,13 +4,12 @@
 
 use super::Store;
 use crate::inference::Config;
-use crate::log::{load_demo, Demo, LoadOptions};
-use crate::pipeline::record::{RunRecord, RunSpec};
-use crate::pipeline::{run_prepared, Prepared, PriorSpec};
+use crate::log::{load_demo, LoadOptions};
+use crate::pipeline::record::RunSpec;
+use crate::pipeline::{Job, LoadedLog, Prepared, PriorSpec, RunInputs};
 use anyhow::{bail, Result};
 use std::collections::HashSet;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// This machine's part of a sweep: job `i` (counting from 0) is ours when
@@ -80,19 +79,19 @@ pub struct SweepSpec {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Job {
+pub struct Planned {
     pub log: usize,
     pub prior: usize,
     pub seed: u64,
 }
 
 /// Every job of the sweep in a fixed order (log, prior, seed), then this shard's share.
-pub fn plan(spec: &SweepSpec) -> Vec<Job> {
+pub fn plan(spec: &SweepSpec) -> Vec<Planned> {
     let mut all = Vec::new();
     for log in 0..spec.logs.len() {
         for prior in 0..spec.priors.len() {
             for &seed in &spec.seeds {
-                all.push(Job { log, prior, seed });
+                all.push(Planned { log, prior, seed });
             }
         }
     }
@@ -125,7 +124,7 @@ pub struct SweepReport {
 
 /// A log loaded once, and its prepared prior per prior spec, shared by every seed.
 struct LogCache {
-    demo: Mutex<Option<Arc<Demo>>>,
+    log: Mutex<Option<LoadedLog>>,
     prepared: Vec<Mutex<Option<Prepared>>>,
 }
 
@@ -135,36 +134,40 @@ pub fn run(
     jobs: usize,
     progress: impl Fn(&Progress) + Sync,
 ) -> Result<SweepReport> {
-    spec.config.validate()?;
     if spec.logs.is_empty() || spec.priors.is_empty() || spec.seeds.is_empty() {
         bail!("a sweep needs at least one log, one prior and one seed");
     }
     let t0 = std::time::Instant::now();
-    // Job keys need each log's content hash; a log that cannot be read fails its jobs.
+    // Job keys need each log's content hash before any log is loaded, to skip what is
+    // stored; a log that cannot be read fails its jobs.
     let hashes: Vec<Result<String, String>> = spec
         .logs
         .iter()
         .map(|l| crate::log::mcap_scan::content_hash(l).map_err(|e| format!("{e:#}")))
         .collect();
-    let planned = plan(spec);
-    let key_of = |j: &Job| -> Option<RunSpec> {
-        let h = hashes[j.log].as_ref().ok()?;
-        Some(RunSpec::new(
-            &spec.logs[j.log].display().to_string(),
-            h,
-            &spec.priors[j.prior],
-            &spec.config,
+    // One check of the settings per (prior, seed), as each would be checked alone.
+    let inputs_of = |j: &Planned| -> Result<RunInputs> {
+        Ok(RunInputs::new(
+            spec.priors[j.prior].clone(),
+            spec.config.clone(),
             j.seed,
             spec.tolerance,
-        ))
+        )?)
     };
+    let planned = plan(spec);
     let listing = store.list()?;
     let done_keys: HashSet<String> = listing.runs.iter().map(|r| r.spec.key()).collect();
-    let todo: Vec<(Job, Option<RunSpec>)> = planned
-        .iter()
-        .map(|j| (*j, key_of(j)))
-        .filter(|(_, s)| s.as_ref().is_none_or(|s| !done_keys.contains(&s.key())))
-        .collect();
+    let mut todo: Vec<(Planned, RunInputs)> = Vec::new();
+    for j in &planned {
+        let inputs = inputs_of(j)?;
+        let stored = hashes[j.log].as_ref().is_ok_and(|h| {
+            let key = RunSpec::new(&spec.logs[j.log].display().to_string(), h, &inputs).key();
+            done_keys.contains(&key)
+        });
+        if !stored {
+            todo.push((*j, inputs));
+        }
+    }
     let state = Mutex::new(Progress {
         total: planned.len(),
         already: planned.len() - todo.len(),
@@ -175,97 +178,81 @@ pub fn run(
         .logs
         .iter()
         .map(|_| LogCache {
-            demo: Mutex::new(None),
+            log: Mutex::new(None),
             prepared: spec.priors.iter().map(|_| Mutex::new(None)).collect(),
         })
         .collect();
-    let next = AtomicUsize::new(0);
-    let ids = Mutex::new(Vec::new());
-    let failures = Mutex::new(Vec::new());
-    let run_one = |job: &Job, run_spec: &Option<RunSpec>| -> Result<String> {
-        let run_spec = match run_spec {
-            Some(s) => s.clone(),
-            None => bail!(
-                "{}",
-                hashes[job.log].as_ref().err().cloned().unwrap_or_default()
-            ),
+    let run_one = |planned: &Planned, inputs: &RunInputs| -> Result<String> {
+        let hash = match &hashes[planned.log] {
+            Ok(h) => h.clone(),
+            Err(e) => bail!("{e}"),
         };
-        let cache = &caches[job.log];
-        let t = std::time::Instant::now();
-        let demo = {
+        let cache = &caches[planned.log];
+        let log = {
             // Held while loading, so a log is loaded once however many threads want it.
-            let mut d = cache.demo.lock().unwrap();
-            if d.is_none() {
-                *d = Some(Arc::new(load_demo(&spec.logs[job.log], &spec.load)?));
+            let mut l = cache.log.lock().unwrap();
+            if l.is_none() {
+                let path = &spec.logs[planned.log];
+                let t = std::time::Instant::now();
+                let demo = Arc::new(load_demo(path, &spec.load)?);
+                *l = Some(LoadedLog {
+                    path: path.display().to_string(),
+                    hash,
+                    demo,
+                    load_s: t.elapsed().as_secs_f64(),
+                });
             }
-            d.clone().expect("loaded")
+            l.clone().expect("loaded")
         };
-        let load_s = t.elapsed().as_secs_f64();
+        let job = Job::new(log, inputs.clone());
         let prepared = {
-            let mut p = cache.prepared[job.prior].lock().unwrap();
+            let mut p = cache.prepared[planned.prior].lock().unwrap();
             if p.is_none() {
-                *p = Some(Prepared::new(&demo, &spec.priors[job.prior], &spec.config)?);
+                *p = Some(job.prepare(&|_, _| {})?);
             }
             p.clone().expect("prepared")
         };
-        let res = run_prepared(
-            demo.clone(),
-            &prepared,
-            &spec.config,
-            job.seed,
-            spec.tolerance,
-            |_, _| {},
-        )?;
-        let mut record = RunRecord::new(run_spec, &demo, res, load_s);
+        let mut record = job.explain_prepared(&prepared, |_, _| {})?;
         record.tags = spec.tags.clone();
         store.save(&record)?;
         Ok(record.id)
     };
-    std::thread::scope(|s| {
-        for _ in 0..jobs.clamp(1, todo.len().max(1)) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                let Some((job, run_spec)) = todo.get(i) else {
-                    break;
-                };
-                let outcome = run_one(job, run_spec);
-                let mut st = state.lock().unwrap();
-                match outcome {
-                    Ok(id) => {
-                        st.done += 1;
-                        ids.lock().unwrap().push((i, id));
-                    }
-                    Err(e) => {
-                        st.failed += 1;
-                        let name = spec.priors[job.prior].name();
-                        failures.lock().unwrap().push((
-                            i,
-                            super::Problem {
-                                path: format!(
-                                    "{} (prior {name}, seed {})",
-                                    spec.logs[job.log].display(),
-                                    job.seed
-                                ),
-                                error: format!("{e:#}"),
-                            },
-                        ));
-                    }
-                }
-                progress(&st);
-            });
+    let outcomes = crate::pipeline::batch::run_all(
+        todo.len(),
+        jobs,
+        |i| run_one(&todo[i].0, &todo[i].1),
+        |_, outcome| {
+            let mut st = state.lock().unwrap();
+            match outcome {
+                Ok(_) => st.done += 1,
+                Err(_) => st.failed += 1,
+            }
+            progress(&st);
+        },
+    );
+    let mut run_ids = Vec::new();
+    let mut failures = Vec::new();
+    for ((job, _), outcome) in todo.iter().zip(outcomes) {
+        match outcome {
+            Ok(id) => run_ids.push(id),
+            Err(e) => failures.push(super::Problem {
+                path: format!(
+                    "{} (prior {}, seed {})",
+                    spec.logs[job.log].display(),
+                    spec.priors[job.prior].name(),
+                    job.seed
+                ),
+                error: format!("{e:#}"),
+            }),
         }
-    });
-    let mut ids = ids.into_inner().unwrap();
-    ids.sort();
-    let mut failures = failures.into_inner().unwrap();
-    failures.sort_by_key(|(i, _)| *i);
+    }
     let st = state.into_inner().unwrap();
     Ok(SweepReport {
         planned: planned.len(),
         already_done: st.already,
         ran: st.done,
-        run_ids: ids.into_iter().map(|(_, id)| id).collect(),
-        failures: failures.into_iter().map(|(_, p)| p).collect(),
+        run_ids,
+        failures,
         seconds: t0.elapsed().as_secs_f64(),
     })
 }

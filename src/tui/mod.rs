@@ -12,8 +12,7 @@ pub mod theme;
 pub mod worker;
 
 use crate::log::Demo;
-use crate::pipeline::stepper::RunInputs;
-use crate::pipeline::PriorSpec;
+use crate::pipeline::{Job, LoadedLog, PriorSpec, RunInputs};
 use crate::session::export::{Format, What};
 use anyhow::{anyhow, bail, Context, Result};
 use keymap::Action;
@@ -31,7 +30,8 @@ use worker::{Command, Msg, Worker};
 
 /// How the workbench starts.
 pub struct Options {
-    pub demo: Arc<Demo>,
+    /// The log, read once (its hash is what saved runs record).
+    pub log: LoadedLog,
     pub inputs: RunInputs,
     pub store: PathBuf,
     pub color: ColorMode,
@@ -47,6 +47,7 @@ const FRAME: Duration = Duration::from_millis(33);
 /// The workbench's logic without a terminal: state, workers, and what each key does.
 pub struct App {
     pub state: State,
+    log: LoadedLog,
     demo: Arc<Demo>,
     workers: Vec<Option<Worker>>,
     generation: u64,
@@ -58,7 +59,7 @@ pub struct App {
 
 /// Parse `prior=P seed=S N=K segmenter=X KEY=VALUE ...` onto a run's inputs.
 pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
-    let mut out = inputs.clone();
+    let (mut prior, mut seed) = (inputs.prior.clone(), inputs.seed);
     let mut overrides = Vec::new();
     for item in text.split_whitespace() {
         let (k, v) = item
@@ -66,7 +67,7 @@ pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
             .ok_or_else(|| anyhow!("'{item}' is not KEY=VALUE"))?;
         match k {
             "prior" => {
-                out.prior = match PriorSpec::parse(v)? {
+                prior = match PriorSpec::parse(v)? {
                     PriorSpec::Attribution { .. } => match &inputs.prior {
                         a @ PriorSpec::Attribution { .. } => a.clone(),
                         _ => PriorSpec::parse("attribution")?,
@@ -75,7 +76,7 @@ pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
                 }
             }
             "seed" => {
-                out.seed = v
+                seed = v
                     .parse()
                     .map_err(|_| anyhow!("seed: '{v}' is not a whole number"))?
             }
@@ -84,9 +85,8 @@ pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
             _ => overrides.push(item.to_string()),
         }
     }
-    out.config = out.config.with_overrides(&overrides)?;
-    out.config.validate()?;
-    Ok(out)
+    let config = inputs.config.with_overrides(&overrides)?;
+    Ok(RunInputs::new(prior, config, seed, inputs.tolerance)?)
 }
 
 /// The other prior, for A/B mode.
@@ -114,24 +114,25 @@ fn format_of(path: &std::path::Path) -> Result<Format> {
 
 impl App {
     pub fn new(
-        demo: Arc<Demo>,
+        log: LoadedLog,
         inputs: RunInputs,
         store: PathBuf,
         mouse: bool,
         tx: Sender<Msg>,
     ) -> Self {
-        Self::with_grounding(demo, inputs, store, mouse, None, tx)
+        Self::with_grounding(log, inputs, store, mouse, None, tx)
     }
 
     /// [`App::new`], drawing the goals of the grounding networks in `grounding`.
     pub fn with_grounding(
-        demo: Arc<Demo>,
+        log: LoadedLog,
         inputs: RunInputs,
         store: PathBuf,
         mouse: bool,
         grounding: Option<PathBuf>,
         tx: Sender<Msg>,
     ) -> Self {
+        let demo = log.demo.clone();
         let name = demo.source.file_name().map_or_else(
             || demo.source.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
@@ -141,6 +142,7 @@ impl App {
             crate::grounding::execute::LoggedExecution::of(&demo).map(|e| e.summary());
         let mut app = App {
             state,
+            log,
             demo,
             workers: vec![None, None],
             generation: 0,
@@ -169,8 +171,7 @@ impl App {
         self.workers[side] = Some(worker::spawn(
             side,
             self.generation,
-            self.demo.clone(),
-            inputs,
+            Job::new(self.log.clone(), inputs),
             self.state.store.clone(),
             self.grounding.clone(),
             self.tx.clone(),
@@ -647,7 +648,7 @@ pub fn run(opts: Options) -> Result<()> {
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
     let mut app = App::with_grounding(
-        opts.demo,
+        opts.log,
         opts.inputs,
         opts.store,
         opts.mouse,

@@ -2,14 +2,12 @@
 //! commands, and sends back snapshots. Steps queued while it is busy are merged, so the
 //! UI never waits and never floods it.
 
-use crate::log::Demo;
-use crate::pipeline::record::{RunRecord, RunSpec};
-use crate::pipeline::stepper::{RunInputs, Snapshot, Stepper};
-use crate::pipeline::PriorSpec;
+use crate::pipeline::record::RunRecord;
+use crate::pipeline::stepper::{Snapshot, Stepper};
+use crate::pipeline::{Job, PriorSpec};
 use crate::session::export::{self, Format, What};
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone)]
@@ -57,14 +55,13 @@ impl Worker {
 pub fn spawn(
     side: usize,
     generation: u64,
-    demo: Arc<Demo>,
-    inputs: RunInputs,
+    job: Job,
     store: PathBuf,
     grounding: Option<PathBuf>,
     out: Sender<Msg>,
 ) -> Worker {
     let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || run(side, generation, demo, inputs, store, grounding, rx, out));
+    std::thread::spawn(move || run(side, generation, job, store, grounding, rx, out));
     Worker { generation, tx }
 }
 
@@ -72,13 +69,13 @@ pub fn spawn(
 fn run(
     side: usize,
     generation: u64,
-    demo: Arc<Demo>,
-    inputs: RunInputs,
+    job: Job,
     store: PathBuf,
     grounding: Option<PathBuf>,
     rx: Receiver<Command>,
     out: Sender<Msg>,
 ) {
+    let (demo, inputs) = (job.demo().clone(), &job.inputs);
     let prior = inputs.prior.name();
     let what = if matches!(inputs.prior, PriorSpec::Attribution { .. }) {
         format!(
@@ -102,20 +99,17 @@ fn run(
             ));
         }
     };
-    let prepared =
-        crate::pipeline::Prepared::with_progress(&demo, &inputs.prior, &inputs.config, &progress);
-    let mut stepper =
-        match prepared.map(|p| Stepper::with_prepared(demo.clone(), inputs.clone(), p).started()) {
-            Ok(s) => s,
-            Err(e) => {
-                let _ = out.send(Msg::Failed(
-                    side,
-                    generation,
-                    format!("{prior} prior: {e:#}"),
-                ));
-                return;
-            }
-        };
+    let mut stepper = match job.prepare(&progress).map(|p| job.stepper(p).started()) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = out.send(Msg::Failed(
+                side,
+                generation,
+                format!("{prior} prior: {e:#}"),
+            ));
+            return;
+        }
+    };
     if let PriorSpec::Attribution { model, .. } = &inputs.prior {
         let path = model
             .clone()
@@ -197,7 +191,7 @@ fn run(
         for c in others {
             let msg = match c {
                 Command::Save => {
-                    let saved = record_of(&stepper).and_then(|r| {
+                    let saved = record_of(&job, &stepper).and_then(|r| {
                         let dir = crate::session::Store::new(&store).save(&r)?;
                         Ok(format!("saved run {} to {}", r.id, dir.display()))
                     });
@@ -207,7 +201,7 @@ fn run(
                     });
                     continue;
                 }
-                Command::Export { what, format, path } => record_of(&stepper).and_then(|r| {
+                Command::Export { what, format, path } => record_of(&job, &stepper).and_then(|r| {
                     export::write(&r, what, format, &path)?;
                     Ok(format!("wrote {}", path.display()))
                 }),
@@ -219,20 +213,8 @@ fn run(
 }
 
 /// The finished run as a record, as `funnel run` would store it.
-fn record_of(s: &Stepper) -> anyhow::Result<RunRecord> {
-    let res = s.result()?;
-    let demo = s.demo();
-    let hash = crate::log::mcap_scan::content_hash(&demo.source)?;
-    let i = s.inputs();
-    let spec = RunSpec::new(
-        &demo.source.display().to_string(),
-        &hash,
-        &i.prior,
-        &i.config,
-        i.seed,
-        i.tolerance,
-    );
-    let mut r = RunRecord::new(spec, demo, res, 0.0);
+fn record_of(job: &Job, s: &Stepper) -> anyhow::Result<RunRecord> {
+    let mut r = job.record(s.result()?);
     r.tags = vec!["workbench".into()];
     Ok(r)
 }

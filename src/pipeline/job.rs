@@ -1,0 +1,117 @@
+//! One path from a log to a stored run. A [`Job`] is a loaded log (with the hash of the
+//! bytes it was read from) and checked [`RunInputs`]; [`Job::explain`] runs every stage
+//! and makes the run's record. `funnel run`, `eval`, `sweep`, `execute` and the
+//! workbench's worker all go through here, so a run is recorded the same way wherever it
+//! was made.
+
+use super::record::{RunRecord, RunSpec};
+use super::stepper::{RunInputs, Stepper};
+use super::{Prepared, PriorSpec, RunResult};
+use crate::inference::{Config, ConfigError};
+use crate::log::{Demo, LoadOptions};
+use anyhow::Result;
+use std::path::Path;
+use std::sync::Arc;
+
+impl RunInputs {
+    /// The one constructor of a run's settings, and the one place its config is checked.
+    pub fn new(
+        prior: PriorSpec,
+        config: Config,
+        seed: u64,
+        tolerance: usize,
+    ) -> Result<Self, ConfigError> {
+        Ok(RunInputs {
+            prior,
+            config: config.check()?,
+            seed,
+            tolerance,
+        })
+    }
+}
+
+/// A log read once: the demonstration, the SHA-256 of its bytes (computed in the same
+/// read) and how long reading took. Shared by every job on the same log.
+#[derive(Clone)]
+pub struct LoadedLog {
+    /// The log as the user named it, as runs record it.
+    pub path: String,
+    pub hash: String,
+    pub demo: Arc<Demo>,
+    pub load_s: f64,
+}
+
+impl LoadedLog {
+    pub fn read(path: &Path, opts: &LoadOptions) -> Result<Self> {
+        let read = crate::log::load_hashed(path, opts)?;
+        Ok(LoadedLog {
+            path: path.display().to_string(),
+            hash: read.hash,
+            demo: Arc::new(read.demo),
+            load_s: read.seconds,
+        })
+    }
+}
+
+/// A log and what to run on it, checked.
+#[derive(Clone)]
+pub struct Job {
+    pub log: LoadedLog,
+    pub inputs: RunInputs,
+}
+
+impl Job {
+    pub fn new(log: LoadedLog, inputs: RunInputs) -> Self {
+        Job { log, inputs }
+    }
+
+    /// Read the log (hashing it in the same pass) for these settings.
+    pub fn load(path: &Path, opts: &LoadOptions, inputs: RunInputs) -> Result<Self> {
+        Ok(Job::new(LoadedLog::read(path, opts)?, inputs))
+    }
+
+    pub fn demo(&self) -> &Arc<Demo> {
+        &self.log.demo
+    }
+
+    /// The log's scales and the prior (for attribution, its saliency maps), told
+    /// `progress(done, total)` as saliency maps are made. Seeds of one job share it.
+    pub fn prepare(&self, progress: &dyn Fn(usize, usize)) -> Result<Prepared> {
+        Prepared::with_progress(&self.log.demo, &self.inputs, progress)
+    }
+
+    /// Run every stage and make the run's record; `progress(done, total)` follows the
+    /// filter.
+    pub fn explain(&self, progress: impl FnMut(usize, usize)) -> Result<RunRecord> {
+        let prepared = self.prepare(&|_, _| {})?;
+        self.explain_prepared(&prepared, progress)
+    }
+
+    /// [`Job::explain`] with a prior prepared already (for this log and these inputs'
+    /// prior and config).
+    pub fn explain_prepared(
+        &self,
+        prepared: &Prepared,
+        progress: impl FnMut(usize, usize),
+    ) -> Result<RunRecord> {
+        let res = self
+            .stepper(prepared.clone())
+            .finish_with_progress(progress)?;
+        Ok(self.record(res))
+    }
+
+    /// A stepper over this job, for stepping through it (the workbench).
+    pub fn stepper(&self, prepared: Prepared) -> Stepper {
+        Stepper::with_prepared(self.log.demo.clone(), self.inputs.clone(), prepared)
+    }
+
+    /// What identifies this job in a store (before it has run).
+    pub fn spec(&self) -> RunSpec {
+        RunSpec::new(&self.log.path, &self.log.hash, &self.inputs)
+    }
+
+    /// The record of this job's result: the one place a run record is made.
+    pub fn record(&self, res: RunResult) -> RunRecord {
+        RunRecord::new(self.spec(), &self.log.demo, res, self.log.load_s)
+    }
+}
