@@ -8,6 +8,7 @@
 
 pub mod attribution;
 pub mod baselines;
+pub mod cli;
 pub mod eval;
 pub mod grounding;
 pub mod inference;

@@ -7,9 +7,5 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    funnel_cli::run()
-}
-
-mod funnel_cli {
-    include!("cli.rs");
+    funnel::cli::run()
 }

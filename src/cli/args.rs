@@ -1,0 +1,247 @@
+#![allow(unused_imports)]
+use super::*;
+use crate::log::{self, LoadOptions, TopicOverrides};
+use crate::robot::{ChainSpec, RobotModel};
+use crate::sim;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// The method settings shared by `run`, `eval` and `sweep`.
+#[derive(Args, Default)]
+pub(crate) struct SettingsArgs {
+    /// Number of particles (overrides the config).
+    #[arg(long)]
+    pub(crate) particles: Option<usize>,
+    /// Where switches come from: filter (N_eff dips of the particle filter, checked
+    /// against the controller model), changepoint (PELT on the controller model alone) or
+    /// rests (zero-velocity crossings: moves between rests, a classic baseline).
+    #[arg(long)]
+    pub(crate) segmenter: Option<String>,
+    /// TOML config; flags override it.
+    #[arg(long)]
+    pub(crate) config: Option<PathBuf>,
+    /// Override one config setting, KEY=VALUE with dotted keys for sections
+    /// (e.g. --set switch_probability=0.1 --set peaks.dip_fraction=0.3); repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub(crate) set: Vec<String>,
+    /// Boundary tolerance in samples when scoring against ground truth.
+    #[arg(long, default_value_t = 5)]
+    pub(crate) tolerance: usize,
+}
+
+/// Where the attribution prior's saliency comes from.
+#[derive(Args, Default)]
+pub(crate) struct SaliencySourceArgs {
+    /// Attribution prior: saliency maps from this MCAP file (a sidecar from `funnel
+    /// saliency`, or any log with a 32FC1 saliency channel).
+    #[arg(long)]
+    pub(crate) saliency: Option<PathBuf>,
+    /// The saliency channel's topic.
+    #[arg(long, default_value = "/funnel/saliency")]
+    pub(crate) saliency_topic: String,
+    /// Attribution prior: make saliency with this model (default: the bundled one).
+    #[arg(long)]
+    pub(crate) model: Option<PathBuf>,
+}
+
+impl SaliencySourceArgs {
+    pub(crate) fn prior(&self, name: &str) -> Result<crate::pipeline::PriorSpec> {
+        use crate::pipeline::PriorSpec;
+        Ok(match PriorSpec::parse(name)? {
+            PriorSpec::Attribution { .. } => PriorSpec::Attribution {
+                saliency: self.saliency.clone(),
+                saliency_topic: self.saliency_topic.clone(),
+                model: self.model.clone(),
+            },
+            PriorSpec::Baseline => PriorSpec::Baseline,
+        })
+    }
+}
+
+#[derive(Args, Default)]
+pub(crate) struct MethodArgs {
+    /// Goal prior for switching particles: baseline (the next M demonstration states) or
+    /// attribution (the same draws weighed by the end-to-end network's saliency).
+    #[arg(long, default_value = "baseline")]
+    pub(crate) prior: String,
+    #[command(flatten)]
+    pub(crate) source: SaliencySourceArgs,
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    #[command(flatten)]
+    pub(crate) settings: SettingsArgs,
+}
+
+impl MethodArgs {
+    pub(crate) fn prior(&self) -> Result<crate::pipeline::PriorSpec> {
+        let spec = self.source.prior(&self.prior)?;
+        if spec == crate::pipeline::PriorSpec::Baseline
+            && (self.source.saliency.is_some() || self.source.model.is_some())
+        {
+            anyhow::bail!("--saliency and --model are for --prior attribution");
+        }
+        Ok(spec)
+    }
+}
+
+impl SettingsArgs {
+    pub(crate) fn config(&self) -> Result<crate::inference::Config> {
+        let mut cfg = match &self.config {
+            Some(p) => crate::inference::Config::from_toml_file(p)?,
+            None => crate::inference::Config::default(),
+        };
+        cfg = cfg.with_overrides(&self.set)?;
+        if let Some(n) = self.particles {
+            cfg.particles = n;
+        }
+        if let Some(s) = &self.segmenter {
+            cfg.segments.segmenter = match s.as_str() {
+                "filter" => crate::inference::Segmenter::Filter,
+                "changepoint" => crate::inference::Segmenter::Changepoint,
+                "rests" => crate::inference::Segmenter::Rests,
+                other => anyhow::bail!(
+                    "--segmenter: '{other}' is not a segmenter (filter, changepoint, rests)"
+                ),
+            };
+        }
+        Ok(cfg)
+    }
+}
+
+impl MethodArgs {
+    /// The run's settings, checked: the one check of a run's configuration.
+    pub(crate) fn inputs(&self) -> Result<crate::pipeline::RunInputs> {
+        Ok(crate::pipeline::RunInputs::new(
+            self.prior()?,
+            self.settings.config()?,
+            self.seed,
+            self.settings.tolerance,
+        )?)
+    }
+}
+
+/// Where sessions are stored.
+#[derive(Args, Clone, Default)]
+pub(crate) struct StoreArgs {
+    /// Session store folder (default: $FUNNEL_SESSIONS, else ./sessions).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) sessions: Option<PathBuf>,
+}
+
+impl StoreArgs {
+    pub(crate) fn store(&self) -> crate::session::Store {
+        let root = self
+            .sessions
+            .clone()
+            .or_else(|| {
+                std::env::var_os("FUNNEL_SESSIONS")
+                    .filter(|v| !v.is_empty())
+                    .map(PathBuf::from)
+            })
+            .unwrap_or_else(|| PathBuf::from(crate::session::DEFAULT_STORE));
+        crate::session::Store::new(root)
+    }
+}
+
+/// Which stored runs: filters shared by `sessions list` and `compare`.
+#[derive(Args, Clone, Default)]
+pub(crate) struct RunFilterArgs {
+    /// Runs of logs whose path contains TEXT, or whose content hash starts with it.
+    #[arg(long, value_name = "TEXT")]
+    pub(crate) log: Option<String>,
+    #[arg(long)]
+    pub(crate) prior: Option<String>,
+    /// Runs with this many particles.
+    #[arg(long = "particles", short = 'N', value_name = "N")]
+    pub(crate) particles: Option<usize>,
+    #[arg(long)]
+    pub(crate) seed: Option<u64>,
+    /// Runs carrying this tag (`funnel eval` tags its runs suite:NAME).
+    #[arg(long)]
+    pub(crate) tag: Option<String>,
+}
+
+impl RunFilterArgs {
+    pub(crate) fn filter(&self) -> crate::session::Filter {
+        crate::session::Filter {
+            log: self.log.clone(),
+            prior: self.prior.clone(),
+            particles: self.particles,
+            seed: self.seed,
+            tag: self.tag.clone(),
+        }
+    }
+}
+
+#[derive(Args, Clone, Default)]
+pub(crate) struct LoadArgs {
+    /// URDF file (default: the log's robot_description topic, else the bundled robot
+    /// whose arm the joint messages name: PR2 arm, UR5, Franka Panda, Unitree Z1).
+    #[arg(long)]
+    pub(crate) urdf: Option<PathBuf>,
+    /// Serial chain to model, BASE:TIP (default: the chain with the most arm joints the
+    /// messages name, to its tool link; base_link:r_gripper_tool_frame on a PR2).
+    #[arg(long)]
+    pub(crate) chain: Option<ChainSpec>,
+    /// Use TOPIC for ROLE (joints, image, camera_info, tf_static, robot_description,
+    /// ground_truth, scene); repeatable.
+    #[arg(long = "topic", value_name = "ROLE=TOPIC")]
+    pub(crate) topics: Vec<String>,
+    /// Camera optical-frame pose in the chain's base frame, x,y,z,qx,qy,qz,qw
+    /// (default: from /tf_static).
+    #[arg(long, value_name = "POSE")]
+    pub(crate) camera_pose: Option<String>,
+    /// Ground truth from this JSON file (default: LOG.truth.json beside the log, when the
+    /// log has no ground-truth channel).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) truth: Option<PathBuf>,
+}
+
+/// Progress of reading a long log, on stderr when it is a terminal.
+pub(crate) fn read_progress(label: &str) -> log::mcap_scan::Progress {
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return log::mcap_scan::Progress::none();
+    }
+    let label = label.to_string();
+    log::mcap_scan::Progress(Some(std::sync::Arc::new(move |done: u64, total: u64| {
+        // Small logs read in a blink: say nothing.
+        if total < 64 << 20 {
+            return;
+        }
+        eprint!(
+            "\r\x1b[2K{label}: {:.0}% ({} of {} MB)",
+            100.0 * done as f64 / total as f64,
+            done >> 20,
+            total >> 20
+        );
+        if done >= total {
+            eprintln!();
+        }
+    })))
+}
+
+impl LoadArgs {
+    pub(crate) fn options(&self) -> Result<LoadOptions> {
+        Ok(LoadOptions {
+            progress: read_progress("reading"),
+            urdf: self.urdf.clone(),
+            chain: self.chain.clone(),
+            topics: TopicOverrides::parse(&self.topics)?,
+            camera_pose: self
+                .camera_pose
+                .as_deref()
+                .map(log::parse_pose)
+                .transpose()?,
+            truth: self.truth.clone(),
+            ..Default::default()
+        })
+    }
+}
+
+/// The demo the repository ships.
+pub(crate) fn bundled_demo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
+}

@@ -1,0 +1,98 @@
+#![allow(unused_imports)]
+use super::*;
+use crate::log::{self, LoadOptions, TopicOverrides};
+use crate::robot::{ChainSpec, RobotModel};
+use crate::sim;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
+    let info = log::describe(&path, &load.options()?)?;
+    // A log that holds no loadable demonstration is described in full, then fails.
+    let verdict = match &info.demonstration_problem {
+        None => Ok(()),
+        Some(p) => Err(anyhow::anyhow!(
+            "{}: the demonstration cannot be loaded: {p}",
+            path.display()
+        )),
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&info).context("JSON")?);
+        return verdict;
+    }
+    let mut out = String::new();
+    use std::fmt::Write as _;
+    writeln!(out, "{}", info.files.join(", ")).unwrap();
+    writeln!(
+        out,
+        "profile '{}', library '{}', {} messages, {} schemas, {} attachments, {} metadata",
+        info.profile, info.library, info.messages, info.schemas, info.attachments, info.metadata
+    )
+    .unwrap();
+    if let Some(d) = info.duration_s {
+        writeln!(
+            out,
+            "time span {:.3} s (from {} ns)",
+            d,
+            info.start_ns.unwrap_or(0)
+        )
+        .unwrap();
+    }
+    writeln!(
+        out,
+        "\n{:<28} {:<32} {:<6} {:>8} {:>9}  role",
+        "topic", "schema", "enc", "count", "rate Hz"
+    )
+    .unwrap();
+    for c in &info.channels {
+        writeln!(
+            out,
+            "{:<28} {:<32} {:<6} {:>8} {:>9}  {}",
+            c.topic,
+            if c.schema.is_empty() { "-" } else { &c.schema },
+            c.message_encoding,
+            c.count,
+            c.rate_hz
+                .map(|r| format!("{r:.1}"))
+                .unwrap_or_else(|| "-".into()),
+            c.role.map(|r| r.name()).unwrap_or("-")
+        )
+        .unwrap();
+    }
+    if !info.joints_found.is_empty() {
+        writeln!(
+            out,
+            "\njoints found ({}): {}",
+            info.joints_found.len(),
+            info.joints_found.join(", ")
+        )
+        .unwrap();
+        writeln!(
+            out,
+            "modelled ({}): {}",
+            info.modelled_joints.len(),
+            info.modelled_joints.join(", ")
+        )
+        .unwrap();
+        if !info.end_joints.is_empty() {
+            writeln!(
+                out,
+                "end joints (modelled when they move): {}",
+                info.end_joints.join(", ")
+            )
+            .unwrap();
+        }
+    }
+    for n in &info.notes {
+        writeln!(out, "{n}").unwrap();
+    }
+    match &info.demonstration_problem {
+        None => writeln!(out, "\ndemonstration: loadable").unwrap(),
+        Some(_) => writeln!(out, "\ndemonstration: not loadable (see below)").unwrap(),
+    }
+    print!("{out}");
+    verdict
+}

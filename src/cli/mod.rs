@@ -1,0 +1,234 @@
+//! The command-line layer: arguments to typed engine values, calls into the library,
+//! printing. No pipeline logic here.
+
+mod args;
+mod baseline;
+mod eval;
+mod execute;
+mod ground;
+mod induce;
+mod info;
+mod print;
+mod run;
+mod sessions;
+mod simulate;
+mod sweep;
+mod train;
+mod tui;
+
+use crate::log::{self, LoadOptions, TopicOverrides};
+use crate::robot::{ChainSpec, RobotModel};
+use crate::sim;
+use anyhow::{Context, Result};
+use args::*;
+use baseline::*;
+use clap::{Args, Parser, Subcommand};
+use eval::*;
+use execute::*;
+use ground::*;
+use induce::*;
+use info::*;
+use print::*;
+use run::*;
+use sessions::*;
+use simulate::*;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use sweep::*;
+use train::*;
+use tui::*;
+
+#[derive(Parser)]
+#[command(
+    name = "funnel",
+    version,
+    about = "Explain a robot demonstration as an interpretable program"
+)]
+pub(crate) struct Cli {
+    /// With no command: the workbench on the bundled demo (`funnel tui`).
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// The workbench: step through inference on a log in the terminal, watch the
+    /// program form, compare two priors side by side (default log: the bundled demo).
+    Tui(TuiArgs),
+    /// Record a simulated demonstration as a ROS 2 MCAP log.
+    Simulate {
+        #[command(subcommand)]
+        task: SimTask,
+    },
+    /// Describe a log: channels, roles, time span, joints found and modelled.
+    Info {
+        /// MCAP file or rosbag2 folder.
+        log: PathBuf,
+        #[command(flatten)]
+        load: LoadArgs,
+        /// Print machine-readable JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Explain a demonstration: filter, symbols, program, and a score when the log has
+    /// ground truth.
+    Run(RunArgs),
+    /// Train the end-to-end network of the attribution prior on the camera frames of one
+    /// or more logs (each frame with the joint state and velocity nearest in time).
+    Train(TrainArgs),
+    /// Write the network's saliency map of every camera frame of a log as a sidecar MCAP
+    /// (channel /funnel/saliency, sensor_msgs/msg/Image 32FC1, the frames' stamps).
+    Saliency(SaliencyArgs),
+    /// Segment a log by another method, for comparison with Funnel's.
+    Baseline {
+        #[command(subcommand)]
+        method: BaselineMethod,
+    },
+    /// Evaluate the pipeline on labelled logs (ground truth from the simulator's channel
+    /// or a LOG.truth.json sidecar): one row per log, the aggregate, and breakdowns by
+    /// program shape, sample rate and noise level.
+    Eval(EvalArgs),
+    /// Induce a program from a trace of integers (comma or space separated).
+    Induce {
+        /// File with the trace, or - for standard input.
+        #[arg(default_value = "-")]
+        input: String,
+        #[arg(long, value_enum, default_value_t = Format::Python)]
+        format: Format,
+    },
+    /// List, show or remove stored runs (sessions).
+    Sessions(SessionsArgs),
+    /// Compare stored runs in a table: N_eff mean, max, min and IQR (the paper's Table
+    /// I), controllers, K, program size, boundary F1, exact-program rate and runtime per
+    /// group, as mean ± sd (count), and with two groups their difference over paired
+    /// runs and whether it holds (sign test).
+    Compare(CompareArgs),
+    /// Run every log x prior x seed in parallel, saving each run as a session; an
+    /// interrupted sweep, run again, skips the runs already stored.
+    Sweep(SweepArgs),
+    /// Write a stored run's trace, steps, controllers, clusters, elbow curve or program
+    /// as CSV, Parquet, JSON or Python, or its N_eff, MAP controller and symbol per step as
+    /// MCAP channels on the log's own timestamps.
+    Export(ExportArgs),
+    /// Ground a stored run's symbols: train one perception network per controller symbol
+    /// (goal from image) on augmented demo images, then measure the goals' projection error
+    /// on rearranged simulated scenes (table and SVG box plot).
+    Ground(GroundArgs),
+    /// Run a stored run's program in the simulator on a scene, goals read off the images by
+    /// the grounding networks: a new log (MCAP with ground truth), the objects visited, and
+    /// for the end-to-end network alone the same; over many scenes, success rates.
+    Execute(ExecuteArgs),
+    /// Print the default configuration as TOML.
+    Config,
+    /// Print a shell completion script: `funnel completions bash > ~/.local/share/bash-completion/completions/funnel`
+    /// (zsh: a file `_funnel` on $fpath; fish: ~/.config/fish/completions/funnel.fish).
+    Completions { shell: clap_complete::Shell },
+}
+
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+pub(crate) fn dispatch(cli: Cli) -> Result<()> {
+    let Some(command) = cli.command else {
+        if !std::io::IsTerminal::is_terminal(&std::io::stdout())
+            || !std::io::IsTerminal::is_terminal(&std::io::stdin())
+        {
+            anyhow::bail!(
+                "`funnel` with no command opens the workbench, which needs a terminal. Without one, run \
+                 `funnel run {}` (or `funnel --help` for every command)",
+                bundled_demo().display()
+            );
+        }
+        return tui(TuiArgs {
+            method: MethodArgs {
+                prior: "baseline".into(),
+                source: SaliencySourceArgs {
+                    saliency_topic: crate::attribution::SALIENCY_TOPIC.into(),
+                    ..Default::default()
+                },
+                settings: SettingsArgs {
+                    tolerance: 5,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            color: "auto".into(),
+            images: "auto".into(),
+            ..Default::default()
+        });
+    };
+    match command {
+        Command::Tui(a) => tui(a),
+        Command::Simulate {
+            task: SimTask::Inspection(a),
+        } => simulate(a.options()?, &a.sim),
+        Command::Simulate {
+            task: SimTask::Tower(a),
+        } => simulate(a.options()?, &a.sim),
+        Command::Simulate {
+            task: SimTask::Suite(a),
+        } => simulate_suite(a),
+        Command::Simulate {
+            task: SimTask::Arm(a),
+        } => simulate_arm(&a),
+        Command::Info { log, load, json } => info(log, load, json),
+        Command::Run(a) => run_pipeline(a),
+        Command::Eval(a) => evaluate(a),
+        Command::Train(a) => train(a),
+        Command::Baseline {
+            method:
+                BaselineMethod::Lgs {
+                    log,
+                    form,
+                    max_k,
+                    tolerance,
+                    plot,
+                    run,
+                    store,
+                    load,
+                    json,
+                },
+        } => lgs(
+            log,
+            form,
+            max_k,
+            tolerance,
+            load,
+            json,
+            plot.map(|p| (p, run, store)),
+        ),
+        Command::Saliency(a) => saliency(a),
+        Command::Induce { input, format } => induce(&input, format),
+        Command::Sessions(a) => sessions(a),
+        Command::Compare(a) => compare(a),
+        Command::Sweep(a) => sweep(a),
+        Command::Ground(a) => ground(a),
+        Command::Execute(a) => execute(a),
+        Command::Export(a) => export(a),
+        Command::Completions { shell } => {
+            clap_complete::generate(
+                shell,
+                &mut <Cli as clap::CommandFactory>::command(),
+                "funnel",
+                &mut std::io::stdout(),
+            );
+            Ok(())
+        }
+        Command::Config => {
+            print!(
+                "{}",
+                toml::to_string_pretty(&crate::inference::Config::default())?
+            );
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,155 @@
+#![allow(unused_imports)]
+use super::*;
+use crate::log::{self, LoadOptions, TopicOverrides};
+use crate::robot::{ChainSpec, RobotModel};
+use crate::sim;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args)]
+pub(crate) struct SweepArgs {
+    /// MCAP files, rosbag2 folders, or folders of them.
+    #[arg(required = true)]
+    pub(crate) logs: Vec<PathBuf>,
+    /// Priors, comma separated.
+    #[arg(long, default_value = "baseline")]
+    pub(crate) priors: String,
+    /// Seeds: A..B (inclusive) or A,B,C.
+    #[arg(long, default_value = "0")]
+    pub(crate) seeds: String,
+    #[command(flatten)]
+    pub(crate) source: SaliencySourceArgs,
+    #[command(flatten)]
+    pub(crate) settings: SettingsArgs,
+    /// Runs at once (default: the number of cores).
+    #[arg(long)]
+    pub(crate) jobs: Option<usize>,
+    /// Run only share I of N of the sweep's runs (1 <= I <= N), for spreading a sweep
+    /// over machines; the shards' stores merge by copying their runs/ folders together.
+    #[arg(long, value_name = "I/N")]
+    pub(crate) shard: Option<String>,
+    /// Tag every run (repeatable); `funnel sessions list --tag T` selects them.
+    #[arg(long)]
+    pub(crate) tag: Vec<String>,
+    #[command(flatten)]
+    pub(crate) load: LoadArgs,
+    #[command(flatten)]
+    pub(crate) store: StoreArgs,
+    /// Print the sweep's report as JSON.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+pub(crate) fn sweep(a: SweepArgs) -> Result<()> {
+    use crate::session::sweep;
+    let cfg = a.settings.config()?;
+    let logs = crate::pipeline::suite::collect_logs(&a.logs)?;
+    let priors = a
+        .priors
+        .split(',')
+        .map(|p| a.source.prior(p.trim()))
+        .collect::<Result<Vec<_>>>()
+        .context("--priors")?;
+    let seeds = sweep::parse_seeds(&a.seeds).map_err(|e| anyhow::anyhow!("--seeds: {e}"))?;
+    let shard = match &a.shard {
+        Some(s) => s
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("--shard: {e}"))?,
+        None => sweep::Shard::default(),
+    };
+    let mut load = a.load.options()?;
+    load.skip_images = priors
+        .iter()
+        .all(|p| *p == crate::pipeline::PriorSpec::Baseline);
+    let mut tags = a.tag.clone();
+    if !tags.iter().any(|t| t == "sweep") {
+        tags.push("sweep".into());
+    }
+    let spec = sweep::SweepSpec {
+        logs,
+        priors,
+        seeds,
+        config: cfg,
+        tolerance: a.settings.tolerance,
+        load,
+        tags,
+        shard,
+    };
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let store = a.store.store();
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let started = std::time::Instant::now();
+    let report = sweep::run(&store, &spec, jobs, |p| {
+        let todo = p.total - p.already;
+        let finished = p.done + p.failed;
+        let rate = finished as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        let eta = if finished > 0 {
+            format!(", about {:.0} s left", (todo - finished) as f64 / rate)
+        } else {
+            String::new()
+        };
+        let line = format!(
+            "{}/{} runs{}{}, {:.2} runs/s{eta}",
+            finished,
+            todo,
+            if p.already > 0 {
+                format!(" ({} already stored)", p.already)
+            } else {
+                String::new()
+            },
+            if p.failed > 0 {
+                format!(", {} failed", p.failed)
+            } else {
+                String::new()
+            },
+            rate
+        );
+        if tty {
+            let width = 24;
+            let filled = (width * finished).checked_div(todo).unwrap_or(width);
+            eprint!(
+                "\r\x1b[2K[{}{}] {line}",
+                "#".repeat(filled),
+                ".".repeat(width - filled)
+            );
+            if finished == todo {
+                eprintln!();
+            }
+        } else if finished == todo
+            || (todo >= 10 && finished % (todo / 10).max(1) == 0 && finished > 0)
+        {
+            eprintln!("sweep: {line}");
+        }
+    })?;
+    for f in &report.failures {
+        eprintln!("failed: {}: {}", f.path, f.error);
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "sweep: {} runs planned{}, {} already stored, {} run and saved to {} in {:.1} s ({:.2} runs/s), {} failed",
+            report.planned,
+            if shard.count > 1 { format!(" in shard {}/{}", shard.index, shard.count) } else { String::new() },
+            report.already_done,
+            report.ran,
+            store.root().display(),
+            report.seconds,
+            report.ran as f64 / report.seconds.max(1e-9),
+            report.failures.len()
+        );
+    }
+    if !report.failures.is_empty() {
+        anyhow::bail!(
+            "{} of {} runs failed",
+            report.failures.len(),
+            report.planned - report.already_done
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,66 @@
+#![allow(unused_imports)]
+use super::*;
+use crate::log::{self, LoadOptions, TopicOverrides};
+use crate::robot::{ChainSpec, RobotModel};
+use crate::sim;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args, Default)]
+pub(crate) struct TuiArgs {
+    /// MCAP file or rosbag2 folder (default: the bundled demo).
+    pub(crate) log: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) method: MethodArgs,
+    #[command(flatten)]
+    pub(crate) load: LoadArgs,
+    #[command(flatten)]
+    pub(crate) store: StoreArgs,
+    /// Colours: auto (256, or 24-bit when COLORTERM says so), 256, truecolor, none.
+    /// NO_COLOR turns colour off whatever this says.
+    #[arg(long, default_value = "auto")]
+    pub(crate) color: String,
+    /// Start with the mouse off (it blocks the terminal's text selection over SSH); m
+    /// toggles it.
+    #[arg(long)]
+    pub(crate) no_mouse: bool,
+    /// Camera frames: auto (a terminal image protocol, kitty, sixel or iTerm2, when the
+    /// terminal answers with one; not asked inside tmux), halfblocks, or protocol (ask
+    /// even inside tmux).
+    #[arg(long, default_value = "auto")]
+    pub(crate) images: String,
+    /// Grounding networks (from `funnel ground`): the camera pane marks G where the
+    /// symbol in force reads its goal off the frame.
+    #[arg(long, value_name = "DIR")]
+    pub(crate) grounding: Option<PathBuf>,
+}
+
+pub(crate) fn tui(a: TuiArgs) -> Result<()> {
+    let color = crate::tui::theme::ColorMode::detect(Some(&a.color))
+        .map_err(|e| anyhow::anyhow!("--color: {e}"))?;
+    if !std::io::IsTerminal::is_terminal(&std::io::stdout()) {
+        anyhow::bail!(
+            "the workbench needs a terminal; for a log without one, use `funnel run LOG`"
+        );
+    }
+    let log = a.log.clone().unwrap_or_else(bundled_demo);
+    let inputs = a.method.inputs()?;
+    eprintln!("loading {}...", log.display());
+    let loaded = crate::pipeline::LoadedLog::read(&log, &a.load.options()?)?;
+    let images = a
+        .images
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
+    crate::tui::run(crate::tui::Options {
+        log: loaded,
+        inputs,
+        store: a.store.store().root().to_path_buf(),
+        color,
+        mouse: !a.no_mouse,
+        images,
+        grounding: a.grounding.clone(),
+    })
+}
