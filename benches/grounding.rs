@@ -32,7 +32,7 @@ fn grounding(c: &mut Criterion) {
     let t0 = std::time::Instant::now();
     let g = grounding::ground_methods(
         &demo,
-        &run,
+        &run.symbols_to_ground(),
         &[Method::Keypoint],
         &Recipe {
             per_symbol: 64,

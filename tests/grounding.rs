@@ -25,8 +25,9 @@ fn fixture_run() -> (Arc<funnel::log::Demo>, RunRecord) {
 
 #[test]
 fn training_labels_are_workspace_goals_and_models_round_trip() {
-    let (demo, run) = fixture_run();
-    let goals = grounding::symbol_goals(&run);
+    let (demo, record) = fixture_run();
+    let run = record.symbols_to_ground();
+    let goals = run.goals.clone();
     assert_eq!(goals.len(), 5);
     let recipe = Recipe {
         per_symbol: 24,
@@ -249,7 +250,8 @@ fn traces_match_up_to_relabelling() {
 #[test]
 fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     use grounding::{Grounding, Method};
-    let (demo, run) = fixture_run();
+    let (demo, record) = fixture_run();
+    let run = record.symbols_to_ground();
     let dir = tempfile::tempdir().unwrap();
     let training = [(
         "keypoint",
@@ -282,7 +284,7 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
         .to_string()
         .contains("no paper grounding"));
     let robot = RobotModel::bundled_pr2_arm();
-    let goals = grounding::symbol_goals(&run);
+    let goals = run.goals.clone();
     let original = funnel::sim::build_scene(&robot, &funnel::sim::InspectionOptions::default());
     let objects = ex::symbol_objects(&original, &goals);
     let errors =
@@ -322,9 +324,9 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     );
     // On the demo's scene every move reaches its object, goals within a centimetre; the
     // executed log explains as the same program.
-    let trace = funnel::program::expand(&run.program);
+    let trace = funnel::program::expand(&record.program);
     let gains: Vec<f64> = {
-        let mut c = run.clusters.clone();
+        let mut c = record.clusters.clone();
         c.sort_by_key(|c| c.cluster);
         c.iter().map(|c| c.gain).collect()
     };

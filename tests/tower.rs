@@ -189,7 +189,8 @@ fn the_tower_cli_checks_its_settings() {
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--blocks must be 2 to 6"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--blocks") && err.contains("2 to 6"), "{err}");
     let out = funnel()
         .args(["simulate", "inspection", "--shape", "tower", "--out"])
         .arg(dir.path().join("t.mcap"))

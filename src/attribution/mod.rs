@@ -18,6 +18,68 @@ pub type Pair = (Vec<f32>, Vec<f32>, Vec<f32>);
 
 /// Image/velocity pairs of a demo: each camera frame with the joint state and velocity
 /// of the nearest joint sample in time.
+/// Image/velocity pairs from several logs, which must model the same joints, with each
+/// log's path and content hash for the model's metadata.
+pub struct TrainingSet {
+    pub pairs: Vec<Pair>,
+    pub joints: Vec<String>,
+    pub logs: Vec<(String, String)>,
+}
+
+impl TrainingSet {
+    /// Read `logs` (each once, hashing it in the same pass); `each(path, pairs)` is told
+    /// how many pairs each gave.
+    pub fn collect(
+        logs: &[std::path::PathBuf],
+        opts: &crate::log::LoadOptions,
+        mut each: impl FnMut(&std::path::Path, usize),
+    ) -> anyhow::Result<Self> {
+        let mut set = TrainingSet {
+            pairs: Vec::new(),
+            joints: Vec::new(),
+            logs: Vec::new(),
+        };
+        for path in logs {
+            let read = crate::log::load_hashed(path, opts)?;
+            let demo = &read.demo;
+            if demo.images.is_empty() {
+                anyhow::bail!("{}: no camera images to train on", path.display());
+            }
+            if set.logs.is_empty() {
+                set.joints = demo.joint_names.clone();
+            } else if set.joints != demo.joint_names {
+                anyhow::bail!(
+                    "{}: models joints {:?}, the first log {:?}",
+                    path.display(),
+                    demo.joint_names,
+                    set.joints
+                );
+            }
+            let p = training_pairs(demo)?;
+            each(path, p.len());
+            set.pairs.extend(p);
+            set.logs.push((path.display().to_string(), read.hash));
+        }
+        Ok(set)
+    }
+
+    /// Train the end-to-end network on the set; `progress(epoch, epochs, loss)`.
+    pub fn train(
+        self,
+        cfg: &TrainConfig,
+        progress: impl FnMut(usize, usize, f64),
+    ) -> anyhow::Result<(Model, TrainReport)> {
+        if !(cfg.learning_rate > 0.0 && cfg.learning_rate.is_finite()) || cfg.epochs == 0 {
+            anyhow::bail!(
+                "training needs a positive learning rate and at least 1 epoch (learning_rate {}, epochs {})",
+                cfg.learning_rate,
+                cfg.epochs
+            );
+        }
+        train(&self.pairs, self.joints, self.logs, cfg, progress)
+    }
+}
+
 pub fn training_pairs(demo: &Demo) -> anyhow::Result<Vec<Pair>> {
     let mut out = Vec::with_capacity(demo.images.len());
     for i in 0..demo.images.len() {

@@ -213,3 +213,71 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
         boundaries,
     })
 }
+
+/// A fit scored as Funnel's runs are: each run of one model is a symbol.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LgsReport {
+    pub fit: LgsFit,
+    pub score: Option<crate::eval::Score>,
+    #[serde(skip)]
+    pub samples: usize,
+}
+
+impl LgsFit {
+    /// The models in the order they take over (each run of one model once).
+    pub fn trace(&self) -> Vec<usize> {
+        let mut trace: Vec<usize> = Vec::new();
+        for &l in &self.labels {
+            if trace.last() != Some(&l) {
+                trace.push(l);
+            }
+        }
+        trace
+    }
+
+    /// Each model's segments as (first sample, model), for a timeline.
+    pub fn segments(&self) -> Vec<(usize, usize)> {
+        super::timeline::segments_of(&self.labels, self.first)
+    }
+}
+
+/// Fit and score against the demo's ground truth, when it has one.
+pub fn evaluate(demo: &Demo, form: Form, max_k: usize, tolerance: usize) -> Result<LgsReport> {
+    if max_k == 0 {
+        bail!("the linear-Gaussian baseline needs at least one model to try (max_k = 0)");
+    }
+    let fit = fit(demo, form, max_k)?;
+    let score = demo
+        .truth
+        .as_ref()
+        .map(|t| crate::eval::score(t, &fit.trace(), &fit.boundaries, tolerance));
+    Ok(LgsReport {
+        fit,
+        score,
+        samples: demo.len(),
+    })
+}
+
+impl LgsReport {
+    pub fn to_text(&self, log: &std::path::Path) -> String {
+        let f = &self.fit;
+        let bic: Vec<String> = f.bic.iter().map(|b| format!("{b:.0}")).collect();
+        let mut s = format!(
+            "{}: {} samples; linear-Gaussian models ({:?} form), K by BIC\nBIC for K = 1..{}: {}\nmodels chosen: {}; segments: {}\n",
+            log.display(),
+            self.samples,
+            f.form,
+            f.bic.len(),
+            bic.join(" "),
+            f.k,
+            f.boundaries.len() + 1
+        );
+        if let Some(sc) = &self.score {
+            s += &format!(
+                "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3}; models {} (true controllers {})\n",
+                sc.precision, sc.recall, sc.f1, sc.found_controllers, sc.true_controllers
+            );
+        }
+        s
+    }
+}

@@ -115,3 +115,31 @@ mod tests {
         assert!(svg.contains("2 segments, 2 labels"));
     }
 }
+
+/// Ground truth (when the demo has it), Funnel's controllers and the LGS models on one
+/// time axis.
+pub fn comparison_svg(
+    demo: &crate::log::Demo,
+    funnel: Vec<(usize, usize)>,
+    funnel_k: usize,
+    lgs: &super::lgs::LgsFit,
+) -> String {
+    let mut rows = Vec::new();
+    if let Some(t) = &demo.truth {
+        let objects: Vec<usize> = t.iter().map(|s| s.object).collect();
+        rows.push(Row {
+            name: "ground truth".into(),
+            segments: segments_of(&objects, 0),
+        });
+    }
+    rows.push(Row {
+        name: format!("Funnel (K = {funnel_k})"),
+        segments: funnel,
+    });
+    rows.push(Row {
+        name: format!("LGS {:?} (K = {})", lgs.form, lgs.k),
+        segments: lgs.segments(),
+    });
+    let title = format!("{}: segmentations", demo.source.display());
+    timeline_svg(&title, &demo.times, &rows)
+}

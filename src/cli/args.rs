@@ -1,13 +1,9 @@
-#![allow(unused_imports)]
 use super::*;
 use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
-use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use crate::robot::ChainSpec;
+use anyhow::Result;
+use clap::Args;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 /// The method settings shared by `run`, `eval` and `sweep`.
 #[derive(Args, Default)]
@@ -200,33 +196,10 @@ pub(crate) struct LoadArgs {
     pub(crate) truth: Option<PathBuf>,
 }
 
-/// Progress of reading a long log, on stderr when it is a terminal.
-pub(crate) fn read_progress(label: &str) -> log::mcap_scan::Progress {
-    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        return log::mcap_scan::Progress::none();
-    }
-    let label = label.to_string();
-    log::mcap_scan::Progress(Some(std::sync::Arc::new(move |done: u64, total: u64| {
-        // Small logs read in a blink: say nothing.
-        if total < 64 << 20 {
-            return;
-        }
-        eprint!(
-            "\r\x1b[2K{label}: {:.0}% ({} of {} MB)",
-            100.0 * done as f64 / total as f64,
-            done >> 20,
-            total >> 20
-        );
-        if done >= total {
-            eprintln!();
-        }
-    })))
-}
-
 impl LoadArgs {
     pub(crate) fn options(&self) -> Result<LoadOptions> {
         Ok(LoadOptions {
-            progress: read_progress("reading"),
+            progress: Progress::reading(),
             urdf: self.urdf.clone(),
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,
@@ -244,4 +217,20 @@ impl LoadArgs {
 /// The demo the repository ships.
 pub(crate) fn bundled_demo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
+}
+
+/// A grounding method, as `--method` names it.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum GroundingMethod {
+    Keypoint,
+    Paper,
+}
+
+impl From<GroundingMethod> for crate::grounding::Method {
+    fn from(m: GroundingMethod) -> Self {
+        match m {
+            GroundingMethod::Keypoint => crate::grounding::Method::Keypoint,
+            GroundingMethod::Paper => crate::grounding::Method::Paper,
+        }
+    }
 }

@@ -1,13 +1,7 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
+use crate::log::{self};
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
     let info = log::describe(&path, &load.options()?)?;

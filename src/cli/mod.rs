@@ -9,6 +9,7 @@ mod ground;
 mod induce;
 mod info;
 mod print;
+mod progress;
 mod run;
 mod sessions;
 mod simulate;
@@ -16,19 +17,17 @@ mod sweep;
 mod train;
 mod tui;
 
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use args::*;
 use baseline::*;
-use clap::{Args, Parser, Subcommand};
+use clap::{Parser, Subcommand};
 use eval::*;
 use execute::*;
 use ground::*;
 use induce::*;
 use info::*;
 use print::*;
+use progress::*;
 use run::*;
 use sessions::*;
 use simulate::*;
@@ -185,27 +184,8 @@ pub(crate) fn dispatch(cli: Cli) -> Result<()> {
         Command::Eval(a) => evaluate(a),
         Command::Train(a) => train(a),
         Command::Baseline {
-            method:
-                BaselineMethod::Lgs {
-                    log,
-                    form,
-                    max_k,
-                    tolerance,
-                    plot,
-                    run,
-                    store,
-                    load,
-                    json,
-                },
-        } => lgs(
-            log,
-            form,
-            max_k,
-            tolerance,
-            load,
-            json,
-            plot.map(|p| (p, run, store)),
-        ),
+            method: BaselineMethod::Lgs(a),
+        } => lgs(a),
         Command::Saliency(a) => saliency(a),
         Command::Induce { input, format } => induce(&input, format),
         Command::Sessions(a) => sessions(a),

@@ -1,13 +1,7 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
-use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use anyhow::Result;
+use clap::Args;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub(crate) struct RunArgs {
@@ -32,31 +26,18 @@ pub(crate) struct RunArgs {
 
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
     let job = crate::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
-    let demo = job.demo().clone();
-    let quiet = a.json || !std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let mut record = job.explain(|done, total| {
-        if !quiet {
-            eprint!("\rfilter: {done}/{total} samples");
-            if done == total {
-                eprintln!();
-            }
-        }
-    })?;
+    let bar = Progress::new("filter", job.demo().len() as u64, a.json);
+    let mut record = job.explain(counter(&bar))?;
+    bar.finish();
     record.tags = a.tag.clone();
-    let saved = if a.no_save {
-        None
-    } else {
-        Some(a.store.store().save(&record)?)
-    };
-    if a.json {
-        println!("{}", serde_json::to_string(&record)?);
-    } else {
-        print_record(&record);
-        let starts: Vec<usize> = record.trace.iter().map(|t| t.start).collect();
-        if let Some(rep) = crate::eval::stages::stage_report(&demo, &starts, &record.symbols()) {
-            print_stage_report(&rep);
-        }
-    }
+    let saved = (!a.no_save)
+        .then(|| a.store.store().save(&record))
+        .transpose()?;
+    let starts: Vec<usize> = record.trace.iter().map(|t| t.start).collect();
+    let stages = crate::eval::stages::stage_report(job.demo(), &starts, &record.symbols());
+    emit(&record, a.json, |r| {
+        r.to_text() + &stages.map_or(String::new(), |s| s.to_text())
+    })?;
     if let Some(dir) = saved {
         eprintln!("saved run {} to {}", record.id, dir.display());
     }

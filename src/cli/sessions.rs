@@ -1,13 +1,7 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
-use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use anyhow::Result;
+use clap::{Args, Subcommand};
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub(crate) struct SessionsArgs {
@@ -122,7 +116,7 @@ pub(crate) fn sessions(a: SessionsArgs) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string(&record)?);
             } else {
-                print_record(&record);
+                print!("{}", record.to_text());
                 println!("config:\n{}", record.spec.config_toml.trim_end());
                 println!(
                     "stored in {} ({} bytes)",

@@ -1,13 +1,9 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
+use crate::robot::RobotModel;
 use crate::sim;
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use clap::{Args, Subcommand};
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Subcommand)]
 pub(crate) enum SimTask {
@@ -33,8 +29,8 @@ pub(crate) enum SimTask {
 #[derive(Args)]
 pub(crate) struct SuiteArgs {
     /// Which suite: tuning (for choosing settings) or heldout (for reporting).
-    #[arg(long, value_parser = clap::value_parser!(String))]
-    pub(crate) split: String,
+    #[arg(long, value_enum)]
+    pub(crate) split: SuiteSplit,
     /// Output folder.
     #[arg(long)]
     pub(crate) out: PathBuf,
@@ -88,11 +84,11 @@ pub(crate) struct ArmArgs {
     #[arg(long, default_value_t = 3e-4)]
     pub(crate) encoder_noise: f64,
     /// Seconds per move, MIN..MAX.
-    #[arg(long, default_value = "0.8..4")]
-    pub(crate) move_seconds: String,
+    #[arg(long, default_value = "0.8..4", value_parser = range)]
+    pub(crate) move_seconds: (f64, f64),
     /// Seconds of rest at each goal, MIN..MAX (0..0 sets off again at once).
-    #[arg(long, default_value = "0..1.5")]
-    pub(crate) rest_seconds: String,
+    #[arg(long, default_value = "0..1.5", value_parser = range)]
+    pub(crate) rest_seconds: (f64, f64),
     /// Set off from the start pose at once rather than resting at it first (a park pose).
     #[arg(long)]
     pub(crate) no_park: bool,
@@ -108,117 +104,6 @@ pub(crate) struct ArmArgs {
     /// List joints alphabetically in the messages, as the UR driver does.
     #[arg(long)]
     pub(crate) alphabetical: bool,
-}
-
-pub(crate) fn parse_range(flag: &str, s: &str) -> Result<(f64, f64)> {
-    let (a, b) = s
-        .split_once("..")
-        .ok_or_else(|| anyhow::anyhow!("{flag} takes MIN..MAX, got '{s}'"))?;
-    let (a, b): (f64, f64) = (
-        a.trim()
-            .parse()
-            .map_err(|_| anyhow::anyhow!("{flag}: '{a}' is not a number"))?,
-        b.trim()
-            .parse()
-            .map_err(|_| anyhow::anyhow!("{flag}: '{b}' is not a number"))?,
-    );
-    if !(a.is_finite() && b.is_finite() && a >= 0.0 && a <= b) {
-        anyhow::bail!("{flag} takes MIN..MAX with 0 <= MIN <= MAX, got '{s}'");
-    }
-    Ok((a, b))
-}
-
-impl ArmArgs {
-    pub(crate) fn options(&self) -> Result<sim::ArmOptions> {
-        if crate::robot::select::bundled(&self.robot).is_none() {
-            anyhow::bail!(
-                "--robot: '{}' is not a bundled robot (ur5, panda, z1, pr2)",
-                self.robot
-            );
-        }
-        let profile: sim::Profile = self
-            .profile
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("--profile: {e}"))?;
-        let shape: sim::Shape = self
-            .shape
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
-        if shape == sim::Shape::Inspection {
-            anyhow::bail!("--shape: inspection is the PR2 task of `simulate inspection`; arm shapes are loop, patrol, sequence, nested, random");
-        }
-        if !(2..=10).contains(&self.goals) {
-            anyhow::bail!("--goals must be 2 to 10, got {}", self.goals);
-        }
-        if !(self.rate.is_finite() && (10.0..=2000.0).contains(&self.rate)) {
-            anyhow::bail!("--rate must be 10 to 2000 Hz, got {}", self.rate);
-        }
-        if !(0.0..=0.2).contains(&self.jitter)
-            || !(0.0..=0.5).contains(&self.drop_rate)
-            || !(0.0..=0.1).contains(&self.encoder_noise)
-        {
-            anyhow::bail!("--jitter must be in [0, 0.2], --drop-rate in [0, 0.5] and --encoder-noise in [0, 0.1]");
-        }
-        let move_seconds = parse_range("--move-seconds", &self.move_seconds)?;
-        if move_seconds.0 < 0.05 {
-            anyhow::bail!("--move-seconds: moves take at least 0.05 s");
-        }
-        Ok(sim::ArmOptions {
-            seed: self.seed,
-            robot: self.robot.clone(),
-            profile,
-            shape,
-            goals: self.goals,
-            moves: self.moves,
-            rate_hz: self.rate,
-            stamp_jitter: self.jitter,
-            drop_rate: self.drop_rate,
-            drop_burst: !self.no_drop_burst,
-            encoder_noise: self.encoder_noise,
-            velocities: !self.no_velocities,
-            move_seconds,
-            rest_seconds: parse_range("--rest-seconds", &self.rest_seconds)?,
-            park: !self.no_park,
-            gripper: self.gripper,
-            description: !self.no_description,
-            alphabetical: self.alphabetical,
-            ..Default::default()
-        })
-    }
-}
-
-pub(crate) fn simulate_arm(a: &ArmArgs) -> Result<()> {
-    let opts = a.options()?;
-    let (path, rec) = write_arm_demo(&a.out, &opts)?;
-    println!(
-        "wrote {}: {} joint samples of {} joints, {} moves",
-        path.display(),
-        rec.positions.len(),
-        rec.joint_names.len(),
-        rec.truth.last().map_or(0, |t| t.segment + 1)
-    );
-    Ok(())
-}
-
-pub(crate) fn write_arm_demo(
-    out: &std::path::Path,
-    opts: &sim::ArmOptions,
-) -> Result<(PathBuf, sim::Recording)> {
-    let bundled = crate::robot::select::bundled(&opts.robot).context("a bundled robot")?;
-    let robot = RobotModel::bundled(&opts.robot)?;
-    let (scene, rec) = sim::simulate_arm(&robot, opts);
-    let mut params = serde_json::to_value(opts)?;
-    params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
-    params["program_shape"] = serde_json::Value::String(opts.shape.name().into());
-    sim::write_mcap_with(
-        out,
-        &robot,
-        opts.description.then_some(bundled.text),
-        &scene,
-        &rec,
-        Some(params),
-    )?;
-    Ok((out.to_path_buf(), rec))
 }
 
 /// Settings every simulated task shares.
@@ -254,8 +139,8 @@ pub(crate) struct SimArgs {
     #[arg(long)]
     pub(crate) fps: Option<f64>,
     /// Camera image size, WxH.
-    #[arg(long, default_value = "160x120")]
-    pub(crate) image_size: String,
+    #[arg(long, default_value = "160x120", value_parser = size)]
+    pub(crate) image_size: (u32, u32),
     /// Record no camera.
     #[arg(long)]
     pub(crate) no_images: bool,
@@ -309,40 +194,94 @@ pub(crate) struct TowerArgs {
     pub(crate) randomize_towers: f64,
 }
 
+/// The flag that sets each simulator setting, for the library's errors, which name the
+/// setting (the longer of two names that contain each other first).
+const FLAGS: &[(&str, &str)] = &[
+    ("velocity_noise_scale", "--velocity-noise"),
+    ("noise_scale", "--noise-scale"),
+    ("gain_scale", "--gain-scale"),
+    ("gain_spread", "--gain-spread"),
+    ("joint_rate_hz", "--rate"),
+    ("rate_hz", "--rate"),
+    ("goal_separation", "--goal-separation"),
+    ("image_noise", "--image-noise"),
+    ("towers move", "--randomize-towers"),
+    ("tower task moves", "--blocks"),
+    ("randomize_objects", "--randomize-objects"),
+    ("switch_at", "--switch-at"),
+    ("image_every", "--image-every"),
+    ("the image must be", "--image-size"),
+    ("goals", "--goals"),
+    ("is not a bundled robot", "--robot"),
+    ("inspection shape", "--shape"),
+    ("stamp_jitter", "--jitter"),
+    ("drop_rate", "--drop-rate"),
+    ("encoder_noise", "--encoder-noise"),
+    ("move_seconds", "--move-seconds"),
+    ("rest_seconds", "--rest-seconds"),
+];
+
+/// The library's check of simulator settings, with the flag to change.
+fn checked<T>(opts: T, check: impl Fn(&T) -> Result<()>) -> Result<T> {
+    check(&opts).map_err(|e| {
+        let m = e.to_string();
+        match FLAGS.iter().find(|(setting, _)| m.contains(setting)) {
+            Some((_, flag)) => anyhow::anyhow!("{flag}: {m}"),
+            None => e,
+        }
+    })?;
+    Ok(opts)
+}
+
+fn range(s: &str) -> Result<(f64, f64), String> {
+    let bad = || format!("'{s}' is not MIN..MAX");
+    let (a, b) = s.split_once("..").ok_or_else(bad)?;
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
+fn size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("'{s}' is not WxH");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    Ok((w.parse().map_err(|_| bad())?, h.parse().map_err(|_| bad())?))
+}
+
+fn parsed<T: std::str::FromStr<Err = String>>(flag: &str, s: &str) -> Result<T> {
+    s.parse()
+        .map_err(|e: String| anyhow::anyhow!("{flag}: {e}"))
+}
+
+impl ArmArgs {
+    fn options(&self) -> Result<sim::ArmOptions> {
+        Ok(sim::ArmOptions {
+            seed: self.seed,
+            robot: self.robot.clone(),
+            profile: parsed("--profile", &self.profile)?,
+            shape: parsed("--shape", &self.shape)?,
+            goals: self.goals,
+            moves: self.moves,
+            rate_hz: self.rate,
+            stamp_jitter: self.jitter,
+            drop_rate: self.drop_rate,
+            drop_burst: !self.no_drop_burst,
+            encoder_noise: self.encoder_noise,
+            velocities: !self.no_velocities,
+            move_seconds: self.move_seconds,
+            rest_seconds: self.rest_seconds,
+            park: !self.no_park,
+            gripper: self.gripper,
+            description: !self.no_description,
+            alphabetical: self.alphabetical,
+            ..Default::default()
+        })
+    }
+}
+
 impl SimArgs {
-    /// The settings shared by every task, checked; task settings are filled in after.
-    pub(crate) fn options(&self) -> Result<sim::InspectionOptions> {
-        let positive = |name: &str, v: f64| -> Result<()> {
-            if !(v.is_finite() && v > 0.0) {
-                anyhow::bail!("{name} must be a positive number, got {v}");
-            }
-            Ok(())
-        };
-        positive("--gain-scale", self.gain_scale)?;
-        positive("--rate", self.rate)?;
-        if !(self.image_noise >= 0.0 && self.image_noise.is_finite()) {
-            anyhow::bail!("--image-noise must be >= 0, got {}", self.image_noise);
-        }
-        if !(self.noise_scale >= 0.0 && self.velocity_noise >= 0.0 && self.gain_spread >= 0.0) {
-            anyhow::bail!("--noise-scale, --velocity-noise and --gain-spread must be >= 0");
-        }
-        if !(self.switch_at > 0.0 && self.switch_at <= 1.0) {
-            anyhow::bail!("--switch-at must be in (0, 1], got {}", self.switch_at);
-        }
-        if self.image_every == 0 {
-            anyhow::bail!("--image-every must be at least 1");
-        }
-        let (w, h) = self
-            .image_size
-            .split_once('x')
-            .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
-            .filter(|(w, h)| (8..=4096).contains(w) && (8..=4096).contains(h))
-            .ok_or_else(|| {
-                anyhow::anyhow!(
-                    "--image-size takes WxH with sides 8 to 4096, got '{}'",
-                    self.image_size
-                )
-            })?;
+    /// The settings every task shares; the task's own are filled in after.
+    fn options(&self) -> Result<sim::InspectionOptions> {
         let image_every = match self.fps {
             Some(f) if f.is_finite() && f > 0.0 => ((self.rate / f).round() as usize).max(1),
             Some(f) => anyhow::bail!("--fps must be a positive number, got {f}"),
@@ -357,8 +296,8 @@ impl SimArgs {
             joint_rate_hz: self.rate,
             image_every,
             images: !self.no_images,
-            image_width: w,
-            image_height: h,
+            image_width: self.image_size.0,
+            image_height: self.image_size.1,
             switch_at: self.switch_at,
             image_noise: self.image_noise,
             velocities: !self.no_velocities,
@@ -368,27 +307,8 @@ impl SimArgs {
 }
 
 impl InspectionArgs {
-    /// The simulator's options, checked.
     pub(crate) fn options(&self) -> Result<sim::InspectionOptions> {
-        let shape: sim::Shape = self
-            .shape
-            .parse()
-            .map_err(|e: String| anyhow::anyhow!("--shape: {e}"))?;
-        if !(self.goal_separation.is_finite() && self.goal_separation > 0.0) {
-            anyhow::bail!(
-                "--goal-separation must be a positive number, got {}",
-                self.goal_separation
-            );
-        }
-        if !(self.randomize_objects >= 0.0) {
-            anyhow::bail!(
-                "--randomize-objects must be >= 0, got {}",
-                self.randomize_objects
-            );
-        }
-        if !(2..=10).contains(&self.goals) {
-            anyhow::bail!("--goals must be 2 to 10, got {}", self.goals);
-        }
+        let shape: sim::Shape = parsed("--shape", &self.shape)?;
         Ok(sim::InspectionOptions {
             randomize_objects: self.randomize_objects,
             moves: self.moves.unwrap_or(if shape == sim::Shape::Inspection {
@@ -408,19 +328,12 @@ impl InspectionArgs {
 
 impl TowerArgs {
     pub(crate) fn options(&self) -> Result<sim::InspectionOptions> {
-        if !(2..=6).contains(&self.blocks) {
-            anyhow::bail!("--blocks must be 2 to 6, got {}", self.blocks);
-        }
-        if !(self.randomize_towers >= 0.0 && self.randomize_towers <= 0.1) {
-            anyhow::bail!(
-                "--randomize-towers must be 0 to 0.1 metres, got {}",
-                self.randomize_towers
-            );
-        }
+        let (goals, randomize_objects) = (self.blocks, self.randomize_towers);
+        let shape = sim::Shape::Tower;
         Ok(sim::InspectionOptions {
-            shape: sim::Shape::Tower,
-            goals: self.blocks,
-            randomize_objects: self.randomize_towers,
+            shape,
+            goals,
+            randomize_objects,
             moves: 0,
             ..self.sim.options()?
         })
@@ -428,33 +341,22 @@ impl TowerArgs {
 }
 
 pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> {
-    let robot = RobotModel::bundled_pr2_arm();
     eprintln!("simulating {} (seed {})...", opts.shape.name(), opts.seed);
-    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    let params = (opts != sim::InspectionOptions::default()).then_some(&opts);
-    sim::write_mcap(
-        &a.out,
-        &robot,
-        crate::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        params,
-    )?;
+    let opts = checked(opts, sim::InspectionOptions::check)?;
+    let (scene, rec) = sim::write_inspection(&a.out, &opts)?;
     if let Some(p) = &a.preview {
         let n: usize = p[1]
             .parse()
             .context("--preview FILE N: N is a joint sample index")?;
+        let file = std::path::Path::new(&p[0]);
         let i = rec
             .frames
             .iter()
             .rposition(|(s, _)| *s <= n)
             .context("no image at or before that sample")?;
-        write_png(
-            std::path::Path::new(&p[0]),
-            scene.camera.width,
-            scene.camera.height,
-            &rec.render_frame(&robot, &scene, i),
-        )?;
+        let robot = RobotModel::bundled_pr2_arm();
+        let (w, h) = (scene.camera.width, scene.camera.height);
+        sim::write_png(file, w, h, &rec.render_frame(&robot, &scene, i))?;
     }
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
     println!(
@@ -468,64 +370,36 @@ pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> 
     Ok(())
 }
 
-pub(crate) fn simulate_suite(a: SuiteArgs) -> Result<()> {
-    let split: sim::suite::Split = a
-        .split
-        .parse()
-        .map_err(|e: String| anyhow::anyhow!("--split: {e}"))?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
-    let robot = RobotModel::bundled_pr2_arm();
-    let total = a.count + a.towers + a.arms;
-    for i in 0..total {
-        // Written under a temporary name and renamed, so an interrupted run leaves no
-        // half-written demo in the suite.
-        if i >= a.count + a.towers {
-            let opts = sim::suite::draw_arm(split, i - a.count - a.towers);
-            let path = a.out.join(sim::suite::arm_file_name(i, &opts));
-            let tmp = path.with_extension("mcap.part");
-            let (_, rec) = write_arm_demo(&tmp, &opts)?;
-            std::fs::rename(&tmp, &path)
-                .with_context(|| format!("cannot rename {}", tmp.display()))?;
-            eprintln!(
-                "[{}/{}] {}: {} samples, {} moves",
-                i + 1,
-                total,
-                path.display(),
-                rec.positions.len(),
-                rec.truth.last().map_or(0, |t| t.segment + 1)
-            );
-            continue;
-        }
-        let opts = if i < a.count {
-            sim::suite::draw(split, i)
-        } else {
-            sim::suite::draw_tower(split, i - a.count)
-        };
-        let path = a.out.join(sim::suite::file_name(i, &opts));
-        let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-        let tmp = path.with_extension("mcap.part");
-        sim::write_mcap(
-            &tmp,
-            &robot,
-            crate::robot::PR2_ARM_URDF,
-            &scene,
-            &rec,
-            Some(&opts),
-        )?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("cannot rename {}", tmp.display()))?;
-        eprintln!(
-            "[{}/{}] {}: {} samples, {} moves",
-            i + 1,
-            total,
-            path.display(),
-            rec.positions.len(),
-            rec.visits.len()
-        );
-    }
+pub(crate) fn simulate_arm(a: &ArmArgs) -> Result<()> {
+    let opts = checked(a.options()?, sim::ArmOptions::check)?;
+    let rec = sim::write_arm(&a.out, &opts)?;
+    let moves = rec.truth.last().map_or(0, |t| t.segment + 1);
+    let (n, d) = (rec.positions.len(), rec.joint_names.len());
     println!(
-        "wrote {} {} demos ({} tower, {} arm) to {}",
-        total,
+        "wrote {}: {n} joint samples of {d} joints, {moves} moves",
+        a.out.display()
+    );
+    Ok(())
+}
+
+pub(crate) fn simulate_suite(a: SuiteArgs) -> Result<()> {
+    let split = match a.split {
+        SuiteSplit::Tuning => sim::suite::Split::Tuning,
+        SuiteSplit::Heldout => sim::suite::Split::HeldOut,
+    };
+    let counts = sim::SuiteCounts {
+        inspection: a.count,
+        towers: a.towers,
+        arms: a.arms,
+    };
+    let total = a.count + a.towers + a.arms;
+    let bar = Progress::bar("demos", total as u64);
+    sim::write_suite(&a.out, split, counts, |i, n, line| {
+        bar.note(i as u64, &format!("[{i}/{n}] {line}"))
+    })?;
+    bar.finish();
+    println!(
+        "wrote {total} {} demos ({} tower, {} arm) to {}",
         split.name(),
         a.towers,
         a.arms,
@@ -534,12 +408,9 @@ pub(crate) fn simulate_suite(a: SuiteArgs) -> Result<()> {
     Ok(())
 }
 
-pub(crate) fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.write_header()?.write_image_data(rgb)?;
-    Ok(())
+/// Which suite: tuning (for choosing settings) or heldout (for reporting).
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub(crate) enum SuiteSplit {
+    Tuning,
+    Heldout,
 }

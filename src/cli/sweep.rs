@@ -1,13 +1,7 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use clap::Args;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub(crate) struct SweepArgs {
@@ -82,58 +76,26 @@ pub(crate) fn sweep(a: SweepArgs) -> Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let store = a.store.store();
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let started = std::time::Instant::now();
+    let bar = Progress::new("runs", 0, a.json);
     let report = sweep::run(&store, &spec, jobs, |p| {
-        let todo = p.total - p.already;
-        let finished = p.done + p.failed;
-        let rate = finished as f64 / started.elapsed().as_secs_f64().max(1e-9);
-        let eta = if finished > 0 {
-            format!(", about {:.0} s left", (todo - finished) as f64 / rate)
-        } else {
-            String::new()
-        };
-        let line = format!(
-            "{}/{} runs{}{}, {:.2} runs/s{eta}",
-            finished,
-            todo,
-            if p.already > 0 {
-                format!(" ({} already stored)", p.already)
-            } else {
-                String::new()
-            },
-            if p.failed > 0 {
-                format!(", {} failed", p.failed)
-            } else {
-                String::new()
-            },
-            rate
-        );
-        if tty {
-            let width = 24;
-            let filled = (width * finished).checked_div(todo).unwrap_or(width);
-            eprint!(
-                "\r\x1b[2K[{}{}] {line}",
-                "#".repeat(filled),
-                ".".repeat(width - filled)
-            );
-            if finished == todo {
-                eprintln!();
-            }
-        } else if finished == todo
-            || (todo >= 10 && finished % (todo / 10).max(1) == 0 && finished > 0)
-        {
-            eprintln!("sweep: {line}");
+        let todo = (p.total - p.already) as u64;
+        let mut message = String::new();
+        if p.already > 0 {
+            message += &format!("({} already stored)", p.already);
         }
+        if p.failed > 0 {
+            message += &format!(" {} failed", p.failed);
+        }
+        bar.set_length(todo);
+        bar.set((p.done + p.failed) as u64, &message);
     })?;
+    bar.finish();
     for f in &report.failures {
         eprintln!("failed: {}: {}", f.path, f.error);
     }
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        println!(
-            "sweep: {} runs planned{}, {} already stored, {} run and saved to {} in {:.1} s ({:.2} runs/s), {} failed",
+    emit(&report, a.json, |report| {
+        format!(
+            "sweep: {} runs planned{}, {} already stored, {} run and saved to {} in {:.1} s ({:.2} runs/s), {} failed\n",
             report.planned,
             if shard.count > 1 { format!(" in shard {}/{}", shard.index, shard.count) } else { String::new() },
             report.already_done,
@@ -142,8 +104,8 @@ pub(crate) fn sweep(a: SweepArgs) -> Result<()> {
             report.seconds,
             report.ran as f64 / report.seconds.max(1e-9),
             report.failures.len()
-        );
-    }
+        )
+    })?;
     if !report.failures.is_empty() {
         anyhow::bail!(
             "{} of {} runs failed",

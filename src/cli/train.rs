@@ -1,13 +1,8 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
+use crate::log::{self};
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use clap::Args;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args)]
 pub(crate) struct TrainArgs {
@@ -43,60 +38,28 @@ pub(crate) struct SaliencyArgs {
 
 pub(crate) fn train(a: TrainArgs) -> Result<()> {
     use crate::attribution as attr;
-    let mut pairs = Vec::new();
-    let mut logs = Vec::new();
-    let mut joints: Option<Vec<String>> = None;
-    for path in &a.logs {
-        let demo = log::load_demo(path, &a.load.options()?)?;
-        if demo.images.is_empty() {
-            anyhow::bail!("{}: no camera images to train on", path.display());
-        }
-        match &joints {
-            Some(j) if *j != demo.joint_names => anyhow::bail!(
-                "{}: models joints {:?}, the first log {:?}",
-                path.display(),
-                demo.joint_names,
-                j
-            ),
-            _ => joints = Some(demo.joint_names.clone()),
-        }
-        let p = attr::training_pairs(&demo)?;
-        eprintln!("{}: {} image/velocity pairs", path.display(), p.len());
-        pairs.extend(p);
-        logs.push((
-            path.display().to_string(),
-            log::mcap_scan::content_hash(path)?,
-        ));
-    }
+    let set = attr::TrainingSet::collect(&a.logs, &a.load.options()?, |path, n| {
+        eprintln!("{}: {n} image/velocity pairs", path.display())
+    })?;
+    let pairs = set.pairs.len();
     let cfg = attr::TrainConfig {
         epochs: a.epochs,
         learning_rate: a.learning_rate,
         seed: a.seed,
         ..Default::default()
     };
-    if !(cfg.learning_rate > 0.0 && cfg.learning_rate.is_finite()) || cfg.epochs == 0 {
-        anyhow::bail!("--learning-rate must be positive and --epochs at least 1");
-    }
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let (model, report) = attr::train(
-        &pairs,
-        joints.unwrap_or_default(),
-        logs,
-        &cfg,
-        |epoch, total, loss| {
-            let bar = "#".repeat(20 * epoch / total) + &".".repeat(20 - 20 * epoch / total);
-            if tty {
-                eprintln!("[{bar}] epoch {epoch}/{total}: loss {loss:.4}");
-            } else {
-                eprintln!("epoch {epoch}/{total}: loss {loss:.4}");
-            }
-        },
-    )?;
+    let bar = Progress::bar("epoch", a.epochs as u64);
+    let (model, report) = set.train(&cfg, |epoch, total, loss| {
+        bar.note(
+            epoch as u64,
+            &format!("epoch {epoch}/{total}: loss {loss:.4}"),
+        )
+    })?;
+    bar.finish();
     model.save(&a.out)?;
     let (w, m) = attr::Model::files(&a.out);
     println!(
-        "trained on {} pairs in {:.1} s, final loss {:.4}; wrote {} and {}",
-        pairs.len(),
+        "trained on {pairs} pairs in {:.1} s, final loss {:.4}; wrote {} and {}",
         report.seconds,
         model.meta.final_loss,
         w.display(),
@@ -112,15 +75,9 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
     let model = attr::Model::load(&path)
         .with_context(|| format!("loading the model {}", path.display()))?;
     let t0 = std::time::Instant::now();
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let maps = model.saliency_of(&demo, |done, total| {
-        if tty && (done % 50 == 0 || done == total) {
-            eprint!("\r\x1b[2Ksaliency: {done}/{total} frames");
-            if done == total {
-                eprintln!();
-            }
-        }
-    })?;
+    let bar = Progress::bar("saliency", demo.images.len() as u64);
+    let maps = model.saliency_of(&demo, counter(&bar))?;
+    bar.finish();
     let per = t0.elapsed().as_secs_f64() * 1e3 / maps.maps.len().max(1) as f64;
     let frame_id = demo
         .camera

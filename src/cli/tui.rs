@@ -1,13 +1,7 @@
-#![allow(unused_imports)]
 use super::*;
-use crate::log::{self, LoadOptions, TopicOverrides};
-use crate::robot::{ChainSpec, RobotModel};
-use crate::sim;
-use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand};
-use std::io::Write;
+use anyhow::Result;
+use clap::Args;
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 #[derive(Args, Default)]
 pub(crate) struct TuiArgs {

@@ -124,3 +124,27 @@ pub fn stage_report(demo: &Demo, starts: &[usize], symbols: &[usize]) -> Option<
         unique_symbols: unique.len(),
     })
 }
+impl StageReport {
+    /// How the found controllers cover the task's named stages, as text.
+    pub fn to_text(&self) -> String {
+        let rep = self;
+        use std::fmt::Write;
+        let mut out = String::new();
+        let per_move: Vec<usize> = rep.moves.iter().map(|m| m.controllers.len()).collect();
+        let _ = writeln!(
+            out,
+            "\nstages: {} named stages, {} controllers found over {} block moves ({} per move), {} unique symbols{}",
+            rep.stage_names.len(),
+            rep.found.len(),
+            rep.moves.len(),
+            per_move.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" "),
+            rep.unique_symbols,
+            if rep.splits > 0 { format!(", {} controllers inside a stage (splits)", rep.splits) } else { String::new() }
+        );
+        let _ = writeln!(out, "how the stages combine (each | is one controller):");
+        for (pattern, count) in &rep.patterns {
+            let _ = writeln!(out, "  {count} move(s): {pattern}");
+        }
+        out
+    }
+}

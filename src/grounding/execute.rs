@@ -7,7 +7,7 @@
 use super::{goal_pixel, Grounding};
 use crate::robot::RobotModel;
 use crate::sim::{self, Recording, Scene, TruthSample};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -54,6 +54,24 @@ pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
 
 /// The object each symbol stands for: the one whose goal in the demo's scene is nearest
 /// the symbol's goal.
+/// The simulator scene a demo was recorded in (the paper's, or its recorded settings).
+pub fn demo_scene(demo: &crate::log::Demo) -> Result<Scene> {
+    let Some(scene) = &demo.scene else {
+        anyhow::bail!(
+            "{} has no /funnel/scene record: execution runs in the simulator's inspection scenes",
+            demo.source.display()
+        );
+    };
+    let opts = match scene.get("params") {
+        Some(p) => serde_json::from_value(p.clone()).context("the log's scene parameters")?,
+        None => crate::sim::InspectionOptions::default(),
+    };
+    Ok(crate::sim::build_scene(
+        &RobotModel::bundled_pr2_arm(),
+        &opts,
+    ))
+}
+
 pub fn symbol_objects(demo_scene: &Scene, goals: &[Vec<f64>]) -> Vec<usize> {
     goals
         .iter()

@@ -519,7 +519,7 @@ pub fn train(
 /// Train on a demo's cutouts and the geometry of its goals; `progress` gets a line per epoch.
 pub fn ground(
     demo: &crate::log::Demo,
-    run: &crate::pipeline::record::RunRecord,
+    run: &super::RunSymbols,
     recipe: &Recipe,
     cfg: &super::NetTraining,
     mut progress: impl FnMut(&str),
@@ -580,7 +580,7 @@ pub fn ground(
             .iter()
             .map(|m| m.iter().filter(|&&x| x).count())
             .collect(),
-        run_id: run.id.clone(),
+        run_id: run.run_id.clone(),
         images: 0,
         epochs: 0,
         learning_rate: 0.0,

@@ -22,10 +22,10 @@
 pub mod execute;
 pub mod keypoint;
 pub mod net;
+pub mod study;
 
 use crate::attribution::image_input;
 use crate::log::{Demo, Frame};
-use crate::pipeline::record::RunRecord;
 use crate::robot::RobotModel;
 use anyhow::{bail, Context, Result};
 use nalgebra::Vector3;
@@ -60,11 +60,14 @@ impl Default for Recipe {
     }
 }
 
-/// The symbols' goals of a run, by symbol.
-pub fn symbol_goals(r: &RunRecord) -> Vec<Vec<f64>> {
-    let mut c = r.clusters.clone();
-    c.sort_by_key(|c| c.cluster);
-    c.into_iter().map(|c| c.goal).collect()
+/// What grounding needs of an explained run: which run and log, the joints, and each
+/// symbol's goal (by symbol).
+#[derive(Debug, Clone)]
+pub struct RunSymbols {
+    pub run_id: String,
+    pub log: String,
+    pub joints: Vec<String>,
+    pub goals: Vec<Vec<f64>>,
 }
 
 fn project(robot: &RobotModel, cam: &crate::robot::CameraModel, q: &[f64]) -> Option<(f64, f64)> {
@@ -155,7 +158,7 @@ pub struct Cutouts {
 }
 
 /// Cut each symbol's object out of the demo and paint every object out of its frames.
-pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts> {
+pub fn cutouts(demo: &Demo, run: &RunSymbols, recipe: &Recipe) -> Result<Cutouts> {
     let cam = demo.camera.as_ref().ok_or_else(|| {
         anyhow::anyhow!(
             "{}: no camera calibration, so goals cannot be projected into images",
@@ -168,9 +171,9 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
             demo.source.display()
         );
     }
-    let goals = symbol_goals(run);
+    let goals = run.goals.clone();
     if goals.is_empty() {
-        bail!("run {} found no controllers to ground", run.id);
+        bail!("run {} found no controllers to ground", run.run_id);
     }
     let robot = &demo.robot;
     let frames: Vec<std::sync::Arc<Frame>> = (0..demo.images.len())
@@ -296,7 +299,7 @@ pub fn cutouts(demo: &Demo, run: &RunRecord, recipe: &Recipe) -> Result<Cutouts>
 /// Training examples for every symbol of a run, by symbol (the paper's regression).
 pub fn training_images(
     demo: &Demo,
-    run: &RunRecord,
+    run: &RunSymbols,
     recipe: &Recipe,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<Vec<Example>>> {
@@ -431,7 +434,7 @@ pub fn check_supported(demo: &Demo) -> Result<()> {
 /// Train every symbol's network and save them in `dir`; `progress` gets a line per epoch.
 pub fn ground(
     demo: &Demo,
-    run: &RunRecord,
+    run: &RunSymbols,
     recipe: &Recipe,
     training: &NetTraining,
     dir: &Path,
@@ -446,7 +449,7 @@ pub fn ground(
             examples,
             s,
             run.joints.clone(),
-            &run.id,
+            &run.run_id,
             training,
             |e, n, loss| progress(&format!("symbol {s}: epoch {e}/{n}: loss {loss:.4}")),
         )?;
@@ -456,7 +459,7 @@ pub fn ground(
     std::fs::write(
         dir.join("grounding.json"),
         serde_json::to_string_pretty(&serde_json::json!({
-            "run_id": run.id, "log": run.spec.log, "symbols": nets.len(), "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
+            "run_id": run.run_id, "log": run.log, "symbols": nets.len(), "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
         }))?,
     )?;
     Ok(nets)
@@ -600,7 +603,7 @@ impl Grounding {
 /// method, and `grounding.json` naming them); `progress` gets a line per epoch.
 pub fn ground_methods(
     demo: &Demo,
-    run: &RunRecord,
+    run: &RunSymbols,
     methods: &[Method],
     recipe: &Recipe,
     training: &std::collections::BTreeMap<&'static str, NetTraining>,
@@ -631,7 +634,7 @@ pub fn ground_methods(
     std::fs::write(
         dir.join("grounding.json"),
         serde_json::to_string_pretty(&serde_json::json!({
-            "run_id": run.id, "log": run.spec.log, "methods": names, "symbols": out.first().map_or(0, |g| g.symbols()),
+            "run_id": run.run_id, "log": run.log, "methods": names, "symbols": out.first().map_or(0, |g| g.symbols()),
             "per_symbol": recipe.per_symbol, "patch": recipe.patch, "margin": recipe.margin, "seed": recipe.seed
         }))?,
     )
@@ -745,7 +748,7 @@ impl BoxStats {
     pub fn of(values: &[f64]) -> Self {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
         v.sort_by(|a, b| a.total_cmp(b));
-        let q = |f: f64| crate::pipeline::quantile(&v, f);
+        let q = |f: f64| crate::eval::quantile(&v, f);
         let (q1, q3) = (q(0.25), q(0.75));
         let iqr = q3 - q1;
         let whisker_lo = v

@@ -1,6 +1,7 @@
 //! The whole headless pipeline on a loaded demo: filter, symbols, program, score.
 
 pub mod batch;
+pub mod execute;
 pub mod job;
 pub mod record;
 pub mod stepper;
@@ -27,16 +28,7 @@ pub struct NeffStats {
     pub iqr: f64,
 }
 
-/// The `f` quantile of sorted values, interpolating linearly between closest ranks; NaN
-/// for none.
-pub fn quantile(sorted: &[f64], f: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let pos = f * (sorted.len() - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
-}
+pub use crate::eval::quantile;
 
 impl NeffStats {
     pub fn of(reports: &[StepReport]) -> Self {

@@ -417,3 +417,100 @@ mod tests {
         assert_eq!(super::utc_stamp(1_797_251_349), "20261214T122909Z");
     }
 }
+impl RunRecord {
+    /// What grounding needs of this run: its symbols' goals, by symbol.
+    pub fn symbols_to_ground(&self) -> crate::grounding::RunSymbols {
+        let mut c = self.clusters.clone();
+        c.sort_by_key(|c| c.cluster);
+        crate::grounding::RunSymbols {
+            run_id: self.id.clone(),
+            log: self.spec.log.clone(),
+            joints: self.joints.clone(),
+            goals: c.into_iter().map(|c| c.goal).collect(),
+        }
+    }
+
+    /// The run as text: what was derived, found and scored (`funnel run`).
+    pub fn to_text(&self) -> String {
+        let r = self;
+        use std::fmt::Write;
+        let mut out = String::new();
+        let (s, m, d) = (&r.spec, &r.summary, &r.derived);
+        let _ = writeln!(
+            out,
+            "{}: {} samples of {} joints, prior {}, N = {}, seed {} (run {})",
+            s.log, m.samples, m.dof, s.prior, s.particles, s.seed, r.id
+        );
+        for w in &r.warnings {
+            let _ = writeln!(out, "  warning: {w}");
+        }
+        for n in &r.notes {
+            let _ = writeln!(out, "  note: {n}");
+        }
+        let _ = writeln!(
+            out,
+            "derived from the log: sample interval {:.4} s; horizon M = {} samples; gain scale {:.3}/s (initial gains {:.3}..{:.3}); control noise R sd {} [{}]",
+            d.sample_interval,
+            d.horizon,
+            d.gain_scale,
+            d.gain_range.0,
+            d.gain_range.1,
+            d.control_noise.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" "),
+            if d.control_noise_derived { "velocity noise x control_noise_scale" } else { "from config" }
+        );
+        let n = &m.n_eff;
+        let _ = writeln!(
+            out,
+            "N_eff: mean {:.2}  max {:.2}  min {:.2}  IQR {:.2}",
+            n.mean, n.max, n.min, n.iqr
+        );
+        // The curve's first points, where K is chosen.
+        let mut curve = r
+            .elbow
+            .iter()
+            .take(12)
+            .map(|e| e.value.map_or("-".into(), |v| format!("{v:.3}")))
+            .collect::<Vec<_>>()
+            .join(" ");
+        if r.elbow.len() > 12 {
+            curve.push_str(" ...");
+        }
+        let _ = writeln!(
+            out,
+            "switch dips: {}; controllers found: {}; K = {} ({} method; {} for K = 1..{}: {})",
+            m.switch_dips,
+            m.controllers,
+            m.k,
+            s.method,
+            r.elbow.first().map_or("curve", |e| e.measure.as_str()),
+            r.elbow.len(),
+            if curve.is_empty() { "-".into() } else { curve }
+        );
+        let _ = writeln!(
+            out,
+            "trace ({}): {}",
+            m.trace_len,
+            r.symbols()
+                .iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        let _ = writeln!(out, "\nprogram:\n{}", r.program_text);
+        if let Some(sc) = &r.score {
+            let _ = writeln!(
+            out,
+                "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3} (tolerance {} samples, {}/{} matched); controllers {} (true {}); trace edit distance {} (lengths {} vs {}); program matches: {}",
+                sc.precision, sc.recall, sc.f1, sc.tolerance, sc.matched, sc.true_boundaries, sc.found_controllers, sc.true_controllers,
+                sc.edit_distance, sc.trace_len, sc.true_trace_len, if sc.program_matches { "yes" } else { "no" }
+            );
+        }
+        let t = &r.timings;
+        let _ = writeln!(
+            out,
+            "time: load {:.3} s, prior {:.3} s, filter {:.3} s, symbols {:.3} s, induce {:.4} s, score {:.4} s",
+            t.load_s, t.stages.prior_s, t.stages.filter_s, t.stages.symbols_s, t.stages.induce_s, t.stages.score_s
+        );
+        out
+    }
+}

@@ -86,6 +86,8 @@ impl Aggregate {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct EvalReport {
     pub prior: String,
+    /// Boundary tolerance in samples.
+    pub tolerance: usize,
     pub particles: usize,
     pub seed: u64,
     pub rows: Vec<EvalRow>,
@@ -249,6 +251,7 @@ pub fn evaluate(
     };
     Ok(EvalReport {
         prior: spec.inputs.prior.name().to_string(),
+        tolerance: spec.inputs.tolerance,
         particles: spec.inputs.config.particles,
         seed: spec.inputs.seed,
         total: Aggregate::of("all", &all),
@@ -258,4 +261,77 @@ pub fn evaluate(
         rows,
         skipped,
     })
+}
+
+impl EvalReport {
+    /// One row per log, then the aggregates (`funnel eval`).
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let report = self;
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "prior {}, N = {}, seed {}, boundary tolerance {} samples",
+            report.prior, report.particles, report.seed, report.tolerance
+        );
+        let _ = writeln!(
+            out,
+            "{:<40} {:>10} {:>6} {:>5} {:>6} {:>6} {:>5} {:>5} {:>8} {:>7}",
+            "log", "shape", "Hz", "noise", "F1", "K/true", "edit", "exact", "Neff", "time s"
+        );
+        for r in &report.rows {
+            let name = std::path::Path::new(&r.log)
+                .file_name()
+                .map_or(r.log.clone(), |f| f.to_string_lossy().into_owned());
+            let _ = writeln!(
+                out,
+                "{:<40} {:>10} {:>6.0} {:>5} {:>6.3} {:>6} {:>5} {:>5} {:>8} {:>7.2}",
+                name,
+                r.shape,
+                r.rate_hz,
+                r.noise.map_or("-".into(), |x| format!("{x:.1}")),
+                r.f1,
+                format!("{}/{}", r.k_found, r.k_true),
+                r.edit_distance,
+                if r.exact { "yes" } else { "no" },
+                if r.n_eff_mean.is_finite() {
+                    format!("{:.0}/{:.1}", r.n_eff_mean, r.n_eff_min)
+                } else {
+                    "-".into()
+                },
+                r.time_s
+            );
+            for w in &r.warnings {
+                let _ = writeln!(out, "    warning: {w}");
+            }
+        }
+        let _ = writeln!(
+            out,
+            "\n{:<18} {:>5} {:>12} {:>8} {:>8} {:>7} {:>8}",
+            "group", "demos", "exact", "F1 mean", "F1 min", "K right", "time s"
+        );
+        let mut line = |g: &Aggregate| {
+            let _ = writeln!(
+                out,
+                "{:<18} {:>5} {:>12} {:>8.3} {:>8.3} {:>7} {:>8.2}",
+                g.group,
+                g.demos,
+                format!("{} ({:.0}%)", g.exact, 100.0 * g.exact_rate),
+                g.f1_mean,
+                g.f1_min,
+                g.k_right,
+                g.time_mean_s
+            );
+        };
+        line(&report.total);
+        for g in report
+            .by_shape
+            .iter()
+            .chain(&report.by_rate)
+            .chain(&report.by_noise)
+        {
+            line(g);
+        }
+        out
+    }
 }

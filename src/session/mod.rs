@@ -246,6 +246,27 @@ impl Store {
     }
 
     /// A run with all its tables.
+    /// The stored run `name` names ([`Store::resolve`]) and the log it explained, read
+    /// again and checked to be the same bytes.
+    pub fn run_and_log(
+        &self,
+        name: &str,
+        opts: &crate::log::LoadOptions,
+    ) -> Result<(RunRecord, crate::pipeline::LoadedLog)> {
+        let record = self.load(&self.resolve(name)?)?;
+        let path = Path::new(&record.spec.log);
+        let log = crate::pipeline::LoadedLog::read(path, opts)
+            .with_context(|| format!("loading run {}'s log {}", record.id, path.display()))?;
+        if log.hash != record.spec.log_hash {
+            bail!(
+                "{} has changed since run {} explained it (content hash differs)",
+                path.display(),
+                record.id
+            );
+        }
+        Ok((record, log))
+    }
+
     pub fn load(&self, id: &str) -> Result<RunRecord> {
         let dir = self.session_dir(id);
         let mut r = read_run_table(&dir.join("run.parquet"))?;

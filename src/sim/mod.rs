@@ -3,12 +3,14 @@
 //! proportional controllers, recorded as a ROS 2 MCAP log.
 
 pub mod arm;
+mod checks;
 mod record;
 mod render;
 pub mod suite;
 pub mod tower;
 
 pub use arm::{simulate_arm, ArmOptions, Profile};
+pub use checks::{write_arm, write_inspection, write_png, write_suite, SuiteCounts};
 pub use record::{write_mcap, write_mcap_with};
 pub use render::render_scene;
 pub use tower::{simulate_tower, Stage, RUBRIC};

@@ -1,0 +1,203 @@
+//! The simulator's settings checked once, naming the setting that is out of range, and
+//! the writers that record a task as a log (`funnel simulate`).
+
+use super::{ArmOptions, InspectionOptions, Recording, Shape};
+use crate::robot::RobotModel;
+use anyhow::{bail, Context, Result};
+use std::path::Path;
+
+fn positive(name: &str, v: f64) -> Result<()> {
+    if !(v.is_finite() && v > 0.0) {
+        bail!("{name} must be a positive number, got {v}");
+    }
+    Ok(())
+}
+
+impl InspectionOptions {
+    /// Every setting in its range (the tower task has its own: 2 to 6 blocks, towers
+    /// moved by at most 0.1 m).
+    pub fn check(&self) -> Result<()> {
+        positive("gain_scale", self.gain_scale)?;
+        positive("joint_rate_hz", self.joint_rate_hz)?;
+        positive("goal_separation", self.goal_separation)?;
+        if !(self.image_noise >= 0.0 && self.image_noise.is_finite()) {
+            bail!("image_noise must be >= 0, got {}", self.image_noise);
+        }
+        for (name, v) in [
+            ("noise_scale", self.noise_scale),
+            ("velocity_noise_scale", self.velocity_noise_scale),
+            ("gain_spread", self.gain_spread),
+            ("randomize_objects", self.randomize_objects),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                bail!("{name} must be >= 0, got {v}");
+            }
+        }
+        if !(self.switch_at > 0.0 && self.switch_at <= 1.0) {
+            bail!("switch_at must be in (0, 1], got {}", self.switch_at);
+        }
+        if self.image_every == 0 {
+            bail!("image_every must be at least 1");
+        }
+        let side = 8..=4096;
+        if !side.contains(&self.image_width) || !side.contains(&self.image_height) {
+            bail!(
+                "the image must be 8 to 4096 pixels a side, got {}x{}",
+                self.image_width,
+                self.image_height
+            );
+        }
+        if self.shape == Shape::Tower {
+            if !(2..=6).contains(&self.goals) {
+                bail!("the tower task moves 2 to 6 blocks, got {}", self.goals);
+            }
+            if self.randomize_objects > 0.1 {
+                bail!(
+                    "towers move by at most 0.1 m (randomize_objects), got {}",
+                    self.randomize_objects
+                );
+            }
+        } else if !(2..=10).contains(&self.goals) {
+            bail!("goals must be 2 to 10, got {}", self.goals);
+        }
+        Ok(())
+    }
+}
+
+impl ArmOptions {
+    pub fn check(&self) -> Result<()> {
+        if crate::robot::select::bundled(&self.robot).is_none() {
+            bail!(
+                "robot '{}' is not a bundled robot (ur5, panda, z1, pr2)",
+                self.robot
+            );
+        }
+        if self.shape == Shape::Inspection {
+            bail!("the inspection shape is the PR2 task of the inspection simulation; arm shapes are loop, patrol, sequence, nested, random");
+        }
+        if !(2..=10).contains(&self.goals) {
+            bail!("goals must be 2 to 10, got {}", self.goals);
+        }
+        if !(self.rate_hz.is_finite() && (10.0..=2000.0).contains(&self.rate_hz)) {
+            bail!("rate_hz must be 10 to 2000 Hz, got {}", self.rate_hz);
+        }
+        for (name, v, hi) in [
+            ("stamp_jitter", self.stamp_jitter, 0.2),
+            ("drop_rate", self.drop_rate, 0.5),
+            ("encoder_noise", self.encoder_noise, 0.1),
+        ] {
+            if !(0.0..=hi).contains(&v) {
+                bail!("{name} must be in [0, {hi}], got {v}");
+            }
+        }
+        for (name, (lo, hi)) in [
+            ("move_seconds", self.move_seconds),
+            ("rest_seconds", self.rest_seconds),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
+                bail!("{name} must be MIN..MAX with 0 <= MIN <= MAX, got {lo}..{hi}");
+            }
+        }
+        if self.move_seconds.0 < 0.05 {
+            bail!(
+                "moves take at least 0.05 s (move_seconds), got {}",
+                self.move_seconds.0
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Simulate the inspection (or tower) task and write it to `out`, with its settings
+/// when they are not the defaults.
+pub fn write_inspection(out: &Path, opts: &InspectionOptions) -> Result<(super::Scene, Recording)> {
+    opts.check()?;
+    let robot = RobotModel::bundled_pr2_arm();
+    let (scene, rec) = super::simulate_inspection(&robot, opts);
+    let params = (*opts != InspectionOptions::default()).then_some(opts);
+    super::write_mcap(
+        out,
+        &robot,
+        crate::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        params,
+    )?;
+    Ok((scene, rec))
+}
+
+/// Simulate an arm with a trajectory controller and write it to `out`.
+pub fn write_arm(out: &Path, opts: &ArmOptions) -> Result<Recording> {
+    opts.check()?;
+    let bundled = crate::robot::select::bundled(&opts.robot).context("a bundled robot")?;
+    let robot = RobotModel::bundled(&opts.robot)?;
+    let (scene, rec) = super::simulate_arm(&robot, opts);
+    let mut params = serde_json::to_value(opts)?;
+    params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
+    params["program_shape"] = serde_json::Value::String(opts.shape.name().into());
+    let description = opts.description.then_some(bundled.text);
+    super::write_mcap_with(out, &robot, description, &scene, &rec, Some(params))?;
+    Ok(rec)
+}
+
+/// How many demos of each kind a suite holds.
+#[derive(Debug, Clone, Copy)]
+pub struct SuiteCounts {
+    pub inspection: usize,
+    pub towers: usize,
+    pub arms: usize,
+}
+
+/// Write an evaluation suite into `out`; `progress(done, total, line)` after each demo.
+/// Each demo is written under a temporary name and renamed, so an interrupted run leaves
+/// no half-written demo in the suite.
+pub fn write_suite(
+    out: &Path,
+    split: super::suite::Split,
+    counts: SuiteCounts,
+    mut progress: impl FnMut(usize, usize, &str),
+) -> Result<()> {
+    use super::suite;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let total = counts.inspection + counts.towers + counts.arms;
+    for i in 0..total {
+        let (path, samples, moves) = if i >= counts.inspection + counts.towers {
+            let opts = suite::draw_arm(split, i - counts.inspection - counts.towers);
+            let path = out.join(suite::arm_file_name(i, &opts));
+            let rec = write_arm(&path.with_extension("mcap.part"), &opts)?;
+            (
+                path,
+                rec.positions.len(),
+                rec.truth.last().map_or(0, |t| t.segment + 1),
+            )
+        } else {
+            let opts = if i < counts.inspection {
+                suite::draw(split, i)
+            } else {
+                suite::draw_tower(split, i - counts.inspection)
+            };
+            let path = out.join(suite::file_name(i, &opts));
+            let (_, rec) = write_inspection(&path.with_extension("mcap.part"), &opts)?;
+            (path, rec.positions.len(), rec.visits.len())
+        };
+        let tmp = path.with_extension("mcap.part");
+        std::fs::rename(&tmp, &path).with_context(|| format!("cannot rename {}", tmp.display()))?;
+        progress(
+            i + 1,
+            total,
+            &format!("{}: {samples} samples, {moves} moves", path.display()),
+        );
+    }
+    Ok(())
+}
+
+/// Write an RGB image as a PNG (a preview of a simulated frame).
+pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(rgb)?;
+    Ok(())
+}
