@@ -194,7 +194,7 @@ fn a_log_without_a_description_loads_the_bundled_arm_its_joints_name() {
         load_demo(&odd, &LoadOptions::default()).unwrap_err()
     );
     assert!(
-        err.contains("--urdf") && err.contains("my_joint_0"),
+        err.contains("load option `urdf`") && err.contains("my_joint_0"),
         "{err}"
     );
     // `funnel info` describes it and fails.

@@ -173,7 +173,9 @@ fn attribution_runs_replay_exactly_and_need_images() {
         funnel::pipeline::run(no_cam, "attribution", &cfg, 0, 5, |_, _| {}).unwrap_err()
     );
     assert!(
-        e.contains("has none") && e.contains("--prior baseline"),
+        e.contains("has none")
+            && e.contains("the baseline prior needs no images")
+            && !e.contains("--"),
         "{e}"
     );
 }

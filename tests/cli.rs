@@ -1,3 +1,6 @@
+mod common;
+
+use common::fixture_log as fixture;
 use std::process::{Command, Stdio};
 
 fn funnel() -> Command {
@@ -314,4 +317,31 @@ fn shell_completions_cover_the_commands() {
     let out = funnel().args(["completions", "tcsh"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("possible values"));
+}
+
+#[test]
+fn library_errors_name_settings_and_the_cli_adds_the_flag() {
+    // The library speaks of load options and settings, never of flags (the workbench's
+    // `:` commands have none)...
+    let e = funnel::log::TopicOverrides::parse(&["bogus=/x".to_string()]).unwrap_err();
+    assert!(
+        e.to_string().contains("load option `topics`") && !e.to_string().contains("--"),
+        "{e}"
+    );
+    let e = funnel::inference::Config::default()
+        .with_overrides(&["particles".into()])
+        .unwrap_err();
+    assert!(!e.to_string().contains("--"), "{e}");
+    // ...and the command line says which flag that is.
+    let out = funnel()
+        .args(["info", "--topic", "bogus=/x"])
+        .arg(fixture())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("hint: on the command line: --topic ROLE=TOPIC"),
+        "{err}"
+    );
 }

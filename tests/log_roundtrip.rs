@@ -377,7 +377,7 @@ fn a_given_camera_pose_overrides_tf_static() {
             funnel::log::parse_pose(bad)
                 .unwrap_err()
                 .to_string()
-                .contains("--camera-pose"),
+                .contains("load option `camera_pose`"),
             "{bad}"
         );
     }

@@ -150,7 +150,7 @@ impl<'a> AttributionBuilder<'a> {
         let Some(camera) = &demo.camera else {
             anyhow::bail!(
                 "the attribution prior projects goals into the camera image, but this log has no usable camera model \
-                 (CameraInfo and a /tf_static path to the base, or --camera-pose); the baseline prior (--prior baseline) needs neither"
+                 (CameraInfo and a /tf_static path to the base, or the load option `camera_pose`); the baseline prior needs neither"
             )
         };
         let pixel = (0..demo.len())

@@ -130,10 +130,39 @@ pub fn run() -> ExitCode {
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let _ = writeln!(std::io::stderr(), "error: {e:#}");
+            let message = format!("{e:#}");
+            let _ = writeln!(std::io::stderr(), "error: {message}");
+            if let Some(hint) = flag_hint(&message) {
+                let _ = writeln!(std::io::stderr(), "hint: {hint}");
+            }
             ExitCode::from(1)
         }
     }
+}
+
+/// The library names load options and settings; on the command line they are flags.
+const FLAG_OF: &[(&str, &str)] = &[
+    ("load option `chain`", "--chain BASE:TIP"),
+    ("load option `urdf`", "--urdf FILE"),
+    (
+        "load option `camera_pose`",
+        "--camera-pose x,y,z,qx,qy,qz,qw",
+    ),
+    ("load options `chain` and `topics`", "--topic joints=TOPIC"),
+    ("load option `topics`", "--topic ROLE=TOPIC"),
+    ("setting override", "--set KEY=VALUE"),
+    ("invalid configuration", "--set KEY=VALUE or --config FILE"),
+    ("the baseline prior needs", "--prior baseline"),
+    ("paper's grounding method", "--method paper"),
+];
+
+fn flag_hint(message: &str) -> Option<String> {
+    let flags: Vec<&str> = FLAG_OF
+        .iter()
+        .filter(|(phrase, _)| message.contains(phrase))
+        .map(|(_, f)| *f)
+        .collect();
+    (!flags.is_empty()).then(|| format!("on the command line: {}", flags.join(", ")))
 }
 
 pub(crate) fn dispatch(cli: Cli) -> Result<()> {

@@ -552,7 +552,7 @@ pub fn ground(
             },
         );
         if n < 4 {
-            bail!("symbol {s}: no object stands out from the table near its goal's projection in the demo's images, so it cannot be grounded by keypoints (try --method paper)");
+            bail!("symbol {s}: no object stands out from the table near its goal's projection in the demo's images, so it cannot be grounded by keypoints (the paper's grounding method regresses the goal instead)");
         }
         geometry.push(SymbolGeometry::of(
             &demo.robot,

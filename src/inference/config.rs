@@ -201,7 +201,7 @@ impl Config {
         for item in items {
             let (key, value) = item
                 .split_once('=')
-                .ok_or_else(|| anyhow::anyhow!("--set takes KEY=VALUE, got '{item}'"))?;
+                .ok_or_else(|| anyhow::anyhow!("a setting override is KEY=VALUE, got '{item}'"))?;
             let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
                 .map(|mut t| t.remove("v").expect("parsed"))
                 .or_else(|_| Ok::<_, anyhow::Error>(toml::Value::String(value.to_string())))?;
@@ -209,23 +209,25 @@ impl Config {
             let parts: Vec<&str> = key.trim().split('.').collect();
             for (i, part) in parts.iter().enumerate() {
                 let table = at.as_table_mut().ok_or_else(|| {
-                    anyhow::anyhow!("--set {key}: '{}' is not a section", parts[..i].join("."))
+                    anyhow::anyhow!("setting {key}: '{}' is not a section", parts[..i].join("."))
                 })?;
                 if i + 1 == parts.len() {
                     if !table.contains_key(*part)
                         && (parts.len() != 2 || parts[0] != "clustering" || *part != "k")
                     {
-                        bail!("--set {key}: no such setting (see `funnel config`)");
+                        bail!("setting {key}: no such setting (see `funnel config`)");
                     }
                     table.insert(part.to_string(), value.clone());
                     break;
                 }
                 at = table.get_mut(*part).ok_or_else(|| {
-                    anyhow::anyhow!("--set {key}: no section '{part}' (see `funnel config`)")
+                    anyhow::anyhow!("setting {key}: no section '{part}' (see `funnel config`)")
                 })?;
             }
         }
-        let cfg: Config = doc.try_into().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
+        let cfg: Config = doc
+            .try_into()
+            .map_err(|e| anyhow::anyhow!("settings: {e}"))?;
         Ok(cfg)
     }
 

@@ -143,7 +143,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
                     .collect();
                 if !missing.is_empty() {
                     problem = Some(format!(
-                        "the joint messages lack modelled joint(s) {}; choose another chain with --chain BASE:TIP or give the robot's URDF with --urdf FILE",
+                        "the joint messages lack modelled joint(s) {}; choose another chain (load option `chain`, BASE:TIP) or give the robot's URDF (load option `urdf`)",
                         missing.join(", ")
                     ));
                 }

@@ -98,12 +98,15 @@ impl TopicOverrides {
         for item in items {
             let (role, topic) = item.split_once('=').ok_or_else(|| {
                 anyhow!(
-                    "--topic takes ROLE=TOPIC (roles: {}), got '{item}'",
+                    "a topic override (load option `topics`) is ROLE=TOPIC (roles: {}), got '{item}'",
                     role_names()
                 )
             })?;
             let role = Role::parse(role).ok_or_else(|| {
-                anyhow!("--topic: unknown role '{role}' (roles: {})", role_names())
+                anyhow!(
+                    "topic override (load option `topics`): unknown role '{role}' (roles: {})",
+                    role_names()
+                )
             })?;
             map.insert(role, topic.to_string());
         }
@@ -128,7 +131,7 @@ pub fn assign_roles(
     for (role, topic) in &overrides.0 {
         if !cat.channels.contains_key(topic) {
             bail!(
-                "--topic {}={topic}: the log has no topic '{topic}' (topics: {})",
+                "topic override (load option `topics`) {}={topic}: the log has no topic '{topic}' (topics: {})",
                 role.name(),
                 cat.channels.keys().cloned().collect::<Vec<_>>().join(", ")
             );
@@ -187,13 +190,13 @@ pub fn parse_pose(s: &str) -> Result<Isometry3<f64>> {
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| anyhow!("--camera-pose takes x,y,z,qx,qy,qz,qw as numbers, got '{s}'"))?;
+        .map_err(|_| anyhow!("a camera pose (load option `camera_pose`) is x,y,z,qx,qy,qz,qw as numbers, got '{s}'"))?;
     if v.len() != 7 || v.iter().any(|x| !x.is_finite()) {
-        bail!("--camera-pose takes 7 finite numbers x,y,z,qx,qy,qz,qw, got '{s}'");
+        bail!("a camera pose (load option `camera_pose`) is 7 finite numbers x,y,z,qx,qy,qz,qw, got '{s}'");
     }
     let q = Quaternion::new(v[6], v[3], v[4], v[5]);
     if q.norm() < 1e-9 {
-        bail!("--camera-pose: the quaternion is zero");
+        bail!("camera pose (load option `camera_pose`): the quaternion is zero");
     }
     Ok(Isometry3::from_parts(
         Translation3::new(v[0], v[1], v[2]),
@@ -398,7 +401,7 @@ pub fn choose_robot(
     } else if let Some(text) = description {
         let topic = description_topic.unwrap_or("robot_description");
         let (robot, why) = RobotModel::for_joints(text, chain, named).with_context(|| {
-            format!("in the URDF on {topic} (to use another description, pass --urdf FILE; to pick the chain, --chain BASE:TIP)")
+            format!("in the URDF on {topic} (to use another description, give a URDF: load option `urdf`; to pick the chain, load option `chain`)")
         })?;
         notes.push(format!("robot model from the log's {topic} topic"));
         (robot, why)
@@ -406,7 +409,7 @@ pub fn choose_robot(
         let (robot, bundled, why) = crate::robot::select::match_bundled(named, chain)?;
         notes.push(format!(
             "robot model: bundled {} ({}), whose arm joints the messages name; the log has no robot_description \
-             (for another model of this arm, pass --urdf FILE)",
+             (for another model of this arm, give a URDF: load option `urdf`)",
             bundled.name, bundled.file
         ));
         (robot, why)
@@ -737,7 +740,7 @@ fn load_inner(
         let missing: Vec<&String> = joint_names.iter().filter(|n| !names.contains(n)).collect();
         bail!(
             "no message on {joints_topic} has every modelled joint; missing {:?} (messages name {:?}); \
-             choose the chain with --chain BASE:TIP or give the robot's URDF with --urdf FILE",
+             choose the chain (load option `chain`, BASE:TIP) or give the robot's URDF (load option `urdf`)",
             missing,
             names
         );
@@ -981,7 +984,7 @@ fn camera_from(
         let t = by_child.get(at).ok_or_else(|| {
             anyhow!(
                 "camera frame '{frame}' has no /tf_static path to '{base}' (stuck at '{at}'); \
-                 give it with --camera-pose x,y,z,qx,qy,qz,qw"
+                 give it (load option `camera_pose`, x,y,z,qx,qy,qz,qw)"
             )
         })?;
         pose = iso_of(&t.transform) * pose;

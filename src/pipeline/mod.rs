@@ -144,7 +144,7 @@ pub fn make_prior_with_progress(
             if demo.images.is_empty() && saliency.is_none() {
                 bail!(
                     "the attribution prior weighs goals by the saliency of camera images, and this log has none; \
-                     the baseline prior (--prior baseline) needs no images"
+                     the baseline prior needs no images"
                 );
             }
             // Maps stream into the prior's weights one at a time: a long log's maps are
@@ -203,8 +203,8 @@ fn fit_warnings(
     if collapsed * 2 > n {
         w.push(format!(
             "the switching-controller model explains this log poorly: N_eff fell below 2 (of N = {particles}) in {:.0}% of steps. \
-             Is the motion goal-directed (reach, pause, reach again)? Check that the modelled joints are the arm's (--chain, --topic joints=...), \
-             or raise control_noise_scale (--set control_noise_scale=10) if the velocities are noisier than their second differences suggest",
+             Is the motion goal-directed (reach, pause, reach again)? Check that the modelled joints are the arm's (load options `chain` and `topics`), \
+             or raise the setting control_noise_scale (e.g. to 10) if the velocities are noisier than their second differences suggest",
             100.0 * collapsed as f64 / n as f64
         ));
     }

@@ -278,7 +278,7 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
     );
     if !ties.is_empty() {
         why.push_str(&format!(
-            " (as many as the chain to {}; choose with --chain)",
+            " (as many as the chain to {}; choose with the load option `chain`)",
             ties[0]
         ));
     }
@@ -355,7 +355,7 @@ pub fn match_bundled(
             seen.sort();
             bail!(
                 "the log has no robot description (no std_msgs/String on a robot_description topic) and its joints \
-                 ({}) are not those of a bundled robot ({}); give the robot's URDF with --urdf FILE",
+                 ({}) are not those of a bundled robot ({}); give the robot's URDF (load option `urdf`)",
                 seen.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
                 BUNDLED.iter().map(|b| b.name).collect::<Vec<_>>().join(", ")
             )
