@@ -45,7 +45,11 @@ fn bench(c: &mut Criterion) {
     let state_at = |s: &mut Stepper, t: usize| {
         s.seek(t);
         let mut st = State::new("inspection.mcap".into(), inputs(), "sessions".into(), false);
-        st.a.snap = Some(s.snapshot());
+        let snap = s.snapshot();
+        let (mut overlays, _) =
+            funnel::tui::view::Overlays::new(s.demo().clone(), &PriorSpec::Baseline, None);
+        let overlay = overlays.of(&snap);
+        st.a.snap = Some(funnel::tui::view::Shown::update(None, snap, overlay));
         st.a.busy = None;
         st
     };

@@ -163,6 +163,32 @@ fn attribution_runs_replay_exactly_and_need_images() {
     );
     g.run(|_, _| {});
     assert_eq!(g.reports(), &all[..]);
+    // The workbench shows the saliency the prior used: the sidecar's own maps, not the
+    // model's (here the sidecar's maps are made odd so that the two differ).
+    let mut odd = maps.clone();
+    for (_, m) in &mut odd.maps {
+        m.iter_mut().for_each(|v| *v = 0.5 - *v);
+    }
+    let odd_side = dir.path().join("odd.mcap");
+    attr::write_saliency(&odd_side, &odd, "cam").unwrap();
+    let spec_odd = funnel::pipeline::PriorSpec::Attribution {
+        saliency: Some(odd_side),
+        saliency_topic: attr::SALIENCY_TOPIC.into(),
+        model: None,
+    };
+    let inputs = funnel::pipeline::RunInputs::new(spec_odd.clone(), cfg.config().clone(), 3, 5);
+    let mut stepper =
+        funnel::pipeline::stepper::Stepper::new(demo.clone(), inputs.unwrap()).unwrap();
+    stepper.seek(demo.len() / 2);
+    let snap = stepper.snapshot();
+    let (mut overlays, problem) = funnel::tui::view::Overlays::new(demo.clone(), &spec_odd, None);
+    assert!(problem.is_none(), "{problem:?}");
+    let shown = overlays.of(&snap).saliency.expect("a saliency map in view");
+    let frame_time = demo.times[snap.t - 1];
+    let k = demo.images.index_at(frame_time).unwrap();
+    let stamp = demo.images.frame(k).unwrap().stamp_ns;
+    let want = &odd.maps.iter().rfind(|(s, _)| *s <= stamp).unwrap().1;
+    assert_eq!(shown.as_slice(), want.as_slice());
     let direct = attr::attribution_for(&demo, &maps, scales.horizon).unwrap();
     assert_eq!(direct.frame_sample.len(), demo.images.len());
     assert!(res.score.unwrap().f1 > 0.9);

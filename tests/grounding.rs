@@ -115,11 +115,16 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
         .unwrap(),
     )
     .unwrap();
-    stepper.set_grounding(grounding::Grounding::Paper(loaded));
+    let (mut overlays, _) = funnel::tui::view::Overlays::new(
+        demo.clone(),
+        &PriorSpec::Baseline,
+        Some(grounding::Grounding::Paper(loaded)),
+    );
     stepper.seek(demo.len());
     stepper.seek(1200);
     let snap = stepper.snapshot();
-    let (symbol, _) = snap.grounded.expect("a grounded goal at step 1200");
+    let overlay = overlays.of(&snap);
+    let (symbol, _) = overlay.grounded.expect("a grounded goal at step 1200");
     let so_far = snap.so_far.as_ref().unwrap();
     assert_eq!(
         symbol,
@@ -132,7 +137,7 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
         "s".into(),
         false,
     );
-    st.a.snap = Some(snap);
+    st.a.snap = Some(funnel::tui::view::Shown::update(None, snap, overlay));
     let mut term = ratatui::Terminal::new(ratatui::backend::TestBackend::new(200, 60)).unwrap();
     let theme = funnel::tui::theme::Theme::new(funnel::tui::theme::ColorMode::Indexed256);
     term.draw(|f| funnel::tui::panes::render(f, &st, &theme))

@@ -130,8 +130,13 @@ fn the_cursor_names_the_symbol_in_force_and_particles_are_the_weighted_cloud() {
     s.seek(300);
     let snap = s.snapshot();
     assert_eq!(
-        (snap.t, snap.n_eff.len(), snap.map_goal.len()),
-        (300, 300, 300 * demo.dof())
+        (
+            snap.t,
+            snap.rows.from,
+            snap.rows.n_eff.len(),
+            snap.rows.map_goal.len()
+        ),
+        (300, 0, 300, 300 * demo.dof())
     );
     let p = s.particles().unwrap();
     let sum: f64 = (0..p.n).map(|k| p.weight(k)).sum();
@@ -139,13 +144,34 @@ fn the_cursor_names_the_symbol_in_force_and_particles_are_the_weighted_cloud() {
     // N_eff of the step is that of the cloud in view.
     let n_eff = 1.0 / (0..p.n).map(|k| p.weight(k).powi(2)).sum::<f64>();
     assert!(
-        (n_eff - snap.n_eff[299]).abs() < 1e-6 * n_eff,
+        (n_eff - snap.rows.n_eff[299]).abs() < 1e-6 * n_eff,
         "{n_eff} vs {}",
-        snap.n_eff[299]
+        snap.rows.n_eff[299]
     );
-    // Goals the camera sees are drawn on the frame.
-    assert!(snap.frame.is_some());
-    assert!(!snap.projected.is_empty());
+    // Goals the camera sees are drawn on the frame (the workbench's overlay).
+    let (mut overlays, problem) =
+        funnel::tui::view::Overlays::new(demo.clone(), &PriorSpec::Baseline, None);
+    assert!(problem.is_none());
+    let overlay = overlays.of(&snap);
+    assert!(overlay.frame.is_some());
+    assert!(!overlay.projected.is_empty());
+    // Later snapshots bring only the rows the viewer has not had; a seek back restarts
+    // them there, and the history kept from the rows is the filter's whole history.
+    let mut history = funnel::pipeline::stepper::History::default();
+    history.apply(&snap.rows, demo.dof());
+    s.step(40);
+    let more = s.snapshot();
+    assert_eq!((more.rows.from, more.rows.n_eff.len()), (300, 40));
+    history.apply(&more.rows, demo.dof());
+    s.seek(120);
+    let back = s.snapshot();
+    assert_eq!((back.rows.from, back.rows.n_eff.len()), (120, 0));
+    history.apply(&back.rows, demo.dof());
+    s.step(500);
+    history.apply(&s.snapshot().rows, demo.dof());
+    let all: Vec<f64> = s.reports().iter().map(|r| r.n_eff).collect();
+    assert_eq!(history.n_eff, all);
+    assert_eq!(history.map_goal.len(), all.len() * demo.dof());
 }
 
 #[test]

@@ -53,7 +53,11 @@ fn state_at(demo: &Arc<funnel::log::Demo>, t: usize) -> State {
     let mut s = Stepper::new(demo.clone(), inputs()).unwrap();
     s.seek(t);
     let mut st = State::new("inspection.mcap".into(), inputs(), "store".into(), false);
-    st.a.snap = Some(s.snapshot());
+    let snap = s.snapshot();
+    let (mut overlays, _) =
+        funnel::tui::view::Overlays::new(demo.clone(), &PriorSpec::Baseline, None);
+    let overlay = overlays.of(&snap);
+    st.a.snap = Some(funnel::tui::view::Shown::update(None, snap, overlay));
     st.a.busy = None;
     st
 }

@@ -16,7 +16,7 @@
 use super::{fit_warnings, NeffStats, Prepared, PriorSpec, RunResult, Timings};
 use crate::eval::{self, Score};
 use crate::inference::{CheckedConfig, Filter, Particles, Segmenter, StepReport, SymbolMethod};
-use crate::log::{Demo, Frame};
+use crate::log::Demo;
 use crate::program::{self, ListingLine, Program};
 use crate::symbols::{self, Symbols};
 use anyhow::{bail, Result};
@@ -78,15 +78,48 @@ impl SoFar {
     }
 }
 
-/// A goal of one particle through forward kinematics and the camera, in image pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ProjectedGoal {
-    pub u: f32,
-    pub v: f32,
-    pub weight: f32,
+/// One of the heaviest particles' goals (joint angles) and its weight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WeightedGoal {
+    pub goal: Vec<f64>,
+    pub weight: f64,
 }
 
-/// Plain data for a viewer: the run up to step `t`.
+/// The per-step history a viewer has not seen yet: rows from step `from` on replace
+/// whatever it holds from there (a seek back starts them earlier).
+#[derive(Debug, Clone, Default)]
+pub struct HistoryRows {
+    pub from: usize,
+    /// N_eff, MAP goal (row-major, `rows x dof`), MAP gain.
+    pub n_eff: Vec<f64>,
+    pub map_goal: Vec<f64>,
+    pub map_gain: Vec<f64>,
+}
+
+/// The whole per-step history, as a viewer keeps it from [`HistoryRows`].
+#[derive(Debug, Clone, Default)]
+pub struct History {
+    pub n_eff: Vec<f64>,
+    pub map_goal: Vec<f64>,
+    pub map_gain: Vec<f64>,
+}
+
+impl History {
+    /// Take in the rows of a new snapshot.
+    pub fn apply(&mut self, rows: &HistoryRows, dof: usize) {
+        let from = rows.from.min(self.n_eff.len());
+        self.n_eff.truncate(from);
+        self.map_gain.truncate(from);
+        self.map_goal.truncate(from * dof);
+        self.n_eff.extend_from_slice(&rows.n_eff);
+        self.map_gain.extend_from_slice(&rows.map_gain);
+        self.map_goal.extend_from_slice(&rows.map_goal);
+    }
+}
+
+/// Plain data for a viewer: the run up to step `t`. The step history comes as the rows
+/// this stepper has not handed out before ([`History::apply`] keeps the whole of it);
+/// overlays on the camera image are the viewer's to compute.
 #[derive(Debug, Clone)]
 pub struct Snapshot {
     /// Steps run (the next step to run).
@@ -100,22 +133,12 @@ pub struct Snapshot {
     pub times: Arc<Vec<f64>>,
     /// Joint positions of the whole log, row-major.
     pub positions: Arc<Vec<f64>>,
-    /// Per step run: N_eff, MAP goal (row-major, `t x dof`), MAP gain.
-    pub n_eff: Vec<f64>,
-    pub map_goal: Vec<f64>,
-    pub map_gain: Vec<f64>,
+    pub rows: HistoryRows,
     /// The filter's candidate-switch threshold on N_eff.
     pub threshold: f64,
     pub so_far: Option<Arc<SoFar>>,
-    /// The camera frame at the current step, its saliency (row-major, side `saliency_side`),
-    /// and the projections of the heaviest particles' goals.
-    pub frame: Option<Arc<Frame>>,
-    pub saliency: Option<Arc<Vec<f32>>>,
-    pub saliency_side: usize,
-    pub projected: Vec<ProjectedGoal>,
-    /// With grounding networks loaded: the goal the symbol in force reads off this frame,
-    /// projected (symbol, pixel).
-    pub grounded: Option<(usize, ProjectedGoal)>,
+    /// The heaviest particles of the last step, heaviest first.
+    pub heaviest: Vec<WeightedGoal>,
     pub done: bool,
 }
 
@@ -125,8 +148,8 @@ impl Snapshot {
     }
 }
 
-/// The heaviest particles drawn on the camera image.
-const PROJECTED_PARTICLES: usize = 64;
+/// The heaviest particles a snapshot carries (for the camera view).
+const HEAVIEST: usize = 64;
 
 pub struct Stepper {
     demo: Arc<Demo>,
@@ -140,14 +163,8 @@ pub struct Stepper {
     /// Recent readings by frontier, so stepping back and forth re-reads nothing.
     so_far_cache: Vec<Arc<SoFar>>,
     final_result: Option<Arc<SoFar>>,
-    /// The attribution model, for the saliency of the frame in view.
-    model: Option<crate::attribution::Model>,
-    saliency_cache: Option<(usize, Arc<Vec<f32>>)>,
-    /// Every symbol's reading of the frame in view, by frame index: a reading runs the
-    /// network over the whole image and solves IK per symbol, and the frame in view
-    /// changes far less often than snapshots are taken.
-    grounding_cache: Option<(usize, Arc<Vec<crate::grounding::GoalReading>>)>,
-    grounding: Option<crate::grounding::Grounding>,
+    /// Steps of history the viewer holds from earlier snapshots.
+    viewer_has: usize,
     filter_s: f64,
 }
 
@@ -177,10 +194,7 @@ impl Stepper {
             so_far: None,
             so_far_cache: Vec::new(),
             final_result: None,
-            model: None,
-            saliency_cache: None,
-            grounding_cache: None,
-            grounding: None,
+            viewer_has: 0,
             filter_s: 0.0,
         }
     }
@@ -192,54 +206,6 @@ impl Stepper {
             self.update_symbols();
         }
         self
-    }
-
-    /// Show the saliency of the frame in view with this model.
-    pub fn set_saliency_model(&mut self, model: crate::attribution::Model) {
-        self.model = Some(model);
-    }
-
-    /// Show the goal the symbol in force reads off the frame in view.
-    pub fn set_grounding(&mut self, grounding: crate::grounding::Grounding) {
-        self.grounding = Some(grounding);
-        self.grounding_cache = None;
-    }
-
-    fn grounded_goal(
-        &mut self,
-        sample: usize,
-        frame_index: Option<usize>,
-        frame: Option<&Arc<Frame>>,
-    ) -> Option<(usize, ProjectedGoal)> {
-        let (i, f, grounding) = (frame_index?, frame?, self.grounding.as_ref()?);
-        let cam = self.demo.camera.as_ref()?;
-        let so_far = self.so_far.as_ref()?;
-        let symbol = *so_far.symbols.trace.get(so_far.position_at(sample)?)?;
-        let readings = match &self.grounding_cache {
-            Some((at, r)) if *at == i => r.clone(),
-            _ => {
-                let r = Arc::new(grounding.readings(&self.demo.robot, cam, &f.rgb).ok()?);
-                self.grounding_cache = Some((i, r.clone()));
-                r
-            }
-        };
-        let reading = readings.get(symbol)?;
-        // A symbol whose object this frame hides (the arm over it) has no goal to show.
-        if reading.not_found.is_some() {
-            return None;
-        }
-        let q = &reading.goal;
-        let (u, v) = cam
-            .project(&self.demo.robot.chain.tool_position(q))
-            .pixel()?;
-        Some((
-            symbol,
-            ProjectedGoal {
-                u: u as f32,
-                v: v as f32,
-                weight: 1.0,
-            },
-        ))
     }
 
     pub fn control(&self) -> Arc<Control> {
@@ -302,6 +268,7 @@ impl Stepper {
     pub fn seek(&mut self, t: usize) {
         let t0 = Instant::now();
         self.filter.seek(t);
+        self.viewer_has = self.viewer_has.min(self.filter.t());
         self.filter_s += t0.elapsed().as_secs_f64();
         self.update_symbols();
     }
@@ -409,45 +376,24 @@ impl Stepper {
         self.so_far.as_ref()
     }
 
-    /// Plain data for a viewer. Computes the saliency of the frame in view when a model
-    /// is set (cached per frame).
+    /// Plain data for a viewer: what changed since the last snapshot, cheaply.
     pub fn snapshot(&mut self) -> Snapshot {
-        let t = self.t();
-        let d = self.demo.dof();
-        let sample = t.saturating_sub(1).min(self.len().saturating_sub(1));
-        let time = self.times.get(sample).copied().unwrap_or(0.0);
-        let frame_index = self.demo.images.index_at(time);
-        let frame = frame_index.and_then(|i| self.demo.images.frame(i).ok());
-        let grounded = self.grounded_goal(sample, frame_index, frame.as_ref());
         let reports = self.filter.reports();
-        let mut map_goal = Vec::with_capacity(reports.len() * d);
-        for r in reports {
+        let from = self.viewer_has.min(reports.len());
+        let new = &reports[from..];
+        let mut map_goal = Vec::with_capacity(new.len() * self.demo.dof());
+        for r in new {
             map_goal.extend_from_slice(&r.map.goal);
         }
-        let saliency = match (&self.model, frame_index, &frame) {
-            (Some(model), Some(i), Some(f)) => match &self.saliency_cache {
-                Some((j, map)) if *j == i => Some(map.clone()),
-                _ => {
-                    let theta: Vec<f32> = self
-                        .demo
-                        .position(sample)
-                        .iter()
-                        .map(|&x| x as f32)
-                        .collect();
-                    let map = model
-                        .saliency(&crate::attribution::image_input(f), &theta)
-                        .ok()
-                        .map(Arc::new);
-                    if let Some(m) = &map {
-                        self.saliency_cache = Some((i, m.clone()));
-                    }
-                    map
-                }
-            },
-            _ => None,
+        let rows = HistoryRows {
+            from,
+            n_eff: new.iter().map(|r| r.n_eff).collect(),
+            map_goal,
+            map_gain: new.iter().map(|r| r.map.gain).collect(),
         };
+        self.viewer_has = reports.len();
         Snapshot {
-            t,
+            t: self.t(),
             len: self.len(),
             prior: self.inputs.prior.name(),
             particles: self.inputs.config.particles,
@@ -455,44 +401,28 @@ impl Stepper {
             joints: self.demo.joint_names.clone(),
             times: self.times.clone(),
             positions: self.positions.clone(),
-            n_eff: reports.iter().map(|r| r.n_eff).collect(),
-            map_gain: reports.iter().map(|r| r.map.gain).collect(),
-            map_goal,
+            rows,
             threshold: self.threshold(),
             so_far: self.so_far.clone(),
-            frame,
-            saliency,
-            saliency_side: crate::attribution::INPUT_SIZE,
-            projected: self.projected_goals(),
-            grounded,
+            heaviest: self.heaviest(),
             done: self.is_done(),
         }
     }
 
-    /// The heaviest particles' goals as image pixels, where the camera sees them.
-    fn projected_goals(&self) -> Vec<ProjectedGoal> {
-        let (Some(p), Some(cam)) = (self.filter.particles(), self.demo.camera.as_ref()) else {
+    /// The heaviest particles' goals and weights.
+    fn heaviest(&self) -> Vec<WeightedGoal> {
+        let Some(p) = self.filter.particles() else {
             return Vec::new();
         };
         let d = self.demo.dof();
         let mut order: Vec<usize> = (0..p.n).collect();
         order.sort_by(|&a, &b| p.weights[b].total_cmp(&p.weights[a]).then(a.cmp(&b)));
-        let mut q = vec![0.0; d];
         order
             .into_iter()
-            .take(PROJECTED_PARTICLES)
-            .filter_map(|k| {
-                for (j, x) in q.iter_mut().enumerate() {
-                    *x = p.goal(k, j);
-                }
-                let (u, v) = cam
-                    .project(&self.demo.robot.chain.tool_position(&q))
-                    .pixel()?;
-                Some(ProjectedGoal {
-                    u: u as f32,
-                    v: v as f32,
-                    weight: p.weight(k) as f32,
-                })
+            .take(HEAVIEST)
+            .map(|k| WeightedGoal {
+                goal: (0..d).map(|j| p.goal(k, j)).collect(),
+                weight: p.weight(k),
             })
             .collect()
     }

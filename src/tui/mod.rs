@@ -9,6 +9,7 @@ pub mod panes;
 pub mod plot;
 pub mod state;
 pub mod theme;
+pub mod view;
 pub mod worker;
 
 use crate::log::Demo;
@@ -218,7 +219,8 @@ impl App {
                 };
                 s.busy = None;
                 s.in_flight = false;
-                s.snap = Some(*snap);
+                let (run, overlay) = *snap;
+                s.snap = Some(view::Shown::update(s.snap.take(), run, overlay));
                 if self.state.playing && self.state.a.snap.as_ref().is_some_and(|s| s.done) {
                     self.state.playing = false;
                 }

@@ -2,6 +2,7 @@
 //! commands, and sends back snapshots. Steps queued while it is busy are merged, so the
 //! UI never waits and never floods it.
 
+use super::view::{Overlay, Overlays};
 use crate::pipeline::record::RunRecord;
 use crate::pipeline::stepper::{Snapshot, Stepper};
 use crate::pipeline::{Job, PriorSpec};
@@ -28,8 +29,8 @@ pub enum Msg {
     Key(ratatui::crossterm::event::KeyEvent),
     Mouse(ratatui::crossterm::event::MouseEvent),
     Resize,
-    /// (side, generation, snapshot)
-    Snapshot(usize, u64, Box<Snapshot>),
+    /// (side, generation, snapshot and its camera overlay)
+    Snapshot(usize, u64, Box<(Snapshot, Overlay)>),
     Busy(usize, u64, String),
     Failed(usize, u64, String),
     Info(String),
@@ -110,24 +111,21 @@ fn run(
             return;
         }
     };
-    if let PriorSpec::Attribution { model, .. } = &inputs.prior {
-        let path = model
-            .clone()
-            .unwrap_or_else(crate::attribution::bundled_model_path);
-        if let Ok(m) = crate::attribution::Model::load(&path) {
-            stepper.set_saliency_model(m);
+    let grounding = grounding.and_then(|dir| match crate::grounding::load_grounding(&dir, None) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            let _ = out.send(Msg::Info(format!("grounding: {e:#}")));
+            None
         }
+    });
+    let (mut overlays, problem) = Overlays::new(demo.clone(), &inputs.prior, grounding);
+    if let Some(p) = problem {
+        let _ = out.send(Msg::Info(p));
     }
-    if let Some(dir) = &grounding {
-        match crate::grounding::load_grounding(dir, None) {
-            Ok(g) => stepper.set_grounding(g),
-            Err(e) => {
-                let _ = out.send(Msg::Info(format!("grounding: {e:#}")));
-            }
-        }
-    }
-    let send = |s: &mut Stepper| {
-        out.send(Msg::Snapshot(side, generation, Box::new(s.snapshot())))
+    let mut send = |s: &mut Stepper| {
+        let snap = s.snapshot();
+        let overlay = overlays.of(&snap);
+        out.send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
             .is_ok()
     };
     if !send(&mut stepper) {

@@ -4,9 +4,9 @@
 
 use super::block;
 use crate::log::Frame as Frame_;
-use crate::pipeline::stepper::ProjectedGoal;
 use crate::tui::state::State;
 use crate::tui::theme::Theme;
+use crate::tui::view::ProjectedGoal;
 use ratatui::buffer::Buffer;
 use ratatui::layout::Rect;
 use ratatui::widgets::Paragraph;

@@ -2,10 +2,10 @@
 //! chosen on; in A/B mode one table per run.
 
 use super::block;
-use crate::pipeline::stepper::Snapshot;
 use crate::tui::plot::{range_of, Plot, Series};
 use crate::tui::state::State;
 use crate::tui::theme::Theme;
+use crate::tui::view::Shown as Snapshot;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;

@@ -2,10 +2,10 @@
 //! in A/B mode both programs side by side.
 
 use super::block;
-use crate::pipeline::stepper::Snapshot;
 use crate::program::cursor;
 use crate::tui::state::State;
 use crate::tui::theme::Theme;
+use crate::tui::view::Shown as Snapshot;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;
