@@ -13,6 +13,7 @@ pub mod eval;
 pub mod grounding;
 pub mod inference;
 pub mod log;
+pub mod nets;
 pub mod pipeline;
 pub mod program;
 pub mod robot;

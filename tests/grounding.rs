@@ -99,7 +99,7 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
         nets[3].predict(img).unwrap(),
         loaded[3].predict(img).unwrap()
     );
-    assert_eq!(loaded[3].meta.epoch_losses.len(), 1);
+    assert_eq!(loaded[3].meta.training.epoch_losses.len(), 1);
     // The workbench marks the grounded goal of the symbol in force.
     let mut stepper = funnel::pipeline::stepper::Stepper::new(
         demo.clone(),

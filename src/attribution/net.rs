@@ -3,12 +3,9 @@
 //! plain ReLUs and a large learning rate units died and input gradients (the saliency)
 //! went to zero.
 
-use anyhow::{bail, Context, Result};
-use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{Conv2d, Conv2dConfig, Linear, Module, Optimizer, VarBuilder, VarMap};
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
+use anyhow::{bail, Result};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{Conv2d, Conv2dConfig, Linear, Module, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -109,7 +106,7 @@ impl Model {
     /// Fresh weights from Funnel's own seeded RNG (He-normal), so that training is
     /// repeatable whatever candle's generator does.
     fn initialise(&self, seed: u64) -> Result<()> {
-        he_initialise(&self.varmap, &self.device, seed ^ 0x1417)
+        crate::nets::he_initialise(&self.varmap, &self.device, seed ^ 0x1417)
     }
 
     pub fn forward(&self, images: &Tensor, theta: &Tensor) -> Result<Tensor> {
@@ -147,20 +144,12 @@ impl Model {
 
     pub fn save(&self, path: &Path) -> Result<()> {
         let (weights, meta) = Model::files(path);
-        self.varmap
-            .save(&weights)
-            .with_context(|| format!("cannot write {}", weights.display()))?;
-        std::fs::write(&meta, serde_json::to_string_pretty(&self.meta)?)
-            .with_context(|| format!("cannot write {}", meta.display()))?;
-        Ok(())
+        crate::nets::save(&self.varmap, &weights, &meta, &self.meta)
     }
 
     pub fn load(path: &Path) -> Result<Self> {
         let (weights, meta_path) = Model::files(path);
-        let text = std::fs::read_to_string(&meta_path)
-            .with_context(|| format!("cannot read model metadata {}", meta_path.display()))?;
-        let meta: ModelMeta = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not Funnel model metadata", meta_path.display()))?;
+        let meta: ModelMeta = crate::nets::load_meta(&meta_path, "Funnel model")?;
         if meta.input_size != INPUT_SIZE {
             bail!(
                 "{}: input size {} (this Funnel builds {INPUT_SIZE})",
@@ -169,66 +158,9 @@ impl Model {
             );
         }
         let mut model = Model::build(meta)?;
-        model
-            .varmap
-            .load(&weights)
-            .with_context(|| format!("cannot load weights {}", weights.display()))?;
+        crate::nets::load_weights(&mut model.varmap, &weights)?;
         Ok(model)
     }
-}
-
-/// He-normal weights and zero biases from a seeded RNG, variables in name order.
-pub(crate) fn he_initialise(varmap: &VarMap, device: &Device, seed: u64) -> Result<()> {
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
-    let data = varmap.data().lock().unwrap();
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
-    for name in names {
-        let var = &data[name];
-        let dims = var.dims().to_vec();
-        let count: usize = dims.iter().product();
-        let values: Vec<f32> = if name.ends_with("bias") {
-            vec![0.0; count]
-        } else {
-            let fan_in: usize = dims[1..].iter().product();
-            let normal = Normal::new(0.0, (2.0 / fan_in.max(1) as f64).sqrt()).unwrap();
-            (0..count).map(|_| normal.sample(&mut rng) as f32).collect()
-        };
-        var.set(&Tensor::from_vec(values, dims, device)?)?;
-    }
-    Ok(())
-}
-
-/// The mean loss of an epoch's batches, or an error naming `what` when it diverged.
-pub(crate) fn epoch_loss(what: &str, total: f64, batches: usize, epoch: usize) -> Result<f64> {
-    let mean = total / batches.max(1) as f64;
-    if !mean.is_finite() {
-        bail!(
-            "{what}: training diverged at epoch {} (loss {mean}); try a lower learning rate",
-            epoch + 1
-        );
-    }
-    Ok(mean)
-}
-
-/// Adam without weight decay over every variable, in name order.
-pub(crate) fn adam(varmap: &VarMap, learning_rate: f64) -> Result<candle_nn::AdamW> {
-    let mut vars: Vec<(String, Var)> = varmap
-        .data()
-        .lock()
-        .unwrap()
-        .iter()
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    vars.sort_by(|a, b| a.0.cmp(&b.0));
-    Ok(candle_nn::AdamW::new(
-        vars.into_iter().map(|v| v.1).collect(),
-        candle_nn::ParamsAdamW {
-            lr: learning_rate,
-            weight_decay: 0.0,
-            ..Default::default()
-        },
-    )?)
 }
 
 fn mean_sd(rows: &[&[f32]], d: usize) -> (Vec<f32>, Vec<f32>) {
@@ -287,15 +219,19 @@ pub fn train(
     };
     let mut model = Model::build(meta)?;
     model.initialise(cfg.seed)?;
-    let mut opt = adam(&model.varmap, cfg.learning_rate)?;
     let s = INPUT_SIZE;
-    let mut order: Vec<usize> = (0..pairs.len()).collect();
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed);
-    let mut losses = Vec::new();
-    for epoch in 0..cfg.epochs {
-        order.shuffle(&mut rng);
-        let (mut total, mut batches) = (0.0, 0);
-        for batch in order.chunks(cfg.batch) {
+    let schedule = crate::nets::Schedule {
+        epochs: cfg.epochs,
+        learning_rate: cfg.learning_rate,
+        batch: cfg.batch,
+        seed: cfg.seed,
+    };
+    let losses = crate::nets::fit(
+        "the end-to-end network",
+        &model.varmap,
+        pairs.len(),
+        schedule,
+        |batch, _| {
             let b = batch.len();
             let img: Vec<f32> = batch
                 .iter()
@@ -308,10 +244,11 @@ pub fn train(
             let u: Vec<f32> = batch
                 .iter()
                 .flat_map(|&i| {
+                    let sd = &model.meta.velocity_sd;
                     pairs[i]
                         .2
                         .iter()
-                        .zip(&model.meta.velocity_sd)
+                        .zip(sd)
                         .map(|(u, s)| u / s)
                         .collect::<Vec<_>>()
                 })
@@ -319,15 +256,10 @@ pub fn train(
             let img = Tensor::from_vec(img, (b, 3, s, s), &model.device)?;
             let th = Tensor::from_vec(th, (b, d), &model.device)?;
             let u = Tensor::from_vec(u, (b, d), &model.device)?;
-            let loss = (model.forward(&img, &th)? - u)?.sqr()?.mean_all()?;
-            opt.backward_step(&loss)?;
-            total += loss.to_scalar::<f32>()? as f64;
-            batches += 1;
-        }
-        let mean = epoch_loss("the end-to-end network", total, batches, epoch)?;
-        losses.push(mean);
-        progress(epoch + 1, cfg.epochs, mean);
-    }
+            Ok((model.forward(&img, &th)? - u)?.sqr()?.mean_all()?)
+        },
+        &mut progress,
+    )?;
     model.meta.final_loss = losses.last().copied().unwrap_or(f64::NAN);
     Ok((
         model,

@@ -94,28 +94,6 @@ pub fn timeline_svg(title: &str, times: &[f64], rows: &[Row]) -> String {
     s + "</svg>\n"
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn segments_and_svg() {
-        assert_eq!(
-            super::segments_of(&[0, 0, 1, 1, 0], 3),
-            vec![(3, 0), (5, 1), (7, 0)]
-        );
-        let rows = [super::Row {
-            name: "a".into(),
-            segments: vec![(0, 0), (5, 1)],
-        }];
-        let svg = super::timeline_svg(
-            "t",
-            &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
-            &rows,
-        );
-        assert_eq!(svg.matches("<rect").count(), 3);
-        assert!(svg.contains("2 segments, 2 labels"));
-    }
-}
-
 /// Ground truth (when the demo has it), Funnel's controllers and the LGS models on one
 /// time axis.
 pub fn comparison_svg(
@@ -142,4 +120,26 @@ pub fn comparison_svg(
     });
     let title = format!("{}: segmentations", demo.source.display());
     timeline_svg(&title, &demo.times, &rows)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn segments_and_svg() {
+        assert_eq!(
+            super::segments_of(&[0, 0, 1, 1, 0], 3),
+            vec![(3, 0), (5, 1), (7, 0)]
+        );
+        let rows = [super::Row {
+            name: "a".into(),
+            segments: vec![(0, 0), (5, 1)],
+        }];
+        let svg = super::timeline_svg(
+            "t",
+            &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
+            &rows,
+        );
+        assert_eq!(svg.matches("<rect").count(), 3);
+        assert!(svg.contains("2 segments, 2 labels"));
+    }
 }

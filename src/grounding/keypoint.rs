@@ -17,11 +17,10 @@
 
 use super::{Cutouts, Recipe};
 use crate::robot::{CameraModel, RobotModel};
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use candle_core::{DType, Device, Tensor};
-use candle_nn::{Linear, Module, Optimizer, VarBuilder, VarMap};
+use candle_nn::{Linear, Module, VarBuilder, VarMap};
 use nalgebra::Vector3;
-use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
@@ -126,14 +125,9 @@ pub struct KeypointMeta {
     pub geometry: Vec<SymbolGeometry>,
     /// Each symbol's object's pixels in the demo image (its patch's mask).
     pub object_pixels: Vec<usize>,
-    pub run_id: String,
-    pub images: usize,
-    pub epochs: usize,
-    pub learning_rate: f64,
-    pub seed: u64,
-    pub epoch_losses: Vec<f64>,
-    pub seconds: f64,
-    pub funnel_version: String,
+    /// The run whose symbols were grounded, and how the network was trained.
+    #[serde(flatten)]
+    pub training: crate::nets::TrainingMeta,
 }
 
 /// Where the network sees one symbol's object.
@@ -237,22 +231,13 @@ impl KeypointNet {
     }
 
     pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let (w, m) = Self::files(dir);
-        self.varmap
-            .save(&w)
-            .with_context(|| format!("cannot write {}", w.display()))?;
-        std::fs::write(&m, serde_json::to_string_pretty(&self.meta)?)
-            .with_context(|| format!("cannot write {}", m.display()))?;
-        Ok(())
+        crate::nets::save(&self.varmap, &w, &m, &self.meta)
     }
 
     pub fn load(dir: &Path) -> Result<Self> {
         let (w, m) = Self::files(dir);
-        let text = std::fs::read_to_string(&m)
-            .with_context(|| format!("cannot read keypoint model metadata {}", m.display()))?;
-        let meta: KeypointMeta = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a Funnel keypoint model", m.display()))?;
+        let meta: KeypointMeta = crate::nets::load_meta(&m, "a Funnel keypoint model's")?;
         if meta.symbols == 0
             || meta.symbols > 250
             || meta.geometry.len() != meta.symbols
@@ -272,9 +257,7 @@ impl KeypointNet {
             );
         }
         let mut net = Self::build(meta)?;
-        net.varmap
-            .load(&w)
-            .with_context(|| format!("cannot load weights {}", w.display()))?;
+        crate::nets::load_weights(&mut net.varmap, &w)?;
         Ok(net)
     }
 }
@@ -464,22 +447,29 @@ pub fn train(
         );
     }
     let t0 = std::time::Instant::now();
-    let mut net = KeypointNet::build(KeypointMeta {
+    let training = crate::nets::TrainingMeta {
         images: examples.len(),
         epochs: cfg.epochs,
         learning_rate: cfg.learning_rate,
         seed: cfg.seed,
-        ..meta
-    })?;
-    crate::attribution::net::he_initialise(&net.varmap, &net.device, cfg.seed ^ 0x6b9e)?;
-    let mut opt = crate::attribution::net::adam(&net.varmap, cfg.learning_rate)?;
+        ..meta.training.clone()
+    };
+    let mut net = KeypointNet::build(KeypointMeta { training, ..meta })?;
+    crate::nets::he_initialise(&net.varmap, &net.device, cfg.seed ^ 0x6b9e)?;
     let (w, h) = (net.meta.width as usize, net.meta.height as usize);
-    let mut order: Vec<usize> = (0..examples.len()).collect();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ 0x6b9e_0001);
-    for epoch in 0..cfg.epochs {
-        order.shuffle(&mut rng);
-        let (mut total, mut batches) = (0.0, 0);
-        for batch in order.chunks(cfg.batch.max(1)) {
+    let schedule = crate::nets::Schedule {
+        epochs: cfg.epochs,
+        learning_rate: cfg.learning_rate,
+        batch: cfg.batch,
+        seed: cfg.seed ^ 0x6b9e_0001,
+    };
+    // Every object pixel of the batch's images and a sample of the background.
+    let losses = crate::nets::fit(
+        "keypoint network",
+        &net.varmap,
+        examples.len(),
+        schedule,
+        |batch, rng| {
             let mut rows: Vec<f32> = Vec::new();
             let mut classes: Vec<u32> = Vec::new();
             for &i in batch {
@@ -502,17 +492,12 @@ pub fn train(
             let n = classes.len();
             let x = Tensor::from_vec(rows, (n, FEATURES), &net.device)?;
             let y = Tensor::from_vec(classes, n, &net.device)?;
-            let loss = candle_nn::loss::cross_entropy(&net.forward(&x)?, &y)?;
-            opt.backward_step(&loss)?;
-            total += loss.to_scalar::<f32>()? as f64;
-            batches += 1;
-        }
-        let mean_loss =
-            crate::attribution::net::epoch_loss("keypoint network", total, batches, epoch)?;
-        net.meta.epoch_losses.push(mean_loss);
-        progress(epoch + 1, cfg.epochs, mean_loss);
-    }
-    net.meta.seconds = t0.elapsed().as_secs_f64();
+            Ok(candle_nn::loss::cross_entropy(&net.forward(&x)?, &y)?)
+        },
+        &mut progress,
+    )?;
+    net.meta.training.epoch_losses = losses;
+    net.meta.training.seconds = t0.elapsed().as_secs_f64();
     Ok(net)
 }
 
@@ -580,14 +565,16 @@ pub fn ground(
             .iter()
             .map(|m| m.iter().filter(|&&x| x).count())
             .collect(),
-        run_id: run.run_id.clone(),
-        images: 0,
-        epochs: 0,
-        learning_rate: 0.0,
-        seed: 0,
-        epoch_losses: vec![],
-        seconds: 0.0,
-        funnel_version: env!("CARGO_PKG_VERSION").into(),
+        training: crate::nets::TrainingMeta {
+            run_id: run.run_id.clone(),
+            images: 0,
+            epochs: 0,
+            learning_rate: 0.0,
+            seed: 0,
+            epoch_losses: vec![],
+            seconds: 0.0,
+            funnel_version: env!("CARGO_PKG_VERSION").into(),
+        },
     };
     train(&examples, meta, cfg, |e, n, loss| {
         progress(&format!("keypoint network: epoch {e}/{n}: loss {loss:.4}"))

@@ -522,8 +522,8 @@ impl Grounding {
     /// Seconds its training took.
     pub fn training_seconds(&self) -> f64 {
         match self {
-            Grounding::Keypoint(k) => k.meta.seconds,
-            Grounding::Paper(n) => n.iter().map(|n| n.meta.seconds).sum(),
+            Grounding::Keypoint(k) => k.meta.training.seconds,
+            Grounding::Paper(n) => n.iter().map(|n| n.meta.training.seconds).sum(),
         }
     }
 

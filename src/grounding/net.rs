@@ -3,11 +3,9 @@
 //! trained on mean squared error of the normalised goal.
 
 use crate::attribution::INPUT_SIZE;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use candle_core::{DType, Device, Tensor};
-use candle_nn::{Conv2d, Conv2dConfig, Linear, Module, Optimizer, VarBuilder, VarMap};
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
+use candle_nn::{Conv2d, Conv2dConfig, Linear, Module, VarBuilder, VarMap};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -23,15 +21,9 @@ pub struct GroundingMeta {
     pub joints: Vec<String>,
     pub goal_mean: Vec<f32>,
     pub goal_sd: Vec<f32>,
-    /// The run the symbol came from, and how the training images were made.
-    pub run_id: String,
-    pub images: usize,
-    pub epochs: usize,
-    pub learning_rate: f64,
-    pub seed: u64,
-    pub epoch_losses: Vec<f64>,
-    pub seconds: f64,
-    pub funnel_version: String,
+    /// The run the symbol came from, and how the network was trained.
+    #[serde(flatten)]
+    pub training: crate::nets::TrainingMeta,
 }
 
 pub struct GroundingNet {
@@ -89,7 +81,7 @@ impl GroundingNet {
     }
 
     fn initialise(&self, seed: u64) -> Result<()> {
-        crate::attribution::net::he_initialise(&self.varmap, &self.device, seed ^ 0x6a0d)
+        crate::nets::he_initialise(&self.varmap, &self.device, seed ^ 0x6a0d)
     }
 
     fn forward(&self, images: &Tensor) -> Result<Tensor> {
@@ -130,22 +122,13 @@ impl GroundingNet {
     }
 
     pub fn save(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let (w, m) = Self::files(dir, self.meta.symbol);
-        self.varmap
-            .save(&w)
-            .with_context(|| format!("cannot write {}", w.display()))?;
-        std::fs::write(&m, serde_json::to_string_pretty(&self.meta)?)
-            .with_context(|| format!("cannot write {}", m.display()))?;
-        Ok(())
+        crate::nets::save(&self.varmap, &w, &m, &self.meta)
     }
 
     pub fn load(dir: &Path, symbol: usize) -> Result<Self> {
         let (w, m) = Self::files(dir, symbol);
-        let text = std::fs::read_to_string(&m)
-            .with_context(|| format!("cannot read grounding model metadata {}", m.display()))?;
-        let meta: GroundingMeta = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a Funnel grounding model", m.display()))?;
+        let meta: GroundingMeta = crate::nets::load_meta(&m, "a Funnel grounding model's")?;
         if meta.input_size != INPUT_SIZE || meta.symbol != symbol {
             bail!(
                 "{}: input size {} symbol {} (expected {INPUT_SIZE}, {symbol})",
@@ -155,9 +138,7 @@ impl GroundingNet {
             );
         }
         let mut net = Self::build(meta)?;
-        net.varmap
-            .load(&w)
-            .with_context(|| format!("cannot load weights {}", w.display()))?;
+        crate::nets::load_weights(&mut net.varmap, &w)?;
         Ok(net)
     }
 }
@@ -201,25 +182,32 @@ pub fn train(
         joints,
         goal_mean: mean.iter().map(|&x| x as f32).collect(),
         goal_sd: sd.iter().map(|&x| x as f32).collect(),
-        run_id: run_id.into(),
-        images: examples.len(),
-        epochs: cfg.epochs,
-        learning_rate: cfg.learning_rate,
-        seed: cfg.seed,
-        epoch_losses: vec![],
-        seconds: 0.0,
-        funnel_version: env!("CARGO_PKG_VERSION").into(),
+        training: crate::nets::TrainingMeta {
+            run_id: run_id.into(),
+            images: examples.len(),
+            epochs: cfg.epochs,
+            learning_rate: cfg.learning_rate,
+            seed: cfg.seed,
+            epoch_losses: vec![],
+            seconds: 0.0,
+            funnel_version: env!("CARGO_PKG_VERSION").into(),
+        },
     };
     let mut net = GroundingNet::build(meta)?;
     net.initialise(cfg.seed ^ symbol as u64)?;
-    let mut opt = crate::attribution::net::adam(&net.varmap, cfg.learning_rate)?;
     let s = INPUT_SIZE;
-    let mut order: Vec<usize> = (0..examples.len()).collect();
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(cfg.seed ^ (symbol as u64) << 8);
-    for epoch in 0..cfg.epochs {
-        order.shuffle(&mut rng);
-        let (mut total, mut batches) = (0.0, 0);
-        for batch in order.chunks(cfg.batch) {
+    let schedule = crate::nets::Schedule {
+        epochs: cfg.epochs,
+        learning_rate: cfg.learning_rate,
+        batch: cfg.batch,
+        seed: cfg.seed ^ (symbol as u64) << 8,
+    };
+    let losses = crate::nets::fit(
+        &format!("grounding symbol {symbol}"),
+        &net.varmap,
+        examples.len(),
+        schedule,
+        |batch, _| {
             let b = batch.len();
             let img: Vec<f32> = batch
                 .iter()
@@ -232,20 +220,11 @@ pub fn train(
                 .collect();
             let img = Tensor::from_vec(img, (b, 3, s, s), &net.device)?;
             let y = Tensor::from_vec(y, (b, d), &net.device)?;
-            let loss = (net.forward(&img)? - y)?.sqr()?.mean_all()?;
-            opt.backward_step(&loss)?;
-            total += loss.to_scalar::<f32>()? as f64;
-            batches += 1;
-        }
-        let mean_loss = crate::attribution::net::epoch_loss(
-            &format!("grounding symbol {symbol}"),
-            total,
-            batches,
-            epoch,
-        )?;
-        net.meta.epoch_losses.push(mean_loss);
-        progress(epoch + 1, cfg.epochs, mean_loss);
-    }
-    net.meta.seconds = t0.elapsed().as_secs_f64();
+            Ok((net.forward(&img)? - y)?.sqr()?.mean_all()?)
+        },
+        &mut progress,
+    )?;
+    net.meta.training.epoch_losses = losses;
+    net.meta.training.seconds = t0.elapsed().as_secs_f64();
     Ok(net)
 }

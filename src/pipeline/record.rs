@@ -408,15 +408,6 @@ pub fn utc_stamp(secs: i64) -> String {
     )
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn utc_stamps() {
-        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
-        assert_eq!(super::utc_stamp(951_782_400), "20000229T000000Z");
-        assert_eq!(super::utc_stamp(1_797_251_349), "20261214T122909Z");
-    }
-}
 impl RunRecord {
     /// What grounding needs of this run: its symbols' goals, by symbol.
     pub fn symbols_to_ground(&self) -> crate::grounding::RunSymbols {
@@ -512,5 +503,15 @@ impl RunRecord {
             t.load_s, t.stages.prior_s, t.stages.filter_s, t.stages.symbols_s, t.stages.induce_s, t.stages.score_s
         );
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn utc_stamps() {
+        assert_eq!(super::utc_stamp(0), "19700101T000000Z");
+        assert_eq!(super::utc_stamp(951_782_400), "20000229T000000Z");
+        assert_eq!(super::utc_stamp(1_797_251_349), "20261214T122909Z");
     }
 }

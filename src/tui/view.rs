@@ -81,7 +81,7 @@ enum SaliencySource {
     None,
     /// Maps read from a file or the log's own channel: (stamp, map), in time order.
     Maps(Vec<(u64, Arc<Vec<f32>>)>, usize),
-    Model(crate::attribution::Model),
+    Model(Box<crate::attribution::Model>),
 }
 
 /// Computes overlays for one run's snapshots, caching per frame.
@@ -262,7 +262,7 @@ fn saliency_source(demo: &Demo, prior: &PriorSpec) -> anyhow::Result<SaliencySou
     let path = model
         .clone()
         .unwrap_or_else(crate::attribution::bundled_model_path);
-    Ok(SaliencySource::Model(crate::attribution::Model::load(
-        &path,
-    )?))
+    Ok(SaliencySource::Model(Box::new(
+        crate::attribution::Model::load(&path)?,
+    )))
 }
