@@ -554,4 +554,35 @@ fn exports_carry_the_stored_figures() {
         .output()
         .unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("nosuchrun"));
+    // `--out -` writes any export to standard output, the same bytes as the file.
+    for (what, format) in [("trace", "csv"), ("steps", "parquet"), ("trace", "mcap")] {
+        let file = dir.path().join(format!("o.{format}"));
+        let to_file = funnel(&store_dir)
+            .args([
+                "export", "last", "--what", what, "--format", format, "--out",
+            ])
+            .arg(&file)
+            .output()
+            .unwrap();
+        assert!(
+            to_file.status.success(),
+            "{}",
+            String::from_utf8_lossy(&to_file.stderr)
+        );
+        let piped = funnel(&store_dir)
+            .args([
+                "export", "last", "--what", what, "--format", format, "--out", "-",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            piped.status.success() && piped.stderr.is_empty(),
+            "{format}"
+        );
+        assert_eq!(
+            piped.stdout,
+            std::fs::read(&file).unwrap(),
+            "{what} as {format}"
+        );
+    }
 }
