@@ -1,32 +1,23 @@
 //! The attribution prior: training, saliency, its sidecar, Algorithm 2 and its errors.
 
+mod common;
+
 use funnel::attribution::{self as attr, Model, TrainConfig};
 use funnel::inference::{Attribution, AttributionPrior, Config, DerivedScales, Filter, GoalPrior};
 use funnel::log::{load_demo, LoadOptions};
-use funnel::robot::RobotModel;
-use funnel::sim::{self, InspectionOptions};
+use funnel::sim::InspectionOptions;
 use rand::SeedableRng;
 use std::sync::Arc;
 
 fn small_log(dir: &std::path::Path, images: bool) -> std::path::PathBuf {
     let path = dir.join(if images { "cam.mcap" } else { "nocam.mcap" });
-    let robot = RobotModel::bundled_pr2_arm();
     let opts = InspectionOptions {
         moves: 3,
         image_every: 10,
         images,
         ..Default::default()
     };
-    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        None,
-    )
-    .unwrap();
+    common::simulate_to(&path, &opts);
     path
 }
 

@@ -1,30 +1,21 @@
 //! Damaged files: random byte changes, deletions and insertions in a real log never
 //! panic or abort; a chunk that declares an absurd size is reported by offset.
 
+mod common;
+
 use funnel::log::{load_demo, LoadOptions};
-use funnel::robot::RobotModel;
-use funnel::sim::{self, InspectionOptions};
+use funnel::sim::InspectionOptions;
 use rand::{Rng, SeedableRng};
 
 fn small_log() -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
-    let robot = RobotModel::bundled_pr2_arm();
     let opts = InspectionOptions {
         moves: 3,
         image_every: 40,
         ..Default::default()
     };
-    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        None,
-    )
-    .unwrap();
+    common::simulate_to(&path, &opts);
     std::fs::read(&path).unwrap()
 }
 

@@ -1,7 +1,8 @@
+mod common;
+
 use funnel::log::{describe, load_demo, LoadOptions, Role, TopicOverrides, VelocitySource};
 use funnel::robot::RobotModel;
 use funnel::sim::{self, InspectionOptions};
-use std::path::Path;
 
 fn small_opts(seed: u64) -> InspectionOptions {
     InspectionOptions {
@@ -9,21 +10,6 @@ fn small_opts(seed: u64) -> InspectionOptions {
         moves: 6,
         ..Default::default()
     }
-}
-
-fn simulate_to(path: &Path, opts: &InspectionOptions) -> sim::Recording {
-    let robot = RobotModel::bundled_pr2_arm();
-    let (scene, rec) = sim::simulate_inspection(&robot, opts);
-    sim::write_mcap(
-        path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        None,
-    )
-    .unwrap();
-    rec
 }
 
 #[test]
@@ -38,7 +24,7 @@ fn visit_order_is_the_papers_listing() {
 fn simulate_then_load_gives_back_the_same_samples_and_truth() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
-    let rec = simulate_to(&path, &small_opts(7));
+    let rec = common::simulate_to(&path, &small_opts(7));
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert_eq!(demo.len(), rec.positions.len());
     assert_eq!(demo.dof(), 8);
@@ -92,9 +78,9 @@ fn the_simulator_is_deterministic_and_seeds_differ() {
         dir.path().join("b.mcap"),
         dir.path().join("c.mcap"),
     );
-    simulate_to(&a, &small_opts(3));
-    simulate_to(&b, &small_opts(3));
-    simulate_to(&c, &small_opts(4));
+    common::simulate_to(&a, &small_opts(3));
+    common::simulate_to(&b, &small_opts(3));
+    common::simulate_to(&c, &small_opts(4));
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
     assert_ne!(std::fs::read(&a).unwrap(), std::fs::read(&c).unwrap());
 }
@@ -131,7 +117,7 @@ fn objects_goals_put_the_tool_above_each_object() {
 fn info_describes_roles_and_joints() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
-    let rec = simulate_to(&path, &small_opts(1));
+    let rec = common::simulate_to(&path, &small_opts(1));
     let info = describe(&path, &LoadOptions::default()).unwrap();
     let joints = info
         .channels
@@ -158,7 +144,7 @@ fn info_describes_roles_and_joints() {
 fn bad_input_is_an_error_that_names_the_file_and_cause() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
-    simulate_to(&path, &small_opts(2));
+    common::simulate_to(&path, &small_opts(2));
     let bytes = std::fs::read(&path).unwrap();
 
     let truncated = dir.path().join("truncated.mcap");
@@ -352,7 +338,7 @@ fn compressed_png_images_decode_to_rgb() {
 fn a_given_camera_pose_overrides_tf_static() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
-    simulate_to(&path, &small_opts(5));
+    common::simulate_to(&path, &small_opts(5));
     let pose = funnel::log::parse_pose("1,2,3,0,0,0,2").unwrap();
     let demo = load_demo(
         &path,
@@ -394,7 +380,7 @@ fn frames_decode_on_demand_in_any_order_whatever_the_cache() {
         image_noise: 3.0,
         ..Default::default()
     };
-    let rec = simulate_to(&path, &opts);
+    let rec = common::simulate_to(&path, &opts);
     let robot = RobotModel::bundled_pr2_arm();
     let scene = sim::build_scene(&robot, &opts);
     for cache in [1usize, 1 << 30] {

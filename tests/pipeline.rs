@@ -1,30 +1,21 @@
+mod common;
+
 use funnel::inference::{BaselinePrior, Config, Filter};
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline;
-use funnel::robot::RobotModel;
-use funnel::sim::{self, InspectionOptions};
+use funnel::sim::InspectionOptions;
 use funnel::symbols::{elbow, find_dips, peaks_between};
 use std::sync::Arc;
 
 fn small_demo(moves: usize) -> Arc<funnel::log::Demo> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("demo.mcap");
-    let robot = RobotModel::bundled_pr2_arm();
     let opts = InspectionOptions {
         moves,
         image_every: 50,
         ..Default::default()
     };
-    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        None,
-    )
-    .unwrap();
+    common::simulate_to(&path, &opts);
     Arc::new(
         load_demo(
             &path,

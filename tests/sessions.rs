@@ -3,13 +3,14 @@
 //! one store lose nothing; sweeps resume and shard; compare and export give figures that
 //! agree with the stored runs.
 
+mod common;
+
 use funnel::inference::Config;
 use funnel::log::LoadOptions;
 use funnel::pipeline::record::RunRecord;
 use funnel::pipeline::{Job, PriorSpec, RunInputs};
-use funnel::robot::RobotModel;
 use funnel::session::{compare, export, Store};
-use funnel::sim::{self, InspectionOptions};
+use funnel::sim::InspectionOptions;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -26,17 +27,7 @@ fn small_log(dir: &Path, moves: usize, images: bool) -> PathBuf {
         images,
         ..Default::default()
     };
-    let robot = RobotModel::bundled_pr2_arm();
-    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        Some(&opts),
-    )
-    .unwrap();
+    common::write_inspection(&path, &opts);
     path
 }
 

@@ -2,12 +2,13 @@
 //! for bit; symbols so far follow the stated rule; the program cursor names the symbol in
 //! force; the particle view is the weighted cloud; a run can be cancelled.
 
+mod common;
+
 use funnel::inference::Config;
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::stepper::{RunInputs, Stepper};
 use funnel::pipeline::{run_with, PriorSpec};
-use funnel::robot::RobotModel;
-use funnel::sim::{self, InspectionOptions};
+use funnel::sim::InspectionOptions;
 use std::sync::Arc;
 
 fn demo(moves: usize) -> (tempfile::TempDir, Arc<funnel::log::Demo>) {
@@ -17,17 +18,7 @@ fn demo(moves: usize) -> (tempfile::TempDir, Arc<funnel::log::Demo>) {
         moves,
         ..Default::default()
     };
-    let robot = RobotModel::bundled_pr2_arm();
-    let (scene, rec) = sim::simulate_inspection(&robot, &opts);
-    sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &scene,
-        &rec,
-        Some(&opts),
-    )
-    .unwrap();
+    common::write_inspection(&path, &opts);
     let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
     (dir, d)
 }

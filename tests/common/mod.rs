@@ -34,3 +34,20 @@ pub fn write_inspection(path: &Path, opts: &InspectionOptions) -> (sim::Scene, s
     .unwrap();
     (scene, rec)
 }
+
+/// Simulate an inspection demo and write it to `path` without its generation parameters
+/// (as a log from elsewhere would be); the recording for the test to compare.
+pub fn simulate_to(path: &Path, opts: &InspectionOptions) -> sim::Recording {
+    let robot = RobotModel::bundled_pr2_arm();
+    let (scene, rec) = sim::simulate_inspection(&robot, opts);
+    sim::write_mcap(
+        path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &scene,
+        &rec,
+        None,
+    )
+    .unwrap();
+    rec
+}
