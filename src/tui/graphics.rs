@@ -1,7 +1,7 @@
 //! Camera frames through a terminal image protocol (kitty, sixel, iTerm2) where the
 //! terminal offers one, via ratatui-image; half blocks everywhere else.
 
-use super::panes::camera::View;
+use super::view::CameraView as View;
 use image::{DynamicImage, RgbImage};
 use ratatui::layout::Rect;
 use ratatui::Frame;

@@ -16,6 +16,16 @@ pub struct ProjectedGoal {
     pub weight: f32,
 }
 
+/// What the camera pane draws (in half blocks, or as an image through a terminal
+/// graphics protocol).
+pub struct CameraView<'a> {
+    pub frame: &'a Frame,
+    pub saliency: Option<&'a [f32]>,
+    pub side: usize,
+    pub projected: &'a [ProjectedGoal],
+    pub grounded: Option<(usize, ProjectedGoal)>,
+}
+
 /// The camera overlays at one snapshot.
 #[derive(Debug, Clone, Default)]
 pub struct Overlay {

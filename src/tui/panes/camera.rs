@@ -3,23 +3,14 @@
 //! through forward kinematics and the camera. Without colour, a luminance ramp.
 
 use super::block;
-use crate::log::Frame as Frame_;
 use crate::tui::state::State;
 use crate::tui::theme::Theme;
-use crate::tui::view::ProjectedGoal;
 use ratatui::buffer::Buffer;
 use ratatui::layout::Rect;
 use ratatui::widgets::Paragraph;
 use ratatui::Frame;
 
-/// What the camera pane draws.
-pub struct View<'a> {
-    pub frame: &'a Frame_,
-    pub saliency: Option<&'a [f32]>,
-    pub side: usize,
-    pub projected: &'a [ProjectedGoal],
-    pub grounded: Option<(usize, ProjectedGoal)>,
-}
+pub use crate::tui::view::CameraView as View;
 
 pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let a = st.a.snap.as_ref();
