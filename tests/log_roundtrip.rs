@@ -410,3 +410,42 @@ fn frames_decode_on_demand_in_any_order_whatever_the_cache() {
         assert!(demo.images.frame(demo.images.len()).is_err());
     }
 }
+
+#[test]
+fn load_errors_are_typed_and_name_the_file_or_topic() {
+    use funnel::log::LogError;
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.mcap");
+    let e = load_demo(&missing, &LoadOptions::default()).unwrap_err();
+    match e.downcast_ref::<LogError>() {
+        Some(LogError::Open { path, .. }) => assert_eq!(path, &missing),
+        other => panic!("{other:?}: {e:#}"),
+    }
+    let text = dir.path().join("notes.mcap");
+    std::fs::write(&text, "not a log").unwrap();
+    let e = load_demo(&text, &LoadOptions::default()).unwrap_err();
+    assert!(
+        matches!(e.downcast_ref::<LogError>(), Some(LogError::NotMcap { path }) if path == &text),
+        "{e:#}"
+    );
+    let log = dir.path().join("d.mcap");
+    common::simulate_to(
+        &log,
+        &InspectionOptions {
+            moves: 2,
+            images: false,
+            ..Default::default()
+        },
+    );
+    let opts = LoadOptions {
+        topics: funnel::log::TopicOverrides::parse(&["joints=/nope".into()]).unwrap(),
+        ..Default::default()
+    };
+    let e = load_demo(&log, &opts).unwrap_err();
+    match e.downcast_ref::<LogError>() {
+        Some(LogError::NoSuchTopic { role, topic, .. }) => {
+            assert_eq!((*role, topic.as_str()), ("joints", "/nope"))
+        }
+        other => panic!("{other:?}: {e:#}"),
+    }
+}

@@ -64,8 +64,10 @@ pub struct Catalogue {
 /// The MCAP files of a log: the file itself, or a rosbag2 folder's files in the order its
 /// `metadata.yaml` lists them.
 pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
-    let meta =
-        std::fs::metadata(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let meta = std::fs::metadata(path).map_err(|source| super::LogError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
     if !meta.is_dir() {
         return Ok(vec![path.to_path_buf()]);
     }
@@ -93,11 +95,11 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
         }
         for f in &files {
             if !f.exists() {
-                bail!(
-                    "{} lists {}, which does not exist",
-                    yaml.display(),
-                    f.display()
-                );
+                return Err(super::LogError::MissingBagFile {
+                    metadata: yaml.clone(),
+                    file: f.clone(),
+                }
+                .into());
             }
         }
     } else {
@@ -107,10 +109,10 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
             .collect();
         found.sort();
         if found.is_empty() {
-            bail!(
-                "{} is a folder with neither metadata.yaml nor .mcap files",
-                path.display()
-            );
+            return Err(super::LogError::EmptyFolder {
+                path: path.to_path_buf(),
+            }
+            .into());
         }
         files = found;
     }
@@ -193,17 +195,19 @@ impl LogData {
 
 fn check_magic(path: &Path, data: &[u8]) -> Result<()> {
     if data.len() < 8 || &data[..8] != mcap::MAGIC {
-        bail!(
-            "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
-            path.display()
-        );
+        return Err(super::LogError::NotMcap {
+            path: path.to_path_buf(),
+        }
+        .into());
     }
     Ok(())
 }
 
 fn map_file(path: &Path) -> Result<memmap2::Mmap> {
-    let file =
-        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    let file = std::fs::File::open(path).map_err(|source| super::LogError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
     // Safety: the map is read-only and Funnel never writes logs it is reading.
     let map = unsafe { memmap2::Mmap::map(&file) }
         .with_context(|| format!("cannot map {}", path.display()))?;

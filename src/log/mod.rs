@@ -1,6 +1,7 @@
 //! Demonstration logs: ROS 2 MCAP files (or rosbag2 folders) in, a checked [`Demo`] out.
 //! Everything after this module reads only `Demo`.
 
+mod error;
 mod image;
 mod info;
 pub mod mcap_records;
@@ -8,6 +9,7 @@ pub mod mcap_scan;
 pub mod ros;
 pub mod velocity;
 
+pub use error::LogError;
 pub use image::{Frame, ImageStore, FRAME_CACHE_BYTES};
 pub use info::{describe, describe_log, LogInfo};
 
@@ -96,17 +98,13 @@ impl TopicOverrides {
     pub fn parse(items: &[String]) -> Result<Self> {
         let mut map = BTreeMap::new();
         for item in items {
-            let (role, topic) = item.split_once('=').ok_or_else(|| {
-                anyhow!(
-                    "a topic override (load option `topics`) is ROLE=TOPIC (roles: {}), got '{item}'",
-                    role_names()
-                )
+            let (role, topic) = item.split_once('=').ok_or_else(|| LogError::BadOverride {
+                item: item.clone(),
+                roles: role_names(),
             })?;
-            let role = Role::parse(role).ok_or_else(|| {
-                anyhow!(
-                    "topic override (load option `topics`): unknown role '{role}' (roles: {})",
-                    role_names()
-                )
+            let role = Role::parse(role).ok_or_else(|| LogError::UnknownRole {
+                role: role.to_string(),
+                roles: role_names(),
             })?;
             map.insert(role, topic.to_string());
         }
@@ -130,11 +128,12 @@ pub fn assign_roles(
     let mut roles = BTreeMap::new();
     for (role, topic) in &overrides.0 {
         if !cat.channels.contains_key(topic) {
-            bail!(
-                "topic override (load option `topics`) {}={topic}: the log has no topic '{topic}' (topics: {})",
-                role.name(),
-                cat.channels.keys().cloned().collect::<Vec<_>>().join(", ")
-            );
+            return Err(LogError::NoSuchTopic {
+                role: role.name(),
+                topic: topic.clone(),
+                available: cat.channels.keys().cloned().collect::<Vec<_>>().join(", "),
+            }
+            .into());
         }
         roles.insert(*role, topic.clone());
     }
