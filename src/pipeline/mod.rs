@@ -99,6 +99,28 @@ impl PriorSpec {
         }
     }
 
+    /// Where this prior's saliency maps are read from, with their topic: its sidecar file,
+    /// or the log's own saliency channel when it has one and no model was named. `None`
+    /// when a model makes them, and for the baseline prior.
+    pub fn saliency_file<'a>(&'a self, demo: &Demo) -> Option<(std::path::PathBuf, &'a str)> {
+        let PriorSpec::Attribution {
+            saliency,
+            saliency_topic,
+            model,
+        } = self
+        else {
+            return None;
+        };
+        match (saliency, model) {
+            (Some(path), _) => Some((path.clone(), saliency_topic)),
+            // The catalogue lists the log's topics without another pass over the log.
+            (None, None) if demo.topics.iter().any(|t| t == saliency_topic) => {
+                Some((demo.source.clone(), saliency_topic))
+            }
+            _ => None,
+        }
+    }
+
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "baseline" => Ok(PriorSpec::Baseline),
@@ -137,9 +159,7 @@ pub fn make_prior_with_progress(
             horizon: scales.horizon,
         })),
         PriorSpec::Attribution {
-            saliency,
-            saliency_topic,
-            model,
+            saliency, model, ..
         } => {
             if demo.images.is_empty() && saliency.is_none() {
                 bail!(
@@ -150,20 +170,14 @@ pub fn make_prior_with_progress(
             // Maps stream into the prior's weights one at a time: a long log's maps are
             // never all in memory.
             let mut builder = attr::AttributionBuilder::new(demo, scales.horizon)?;
-            let from_file = |path: &std::path::Path, builder: &mut attr::AttributionBuilder| {
-                attr::read_saliency_each(path, saliency_topic, |stamp, w, h, map| {
-                    builder.push(stamp, w, h, map)
-                })
-            };
-            match (saliency, model) {
-                (Some(path), _) => from_file(path, &mut builder)?,
-                // The log's own saliency channel, when it has one and no model was named;
-                // the catalogue says so without another pass over the log.
-                (None, None) if demo.topics.iter().any(|t| t == saliency_topic) => {
-                    from_file(&demo.source, &mut builder)?
+            match spec.saliency_file(demo) {
+                Some((path, topic)) => {
+                    attr::read_saliency_each(&path, topic, |stamp, w, h, map| {
+                        builder.push(stamp, w, h, map)
+                    })?
                 }
-                (None, m) => {
-                    let path = m.clone().unwrap_or_else(attr::bundled_model_path);
+                None => {
+                    let path = model.clone().unwrap_or_else(attr::bundled_model_path);
                     let model = attr::Model::load(&path).with_context(|| {
                         format!("loading the attribution model {}", path.display())
                     })?;

@@ -244,22 +244,10 @@ impl Overlays {
 /// The saliency the prior weighs goals by: from its file, the log's channel, or its
 /// model, as [`crate::pipeline::make_prior_for`] chooses.
 fn saliency_source(demo: &Demo, prior: &PriorSpec) -> anyhow::Result<SaliencySource> {
-    let PriorSpec::Attribution {
-        saliency,
-        saliency_topic,
-        model,
-    } = prior
-    else {
+    let PriorSpec::Attribution { model, .. } = prior else {
         return Ok(SaliencySource::None);
     };
-    let file = match (saliency, model) {
-        (Some(path), _) => Some(path.clone()),
-        (None, None) if demo.topics.iter().any(|t| t == saliency_topic) => {
-            Some(demo.source.clone())
-        }
-        _ => None,
-    };
-    if let Some(path) = file {
+    if let Some((path, saliency_topic)) = prior.saliency_file(demo) {
         let maps = crate::attribution::read_saliency(&path, saliency_topic)?;
         let side = maps.width;
         let maps = maps
