@@ -313,3 +313,48 @@ fn a_gripper_that_acts_while_the_arm_rests_is_a_controller_of_its_own() {
     assert_eq!(score.found_controllers, 4);
     assert!(score.program_matches, "{:?}", res.symbols.trace);
 }
+
+#[test]
+fn an_arm_we_never_bundled_loads_from_its_description_and_comes_out_right() {
+    // A UR5 whose driver names every joint and link its own way: no bundled robot has
+    // these names, so the model must come from the log's robot_description, with no flags.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("acme.mcap");
+    let opts = ArmOptions {
+        seed: 7,
+        robot: "ur5".into(),
+        profile: Profile::Trapezoid,
+        shape: Shape::Loop,
+        goals: 3,
+        rest_seconds: (0.2, 0.8),
+        rate_hz: 125.0,
+        ..Default::default()
+    };
+    let robot = RobotModel::bundled("ur5").unwrap();
+    let (scene, mut rec) = sim::simulate_arm(&robot, &opts);
+    let rename = |s: &str| {
+        s.replace("_joint", "_axis_acme")
+            .replace("_link", "_body_acme")
+    };
+    let text = rename(select::bundled("ur5").unwrap().text);
+    rec.joint_names = rec.joint_names.iter().map(|n| rename(n)).collect();
+    let mut params = serde_json::to_value(&opts).unwrap();
+    params["shape"] = serde_json::Value::String("arm-trapezoid".into());
+    sim::write_mcap_with(&path, &robot, Some(&text), &scene, &rec, Some(params)).unwrap();
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    assert!(
+        demo.notes.iter().any(|n| n.contains("robot_description")),
+        "{:?}",
+        demo.notes
+    );
+    assert!(
+        demo.joint_names.iter().all(|j| j.ends_with("_axis_acme")),
+        "{:?}",
+        demo.joint_names
+    );
+    let res = explain(&path, 0);
+    let score = res.score.unwrap();
+    let moves = rec.truth.last().unwrap().segment + 1;
+    assert!(score.program_matches && score.f1 > 0.95, "{score:?}");
+    assert_eq!(res.symbols.controllers.len(), moves);
+}
