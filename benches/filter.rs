@@ -166,5 +166,134 @@ fn pipeline_by_task(c: &mut Criterion) {
     g.finish();
 }
 
+/// The filter against the NumPy reference of the same model (`scripts/filter_numpy.py`)
+/// over the whole fixture at N = 50, 1,000 and 10,000, timed in the same run: best of
+/// three for each. Prints particle-steps per second and the ratio; skipped without
+/// python3 and NumPy, or with FUNNEL_SKIP_NUMPY set.
+fn numpy_comparison() {
+    // Only under `cargo bench` (not `cargo test --benches`), unless asked not to.
+    if std::env::var_os("FUNNEL_SKIP_NUMPY").is_some() || !std::env::args().any(|a| a == "--bench")
+    {
+        return;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let demo = Arc::new(
+        load_demo(
+            &root.join("fixtures/inspection.mcap"),
+            &LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let raw = |name: &str, row: &dyn Fn(usize) -> Vec<f64>| {
+        let path = dir.path().join(name);
+        let bytes: Vec<u8> = (0..demo.len())
+            .flat_map(row)
+            .flat_map(f64::to_le_bytes)
+            .collect();
+        std::fs::write(&path, bytes).unwrap();
+        path
+    };
+    // A Python with NumPy: $FUNNEL_PYTHON, the interop venv (scripts/interop.sh makes
+    // it, with NumPy for pyarrow), or python3.
+    let venv =
+        std::env::var("FUNNEL_VENV").unwrap_or_else(|_| "/var/cache/funnel/interop-venv".into());
+    let python = [
+        std::env::var("FUNNEL_PYTHON").ok(),
+        Some(format!("{venv}/bin/python")),
+        Some("python3".into()),
+    ]
+    .into_iter()
+    .flatten()
+    .find(|p| {
+        std::process::Command::new(p)
+            .args(["-c", "import numpy"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    let Some(python) = python else {
+        println!("no Python with NumPy (set FUNNEL_PYTHON): NumPy comparison skipped");
+        return;
+    };
+    let positions = raw("positions.f64", &|t| demo.position(t).to_vec());
+    let velocities = raw("velocities.f64", &|t| demo.velocity(t).to_vec());
+    println!(
+        "\nfilter against scripts/filter_numpy.py, {} steps, {} joints:",
+        demo.len(),
+        demo.dof()
+    );
+    println!(
+        "{:>8} {:>12} {:>12} {:>16} {:>8}",
+        "N", "funnel s", "numpy s", "funnel steps/s", "ratio"
+    );
+    for n in [50usize, 1000, 10_000] {
+        let cfg = Config {
+            particles: n,
+            ..Default::default()
+        }
+        .check()
+        .unwrap();
+        let scales = DerivedScales::derive(&demo, &cfg).unwrap();
+        let spec = serde_json::json!({
+            "dof": demo.dof(),
+            "positions": positions,
+            "velocities": velocities,
+            "switch_probability": cfg.config().switch_probability,
+            "horizon": scales.horizon,
+            "goal_jitter": scales.goal_jitter,
+            "gain_jitter": scales.gain_jitter,
+            "gain_range": [scales.gain_range.0, scales.gain_range.1],
+            "control_noise": scales.control_noise,
+        });
+        let spec_path = dir.path().join("spec.json");
+        std::fs::write(&spec_path, spec.to_string()).unwrap();
+        let mut numpy = f64::INFINITY;
+        for _ in 0..3 {
+            let out = std::process::Command::new(&python)
+                .arg(root.join("scripts/filter_numpy.py"))
+                .arg(&spec_path)
+                .arg(n.to_string())
+                .arg(demo.len().to_string())
+                .output();
+            let Ok(out) = out.as_ref().map(|o| (o.status.success(), o)) else {
+                println!("{python} did not start: NumPy comparison skipped");
+                return;
+            };
+            if !out.0 {
+                println!(
+                    "NumPy reference failed ({}): skipped",
+                    String::from_utf8_lossy(&out.1.stderr).trim()
+                );
+                return;
+            }
+            let v: serde_json::Value = serde_json::from_slice(&out.1.stdout).unwrap();
+            numpy = numpy.min(v["seconds"].as_f64().unwrap());
+        }
+        let mut funnel = f64::INFINITY;
+        for _ in 0..3 {
+            let prior = Box::new(BaselinePrior {
+                horizon: scales.horizon,
+            });
+            let mut f = Filter::with_scales(demo.clone(), prior, &cfg, scales.clone(), 0);
+            let start = std::time::Instant::now();
+            f.run(|_, _| {});
+            funnel = funnel.min(start.elapsed().as_secs_f64());
+        }
+        println!(
+            "{n:>8} {funnel:>12.3} {numpy:>12.3} {:>16.3e} {:>7.1}x",
+            (n * demo.len()) as f64 / funnel,
+            numpy / funnel
+        );
+    }
+}
+
 criterion_group!(benches, filter, priors, pipeline_by_task);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    numpy_comparison();
+    Criterion::default().configure_from_args().final_summary();
+}

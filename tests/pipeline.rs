@@ -87,6 +87,44 @@ fn vector_and_portable_code_give_identical_reports() {
     assert_eq!(a.reports(), b.reports());
 }
 
+/// Large particle sets are split in blocks over threads: the reports must not depend on
+/// how many threads there are, nor on the vector code, and seeking back replays them.
+#[test]
+fn reports_are_the_same_on_one_thread_and_on_several() {
+    let demo = small_demo(3);
+    let run = |threads: usize, simd: bool| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut f = filter(&demo, 5000, 9);
+            f.set_simd(simd);
+            f.run(|_, _| {});
+            // Replay from the start on this pool too.
+            f.seek(40);
+            assert_eq!(f.step().unwrap().t, 40);
+            f.reports().to_vec()
+        })
+    };
+    let one = run(1, true);
+    assert_eq!(one.len(), 41);
+    assert_eq!(one, run(2, true), "one thread against two");
+    assert_eq!(
+        one,
+        run(3, false),
+        "one thread against three, portable code"
+    );
+    let mut whole = filter(&demo, 5000, 9);
+    whole.run(|_, _| {});
+    assert_eq!(&whole.reports()[..41], &one[..]);
+    // And the block structure still gives a sensible filter.
+    assert!(whole
+        .reports()
+        .iter()
+        .all(|r| r.n_eff > 1.0 && r.n_eff <= 5000.0));
+}
+
 #[test]
 fn seeking_back_replays_bit_identically() {
     let demo = small_demo(3);

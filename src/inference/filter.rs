@@ -11,6 +11,10 @@ use std::sync::Arc;
 /// batch of 8); its jitters, 9 x 256 doubles for 8 joints, fit in L1.
 const BLOCK: usize = 256;
 
+/// Blocks from which a step is split across threads: below it, waking the pool costs
+/// more than the work.
+const PARALLEL_BLOCKS: usize = 8;
+
 /// A proportional controller: goal θd and gain k (u = k (θd − θ)).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Controller {
@@ -77,6 +81,28 @@ pub fn checkpoint_spacing(every: usize, len: usize, particles: usize, dof: usize
     every.max(len.div_ceil(fit.max(1)))
 }
 
+/// Bytes a filter of `particles` over a demo of `len` steps and `dof` joints holds at
+/// its peak, from the same sizes [`Filter::with_scales`] allocates: the particle arrays
+/// (current and next generation, weights, ancestors, switch lists), the checkpoints and
+/// one report per step. Saturates instead of overflowing, for absurd counts.
+pub fn filter_bytes(particles: usize, dof: usize, len: usize, checkpoint_every: usize) -> u64 {
+    let (n, d, len) = (particles as u64, dof as u64, len as u64);
+    let f64s = |count: u64| count.saturating_mul(8);
+    // goals and next goals, the initial draw's rows (freed after the first step, but
+    // alive with both of them), gains and next gains, weights, ancestors, switch list,
+    // the prior's goals for the switching tenth.
+    let particles_now = f64s(n.saturating_mul(3 * d + 5)).saturating_add(f64s(n * d / 10 + d));
+    let state = f64s(n.saturating_mul(d + 1)).saturating_add(64);
+    let spacing = checkpoint_spacing(checkpoint_every, len as usize, particles, dof) as u64;
+    let checkpoints = state.saturating_mul(1 + len / spacing.max(1));
+    // Each report: the struct and two controllers' goals, each a heap block with the
+    // allocator's header.
+    let report = std::mem::size_of::<StepReport>() as u64 + 2 * (f64s(d).next_multiple_of(16) + 16);
+    particles_now
+        .saturating_add(checkpoints)
+        .saturating_add(report.saturating_mul(len))
+}
+
 /// Sequential importance resampling over controllers (paper, Algorithm 1), one step at a
 /// time. Checkpoints let any earlier step be revisited: `seek` restores the nearest one
 /// and replays, giving bit-identical reports.
@@ -98,7 +124,11 @@ pub struct Filter {
     ancestors: Vec<usize>,
     /// Goals the prior drew for this step's switching particles, row-major.
     switch_goals: Vec<f64>,
-    ones: Vec<f64>,
+    /// Gains redrawn for this step's switching particles, in particle order.
+    redrawn_gains: Vec<f64>,
+    /// Per block: the highest log likelihood and its particle; then the weight sums.
+    block_best: Vec<(f64, usize)>,
+    block_sums: Vec<(f64, f64)>,
     simd: bool,
     /// Sum of the unnormalised weights in `logw` after a step.
     weight_sum: f64,
@@ -166,7 +196,9 @@ impl Filter {
             switching: Vec::with_capacity(n),
             ancestors: vec![0; n],
             switch_goals: Vec::with_capacity(n * d / 10 + d),
-            ones: vec![1.0; n],
+            redrawn_gains: Vec::new(),
+            block_best: Vec::with_capacity(n.div_ceil(BLOCK)),
+            block_sums: Vec::with_capacity(n.div_ceil(BLOCK)),
             simd: true,
             weight_sum: 0.0,
             unweighable: Vec::new(),
@@ -308,9 +340,6 @@ impl Filter {
                 }
             }
         }
-        // The jitters come in batches from a stream seeded from the filter's RNG, so a
-        // step is still replayed exactly from a checkpoint. Particles are taken a block
-        // at a time so that the jitters stay in L1 cache between drawing and use.
         // The prior answers every switching particle of the step at once (Algorithm 2
         // weighs a batch of candidates per step).
         self.switch_goals.resize(self.switching.len() * d, 0.0);
@@ -318,66 +347,67 @@ impl Filter {
             self.prior
                 .sample(&self.demo, t, &mut state.rng, &mut self.switch_goals);
         }
-        let mut noise = NoiseStream::new(state.rng.next_u64());
-        if !self.simd {
-            noise = noise.portable();
+        // The jitters come from one stream per block, seeded from the filter's RNG, so a
+        // step is still replayed exactly from a checkpoint and blocks can run on any
+        // thread in any order with the same result.
+        let noise_seed = state.rng.next_u64();
+        // A new controller brings its own gain (paper: the gain is redrawn at a switch),
+        // log-uniform over the derived range; drawn here, in particle order, so that the
+        // blocks share no RNG.
+        self.redrawn_gains.clear();
+        if self.cfg.switch_redraws_gain {
+            let (lo, hi) = self.scales.gain_range;
+            for _ in 0..self.switching.len() {
+                let g = state.rng.gen_range(lo.ln()..=hi.ln()).exp();
+                self.redrawn_gains.push(g);
+            }
         }
-        let qk = self.scales.gain_jitter;
-        let mut next_switch = 0;
+        let blocks = n.div_ceil(BLOCK);
+        let shared = BlockInputs {
+            n,
+            d,
+            theta,
+            u,
+            noise_seed,
+            simd: self.simd,
+            goals: SharedSlice::new(&mut state.goals),
+            gains: SharedSlice::new(&mut state.gains),
+            logw: SharedSlice::new(&mut self.logw),
+            switching: &self.switching,
+            switch_goals: &self.switch_goals,
+            redrawn_gains: &self.redrawn_gains,
+            goal_jitter: &self.scales.goal_jitter,
+            gain_jitter: self.scales.gain_jitter,
+            half_inv_var: &self.half_inv_var,
+        };
+        let scratch_len = (d + 1) * BLOCK.min(n);
+        self.block_best.clear();
+        if blocks >= PARALLEL_BLOCKS && rayon::current_num_threads() > 1 {
+            use rayon::prelude::*;
+            (0..blocks)
+                .into_par_iter()
+                .map_init(
+                    || vec![0.0; scratch_len],
+                    |z, b| {
+                        // SAFETY: each block index is visited once, and blocks touch
+                        // disjoint particles.
+                        unsafe { shared.propagate_and_weigh(b, z) }
+                    },
+                )
+                .collect_into_vec(&mut self.block_best);
+        } else {
+            for b in 0..blocks {
+                // SAFETY: as above; one block at a time.
+                let best = unsafe { shared.propagate_and_weigh(b, &mut self.noise) };
+                self.block_best.push(best);
+            }
+        }
         // The first of the highest weights is the MAP particle.
         let (mut map_k, mut max) = (0, f64::NEG_INFINITY);
-        for k0 in (0..n).step_by(BLOCK) {
-            let k1 = (k0 + BLOCK).min(n);
-            let b = k1 - k0;
-            let z = &mut self.noise[..(d + 1) * b];
-            noise.fill(z);
-            for j in 0..d {
-                let q = self.scales.goal_jitter[j];
-                for (g, z) in state.goals[j * n + k0..j * n + k1]
-                    .iter_mut()
-                    .zip(&z[j * b..(j + 1) * b])
-                {
-                    *g += q * z;
-                }
-            }
-            while next_switch < self.switching.len() && self.switching[next_switch] < k1 {
-                let k = self.switching[next_switch];
-                let row = &self.switch_goals[next_switch * d..(next_switch + 1) * d];
-                for j in 0..d {
-                    state.goals[j * n + k] = row[j];
-                }
-                // A new controller brings its own gain (paper: the gain is redrawn at a
-                // switch), log-uniform over the derived range.
-                if self.cfg.switch_redraws_gain {
-                    let (lo, hi) = self.scales.gain_range;
-                    state.gains[k] = state.rng.gen_range(lo.ln()..=hi.ln()).exp();
-                }
-                next_switch += 1;
-            }
-            // Reflect at zero: a gain is a rate and stays positive.
-            let gains = &mut state.gains[k0..k1];
-            for (g, z) in gains.iter_mut().zip(&z[d * b..]) {
-                *g = (*g + qk * z).abs();
-            }
-            // Log likelihood of the observed control under each particle's controller.
-            let logw = &mut self.logw[k0..k1];
-            logw.fill(0.0);
-            for j in 0..d {
-                let (uj, xj, h) = (u[j], theta[j], self.half_inv_var[j]);
-                for ((ll, &gj), &gain) in logw
-                    .iter_mut()
-                    .zip(&state.goals[j * n + k0..j * n + k1])
-                    .zip(&*gains)
-                {
-                    let r = uj - gain * (gj - xj);
-                    *ll -= r * r * h;
-                }
-            }
-            for (k, &ll) in logw.iter().enumerate() {
-                if ll > max {
-                    max = ll;
-                    map_k = k0 + k;
-                }
+        for &(m, k) in &self.block_best {
+            if m > max {
+                max = m;
+                map_k = k;
             }
         }
         let switched = self.switching.len();
@@ -391,13 +421,25 @@ impl Filter {
         }
 
         // Unnormalised weights and their sums; resampling works with these.
-        let table = exp2_table();
-        for w in self.logw.iter_mut() {
-            *w = exp_nonpositive(*w - max, table);
+        // Per block, in block order, so the sums are the same on any number of threads.
+        let simd = self.simd;
+        let weigh = |w: &mut [f64]| weigh_block(w, max, simd);
+        if blocks >= PARALLEL_BLOCKS && rayon::current_num_threads() > 1 {
+            use rayon::prelude::*;
+            self.logw
+                .par_chunks_mut(BLOCK)
+                .map(weigh)
+                .collect_into_vec(&mut self.block_sums);
+        } else {
+            self.block_sums.clear();
+            self.block_sums
+                .extend(self.logw.chunks_mut(BLOCK).map(weigh));
         }
-        let w = &self.logw;
-        let sum = dot(w, &self.ones[..n]);
-        let sum_sq = dot(w, w);
+        let (mut sum, mut sum_sq) = (0.0, 0.0);
+        for &(s, s2) in &self.block_sums {
+            sum += s;
+            sum_sq += s2;
+        }
         let log_likelihood = if unweighable {
             f64::NEG_INFINITY
         } else {
@@ -456,16 +498,24 @@ impl Filter {
             }
         }
         let sum = self.weight_sum;
+        let ancestors = &self.ancestors;
+        let goals = &self.state.goals;
+        // One joint's row at a time: each row's mean and gather is the same computation
+        // on any thread.
+        let simd = self.simd;
+        let row = |(j, dst): (usize, &mut [f64])| {
+            gather_row(&goals[j * n..(j + 1) * n], dst, ancestors, w, simd) / sum
+        };
         let mut mean_goal = Vec::with_capacity(d);
-        for j in 0..d {
-            let src = &self.state.goals[j * n..(j + 1) * n];
-            mean_goal.push(dot(src, w) / sum);
-            for (dst, &a) in self.new_goals[j * n..(j + 1) * n]
-                .iter_mut()
-                .zip(&self.ancestors)
-            {
-                *dst = src[a];
-            }
+        if n * d >= PARALLEL_BLOCKS * BLOCK && rayon::current_num_threads() > 1 {
+            use rayon::prelude::*;
+            self.new_goals[..n * d]
+                .par_chunks_mut(n)
+                .enumerate()
+                .map(row)
+                .collect_into_vec(&mut mean_goal);
+        } else {
+            mean_goal.extend(self.new_goals[..n * d].chunks_mut(n).enumerate().map(row));
         }
         let mean_gain = dot(&self.state.gains, w) / sum;
         for (dst, &a) in self.new_gains.iter_mut().zip(&self.ancestors) {
@@ -511,6 +561,221 @@ impl Filter {
             self.step();
         }
     }
+}
+
+/// A slice that blocks of one step write in disjoint parts from several threads.
+#[derive(Clone, Copy)]
+struct SharedSlice<'a> {
+    ptr: *mut f64,
+    len: usize,
+    _borrow: std::marker::PhantomData<&'a mut [f64]>,
+}
+
+// SAFETY: the slice is borrowed mutably for 'a, and users write disjoint ranges only
+// (see `part`).
+unsafe impl Send for SharedSlice<'_> {}
+unsafe impl Sync for SharedSlice<'_> {}
+
+impl<'a> SharedSlice<'a> {
+    fn new(s: &'a mut [f64]) -> Self {
+        SharedSlice {
+            ptr: s.as_mut_ptr(),
+            len: s.len(),
+            _borrow: std::marker::PhantomData,
+        }
+    }
+    /// # Safety
+    /// No two live parts may overlap.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn part(&self, range: std::ops::Range<usize>) -> &mut [f64] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start)
+    }
+}
+
+/// What every block of a step reads, and the particle arrays it writes its part of.
+struct BlockInputs<'a> {
+    n: usize,
+    d: usize,
+    theta: &'a [f64],
+    u: &'a [f64],
+    noise_seed: u64,
+    simd: bool,
+    goals: SharedSlice<'a>,
+    gains: SharedSlice<'a>,
+    logw: SharedSlice<'a>,
+    switching: &'a [usize],
+    switch_goals: &'a [f64],
+    redrawn_gains: &'a [f64],
+    goal_jitter: &'a [f64],
+    gain_jitter: f64,
+    half_inv_var: &'a [f64],
+}
+
+/// The noise seed of block `b`: the step's own for block 0, so a filter of one block
+/// draws exactly what it did before blocks had their own streams; a mixed one for the
+/// others, so that no two streams overlap.
+fn block_seed(seed: u64, b: usize) -> u64 {
+    if b == 0 {
+        return seed;
+    }
+    // MurmurHash3's 64-bit finaliser over the seed and the block index.
+    let mut x = seed ^ (b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xC4CE_B9FE_1A85_EC53);
+    x ^ (x >> 33)
+}
+
+impl BlockInputs<'_> {
+    /// Jitter, switch and weigh the particles of block `b`; returns the block's highest
+    /// log likelihood and the first particle that has it. `z` is scratch of at least
+    /// (d + 1) x block length.
+    ///
+    /// # Safety
+    /// No two calls with the same `b` may run at once.
+    unsafe fn propagate_and_weigh(&self, b: usize, z: &mut [f64]) -> (f64, usize) {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd && std::arch::is_x86_feature_detected!("avx2") {
+            return self.propagate_and_weigh_avx2(b, z);
+        }
+        self.propagate_and_weigh_portable(b, z)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn propagate_and_weigh_avx2(&self, b: usize, z: &mut [f64]) -> (f64, usize) {
+        self.propagate_and_weigh_portable(b, z)
+    }
+
+    #[inline(always)]
+    unsafe fn propagate_and_weigh_portable(&self, b: usize, z: &mut [f64]) -> (f64, usize) {
+        let (n, d) = (self.n, self.d);
+        let k0 = b * BLOCK;
+        let k1 = (k0 + BLOCK).min(n);
+        let len = k1 - k0;
+        let z = &mut z[..(d + 1) * len];
+        let mut noise = NoiseStream::new(block_seed(self.noise_seed, b));
+        if !self.simd {
+            noise = noise.portable();
+        }
+        noise.fill(z);
+        // Goals jittered, joint by joint (each row of the joint-major array is the block's
+        // part of one joint).
+        for j in 0..d {
+            let q = self.goal_jitter[j];
+            let goals = self.goals.part(j * n + k0..j * n + k1);
+            for (g, z) in goals.iter_mut().zip(&z[j * len..(j + 1) * len]) {
+                *g += q * z;
+            }
+        }
+        let gains = self.gains.part(k0..k1);
+        let first = self.switching.partition_point(|&k| k < k0);
+        let last = self.switching.partition_point(|&k| k < k1);
+        for s in first..last {
+            let k = self.switching[s];
+            let row = &self.switch_goals[s * d..(s + 1) * d];
+            for j in 0..d {
+                self.goals.part(j * n + k..j * n + k + 1)[0] = row[j];
+            }
+            if let Some(&g) = self.redrawn_gains.get(s) {
+                gains[k - k0] = g;
+            }
+        }
+        // Reflect at zero: a gain is a rate and stays positive.
+        let qk = self.gain_jitter;
+        for (g, z) in gains.iter_mut().zip(&z[d * len..]) {
+            *g = (*g + qk * z).abs();
+        }
+        // Log likelihood of the observed control under each particle's controller.
+        let logw = self.logw.part(k0..k1);
+        logw.fill(0.0);
+        for j in 0..d {
+            let (uj, xj, h) = (self.u[j], self.theta[j], self.half_inv_var[j]);
+            let goals = self.goals.part(j * n + k0..j * n + k1);
+            for ((ll, &gj), &gain) in logw.iter_mut().zip(&*goals).zip(&*gains) {
+                let r = uj - gain * (gj - xj);
+                *ll -= r * r * h;
+            }
+        }
+        let (mut best, mut best_k) = (f64::NEG_INFINITY, k0);
+        for (k, &ll) in logw.iter().enumerate() {
+            if ll > best {
+                best = ll;
+                best_k = k0 + k;
+            }
+        }
+        (best, best_k)
+    }
+}
+
+/// Turn one block's log likelihoods into weights e^(ll - max); returns their sum and sum
+/// of squares. AVX2 where the CPU has it (the same numbers either way).
+fn weigh_block(w: &mut [f64], max: f64, simd: bool) -> (f64, f64) {
+    #[inline(always)]
+    fn weigh(w: &mut [f64], max: f64) -> (f64, f64) {
+        let table = exp2_table();
+        for x in w.iter_mut() {
+            *x = exp_nonpositive(*x - max, table);
+        }
+        (sum4(w), dot(w, w))
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn weigh_avx2(w: &mut [f64], max: f64) -> (f64, f64) {
+        weigh(w, max)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if simd && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present, checked just above.
+        return unsafe { weigh_avx2(w, max) };
+    }
+    let _ = simd;
+    weigh(w, max)
+}
+
+/// One joint's row of the next generation (`dst[k] = src[ancestor k]`), returning the
+/// row's weighted sum under `w`. AVX2 where the CPU has it.
+fn gather_row(src: &[f64], dst: &mut [f64], ancestors: &[usize], w: &[f64], simd: bool) -> f64 {
+    #[inline(always)]
+    fn gather(src: &[f64], dst: &mut [f64], ancestors: &[usize], w: &[f64]) -> f64 {
+        // Ancestors are particle indices; checked once here instead of at every load.
+        assert!(ancestors.iter().all(|&a| a < src.len()));
+        for (dst, &a) in dst.iter_mut().zip(ancestors) {
+            // SAFETY: every ancestor is below src.len(), asserted above.
+            *dst = unsafe { *src.get_unchecked(a) };
+        }
+        dot(src, w)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn gather_avx2(src: &[f64], dst: &mut [f64], ancestors: &[usize], w: &[f64]) -> f64 {
+        gather(src, dst, ancestors, w)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if simd && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is present, checked just above.
+        return unsafe { gather_avx2(src, dst, ancestors, w) };
+    }
+    let _ = simd;
+    gather(src, dst, ancestors, w)
+}
+
+/// Sum with four independent partial sums, in the order of [`dot`]: the same as a dot
+/// product with ones (x * 1 is exact), without the ones.
+#[inline(always)]
+fn sum4(a: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let c = a.chunks_exact(4);
+    let r = c.remainder();
+    for x in c {
+        for i in 0..4 {
+            acc[i] += x[i];
+        }
+    }
+    let tail: f64 = r.iter().sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// Dot product with four independent partial sums: a single running sum is one long

@@ -13,5 +13,5 @@ pub use config::{
     checks_so_far, CheckedConfig, ClusterConfig, Config, ConfigError, DerivedScales, KCriterion,
     PeakConfig, Resampling, SegmentConfig, Segmenter, SymbolMethod,
 };
-pub use filter::{Controller, Filter, Particles, StepReport};
+pub use filter::{filter_bytes, Controller, Filter, Particles, StepReport};
 pub use prior::{Attribution, AttributionPrior, BaselinePrior, GoalPrior};

@@ -172,7 +172,6 @@ impl NoiseStream {
             load(&self.s[2]),
             load(&self.s[3]),
         );
-        let mask_layer = _mm256_set1_epi32(255);
         let mask_sign = _mm256_set1_epi32(256);
         let mut batch = [0.0f64; 8];
         let mut bits = [0u32; 8];
@@ -190,9 +189,18 @@ impl NoiseStream {
             s2 = _mm256_xor_si256(s2, tt);
             s3 = _mm256_or_si256(_mm256_slli_epi64::<45>(s3), _mm256_srli_epi64::<19>(s3));
 
-            let layer = _mm256_and_si256(r, mask_layer);
+            // Table look-ups one lane at a time: AVX2 gathers are many times slower
+            // on CPUs with the Gather Data Sampling fix (Skylake to Ice Lake), and the
+            // lanes' loads overlap anyway.
+            _mm256_storeu_si256(bits.as_mut_ptr() as *mut __m256i, r);
+            let (mut kk, mut ww) = ([0u32; 8], [0f64; 8]);
+            for l in 0..8 {
+                let i = (bits[l] & 255) as usize;
+                kk[l] = t.k[i];
+                ww[l] = t.w[i];
+            }
             let j = _mm256_srli_epi32::<9>(r);
-            let k = _mm256_i32gather_epi32::<4>(t.k.as_ptr() as *const i32, layer);
+            let k = _mm256_loadu_si256(kk.as_ptr() as *const __m256i);
             // k and j are below 2^31, so the signed compare is the unsigned one.
             let hit = _mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(k, j))) as u32;
             let sign = _mm256_and_si256(r, mask_sign);
@@ -204,7 +212,7 @@ impl NoiseStream {
                 }
             };
             for (hi, at) in [(false, 0usize), (true, 4)] {
-                let w = _mm256_i32gather_pd::<8>(t.w.as_ptr(), half(layer, hi));
+                let w = _mm256_loadu_pd(ww.as_ptr().add(at));
                 let x = _mm256_mul_pd(_mm256_cvtepi32_pd(half(j, hi)), w);
                 let s = _mm256_slli_epi64::<55>(_mm256_cvtepu32_epi64(half(sign, hi)));
                 let x = _mm256_castsi256_pd(_mm256_xor_si256(_mm256_castpd_si256(x), s));
@@ -212,7 +220,6 @@ impl NoiseStream {
             }
             let mut miss = !hit & 0xff;
             if miss != 0 {
-                _mm256_storeu_si256(bits.as_mut_ptr() as *mut __m256i, r);
                 while miss != 0 {
                     let l = miss.trailing_zeros() as usize;
                     miss &= miss - 1;
