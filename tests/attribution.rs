@@ -196,3 +196,81 @@ fn attribution_runs_replay_exactly_and_need_images() {
         "{e}"
     );
 }
+
+/// Frames go through the network on every core; each frame's map is the one it gets
+/// alone, and a second run reads the maps from the cache instead of the network,
+/// with the same record.
+#[test]
+fn batched_saliency_matches_one_frame_at_a_time_and_the_cache_gives_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = small_log(dir.path(), true);
+    let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
+    assert!(demo.images.len() > 20, "{}", demo.images.len());
+    let model = Model::load(&attr::bundled_model_path()).unwrap();
+    let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
+    assert_eq!(maps.maps.len(), demo.images.len());
+    for i in [0, 1, 17, demo.images.len() - 1] {
+        let f = demo.images.frame(i).unwrap();
+        let theta: Vec<f32> = demo
+            .position(attr::nearest_sample(&demo, f.time))
+            .iter()
+            .map(|&x| x as f32)
+            .collect();
+        let alone = model.saliency(&attr::image_input(&f), &theta).unwrap();
+        let batched = &maps.maps[i].1;
+        let worst = alone
+            .iter()
+            .zip(batched)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
+        assert!(worst <= 1e-6, "frame {i}: batched map differs by {worst}");
+        assert_eq!(maps.maps[i].0, f.stamp_ns);
+    }
+
+    let cache = attr::cache::SaliencyCache::new(dir.path().join("cache"));
+    let inputs = || {
+        funnel::pipeline::RunInputs::new(
+            funnel::pipeline::PriorSpec::parse("attribution").unwrap(),
+            Config {
+                particles: 40,
+                ..Default::default()
+            },
+            3,
+            5,
+        )
+        .unwrap()
+        .with_saliency_cache(Some(cache.clone()))
+    };
+    let job = funnel::pipeline::Job::load(&log, &LoadOptions::default(), inputs()).unwrap();
+    let first = job.prepare(&|_, _| {}).unwrap();
+    let stored = match &first.saliency_cache {
+        Some(attr::cache::CacheUse::Stored(p)) => p.clone(),
+        other => panic!("expected the maps stored, got {other:?}"),
+    };
+    assert_eq!(
+        attr::read_saliency(&stored, attr::SALIENCY_TOPIC)
+            .unwrap()
+            .maps,
+        maps.maps
+    );
+    let second = job.prepare(&|_, _| {}).unwrap();
+    assert_eq!(
+        second.saliency_cache,
+        Some(attr::cache::CacheUse::Hit(stored.clone()))
+    );
+    let a = job.explain_prepared(&first, |_, _| {}).unwrap();
+    let b = job.explain_prepared(&second, |_, _| {}).unwrap();
+    assert_eq!(a.steps, b.steps);
+    assert_eq!(a.trace, b.trace);
+    // A damaged cache file is made again, not trusted.
+    std::fs::write(&stored, b"not an mcap").unwrap();
+    let third = job.prepare(&|_, _| {}).unwrap();
+    assert_eq!(
+        third.saliency_cache,
+        Some(attr::cache::CacheUse::Stored(stored.clone()))
+    );
+    assert_eq!(
+        job.explain_prepared(&third, |_, _| {}).unwrap().steps,
+        a.steps
+    );
+}

@@ -345,3 +345,55 @@ fn library_errors_name_settings_and_the_cli_adds_the_flag() {
         "{err}"
     );
 }
+
+/// A run too large for memory stops before it allocates, saying what it would take and
+/// how many particles fit; a bad size names the flag.
+#[test]
+fn a_run_that_would_not_fit_in_memory_is_refused_with_the_estimate() {
+    let log = fixture();
+    let started = std::time::Instant::now();
+    let out = funnel()
+        .args([
+            "run",
+            log.to_str().unwrap(),
+            "--no-save",
+            "--particles",
+            "100000000",
+        ])
+        .args(["--memory-limit", "2G"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("100000000 particles") && err.contains("needs about"),
+        "{err}"
+    );
+    assert!(err.contains("memory limit given"), "{err}");
+    let fits: usize = err
+        .split("at most ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no particle count in: {err}"));
+    assert!((1_000_000..20_000_000).contains(&fits), "{fits}");
+    // Not a hang on the way: the refusal comes well before any filter step would.
+    assert!(started.elapsed() < std::time::Duration::from_secs(30));
+    // (That the count it gives does fit is checked in pipeline::memory's own tests.)
+    let out = funnel()
+        .args([
+            "run",
+            log.to_str().unwrap(),
+            "--no-save",
+            "--memory-limit",
+            "lots",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("--memory-limit") && err.contains("not a size"),
+        "{err}"
+    );
+}

@@ -3,12 +3,14 @@
 //! velocity. Trained on the CPU with candle. The prior itself (Algorithm 2) lives with
 //! the other priors in `inference` and reads only saliency values, never the network.
 
+pub mod cache;
 pub(crate) mod net;
 mod saliency;
 
 pub use net::{train, Model, ModelMeta, TrainConfig, TrainReport, INPUT_SIZE};
 pub use saliency::{
-    read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SALIENCY_TOPIC,
+    read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SaliencyWriter,
+    SALIENCY_BATCH, SALIENCY_TOPIC,
 };
 
 use crate::log::{Demo, Frame};

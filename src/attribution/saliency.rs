@@ -25,32 +25,64 @@ pub struct SaliencyMaps {
     pub maps: Vec<(u64, Vec<f32>)>,
 }
 
+/// Frames per forward and backward pass. One: candle's backward pass of a convolution
+/// also computes the kernel's gradient, by a convolution over the batch, and measured
+/// here a batch of 16 cost 2.5x more per frame than frames one at a time on one core
+/// (21 ms against 8.5 ms). Frames still run on every core, one per core at a time.
+pub const SALIENCY_BATCH: usize = 1;
+
 impl Model {
     /// The saliency map of one frame with the arm at `theta`.
     pub fn saliency(&self, image: &[f32], theta: &[f32]) -> Result<Vec<f32>> {
+        Ok(self
+            .saliency_batch(image, theta, 1)?
+            .pop()
+            .expect("one frame in, one map out"))
+    }
+
+    /// The maps of `count` frames at once: `images` holds their inputs one after
+    /// another, `thetas` their arm angles. The objective sums over frames, and no frame's
+    /// output depends on another's input, so each frame's gradient is its own.
+    pub fn saliency_batch(
+        &self,
+        images: &[f32],
+        thetas: &[f32],
+        count: usize,
+    ) -> Result<Vec<Vec<f32>>> {
         let s = INPUT_SIZE;
         let x = Var::from_tensor(&Tensor::from_vec(
-            image.to_vec(),
-            (1, 3, s, s),
+            images.to_vec(),
+            (count, 3, s, s),
             self.device(),
         )?)?;
-        let th = Tensor::from_vec(self.theta_input(theta), (1, theta.len()), self.device())?;
+        let d = thetas.len() / count.max(1);
+        let th: Vec<f32> = thetas
+            .chunks(d.max(1))
+            .flat_map(|t| self.theta_input(t))
+            .collect();
+        let th = Tensor::from_vec(th, (count, d), self.device())?;
         let out = self.forward(x.as_tensor(), &th)?;
         let objective = (out.sqr()?.sum_all()? * 0.5)?;
         let grads = objective.backward()?;
         let g = grads
             .get(&x)
             .ok_or_else(|| anyhow!("no gradient reached the image"))?;
-        let mut sm: Vec<f32> = (g * x.as_tensor())?
+        let all: Vec<f32> = (g * x.as_tensor())?
             .abs()?
             .sum_keepdim(1)?
             .flatten_all()?
             .to_vec1()?;
-        let total: f32 = sm.iter().sum();
-        if total > 0.0 && total.is_finite() {
-            sm.iter_mut().for_each(|v| *v /= total);
-        }
-        Ok(sm)
+        Ok(all
+            .chunks(s * s)
+            .map(|m| {
+                let mut sm = m.to_vec();
+                let total: f32 = sm.iter().sum();
+                if total > 0.0 && total.is_finite() {
+                    sm.iter_mut().for_each(|v| *v /= total);
+                }
+                sm
+            })
+            .collect())
     }
 
     /// Maps for every frame of a demo; `progress(done, total)` as they are made.
@@ -71,13 +103,16 @@ impl Model {
         })
     }
 
-    /// The map of every frame in time order, handed to `each` as it is made.
+    /// The map of every frame in time order, handed to `each` as it is made. Frames go
+    /// through the network [`SALIENCY_BATCH`] at a time, batches on every core; a
+    /// frame's map is the same whatever the number of cores.
     pub fn saliency_each(
         &self,
         demo: &Demo,
         mut progress: impl FnMut(usize, usize),
         mut each: impl FnMut(u64, Vec<f32>) -> Result<()>,
     ) -> Result<()> {
+        use rayon::prelude::*;
         if demo.images.is_empty() {
             bail!("the log has no camera images, so there is nothing to take saliency of");
         }
@@ -88,15 +123,40 @@ impl Model {
                 demo.joint_names
             );
         }
-        for i in 0..demo.images.len() {
-            let f = demo.images.frame(i)?;
-            let theta: Vec<f32> = demo
-                .position(nearest_sample(demo, f.time))
-                .iter()
-                .map(|&x| x as f32)
+        let total = demo.images.len();
+        // Rounds of a few batches per core, so decoded frames in flight stay bounded.
+        let round = SALIENCY_BATCH * 8 * rayon::current_num_threads().max(1);
+        for first in (0..total).step_by(round) {
+            let last = (first + round).min(total);
+            let batches: Vec<Vec<usize>> = (first..last)
+                .collect::<Vec<_>>()
+                .chunks(SALIENCY_BATCH)
+                .map(<[usize]>::to_vec)
                 .collect();
-            each(f.stamp_ns, self.saliency(&image_input(&f), &theta)?)?;
-            progress(i + 1, demo.images.len());
+            let done: Vec<Result<Vec<(u64, Vec<f32>)>>> = batches
+                .par_iter()
+                .map(|frames| {
+                    let (mut images, mut thetas, mut stamps) = (vec![], vec![], vec![]);
+                    for &i in frames {
+                        let f = demo.images.frame(i)?;
+                        thetas.extend(
+                            demo.position(nearest_sample(demo, f.time))
+                                .iter()
+                                .map(|&x| x as f32),
+                        );
+                        images.extend(image_input(&f));
+                        stamps.push(f.stamp_ns);
+                    }
+                    let maps = self.saliency_batch(&images, &thetas, frames.len())?;
+                    Ok(stamps.into_iter().zip(maps).collect())
+                })
+                .collect();
+            for batch in done {
+                for (stamp, map) in batch? {
+                    each(stamp, map)?;
+                }
+            }
+            progress(last, total);
         }
         Ok(())
     }
@@ -104,42 +164,73 @@ impl Model {
 
 /// Write maps as an MCAP file with one 32FC1 Image channel.
 pub fn write_saliency(path: &Path, maps: &SaliencyMaps, frame_id: &str) -> Result<()> {
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut w = mcap::WriteOptions::new()
-        .profile("ros2")
-        .library(format!("funnel {}", env!("CARGO_PKG_VERSION")))
-        .compression(Some(mcap::Compression::Zstd))
-        .create(std::io::BufWriter::new(file))?;
-    let sid = w.add_schema(
-        ros::IMAGE,
-        "ros2msg",
-        ros::schema_text(ros::IMAGE).expect("known").as_bytes(),
-    )?;
-    let ch = w.add_channel(sid, SALIENCY_TOPIC, "cdr", &Default::default())?;
-    for (i, (stamp, map)) in maps.maps.iter().enumerate() {
+    let mut w = SaliencyWriter::create(path, frame_id)?;
+    for (stamp, map) in &maps.maps {
+        w.push(*stamp, maps.width, maps.height, map)?;
+    }
+    w.finish()
+}
+
+/// A saliency sidecar written one map at a time.
+pub struct SaliencyWriter {
+    w: mcap::Writer<std::io::BufWriter<std::fs::File>>,
+    channel: u16,
+    sequence: u32,
+    frame_id: String,
+}
+
+impl SaliencyWriter {
+    pub fn create(path: &Path, frame_id: &str) -> Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let mut w = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(format!("funnel {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(std::io::BufWriter::new(file))?;
+        let sid = w.add_schema(
+            ros::IMAGE,
+            "ros2msg",
+            ros::schema_text(ros::IMAGE).expect("known").as_bytes(),
+        )?;
+        let channel = w.add_channel(sid, SALIENCY_TOPIC, "cdr", &Default::default())?;
+        Ok(SaliencyWriter {
+            w,
+            channel,
+            sequence: 0,
+            frame_id: frame_id.into(),
+        })
+    }
+
+    pub fn push(&mut self, stamp: u64, width: usize, height: usize, map: &[f32]) -> Result<()> {
         let img = ros::Image {
             header: ros::Header {
-                stamp: ros::Time::from_nanos(*stamp),
-                frame_id: frame_id.into(),
+                stamp: ros::Time::from_nanos(stamp),
+                frame_id: self.frame_id.clone(),
             },
-            height: maps.height as u32,
-            width: maps.width as u32,
+            height: height as u32,
+            width: width as u32,
             encoding: "32FC1".into(),
             is_bigendian: 0,
-            step: maps.width as u32 * 4,
+            step: width as u32 * 4,
             data: map.iter().flat_map(|v| v.to_le_bytes()).collect(),
         };
+        self.sequence += 1;
         let h = mcap::records::MessageHeader {
-            channel_id: ch,
-            sequence: i as u32 + 1,
-            log_time: *stamp,
-            publish_time: *stamp,
+            channel_id: self.channel,
+            sequence: self.sequence,
+            log_time: stamp,
+            publish_time: stamp,
         };
-        w.write_to_known_channel(&h, &ros::encode(&img))?;
+        self.w.write_to_known_channel(&h, &ros::encode(&img))?;
+        Ok(())
     }
-    w.finish()?;
-    Ok(())
+
+    /// Write the summary and flush: without this the file is not a finished MCAP.
+    pub fn finish(mut self) -> Result<()> {
+        self.w.finish()?;
+        Ok(())
+    }
 }
 
 /// Read 32FC1 saliency maps from `topic` of an MCAP file (a sidecar, or the log itself).

@@ -26,6 +26,10 @@ pub(crate) struct SettingsArgs {
     /// Boundary tolerance in samples when scoring against ground truth.
     #[arg(long, default_value_t = 5)]
     pub(crate) tolerance: usize,
+    /// Refuse a run whose estimated memory exceeds SIZE (e.g. 512M, 4G); default: the
+    /// memory this machine has available.
+    #[arg(long, value_name = "SIZE", value_parser = crate::pipeline::memory::parse_bytes)]
+    pub(crate) memory_limit: Option<u64>,
 }
 
 /// Where the attribution prior's saliency comes from.
@@ -41,6 +45,33 @@ pub(crate) struct SaliencySourceArgs {
     /// Attribution prior: make saliency with this model (default: the bundled one).
     #[arg(long)]
     pub(crate) model: Option<PathBuf>,
+    /// Keep the model's saliency maps here between runs, by log and model hash
+    /// (default: $FUNNEL_CACHE, else $XDG_CACHE_HOME/funnel, else ~/.cache/funnel).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) saliency_cache: Option<PathBuf>,
+    /// Make the saliency maps afresh and keep none.
+    #[arg(long, conflicts_with = "saliency_cache")]
+    pub(crate) no_saliency_cache: bool,
+}
+
+impl SaliencySourceArgs {
+    /// The saliency cache these flags ask for.
+    pub(crate) fn cache(&self) -> Option<crate::attribution::cache::SaliencyCache> {
+        if self.no_saliency_cache {
+            return None;
+        }
+        let env = |k: &str| {
+            std::env::var_os(k)
+                .filter(|v| !v.is_empty())
+                .map(PathBuf::from)
+        };
+        self.saliency_cache
+            .clone()
+            .or_else(|| env("FUNNEL_CACHE"))
+            .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("funnel")))
+            .or_else(|| env("HOME").map(|d| d.join(".cache/funnel")))
+            .map(crate::attribution::cache::SaliencyCache::new)
+    }
 }
 
 impl SaliencySourceArgs {
@@ -115,7 +146,9 @@ impl MethodArgs {
             self.settings.config()?,
             self.seed,
             self.settings.tolerance,
-        )?)
+        )?
+        .with_memory_limit(self.settings.memory_limit)
+        .with_saliency_cache(self.source.cache()))
     }
 }
 

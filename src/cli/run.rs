@@ -26,8 +26,17 @@ pub(crate) struct RunArgs {
 
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
     let job = crate::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
+    let prepared = {
+        let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
+        let prepared = job.prepare(&counter(&maps))?;
+        maps.finish();
+        prepared
+    };
+    if let (Some(cache), false) = (&prepared.saliency_cache, a.json) {
+        eprintln!("{cache}");
+    }
     let bar = Progress::new("filter", job.demo().len() as u64, a.json);
-    let mut record = job.explain(counter(&bar))?;
+    let mut record = job.explain_prepared(&prepared, counter(&bar))?;
     bar.finish();
     record.tags = a.tag.clone();
     let saved = (!a.no_save)

@@ -68,6 +68,8 @@ pub(crate) fn sweep(a: SweepArgs) -> Result<()> {
         seeds,
         config: cfg,
         tolerance: a.settings.tolerance,
+        memory_limit: a.settings.memory_limit,
+        saliency_cache: a.source.cache(),
         load,
         tags,
         shard,

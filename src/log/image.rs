@@ -241,6 +241,11 @@ impl ImageStore {
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }
+    /// The most bytes of decoded frames the cache will hold, and what it holds now.
+    pub fn cache_use(&self) -> (usize, usize) {
+        let c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        (c.budget, c.bytes)
+    }
     /// Time of frame `i`, seconds since the first joint sample.
     pub fn time(&self, i: usize) -> f64 {
         self.entries[i].time

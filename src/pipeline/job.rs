@@ -4,6 +4,7 @@
 //! workbench's worker all go through here, so a run is recorded the same way wherever it
 //! was made.
 
+use super::memory::{resident_bytes, MemoryError, MemoryEstimate, MemoryLimit};
 use super::record::{RunRecord, RunSpec};
 use super::stepper::{RunInputs, Stepper};
 use super::{Prepared, PriorSpec, RunResult};
@@ -26,7 +27,24 @@ impl RunInputs {
             config: config.check()?,
             seed,
             tolerance,
+            memory_limit: None,
+            saliency_cache: None,
         })
+    }
+
+    /// The same inputs with a ceiling on the run's memory (`None`: what is available).
+    pub fn with_memory_limit(mut self, bytes: Option<u64>) -> Self {
+        self.memory_limit = bytes;
+        self
+    }
+
+    /// The same inputs keeping saliency maps in `cache`.
+    pub fn with_saliency_cache(
+        mut self,
+        cache: Option<crate::attribution::cache::SaliencyCache>,
+    ) -> Self {
+        self.saliency_cache = cache;
+        self
     }
 }
 
@@ -77,7 +95,8 @@ impl Job {
     /// The log's scales and the prior (for attribution, its saliency maps), told
     /// `progress(done, total)` as saliency maps are made. Seeds of one job share it.
     pub fn prepare(&self, progress: &dyn Fn(usize, usize)) -> Result<Prepared> {
-        Prepared::with_progress(&self.log.demo, &self.inputs, progress)
+        self.check_memory()?;
+        Prepared::for_log(&self.log.demo, Some(&self.log.hash), &self.inputs, progress)
     }
 
     /// Run every stage and make the run's record; `progress(done, total)` follows the
@@ -103,6 +122,49 @@ impl Job {
     /// A stepper over this job, for stepping through it (the workbench).
     pub fn stepper(&self, prepared: Prepared) -> Stepper {
         Stepper::with_prepared(self.log.demo.clone(), self.inputs.clone(), prepared)
+    }
+
+    /// The run's expected peak memory, from the demo's size, the particle count and what
+    /// the process already holds.
+    pub fn memory_estimate(&self) -> MemoryEstimate {
+        let demo = &self.log.demo;
+        let cfg = &self.inputs.config;
+        let horizon = crate::inference::DerivedScales::derive(demo, cfg)
+            .map(|s| s.horizon)
+            .unwrap_or(demo.len());
+        let prior_windows = match self.inputs.prior {
+            PriorSpec::Baseline => 0,
+            // Each frame keeps the states from it to the next frame plus the horizon.
+            PriorSpec::Attribution { .. } => {
+                let frames = demo.images.len() as u64;
+                (demo.len() as u64).saturating_add(frames.saturating_mul(horizon as u64 + 1))
+            }
+        };
+        let (budget, held) = demo.images.cache_use();
+        let images = if demo.images.is_empty() {
+            0
+        } else {
+            budget.saturating_sub(held) as u64
+        };
+        MemoryEstimate::new(
+            cfg.particles,
+            demo.dof(),
+            demo.len(),
+            cfg.checkpoint_every,
+            resident_bytes().unwrap_or(0),
+            prior_windows,
+            images,
+        )
+    }
+
+    /// Stop before a run that would not fit under the inputs' memory limit (or, without
+    /// one, in the memory available).
+    pub fn check_memory(&self) -> Result<MemoryEstimate, MemoryError> {
+        let estimate = self.memory_estimate();
+        if let Some(limit) = MemoryLimit::resolve(self.inputs.memory_limit) {
+            estimate.check(limit, self.inputs.config.checkpoint_every)?;
+        }
+        Ok(estimate)
     }
 
     /// What identifies this job in a store (before it has run).

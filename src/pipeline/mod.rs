@@ -3,11 +3,13 @@
 pub mod batch;
 pub mod execute;
 pub mod job;
+pub mod memory;
 pub mod record;
 pub mod stepper;
 pub mod suite;
 
 pub use job::{Job, LoadedLog};
+pub use memory::{MemoryError, MemoryEstimate, MemoryLimit};
 pub use stepper::RunInputs;
 
 use crate::eval::Score;
@@ -153,11 +155,30 @@ pub fn make_prior_with_progress(
     cfg: &Config,
     progress: &dyn Fn(usize, usize),
 ) -> Result<Box<dyn GoalPrior>> {
+    Ok(make_prior_cached(spec, demo, scales, cfg, None, progress)?.0)
+}
+
+/// [`make_prior_with_progress`], keeping the model's saliency maps in `cache` under the
+/// log's hash (given both); says where the maps came from when a cache was asked for.
+pub fn make_prior_cached(
+    spec: &PriorSpec,
+    demo: &Demo,
+    scales: &DerivedScales,
+    cfg: &Config,
+    cache: Option<(&crate::attribution::cache::SaliencyCache, &str)>,
+    progress: &dyn Fn(usize, usize),
+) -> Result<(
+    Box<dyn GoalPrior>,
+    Option<crate::attribution::cache::CacheUse>,
+)> {
     use crate::attribution as attr;
     match spec {
-        PriorSpec::Baseline => Ok(Box::new(BaselinePrior {
-            horizon: scales.horizon,
-        })),
+        PriorSpec::Baseline => Ok((
+            Box::new(BaselinePrior {
+                horizon: scales.horizon,
+            }),
+            None,
+        )),
         PriorSpec::Attribution {
             saliency, model, ..
         } => {
@@ -169,29 +190,58 @@ pub fn make_prior_with_progress(
             }
             // Maps stream into the prior's weights one at a time: a long log's maps are
             // never all in memory.
-            let mut builder = attr::AttributionBuilder::new(demo, scales.horizon)?;
+            let builder =
+                std::cell::RefCell::new(attr::AttributionBuilder::new(demo, scales.horizon)?);
+            let mut used = None;
             match spec.saliency_file(demo) {
                 Some((path, topic)) => {
                     attr::read_saliency_each(&path, topic, |stamp, w, h, map| {
-                        builder.push(stamp, w, h, map)
+                        builder.borrow_mut().push(stamp, w, h, map)
                     })?
                 }
                 None => {
                     let path = model.clone().unwrap_or_else(attr::bundled_model_path);
-                    let model = attr::Model::load(&path).with_context(|| {
-                        format!("loading the attribution model {}", path.display())
-                    })?;
-                    model.saliency_each(demo, progress, |stamp, map| {
-                        builder.push(stamp, attr::INPUT_SIZE, attr::INPUT_SIZE, map)
-                    })?;
+                    let load = || {
+                        attr::Model::load(&path).with_context(|| {
+                            format!("loading the attribution model {}", path.display())
+                        })
+                    };
+                    match cache {
+                        Some((cache, log_hash)) => {
+                            used = Some(cache.maps_each(
+                                log_hash,
+                                &path,
+                                &load,
+                                demo,
+                                progress,
+                                &mut |stamp, w, h, map| builder.borrow_mut().push(stamp, w, h, map),
+                                &mut || {
+                                    *builder.borrow_mut() =
+                                        attr::AttributionBuilder::new(demo, scales.horizon)?;
+                                    Ok(())
+                                },
+                            )?);
+                        }
+                        None => load()?.saliency_each(demo, progress, |stamp, map| {
+                            builder.borrow_mut().push(
+                                stamp,
+                                attr::INPUT_SIZE,
+                                attr::INPUT_SIZE,
+                                map,
+                            )
+                        })?,
+                    }
                 }
             }
-            let attribution = builder.finish()?;
-            Ok(Box::new(crate::inference::AttributionPrior {
-                horizon: scales.horizon,
-                candidates: cfg.particles.min(1000),
-                attribution: Arc::new(attribution),
-            }))
+            let attribution = builder.into_inner().finish()?;
+            Ok((
+                Box::new(crate::inference::AttributionPrior {
+                    horizon: scales.horizon,
+                    candidates: cfg.particles.min(1000),
+                    attribution: Arc::new(attribution),
+                }),
+                used,
+            ))
         }
     }
 }
@@ -269,6 +319,8 @@ pub struct Prepared {
     pub spec: PriorSpec,
     /// Seconds it took to build.
     pub seconds: f64,
+    /// Where the attribution prior's maps came from, when a cache was in play.
+    pub saliency_cache: Option<crate::attribution::cache::CacheUse>,
 }
 
 impl Clone for Prepared {
@@ -278,6 +330,7 @@ impl Clone for Prepared {
             prior: self.prior.clone_box(),
             spec: self.spec.clone(),
             seconds: self.seconds,
+            saliency_cache: self.saliency_cache.clone(),
         }
     }
 }
@@ -293,15 +346,34 @@ impl Prepared {
         inputs: &RunInputs,
         progress: &dyn Fn(usize, usize),
     ) -> Result<Self> {
+        Prepared::for_log(demo, None, inputs, progress)
+    }
+
+    /// [`Prepared::with_progress`] for a log whose content hash is known, so the
+    /// attribution prior's maps can come from (and go to) the inputs' saliency cache.
+    pub fn for_log(
+        demo: &Demo,
+        log_hash: Option<&str>,
+        inputs: &RunInputs,
+        progress: &dyn Fn(usize, usize),
+    ) -> Result<Self> {
         let t = Instant::now();
         let scales = DerivedScales::derive(demo, &inputs.config)?;
-        let built =
-            make_prior_with_progress(&inputs.prior, demo, &scales, &inputs.config, progress)?;
+        let cache = inputs.saliency_cache.as_ref().zip(log_hash);
+        let (built, cache_use) = make_prior_cached(
+            &inputs.prior,
+            demo,
+            &scales,
+            &inputs.config,
+            cache,
+            progress,
+        )?;
         Ok(Prepared {
             scales,
             prior: built,
             spec: inputs.prior.clone(),
             seconds: t.elapsed().as_secs_f64(),
+            saliency_cache: cache_use,
         })
     }
 }

@@ -53,6 +53,12 @@ pub struct RunInputs {
     pub config: CheckedConfig,
     pub seed: u64,
     pub tolerance: usize,
+    /// The most memory the run may take (bytes); `None`: what the machine has available.
+    /// Not part of what the run is: it only decides whether it may start.
+    pub memory_limit: Option<u64>,
+    /// Where the attribution prior keeps the model's saliency maps between runs
+    /// (`None`: made every time). Not part of what the run is either.
+    pub saliency_cache: Option<crate::attribution::cache::SaliencyCache>,
 }
 
 /// The symbols and program read on samples `[0, upto)`.

@@ -73,6 +73,10 @@ pub struct SweepSpec {
     pub seeds: Vec<u64>,
     pub config: Config,
     pub tolerance: usize,
+    /// The most memory one run may take (bytes); `None`: what is available.
+    pub memory_limit: Option<u64>,
+    /// Where the model's saliency maps are kept between runs.
+    pub saliency_cache: Option<crate::attribution::cache::SaliencyCache>,
     pub load: LoadOptions,
     pub tags: Vec<String>,
     pub shard: Shard,
@@ -152,7 +156,9 @@ pub fn run(
             spec.config.clone(),
             j.seed,
             spec.tolerance,
-        )?)
+        )?
+        .with_memory_limit(spec.memory_limit)
+        .with_saliency_cache(spec.saliency_cache.clone()))
     };
     let planned = plan(spec);
     let listing = store.list()?;

@@ -87,7 +87,9 @@ pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
         }
     }
     let config = inputs.config.with_overrides(&overrides)?;
-    Ok(RunInputs::new(prior, config, seed, inputs.tolerance)?)
+    Ok(RunInputs::new(prior, config, seed, inputs.tolerance)?
+        .with_memory_limit(inputs.memory_limit)
+        .with_saliency_cache(inputs.saliency_cache.clone()))
 }
 
 /// The other prior, for A/B mode.
