@@ -59,7 +59,37 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     g.throughput(Throughput::Elements(200));
     g.bench_function("list_200_runs", |b| b.iter(|| many.list().unwrap()));
+    // The index's worth: listing 10,000 runs, read from the index (warm), and with the
+    // index gone (every run table read, then the index written again).
+    let big = Store::new(dir.path().join("big"));
+    for i in 0..10_000 {
+        let mut r = rec.clone();
+        r.id = new_run_id();
+        r.spec.seed = i;
+        r.steps.clear();
+        big.save(&r).unwrap();
+    }
+    big.list().unwrap();
+    g.throughput(Throughput::Elements(10_000));
+    g.bench_function("list_10000_runs_indexed", |b| {
+        b.iter(|| big.list().unwrap().runs.len())
+    });
+    g.bench_function("compare_all_10000_runs_indexed", |b| {
+        b.iter(|| {
+            let runs = big.list().unwrap().runs;
+            funnel::session::compare::compare(&runs, &[funnel::session::compare::By::Prior])
+                .unwrap()
+        })
+    });
     g.finish();
+    // Once, not sampled: without the index every run table is read (seconds).
+    std::fs::remove_file(big.root().join(funnel::session::index::INDEX_FILE)).unwrap();
+    let t = std::time::Instant::now();
+    let n = big.list().unwrap().runs.len();
+    println!(
+        "store_list/list_10000_runs_without_index: {n} runs in {:.2} s (once; writes the index)",
+        t.elapsed().as_secs_f64()
+    );
 }
 
 criterion_group!(benches, bench);

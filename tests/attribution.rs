@@ -201,15 +201,15 @@ fn attribution_runs_replay_exactly_and_need_images() {
 /// alone, and a second run reads the maps from the cache instead of the network,
 /// with the same record.
 #[test]
-fn batched_saliency_matches_one_frame_at_a_time_and_the_cache_gives_the_same_run() {
+fn saliency_on_every_core_matches_one_frame_at_a_time_and_the_cache_gives_the_same_run() {
     let dir = tempfile::tempdir().unwrap();
     let log = small_log(dir.path(), true);
     let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
-    assert!(demo.images.len() > 20, "{}", demo.images.len());
+    assert!(demo.images.len() > 10, "{}", demo.images.len());
     let model = Model::load(&attr::bundled_model_path()).unwrap();
     let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
     assert_eq!(maps.maps.len(), demo.images.len());
-    for i in [0, 1, 17, demo.images.len() - 1] {
+    for i in [0, 1, 9, demo.images.len() - 1] {
         let f = demo.images.frame(i).unwrap();
         let theta: Vec<f32> = demo
             .position(attr::nearest_sample(&demo, f.time))
@@ -218,12 +218,10 @@ fn batched_saliency_matches_one_frame_at_a_time_and_the_cache_gives_the_same_run
             .collect();
         let alone = model.saliency(&attr::image_input(&f), &theta).unwrap();
         let batched = &maps.maps[i].1;
-        let worst = alone
-            .iter()
-            .zip(batched)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0f32, f32::max);
-        assert!(worst <= 1e-6, "frame {i}: batched map differs by {worst}");
+        assert!(
+            &alone == batched,
+            "frame {i}: the map made on a thread differs"
+        );
         assert_eq!(maps.maps[i].0, f.stamp_ns);
     }
 

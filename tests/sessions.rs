@@ -577,3 +577,67 @@ fn exports_carry_the_stored_figures() {
         );
     }
 }
+
+/// Listing reads the index beside the runs, and the index never hides what the runs
+/// folder holds: new, removed, rewritten and damaged sessions all show as they are, and
+/// a damaged or missing index only makes the listing read the tables again.
+#[test]
+fn the_store_index_follows_the_sessions_and_a_bad_index_costs_nothing() {
+    use funnel::session::index::{Index, INDEX_FILE};
+    let dir = tempfile::tempdir().unwrap();
+    let log = small_log(dir.path(), 2, false);
+    let store = Store::new(dir.path().join("store"));
+    let mut ids = vec![];
+    for seed in 0..3 {
+        let r = record_of(&log, 30, seed);
+        store.save(&r).unwrap();
+        ids.push(r.id);
+    }
+    let first = store.list().unwrap();
+    assert_eq!(first.runs.len(), 3);
+    let index = Index::read(&store.root().join(INDEX_FILE));
+    assert_eq!(index.entries.len(), 3, "the listing wrote the index");
+    assert!(index.entries.iter().all(|e| e.run.is_some()));
+    // From the index: the same rows as from the tables.
+    assert_eq!(store.list().unwrap().runs, first.runs);
+    // Rows in the index are what listing returns: change one there and it shows,
+    // proving the tables were not read...
+    let mut doctored = Index::read(&store.root().join(INDEX_FILE));
+    doctored.entries[0].run.as_mut().unwrap().tags = vec!["from-the-index".into()];
+    assert!(doctored.write(store.root()));
+    assert!(store
+        .list()
+        .unwrap()
+        .runs
+        .iter()
+        .any(|r| r.tags == ["from-the-index"]));
+    // ...until its table changes (size or time), when the table is read again.
+    let run_table = store
+        .session_dir(&doctored.entries[0].id)
+        .join("run.parquet");
+    let bytes = std::fs::read(&run_table).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(&run_table, &bytes).unwrap();
+    assert_eq!(store.list().unwrap().runs, first.runs);
+    // A new run, a removed run.
+    let extra = record_of(&log, 30, 7);
+    store.save(&extra).unwrap();
+    store.remove(&ids[1]).unwrap();
+    let now = store.list().unwrap();
+    let listed: Vec<&str> = now.runs.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(listed.len(), 3);
+    assert!(listed.contains(&extra.id.as_str()) && !listed.contains(&ids[1].as_str()));
+    assert_eq!(Index::read(&store.root().join(INDEX_FILE)).entries.len(), 3);
+    // A damaged session is reported every time, even with an index.
+    std::fs::write(store.session_dir(&ids[2]).join("run.parquet"), b"garbage").unwrap();
+    for _ in 0..2 {
+        let l = store.list().unwrap();
+        assert_eq!(l.runs.len(), 2);
+        assert_eq!(l.problems.len(), 1, "{:?}", l.problems);
+    }
+    // A damaged index: the listing is the same, and the index is written again.
+    std::fs::write(store.root().join(INDEX_FILE), b"{not json").unwrap();
+    let l = store.list().unwrap();
+    assert_eq!(l.runs.len(), 2);
+    assert_eq!(Index::read(&store.root().join(INDEX_FILE)).entries.len(), 3);
+}

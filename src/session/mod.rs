@@ -8,6 +8,7 @@
 //! STORE/runs/<run id>/controllers.parquet  one row per controller found
 //! STORE/runs/<run id>/clusters.parquet     one row per cluster
 //! STORE/runs/<run id>/elbow.parquet        the curve K was chosen on
+//! STORE/index.json                         every run row, a cache for listing (index.rs)
 //! ```
 //!
 //! Every table carries `run_id`, so `STORE/runs/*/steps.parquet` read together joins to
@@ -18,6 +19,7 @@
 
 pub mod compare;
 pub mod export;
+pub mod index;
 pub mod sweep;
 pub mod tables;
 
@@ -196,15 +198,48 @@ impl Store {
             .filter(|p| p.is_dir())
             .collect();
         dirs.sort();
+        // Rows come from the index where it holds this version of a session's table,
+        // else from the table, and then the index is brought up to date.
+        let mut known = index::Index::read(&self.root.join(index::INDEX_FILE)).by_id();
+        let mut fresh = index::Index {
+            schema: RECORD_SCHEMA,
+            entries: Vec::with_capacity(dirs.len()),
+        };
+        let mut changed = false;
         for d in dirs {
             let path = d.join("run.parquet");
-            match read_run_table(&path) {
+            let id = d
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let stamp = index::Stamp::of(&path);
+            let entry = known.remove(&id).filter(|e| Some(e.stamp) == stamp);
+            if let Some(run) = entry.as_ref().and_then(|e| e.run.clone()) {
+                listing.runs.push(run);
+                fresh.entries.extend(entry);
+                continue;
+            }
+            // Not in the index, changed since, or a row the index cannot hold.
+            changed |= entry.is_none();
+            let read = read_run_table(&path);
+            if let Some(stamp) = stamp {
+                let run = read.as_ref().ok().filter(|r| index::round_trips(r));
+                fresh.entries.push(index::Entry {
+                    id,
+                    stamp,
+                    run: run.cloned(),
+                });
+            }
+            match read {
                 Ok(r) => listing.runs.push(r),
                 Err(e) => listing.problems.push(Problem {
                     path: path.display().to_string(),
                     error: format!("{e:#}"),
                 }),
             }
+        }
+        if changed || !known.is_empty() {
+            fresh.write(&self.root);
         }
         listing.runs.sort_by(|a, b| {
             a.created_ms
