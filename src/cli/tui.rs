@@ -42,14 +42,13 @@ pub(crate) fn tui(a: TuiArgs) -> Result<()> {
     }
     let log = a.log.clone().unwrap_or_else(bundled_demo);
     let inputs = a.method.inputs()?;
-    eprintln!("loading {}...", log.display());
-    let loaded = crate::pipeline::LoadedLog::read(&log, &a.load.options()?)?;
+    let options = a.load.options()?;
     let images = a
         .images
         .parse()
         .map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
     crate::tui::run(crate::tui::Options {
-        log: loaded,
+        log: crate::tui::LogSource::Read { path: log, options },
         inputs,
         store: a.store.store().root().to_path_buf(),
         color,

@@ -31,8 +31,9 @@ use worker::{Command, Msg, Worker};
 
 /// How the workbench starts.
 pub struct Options {
-    /// The log, read once (its hash is what saved runs record).
-    pub log: LoadedLog,
+    /// The log (its hash is what saved runs record): read already, or to be read with
+    /// the workbench on screen.
+    pub log: LogSource,
     pub inputs: RunInputs,
     pub store: PathBuf,
     pub color: ColorMode,
@@ -40,6 +41,17 @@ pub struct Options {
     pub images: graphics::ImageMode,
     /// Grounding networks whose goals are drawn on the camera image.
     pub grounding: Option<PathBuf>,
+}
+
+/// Where the workbench's log comes from.
+pub enum LogSource {
+    Loaded(LoadedLog),
+    /// Read it after the screen opens, showing how far reading has got (a long log
+    /// takes seconds; the user sees the workbench start at once and may quit).
+    Read {
+        path: PathBuf,
+        options: crate::log::LoadOptions,
+    },
 }
 
 /// Frames while playing: at most this often.
@@ -651,16 +663,68 @@ pub fn run(opts: Options) -> Result<()> {
     let mut term = Terminal::new(CrosstermBackend::new(stdout))?;
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
-    let mut app = App::with_grounding(
-        opts.log,
-        opts.inputs,
-        opts.store,
-        opts.mouse,
-        opts.grounding,
-        tx,
-    );
+    let log = match opts.log {
+        LogSource::Loaded(log) => log,
+        LogSource::Read { path, options } => {
+            match read_on_screen(&mut term, &rx, &path, options)? {
+                Some(log) => log,
+                None => return Ok(()),
+            }
+        }
+    };
+    let mut app = App::with_grounding(log, opts.inputs, opts.store, opts.mouse, opts.grounding, tx);
     app.state.graphics = graphics;
     event_loop(&mut app, &mut term, &rx, &theme)
+}
+
+/// Read the log on a thread while the screen shows how far it has got; `None` if the
+/// user quits first (q, Esc or Ctrl-C).
+fn read_on_screen<B: Backend + std::io::Write>(
+    term: &mut Terminal<B>,
+    rx: &Receiver<Msg>,
+    path: &std::path::Path,
+    mut options: crate::log::LoadOptions,
+) -> Result<Option<LoadedLog>> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let done = Arc::new(AtomicU64::new(0));
+    let total = Arc::new(AtomicU64::new(
+        std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+    ));
+    let (d, t) = (done.clone(), total.clone());
+    options.progress = crate::log::mcap_scan::Progress(Some(Arc::new(move |done, total| {
+        d.store(done, Ordering::Relaxed);
+        t.store(total, Ordering::Relaxed);
+    })));
+    let (result_tx, result_rx) = std::sync::mpsc::channel();
+    let owned = path.to_path_buf();
+    std::thread::spawn(move || {
+        let _ = result_tx.send(LoadedLog::read(&owned, &options));
+    });
+    let started = Instant::now();
+    loop {
+        if let Ok(read) = result_rx.try_recv() {
+            return read.map(Some);
+        }
+        let (done, total) = (done.load(Ordering::Relaxed), total.load(Ordering::Relaxed));
+        execute!(term.backend_mut(), terminal::BeginSynchronizedUpdate)?;
+        term.draw(|f| panes::render_loading(f, path, done, total, started.elapsed()))
+            .map_err(|e| anyhow!("drawing: {e}"))?;
+        execute!(term.backend_mut(), terminal::EndSynchronizedUpdate)?;
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(Msg::Key(k))
+                if k.kind != KeyEventKind::Release
+                    && (matches!(k.code, KeyCode::Char('q') | KeyCode::Esc)
+                        || (k.code == KeyCode::Char('c')
+                            && k.modifiers.contains(event::KeyModifiers::CONTROL))) =>
+            {
+                return Ok(None)
+            }
+            Ok(Msg::Resize) => {
+                let _ = term.autoresize();
+            }
+            _ => {}
+        }
+    }
 }
 
 fn spawn_input(tx: Sender<Msg>) {

@@ -27,6 +27,55 @@ pub fn block<'a>(title: impl Into<Line<'a>>, theme: &Theme) -> Block<'a> {
         .title(title.into().style(theme.title()))
 }
 
+/// The screen while the log is read: which log, how far, and how to leave.
+pub fn render_loading(
+    f: &mut Frame,
+    path: &std::path::Path,
+    done: u64,
+    total: u64,
+    elapsed: std::time::Duration,
+) {
+    use crate::pipeline::memory::human_bytes;
+    let area = f.area();
+    let width = area.width.saturating_sub(4).min(72);
+    // Inside the borders and the brackets.
+    let inner = width.saturating_sub(4) as usize;
+    let filled = if total > 0 {
+        (done.min(total) as f64 / total as f64 * inner as f64) as usize
+    } else {
+        0
+    };
+    let bar = format!(
+        "[{}{}]",
+        "#".repeat(filled),
+        ".".repeat(inner.saturating_sub(filled))
+    );
+    let lines = vec![
+        Line::from(format!("Funnel: reading {}", path.display())),
+        Line::from(""),
+        Line::from(bar),
+        Line::from(format!(
+            "{} of {} · {:.1} s",
+            human_bytes(done),
+            human_bytes(total),
+            elapsed.as_secs_f64()
+        )),
+        Line::from(""),
+        Line::from("q quits"),
+    ];
+    let h = lines.len() as u16 + 2;
+    let r = Rect {
+        x: area.x + area.width.saturating_sub(width) / 2,
+        y: area.y + area.height.saturating_sub(h) / 2,
+        width: width.min(area.width),
+        height: h.min(area.height),
+    };
+    f.render_widget(
+        Paragraph::new(lines).block(Block::default().borders(Borders::ALL)),
+        r,
+    );
+}
+
 /// The whole screen.
 pub fn render(f: &mut Frame, st: &State, theme: &Theme) {
     let area = f.area();
