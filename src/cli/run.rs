@@ -26,6 +26,18 @@ pub(crate) struct RunArgs {
 
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
     let job = crate::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
+    if !a.json {
+        let e = job.memory_estimate();
+        use crate::pipeline::memory::human_bytes;
+        eprintln!(
+            "memory: about {} at the peak ({} resident, filter {}, prior {}, frames and saliency {})",
+            human_bytes(e.total),
+            human_bytes(e.resident),
+            human_bytes(e.filter),
+            human_bytes(e.prior),
+            human_bytes(e.images)
+        );
+    }
     let prepared = {
         let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
         let prepared = job.prepare(&counter(&maps))?;

@@ -88,10 +88,12 @@ pub fn checkpoint_spacing(every: usize, len: usize, particles: usize, dof: usize
 pub fn filter_bytes(particles: usize, dof: usize, len: usize, checkpoint_every: usize) -> u64 {
     let (n, d, len) = (particles as u64, dof as u64, len as u64);
     let f64s = |count: u64| count.saturating_mul(8);
-    // goals and next goals, the initial draw's rows (freed after the first step, but
-    // alive with both of them), gains and next gains, weights, ancestors, switch list,
-    // the prior's goals for the switching tenth.
-    let particles_now = f64s(n.saturating_mul(3 * d + 5)).saturating_add(f64s(n * d / 10 + d));
+    // Goals and next goals, gains and next gains, weights, ancestors; the switch list
+    // and the prior's goals for up to a tenth switching. (The initial draw's rows are
+    // freed before the next generation's arrays are first written, and untouched
+    // capacity is not resident: neither adds to the peak.)
+    let particles_now =
+        f64s(n.saturating_mul(2 * d + 4)).saturating_add(f64s((n / 10).saturating_mul(d + 1)));
     let state = f64s(n.saturating_mul(d + 1)).saturating_add(64);
     let spacing = checkpoint_spacing(checkpoint_every, len as usize, particles, dof) as u64;
     let checkpoints = state.saturating_mul(1 + len / spacing.max(1));

@@ -71,6 +71,11 @@ impl LoadedLog {
     }
 }
 
+/// What making saliency maps takes beside the frames: the network's activations and
+/// gradients (candle also computes the kernels' gradients), about 35 MB plus 4 MB a
+/// thread measured on the fixture with the bundled network.
+const NETWORK_WORKING_BYTES: u64 = 44 << 20;
+
 /// A log and what to run on it, checked.
 #[derive(Clone)]
 pub struct Job {
@@ -140,11 +145,30 @@ impl Job {
                 (demo.len() as u64).saturating_add(frames.saturating_mul(horizon as u64 + 1))
             }
         };
+        // Frames are decoded (into the frame cache) only when the network makes the
+        // maps: not from a sidecar, the log's own channel or the cache.
+        // A file the maps are read from is mapped while it is read: its pages count.
+        let maps_file = match &self.inputs.prior {
+            PriorSpec::Baseline => None,
+            spec @ PriorSpec::Attribution { model, .. } => {
+                spec.saliency_file(demo).map(|(path, _)| path).or_else(|| {
+                    let cache = self.inputs.saliency_cache.as_ref()?;
+                    let path = model
+                        .clone()
+                        .unwrap_or_else(crate::attribution::bundled_model_path);
+                    let m = crate::attribution::cache::model_hash(&path).ok()?;
+                    Some(cache.file(&self.log.hash, &m)).filter(|f| f.is_file())
+                })
+            }
+        };
+        let maps_made = prior_windows > 0 && maps_file.is_none();
         let (budget, held) = demo.images.cache_use();
-        let images = if demo.images.is_empty() {
-            0
+        let images = if maps_made && !demo.images.is_empty() {
+            budget.saturating_sub(held) as u64 + NETWORK_WORKING_BYTES
         } else {
-            budget.saturating_sub(held) as u64
+            maps_file
+                .and_then(|f| std::fs::metadata(f).ok())
+                .map_or(0, |m| m.len())
         };
         MemoryEstimate::new(
             cfg.particles,

@@ -49,7 +49,8 @@ pub struct MemoryEstimate {
     /// The attribution prior's saliency windows and its per-step candidate draws.
     pub prior: u64,
     /// Images decoded while the run goes on (the frame cache's ceiling less what it
-    /// already holds).
+    /// already holds) and the network's working memory, when the network makes saliency
+    /// maps; else the saliency file read instead (mapped while it is read).
     pub images: u64,
     pub total: u64,
 }
@@ -57,7 +58,8 @@ pub struct MemoryEstimate {
 impl MemoryEstimate {
     /// `resident` is the process's resident size now; `prior_windows` the attribution
     /// prior's saliency entries (frames x window), 0 for the baseline; `image_cache` the
-    /// most the frame cache will hold.
+    /// most the frame cache will hold, with the network's working memory, if frames are
+    /// to be decoded.
     pub fn new(
         particles: usize,
         joints: usize,
