@@ -1,4 +1,4 @@
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, Criterion, Throughput};
 use funnel::inference::{BaselinePrior, Config, DerivedScales, Filter};
 use funnel::log::{load_demo, LoadOptions};
 use std::sync::Arc;

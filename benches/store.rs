@@ -61,13 +61,20 @@ fn bench(c: &mut Criterion) {
     g.bench_function("list_200_runs", |b| b.iter(|| many.list().unwrap()));
     // The index's worth: listing 10,000 runs, read from the index (warm), and with the
     // index gone (every run table read, then the index written again).
+    // A store of 10,000 runs, made by copying one saved session under 10,000 folder
+    // names (saving each would take minutes; listing reads the same files either way).
     let big = Store::new(dir.path().join("big"));
-    for i in 0..10_000 {
-        let mut r = rec.clone();
-        r.id = new_run_id();
-        r.spec.seed = i;
-        r.steps.clear();
-        big.save(&r).unwrap();
+    let mut one = rec.clone();
+    one.id = new_run_id();
+    one.steps.clear();
+    let src = big.save(&one).unwrap();
+    for i in 1..10_000 {
+        let dst = big.session_dir(&format!("{}-{i:05}", one.id));
+        std::fs::create_dir_all(&dst).unwrap();
+        for f in std::fs::read_dir(&src).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, dst.join(f.file_name().unwrap())).unwrap();
+        }
     }
     big.list().unwrap();
     g.throughput(Throughput::Elements(10_000));

@@ -51,6 +51,14 @@ pub fn model_hash(model_path: &Path) -> Result<String> {
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
+/// Where [`SaliencyCache::maps_each`] hands the maps: `each` takes a map (stamp, width,
+/// height, values); `restart` forgets those given so far (a cache file that failed part
+/// way).
+pub struct MapSink<'a> {
+    pub each: &'a mut dyn FnMut(u64, usize, usize, Vec<f32>) -> Result<()>,
+    pub restart: &'a mut dyn FnMut() -> Result<()>,
+}
+
 impl SaliencyCache {
     pub fn new(dir: impl Into<PathBuf>) -> Self {
         SaliencyCache { dir: dir.into() }
@@ -74,9 +82,9 @@ impl SaliencyCache {
         model: &dyn Fn() -> Result<Model>,
         demo: &Demo,
         progress: &dyn Fn(usize, usize),
-        each: &mut dyn FnMut(u64, usize, usize, Vec<f32>) -> Result<()>,
-        restart: &mut dyn FnMut() -> Result<()>,
+        sink: MapSink<'_>,
     ) -> Result<CacheUse> {
+        let MapSink { each, restart } = sink;
         let file = self.file(log_hash, &model_hash(model_path)?);
         if file.is_file() {
             let mut count = 0;

@@ -31,6 +31,9 @@ pub struct SaliencyMaps {
 /// (21 ms against 8.5 ms). Frames still run on every core, one per core at a time.
 pub const SALIENCY_BATCH: usize = 1;
 
+/// Maps with their frames' stamps.
+type StampedMaps = Vec<(u64, Vec<f32>)>;
+
 impl Model {
     /// The saliency map of one frame with the arm at `theta`.
     pub fn saliency(&self, image: &[f32], theta: &[f32]) -> Result<Vec<f32>> {
@@ -133,7 +136,7 @@ impl Model {
                 .chunks(SALIENCY_BATCH)
                 .map(<[usize]>::to_vec)
                 .collect();
-            let done: Vec<Result<Vec<(u64, Vec<f32>)>>> = batches
+            let done: Vec<Result<StampedMaps>> = batches
                 .par_iter()
                 .map(|frames| {
                     let (mut images, mut thetas, mut stamps) = (vec![], vec![], vec![]);

@@ -214,11 +214,15 @@ pub fn make_prior_cached(
                                 &load,
                                 demo,
                                 progress,
-                                &mut |stamp, w, h, map| builder.borrow_mut().push(stamp, w, h, map),
-                                &mut || {
-                                    *builder.borrow_mut() =
-                                        attr::AttributionBuilder::new(demo, scales.horizon)?;
-                                    Ok(())
+                                attr::cache::MapSink {
+                                    each: &mut |stamp, w, h, map| {
+                                        builder.borrow_mut().push(stamp, w, h, map)
+                                    },
+                                    restart: &mut || {
+                                        *builder.borrow_mut() =
+                                            attr::AttributionBuilder::new(demo, scales.horizon)?;
+                                        Ok(())
+                                    },
                                 },
                             )?);
                         }

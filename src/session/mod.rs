@@ -206,6 +206,13 @@ impl Store {
             entries: Vec::with_capacity(dirs.len()),
         };
         let mut changed = false;
+        // Rows in directory order: taken from the index's entries at the end (no copy of
+        // a row on the way), or read from their tables.
+        enum Row {
+            Indexed(usize),
+            Read(Box<RunRecord>),
+        }
+        let mut rows = Vec::with_capacity(dirs.len());
         for d in dirs {
             let path = d.join("run.parquet");
             let id = d
@@ -214,8 +221,8 @@ impl Store {
                 .unwrap_or_default();
             let stamp = index::Stamp::of(&path);
             let entry = known.remove(&id).filter(|e| Some(e.stamp) == stamp);
-            if let Some(run) = entry.as_ref().and_then(|e| e.run.clone()) {
-                listing.runs.push(run);
+            if entry.as_ref().is_some_and(|e| e.run.is_some()) {
+                rows.push(Row::Indexed(fresh.entries.len()));
                 fresh.entries.extend(entry);
                 continue;
             }
@@ -231,7 +238,7 @@ impl Store {
                 });
             }
             match read {
-                Ok(r) => listing.runs.push(r),
+                Ok(r) => rows.push(Row::Read(Box::new(r))),
                 Err(e) => listing.problems.push(Problem {
                     path: path.display().to_string(),
                     error: format!("{e:#}"),
@@ -240,6 +247,12 @@ impl Store {
         }
         if changed || !known.is_empty() {
             fresh.write(&self.root);
+        }
+        for row in rows {
+            match row {
+                Row::Indexed(i) => listing.runs.extend(fresh.entries[i].run.take()),
+                Row::Read(r) => listing.runs.push(*r),
+            }
         }
         listing.runs.sort_by(|a, b| {
             a.created_ms
