@@ -159,7 +159,7 @@ impl fmt::Display for MemoryError {
         write!(
             f,
             "a run of {} particles over {} steps and {} joints needs about {} (filter {}, \
-             prior {}, images {}, already resident {}), more than the {} ",
+             prior {}, frames and saliency {}, already resident {}), more than the {} ",
             e.particles,
             e.steps,
             e.joints,
