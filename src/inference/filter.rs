@@ -303,6 +303,12 @@ impl Filter {
         self.advance()
     }
 
+    /// Whether a step's blocks, weights and resampled rows are split across threads:
+    /// from [`PARALLEL_BLOCKS`] blocks, with more than one thread to run them.
+    fn parallel(&self) -> bool {
+        self.cfg.particles.div_ceil(BLOCK) >= PARALLEL_BLOCKS && rayon::current_num_threads() > 1
+    }
+
     /// Use CPU-specific vector code where available (the default). Off gives the
     /// portable code path, to check that results do not depend on the CPU.
     pub fn set_simd(&mut self, on: bool) {
@@ -312,6 +318,7 @@ impl Filter {
     /// One step of Algorithm 1 at `self.state.t`: propagate, weigh, report, resample.
     #[inline(always)]
     fn advance(&mut self) -> StepReport {
+        let parallel = self.parallel();
         let t = self.state.t;
         let d = self.demo.dof();
         let n = self.cfg.particles;
@@ -384,7 +391,7 @@ impl Filter {
         };
         let scratch_len = (d + 1) * BLOCK.min(n);
         self.block_best.clear();
-        if blocks >= PARALLEL_BLOCKS && rayon::current_num_threads() > 1 {
+        if parallel {
             use rayon::prelude::*;
             (0..blocks)
                 .into_par_iter()
@@ -426,7 +433,7 @@ impl Filter {
         // Per block, in block order, so the sums are the same on any number of threads.
         let simd = self.simd;
         let weigh = |w: &mut [f64]| weigh_block(w, max, simd);
-        if blocks >= PARALLEL_BLOCKS && rayon::current_num_threads() > 1 {
+        if parallel {
             use rayon::prelude::*;
             self.logw
                 .par_chunks_mut(BLOCK)
@@ -467,6 +474,7 @@ impl Filter {
     /// Draw the next generation; returns the weighted mean controller of this one.
     #[inline(always)]
     fn resample(&mut self) -> Controller {
+        let parallel = self.parallel();
         let n = self.cfg.particles;
         let d = self.demo.dof();
         let rng = &mut self.state.rng;
@@ -509,7 +517,7 @@ impl Filter {
             gather_row(&goals[j * n..(j + 1) * n], dst, ancestors, w, simd) / sum
         };
         let mut mean_goal = Vec::with_capacity(d);
-        if n * d >= PARALLEL_BLOCKS * BLOCK && rayon::current_num_threads() > 1 {
+        if parallel {
             use rayon::prelude::*;
             self.new_goals[..n * d]
                 .par_chunks_mut(n)

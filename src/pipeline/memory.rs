@@ -48,6 +48,8 @@ pub struct MemoryEstimate {
     pub filter: u64,
     /// The attribution prior's saliency windows and its per-step candidate draws.
     pub prior: u64,
+    /// The attribution prior's saliency entries the estimate counted (0: baseline).
+    pub prior_windows: u64,
     /// Images decoded while the run goes on (the frame cache's ceiling less what it
     /// already holds) and the network's working memory, when the network makes saliency
     /// maps; else the saliency file read instead (mapped while it is read).
@@ -85,6 +87,7 @@ impl MemoryEstimate {
             resident,
             filter,
             prior,
+            prior_windows,
             images: image_cache,
             total: resident
                 .saturating_add(filter)
@@ -95,18 +98,13 @@ impl MemoryEstimate {
 
     /// The same run with another particle count.
     fn with_particles(&self, particles: usize, checkpoint_every: usize) -> Self {
-        let windows = if self.prior > 0 {
-            (self.prior - (self.particles as u64).saturating_mul(16)) / 4
-        } else {
-            0
-        };
         MemoryEstimate::new(
             particles,
             self.joints,
             self.steps,
             checkpoint_every,
             self.resident,
-            windows,
+            self.prior_windows,
             self.images,
         )
     }
