@@ -26,8 +26,13 @@ pub(crate) struct RunArgs {
 
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
     let job = crate::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
-    if !a.json {
-        let e = job.memory_estimate();
+    let prepared = {
+        let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
+        let prepared = job.prepare(&counter(&maps))?;
+        maps.finish();
+        prepared
+    };
+    if let (Some(e), false) = (&prepared.memory, a.json) {
         use crate::pipeline::memory::human_bytes;
         eprintln!(
             "memory: about {} at the peak ({} resident, filter {}, prior {}, frames and saliency {})",
@@ -38,12 +43,6 @@ pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
             human_bytes(e.images)
         );
     }
-    let prepared = {
-        let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
-        let prepared = job.prepare(&counter(&maps))?;
-        maps.finish();
-        prepared
-    };
     if let (Some(cache), false) = (&prepared.saliency_cache, a.json) {
         eprintln!("{cache}");
     }

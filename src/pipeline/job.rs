@@ -100,8 +100,11 @@ impl Job {
     /// The log's scales and the prior (for attribution, its saliency maps), told
     /// `progress(done, total)` as saliency maps are made. Seeds of one job share it.
     pub fn prepare(&self, progress: &dyn Fn(usize, usize)) -> Result<Prepared> {
-        self.check_memory()?;
-        Prepared::for_log(&self.log.demo, Some(&self.log.hash), &self.inputs, progress)
+        let memory = self.check_memory()?;
+        let mut prepared =
+            Prepared::for_log(&self.log.demo, Some(&self.log.hash), &self.inputs, progress)?;
+        prepared.memory = Some(memory);
+        Ok(prepared)
     }
 
     /// Run every stage and make the run's record; `progress(done, total)` follows the

@@ -325,6 +325,8 @@ pub struct Prepared {
     pub seconds: f64,
     /// Where the attribution prior's maps came from, when a cache was in play.
     pub saliency_cache: Option<crate::attribution::cache::CacheUse>,
+    /// The run's memory estimate, checked before the prior was built (by a job).
+    pub memory: Option<memory::MemoryEstimate>,
 }
 
 impl Clone for Prepared {
@@ -335,6 +337,7 @@ impl Clone for Prepared {
             spec: self.spec.clone(),
             seconds: self.seconds,
             saliency_cache: self.saliency_cache.clone(),
+            memory: self.memory.clone(),
         }
     }
 }
@@ -378,6 +381,7 @@ impl Prepared {
             spec: inputs.prior.clone(),
             seconds: t.elapsed().as_secs_f64(),
             saliency_cache: cache_use,
+            memory: None,
         })
     }
 }
