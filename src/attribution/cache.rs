@@ -124,4 +124,31 @@ impl SaliencyCache {
             }
         })
     }
+
+    /// Keep maps made elsewhere (a followed log's, made as its frames landed) as the
+    /// cache's maps of this log and model: every frame's, in time order.
+    pub fn store(
+        &self,
+        log_hash: &str,
+        model_path: &Path,
+        maps: &[(u64, Vec<f32>)],
+    ) -> Result<PathBuf> {
+        let file = self.file(log_hash, &model_hash(model_path)?);
+        let tmp = file.with_extension(format!("tmp{}", std::process::id()));
+        let written = (|| {
+            std::fs::create_dir_all(file.parent().expect("in the cache folder"))?;
+            let mut w = SaliencyWriter::create(&tmp, "camera")?;
+            for (stamp, map) in maps {
+                w.push(*stamp, INPUT_SIZE, INPUT_SIZE, map)?;
+            }
+            w.finish()?;
+            std::fs::rename(&tmp, &file)?;
+            anyhow::Ok(())
+        })();
+        if written.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written.with_context(|| format!("keeping saliency maps in {}", file.display()))?;
+        Ok(file)
+    }
 }

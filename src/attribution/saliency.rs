@@ -112,10 +112,9 @@ impl Model {
     pub fn saliency_each(
         &self,
         demo: &Demo,
-        mut progress: impl FnMut(usize, usize),
-        mut each: impl FnMut(u64, Vec<f32>) -> Result<()>,
+        progress: impl FnMut(usize, usize),
+        each: impl FnMut(u64, Vec<f32>) -> Result<()>,
     ) -> Result<()> {
-        use rayon::prelude::*;
         if demo.images.is_empty() {
             bail!("the log has no camera images, so there is nothing to take saliency of");
         }
@@ -126,21 +125,39 @@ impl Model {
                 demo.joint_names
             );
         }
-        let total = demo.images.len();
+        let frames: Vec<usize> = (0..demo.images.len()).collect();
+        self.saliency_frames(demo, &frames, progress, each)
+    }
+
+    /// [`Model::saliency_each`] over the frames listed (indices into the demo's images,
+    /// in time order): the maps of a log still being recorded are made as its frames
+    /// land. A frame's map depends only on its image and the joint state nearest it.
+    pub fn saliency_frames(
+        &self,
+        demo: &Demo,
+        frames: &[usize],
+        mut progress: impl FnMut(usize, usize),
+        mut each: impl FnMut(u64, Vec<f32>) -> Result<()>,
+    ) -> Result<()> {
+        use rayon::prelude::*;
+        if demo.joint_names != self.meta.joints {
+            bail!(
+                "the model was trained on joints {:?}, the log models {:?}",
+                self.meta.joints,
+                demo.joint_names
+            );
+        }
+        let total = frames.len();
         // Rounds of a few batches per core, so decoded frames in flight stay bounded.
         let round = SALIENCY_BATCH * 8 * rayon::current_num_threads().max(1);
         for first in (0..total).step_by(round) {
             let last = (first + round).min(total);
-            let batches: Vec<Vec<usize>> = (first..last)
-                .collect::<Vec<_>>()
-                .chunks(SALIENCY_BATCH)
-                .map(<[usize]>::to_vec)
-                .collect();
+            let batches: Vec<&[usize]> = frames[first..last].chunks(SALIENCY_BATCH).collect();
             let done: Vec<Result<StampedMaps>> = batches
                 .par_iter()
                 .map(|frames| {
                     let (mut images, mut thetas, mut stamps) = (vec![], vec![], vec![]);
-                    for &i in frames {
+                    for &i in frames.iter() {
                         let f = demo.images.frame(i)?;
                         thetas.extend(
                             demo.position(nearest_sample(demo, f.time))

@@ -5,6 +5,7 @@ mod args;
 mod baseline;
 mod eval;
 mod execute;
+mod follow;
 mod ground;
 mod induce;
 mod info;

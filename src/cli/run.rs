@@ -22,10 +22,30 @@ pub(crate) struct RunArgs {
     /// Print the run's record as JSON (the session store's schema).
     #[arg(long)]
     pub(crate) json: bool,
+    /// Follow a log still being recorded: explain new samples as each chunk lands,
+    /// printing controllers as they are confirmed, then the whole log once the writer
+    /// closes it (the same result as a run on the finished file).
+    #[arg(long)]
+    pub(crate) follow: bool,
+    /// With --follow: finish after this many seconds without new data (a writer that
+    /// stopped without closing the file).
+    #[arg(long, value_name = "SECS", default_value_t = 30.0)]
+    pub(crate) quiet_after: f64,
+    /// With --follow: look for new data this often (milliseconds).
+    #[arg(long, value_name = "MS", default_value_t = 50)]
+    pub(crate) poll_ms: u64,
 }
 
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
+    if a.follow {
+        return super::follow::follow_run(a);
+    }
     let job = crate::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
+    explain_job(job, &a)
+}
+
+/// Prepare, run, save and print a loaded job, as `funnel run` does.
+pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> {
     let prepared = {
         let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
         let prepared = job.prepare(&counter(&maps))?;

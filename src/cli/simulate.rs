@@ -104,6 +104,49 @@ pub(crate) struct ArmArgs {
     /// List joints alphabetically in the messages, as the UR driver does.
     #[arg(long)]
     pub(crate) alphabetical: bool,
+    #[command(flatten)]
+    pub(crate) pace: PaceArgs,
+}
+
+/// Writing the log as a recorder would, for trying `--follow` without a robot.
+#[derive(Args)]
+pub(crate) struct PaceArgs {
+    /// Write the log at the pace of the recording, a chunk at a time, flushed (as
+    /// `ros2 bag record` does), so that `funnel run --follow` can read it as it grows.
+    #[arg(long)]
+    pub(crate) realtime: bool,
+    /// With --realtime: this many times faster than real time.
+    #[arg(long, value_name = "X", default_value_t = 1.0, requires = "realtime")]
+    pub(crate) speed: f64,
+    /// With --realtime: seconds of recording per chunk.
+    #[arg(
+        long,
+        value_name = "SECS",
+        default_value_t = 0.5,
+        requires = "realtime"
+    )]
+    pub(crate) chunk_seconds: f64,
+}
+
+impl PaceArgs {
+    pub(crate) fn pace(&self) -> Result<Option<sim::Pace>> {
+        if !self.realtime {
+            return Ok(None);
+        }
+        let pace = sim::Pace {
+            speed: self.speed,
+            chunk_seconds: self.chunk_seconds,
+        };
+        pace.check().map_err(|e| {
+            let flag = if e.to_string().contains("speed") {
+                "--speed"
+            } else {
+                "--chunk-seconds"
+            };
+            anyhow::anyhow!("{flag}: {e}")
+        })?;
+        Ok(Some(pace))
+    }
 }
 
 /// Settings every simulated task shares.
@@ -112,6 +155,8 @@ pub(crate) struct SimArgs {
     /// Output MCAP file.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    #[command(flatten)]
+    pub(crate) pace: PaceArgs,
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,
     /// Multiply measurement and actuation noise.
@@ -343,7 +388,7 @@ impl TowerArgs {
 pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> {
     eprintln!("simulating {} (seed {})...", opts.shape.name(), opts.seed);
     let opts = checked(opts, sim::InspectionOptions::check)?;
-    let (scene, rec) = sim::write_inspection(&a.out, &opts)?;
+    let (scene, rec) = sim::write_inspection_paced(&a.out, &opts, a.pace.pace()?)?;
     if let Some(p) = &a.preview {
         let n: usize = p[1]
             .parse()
@@ -372,7 +417,7 @@ pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> 
 
 pub(crate) fn simulate_arm(a: &ArmArgs) -> Result<()> {
     let opts = checked(a.options()?, sim::ArmOptions::check)?;
-    let rec = sim::write_arm(&a.out, &opts)?;
+    let rec = sim::write_arm_paced(&a.out, &opts, a.pace.pace()?)?;
     let moves = rec.truth.last().map_or(0, |t| t.segment + 1);
     let (n, d) = (rec.positions.len(), rec.joint_names.len());
     println!(

@@ -213,6 +213,18 @@ impl Filter {
     pub fn demo(&self) -> &Arc<Demo> {
         &self.demo
     }
+
+    /// Carry on over a longer recording of the same demonstration (a log still being
+    /// written): `demo` must start with the samples already stepped through, with the
+    /// same joints, and `prior` must be this run's prior built on it. Steps already run
+    /// stay as they are.
+    pub fn grow(&mut self, demo: Arc<Demo>, prior: Box<dyn GoalPrior>) {
+        assert_eq!(demo.joint_names, self.demo.joint_names, "same joints");
+        assert!(demo.len() >= self.state.t, "no shorter than the steps run");
+        self.demo = demo;
+        self.prior = prior;
+    }
+
     pub fn config(&self) -> &Config {
         &self.cfg
     }

@@ -188,7 +188,10 @@ pub const FRAME_CACHE_BYTES: usize = 64 << 20;
 impl ImageStore {
     pub fn empty() -> Self {
         ImageStore {
-            log: std::sync::Arc::new(super::mcap_scan::LogData { files: vec![] }),
+            log: std::sync::Arc::new(super::mcap_scan::LogData {
+                files: vec![],
+                open_ended: false,
+            }),
             entries: vec![],
             cache: std::sync::Mutex::new(FrameCache {
                 budget: 0,
@@ -245,6 +248,10 @@ impl ImageStore {
     pub fn cache_use(&self) -> (usize, usize) {
         let c = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         (c.budget, c.bytes)
+    }
+    /// Stamp of frame `i` (nanoseconds, as the message has it).
+    pub fn stamp(&self, i: usize) -> u64 {
+        self.entries[i].stamp_ns
     }
     /// Time of frame `i`, seconds since the first joint sample.
     pub fn time(&self, i: usize) -> f64 {

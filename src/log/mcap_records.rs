@@ -315,6 +315,8 @@ pub struct Walker<'a> {
     limit: usize,
     chunk: Option<(u64, Vec<u8>, usize)>,
     done: bool,
+    /// The whole records of a file still being written: its end is not a truncation.
+    open_ended: bool,
     /// Bytes of the file handed out since the last call to `take_consumed`.
     consumed_from: usize,
 }
@@ -334,7 +336,17 @@ impl<'a> Walker<'a> {
             limit,
             chunk: None,
             done: false,
+            open_ended: false,
             consumed_from: 8,
+        })
+    }
+
+    /// A walker over the whole records of a file still being written
+    /// ([`complete_prefix`]): reaching the end of `data` without a footer ends the walk.
+    pub fn open_ended(data: &'a [u8]) -> Result<Self> {
+        Ok(Walker {
+            open_ended: true,
+            ..Walker::new(data)?
         })
     }
 
@@ -374,6 +386,10 @@ impl<'a> Walker<'a> {
                 return Ok(None);
             }
             let Some((opcode, body, end)) = frame(self.data, self.at)? else {
+                if self.open_ended {
+                    self.done = true;
+                    return Ok(None);
+                }
                 bail!(
                     "truncated MCAP file: it ends at byte {} without a footer",
                     self.data.len()
@@ -414,6 +430,51 @@ impl<'a> Walker<'a> {
                 }
             }
         }
+    }
+}
+
+/// How much of a file that may still be being written is whole records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CompletePrefix {
+    /// Bytes from the start that are the magic and whole records (and, once the file is
+    /// finished, its footer and closing magic).
+    pub len: usize,
+    /// The footer and closing magic are there: the writer has finished the file.
+    pub finished: bool,
+}
+
+/// The longest prefix of `data` made of whole records. A writer appends records, and
+/// writes a chunk's header last (it reserves it with lengths of all ones, then seeks
+/// back), so a record that does not fit in what is there yet is still being written:
+/// the prefix stops before it. Nothing is decompressed; chunk CRCs are checked when the
+/// prefix is read.
+pub fn complete_prefix(data: &[u8]) -> CompletePrefix {
+    let mut at = MAGIC.len();
+    if data.len() < at || &data[..at] != MAGIC {
+        return CompletePrefix {
+            len: 0,
+            finished: false,
+        };
+    }
+    while let Ok(Some((opcode, body, end))) = frame(data, at) {
+        match opcode {
+            op::CHUNK if chunk_body(body, at).is_err() => break,
+            op::FOOTER => {
+                if data.len() - end >= MAGIC.len() && &data[end..end + MAGIC.len()] == MAGIC {
+                    return CompletePrefix {
+                        len: end + MAGIC.len(),
+                        finished: true,
+                    };
+                }
+                break;
+            }
+            _ => {}
+        }
+        at = end;
+    }
+    CompletePrefix {
+        len: at,
+        finished: false,
     }
 }
 

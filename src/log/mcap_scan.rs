@@ -122,6 +122,9 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
 /// The bytes of a log's files: memory maps, or bytes already in memory.
 pub struct LogData {
     pub files: Vec<(PathBuf, Bytes)>,
+    /// The files are still being written: each holds whole records
+    /// ([`mcap_records::complete_prefix`]) and may not have reached its footer.
+    pub open_ended: bool,
 }
 
 pub enum Bytes {
@@ -181,7 +184,25 @@ impl LogData {
             .into_iter()
             .map(|f| map_file(&f).map(|m| (f, Bytes::Map(m))))
             .collect::<Result<_>>()?;
-        Ok(LogData { files })
+        Ok(LogData {
+            files,
+            open_ended: false,
+        })
+    }
+
+    /// The whole records of files still being written, already in memory (see
+    /// [`super::follow`]).
+    pub fn growing(files: Vec<(PathBuf, Vec<u8>)>) -> Result<Self> {
+        for (name, bytes) in &files {
+            check_magic(name, bytes)?;
+        }
+        Ok(LogData {
+            files: files
+                .into_iter()
+                .map(|(name, bytes)| (name, Bytes::Owned(bytes)))
+                .collect(),
+            open_ended: true,
+        })
     }
 
     /// One MCAP file already in memory, known by `name` in messages.
@@ -189,6 +210,7 @@ impl LogData {
         check_magic(name, &bytes)?;
         Ok(LogData {
             files: vec![(name.to_path_buf(), Bytes::Owned(bytes))],
+            open_ended: false,
         })
     }
 }
@@ -274,6 +296,7 @@ pub fn scan_with_progress(
         let report = |done: usize| progress.report(before + done as u64, total);
         scan_file(
             data,
+            log.open_ended,
             file_index,
             &mut cat,
             &mut want,
@@ -412,13 +435,18 @@ impl LogData {
 
 fn scan_file(
     map: &Bytes,
+    open_ended: bool,
     file_index: usize,
     cat: &mut Catalogue,
     want: &mut impl FnMut(&ChannelMeta) -> bool,
     on_message: &mut impl FnMut(&ChannelMeta, &MessageHeader, &[u8], MessageAt) -> Result<()>,
     report: &dyn Fn(usize),
 ) -> Result<()> {
-    let mut walker = mcap_records::Walker::new(map)?;
+    let mut walker = if open_ended {
+        mcap_records::Walker::open_ended(map)?
+    } else {
+        mcap_records::Walker::new(map)?
+    };
     let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
     let mut raw_channels: HashMap<u16, (u16, String, String)> = HashMap::new();
     // Resolved lazily: a channel's schema may only be found later (in the summary).

@@ -2,6 +2,7 @@
 //! Everything after this module reads only `Demo`.
 
 mod error;
+pub mod follow;
 mod image;
 mod info;
 pub mod mcap_records;
@@ -454,6 +455,13 @@ pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
         hash,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// Load the demonstration in the whole records of a log still being recorded
+/// ([`follow::GrowingLog::data`]); `path` names it in messages.
+pub fn load_growing(path: &Path, log: mcap_scan::LogData, opts: &LoadOptions) -> Result<Demo> {
+    load_inner(std::sync::Arc::new(log), path, opts)
+        .with_context(|| format!("cannot load demonstration {}", path.display()))
 }
 
 /// Load a demonstration from one MCAP file's bytes (`name` is used in messages).

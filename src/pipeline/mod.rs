@@ -2,6 +2,7 @@
 
 pub mod batch;
 pub mod execute;
+pub mod follow;
 pub mod job;
 pub mod memory;
 pub mod record;

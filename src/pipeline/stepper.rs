@@ -214,6 +214,24 @@ impl Stepper {
         self
     }
 
+    /// Carry on over a longer recording of the same log ([`Filter::grow`]): `prior` is
+    /// the run's prior built on `demo`. Symbols read so far are read again as the steps
+    /// go on.
+    pub fn grow(&mut self, demo: Arc<Demo>, prior: Box<dyn crate::inference::GoalPrior>) {
+        self.filter.grow(demo.clone(), prior);
+        self.times = Arc::new(demo.times.clone());
+        self.positions = Arc::new(demo.positions.clone());
+        self.demo = demo;
+        self.so_far_cache.clear();
+        self.so_far = None;
+        self.final_result = None;
+    }
+
+    /// The prepared prior and scales this stepper runs with.
+    pub fn prepared(&self) -> &Prepared {
+        &self.prepared
+    }
+
     pub fn control(&self) -> Arc<Control> {
         self.control.clone()
     }

@@ -111,23 +111,44 @@ impl ArmOptions {
 /// Simulate the inspection (or tower) task and write it to `out`, with its settings
 /// when they are not the defaults.
 pub fn write_inspection(out: &Path, opts: &InspectionOptions) -> Result<(super::Scene, Recording)> {
+    write_inspection_paced(out, opts, None)
+}
+
+/// [`write_inspection`] at the pace of the recording ([`super::Pace`]).
+pub fn write_inspection_paced(
+    out: &Path,
+    opts: &InspectionOptions,
+    pace: Option<super::Pace>,
+) -> Result<(super::Scene, Recording)> {
     opts.check()?;
     let robot = RobotModel::bundled_pr2_arm();
     let (scene, rec) = super::simulate_inspection(&robot, opts);
-    let params = (*opts != InspectionOptions::default()).then_some(opts);
-    super::write_mcap(
+    let params = (*opts != InspectionOptions::default())
+        .then(|| serde_json::to_value(opts))
+        .transpose()?;
+    super::write_mcap_paced(
         out,
         &robot,
-        crate::robot::PR2_ARM_URDF,
+        Some(crate::robot::PR2_ARM_URDF),
         &scene,
         &rec,
         params,
+        pace,
     )?;
     Ok((scene, rec))
 }
 
 /// Simulate an arm with a trajectory controller and write it to `out`.
 pub fn write_arm(out: &Path, opts: &ArmOptions) -> Result<Recording> {
+    write_arm_paced(out, opts, None)
+}
+
+/// [`write_arm`] at the pace of the recording ([`super::Pace`]).
+pub fn write_arm_paced(
+    out: &Path,
+    opts: &ArmOptions,
+    pace: Option<super::Pace>,
+) -> Result<Recording> {
     opts.check()?;
     let bundled = crate::robot::select::bundled(&opts.robot).context("a bundled robot")?;
     let robot = RobotModel::bundled(&opts.robot)?;
@@ -136,7 +157,7 @@ pub fn write_arm(out: &Path, opts: &ArmOptions) -> Result<Recording> {
     params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
     params["program_shape"] = serde_json::Value::String(opts.shape.name().into());
     let description = opts.description.then_some(bundled.text);
-    super::write_mcap_with(out, &robot, description, &scene, &rec, Some(params))?;
+    super::write_mcap_paced(out, &robot, description, &scene, &rec, Some(params), pace)?;
     Ok(rec)
 }
 

@@ -51,6 +51,47 @@ pub fn write_mcap_with(
     rec: &Recording,
     params: Option<serde_json::Value>,
 ) -> Result<()> {
+    write_mcap_paced(path, robot, urdf_text, scene, rec, params, None)
+}
+
+/// Writing a log at the pace it was recorded, as a recorder on a robot would: each
+/// sample once its time has come (at `speed` times real time), and a chunk finished and
+/// flushed every `chunk_seconds` of recording, so a reader sees the file grow.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pace {
+    pub speed: f64,
+    pub chunk_seconds: f64,
+}
+
+impl Pace {
+    pub fn check(&self) -> Result<()> {
+        if !(self.speed.is_finite() && self.speed > 0.0) {
+            anyhow::bail!("the speed is a factor above 0, got {}", self.speed);
+        }
+        if !(self.chunk_seconds.is_finite() && self.chunk_seconds > 0.0) {
+            anyhow::bail!(
+                "chunk_seconds is a number of seconds above 0, got {}",
+                self.chunk_seconds
+            );
+        }
+        Ok(())
+    }
+}
+
+/// [`write_mcap_with`], at the pace of the recording when `pace` is given. Chunks end at
+/// the same samples whatever the speed, so the file's bytes do not depend on it.
+pub fn write_mcap_paced(
+    path: &Path,
+    robot: &RobotModel,
+    urdf_text: Option<&str>,
+    scene: &Scene,
+    rec: &Recording,
+    params: Option<serde_json::Value>,
+    pace: Option<Pace>,
+) -> Result<()> {
+    if let Some(p) = &pace {
+        p.check()?;
+    }
     let file =
         std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = mcap::WriteOptions::new()
@@ -187,8 +228,22 @@ pub fn write_mcap_with(
     };
 
     let mut next_image = 0;
+    let started = std::time::Instant::now();
+    let mut chunk_from = 0u64;
     for i in 0..rec.stamps_ns.len() {
         let t = START_NS + rec.stamps_ns[i];
+        if let Some(p) = &pace {
+            let at = rec.stamps_ns[i];
+            if at.saturating_sub(chunk_from) as f64 * 1e-9 >= p.chunk_seconds {
+                w.flush()
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                chunk_from = at;
+            }
+            let due = std::time::Duration::from_secs_f64(at as f64 * 1e-9 / p.speed);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
         let js = if rec.extra_joints.is_empty()
             && rec.message_order.iter().enumerate().all(|(i, &o)| i == o)
         {

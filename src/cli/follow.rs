@@ -1,0 +1,301 @@
+//! `funnel run --follow`: explain a log while it is being recorded.
+
+use super::*;
+use crate::log::follow::{Change, GrowingLog};
+use crate::pipeline::follow::Live;
+use crate::pipeline::{Job, LoadedLog, PriorSpec};
+use anyhow::{bail, Context, Result};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime};
+
+/// How following ended.
+enum Ending {
+    /// The writer closed the file (footer seen).
+    Closed,
+    /// No new data for the quiet period.
+    Quiet,
+}
+
+/// CPU seconds this process has used (user and system).
+pub(crate) fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes the struct it is given and nothing else.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return 0.0;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    secs(u.ru_utime) + secs(u.ru_stime)
+}
+
+/// Lags from a chunk landing to its samples explained, and CPU use, while following.
+#[derive(Default)]
+pub(crate) struct FollowStats {
+    pub(crate) lags: Vec<f64>,
+    pub(crate) updates: usize,
+}
+
+impl FollowStats {
+    pub(crate) fn summary(&self, cpu: f64, wall: f64) -> String {
+        let mut v = self.lags.clone();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let lag = if v.is_empty() {
+            "no chunk was explained live".to_string()
+        } else {
+            format!(
+                "lag from a chunk landing to its samples explained: median {:.0} ms, worst {:.0} ms over {} chunks",
+                v[v.len() / 2] * 1e3,
+                v[v.len() - 1] * 1e3,
+                v.len()
+            )
+        };
+        format!(
+            "followed: {lag}; CPU {:.0}% of one core over {:.1} s",
+            100.0 * cpu / wall.max(1e-9),
+            wall
+        )
+    }
+}
+
+/// What the user has been shown of the symbols so far.
+#[derive(Default)]
+struct Shown {
+    trace: Vec<usize>,
+    program: Vec<String>,
+    behind_said: bool,
+}
+
+pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
+    let opts = a.load.options()?;
+    let inputs = a.method.inputs()?;
+    if !(a.quiet_after.is_finite() && a.quiet_after > 0.0) {
+        bail!(
+            "--quiet-after is a number of seconds above 0, got {}",
+            a.quiet_after
+        );
+    }
+    // Live lines go to stdout, unless stdout is for the final record (--json).
+    let json = a.json;
+    let say = |line: &str| {
+        if json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
+    let mut log = GrowingLog::new(&a.log);
+    let mut live = Live::new(inputs.clone());
+    let mut shown = Shown::default();
+    let mut stats = FollowStats::default();
+    let poll = Duration::from_millis(a.poll_ms.max(1));
+    let quiet = Duration::from_secs_f64(a.quiet_after);
+    let (wall0, cpu0) = (Instant::now(), cpu_seconds());
+    let mut last_growth = Instant::now();
+    let mut waiting: Option<String> = None;
+    say(&format!(
+        "following {}: new chunks are explained as they land; the whole log once the writer closes it (or after {} s without new data)",
+        a.log.display(),
+        a.quiet_after
+    ));
+    let ending = loop {
+        let change = log.poll()?;
+        if let Change::Restarted(why) = &change {
+            say(&format!("note: {why}"));
+            live = Live::new(inputs.clone());
+            shown = Shown::default();
+        }
+        if change != Change::Quiet {
+            last_growth = Instant::now();
+            if let Some(data) = log.data()? {
+                let t0 = Instant::now();
+                let loaded = crate::log::load_growing(&a.log, data, &opts);
+                let t1 = Instant::now();
+                let updated = loaded.and_then(|demo| live.update(Arc::new(demo), &|_, _| {}));
+                if std::env::var_os("FUNNEL_FOLLOW_DEBUG").is_some() {
+                    eprintln!("load {:?} update {:?}", t1 - t0, t1.elapsed());
+                }
+                match updated {
+                    Ok(u) => {
+                        waiting = None;
+                        stats.updates += 1;
+                        if let Some(why) = &u.restarted {
+                            say(&format!(
+                                "scales derived again ({why}): the filter runs again from the first step"
+                            ));
+                        }
+                        let landed = log
+                            .modified()
+                            .and_then(|m| SystemTime::now().duration_since(m).ok());
+                        if let (Some(lag), true) = (landed, u.stepped > 0) {
+                            stats.lags.push(lag.as_secs_f64());
+                        }
+                        report(&live, &mut shown, &say);
+                    }
+                    Err(e) => {
+                        let m = format!("{e:#}");
+                        if waiting.as_ref() != Some(&m) {
+                            say(&format!("waiting for more of the log: {m}"));
+                            waiting = Some(m);
+                        }
+                    }
+                }
+            }
+        }
+        if log.finished() {
+            break Ending::Closed;
+        }
+        if last_growth.elapsed() >= quiet {
+            break Ending::Quiet;
+        }
+        std::thread::sleep(poll);
+    };
+    let summary = stats.summary(cpu_seconds() - cpu0, wall0.elapsed().as_secs_f64());
+    let job = match ending {
+        Ending::Closed => {
+            say("the writer closed the log: explaining the whole of it");
+            Job::load(&a.log, &opts, inputs)?
+        }
+        Ending::Quiet => {
+            let pending = log.pending_bytes();
+            let t0 = Instant::now();
+            let data = log.data()?.with_context(|| {
+                format!(
+                    "{}: no whole MCAP records arrived in {} s",
+                    a.log.display(),
+                    a.quiet_after
+                )
+            })?;
+            let hash = data.content_hash();
+            let mut demo = crate::log::load_growing(&a.log, data, &opts)?;
+            let note = format!(
+                "the log stopped growing for {} s without a footer (the writer did not close it); explained its {} bytes of whole records{}",
+                a.quiet_after,
+                log.complete_bytes(),
+                if pending > 0 {
+                    format!(", leaving {pending} bytes of an unfinished record")
+                } else {
+                    String::new()
+                }
+            );
+            say(&format!("note: {note}"));
+            demo.notes.push(note);
+            Job::new(
+                LoadedLog {
+                    path: a.log.display().to_string(),
+                    hash,
+                    demo: Arc::new(demo),
+                    load_s: t0.elapsed().as_secs_f64(),
+                },
+                inputs,
+            )
+        }
+    };
+    keep_live_maps(&live, &job);
+    eprintln!("{summary}");
+    run::explain_job(job, &a)
+}
+
+/// The attribution maps made while following are the finished log's maps (each frame's
+/// image and nearest joint state are the same): keep them in the saliency cache so that
+/// the final run reads them instead of making them again.
+fn keep_live_maps(live: &Live, job: &Job) {
+    let (
+        PriorSpec::Attribution {
+            saliency: None,
+            model,
+            ..
+        },
+        Some(cache),
+    ) = (&job.inputs.prior, &job.inputs.saliency_cache)
+    else {
+        return;
+    };
+    let maps = live.maps();
+    let images = &job.demo().images;
+    let all = maps.len() == images.len()
+        && maps
+            .iter()
+            .enumerate()
+            .all(|(i, (stamp, _))| *stamp == images.stamp(i));
+    if all {
+        let path = model
+            .clone()
+            .unwrap_or_else(crate::attribution::bundled_model_path);
+        match cache.store(&job.log.hash, &path, &maps) {
+            Ok(file) => eprintln!(
+                "kept the {} saliency maps made while following in {}",
+                maps.len(),
+                file.display()
+            ),
+            Err(e) => eprintln!("note: {e:#}"),
+        }
+    } else {
+        eprintln!(
+            "saliency maps made while following: {} of the log's {} frames; the rest are made now",
+            maps.len(),
+            images.len()
+        );
+    }
+}
+
+/// Print controllers newly confirmed and the program when it changed.
+fn report(live: &Live, shown: &mut Shown, say: &dyn Fn(&str)) {
+    let Some(s) = live.stepper() else { return };
+    let demo = s.demo();
+    if !shown.behind_said {
+        let scales = &s.prepared().scales;
+        let behind = Live::behind(demo, scales);
+        say(&format!(
+            "the filter runs {behind} samples ({:.2} s) behind the newest: a step draws goals from the next M = {} states, and velocities need ±{} samples around it",
+            behind as f64 * scales.sample_interval,
+            scales.horizon,
+            demo.velocity_half_window
+        ));
+        shown.behind_said = true;
+    }
+    let Some(so_far) = s.so_far() else { return };
+    let sym = &so_far.symbols;
+    let time_of = |sample: usize| demo.times.get(sample).copied().unwrap_or(0.0);
+    let keep = shown
+        .trace
+        .iter()
+        .zip(&sym.trace)
+        .take_while(|(a, b)| a == b)
+        .count();
+    if keep < shown.trace.len() {
+        say(&format!(
+            "  symbols read again on more data: trace now {}",
+            sym.trace
+                .iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        ));
+    } else {
+        for k in keep..sym.trace.len() {
+            let start = if k == 0 { 0 } else { sym.boundaries[k - 1] };
+            say(&format!(
+                "  {:8.2} s  controller {} confirmed (explained to {:.2} s of {:.2} s)",
+                time_of(start),
+                sym.trace[k],
+                time_of(s.t().saturating_sub(1)),
+                time_of(demo.len() - 1)
+            ));
+        }
+    }
+    shown.trace = sym.trace.clone();
+    let program: Vec<String> = so_far
+        .listing
+        .iter()
+        .map(|l| format!("{}{}", "  ".repeat(l.depth + 2), l.text))
+        .collect();
+    if program != shown.program {
+        say(&format!(
+            "  program so far (samples before {:.2} s):",
+            time_of(so_far.upto)
+        ));
+        for line in &program {
+            say(line);
+        }
+        shown.program = program;
+    }
+}

@@ -1,0 +1,266 @@
+//! Explaining a demonstration while it is being recorded.
+//!
+//! [`Live`] takes the demonstration as it stands after each new chunk ([`Live::update`])
+//! and runs the filter on the new samples, stopping [`Live::behind`] samples short of the
+//! newest: a step draws goals from the next M states (the horizon), and an estimated
+//! velocity needs the samples either side of it, so a step closer to the end than that
+//! would see inputs that are still to come.
+//!
+//! The log's scales (noise, jitter, gain; see [`DerivedScales`]) are medians and ranges
+//! over the whole log, so they move as it grows. The filter keeps the scales it started
+//! with until the log has doubled in length (or the horizon, the joints or samples
+//! already stepped over change), then runs again from the first step with the scales of
+//! what has arrived: the work stays linear in the log's length. What is shown while
+//! recording is therefore the explanation of the log so far, and the final result, once
+//! the writer has closed the file, is the batch run of the finished file
+//! ([`super::Job::explain`]), identical to `funnel run` on it.
+
+use super::stepper::{RunInputs, Stepper};
+use super::{Prepared, PriorSpec};
+use crate::inference::{BaselinePrior, DerivedScales, GoalPrior};
+use crate::log::Demo;
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// What one update did.
+#[derive(Debug, Clone, Default)]
+pub struct LiveUpdate {
+    /// Steps run in this update.
+    pub stepped: usize,
+    /// Why the filter started again from the first step, if it did.
+    pub restarted: Option<String>,
+    /// Saliency maps made in this update.
+    pub maps_made: usize,
+}
+
+/// The run of a log still being recorded.
+pub struct Live {
+    inputs: RunInputs,
+    stepper: Option<Stepper>,
+    /// Samples in the log when the scales in use were derived.
+    derived_at: usize,
+    /// Times the filter started again with new scales.
+    pub restarts: usize,
+    /// The model's saliency maps by frame stamp, made as frames land (attribution prior).
+    maps: BTreeMap<u64, Vec<f32>>,
+    model: Option<crate::attribution::Model>,
+}
+
+impl Live {
+    pub fn new(inputs: RunInputs) -> Self {
+        Live {
+            inputs,
+            stepper: None,
+            derived_at: 0,
+            restarts: 0,
+            maps: BTreeMap::new(),
+            model: None,
+        }
+    }
+
+    pub fn inputs(&self) -> &RunInputs {
+        &self.inputs
+    }
+
+    /// The stepper over the log so far (`None` before the first update that could start
+    /// one).
+    pub fn stepper(&self) -> Option<&Stepper> {
+        self.stepper.as_ref()
+    }
+    pub fn stepper_mut(&mut self) -> Option<&mut Stepper> {
+        self.stepper.as_mut()
+    }
+
+    /// Samples the filter stays behind the newest: the horizon plus the velocity
+    /// estimate's half window, plus the newest sample itself.
+    pub fn behind(demo: &Demo, scales: &DerivedScales) -> usize {
+        scales.horizon + demo.velocity_half_window + 1
+    }
+
+    /// The step the filter may run up to on `demo` (exclusive).
+    pub fn limit(&self) -> usize {
+        self.stepper.as_ref().map_or(0, |s| {
+            s.len()
+                .saturating_sub(Self::behind(s.demo(), &s.prepared().scales))
+        })
+    }
+
+    /// The saliency maps made so far, in time order.
+    pub fn maps(&self) -> Vec<(u64, Vec<f32>)> {
+        self.maps.iter().map(|(s, m)| (*s, m.clone())).collect()
+    }
+
+    /// Take in the log as it stands and step the filter as far as its inputs are whole.
+    /// `progress(done, total)` follows the saliency maps made.
+    pub fn update(
+        &mut self,
+        demo: Arc<Demo>,
+        progress: &dyn Fn(usize, usize),
+    ) -> Result<LiveUpdate> {
+        let mut out = LiveUpdate::default();
+        let fresh = DerivedScales::derive(&demo, &self.inputs.config)?;
+        let restart = match &self.stepper {
+            None => Some("first samples".to_string()),
+            Some(s) => self.why_restart(s, &demo, &fresh),
+        };
+        out.maps_made = self.make_maps(&demo, progress)?;
+        let scales = match &restart {
+            Some(_) => fresh,
+            None => self
+                .stepper
+                .as_ref()
+                .expect("running")
+                .prepared()
+                .scales
+                .clone(),
+        };
+        let prior = self.prior(&demo, &scales)?;
+        match restart {
+            Some(why) => {
+                if self.stepper.is_some() {
+                    self.restarts += 1;
+                    out.restarted = Some(why);
+                }
+                self.derived_at = demo.len();
+                let prepared = Prepared {
+                    scales,
+                    prior,
+                    spec: self.inputs.prior.clone(),
+                    seconds: 0.0,
+                    saliency_cache: None,
+                    memory: None,
+                };
+                self.stepper =
+                    Some(Stepper::with_prepared(demo, self.inputs.clone(), prepared).started());
+            }
+            None => self.stepper.as_mut().expect("running").grow(demo, prior),
+        }
+        let limit = self.limit();
+        let s = self.stepper.as_mut().expect("running");
+        if s.t() < limit {
+            out.stepped = s.step(limit - s.t());
+        }
+        Ok(out)
+    }
+
+    /// Why the scales must be derived again for `demo` (`None`: carry on).
+    fn why_restart(&self, s: &Stepper, demo: &Demo, fresh: &DerivedScales) -> Option<String> {
+        let old = s.demo();
+        let scales = &s.prepared().scales;
+        if old.joint_names != demo.joint_names {
+            return Some(format!(
+                "the modelled joints are now {}",
+                demo.joint_names.join(", ")
+            ));
+        }
+        if fresh.horizon != scales.horizon {
+            return Some(format!(
+                "the horizon is now {} samples (was {})",
+                fresh.horizon, scales.horizon
+            ));
+        }
+        if old.velocity_half_window != demo.velocity_half_window {
+            return Some(format!(
+                "velocities are now estimated over ±{} samples (was ±{})",
+                demo.velocity_half_window, old.velocity_half_window
+            ));
+        }
+        // Inputs of the steps already run (with their horizon) must be as they were.
+        let reach = (s.t() + scales.horizon + demo.velocity_half_window + 1)
+            .min(old.len())
+            .min(demo.len());
+        let d = demo.dof();
+        if old.positions[..reach * d] != demo.positions[..reach * d]
+            || old.velocities[..reach * d] != demo.velocities[..reach * d]
+            || old.times[..reach] != demo.times[..reach]
+        {
+            return Some("samples already explained changed (late or repaired messages)".into());
+        }
+        if demo.len() >= 2 * self.derived_at {
+            return Some(format!(
+                "the log has doubled to {} samples since its scales were derived",
+                demo.len()
+            ));
+        }
+        None
+    }
+
+    /// Make the maps of frames that have landed and whose nearest joint sample is known
+    /// (a later sample exists); returns how many were made.
+    fn make_maps(&mut self, demo: &Demo, progress: &dyn Fn(usize, usize)) -> Result<usize> {
+        let PriorSpec::Attribution {
+            saliency: None,
+            model,
+            ..
+        } = &self.inputs.prior
+        else {
+            return Ok(0);
+        };
+        if demo.images.is_empty() {
+            return Ok(0);
+        }
+        let last = *demo.times.last().expect("samples");
+        let due: Vec<usize> = (0..demo.images.len())
+            .filter(|&i| demo.images.time(i) <= last)
+            .filter(|&i| !self.maps.contains_key(&demo.images.stamp(i)))
+            .collect();
+        if due.is_empty() {
+            return Ok(0);
+        }
+        if self.model.is_none() {
+            let path = model
+                .clone()
+                .unwrap_or_else(crate::attribution::bundled_model_path);
+            self.model =
+                Some(crate::attribution::Model::load(&path).with_context(|| {
+                    format!("loading the attribution model {}", path.display())
+                })?);
+        }
+        let model = self.model.as_ref().expect("loaded");
+        let mut made = 0;
+        model.saliency_frames(demo, &due, progress, |stamp, map| {
+            self.maps.insert(stamp, map);
+            made += 1;
+            Ok(())
+        })?;
+        Ok(made)
+    }
+
+    /// The run's prior on `demo` with these scales.
+    fn prior(&self, demo: &Demo, scales: &DerivedScales) -> Result<Box<dyn GoalPrior>> {
+        match &self.inputs.prior {
+            PriorSpec::Baseline => Ok(Box::new(BaselinePrior {
+                horizon: scales.horizon,
+            })),
+            PriorSpec::Attribution { saliency: None, .. } => {
+                let mut builder =
+                    crate::attribution::AttributionBuilder::new(demo, scales.horizon)?;
+                for (stamp, map) in &self.maps {
+                    builder.push(
+                        *stamp,
+                        crate::attribution::INPUT_SIZE,
+                        crate::attribution::INPUT_SIZE,
+                        map.clone(),
+                    )?;
+                }
+                let attribution = if self.maps.is_empty() {
+                    // No frame yet: every candidate weighs nothing, so draws are the
+                    // baseline's until the first map is made.
+                    Default::default()
+                } else {
+                    builder.finish()?
+                };
+                Ok(Box::new(crate::inference::AttributionPrior {
+                    horizon: scales.horizon,
+                    candidates: self.inputs.config.particles.min(1000),
+                    attribution: Arc::new(attribution),
+                }))
+            }
+            // Maps from a sidecar file are read whole each time.
+            spec @ PriorSpec::Attribution { .. } => {
+                super::make_prior_for(spec, demo, scales, &self.inputs.config)
+            }
+        }
+    }
+}
