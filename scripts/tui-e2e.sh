@@ -84,6 +84,32 @@ expect "funnel-exited-0"
 screen | grep -q "N_eff" && fail "the workbench's screen was left behind"
 echo "ok   quit restores the terminal"
 
+# Following a recording: the writer starts after the workbench, which waits for it; the
+# cursor stays with the newest step, h steps back and stays, f goes back to live, and
+# once the writer closes the file the run is the finished log's.
+tmux kill-session -t "$session"
+live="$work/live.mcap"
+tmux new-session -d -s "$session" -x 200 -y 60 "FUNNEL_SESSIONS=$work/store $bin tui --follow $live; echo funnel-exited-\$?; sleep 60"
+expect "waiting for the recorder to create the file"
+"$bin" simulate inspection --out "$live" --realtime --speed 4 >"$work/writer.log" 2>&1 &
+writer=$!
+expect "LIVE: explained to" 30
+tmux send-keys -t "$session" '['
+expect "(f: back to live)"
+tmux send-keys -t "$session" s
+expect "still recording: the run can be saved"
+tmux send-keys -t "$session" f
+expect "LIVE: explained to"
+wait "$writer" || fail "the writer failed: $(cat "$work/writer.log")"
+expect "the recording is closed" 60
+expect "t 4597/4597 (45.96 s) done" 60
+expect "palindrome([0, 1, 2, 3, 4])"
+tmux send-keys -t "$session" s
+expect "saved run"
+tmux send-keys -t "$session" q
+expect "funnel-exited-0"
+echo "ok   following a recording"
+
 # Without a terminal, `funnel` says what to run instead.
 if out=$("$bin" </dev/null 2>&1 | cat); then :; fi
 echo "$out" | grep -q "funnel run" || fail "no-terminal message: $out"

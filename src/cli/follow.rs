@@ -3,7 +3,7 @@
 use super::*;
 use crate::log::follow::{Change, GrowingLog};
 use crate::pipeline::follow::Live;
-use crate::pipeline::{Job, LoadedLog, PriorSpec};
+use crate::pipeline::{Job, LoadedLog};
 use anyhow::{bail, Context, Result};
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
@@ -189,52 +189,12 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
             )
         }
     };
-    keep_live_maps(&live, &job);
+    match crate::pipeline::follow::keep_live_maps(&live, &job) {
+        Ok(Some(m)) | Err(m) => eprintln!("{m}"),
+        Ok(None) => {}
+    }
     eprintln!("{summary}");
     run::explain_job(job, &a)
-}
-
-/// The attribution maps made while following are the finished log's maps (each frame's
-/// image and nearest joint state are the same): keep them in the saliency cache so that
-/// the final run reads them instead of making them again.
-fn keep_live_maps(live: &Live, job: &Job) {
-    let (
-        PriorSpec::Attribution {
-            saliency: None,
-            model,
-            ..
-        },
-        Some(cache),
-    ) = (&job.inputs.prior, &job.inputs.saliency_cache)
-    else {
-        return;
-    };
-    let maps = live.maps();
-    let images = &job.demo().images;
-    let all = maps.len() == images.len()
-        && maps
-            .iter()
-            .enumerate()
-            .all(|(i, (stamp, _))| *stamp == images.stamp(i));
-    if all {
-        let path = model
-            .clone()
-            .unwrap_or_else(crate::attribution::bundled_model_path);
-        match cache.store(&job.log.hash, &path, &maps) {
-            Ok(file) => eprintln!(
-                "kept the {} saliency maps made while following in {}",
-                maps.len(),
-                file.display()
-            ),
-            Err(e) => eprintln!("note: {e:#}"),
-        }
-    } else {
-        eprintln!(
-            "saliency maps made while following: {} of the log's {} frames; the rest are made now",
-            maps.len(),
-            images.len()
-        );
-    }
 }
 
 /// Print controllers newly confirmed and the program when it changed.

@@ -30,6 +30,14 @@ pub(crate) struct TuiArgs {
     /// symbol in force reads its goal off the frame.
     #[arg(long, value_name = "DIR")]
     pub(crate) grounding: Option<PathBuf>,
+    /// Follow a log still being recorded: the run explains it as chunks land, the cursor
+    /// stays with the newest step (step back or pause to look; f goes back to live), and
+    /// once the writer closes the file the run is the finished log's.
+    #[arg(long)]
+    pub(crate) follow: bool,
+    /// With --follow: finish after this many seconds without new data.
+    #[arg(long, value_name = "SECS", default_value_t = 30.0)]
+    pub(crate) quiet_after: f64,
 }
 
 pub(crate) fn tui(a: TuiArgs) -> Result<()> {
@@ -47,8 +55,23 @@ pub(crate) fn tui(a: TuiArgs) -> Result<()> {
         .images
         .parse()
         .map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
+    if a.follow && !(a.quiet_after.is_finite() && a.quiet_after > 0.0) {
+        anyhow::bail!(
+            "--quiet-after is a number of seconds above 0, got {}",
+            a.quiet_after
+        );
+    }
+    let source = if a.follow {
+        crate::tui::LogSource::Follow {
+            path: log,
+            options,
+            quiet: std::time::Duration::from_secs_f64(a.quiet_after),
+        }
+    } else {
+        crate::tui::LogSource::Read { path: log, options }
+    };
     crate::tui::run(crate::tui::Options {
-        log: crate::tui::LogSource::Read { path: log, options },
+        log: source,
         inputs,
         store: a.store.store().root().to_path_buf(),
         color,

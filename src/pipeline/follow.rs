@@ -98,6 +98,17 @@ impl Live {
         demo: Arc<Demo>,
         progress: &dyn Fn(usize, usize),
     ) -> Result<LiveUpdate> {
+        self.update_with(demo, progress, true)
+    }
+
+    /// [`Live::update`], stepping to the newest step only when `step` (a viewer looking
+    /// at an earlier step keeps it).
+    pub fn update_with(
+        &mut self,
+        demo: Arc<Demo>,
+        progress: &dyn Fn(usize, usize),
+        step: bool,
+    ) -> Result<LiveUpdate> {
         let mut out = LiveUpdate::default();
         let fresh = DerivedScales::derive(&demo, &self.inputs.config)?;
         let restart = match &self.stepper {
@@ -138,7 +149,7 @@ impl Live {
         }
         let limit = self.limit();
         let s = self.stepper.as_mut().expect("running");
-        if s.t() < limit {
+        if step && s.t() < limit {
             out.stepped = s.step(limit - s.t());
         }
         Ok(out)
@@ -262,5 +273,48 @@ impl Live {
                 super::make_prior_for(spec, demo, scales, &self.inputs.config)
             }
         }
+    }
+}
+
+/// The attribution maps made while following are the finished log's maps (each frame's
+/// image and nearest joint state are the same): keep them in the job's saliency cache,
+/// so that its run reads them instead of making them again. Says what it did (`Err`:
+/// why the maps could not be kept); `Ok(None)` when there is nothing to keep.
+pub fn keep_live_maps(live: &Live, job: &super::Job) -> Result<Option<String>, String> {
+    let (
+        PriorSpec::Attribution {
+            saliency: None,
+            model,
+            ..
+        },
+        Some(cache),
+    ) = (&job.inputs.prior, &job.inputs.saliency_cache)
+    else {
+        return Ok(None);
+    };
+    let maps = live.maps();
+    let images = &job.demo().images;
+    let all = maps.len() == images.len()
+        && maps
+            .iter()
+            .enumerate()
+            .all(|(i, (stamp, _))| *stamp == images.stamp(i));
+    if !all {
+        return Ok(Some(format!(
+            "saliency maps made while following: {} of the log's {} frames; the rest are made now",
+            maps.len(),
+            images.len()
+        )));
+    }
+    let path = model
+        .clone()
+        .unwrap_or_else(crate::attribution::bundled_model_path);
+    match cache.store(&job.log.hash, &path, &maps) {
+        Ok(file) => Ok(Some(format!(
+            "kept the {} saliency maps made while following in {}",
+            maps.len(),
+            file.display()
+        ))),
+        Err(e) => Err(format!("note: {e:#}")),
     }
 }

@@ -29,6 +29,7 @@ pub enum Action {
     ExportProgram,
     ToggleMouse,
     ToggleBaseline,
+    Live,
 }
 
 impl Action {
@@ -63,6 +64,7 @@ impl Action {
             Action::ExportProgram => "export the program (Python)",
             Action::ToggleMouse => "mouse on/off (off lets the terminal select text)",
             Action::ToggleBaseline => "segment strip: Funnel against the linear-Gaussian baseline",
+            Action::Live => "following a recording: back to the newest step, and stay with it",
         }
     }
 }
@@ -128,6 +130,7 @@ pub const BINDINGS: &[Binding] = &[
     k('E', Action::ExportProgram),
     k('m', Action::ToggleMouse),
     k('v', Action::ToggleBaseline),
+    k('f', Action::Live),
 ];
 
 /// What a key does in the compare view.

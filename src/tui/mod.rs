@@ -52,6 +52,13 @@ pub enum LogSource {
         path: PathBuf,
         options: crate::log::LoadOptions,
     },
+    /// A log still being recorded: explained as it grows (see [`worker::spawn_follow`]).
+    Follow {
+        path: PathBuf,
+        options: crate::log::LoadOptions,
+        /// Finish after this long without new data.
+        quiet: Duration,
+    },
 }
 
 /// Frames while playing: at most this often.
@@ -68,6 +75,8 @@ pub struct App {
     carry: f64,
     pub quit: bool,
     pub grounding: Option<PathBuf>,
+    /// The recording being followed, until its writer closes it.
+    following: Option<(PathBuf, crate::log::LoadOptions, Duration)>,
 }
 
 /// Parse `prior=P seed=S N=K segmenter=X KEY=VALUE ...` onto a run's inputs.
@@ -165,7 +174,28 @@ impl App {
             carry: 0.0,
             quit: false,
             grounding,
+            following: None,
         };
+        app.restart(0);
+        app
+    }
+
+    /// The workbench on a recording still being written, whose whole records so far are
+    /// `log`: the run follows it as it grows.
+    #[allow(clippy::too_many_arguments)]
+    pub fn following(
+        log: LoadedLog,
+        path: PathBuf,
+        options: crate::log::LoadOptions,
+        quiet: Duration,
+        inputs: RunInputs,
+        store: PathBuf,
+        mouse: bool,
+        grounding: Option<PathBuf>,
+        tx: Sender<Msg>,
+    ) -> Self {
+        let mut app = Self::with_grounding(log, inputs, store, mouse, grounding, tx);
+        app.following = Some((path, options, quiet));
         app.restart(0);
         app
     }
@@ -183,6 +213,22 @@ impl App {
             self.state.b.as_mut().expect("B is on")
         };
         *s = state::Side::new(inputs.clone());
+        if let (0, Some((path, options, quiet))) = (side, &self.following) {
+            self.workers[0] = Some(worker::spawn_follow(
+                0,
+                self.generation,
+                worker::FollowSource {
+                    path: path.clone(),
+                    options: options.clone(),
+                    quiet: *quiet,
+                },
+                inputs,
+                self.state.store.clone(),
+                self.grounding.clone(),
+                self.tx.clone(),
+            ));
+            return;
+        }
         self.workers[side] = Some(worker::spawn(
             side,
             self.generation,
@@ -269,6 +315,25 @@ impl App {
                     Ok(b) => self.state.baseline = Some(b),
                     Err(e) => self.state.message = Some(format!("baseline: {e}")),
                 }
+                true
+            }
+            Msg::Live(side, g, status) => {
+                let Some(s) = self.side_of(side, g) else {
+                    return false;
+                };
+                s.live = status;
+                true
+            }
+            Msg::Finished(side, g, log) => {
+                if self.side_of(side, g).is_none() {
+                    return false;
+                }
+                self.demo = log.demo.clone();
+                self.log = *log;
+                self.following = None;
+                self.state.message = Some(
+                    "the recording is closed: the run now explains the whole log, as `funnel run` on it would".into(),
+                );
                 true
             }
             Msg::Compare(rows, problems) => {
@@ -405,6 +470,21 @@ impl App {
                 } else {
                     (self.state.joint + d - 1) % d
                 };
+            }
+            Action::Live => {
+                if self.following.is_some() {
+                    self.state.playing = false;
+                    self.send_all(Command::Live);
+                } else {
+                    self.state.message =
+                        Some("not following a recording (funnel tui --follow LOG)".into());
+                }
+            }
+            Action::ToggleAb if self.following.is_some() => {
+                self.state.message = Some(
+                    "A/B opens once the recording is closed: while following, one run explains it"
+                        .into(),
+                );
             }
             Action::ToggleAb => {
                 if self.state.b.is_some() {
@@ -663,16 +743,42 @@ pub fn run(opts: Options) -> Result<()> {
     let mut term = Terminal::new(CrosstermBackend::new(stdout))?;
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
-    let log = match opts.log {
-        LogSource::Loaded(log) => log,
+    let mut app = match opts.log {
+        LogSource::Loaded(log) => {
+            App::with_grounding(log, opts.inputs, opts.store, opts.mouse, opts.grounding, tx)
+        }
         LogSource::Read { path, options } => {
             match read_on_screen(&mut term, &rx, &path, options)? {
-                Some(log) => log,
+                Some(log) => App::with_grounding(
+                    log,
+                    opts.inputs,
+                    opts.store,
+                    opts.mouse,
+                    opts.grounding,
+                    tx,
+                ),
                 None => return Ok(()),
             }
         }
+        LogSource::Follow {
+            path,
+            options,
+            quiet,
+        } => match wait_for_recording(&mut term, &rx, &path, &options)? {
+            Some(log) => App::following(
+                log,
+                path,
+                options,
+                quiet,
+                opts.inputs,
+                opts.store,
+                opts.mouse,
+                opts.grounding,
+                tx,
+            ),
+            None => return Ok(()),
+        },
     };
-    let mut app = App::with_grounding(log, opts.inputs, opts.store, opts.mouse, opts.grounding, tx);
     app.state.graphics = graphics;
     event_loop(&mut app, &mut term, &rx, &theme)
 }
@@ -709,6 +815,59 @@ fn read_on_screen<B: Backend + std::io::Write>(
         execute!(term.backend_mut(), terminal::BeginSynchronizedUpdate)?;
         term.draw(|f| panes::render_loading(f, path, done, total, started.elapsed()))
             .map_err(|e| anyhow!("drawing: {e}"))?;
+        execute!(term.backend_mut(), terminal::EndSynchronizedUpdate)?;
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(Msg::Key(k))
+                if k.kind != KeyEventKind::Release
+                    && (matches!(k.code, KeyCode::Char('q') | KeyCode::Esc)
+                        || (k.code == KeyCode::Char('c')
+                            && k.modifiers.contains(event::KeyModifiers::CONTROL))) =>
+            {
+                return Ok(None)
+            }
+            Ok(Msg::Resize) => {
+                let _ = term.autoresize();
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Wait, with the screen saying so, until a recording holds a demonstration that loads:
+/// its whole records so far, for the workbench to open on. `None` if the user quits.
+fn wait_for_recording<B: Backend + std::io::Write>(
+    term: &mut Terminal<B>,
+    rx: &Receiver<Msg>,
+    path: &std::path::Path,
+    options: &crate::log::LoadOptions,
+) -> Result<Option<LoadedLog>> {
+    let mut log = crate::log::follow::GrowingLog::new(path);
+    let started = Instant::now();
+    let mut status = "waiting for the recorder to create the file".to_string();
+    loop {
+        if log.poll()? != crate::log::follow::Change::Quiet {
+            if let Some(data) = log.data()? {
+                let hash = data.content_hash();
+                let t0 = Instant::now();
+                match crate::log::load_growing(path, data, options) {
+                    Ok(demo) if demo.len() >= 4 => {
+                        return Ok(Some(LoadedLog {
+                            path: path.display().to_string(),
+                            hash,
+                            demo: Arc::new(demo),
+                            load_s: t0.elapsed().as_secs_f64(),
+                        }))
+                    }
+                    Ok(demo) => status = format!("{} joint samples so far", demo.len()),
+                    Err(e) => status = format!("{e:#}"),
+                }
+            }
+        }
+        execute!(term.backend_mut(), terminal::BeginSynchronizedUpdate)?;
+        term.draw(|f| {
+            panes::render_waiting(f, path, log.complete_bytes(), &status, started.elapsed())
+        })
+        .map_err(|e| anyhow!("drawing: {e}"))?;
         execute!(term.backend_mut(), terminal::EndSynchronizedUpdate)?;
         match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(Msg::Key(k))

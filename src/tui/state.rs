@@ -12,6 +12,8 @@ pub struct Side {
     pub error: Option<String>,
     /// A command is with the worker and its snapshot has not come back.
     pub in_flight: bool,
+    /// Where a recording being followed stands (`None`: not following).
+    pub live: Option<String>,
 }
 
 impl Side {
@@ -22,6 +24,7 @@ impl Side {
             busy: Some("starting".into()),
             error: None,
             in_flight: false,
+            live: None,
         }
     }
     pub fn label(&self) -> String {

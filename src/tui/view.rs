@@ -128,6 +128,13 @@ impl Overlays {
         (o, problem)
     }
 
+    /// Draw on a longer recording of the same log (one being followed).
+    pub fn set_demo(&mut self, demo: Arc<Demo>) {
+        self.demo = demo;
+        self.saliency_cache = None;
+        self.grounding_cache = None;
+    }
+
     pub fn of(&mut self, snap: &Snapshot) -> Overlay {
         let demo = self.demo.clone();
         let sample = snap.t.saturating_sub(1).min(demo.len().saturating_sub(1));

@@ -9,6 +9,7 @@ use crate::pipeline::{Job, PriorSpec};
 use crate::session::export::{self, Format, What};
 use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, Sender, TryRecvError};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone)]
@@ -16,6 +17,8 @@ pub enum Command {
     Forward(usize),
     Back(usize),
     Seek(usize),
+    /// While following a recording: back to the newest step, and stay with it.
+    Live,
     Save,
     Export {
         what: What,
@@ -39,6 +42,10 @@ pub enum Msg {
     Compare(Vec<super::state::CompareRow>, Vec<String>),
     /// The baseline's segmentation for the strip: (name, segments) or an error.
     Baseline(Result<(String, Vec<(usize, usize)>), String>),
+    /// (side, generation, where a followed recording stands; `None` once it is finished)
+    Live(usize, u64, Option<String>),
+    /// A followed recording was closed: the finished log, which the run now explains.
+    Finished(usize, u64, Box<crate::pipeline::LoadedLog>),
 }
 
 pub struct Worker {
@@ -66,6 +73,235 @@ pub fn spawn(
     Worker { generation, tx }
 }
 
+/// What a worker that follows a recording needs besides its run's inputs.
+pub struct FollowSource {
+    pub path: PathBuf,
+    pub options: crate::log::LoadOptions,
+    /// Finish after this long without new data (a writer that did not close the file).
+    pub quiet: Duration,
+}
+
+/// Follow a recording on its own thread: explain it as it grows, then, once the writer
+/// closes it, run the finished log as [`spawn`] would. Stops when the Worker is dropped.
+pub fn spawn_follow(
+    side: usize,
+    generation: u64,
+    source: FollowSource,
+    inputs: crate::pipeline::RunInputs,
+    store: PathBuf,
+    grounding: Option<PathBuf>,
+    out: Sender<Msg>,
+) -> Worker {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        if let Some((job, at)) = follow(side, generation, &source, inputs, &rx, &out) {
+            let _ = out.send(Msg::Finished(side, generation, Box::new(job.log.clone())));
+            run_from(side, generation, job, store, grounding, rx, out, at);
+        }
+    });
+    Worker { generation, tx }
+}
+
+/// The live part of [`spawn_follow`]: returns the finished log's job and the step the
+/// user was at (`None`: following, so the end), or `None` when the UI has gone.
+fn follow(
+    side: usize,
+    generation: u64,
+    source: &FollowSource,
+    inputs: crate::pipeline::RunInputs,
+    rx: &Receiver<Command>,
+    out: &Sender<Msg>,
+) -> Option<(Job, Option<usize>)> {
+    use crate::log::follow::{Change, GrowingLog};
+    use crate::pipeline::follow::Live;
+    let mut log = GrowingLog::new(&source.path);
+    let mut live = Live::new(inputs.clone());
+    let mut overlays: Option<Overlays> = None;
+    let mut following = true;
+    let mut last_growth = Instant::now();
+    let fail = |e: String| {
+        let _ = out.send(Msg::Failed(side, generation, e));
+    };
+    loop {
+        let mut moved = false;
+        match rx.recv_timeout(Duration::from_millis(40)) {
+            Ok(c) => {
+                let limit = live.limit();
+                if let Some(s) = live.stepper_mut() {
+                    let t = s.t();
+                    let target = match &c {
+                        Command::Forward(n) => Some(t + n),
+                        Command::Back(n) => Some(t.saturating_sub(*n)),
+                        Command::Seek(to) => Some(*to),
+                        Command::Live => Some(usize::MAX),
+                        Command::Save | Command::Export { .. } => {
+                            let _ = out.send(Msg::Info(
+                                "still recording: the run can be saved or exported once the writer closes the log".into(),
+                            ));
+                            None
+                        }
+                    };
+                    if let Some(target) = target {
+                        // Stepping back always leaves the newest step; going forward
+                        // past it (or f) follows it again.
+                        following = target >= limit && !matches!(c, Command::Back(_));
+                        s.seek(target.min(limit));
+                        moved = true;
+                    }
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+        }
+        let change = match log.poll() {
+            Ok(c) => c,
+            Err(e) => {
+                fail(format!("{e:#}"));
+                return None;
+            }
+        };
+        if let Change::Restarted(why) = &change {
+            let _ = out.send(Msg::Info(format!("{why}: explaining it from the start")));
+            live = Live::new(inputs.clone());
+            following = true;
+        }
+        if change != Change::Quiet {
+            last_growth = Instant::now();
+            let loaded = log.data().and_then(|d| {
+                d.map(|d| crate::log::load_growing(&source.path, d, &source.options))
+                    .transpose()
+            });
+            match loaded.and_then(|d| {
+                d.map(|demo| {
+                    let demo = Arc::new(demo);
+                    let at = live.stepper().map(|s| s.t());
+                    let u = live.update_with(demo.clone(), &|_, _| {}, following)?;
+                    // Scales derived again start the filter over: back to where the user
+                    // was looking.
+                    if let (Some(at), Some(_), false) = (at, u.restarted, following) {
+                        let limit = live.limit();
+                        if let Some(s) = live.stepper_mut() {
+                            s.seek(at.min(limit));
+                        }
+                    }
+                    anyhow::Ok(demo)
+                })
+                .transpose()
+            }) {
+                Ok(Some(demo)) => {
+                    match overlays.as_mut() {
+                        Some(o) => o.set_demo(demo),
+                        None => {
+                            let (o, problem) = Overlays::new(demo, &inputs.prior, None);
+                            if let Some(p) = problem {
+                                let _ = out.send(Msg::Info(p));
+                            }
+                            overlays = Some(o);
+                        }
+                    }
+                    moved = true;
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    if live.stepper().is_none() {
+                        let _ = out.send(Msg::Busy(
+                            side,
+                            generation,
+                            format!("waiting for the recording: {e:#}"),
+                        ));
+                    } else {
+                        let _ = out.send(Msg::Info(format!("{e:#}")));
+                    }
+                }
+            }
+        }
+        if moved {
+            let limit = live.limit();
+            if let (Some(s), Some(overlays)) = (live.stepper_mut(), overlays.as_mut()) {
+                let snap = s.snapshot();
+                let overlay = overlays.of(&snap);
+                let newest = s.demo().times.last().copied().unwrap_or(0.0);
+                let at = s
+                    .demo()
+                    .times
+                    .get(s.t().saturating_sub(1))
+                    .copied()
+                    .unwrap_or(0.0);
+                let status = if following {
+                    format!(
+                        "LIVE: explained to {at:.2} s of {newest:.2} s recorded ({} samples behind: the prior's horizon and the velocity window)",
+                        s.len() - limit
+                    )
+                } else {
+                    format!("recording: at {at:.2} s of {newest:.2} s (f: back to live)")
+                };
+                let _ = out.send(Msg::Live(side, generation, Some(status)));
+                if out
+                    .send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
+                    .is_err()
+                {
+                    return None;
+                }
+            }
+        }
+        let quiet = last_growth.elapsed() >= source.quiet;
+        if log.finished() || quiet {
+            let at = (!following)
+                .then(|| live.stepper().map(|s| s.t()))
+                .flatten();
+            let _ = out.send(Msg::Busy(
+                side,
+                generation,
+                "the recording is closed: explaining the whole log".into(),
+            ));
+            let job = if log.finished() {
+                crate::pipeline::LoadedLog::read(&source.path, &source.options)
+            } else {
+                finished_prefix(&log, source)
+            };
+            let job = match job {
+                Ok(l) => Job::new(l, inputs),
+                Err(e) => {
+                    fail(format!("{e:#}"));
+                    return None;
+                }
+            };
+            match crate::pipeline::follow::keep_live_maps(&live, &job) {
+                Ok(Some(m)) | Err(m) => {
+                    let _ = out.send(Msg::Info(m));
+                }
+                Ok(None) => {}
+            }
+            let _ = out.send(Msg::Live(side, generation, None));
+            return Some((job, at));
+        }
+    }
+}
+
+/// The whole records of a log that stopped growing without a footer, as a log to run.
+fn finished_prefix(
+    log: &crate::log::follow::GrowingLog,
+    source: &FollowSource,
+) -> anyhow::Result<crate::pipeline::LoadedLog> {
+    let t0 = Instant::now();
+    let data = log
+        .data()?
+        .ok_or_else(|| anyhow::anyhow!("{}: no whole records arrived", source.path.display()))?;
+    let hash = data.content_hash();
+    let mut demo = crate::log::load_growing(&source.path, data, &source.options)?;
+    demo.notes.push(format!(
+        "the log stopped growing for {:.0} s without a footer; explained its {} bytes of whole records",
+        source.quiet.as_secs_f64(),
+        log.complete_bytes()
+    ));
+    Ok(crate::pipeline::LoadedLog {
+        path: source.path.display().to_string(),
+        hash,
+        demo: Arc::new(demo),
+        load_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run(
     side: usize,
@@ -75,6 +311,21 @@ fn run(
     grounding: Option<PathBuf>,
     rx: Receiver<Command>,
     out: Sender<Msg>,
+) {
+    run_from(side, generation, job, store, grounding, rx, out, Some(0))
+}
+
+/// [`run`], starting at step `at` (`None`: the end).
+#[allow(clippy::too_many_arguments)]
+fn run_from(
+    side: usize,
+    generation: u64,
+    job: Job,
+    store: PathBuf,
+    grounding: Option<PathBuf>,
+    rx: Receiver<Command>,
+    out: Sender<Msg>,
+    at: Option<usize>,
 ) {
     let (demo, inputs) = (job.demo().clone(), &job.inputs);
     let prior = inputs.prior.name();
@@ -128,10 +379,16 @@ fn run(
         out.send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
             .is_ok()
     };
-    if !send(&mut stepper) {
-        return;
-    }
     let mut pending: Vec<Command> = Vec::new();
+    match at {
+        Some(0) => {
+            if !send(&mut stepper) {
+                return;
+            }
+        }
+        Some(t) => pending.push(Command::Seek(t)),
+        None => pending.push(Command::Seek(usize::MAX)),
+    }
     loop {
         if pending.is_empty() {
             match rx.recv() {
@@ -150,6 +407,7 @@ fn run(
                 Command::Forward(n) => target = (target + n).min(stepper.len()),
                 Command::Back(n) => target = target.saturating_sub(n),
                 Command::Seek(t) => target = t.min(stepper.len()),
+                Command::Live => target = stepper.len(),
                 other => others.push(other),
             }
         }

@@ -28,6 +28,44 @@ pub fn block<'a>(title: impl Into<Line<'a>>, theme: &Theme) -> Block<'a> {
 }
 
 /// The screen while the log is read: which log, how far, and how to leave.
+/// The screen while a recording to follow has no demonstration yet.
+pub fn render_waiting(
+    f: &mut Frame,
+    path: &std::path::Path,
+    bytes: u64,
+    status: &str,
+    elapsed: std::time::Duration,
+) {
+    use crate::pipeline::memory::human_bytes;
+    let area = f.area();
+    let width = area.width.saturating_sub(4).min(96);
+    let lines = vec![
+        Line::from(format!("Funnel: following {}", path.display())),
+        Line::from(""),
+        Line::from(format!(
+            "waiting for the recording · {} of whole records · {:.1} s",
+            human_bytes(bytes),
+            elapsed.as_secs_f64()
+        )),
+        Line::from(status.to_string()),
+        Line::from(""),
+        Line::from("q quits"),
+    ];
+    let h = lines.len() as u16 + 2;
+    let r = Rect {
+        x: area.x + area.width.saturating_sub(width) / 2,
+        y: area.y + area.height.saturating_sub(h) / 2,
+        width: width.min(area.width),
+        height: h.min(area.height),
+    };
+    f.render_widget(
+        Paragraph::new(lines)
+            .wrap(ratatui::widgets::Wrap { trim: true })
+            .block(Block::bordered()),
+        r,
+    );
+}
+
 pub fn render_loading(
     f: &mut Frame,
     path: &std::path::Path,

@@ -13,6 +13,9 @@ pub fn status_text(st: &State) -> String {
         match (&s.snap, &s.busy, &s.error) {
             (_, _, Some(e)) => format!("{}: failed: {e}", s.label()),
             (None, Some(b), _) => format!("{}: {b}...", s.label()),
+            (Some(_), _, _) if s.live.is_some() => {
+                format!("{}: {}", s.label(), s.live.as_deref().unwrap_or_default())
+            }
             (Some(sn), _, _) => {
                 let time = sn.times.get(sn.t.saturating_sub(1)).copied().unwrap_or(0.0);
                 format!(
