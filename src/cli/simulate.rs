@@ -104,6 +104,10 @@ pub(crate) struct ArmArgs {
     /// List joints alphabetically in the messages, as the UR driver does.
     #[arg(long)]
     pub(crate) alphabetical: bool,
+    /// The robot from this URDF instead of a bundled one (its chain is the longest from
+    /// the root; --robot still names it in the log's settings).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) urdf: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) pace: PaceArgs,
 }
@@ -416,8 +420,18 @@ pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> 
 }
 
 pub(crate) fn simulate_arm(a: &ArmArgs) -> Result<()> {
-    let opts = checked(a.options()?, sim::ArmOptions::check)?;
-    let rec = sim::write_arm_paced(&a.out, &opts, a.pace.pace()?)?;
+    let rec = match &a.urdf {
+        Some(path) => {
+            let opts = checked(a.options()?, sim::ArmOptions::check_motion)?;
+            let text = crate::robot::read_urdf_file(path)?;
+            sim::write_arm_urdf(&a.out, &opts, &text, a.pace.pace()?)
+                .with_context(|| format!("simulating the robot of {}", path.display()))?
+        }
+        None => {
+            let opts = checked(a.options()?, sim::ArmOptions::check)?;
+            sim::write_arm_paced(&a.out, &opts, a.pace.pace()?)?
+        }
+    };
     let moves = rec.truth.last().map_or(0, |t| t.segment + 1);
     let (n, d) = (rec.positions.len(), rec.joint_names.len());
     println!(

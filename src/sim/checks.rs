@@ -72,6 +72,11 @@ impl ArmOptions {
                 self.robot
             );
         }
+        self.check_motion()
+    }
+
+    /// [`ArmOptions::check`] of everything but the robot (for a robot from a URDF).
+    pub fn check_motion(&self) -> Result<()> {
         if self.shape == Shape::Inspection {
             bail!("the inspection shape is the PR2 task of the inspection simulation; arm shapes are loop, patrol, sequence, nested, random");
         }
@@ -157,6 +162,25 @@ pub fn write_arm_paced(
     params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
     params["program_shape"] = serde_json::Value::String(opts.shape.name().into());
     let description = opts.description.then_some(bundled.text);
+    super::write_mcap_paced(out, &robot, description, &scene, &rec, Some(params), pace)?;
+    Ok(rec)
+}
+
+/// [`write_arm_paced`] for the robot of a URDF (its chain chosen from the file, see
+/// [`RobotModel::from_urdf_str`]), written on /robot_description when the options say so.
+pub fn write_arm_urdf(
+    out: &Path,
+    opts: &ArmOptions,
+    urdf_text: &str,
+    pace: Option<super::Pace>,
+) -> Result<Recording> {
+    opts.check_motion()?;
+    let robot = RobotModel::from_urdf_str(urdf_text, None)?;
+    let (scene, rec) = super::simulate_arm(&robot, opts);
+    let mut params = serde_json::to_value(opts)?;
+    params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
+    params["program_shape"] = serde_json::Value::String(opts.shape.name().into());
+    let description = opts.description.then_some(urdf_text);
     super::write_mcap_paced(out, &robot, description, &scene, &rec, Some(params), pace)?;
     Ok(rec)
 }

@@ -11,8 +11,8 @@ pub mod tower;
 
 pub use arm::{simulate_arm, ArmOptions, Profile};
 pub use checks::{
-    write_arm, write_arm_paced, write_inspection, write_inspection_paced, write_png, write_suite,
-    SuiteCounts,
+    write_arm, write_arm_paced, write_arm_urdf, write_inspection, write_inspection_paced,
+    write_png, write_suite, SuiteCounts,
 };
 pub use record::{write_mcap, write_mcap_paced, write_mcap_with, Pace};
 pub use render::render_scene;
