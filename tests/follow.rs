@@ -220,3 +220,39 @@ fn a_log_that_stops_growing_without_a_footer_is_finished_with_a_note() {
     assert!(!batch.status.success());
     assert!(String::from_utf8_lossy(&batch.stderr).contains("truncated"));
 }
+
+#[test]
+fn a_rosbag2_folder_is_followed_until_the_recorder_writes_its_metadata() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let bag = dir.path().join("bag");
+    let follow = follower(&store, &bag, &["--no-save"]);
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    std::fs::create_dir(&bag).unwrap();
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    let mut writer = replay(&fixture, &bag.join("bag_0.mcap"), 20, 2.0);
+    assert!(writer.wait().unwrap().success());
+    // The file has its footer, but rosbag2 may split the bag into another file: the
+    // follower waits for the metadata that ends a recording.
+    std::thread::sleep(std::time::Duration::from_millis(2000));
+    let mut follow = follow;
+    assert!(
+        follow.try_wait().unwrap().is_none(),
+        "the follower stopped before the metadata was written"
+    );
+    std::fs::write(
+        bag.join("metadata.yaml"),
+        "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  relative_file_paths:\n    - bag_0.mcap\n",
+    )
+    .unwrap();
+    let followed = follow.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&followed.stderr);
+    assert!(followed.status.success(), "follower failed: {err}");
+    assert!(err.contains("the writer closed the log"), "{err}");
+    let batch = run_ok(
+        funnel(&store)
+            .args(["run", "--json", "--no-save"])
+            .arg(&bag),
+    );
+    assert_eq!(comparable(&followed.stdout), comparable(&batch.stdout));
+}

@@ -27,29 +27,42 @@ pub(crate) fn cpu_seconds() -> f64 {
     secs(u.ru_utime) + secs(u.ru_stime)
 }
 
-/// Lags from a chunk landing to its samples explained, and CPU use, while following.
+/// Lags from a chunk landing to its samples explained (the filter has run over them)
+/// and to the symbols read on them, and CPU use, while following.
 #[derive(Default)]
 pub(crate) struct FollowStats {
     pub(crate) lags: Vec<f64>,
+    pub(crate) symbol_lags: Vec<f64>,
     pub(crate) updates: usize,
 }
 
 impl FollowStats {
     pub(crate) fn summary(&self, cpu: f64, wall: f64) -> String {
-        let mut v = self.lags.clone();
-        v.sort_by(|a, b| a.total_cmp(b));
-        let lag = if v.is_empty() {
+        let spread = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(|a, b| a.total_cmp(b));
+            (v[v.len() / 2] * 1e3, v[v.len() - 1] * 1e3)
+        };
+        let lag = if self.lags.is_empty() {
             "no chunk was explained live".to_string()
         } else {
+            let (median, worst) = spread(&self.lags);
             format!(
-                "lag from a chunk landing to its samples explained: median {:.0} ms, worst {:.0} ms over {} chunks",
-                v[v.len() / 2] * 1e3,
-                v[v.len() - 1] * 1e3,
-                v.len()
+                "lag from a chunk landing to its samples explained: median {median:.0} ms, worst {worst:.0} ms over {} chunks",
+                self.lags.len()
+            )
+        };
+        let symbols = if self.symbol_lags.is_empty() {
+            String::new()
+        } else {
+            let (median, worst) = spread(&self.symbol_lags);
+            format!(
+                "; to the controllers read on them: median {median:.0} ms, worst {worst:.0} ms over {} readings",
+                self.symbol_lags.len()
             )
         };
         format!(
-            "followed: {lag}; CPU {:.0}% of one core over {:.1} s",
+            "followed: {lag}{symbols}; CPU {:.0}% of one core over {:.1} s",
             100.0 * cpu / wall.max(1e-9),
             wall
         )
@@ -91,6 +104,7 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut last_growth = Instant::now();
     let mut waiting: Option<String> = None;
+    let mut reading_lag: Option<f64> = None;
     say(&format!(
         "following {}: new chunks are explained as they land; the whole log once the writer closes it (or after {} s without new data)",
         a.log.display(),
@@ -106,13 +120,8 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
         if change != Change::Quiet {
             last_growth = Instant::now();
             if let Some(data) = log.data()? {
-                let t0 = Instant::now();
-                let loaded = crate::log::load_growing(&a.log, data, &opts);
-                let t1 = Instant::now();
-                let updated = loaded.and_then(|demo| live.update(Arc::new(demo), &|_, _| {}));
-                if std::env::var_os("FUNNEL_FOLLOW_DEBUG").is_some() {
-                    eprintln!("load {:?} update {:?}", t1 - t0, t1.elapsed());
-                }
+                let updated = crate::log::load_growing(&a.log, data, &opts)
+                    .and_then(|demo| live.update(Arc::new(demo), &|_, _| {}));
                 match updated {
                     Ok(u) => {
                         waiting = None;
@@ -127,6 +136,14 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
                             .and_then(|m| SystemTime::now().duration_since(m).ok());
                         if let (Some(lag), true) = (landed, u.stepped > 0) {
                             stats.lags.push(lag.as_secs_f64());
+                        }
+                        // A reading covers what had landed when it started.
+                        if let (Some(lag), Some(took)) = (reading_lag, u.symbols_read) {
+                            stats.symbol_lags.push(lag + took);
+                            reading_lag = None;
+                        }
+                        if u.symbols_started {
+                            reading_lag = landed.map(|l| l.as_secs_f64());
                         }
                         report(&live, &mut shown, &say);
                     }

@@ -137,9 +137,13 @@ impl GrowingLog {
         Ok(change)
     }
 
-    /// Whether every file has its footer: the writer has closed the log.
+    /// Whether every file has its footer: the writer has closed the log. In a rosbag2
+    /// folder, also its metadata.yaml: a recorder that splits the bag closes one file
+    /// before it opens the next, and writes the metadata only when it stops.
     pub fn finished(&self) -> bool {
-        !self.files.is_empty() && self.files.iter().all(|f| f.finished)
+        !self.files.is_empty()
+            && self.files.iter().all(|f| f.finished)
+            && (!self.path.is_dir() || self.path.join("metadata.yaml").is_file())
     }
 
     /// When the writer last wrote to the log (its newest file's modification time).
@@ -296,5 +300,42 @@ mod tests {
         std::fs::write(&path, &other).unwrap();
         assert!(matches!(log.poll().unwrap(), Change::Restarted(_)));
         assert_eq!(log.files[0].bytes.len(), whole.len());
+    }
+
+    #[test]
+    fn a_rosbag2_folder_is_followed_until_its_metadata_is_written() {
+        let whole = fixture();
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("bag");
+        let mut log = GrowingLog::new(&bag);
+        assert_eq!(log.poll().unwrap(), Change::Quiet);
+        std::fs::create_dir(&bag).unwrap();
+        assert_eq!(log.poll().unwrap(), Change::Quiet);
+        let file = bag.join("bag_0.mcap");
+        std::fs::write(&file, &whole[..whole.len() / 2]).unwrap();
+        assert_eq!(log.poll().unwrap(), Change::Grew);
+        let half = log.data().unwrap().expect("whole records");
+        let demo = crate::log::load_growing(&bag, half, &Default::default()).unwrap();
+        assert!(
+            demo.len() > 100,
+            "{} samples from half the file",
+            demo.len()
+        );
+        std::fs::write(&file, &whole).unwrap();
+        assert_eq!(log.poll().unwrap(), Change::Grew);
+        // The file is closed, but the recorder may open another: not finished yet.
+        assert!(!log.finished());
+        std::fs::write(
+            bag.join("metadata.yaml"),
+            "rosbag2_bagfile_information:\n  relative_file_paths:\n    - bag_0.mcap\n",
+        )
+        .unwrap();
+        assert_eq!(log.poll().unwrap(), Change::Quiet);
+        assert!(log.finished());
+        let demo =
+            crate::log::load_growing(&bag, log.data().unwrap().unwrap(), &Default::default())
+                .unwrap();
+        let batch = crate::log::load_demo(&bag, &Default::default()).unwrap();
+        assert_eq!(demo.positions, batch.positions);
     }
 }

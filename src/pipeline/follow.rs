@@ -6,11 +6,14 @@
 //! velocity needs the samples either side of it, so a step closer to the end than that
 //! would see inputs that are still to come.
 //!
-//! The log's scales (noise, jitter, gain; see [`DerivedScales`]) are medians and ranges
-//! over the whole log, so they move as it grows. The filter keeps the scales it started
-//! with until the log has doubled in length (or the horizon, the joints or samples
-//! already stepped over change), then runs again from the first step with the scales of
-//! what has arrived: the work stays linear in the log's length. What is shown while
+//! The log's scales (noise, jitter, gain, horizon; see [`DerivedScales`]) are medians
+//! and ranges over the whole log, so they move as it grows. The filter keeps the scales
+//! it started with; each time the log has doubled in length they are derived again, and
+//! if they have moved by more than [`SCALES_TOLERANCE`] (or the joints, the velocity
+//! window or samples already stepped over change) the filter runs again from the first
+//! step with the scales of what has arrived: the work stays linear in the log's length,
+//! and a long recording whose scales have settled is not stalled by a rerun.
+//! Symbols are read on their own thread (see [`SYMBOLS_SPACING`]). What is shown while
 //! recording is therefore the explanation of the log so far, and the final result, once
 //! the writer has closed the file, is the batch run of the finished file
 //! ([`super::Job::explain`]), identical to `funnel run` on it.
@@ -32,6 +35,28 @@ pub struct LiveUpdate {
     pub restarted: Option<String>,
     /// Saliency maps made in this update.
     pub maps_made: usize,
+    /// A reading of the symbols started in this update.
+    pub symbols_started: bool,
+    /// A reading finished and is now shown: how long it took.
+    pub symbols_read: Option<f64>,
+}
+
+/// Reading the symbols costs time that grows with the log (clustering and the motion
+/// reading run over every confirmed sample), so while following they are read on their
+/// own thread, the filter going on meanwhile, and a new reading starts only after this
+/// many times the last one's length has passed: readings take at most about a quarter of
+/// the CPU.
+const SYMBOLS_SPACING: f64 = 3.0;
+
+/// Relative change in a derived scale (a joint's control noise, the gain scale) that
+/// makes the filter start again on a grown log: below it the run's likelihoods are
+/// close to those of the fresh scales, and the final run derives its own anyway.
+pub const SCALES_TOLERANCE: f64 = 0.25;
+
+/// A reading of the symbols under way: its thread and when it started.
+struct Reading {
+    handle: std::thread::JoinHandle<Result<super::stepper::SoFar>>,
+    started: std::time::Instant,
 }
 
 /// The run of a log still being recorded.
@@ -45,6 +70,9 @@ pub struct Live {
     /// The model's saliency maps by frame stamp, made as frames land (attribution prior).
     maps: BTreeMap<u64, Vec<f32>>,
     model: Option<crate::attribution::Model>,
+    /// When the symbols may be read again.
+    symbols_due: std::time::Instant,
+    reading: Option<Reading>,
 }
 
 impl Live {
@@ -56,6 +84,8 @@ impl Live {
             restarts: 0,
             maps: BTreeMap::new(),
             model: None,
+            symbols_due: std::time::Instant::now(),
+            reading: None,
         }
     }
 
@@ -110,14 +140,18 @@ impl Live {
         step: bool,
     ) -> Result<LiveUpdate> {
         let mut out = LiveUpdate::default();
-        let fresh = DerivedScales::derive(&demo, &self.inputs.config)?;
         let restart = match &self.stepper {
             None => Some("first samples".to_string()),
-            Some(s) => self.why_restart(s, &demo, &fresh),
+            Some(s) => self.why_restart(s, &demo),
+        };
+        let restart = match restart {
+            Some(why) => Some(why),
+            None => self.scales_moved(&demo)?,
         };
         out.maps_made = self.make_maps(&demo, progress)?;
         let scales = match &restart {
-            Some(_) => fresh,
+            // Derived only on a restart: the horizon in use stays while the log grows.
+            Some(_) => DerivedScales::derive(&demo, &self.inputs.config)?,
             None => self
                 .stepper
                 .as_ref()
@@ -142,8 +176,11 @@ impl Live {
                     saliency_cache: None,
                     memory: None,
                 };
-                self.stepper =
-                    Some(Stepper::with_prepared(demo, self.inputs.clone(), prepared).started());
+                let mut stepper = Stepper::with_prepared(demo, self.inputs.clone(), prepared);
+                // Symbols are read on their own thread (below), so a reading never holds
+                // up the filter's steps on new samples.
+                stepper.defer_symbols(true);
+                self.stepper = Some(stepper.started());
             }
             None => self.stepper.as_mut().expect("running").grow(demo, prior),
         }
@@ -152,11 +189,36 @@ impl Live {
         if step && s.t() < limit {
             out.stepped = s.step(limit - s.t());
         }
+        out.symbols_read = self.take_symbols();
+        if self.reading.is_none() && std::time::Instant::now() >= self.symbols_due {
+            if let Some(job) = self.stepper.as_ref().and_then(|s| s.symbols_job()) {
+                self.reading = Some(Reading {
+                    handle: std::thread::spawn(move || job.run()),
+                    started: std::time::Instant::now(),
+                });
+                out.symbols_started = true;
+            }
+        }
         Ok(out)
     }
 
+    /// Show a reading of the symbols that has finished; returns how long it took.
+    pub fn take_symbols(&mut self) -> Option<f64> {
+        if !self.reading.as_ref()?.handle.is_finished() {
+            return None;
+        }
+        let r = self.reading.take()?;
+        let took = r.started.elapsed();
+        self.symbols_due = std::time::Instant::now() + took.mul_f64(SYMBOLS_SPACING);
+        // A reading that failed leaves the last one in view.
+        if let (Ok(Ok(so_far)), Some(s)) = (r.handle.join(), self.stepper.as_mut()) {
+            s.set_so_far(so_far);
+        }
+        Some(took.as_secs_f64())
+    }
+
     /// Why the scales must be derived again for `demo` (`None`: carry on).
-    fn why_restart(&self, s: &Stepper, demo: &Demo, fresh: &DerivedScales) -> Option<String> {
+    fn why_restart(&self, s: &Stepper, demo: &Demo) -> Option<String> {
         let old = s.demo();
         let scales = &s.prepared().scales;
         if old.joint_names != demo.joint_names {
@@ -165,12 +227,8 @@ impl Live {
                 demo.joint_names.join(", ")
             ));
         }
-        if fresh.horizon != scales.horizon {
-            return Some(format!(
-                "the horizon is now {} samples (was {})",
-                fresh.horizon, scales.horizon
-            ));
-        }
+        // The horizon in use stays until then too (the median interval, and so M, wavers
+        // by a sample as the log grows): the final run derives its own.
         if old.velocity_half_window != demo.velocity_half_window {
             return Some(format!(
                 "velocities are now estimated over ±{} samples (was ±{})",
@@ -188,13 +246,37 @@ impl Live {
         {
             return Some("samples already explained changed (late or repaired messages)".into());
         }
-        if demo.len() >= 2 * self.derived_at {
-            return Some(format!(
-                "the log has doubled to {} samples since its scales were derived",
-                demo.len()
-            ));
-        }
         None
+    }
+
+    /// Once the log has doubled since its scales were derived, derive them again; a
+    /// restart (the filter over all steps again, a stall of seconds on a long log) only
+    /// when they have moved by more than [`SCALES_TOLERANCE`].
+    fn scales_moved(&mut self, demo: &Demo) -> Result<Option<String>> {
+        let Some(s) = &self.stepper else {
+            return Ok(None);
+        };
+        if demo.len() < 2 * self.derived_at {
+            return Ok(None);
+        }
+        let fresh = DerivedScales::derive(demo, &self.inputs.config)?;
+        let old = &s.prepared().scales;
+        let moved = |a: f64, b: f64| (a - b).abs() > SCALES_TOLERANCE * a.abs().max(b.abs());
+        let noise = old
+            .control_noise
+            .iter()
+            .zip(&fresh.control_noise)
+            .any(|(&a, &b)| moved(a, b));
+        let gain = moved(old.gain_scale, fresh.gain_scale);
+        self.derived_at = demo.len();
+        Ok((noise || gain).then(|| {
+            format!(
+                "the log has doubled to {} samples and its {} moved by more than {:.0}%",
+                demo.len(),
+                if noise { "control noise" } else { "gain scale" },
+                100.0 * SCALES_TOLERANCE
+            )
+        }))
     }
 
     /// Make the maps of frames that have landed and whose nearest joint sample is known

@@ -84,6 +84,43 @@ impl SoFar {
     }
 }
 
+/// A reading of the symbols on a run's first steps, with what it needs copied out of the
+/// stepper, so that it can be made on another thread while the filter goes on.
+pub struct SymbolsJob {
+    reports: Vec<StepReport>,
+    demo: Demo,
+    scales: crate::inference::DerivedScales,
+    config: CheckedConfig,
+    seed: u64,
+    upto: usize,
+}
+
+impl SymbolsJob {
+    /// The samples it reads: `[0, upto)`.
+    pub fn upto(&self) -> usize {
+        self.upto
+    }
+
+    pub fn run(self) -> Result<SoFar> {
+        let symbols = symbols::extract(
+            &self.reports,
+            &self.demo,
+            &self.scales,
+            &self.config,
+            self.seed,
+        )?;
+        let program = program::induce(&symbols.trace);
+        Ok(SoFar {
+            upto: self.upto,
+            is_final: false,
+            listing: program::listing(&program),
+            symbols,
+            program,
+            score: None,
+        })
+    }
+}
+
 /// One of the heaviest particles' goals (joint angles) and its weight.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WeightedGoal {
@@ -172,6 +209,9 @@ pub struct Stepper {
     /// Steps of history the viewer holds from earlier snapshots.
     viewer_has: usize,
     filter_s: f64,
+    /// Steps leave the symbols as they are until [`Stepper::refresh_symbols`] (a log
+    /// being followed reads them on its own schedule).
+    defer_symbols: bool,
 }
 
 impl Stepper {
@@ -202,6 +242,7 @@ impl Stepper {
             final_result: None,
             viewer_has: 0,
             filter_s: 0.0,
+            defer_symbols: false,
         }
     }
 
@@ -215,15 +256,13 @@ impl Stepper {
     }
 
     /// Carry on over a longer recording of the same log ([`Filter::grow`]): `prior` is
-    /// the run's prior built on `demo`. Symbols read so far are read again as the steps
-    /// go on.
+    /// the run's prior built on `demo`.
     pub fn grow(&mut self, demo: Arc<Demo>, prior: Box<dyn crate::inference::GoalPrior>) {
         self.filter.grow(demo.clone(), prior);
         self.times = Arc::new(demo.times.clone());
         self.positions = Arc::new(demo.positions.clone());
         self.demo = demo;
-        self.so_far_cache.clear();
-        self.so_far = None;
+        // Readings so far stay: the samples they were read on are unchanged.
         self.final_result = None;
     }
 
@@ -284,8 +323,20 @@ impl Stepper {
             done += 1;
         }
         self.filter_s += t0.elapsed().as_secs_f64();
-        self.update_symbols();
+        if !self.defer_symbols {
+            self.update_symbols();
+        }
         done
+    }
+
+    /// Leave the symbols alone while stepping (`true`) until [`Stepper::refresh_symbols`].
+    pub fn defer_symbols(&mut self, on: bool) {
+        self.defer_symbols = on;
+    }
+
+    /// Read the symbols for the steps run, as a step would.
+    pub fn refresh_symbols(&mut self) {
+        self.update_symbols();
     }
 
     /// Go to step `t` exactly, backwards or forwards.
@@ -353,38 +404,26 @@ impl Stepper {
     }
 
     fn read_symbols(&self, upto: usize, is_final: bool) -> Result<SoFar> {
+        if !is_final {
+            return self.symbols_job_at(upto).run();
+        }
         let cfg = &self.inputs.config;
-        let reports = &self.filter.reports()[..upto.min(self.filter.reports().len())];
-        let symbols = if is_final {
-            symbols::extract(
-                reports,
-                &self.demo,
-                self.filter.scales(),
-                cfg,
-                self.inputs.seed,
-            )?
-        } else {
-            symbols::extract(
-                reports,
-                &self.demo.prefix(upto),
-                self.filter.scales(),
-                cfg,
-                self.inputs.seed,
-            )?
-        };
+        let symbols = symbols::extract(
+            self.filter.reports(),
+            &self.demo,
+            self.filter.scales(),
+            cfg,
+            self.inputs.seed,
+        )?;
         let program = program::induce(&symbols.trace);
-        let score = if is_final {
-            self.demo.truth.as_ref().map(|truth| {
-                eval::score(
-                    truth,
-                    &symbols.trace,
-                    &symbols.boundaries,
-                    self.inputs.tolerance,
-                )
-            })
-        } else {
-            None
-        };
+        let score = self.demo.truth.as_ref().map(|truth| {
+            eval::score(
+                truth,
+                &symbols.trace,
+                &symbols.boundaries,
+                self.inputs.tolerance,
+            )
+        });
         Ok(SoFar {
             upto,
             is_final,
@@ -393,6 +432,33 @@ impl Stepper {
             program,
             score,
         })
+    }
+
+    fn symbols_job_at(&self, upto: usize) -> SymbolsJob {
+        let reports = &self.filter.reports()[..upto.min(self.filter.reports().len())];
+        SymbolsJob {
+            reports: reports.to_vec(),
+            demo: self.demo.prefix(upto),
+            scales: self.filter.scales().clone(),
+            config: self.inputs.config.clone(),
+            seed: self.inputs.seed,
+            upto,
+        }
+    }
+
+    /// A reading of the symbols on the steps confirmed so far, to make on another thread
+    /// (with [`Stepper::defer_symbols`]); `None` when the reading in hand is of them.
+    pub fn symbols_job(&self) -> Option<SymbolsJob> {
+        let frontier = self.confirmed_frontier();
+        (frontier > 0 && self.so_far.as_ref().is_none_or(|s| s.upto != frontier))
+            .then(|| self.symbols_job_at(frontier))
+    }
+
+    /// Take in a reading made by one of this stepper's [`SymbolsJob`]s.
+    pub fn set_so_far(&mut self, so_far: SoFar) {
+        if so_far.upto <= self.filter.reports().len() && self.final_result.is_none() {
+            self.so_far = Some(Arc::new(so_far));
+        }
     }
 
     /// The symbols known so far (the final ones after the last step).

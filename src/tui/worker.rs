@@ -153,6 +153,9 @@ fn follow(
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
         }
+        if live.take_symbols().is_some() {
+            moved = true;
+        }
         let change = match log.poll() {
             Ok(c) => c,
             Err(e) => {
