@@ -635,6 +635,28 @@ fn the_store_index_follows_the_sessions_and_a_bad_index_costs_nothing() {
         assert_eq!(l.runs.len(), 2);
         assert_eq!(l.problems.len(), 1, "{:?}", l.problems);
     }
+    // Traces come back whole from the index's columns.
+    let indexed = Index::read(&store.root().join(INDEX_FILE));
+    // (The damaged session's entry holds no row.)
+    let held: Vec<_> = indexed
+        .entries
+        .iter()
+        .filter_map(|e| e.run.as_ref())
+        .collect();
+    assert_eq!(held.len(), 2);
+    for run in held {
+        assert!(!run.trace.is_empty());
+        assert!(now.runs.iter().any(|r| r == run));
+    }
+    // One damaged line: the whole index is set aside and written again.
+    let text = std::fs::read_to_string(store.root().join(INDEX_FILE)).unwrap();
+    let cut = text.replacen("\"symbol\":[", "\"symbol\":[99,", 1);
+    assert_ne!(cut, text);
+    std::fs::write(store.root().join(INDEX_FILE), cut).unwrap();
+    assert!(Index::read(&store.root().join(INDEX_FILE))
+        .entries
+        .is_empty());
+    assert_eq!(store.list().unwrap().runs, store.list().unwrap().runs);
     // A damaged index: the listing is the same, and the index is written again.
     std::fs::write(store.root().join(INDEX_FILE), b"{not json").unwrap();
     let l = store.list().unwrap();

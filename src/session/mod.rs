@@ -8,7 +8,7 @@
 //! STORE/runs/<run id>/controllers.parquet  one row per controller found
 //! STORE/runs/<run id>/clusters.parquet     one row per cluster
 //! STORE/runs/<run id>/elbow.parquet        the curve K was chosen on
-//! STORE/index.json                         every run row, a cache for listing (index.rs)
+//! STORE/index.jsonl                        every run row, a cache for listing (index.rs)
 //! ```
 //!
 //! Every table carries `run_id`, so `STORE/runs/*/steps.parquet` read together joins to
