@@ -199,8 +199,10 @@ fn numpy_comparison() {
     };
     // A Python with NumPy: $FUNNEL_PYTHON, the interop venv (scripts/interop.sh makes
     // it, with NumPy for pyarrow), or python3.
-    let venv =
-        std::env::var("FUNNEL_VENV").unwrap_or_else(|_| "/var/cache/funnel/interop-venv".into());
+    let venv = std::env::var("FUNNEL_VENV").unwrap_or_else(|_| {
+        let target = std::env::var("CARGO_TARGET_DIR").unwrap_or_else(|_| "target".into());
+        format!("{target}/interop-venv")
+    });
     let python = [
         std::env::var("FUNNEL_PYTHON").ok(),
         Some(format!("{venv}/bin/python")),

@@ -242,3 +242,66 @@ fn linear_gaussian_baseline_picks_k_by_bic() {
         switches.len()
     );
 }
+
+/// The paper's form: a Gaussian mixture over (θ(t−1), u(t−1), θ(t)) with BIC over K,
+/// each component conditioned into a linear model of the next state.
+#[test]
+fn conditional_gaussian_mixture_finds_linear_models_of_the_motion_by_bic() {
+    use funnel::baselines::cgmm::{fit, CgmmParams};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cgmm.mcap");
+    let opts = InspectionOptions {
+        shape: Shape::Loop,
+        goals: 3,
+        moves: 6,
+        images: false,
+        ..Default::default()
+    };
+    write(&path, &opts);
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    let params = CgmmParams {
+        max_k: 8,
+        ..Default::default()
+    };
+    let (lgs, models) = fit(&demo, &params).unwrap();
+    assert!(lgs.bic.len() >= 4, "{:?}", lgs.bic);
+    // BIC falls from one component: one Gaussian cannot hold the moves' states.
+    assert!(lgs.bic[1] < lgs.bic[0], "{:?}", lgs.bic);
+    let best = lgs
+        .bic
+        .iter()
+        .copied()
+        .filter(|b| b.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(lgs.bic[lgs.k - 1], best);
+    // At least a model per controller (on the fixture it finds 11 against 5).
+    assert!(lgs.k >= 3, "K = {}", lgs.k);
+    assert_eq!(lgs.labels.len(), demo.len() - 1);
+    // Each conditioned model predicts its own samples' next state to within a few of
+    // its noise standard deviations (they are linear models of the motion, not labels).
+    let d = demo.dof();
+    for (m, model) in models.iter().enumerate() {
+        let members: Vec<usize> = (0..lgs.labels.len())
+            .filter(|&i| lgs.labels[i] == m)
+            .collect();
+        assert!(!members.is_empty());
+        let mut worst: f64 = 0.0;
+        for &i in &members {
+            let t = i + 1;
+            let x: Vec<f64> = [demo.position(t - 1), demo.velocity(t - 1)].concat();
+            for j in 0..d {
+                let predicted = model.c[j] + (0..2 * d).map(|c| model.a[j][c] * x[c]).sum::<f64>();
+                let r = (demo.position(t)[j] - predicted).abs() / model.noise_sd[j].max(1e-12);
+                worst = worst.max(r);
+            }
+        }
+        assert!(worst < 8.0, "model {m}: a residual of {worst:.1} sd");
+    }
+    // Seeded: the same fit again.
+    let (again, _) = fit(&demo, &params).unwrap();
+    assert_eq!(again.labels, lgs.labels);
+    assert_eq!(
+        again.bic.iter().map(|b| b.to_bits()).collect::<Vec<_>>(),
+        lgs.bic.iter().map(|b| b.to_bits()).collect::<Vec<_>>()
+    );
+}

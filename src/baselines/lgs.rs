@@ -1,8 +1,10 @@
-//! A mixture of linear-Gaussian models, fitted by hard EM with the number of models
-//! chosen by BIC: the kind of dynamical primitives guided policy search fits. Two forms:
-//! the paper's θ(t) = A_j θ(t−1) + B_j u(t−1) + c_j ("next-state"), and
-//! u(t) = A_j θ(t) + b_j ("velocity", affine controllers without the shared-goal
-//! structure). Each model has its own noise variance per joint.
+//! A mixture of linear-Gaussian models with the number of models chosen by BIC: the kind
+//! of dynamical primitives guided policy search fits. Three forms: the paper's, a
+//! conditional Gaussian mixture over (θ(t−1), u(t−1), θ(t)) ("cgmm", see
+//! [`super::cgmm`]); and two mixtures of regressions fitted by hard EM,
+//! θ(t) = A_j θ(t−1) + B_j u(t−1) + c_j ("next-state") and u(t) = A_j θ(t) + b_j
+//! ("velocity", affine controllers without the shared-goal structure), each model with
+//! its own noise variance per joint.
 
 use crate::log::Demo;
 use anyhow::{bail, Result};
@@ -11,6 +13,7 @@ use nalgebra::{DMatrix, DVector};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Form {
+    Cgmm,
     NextState,
     Velocity,
 }
@@ -19,9 +22,10 @@ impl std::str::FromStr for Form {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
+            "cgmm" => Ok(Form::Cgmm),
             "next-state" => Ok(Form::NextState),
             "velocity" => Ok(Form::Velocity),
-            _ => Err(format!("unknown form '{s}' (next-state, velocity)")),
+            _ => Err(format!("unknown form '{s}' (cgmm, next-state, velocity)")),
         }
     }
 }
@@ -40,10 +44,11 @@ pub struct LgsFit {
     pub boundaries: Vec<usize>,
 }
 
-fn design(demo: &Demo, form: Form) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usize) {
+/// Inputs and outputs of the regressions: next-state (`true`) or velocity form.
+fn design(demo: &Demo, next_state: bool) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usize) {
     let d = demo.dof();
-    match form {
-        Form::NextState => {
+    match next_state {
+        true => {
             let xs = (1..demo.len())
                 .map(|t| {
                     let mut v: Vec<f64> = demo.position(t - 1).to_vec();
@@ -57,7 +62,7 @@ fn design(demo: &Demo, form: Form) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usi
                 .collect();
             (xs, ys, 1)
         }
-        Form::Velocity => {
+        false => {
             let xs = (0..demo.len())
                 .map(|t| {
                     let mut v: Vec<f64> = demo.position(t).to_vec();
@@ -131,15 +136,23 @@ fn log_lik(c: &Component, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
                 .sum::<f64>()
 }
 
-/// Fit K = 1..=max_k models and keep the K of lowest BIC.
+/// Fit K = 1..=max_k models and keep the K of lowest BIC (the cgmm form with
+/// [`super::cgmm::CgmmParams`]' defaults otherwise).
 pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
+    if form == Form::Cgmm {
+        let params = super::cgmm::CgmmParams {
+            max_k,
+            ..Default::default()
+        };
+        return Ok(super::cgmm::fit(demo, &params)?.0);
+    }
     if demo.len() < 10 {
         bail!(
             "the demonstration has {} samples; the linear-Gaussian baseline needs at least 10",
             demo.len()
         );
     }
-    let (xs, ys, first) = design(demo, form);
+    let (xs, ys, first) = design(demo, form == Form::NextState);
     let n = xs.len();
     let (p, d) = (xs[0].len(), ys[0].len());
     // A variance floor relative to each output's spread keeps a model that fits a few
@@ -218,6 +231,9 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LgsReport {
     pub fit: LgsFit,
+    /// The chosen mixture's components as linear models (cgmm form).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub models: Vec<super::cgmm::LinearModel>,
     pub score: Option<crate::eval::Score>,
     #[serde(skip)]
     pub samples: usize,
@@ -241,18 +257,34 @@ impl LgsFit {
     }
 }
 
-/// Fit and score against the demo's ground truth, when it has one.
-pub fn evaluate(demo: &Demo, form: Form, max_k: usize, tolerance: usize) -> Result<LgsReport> {
+/// Fit and score against the demo's ground truth, when it has one. `cgmm` sets the
+/// conditional mixture's fit (its `max_k` is `max_k`).
+pub fn evaluate(
+    demo: &Demo,
+    form: Form,
+    max_k: usize,
+    cgmm: &super::cgmm::CgmmParams,
+    tolerance: usize,
+) -> Result<LgsReport> {
     if max_k == 0 {
         bail!("the linear-Gaussian baseline needs at least one model to try (max_k = 0)");
     }
-    let fit = fit(demo, form, max_k)?;
+    let (fit, models) = if form == Form::Cgmm {
+        let params = super::cgmm::CgmmParams {
+            max_k,
+            ..cgmm.clone()
+        };
+        super::cgmm::fit(demo, &params)?
+    } else {
+        (fit(demo, form, max_k)?, Vec::new())
+    };
     let score = demo
         .truth
         .as_ref()
         .map(|t| crate::eval::score(t, &fit.trace(), &fit.boundaries, tolerance));
     Ok(LgsReport {
         fit,
+        models,
         score,
         samples: demo.len(),
     })
@@ -262,11 +294,15 @@ impl LgsReport {
     pub fn to_text(&self, log: &std::path::Path) -> String {
         let f = &self.fit;
         let bic: Vec<String> = f.bic.iter().map(|b| format!("{b:.0}")).collect();
+        let form = match f.form {
+            Form::Cgmm => "conditional Gaussian mixture over (θ(t−1), u(t−1), θ(t))",
+            Form::NextState => "next-state regressions",
+            Form::Velocity => "velocity regressions",
+        };
         let mut s = format!(
-            "{}: {} samples; linear-Gaussian models ({:?} form), K by BIC\nBIC for K = 1..{}: {}\nmodels chosen: {}; segments: {}\n",
+            "{}: {} samples; linear-Gaussian models ({form}), K by BIC\nBIC for K = 1..{}: {}\nmodels chosen: {}; segments: {}\n",
             log.display(),
             self.samples,
-            f.form,
             f.bic.len(),
             bic.join(" "),
             f.k,
@@ -276,6 +312,14 @@ impl LgsReport {
             s += &format!(
                 "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3}; models {} (true controllers {})\n",
                 sc.precision, sc.recall, sc.f1, sc.found_controllers, sc.true_controllers
+            );
+        }
+        for (i, m) in self.models.iter().enumerate() {
+            let sd: Vec<String> = m.noise_sd.iter().map(|v| format!("{v:.2e}")).collect();
+            s += &format!(
+                "  model {i}: weight {:.3}; θ(t) = A [θ(t−1); u(t−1)] + c with noise sd {}\n",
+                m.weight,
+                sd.join(" ")
             );
         }
         s

@@ -3,5 +3,6 @@
 //! linear Gaussian systems). The change-point segmenter lives with the controller
 //! segments (`symbols::segments`), since it shares their cost.
 
+pub mod cgmm;
 pub mod lgs;
 pub mod timeline;

@@ -13,13 +13,20 @@ pub(crate) enum BaselineMethod {
 #[derive(Args)]
 pub(crate) struct LgsArgs {
     log: PathBuf,
-    /// next-state: θ(t) = A θ(t−1) + B u(t−1) + c (the paper's); velocity:
-    /// u(t) = A θ(t) + b.
-    #[arg(long, value_enum, default_value_t = LgsForm::NextState)]
+    /// cgmm: the paper's conditional Gaussian mixture over (θ(t−1), u(t−1), θ(t)), each
+    /// component a linear model θ(t) = A θ(t−1) + B u(t−1) + c; next-state: that linear
+    /// model fitted as a mixture of regressions (hard EM); velocity: u(t) = A θ(t) + b.
+    #[arg(long, value_enum, default_value_t = LgsForm::Cgmm)]
     form: LgsForm,
     /// Largest number of models tried.
     #[arg(long, default_value_t = 20)]
     max_k: usize,
+    /// EM runs per number of components, each from its own seeded start (cgmm).
+    #[arg(long, default_value_t = 3)]
+    restarts: usize,
+    /// Seed of the EM starts (cgmm).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     /// Boundary tolerance in samples when scoring against ground truth.
     #[arg(long, default_value_t = 5)]
     tolerance: usize,
@@ -41,6 +48,7 @@ pub(crate) struct LgsArgs {
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub(crate) enum LgsForm {
+    Cgmm,
     NextState,
     Velocity,
 }
@@ -48,13 +56,19 @@ pub(crate) enum LgsForm {
 pub(crate) fn lgs(a: LgsArgs) -> Result<()> {
     use crate::baselines::lgs::{self, Form};
     let form = match a.form {
+        LgsForm::Cgmm => Form::Cgmm,
         LgsForm::NextState => Form::NextState,
         LgsForm::Velocity => Form::Velocity,
     };
     let mut opts = a.load.options()?;
     opts.skip_images = true;
     let log = crate::pipeline::LoadedLog::read(&a.log, &opts)?;
-    let report = lgs::evaluate(&log.demo, form, a.max_k, a.tolerance)?;
+    let cgmm = crate::baselines::cgmm::CgmmParams {
+        restarts: a.restarts,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let report = lgs::evaluate(&log.demo, form, a.max_k, &cgmm, a.tolerance)?;
     if let Some(out) = &a.plot {
         // Funnel's controllers: a stored run, or a fresh run with the defaults.
         let record = match &a.run {
