@@ -241,10 +241,33 @@ fn the_tower_cli_checks_its_settings() {
         .output()
         .unwrap();
     assert!(out.status.success());
-    let id = serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let record: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let id = record["id"].as_str().unwrap().to_string();
+    // The stage report is part of the run record: in --json, in the store, in compare.
+    let rubric = sim::RUBRIC.join(" | ");
+    assert_eq!(
+        record["stages"]["patterns"],
+        serde_json::json!([[rubric, 2]])
+    );
+    assert_eq!(record["stages"]["moves"].as_array().unwrap().len(), 2);
+    let shown = funnel()
+        .env("FUNNEL_SESSIONS", &store)
+        .args(["sessions", "show", &id, "--json"])
+        .output()
+        .unwrap();
+    let stored: serde_json::Value = serde_json::from_slice(&shown.stdout).unwrap();
+    assert_eq!(stored["stages"], record["stages"]);
+    let compared = funnel()
+        .env("FUNNEL_SESSIONS", &store)
+        .args(["compare", "--all", "--format", "csv"])
+        .output()
+        .unwrap();
+    let csv = String::from_utf8_lossy(&compared.stdout);
+    assert!(
+        csv.lines()
+            .any(|l| l.starts_with("group,baseline,controllers_per_move,8,")),
+        "{csv}"
+    );
     let out = funnel()
         .env("FUNNEL_SESSIONS", &store)
         .args(["ground", &id, "--out"])

@@ -73,11 +73,7 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
     let saved = (!a.no_save)
         .then(|| a.store.store().save(&record))
         .transpose()?;
-    let starts: Vec<usize> = record.trace.iter().map(|t| t.start).collect();
-    let stages = crate::eval::stages::stage_report(job.demo(), &starts, &record.symbols());
-    emit(&record, a.json, |r| {
-        r.to_text() + &stages.map_or(String::new(), |s| s.to_text())
-    })?;
+    emit(&record, a.json, |r| r.to_text())?;
     if let Some(dir) = saved {
         eprintln!("saved run {} to {}", record.id, dir.display());
     }

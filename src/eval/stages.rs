@@ -8,7 +8,7 @@ use crate::truth::TrueSegmentation;
 use std::collections::BTreeMap;
 
 /// One controller the run found, and the true stages it covers.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FoundController {
     pub start: usize,
     pub end: usize,
@@ -18,13 +18,13 @@ pub struct FoundController {
 }
 
 /// The controllers of one block move, each as the stage names it covers ("+" joined).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MovePattern {
     pub block: usize,
     pub controllers: Vec<String>,
 }
 
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageReport {
     pub stage_names: Vec<String>,
     pub found: Vec<FoundController>,
@@ -125,6 +125,18 @@ pub fn stage_report(demo: &Demo, starts: &[usize], symbols: &[usize]) -> Option<
     })
 }
 impl StageReport {
+    /// Mean number of found controllers per block move (the paper: four); `None`
+    /// without moves.
+    pub fn controllers_per_move(&self) -> Option<f64> {
+        (!self.moves.is_empty()).then(|| {
+            self.moves
+                .iter()
+                .map(|m| m.controllers.len())
+                .sum::<usize>() as f64
+                / self.moves.len() as f64
+        })
+    }
+
     /// How the found controllers cover the task's named stages, as text.
     pub fn to_text(&self) -> String {
         let rep = self;

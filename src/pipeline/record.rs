@@ -210,6 +210,10 @@ pub struct RunRecord {
     /// The program as Python, in the style of the paper's Listing 1.
     pub program_text: String,
     pub score: Option<Score>,
+    /// How the controllers cover the task's named stages (logs whose scene names them,
+    /// such as the tower task's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stages: Option<crate::eval::stages::StageReport>,
     pub timings: RunTimings,
     pub warnings: Vec<String>,
     pub notes: Vec<String>,
@@ -304,7 +308,12 @@ impl RunRecord {
                     start_ns: stamp(start),
                 }
             })
-            .collect();
+            .collect::<Vec<TraceRow>>();
+        let stages = crate::eval::stages::stage_report(
+            demo,
+            &trace.iter().map(|t| t.start).collect::<Vec<_>>(),
+            &trace.iter().map(|t| t.symbol).collect::<Vec<_>>(),
+        );
         let summary = RunSummary {
             samples: res.samples,
             dof: demo.dof(),
@@ -335,6 +344,7 @@ impl RunRecord {
             program_text: program::to_python(&res.program),
             program: res.program,
             score: res.score,
+            stages,
             timings: RunTimings {
                 load_s,
                 stages: res.timings,
@@ -495,6 +505,9 @@ impl RunRecord {
                 sc.precision, sc.recall, sc.f1, sc.tolerance, sc.matched, sc.true_boundaries, sc.found_controllers, sc.true_controllers,
                 sc.edit_distance, sc.trace_len, sc.true_trace_len, if sc.program_matches { "yes" } else { "no" }
             );
+        }
+        if let Some(st) = &r.stages {
+            out += &st.to_text();
         }
         let t = &r.timings;
         let _ = writeln!(

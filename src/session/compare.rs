@@ -66,7 +66,7 @@ impl By {
 
 /// The figures compared, in table order: (key, label, value of a run).
 type Metric = (&'static str, &'static str, fn(&RunRecord) -> Option<f64>);
-pub const METRICS: [Metric; 11] = [
+pub const METRICS: [Metric; 12] = [
     ("n_eff_mean", "N_eff mean", |r| Some(r.summary.n_eff.mean)),
     ("n_eff_max", "N_eff max", |r| Some(r.summary.n_eff.max)),
     ("n_eff_min", "N_eff min", |r| Some(r.summary.n_eff.min)),
@@ -83,6 +83,9 @@ pub const METRICS: [Metric; 11] = [
         r.score
             .as_ref()
             .map(|s| if s.program_matches { 1.0 } else { 0.0 })
+    }),
+    ("controllers_per_move", "controllers per block move", |r| {
+        r.stages.as_ref().and_then(|s| s.controllers_per_move())
     }),
     ("runtime_s", "runtime s", |r| Some(r.runtime_s())),
     ("execution_success", "execution success", |r| {

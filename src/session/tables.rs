@@ -285,6 +285,13 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
     )?;
     c.str("program_json", [serde_json::to_string(&r.program)?])
         .str("program_text", [r.program_text.clone()]);
+    // The stage report whole, and its headline figure as a column of its own.
+    let st = r.stages.as_ref();
+    c.opt_str("stages_json", [st.map(serde_json::to_string).transpose()?])
+        .opt_f64(
+            "stage_controllers_per_move",
+            [st.and_then(|s| s.controllers_per_move())],
+        );
     let u = |f: fn(&Score) -> usize| [sc.map(|s| f(s) as u64)];
     c.opt_u64("true_boundaries", u(|s| s.true_boundaries))
         .opt_u64("found_boundaries", u(|s| s.found_boundaries))
@@ -469,6 +476,17 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         .collect();
     let program = serde_json::from_str(&one_s("program_json")?)
         .with_context(|| format!("{}: column 'program_json'", file.display()))?;
+    // Tables saved before stage reports were kept have no such column.
+    let stages = match r.df.column("stages_json") {
+        Err(_) => None,
+        Ok(_) => match r.one(r.opt_str("stages_json")?, "stages_json")? {
+            None => None,
+            Some(text) => Some(
+                serde_json::from_str(&text)
+                    .with_context(|| format!("{}: column 'stages_json'", file.display()))?,
+            ),
+        },
+    };
     let score = match one_of("f1")? {
         None => None,
         Some(f1) => Some(Score {
@@ -505,6 +523,7 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         program,
         program_text: one_s("program_text")?,
         score,
+        stages,
         timings: RunTimings {
             load_s: one_f("load_s")?,
             stages: Timings {
