@@ -250,3 +250,40 @@ fn damaged_numbers_never_panic() {
         }
     }
 }
+
+/// Distractor objects change what the camera sees, not what the arm does: the same
+/// motion, visits and truth, and objects on the table at least 0.1 m from the others.
+#[test]
+fn distractors_are_on_the_table_and_leave_the_motion_alone() {
+    let robot = funnel::robot::RobotModel::bundled_pr2_arm();
+    let plain = funnel::sim::InspectionOptions {
+        moves: 12,
+        ..Default::default()
+    };
+    let with = funnel::sim::InspectionOptions {
+        distractors: 3,
+        ..plain.clone()
+    };
+    let (s0, r0) = funnel::sim::simulate_inspection(&robot, &plain);
+    let (s1, r1) = funnel::sim::simulate_inspection(&robot, &with);
+    assert_eq!(s1.objects.len(), s0.objects.len() + 3);
+    assert_eq!(r0.positions, r1.positions);
+    assert_eq!(r0.visits, r1.visits);
+    for (i, d) in s1.objects.iter().enumerate().skip(s0.objects.len()) {
+        assert!(d.name.starts_with("distractor"));
+        for (j, o) in s1.objects.iter().enumerate() {
+            if i != j {
+                let gap = ((d.position[0] - o.position[0]).powi(2)
+                    + (d.position[1] - o.position[1]).powi(2))
+                .sqrt();
+                assert!(gap >= 0.09, "{} is {gap:.3} m from {}", d.name, o.name);
+            }
+        }
+    }
+    assert!(funnel::sim::InspectionOptions {
+        distractors: 6,
+        ..plain
+    }
+    .check()
+    .is_err());
+}

@@ -220,6 +220,9 @@ pub(crate) struct InspectionArgs {
     /// Jitter object positions by up to this many metres (training scenes).
     #[arg(long, default_value_t = 0.0)]
     pub(crate) randomize_objects: f64,
+    /// Put this many blocks (0 to 5) on the table that the demonstrator never visits.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) distractors: usize,
     /// Number of moves the demonstrator makes (default: the shape's own length).
     #[arg(long)]
     pub(crate) moves: Option<usize>,
@@ -257,6 +260,7 @@ const FLAGS: &[(&str, &str)] = &[
     ("towers move", "--randomize-towers"),
     ("tower task moves", "--blocks"),
     ("randomize_objects", "--randomize-objects"),
+    ("distractors", "--distractors"),
     ("switch_at", "--switch-at"),
     ("image_every", "--image-every"),
     ("the image must be", "--image-size"),
@@ -360,6 +364,7 @@ impl InspectionArgs {
         let shape: sim::Shape = parsed("--shape", &self.shape)?;
         Ok(sim::InspectionOptions {
             randomize_objects: self.randomize_objects,
+            distractors: self.distractors,
             moves: self.moves.unwrap_or(if shape == sim::Shape::Inspection {
                 sim::MOVES
             } else {

@@ -36,6 +36,12 @@ impl InspectionOptions {
         if !(self.switch_at > 0.0 && self.switch_at <= 1.0) {
             bail!("switch_at must be in (0, 1], got {}", self.switch_at);
         }
+        if self.distractors > 5 {
+            bail!("distractors must be 0 to 5, got {}", self.distractors);
+        }
+        if self.distractors > 0 && self.shape == Shape::Tower {
+            bail!("the tower task has no distractors (distractors must be 0)");
+        }
         if self.image_every == 0 {
             bail!("image_every must be at least 1");
         }

@@ -98,6 +98,10 @@ pub struct InspectionOptions {
     pub seed: u64,
     /// Jitter object positions (metres, uniform in x and y) for training scenes.
     pub randomize_objects: f64,
+    /// Objects on the table that the demonstrator never visits (inspection and generated
+    /// shapes): what an attribution prior has to see past.
+    #[serde(default)]
+    pub distractors: usize,
     /// Multiplies the default measurement and actuation noise.
     pub noise_scale: f64,
     /// Multiplies the velocity measurement noise on top of `noise_scale`.
@@ -139,6 +143,7 @@ impl Default for InspectionOptions {
         InspectionOptions {
             seed: 0,
             randomize_objects: 0.0,
+            distractors: 0,
             noise_scale: 1.0,
             velocity_noise_scale: 1.0,
             gain_scale: 1.0,
@@ -376,15 +381,62 @@ fn generated_objects(
         .collect()
 }
 
+/// Colours of distractors: unlike any visited object's (they come after them).
+const DISTRACTOR_RGB: [[u8; 3]; 5] = [
+    [160, 40, 200],
+    [20, 190, 190],
+    [240, 240, 240],
+    [120, 60, 20],
+    [250, 100, 170],
+];
+
+/// Blocks placed where no visited object is (at least 0.1 m from every object), after
+/// the visited ones so that their indices, and the visits, stay as they were.
+fn add_distractors(objects: &mut Vec<SceneObject>, opts: &InspectionOptions) {
+    if opts.distractors == 0 {
+        return;
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0xd157_2ac7);
+    let mut sep = 0.10;
+    let mut placed = 0;
+    let mut tries = 0;
+    while placed < opts.distractors {
+        let p = [rng.gen_range(0.50..0.82), rng.gen_range(-0.62..0.22)];
+        tries += 1;
+        if tries % 5000 == 0 {
+            sep *= 0.9;
+        }
+        if objects
+            .iter()
+            .any(|o| ((p[0] - o.position[0]).powi(2) + (p[1] - o.position[1]).powi(2)).sqrt() < sep)
+        {
+            continue;
+        }
+        let size = 0.05;
+        objects.push(SceneObject {
+            name: format!("distractor {placed}"),
+            rgb: DISTRACTOR_RGB[placed % DISTRACTOR_RGB.len()],
+            position: [p[0], p[1], TABLE_HEIGHT + size / 2.0],
+            size,
+            // Never a goal: the home posture stands in.
+            goal: home_posture(),
+            gain: 0.0,
+            round: false,
+        });
+        placed += 1;
+    }
+}
+
 pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x5ce9e);
     let home = home_posture();
-    let objects = match opts.shape {
+    let mut objects = match opts.shape {
         Shape::Inspection => inspection_objects(robot, opts, &home, &mut rng),
         // The tower task places its blocks itself (`tower::simulate_tower`).
         Shape::Tower => vec![],
         _ => generated_objects(robot, opts, &home),
     };
+    add_distractors(&mut objects, opts);
     let eye = Point3::new(0.05, -0.20, 1.45);
     let target = Point3::new(0.66, -0.22, TABLE_HEIGHT);
     let camera = CameraModel::ideal(
