@@ -16,17 +16,19 @@ rows="$out/lgs-suite.jsonl"
 : > "$rows"
 for f in "$suite"/*.mcap; do
   echo "lgs-suite: $(basename "$f")" >&2
-  lgs=$("$bin" baseline lgs "$f" --json)
-  run=$("$bin" run "$f" --json --no-save)
-  python3 - "$f" "$lgs" "$run" >> "$rows" <<'PY'
+  "$bin" baseline lgs "$f" --json > "$out/lgs.json"
+  "$bin" run "$f" --json --no-save > "$out/run.json"
+  python3 - "$f" "$out/lgs.json" "$out/run.json" >> "$rows" <<'PY'
 import json, sys
-f, lgs, run = sys.argv[1], json.loads(sys.argv[2]), json.loads(sys.argv[3])
+f = sys.argv[1]
+lgs, run = (json.load(open(p)) for p in sys.argv[2:4])
 print(json.dumps({"log": f.rsplit("/", 1)[-1], "lgs_models": lgs["fit"]["k"],
                   "lgs_segments": len(lgs["fit"]["boundaries"]) + 1,
                   "funnel_k": run["summary"]["k"],
                   "true_controllers": (run.get("score") or {}).get("true_controllers")}))
 PY
 done
+rm -f "$out/lgs.json" "$out/run.json"
 python3 - "$rows" > "$out/lgs-suite.json" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
