@@ -10,7 +10,9 @@
 //! than start afresh, and its normaliser sums exponentials directly, so each restart
 //! here is its own one-run fit from a seeded K-means start, the coordinates are
 //! standardised (keeping log densities in a range its sums survive), and the
-//! log-likelihood behind BIC is computed here with a log-sum-exp.
+//! log-likelihood behind BIC is computed here with a log-sum-exp. On long logs EM runs on
+//! evenly spaced tuples ([`CgmmParams::max_fit_tuples`]) and the chosen mixture labels
+//! them all.
 
 use super::lgs::{Form, LgsFit};
 use crate::log::Demo;
@@ -33,6 +35,10 @@ pub struct CgmmParams {
     /// θ(t) ≈ θ(t−1) + dt u(t−1) almost exactly, which would make covariances singular.
     pub reg_covariance: f64,
     pub max_iterations: u64,
+    /// EM runs on at most this many tuples, evenly spaced (every k-th); every tuple is
+    /// then labelled. A log at hundreds of Hz holds many nearly equal tuples, and EM's
+    /// cost grows with tuples x components x dimensions².
+    pub max_fit_tuples: usize,
 }
 
 impl Default for CgmmParams {
@@ -43,6 +49,7 @@ impl Default for CgmmParams {
             seed: 0,
             reg_covariance: 1e-4,
             max_iterations: 200,
+            max_fit_tuples: 5000,
         }
     }
 }
@@ -214,7 +221,9 @@ pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>
         );
     }
     let d = demo.dof();
-    let (z, mean, scale) = tuples(demo);
+    let (all, mean, scale) = tuples(demo);
+    let stride = all.len().div_ceil(params.max_fit_tuples.max(1));
+    let z: Vec<DVector<f64>> = all.iter().step_by(stride).cloned().collect();
     let (n, dim) = (z.len(), z[0].len());
     let arr = Array2::from_shape_fn((n, dim), |(i, j)| z[i][j]);
     let per_component = dim + dim * (dim + 1) / 2;
@@ -255,6 +264,13 @@ pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>
     }
     let Some((_, fitted, dens)) = best else {
         bail!("the conditional Gaussian mixture could not be fitted for any K (degenerate data)");
+    };
+    let dens = if stride == 1 {
+        dens
+    } else {
+        fitted.weighted_log_densities(&all).ok_or_else(|| {
+            anyhow::anyhow!("the chosen mixture's covariances are not positive definite")
+        })?
     };
     // Each sample's model: the component most responsible for its tuple.
     let raw: Vec<usize> = dens
