@@ -32,9 +32,12 @@ rm -f "$out/lgs.json" "$out/run.json"
 python3 - "$rows" > "$out/lgs-suite.json" <<'PY'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
-more = sum(r["lgs_models"] > r["funnel_k"] for r in rows)
 mean = lambda k: sum(r[k] for r in rows) / len(rows)
 print(json.dumps({"demos": len(rows), "lgs_models_mean": mean("lgs_models"),
-                  "funnel_k_mean": mean("funnel_k"), "lgs_more_models": more, "rows": rows}, indent=1))
+                  "funnel_k_mean": mean("funnel_k"),
+                  "lgs_more_models": sum(r["lgs_models"] > r["funnel_k"] for r in rows),
+                  "lgs_same_models": sum(r["lgs_models"] == r["funnel_k"] for r in rows),
+                  "lgs_fewer_models": sum(r["lgs_models"] < r["funnel_k"] for r in rows),
+                  "rows": rows}, indent=1))
 PY
-python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(f"held-out suite: {d[\"demos\"]} demos; linear-Gaussian models {d[\"lgs_models_mean\"]:.1f} on average against Funnel'"'"'s K {d[\"funnel_k_mean\"]:.1f}; more models than K on {d[\"lgs_more_models\"]}")' "$out/lgs-suite.json"
+python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(f"held-out suite: {d[\"demos\"]} demos; linear-Gaussian models {d[\"lgs_models_mean\"]:.1f} on average against Funnel'"'"'s K {d[\"funnel_k_mean\"]:.1f}; more models than K on {d[\"lgs_more_models\"]}, as many on {d[\"lgs_same_models\"]}, fewer on {d[\"lgs_fewer_models\"]}")' "$out/lgs-suite.json"

@@ -2,11 +2,14 @@
 # Regenerate every row of the reproduction table (docs/reproduction.md): the paper's
 # claims, each with Funnel's figure from a fresh run. Writes OUT/reproduction.md (the
 # table with this machine's figures) and each step's JSON beside it.
-#   scripts/reproduce.sh [OUT=reproduce-out] [SEEDS=1..20]
+#   scripts/reproduce.sh [OUT=reproduce-out] [SEEDS=1..20] [SUITE=yes|no]
+# SUITE=no leaves out the linear-Gaussian baseline on the 72 held-out suite demos, the
+# longest step (it fits a mixture of up to 20 full-covariance components per demo).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-reproduce-out}
 seeds=${2:-1..20}
+suite=${3:-yes}
 bin=$(realpath "${CARGO_TARGET_DIR:-target}/release/funnel" 2>/dev/null || true)
 [ -x "$bin" ] || { cargo build --release --quiet; bin=$(realpath "${CARGO_TARGET_DIR:-target}/release/funnel"); }
 mkdir -p "$out"
@@ -27,8 +30,10 @@ step "the tower demo: controllers, per block move, and the linear-Gaussian model
 "$bin" run "$out/tower.mcap" --json --no-save > "$out/tower-run.json"
 "$bin" baseline lgs "$out/tower.mcap" --json > "$out/lgs-tower.json"
 
-step "linear-Gaussian models by BIC on every held-out suite demo, beside Funnel's K"
-scripts/lgs-suite.sh "$out/lgs-suite" > /dev/null
+if [ "$suite" = yes ]; then
+  step "linear-Gaussian models by BIC on every held-out suite demo, beside Funnel's K"
+  scripts/lgs-suite.sh "$out/lgs-suite" > /dev/null
+fi
 
 step "Table I and where the prior matters: both priors x N x conditions x extractions"
 scripts/priors-table.sh "$out/priors" "$seeds" 4 > /dev/null

@@ -69,7 +69,8 @@ if suite:
         "Linear-Gaussian models against the task model's controllers, on the held-out suite",
         "(the paper has one demo)",
         f"{suite['demos']} demos: {suite['lgs_models_mean']:.1f} models on average against Funnel's "
-        f"K {suite['funnel_k_mean']:.1f}; more models than K on {suite['lgs_more_models']} of {suite['demos']}",
+        f"K {suite['funnel_k_mean']:.1f}; more models than K on {suite['lgs_more_models']}, as many on "
+        f"{suite['lgs_same_models']}, fewer on {suite['lgs_fewer_models']}",
         "scripts/lgs-suite.sh OUT",
     ))
 tower, lgs_t = load("tower-run.json"), load("lgs-tower.json")

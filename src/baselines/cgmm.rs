@@ -206,39 +206,27 @@ fn condition(f: &Fitted, c: usize, d: usize, mean: &[f64], scale: &[f64]) -> Opt
     })
 }
 
-/// The conditional Gaussian mixture for K = 1..=max_k, keeping the K of lowest BIC; also
-/// returns the chosen mixture's components as linear models.
-pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>)> {
-    if params.max_k == 0 || params.restarts == 0 {
-        bail!(
-            "the conditional Gaussian mixture needs at least one component and one restart to try"
-        );
-    }
-    if demo.len() < 10 {
-        bail!(
-            "the demonstration has {} samples; the linear-Gaussian baseline needs at least 10",
-            demo.len()
-        );
-    }
-    let d = demo.dof();
-    let (all, mean, scale) = tuples(demo);
-    let stride = all.len().div_ceil(params.max_fit_tuples.max(1));
-    let z: Vec<DVector<f64>> = all.iter().step_by(stride).cloned().collect();
-    let (n, dim) = (z.len(), z[0].len());
-    let arr = Array2::from_shape_fn((n, dim), |(i, j)| z[i][j]);
-    let per_component = dim + dim * (dim + 1) / 2;
-    // Each component needs more tuples than dimensions for a covariance of full rank.
-    let max_k = params.max_k.min(n / (2 * (dim + 1))).max(1);
+/// The best fit so far: its BIC, the mixture, and each tuple's weighted log densities.
+type Best = Option<(f64, Fitted, Vec<Vec<f64>>)>;
+/// BIC for K = 1..=max_k and the best fit, with `params`' covariance floor.
+fn search(
+    arr: &Array2<f64>,
+    z: &[DVector<f64>],
+    params: &CgmmParams,
+    max_k: usize,
+    per_component: usize,
+) -> (Vec<f64>, Best) {
+    let n = z.len();
     let mut bic = Vec::with_capacity(max_k);
     let mut best: Option<(f64, Fitted, Vec<Vec<f64>>)> = None;
     for k in 1..=max_k {
         let mut chosen: Option<(f64, Fitted, Vec<Vec<f64>>)> = None;
         for r in 0..params.restarts {
             let seed = params.seed ^ ((k as u64) << 32) ^ r as u64;
-            let Some(f) = fit_once(&arr, k, params, seed) else {
+            let Some(f) = fit_once(arr, k, params, seed) else {
                 continue;
             };
-            let Some(dens) = f.weighted_log_densities(&z) else {
+            let Some(dens) = f.weighted_log_densities(z) else {
                 continue;
             };
             let ll: f64 = dens.iter().map(|v| log_sum_exp(v)).sum();
@@ -262,6 +250,53 @@ pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>
             best = Some((b, f, dens));
         }
     }
+    (bic, best)
+}
+
+/// The conditional Gaussian mixture for K = 1..=max_k, keeping the K of lowest BIC; also
+/// returns the chosen mixture's components as linear models.
+pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>)> {
+    if params.max_k == 0 || params.restarts == 0 {
+        bail!(
+            "the conditional Gaussian mixture needs at least one component and one restart to try"
+        );
+    }
+    if demo.len() < 10 {
+        bail!(
+            "the demonstration has {} samples; the linear-Gaussian baseline needs at least 10",
+            demo.len()
+        );
+    }
+    let d = demo.dof();
+    let (all, mean, scale) = tuples(demo);
+    let stride = all.len().div_ceil(params.max_fit_tuples.max(1));
+    let z: Vec<DVector<f64>> = all.iter().step_by(stride).cloned().collect();
+    let (n, dim) = (z.len(), z[0].len());
+    let arr = Array2::from_shape_fn((n, dim), |(i, j)| z[i][j]);
+    let per_component = dim + dim * (dim + 1) / 2;
+    // Each component needs more tuples than dimensions for a covariance of full rank.
+    let max_k = params.max_k.min(n / (2 * (dim + 1))).max(1);
+    // Tuples far outside the rest (a dropped message doubles a step) can underflow every
+    // component's density at the smallest floor, and EM then fails for every K: raise
+    // the floor tenfold until it fits, and say so.
+    let mut reg = params.reg_covariance;
+    let (bic, best) = loop {
+        let p = CgmmParams {
+            reg_covariance: reg,
+            ..params.clone()
+        };
+        let (bic, best) = search(&arr, &z, &p, max_k, per_component);
+        if best.is_some() || reg >= 0.1 {
+            break (bic, best);
+        }
+        reg *= 10.0;
+    };
+    let note = (reg != params.reg_covariance).then(|| {
+        format!(
+            "covariance floor raised from {:e} to {reg:e} (standardised units): EM failed for every K at the lower floor",
+            params.reg_covariance
+        )
+    });
     let Some((_, fitted, dens)) = best else {
         bail!("the conditional Gaussian mixture could not be fitted for any K (degenerate data)");
     };
@@ -310,6 +345,7 @@ pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>
             form: Form::Cgmm,
             // Components BIC chose (a component may be most responsible for no sample).
             k: chosen_k,
+            note,
             bic,
             labels,
             first: 1,

@@ -42,6 +42,9 @@ pub struct LgsFit {
     pub first: usize,
     /// Samples where the model changes.
     pub boundaries: Vec<usize>,
+    /// How the fit departed from its settings, when it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// Inputs and outputs of the regressions: next-state (`true`) or velocity form.
@@ -224,6 +227,7 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
         labels,
         first,
         boundaries,
+        note: None,
     })
 }
 
@@ -308,6 +312,9 @@ impl LgsReport {
             f.k,
             f.boundaries.len() + 1
         );
+        if let Some(note) = &f.note {
+            s += &format!("note: {note}\n");
+        }
         if let Some(sc) = &self.score {
             s += &format!(
                 "score vs ground truth: boundary P {:.3} R {:.3} F1 {:.3}; models {} (true controllers {})\n",
