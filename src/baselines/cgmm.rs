@@ -316,20 +316,7 @@ pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>
                 .unwrap_or(0)
         })
         .collect();
-    let mut order: Vec<usize> = Vec::new();
-    for &l in &raw {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
-    let labels: Vec<usize> = raw
-        .iter()
-        .map(|l| order.iter().position(|o| o == l).expect("listed"))
-        .collect();
-    let boundaries = (1..labels.len())
-        .filter(|&i| labels[i] != labels[i - 1])
-        .map(|i| i + 1)
-        .collect();
+    let (labels, order, boundaries) = super::lgs::by_first_appearance(&raw, 1);
     let models = order
         .iter()
         .filter_map(|&c| condition(&fitted, c, d, &mean, &scale))

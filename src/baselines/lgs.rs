@@ -139,6 +139,30 @@ fn log_lik(c: &Component, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
                 .sum::<f64>()
 }
 
+/// Models renumbered in the order they first take over: the labels, the original model
+/// of each new number, and the samples where the model changes (label i is sample
+/// i + `first`).
+pub(super) fn by_first_appearance(
+    raw: &[usize],
+    first: usize,
+) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = Vec::new();
+    for &l in raw {
+        if !order.contains(&l) {
+            order.push(l);
+        }
+    }
+    let labels: Vec<usize> = raw
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).expect("listed"))
+        .collect();
+    let boundaries = (1..labels.len())
+        .filter(|&i| labels[i] != labels[i - 1])
+        .map(|i| i + first)
+        .collect();
+    (labels, order, boundaries)
+}
+
 /// Fit K = 1..=max_k models and keep the K of lowest BIC (the cgmm form with
 /// [`super::cgmm::CgmmParams`]' defaults otherwise).
 pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
@@ -205,21 +229,7 @@ pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
         }
     }
     let (_, raw) = best.expect("K = 1 was fitted");
-    // Labels by first appearance.
-    let mut order: Vec<usize> = Vec::new();
-    for &l in &raw {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
-    let labels: Vec<usize> = raw
-        .iter()
-        .map(|l| order.iter().position(|o| o == l).unwrap())
-        .collect();
-    let boundaries = (1..labels.len())
-        .filter(|&i| labels[i] != labels[i - 1])
-        .map(|i| i + first)
-        .collect();
+    let (labels, order, boundaries) = by_first_appearance(&raw, first);
     Ok(LgsFit {
         form,
         k: order.len(),

@@ -96,29 +96,38 @@ pub struct SymbolsJob {
 }
 
 impl SymbolsJob {
-    /// The samples it reads: `[0, upto)`.
-    pub fn upto(&self) -> usize {
-        self.upto
-    }
-
     pub fn run(self) -> Result<SoFar> {
-        let symbols = symbols::extract(
+        so_far_of(
             &self.reports,
             &self.demo,
             &self.scales,
             &self.config,
             self.seed,
-        )?;
-        let program = program::induce(&symbols.trace);
-        Ok(SoFar {
-            upto: self.upto,
-            is_final: false,
-            listing: program::listing(&program),
-            symbols,
-            program,
-            score: None,
-        })
+            self.upto,
+        )
     }
+}
+
+/// The symbols and program read on `reports` of `demo` (its first `upto` samples), not
+/// the final reading: no score.
+fn so_far_of(
+    reports: &[StepReport],
+    demo: &Demo,
+    scales: &crate::inference::DerivedScales,
+    config: &CheckedConfig,
+    seed: u64,
+    upto: usize,
+) -> Result<SoFar> {
+    let symbols = symbols::extract(reports, demo, scales, config, seed)?;
+    let program = program::induce(&symbols.trace);
+    Ok(SoFar {
+        upto,
+        is_final: false,
+        listing: program::listing(&program),
+        symbols,
+        program,
+        score: None,
+    })
 }
 
 /// One of the heaviest particles' goals (joint angles) and its weight.
@@ -209,8 +218,8 @@ pub struct Stepper {
     /// Steps of history the viewer holds from earlier snapshots.
     viewer_has: usize,
     filter_s: f64,
-    /// Steps leave the symbols as they are until [`Stepper::refresh_symbols`] (a log
-    /// being followed reads them on its own schedule).
+    /// Steps leave the symbols as they are (a log being followed reads them on its own
+    /// schedule, through [`Stepper::symbols_job`]).
     defer_symbols: bool,
 }
 
@@ -329,14 +338,10 @@ impl Stepper {
         done
     }
 
-    /// Leave the symbols alone while stepping (`true`) until [`Stepper::refresh_symbols`].
+    /// Leave the symbols alone while stepping (`true`): the caller reads them with
+    /// [`Stepper::symbols_job`] on its own schedule.
     pub fn defer_symbols(&mut self, on: bool) {
         self.defer_symbols = on;
-    }
-
-    /// Read the symbols for the steps run, as a step would.
-    pub fn refresh_symbols(&mut self) {
-        self.update_symbols();
     }
 
     /// Go to step `t` exactly, backwards or forwards.
@@ -405,7 +410,15 @@ impl Stepper {
 
     fn read_symbols(&self, upto: usize, is_final: bool) -> Result<SoFar> {
         if !is_final {
-            return self.symbols_job_at(upto).run();
+            let reports = &self.filter.reports()[..upto.min(self.filter.reports().len())];
+            return so_far_of(
+                reports,
+                &self.demo.prefix(upto),
+                self.filter.scales(),
+                &self.inputs.config,
+                self.inputs.seed,
+                upto,
+            );
         }
         let cfg = &self.inputs.config;
         let symbols = symbols::extract(
