@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# A short cargo-fuzz run of the log loader and CDR decoding (fuzz/fuzz_targets/load.rs)
-# and of robot descriptions (fuzz/fuzz_targets/urdf.rs), from the committed seeds. Needs a nightly toolchain; skips, saying so, without one.
+# A short cargo-fuzz run of the log loader and CDR decoding (fuzz/fuzz_targets/load.rs),
+# of rosbag2 sqlite3 databases (fuzz/fuzz_targets/sqlite.rs; seed written by the rosbags
+# Python package) and of robot descriptions (fuzz/fuzz_targets/urdf.rs), from the committed seeds. Needs a nightly toolchain; skips, saying so, without one.
 # FUZZ_SECONDS sets the length (default 60); run it for hours locally.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,11 +15,14 @@ if ! command -v cargo-fuzz >/dev/null 2>&1; then
 fi
 corpus=$(mktemp -d)
 urdf_corpus=$(mktemp -d)
-trap 'rm -rf "$corpus" "$urdf_corpus"' EXIT
+sqlite_corpus=$(mktemp -d)
+trap 'rm -rf "$corpus" "$urdf_corpus" "$sqlite_corpus"' EXIT
 cp fuzz/seeds/* "$corpus"/
 cp fuzz/seeds-urdf/* "$urdf_corpus"/
+cp fuzz/seeds-sqlite/* "$sqlite_corpus"/
 # Its own target folder: nightly with sanitizers shares nothing with the stable build.
 export CARGO_TARGET_DIR=${FUZZ_TARGET_DIR:-${CARGO_TARGET_DIR:-target}-fuzz}
 cd fuzz
 cargo +nightly fuzz run load "$corpus" -- -max_total_time="$seconds" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3
 cargo +nightly fuzz run urdf "$urdf_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=262144 2>&1 | tail -n 3
+cargo +nightly fuzz run sqlite "$sqlite_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3

@@ -20,12 +20,27 @@ pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
     let mut out = String::new();
     use std::fmt::Write as _;
     writeln!(out, "{}", info.files.join(", ")).unwrap();
-    writeln!(
-        out,
-        "profile '{}', library '{}', {} messages, {} schemas, {} attachments, {} metadata",
-        info.profile, info.library, info.messages, info.schemas, info.attachments, info.metadata
-    )
-    .unwrap();
+    if info.storage == "sqlite3" {
+        writeln!(
+            out,
+            "rosbag2 sqlite3 bag, {} messages, {} topics",
+            info.messages,
+            info.channels.len()
+        )
+        .unwrap();
+    } else {
+        writeln!(
+            out,
+            "profile '{}', library '{}', {} messages, {} schemas, {} attachments, {} metadata",
+            info.profile,
+            info.library,
+            info.messages,
+            info.schemas,
+            info.attachments,
+            info.metadata
+        )
+        .unwrap();
+    }
     if let Some(d) = info.duration_s {
         writeln!(
             out,
@@ -53,6 +68,15 @@ pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
                 .map(|r| format!("{r:.1}"))
                 .unwrap_or_else(|| "-".into()),
             c.role.map(|r| r.name()).unwrap_or("-")
+        )
+        .unwrap();
+    }
+    if info.joint_topics.len() > 1 {
+        writeln!(
+            out,
+            "\njoint states from {} topics: {} (samples stamped by the first)",
+            info.joint_topics.len(),
+            info.joint_topics.join(", ")
         )
         .unwrap();
     }

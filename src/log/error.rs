@@ -13,10 +13,12 @@ pub enum LogError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{} is not an MCAP file (it does not start with the MCAP magic bytes)", path.display())]
+    #[error("{} is not an MCAP file (it does not start with the MCAP magic bytes) nor a rosbag2 sqlite3 database", path.display())]
     NotMcap { path: PathBuf },
     #[error("{} is a folder with neither metadata.yaml nor .mcap files", path.display())]
     EmptyFolder { path: PathBuf },
+    #[error("{} says the bag is compressed ({how}); decompress it first (`ros2 bag decompress`, or `zstd -d` on each file and edit the metadata), or record it with per-message compression", metadata.display())]
+    CompressedBag { metadata: PathBuf, how: String },
     #[error("{} lists {}, which does not exist", metadata.display(), file.display())]
     MissingBagFile { metadata: PathBuf, file: PathBuf },
     #[error(

@@ -191,6 +191,7 @@ impl ImageStore {
             log: std::sync::Arc::new(super::mcap_scan::LogData {
                 files: vec![],
                 open_ended: false,
+                sqlite: vec![],
             }),
             entries: vec![],
             cache: std::sync::Mutex::new(FrameCache {

@@ -27,8 +27,12 @@ pub struct LogInfo {
     pub start_ns: Option<u64>,
     pub end_ns: Option<u64>,
     pub duration_s: Option<f64>,
+    /// How the messages are stored: "mcap" or "sqlite3" (a rosbag2 sqlite3 bag).
+    pub storage: &'static str,
     pub channels: Vec<ChannelInfo>,
-    /// Joint names of the first JointState message.
+    /// The topics joint states are read from (the first stamps the samples).
+    pub joint_topics: Vec<String>,
+    /// Every joint name the joint messages use, in the order they first appear.
     pub joints_found: Vec<String>,
     /// The modelled chain's joints, when a robot model could be had.
     pub modelled_joints: Vec<String>,
@@ -50,7 +54,11 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
     let cat = mcap_scan::scan_with_progress(log, |_| false, |_, _, _, _| Ok(()), &opts.progress)
         .map_err(|e| anyhow!("{}: {e:#}", path.display()))?;
     let roles = assign_roles(&cat, &opts.topics)?;
+    let joint_topics = super::joint_topics(&cat, &opts.topics, &roles);
     let role_of = |topic: &str| {
+        if joint_topics.iter().any(|t| t == topic) {
+            return Some(Role::Joints);
+        }
         roles
             .iter()
             .find(|(_, t)| t.as_str() == topic)
@@ -70,22 +78,28 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         })
         .collect();
 
-    let mut joints_found = Vec::new();
+    let mut joints_found: Vec<String> = Vec::new();
     let mut description = None;
     let mut problem = None;
-    if let Some(topic) = roles.get(&Role::Joints) {
-        let wanted = [
-            Some(topic.clone()),
-            roles.get(&Role::RobotDescription).cloned(),
-        ];
+    if roles.contains_key(&Role::Joints) {
+        let mut wanted: Vec<String> = joint_topics.clone();
+        wanted.extend(roles.get(&Role::RobotDescription).cloned());
+        let mut last_names: Vec<String> = Vec::new();
         let res = mcap_scan::scan(
             log,
-            |m| wanted.contains(&Some(m.topic.clone())),
+            |m| wanted.contains(&m.topic),
             |m, _, data, _| {
-                if &m.topic == topic && joints_found.is_empty() {
+                if joint_topics.contains(&m.topic) {
                     let js: ros::JointState =
                         ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
-                    joints_found = js.name;
+                    if js.name != last_names {
+                        for n in &js.name {
+                            if !joints_found.contains(n) {
+                                joints_found.push(n.clone());
+                            }
+                        }
+                        last_names = js.name;
+                    }
                 } else if Some(&m.topic) == roles.get(&Role::RobotDescription)
                     && description.is_none()
                 {
@@ -112,18 +126,17 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
     let mut end = Vec::new();
     if problem.is_none() && joints_found.is_empty() {
         problem = Some(format!(
-            "the first message on {} names no joints",
-            roles[&Role::Joints]
+            "the joint messages on {} name no joints",
+            joint_topics.join(", ")
         ));
     }
     if problem.is_none() {
-        let named: std::collections::HashSet<String> = joints_found.iter().cloned().collect();
         let robot = super::choose_robot(
             opts.urdf.as_deref(),
             description.as_deref(),
             roles.get(&Role::RobotDescription).map(String::as_str),
             opts.chain.as_ref(),
-            &named,
+            &joints_found,
             &mut notes,
         );
         match robot {
@@ -166,7 +179,9 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
             (Some(a), Some(b)) => Some((b - a) as f64 * 1e-9),
             _ => None,
         },
+        storage: if log.is_sqlite() { "sqlite3" } else { "mcap" },
         channels,
+        joint_topics,
         joints_found,
         modelled_joints: modelled,
         end_joints: end,

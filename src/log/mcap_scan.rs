@@ -61,20 +61,76 @@ pub struct Catalogue {
     pub end_ns: Option<u64>,
 }
 
-/// The MCAP files of a log: the file itself, or a rosbag2 folder's files in the order its
+/// How a log's files store their messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StorageKind {
+    Mcap,
+    /// rosbag2's sqlite3 storage: `.db3` files.
+    Sqlite3,
+}
+
+/// The files of a log and how they are stored, with what a rosbag2 folder's
+/// `metadata.yaml` says of compression.
+#[derive(Debug, Clone)]
+pub struct LogLayout {
+    pub files: Vec<PathBuf>,
+    pub storage: StorageKind,
+    pub message_compression: super::sqlite_bag::MessageCompression,
+}
+
+/// The files of a log: the file itself, or a rosbag2 folder's files in the order its
 /// `metadata.yaml` lists them.
 pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
+    Ok(log_layout(path)?.files)
+}
+
+/// [`log_files`], and how they are stored: MCAP, or sqlite3 (by the files' first bytes).
+pub fn log_layout(path: &Path) -> Result<LogLayout> {
+    use super::sqlite_bag::MessageCompression;
     let meta = std::fs::metadata(path).map_err(|source| super::LogError::Open {
         path: path.to_path_buf(),
         source,
     })?;
     if !meta.is_dir() {
-        return Ok(vec![path.to_path_buf()]);
+        let storage = storage_of(path)?;
+        return Ok(LogLayout {
+            files: vec![path.to_path_buf()],
+            storage,
+            message_compression: MessageCompression::None,
+        });
     }
     let yaml = path.join("metadata.yaml");
     let mut files = Vec::new();
+    let mut compression = MessageCompression::None;
     if let Ok(text) = std::fs::read_to_string(&yaml) {
-        // The list under `relative_file_paths:` is all Funnel needs from rosbag2's metadata.
+        let field = |name: &str| {
+            text.lines()
+                .filter_map(|l| l.trim().strip_prefix(name))
+                .map(|v| v.trim().trim_matches(|c| c == '"' || c == '\''))
+                .next()
+                .unwrap_or("")
+                .to_string()
+        };
+        let (mode, format) = (field("compression_mode:"), field("compression_format:"));
+        match (mode.to_ascii_uppercase().as_str(), format.as_str()) {
+            ("" | "NONE", _) => {}
+            ("MESSAGE", "zstd") => compression = MessageCompression::Zstd,
+            ("FILE", _) => {
+                return Err(super::LogError::CompressedBag {
+                    metadata: yaml.clone(),
+                    how: format!("each file is compressed with {format}"),
+                }
+                .into())
+            }
+            (mode, format) => {
+                return Err(super::LogError::CompressedBag {
+                    metadata: yaml.clone(),
+                    how: format!("compression mode {mode} with format '{format}' (Funnel reads zstd per message)"),
+                }
+                .into())
+            }
+        }
+        // The list under `relative_file_paths:` names the files in order.
         let mut in_list = false;
         for line in text.lines() {
             let trimmed = line.trim();
@@ -105,7 +161,7 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
     } else {
         let mut found: Vec<PathBuf> = std::fs::read_dir(path)?
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+            .filter(|p| p.extension().is_some_and(|e| e == "mcap" || e == "db3"))
             .collect();
         found.sort();
         if found.is_empty() {
@@ -116,7 +172,53 @@ pub fn log_files(path: &Path) -> Result<Vec<PathBuf>> {
         }
         files = found;
     }
-    Ok(files)
+    let storage = storage_of(&files[0])?;
+    for f in &files[1..] {
+        if storage_of(f)? != storage {
+            bail!(
+                "{}: the bag mixes MCAP and sqlite3 files ({} is not like {})",
+                path.display(),
+                f.display(),
+                files[0].display()
+            );
+        }
+    }
+    Ok(LogLayout {
+        files,
+        storage,
+        message_compression: compression,
+    })
+}
+
+/// MCAP or sqlite3, by a file's first bytes (a file too short for either is taken for MCAP,
+/// whose reader then says what is wrong).
+fn storage_of(path: &Path) -> Result<StorageKind> {
+    use std::io::Read;
+    let mut head = [0u8; 16];
+    let mut file = std::fs::File::open(path).map_err(|source| super::LogError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut got = 0;
+    while got < head.len() {
+        match file.read(&mut head[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(source) => {
+                return Err(super::LogError::Open {
+                    path: path.to_path_buf(),
+                    source,
+                }
+                .into())
+            }
+        }
+    }
+    Ok(if super::sqlite_bag::is_sqlite(&head[..got]) {
+        StorageKind::Sqlite3
+    } else {
+        StorageKind::Mcap
+    })
 }
 
 /// The bytes of a log's files: memory maps, or bytes already in memory.
@@ -125,6 +227,8 @@ pub struct LogData {
     /// The files are still being written: each holds whole records
     /// ([`mcap_records::complete_prefix`]) and may not have reached its footer.
     pub open_ended: bool,
+    /// The databases of a sqlite3 bag (one per file), or none for MCAP.
+    pub sqlite: Vec<super::sqlite_bag::BagFile>,
 }
 
 pub enum Bytes {
@@ -179,21 +283,42 @@ impl std::ops::Deref for Bytes {
 impl LogData {
     /// Map the MCAP file, or every file of a rosbag2 folder.
     pub fn open(path: &Path) -> Result<Self> {
-        let files = log_files(path)?;
-        let files = files
+        let layout = log_layout(path)?;
+        let sqlite = match layout.storage {
+            StorageKind::Mcap => Vec::new(),
+            StorageKind::Sqlite3 => layout
+                .files
+                .iter()
+                .map(|f| super::sqlite_bag::BagFile::open(f, layout.message_compression))
+                .collect::<Result<_>>()?,
+        };
+        let files = layout
+            .files
             .into_iter()
-            .map(|f| map_file(&f).map(|m| (f, Bytes::Map(m))))
+            .map(|f| map_file(&f, layout.storage).map(|m| (f, Bytes::Map(m))))
             .collect::<Result<_>>()?;
         Ok(LogData {
             files,
             open_ended: false,
+            sqlite,
         })
+    }
+
+    /// The log is a rosbag2 sqlite3 bag.
+    pub fn is_sqlite(&self) -> bool {
+        !self.sqlite.is_empty()
     }
 
     /// The whole records of files still being written, already in memory (see
     /// [`super::follow`]).
     pub fn growing(files: Vec<(PathBuf, Vec<u8>)>) -> Result<Self> {
         for (name, bytes) in &files {
+            if super::sqlite_bag::is_sqlite(bytes) {
+                bail!(
+                    "{} is a rosbag2 sqlite3 database: following reads MCAP recordings as they are written; read the finished bag without following",
+                    name.display()
+                );
+            }
             check_magic(name, bytes)?;
         }
         Ok(LogData {
@@ -202,6 +327,7 @@ impl LogData {
                 .map(|(name, bytes)| (name, Bytes::Owned(bytes)))
                 .collect(),
             open_ended: true,
+            sqlite: Vec::new(),
         })
     }
 
@@ -211,6 +337,7 @@ impl LogData {
         Ok(LogData {
             files: vec![(name.to_path_buf(), Bytes::Owned(bytes))],
             open_ended: false,
+            sqlite: Vec::new(),
         })
     }
 }
@@ -225,7 +352,7 @@ fn check_magic(path: &Path, data: &[u8]) -> Result<()> {
     Ok(())
 }
 
-fn map_file(path: &Path) -> Result<memmap2::Mmap> {
+fn map_file(path: &Path, storage: StorageKind) -> Result<memmap2::Mmap> {
     let file = std::fs::File::open(path).map_err(|source| super::LogError::Open {
         path: path.to_path_buf(),
         source,
@@ -233,7 +360,9 @@ fn map_file(path: &Path) -> Result<memmap2::Mmap> {
     // Safety: the map is read-only and Funnel never writes logs it is reading.
     let map = unsafe { memmap2::Mmap::map(&file) }
         .with_context(|| format!("cannot map {}", path.display()))?;
-    check_magic(path, &map)?;
+    if storage == StorageKind::Mcap {
+        check_magic(path, &map)?;
+    }
     Ok(map)
 }
 
@@ -292,6 +421,16 @@ pub fn scan_with_progress(
     };
     let total: u64 = log.files.iter().map(|f| f.1.len() as u64).sum();
     let mut before = 0u64;
+    if log.is_sqlite() {
+        for (file_index, (db, (_, data))) in log.sqlite.iter().zip(&log.files).enumerate() {
+            let len = data.len() as u64;
+            let report = |share: f64| progress.report(before + (share * len as f64) as u64, total);
+            db.scan(file_index, &mut cat, &mut want, &mut on_message, &report)?;
+            before += len;
+        }
+        progress.report(total, total);
+        return Ok(cat);
+    }
     for (file_index, (file, data)) in log.files.iter().enumerate() {
         let report = |done: usize| progress.report(before + done as u64, total);
         scan_file(
@@ -318,6 +457,12 @@ pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
         files: log.files.iter().map(|f| f.0.clone()).collect(),
         ..Default::default()
     };
+    if log.is_sqlite() {
+        for (file_index, db) in log.sqlite.iter().enumerate() {
+            db.catalogue(file_index, &mut cat)?;
+        }
+        return Ok(Some(cat));
+    }
     for (file_index, (_, map)) in log.files.iter().enumerate() {
         let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
         let mut channels: Vec<(u16, u16, String, String)> = Vec::new();
@@ -400,6 +545,9 @@ impl LogData {
         at: MessageAt,
         cache: &mut Option<(usize, u64, std::sync::Arc<Vec<u8>>)>,
     ) -> Result<Vec<u8>> {
+        if let Some(db) = self.sqlite.get(at.file) {
+            return db.message(at);
+        }
         let (path, data) = self
             .files
             .get(at.file)
@@ -557,7 +705,7 @@ fn scan_file(
     Ok(())
 }
 
-fn register(cat: &mut Catalogue, file_index: usize, meta: &ChannelMeta) {
+pub(super) fn register(cat: &mut Catalogue, file_index: usize, meta: &ChannelMeta) {
     let stats = cat
         .channels
         .entry(meta.topic.clone())

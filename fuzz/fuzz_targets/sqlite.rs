@@ -1,0 +1,10 @@
+//! Any bytes as a rosbag2 sqlite3 database (`.db3`): opening it, the topics and messages
+//! tables, every bound on what they hold, and the messages decoded as the loader decodes
+//! them. Run with `cargo +nightly fuzz run sqlite fuzz/corpus/sqlite`.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let scratch = std::env::temp_dir().join(format!("funnel-fuzz-{}.db3", std::process::id()));
+    funnel::log::exercise_sqlite(data, &scratch);
+});
