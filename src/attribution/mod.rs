@@ -149,6 +149,12 @@ pub struct AttributionBuilder<'a> {
 
 impl<'a> AttributionBuilder<'a> {
     pub fn new(demo: &'a Demo, horizon: usize) -> anyhow::Result<Self> {
+        if demo.robot.joint_space {
+            anyhow::bail!(
+                "the attribution prior projects goals into the camera image through forward kinematics, and this log has no robot description; \
+                 give the robot's URDF (load option `urdf`), or use the baseline prior, which needs neither"
+            );
+        }
         let Some(camera) = &demo.camera else {
             anyhow::bail!(
                 "the attribution prior projects goals into the camera image, but this log has no usable camera model \

@@ -216,9 +216,14 @@ pub(crate) struct LoadArgs {
     #[arg(long)]
     pub(crate) chain: Option<ChainSpec>,
     /// Use TOPIC for ROLE (joints, image, camera_info, tf_static, robot_description,
-    /// ground_truth, scene); repeatable.
+    /// ground_truth, scene); repeatable. Joints may come from several topics:
+    /// joints=/arm/joint_states,/gripper/joint_states (samples are stamped by the first).
     #[arg(long = "topic", value_name = "ROLE=TOPIC")]
     pub(crate) topics: Vec<String>,
+    /// For a robot with no description: model these joints (comma-separated; default:
+    /// every joint that moves).
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    pub(crate) joints: Vec<String>,
     /// Camera optical-frame pose in the chain's base frame, x,y,z,qx,qy,qz,qw
     /// (default: from /tf_static).
     #[arg(long, value_name = "POSE")]
@@ -236,6 +241,7 @@ impl LoadArgs {
             urdf: self.urdf.clone(),
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,
+            joints: (!self.joints.is_empty()).then(|| self.joints.clone()),
             camera_pose: self
                 .camera_pose
                 .as_deref()

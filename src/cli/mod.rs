@@ -145,6 +145,7 @@ pub fn run() -> ExitCode {
 const FLAG_OF: &[(&str, &str)] = &[
     ("load option `chain`", "--chain BASE:TIP"),
     ("load option `urdf`", "--urdf FILE"),
+    ("load option `joints`", "--joints NAMES"),
     (
         "load option `camera_pose`",
         "--camera-pose x,y,z,qx,qy,qz,qw",

@@ -159,6 +159,12 @@ pub struct Cutouts {
 
 /// Cut each symbol's object out of the demo and paint every object out of its frames.
 pub fn cutouts(demo: &Demo, run: &RunSymbols, recipe: &Recipe) -> Result<Cutouts> {
+    if demo.robot.joint_space {
+        bail!(
+            "{}: grounding places each goal in the images through forward kinematics, and the log has no robot description; give the robot's URDF (load option `urdf`)",
+            demo.source.display()
+        );
+    }
     let cam = demo.camera.as_ref().ok_or_else(|| {
         anyhow::anyhow!(
             "{}: no camera calibration, so goals cannot be projected into images",

@@ -5,9 +5,11 @@ mod error;
 pub mod follow;
 mod image;
 mod info;
+mod joints;
 pub mod mcap_records;
 pub mod mcap_scan;
 pub mod ros;
+pub mod sqlite_bag;
 pub mod velocity;
 
 pub use error::LogError;
@@ -127,36 +129,103 @@ pub fn assign_roles(
     overrides: &TopicOverrides,
 ) -> Result<BTreeMap<Role, String>> {
     let mut roles = BTreeMap::new();
-    for (role, topic) in &overrides.0 {
-        if !cat.channels.contains_key(topic) {
-            return Err(LogError::NoSuchTopic {
-                role: role.name(),
-                topic: topic.clone(),
-                available: cat.channels.keys().cloned().collect::<Vec<_>>().join(", "),
+    for (role, value) in &overrides.0 {
+        // Joints may come from several topics: the first is the one samples are stamped by.
+        let topics: Vec<&str> = if *role == Role::Joints {
+            value.split(',').map(str::trim).collect()
+        } else {
+            vec![value.as_str()]
+        };
+        for topic in &topics {
+            if !cat.channels.contains_key(*topic) {
+                return Err(LogError::NoSuchTopic {
+                    role: role.name(),
+                    topic: topic.to_string(),
+                    available: cat.channels.keys().cloned().collect::<Vec<_>>().join(", "),
+                }
+                .into());
             }
-            .into());
         }
-        roles.insert(*role, topic.clone());
+        roles.insert(*role, topics[0].to_string());
     }
+    let overridden: Vec<&str> = overrides
+        .0
+        .values()
+        .flat_map(|v| v.split(',').map(str::trim))
+        .collect();
     for (topic, st) in &cat.channels {
         // A topic given a role by --topic keeps only that role.
-        if overrides.0.values().any(|t| t == topic) {
+        if overridden.contains(&topic.as_str()) {
             continue;
         }
         if let Some(role) = Role::of_channel(topic, &st.schema, &st.message_encoding) {
             if overrides.0.contains_key(&role) {
                 continue;
             }
-            // The busiest channel wins a role, so /camera/image_raw beats a thumbnail.
+            // The busiest channel wins a role, so /camera/image_raw beats a thumbnail; of
+            // joint topics, the robot's own beats a teleoperation leader's or a command's.
+            let rank = |t: &str, count: u64| (role != Role::Joints || !is_command_like(t), count);
             if roles
                 .get(&role)
-                .is_none_or(|t: &String| cat.channels[t].count < st.count)
+                .is_none_or(|t: &String| rank(t, cat.channels[t].count) < rank(topic, st.count))
             {
                 roles.insert(role, topic.clone());
             }
         }
     }
     Ok(roles)
+}
+
+/// A joint-state topic that carries what the robot was told or what drove it (a leader
+/// arm, a command, a target), not what it did.
+fn is_command_like(topic: &str) -> bool {
+    let t = topic.to_ascii_lowercase();
+    [
+        "leader",
+        "command",
+        "cmd",
+        "target",
+        "desired",
+        "goal",
+        "teleop",
+        "reference",
+    ]
+    .iter()
+    .any(|w| t.contains(w))
+}
+
+/// Every topic joint states are read from: the joints role's topic first (samples are
+/// stamped by it), then the rest of `--topic joints=A,B,...`, or without that every other
+/// JointState topic, which adds only joints the first does not name (a gripper published
+/// by its own node; a leader arm naming the same joints adds nothing).
+pub fn joint_topics(
+    cat: &mcap_scan::Catalogue,
+    overrides: &TopicOverrides,
+    roles: &BTreeMap<Role, String>,
+) -> Vec<String> {
+    let Some(primary) = roles.get(&Role::Joints) else {
+        return Vec::new();
+    };
+    if let Some(list) = overrides.0.get(&Role::Joints) {
+        return list.split(',').map(|t| t.trim().to_string()).collect();
+    }
+    let taken: Vec<&String> = roles.values().collect();
+    let mut topics = vec![primary.clone()];
+    topics.extend(
+        cat.channels
+            .values()
+            .filter(|c| {
+                Role::of_channel(&c.topic, &c.schema, &c.message_encoding) == Some(Role::Joints)
+                    && !taken.contains(&&c.topic)
+                    && !is_command_like(&c.topic)
+                    && !overrides
+                        .0
+                        .values()
+                        .any(|v| v.split(',').any(|t| t.trim() == c.topic))
+            })
+            .map(|c| c.topic.clone()),
+    );
+    topics
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -171,6 +240,9 @@ pub struct LoadOptions {
     pub urdf: Option<PathBuf>,
     pub chain: Option<ChainSpec>,
     pub topics: TopicOverrides,
+    /// The joints to model when the robot has no description (default: every joint that
+    /// moves); ignored when a description or a bundled robot gives the chain.
+    pub joints: Option<Vec<String>>,
     /// Bytes of decoded frames kept in memory (default [`FRAME_CACHE_BYTES`]); frames
     /// are decoded from the log when asked.
     pub frame_cache_bytes: Option<usize>,
@@ -313,15 +385,7 @@ pub fn sample_interval_of(times: &[f64]) -> f64 {
     d[d.len() / 2]
 }
 
-/// One JointState message, before joints are matched to the model. Messages usually
-/// repeat one list of names: it is kept once and shared.
-struct RawJoints {
-    stamp_ns: u64,
-    log_ns: u64,
-    names: std::sync::Arc<Vec<String>>,
-    position: Vec<f64>,
-    velocity: Vec<f64>,
-}
+use joints::RawJoints;
 
 fn stamp_or_log(h: &ros::Header, log_time: u64) -> u64 {
     let ns = h.stamp.as_nanos();
@@ -381,6 +445,11 @@ fn modelled_joints(
     names
 }
 
+/// What a run without a robot description can and cannot do.
+pub const JOINT_SPACE_NOTE: &str = "robot model: none (the log has no robot_description and its joints are not a bundled robot's): \
+     the demonstration is explained in joint space; camera overlays, the attribution prior, grounding and execution \
+     need forward kinematics: give the robot's URDF (load option `urdf`)";
+
 /// The robot model for a log: a URDF file the user gave, else the log's own description,
 /// else the bundled robot whose arm the messages name; the chain from `chain`, else from
 /// the joint names. Says in `notes` where the model came from and how the chain was chosen.
@@ -389,9 +458,11 @@ pub fn choose_robot(
     description: Option<&str>,
     description_topic: Option<&str>,
     chain: Option<&ChainSpec>,
-    named: &std::collections::HashSet<String>,
+    names: &[String],
     notes: &mut Vec<String>,
 ) -> Result<RobotModel> {
+    let named: std::collections::HashSet<String> = names.iter().cloned().collect();
+    let named = &named;
     let (robot, why) = if let Some(path) = urdf {
         let text = crate::robot::read_urdf_file(path)?;
         let (robot, why) = RobotModel::for_joints(&text, chain, named)
@@ -406,13 +477,25 @@ pub fn choose_robot(
         notes.push(format!("robot model from the log's {topic} topic"));
         (robot, why)
     } else {
-        let (robot, bundled, why) = crate::robot::select::match_bundled(named, chain)?;
-        notes.push(format!(
-            "robot model: bundled {} ({}), whose arm joints the messages name; the log has no robot_description \
-             (for another model of this arm, give a URDF: load option `urdf`)",
-            bundled.name, bundled.file
-        ));
-        (robot, why)
+        match crate::robot::select::match_bundled(named, chain) {
+            Ok((robot, bundled, why)) => {
+                notes.push(format!(
+                    "robot model: bundled {} ({}), whose arm joints the messages name; the log has no robot_description \
+                     (for another model of this arm, give a URDF: load option `urdf`)",
+                    bundled.name, bundled.file
+                ));
+                (robot, why)
+            }
+            Err(_) if chain.is_none() => {
+                let (end, arm): (Vec<String>, Vec<String>) = names
+                    .iter()
+                    .cloned()
+                    .partition(|n| RobotModel::is_gripper_name(n));
+                notes.push(JOINT_SPACE_NOTE.to_string());
+                return Ok(RobotModel::joint_space(&arm, &end));
+            }
+            Err(e) => return Err(e),
+        }
     };
     notes.push(format!("{why}: {}", robot.joint_names().join(", ")));
     Ok(robot)
@@ -500,6 +583,210 @@ pub fn exercise(bytes: &[u8]) {
     let _ = ros::decode::<ros::TFMessage>(bytes, ros::TF_MESSAGE);
 }
 
+/// The distinct lists of names the messages use, each once (messages share them).
+fn distinct_lists(raw: &[RawJoints]) -> Vec<&std::sync::Arc<Vec<String>>> {
+    let mut lists: Vec<&std::sync::Arc<Vec<String>>> = Vec::new();
+    for r in raw {
+        if !lists.iter().any(|l| std::sync::Arc::ptr_eq(l, &r.names)) {
+            lists.push(&r.names);
+        }
+    }
+    lists
+}
+
+/// The joint-space model of a robot with no description: the joints `chosen` names, else
+/// every joint that moves (a gripper's by its name, beside the others).
+fn joint_space_model(
+    raw: &[RawJoints],
+    named: &[String],
+    chosen: Option<&[String]>,
+    topics: &str,
+    notes: &mut Vec<String>,
+) -> Result<RobotModel> {
+    let keep: Vec<String> = match chosen {
+        Some(list) => {
+            if let Some(bad) = list.iter().find(|n| !named.contains(n)) {
+                bail!(
+                    "joint '{bad}' (load option `joints`) is not named on {topics} (it names {})",
+                    named.join(", ")
+                );
+            }
+            list.to_vec()
+        }
+        None => {
+            let mut range: HashMap<&str, (f64, f64)> = HashMap::new();
+            for l in distinct_lists(raw) {
+                for n in l.iter() {
+                    range.entry(n).or_insert((f64::INFINITY, f64::NEG_INFINITY));
+                }
+            }
+            for r in raw {
+                for (n, p) in r.names.iter().zip(&r.position) {
+                    if p.is_finite() {
+                        let e = range.get_mut(n.as_str()).expect("listed");
+                        *e = (e.0.min(*p), e.1.max(*p));
+                    }
+                }
+            }
+            let moving: Vec<String> = named
+                .iter()
+                .filter(|n| range.get(n.as_str()).is_some_and(|(a, b)| b - a > 1e-6))
+                .cloned()
+                .collect();
+            let still = named.len() - moving.len();
+            if moving.is_empty() {
+                bail!("no joint on {topics} moves ({} listed)", named.len());
+            }
+            if still > 0 {
+                notes.push(format!(
+                    "{still} joint(s) on {topics} never move and are not modelled (choose joints with load option `joints`)"
+                ));
+            }
+            moving
+        }
+    };
+    let (end, arm): (Vec<String>, Vec<String>) = keep
+        .iter()
+        .cloned()
+        .partition(|n| RobotModel::is_gripper_name(n));
+    if arm.is_empty() {
+        bail!(
+            "every joint chosen on {topics} is a gripper's ({}): nothing to model as an arm",
+            end.join(", ")
+        );
+    }
+    notes.push(format!(
+        "joints modelled in joint space: {}",
+        arm.join(", ")
+    ));
+    Ok(RobotModel::joint_space(&arm, &end))
+}
+
+/// Messages of joint topics after the first keep only the joints the first never names;
+/// those left with none are dropped. Says which topics added joints.
+fn joints_of_other_topics(
+    mut raw: Vec<RawJoints>,
+    primary: &str,
+    notes: &mut Vec<String>,
+) -> Vec<RawJoints> {
+    use std::collections::{BTreeSet, HashSet};
+    use std::sync::Arc;
+    if raw.iter().all(|r| &*r.topic == primary) {
+        return raw;
+    }
+    let mut primary_names: HashSet<String> = HashSet::new();
+    let mut seen: Vec<*const Vec<String>> = Vec::new();
+    for r in raw.iter().filter(|r| &*r.topic == primary) {
+        let p = Arc::as_ptr(&r.names);
+        if !seen.contains(&p) {
+            seen.push(p);
+            primary_names.extend(r.names.iter().cloned());
+        }
+    }
+    // Per list of names: the indices kept and the list they make, found once.
+    let mut trimmed: Vec<(Arc<Vec<String>>, Vec<usize>, Arc<Vec<String>>)> = Vec::new();
+    let mut added: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    let mut dropped: BTreeMap<String, usize> = BTreeMap::new();
+    raw.retain_mut(|r| {
+        if &*r.topic == primary {
+            return true;
+        }
+        let k = match trimmed.iter().position(|t| Arc::ptr_eq(&t.0, &r.names)) {
+            Some(k) => k,
+            None => {
+                let keep: Vec<usize> = (0..r.names.len())
+                    .filter(|&i| !primary_names.contains(&r.names[i]))
+                    .collect();
+                let list = Arc::new(keep.iter().map(|&i| r.names[i].clone()).collect());
+                trimmed.push((r.names.clone(), keep, list));
+                trimmed.len() - 1
+            }
+        };
+        let (_, keep, list) = &trimmed[k];
+        if keep.is_empty() {
+            *dropped.entry(r.topic.to_string()).or_default() += 1;
+            return false;
+        }
+        added
+            .entry(r.topic.to_string())
+            .or_default()
+            .extend(list.iter().cloned());
+        if keep.len() < r.names.len() {
+            r.velocity = if r.velocity.len() == r.names.len() {
+                keep.iter().map(|&i| r.velocity[i]).collect()
+            } else {
+                Vec::new()
+            };
+            r.position = keep.iter().map(|&i| r.position[i]).collect();
+            r.names = list.clone();
+        }
+        true
+    });
+    for (topic, joints) in &added {
+        notes.push(format!(
+            "joint states also from {topic}: {} (joints {primary} does not name)",
+            joints.iter().cloned().collect::<Vec<_>>().join(", ")
+        ));
+    }
+    for (topic, n) in &dropped {
+        if !added.contains_key(topic) {
+            notes.push(format!(
+                "{topic} ({n} messages) names only joints {primary} has: not used"
+            ));
+        }
+    }
+    raw
+}
+
+/// Messages in time order (stamp, then arrival); of messages with the same stamp, topic and
+/// names, the first is kept. Says what that changed.
+fn in_time_order(mut raw: Vec<RawJoints>, topics: &str, notes: &mut Vec<String>) -> Vec<RawJoints> {
+    let mut latest = 0u64;
+    let mut backwards = 0usize;
+    for r in &raw {
+        if r.stamp_ns < latest {
+            backwards += 1;
+        }
+        latest = latest.max(r.stamp_ns);
+    }
+    raw.sort_by_key(|r| (r.stamp_ns, r.log_ns));
+    let before = raw.len();
+    // Parts of one tick share a stamp: a repeat is the same part again.
+    raw.dedup_by(|b, a| {
+        a.stamp_ns == b.stamp_ns
+            && std::sync::Arc::ptr_eq(&a.topic, &b.topic)
+            && (std::sync::Arc::ptr_eq(&a.names, &b.names) || a.names == b.names)
+    });
+    let duplicates = before - raw.len();
+    if backwards > 0 {
+        notes.push(format!(
+            "{backwards} of {before} joint messages on {topics} had a stamp earlier than one before them; samples were put in time order"
+        ));
+    }
+    if duplicates > 0 {
+        notes.push(format!(
+            "{duplicates} of {before} joint messages on {topics} repeated an earlier stamp and were dropped (the first of each stamp is kept)"
+        ));
+    }
+    raw
+}
+
+/// [`exercise`] for a rosbag2 sqlite3 database: SQLite reads a file, so the bytes go to
+/// `scratch` first (then describe, load, and read back every image found). For fuzzing:
+/// whatever the bytes, this returns and never panics.
+pub fn exercise_sqlite(bytes: &[u8], scratch: &Path) {
+    if std::fs::write(scratch, bytes).is_err() {
+        return;
+    }
+    let _ = info::describe(scratch, &LoadOptions::default());
+    if let Ok(demo) = load_demo(scratch, &LoadOptions::default()) {
+        for i in 0..demo.images.len().min(4) {
+            let _ = demo.images.frame(i);
+        }
+    }
+    let _ = std::fs::remove_file(scratch);
+}
+
 fn load_inner(
     log_data: std::sync::Arc<mcap_scan::LogData>,
     path: &Path,
@@ -534,7 +821,19 @@ fn load_inner(
                 .join(", ")
         )
     })?;
-    let topic_role: HashMap<String, Role> = roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
+    let mut topic_role: HashMap<String, Role> =
+        roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
+    let joint_topics = joint_topics(&cat, &opts.topics, &roles);
+    for t in &joint_topics {
+        topic_role.insert(t.clone(), Role::Joints);
+    }
+    let joint_topic_names: HashMap<String, std::sync::Arc<str>> = joint_topics
+        .iter()
+        .map(|t| (t.clone(), std::sync::Arc::from(t.as_str())))
+        .collect();
+    // The distinct lists of joint names seen: messages share them (a driver repeats one
+    // list, or alternates a few when it splits a tick).
+    let mut name_lists: Vec<std::sync::Arc<Vec<String>>> = Vec::new();
 
     let mut raw: Vec<RawJoints> = Vec::new();
     let mut images = ImageStore::new(
@@ -570,13 +869,20 @@ fn load_inner(
                             m.position.len()
                         );
                     }
-                    let names = match raw.last() {
-                        Some(prev) if *prev.names == m.name => prev.names.clone(),
-                        _ => std::sync::Arc::new(m.name),
+                    let names = match name_lists.iter().rev().find(|l| ***l == m.name) {
+                        Some(l) => l.clone(),
+                        None => {
+                            let l = std::sync::Arc::new(m.name);
+                            if name_lists.len() < 64 {
+                                name_lists.push(l.clone());
+                            }
+                            l
+                        }
                     };
                     raw.push(RawJoints {
                         stamp_ns: stamp_or_log(&m.header, header.log_time),
                         log_ns: header.log_time,
+                        topic: joint_topic_names[&meta.topic].clone(),
                         names,
                         position: m.position,
                         velocity: m.velocity,
@@ -646,20 +952,22 @@ fn load_inner(
     )?;
 
     let mut notes: Vec<String> = Vec::new();
+    let joints_label = joint_topics.join(", ");
+    let raw = joints_of_other_topics(raw, &joints_topic, &mut notes);
     if raw.is_empty() {
         bail!("the joint channel {joints_topic} has no messages");
     }
-    // Every joint name the messages use (they usually share one list).
-    let mut named: std::collections::HashSet<String> = std::collections::HashSet::new();
-    let mut last_list: Option<&std::sync::Arc<Vec<String>>> = None;
-    for r in &raw {
-        if last_list.is_none_or(|l| !std::sync::Arc::ptr_eq(l, &r.names)) {
-            named.extend(r.names.iter().cloned());
-            last_list = Some(&r.names);
+    // Every joint name the messages use, in the order they first name them.
+    let mut named: Vec<String> = Vec::new();
+    for l in distinct_lists(&raw) {
+        for n in l.iter() {
+            if !named.contains(n) {
+                named.push(n.clone());
+            }
         }
     }
     let description_topic = roles.get(&Role::RobotDescription).cloned();
-    let robot = choose_robot(
+    let mut robot = choose_robot(
         opts.urdf.as_deref(),
         description.as_deref(),
         description_topic.as_deref(),
@@ -667,96 +975,25 @@ fn load_inner(
         &named,
         &mut notes,
     )?;
-    let joint_names = modelled_joints(&robot, &raw, &joints_topic, &mut notes);
+    if robot.joint_space {
+        robot = joint_space_model(
+            &raw,
+            &named,
+            opts.joints.as_deref(),
+            &joints_label,
+            &mut notes,
+        )?;
+    }
+    let joint_names = modelled_joints(&robot, &raw, &joints_label, &mut notes);
     let dof = joint_names.len();
-
-    // Time order; the first message of a stamp wins. Say what that changed.
-    let mut latest = 0u64;
-    let mut backwards = 0usize;
-    for r in &raw {
-        if r.stamp_ns < latest {
-            backwards += 1;
-        }
-        latest = latest.max(r.stamp_ns);
-    }
-    raw.sort_by_key(|r| (r.stamp_ns, r.log_ns));
-    let before = raw.len();
-    raw.dedup_by_key(|r| r.stamp_ns);
-    let duplicates = before - raw.len();
-    if backwards > 0 {
-        notes.push(format!(
-            "{backwards} of {before} joint messages on {joints_topic} had a stamp earlier than one before them; samples were put in time order"
-        ));
-    }
-    if duplicates > 0 {
-        notes.push(format!(
-            "{duplicates} of {before} joint messages on {joints_topic} repeated an earlier stamp and were dropped (the first of each stamp is kept)"
-        ));
-    }
-
-    // The last message's joint names and where each modelled joint sits in them.
-    type NameIndex = (std::sync::Arc<Vec<String>>, Vec<Option<usize>>);
-    let mut index_cache: Option<NameIndex> = None;
-    let mut positions = Vec::with_capacity(raw.len() * dof);
-    let mut msg_velocities = Vec::with_capacity(raw.len() * dof);
-    let mut all_velocities = true;
-    let mut stamps = Vec::with_capacity(raw.len());
-    let mut log_times = Vec::with_capacity(raw.len());
-    let mut skipped = 0usize;
-    for r in &raw {
-        let idx = match &index_cache {
-            Some((names, idx))
-                if std::sync::Arc::ptr_eq(names, &r.names) || **names == *r.names =>
-            {
-                idx.clone()
-            }
-            _ => {
-                let pos: HashMap<&str, usize> = r
-                    .names
-                    .iter()
-                    .enumerate()
-                    .map(|(i, n)| (n.as_str(), i))
-                    .collect();
-                let idx: Vec<Option<usize>> = joint_names
-                    .iter()
-                    .map(|n| pos.get(n.as_str()).copied())
-                    .collect();
-                index_cache = Some((r.names.clone(), idx.clone()));
-                idx
-            }
-        };
-        if idx.iter().any(|i| i.is_none()) {
-            skipped += 1;
-            continue;
-        }
-        for i in idx.iter().flatten() {
-            positions.push(r.position[*i]);
-        }
-        if r.velocity.len() == r.names.len() {
-            for i in idx.iter().flatten() {
-                msg_velocities.push(r.velocity[*i]);
-            }
-        } else {
-            all_velocities = false;
-        }
-        stamps.push(r.stamp_ns);
-        log_times.push(r.log_ns);
-    }
-    if stamps.is_empty() {
-        let names = &raw[0].names;
-        let missing: Vec<&String> = joint_names.iter().filter(|n| !names.contains(n)).collect();
-        bail!(
-            "no message on {joints_topic} has every modelled joint; missing {:?} (messages name {:?}); \
-             choose the chain (load option `chain`, BASE:TIP) or give the robot's URDF (load option `urdf`)",
-            missing,
-            names
-        );
-    }
-    if skipped > 0 {
-        notes.push(format!(
-            "{skipped} joint message(s) lacked a modelled joint and were skipped"
-        ));
-    }
+    let raw = in_time_order(raw, &joints_label, &mut notes);
+    let samples = joints::assemble(&raw, &joint_names, &joints_label, &mut notes)?;
+    drop(raw);
+    let (mut positions, stamps, log_times) = (samples.positions, samples.stamps, samples.log_times);
+    let (msg_velocities, all_velocities) = match samples.velocities {
+        Some(v) => (v, true),
+        None => (Vec::new(), false),
+    };
     if positions.iter().any(|p| !p.is_finite()) {
         bail!("{joints_topic} has non-finite joint positions");
     }
@@ -803,6 +1040,12 @@ fn load_inner(
     }
 
     let camera = match (&camera_info, images.is_empty()) {
+        _ if robot.joint_space => {
+            if camera_info.is_some() || !images.is_empty() {
+                notes.push("no camera model: without a robot description goals cannot be placed in the images (give the robot's URDF: load option `urdf`)".into());
+            }
+            None
+        }
         (Some(ci), _) => match camera_from(ci, &tfs, &robot.chain.base, opts.camera_pose) {
             Ok(c) => Some(c),
             Err(e) => {

@@ -49,6 +49,9 @@ pub struct RobotModel {
     pub end_joints: Vec<ChainJoint>,
     /// Every joint name in the URDF (movable or not), to tell modelled joints from others.
     pub all_joints: Vec<String>,
+    /// No description was had: the joints are modelled as angles alone, and forward
+    /// kinematics (camera overlays, attribution, grounding, execution) is not available.
+    pub joint_space: bool,
 }
 
 impl RobotModel {
@@ -86,7 +89,10 @@ impl RobotModel {
     /// One of the bundled robots by short name (`pr2`, `ur5`, `panda`, `z1`).
     pub fn bundled(short: &str) -> Result<Self> {
         let b = select::bundled(short).ok_or_else(|| {
-            anyhow::anyhow!("no bundled robot '{short}' (bundled: pr2, ur5, panda, z1)")
+            anyhow::anyhow!(
+                "no bundled robot '{short}' (bundled: {})",
+                select::BUNDLED_SHORT.join(", ")
+            )
         })?;
         Self::from_urdf_str(b.text, None).with_context(|| format!("bundled {}", b.file))
     }
@@ -115,7 +121,71 @@ impl RobotModel {
             chain,
             end_joints,
             all_joints: robot.joints.iter().map(|j| j.name.clone()).collect(),
+            joint_space: false,
         })
+    }
+
+    /// A model of joint angles alone, for a log of a robot with no description: `arm`
+    /// joints as a chain (revolute, unlimited, every frame at the base, so forward
+    /// kinematics says nothing) and `end` joints (a gripper's) beside it.
+    pub fn joint_space(arm: &[String], end: &[String]) -> Self {
+        let joint = |name: &String| ChainJoint {
+            name: name.clone(),
+            kind: JointKind::Revolute,
+            origin: nalgebra::Isometry3::identity(),
+            axis: nalgebra::Vector3::z_axis(),
+            limits: None,
+            child_link: format!("{name}_link"),
+        };
+        let joints: Vec<ChainJoint> = arm.iter().map(joint).collect();
+        let mut links = vec![(
+            "joint_space_base".to_string(),
+            None,
+            nalgebra::Isometry3::identity(),
+        )];
+        links.extend(joints.iter().enumerate().map(|(i, j)| {
+            (
+                j.child_link.clone(),
+                Some(i),
+                nalgebra::Isometry3::identity(),
+            )
+        }));
+        RobotModel {
+            name: "joint space (no robot description)".into(),
+            chain: Chain {
+                base: "joint_space_base".into(),
+                tip: joints
+                    .last()
+                    .map_or("joint_space_base".into(), |j| j.child_link.clone()),
+                joints,
+                tip_offset: nalgebra::Isometry3::identity(),
+                links,
+            },
+            end_joints: end.iter().map(joint).collect(),
+            all_joints: arm.iter().chain(end).cloned().collect(),
+            joint_space: true,
+        }
+    }
+
+    /// Whether a joint's name says it belongs to a gripper or hand, for a model with no
+    /// description to tell (see [`select::is_end_effector_joint`]).
+    pub fn is_gripper_name(name: &str) -> bool {
+        select::is_gripper_word(name)
+    }
+
+    /// Put `prefix` before every joint name, as a log that namespaces its joints names them.
+    pub fn prefix_joints(&mut self, prefix: &str) {
+        for j in self
+            .chain
+            .joints
+            .iter_mut()
+            .chain(self.end_joints.iter_mut())
+        {
+            j.name = format!("{prefix}{}", j.name);
+        }
+        for n in self.all_joints.iter_mut() {
+            *n = format!("{prefix}{n}");
+        }
     }
 
     pub fn joint_names(&self) -> Vec<String> {
