@@ -183,32 +183,41 @@ fn a_log_without_a_description_loads_the_bundled_arm_its_joints_name() {
         demo.notes
     );
 
-    // Joints no bundled robot has, and no description: an error that says what to pass.
+    // Joints no bundled robot has, and no description: explained in joint space, with a
+    // note that says what needs the robot's URDF.
     let robot = RobotModel::bundled("ur5").unwrap();
     let (scene, mut rec) = sim::simulate_arm(&robot, &opts);
     rec.joint_names = (0..6).map(|i| format!("my_joint_{i}")).collect();
     let odd = dir.path().join("odd.mcap");
     sim::write_mcap_with(&odd, &robot, None, &scene, &rec, None).unwrap();
-    let err = format!(
-        "{:#}",
-        load_demo(&odd, &LoadOptions::default()).unwrap_err()
-    );
+    let demo = load_demo(&odd, &LoadOptions::default()).unwrap();
+    assert!(demo.robot.joint_space);
+    let mut names = demo.joint_names.clone();
+    names.sort();
+    assert_eq!(names, rec.joint_names);
     assert!(
-        err.contains("load option `urdf`") && err.contains("my_joint_0"),
-        "{err}"
+        demo.notes
+            .iter()
+            .any(|n| n.contains("joint space") && n.contains("load option `urdf`")),
+        "{:?}",
+        demo.notes
     );
-    // `funnel info` describes it and fails.
+    // `funnel info` describes it as loadable in joint space.
     let out = Command::new(env!("CARGO_BIN_EXE_funnel"))
         .arg("info")
         .arg(&odd)
         .env("NO_COLOR", "1")
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        stderr.contains("cannot be loaded") && stderr.contains("--urdf"),
-        "{stderr}"
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("joint space") && stdout.contains("demonstration: loadable"),
+        "{stdout}"
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("joints found (6)"));
 }
@@ -357,4 +366,103 @@ fn an_arm_we_never_bundled_loads_from_its_description_and_comes_out_right() {
     let moves = rec.truth.last().unwrap().segment + 1;
     assert!(score.program_matches && score.f1 > 0.95, "{score:?}");
     assert_eq!(res.symbols.controllers.len(), moves);
+}
+
+#[test]
+fn every_bundled_arm_is_picked_by_the_joint_names_a_log_publishes_prefixed_or_not() {
+    use funnel::robot::select::match_bundled;
+    let joints = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<String>>();
+    // (short name, bundled name, arm joints, end joints, joints the log also lists)
+    let cases: [(&str, &str, Vec<String>, Vec<String>, Vec<String>); 5] = [
+        (
+            "so101",
+            "SO-101",
+            joints(&[
+                "shoulder_pan",
+                "shoulder_lift",
+                "elbow_flex",
+                "wrist_flex",
+                "wrist_roll",
+            ]),
+            joints(&["gripper"]),
+            vec![],
+        ),
+        (
+            "so100",
+            "SO-101",
+            joints(&[
+                "shoulder_pan",
+                "shoulder_lift",
+                "elbow_flex",
+                "wrist_flex",
+                "wrist_roll",
+            ]),
+            joints(&["gripper"]),
+            vec![],
+        ),
+        (
+            "xarm7",
+            "xArm 7",
+            (1..=7).map(|i| format!("joint{i}")).collect(),
+            vec![],
+            vec![],
+        ),
+        (
+            "jaco2",
+            "Kinova Jaco 2 (j2s6s200)",
+            (1..=6).map(|i| format!("j2s6s200_joint_{i}")).collect(),
+            vec![],
+            joints(&["j2s6s200_joint_finger_1", "j2s6s200_joint_finger_2"]),
+        ),
+        (
+            "baxter",
+            "Baxter",
+            joints(&[
+                "left_s0", "left_s1", "left_e0", "left_e1", "left_w0", "left_w1", "left_w2",
+            ]),
+            vec![],
+            joints(&["head_pan"]),
+        ),
+    ];
+    for (short, name, arm, end, others) in cases {
+        let model = RobotModel::bundled(short).unwrap();
+        if short != "baxter" {
+            // Baxter has two arms: which one is chosen depends on the names a log gives.
+            assert_eq!(model.joint_names(), arm, "{short}: the arm chain");
+        }
+        let end_names: Vec<String> = model.end_joints.iter().map(|j| j.name.clone()).collect();
+        for e in &end {
+            assert!(
+                end_names.contains(e),
+                "{short}: end joint {e} in {end_names:?}"
+            );
+        }
+        for prefix in ["", "follower_", "robot1/"] {
+            let named: HashSet<String> = arm
+                .iter()
+                .chain(&end)
+                .chain(&others)
+                .map(|j| format!("{prefix}{j}"))
+                .collect();
+            let (m, b, why) = match_bundled(&named, None).unwrap();
+            assert_eq!(b.name, name, "{short} with prefix '{prefix}': {why}");
+            let want: Vec<String> = arm.iter().map(|j| format!("{prefix}{j}")).collect();
+            assert_eq!(
+                m.joint_names(),
+                want,
+                "{short} with prefix '{prefix}': {why}"
+            );
+            if !prefix.is_empty() {
+                assert!(why.contains(prefix), "{why}");
+            }
+            if short.starts_with("so10") {
+                assert!(why.contains("SO-100"), "the tie is said: {why}");
+            }
+        }
+    }
+    // A Panda's own names are not read as an xArm's joint1..7 behind a prefix `panda_`.
+    let panda: HashSet<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
+    let (_, b, why) = match_bundled(&panda, None).unwrap();
+    assert_eq!(b.name, "Franka Panda", "{why}");
+    assert!(!why.contains("xArm"), "{why}");
 }

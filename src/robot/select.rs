@@ -92,18 +92,40 @@ pub fn check_urdf_text(text: &str) -> Result<()> {
 /// A joint that belongs to a gripper or hand rather than the arm: it mimics another, is
 /// mimicked, or is named (or moves a link named) for fingers, grippers, jaws or claws.
 pub fn is_end_effector_joint(robot: &urdf_rs::Robot, j: &urdf_rs::Joint) -> bool {
-    const WORDS: [&str; 4] = ["finger", "gripper", "jaw", "claw"];
-    let named = |s: &str| {
-        let s = s.to_ascii_lowercase();
-        WORDS.iter().any(|w| s.contains(w))
-    };
+    let named = is_gripper_word;
     j.mimic.is_some()
         || robot
             .joints
             .iter()
             .any(|o| o.mimic.as_ref().is_some_and(|m| m.joint == j.name))
         || named(&j.name)
-        || named(&j.child.link)
+        // A joint that moves a link named for the gripper is the gripper's, unless that
+        // link carries the gripper's own joint: then it is the wrist that turns the
+        // gripper (the SO-100's wrist_roll moves `gripper_link`, which carries `gripper`).
+        || (named(&j.child.link) && !carries_gripper_joint(robot, &j.child.link))
+}
+
+/// Whether a movable joint named for a gripper hangs below `link` (through fixed joints).
+fn carries_gripper_joint(robot: &urdf_rs::Robot, link: &str) -> bool {
+    let mut links = vec![(link, 0usize)];
+    while let Some((l, depth)) = links.pop() {
+        for j in robot.joints.iter().filter(|j| j.parent.link == l) {
+            if is_movable(j) && is_gripper_word(&j.name) {
+                return true;
+            }
+            if j.joint_type == urdf_rs::JointType::Fixed && depth < 64 {
+                links.push((j.child.link.as_str(), depth + 1));
+            }
+        }
+    }
+    false
+}
+
+/// A name of a finger, gripper, jaw or claw.
+pub fn is_gripper_word(s: &str) -> bool {
+    const WORDS: [&str; 4] = ["finger", "gripper", "jaw", "claw"];
+    let s = s.to_ascii_lowercase();
+    WORDS.iter().any(|w| s.contains(w))
 }
 
 fn is_movable(j: &urdf_rs::Joint) -> bool {
@@ -292,7 +314,7 @@ pub struct Bundled {
     pub text: &'static str,
 }
 
-pub const BUNDLED: [Bundled; 4] = [
+pub const BUNDLED: [Bundled; 9] = [
     Bundled {
         name: "PR2 torso + right arm",
         file: "fixtures/pr2_arm.urdf",
@@ -313,13 +335,41 @@ pub const BUNDLED: [Bundled; 4] = [
         file: "fixtures/robots/z1.urdf",
         text: include_str!("../../fixtures/robots/z1.urdf"),
     },
+    Bundled {
+        name: "SO-101",
+        file: "fixtures/robots/so101.urdf",
+        text: include_str!("../../fixtures/robots/so101.urdf"),
+    },
+    Bundled {
+        name: "SO-100",
+        file: "fixtures/robots/so100.urdf",
+        text: include_str!("../../fixtures/robots/so100.urdf"),
+    },
+    Bundled {
+        name: "xArm 7",
+        file: "fixtures/robots/xarm7.urdf",
+        text: include_str!("../../fixtures/robots/xarm7.urdf"),
+    },
+    Bundled {
+        name: "Kinova Jaco 2 (j2s6s200)",
+        file: "fixtures/robots/kinova_j2s6s200.urdf",
+        text: include_str!("../../fixtures/robots/kinova_j2s6s200.urdf"),
+    },
+    Bundled {
+        name: "Baxter",
+        file: "fixtures/robots/baxter.urdf",
+        text: include_str!("../../fixtures/robots/baxter.urdf"),
+    },
 ];
 
-/// A bundled robot by short name (`pr2`, `ur5`, `panda`, `z1`).
+/// The short names of [`BUNDLED`], in its order.
+pub const BUNDLED_SHORT: [&str; 9] = [
+    "pr2", "ur5", "panda", "z1", "so101", "so100", "xarm7", "jaco2", "baxter",
+];
+
+/// A bundled robot by short name ([`BUNDLED_SHORT`]).
 pub fn bundled(short: &str) -> Option<&'static Bundled> {
-    let i = ["pr2", "ur5", "panda", "z1"]
-        .iter()
-        .position(|s| *s == short)?;
+    let i = BUNDLED_SHORT.iter().position(|s| *s == short)?;
     Some(&BUNDLED[i])
 }
 
@@ -329,27 +379,60 @@ pub fn match_bundled(
     named: &HashSet<String>,
     spec: Option<&ChainSpec>,
 ) -> Result<(RobotModel, &'static Bundled, String)> {
-    let mut best: Option<(usize, RobotModel, &'static Bundled, String)> = None;
+    let mut best: Option<((usize, bool), RobotModel, &'static Bundled, String)> = None;
+    let mut ties: Vec<&'static str> = Vec::new();
     for b in &BUNDLED {
         let Ok(robot) = urdf_rs::read_from_string(b.text) else {
             continue;
         };
-        let chosen = match spec {
-            Some(s) => Some((s.clone(), format!("chain {} -> {} as given", s.base, s.tip))),
-            None => auto_chain(&robot, named).ok(),
-        };
-        let Some((chain, why)) = chosen else { continue };
-        let Ok(model) = RobotModel::from_urdf(&robot, Some(&chain)) else {
+        let joints: Vec<&str> = robot.joints.iter().map(|j| j.name.as_str()).collect();
+        // The log may name every joint with one prefix (a namespace, `follower_`).
+        let Some(prefix) = shared_prefix(named, &joints) else {
             continue;
         };
-        if model.joint_names().iter().all(|n| named.contains(n))
-            && best.as_ref().is_none_or(|(n, ..)| model.dof() > *n)
-        {
-            best = Some((model.dof(), model, b, why));
+        let unprefixed: HashSet<String> = named
+            .iter()
+            .filter_map(|n| n.strip_prefix(prefix.as_str()))
+            .map(str::to_string)
+            .collect();
+        let chosen = match spec {
+            Some(s) => Some((s.clone(), format!("chain {} -> {} as given", s.base, s.tip))),
+            None => auto_chain(&robot, &unprefixed).ok(),
+        };
+        let Some((chain, mut why)) = chosen else {
+            continue;
+        };
+        let Ok(mut model) = RobotModel::from_urdf(&robot, Some(&chain)) else {
+            continue;
+        };
+        if !model.joint_names().iter().all(|n| unprefixed.contains(n)) {
+            continue;
+        }
+        if !prefix.is_empty() {
+            model.prefix_joints(&prefix);
+            why.push_str(&format!(" (its joints named with the prefix '{prefix}')"));
+        }
+        // The most joints wins; of as many, one named as the log names them.
+        let rank = (model.dof(), prefix.is_empty());
+        match &best {
+            Some((r, ..)) if rank < *r => {}
+            Some((r, ..)) if rank == *r => ties.push(b.name),
+            _ => {
+                ties.clear();
+                best = Some((rank, model, b, why));
+            }
         }
     }
     match best {
-        Some((_, model, b, why)) => Ok((model, b, why)),
+        Some((_, model, b, mut why)) => {
+            if !ties.is_empty() {
+                why.push_str(&format!(
+                    "; {} name(s) the same joints, so the first bundled is taken (another: load option `urdf`)",
+                    ties.join(", ")
+                ));
+            }
+            Ok((model, b, why))
+        }
         None => {
             let mut seen: Vec<&String> = named.iter().collect();
             seen.sort();
@@ -361,6 +444,30 @@ pub fn match_bundled(
             )
         }
     }
+}
+
+/// The prefix the log puts before a description's joint names: "" when it names some of
+/// them as they are, else the one prefix most of the log's names carry before a joint of
+/// the description (`None` when no name ends in one of them).
+fn shared_prefix(named: &HashSet<String>, joints: &[&str]) -> Option<String> {
+    if joints.iter().any(|j| named.contains(*j)) {
+        return Some(String::new());
+    }
+    let mut counts: HashMap<&str, usize> = HashMap::new();
+    for n in named {
+        // The longest joint name the log's name ends with, after a separator-like cut.
+        if let Some(j) = joints
+            .iter()
+            .filter(|j| n.len() > j.len() && n.ends_with(**j))
+            .max_by_key(|j| j.len())
+        {
+            *counts.entry(&n[..n.len() - j.len()]).or_default() += 1;
+        }
+    }
+    counts
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(a.0)))
+        .map(|(p, _)| p.to_string())
 }
 
 /// Everything Funnel does with a description's text, for fuzzing: whatever the bytes,
