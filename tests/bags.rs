@@ -368,7 +368,7 @@ fn rewrite_fixture(
         };
         let c = channel(&mut w, "/joint_states", &schema, &enc);
         write(&mut w, c, t, &ros::encode(&head));
-        if tail > 0 && tick % every == 0 {
+        if tail > 0 && tick.is_multiple_of(every) {
             let mut rest = JointState {
                 header: js.header.clone(),
                 name: rename_all(js.name[split..].to_vec()),

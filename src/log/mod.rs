@@ -684,7 +684,8 @@ fn joints_of_other_topics(
         }
     }
     // Per list of names: the indices kept and the list they make, found once.
-    let mut trimmed: Vec<(Arc<Vec<String>>, Vec<usize>, Arc<Vec<String>>)> = Vec::new();
+    type Trimmed = (Arc<Vec<String>>, Vec<usize>, Arc<Vec<String>>);
+    let mut trimmed: Vec<Trimmed> = Vec::new();
     let mut added: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     let mut dropped: BTreeMap<String, usize> = BTreeMap::new();
     raw.retain_mut(|r| {

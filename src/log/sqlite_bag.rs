@@ -202,7 +202,7 @@ impl BagFile {
             on_message(meta, &header, data, at)
                 .with_context(|| format!("message at log time {log_time} ns on {}", meta.topic))?;
             done += 1;
-            if done % 4096 == 0 {
+            if done.is_multiple_of(4096) {
                 report(done as f64 / total.max(1) as f64);
             }
         }
