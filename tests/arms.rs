@@ -373,7 +373,13 @@ fn every_bundled_arm_is_picked_by_the_joint_names_a_log_publishes_prefixed_or_no
     use funnel::robot::select::match_bundled;
     let joints = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<String>>();
     // (short name, bundled name, arm joints, end joints, joints the log also lists)
-    type Case = (&'static str, &'static str, Vec<String>, Vec<String>, Vec<String>);
+    type Case = (
+        &'static str,
+        &'static str,
+        Vec<String>,
+        Vec<String>,
+        Vec<String>,
+    );
     let cases: [Case; 5] = [
         (
             "so101",

@@ -8,83 +8,9 @@ use funnel::log::{describe, load_demo, Demo, LoadOptions, TopicOverrides};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// rosbag2's sqlite3 tables as storage version 8 lays them out (ROS 2 Iron; Humble's
-/// version 5 has the same topics and messages columns but no type_description_hash).
-const BAG_SCHEMA: &str = "
-CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
-CREATE TABLE metadata(id INTEGER PRIMARY KEY, metadata_version INTEGER NOT NULL, metadata TEXT NOT NULL);
-CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL,
-  serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL, type_description_hash TEXT NOT NULL);
-CREATE TABLE message_definitions(id INTEGER PRIMARY KEY, topic_type TEXT NOT NULL, encoding TEXT NOT NULL,
-  encoded_message_definition TEXT NOT NULL, type_description_hash TEXT NOT NULL);
-CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, timestamp INTEGER NOT NULL, data BLOB NOT NULL);
-CREATE INDEX timestamp_idx ON messages (timestamp ASC);
-INSERT INTO schema VALUES (4, 'humble');
-";
-
-/// Copy every message of an MCAP log into a rosbag2 sqlite3 bag folder `dir` (split into
-/// `files` databases by message count, each message zstd-compressed when `compress`).
 fn write_bag(mcap: &Path, dir: &Path, files: usize, compress: bool) {
-    std::fs::create_dir_all(dir).unwrap();
     let log = LogData::open(mcap).unwrap();
-    let mut messages: Vec<(String, String, String, u64, Vec<u8>)> = Vec::new();
-    mcap_scan::scan(
-        &log,
-        |_| true,
-        |meta, h, data, _| {
-            messages.push((
-                meta.topic.clone(),
-                meta.schema_name.clone(),
-                meta.message_encoding.clone(),
-                h.log_time,
-                data.to_vec(),
-            ));
-            Ok(())
-        },
-    )
-    .unwrap();
-    let per_file = messages.len().div_ceil(files);
-    let mut names = Vec::new();
-    for (k, part) in messages.chunks(per_file).enumerate() {
-        let name = format!("bag_{k}.db3");
-        let conn = rusqlite::Connection::open(dir.join(&name)).unwrap();
-        conn.execute_batch(BAG_SCHEMA).unwrap();
-        let mut topics: Vec<String> = Vec::new();
-        let tx = conn.unchecked_transaction().unwrap();
-        for (topic, ty, enc, t, data) in part {
-            let id = match topics.iter().position(|x| x == topic) {
-                Some(i) => i + 1,
-                None => {
-                    topics.push(topic.clone());
-                    tx.execute(
-                        "INSERT INTO topics VALUES (?1, ?2, ?3, ?4, '', '')",
-                        rusqlite::params![topics.len() as i64, topic, ty, enc],
-                    )
-                    .unwrap();
-                    topics.len()
-                }
-            };
-            let blob = if compress {
-                zstd::bulk::compress(data, 3).unwrap()
-            } else {
-                data.clone()
-            };
-            tx.execute(
-                "INSERT INTO messages (topic_id, timestamp, data) VALUES (?1, ?2, ?3)",
-                rusqlite::params![id as i64, *t as i64, blob],
-            )
-            .unwrap();
-        }
-        tx.commit().unwrap();
-        names.push(name);
-    }
-    let yaml = format!(
-        "rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: sqlite3\n  compression_format: '{}'\n  compression_mode: '{}'\n  relative_file_paths:\n{}\n",
-        if compress { "zstd" } else { "" },
-        if compress { "MESSAGE" } else { "" },
-        names.iter().map(|n| format!("  - {n}")).collect::<Vec<_>>().join("\n")
-    );
-    std::fs::write(dir.join("metadata.yaml"), yaml).unwrap();
+    funnel::log::sqlite_bag::write_bag(&log, dir, files, compress).unwrap();
 }
 
 fn assert_same_demo(a: &Demo, b: &Demo) {
