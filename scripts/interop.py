@@ -110,7 +110,20 @@ with BagWriter(p2, version=9, storage_plugin=StoragePlugin.MCAP) as w:
             conns[topic] = w.add_connection(topic, ty, typestore=ts)
         w.write(conns[topic], ns, ts.serialize_cdr(msg, ty))
 
-for path in (p1, p2):
+# 2b. The same messages as a rosbag2 sqlite3 bag (Humble's default storage).
+p3 = os.path.join(work, "rosbags_sqlite3")
+if os.path.exists(p3):
+    import shutil
+    shutil.rmtree(p3)
+with BagWriter(p3, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+    conns = {}
+    for topic, ty, msg, ns in messages():
+        if topic not in conns:
+            conns[topic] = w.add_connection(topic, ty, typestore=ts)
+        w.write(conns[topic], ns, ts.serialize_cdr(msg, ty))
+
+runs = {}
+for path in (p1, p2, p3):
     name = os.path.basename(path)
     out = subprocess.run([funnel, "info", "--json", path], capture_output=True, text=True)
     check(out.returncode == 0, f"funnel info {name}: {out.stderr.strip()}")
@@ -126,6 +139,11 @@ for path in (p1, p2):
         r = json.loads(out.stdout)
         check(r["summary"]["samples"] == N, f"{name}: {r['summary']['samples']} samples loaded")
         check(any("velocities:" in n and "differences" in n for n in r["notes"]), f"{name}: velocities derived and said so")
+        runs[name] = r
+if "rosbags_folder" in runs and "rosbags_sqlite3" in runs:
+    a, b = runs["rosbags_folder"], runs["rosbags_sqlite3"]
+    check(a["program"] == b["program"] and a["summary"] == b["summary"] and a["steps"] == b["steps"],
+          "the same messages as an MCAP bag and a sqlite3 bag give the same program and N_eff")
 
 # 3. The Python reader reads Funnel's simulator output.
 t0 = time.perf_counter()
