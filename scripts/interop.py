@@ -145,6 +145,46 @@ if "rosbags_folder" in runs and "rosbags_sqlite3" in runs:
     check(a["program"] == b["program"] and a["summary"] == b["summary"] and a["steps"] == b["steps"],
           "the same messages as an MCAP bag and a sqlite3 bag give the same program and N_eff")
 
+# 2c. rosbags reads a sqlite3 bag Funnel wrote.
+p4 = os.path.join(work, "funnel_sqlite3")
+if os.path.exists(p4):
+    import shutil
+    shutil.rmtree(p4)
+out = subprocess.run([funnel, "simulate", "inspection", "--out", p4, "--storage", "sqlite3", "--moves", "4", "--seed", "2"],
+                     capture_output=True, text=True)
+check(out.returncode == 0, f"funnel simulate --storage sqlite3: {out.stderr.strip()[:300]}")
+if out.returncode == 0:
+    # rosbags opens only bags whose every topic is CDR: take out Funnel's JSON ground truth
+    # and scene (in the database and in metadata.yaml) before reading the rest back.
+    import sqlite3
+    from ruamel.yaml import YAML
+    for db in [f for f in os.listdir(p4) if f.endswith(".db3")]:
+        c = sqlite3.connect(os.path.join(p4, db))
+        c.execute("DELETE FROM messages WHERE topic_id IN (SELECT id FROM topics WHERE serialization_format != 'cdr')")
+        c.execute("DELETE FROM topics WHERE serialization_format != 'cdr'")
+        c.commit()
+        c.close()
+    yaml = YAML()
+    with open(os.path.join(p4, "metadata.yaml")) as f:
+        meta = yaml.load(f)
+    info_ = meta["rosbag2_bagfile_information"]
+    kept = [t for t in info_["topics_with_message_count"] if t["topic_metadata"]["serialization_format"] == "cdr"]
+    info_["topics_with_message_count"] = kept
+    info_["message_count"] = sum(t["message_count"] for t in kept)
+    with open(os.path.join(p4, "metadata.yaml"), "w") as f:
+        yaml.dump(meta, f)
+    from rosbags.rosbag2 import Reader as BagReader
+    with BagReader(p4) as r:
+        conns = [c for c in r.connections if c.topic == "/joint_states"]
+        n, first = 0, None
+        for conn, t, raw in r.messages(connections=conns):
+            n += 1
+            if first is None:
+                first = ts.deserialize_cdr(raw, conn.msgtype)
+        check(n > 100 and first is not None and list(first.name)[:1] == PR2[:1],
+              f"rosbags reads Funnel's sqlite3 bag: {n} JointState, first names {list(first.name) if first else None}")
+        check(r.message_count == sum(1 for _ in r.messages()), "rosbags: the bag's metadata counts every message")
+
 # 3. The Python reader reads Funnel's simulator output.
 t0 = time.perf_counter()
 joints = images = truth = 0

@@ -436,3 +436,68 @@ fn a_robot_with_no_description_is_explained_in_joint_space_and_kinematic_uses_sa
         "{e}"
     );
 }
+
+#[test]
+fn funnel_simulate_writes_a_sqlite3_bag_that_runs_like_its_mcap() {
+    let dir = tempfile::tempdir().unwrap();
+    let funnel = env!("CARGO_BIN_EXE_funnel");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(funnel)
+            .args(args)
+            .env("NO_COLOR", "1")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let bag = dir.path().join("demo_bag");
+    let mcap = dir.path().join("demo.mcap");
+    let bag_s = bag.to_str().unwrap();
+    let mcap_s = mcap.to_str().unwrap();
+    run(&[
+        "simulate",
+        "arm",
+        "--robot",
+        "so101",
+        "--seed",
+        "3",
+        "--out",
+        bag_s,
+        "--storage",
+        "sqlite3",
+    ]);
+    run(&[
+        "simulate", "arm", "--robot", "so101", "--seed", "3", "--out", mcap_s,
+    ]);
+    assert!(bag.join("metadata.yaml").is_file() && bag.join("demo_bag_0.db3").is_file());
+    let summary = |path: &str| {
+        let r: serde_json::Value = serde_json::from_str(&run(&[
+            "run",
+            path,
+            "--no-save",
+            "--json",
+            "--particles",
+            "50",
+        ]))
+        .unwrap();
+        (
+            r["summary"].clone(),
+            r["program"].clone(),
+            r["steps"].clone(),
+        )
+    };
+    assert_eq!(summary(bag_s), summary(mcap_s));
+    assert!(run(&["info", bag_s]).contains("rosbag2 sqlite3 bag"));
+    // A bag goes to a new folder: an existing one is refused, and left as it was.
+    let out = std::process::Command::new(funnel)
+        .args(["simulate", "arm", "--out", bag_s, "--storage", "sqlite3"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("exists"));
+    assert!(bag.join("demo_bag_0.db3").is_file());
+}

@@ -3,7 +3,7 @@ use crate::robot::RobotModel;
 use crate::sim;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Subcommand)]
 pub(crate) enum SimTask {
@@ -130,9 +130,44 @@ pub(crate) struct PaceArgs {
         requires = "realtime"
     )]
     pub(crate) chunk_seconds: f64,
+    /// How the log is stored: an MCAP file, or a rosbag2 sqlite3 bag (a new folder at
+    /// --out, as ROS 2 Humble records by default).
+    #[arg(long, value_enum, default_value = "mcap", conflicts_with = "realtime")]
+    pub(crate) storage: Storage,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum Storage {
+    Mcap,
+    Sqlite3,
 }
 
 impl PaceArgs {
+    /// Write the log with `write` (which writes MCAP to the path it is given), stored as
+    /// asked at `out`.
+    pub(crate) fn write<T>(&self, out: &Path, write: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
+        if self.storage == Storage::Mcap {
+            return write(out);
+        }
+        if out.exists() {
+            anyhow::bail!(
+                "--out {}: exists; a sqlite3 bag is written to a new folder",
+                out.display()
+            );
+        }
+        let mut staged = out.as_os_str().to_owned();
+        staged.push(".staging.mcap");
+        let staged = std::path::PathBuf::from(staged);
+        let written = write(&staged);
+        let bagged = written.and_then(|v| {
+            let log = crate::log::mcap_scan::LogData::open(&staged)?;
+            crate::log::sqlite_bag::write_bag(&log, out, 1, false)?;
+            Ok(v)
+        });
+        let _ = std::fs::remove_file(&staged);
+        bagged
+    }
+
     pub(crate) fn pace(&self) -> Result<Option<sim::Pace>> {
         if !self.realtime {
             return Ok(None);
@@ -397,7 +432,10 @@ impl TowerArgs {
 pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> {
     eprintln!("simulating {} (seed {})...", opts.shape.name(), opts.seed);
     let opts = checked(opts, sim::InspectionOptions::check)?;
-    let (scene, rec) = sim::write_inspection_paced(&a.out, &opts, a.pace.pace()?)?;
+    let pace = a.pace.pace()?;
+    let (scene, rec) = a
+        .pace
+        .write(&a.out, |out| sim::write_inspection_paced(out, &opts, pace))?;
     if let Some(p) = &a.preview {
         let n: usize = p[1]
             .parse()
@@ -412,7 +450,14 @@ pub(crate) fn simulate(opts: sim::InspectionOptions, a: &SimArgs) -> Result<()> 
         let (w, h) = (scene.camera.width, scene.camera.height);
         sim::write_png(file, w, h, &rec.render_frame(&robot, &scene, i))?;
     }
-    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    let size = crate::log::mcap_scan::log_files(&a.out)
+        .map(|fs| {
+            fs.iter()
+                .filter_map(|f| std::fs::metadata(f).ok())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0);
     println!(
         "wrote {}: {} joint samples, {} images, {} moves, {:.1} MB",
         a.out.display(),
@@ -429,12 +474,16 @@ pub(crate) fn simulate_arm(a: &ArmArgs) -> Result<()> {
         Some(path) => {
             let opts = checked(a.options()?, sim::ArmOptions::check_motion)?;
             let text = crate::robot::read_urdf_file(path)?;
-            sim::write_arm_urdf(&a.out, &opts, &text, a.pace.pace()?)
+            let pace = a.pace.pace()?;
+            a.pace
+                .write(&a.out, |out| sim::write_arm_urdf(out, &opts, &text, pace))
                 .with_context(|| format!("simulating the robot of {}", path.display()))?
         }
         None => {
             let opts = checked(a.options()?, sim::ArmOptions::check)?;
-            sim::write_arm_paced(&a.out, &opts, a.pace.pace()?)?
+            let pace = a.pace.pace()?;
+            a.pace
+                .write(&a.out, |out| sim::write_arm_paced(out, &opts, pace))?
         }
     };
     let moves = rec.truth.last().map_or(0, |t| t.segment + 1);
