@@ -110,26 +110,22 @@ pub(super) fn assemble(
     let whole: Vec<&Part> = parts.iter().filter(|p| p.covered() == dof).collect();
     if !whole.is_empty() {
         // Messages that name every modelled joint; any others are left out.
-        let mut use_msg = vec![false; raw.len()];
-        for p in &whole {
-            for &m in &p.messages {
-                use_msg[m] = true;
-            }
-        }
-        let skipped = use_msg.iter().filter(|u| !**u).count();
+        let skipped = raw.len() - whole.iter().map(|p| p.messages.len()).sum::<usize>();
         if skipped > 0 {
             notes.push(format!(
                 "{skipped} joint message(s) lacked a modelled joint and were skipped"
             ));
         }
-        let index_of: HashMap<usize, &Part> = whole
-            .iter()
-            .flat_map(|p| p.messages.iter().map(move |m| (*m, *p)))
-            .collect();
+        let mut part_of: Vec<Option<&Part>> = vec![None; raw.len()];
+        for p in &whole {
+            for &m in &p.messages {
+                part_of[m] = Some(p);
+            }
+        }
         let mut out = JointSamples::with_capacity(raw.len(), dof);
         let mut all_velocities = true;
-        for (m, r) in raw.iter().enumerate() {
-            let Some(p) = index_of.get(&m) else { continue };
+        for (r, p) in raw.iter().zip(&part_of) {
+            let Some(p) = p else { continue };
             out.push_positions(p.index.iter().map(|i| r.position[i.expect("whole")]));
             all_velocities &= r.velocity.len() == r.names.len();
             if all_velocities {
