@@ -98,29 +98,24 @@ with open(p1, "wb") as f:
         w.write_message(topic=topic, schema=schemas[ty], message=to_dict(msg), log_time=ns, publish_time=ns)
     w.finish()
 
-# 2. rosbags writes a rosbag2 folder with MCAP storage.
-p2 = os.path.join(work, "rosbags_folder")
-if os.path.exists(p2):
-    import shutil
-    shutil.rmtree(p2)
-with BagWriter(p2, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-    conns = {}
-    for topic, ty, msg, ns in messages():
-        if topic not in conns:
-            conns[topic] = w.add_connection(topic, ty, typestore=ts)
-        w.write(conns[topic], ns, ts.serialize_cdr(msg, ty))
+# 2. rosbags writes the same messages as a rosbag2 folder with MCAP storage, and as a
+# sqlite3 bag (Humble's default storage).
+def write_with_rosbags(path, version, plugin):
+    if os.path.exists(path):
+        import shutil
+        shutil.rmtree(path)
+    with BagWriter(path, version=version, storage_plugin=plugin) as w:
+        conns = {}
+        for topic, ty, msg, ns in messages():
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, ty, typestore=ts)
+            w.write(conns[topic], ns, ts.serialize_cdr(msg, ty))
 
-# 2b. The same messages as a rosbag2 sqlite3 bag (Humble's default storage).
+
+p2 = os.path.join(work, "rosbags_folder")
+write_with_rosbags(p2, 9, StoragePlugin.MCAP)
 p3 = os.path.join(work, "rosbags_sqlite3")
-if os.path.exists(p3):
-    import shutil
-    shutil.rmtree(p3)
-with BagWriter(p3, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
-    conns = {}
-    for topic, ty, msg, ns in messages():
-        if topic not in conns:
-            conns[topic] = w.add_connection(topic, ty, typestore=ts)
-        w.write(conns[topic], ns, ts.serialize_cdr(msg, ty))
+write_with_rosbags(p3, 8, StoragePlugin.SQLITE3)
 
 runs = {}
 for path in (p1, p2, p3):

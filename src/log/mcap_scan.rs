@@ -61,6 +61,19 @@ pub struct Catalogue {
     pub end_ns: Option<u64>,
 }
 
+impl Catalogue {
+    /// Count `n` messages of a registered topic, logged from `first` to `last` (ns).
+    pub(super) fn count_messages(&mut self, topic: &str, n: u64, first: u64, last: u64) {
+        let stats = self.channels.get_mut(topic).expect("registered");
+        stats.count += n;
+        stats.first_ns = Some(stats.first_ns.map_or(first, |t| t.min(first)));
+        stats.last_ns = Some(stats.last_ns.map_or(last, |t| t.max(last)));
+        self.messages += n;
+        self.start_ns = Some(self.start_ns.map_or(first, |t| t.min(first)));
+        self.end_ns = Some(self.end_ns.map_or(last, |t| t.max(last)));
+    }
+}
+
 /// How a log's files store their messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StorageKind {
@@ -647,13 +660,7 @@ fn scan_file(
                         }
                     };
                     let (meta, wanted) = entry;
-                    let stats = cat.channels.get_mut(&meta.topic).expect("registered");
-                    stats.count += 1;
-                    stats.first_ns = Some(stats.first_ns.map_or(log_time, |t| t.min(log_time)));
-                    stats.last_ns = Some(stats.last_ns.map_or(log_time, |t| t.max(log_time)));
-                    cat.messages += 1;
-                    cat.start_ns = Some(cat.start_ns.map_or(log_time, |t| t.min(log_time)));
-                    cat.end_ns = Some(cat.end_ns.map_or(log_time, |t| t.max(log_time)));
+                    cat.count_messages(&meta.topic, 1, log_time, log_time);
                     if *wanted {
                         let header = MessageHeader { channel_id, sequence, log_time, publish_time };
                         on_message(meta, &header, data, MessageAt { file: file_index, location })

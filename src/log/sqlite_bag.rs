@@ -107,14 +107,12 @@ impl BagFile {
                     .map_err(|e| self.error("messages.timestamp", e))?,
             );
             let meta = self.topic(topic_id)?;
-            let (first, last) = (stamp(first)?, stamp(last)?);
-            let stats = cat.channels.get_mut(&meta.topic).expect("registered");
-            stats.count += count as u64;
-            stats.first_ns = Some(stats.first_ns.map_or(first, |t| t.min(first)));
-            stats.last_ns = Some(stats.last_ns.map_or(last, |t| t.max(last)));
-            cat.messages += count as u64;
-            cat.start_ns = Some(cat.start_ns.map_or(first, |t| t.min(first)));
-            cat.end_ns = Some(cat.end_ns.map_or(last, |t| t.max(last)));
+            cat.count_messages(
+                &meta.topic,
+                count.max(0) as u64,
+                stamp(first)?,
+                stamp(last)?,
+            );
         }
         cat.schemas += self.topics.len();
         Ok(())
