@@ -224,6 +224,13 @@ pub(crate) struct LoadArgs {
     /// every joint that moves).
     #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     pub(crate) joints: Vec<String>,
+    /// A LeRobot dataset's episode (default: its first).
+    #[arg(long, value_name = "N")]
+    pub(crate) episode: Option<usize>,
+    /// A LeRobot dataset's position units, radians, degrees or normalised (LeRobot's
+    /// -100..100 range; default: read off the values where they tell).
+    #[arg(long, value_name = "UNITS")]
+    pub(crate) units: Option<crate::log::AngleUnits>,
     /// Camera optical-frame pose in the chain's base frame, x,y,z,qx,qy,qz,qw
     /// (default: from /tf_static).
     #[arg(long, value_name = "POSE")]
@@ -242,6 +249,8 @@ impl LoadArgs {
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,
             joints: (!self.joints.is_empty()).then(|| self.joints.clone()),
+            episode: self.episode,
+            units: self.units,
             camera_pose: self
                 .camera_pose
                 .as_deref()

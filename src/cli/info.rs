@@ -20,7 +20,9 @@ pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
     let mut out = String::new();
     use std::fmt::Write as _;
     writeln!(out, "{}", info.files.join(", ")).unwrap();
-    if info.storage == "sqlite3" {
+    if info.storage == "lerobot" {
+        writeln!(out, "LeRobot dataset, {} frames", info.messages).unwrap();
+    } else if info.storage == "sqlite3" {
         writeln!(
             out,
             "rosbag2 sqlite3 bag, {} messages, {} topics",
@@ -50,26 +52,28 @@ pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
         )
         .unwrap();
     }
-    writeln!(
-        out,
-        "\n{:<28} {:<32} {:<6} {:>8} {:>9}  role",
-        "topic", "schema", "enc", "count", "rate Hz"
-    )
-    .unwrap();
-    for c in &info.channels {
+    if !info.channels.is_empty() {
         writeln!(
             out,
-            "{:<28} {:<32} {:<6} {:>8} {:>9}  {}",
-            c.topic,
-            if c.schema.is_empty() { "-" } else { &c.schema },
-            c.message_encoding,
-            c.count,
-            c.rate_hz
-                .map(|r| format!("{r:.1}"))
-                .unwrap_or_else(|| "-".into()),
-            c.role.map(|r| r.name()).unwrap_or("-")
+            "\n{:<28} {:<32} {:<6} {:>8} {:>9}  role",
+            "topic", "schema", "enc", "count", "rate Hz"
         )
         .unwrap();
+        for c in &info.channels {
+            writeln!(
+                out,
+                "{:<28} {:<32} {:<6} {:>8} {:>9}  {}",
+                c.topic,
+                if c.schema.is_empty() { "-" } else { &c.schema },
+                c.message_encoding,
+                c.count,
+                c.rate_hz
+                    .map(|r| format!("{r:.1}"))
+                    .unwrap_or_else(|| "-".into()),
+                c.role.map(|r| r.name()).unwrap_or("-")
+            )
+            .unwrap();
+        }
     }
     if info.joint_topics.len() > 1 {
         writeln!(

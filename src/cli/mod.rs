@@ -146,6 +146,8 @@ const FLAG_OF: &[(&str, &str)] = &[
     ("load option `chain`", "--chain BASE:TIP"),
     ("load option `urdf`", "--urdf FILE"),
     ("load option `joints`", "--joints NAMES"),
+    ("load option `episode`", "--episode N"),
+    ("load option `units`", "--units radians|degrees|normalised"),
     (
         "load option `camera_pose`",
         "--camera-pose x,y,z,qx,qy,qz,qw",

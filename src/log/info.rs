@@ -46,7 +46,74 @@ pub struct LogInfo {
 }
 
 pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
+    if super::is_dataset(path) {
+        return describe_dataset(path, opts);
+    }
     describe_log(&mcap_scan::LogData::open(path)?, path, opts)
+}
+
+/// A LeRobot dataset: its episodes and what loading the chosen one makes of it.
+fn describe_dataset(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
+    #[cfg(feature = "full")]
+    {
+        let ds = super::lerobot::Dataset::open(path)?;
+        let loaded = super::load_demo(path, opts);
+        let frames: usize = ds.episodes.iter().map(|e| e.length).sum();
+        let mut notes = vec![format!(
+            "LeRobot dataset {}: {} episode(s) (indices {}..{}), {frames} frames at {} fps, robot type {}",
+            ds.version,
+            ds.episodes.len(),
+            ds.episodes[0].index,
+            ds.episodes[ds.episodes.len() - 1].index,
+            ds.fps,
+            ds.robot_type.as_deref().unwrap_or("not given")
+        )];
+        let (modelled, end, problem) = match &loaded {
+            Ok(d) => {
+                notes.extend(d.notes.iter().cloned());
+                let arm = d.arm_dof();
+                (
+                    d.joint_names[..arm].to_vec(),
+                    d.joint_names[arm..].to_vec(),
+                    None,
+                )
+            }
+            Err(e) => (vec![], vec![], Some(format!("{e:#}"))),
+        };
+        let ep = opts.episode.unwrap_or(ds.episodes[0].index);
+        Ok(LogInfo {
+            files: ds
+                .episode(ep)
+                .map(|e| vec![e.file.display().to_string()])
+                .unwrap_or_default(),
+            profile: String::new(),
+            library: String::new(),
+            messages: frames as u64,
+            schemas: 0,
+            attachments: 0,
+            metadata: 0,
+            start_ns: None,
+            end_ns: None,
+            duration_s: loaded.as_ref().ok().and_then(|d| d.times.last().copied()),
+            storage: "lerobot",
+            channels: vec![],
+            joint_topics: vec![],
+            joints_found: ds.joint_names.clone(),
+            modelled_joints: modelled,
+            end_joints: end,
+            missing_joints: vec![],
+            demonstration_problem: problem,
+            notes,
+        })
+    }
+    #[cfg(not(feature = "full"))]
+    {
+        let _ = opts;
+        anyhow::bail!(
+            "{} is a LeRobot dataset, which this build (without feature `full`) does not read",
+            path.display()
+        )
+    }
 }
 
 /// Describe a log whose files are already open (or in memory).

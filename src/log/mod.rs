@@ -6,6 +6,8 @@ pub mod follow;
 mod image;
 mod info;
 mod joints;
+#[cfg(feature = "full")]
+pub mod lerobot;
 pub mod mcap_records;
 pub mod mcap_scan;
 pub mod ros;
@@ -91,6 +93,34 @@ impl Role {
             _ => None,
         }
     }
+}
+
+/// Units of joint positions in a dataset that does not say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AngleUnits {
+    Radians,
+    Degrees,
+    /// LeRobot's calibrated range: -100..100 for the body, 0..100 for a gripper.
+    Normalised,
+}
+
+impl std::str::FromStr for AngleUnits {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "radians" | "rad" => Ok(AngleUnits::Radians),
+            "degrees" | "deg" => Ok(AngleUnits::Degrees),
+            "normalised" | "normalized" | "range" => Ok(AngleUnits::Normalised),
+            _ => Err(format!(
+                "units are radians, degrees or normalised, got '{s}'"
+            )),
+        }
+    }
+}
+
+/// Whether `path` is a LeRobot dataset (read by [`lerobot`], with feature `full`).
+pub fn is_dataset(path: &Path) -> bool {
+    path.is_dir() && path.join("meta").join("info.json").is_file()
 }
 
 /// `role=topic` overrides from `--topic`.
@@ -240,6 +270,10 @@ pub struct LoadOptions {
     pub urdf: Option<PathBuf>,
     pub chain: Option<ChainSpec>,
     pub topics: TopicOverrides,
+    /// A LeRobot dataset's episode to load (default: its first).
+    pub episode: Option<usize>,
+    /// A LeRobot dataset's position units (default: read off the values where they tell).
+    pub units: Option<AngleUnits>,
     /// The joints to model when the robot has no description (default: every joint that
     /// moves); ignored when a description or a bundled robot gives the chain.
     pub joints: Option<Vec<String>>,
@@ -502,6 +536,9 @@ pub fn choose_robot(
 }
 
 pub fn load_demo(path: &Path, opts: &LoadOptions) -> Result<Demo> {
+    if is_dataset(path) {
+        return load_dataset(path, opts);
+    }
     mcap_scan::LogData::open(path)
         .and_then(|log| load_inner(std::sync::Arc::new(log), path, opts))
         .with_context(|| format!("cannot load demonstration {}", path.display()))
@@ -519,6 +556,18 @@ pub struct HashedDemo {
 /// the hash runs over the same pages on a second thread while the loader decodes them.
 pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
     let t0 = std::time::Instant::now();
+    if is_dataset(path) {
+        let demo = load_dataset(path, opts)?;
+        #[cfg(feature = "full")]
+        let hash = lerobot::content_hash(path, opts)?;
+        #[cfg(not(feature = "full"))]
+        let hash = String::new();
+        return Ok(HashedDemo {
+            demo,
+            hash,
+            seconds: t0.elapsed().as_secs_f64(),
+        });
+    }
     let loaded = mcap_scan::LogData::open(path).and_then(|log| {
         let log = std::sync::Arc::new(log);
         let hashing = {
@@ -538,6 +587,21 @@ pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
         hash,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// A LeRobot dataset's episode ([`lerobot::load_episode`]).
+fn load_dataset(path: &Path, opts: &LoadOptions) -> Result<Demo> {
+    #[cfg(feature = "full")]
+    return lerobot::load_episode(path, opts)
+        .with_context(|| format!("cannot load demonstration {}", path.display()));
+    #[cfg(not(feature = "full"))]
+    {
+        let _ = opts;
+        bail!(
+            "{} is a LeRobot dataset, which this build (without feature `full`) does not read",
+            path.display()
+        )
+    }
 }
 
 /// Load the demonstration in the whole records of a log still being recorded

@@ -373,6 +373,18 @@ pub fn bundled(short: &str) -> Option<&'static Bundled> {
     Some(&BUNDLED[i])
 }
 
+/// The bundled descriptions, parsed once per process (every log without a description
+/// is matched against all of them).
+fn parsed_bundled() -> &'static [Option<urdf_rs::Robot>] {
+    static PARSED: std::sync::OnceLock<Vec<Option<urdf_rs::Robot>>> = std::sync::OnceLock::new();
+    PARSED.get_or_init(|| {
+        BUNDLED
+            .iter()
+            .map(|b| urdf_rs::read_from_string(b.text).ok())
+            .collect()
+    })
+}
+
 /// The bundled robot whose arm the messages name in full (the most joints wins), for a
 /// log without a description.
 pub fn match_bundled(
@@ -381,10 +393,8 @@ pub fn match_bundled(
 ) -> Result<(RobotModel, &'static Bundled, String)> {
     let mut best: Option<((usize, bool), RobotModel, &'static Bundled, String)> = None;
     let mut ties: Vec<&'static str> = Vec::new();
-    for b in &BUNDLED {
-        let Ok(robot) = urdf_rs::read_from_string(b.text) else {
-            continue;
-        };
+    for (b, robot) in BUNDLED.iter().zip(parsed_bundled()) {
+        let Some(robot) = robot else { continue };
         let joints: Vec<&str> = robot.joints.iter().map(|j| j.name.as_str()).collect();
         // The log may name every joint with one prefix (a namespace, `follower_`).
         let Some(prefix) = shared_prefix(named, &joints) else {
