@@ -407,12 +407,12 @@ pub fn match_bundled(
             .collect();
         let chosen = match spec {
             Some(s) => Some((s.clone(), format!("chain {} -> {} as given", s.base, s.tip))),
-            None => auto_chain(&robot, &unprefixed).ok(),
+            None => auto_chain(robot, &unprefixed).ok(),
         };
         let Some((chain, mut why)) = chosen else {
             continue;
         };
-        let Ok(mut model) = RobotModel::from_urdf(&robot, Some(&chain)) else {
+        let Ok(mut model) = RobotModel::from_urdf(robot, Some(&chain)) else {
             continue;
         };
         if !model.joint_names().iter().all(|n| unprefixed.contains(n)) {
