@@ -467,6 +467,23 @@ fn every_bundled_arm_is_picked_by_the_joint_names_a_log_publishes_prefixed_or_no
             }
         }
     }
+    // The UR family names its joints alike: the UR5 is taken, and the others are said.
+    for short in ["ur3", "ur10"] {
+        let model = RobotModel::bundled(short).unwrap();
+        assert_eq!(model.dof(), 6, "{short}");
+        let named: HashSet<String> = model.joint_names().into_iter().collect();
+        let (_, b, why) = match_bundled(&named, None).unwrap();
+        assert_eq!(b.name, "UR5");
+        assert!(why.contains("UR3") && why.contains("UR10"), "{why}");
+        // Its own kinematics: the UR10 reaches farther than the UR5 at the same angles.
+        let ur5 = RobotModel::bundled("ur5").unwrap();
+        let q = [0.0, -1.0, 1.0, 0.0, 0.0, 0.0];
+        let (a, b) = (
+            model.chain.tool_position(&q).norm(),
+            ur5.chain.tool_position(&q).norm(),
+        );
+        assert!((a - b).abs() > 0.05, "{short}: {a} against the UR5's {b}");
+    }
     // A Panda's own names are not read as an xArm's joint1..7 behind a prefix `panda_`.
     let panda: HashSet<String> = (1..=7).map(|i| format!("panda_joint{i}")).collect();
     let (_, b, why) = match_bundled(&panda, None).unwrap();

@@ -314,7 +314,7 @@ pub struct Bundled {
     pub text: &'static str,
 }
 
-pub const BUNDLED: [Bundled; 9] = [
+pub const BUNDLED: [Bundled; 11] = [
     Bundled {
         name: "PR2 torso + right arm",
         file: "fixtures/pr2_arm.urdf",
@@ -360,11 +360,21 @@ pub const BUNDLED: [Bundled; 9] = [
         file: "fixtures/robots/baxter.urdf",
         text: include_str!("../../fixtures/robots/baxter.urdf"),
     },
+    Bundled {
+        name: "UR3",
+        file: "fixtures/robots/ur3.urdf",
+        text: include_str!("../../fixtures/robots/ur3.urdf"),
+    },
+    Bundled {
+        name: "UR10",
+        file: "fixtures/robots/ur10.urdf",
+        text: include_str!("../../fixtures/robots/ur10.urdf"),
+    },
 ];
 
 /// The short names of [`BUNDLED`], in its order.
-pub const BUNDLED_SHORT: [&str; 9] = [
-    "pr2", "ur5", "panda", "z1", "so101", "so100", "xarm7", "jaco2", "baxter",
+pub const BUNDLED_SHORT: [&str; 11] = [
+    "pr2", "ur5", "panda", "z1", "so101", "so100", "xarm7", "jaco2", "baxter", "ur3", "ur10",
 ];
 
 /// A bundled robot by short name ([`BUNDLED_SHORT`]).

@@ -71,7 +71,7 @@ impl std::str::FromStr for Profile {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ArmOptions {
     pub seed: u64,
-    /// Bundled robot (`robot::select::BUNDLED_SHORT`): pr2, ur5, panda, z1, so101, so100, xarm7, jaco2, baxter.
+    /// Bundled robot (`robot::select::BUNDLED_SHORT`): pr2, ur5, panda, z1, so101, so100, xarm7, jaco2, baxter, ur3, ur10.
     pub robot: String,
     pub profile: Profile,
     pub shape: Shape,
