@@ -394,3 +394,74 @@ fn the_pyarrow_written_samples_load_in_both_versions() {
         assert_eq!(demo.arm_dof(), 5);
     }
 }
+
+#[test]
+fn eval_and_sweep_take_a_dataset_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = common::fixture_demo();
+    let (v21, v30) = write_datasets(&fixture, dir.path(), DataType::Float32);
+    // The fixture's truth as a sidecar: its switches and each segment's object.
+    let truth = fixture.truth.as_ref().unwrap();
+    let mut switches = Vec::new();
+    let mut labels = vec![truth[0].object];
+    for w in truth.windows(2) {
+        if w[1].segment != w[0].segment {
+            switches.push(w[1].sample);
+            labels.push(w[1].object);
+        }
+    }
+    let sidecar = dir.path().join("truth.json");
+    std::fs::write(
+        &sidecar,
+        serde_json::json!({"switch_samples": switches, "labels": labels}).to_string(),
+    )
+    .unwrap();
+    let funnel = env!("CARGO_BIN_EXE_funnel");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(funnel)
+            .args(args)
+            .env("NO_COLOR", "1")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let eval = run(&[
+        "eval",
+        v21.to_str().unwrap(),
+        "--truth",
+        sidecar.to_str().unwrap(),
+        "--no-save",
+        "--json",
+    ]);
+    let report: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(report["rows"][0]["exact"], true, "{eval}");
+    let sessions = dir.path().join("sessions");
+    run(&[
+        "sweep",
+        v30.to_str().unwrap(),
+        "--episode",
+        "1",
+        "--priors",
+        "baseline",
+        "--seeds",
+        "1..2",
+        "--particles",
+        "50",
+        "--sessions",
+        sessions.to_str().unwrap(),
+    ]);
+    let listed = run(&[
+        "sessions",
+        "list",
+        "--sessions",
+        sessions.to_str().unwrap(),
+        "--json",
+    ]);
+    let rows: serde_json::Value = serde_json::from_str(&listed).unwrap();
+    assert_eq!(rows.as_array().map(|r| r.len()), Some(2), "{listed}");
+}

@@ -589,6 +589,17 @@ pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
     })
 }
 
+/// SHA-256 naming what a run on `path` explains: the bytes of a log's files, or a
+/// LeRobot dataset's episode (its info.json, data file and index).
+pub fn content_hash(path: &Path, opts: &LoadOptions) -> Result<String> {
+    if is_dataset(path) {
+        #[cfg(feature = "full")]
+        return lerobot::content_hash(path, opts);
+    }
+    let _ = opts;
+    mcap_scan::content_hash(path)
+}
+
 /// A LeRobot dataset's episode ([`lerobot::load_episode`]).
 fn load_dataset(path: &Path, opts: &LoadOptions) -> Result<Demo> {
     #[cfg(feature = "full")]

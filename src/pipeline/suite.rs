@@ -98,23 +98,27 @@ pub struct EvalReport {
     pub by_noise: Vec<Aggregate>,
 }
 
-/// The logs named: files as they are, folders searched (not recursively) for `.mcap`
-/// files and rosbag2 folders, in name order.
+/// The logs named: files, rosbag2 folders and LeRobot datasets as they are, other folders
+/// searched (not recursively) for `.mcap` and `.db3` files and rosbag2 folders, in name order.
 pub fn collect_logs(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in paths {
         let meta = std::fs::metadata(p).with_context(|| format!("cannot open {}", p.display()))?;
-        if meta.is_dir() && !p.join("metadata.yaml").exists() {
+        if meta.is_dir() && !p.join("metadata.yaml").exists() && !crate::log::is_dataset(p) {
             let mut found: Vec<PathBuf> = std::fs::read_dir(p)
                 .with_context(|| format!("cannot list {}", p.display()))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|q| {
-                    q.extension().is_some_and(|e| e == "mcap") || q.join("metadata.yaml").exists()
+                    q.extension().is_some_and(|e| e == "mcap" || e == "db3")
+                        || q.join("metadata.yaml").exists()
                 })
                 .collect();
             found.sort();
             if found.is_empty() {
-                bail!("{} holds no .mcap files or rosbag2 folders", p.display());
+                bail!(
+                    "{} holds no .mcap or .db3 files or rosbag2 folders",
+                    p.display()
+                );
             }
             out.extend(found);
         } else {

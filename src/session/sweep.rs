@@ -147,7 +147,7 @@ pub fn run(
     let hashes: Vec<Result<String, String>> = spec
         .logs
         .iter()
-        .map(|l| crate::log::mcap_scan::content_hash(l).map_err(|e| format!("{e:#}")))
+        .map(|l| crate::log::content_hash(l, &spec.load).map_err(|e| format!("{e:#}")))
         .collect();
     // One check of the settings per (prior, seed), as each would be checked alone.
     let inputs_of = |j: &Planned| -> Result<RunInputs> {
