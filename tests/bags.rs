@@ -440,20 +440,8 @@ fn a_robot_with_no_description_is_explained_in_joint_space_and_kinematic_uses_sa
 #[test]
 fn funnel_simulate_writes_a_sqlite3_bag_that_runs_like_its_mcap() {
     let dir = tempfile::tempdir().unwrap();
+    let run = common::funnel_ok;
     let funnel = env!("CARGO_BIN_EXE_funnel");
-    let run = |args: &[&str]| {
-        let out = std::process::Command::new(funnel)
-            .args(args)
-            .env("NO_COLOR", "1")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8(out.stdout).unwrap()
-    };
     let bag = dir.path().join("demo_bag");
     let mcap = dir.path().join("demo.mcap");
     let bag_s = bag.to_str().unwrap();

@@ -416,20 +416,7 @@ fn eval_and_sweep_take_a_dataset_episode() {
         serde_json::json!({"switch_samples": switches, "labels": labels}).to_string(),
     )
     .unwrap();
-    let funnel = env!("CARGO_BIN_EXE_funnel");
-    let run = |args: &[&str]| {
-        let out = std::process::Command::new(funnel)
-            .args(args)
-            .env("NO_COLOR", "1")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8(out.stdout).unwrap()
-    };
+    let run = common::funnel_ok;
     let eval = run(&[
         "eval",
         v21.to_str().unwrap(),

@@ -51,3 +51,19 @@ pub fn simulate_to(path: &Path, opts: &InspectionOptions) -> sim::Recording {
     .unwrap();
     rec
 }
+
+/// Run the `funnel` binary with `args` (colours off), assert it succeeded, and give its
+/// standard output.
+pub fn funnel_ok(args: &[&str]) -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_funnel"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
