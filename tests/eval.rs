@@ -175,7 +175,7 @@ fn held_out_demos_are_explained_exactly() {
         let o = suite::draw(suite::Split::HeldOut, i);
         write(&dir.path().join(suite::file_name(i, &o)), &o);
     }
-    let logs = collect_logs(&[dir.path().to_path_buf()]).unwrap();
+    let logs = collect_logs(&[dir.path().to_path_buf()], None).unwrap();
     assert_eq!(logs.len(), 12);
     for particles in [1000, 50] {
         let config = Config {

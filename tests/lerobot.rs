@@ -396,38 +396,57 @@ fn the_pyarrow_written_samples_load_in_both_versions() {
 }
 
 #[test]
-fn eval_and_sweep_take_a_dataset_episode() {
+fn eval_and_sweep_go_through_a_datasets_episodes_and_the_store_records_each() {
     let dir = tempfile::tempdir().unwrap();
     let fixture = common::fixture_demo();
     let (v21, v30) = write_datasets(&fixture, dir.path(), DataType::Float32);
     // The fixture's truth as a sidecar: its switches and each segment's object.
     let truth = fixture.truth.as_ref().unwrap();
-    let mut switches = Vec::new();
-    let mut labels = vec![truth[0].object];
-    for w in truth.windows(2) {
-        if w[1].segment != w[0].segment {
-            switches.push(w[1].sample);
-            labels.push(w[1].object);
+    let sidecar = |upto: usize| {
+        let mut switches = Vec::new();
+        let mut labels = vec![truth[0].object];
+        for w in truth[..upto].windows(2) {
+            if w[1].segment != w[0].segment {
+                switches.push(w[1].sample);
+                labels.push(w[1].object);
+            }
         }
-    }
-    let sidecar = dir.path().join("truth.json");
-    std::fs::write(
-        &sidecar,
-        serde_json::json!({"switch_samples": switches, "labels": labels}).to_string(),
-    )
-    .unwrap();
+        serde_json::json!({"switch_samples": switches, "labels": labels}).to_string()
+    };
+    let given = dir.path().join("truth.json");
+    std::fs::write(&given, sidecar(truth.len())).unwrap();
     let run = common::funnel_ok;
+    // One episode with the truth given.
     let eval = run(&[
         "eval",
         v21.to_str().unwrap(),
         "--truth",
-        sidecar.to_str().unwrap(),
+        given.to_str().unwrap(),
         "--no-save",
         "--json",
     ]);
     let report: serde_json::Value = serde_json::from_str(&eval).unwrap();
     assert_eq!(report["rows"][0]["exact"], true, "{eval}");
+    // Every episode of the packed dataset, each with its own truth beside the dataset.
+    std::fs::create_dir_all(v30.join("truth")).unwrap();
+    std::fs::write(v30.join("truth/episode_000000.json"), sidecar(truth.len())).unwrap();
+    std::fs::write(v30.join("truth/episode_000001.json"), sidecar(500)).unwrap();
     let sessions = dir.path().join("sessions");
+    let s = sessions.to_str().unwrap();
+    let eval = run(&["eval", v30.to_str().unwrap(), "--sessions", s, "--json"]);
+    let report: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{eval}");
+    assert!(
+        rows[0]["log"].as_str().unwrap().ends_with("(episode 0)"),
+        "{eval}"
+    );
+    assert!(
+        rows[1]["log"].as_str().unwrap().ends_with("(episode 1)"),
+        "{eval}"
+    );
+    assert_eq!(rows[0]["exact"], true, "{eval}");
+    // A sweep of one episode; the store keeps each run's episode and a hash per episode.
     run(&[
         "sweep",
         v30.to_str().unwrap(),
@@ -440,15 +459,28 @@ fn eval_and_sweep_take_a_dataset_episode() {
         "--particles",
         "50",
         "--sessions",
-        sessions.to_str().unwrap(),
+        s,
     ]);
-    let listed = run(&[
-        "sessions",
-        "list",
-        "--sessions",
-        sessions.to_str().unwrap(),
-        "--json",
-    ]);
-    let rows: serde_json::Value = serde_json::from_str(&listed).unwrap();
-    assert_eq!(rows.as_array().map(|r| r.len()), Some(2), "{listed}");
+    let listed: serde_json::Value =
+        serde_json::from_str(&run(&["sessions", "list", "--sessions", s, "--json"])).unwrap();
+    let runs = listed.as_array().unwrap();
+    assert_eq!(runs.len(), 4, "{listed}");
+    let episodes: Vec<u64> = runs
+        .iter()
+        .map(|r| {
+            r["spec"]["episode"]
+                .as_u64()
+                .expect("each run names its episode")
+        })
+        .collect();
+    assert_eq!(
+        episodes.iter().filter(|e| **e == 1).count(),
+        3,
+        "{episodes:?}"
+    );
+    let hashes: std::collections::HashSet<&str> = runs
+        .iter()
+        .map(|r| r["spec"]["log_hash"].as_str().unwrap())
+        .collect();
+    assert_eq!(hashes.len(), 2, "one hash per episode");
 }

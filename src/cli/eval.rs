@@ -30,7 +30,7 @@ pub(crate) struct EvalArgs {
 
 pub(crate) fn evaluate(a: EvalArgs) -> Result<()> {
     use crate::pipeline::suite;
-    let logs = suite::collect_logs(&a.logs)?;
+    let logs = suite::collect_logs(&a.logs, a.load.episode)?;
     let inputs = a.method.inputs()?;
     let mut load = a.load.options()?;
     load.skip_images = inputs.prior == crate::pipeline::PriorSpec::Baseline;
@@ -57,7 +57,7 @@ pub(crate) fn evaluate(a: EvalArgs) -> Result<()> {
         &logs,
         &spec,
         jobs,
-        |done, _, log| bar.set(done as u64, &log.display().to_string()),
+        |done, _, log| bar.set(done as u64, &log.label()),
         |mut record| {
             let Some(store) = &store else { return Ok(None) };
             record.tags = tags.clone();

@@ -40,7 +40,7 @@ pub(crate) struct SweepArgs {
 pub(crate) fn sweep(a: SweepArgs) -> Result<()> {
     use crate::session::sweep;
     let cfg = a.settings.config()?;
-    let logs = crate::pipeline::suite::collect_logs(&a.logs)?;
+    let logs = crate::pipeline::suite::collect_logs(&a.logs, a.load.episode)?;
     let priors = a
         .priors
         .split(',')

@@ -621,9 +621,14 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
             format!("local quadratic fits over ±{} samples", e.half_window)
         }
     ));
-    let truth = match &opts.truth {
+    // Ground truth: the file given, else the episode's own beside the dataset.
+    let sidecar = opts.truth.clone().or_else(|| {
+        let p = truth_path(root, ep.index);
+        p.exists().then_some(p)
+    });
+    let truth = match sidecar {
         Some(p) => {
-            let t = crate::truth::SidecarTruth::read(p)?.to_samples(&times, p)?;
+            let t = crate::truth::SidecarTruth::read(&p)?.to_samples(&times, &p)?;
             notes.push(format!("ground truth from {}", p.display()));
             Some(t)
         }
@@ -645,7 +650,15 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
         scene: None,
         notes,
         topics: Vec::new(),
+        episode: Some(ep.index),
     })
+}
+
+/// Where an episode's ground truth lives by default: `truth/episode_NNNNNN.json` in the
+/// dataset, in the form of a log's sidecar (`switch_samples` or `switch_times`, `labels`).
+pub fn truth_path(root: &Path, episode: usize) -> PathBuf {
+    root.join("truth")
+        .join(format!("episode_{episode:06}.json"))
 }
 
 /// SHA-256 naming what an episode's run explained: the dataset's info.json, the

@@ -123,6 +123,63 @@ pub fn is_dataset(path: &Path) -> bool {
     path.is_dir() && path.join("meta").join("info.json").is_file()
 }
 
+/// One demonstration to read: a log, or one episode of a LeRobot dataset.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogSource {
+    pub path: PathBuf,
+    pub episode: Option<usize>,
+}
+
+impl LogSource {
+    pub fn log(path: &Path) -> Self {
+        LogSource {
+            path: path.to_path_buf(),
+            episode: None,
+        }
+    }
+    /// `base` with this source's episode.
+    pub fn options(&self, base: &LoadOptions) -> LoadOptions {
+        LoadOptions {
+            episode: self.episode.or(base.episode),
+            ..base.clone()
+        }
+    }
+    /// The path, and the episode where there is one, as tables and messages name it.
+    pub fn label(&self) -> String {
+        match self.episode {
+            Some(e) => format!("{} (episode {e})", self.path.display()),
+            None => self.path.display().to_string(),
+        }
+    }
+    /// What `path` holds to read: the log itself, or every episode of a dataset (only
+    /// `episode` when given).
+    pub fn of(path: &Path, episode: Option<usize>) -> Result<Vec<LogSource>> {
+        if !is_dataset(path) {
+            return Ok(vec![LogSource::log(path)]);
+        }
+        if episode.is_some() {
+            return Ok(vec![LogSource {
+                path: path.to_path_buf(),
+                episode,
+            }]);
+        }
+        #[cfg(feature = "full")]
+        return Ok(lerobot::Dataset::open(path)?
+            .episodes
+            .iter()
+            .map(|e| LogSource {
+                path: path.to_path_buf(),
+                episode: Some(e.index),
+            })
+            .collect());
+        #[cfg(not(feature = "full"))]
+        bail!(
+            "{} is a LeRobot dataset, which this build does not read",
+            path.display()
+        )
+    }
+}
+
 /// `role=topic` overrides from `--topic`.
 #[derive(Debug, Clone, Default)]
 pub struct TopicOverrides(pub BTreeMap<Role, String>);
@@ -335,6 +392,8 @@ pub struct Demo {
     pub notes: Vec<String>,
     /// Every topic of the log.
     pub topics: Vec<String>,
+    /// The episode of a LeRobot dataset this demonstration is.
+    pub episode: Option<usize>,
 }
 
 impl Demo {
@@ -361,6 +420,7 @@ impl Demo {
             scene: self.scene.clone(),
             notes: self.notes.clone(),
             topics: self.topics.clone(),
+            episode: self.episode,
         }
     }
 
@@ -1173,6 +1233,7 @@ fn load_inner(
         truth,
         scene,
         notes,
+        episode: None,
     })
 }
 

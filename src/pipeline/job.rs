@@ -60,6 +60,18 @@ pub struct LoadedLog {
 }
 
 impl LoadedLog {
+    /// A demonstration already read, named by the path the user gave.
+    pub fn new(path: &Path, hash: String, demo: Arc<Demo>, load_s: f64) -> Self {
+        LoadedLog {
+            path: path.display().to_string(),
+            hash,
+            demo,
+            load_s,
+        }
+    }
+}
+
+impl LoadedLog {
     pub fn read(path: &Path, opts: &LoadOptions) -> Result<Self> {
         let read = crate::log::load_hashed(path, opts)?;
         Ok(LoadedLog {
@@ -196,7 +208,10 @@ impl Job {
 
     /// What identifies this job in a store (before it has run).
     pub fn spec(&self) -> RunSpec {
-        RunSpec::new(&self.log.path, &self.log.hash, &self.inputs)
+        RunSpec {
+            episode: self.log.demo.episode,
+            ..RunSpec::new(&self.log.path, &self.log.hash, &self.inputs)
+        }
     }
 
     /// The record of this job's result: the one place a run record is made.

@@ -29,6 +29,9 @@ pub struct RunSpec {
     pub segmenter: String,
     /// The whole configuration, as TOML.
     pub config_toml: String,
+    /// The episode of a LeRobot dataset `log` names (its hash covers it too).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episode: Option<usize>,
 }
 
 impl RunSpec {
@@ -56,6 +59,7 @@ impl RunSpec {
             method: word(&cfg.segments.method),
             segmenter: word(&cfg.segments.segmenter),
             config_toml: toml::to_string(cfg.config()).unwrap_or_default(),
+            episode: None,
         }
     }
 

@@ -3,9 +3,9 @@
 
 use super::record::RunRecord;
 use super::{Job, RunInputs};
-use crate::log::LoadOptions;
+use crate::log::{LoadOptions, LogSource};
 use anyhow::{bail, Context, Result};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// What to run on every log.
@@ -100,7 +100,8 @@ pub struct EvalReport {
 
 /// The logs named: files, rosbag2 folders and LeRobot datasets as they are, other folders
 /// searched (not recursively) for `.mcap` and `.db3` files and rosbag2 folders, in name order.
-pub fn collect_logs(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+/// A LeRobot dataset gives each of its episodes (or `episode` alone).
+pub fn collect_logs(paths: &[PathBuf], episode: Option<usize>) -> Result<Vec<LogSource>> {
     let mut out = Vec::new();
     for p in paths {
         let meta = std::fs::metadata(p).with_context(|| format!("cannot open {}", p.display()))?;
@@ -120,9 +121,11 @@ pub fn collect_logs(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
                     p.display()
                 );
             }
-            out.extend(found);
+            for f in found {
+                out.extend(LogSource::of(&f, episode)?);
+            }
         } else {
-            out.push(p.clone());
+            out.extend(LogSource::of(p, episode)?);
         }
     }
     Ok(out)
@@ -155,14 +158,22 @@ fn noise_band(noise: Option<f64>) -> &'static str {
 }
 
 fn evaluate_one(
-    path: &Path,
+    source: &LogSource,
     spec: &EvalSpec,
     keep: &(dyn Fn(RunRecord) -> Result<Option<String>> + Sync),
 ) -> Result<EvalRow> {
     let t0 = Instant::now();
-    let job = Job::load(path, &spec.load, spec.inputs.clone())?;
+    let path = &source.path;
+    let job = Job::load(path, &source.options(&spec.load), spec.inputs.clone())?;
     let demo = job.demo().clone();
     if demo.truth.is_none() {
+        #[cfg(feature = "full")]
+        if let Some(e) = demo.episode {
+            bail!(
+                "no ground truth: there is no {}",
+                crate::log::lerobot::truth_path(path, e).display()
+            );
+        }
         bail!(
             "no ground truth: the log has no {} channel and there is no {}",
             crate::truth::GROUND_TRUTH_TOPIC,
@@ -193,7 +204,7 @@ fn evaluate_one(
     let (n_eff, warnings) = (record.summary.n_eff.clone(), record.warnings.clone());
     let run_id = keep(record)?;
     Ok(EvalRow {
-        log: path.display().to_string(),
+        log: source.label(),
         shape,
         rate_hz: 1.0 / demo.sample_interval(),
         noise,
@@ -217,10 +228,10 @@ fn evaluate_one(
 /// `progress(done, total, log)` is called as each finishes, and `keep` is given each
 /// run's record (to store it; it returns the stored id).
 pub fn evaluate(
-    logs: &[PathBuf],
+    logs: &[LogSource],
     spec: &EvalSpec,
     jobs: usize,
-    progress: impl Fn(usize, usize, &Path) + Sync,
+    progress: impl Fn(usize, usize, &LogSource) + Sync,
     keep: impl Fn(RunRecord) -> Result<Option<String>> + Sync,
 ) -> Result<EvalReport> {
     let done = std::sync::atomic::AtomicUsize::new(0);
@@ -239,7 +250,7 @@ pub fn evaluate(
         match r {
             Ok(row) => rows.push(row),
             Err(error) => skipped.push(EvalFailure {
-                log: logs[i].display().to_string(),
+                log: logs[i].label(),
                 error,
             }),
         }

@@ -9,7 +9,6 @@ use crate::pipeline::record::RunSpec;
 use crate::pipeline::{Job, LoadedLog, Prepared, PriorSpec, RunInputs};
 use anyhow::{bail, Result};
 use std::collections::HashSet;
-use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
 /// This machine's part of a sweep: job `i` (counting from 0) is ours when
@@ -68,7 +67,7 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
 
 #[derive(Debug, Clone)]
 pub struct SweepSpec {
-    pub logs: Vec<PathBuf>,
+    pub logs: Vec<crate::log::LogSource>,
     pub priors: Vec<PriorSpec>,
     pub seeds: Vec<u64>,
     pub config: Config,
@@ -147,7 +146,9 @@ pub fn run(
     let hashes: Vec<Result<String, String>> = spec
         .logs
         .iter()
-        .map(|l| crate::log::content_hash(l, &spec.load).map_err(|e| format!("{e:#}")))
+        .map(|l| {
+            crate::log::content_hash(&l.path, &l.options(&spec.load)).map_err(|e| format!("{e:#}"))
+        })
         .collect();
     // One check of the settings per (prior, seed), as each would be checked alone.
     let inputs_of = |j: &Planned| -> Result<RunInputs> {
@@ -167,7 +168,7 @@ pub fn run(
     for j in &planned {
         let inputs = inputs_of(j)?;
         let stored = hashes[j.log].as_ref().is_ok_and(|h| {
-            let key = RunSpec::new(&spec.logs[j.log].display().to_string(), h, &inputs).key();
+            let key = RunSpec::new(&spec.logs[j.log].path.display().to_string(), h, &inputs).key();
             done_keys.contains(&key)
         });
         if !stored {
@@ -198,15 +199,15 @@ pub fn run(
             // Held while loading, so a log is loaded once however many threads want it.
             let mut l = cache.log.lock().unwrap();
             if l.is_none() {
-                let path = &spec.logs[planned.log];
+                let source = &spec.logs[planned.log];
                 let t = std::time::Instant::now();
-                let demo = Arc::new(load_demo(path, &spec.load)?);
-                *l = Some(LoadedLog {
-                    path: path.display().to_string(),
+                let demo = Arc::new(load_demo(&source.path, &source.options(&spec.load))?);
+                *l = Some(LoadedLog::new(
+                    &source.path,
                     hash,
                     demo,
-                    load_s: t.elapsed().as_secs_f64(),
-                });
+                    t.elapsed().as_secs_f64(),
+                ));
             }
             l.clone().expect("loaded")
         };
@@ -244,7 +245,7 @@ pub fn run(
             Err(e) => failures.push(super::Problem {
                 path: format!(
                     "{} (prior {}, seed {})",
-                    spec.logs[job.log].display(),
+                    spec.logs[job.log].label(),
                     spec.priors[job.prior].name(),
                     job.seed
                 ),

@@ -250,7 +250,8 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .u64("tolerance", [s.tolerance as u64])
         .str("method", [s.method.clone()])
         .str("segmenter", [s.segmenter.clone()])
-        .str("config_toml", [s.config_toml.clone()]);
+        .str("config_toml", [s.config_toml.clone()])
+        .opt_u64("episode", [s.episode.map(|e| e as u64)]);
     c.list_str("joints", [r.joints.clone()])?;
     c.list_f64("control_noise", [d.control_noise.clone()])?;
     c.bool("control_noise_derived", [d.control_noise_derived]);
@@ -429,6 +430,11 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         method: one_s("method")?,
         segmenter: one_s("segmenter")?,
         config_toml: one_s("config_toml")?,
+        // Tables saved before datasets were read have no such column.
+        episode: match r.df.column("episode") {
+            Err(_) => None,
+            Ok(_) => one_ou("episode")?,
+        },
     };
     let derived = DerivedScales {
         control_noise: r.one(r.list_f64("control_noise")?, "control_noise")?,
