@@ -490,3 +490,63 @@ fn every_bundled_arm_is_picked_by_the_joint_names_a_log_publishes_prefixed_or_no
     assert_eq!(b.name, "Franka Panda", "{why}");
     assert!(!why.contains("xArm"), "{why}");
 }
+
+#[test]
+fn the_simulator_records_a_teleoperated_so101_as_its_servos_and_link_would() {
+    // A leader arm driving an SO-101 at 30 Hz: quantised servo counts, stale repeats and
+    // link stalls; the operator's moves miss and correct, and the holds tremble.
+    let dir = tempfile::tempdir().unwrap();
+    let quantum = std::f64::consts::TAU / 4096.0;
+    let opts = ArmOptions {
+        robot: "so101".into(),
+        profile: Profile::Teleop,
+        shape: Shape::Patrol,
+        goals: 3,
+        rate_hz: 30.0,
+        quantum,
+        stale_rate: 0.05,
+        stalls: 3,
+        encoder_noise: 0.0,
+        drop_rate: 0.0,
+        drop_burst: false,
+        velocities: false,
+        rest_seconds: (0.5, 1.5),
+        ..Default::default()
+    };
+    let path = dir.path().join("teleop.mcap");
+    let rec = write(&path, &opts);
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(demo.len(), rec.positions.len());
+    // Every position a whole number of servo counts.
+    assert!(demo
+        .positions
+        .iter()
+        .all(|p| ((p / quantum) - (p / quantum).round()).abs() < 1e-6));
+    // Stale repeats: some messages repeat the previous positions exactly, mid-motion too.
+    let repeats = (1..demo.len())
+        .filter(|&t| demo.position(t) == demo.position(t - 1))
+        .count();
+    assert!(
+        repeats > demo.len() / 50,
+        "{repeats} repeats of {}",
+        demo.len()
+    );
+    // Stalls: gaps of at least 50 ms at 30 Hz (33 ms a sample).
+    let gaps = demo.times.windows(2).filter(|w| w[1] - w[0] > 0.08).count();
+    assert!(gaps >= 1, "no stall in the stamps");
+    // Holding, the arm never quite stops: within each rest the true positions move.
+    let truth = rec.truth.clone();
+    let last_of_first_visit = truth.iter().rposition(|s| s.segment == 0).unwrap();
+    let hold: Vec<&Vec<f64>> = rec.positions[last_of_first_visit - 10..=last_of_first_visit]
+        .iter()
+        .collect();
+    assert!(
+        hold.windows(2).any(|w| w[0] != w[1]),
+        "the hold trembles: {:?}",
+        &hold[..2]
+    );
+    // The settings travel with the log, so an evaluation can group by them.
+    let scene = demo.scene.as_ref().unwrap();
+    assert_eq!(scene["params"]["profile"], "teleop", "{scene}");
+    assert_eq!(scene["params"]["stalls"], 3);
+}

@@ -53,10 +53,11 @@ pub(crate) struct ArmArgs {
     pub(crate) out: PathBuf,
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,
-    /// Bundled robot: ur5, panda, z1 or pr2.
+    /// Bundled robot: ur5, panda, z1, pr2, so101, so100, xarm7, jaco2, baxter, ur3 or ur10.
     #[arg(long, default_value = "ur5")]
     pub(crate) robot: String,
-    /// Speed profile of each move: minjerk, trapezoid, lag, via or mixed (one per move).
+    /// Speed profile of each move: minjerk, trapezoid, lag, via, mixed (one of those per
+    /// move) or teleop (a person's aiming moves: overshoot, corrections, tremor at holds).
     #[arg(long, default_value = "mixed")]
     pub(crate) profile: String,
     /// Program shape over the goals: loop, patrol, sequence, nested or random.
@@ -104,6 +105,15 @@ pub(crate) struct ArmArgs {
     /// List joints alphabetically in the messages, as the UR driver does.
     #[arg(long)]
     pub(crate) alphabetical: bool,
+    /// Quantise positions to multiples of RAD, as servo encoders count (0.0015 is 2π/4096).
+    #[arg(long, value_name = "RAD", default_value_t = 0.0)]
+    pub(crate) quantum: f64,
+    /// Share of messages repeating the previous positions under a new stamp.
+    #[arg(long, value_name = "F", default_value_t = 0.0)]
+    pub(crate) stale_rate: f64,
+    /// Stalls of the link: this many gaps of 50-250 ms without messages.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub(crate) stalls: usize,
     /// The robot from this URDF instead of a bundled one (its chain is the longest from
     /// the root; --robot still names it in the log's settings).
     #[arg(long, value_name = "FILE")]
@@ -362,6 +372,9 @@ impl ArmArgs {
             gripper: self.gripper,
             description: !self.no_description,
             alphabetical: self.alphabetical,
+            quantum: self.quantum,
+            stale_rate: self.stale_rate,
+            stalls: self.stalls,
             ..Default::default()
         })
     }

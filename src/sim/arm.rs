@@ -30,17 +30,24 @@ pub enum Profile {
     /// A curved path through a via point (a quadratic Bézier in joint space), minimum-jerk
     /// timed.
     Via,
-    /// Each move draws one of the above.
+    /// Each move draws one of the above (not teleop).
     Mixed,
+    /// A person teleoperating (a leader arm, a 6-D mouse): a primary sub-movement that
+    /// overshoots or undershoots the goal with a direction error, one or two corrective
+    /// sub-movements overlapping it, a jerky speed, and tremor and drift while holding,
+    /// so the arm never quite stops.
+    Teleop,
 }
 
 impl Profile {
-    pub const ALL: [Profile; 5] = [
+    /// Teleop last: the suites draw among the first five.
+    pub const ALL: [Profile; 6] = [
         Profile::MinJerk,
         Profile::Trapezoid,
         Profile::Lag,
         Profile::Via,
         Profile::Mixed,
+        Profile::Teleop,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -49,6 +56,7 @@ impl Profile {
             Profile::Lag => "lag",
             Profile::Via => "via",
             Profile::Mixed => "mixed",
+            Profile::Teleop => "teleop",
         }
     }
 }
@@ -104,6 +112,23 @@ pub struct ArmOptions {
     pub alphabetical: bool,
     /// Least joint-space distance between goals (radians, Euclidean over the arm).
     pub goal_separation: f64,
+    /// Positions quantised to multiples of this (radians; 0: not), as a servo's encoder
+    /// counts are (2π/4096 on SO-100/101 servos).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub quantum: f64,
+    /// Share of messages that repeat the previous message's positions under a new stamp
+    /// (a driver publishing before the servo answered).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub stale_rate: f64,
+    /// Stalls of the link (a USB hiccup): this many gaps of 50-250 ms with no message.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub stalls: usize,
+}
+
+/// Settings left at zero stay out of a log's parameters, so logs written before they
+/// existed are written byte for byte as before.
+fn is_zero<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
 }
 
 impl Default for ArmOptions {
@@ -128,6 +153,9 @@ impl Default for ArmOptions {
             description: true,
             alphabetical: false,
             goal_separation: 0.6,
+            quantum: 0.0,
+            stale_rate: 0.0,
+            stalls: 0,
         }
     }
 }
@@ -165,7 +193,7 @@ fn reference(
     let tau = (t / duration).clamp(0.0, 1.0);
     let minjerk = 10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5);
     match profile {
-        Profile::MinJerk | Profile::Mixed => from
+        Profile::MinJerk | Profile::Mixed | Profile::Teleop => from
             .iter()
             .zip(to)
             .map(|(a, b)| a + (b - a) * minjerk)
@@ -190,6 +218,122 @@ fn reference(
                 (1.0 - s) * (1.0 - s) * from[j] + 2.0 * (1.0 - s) * s * via[j] + s * s * to[j]
             })
             .collect(),
+    }
+}
+
+/// One teleoperated move as a sum of overlapping minimum-jerk sub-movements (the model of
+/// human aiming movements: a primary move that misses, corrections launched before it
+/// ends), with a jerky time course and tremor and drift on top.
+struct Teleop {
+    /// (start, duration, displacement) of each sub-movement.
+    subs: Vec<(f64, f64, Vec<f64>)>,
+    /// Speed wobble: time runs as t + a sin(2π f t) / (2π f).
+    wobble: (f64, f64),
+    /// Per joint: tremor amplitude (rad), its frequency (Hz) and phase.
+    tremor: Vec<(f64, f64, f64)>,
+    /// Per joint: drift rate (rad/s) while holding, bounded by the move's end.
+    drift: Vec<f64>,
+    arm: usize,
+}
+
+impl Teleop {
+    fn draw(
+        rng: &mut Xoshiro256PlusPlus,
+        from: &[f64],
+        to: &[f64],
+        arm: usize,
+        duration: f64,
+    ) -> Self {
+        let dof = from.len();
+        let dist: f64 = (0..arm)
+            .map(|j| (to[j] - from[j]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        // The primary move's end: off the goal by 5-15% of the distance along the way
+        // (over or under) and by a direction error across it.
+        let along = rng.gen_range(-0.15..0.15);
+        let miss = |rng: &mut Xoshiro256PlusPlus, scale: f64| -> Vec<f64> {
+            (0..dof)
+                .map(|j| {
+                    if j < arm {
+                        to[j]
+                            + along * scale * (to[j] - from[j])
+                            + rng.gen_range(-1.0..1.0) * 0.04 * scale * dist / (arm as f64).sqrt()
+                    } else {
+                        to[j]
+                    }
+                })
+                .collect()
+        };
+        let first = miss(rng, 1.0);
+        let corrections = rng.gen_range(1..=2);
+        let mut ends = vec![first];
+        if corrections == 2 {
+            ends.push(miss(rng, 0.3));
+        }
+        ends.push(to.to_vec());
+        let mut subs = Vec::new();
+        let (mut start, mut d) = (0.0, 0.75 * duration);
+        let mut prev = from.to_vec();
+        for end in ends {
+            let disp: Vec<f64> = end.iter().zip(&prev).map(|(a, b)| a - b).collect();
+            subs.push((start, d, disp));
+            start += rng.gen_range(0.6..0.85) * d;
+            d *= rng.gen_range(0.35..0.6);
+            prev = end;
+        }
+        let tremor = (0..dof)
+            .map(|j| {
+                let a = if j < arm {
+                    rng.gen_range(0.5e-3..2e-3)
+                } else {
+                    0.0
+                };
+                (
+                    a,
+                    rng.gen_range(6.0..10.0),
+                    rng.gen_range(0.0..std::f64::consts::TAU),
+                )
+            })
+            .collect();
+        let drift = (0..dof)
+            .map(|j| {
+                if j < arm {
+                    rng.gen_range(-4e-3..4e-3)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        Teleop {
+            subs,
+            wobble: (rng.gen_range(0.1..0.3), rng.gen_range(0.8..2.5)),
+            tremor,
+            drift,
+            arm,
+        }
+    }
+
+    /// Where the arm is `t` seconds after the move began (`from` its start).
+    fn at(&self, from: &[f64], t: f64) -> Vec<f64> {
+        let (a, f) = self.wobble;
+        let w = std::f64::consts::TAU * f;
+        let tw = t + a * (w * t).sin() / w;
+        let mut q = from.to_vec();
+        for (start, d, disp) in &self.subs {
+            let tau = ((tw - start) / d).clamp(0.0, 1.0);
+            let s = 10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5);
+            for (x, dx) in q.iter_mut().zip(disp) {
+                *x += dx * s;
+            }
+        }
+        let end = self.subs.iter().map(|(s, d, _)| s + d).fold(0.0, f64::max);
+        let held = (t - end).clamp(0.0, 3.0);
+        for j in 0..self.arm {
+            let (amp, hz, phase) = self.tremor[j];
+            q[j] += amp * (std::f64::consts::TAU * hz * t + phase).sin() + self.drift[j] * held;
+        }
+        q
     }
 }
 
@@ -396,19 +540,24 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                 .collect()
         };
         let accel_share = rng.gen_range(0.15..0.4);
+        let teleop = (m.profile == Profile::Teleop && !gripper_move)
+            .then(|| Teleop::draw(&mut rng, &from, &m.target, arm, m.duration));
         let total = m.duration + m.rest;
         let n = (total / dt).round().max(1.0) as usize;
         for k in 0..n {
             let t = (k + 1) as f64 * dt;
-            let r = reference(
-                m.profile,
-                &from,
-                &m.target,
-                &via,
-                accel_share,
-                m.duration,
-                t,
-            );
+            let r = match &teleop {
+                Some(op) => op.at(&from, t),
+                None => reference(
+                    m.profile,
+                    &from,
+                    &m.target,
+                    &via,
+                    accel_share,
+                    m.duration,
+                    t,
+                ),
+            };
             // A lagging servo follows its reference with a first-order lag (sub-stepped);
             // while the gripper acts, the arm's servo keeps settling onto its goal.
             let lagging: Vec<bool> = (0..dof)
@@ -445,25 +594,46 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     }
     let duration = step as f64 * dt;
     let burst_at = burst.map(|b| (b * duration, b * duration + rng.gen_range(0.1..0.3)));
+    // Drawn only when asked for, so that other demos' draws stay as they were.
+    let stalls: Vec<(f64, f64)> = (0..opts.stalls)
+        .map(|_| {
+            let a = rng.gen_range(0.05..0.95) * duration;
+            (a, a + rng.gen_range(0.05..0.25))
+        })
+        .collect();
     let mut written = 0usize;
     let mut last_stamp: i64 = -1;
+    let mut last_written: Option<Vec<f64>> = None;
     for (t, qq, vv, segment, label) in samples {
         if rng.gen_bool(opts.drop_rate.clamp(0.0, 0.5))
             || burst_at.is_some_and(|(a, b)| t >= a && t < b)
+            || stalls.iter().any(|(a, b)| t >= *a && t < *b)
         {
             continue;
         }
+        let stale = opts.stale_rate > 0.0 && rng.gen_bool(opts.stale_rate.clamp(0.0, 0.5));
         let stamp = ((t + jitter.sample(&mut rng)).max(0.0) * 1e9).round() as i64;
         // Jitter never reorders messages: a recorder stamps them in order.
         let stamp = stamp.max(last_stamp + 1);
         last_stamp = stamp;
         rec.stamps_ns.push(stamp as u64);
-        rec.positions.push(
-            qq.iter()
+        let measured: Vec<f64> = match (&last_written, stale) {
+            (Some(prev), true) => prev.clone(),
+            _ => qq
+                .iter()
                 .zip(&prismatic)
-                .map(|(x, &p)| x + noise.sample(&mut rng) * if p { 0.1 } else { 1.0 })
+                .map(|(x, &p)| {
+                    let x = x + noise.sample(&mut rng) * if p { 0.1 } else { 1.0 };
+                    if opts.quantum > 0.0 && !p {
+                        (x / opts.quantum).round() * opts.quantum
+                    } else {
+                        x
+                    }
+                })
                 .collect(),
-        );
+        };
+        last_written = Some(measured.clone());
+        rec.positions.push(measured);
         rec.velocities.push(if opts.velocities {
             vv.iter()
                 .map(|v| v + velocity_noise.sample(&mut rng))

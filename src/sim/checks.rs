@@ -74,8 +74,9 @@ impl ArmOptions {
     pub fn check(&self) -> Result<()> {
         if crate::robot::select::bundled(&self.robot).is_none() {
             bail!(
-                "robot '{}' is not a bundled robot (ur5, panda, z1, pr2)",
-                self.robot
+                "robot '{}' is not a bundled robot ({})",
+                self.robot,
+                crate::robot::select::BUNDLED_SHORT.join(", ")
             );
         }
         self.check_motion()
@@ -96,6 +97,8 @@ impl ArmOptions {
             ("stamp_jitter", self.stamp_jitter, 0.2),
             ("drop_rate", self.drop_rate, 0.5),
             ("encoder_noise", self.encoder_noise, 0.1),
+            ("quantum", self.quantum, 0.1),
+            ("stale_rate", self.stale_rate, 0.5),
         ] {
             if !(0.0..=hi).contains(&v) {
                 bail!("{name} must be in [0, {hi}], got {v}");
@@ -108,6 +111,9 @@ impl ArmOptions {
             if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
                 bail!("{name} must be MIN..MAX with 0 <= MIN <= MAX, got {lo}..{hi}");
             }
+        }
+        if self.stalls > 20 {
+            bail!("stalls must be at most 20, got {}", self.stalls);
         }
         if self.move_seconds.0 < 0.05 {
             bail!(

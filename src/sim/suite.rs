@@ -200,6 +200,7 @@ pub fn draw_arm(split: Split, index: usize) -> ArmOptions {
         description: rng.gen_bool(0.5),
         alphabetical: robot == "ur5",
         goal_separation: 0.6,
+        ..Default::default()
     }
 }
 
