@@ -331,3 +331,27 @@ fn the_segment_strip_puts_funnel_and_the_baseline_on_the_plot_axis() {
     assert_eq!(colours(funnel_row), 5);
     assert!(colours(funnel_row + 1) >= 2);
 }
+
+#[test]
+fn the_camera_pane_says_why_no_goals_are_drawn_without_a_robot_description() {
+    let demo = fixture();
+    let theme = Theme::new(ColorMode::Indexed256);
+    let mut st = state_at(&demo, 1500);
+    st.camera_note =
+        Some("no goals drawn: the log has no robot description (give --urdf FILE)".into());
+    let (lines, _) = screen(&st, &theme, 200, 60);
+    let text = lines.join("\n");
+    assert!(text.contains("no goals: no URDF (--urdf)"), "{text}");
+    // Where there is no frame, the pane says why in full.
+    let mut st = State::new("bag".into(), inputs(), "store".into(), false);
+    let mut bare = (*demo).clone();
+    bare.images = Arc::new(funnel::log::ImageStore::empty());
+    let st_frame = state_at(&Arc::new(bare), 10);
+    st.a = st_frame.a;
+    st.camera_note =
+        Some("no goals drawn: the log has no robot description (give --urdf FILE)".into());
+    let (lines, _) = screen(&st, &theme, 200, 60);
+    assert!(lines
+        .join("\n")
+        .contains("no camera image at this step; no goals drawn"));
+}

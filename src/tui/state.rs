@@ -159,6 +159,8 @@ pub struct State {
     pub graphics: Option<super::graphics::Graphics>,
     /// When the log is an execution of a program (`funnel execute --out`): how it went.
     pub execution: Option<String>,
+    /// Why the camera pane draws no goals, when the robot has no description.
+    pub camera_note: Option<String>,
     /// A rerun (`:` settings) has not been saved since; `q` then asks once.
     pub unsaved_rerun: bool,
     pub quit_armed: bool,
@@ -185,6 +187,7 @@ impl State {
             baseline: None,
             graphics: None,
             execution: None,
+            camera_note: None,
             unsaved_rerun: false,
             quit_armed: false,
         }

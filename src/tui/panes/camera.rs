@@ -29,6 +29,10 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     });
     let title = match &view {
         Some(v) => {
+            let note = st
+                .camera_note
+                .as_ref()
+                .map_or(String::new(), |_| ", no goals: no URDF (--urdf)".into());
             format!(
                 "camera t = {:.2} s{}{}",
                 v.frame.time,
@@ -42,12 +46,14 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                 } else {
                     ", + particle goals"
                 }
-            ) + &v.grounded.map_or(String::new(), |(s, _)| {
-                format!(", G grounded goal of symbol {s}")
-            }) + &st
-                .graphics
-                .as_ref()
-                .map_or(String::new(), |g| format!(" [{}]", g.name()))
+            ) + &note
+                + &v.grounded.map_or(String::new(), |(s, _)| {
+                    format!(", G grounded goal of symbol {s}")
+                })
+                + &st
+                    .graphics
+                    .as_ref()
+                    .map_or(String::new(), |g| format!(" [{}]", g.name()))
         }
         None => "camera".to_string(),
     };
@@ -60,8 +66,12 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
             None => draw(&v, inner, f.buffer_mut(), theme),
         },
         None if a.is_some() => f.render_widget(
-            Paragraph::new("no camera image at this step (the log has none, or none yet)")
-                .style(theme.dim()),
+            Paragraph::new(match &st.camera_note {
+                Some(note) => format!("no camera image at this step; {note}"),
+                None => "no camera image at this step (the log has none, or none yet)".into(),
+            })
+            .wrap(ratatui::widgets::Wrap { trim: true })
+            .style(theme.dim()),
             inner,
         ),
         None => {}
