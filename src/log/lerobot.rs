@@ -567,43 +567,31 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
                  bundle, its URDF (load option `urdf`)",
                 if angles { "the robot type is not a bundled robot's" } else { "the positions are not known to be angles" }
             ));
-            let chosen: Vec<usize> = match &opts.joints {
-                Some(list) => list
-                    .iter()
-                    .map(|n| {
-                        ds.joint_names.iter().position(|d| d == n).ok_or_else(|| {
-                            anyhow!(
-                                "joint '{n}' (load option `joints`) is not in the dataset (it has {})",
-                                ds.joint_names.join(", ")
-                            )
-                        })
-                    })
-                    .collect::<Result<_>>()?,
-                None => (0..width)
-                    .filter(|&j| {
-                        let (lo, hi) = (0..n).map(|t| positions[t * width + j]).fold(
-                            (f64::INFINITY, f64::NEG_INFINITY),
-                            |(a, b), p| (a.min(p), b.max(p)),
-                        );
-                        hi - lo > 1e-6
-                    })
-                    .collect(),
-            };
-            let (end, arm): (Vec<usize>, Vec<usize>) = chosen.iter().partition(|&&j| grippers[j]);
-            if arm.is_empty() {
-                bail!(
-                    "{}: episode {}: no arm joint moves",
-                    root.display(),
-                    ep.index
-                );
-            }
-            let name = |v: &[usize]| {
-                v.iter()
-                    .map(|&j| ds.joint_names[j].clone())
-                    .collect::<Vec<_>>()
-            };
-            let order: Vec<usize> = arm.iter().chain(&end).copied().collect();
-            (RobotModel::joint_space(&name(&arm), &name(&end)), order)
+            let spans: Vec<f64> = (0..width)
+                .map(|j| {
+                    let (lo, hi) = (0..n)
+                        .map(|t| positions[t * width + j])
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                            (a.min(p), b.max(p))
+                        });
+                    hi - lo
+                })
+                .collect();
+            let source = format!("{} episode {}", root.display(), ep.index);
+            let model = super::joint_space_of(
+                &ds.joint_names,
+                &spans,
+                opts.joints.as_deref(),
+                &source,
+                &mut notes,
+            )?;
+            let order: Vec<usize> = model
+                .joint_names()
+                .iter()
+                .chain(model.end_joints.iter().map(|e| &e.name))
+                .map(|j| ds.joint_names.iter().position(|d| d == j).expect("named"))
+                .collect();
+            (model, order)
         }
     };
     let dof = order.len();

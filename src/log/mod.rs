@@ -738,43 +738,58 @@ fn joint_space_model(
     topics: &str,
     notes: &mut Vec<String>,
 ) -> Result<RobotModel> {
+    let mut range: HashMap<&str, (f64, f64)> = named
+        .iter()
+        .map(|n| (n.as_str(), (f64::INFINITY, f64::NEG_INFINITY)))
+        .collect();
+    for r in raw {
+        for (n, p) in r.names.iter().zip(&r.position) {
+            if let (Some(e), true) = (range.get_mut(n.as_str()), p.is_finite()) {
+                *e = (e.0.min(*p), e.1.max(*p));
+            }
+        }
+    }
+    let spans: Vec<f64> = named
+        .iter()
+        .map(|n| range[n.as_str()].1 - range[n.as_str()].0)
+        .collect();
+    joint_space_of(named, &spans, chosen, topics, notes)
+}
+
+/// The joint-space model of a robot with no description, over the joints `named` (their
+/// travel in `spans`): those `chosen`, else every joint that moves, a gripper's (by its
+/// name) beside the others. Shared by logs and datasets.
+pub(crate) fn joint_space_of(
+    named: &[String],
+    spans: &[f64],
+    chosen: Option<&[String]>,
+    source: &str,
+    notes: &mut Vec<String>,
+) -> Result<RobotModel> {
     let keep: Vec<String> = match chosen {
         Some(list) => {
             if let Some(bad) = list.iter().find(|n| !named.contains(n)) {
                 bail!(
-                    "joint '{bad}' (load option `joints`) is not named on {topics} (it names {})",
+                    "joint '{bad}' (load option `joints`) is not named on {source} (it names {})",
                     named.join(", ")
                 );
             }
             list.to_vec()
         }
         None => {
-            let mut range: HashMap<&str, (f64, f64)> = HashMap::new();
-            for l in distinct_lists(raw) {
-                for n in l.iter() {
-                    range.entry(n).or_insert((f64::INFINITY, f64::NEG_INFINITY));
-                }
-            }
-            for r in raw {
-                for (n, p) in r.names.iter().zip(&r.position) {
-                    if p.is_finite() {
-                        let e = range.get_mut(n.as_str()).expect("listed");
-                        *e = (e.0.min(*p), e.1.max(*p));
-                    }
-                }
-            }
             let moving: Vec<String> = named
                 .iter()
-                .filter(|n| range.get(n.as_str()).is_some_and(|(a, b)| b - a > 1e-6))
-                .cloned()
+                .zip(spans)
+                .filter(|(_, s)| **s > 1e-6)
+                .map(|(n, _)| n.clone())
                 .collect();
             let still = named.len() - moving.len();
             if moving.is_empty() {
-                bail!("no joint on {topics} moves ({} listed)", named.len());
+                bail!("no joint on {source} moves ({} listed)", named.len());
             }
             if still > 0 {
                 notes.push(format!(
-                    "{still} joint(s) on {topics} never move and are not modelled (choose joints with load option `joints`)"
+                    "{still} joint(s) on {source} never move and are not modelled (choose joints with load option `joints`)"
                 ));
             }
             moving
@@ -786,7 +801,7 @@ fn joint_space_model(
         .partition(|n| RobotModel::is_gripper_name(n));
     if arm.is_empty() {
         bail!(
-            "every joint chosen on {topics} is a gripper's ({}): nothing to model as an arm",
+            "every joint chosen on {source} is a gripper's ({}): nothing to model as an arm",
             end.join(", ")
         );
     }
