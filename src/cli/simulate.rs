@@ -44,6 +44,11 @@ pub(crate) struct SuiteArgs {
     /// after the tower demos.
     #[arg(long, default_value_t = sim::suite::ARMS)]
     pub(crate) arms: usize,
+    /// Number of demos made by people (leader-arm and 6-D mouse teleoperation,
+    /// kinesthetic replay, early-switching proportional control), written after the arm
+    /// demos.
+    #[arg(long, default_value_t = sim::suite::HUMANS)]
+    pub(crate) humans: usize,
 }
 
 #[derive(Args)]
@@ -114,6 +119,10 @@ pub(crate) struct ArmArgs {
     /// Stalls of the link: this many gaps of 50-250 ms without messages.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub(crate) stalls: usize,
+    /// Scatter each visit's goal by RAD (standard deviation per joint), as a person
+    /// placing a revisited goal by hand does.
+    #[arg(long, value_name = "RAD", default_value_t = 0.0)]
+    pub(crate) scatter: f64,
     /// The robot from this URDF instead of a bundled one (its chain is the longest from
     /// the root; --robot still names it in the log's settings).
     #[arg(long, value_name = "FILE")]
@@ -317,6 +326,10 @@ const FLAGS: &[(&str, &str)] = &[
     ("encoder_noise", "--encoder-noise"),
     ("move_seconds", "--move-seconds"),
     ("rest_seconds", "--rest-seconds"),
+    ("quantum", "--quantum"),
+    ("stale_rate", "--stale-rate"),
+    ("stalls", "--stalls"),
+    ("scatter", "--scatter"),
 ];
 
 /// The library's check of simulator settings, with the flag to change.
@@ -375,6 +388,7 @@ impl ArmArgs {
             quantum: self.quantum,
             stale_rate: self.stale_rate,
             stalls: self.stalls,
+            scatter: self.scatter,
             ..Default::default()
         })
     }
@@ -517,18 +531,20 @@ pub(crate) fn simulate_suite(a: SuiteArgs) -> Result<()> {
         inspection: a.count,
         towers: a.towers,
         arms: a.arms,
+        humans: a.humans,
     };
-    let total = a.count + a.towers + a.arms;
+    let total = a.count + a.towers + a.arms + a.humans;
     let bar = Progress::bar("demos", total as u64);
     sim::write_suite(&a.out, split, counts, |i, n, line| {
         bar.note(i as u64, &format!("[{i}/{n}] {line}"))
     })?;
     bar.finish();
     println!(
-        "wrote {total} {} demos ({} tower, {} arm) to {}",
+        "wrote {total} {} demos ({} tower, {} arm, {} made by people) to {}",
         split.name(),
         a.towers,
         a.arms,
+        a.humans,
         a.out.display()
     );
     Ok(())

@@ -29,6 +29,9 @@ pub struct EvalRow {
     pub recall: f64,
     pub k_found: usize,
     pub k_true: usize,
+    /// Controllers in the found trace, and in the true one (one per visit).
+    pub controllers: usize,
+    pub true_controllers: usize,
     pub edit_distance: usize,
     pub exact: bool,
     pub n_eff_mean: f64,
@@ -55,8 +58,18 @@ pub struct Aggregate {
     pub f1_mean: f64,
     pub f1_min: f64,
     pub k_right: usize,
+    /// Demos whose controller count is within 10% of the true one.
+    pub controllers_close: usize,
     pub edit_distance_mean: f64,
     pub time_mean_s: f64,
+}
+
+impl EvalRow {
+    /// The controller count within 10% of the true visits.
+    pub fn controllers_close(&self) -> bool {
+        self.controllers.abs_diff(self.true_controllers) as f64
+            <= 0.1 * self.true_controllers as f64
+    }
 }
 
 impl Aggregate {
@@ -77,6 +90,7 @@ impl Aggregate {
             f1_mean: rows.iter().map(|r| r.f1).sum::<f64>() / n as f64,
             f1_min: rows.iter().map(|r| r.f1).fold(f64::INFINITY, f64::min),
             k_right: rows.iter().filter(|r| r.k_found == r.k_true).count(),
+            controllers_close: rows.iter().filter(|r| r.controllers_close()).count(),
             edit_distance_mean: rows.iter().map(|r| r.edit_distance as f64).sum::<f64>() / n as f64,
             time_mean_s: rows.iter().map(|r| r.time_s).sum::<f64>() / n as f64,
         }
@@ -214,6 +228,8 @@ fn evaluate_one(
         recall: score.recall,
         k_found: score.found_controllers,
         k_true: score.true_controllers,
+        controllers: score.trace_len,
+        true_controllers: score.true_trace_len,
         edit_distance: score.edit_distance,
         exact: score.program_matches,
         n_eff_mean: n_eff.mean,
@@ -291,8 +307,18 @@ impl EvalReport {
         );
         let _ = writeln!(
             out,
-            "{:<40} {:>10} {:>6} {:>5} {:>6} {:>6} {:>5} {:>5} {:>8} {:>7}",
-            "log", "shape", "Hz", "noise", "F1", "K/true", "edit", "exact", "Neff", "time s"
+            "{:<40} {:>16} {:>6} {:>5} {:>6} {:>6} {:>7} {:>5} {:>5} {:>8} {:>7}",
+            "log",
+            "shape",
+            "Hz",
+            "noise",
+            "F1",
+            "K/true",
+            "n/true",
+            "edit",
+            "exact",
+            "Neff",
+            "time s"
         );
         for r in &report.rows {
             let name = std::path::Path::new(&r.log)
@@ -300,13 +326,14 @@ impl EvalReport {
                 .map_or(r.log.clone(), |f| f.to_string_lossy().into_owned());
             let _ = writeln!(
                 out,
-                "{:<40} {:>10} {:>6.0} {:>5} {:>6.3} {:>6} {:>5} {:>5} {:>8} {:>7.2}",
+                "{:<40} {:>16} {:>6.0} {:>5} {:>6.3} {:>6} {:>7} {:>5} {:>5} {:>8} {:>7.2}",
                 name,
                 r.shape,
                 r.rate_hz,
                 r.noise.map_or("-".into(), |x| format!("{x:.1}")),
                 r.f1,
                 format!("{}/{}", r.k_found, r.k_true),
+                format!("{}/{}", r.controllers, r.true_controllers),
                 r.edit_distance,
                 if r.exact { "yes" } else { "no" },
                 if r.n_eff_mean.is_finite() {
@@ -322,19 +349,20 @@ impl EvalReport {
         }
         let _ = writeln!(
             out,
-            "\n{:<18} {:>5} {:>12} {:>8} {:>8} {:>7} {:>8}",
-            "group", "demos", "exact", "F1 mean", "F1 min", "K right", "time s"
+            "\n{:<18} {:>5} {:>12} {:>8} {:>8} {:>7} {:>9} {:>8}",
+            "group", "demos", "exact", "F1 mean", "F1 min", "K right", "n ±10%", "time s"
         );
         let mut line = |g: &Aggregate| {
             let _ = writeln!(
                 out,
-                "{:<18} {:>5} {:>12} {:>8.3} {:>8.3} {:>7} {:>8.2}",
+                "{:<18} {:>5} {:>12} {:>8.3} {:>8.3} {:>7} {:>9} {:>8.2}",
                 g.group,
                 g.demos,
                 format!("{} ({:.0}%)", g.exact, 100.0 * g.exact_rate),
                 g.f1_mean,
                 g.f1_min,
                 g.k_right,
+                g.controllers_close,
                 g.time_mean_s
             );
         };

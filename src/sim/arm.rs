@@ -37,17 +37,30 @@ pub enum Profile {
     /// sub-movements overlapping it, a jerky speed, and tremor and drift while holding,
     /// so the arm never quite stops.
     Teleop,
+    /// A 6-D mouse or joystick driving the arm through a teleoperation node: the same
+    /// sub-movements along curved joint paths, no tremor, and a slow creep while holding.
+    Mouse,
+    /// Kinesthetic teaching replayed: a smooth spline through the taught waypoints, the
+    /// arm slowing at each (to 5-40% of its cruise speed) without always stopping, pausing
+    /// at some.
+    Kinesthetic,
+    /// The paper's demonstrator: proportional control u = k (g - θ) towards each goal,
+    /// switching early, once the error is down to 12-40% of where it started.
+    Proportional,
 }
 
 impl Profile {
-    /// Teleop last: the suites draw among the first five.
-    pub const ALL: [Profile; 6] = [
+    /// The people's profiles last: the arm suite draws among the first five.
+    pub const ALL: [Profile; 9] = [
         Profile::MinJerk,
         Profile::Trapezoid,
         Profile::Lag,
         Profile::Via,
         Profile::Mixed,
         Profile::Teleop,
+        Profile::Mouse,
+        Profile::Kinesthetic,
+        Profile::Proportional,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -57,6 +70,9 @@ impl Profile {
             Profile::Via => "via",
             Profile::Mixed => "mixed",
             Profile::Teleop => "teleop",
+            Profile::Mouse => "mouse",
+            Profile::Kinesthetic => "kinesthetic",
+            Profile::Proportional => "proportional",
         }
     }
 }
@@ -123,6 +139,10 @@ pub struct ArmOptions {
     /// Stalls of the link (a USB hiccup): this many gaps of 50-250 ms with no message.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub stalls: usize,
+    /// Each visit's goal scattered by this much (radians, standard deviation per joint):
+    /// a person places a revisited goal by hand, a few milliradians off the last time.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub scatter: f64,
 }
 
 /// Settings left at zero stay out of a log's parameters, so logs written before they
@@ -156,6 +176,7 @@ impl Default for ArmOptions {
             quantum: 0.0,
             stale_rate: 0.0,
             stalls: 0,
+            scatter: 0.0,
         }
     }
 }
@@ -193,7 +214,12 @@ fn reference(
     let tau = (t / duration).clamp(0.0, 1.0);
     let minjerk = 10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5);
     match profile {
-        Profile::MinJerk | Profile::Mixed | Profile::Teleop => from
+        Profile::MinJerk
+        | Profile::Mixed
+        | Profile::Teleop
+        | Profile::Mouse
+        | Profile::Kinesthetic
+        | Profile::Proportional => from
             .iter()
             .zip(to)
             .map(|(a, b)| a + (b - a) * minjerk)
@@ -221,6 +247,20 @@ fn reference(
     }
 }
 
+/// A cubic Hermite move in time from `a` (velocity `va`) to `b` (velocity `vb`) over
+/// `duration` seconds, held at `b` after.
+fn hermite(a: &[f64], va: &[f64], b: &[f64], vb: &[f64], duration: f64, t: f64) -> Vec<f64> {
+    let tau = (t / duration).clamp(0.0, 1.0);
+    let (t2, t3) = (tau * tau, tau * tau * tau);
+    let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
+    let h10 = t3 - 2.0 * t2 + tau;
+    let h01 = -2.0 * t3 + 3.0 * t2;
+    let h11 = t3 - t2;
+    (0..a.len())
+        .map(|j| h00 * a[j] + h10 * duration * va[j] + h01 * b[j] + h11 * duration * vb[j])
+        .collect()
+}
+
 /// One teleoperated move as a sum of overlapping minimum-jerk sub-movements (the model of
 /// human aiming movements: a primary move that misses, corrections launched before it
 /// ends), with a jerky time course and tremor and drift on top.
@@ -233,6 +273,9 @@ struct Teleop {
     tremor: Vec<(f64, f64, f64)>,
     /// Per joint: drift rate (rad/s) while holding, bounded by the move's end.
     drift: Vec<f64>,
+    /// The primary sub-movement's bow off the straight joint path (a 6-D mouse moves the
+    /// tool in Cartesian space, so the joints follow curves): added as bow · sin(πτ).
+    bow: Vec<f64>,
     arm: usize,
 }
 
@@ -243,6 +286,7 @@ impl Teleop {
         to: &[f64],
         arm: usize,
         duration: f64,
+        mouse: bool,
     ) -> Self {
         let dof = from.len();
         let dist: f64 = (0..arm)
@@ -284,7 +328,7 @@ impl Teleop {
         }
         let tremor = (0..dof)
             .map(|j| {
-                let a = if j < arm {
+                let a = if j < arm && !mouse {
                     rng.gen_range(0.5e-3..2e-3)
                 } else {
                     0.0
@@ -296,20 +340,37 @@ impl Teleop {
                 )
             })
             .collect();
+        // A mouse creeps at 0.5-2% of the move's mean speed; a hand drifts by a few mrad/s.
+        let creep = rng.gen_range(0.005..0.02) * dist / duration / (arm as f64).sqrt();
         let drift = (0..dof)
+            .map(|j| match (j < arm, mouse) {
+                (false, _) => 0.0,
+                (true, false) => rng.gen_range(-4e-3..4e-3),
+                (true, true) => creep * rng.gen_range(-1.0..1.0),
+            })
+            .collect();
+        let bow_size = if mouse {
+            rng.gen_range(0.15..0.35) * dist
+        } else {
+            0.0
+        };
+        let dir: Vec<f64> = (0..dof)
             .map(|j| {
                 if j < arm {
-                    rng.gen_range(-4e-3..4e-3)
+                    rng.gen_range(-1.0..1.0)
                 } else {
                     0.0
                 }
             })
             .collect();
+        let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-9);
+        let bow = dir.iter().map(|d| bow_size * d / norm).collect();
         Teleop {
             subs,
             wobble: (rng.gen_range(0.1..0.3), rng.gen_range(0.8..2.5)),
             tremor,
             drift,
+            bow,
             arm,
         }
     }
@@ -320,11 +381,17 @@ impl Teleop {
         let w = std::f64::consts::TAU * f;
         let tw = t + a * (w * t).sin() / w;
         let mut q = from.to_vec();
-        for (start, d, disp) in &self.subs {
+        for (i, (start, d, disp)) in self.subs.iter().enumerate() {
             let tau = ((tw - start) / d).clamp(0.0, 1.0);
             let s = 10.0 * tau.powi(3) - 15.0 * tau.powi(4) + 6.0 * tau.powi(5);
             for (x, dx) in q.iter_mut().zip(disp) {
                 *x += dx * s;
+            }
+            if i == 0 {
+                let bump = (std::f64::consts::PI * s).sin();
+                for (x, b) in q.iter_mut().zip(&self.bow) {
+                    *x += b * bump;
+                }
             }
         }
         let end = self.subs.iter().map(|(s, d, _)| s + d).fold(0.0, f64::max);
@@ -424,6 +491,9 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         profile: Profile,
         duration: f64,
         rest: f64,
+        /// Proportional: the gain k (1/s). Kinesthetic: the speed at the waypoint as a
+        /// share of the move's mean speed (unless it pauses there).
+        shape_parameter: f64,
     }
     let pick_profile = |rng: &mut Xoshiro256PlusPlus| match opts.profile {
         Profile::Mixed => [
@@ -438,17 +508,48 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     let mut grip_closed = false;
     let mut state = q.clone();
     let (close_label, open_label) = gripper_labels(opts.goals);
-    for &v in &visits {
+    for (i, &v) in visits.iter().enumerate() {
         let mut target = goals[v].clone();
+        if opts.scatter > 0.0 {
+            let scatter = Normal::new(0.0, opts.scatter).unwrap();
+            for x in target.iter_mut() {
+                *x += scatter.sample(&mut rng);
+            }
+        }
         if gripper.is_some() {
             target.push(state[arm]);
+        }
+        let profile = pick_profile(&mut rng);
+        let mut duration = rng.gen_range(opts.move_seconds.0..=opts.move_seconds.1);
+        let mut rest = rng.gen_range(opts.rest_seconds.0..=opts.rest_seconds.1);
+        let mut shape_parameter = 0.0;
+        let last = i + 1 == visits.len();
+        match profile {
+            Profile::Proportional => {
+                // Switch once the error is down to 12-40% of its start: ln(1/e)/k seconds.
+                let k = rng.gen_range(1.5..4.0);
+                let e: f64 = rng.gen_range(0.12..0.40);
+                shape_parameter = k;
+                duration = (1.0 / e).ln() / k;
+                rest = if last || gripper.is_some() { 1.5 } else { 0.0 };
+            }
+            Profile::Kinesthetic => {
+                shape_parameter = rng.gen_range(0.05..0.40);
+                rest = if last || gripper.is_some() || rng.gen_bool(0.3) {
+                    rng.gen_range(0.3..1.2)
+                } else {
+                    0.0
+                };
+            }
+            _ => {}
         }
         plan.push(Move {
             target: target.clone(),
             label: v,
-            profile: pick_profile(&mut rng),
-            duration: rng.gen_range(opts.move_seconds.0..=opts.move_seconds.1),
-            rest: rng.gen_range(opts.rest_seconds.0..=opts.rest_seconds.1),
+            profile,
+            duration,
+            rest,
+            shape_parameter,
         });
         state = target;
         if gripper.is_some() {
@@ -461,6 +562,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                 profile: Profile::MinJerk,
                 duration: rng.gen_range(0.4..1.0),
                 rest: rng.gen_range(opts.rest_seconds.0.max(0.2)..=opts.rest_seconds.1.max(0.3)),
+                shape_parameter: 0.0,
             });
             state = t;
         }
@@ -511,6 +613,8 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         }
     }
     let mut servo = false;
+    // Kinesthetic replay: the velocity the spline passes the last waypoint with.
+    let mut waypoint_velocity = vec![0.0; dof];
     for (segment, m) in plan.iter().enumerate() {
         let gripper_move = m.label >= opts.goals;
         if !gripper_move {
@@ -540,14 +644,49 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                 .collect()
         };
         let accel_share = rng.gen_range(0.15..0.4);
-        let teleop = (m.profile == Profile::Teleop && !gripper_move)
-            .then(|| Teleop::draw(&mut rng, &from, &m.target, arm, m.duration));
+        let teleop =
+            (matches!(m.profile, Profile::Teleop | Profile::Mouse) && !gripper_move).then(|| {
+                Teleop::draw(
+                    &mut rng,
+                    &from,
+                    &m.target,
+                    arm,
+                    m.duration,
+                    m.profile == Profile::Mouse,
+                )
+            });
+        // The spline's velocity at this move's waypoint: along the Catmull-Rom tangent
+        // (towards the next waypoint), slowed to the drawn share, zero where it pauses.
+        let start_velocity = std::mem::replace(&mut waypoint_velocity, vec![0.0; dof]);
+        if m.profile == Profile::Kinesthetic && m.rest == 0.0 {
+            if let Some(next) = plan.get(segment + 1) {
+                waypoint_velocity = (0..dof)
+                    .map(|j| {
+                        m.shape_parameter * (next.target[j] - from[j])
+                            / (m.duration + next.duration)
+                    })
+                    .collect();
+            }
+        }
         let total = m.duration + m.rest;
         let n = (total / dt).round().max(1.0) as usize;
         for k in 0..n {
             let t = (k + 1) as f64 * dt;
             let r = match &teleop {
                 Some(op) => op.at(&from, t),
+                None if m.profile == Profile::Proportional && !gripper_move => from
+                    .iter()
+                    .zip(&m.target)
+                    .map(|(a, g)| g + (a - g) * (-m.shape_parameter * t).exp())
+                    .collect(),
+                None if m.profile == Profile::Kinesthetic && !gripper_move => hermite(
+                    &from,
+                    &start_velocity,
+                    &m.target,
+                    &waypoint_velocity,
+                    m.duration,
+                    t,
+                ),
                 None => reference(
                     m.profile,
                     &from,

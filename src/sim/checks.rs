@@ -99,6 +99,7 @@ impl ArmOptions {
             ("encoder_noise", self.encoder_noise, 0.1),
             ("quantum", self.quantum, 0.1),
             ("stale_rate", self.stale_rate, 0.5),
+            ("scatter", self.scatter, 0.1),
         ] {
             if !(0.0..=hi).contains(&v) {
                 bail!("{name} must be in [0, {hi}], got {v}");
@@ -203,6 +204,7 @@ pub struct SuiteCounts {
     pub inspection: usize,
     pub towers: usize,
     pub arms: usize,
+    pub humans: usize,
 }
 
 /// Write an evaluation suite into `out`; `progress(done, total, line)` after each demo.
@@ -216,10 +218,15 @@ pub fn write_suite(
 ) -> Result<()> {
     use super::suite;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let total = counts.inspection + counts.towers + counts.arms;
+    let total = counts.inspection + counts.towers + counts.arms + counts.humans;
+    let first_arm = counts.inspection + counts.towers;
     for i in 0..total {
-        let (path, samples, moves) = if i >= counts.inspection + counts.towers {
-            let opts = suite::draw_arm(split, i - counts.inspection - counts.towers);
+        let (path, samples, moves) = if i >= first_arm {
+            let opts = if i >= first_arm + counts.arms {
+                suite::draw_human(split, i - first_arm - counts.arms)
+            } else {
+                suite::draw_arm(split, i - first_arm)
+            };
             let path = out.join(suite::arm_file_name(i, &opts));
             let rec = write_arm(&path.with_extension("mcap.part"), &opts)?;
             (

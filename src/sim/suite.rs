@@ -213,3 +213,113 @@ pub fn arm_file_name(index: usize, o: &ArmOptions) -> String {
         o.rate_hz as u64
     )
 }
+
+/// Demos made by people in each suite, after the arm demos.
+pub const HUMANS: usize = 24;
+
+/// The ways people demonstrate, in turn.
+pub const HUMAN_STYLES: [Profile; 4] = [
+    Profile::Teleop,
+    Profile::Mouse,
+    Profile::Kinesthetic,
+    Profile::Proportional,
+];
+
+/// The settings of human-driven demo `index` (0-based among a suite's human demos), the
+/// four styles in turn:
+/// - leader-arm teleoperation of an SO-101 or SO-100 (now and then an xArm 7): 30-50 Hz,
+///   positions in servo counts (2π/4096), stale repeats of 1-8% of messages, up to two
+///   link stalls, the jaw opening and closing at goals in half;
+/// - a 6-D mouse driving an xArm 7, Jaco 2, Panda or UR5: 100-500 Hz, curved paths, creep
+///   at holds;
+/// - kinesthetic replay on Baxter, Panda, xArm 7 or Jaco 2: 100-1000 Hz, slowing at each
+///   waypoint, pausing at some;
+/// - early-switching proportional control on any of those arms at 30 Hz or 1 kHz.
+///
+/// Revisited goals scatter by 1-5 mrad (a person places them), rests are short or absent,
+/// and the description is on its topic in two of three.
+pub fn draw_human(split: Split, index: usize) -> ArmOptions {
+    let seed = split.base() + 30_000 + index as u64;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let profile = HUMAN_STYLES[index % 4];
+    let pick = |rng: &mut Xoshiro256PlusPlus, robots: &[&'static str]| {
+        robots[rng.gen_range(0..robots.len())]
+    };
+    let robot = match profile {
+        Profile::Teleop => pick(&mut rng, &["so101", "so100", "so101", "so100", "xarm7"]),
+        Profile::Mouse => pick(&mut rng, &["xarm7", "jaco2", "panda", "ur5"]),
+        Profile::Kinesthetic => pick(&mut rng, &["baxter", "panda", "xarm7", "jaco2"]),
+        _ => pick(
+            &mut rng,
+            &["ur5", "panda", "xarm7", "jaco2", "so101", "baxter"],
+        ),
+    };
+    let rate_hz = match profile {
+        Profile::Teleop => rng.gen_range(30.0_f64..50.0).round(),
+        Profile::Mouse => log_uniform(&mut rng, 100.0, 500.0).round(),
+        Profile::Kinesthetic => log_uniform(&mut rng, 100.0, 1000.0).round(),
+        _ => {
+            if rng.gen_bool(0.5) {
+                30.0
+            } else {
+                1000.0
+            }
+        }
+    };
+    let shapes = [
+        Shape::Loop,
+        Shape::Patrol,
+        Shape::Sequence,
+        Shape::Nested,
+        Shape::Random,
+    ];
+    let shape = shapes[rng.gen_range(0..shapes.len())];
+    let goals = rng.gen_range(3..=5);
+    let leader = profile == Profile::Teleop;
+    let has_jaw = matches!(robot, "so101" | "so100");
+    ArmOptions {
+        seed,
+        robot: robot.into(),
+        profile,
+        shape,
+        goals,
+        moves: 0,
+        rate_hz,
+        stamp_jitter: rng.gen_range(0.01..0.05),
+        drop_rate: rng.gen_range(0.0..0.02),
+        drop_burst: rng.gen_bool(0.3),
+        encoder_noise: if leader {
+            rng.gen_range(2e-4..6e-4)
+        } else {
+            log_uniform(&mut rng, 1e-4, 5e-4)
+        },
+        velocities: !leader && rng.gen_bool(0.5),
+        move_seconds: if profile == Profile::Kinesthetic {
+            (0.8, 2.5)
+        } else {
+            (1.0, 3.5)
+        },
+        rest_seconds: if rng.gen_bool(0.3) {
+            (0.0, 0.0)
+        } else {
+            (0.0, 1.0)
+        },
+        park: rng.gen_bool(0.5),
+        gripper: has_jaw && rng.gen_bool(0.5),
+        description: rng.gen_bool(2.0 / 3.0),
+        alphabetical: robot == "ur5",
+        goal_separation: 0.6,
+        quantum: if leader && has_jaw {
+            std::f64::consts::TAU / 4096.0
+        } else {
+            0.0
+        },
+        stale_rate: if leader {
+            rng.gen_range(0.01..0.08)
+        } else {
+            0.0
+        },
+        stalls: if leader { rng.gen_range(0..=2) } else { 0 },
+        scatter: rng.gen_range(1e-3..5e-3),
+    }
+}
