@@ -7,8 +7,8 @@
 //! the driver's joint order, and a robot description on its topic or not.
 //!
 //! Ground truth: each move, with the rest after it, is one controller (the park rest
-//! belongs to the first move); a goal's label is its index, and the gripper's close and
-//! open are labels of their own after the arm's goals.
+//! belongs to the first move); a goal's label is its index (another label when the
+//! gripper is closed there), and the gripper's close and open are labels of their own.
 
 use super::{shape_visits, Recording, Scene, SceneObject, Shape};
 use crate::robot::RobotModel;
@@ -179,6 +179,12 @@ impl Default for ArmOptions {
             scatter: 0.0,
         }
     }
+}
+
+/// Label of a visit to arm goal `v` with the gripper closed: the same arm pose with the
+/// gripper open and closed are two goals (labels after the close and open).
+pub fn closed_label(goals: usize, v: usize) -> usize {
+    goals + 2 + v
 }
 
 /// Label of the gripper's close and open after `goals` arm goals.
@@ -545,7 +551,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         }
         plan.push(Move {
             target: target.clone(),
-            label: v,
+            label: if grip_closed { closed_label(opts.goals, v) } else { v },
             profile,
             duration,
             rest,
@@ -616,7 +622,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     // Kinesthetic replay: the velocity the spline passes the last waypoint with.
     let mut waypoint_velocity = vec![0.0; dof];
     for (segment, m) in plan.iter().enumerate() {
-        let gripper_move = m.label >= opts.goals;
+        let gripper_move = m.label == close_label || m.label == open_label;
         if !gripper_move {
             servo = m.profile == Profile::Lag;
         }

@@ -6,6 +6,7 @@ mod cluster;
 pub mod motions;
 mod peaks;
 pub mod segments;
+pub mod visits;
 
 pub use cluster::{cluster_controllers, elbow, fewest_repeats, Clustering};
 pub use peaks::{find_dips, peaks_between, smooth};
@@ -242,6 +243,28 @@ fn choose_reading(
 ) -> (segments::Segmentation, Vec<motions::SegmentEnd>) {
     let proportional = seg.starts.len();
     let inner_rests = prof.departures(demo.len()).len();
+    // A person's motion: the arm slows at each goal but never quite rests, and its speed
+    // never jumps (a proportional controller's does, at each switch).
+    if let Some(v) = visits::read(demo, prof, noise) {
+        let boundaries = v.segmentation.starts.len() - 1;
+        if v.jumps * 2 < boundaries {
+            let holds = v.ends.iter().filter(|e| **e == motions::SegmentEnd::Rest).count();
+            remarks.push(format!(
+                "motion: the arm slows down between its moves and its velocity does not jump there ({} of {boundaries} slow-downs; \
+                 it would at a proportional controller's switch), so the log is read as visits to goals: {} visit(s), {holds} ending \
+                 in a hold and {} passing through a waypoint, {} slow-down(s) taken as corrections within a visit, each goal where \
+                 the arm dwelt; speeds read over ±{:.0} ms (a hand's tremor cycle); the proportional model alone made {proportional} \
+                 controller(s)",
+                boundaries - v.jumps,
+                v.ends.len(),
+                v.ends.len() - holds,
+                v.corrections,
+                1000.0 * v.half_window as f64 * demo.sample_interval(),
+            ));
+            name_end_symbols(demo, &v.segmentation, &v.end_only, remarks);
+            return (v.segmentation, v.ends);
+        }
+    }
     if inner_rests >= 1 {
         let (m, ends, end_only) = motions::segment(demo, prof, &seg.starts, noise);
         let at_rest = ends

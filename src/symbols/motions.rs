@@ -329,7 +329,12 @@ fn stops_between(shares: &[f64], rests: &[Rest]) -> Vec<usize> {
 /// speed's rise, extrapolated back to zero (a planner's ramp starts well before the speed
 /// crosses a threshold). A trapezoid's speed rises linearly, a jerk-limited one's as the
 /// square of time: both are tried, and the straighter line wins.
-fn departure(times: &[f64], shares: &[f64], rest_start: usize, moving_at: usize) -> usize {
+pub(super) fn departure(
+    times: &[f64],
+    shares: &[f64],
+    rest_start: usize,
+    moving_at: usize,
+) -> usize {
     let n = shares.len();
     // The rise up to half the move's own peak speed (a short move never gets fast).
     let mut peak = 0.0f64;
@@ -783,8 +788,7 @@ pub enum SegmentEnd {
 
 /// The motion segmentation: the moves between rests, split where the velocity jumps at
 /// one of `candidates` (a proportional segmentation's switches; none for the plain
-/// zero-velocity segmenter), grouped by goal. Arm moves are grouped on the arm's joints;
-/// moves in which only end joints (a gripper) move, on those joints alone.
+/// zero-velocity segmenter), grouped by goal as [`assemble`] does.
 /// Also returns how each segment ends and whether only end joints (a gripper) moved in it.
 pub fn segment(
     demo: &Demo,
@@ -792,7 +796,7 @@ pub fn segment(
     candidates: &[usize],
     noise: &[f64],
 ) -> (Segmentation, Vec<SegmentEnd>, Vec<bool>) {
-    let (n, d) = (demo.len(), demo.dof());
+    let n = demo.len();
     let rest_margin = demo.velocity_half_window.max(1) + prof.half_window + 2;
     let mut starts: Vec<usize> = vec![0];
     starts.extend(prof.departures(n));
@@ -823,7 +827,6 @@ pub fn segment(
     .max(1e-9);
     let k_min = 1.0 / duration;
     let mut goals = Vec::with_capacity(starts.len());
-    let mut gains = Vec::with_capacity(starts.len());
     let mut kinds = Vec::with_capacity(starts.len());
     for (i, (&a, &b)) in starts.iter().zip(&ends).enumerate() {
         let sums = prefix.range(a, b);
@@ -842,15 +845,47 @@ pub fn segment(
                 )
             }
         };
-        let rel: Vec<f64> = goal
-            .iter()
-            .zip(&prefix.offset)
-            .map(|(g, o)| g - o)
-            .collect();
-        gains.push(rss_at_goal(&sums, &rel, &w, k_min).1);
         goals.push(goal);
         kinds.push(kind);
     }
+    assemble(demo, prof, &prefix, starts, goals, kinds, noise)
+}
+
+/// A segmentation from its segments' starts, goals and ends: each segment's gain at its
+/// goal, and the goals grouped into labels. Arm moves are grouped on every joint, so the
+/// same arm pose with the gripper open and with it closed are two goals; moves of the end
+/// joints alone (a gripper acting while the arm holds) are grouped on those joints.
+/// Also returns whether only end joints moved in each segment.
+pub(super) fn assemble(
+    demo: &Demo,
+    prof: &MotionProfile,
+    prefix: &Prefix,
+    starts: Vec<usize>,
+    goals: Vec<Vec<f64>>,
+    kinds: Vec<SegmentEnd>,
+    noise: &[f64],
+) -> (Segmentation, Vec<SegmentEnd>, Vec<bool>) {
+    let (n, d) = (demo.len(), demo.dof());
+    let ends: Vec<usize> = starts
+        .iter()
+        .skip(1)
+        .copied()
+        .chain(std::iter::once(n))
+        .collect();
+    let w: Vec<f64> = noise.iter().map(|s| 1.0 / (s * s).max(1e-300)).collect();
+    let duration = (demo.times.last().copied().unwrap_or(1.0)
+        - demo.times.first().copied().unwrap_or(0.0))
+    .max(1e-9);
+    let k_min = 1.0 / duration;
+    let gains: Vec<f64> = starts
+        .iter()
+        .zip(&ends)
+        .zip(&goals)
+        .map(|((&a, &b), g)| {
+            let rel: Vec<f64> = g.iter().zip(&prefix.offset).map(|(g, o)| g - o).collect();
+            rss_at_goal(&prefix.range(a, b), &rel, &w, k_min).1
+        })
+        .collect();
     // Arm moves and end-joint moves, grouped apart on their own joints.
     let arm = demo.arm_dof().min(d);
     let moved = |i: usize, joints: std::ops::Range<usize>| -> bool {
@@ -881,7 +916,7 @@ pub fn segment(
             (0..goals.len())
                 .filter(|&i| !end_only[i])
                 .collect::<Vec<_>>(),
-            0..arm,
+            0..d,
         ),
         (
             (0..goals.len())

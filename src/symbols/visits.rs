@@ -1,0 +1,311 @@
+//! Demonstrations made by people, read as visits to goals. A person teleoperating an arm
+//! (a leader arm, a 6-D mouse) or teaching it by hand does not follow the proportional
+//! law, and rarely comes to rest: the hand trembles and drifts while holding, a move is a
+//! primary sub-movement that misses and one or two corrections that overlap it, the speed
+//! is uneven within a move, and a replay of taught waypoints slows at each without always
+//! stopping. What stays is that the arm slows down at each goal it visits.
+//!
+//! So the speed is read over a tremor cycle; the moves are cut where the speed dips far
+//! below the peaks on either side; a move that ends close to where the one before it
+//! ended, compared with how far that one went, is a correction and joins its visit; each
+//! visit's goal is where the arm dwelt at its end, and visits are grouped by goal on every
+//! joint (a gripper open or closed at the same arm pose is two goals). Every scale is the
+//! log's own: speeds relative to the demo's fast speeds, distances relative to each
+//! joint's range of motion.
+
+use super::motions::{self, MotionProfile, SegmentEnd};
+use super::segments::{Prefix, Segmentation};
+use crate::log::Demo;
+
+/// Speeds are read over this many seconds either side of a sample: a hand's tremor
+/// (6-12 Hz) averages out over its cycle, and a person's moves last far longer.
+pub const TREMOR_HALF_WINDOW_S: f64 = 0.08;
+/// A speed minimum below this share of the peaks on either side ends a move (a person
+/// slowing at a goal, a replay slowing at a waypoint); a person's uneven speed within one
+/// move dips less.
+pub const SLOW_RATIO: f64 = 0.5;
+/// Peaks below this share of the demo's fast speed are drift, creep or tremor, not moves.
+pub const MOVE_FLOOR_SHARE: f64 = 0.1;
+/// A move that ends within this share of the previous move's length of where that one
+/// ended is a correction of it.
+pub const CORRECTION_SHARE: f64 = 0.35;
+/// Where the arm dwells around a minimum: speeds within this share of the way from the
+/// minimum up to the lower peak beside it.
+pub const DWELL_SHARE: f64 = 0.15;
+/// The departure from a dwell: where the speed has risen this share of the way to the
+/// next move's peak.
+pub const DEPART_SHARE: f64 = 0.05;
+/// A dwell this long (seconds) is a hold; shorter, the arm passed through.
+pub const HOLD_S: f64 = 0.1;
+
+/// The visits reading of a demo.
+#[derive(Debug, Clone)]
+pub struct Visits {
+    pub segmentation: Segmentation,
+    pub ends: Vec<SegmentEnd>,
+    pub end_only: Vec<bool>,
+    /// Where the arm dwelt at the end of each visit (samples `start..end`).
+    pub dwells: Vec<(usize, usize)>,
+    /// Slow-downs taken as corrections within a visit.
+    pub corrections: usize,
+    /// Visit boundaries at which the velocity jumps (a proportional controller's switch).
+    pub jumps: usize,
+    /// Samples either side in the speed estimate.
+    pub half_window: usize,
+}
+
+/// Per sample, the least-squares slope of each joint over `±h` samples, on the actual
+/// stamps (running sums: one pass).
+fn windowed_slope(demo: &Demo, h: usize) -> Vec<f64> {
+    let (n, d) = (demo.len(), demo.dof());
+    let t0 = demo.times.first().copied().unwrap_or(0.0);
+    let mut st = vec![0.0; n + 1];
+    let mut stt = vec![0.0; n + 1];
+    for i in 0..n {
+        let t = demo.times[i] - t0;
+        st[i + 1] = st[i] + t;
+        stt[i + 1] = stt[i] + t * t;
+    }
+    let mut sx = vec![0.0; (n + 1) * d];
+    let mut stx = vec![0.0; (n + 1) * d];
+    for i in 0..n {
+        let t = demo.times[i] - t0;
+        let p = demo.position(i);
+        for j in 0..d {
+            sx[(i + 1) * d + j] = sx[i * d + j] + p[j];
+            stx[(i + 1) * d + j] = stx[i * d + j] + t * p[j];
+        }
+    }
+    let mut slope = vec![0.0; n * d];
+    for i in 0..n {
+        let (a, b) = (i.saturating_sub(h), (i + h + 1).min(n));
+        let m = (b - a) as f64;
+        let (s1, s2) = (st[b] - st[a], stt[b] - stt[a]);
+        let den = m * s2 - s1 * s1;
+        for j in 0..d {
+            let x = sx[b * d + j] - sx[a * d + j];
+            let tx = stx[b * d + j] - stx[a * d + j];
+            slope[i * d + j] = if den > 1e-300 {
+                (m * tx - s1 * x) / den
+            } else {
+                0.0
+            };
+        }
+    }
+    slope
+}
+
+fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Speed minima that end moves, deepest first within the parts they leave: below
+/// [`SLOW_RATIO`] of the peaks on either side, both peaks moves (above `floor`). Returns
+/// (sample, lower peak beside it) in time order.
+fn slowdowns(speed: &[f64], floor: f64) -> Vec<(usize, f64)> {
+    let n = speed.len();
+    let mut parts = vec![(0usize, n)];
+    let mut out = Vec::new();
+    while let Some((lo, hi)) = parts.pop() {
+        if hi < lo + 3 {
+            continue;
+        }
+        let mut left = vec![0.0f64; hi - lo];
+        let mut right = vec![0.0f64; hi - lo];
+        let mut m = 0.0f64;
+        for t in lo..hi {
+            m = m.max(speed[t]);
+            left[t - lo] = m;
+        }
+        m = 0.0;
+        for t in (lo..hi).rev() {
+            m = m.max(speed[t]);
+            right[t - lo] = m;
+        }
+        let best = (lo + 1..hi - 1)
+            .filter(|&t| speed[t] <= speed[t - 1] && speed[t] <= speed[t + 1])
+            .map(|t| {
+                let peak = left[t - lo].min(right[t - lo]);
+                (t, speed[t] / peak.max(1e-300), peak)
+            })
+            .filter(|&(_, _, peak)| peak > floor)
+            .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+        if let Some((t, ratio, peak)) = best {
+            if ratio < SLOW_RATIO {
+                out.push((t, peak));
+                parts.push((lo, t));
+                parts.push((t + 1, hi));
+            }
+        }
+    }
+    out.sort_unstable_by_key(|x| x.0);
+    out
+}
+
+/// Read `demo` as visits to goals (see the module's text). `None` when it never slows
+/// between moves (one visit, or no motion).
+pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> {
+    let (n, d) = (demo.len(), demo.dof());
+    if n < 8 {
+        return None;
+    }
+    let dt = demo.sample_interval();
+    let h = ((TREMOR_HALF_WINDOW_S / dt).round() as usize).max(1);
+    let slope = windowed_slope(demo, h);
+    let joints: Vec<usize> = (0..d).filter(|&j| prof.moving[j]).collect();
+    if joints.is_empty() {
+        return None;
+    }
+    let fast: Vec<f64> = (0..d)
+        .map(|j| quantile((0..n).map(|t| slope[t * d + j].abs()).collect(), 0.95).max(1e-12))
+        .collect();
+    let speed: Vec<f64> = (0..n)
+        .map(|t| {
+            joints
+                .iter()
+                .map(|&j| (slope[t * d + j] / fast[j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let fast_speed = quantile(speed.clone(), 0.95);
+    let mins = slowdowns(&speed, MOVE_FLOOR_SHARE * fast_speed);
+    if mins.is_empty() {
+        return None;
+    }
+    // Each slow-down's dwell: the samples about its minimum within DWELL_SHARE of the way
+    // up to the lower peak beside it.
+    let dwell = |t: usize, peak: f64| -> (usize, usize) {
+        let level = speed[t] + DWELL_SHARE * (peak - speed[t]);
+        let mut a = t;
+        while a > 0 && speed[a - 1] <= level {
+            a -= 1;
+        }
+        let mut b = t + 1;
+        while b < n && speed[b] <= level {
+            b += 1;
+        }
+        (a, b)
+    };
+    let place = |(a, b): (usize, usize)| -> Vec<f64> {
+        (0..d)
+            .map(|j| (a..b).map(|t| demo.position(t)[j]).sum::<f64>() / (b - a) as f64)
+            .collect()
+    };
+    let scale: Vec<f64> = (0..d)
+        .map(|j| if prof.moving[j] { prof.range[j].max(1e-12) } else { f64::INFINITY })
+        .collect();
+    let dist = |p: &[f64], q: &[f64]| -> f64 {
+        (0..d)
+            .map(|j| ((p[j] - q[j]) / scale[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    // Where the demo starts: its first dwell (a park pose) or its first sample.
+    let first_peak = speed
+        .iter()
+        .take(mins[0].0)
+        .copied()
+        .fold(0.0, f64::max);
+    let start_dwell = {
+        let level = speed[0] + DWELL_SHARE * (first_peak - speed[0]);
+        let b = speed.iter().position(|&s| s > level).unwrap_or(1).max(1);
+        (0, b)
+    };
+    let last_peak = speed[mins.last().unwrap().0..]
+        .iter()
+        .copied()
+        .fold(0.0, f64::max);
+    let end_dwell = {
+        let level = speed[n - 1] + DWELL_SHARE * (last_peak - speed[n - 1]);
+        let a = (0..n).rev().find(|&t| speed[t] > level).map_or(n - 1, |t| t + 1);
+        (a.min(n - 1), n)
+    };
+    let mut kept: Vec<(usize, (usize, usize), Vec<f64>)> =
+        vec![(0, start_dwell, place(start_dwell))];
+    let mut candidates: Vec<(usize, (usize, usize), Vec<f64>)> = mins
+        .iter()
+        .map(|&(t, peak)| {
+            let w = dwell(t, peak);
+            (t, w, place(w))
+        })
+        .collect();
+    candidates.push((n - 1, end_dwell, place(end_dwell)));
+    let mut corrections = 0;
+    for i in 0..candidates.len() {
+        let here = &candidates[i];
+        let last = i + 1 == candidates.len();
+        if !last {
+            let prev = &kept.last().unwrap().2;
+            let next = &candidates[i + 1].2;
+            // The move out of here only corrects the move into here: a slow-down within
+            // one visit.
+            if dist(&here.2, next) < CORRECTION_SHARE * dist(prev, &here.2) {
+                corrections += 1;
+                continue;
+            }
+        }
+        kept.push(here.clone());
+    }
+    // The end is kept as the last visit's dwell; the start's dwell belongs to the first.
+    let visits = kept.len() - 1;
+    if visits < 2 {
+        return None;
+    }
+    // Each visit starts where the arm sets off from the previous visit's dwell.
+    let mut starts = vec![0usize];
+    for pair in kept[1..].windows(2) {
+        let (t, next) = (pair[0].0, pair[1].0);
+        let next_peak = speed[t..=next].iter().copied().fold(0.0, f64::max);
+        // Moving once the speed is a tenth of the way up; the departure is where that
+        // rise started, extrapolated back (as for a rest).
+        let level = speed[t] + DEPART_SHARE * (next_peak - speed[t]);
+        let mut moving = t;
+        while moving + 1 < next && speed[moving + 1] <= level {
+            moving += 1;
+        }
+        // Where the arm came to rest, the rest's own departure (read on the joints'
+        // shares, as the rests reading does).
+        let rest = prof
+            .rests
+            .iter()
+            .filter(|r| r.start <= t && r.end > t && r.end <= next)
+            .map(|r| r.end)
+            .max();
+        let b = rest.unwrap_or_else(|| motions::departure(&demo.times, &speed, t, moving + 1));
+        starts.push(b.min(n - 1).max(starts.last().unwrap() + 1));
+    }
+    let goals: Vec<Vec<f64>> = kept.iter().skip(1).map(|k| k.2.clone()).collect();
+    let dwells: Vec<(usize, usize)> = kept.iter().skip(1).map(|k| k.1).collect();
+    let kinds: Vec<SegmentEnd> = dwells
+        .iter()
+        .map(|&(a, b)| {
+            if demo.times[b - 1] - demo.times[a] >= HOLD_S {
+                SegmentEnd::Rest
+            } else {
+                SegmentEnd::Stop
+            }
+        })
+        .collect();
+    let jumps = starts
+        .iter()
+        .skip(1)
+        .filter(|&&c| motions::velocity_jumps(demo, prof, c))
+        .count();
+    let prefix = Prefix::new(demo);
+    let (segmentation, ends, end_only) =
+        motions::assemble(demo, prof, &prefix, starts, goals, kinds, noise);
+    Some(Visits {
+        segmentation,
+        ends,
+        end_only,
+        dwells,
+        corrections,
+        jumps,
+        half_window: h,
+    })
+}
