@@ -381,6 +381,14 @@ impl Teleop {
         }
     }
 
+    /// When the last sub-movement ends (in the move's own time, before the wobble).
+    fn end(&self) -> f64 {
+        let (a, f) = self.wobble;
+        let end = self.subs.iter().map(|(s, d, _)| s + d).fold(0.0, f64::max);
+        // Time runs as t + a sin(wt)/w: at most a/w ahead or behind.
+        end + a / (std::f64::consts::TAU * f)
+    }
+
     /// Where the arm is `t` seconds after the move began (`from` its start).
     fn at(&self, from: &[f64], t: f64) -> Vec<f64> {
         let (a, f) = self.wobble;
@@ -400,8 +408,7 @@ impl Teleop {
                 }
             }
         }
-        let end = self.subs.iter().map(|(s, d, _)| s + d).fold(0.0, f64::max);
-        let held = (t - end).clamp(0.0, 3.0);
+        let held = (t - self.end()).clamp(0.0, 3.0);
         for j in 0..self.arm {
             let (amp, hz, phase) = self.tremor[j];
             q[j] += amp * (std::f64::consts::TAU * hz * t + phase).sin() + self.drift[j] * held;
@@ -674,7 +681,8 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                     .collect();
             }
         }
-        let total = m.duration + m.rest;
+        // A person finishes a move's corrections before setting off again.
+        let total = teleop.as_ref().map_or(m.duration, |op| op.end().max(m.duration)) + m.rest;
         let n = (total / dt).round().max(1.0) as usize;
         for k in 0..n {
             let t = (k + 1) as f64 * dt;

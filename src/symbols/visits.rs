@@ -279,7 +279,6 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         let b = rest.unwrap_or_else(|| motions::departure(&demo.times, &speed, t, moving + 1));
         starts.push(b.min(n - 1).max(starts.last().unwrap() + 1));
     }
-    let goals: Vec<Vec<f64>> = kept.iter().skip(1).map(|k| k.2.clone()).collect();
     let dwells: Vec<(usize, usize)> = kept.iter().skip(1).map(|k| k.1).collect();
     let kinds: Vec<SegmentEnd> = dwells
         .iter()
@@ -289,6 +288,18 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
             } else {
                 SegmentEnd::Stop
             }
+        })
+        .collect();
+    // A held goal is where the arm was as it set off again (after its corrections, which
+    // the dwell's slow samples still hold); a waypoint passed through, the dwell's middle.
+    let goals: Vec<Vec<f64>> = (0..visits)
+        .map(|i| {
+            let (a, b) = dwells[i];
+            if kinds[i] != SegmentEnd::Rest {
+                return kept[i + 1].2.clone();
+            }
+            let leave = starts.get(i + 1).copied().unwrap_or(n).clamp(a + 1, n);
+            place((leave.saturating_sub(2 * h + 1).max(a).min(leave - 1), leave.min(b.max(leave))))
         })
         .collect();
     let jumps = starts
