@@ -236,7 +236,7 @@ pub const HUMAN_STYLES: [Profile; 4] = [
 ///   waypoint, pausing at some;
 /// - early-switching proportional control on any of those arms at 30 Hz or 1 kHz.
 ///
-/// Revisited goals scatter by 1-5 mrad (a person places them), rests are short or absent,
+/// Revisited goals scatter by 1-5 mrad where a person places them, rests are short or absent,
 /// and the description is on its topic in two of three.
 pub fn draw_human(split: Split, index: usize) -> ArmOptions {
     let seed = split.base() + 30_000 + index as u64;
@@ -320,6 +320,11 @@ pub fn draw_human(split: Split, index: usize) -> ArmOptions {
             0.0
         },
         stalls: if leader { rng.gen_range(0..=2) } else { 0 },
-        scatter: rng.gen_range(1e-3..5e-3),
+        // The paper's demonstrator revisits exact goals; people place theirs by hand.
+        scatter: if profile == Profile::Proportional {
+            0.0
+        } else {
+            rng.gen_range(1e-3..5e-3)
+        },
     }
 }

@@ -243,19 +243,21 @@ fn choose_reading(
 ) -> (segments::Segmentation, Vec<motions::SegmentEnd>) {
     let proportional = seg.starts.len();
     let inner_rests = prof.departures(demo.len()).len();
-    // A person's motion: the arm slows at each goal but never quite rests, and its speed
-    // never jumps (a proportional controller's does, at each switch).
+    // A person's motion (or a planner's): the arm slows at each goal, and each move
+    // gathers speed smoothly; a proportional controller's velocity jumps at its switch.
     if let Some(v) = visits::read(demo, prof, noise) {
         let boundaries = v.segmentation.starts.len() - 1;
-        if v.jumps * 2 < boundaries {
+        if v.rise >= visits::RISE_SHARE && v.jumps * 2 < boundaries {
             let holds = v.ends.iter().filter(|e| **e == motions::SegmentEnd::Rest).count();
             remarks.push(format!(
-                "motion: the arm slows down between its moves and its velocity does not jump there ({} of {boundaries} slow-downs; \
-                 it would at a proportional controller's switch), so the log is read as visits to goals: {} visit(s), {holds} ending \
+                "motion: the arm slows down between its moves, its velocity does not jump there ({} of {boundaries} slow-downs) and \
+                 a move takes {:.0}% of its time to reach most of its speed (median; a proportional controller's switch makes both \
+                 at once), so the log is read as visits to goals: {} visit(s), {holds} ending \
                  in a hold and {} passing through a waypoint, {} slow-down(s) taken as corrections within a visit, each goal where \
                  the arm dwelt; speeds read over ±{:.0} ms (a hand's tremor cycle); the proportional model alone made {proportional} \
                  controller(s)",
                 boundaries - v.jumps,
+                100.0 * v.rise,
                 v.ends.len(),
                 v.ends.len() - holds,
                 v.corrections,

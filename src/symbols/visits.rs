@@ -35,6 +35,11 @@ pub const DWELL_SHARE: f64 = 0.15;
 /// The departure from a dwell: where the speed has risen this share of the way to the
 /// next move's peak.
 pub const DEPART_SHARE: f64 = 0.05;
+/// Moves that take at least this share of their time to reach 80% of their peak speed
+/// gather speed smoothly (a person's bell-shaped moves take about 30%, a replayed spline's
+/// too); a proportional controller's reach it at once (within the velocity estimate's
+/// window, under 15% on every suite demo).
+pub const RISE_SHARE: f64 = 0.2;
 /// A dwell this long (seconds) is a hold; shorter, the arm passed through.
 pub const HOLD_S: f64 = 0.1;
 
@@ -52,6 +57,9 @@ pub struct Visits {
     pub jumps: usize,
     /// Samples either side in the speed estimate.
     pub half_window: usize,
+    /// How soon after setting off a move reaches 80% of its peak speed, as a share of the
+    /// time to its dwell (the median over visits).
+    pub rise: f64,
 }
 
 /// Per sample, the least-squares slope of each joint over `±h` samples, on the actual
@@ -307,6 +315,29 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         .skip(1)
         .filter(|&&c| motions::velocity_jumps(demo, prof, c))
         .count();
+    // How soon each move reaches most of its speed, on the filter's own (narrow)
+    // velocities: a proportional controller's at once, a person's or a planner's halfway.
+    let raw: Vec<f64> = (0..n)
+        .map(|t| {
+            joints
+                .iter()
+                .map(|&j| (demo.velocity(t)[j] / fast[j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let mut rises: Vec<f64> = (0..visits)
+        .filter_map(|i| {
+            let a = starts[i];
+            let b = dwells[i].0.max(a + 2).min(n);
+            let peak = raw[a..b].iter().copied().fold(0.0, f64::max);
+            let first = (a..b).find(|&t| raw[t] >= 0.8 * peak)?;
+            let span = demo.times[b - 1] - demo.times[a];
+            (span > 0.0).then(|| (demo.times[first] - demo.times[a]) / span)
+        })
+        .collect();
+    rises.sort_by(|x, y| x.total_cmp(y));
+    let rise = rises.get(rises.len() / 2).copied().unwrap_or(0.0);
     let prefix = Prefix::new(demo);
     let (segmentation, ends, end_only) =
         motions::assemble(demo, prof, &prefix, starts, goals, kinds, noise);
@@ -318,5 +349,6 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         corrections,
         jumps,
         half_window: h,
+        rise,
     })
 }
