@@ -1158,13 +1158,25 @@ fn load_inner(
     {
         (msg_velocities, VelocitySource::Message, 0)
     } else {
-        let e = velocity::estimate(&times, &positions, dof);
+        let clock = velocity::regular_clock(&times, &positions, dof);
+        let e = velocity::estimate(
+            clock.as_ref().map_or(&times, |(grid, _)| grid),
+            &positions,
+            dof,
+        );
         let noise = e.position_noise.iter().fold(0.0f64, |a, &b| a.max(b));
+        let on = match &clock {
+            Some((_, jitter)) => format!(
+                "on the sensor's regular clock (the stamps jitter by {:.1}% of the interval, and the positions move far more smoothly on a regular grid)",
+                100.0 * jitter
+            ),
+            None => "on their stamps".to_string(),
+        };
         notes.push(if e.half_window == 1 {
-            format!("velocities: central differences of positions on their stamps (messages carry none; position noise up to {noise:.1e} derived from the log)")
+            format!("velocities: central differences of positions {on} (messages carry none; position noise up to {noise:.1e} derived from the log)")
         } else {
             format!(
-                "velocities: local quadratic fits of positions on their stamps over ±{} samples (±{:.0} ms), chosen from the log's position noise (up to {noise:.1e}) and speeds (messages carry none)",
+                "velocities: local quadratic fits of positions {on} over ±{} samples (±{:.0} ms), chosen from the log's position noise (up to {noise:.1e}) and speeds (messages carry none)",
                 e.half_window,
                 e.half_window as f64 * sample_interval_of(&times) * 1e3
             )

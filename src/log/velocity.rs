@@ -275,3 +275,84 @@ mod tests {
         assert!(err.sqrt() < 0.05, "rms error {}", err.sqrt());
     }
 }
+
+/// Per joint, how much the velocity between samples wobbles where the joint moves: the
+/// median squared departure of each interval's velocity from the mean of its
+/// neighbours', over the intervals faster than the joint's median (a wrong time base
+/// makes the velocity wobble in proportion to the speed; position noise wobbles it
+/// everywhere alike).
+fn roughness(times: &[f64], positions: &[f64], dof: usize) -> Vec<f64> {
+    let n = times.len();
+    (0..dof)
+        .map(|j| {
+            let v: Vec<f64> = (1..n)
+                .map(|i| {
+                    (positions[i * dof + j] - positions[(i - 1) * dof + j])
+                        / (times[i] - times[i - 1]).max(1e-12)
+                })
+                .collect();
+            let typical = median(v.iter().map(|x| x.abs()).collect());
+            median(
+                (1..v.len().saturating_sub(1))
+                    .filter(|&i| v[i].abs() > typical)
+                    .map(|i| (v[i] - 0.5 * (v[i - 1] + v[i + 1])).powi(2))
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+/// The times the positions were sampled at, when they were sampled on a regular clock
+/// but stamped with jitter (a recorder stamping each message as it arrives): stamps
+/// rounded onto a regular grid of the median interval (drops leave whole ticks out),
+/// fitted by a line, and taken when the positions move far more smoothly on that grid
+/// than on the stamps (on the true sample times a motion is smooth; on the wrong ones
+/// its velocity wobbles in proportion to its speed). Returns the grid times and the
+/// stamps' jitter as a share of the interval.
+pub fn regular_clock(times: &[f64], positions: &[f64], dof: usize) -> Option<(Vec<f64>, f64)> {
+    let n = times.len();
+    if n < 16 || dof == 0 {
+        return None;
+    }
+    let dt = median(times.windows(2).map(|w| w[1] - w[0]).collect());
+    if !(dt > 0.0) {
+        return None;
+    }
+    let ticks: Vec<f64> = times
+        .iter()
+        .map(|t| ((t - times[0]) / dt).round())
+        .collect();
+    if ticks.windows(2).any(|w| w[1] <= w[0]) {
+        return None;
+    }
+    // Least-squares line t = a + b k.
+    let m = n as f64;
+    let (mk, mt) = (ticks.iter().sum::<f64>() / m, times.iter().sum::<f64>() / m);
+    let (mut skt, mut skk) = (0.0, 0.0);
+    for (k, t) in ticks.iter().zip(times) {
+        skt += (k - mk) * (t - mt);
+        skk += (k - mk) * (k - mk);
+    }
+    let b = skt / skk;
+    let a = mt - b * mk;
+    let grid: Vec<f64> = ticks.iter().map(|k| a + b * k).collect();
+    let jitter = (times
+        .iter()
+        .zip(&grid)
+        .map(|(t, g)| (t - g).powi(2))
+        .sum::<f64>()
+        / m)
+        .sqrt()
+        / b;
+    // Off the grid by a fifth of a tick or more: not a jittered regular clock.
+    if !(jitter > 1e-3 && jitter < 0.2) {
+        return None;
+    }
+    let on_stamps = roughness(times, positions, dof);
+    let on_grid = roughness(&grid, positions, dof);
+    let smoother = (0..dof)
+        .filter(|&j| on_stamps[j] > 0.0 && on_grid[j] < 0.5 * on_stamps[j])
+        .count();
+    let moving = (0..dof).filter(|&j| on_stamps[j] > 0.0).count();
+    (moving > 0 && smoother * 2 > moving).then_some((grid, jitter))
+}

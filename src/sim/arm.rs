@@ -540,7 +540,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         match profile {
             Profile::Proportional => {
                 // Switch once the error is down to 12-40% of its start: ln(1/e)/k seconds.
-                let k = rng.gen_range(1.5..4.0);
+                let k = rng.gen_range(0.6..2.0);
                 let e: f64 = rng.gen_range(0.12..0.40);
                 shape_parameter = k;
                 duration = (1.0 / e).ln() / k;

@@ -311,7 +311,50 @@ fn choose_reading(
             proportional - 1
         ));
     }
-    (seg, vec![])
+    (fold_initial_rest(demo, prof, seg), vec![])
+}
+
+/// A demonstration that starts at rest (a park pose) before its first move: the rest
+/// belongs to the first move, as in the other readings, rather than being a controller
+/// that holds the start pose.
+fn fold_initial_rest(
+    demo: &Demo,
+    prof: &motions::MotionProfile,
+    mut seg: segments::Segmentation,
+) -> segments::Segmentation {
+    let margin = demo.velocity_half_window.max(1) + prof.half_window + 2;
+    let Some(rest) = prof.rests.first().filter(|r| prof.is_initial(r)) else {
+        return seg;
+    };
+    if seg.starts.len() < 3 || seg.starts[1] > rest.end + margin {
+        return seg;
+    }
+    seg.starts.remove(1);
+    seg.gains.remove(0);
+    seg.goals.remove(0);
+    let gone = seg.labels.remove(0);
+    if !seg.labels.contains(&gone) {
+        seg.label_goals.remove(gone);
+        for l in seg.labels.iter_mut() {
+            if *l > gone {
+                *l -= 1;
+            }
+        }
+    }
+    // Labels stay in order of first appearance.
+    let mut order: Vec<usize> = Vec::new();
+    for &l in &seg.labels {
+        if !order.contains(&l) {
+            order.push(l);
+        }
+    }
+    seg.label_goals = order.iter().map(|&l| seg.label_goals[l].clone()).collect();
+    seg.labels = seg
+        .labels
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).unwrap())
+        .collect();
+    seg
 }
 
 fn extract_paper(

@@ -52,12 +52,37 @@ impl Sums {
     }
 }
 
-/// Prefix sums over the demo, so any range's sums cost O(d).
+/// Prefix sums over the demo, so any range's sums cost O(d). Samples whose estimated
+/// velocity spans a gap in the messages (a dropped burst, a stall) are left out: a finite
+/// difference across a gap averages the motion over it, which no one controller explains.
 pub struct Prefix {
     d: usize,
     /// Per joint mean angle, subtracted from θ.
     pub offset: Vec<f64>,
+    /// Per sample: 5 sums per joint, then the count of samples kept.
     rows: Vec<f64>,
+}
+
+/// Samples whose velocity (a finite difference over ±`demo.velocity_half_window`) spans
+/// an interval longer than 1.5 sample intervals.
+pub fn across_gaps(demo: &Demo) -> Vec<bool> {
+    let n = demo.len();
+    let h = demo.velocity_half_window;
+    if h == 0 || n < 2 {
+        return vec![false; n];
+    }
+    let dt = demo.sample_interval();
+    // gaps[i]: number of long intervals among the first i.
+    let mut gaps = vec![0usize; n];
+    for i in 1..n {
+        gaps[i] = gaps[i - 1] + usize::from(demo.times[i] - demo.times[i - 1] > 1.5 * dt);
+    }
+    (0..n)
+        .map(|t| {
+            let (a, b) = (t.saturating_sub(h), (t + h).min(n - 1));
+            gaps[b] > gaps[a]
+        })
+        .collect()
 }
 
 impl Prefix {
@@ -66,20 +91,27 @@ impl Prefix {
         let offset: Vec<f64> = (0..d)
             .map(|j| (0..n).map(|t| demo.position(t)[j]).sum::<f64>() / n.max(1) as f64)
             .collect();
-        let mut rows = vec![0.0; (n + 1) * 5 * d];
+        let skip = across_gaps(demo);
+        let w = 5 * d + 1;
+        let mut rows = vec![0.0; (n + 1) * w];
         for t in 0..n {
             let (th, u) = (demo.position(t), demo.velocity(t));
+            let (prev, cur) = rows.split_at_mut((t + 1) * w);
+            let p = &prev[t * w..];
+            let c = &mut cur[..w];
+            c.copy_from_slice(&p[..w]);
+            if skip[t] {
+                continue;
+            }
             for j in 0..d {
                 let x = th[j] - offset[j];
-                let (prev, cur) = rows.split_at_mut((t + 1) * 5 * d);
-                let p = &prev[t * 5 * d..];
-                let c = &mut cur[..5 * d];
-                c[5 * j] = p[5 * j] + x;
-                c[5 * j + 1] = p[5 * j + 1] + u[j];
-                c[5 * j + 2] = p[5 * j + 2] + x * x;
-                c[5 * j + 3] = p[5 * j + 3] + u[j] * x;
-                c[5 * j + 4] = p[5 * j + 4] + u[j] * u[j];
+                c[5 * j] += x;
+                c[5 * j + 1] += u[j];
+                c[5 * j + 2] += x * x;
+                c[5 * j + 3] += u[j] * x;
+                c[5 * j + 4] += u[j] * u[j];
             }
+            c[5 * d] += 1.0;
         }
         Prefix { d, offset, rows }
     }
@@ -87,12 +119,10 @@ impl Prefix {
     /// Sums over samples `a..b`.
     pub fn range(&self, a: usize, b: usize) -> Sums {
         let d = self.d;
-        let (pa, pb) = (
-            &self.rows[a * 5 * d..(a + 1) * 5 * d],
-            &self.rows[b * 5 * d..(b + 1) * 5 * d],
-        );
+        let w = 5 * d + 1;
+        let (pa, pb) = (&self.rows[a * w..(a + 1) * w], &self.rows[b * w..(b + 1) * w]);
         let mut s = Sums::zero(d);
-        s.n = (b - a) as f64;
+        s.n = pb[5 * d] - pa[5 * d];
         for j in 0..d {
             s.t[j] = pb[5 * j] - pa[5 * j];
             s.u[j] = pb[5 * j + 1] - pa[5 * j + 1];
@@ -455,7 +485,9 @@ pub fn segment(
     let prefix = Prefix::new(demo);
     let duration = (demo.times.last().copied().unwrap_or(1.0) - demo.times[0]).max(1e-9);
     let k_min = 1.0 / duration;
-    let min_len = 2usize;
+    // A segment must hold samples that belong to it alone: beyond the halo at each end,
+    // where estimated velocities mix the controls on either side.
+    let min_len = 2 * settings.halo + 2;
     let mut starts: Vec<usize> = std::iter::once(0)
         .chain(
             candidates
