@@ -201,7 +201,7 @@ fn eval_prints_rows_and_breakdowns_and_json() {
     let out = funnel()
         .args([
             "simulate", "suite", "--split", "heldout", "--count", "3", "--towers", "1", "--arms",
-            "2", "--out",
+            "2", "--humans", "2", "--out",
         ])
         .arg(&suite)
         .output()
@@ -224,7 +224,7 @@ fn eval_prints_rows_and_breakdowns_and_json() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(
         text.lines().filter(|l| l.contains(".mcap")).count(),
-        6,
+        8,
         "{text}"
     );
     for group in [
@@ -234,6 +234,8 @@ fn eval_prints_rows_and_breakdowns_and_json() {
         "tower ",
         "arm-lag ",
         "arm-minjerk ",
+        "arm-teleop ",
+        "arm-mouse ",
     ] {
         assert!(
             text.lines().any(|l| l.starts_with(group)),
@@ -246,8 +248,14 @@ fn eval_prints_rows_and_breakdowns_and_json() {
         .output()
         .unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["rows"].as_array().unwrap().len(), 6);
-    assert_eq!(v["total"]["demos"], 6);
+    assert_eq!(v["rows"].as_array().unwrap().len(), 8);
+    assert_eq!(v["total"]["demos"], 8);
+    // Each row says how many controllers were found against the true visits.
+    for row in v["rows"].as_array().unwrap() {
+        assert!(row["controllers"].as_u64().unwrap() >= 1, "{row}");
+        assert!(row["true_controllers"].as_u64().unwrap() >= 1, "{row}");
+    }
+    assert!(v["total"]["controllers_close"].as_u64().is_some());
     // A log without ground truth is skipped with the reason; with nothing left, exit 1.
     let bare = dir.path().join("bare.mcap");
     std::fs::write(&bare, b"not an mcap").unwrap();

@@ -355,3 +355,42 @@ fn the_camera_pane_says_why_no_goals_are_drawn_without_a_robot_description() {
         .join("\n")
         .contains("no camera image at this step; no goals drawn"));
 }
+
+#[test]
+fn the_neff_pane_names_the_reading_and_marks_where_the_arm_held() {
+    // A leader-arm demonstration: read as visits to goals, its holds on the time axis and
+    // the reading's note under the clusters.
+    let dir = tempfile::tempdir().unwrap();
+    let opts = funnel::sim::ArmOptions {
+        seed: 2,
+        robot: "so101".into(),
+        profile: funnel::sim::Profile::Teleop,
+        shape: funnel::sim::Shape::Patrol,
+        goals: 3,
+        rate_hz: 40.0,
+        rest_seconds: (0.5, 1.0),
+        ..Default::default()
+    };
+    let robot = funnel::robot::RobotModel::bundled("so101").unwrap();
+    let (scene, rec) = funnel::sim::simulate_arm(&robot, &opts);
+    let path = dir.path().join("leader.mcap");
+    let text = funnel::robot::select::bundled("so101").unwrap().text;
+    funnel::sim::write_mcap_with(&path, &robot, Some(text), &scene, &rec, None).unwrap();
+    let demo =
+        Arc::new(funnel::log::load_demo(&path, &funnel::log::LoadOptions::default()).unwrap());
+    let st = state_at(&demo, demo.len());
+    let theme = Theme::new(ColorMode::Indexed256);
+    let (lines, _) = screen(&st, &theme, 200, 60);
+    let text = lines.join("\n");
+    assert!(text.contains("reading: visits"), "{text}");
+    let neff_bottom = lines
+        .iter()
+        .position(|l| l.contains("joint") || l.contains("θ"))
+        .map(|joints_title| joints_title.saturating_sub(1))
+        .unwrap_or(0);
+    assert!(
+        lines[..neff_bottom].iter().any(|l| l.contains('▁')),
+        "holds are marked on the N_eff axis:\n{text}"
+    );
+    assert!(text.contains("motion:"), "{text}");
+}

@@ -318,12 +318,13 @@ pub fn regular_clock(times: &[f64], positions: &[f64], dof: usize) -> Option<(Ve
     if !(dt > 0.0) {
         return None;
     }
-    let ticks: Vec<f64> = times
-        .iter()
-        .map(|t| ((t - times[0]) / dt).round())
-        .collect();
-    if ticks.windows(2).any(|w| w[1] <= w[0]) {
-        return None;
+    // Ticks counted interval by interval (a long log's stamps drift from any one
+    // interval's multiples): a dropped message leaves a whole tick out.
+    let mut ticks = Vec::with_capacity(n);
+    ticks.push(0.0);
+    for w in times.windows(2) {
+        let k = ((w[1] - w[0]) / dt).round().max(1.0);
+        ticks.push(ticks.last().unwrap() + k);
     }
     // Least-squares line t = a + b k.
     let m = n as f64;

@@ -558,7 +558,11 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         }
         plan.push(Move {
             target: target.clone(),
-            label: if grip_closed { closed_label(opts.goals, v) } else { v },
+            label: if grip_closed {
+                closed_label(opts.goals, v)
+            } else {
+                v
+            },
             profile,
             duration,
             rest,
@@ -682,7 +686,10 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             }
         }
         // A person finishes a move's corrections before setting off again.
-        let total = teleop.as_ref().map_or(m.duration, |op| op.end().max(m.duration)) + m.rest;
+        let total = teleop
+            .as_ref()
+            .map_or(m.duration, |op| op.end().max(m.duration))
+            + m.rest;
         let n = (total / dt).round().max(1.0) as usize;
         for k in 0..n {
             let t = (k + 1) as f64 * dt;

@@ -305,7 +305,9 @@ pub fn draw_human(split: Split, index: usize) -> ArmOptions {
             (0.0, 1.0)
         },
         park: rng.gen_bool(0.5),
-        gripper: has_jaw && rng.gen_bool(0.5),
+        // The jaw opens and closes in half the leader-arm demos (the paper's proportional
+        // demonstrator acts with its gripper in the tower task).
+        gripper: has_jaw && rng.gen_bool(0.5) && leader,
         description: rng.gen_bool(2.0 / 3.0),
         alphabetical: robot == "ur5",
         goal_separation: 0.6,

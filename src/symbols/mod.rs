@@ -40,10 +40,40 @@ pub struct Symbols {
     /// With `segments`: when the arm comes to rest between moves, how each segment ends
     /// (see [`motions`]); empty when the proportional segmentation stands.
     pub segment_ends: Vec<motions::SegmentEnd>,
+    /// Which reading of the motion gave the segments.
+    pub reading: Reading,
+    /// Where the arm held still or dwelt at a goal (samples `start..end`), by the rests or
+    /// visits readings; empty for the proportional ones.
+    pub holds: Vec<(usize, usize)>,
     /// What the reading found about the motion, and what it did about it.
     pub remarks: Vec<String>,
     /// Of `remarks`, those a user must see as warnings.
     pub warnings: Vec<String>,
+}
+
+/// The reading of the motion behind a segmentation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reading {
+    /// The paper's: the MAP controller at each N_eff peak, clustered by K-means.
+    Paper,
+    /// Proportional controllers, N_eff's candidate switches checked against the model.
+    Proportional,
+    /// Moves between rests (trajectory controllers and planners; the rests segmenter).
+    Rests,
+    /// Visits to goals (demonstrations made by people).
+    Visits,
+}
+
+impl Reading {
+    pub fn name(self) -> &'static str {
+        match self {
+            Reading::Paper => "paper",
+            Reading::Proportional => "proportional",
+            Reading::Rests => "rests",
+            Reading::Visits => "visits",
+        }
+    }
 }
 
 /// Read the symbols of a run by the configured method.
@@ -95,18 +125,19 @@ fn extract_segments(
     let prof = motions::profile(demo);
     let mut remarks = Vec::new();
     let mut warnings = Vec::new();
-    let (seg, segment_ends) = if cfg.segments.segmenter == crate::inference::Segmenter::Rests {
-        let (m, ends, end_only) = motions::segment(demo, &prof, &[], &noise);
-        remarks.push(format!(
-            "rests segmenter: {} rest(s); controllers are the moves between them",
-            prof.rests.len()
-        ));
-        name_end_symbols(demo, &m, &end_only, &mut remarks);
-        (m, ends)
-    } else {
-        let seg = segments::segment(demo, &dips, &noise, &settings);
-        choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings)
-    };
+    let (seg, segment_ends, reading, holds) =
+        if cfg.segments.segmenter == crate::inference::Segmenter::Rests {
+            let (m, ends, end_only) = motions::segment(demo, &prof, &[], &noise);
+            remarks.push(format!(
+                "rests segmenter: {} rest(s); controllers are the moves between them",
+                prof.rests.len()
+            ));
+            name_end_symbols(demo, &m, &end_only, &mut remarks);
+            (m, ends, Reading::Rests, rest_spans(&prof))
+        } else {
+            let seg = segments::segment(demo, &dips, &noise, &settings);
+            choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings)
+        };
     let n = demo.len();
     let ends: Vec<usize> = seg
         .starts
@@ -184,9 +215,15 @@ fn extract_segments(
         method: SymbolMethod::Segments,
         segmentation: Some(seg),
         segment_ends,
+        reading,
+        holds,
         remarks,
         warnings,
     })
+}
+
+fn rest_spans(prof: &motions::MotionProfile) -> Vec<(usize, usize)> {
+    prof.rests.iter().map(|r| (r.start, r.end)).collect()
 }
 
 /// Say which symbols move only the end joints (a gripper) and whether they open or close
@@ -240,17 +277,29 @@ fn choose_reading(
     noise: &[f64],
     remarks: &mut Vec<String>,
     warnings: &mut Vec<String>,
-) -> (segments::Segmentation, Vec<motions::SegmentEnd>) {
+) -> (
+    segments::Segmentation,
+    Vec<motions::SegmentEnd>,
+    Reading,
+    Vec<(usize, usize)>,
+) {
     let proportional = seg.starts.len();
     let inner_rests = prof.departures(demo.len()).len();
     // A person's motion (or a planner's): the arm slows at each goal, and each move
     // gathers speed smoothly; a proportional controller's velocity jumps at its switch.
+    let trace_len = |labels: &[usize]| 1 + labels.windows(2).filter(|w| w[0] != w[1]).count();
     if let Some(v) = visits::read(demo, prof, noise) {
-        let boundaries = v.segmentation.starts.len() - 1;
-        if v.rise >= visits::RISE_SHARE && v.jumps * 2 < boundaries {
-            let holds = v.ends.iter().filter(|e| **e == motions::SegmentEnd::Rest).count();
+        let boundaries = v.arm_boundaries;
+        // Where the proportional model explains the log move for move, its reading stands.
+        let agree = trace_len(&v.segmentation.labels) == trace_len(&seg.labels);
+        if v.rise >= visits::RISE_SHARE && v.jumps * 2 < boundaries && !agree {
+            let holds = v
+                .ends
+                .iter()
+                .filter(|e| **e == motions::SegmentEnd::Rest)
+                .count();
             remarks.push(format!(
-                "motion: the arm slows down between its moves, its velocity does not jump there ({} of {boundaries} slow-downs) and \
+                "motion: the arm slows down between its moves, its velocity does not jump there ({} of {boundaries} arm moves) and \
                  a move takes {:.0}% of its time to reach most of its speed (median; a proportional controller's switch makes both \
                  at once), so the log is read as visits to goals: {} visit(s), {holds} ending \
                  in a hold and {} passing through a waypoint, {} slow-down(s) taken as corrections within a visit, each goal where \
@@ -264,7 +313,7 @@ fn choose_reading(
                 1000.0 * v.half_window as f64 * demo.sample_interval(),
             ));
             name_end_symbols(demo, &v.segmentation, &v.end_only, remarks);
-            return (v.segmentation, v.ends);
+            return (v.segmentation, v.ends, Reading::Visits, v.dwells);
         }
     }
     if inner_rests >= 1 {
@@ -293,7 +342,7 @@ fn choose_reading(
                 ));
             }
             name_end_symbols(demo, &m, &end_only, remarks);
-            return (m, ends);
+            return (m, ends, Reading::Rests, rest_spans(prof));
         }
     }
     // No rests to anchor the moves: say so when the switches found look smooth (a planner
@@ -311,7 +360,12 @@ fn choose_reading(
             proportional - 1
         ));
     }
-    (fold_initial_rest(demo, prof, seg), vec![])
+    (
+        fold_initial_rest(demo, prof, seg),
+        vec![],
+        Reading::Proportional,
+        vec![],
+    )
 }
 
 /// A demonstration that starts at rest (a park pose) before its first move: the rest
@@ -423,6 +477,8 @@ fn extract_paper(
         method: SymbolMethod::Paper,
         segmentation: None,
         segment_ends: vec![],
+        reading: Reading::Paper,
+        holds: vec![],
         remarks: vec![],
         warnings: vec![],
     })

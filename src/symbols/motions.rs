@@ -720,6 +720,19 @@ fn labels_at(n: usize, merges: &[(usize, usize, f64)], k: usize) -> Vec<usize> {
         .collect()
 }
 
+/// A goal beyond the demo's range of motion by more than half that range on a moving joint.
+fn outside_reach(demo: &Demo, prof: &MotionProfile, goal: &[f64]) -> bool {
+    (0..demo.dof()).filter(|&j| prof.moving[j]).any(|j| {
+        let (lo, hi) = (0..demo.len())
+            .map(|t| demo.position(t)[j])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x), b.max(x))
+            });
+        let margin = 0.5 * (hi - lo);
+        goal[j] < lo - margin || goal[j] > hi + margin
+    })
+}
+
 /// Where segment `a..b` came to rest: each joint group's mean position over its rest at
 /// the segment's end (a group that did not move rests throughout), or the position at a
 /// stop without rest; `None` when the segment ends moving (a switch on the fly).
@@ -835,14 +848,20 @@ pub fn segment(
             Some(g) => g,
             None => {
                 let f = fit_single(&sums, &w, k_min);
-                (
-                    f.goal
-                        .iter()
-                        .zip(&prefix.offset)
-                        .map(|(g, o)| g + o)
-                        .collect(),
-                    SegmentEnd::Switch,
-                )
+                let goal: Vec<f64> = f
+                    .goal
+                    .iter()
+                    .zip(&prefix.offset)
+                    .map(|(g, o)| g + o)
+                    .collect();
+                // A move that was never proportional control can fit a goal far outside
+                // anywhere the arm went (a servo still settling as the log ends): then
+                // where it got to is the better guess.
+                if outside_reach(demo, prof, &goal) {
+                    (demo.position(b - 1).to_vec(), SegmentEnd::Stop)
+                } else {
+                    (goal, SegmentEnd::Switch)
+                }
             }
         };
         goals.push(goal);

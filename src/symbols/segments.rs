@@ -120,7 +120,10 @@ impl Prefix {
     pub fn range(&self, a: usize, b: usize) -> Sums {
         let d = self.d;
         let w = 5 * d + 1;
-        let (pa, pb) = (&self.rows[a * w..(a + 1) * w], &self.rows[b * w..(b + 1) * w]);
+        let (pa, pb) = (
+            &self.rows[a * w..(a + 1) * w],
+            &self.rows[b * w..(b + 1) * w],
+        );
         let mut s = Sums::zero(d);
         s.n = pb[5 * d] - pa[5 * d];
         for j in 0..d {

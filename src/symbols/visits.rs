@@ -53,7 +53,9 @@ pub struct Visits {
     pub dwells: Vec<(usize, usize)>,
     /// Slow-downs taken as corrections within a visit.
     pub corrections: usize,
-    /// Visit boundaries at which the velocity jumps (a proportional controller's switch).
+    /// Boundaries where an arm move sets off, and of those, where the velocity jumps (a
+    /// proportional controller's switch does).
+    pub arm_boundaries: usize,
     pub jumps: usize,
     /// Samples either side in the speed estimate.
     pub half_window: usize,
@@ -63,31 +65,47 @@ pub struct Visits {
 }
 
 /// Per sample, the least-squares slope of each joint over `±h` samples, on the actual
-/// stamps (running sums: one pass).
+/// stamps (running sums: one pass). A message that repeats the one before it exactly (a
+/// driver publishing before its servos answered) says nothing new, so repeats are left
+/// out while the window has two other samples; otherwise a repeat mid-move would read as
+/// the arm pausing.
 fn windowed_slope(demo: &Demo, h: usize) -> Vec<f64> {
     let (n, d) = (demo.len(), demo.dof());
     let t0 = demo.times.first().copied().unwrap_or(0.0);
-    let mut st = vec![0.0; n + 1];
-    let mut stt = vec![0.0; n + 1];
-    for i in 0..n {
-        let t = demo.times[i] - t0;
-        st[i + 1] = st[i] + t;
-        stt[i + 1] = stt[i] + t * t;
-    }
-    let mut sx = vec![0.0; (n + 1) * d];
-    let mut stx = vec![0.0; (n + 1) * d];
-    for i in 0..n {
-        let t = demo.times[i] - t0;
-        let p = demo.position(i);
-        for j in 0..d {
-            sx[(i + 1) * d + j] = sx[i * d + j] + p[j];
-            stx[(i + 1) * d + j] = stx[i * d + j] + t * p[j];
+    let fresh: Vec<bool> = (0..n)
+        .map(|i| i == 0 || demo.position(i) != demo.position(i - 1))
+        .collect();
+    // Running sums of every sample, and of the fresh ones: count, t, t², x, t x.
+    let sums = |keep: &dyn Fn(usize) -> bool| {
+        let mut c = vec![0.0; n + 1];
+        let mut st = vec![0.0; n + 1];
+        let mut stt = vec![0.0; n + 1];
+        let mut sx = vec![0.0; (n + 1) * d];
+        let mut stx = vec![0.0; (n + 1) * d];
+        for i in 0..n {
+            let (k, t) = (if keep(i) { 1.0 } else { 0.0 }, demo.times[i] - t0);
+            c[i + 1] = c[i] + k;
+            st[i + 1] = st[i] + k * t;
+            stt[i + 1] = stt[i] + k * t * t;
+            let p = demo.position(i);
+            for j in 0..d {
+                sx[(i + 1) * d + j] = sx[i * d + j] + k * p[j];
+                stx[(i + 1) * d + j] = stx[i * d + j] + k * t * p[j];
+            }
         }
-    }
+        (c, st, stt, sx, stx)
+    };
+    let all = sums(&|_| true);
+    let new = sums(&|i| fresh[i]);
     let mut slope = vec![0.0; n * d];
     for i in 0..n {
         let (a, b) = (i.saturating_sub(h), (i + h + 1).min(n));
-        let m = (b - a) as f64;
+        let (c, st, stt, sx, stx) = if new.0[b] - new.0[a] >= 3.0 {
+            &new
+        } else {
+            &all
+        };
+        let m = c[b] - c[a];
         let (s1, s2) = (st[b] - st[a], stt[b] - stt[a]);
         let den = m * s2 - s1 * s1;
         for j in 0..d {
@@ -205,7 +223,13 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
             .collect()
     };
     let scale: Vec<f64> = (0..d)
-        .map(|j| if prof.moving[j] { prof.range[j].max(1e-12) } else { f64::INFINITY })
+        .map(|j| {
+            if prof.moving[j] {
+                prof.range[j].max(1e-12)
+            } else {
+                f64::INFINITY
+            }
+        })
         .collect();
     let dist = |p: &[f64], q: &[f64]| -> f64 {
         (0..d)
@@ -214,11 +238,7 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
             .sqrt()
     };
     // Where the demo starts: its first dwell (a park pose) or its first sample.
-    let first_peak = speed
-        .iter()
-        .take(mins[0].0)
-        .copied()
-        .fold(0.0, f64::max);
+    let first_peak = speed.iter().take(mins[0].0).copied().fold(0.0, f64::max);
     let start_dwell = {
         let level = speed[0] + DWELL_SHARE * (first_peak - speed[0]);
         let b = speed.iter().position(|&s| s > level).unwrap_or(1).max(1);
@@ -230,7 +250,10 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         .fold(0.0, f64::max);
     let end_dwell = {
         let level = speed[n - 1] + DWELL_SHARE * (last_peak - speed[n - 1]);
-        let a = (0..n).rev().find(|&t| speed[t] > level).map_or(n - 1, |t| t + 1);
+        let a = (0..n)
+            .rev()
+            .find(|&t| speed[t] > level)
+            .map_or(n - 1, |t| t + 1);
         (a.min(n - 1), n)
     };
     let mut kept: Vec<(usize, (usize, usize), Vec<f64>)> =
@@ -307,13 +330,22 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
                 return kept[i + 1].2.clone();
             }
             let leave = starts.get(i + 1).copied().unwrap_or(n).clamp(a + 1, n);
-            place((leave.saturating_sub(2 * h + 1).max(a).min(leave - 1), leave.min(b.max(leave))))
+            place((
+                leave.saturating_sub(2 * h + 1).max(a).min(leave - 1),
+                leave.min(b.max(leave)),
+            ))
         })
         .collect();
-    let jumps = starts
+    let prefix = Prefix::new(demo);
+    let (segmentation, ends, end_only) =
+        motions::assemble(demo, prof, &prefix, starts, goals, kinds, noise);
+    let starts = &segmentation.starts;
+    // The arm's moves only: a gripper acting while the arm holds moves as it likes.
+    let arm_moves: Vec<usize> = (0..visits).filter(|&i| !end_only[i]).collect();
+    let arm_boundaries = arm_moves.iter().filter(|&&i| i > 0).count();
+    let jumps = arm_moves
         .iter()
-        .skip(1)
-        .filter(|&&c| motions::velocity_jumps(demo, prof, c))
+        .filter(|&&i| i > 0 && motions::velocity_jumps(demo, prof, starts[i]))
         .count();
     // How soon each move reaches most of its speed, on the filter's own (narrow)
     // velocities: a proportional controller's at once, a person's or a planner's halfway.
@@ -326,8 +358,9 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
                 .sqrt()
         })
         .collect();
-    let mut rises: Vec<f64> = (0..visits)
-        .filter_map(|i| {
+    let mut rises: Vec<f64> = arm_moves
+        .iter()
+        .filter_map(|&i| {
             let a = starts[i];
             let b = dwells[i].0.max(a + 2).min(n);
             let peak = raw[a..b].iter().copied().fold(0.0, f64::max);
@@ -338,9 +371,6 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         .collect();
     rises.sort_by(|x, y| x.total_cmp(y));
     let rise = rises.get(rises.len() / 2).copied().unwrap_or(0.0);
-    let prefix = Prefix::new(demo);
-    let (segmentation, ends, end_only) =
-        motions::assemble(demo, prof, &prefix, starts, goals, kinds, noise);
     Some(Visits {
         segmentation,
         ends,
@@ -348,6 +378,7 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         dwells,
         corrections,
         jumps,
+        arm_boundaries,
         half_window: h,
         rise,
     })

@@ -86,7 +86,23 @@ fn one(f: &mut Frame, area: Rect, name: Option<&str>, snap: Option<&Snapshot>, t
             Span::styled(goal, theme.goal()),
         ]));
     }
+    let rows = lines.len() as u16;
     f.render_widget(Paragraph::new(lines), table_area);
+    // What the reading found about the motion, under the table when there is room.
+    if let Some(note) = sy.remarks.iter().find(|r| r.starts_with("motion:")) {
+        if table_area.height > rows + 1 {
+            let below = Rect {
+                y: table_area.y + rows + 1,
+                height: table_area.height - rows - 1,
+                ..table_area
+            };
+            f.render_widget(
+                Paragraph::new(Line::styled(note.clone(), theme.dim()))
+                    .wrap(ratatui::widgets::Wrap { trim: true }),
+                below,
+            );
+        }
+    }
     if let Some(ca) = curve_area {
         let label = if sy.segmentation.is_some() {
             "BIC by K"

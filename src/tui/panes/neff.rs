@@ -1,5 +1,7 @@
 //! N_eff over the whole log: the steps run so far, the cursor, the candidate-switch
-//! threshold and the controllers' peaks; in A/B mode both runs overlaid.
+//! threshold, the controllers' peaks and where the arm held at a goal (by the rests and
+//! visits readings), and which reading explains the motion; in A/B mode both runs
+//! overlaid.
 
 use super::block;
 use crate::tui::plot::{Marker, Plot, Series};
@@ -24,6 +26,21 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         title.push(Span::raw(" "));
         title.push(Span::styled(format!("B {}", at(b)), theme.series_b()));
     }
+    if let Some(s) = a.so_far.as_ref() {
+        title.push(Span::styled(
+            format!(
+                " · reading: {} ({} controllers{})",
+                s.symbols.reading.name(),
+                s.symbols.trace.len(),
+                if s.symbols.holds.is_empty() {
+                    String::new()
+                } else {
+                    ", holds ▁".to_string()
+                }
+            ),
+            theme.dim(),
+        ));
+    }
     let blk = block(Line::from(title), theme);
     let inner = blk.inner(area);
     f.render_widget(blk, area);
@@ -38,18 +55,26 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         });
     }
     let top = a.particles.max(b.map_or(0, |b| b.particles)) as f64;
+    // Holds first, one mark per column they cover, so the peaks' marks stay on top.
+    let step = (a.len / inner.width.max(1) as usize).max(1);
     let marks = a
         .so_far
         .as_ref()
         .map(|s| {
             s.symbols
-                .peaks
+                .holds
                 .iter()
-                .map(|&p| Marker {
+                .flat_map(|&(from, to)| (from..to.max(from + 1)).step_by(step))
+                .map(|x| Marker {
+                    x,
+                    style: theme.dim(),
+                    symbol: '▁',
+                })
+                .chain(s.symbols.peaks.iter().map(|&p| Marker {
                     x: p,
                     style: theme.mark(),
                     symbol: '▲',
-                })
+                }))
                 .collect()
         })
         .unwrap_or_default();
