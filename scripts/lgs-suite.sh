@@ -11,7 +11,7 @@ mkdir -p "$out"
 out=$(realpath "$out")
 export NO_COLOR=1
 suite="$out/heldout-suite"
-[ -d "$suite" ] || "$bin" simulate suite --split heldout --out "$suite" >/dev/null
+[ -d "$suite" ] || "$bin" simulate suite --split heldout --humans 0 --out "$suite" >/dev/null
 rows="$out/lgs-suite.jsonl"
 : > "$rows"
 for f in "$suite"/*.mcap; do

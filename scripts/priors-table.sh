@@ -23,7 +23,7 @@ cp fixtures/inspection.mcap "$logs/paper-scene.mcap"
 [ -f "$logs/distractors.mcap" ] || "$bin" simulate inspection --distractors 3 --out "$logs/distractors.mcap" >/dev/null
 [ -f "$logs/velocity-noise.mcap" ] || "$bin" simulate inspection --velocity-noise 4 --out "$logs/velocity-noise.mcap" >/dev/null
 if [ ! -d "$logs/heldout" ]; then
-  "$bin" simulate suite --split heldout --count 42 --towers 0 --arms 0 --out "$logs/heldout-all" >/dev/null
+  "$bin" simulate suite --split heldout --count 42 --towers 0 --arms 0 --humans 0 --out "$logs/heldout-all" >/dev/null
   mkdir -p "$logs/heldout"
   n=0
   for f in "$logs"/heldout-all/*.mcap; do

@@ -218,64 +218,6 @@ pub fn estimate_with(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn exact_on_a_quadratic_with_uneven_stamps() {
-        let times: Vec<f64> = (0..200)
-            .map(|i| i as f64 * 0.002 + if i % 3 == 0 { 0.0004 } else { 0.0 })
-            .collect();
-        let positions: Vec<f64> = times.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
-        for i in [5, 50, 99, 150] {
-            let v = local_slope(&times, &positions, 1, 0, i, i - 4, i + 4);
-            assert!(
-                (v - (1.5 - 4.0 * times[i])).abs() < 1e-6,
-                "{v} at {}",
-                times[i]
-            );
-        }
-        // Without noise central differences stand, exact on even stamps.
-        let even: Vec<f64> = (0..200).map(|i| i as f64 * 0.002).collect();
-        let p: Vec<f64> = even.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
-        let e = estimate(&even, &p, 1);
-        assert_eq!(e.half_window, 1);
-        assert!((e.velocities[100] - (1.5 - 4.0 * even[100])).abs() < 1e-9);
-    }
-
-    #[test]
-    fn noisy_fast_logs_get_a_wider_window_and_less_noise() {
-        use rand::SeedableRng;
-        use rand_distr::{Distribution, Normal};
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
-        let noise = Normal::new(0.0, 2e-3).unwrap();
-        let times: Vec<f64> = (0..5000).map(|i| i as f64 / 500.0).collect();
-        let truth = |t: f64| (t * 1.3).sin();
-        let positions: Vec<f64> = times
-            .iter()
-            .map(|&t| truth(t) + noise.sample(&mut rng))
-            .collect();
-        let e = estimate(&times, &positions, 1);
-        assert!(
-            e.half_window > 5 && e.half_window <= 25,
-            "{}",
-            e.half_window
-        );
-        assert!(
-            (e.position_noise[0] - 2e-3).abs() < 4e-4,
-            "{:?}",
-            e.position_noise
-        );
-        let err: f64 = (100..4900)
-            .map(|i| (e.velocities[i] - 1.3 * (times[i] * 1.3).cos()).powi(2))
-            .sum::<f64>()
-            / 4800.0;
-        // Central differences would leave about 1.4 rad/s of noise here.
-        assert!(err.sqrt() < 0.05, "rms error {}", err.sqrt());
-    }
-}
-
 /// Per joint, how much the velocity between samples wobbles where the joint moves: the
 /// median squared departure of each interval's velocity from the mean of its
 /// neighbours', over the intervals faster than the joint's median (a wrong time base
@@ -356,4 +298,62 @@ pub fn regular_clock(times: &[f64], positions: &[f64], dof: usize) -> Option<(Ve
         .count();
     let moving = (0..dof).filter(|&j| on_stamps[j] > 0.0).count();
     (moving > 0 && smoother * 2 > moving).then_some((grid, jitter))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_on_a_quadratic_with_uneven_stamps() {
+        let times: Vec<f64> = (0..200)
+            .map(|i| i as f64 * 0.002 + if i % 3 == 0 { 0.0004 } else { 0.0 })
+            .collect();
+        let positions: Vec<f64> = times.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
+        for i in [5, 50, 99, 150] {
+            let v = local_slope(&times, &positions, 1, 0, i, i - 4, i + 4);
+            assert!(
+                (v - (1.5 - 4.0 * times[i])).abs() < 1e-6,
+                "{v} at {}",
+                times[i]
+            );
+        }
+        // Without noise central differences stand, exact on even stamps.
+        let even: Vec<f64> = (0..200).map(|i| i as f64 * 0.002).collect();
+        let p: Vec<f64> = even.iter().map(|t| 0.3 + 1.5 * t - 2.0 * t * t).collect();
+        let e = estimate(&even, &p, 1);
+        assert_eq!(e.half_window, 1);
+        assert!((e.velocities[100] - (1.5 - 4.0 * even[100])).abs() < 1e-9);
+    }
+
+    #[test]
+    fn noisy_fast_logs_get_a_wider_window_and_less_noise() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let noise = Normal::new(0.0, 2e-3).unwrap();
+        let times: Vec<f64> = (0..5000).map(|i| i as f64 / 500.0).collect();
+        let truth = |t: f64| (t * 1.3).sin();
+        let positions: Vec<f64> = times
+            .iter()
+            .map(|&t| truth(t) + noise.sample(&mut rng))
+            .collect();
+        let e = estimate(&times, &positions, 1);
+        assert!(
+            e.half_window > 5 && e.half_window <= 25,
+            "{}",
+            e.half_window
+        );
+        assert!(
+            (e.position_noise[0] - 2e-3).abs() < 4e-4,
+            "{:?}",
+            e.position_noise
+        );
+        let err: f64 = (100..4900)
+            .map(|i| (e.velocities[i] - 1.3 * (times[i] * 1.3).cos()).powi(2))
+            .sum::<f64>()
+            / 4800.0;
+        // Central differences would leave about 1.4 rad/s of noise here.
+        assert!(err.sqrt() < 0.05, "rms error {}", err.sqrt());
+    }
 }
