@@ -550,3 +550,54 @@ fn the_simulator_records_a_teleoperated_so101_as_its_servos_and_link_would() {
     assert_eq!(scene["params"]["profile"], "teleop", "{scene}");
     assert_eq!(scene["params"]["stalls"], 3);
 }
+
+#[test]
+fn the_arm_that_moves_is_chosen_when_the_log_lists_the_whole_two_armed_robot() {
+    // Baxter's joint states list both arms and the head; one arm demonstrates and the
+    // others hold still. Both arms are named in full, so the names alone tie: the chain
+    // whose joints move is the one modelled, and the notes say why.
+    let dir = tempfile::tempdir().unwrap();
+    let text = select::bundled("baxter").unwrap().text;
+    let side_joints = |side: &str| -> Vec<String> {
+        ["s0", "s1", "e0", "e1", "w0", "w1", "w2"]
+            .iter()
+            .map(|j| format!("{side}_{j}"))
+            .collect()
+    };
+    for (side, other) in [("left", "right"), ("right", "left")] {
+        let named: HashSet<String> = side_joints(side).into_iter().collect();
+        let (robot, _) = RobotModel::for_joints(text, None, &named).unwrap();
+        assert_eq!(robot.joint_names(), side_joints(side));
+        let opts = ArmOptions {
+            seed: 8,
+            robot: "baxter".into(),
+            profile: Profile::MinJerk,
+            goals: 3,
+            ..Default::default()
+        };
+        let (scene, mut rec) = sim::simulate_arm(&robot, &opts);
+        for n in side_joints(other)
+            .into_iter()
+            .chain(["head_pan".to_string()])
+        {
+            rec.extra_joints.push((n, 0.1));
+        }
+        rec.message_order = (0..rec.joint_names.len() + rec.extra_joints.len()).collect();
+        let path = dir.path().join(format!("baxter-{side}.mcap"));
+        sim::write_mcap_with(&path, &robot, Some(text), &scene, &rec, None).unwrap();
+        let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+        assert_eq!(
+            demo.joint_names[..7],
+            side_joints(side)[..],
+            "{side} arm: {:?}",
+            demo.notes
+        );
+        assert!(
+            demo.notes
+                .iter()
+                .any(|n| n.contains("whose 7 joint(s) move")),
+            "{:?}",
+            demo.notes
+        );
+    }
+}

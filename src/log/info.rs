@@ -204,6 +204,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
             roles.get(&Role::RobotDescription).map(String::as_str),
             opts.chain.as_ref(),
             &joints_found,
+            &Default::default(),
             &mut notes,
         );
         match robot {

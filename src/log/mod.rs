@@ -553,25 +553,26 @@ pub fn choose_robot(
     description_topic: Option<&str>,
     chain: Option<&ChainSpec>,
     names: &[String],
+    still: &std::collections::HashSet<String>,
     notes: &mut Vec<String>,
 ) -> Result<RobotModel> {
     let named: std::collections::HashSet<String> = names.iter().cloned().collect();
     let named = &named;
     let (robot, why) = if let Some(path) = urdf {
         let text = crate::robot::read_urdf_file(path)?;
-        let (robot, why) = RobotModel::for_joints(&text, chain, named)
+        let (robot, why) = RobotModel::for_joints_moving(&text, chain, named, still)
             .with_context(|| format!("in URDF file {}", path.display()))?;
         notes.push(format!("robot model from {}", path.display()));
         (robot, why)
     } else if let Some(text) = description {
         let topic = description_topic.unwrap_or("robot_description");
-        let (robot, why) = RobotModel::for_joints(text, chain, named).with_context(|| {
+        let (robot, why) = RobotModel::for_joints_moving(text, chain, named, still).with_context(|| {
             format!("in the URDF on {topic} (to use another description, give a URDF: load option `urdf`; to pick the chain, load option `chain`)")
         })?;
         notes.push(format!("robot model from the log's {topic} topic"));
         (robot, why)
     } else {
-        match crate::robot::select::match_bundled(named, chain) {
+        match crate::robot::select::match_bundled_moving(named, chain, still) {
             Ok((robot, bundled, why)) => {
                 notes.push(format!(
                     "robot model: bundled {} ({}), whose arm joints the messages name; the log has no robot_description \
@@ -738,6 +739,12 @@ fn joint_space_model(
     topics: &str,
     notes: &mut Vec<String>,
 ) -> Result<RobotModel> {
+    let spans = spans_of(raw, named);
+    joint_space_of(named, &spans, chosen, topics, notes)
+}
+
+/// Each named joint's travel over the messages.
+fn spans_of(raw: &[RawJoints], named: &[String]) -> Vec<f64> {
     let mut range: HashMap<&str, (f64, f64)> = named
         .iter()
         .map(|n| (n.as_str(), (f64::INFINITY, f64::NEG_INFINITY)))
@@ -749,11 +756,23 @@ fn joint_space_model(
             }
         }
     }
-    let spans: Vec<f64> = named
+    named
         .iter()
-        .map(|n| range[n.as_str()].1 - range[n.as_str()].0)
-        .collect();
-    joint_space_of(named, &spans, chosen, topics, notes)
+        .map(|n| (range[n.as_str()].1 - range[n.as_str()].0).max(0.0))
+        .collect()
+}
+
+/// The joints the messages list but hardly move (under 1% of the widest travel): the
+/// idle arm, head or torso of a robot whose one arm demonstrates.
+fn still_joints(raw: &[RawJoints], named: &[String]) -> std::collections::HashSet<String> {
+    let spans = spans_of(raw, named);
+    let widest = spans.iter().copied().fold(0.0, f64::max);
+    named
+        .iter()
+        .zip(&spans)
+        .filter(|(_, &s)| widest > 0.0 && s < 0.01 * widest)
+        .map(|(n, _)| n.clone())
+        .collect()
 }
 
 /// The joint-space model of a robot with no description, over the joints `named` (their
@@ -1124,6 +1143,7 @@ fn load_inner(
         description_topic.as_deref(),
         opts.chain.as_ref(),
         &named,
+        &still_joints(&raw, &named),
         &mut notes,
     )?;
     if robot.joint_space {

@@ -72,12 +72,23 @@ impl RobotModel {
         spec: Option<&ChainSpec>,
         named: &HashSet<String>,
     ) -> Result<(Self, String)> {
+        Self::for_joints_moving(text, spec, named, &HashSet::new())
+    }
+
+    /// [`Self::for_joints`], where of chains that name as many joints the one whose joints
+    /// move wins (`still`: joints the log lists but never moves).
+    pub fn for_joints_moving(
+        text: &str,
+        spec: Option<&ChainSpec>,
+        named: &HashSet<String>,
+        still: &HashSet<String>,
+    ) -> Result<(Self, String)> {
         select::check_urdf_text(text)?;
         let robot = urdf_rs::read_from_string(text)
             .map_err(|e| anyhow::anyhow!("URDF does not parse: {e}"))?;
         let (spec, why) = match spec {
             Some(s) => (s.clone(), format!("chain {} -> {} as given", s.base, s.tip)),
-            None => select::auto_chain(&robot, named)?,
+            None => select::auto_chain_moving(&robot, named, still)?,
         };
         Ok((Self::from_urdf(&robot, Some(&spec))?, why))
     }

@@ -158,6 +158,17 @@ fn tip_score(link: &str) -> u8 {
 /// end-effector link, else the last arm link). Returns the chain and a sentence saying
 /// how it was chosen.
 pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(ChainSpec, String)> {
+    auto_chain_moving(robot, names, &HashSet::new())
+}
+
+/// [`auto_chain`], where of chains that name as many joints the one with the most joints
+/// that move wins (`still`: the joints the log lists but never moves, as the idle arm of
+/// a two-armed robot).
+pub fn auto_chain_moving(
+    robot: &urdf_rs::Robot,
+    names: &HashSet<String>,
+    still: &HashSet<String>,
+) -> Result<(ChainSpec, String)> {
     // Without names (no log yet), every joint counts.
     let named = |j: &str| names.is_empty() || names.contains(j);
     let links: BTreeSet<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
@@ -187,25 +198,30 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
     // Walk the tree from every root without recursion, counting named arm joints.
     struct Best<'a> {
         count: usize,
+        moving: usize,
         path: Vec<&'a urdf_rs::Joint>,
     }
     let mut best: Option<Best> = None;
     let mut ties: Vec<&str> = Vec::new();
-    let mut stack: Vec<(&str, Vec<&urdf_rs::Joint>, usize)> = robot
+    let mut stack: Vec<(&str, Vec<&urdf_rs::Joint>, usize, usize)> = robot
         .links
         .iter()
         .filter(|l| !children.contains(l.name.as_str()))
-        .map(|l| (l.name.as_str(), Vec::new(), 0))
+        .map(|l| (l.name.as_str(), Vec::new(), 0, 0))
         .collect();
     let mut visited = 0usize;
-    while let Some((link, path, count)) = stack.pop() {
+    let mut moving_decided = false;
+    while let Some((link, path, count, moving)) = stack.pop() {
         visited += 1;
         if visited > robot.links.len() + 1 {
             bail!("the URDF's joint tree has a cycle");
         }
         match &best {
             Some(b) if count < b.count => {}
-            Some(b) if count == b.count && count > 0 => {
+            Some(b) if count == b.count && count > 0 && moving < b.moving => {
+                moving_decided = true;
+            }
+            Some(b) if count == b.count && count > 0 && moving == b.moving => {
                 // Only a tie between different joints matters (not the fixed links below one).
                 if path
                     .iter()
@@ -222,10 +238,14 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
             }
             _ => {
                 if count > 0 {
+                    if best.as_ref().is_some_and(|b| b.count == count) {
+                        moving_decided = true;
+                    }
                     ties.clear();
                 }
                 best = Some(Best {
                     count,
+                    moving,
                     path: path.clone(),
                 });
             }
@@ -241,6 +261,7 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
                 j.child.link.as_str(),
                 p,
                 count + usize::from(arm && named(&j.name)),
+                moving + usize::from(arm && named(&j.name) && !still.contains(&j.name)),
             ));
         }
     }
@@ -302,6 +323,11 @@ pub fn auto_chain(robot: &urdf_rs::Robot, names: &HashSet<String>) -> Result<(Ch
         why.push_str(&format!(
             " (as many as the chain to {}; choose with the load option `chain`)",
             ties[0]
+        ));
+    } else if moving_decided {
+        why.push_str(&format!(
+            "; of the chains that name as many, the one whose {} joint(s) move (the others the log lists stay still)",
+            best.moving
         ));
     }
     Ok((spec, why))
@@ -401,6 +427,15 @@ pub fn match_bundled(
     named: &HashSet<String>,
     spec: Option<&ChainSpec>,
 ) -> Result<(RobotModel, &'static Bundled, String)> {
+    match_bundled_moving(named, spec, &HashSet::new())
+}
+
+/// [`match_bundled`], choosing among a robot's chains as [`auto_chain_moving`] does.
+pub fn match_bundled_moving(
+    named: &HashSet<String>,
+    spec: Option<&ChainSpec>,
+    still: &HashSet<String>,
+) -> Result<(RobotModel, &'static Bundled, String)> {
     let mut best: Option<((usize, bool), RobotModel, &'static Bundled, String)> = None;
     let mut ties: Vec<&'static str> = Vec::new();
     for (b, robot) in BUNDLED.iter().zip(parsed_bundled()) {
@@ -417,7 +452,14 @@ pub fn match_bundled(
             .collect();
         let chosen = match spec {
             Some(s) => Some((s.clone(), format!("chain {} -> {} as given", s.base, s.tip))),
-            None => auto_chain(robot, &unprefixed).ok(),
+            None => {
+                let still: HashSet<String> = still
+                    .iter()
+                    .filter_map(|n| n.strip_prefix(prefix.as_str()))
+                    .map(str::to_string)
+                    .collect();
+                auto_chain_moving(robot, &unprefixed, &still).ok()
+            }
         };
         let Some((chain, mut why)) = chosen else {
             continue;
