@@ -438,13 +438,17 @@ impl Demo {
     pub fn arm_dof(&self) -> usize {
         self.robot.dof()
     }
-    /// Per modelled joint, whether it is continuous (its angle wraps).
-    pub fn continuous_joints(&self) -> Vec<bool> {
+    /// Per modelled joint, its kind in the robot model (none in joint space).
+    pub fn joint_kinds(&self) -> Vec<Option<crate::robot::JointKind>> {
         let kinds = self.robot.chain.joints.iter().chain(&self.robot.end_joints);
         let kind = |name: &str| kinds.clone().find(|j| j.name == name).map(|j| j.kind);
-        self.joint_names
-            .iter()
-            .map(|n| kind(n) == Some(crate::robot::JointKind::Continuous))
+        self.joint_names.iter().map(|n| kind(n)).collect()
+    }
+    /// Per modelled joint, whether it is continuous (its angle wraps).
+    pub fn continuous_joints(&self) -> Vec<bool> {
+        self.joint_kinds()
+            .into_iter()
+            .map(|k| k == Some(crate::robot::JointKind::Continuous))
             .collect()
     }
     pub fn position(&self, t: usize) -> &[f64] {

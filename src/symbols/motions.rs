@@ -920,9 +920,27 @@ pub(super) fn assemble(
     let end_only: Vec<bool> = (0..goals.len())
         .map(|i| arm < d && !moved(i, 0..arm) && moved(i, arm..d))
         .collect();
+    // A joint that barely travels (a finger's idle joints, a wrist the task hardly uses)
+    // scatters between visits as much as a typical joint of its kind does: its floor is
+    // that of a joint travelling a quarter of the median range of the moving joints in the
+    // same units (angles, or lengths for prismatic joints).
+    let prismatic: Vec<bool> = demo
+        .joint_kinds()
+        .into_iter()
+        .map(|k| k == Some(crate::robot::JointKind::Prismatic))
+        .collect();
+    let typical = |lengths: bool| {
+        let mut ranges: Vec<f64> = (0..d)
+            .filter(|&j| prof.moving[j] && prismatic[j] == lengths)
+            .map(|j| prof.range[j])
+            .collect();
+        ranges.sort_by(|a, b| a.total_cmp(b));
+        ranges.get(ranges.len() / 2).copied().unwrap_or(0.0)
+    };
+    let typical = [typical(false), typical(true)];
     let floor: Vec<f64> = (0..d)
         .map(|j| {
-            (REPEATABILITY_SHARE * prof.range[j])
+            (REPEATABILITY_SHARE * prof.range[j].max(0.25 * typical[usize::from(prismatic[j])]))
                 .powi(2)
                 .max(prof.position_noise[j].powi(2))
                 .max(1e-18)
