@@ -11,23 +11,8 @@ use std::collections::HashSet;
 use std::path::Path;
 use std::process::Command;
 
-fn write(path: &Path, opts: &ArmOptions) -> sim::Recording {
-    let robot = RobotModel::bundled(&opts.robot).unwrap();
-    let (scene, rec) = sim::simulate_arm(&robot, opts);
-    let text = select::bundled(&opts.robot).unwrap().text;
-    let mut params = serde_json::to_value(opts).unwrap();
-    params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
-    sim::write_mcap_with(
-        path,
-        &robot,
-        opts.description.then_some(text),
-        &scene,
-        &rec,
-        Some(params),
-    )
-    .unwrap();
-    rec
-}
+mod common;
+use common::write_arm as write;
 
 fn explain(path: &Path, seed: u64) -> funnel::pipeline::RunResult {
     let demo = std::sync::Arc::new(load_demo(path, &LoadOptions::default()).unwrap());

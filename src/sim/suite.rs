@@ -144,6 +144,15 @@ pub fn file_name(index: usize, o: &InspectionOptions) -> String {
     )
 }
 
+/// The program shapes an arm demo draws from.
+const ARM_SHAPES: [Shape; 5] = [
+    Shape::Loop,
+    Shape::Patrol,
+    Shape::Sequence,
+    Shape::Nested,
+    Shape::Random,
+];
+
 /// Arm demos in each suite, after the tower demos.
 pub const ARMS: usize = 24;
 
@@ -162,14 +171,7 @@ pub fn draw_arm(split: Split, index: usize) -> ArmOptions {
         ["ur5", "panda", "z1"][index % 3]
     };
     let profile = Profile::ALL[(index / 3 + rng.gen_range(0..5)) % 5];
-    let shapes = [
-        Shape::Loop,
-        Shape::Patrol,
-        Shape::Sequence,
-        Shape::Nested,
-        Shape::Random,
-    ];
-    let shape = shapes[rng.gen_range(0..shapes.len())];
+    let shape = ARM_SHAPES[rng.gen_range(0..ARM_SHAPES.len())];
     let goals = match shape {
         Shape::Nested => rng.gen_range(3..=6),
         _ => rng.gen_range(2..=6),
@@ -266,14 +268,7 @@ pub fn draw_human(split: Split, index: usize) -> ArmOptions {
             }
         }
     };
-    let shapes = [
-        Shape::Loop,
-        Shape::Patrol,
-        Shape::Sequence,
-        Shape::Nested,
-        Shape::Random,
-    ];
-    let shape = shapes[rng.gen_range(0..shapes.len())];
+    let shape = ARM_SHAPES[rng.gen_range(0..ARM_SHAPES.len())];
     let goals = rng.gen_range(3..=5);
     let leader = profile == Profile::Teleop;
     let has_jaw = matches!(robot, "so101" | "so100");

@@ -396,18 +396,9 @@ fn fold_initial_rest(
         }
     }
     // Labels stay in order of first appearance.
-    let mut order: Vec<usize> = Vec::new();
-    for &l in &seg.labels {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
+    let (labels, order) = motions::by_first_appearance(&seg.labels);
     seg.label_goals = order.iter().map(|&l| seg.label_goals[l].clone()).collect();
-    seg.labels = seg
-        .labels
-        .iter()
-        .map(|l| order.iter().position(|o| o == l).unwrap())
-        .collect();
+    seg.labels = labels;
     seg
 }
 

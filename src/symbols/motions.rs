@@ -117,7 +117,39 @@ impl MotionProfile {
     }
 }
 
-fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+/// Labels renumbered by first appearance, and the old label of each new one.
+pub(super) fn by_first_appearance(labels: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = Vec::new();
+    for &l in labels {
+        if !order.contains(&l) {
+            order.push(l);
+        }
+    }
+    let renumbered = labels
+        .iter()
+        .map(|l| order.iter().position(|o| o == l).unwrap())
+        .collect();
+    (renumbered, order)
+}
+
+/// The highest value of `shares[lo..hi]` up to and from each sample.
+pub(super) fn peaks_beside(shares: &[f64], lo: usize, hi: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut left = vec![0.0f64; hi - lo];
+    let mut right = vec![0.0f64; hi - lo];
+    let mut m = 0.0f64;
+    for t in lo..hi {
+        m = m.max(shares[t]);
+        left[t - lo] = m;
+    }
+    m = 0.0;
+    for t in (lo..hi).rev() {
+        m = m.max(shares[t]);
+        right[t - lo] = m;
+    }
+    (left, right)
+}
+
+pub(super) fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
     if v.is_empty() {
         return 0.0;
     }
@@ -296,18 +328,7 @@ fn stops_between(shares: &[f64], rests: &[Rest]) -> Vec<usize> {
             continue;
         }
         // Peak before and after every interior point, in two passes.
-        let mut left = vec![0.0f64; hi - lo];
-        let mut right = vec![0.0f64; hi - lo];
-        let mut m = 0.0f64;
-        for t in lo..hi {
-            m = m.max(shares[t]);
-            left[t - lo] = m;
-        }
-        m = 0.0;
-        for t in (lo..hi).rev() {
-            m = m.max(shares[t]);
-            right[t - lo] = m;
-        }
+        let (left, right) = peaks_beside(shares, lo, hi);
         let best = (lo + 1..hi - 1)
             .filter(|&t| shares[t] <= shares[t - 1] && shares[t] <= shares[t + 1])
             .map(|t| (t, shares[t] / left[t - lo].min(right[t - lo]).max(1e-300)))
@@ -592,17 +613,7 @@ pub fn group_with_anchors(points: &[Vec<f64>], precise: &[bool], var: &[f64]) ->
             labels[i] = k + l;
         }
     }
-    // By first appearance.
-    let mut order: Vec<usize> = Vec::new();
-    for &l in &labels {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
-    labels
-        .iter()
-        .map(|l| order.iter().position(|o| o == l).unwrap())
-        .collect()
+    by_first_appearance(&labels).0
 }
 
 /// Ward's hierarchical clustering by the nearest-neighbour chain: the n − 1 merges as
@@ -979,17 +990,7 @@ pub(super) fn assemble(
         }
         next_label += l.iter().max().map_or(0, |m| m + 1);
     }
-    // Relabel by first appearance.
-    let mut order: Vec<usize> = Vec::new();
-    for &l in &labels {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
-    let labels: Vec<usize> = labels
-        .iter()
-        .map(|l| order.iter().position(|o| o == l).unwrap())
-        .collect();
+    let (labels, order) = by_first_appearance(&labels);
     let k = order.len();
     let label_goals: Vec<Vec<f64>> = (0..k)
         .map(|c| {

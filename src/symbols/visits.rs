@@ -13,7 +13,7 @@
 //! log's own: speeds relative to the demo's fast speeds, distances relative to each
 //! joint's range of motion.
 
-use super::motions::{self, MotionProfile, SegmentEnd};
+use super::motions::{self, quantile, MotionProfile, SegmentEnd};
 use super::segments::{Prefix, Segmentation};
 use crate::log::Demo;
 
@@ -121,14 +121,6 @@ fn windowed_slope(demo: &Demo, h: usize) -> Vec<f64> {
     slope
 }
 
-fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
 /// Speed minima that end moves, deepest first within the parts they leave: below
 /// [`SLOW_RATIO`] of the peaks on either side, both peaks moves (above `floor`). Returns
 /// (sample, lower peak beside it) in time order.
@@ -140,18 +132,7 @@ fn slowdowns(speed: &[f64], floor: f64) -> Vec<(usize, f64)> {
         if hi < lo + 3 {
             continue;
         }
-        let mut left = vec![0.0f64; hi - lo];
-        let mut right = vec![0.0f64; hi - lo];
-        let mut m = 0.0f64;
-        for t in lo..hi {
-            m = m.max(speed[t]);
-            left[t - lo] = m;
-        }
-        m = 0.0;
-        for t in (lo..hi).rev() {
-            m = m.max(speed[t]);
-            right[t - lo] = m;
-        }
+        let (left, right) = motions::peaks_beside(speed, lo, hi);
         let best = (lo + 1..hi - 1)
             .filter(|&t| speed[t] <= speed[t - 1] && speed[t] <= speed[t + 1])
             .map(|t| {

@@ -67,3 +67,24 @@ pub fn funnel_ok(args: &[&str]) -> String {
     );
     String::from_utf8(out.stdout).unwrap()
 }
+
+/// Simulate an arm demo on its bundled robot and write it to `path`, the description on
+/// its topic when the options say so and the settings as the scene's parameters; the
+/// recording for the test to compare.
+pub fn write_arm(path: &Path, opts: &sim::ArmOptions) -> sim::Recording {
+    let robot = RobotModel::bundled(&opts.robot).unwrap();
+    let (scene, rec) = sim::simulate_arm(&robot, opts);
+    let text = funnel::robot::select::bundled(&opts.robot).unwrap().text;
+    let mut params = serde_json::to_value(opts).unwrap();
+    params["shape"] = serde_json::Value::String(format!("arm-{}", opts.profile.name()));
+    sim::write_mcap_with(
+        path,
+        &robot,
+        opts.description.then_some(text),
+        &scene,
+        &rec,
+        Some(params),
+    )
+    .unwrap();
+    rec
+}
