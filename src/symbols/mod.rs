@@ -4,6 +4,7 @@
 
 mod cluster;
 pub mod motions;
+mod near;
 mod peaks;
 pub mod segments;
 pub mod visits;

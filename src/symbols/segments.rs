@@ -135,6 +135,37 @@ impl Prefix {
         }
         s
     }
+
+    /// `fit_single(&self.range(a, b), w, k_min).rss` without building the sums: the
+    /// segment cost that merging, splitting and moving switches evaluate millions of times.
+    pub fn single_rss(&self, a: usize, b: usize, w: &[f64], k_min: f64) -> f64 {
+        let d = self.d;
+        let stride = 5 * d + 1;
+        let (pa, pb) = (
+            &self.rows[a * stride..(a + 1) * stride],
+            &self.rows[b * stride..(b + 1) * stride],
+        );
+        let n = (pb[5 * d] - pa[5 * d]).max(1.0);
+        let (mut cuu, mut cut, mut ctt) = (0.0, 0.0, 0.0);
+        for j in 0..d {
+            let t = pb[5 * j] - pa[5 * j];
+            let u = pb[5 * j + 1] - pa[5 * j + 1];
+            let tt = pb[5 * j + 2] - pa[5 * j + 2];
+            let ut = pb[5 * j + 3] - pa[5 * j + 3];
+            let uu = pb[5 * j + 4] - pa[5 * j + 4];
+            cuu += w[j] * (uu - u * u / n);
+            cut += w[j] * (ut - u * t / n);
+            ctt += w[j] * (tt - t * t / n);
+        }
+        single_rss_of(cuu, cut, ctt, k_min)
+    }
+}
+
+/// The residual of the best single controller from the centred sums (see [`fit_single`]).
+fn single_rss_of(cuu: f64, cut: f64, ctt: f64, k_min: f64) -> f64 {
+    let k_free = if ctt > 0.0 { -cut / ctt } else { k_min };
+    let k = k_free.max(k_min);
+    (cuu + 2.0 * k * cut + k * k * ctt).max(0.0)
 }
 
 /// One segment's best controller: weighted residual sum of squares, gain and goal
@@ -288,7 +319,7 @@ struct Model<'a> {
 impl Model<'_> {
     fn rss(&self, a: usize, b: usize) -> f64 {
         let (a, b) = inner(a, b, self.halo);
-        fit_single(&self.prefix.range(a, b), &self.w, self.k_min).rss
+        self.prefix.single_rss(a, b, &self.w, self.k_min)
     }
     /// BIC change when segments a..m and m..b become one controller (negative: merge).
     fn merge_gain(&self, a: usize, m: usize, b: usize) -> f64 {
@@ -299,23 +330,69 @@ impl Model<'_> {
 }
 
 /// Merge adjacent segments while one controller explains two as well (by BIC), most
-/// favourable first.
+/// favourable first (ties: the earliest switch). A heap of the candidate merges, each
+/// refreshed when a neighbour merges, keeps this O(s log s) in the number of segments.
 fn merge_adjacent(model: &Model, starts: &mut Vec<usize>, n: usize) {
-    loop {
-        let mut best: Option<(usize, f64)> = None;
-        for i in 1..starts.len() {
-            let end = starts.get(i + 1).copied().unwrap_or(n);
-            let g = model.merge_gain(starts[i - 1], starts[i], end);
-            if g < 0.0 && best.is_none_or(|(_, b)| g < b) {
-                best = Some((i, g));
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let s = starts.len();
+    if s < 2 {
+        return;
+    }
+    // Segments as a linked list; switch i is the start of segment i.
+    let mut prev: Vec<usize> = (0..s).map(|i| i.wrapping_sub(1)).collect();
+    let mut next: Vec<usize> = (1..=s).collect();
+    let mut alive = vec![true; s];
+    let mut version = vec![0u32; s];
+    let end_of = |next: &[usize], i: usize| if next[i] < s { starts[next[i]] } else { n };
+    let mut heap: BinaryHeap<Reverse<(Ordered, usize, u32)>> = BinaryHeap::new();
+    let gain_at = |prev: &[usize], next: &[usize], i: usize| {
+        model.merge_gain(starts[prev[i]], starts[i], end_of(next, i))
+    };
+    for i in 1..s {
+        let g = gain_at(&prev, &next, i);
+        if g < 0.0 {
+            heap.push(Reverse((Ordered(g), i, 0)));
+        }
+    }
+    while let Some(Reverse((_, i, v))) = heap.pop() {
+        if !alive[i] || version[i] != v {
+            continue;
+        }
+        // Remove switch i: segment prev[i] now runs to next[i].
+        alive[i] = false;
+        let (p, q) = (prev[i], next[i]);
+        next[p] = q;
+        if q < s {
+            prev[q] = p;
+        }
+        for j in [p, q] {
+            if j == 0 || j >= s {
+                continue;
+            }
+            version[j] += 1;
+            let g = gain_at(&prev, &next, j);
+            if g < 0.0 {
+                heap.push(Reverse((Ordered(g), j, version[j])));
             }
         }
-        match best {
-            Some((i, _)) => {
-                starts.remove(i);
-            }
-            None => break,
-        }
+    }
+    let kept: Vec<usize> = (0..s).filter(|&i| alive[i]).map(|i| starts[i]).collect();
+    *starts = kept;
+}
+
+/// An f64 ordered by `total_cmp`, for heaps and ordered sets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Ordered(f64);
+impl Eq for Ordered {}
+impl PartialOrd for Ordered {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Ordered {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
     }
 }
 
@@ -379,10 +456,28 @@ fn best_split(model: &Model, a: usize, b: usize, min_len: usize) -> Option<(usiz
     if b - a <= 2 * min_len {
         return None;
     }
-    (a + min_len..=b - min_len)
-        .map(|m| (m, model.rss(a, m) + model.rss(m, b)))
+    let costs: Vec<f64> = if b - a > PARALLEL_SPLIT {
+        use rayon::prelude::*;
+        (a + min_len..b - min_len + 1)
+            .into_par_iter()
+            .with_min_len(PARALLEL_SPLIT / 4)
+            .map(|m| model.rss(a, m) + model.rss(m, b))
+            .collect()
+    } else {
+        (a + min_len..=b - min_len)
+            .map(|m| model.rss(a, m) + model.rss(m, b))
+            .collect()
+    };
+    // The first of equal minima, as a sequential scan finds it.
+    costs
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| (a + min_len + i, c))
         .min_by(|x, y| x.1.total_cmp(&y.1))
 }
+
+/// Stretches longer than this look for their best switch on all cores.
+const PARALLEL_SPLIT: usize = 8192;
 
 /// Split segments where two controllers explain a segment better than one (by BIC),
 /// recursively: binary segmentation, for switches the filter's N_eff did not mark.
@@ -718,6 +813,12 @@ fn turned_onto(a: &[f64], b: &[f64], continuous: &[bool]) -> Vec<f64> {
         .collect()
 }
 
+/// Groups up to this many are all weighed for every segment when reassigning.
+const REASSIGN_ALL_UP_TO: usize = 64;
+/// Only near pairs are tried (by goal distance in noise units), which keeps long demos
+/// with thousands of segments tractable.
+const NEAREST: usize = 12;
+
 /// Greedy merging can put a segment in the wrong group early on: move each segment to
 /// the group whose goal explains it best (with its own best gain), as K-means
 /// reassigns points, then refit the groups that changed; until none moves.
@@ -729,42 +830,84 @@ fn reassign(
     model: &Model,
     continuous: &[bool],
 ) {
+    let any_continuous = continuous.iter().any(|&c| c);
     for _ in 0..5 {
+        // With many groups (a log the proportional model cuts into thousands of pieces),
+        // each segment is weighed against the nearest groups to its own goal only, as the
+        // merging above was: the far ones never fit it better.
+        let index = (groups.len() > REASSIGN_ALL_UP_TO).then(|| {
+            super::near::NearIndex::new(
+                groups.iter().map(|g| g.goal.clone()).collect(),
+                &model.w,
+                continuous,
+            )
+        });
+        let visits: Vec<(usize, usize)> = groups
+            .iter()
+            .enumerate()
+            .flat_map(|(gi, g)| g.members.iter().map(move |&seg| (gi, seg)))
+            .collect();
+        let groups_ref = &*groups;
+        let destination = |&(gi, seg): &(usize, usize)| -> usize {
+            // On continuous joints the segment's own angle decides the turn.
+            let own: Vec<f64> = sums[seg]
+                .t
+                .iter()
+                .map(|t| t / sums[seg].n.max(1.0))
+                .collect();
+            let mut turned = vec![0.0; own.len()];
+            let mut cost = |h: &Group| {
+                let goal: &[f64] = if any_continuous {
+                    turned = turned_onto(&own, &h.goal, continuous);
+                    &turned
+                } else {
+                    &h.goal
+                };
+                rss_at_goal(&sums[seg], goal, &model.w, model.k_min).0
+            };
+            let here = cost(&groups_ref[gi]);
+            let candidates: Vec<usize> = match &index {
+                None => (0..groups_ref.len()).collect(),
+                Some(index) => {
+                    let mut c = index.nearest(&fits[seg].goal, NEAREST, None);
+                    c.push(gi);
+                    c.sort_unstable();
+                    c.dedup();
+                    c
+                }
+            };
+            let best = candidates
+                .into_iter()
+                .map(|hi| {
+                    (
+                        hi,
+                        if hi == gi {
+                            here
+                        } else {
+                            cost(&groups_ref[hi])
+                        },
+                    )
+                })
+                .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+                .expect("a group");
+            // Only a clear improvement moves a segment, so ties never oscillate.
+            if best.1 < here - 1e-9 * (1.0 + here.abs()) {
+                best.0
+            } else {
+                gi
+            }
+        };
+        use rayon::prelude::*;
+        let to: Vec<usize> = visits
+            .par_iter()
+            .with_min_len(64)
+            .map(destination)
+            .collect();
         let mut moved = false;
         let mut members: Vec<Vec<usize>> = vec![Vec::new(); groups.len()];
-        for (gi, g) in groups.iter().enumerate() {
-            for &seg in &g.members {
-                // On continuous joints the segment's own angle decides the turn.
-                let own: Vec<f64> = sums[seg]
-                    .t
-                    .iter()
-                    .map(|t| t / sums[seg].n.max(1.0))
-                    .collect();
-                let cost = |h: &Group| {
-                    rss_at_goal(
-                        &sums[seg],
-                        &turned_onto(&own, &h.goal, continuous),
-                        &model.w,
-                        model.k_min,
-                    )
-                    .0
-                };
-                let here = cost(g);
-                let best = groups
-                    .iter()
-                    .enumerate()
-                    .map(|(hi, h)| (hi, if hi == gi { here } else { cost(h) }))
-                    .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
-                    .expect("a group");
-                // Only a clear improvement moves a segment, so ties never oscillate.
-                let to = if best.1 < here - 1e-9 * (1.0 + here.abs()) {
-                    best.0
-                } else {
-                    gi
-                };
-                moved |= to != gi;
-                members[to].push(seg);
-            }
+        for (&(gi, seg), &to) in visits.iter().zip(&to) {
+            moved |= to != gi;
+            members[to].push(seg);
         }
         if !moved {
             break;
@@ -801,6 +944,53 @@ fn merge_allowance(d: f64, visits: usize, penalty: f64) -> f64 {
     (0.5 * d * penalty).max(0.5 * d * visits as f64)
 }
 
+/// The candidate merges of the grouping: each pair's BIC change, the best first (ties:
+/// the lower pair), and each group's partners, so that a merge finds its pairs at once.
+struct Pairs {
+    gain: std::collections::BTreeMap<(usize, usize), f64>,
+    by_gain: std::collections::BTreeSet<(Ordered, (usize, usize))>,
+    partners: Vec<Vec<usize>>,
+}
+
+impl Pairs {
+    fn new(groups: usize) -> Self {
+        Pairs {
+            gain: Default::default(),
+            by_gain: Default::default(),
+            partners: vec![Vec::new(); groups],
+        }
+    }
+    fn insert(&mut self, key: (usize, usize), g: f64) {
+        if let Some(old) = self.gain.insert(key, g) {
+            self.by_gain.remove(&(Ordered(old), key));
+        } else {
+            self.partners[key.0].push(key.1);
+            self.partners[key.1].push(key.0);
+        }
+        self.by_gain.insert((Ordered(g), key));
+    }
+    fn best(&self) -> Option<((usize, usize), f64)> {
+        self.by_gain.first().map(|&(g, key)| (key, g.0))
+    }
+    /// Remove every pair with `a` or `b` in it; the other groups of those pairs, but for
+    /// `a` and `b` themselves.
+    fn take_involving(&mut self, a: usize, b: usize) -> Vec<usize> {
+        let mut out = Vec::new();
+        for x in [a, b] {
+            for y in std::mem::take(&mut self.partners[x]) {
+                let key = (x.min(y), x.max(y));
+                if let Some(g) = self.gain.remove(&key) {
+                    self.by_gain.remove(&(Ordered(g), key));
+                    if y != a && y != b {
+                        out.push(y);
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
 /// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
 /// lowers BIC most until no merge lowers it.
 fn group(
@@ -831,9 +1021,6 @@ fn group(
                 + 0.5 * d * s as f64 * model.penalty,
         );
     }
-    // Only near pairs are tried (by goal distance in noise units), which keeps long
-    // demos with thousands of segments tractable.
-    const NEAREST: usize = 12;
     // Merges of small groups are fitted exactly; beyond this many visits, by the
     // quadratic (information) approximation of each group's residual around its goal,
     // which costs O(d³) whatever the groups' sizes, so long demos stay linear in length.
@@ -860,17 +1047,6 @@ fn group(
         };
         (a.rss + b.rss + cost, goal, info)
     };
-    let distance = |x: &Group, y: &Group| -> f64 {
-        (0..x.goal.len())
-            .map(|j| {
-                let mut v = x.goal[j] - y.goal[j];
-                if continuous.get(j) == Some(&true) {
-                    v -= (v / std::f64::consts::TAU).round() * std::f64::consts::TAU;
-                }
-                model.w[j] * v * v
-            })
-            .sum()
-    };
     let gain_of = |x: &Group, y: &Group| -> f64 {
         let (rss, _, _) = merged_fit(x, y);
         model.evidence * 0.5 * (rss - x.rss - y.rss)
@@ -879,35 +1055,42 @@ fn group(
     // Candidate pairs and their BIC change, kept between merges: a merge only changes the
     // pairs of the group it makes. Groups keep their index; merged-away ones become None.
     let mut alive: Vec<Option<Group>> = groups.into_iter().map(Some).collect();
-    let mut pairs: std::collections::BTreeMap<(usize, usize), f64> =
-        std::collections::BTreeMap::new();
-    let nearest = |alive: &[Option<Group>], a: usize| -> Vec<usize> {
-        let ga = alive[a].as_ref().expect("alive");
-        let mut near: Vec<(usize, f64)> = alive
-            .iter()
-            .enumerate()
-            .filter_map(|(b, g)| g.as_ref().filter(|_| b != a).map(|g| (b, distance(ga, g))))
+    let mut near = super::near::NearIndex::new(
+        alive.iter().flatten().map(|g| g.goal.clone()).collect(),
+        &model.w,
+        continuous,
+    );
+    let mut pairs = Pairs::new(alive.len());
+    {
+        use rayon::prelude::*;
+        let mut keys: Vec<(usize, usize)> = (0..alive.len())
+            .into_par_iter()
+            .with_min_len(64)
+            .flat_map_iter(|a| {
+                near.nearest(near.goal(a), NEAREST, Some(a))
+                    .into_iter()
+                    .map(move |b| (a.min(b), a.max(b)))
+            })
             .collect();
-        near.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
-        near.into_iter().take(NEAREST).map(|(b, _)| b).collect()
-    };
-    for a in 0..alive.len() {
-        for b in nearest(&alive, a) {
-            let key = (a.min(b), a.max(b));
-            if let std::collections::btree_map::Entry::Vacant(e) = pairs.entry(key) {
-                e.insert(gain_of(
+        keys.sort_unstable();
+        keys.dedup();
+        let gains: Vec<f64> = keys
+            .par_iter()
+            .with_min_len(16)
+            .map(|key| {
+                gain_of(
                     alive[key.0].as_ref().unwrap(),
                     alive[key.1].as_ref().unwrap(),
-                ));
-            }
+                )
+            })
+            .collect();
+        for (key, g) in keys.into_iter().zip(gains) {
+            pairs.insert(key, g);
         }
     }
     let mut count = alive.len();
     while count > 1 {
-        let Some((&(a, b), &gain)) = pairs
-            .iter()
-            .min_by(|x, y| x.1.total_cmp(y.1).then(x.0.cmp(y.0)))
-        else {
+        let Some(((a, b), gain)) = pairs.best() else {
             break;
         };
         if gain >= 0.0 {
@@ -918,28 +1101,24 @@ fn group(
         let ga = alive[a].as_mut().unwrap();
         ga.members.extend(gb.members);
         ga.rss = rss;
-        ga.goal = goal;
+        ga.goal = goal.clone();
         ga.info = info;
+        near.remove(b);
+        near.set(a, goal);
         count -= 1;
         // Every pair that involved a or b is refitted against the merged group, and the
         // merged group gets its own nearest neighbours.
-        let mut partners: Vec<usize> = pairs
-            .keys()
-            .filter(|k| k.0 == a || k.1 == a || k.0 == b || k.1 == b)
-            .map(|k| if k.0 == a || k.0 == b { k.1 } else { k.0 })
-            .filter(|&x| x != a && x != b)
-            .collect();
-        pairs.retain(|k, _| k.0 != a && k.1 != a && k.0 != b && k.1 != b);
+        let mut partners = pairs.take_involving(a, b);
         // Those, and the merged group's own nearest, but only the nearest of them all:
         // far groups were never going to merge with it, and refitting them all would make
         // the cost grow with the square of the number of visits.
-        partners.extend(nearest(&alive, a));
+        partners.extend(near.nearest(near.goal(a), NEAREST, Some(a)));
         partners.sort_unstable();
         partners.dedup();
         let merged = alive[a].as_ref().unwrap();
         partners.sort_by(|&x, &y| {
-            distance(merged, alive[x].as_ref().unwrap())
-                .total_cmp(&distance(merged, alive[y].as_ref().unwrap()))
+            near.distance(&merged.goal, &alive[x].as_ref().unwrap().goal)
+                .total_cmp(&near.distance(&merged.goal, &alive[y].as_ref().unwrap().goal))
                 .then(x.cmp(&y))
         });
         partners.truncate(NEAREST);
