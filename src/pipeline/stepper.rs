@@ -221,7 +221,19 @@ pub struct Stepper {
     /// Steps leave the symbols as they are (a log being followed reads them on its own
     /// schedule, through [`Stepper::symbols_job`]).
     defer_symbols: bool,
+    /// A reading of the symbols so far being made on another thread (a long log's: the
+    /// filter steps on meanwhile), and what the last reading cost per sample.
+    reading: Option<(usize, std::thread::JoinHandle<Result<SoFar>>)>,
+    reading_started: Option<Instant>,
+    read_s_per_sample: Option<f64>,
 }
+
+/// Readings of the symbols so far expected to take longer than this are made on another
+/// thread, one at a time, so that a step never waits for one (a long log's prefix takes
+/// a second or more to read again); shorter ones are read at once, where they are asked.
+const READ_IN_STEP_S: f64 = 0.02;
+/// Without a reading to go by, prefixes up to this many samples are read at once.
+const READ_IN_STEP_SAMPLES: usize = 20_000;
 
 impl Stepper {
     /// Prepare the prior (for attribution, its saliency maps: the slow part) and start.
@@ -252,6 +264,9 @@ impl Stepper {
             viewer_has: 0,
             filter_s: 0.0,
             defer_symbols: false,
+            reading: None,
+            reading_started: None,
+            read_s_per_sample: None,
         }
     }
 
@@ -390,6 +405,7 @@ impl Stepper {
             self.so_far = self.final_result.clone();
             return;
         }
+        self.take_finished_reading();
         let frontier = self.confirmed_frontier();
         if frontier == 0 {
             self.so_far = None;
@@ -398,14 +414,67 @@ impl Stepper {
                 self.so_far = Some(hit.clone());
                 return;
             }
-            self.so_far = self.read_symbols(frontier, false).ok().map(Arc::new);
-            if let Some(s) = &self.so_far {
-                if self.so_far_cache.len() >= 16 {
-                    self.so_far_cache.remove(0);
+            // A reading made for a later frontier than a seek back has left is not shown.
+            if self.so_far.as_ref().is_some_and(|s| s.upto > frontier) {
+                self.so_far = None;
+            }
+            let expected = self
+                .read_s_per_sample
+                .map(|c| c * frontier as f64 <= READ_IN_STEP_S)
+                .unwrap_or(frontier <= READ_IN_STEP_SAMPLES);
+            if expected {
+                let t0 = Instant::now();
+                let read = self.read_symbols(frontier, false).ok().map(Arc::new);
+                self.read_s_per_sample = Some(t0.elapsed().as_secs_f64() / frontier as f64);
+                if let Some(s) = read {
+                    self.keep_reading(s);
                 }
-                self.so_far_cache.push(s.clone());
+            } else if self.reading.is_none() {
+                let job = self.symbols_job_at(frontier);
+                self.reading = Some((frontier, std::thread::spawn(move || job.run())));
+                self.reading_started = Some(Instant::now());
             }
         }
+    }
+
+    /// Take in the reading made on another thread, once it is done.
+    fn take_finished_reading(&mut self) {
+        if !self.reading.as_ref().is_some_and(|(_, h)| h.is_finished()) {
+            return;
+        }
+        let (upto, handle) = self.reading.take().expect("a reading");
+        if let Some(started) = self.reading_started.take() {
+            self.read_s_per_sample = Some(started.elapsed().as_secs_f64() / upto.max(1) as f64);
+        }
+        if let Ok(Ok(s)) = handle.join() {
+            if s.upto <= self.filter.t() {
+                self.keep_reading(Arc::new(s));
+            }
+        }
+    }
+
+    /// Show a reading of the symbols so far, and keep it for stepping back to it.
+    fn keep_reading(&mut self, s: Arc<SoFar>) {
+        if self.so_far_cache.len() >= 16 {
+            self.so_far_cache.remove(0);
+        }
+        self.so_far_cache.push(s.clone());
+        self.so_far = Some(s);
+    }
+
+    /// A reading of the symbols so far is being made on another thread.
+    pub fn is_reading(&self) -> bool {
+        self.reading.is_some()
+    }
+
+    /// Take in a reading made on another thread if it is done, and start the next one
+    /// the filter's position calls for; whether the symbols shown changed.
+    pub fn refresh_symbols(&mut self) -> bool {
+        let before = self.so_far.as_ref().map(|s| s.upto);
+        if !self.defer_symbols {
+            self.update_symbols();
+        }
+        self.so_far.as_ref().map(|s| s.upto) != before
     }
 
     fn read_symbols(&self, upto: usize, is_final: bool) -> Result<SoFar> {

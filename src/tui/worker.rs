@@ -394,9 +394,23 @@ fn run_from(
     }
     loop {
         if pending.is_empty() {
-            match rx.recv() {
-                Ok(c) => pending.push(c),
-                Err(_) => return,
+            // While the symbols so far are read on another thread, look in on them.
+            if stepper.is_reading() {
+                match rx.recv_timeout(Duration::from_millis(50)) {
+                    Ok(c) => pending.push(c),
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                        if stepper.refresh_symbols() && !send(&mut stepper) {
+                            return;
+                        }
+                        continue;
+                    }
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+                }
+            } else {
+                match rx.recv() {
+                    Ok(c) => pending.push(c),
+                    Err(_) => return,
+                }
             }
         }
         // Merge every step command waiting into one target step.
