@@ -67,7 +67,18 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
         eprintln!("{cache}");
     }
     let bar = Progress::new("filter", job.demo().len() as u64, a.json);
-    let mut record = job.explain_prepared(&prepared, counter(&bar))?;
+    let mut record = job.explain_prepared(&prepared, |done, total| {
+        // The symbols are read once the filter is through: say so, as it takes a while on
+        // a long log.
+        bar.set(
+            done as u64,
+            if done >= total {
+                "reading the symbols"
+            } else {
+                ""
+            },
+        )
+    })?;
     bar.finish();
     record.tags = a.tag.clone();
     let saved = (!a.no_save)
