@@ -185,3 +185,62 @@ fn a_run_can_be_paused_and_cancelled_from_another_thread() {
     h.join().unwrap();
     assert!(format!("{err}").contains("cancelled"), "{err}");
 }
+
+#[test]
+fn a_long_logs_symbols_so_far_are_read_on_another_thread_and_are_the_same_reading() {
+    // 60 moves at 1 kHz: prefixes expected to take over 20 ms are read off the stepping
+    // thread.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("long.mcap");
+    let opts = InspectionOptions {
+        moves: 60,
+        joint_rate_hz: 1000.0,
+        images: false,
+        ..Default::default()
+    };
+    common::write_inspection(&path, &opts);
+    let demo = Arc::new(
+        load_demo(
+            &path,
+            &LoadOptions {
+                skip_images: true,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+    );
+    assert!(demo.len() > 40_000, "{} samples", demo.len());
+    let mut s = Stepper::new(demo.clone(), inputs(60, 3)).unwrap();
+    let mut background = 0;
+    while !s.is_done() {
+        s.step(500);
+        if !s.is_reading() {
+            continue;
+        }
+        background += 1;
+        // The reading lands without further steps; it is the one the batch rule makes.
+        while s.is_reading() {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            s.refresh_symbols();
+        }
+        let f = s.so_far().expect("a reading").clone();
+        assert!(f.upto > 0 && f.upto <= s.t());
+        let again = funnel::symbols::extract(
+            &s.reports()[..f.upto],
+            &demo.prefix(f.upto),
+            &s.prepared().scales,
+            &s.inputs().config,
+            3,
+        )
+        .unwrap();
+        assert_eq!(f.symbols.trace, again.trace);
+        assert_eq!(f.symbols.boundaries, again.boundaries);
+        if background >= 2 {
+            break;
+        }
+    }
+    assert!(
+        background >= 1,
+        "no reading was made off the stepping thread"
+    );
+}
