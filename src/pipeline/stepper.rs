@@ -223,8 +223,7 @@ pub struct Stepper {
     defer_symbols: bool,
     /// A reading of the symbols so far being made on another thread (a long log's: the
     /// filter steps on meanwhile), and what the last reading cost per sample.
-    reading: Option<(usize, std::thread::JoinHandle<Result<SoFar>>)>,
-    reading_started: Option<Instant>,
+    reading: Option<(usize, Instant, std::thread::JoinHandle<Result<SoFar>>)>,
     read_s_per_sample: Option<f64>,
 }
 
@@ -265,7 +264,6 @@ impl Stepper {
             filter_s: 0.0,
             defer_symbols: false,
             reading: None,
-            reading_started: None,
             read_s_per_sample: None,
         }
     }
@@ -431,21 +429,23 @@ impl Stepper {
                 }
             } else if self.reading.is_none() {
                 let job = self.symbols_job_at(frontier);
-                self.reading = Some((frontier, std::thread::spawn(move || job.run())));
-                self.reading_started = Some(Instant::now());
+                let thread = std::thread::spawn(move || job.run());
+                self.reading = Some((frontier, Instant::now(), thread));
             }
         }
     }
 
     /// Take in the reading made on another thread, once it is done.
     fn take_finished_reading(&mut self) {
-        if !self.reading.as_ref().is_some_and(|(_, h)| h.is_finished()) {
+        if !self
+            .reading
+            .as_ref()
+            .is_some_and(|(_, _, h)| h.is_finished())
+        {
             return;
         }
-        let (upto, handle) = self.reading.take().expect("a reading");
-        if let Some(started) = self.reading_started.take() {
-            self.read_s_per_sample = Some(started.elapsed().as_secs_f64() / upto.max(1) as f64);
-        }
+        let (upto, started, handle) = self.reading.take().expect("a reading");
+        self.read_s_per_sample = Some(started.elapsed().as_secs_f64() / upto.max(1) as f64);
         if let Ok(Ok(s)) = handle.join() {
             if s.upto <= self.filter.t() {
                 self.keep_reading(Arc::new(s));

@@ -14,6 +14,7 @@ pub struct NearIndex {
     continuous: Vec<bool>,
     goals: Vec<Vec<f64>>,
     alive: Vec<bool>,
+    live: usize,
     /// In the tree (false: moved to `loose`, or removed).
     in_tree: Vec<bool>,
     loose: Vec<usize>,
@@ -40,6 +41,7 @@ impl NearIndex {
                 .collect(),
             goals,
             alive: vec![true; n],
+            live: n,
             in_tree: vec![false; n],
             loose: Vec::new(),
             nodes: Vec::new(),
@@ -67,6 +69,9 @@ impl NearIndex {
     }
 
     pub fn remove(&mut self, i: usize) {
+        if self.alive[i] {
+            self.live -= 1;
+        }
         self.alive[i] = false;
         self.in_tree[i] = false;
         self.loose.retain(|&x| x != i);
@@ -79,8 +84,7 @@ impl NearIndex {
             self.in_tree[i] = false;
             self.loose.push(i);
         }
-        let live = self.alive.iter().filter(|a| **a).count();
-        if self.loose.len() > 8 + live / 64 {
+        if self.loose.len() > 8 + self.live / 64 {
             self.rebuild();
         }
     }
