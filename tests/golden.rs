@@ -26,6 +26,22 @@ fn comparable(mut v: Value) -> Value {
     }
     if let Some(spec) = o.get_mut("spec").and_then(Value::as_object_mut) {
         spec.remove("log");
+        // Settings added since the records were blessed, at the defaults that leave the
+        // fixture's run as it was (its 100 Hz needs no thinning).
+        if let Some(Value::String(toml)) = spec.get_mut("config_toml") {
+            *toml = toml
+                .lines()
+                .filter(|l| {
+                    *l != "steps_per_time_constant = 40.0" && *l != "full_rate_samples = 100000"
+                })
+                .map(|l| format!("{l}\n"))
+                .collect();
+        }
+    }
+    if let Some(derived) = o.get_mut("derived").and_then(Value::as_object_mut) {
+        if derived.get("filter_every") == Some(&Value::from(1)) {
+            derived.remove("filter_every");
+        }
     }
     v
 }

@@ -210,7 +210,15 @@ fn a_long_logs_symbols_so_far_are_read_on_another_thread_and_are_the_same_readin
         .unwrap(),
     );
     assert!(demo.len() > 40_000, "{} samples", demo.len());
-    let mut s = Stepper::new(demo.clone(), inputs(60, 3)).unwrap();
+    // Filtered on every sample, so the reading can be checked against the segments of
+    // the prefix itself (tests/thinning.rs steps a thinned run).
+    let config = Config {
+        particles: 60,
+        steps_per_time_constant: 0.0,
+        ..Default::default()
+    };
+    let inputs = RunInputs::new(PriorSpec::Baseline, config, 3, 5).unwrap();
+    let mut s = Stepper::new(demo.clone(), inputs).unwrap();
     let mut background = 0;
     while !s.is_done() {
         s.step(500);

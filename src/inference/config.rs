@@ -39,6 +39,11 @@ pub struct Config {
     pub resampling: Resampling,
     /// Steps between checkpoints kept for replay.
     pub checkpoint_every: usize,
+    /// The filter steps at least this often per time constant of the fastest controller
+    /// it considers (1 / the top of the derived gain range). A log recorded far faster
+    /// is filtered on block means of consecutive samples (see `log::decimate`), and its
+    /// switches are placed on the recording's own samples afterwards. 0: every sample.
+    pub steps_per_time_constant: f64,
     pub peaks: PeakConfig,
     pub clustering: ClusterConfig,
     pub segments: SegmentConfig,
@@ -70,6 +75,11 @@ pub struct SegmentConfig {
     pub candidate_fraction: f64,
     /// For `segments`: multiplies the BIC penalty per parameter (1 = textbook BIC).
     pub penalty_scale: f64,
+    /// When the filter steps on a thinned stream (see `steps_per_time_constant`), a log of
+    /// up to this many samples still has its segments fitted on every sample, with the
+    /// filter's switch candidates placed on them; a longer one has them fitted on the
+    /// thinned stream too, and its switches placed on the recording's samples after.
+    pub full_rate_samples: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -89,6 +99,7 @@ impl Default for SegmentConfig {
             segmenter: Segmenter::Filter,
             candidate_fraction: 0.3,
             penalty_scale: 0.5,
+            full_rate_samples: 100_000,
         }
     }
 }
@@ -149,6 +160,7 @@ impl Default for Config {
             horizon_seconds: 2.0,
             resampling: Resampling::Systematic,
             checkpoint_every: 100,
+            steps_per_time_constant: 40.0,
             peaks: PeakConfig::default(),
             clustering: ClusterConfig::default(),
             segments: SegmentConfig::default(),
@@ -273,6 +285,12 @@ impl Config {
         if self.checkpoint_every == 0 {
             bail!("checkpoint_every must be at least 1");
         }
+        if !(self.steps_per_time_constant.is_finite() && self.steps_per_time_constant >= 0.0) {
+            bail!(
+                "steps_per_time_constant must be >= 0 (0: filter every sample), got {}",
+                self.steps_per_time_constant
+            );
+        }
         positive("peaks.smoothing_seconds", self.peaks.smoothing_seconds)?;
         if !(self.peaks.min_separation_seconds >= 0.0) {
             bail!("peaks.min_separation_seconds must be >= 0");
@@ -374,6 +392,14 @@ pub struct DerivedScales {
     /// M in samples.
     pub horizon: usize,
     pub sample_interval: f64,
+    /// The filter steps on block means of this many consecutive samples (1: on every
+    /// sample); `horizon` and `sample_interval` are then the thinned stream's.
+    #[serde(default = "one")]
+    pub filter_every: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -468,6 +494,23 @@ impl DerivedScales {
             gain_jitter: gain_scale * cfg.gain_jitter,
             horizon,
             sample_interval: dt,
+            filter_every: 1,
         })
+    }
+
+    /// How many consecutive samples the filter may take as one, by the setting
+    /// `steps_per_time_constant`: these are the recording's own scales (`filter_every`
+    /// 1), and the log must keep at least 4 thinned samples.
+    pub fn thinning(&self, cfg: &Config, samples: usize) -> usize {
+        if cfg.steps_per_time_constant <= 0.0 || self.filter_every != 1 {
+            return 1;
+        }
+        let fastest = 1.0 / self.gain_range.1;
+        let step = fastest / cfg.steps_per_time_constant;
+        let every = (step / self.sample_interval).floor();
+        if !every.is_finite() || every < 2.0 {
+            return 1;
+        }
+        (every as usize).min(samples / 4).max(1)
     }
 }

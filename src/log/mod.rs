@@ -1,6 +1,7 @@
 //! Demonstration logs: ROS 2 MCAP files (or rosbag2 folders) in, a checked [`Demo`] out.
 //! Everything after this module reads only `Demo`.
 
+mod decimate;
 mod error;
 pub mod follow;
 mod image;

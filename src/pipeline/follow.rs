@@ -168,8 +168,11 @@ impl Live {
                     out.restarted = Some(why);
                 }
                 self.derived_at = demo.len();
+                // A log still being written is filtered on every sample: its thinned
+                // stream would change with every block.
                 let prepared = Prepared {
                     scales,
+                    stream: None,
                     prior,
                     spec: self.inputs.prior.clone(),
                     seconds: 0.0,

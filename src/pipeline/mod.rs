@@ -319,7 +319,13 @@ pub fn run(
 /// What every seed of one (log, prior, config) shares: the log's derived scales and the
 /// prior, whose saliency maps are the expensive part. Built once, run many times.
 pub struct Prepared {
+    /// The log's scales; with `filter_every` above 1, those of `stream`.
     pub scales: DerivedScales,
+    /// What the filter steps on when the log is recorded far faster than its motion
+    /// needs: the log thinned to block means of `scales.filter_every` samples, with the
+    /// recording's own scales (for fitting segments on every sample). `None`: the log
+    /// itself.
+    pub stream: Option<(Arc<Demo>, DerivedScales)>,
     prior: Box<dyn GoalPrior>,
     pub spec: PriorSpec,
     /// Seconds it took to build.
@@ -334,6 +340,7 @@ impl Clone for Prepared {
     fn clone(&self) -> Self {
         Prepared {
             scales: self.scales.clone(),
+            stream: self.stream.clone(),
             prior: self.prior.clone_box(),
             spec: self.spec.clone(),
             seconds: self.seconds,
@@ -366,11 +373,19 @@ impl Prepared {
         progress: &dyn Fn(usize, usize),
     ) -> Result<Self> {
         let t = Instant::now();
-        let scales = DerivedScales::derive(demo, &inputs.config)?;
+        let mut scales = DerivedScales::derive(demo, &inputs.config)?;
+        let every = scales.thinning(&inputs.config, demo.len());
+        let mut stream = None;
+        if every > 1 {
+            let thinned = Arc::new(demo.decimated(every));
+            let mut thinned_scales = DerivedScales::derive(&thinned, &inputs.config)?;
+            thinned_scales.filter_every = every;
+            stream = Some((thinned, std::mem::replace(&mut scales, thinned_scales)));
+        }
         let cache = inputs.saliency_cache.as_ref().zip(log_hash);
         let (built, cache_use) = make_prior_cached(
             &inputs.prior,
-            demo,
+            stream.as_ref().map_or(demo, |(s, _)| s.as_ref()),
             &scales,
             &inputs.config,
             cache,
@@ -378,6 +393,7 @@ impl Prepared {
         )?;
         Ok(Prepared {
             scales,
+            stream,
             prior: built,
             spec: inputs.prior.clone(),
             seconds: t.elapsed().as_secs_f64(),

@@ -463,6 +463,16 @@ impl RunRecord {
             d.control_noise.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" "),
             if d.control_noise_derived { "velocity noise x control_noise_scale" } else { "from config" }
         );
+        if d.filter_every > 1 {
+            let _ = writeln!(
+                out,
+                "the filter stepped at {:.0} Hz, on block means of {} samples: the fastest gain it considers (a time constant of {:.2} s) spans {:.0} steps (setting steps_per_time_constant; 0 filters every sample); switches are placed on the recording's own samples (the interval and horizon above are in the filter's steps)",
+                1.0 / d.sample_interval,
+                d.filter_every,
+                1.0 / d.gain_range.1,
+                1.0 / d.gain_range.1 / d.sample_interval,
+            );
+        }
         let n = &m.n_eff;
         let _ = writeln!(
             out,

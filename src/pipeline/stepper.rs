@@ -88,7 +88,10 @@ impl SoFar {
 /// stepper, so that it can be made on another thread while the filter goes on.
 pub struct SymbolsJob {
     reports: Vec<StepReport>,
-    demo: Demo,
+    /// The first steps of what the filter stepped on.
+    stream: Demo,
+    rate: SymbolRate,
+    full: Arc<Demo>,
     scales: crate::inference::DerivedScales,
     config: CheckedConfig,
     seed: u64,
@@ -97,37 +100,101 @@ pub struct SymbolsJob {
 
 impl SymbolsJob {
     pub fn run(self) -> Result<SoFar> {
-        so_far_of(
+        let symbols = read_on_stream(
             &self.reports,
-            &self.demo,
+            &self.stream,
+            &self.full,
+            &self.rate,
             &self.scales,
             &self.config,
             self.seed,
-            self.upto,
-        )
+        )?;
+        Ok(so_far_of(symbols, self.upto))
     }
 }
 
-/// The symbols and program read on `reports` of `demo` (its first `upto` samples), not
-/// the final reading: no score.
-fn so_far_of(
+/// Where the symbols of a run whose filter steps on a thinned stream are read.
+#[derive(Debug, Clone)]
+enum SymbolRate {
+    /// On what the filter stepped on: every sample, or (a long log) the thinned stream,
+    /// its switches placed on the recording's samples after ([`symbols::full_rate`]).
+    Stream { every: usize },
+    /// On every sample of the recording (with its own scales), each step's report
+    /// standing for each of its samples.
+    Recording {
+        every: usize,
+        scales: crate::inference::DerivedScales,
+    },
+}
+
+/// The symbols read on `reports` of `stream` (what the filter stepped on, its first
+/// steps), on the samples of the recording `full`.
+fn read_on_stream(
     reports: &[StepReport],
-    demo: &Demo,
+    stream: &Demo,
+    full: &Demo,
+    rate: &SymbolRate,
     scales: &crate::inference::DerivedScales,
     config: &CheckedConfig,
     seed: u64,
-    upto: usize,
-) -> Result<SoFar> {
-    let symbols = symbols::extract(reports, demo, scales, config, seed)?;
+) -> Result<Symbols> {
+    match rate {
+        SymbolRate::Stream { every } => {
+            let symbols = symbols::extract(reports, stream, scales, config, seed)?;
+            Ok(symbols::full_rate::to_full_rate(
+                symbols,
+                full,
+                *every,
+                stream.len(),
+            ))
+        }
+        SymbolRate::Recording { every, scales } => {
+            // The whole recording once the filter is through; before, its whole steps.
+            let n = if stream.len() * every + every > full.len() {
+                full.len()
+            } else {
+                stream.len() * every
+            };
+            let prefix;
+            let recording = if n == full.len() {
+                full
+            } else {
+                prefix = full.prefix(n);
+                &prefix
+            };
+            let per_sample = per_sample(reports, *every, n);
+            symbols::extract(&per_sample, recording, scales, config, seed)
+        }
+    }
+}
+
+/// `reports`, one per step of `every` samples, as one per sample of the first `n`: each
+/// step's for each of its samples (those after the last whole step take the last's).
+fn per_sample(reports: &[StepReport], every: usize, n: usize) -> Vec<StepReport> {
+    if reports.is_empty() {
+        return Vec::new();
+    }
+    (0..n)
+        .map(|t| {
+            let mut r = reports[(t / every).min(reports.len() - 1)].clone();
+            r.t = t;
+            r
+        })
+        .collect()
+}
+
+/// The program of symbols read on the recording's first `upto` samples, not the final
+/// reading: no score.
+fn so_far_of(symbols: Symbols, upto: usize) -> SoFar {
     let program = program::induce(&symbols.trace);
-    Ok(SoFar {
+    SoFar {
         upto,
         is_final: false,
         listing: program::listing(&program),
         symbols,
         program,
         score: None,
-    })
+    }
 }
 
 /// One of the heaviest particles' goals (joint angles) and its weight.
@@ -204,7 +271,14 @@ impl Snapshot {
 const HEAVIEST: usize = 64;
 
 pub struct Stepper {
+    /// The recording: every index a stepper hands out is one of its samples.
     demo: Arc<Demo>,
+    /// What the filter steps on: the recording, or its block means of `every` samples
+    /// (see [`Prepared::stream`]).
+    stream: Arc<Demo>,
+    every: usize,
+    /// Where symbols are read (see [`SymbolRate`]).
+    rate: SymbolRate,
     inputs: RunInputs,
     prepared: Prepared,
     filter: Filter,
@@ -242,8 +316,23 @@ impl Stepper {
     }
 
     pub fn with_prepared(demo: Arc<Demo>, inputs: RunInputs, prepared: Prepared) -> Self {
+        let (stream, every, rate) = match &prepared.stream {
+            Some((stream, recording_scales)) => {
+                let every = prepared.scales.filter_every.max(1);
+                let rate = if demo.len() <= inputs.config.segments.full_rate_samples {
+                    SymbolRate::Recording {
+                        every,
+                        scales: recording_scales.clone(),
+                    }
+                } else {
+                    SymbolRate::Stream { every }
+                };
+                (stream.clone(), every, rate)
+            }
+            None => (demo.clone(), 1, SymbolRate::Stream { every: 1 }),
+        };
         let filter = Filter::with_scales(
-            demo.clone(),
+            stream.clone(),
             prepared.prior.clone_box(),
             &inputs.config,
             prepared.scales.clone(),
@@ -253,6 +342,9 @@ impl Stepper {
             times: Arc::new(demo.times.clone()),
             positions: Arc::new(demo.positions.clone()),
             demo,
+            stream,
+            every,
+            rate,
             inputs,
             prepared,
             filter,
@@ -279,8 +371,15 @@ impl Stepper {
 
     /// Carry on over a longer recording of the same log ([`Filter::grow`]): `prior` is
     /// the run's prior built on `demo`.
+    /// A thinned stream is thinned again from `demo` (its whole blocks stay as they were),
+    /// and `prior` must then be built on it.
     pub fn grow(&mut self, demo: Arc<Demo>, prior: Box<dyn crate::inference::GoalPrior>) {
-        self.filter.grow(demo.clone(), prior);
+        self.stream = if self.every > 1 {
+            Arc::new(demo.decimated(self.every))
+        } else {
+            demo.clone()
+        };
+        self.filter.grow(self.stream.clone(), prior);
         self.times = Arc::new(demo.times.clone());
         self.positions = Arc::new(demo.positions.clone());
         self.demo = demo;
@@ -302,13 +401,18 @@ impl Stepper {
     pub fn inputs(&self) -> &RunInputs {
         &self.inputs
     }
-    /// Steps run so far.
+    /// Samples of the recording the filter has run over (it steps `every` at a time).
     pub fn t(&self) -> usize {
-        if self.skips_filter() {
+        if self.skips_filter() || self.filter.is_done() {
             self.demo.len()
         } else {
-            self.filter.t()
+            self.filter.t() * self.every
         }
+    }
+    /// How many of the recording's samples the filter takes as one step (1: every
+    /// sample; more when the log is recorded far faster than its motion needs).
+    pub fn filter_every(&self) -> usize {
+        self.every
     }
     pub fn len(&self) -> usize {
         self.demo.len()
@@ -319,6 +423,7 @@ impl Stepper {
     pub fn is_done(&self) -> bool {
         self.t() >= self.len()
     }
+    /// The filter's reports, one per step (of `filter_every` samples).
     pub fn reports(&self) -> &[StepReport] {
         self.filter.reports()
     }
@@ -332,10 +437,12 @@ impl Stepper {
         self.inputs.config.segments.segmenter != Segmenter::Filter
     }
 
-    /// Run up to `n` steps; stops early at the end, or when paused or cancelled. Returns
-    /// the steps run.
+    /// Run over up to `n` more samples (at least one step of the filter); stops early at
+    /// the end, or when paused or cancelled. Returns the samples run over.
     pub fn step(&mut self, n: usize) -> usize {
         let t0 = Instant::now();
+        let before = self.t();
+        let n = n.div_ceil(self.every);
         let mut done = 0;
         while done < n
             && !self.control.is_paused()
@@ -348,7 +455,7 @@ impl Stepper {
         if !self.defer_symbols {
             self.update_symbols();
         }
-        done
+        self.t() - before
     }
 
     /// Leave the symbols alone while stepping (`true`): the caller reads them with
@@ -357,11 +464,12 @@ impl Stepper {
         self.defer_symbols = on;
     }
 
-    /// Go to step `t` exactly, backwards or forwards.
+    /// Go to sample `t` exactly, backwards or forwards (to the step that holds it when
+    /// the filter steps several samples at a time).
     pub fn seek(&mut self, t: usize) {
         let t0 = Instant::now();
-        self.filter.seek(t);
-        self.viewer_has = self.viewer_has.min(self.filter.t());
+        self.filter.seek(t / self.every);
+        self.viewer_has = self.viewer_has.min(self.t());
         self.filter_s += t0.elapsed().as_secs_f64();
         self.update_symbols();
     }
@@ -375,10 +483,11 @@ impl Stepper {
         fraction * cfg.particles as f64
     }
 
-    /// The last sample before which symbols can no longer change (see the module's rule).
+    /// The last sample before which symbols can no longer change (see the module's rule),
+    /// a sample of the recording at the start of a step.
     fn confirmed_frontier(&self) -> usize {
         let cfg = &self.inputs.config;
-        let dt = self.demo.sample_interval();
+        let dt = self.stream.sample_interval();
         let to_samples = |s: f64| ((s / dt).round() as usize).max(1);
         let separation = to_samples(cfg.peaks.min_separation_seconds);
         let settle = separation + to_samples(cfg.peaks.smoothing_seconds);
@@ -388,6 +497,7 @@ impl Stepper {
             .into_iter()
             .rfind(|&d| d + settle < t)
             .unwrap_or(0)
+            * self.every
     }
 
     fn update_symbols(&mut self) {
@@ -447,7 +557,7 @@ impl Stepper {
         let (upto, started, handle) = self.reading.take().expect("a reading");
         self.read_s_per_sample = Some(started.elapsed().as_secs_f64() / upto.max(1) as f64);
         if let Ok(Ok(s)) = handle.join() {
-            if s.upto <= self.filter.t() {
+            if s.upto <= self.t() {
                 self.keep_reading(Arc::new(s));
             }
         }
@@ -477,22 +587,27 @@ impl Stepper {
         self.so_far.as_ref().map(|s| s.upto) != before
     }
 
+    /// The symbols on the recording's first `upto` samples (a step's first sample).
     fn read_symbols(&self, upto: usize, is_final: bool) -> Result<SoFar> {
         if !is_final {
-            let reports = &self.filter.reports()[..upto.min(self.filter.reports().len())];
-            return so_far_of(
-                reports,
-                &self.demo.prefix(upto),
+            let steps = (upto / self.every).min(self.filter.reports().len());
+            let symbols = read_on_stream(
+                &self.filter.reports()[..steps],
+                &self.stream.prefix(steps),
+                &self.demo,
+                &self.rate,
                 self.filter.scales(),
                 &self.inputs.config,
                 self.inputs.seed,
-                upto,
-            );
+            )?;
+            return Ok(so_far_of(symbols, upto));
         }
         let cfg = &self.inputs.config;
-        let symbols = symbols::extract(
+        let symbols = read_on_stream(
             self.filter.reports(),
+            &self.stream,
             &self.demo,
+            &self.rate,
             self.filter.scales(),
             cfg,
             self.inputs.seed,
@@ -517,10 +632,12 @@ impl Stepper {
     }
 
     fn symbols_job_at(&self, upto: usize) -> SymbolsJob {
-        let reports = &self.filter.reports()[..upto.min(self.filter.reports().len())];
+        let steps = (upto / self.every).min(self.filter.reports().len());
         SymbolsJob {
-            reports: reports.to_vec(),
-            demo: self.demo.prefix(upto),
+            reports: self.filter.reports()[..steps].to_vec(),
+            stream: self.stream.prefix(steps),
+            full: self.demo.clone(),
+            rate: self.rate.clone(),
             scales: self.filter.scales().clone(),
             config: self.inputs.config.clone(),
             seed: self.inputs.seed,
@@ -538,7 +655,7 @@ impl Stepper {
 
     /// Take in a reading made by one of this stepper's [`SymbolsJob`]s.
     pub fn set_so_far(&mut self, so_far: SoFar) {
-        if so_far.upto <= self.filter.reports().len() && self.final_result.is_none() {
+        if so_far.upto <= self.t() && self.final_result.is_none() {
             self.so_far = Some(Arc::new(so_far));
         }
     }
@@ -549,12 +666,17 @@ impl Stepper {
     }
 
     /// Plain data for a viewer: what changed since the last snapshot, cheaply.
+    /// The history has a row per sample of the recording: a step's report stands for each
+    /// of its samples.
     pub fn snapshot(&mut self) -> Snapshot {
         let reports = self.filter.reports();
-        let from = self.viewer_has.min(reports.len());
-        let new = &reports[from..];
+        let rows_now = if reports.is_empty() { 0 } else { self.t() };
+        let from = self.viewer_has.min(rows_now);
+        let new: Vec<&StepReport> = (from..rows_now)
+            .map(|r| &reports[(r / self.every).min(reports.len() - 1)])
+            .collect();
         let mut map_goal = Vec::with_capacity(new.len() * self.demo.dof());
-        for r in new {
+        for r in &new {
             map_goal.extend_from_slice(&r.map.goal);
         }
         let rows = HistoryRows {
@@ -563,7 +685,7 @@ impl Stepper {
             map_goal,
             map_gain: new.iter().map(|r| r.map.gain).collect(),
         };
-        self.viewer_has = reports.len();
+        self.viewer_has = rows_now;
         Snapshot {
             t: self.t(),
             len: self.len(),
@@ -626,7 +748,7 @@ impl Stepper {
                     continue;
                 }
                 while self.filter.step().is_some() && !self.filter.t().is_multiple_of(250) {}
-                progress(self.filter.t(), total);
+                progress(self.t(), total);
             }
             self.filter_s += t0.elapsed().as_secs_f64();
         }
@@ -654,20 +776,28 @@ impl Stepper {
     fn result_from(&self, reports: Vec<StepReport>) -> Result<RunResult> {
         let cfg = self.inputs.config.clone();
         let t1 = Instant::now();
-        let symbols = symbols::extract(
+        let symbols = read_on_stream(
             &reports,
+            &self.stream,
             &self.demo,
+            &self.rate,
             self.filter.scales(),
             &cfg,
             self.inputs.seed,
         )?;
         let symbols_s = t1.elapsed().as_secs_f64();
-        let warnings = fit_warnings(
-            &reports,
-            self.filter.unweighable_steps(),
-            &symbols,
-            cfg.particles,
-        );
+        let reports = if self.every == 1 {
+            reports
+        } else {
+            per_sample(&reports, self.every, self.demo.len())
+        };
+        let unweighable: Vec<usize> = self
+            .filter
+            .unweighable_steps()
+            .iter()
+            .map(|t| t * self.every)
+            .collect();
+        let warnings = fit_warnings(&reports, &unweighable, &symbols, cfg.particles);
         let t2 = Instant::now();
         let program = program::induce(&symbols.trace);
         let induce_s = t2.elapsed().as_secs_f64();

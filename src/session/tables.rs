@@ -261,7 +261,8 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .f64("gain_hi", [d.gain_range.1])
         .f64("gain_jitter", [d.gain_jitter])
         .u64("horizon", [d.horizon as u64])
-        .f64("sample_interval", [d.sample_interval]);
+        .f64("sample_interval", [d.sample_interval])
+        .u64("filter_every", [d.filter_every as u64]);
     c.u64("samples", [m.samples as u64])
         .u64("dof", [m.dof as u64])
         .f64("duration_s", [m.duration_s])
@@ -445,6 +446,11 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         gain_jitter: one_f("gain_jitter")?,
         horizon: one_us("horizon")?,
         sample_interval: one_f("sample_interval")?,
+        // Tables saved before the filter could thin a log filtered every sample.
+        filter_every: match r.df.column("filter_every") {
+            Err(_) => 1,
+            Ok(_) => one_us("filter_every")?,
+        },
     };
     let summary = RunSummary {
         samples: one_us("samples")?,

@@ -3,6 +3,7 @@
 //! K-means with an elbow criterion turns it into symbols.
 
 mod cluster;
+pub mod full_rate;
 pub mod motions;
 mod near;
 mod peaks;
