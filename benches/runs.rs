@@ -74,7 +74,48 @@ fn runs(c: &mut Criterion) {
         });
     }
     g.finish();
+    workbench(c, &logs);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The workbench's moves on the 500 Hz logs: to the end from the start, the way the
+/// worker goes (slices of 250 samples, the symbols so far following), and a seek to a
+/// point in the middle then one step, on a run already at its end.
+fn workbench(c: &mut Criterion, logs: &[(String, PathBuf)]) {
+    let mut g = c.benchmark_group("workbench");
+    g.sample_size(10);
+    for (name, path) in logs.iter().filter(|(n, _)| n.starts_with("mouse_500hz")) {
+        let opts = funnel::log::LoadOptions {
+            skip_images: true,
+            ..Default::default()
+        };
+        let log = LoadedLog::read(path, &opts).unwrap();
+        let n = log.demo.len();
+        let inputs = RunInputs::new(PriorSpec::Baseline, Config::default(), 0, 3).unwrap();
+        let job = Job::new(log, inputs);
+        let prepared = job.prepare(&|_, _| {}).unwrap();
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function(format!("to_the_end_{name}"), |b| {
+            b.iter(|| {
+                let mut s = job.stepper(prepared.clone());
+                while s.step(250) > 0 {}
+                s.so_far().map(|f| f.symbols.trace.len())
+            })
+        });
+        let mut s = job.stepper(prepared.clone());
+        while s.step(250) > 0 {}
+        let mut at = 0;
+        g.throughput(Throughput::Elements(1));
+        g.bench_function(format!("seek_and_step_{name}"), |b| {
+            b.iter(|| {
+                // Somewhere new each time: a seek replays from the nearest checkpoint.
+                at = (at + n / 7 + 13) % (n - 1);
+                s.seek(at);
+                s.step(1)
+            })
+        });
+    }
+    g.finish();
 }
 
 criterion_group!(benches, runs);

@@ -115,6 +115,9 @@ pub struct Filter {
     scales: DerivedScales,
     state: State,
     checkpoints: Vec<State>,
+    /// Every step's report reached so far; those from `state.t` on are kept after a seek
+    /// back (a replay gives the same bits), so a seek forward over them replays from the
+    /// nearest checkpoint, not from where the filter stands.
     reports: Vec<StepReport>,
     // Per-step scratch, kept to avoid allocation in the hot loop. `logw` holds log
     // likelihoods, then unnormalised weights.
@@ -241,11 +244,13 @@ impl Filter {
     pub fn is_done(&self) -> bool {
         self.state.t >= self.demo.len()
     }
+    /// The reports of the steps run (before `t()`).
     pub fn reports(&self) -> &[StepReport] {
-        &self.reports
+        &self.reports[..self.state.t]
     }
-    /// Hand over the reports of a finished run without copying them.
+    /// Hand over the reports of the steps run without copying them.
     pub fn take_reports(&mut self) -> Vec<StepReport> {
+        self.reports.truncate(self.state.t);
         std::mem::take(&mut self.reports)
     }
     /// Steps between checkpoints in this run.
@@ -254,7 +259,8 @@ impl Filter {
     }
     /// Steps run so far at which no particle gave the observation a finite likelihood.
     pub fn unweighable_steps(&self) -> &[usize] {
-        &self.unweighable
+        let run = self.unweighable.partition_point(|&s| s < self.state.t);
+        &self.unweighable[..run]
     }
     /// Goal of particle `k` after the last resampling.
     pub fn particle_goal(&self, k: usize) -> Vec<f64> {
@@ -293,8 +299,14 @@ impl Filter {
         {
             self.checkpoints.push(self.state.clone());
         }
-        self.reports.push(report);
-        self.reports.last()
+        let t = self.state.t - 1;
+        if t < self.reports.len() {
+            debug_assert!(self.reports[t] == report, "a replay gives the same report");
+            self.reports[t] = report;
+        } else {
+            self.reports.push(report);
+        }
+        self.reports.get(t)
     }
 
     /// The CPU-specific build of [`Self::advance`]: AVX2 where the CPU has it (wider
@@ -438,7 +450,10 @@ impl Filter {
         if unweighable {
             self.logw.fill(0.0);
             max = 0.0;
-            self.unweighable.push(t);
+            // A replay of a step already reported has it listed.
+            if t >= self.reports.len() {
+                self.unweighable.push(t);
+            }
         }
 
         // Unnormalised weights and their sums; resampling works with these.
@@ -560,24 +575,21 @@ impl Filter {
             }
         }
         progress(total, total);
-        &self.reports
+        self.reports()
     }
 
     /// Go to step `t` (the next step to run becomes `t`), backwards or forwards.
     pub fn seek(&mut self, t: usize) {
         let t = t.min(self.demo.len());
-        if t < self.state.t {
-            // Replay at least one step, so the cloud of step t - 1 is the one in view.
-            let cp = self
-                .checkpoints
-                .iter()
-                .rev()
-                .find(|c| c.t < t || c.t == 0)
-                .expect("the initial checkpoint is at t = 0")
-                .clone();
-            self.reports.truncate(cp.t);
-            self.unweighable.retain(|&s| s < cp.t);
-            self.state = cp;
+        // Replay at least one step, so the cloud of step t - 1 is the one in view.
+        let cp = self
+            .checkpoints
+            .iter()
+            .rev()
+            .find(|c| c.t < t || c.t == 0)
+            .expect("the initial checkpoint is at t = 0");
+        if t < self.state.t || cp.t > self.state.t {
+            self.state = cp.clone();
         }
         while self.state.t < t {
             self.step();
