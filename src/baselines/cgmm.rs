@@ -14,7 +14,7 @@
 //! evenly spaced tuples ([`CgmmParams::max_fit_tuples`]) and the chosen mixture labels
 //! them all.
 
-use super::lgs::{Form, LgsFit};
+use super::fit::{by_first_appearance, Form, LgsFit};
 use crate::log::Demo;
 use anyhow::{bail, Result};
 use linfa::prelude::*;
@@ -316,7 +316,7 @@ pub fn fit(demo: &Demo, params: &CgmmParams) -> Result<(LgsFit, Vec<LinearModel>
                 .unwrap_or(0)
         })
         .collect();
-    let (labels, order, boundaries) = super::lgs::by_first_appearance(&raw, 1);
+    let (labels, order, boundaries) = by_first_appearance(&raw, 1);
     let models = order
         .iter()
         .filter_map(|&c| condition(&fitted, c, d, &mean, &scale))

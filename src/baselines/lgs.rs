@@ -6,46 +6,10 @@
 //! ("velocity", affine controllers without the shared-goal structure), each model with
 //! its own noise variance per joint.
 
+pub use super::fit::{by_first_appearance, Form, LgsFit};
 use crate::log::Demo;
 use anyhow::{bail, Result};
 use nalgebra::{DMatrix, DVector};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Form {
-    Cgmm,
-    NextState,
-    Velocity,
-}
-
-impl std::str::FromStr for Form {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "cgmm" => Ok(Form::Cgmm),
-            "next-state" => Ok(Form::NextState),
-            "velocity" => Ok(Form::Velocity),
-            _ => Err(format!("unknown form '{s}' (cgmm, next-state, velocity)")),
-        }
-    }
-}
-
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct LgsFit {
-    pub form: Form,
-    /// Models chosen by BIC.
-    pub k: usize,
-    /// BIC for K = 1, 2, ... (lower is better).
-    pub bic: Vec<f64>,
-    /// Model of each regression sample (sample t of the demo for t >= `first`).
-    pub labels: Vec<usize>,
-    pub first: usize,
-    /// Samples where the model changes.
-    pub boundaries: Vec<usize>,
-    /// How the fit departed from its settings, when it did.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub note: Option<String>,
-}
 
 /// Inputs and outputs of the regressions: next-state (`true`) or velocity form.
 fn design(demo: &Demo, next_state: bool) -> (Vec<DVector<f64>>, Vec<DVector<f64>>, usize) {
@@ -139,30 +103,6 @@ fn log_lik(c: &Component, x: &DVector<f64>, y: &DVector<f64>) -> f64 {
                 .sum::<f64>()
 }
 
-/// Models renumbered in the order they first take over: the labels, the original model
-/// of each new number, and the samples where the model changes (label i is sample
-/// i + `first`).
-pub(super) fn by_first_appearance(
-    raw: &[usize],
-    first: usize,
-) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
-    let mut order: Vec<usize> = Vec::new();
-    for &l in raw {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
-    let labels: Vec<usize> = raw
-        .iter()
-        .map(|l| order.iter().position(|o| o == l).expect("listed"))
-        .collect();
-    let boundaries = (1..labels.len())
-        .filter(|&i| labels[i] != labels[i - 1])
-        .map(|i| i + first)
-        .collect();
-    (labels, order, boundaries)
-}
-
 /// Fit K = 1..=max_k models and keep the K of lowest BIC (the cgmm form with
 /// [`super::cgmm::CgmmParams`]' defaults otherwise).
 pub fn fit(demo: &Demo, form: Form, max_k: usize) -> Result<LgsFit> {
@@ -251,24 +191,6 @@ pub struct LgsReport {
     pub score: Option<crate::eval::Score>,
     #[serde(skip)]
     pub samples: usize,
-}
-
-impl LgsFit {
-    /// The models in the order they take over (each run of one model once).
-    pub fn trace(&self) -> Vec<usize> {
-        let mut trace: Vec<usize> = Vec::new();
-        for &l in &self.labels {
-            if trace.last() != Some(&l) {
-                trace.push(l);
-            }
-        }
-        trace
-    }
-
-    /// Each model's segments as (first sample, model), for a timeline.
-    pub fn segments(&self) -> Vec<(usize, usize)> {
-        super::timeline::segments_of(&self.labels, self.first)
-    }
 }
 
 /// Fit and score against the demo's ground truth, when it has one. `cgmm` sets the

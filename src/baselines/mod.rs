@@ -4,5 +4,6 @@
 //! segments (`symbols::segments`), since it shares their cost.
 
 pub mod cgmm;
+pub mod fit;
 pub mod lgs;
 pub mod timeline;

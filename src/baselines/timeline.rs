@@ -1,21 +1,12 @@
 //! Segmentations of one log on one time axis, as SVG: ground truth, Funnel's controllers
 //! and a baseline's models, each segment coloured by its label.
 
+pub use super::fit::segments_of;
+
 /// One segmentation: (first sample, label) of every segment, in time order.
 pub struct Row {
     pub name: String,
     pub segments: Vec<(usize, usize)>,
-}
-
-/// Segments of a per-sample label sequence starting at sample `first`.
-pub fn segments_of(labels: &[usize], first: usize) -> Vec<(usize, usize)> {
-    let mut out: Vec<(usize, usize)> = Vec::new();
-    for (i, &l) in labels.iter().enumerate() {
-        if out.last().is_none_or(|s| s.1 != l) {
-            out.push((first + i, l));
-        }
-    }
-    out
 }
 
 const PALETTE: [&str; 12] = [
@@ -100,7 +91,7 @@ pub fn comparison_svg(
     demo: &crate::log::Demo,
     funnel: Vec<(usize, usize)>,
     funnel_k: usize,
-    lgs: &super::lgs::LgsFit,
+    lgs: &super::fit::LgsFit,
 ) -> String {
     let mut rows = Vec::new();
     if let Some(t) = &demo.truth {

@@ -4,49 +4,17 @@
 //! workbench's worker all go through here, so a run is recorded the same way wherever it
 //! was made.
 
+use super::inputs::RunInputs;
 use super::memory::{resident_bytes, MemoryError, MemoryEstimate, MemoryLimit};
+use super::prepared::Prepared;
+use super::prior::PriorSpec;
 use super::record::{RunRecord, RunSpec};
-use super::stepper::{RunInputs, Stepper};
-use super::{Prepared, PriorSpec, RunResult};
-use crate::inference::{Config, ConfigError};
+use super::result::RunResult;
+use super::stepper::Stepper;
 use crate::log::{Demo, LoadOptions};
 use anyhow::Result;
 use std::path::Path;
 use std::sync::Arc;
-
-impl RunInputs {
-    /// The one constructor of a run's settings, and the one place its config is checked.
-    pub fn new(
-        prior: PriorSpec,
-        config: Config,
-        seed: u64,
-        tolerance: usize,
-    ) -> Result<Self, ConfigError> {
-        Ok(RunInputs {
-            prior,
-            config: config.check()?,
-            seed,
-            tolerance,
-            memory_limit: None,
-            saliency_cache: None,
-        })
-    }
-
-    /// The same inputs with a ceiling on the run's memory (`None`: what is available).
-    pub fn with_memory_limit(mut self, bytes: Option<u64>) -> Self {
-        self.memory_limit = bytes;
-        self
-    }
-
-    /// The same inputs keeping saliency maps in `cache`.
-    pub fn with_saliency_cache(
-        mut self,
-        cache: Option<crate::attribution::cache::SaliencyCache>,
-    ) -> Self {
-        self.saliency_cache = cache;
-        self
-    }
-}
 
 /// A log read once: the demonstration, the SHA-256 of its bytes (computed in the same
 /// read) and how long reading took. Shared by every job on the same log.

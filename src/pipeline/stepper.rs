@@ -13,7 +13,9 @@
 //! dip; the interval after it is open. They are re-read only when a new dip is confirmed.
 //! At the end of the log they are read once on the whole log, exactly as a batch run.
 
-use super::{fit_warnings, NeffStats, Prepared, PriorSpec, RunResult, Timings};
+pub use super::inputs::RunInputs;
+use super::prepared::Prepared;
+use super::result::{fit_warnings, NeffStats, RunResult, Timings};
 use crate::eval::{self, Score};
 use crate::inference::{CheckedConfig, Filter, Particles, Segmenter, StepReport, SymbolMethod};
 use crate::log::Demo;
@@ -44,21 +46,6 @@ impl Control {
     pub fn is_cancelled(&self) -> bool {
         self.cancelled.load(Ordering::SeqCst)
     }
-}
-
-/// What a run is: checked once ([`RunInputs::new`]), then stepped.
-#[derive(Debug, Clone)]
-pub struct RunInputs {
-    pub prior: PriorSpec,
-    pub config: CheckedConfig,
-    pub seed: u64,
-    pub tolerance: usize,
-    /// The most memory the run may take (bytes); `None`: what the machine has available.
-    /// Not part of what the run is: it only decides whether it may start.
-    pub memory_limit: Option<u64>,
-    /// Where the attribution prior keeps the model's saliency maps between runs
-    /// (`None`: made every time). Not part of what the run is either.
-    pub saliency_cache: Option<crate::attribution::cache::SaliencyCache>,
 }
 
 /// The symbols and program read on samples `[0, upto)`.
