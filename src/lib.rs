@@ -22,6 +22,7 @@ pub mod grounding;
 #[cfg(feature = "full")]
 pub mod inference;
 pub mod log;
+pub mod mend;
 #[cfg(feature = "full")]
 pub mod nets;
 #[cfg(feature = "full")]

@@ -352,6 +352,45 @@ fn library_errors_name_settings_and_the_cli_adds_the_flag() {
         err.contains("hint: on the command line: --topic ROLE=TOPIC"),
         "{err}"
     );
+    // The errors carry their setting as data: the hint is that setting's own flag.
+    let e = funnel::inference::Config {
+        particles: 0,
+        ..Default::default()
+    }
+    .check()
+    .unwrap_err();
+    assert_eq!(e.key, "particles");
+    let hint = |args: &[&str]| {
+        let out = funnel().args(args).output().unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        err.lines()
+            .find_map(|l| l.strip_prefix("hint: on the command line: "))
+            .map(str::to_string)
+            .unwrap_or_else(|| panic!("no hint in: {err}"))
+    };
+    let log = fixture();
+    let log = log.to_str().unwrap();
+    assert_eq!(
+        hint(&["run", log, "--no-save", "--particles", "0"]),
+        "--particles N"
+    );
+    assert_eq!(
+        hint(&["run", log, "--no-save", "--set", "peaks.dip_fraction=2"]),
+        "--set peaks.dip_fraction=VALUE (or --config FILE)"
+    );
+    assert_eq!(
+        hint(&["run", log, "--no-save", "--camera-pose", "1,2"]),
+        "--camera-pose x,y,z,qx,qy,qz,qw"
+    );
+    // A simulator option is named by its flag in the message itself.
+    let out = funnel()
+        .args(["simulate", "arm", "--rate", "5", "--out"])
+        .arg(std::env::temp_dir().join("funnel-never-written.mcap"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("error: --rate: rate_hz must be"), "{err}");
 }
 
 /// A run too large for memory stops before it allocates, saying what it would take and
@@ -385,6 +424,13 @@ fn a_run_that_would_not_fit_in_memory_is_refused_with_the_estimate() {
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no particle count in: {err}"));
     assert!((1_000_000..20_000_000).contains(&fits), "{fits}");
+    // The count that fits travels with the error, and the hint gives it as a flag.
+    assert!(
+        err.contains(&format!(
+            "hint: on the command line: --particles {fits} (or --memory-limit SIZE)"
+        )),
+        "{err}"
+    );
     // Not a hang on the way: the refusal comes well before any filter step would.
     assert!(started.elapsed() < std::time::Duration::from_secs(30));
     // (That the count it gives does fit is checked in pipeline::memory's own tests.)

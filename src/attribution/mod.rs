@@ -14,6 +14,7 @@ pub use saliency::{
 };
 
 use crate::log::{Demo, Frame};
+use crate::mend::{Knob, LoadOption, Mend};
 
 /// One training example: the network's input image, the joint state and the velocity.
 pub type Pair = (Vec<f32>, Vec<f32>, Vec<f32>);
@@ -150,16 +151,12 @@ pub struct AttributionBuilder<'a> {
 impl<'a> AttributionBuilder<'a> {
     pub fn new(demo: &'a Demo, horizon: usize) -> anyhow::Result<Self> {
         if demo.robot.joint_space {
-            anyhow::bail!(
-                "the attribution prior projects goals into the camera image through forward kinematics, and this log has no robot description; \
-                 give the robot's URDF (load option `urdf`), or use the baseline prior, which needs neither"
-            );
+            return Err(Mend::new([Knob::Load(LoadOption::Urdf), Knob::Prior], "the attribution prior projects goals into the camera image through forward kinematics, and this log has no robot description; \
+                 give the robot's URDF (load option `urdf`), or use the baseline prior, which needs neither").into());
         }
         let Some(camera) = &demo.camera else {
-            anyhow::bail!(
-                "the attribution prior projects goals into the camera image, but this log has no usable camera model \
-                 (CameraInfo and a /tf_static path to the base, or the load option `camera_pose`); the baseline prior needs neither"
-            )
+            return Err(Mend::new([Knob::Load(LoadOption::CameraPose), Knob::Prior], "the attribution prior projects goals into the camera image, but this log has no usable camera model \
+                 (CameraInfo and a /tf_static path to the base, or the load option `camera_pose`); the baseline prior needs neither").into());
         };
         let pixel = (0..demo.len())
             .map(

@@ -133,7 +133,7 @@ pub fn run() -> ExitCode {
         Err(e) => {
             let message = format!("{e:#}");
             let _ = writeln!(std::io::stderr(), "error: {message}");
-            if let Some(hint) = flag_hint(&message) {
+            if let Some(hint) = flag_hint(&e) {
                 let _ = writeln!(std::io::stderr(), "hint: {hint}");
             }
             ExitCode::from(1)
@@ -141,32 +141,67 @@ pub fn run() -> ExitCode {
     }
 }
 
-/// The library names load options and settings; on the command line they are flags.
-const FLAG_OF: &[(&str, &str)] = &[
-    ("load option `chain`", "--chain BASE:TIP"),
-    ("load option `urdf`", "--urdf FILE"),
-    ("load option `joints`", "--joints NAMES"),
-    ("load option `episode`", "--episode N"),
-    ("load option `units`", "--units radians|degrees|normalised"),
-    (
-        "load option `camera_pose`",
-        "--camera-pose x,y,z,qx,qy,qz,qw",
-    ),
-    ("load options `chain` and `topics`", "--topic joints=TOPIC"),
-    ("load option `topics`", "--topic ROLE=TOPIC"),
-    ("setting override", "--set KEY=VALUE"),
-    ("invalid configuration", "--set KEY=VALUE or --config FILE"),
-    ("the baseline prior needs", "--prior baseline"),
-    ("paper's grounding method", "--method paper"),
-];
-
-fn flag_hint(message: &str) -> Option<String> {
-    let flags: Vec<&str> = FLAG_OF
-        .iter()
-        .filter(|(phrase, _)| message.contains(phrase))
-        .map(|(_, f)| *f)
-        .collect();
+/// The library's errors carry what mends them ([`crate::mend`], and the typed errors of
+/// settings, topics and memory); on the command line those are flags.
+fn flag_hint(e: &anyhow::Error) -> Option<String> {
+    use crate::mend::{Knob, LoadOption};
+    let mut flags: Vec<String> = Vec::new();
+    let mut add = |f: String| {
+        if !flags.contains(&f) {
+            flags.push(f);
+        }
+    };
+    for knob in crate::mend::knobs_of(e) {
+        add(match knob {
+            Knob::Load(o) => match o {
+                LoadOption::Chain => "--chain BASE:TIP",
+                LoadOption::Urdf => "--urdf FILE",
+                LoadOption::Joints => "--joints NAMES",
+                LoadOption::Episode => "--episode N",
+                LoadOption::Units => "--units radians|degrees|normalised",
+                LoadOption::CameraPose => "--camera-pose x,y,z,qx,qy,qz,qw",
+                LoadOption::Topics => "--topic ROLE=TOPIC",
+                LoadOption::JointTopics => "--topic joints=TOPIC",
+            }
+            .into(),
+            Knob::Setting(None) => "--set KEY=VALUE".into(),
+            Knob::Setting(Some(key)) => setting_flag(&key),
+            // `funnel simulate` puts the simulator option's flag before its message.
+            Knob::Sim(_) => continue,
+            Knob::Prior => "--prior baseline".into(),
+            Knob::GroundingMethod => "--method paper".into(),
+        });
+    }
+    for cause in e.chain() {
+        if let Some(c) = cause.downcast_ref::<crate::inference::ConfigError>() {
+            add(setting_flag(&c.key));
+        }
+        if let Some(m) = cause.downcast_ref::<crate::pipeline::MemoryError>() {
+            add(match m.fits {
+                Some(n) => format!("--particles {n} (or --memory-limit SIZE)"),
+                None => "--memory-limit SIZE".into(),
+            });
+        }
+        if let Some(l) = cause.downcast_ref::<crate::log::LogError>() {
+            use crate::log::LogError as E;
+            if matches!(
+                l,
+                E::BadOverride { .. } | E::UnknownRole { .. } | E::NoSuchTopic { .. }
+            ) {
+                add("--topic ROLE=TOPIC".into());
+            }
+        }
+    }
     (!flags.is_empty()).then(|| format!("on the command line: {}", flags.join(", ")))
+}
+
+/// The flag that sets a setting: its own where it has one, else `--set`.
+fn setting_flag(key: &str) -> String {
+    match key {
+        "particles" => "--particles N".into(),
+        "segments.segmenter" => "--segmenter filter|changepoint|rests".into(),
+        other => format!("--set {other}=VALUE (or --config FILE)"),
+    }
 }
 
 pub(crate) fn dispatch(cli: Cli) -> Result<()> {

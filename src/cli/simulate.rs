@@ -300,44 +300,48 @@ pub(crate) struct TowerArgs {
     pub(crate) randomize_towers: f64,
 }
 
-/// The flag that sets each simulator setting, for the library's errors, which name the
-/// setting (the longer of two names that contain each other first).
-const FLAGS: &[(&str, &str)] = &[
-    ("velocity_noise_scale", "--velocity-noise"),
-    ("noise_scale", "--noise-scale"),
-    ("gain_scale", "--gain-scale"),
-    ("gain_spread", "--gain-spread"),
-    ("joint_rate_hz", "--rate"),
-    ("rate_hz", "--rate"),
-    ("goal_separation", "--goal-separation"),
-    ("image_noise", "--image-noise"),
-    ("towers move", "--randomize-towers"),
-    ("tower task moves", "--blocks"),
-    ("randomize_objects", "--randomize-objects"),
-    ("distractors", "--distractors"),
-    ("switch_at", "--switch-at"),
-    ("image_every", "--image-every"),
-    ("the image must be", "--image-size"),
-    ("goals", "--goals"),
-    ("is not a bundled robot", "--robot"),
-    ("inspection shape", "--shape"),
-    ("stamp_jitter", "--jitter"),
-    ("drop_rate", "--drop-rate"),
-    ("encoder_noise", "--encoder-noise"),
-    ("move_seconds", "--move-seconds"),
-    ("rest_seconds", "--rest-seconds"),
-    ("quantum", "--quantum"),
-    ("stale_rate", "--stale-rate"),
-    ("stalls", "--stalls"),
-    ("scatter", "--scatter"),
-];
+/// The flag that sets a simulator option, as the library's checks name it.
+fn sim_flag(option: &str) -> Option<&'static str> {
+    Some(match option {
+        "velocity_noise_scale" => "--velocity-noise",
+        "noise_scale" => "--noise-scale",
+        "gain_scale" => "--gain-scale",
+        "gain_spread" => "--gain-spread",
+        "joint_rate_hz" | "rate_hz" => "--rate",
+        "goal_separation" => "--goal-separation",
+        "image_noise" => "--image-noise",
+        "tower_shift" => "--randomize-towers",
+        "blocks" => "--blocks",
+        "randomize_objects" => "--randomize-objects",
+        "distractors" => "--distractors",
+        "switch_at" => "--switch-at",
+        "image_every" => "--image-every",
+        "image_size" => "--image-size",
+        "goals" => "--goals",
+        "robot" => "--robot",
+        "shape" => "--shape",
+        "stamp_jitter" => "--jitter",
+        "drop_rate" => "--drop-rate",
+        "encoder_noise" => "--encoder-noise",
+        "move_seconds" => "--move-seconds",
+        "rest_seconds" => "--rest-seconds",
+        "quantum" => "--quantum",
+        "stale_rate" => "--stale-rate",
+        "stalls" => "--stalls",
+        "scatter" => "--scatter",
+        _ => return None,
+    })
+}
 
 /// The library's check of simulator settings, with the flag to change.
 fn checked<T>(opts: T, check: impl Fn(&T) -> Result<()>) -> Result<T> {
     check(&opts).map_err(|e| {
-        let m = e.to_string();
-        match FLAGS.iter().find(|(setting, _)| m.contains(setting)) {
-            Some((_, flag)) => anyhow::anyhow!("{flag}: {m}"),
+        let flag = crate::mend::knobs_of(&e).into_iter().find_map(|k| match k {
+            crate::mend::Knob::Sim(option) => sim_flag(option),
+            _ => None,
+        });
+        match flag {
+            Some(flag) => anyhow::anyhow!("{flag}: {e}"),
             None => e,
         }
     })?;

@@ -16,6 +16,7 @@
 //! candle's convolutions on the CPU are slow to differentiate).
 
 use super::{Cutouts, Recipe};
+use crate::mend::{Knob, Mend};
 use crate::robot::{CameraModel, RobotModel};
 use anyhow::{bail, Result};
 use candle_core::{DType, Device, Tensor};
@@ -537,7 +538,7 @@ pub fn ground(
             },
         );
         if n < 4 {
-            bail!("symbol {s}: no object stands out from the table near its goal's projection in the demo's images, so it cannot be grounded by keypoints (the paper's grounding method regresses the goal instead)");
+            return Err(Mend::new([Knob::GroundingMethod], format!("symbol {s}: no object stands out from the table near its goal's projection in the demo's images, so it cannot be grounded by keypoints (the paper's grounding method regresses the goal instead)")).into());
         }
         geometry.push(SymbolGeometry::of(
             &demo.robot,

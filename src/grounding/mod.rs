@@ -26,6 +26,7 @@ pub mod study;
 
 use crate::attribution::image_input;
 use crate::log::{Demo, Frame};
+use crate::mend::{LoadOption, Mend};
 use crate::robot::RobotModel;
 use anyhow::{bail, Context, Result};
 use nalgebra::Vector3;
@@ -160,10 +161,8 @@ pub struct Cutouts {
 /// Cut each symbol's object out of the demo and paint every object out of its frames.
 pub fn cutouts(demo: &Demo, run: &RunSymbols, recipe: &Recipe) -> Result<Cutouts> {
     if demo.robot.joint_space {
-        bail!(
-            "{}: grounding places each goal in the images through forward kinematics, and the log has no robot description; give the robot's URDF (load option `urdf`)",
-            demo.source.display()
-        );
+        return Err(Mend::load(&[LoadOption::Urdf], format!("{}: grounding places each goal in the images through forward kinematics, and the log has no robot description; give the robot's URDF (load option `urdf`)",
+            demo.source.display())).into());
     }
     let cam = demo.camera.as_ref().ok_or_else(|| {
         anyhow::anyhow!(

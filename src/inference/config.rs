@@ -1,4 +1,5 @@
 use crate::log::Demo;
+use crate::mend::{Knob, Mend};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -211,9 +212,12 @@ impl Config {
     pub fn with_overrides(&self, items: &[String]) -> Result<Self> {
         let mut doc = toml::Value::try_from(self).context("config to TOML")?;
         for item in items {
-            let (key, value) = item
-                .split_once('=')
-                .ok_or_else(|| anyhow::anyhow!("a setting override is KEY=VALUE, got '{item}'"))?;
+            let (key, value) = item.split_once('=').ok_or_else(|| {
+                anyhow::Error::from(Mend::new(
+                    [Knob::Setting(None)],
+                    format!("a setting override is KEY=VALUE, got '{item}'"),
+                ))
+            })?;
             let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
                 .map(|mut t| t.remove("v").expect("parsed"))
                 .or_else(|_| Ok::<_, anyhow::Error>(toml::Value::String(value.to_string())))?;
@@ -227,13 +231,20 @@ impl Config {
                     if !table.contains_key(*part)
                         && (parts.len() != 2 || parts[0] != "clustering" || *part != "k")
                     {
-                        bail!("setting {key}: no such setting (see `funnel config`)");
+                        return Err(Mend::new(
+                            [Knob::Setting(None)],
+                            format!("setting {key}: no such setting (see `funnel config`)"),
+                        )
+                        .into());
                     }
                     table.insert(part.to_string(), value.clone());
                     break;
                 }
                 at = table.get_mut(*part).ok_or_else(|| {
-                    anyhow::anyhow!("setting {key}: no section '{part}' (see `funnel config`)")
+                    anyhow::Error::from(Mend::new(
+                        [Knob::Setting(None)],
+                        format!("setting {key}: no section '{part}' (see `funnel config`)"),
+                    ))
                 })?;
             }
         }
@@ -247,35 +258,46 @@ impl Config {
     /// configuration is validated: parsing and overriding only read it.
     pub fn check(self) -> Result<CheckedConfig, ConfigError> {
         CHECKS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        match self.problem() {
-            Ok(()) => Ok(CheckedConfig(self)),
-            Err(e) => Err(ConfigError {
-                message: e.to_string(),
-            }),
-        }
+        self.problem()?;
+        Ok(CheckedConfig(self))
     }
 
-    fn problem(&self) -> Result<()> {
-        let positive = |name: &str, v: f64| -> Result<()> {
+    fn problem(&self) -> Result<(), ConfigError> {
+        let positive = |name: &str, v: f64| -> Result<(), ConfigError> {
             if !(v.is_finite() && v > 0.0) {
-                bail!("{name} must be a positive number, got {v}");
+                return Err(ConfigError::new(
+                    name,
+                    format!("{name} must be a positive number, got {v}"),
+                ));
             }
             Ok(())
         };
         if self.particles < 2 {
-            bail!("particles must be at least 2, got {}", self.particles);
+            return Err(ConfigError::new(
+                "particles",
+                format!("particles must be at least 2, got {}", self.particles),
+            ));
         }
         if !(0.0..=1.0).contains(&self.switch_probability) {
-            bail!(
-                "switch_probability must be in [0, 1], got {}",
-                self.switch_probability
-            );
+            return Err(ConfigError::new(
+                "switch_probability",
+                format!(
+                    "switch_probability must be in [0, 1], got {}",
+                    self.switch_probability
+                ),
+            ));
         }
         if !(self.goal_jitter.is_finite() && self.goal_jitter >= 0.0) {
-            bail!("goal_jitter must be >= 0, got {}", self.goal_jitter);
+            return Err(ConfigError::new(
+                "goal_jitter",
+                format!("goal_jitter must be >= 0, got {}", self.goal_jitter),
+            ));
         }
         if !(self.gain_jitter.is_finite() && self.gain_jitter >= 0.0) {
-            bail!("gain_jitter must be >= 0, got {}", self.gain_jitter);
+            return Err(ConfigError::new(
+                "gain_jitter",
+                format!("gain_jitter must be >= 0, got {}", self.gain_jitter),
+            ));
         }
         for (i, r) in self.control_noise.iter().enumerate() {
             positive(&format!("control_noise[{i}]"), *r)?;
@@ -283,53 +305,80 @@ impl Config {
         positive("control_noise_scale", self.control_noise_scale)?;
         positive("horizon_seconds", self.horizon_seconds)?;
         if self.checkpoint_every == 0 {
-            bail!("checkpoint_every must be at least 1");
+            return Err(ConfigError::new(
+                "checkpoint_every",
+                "checkpoint_every must be at least 1".into(),
+            ));
         }
         if !(self.steps_per_time_constant.is_finite() && self.steps_per_time_constant >= 0.0) {
-            bail!(
-                "steps_per_time_constant must be >= 0 (0: filter every sample), got {}",
-                self.steps_per_time_constant
-            );
+            return Err(ConfigError::new(
+                "steps_per_time_constant",
+                format!(
+                    "steps_per_time_constant must be >= 0 (0: filter every sample), got {}",
+                    self.steps_per_time_constant
+                ),
+            ));
         }
         positive("peaks.smoothing_seconds", self.peaks.smoothing_seconds)?;
         if !(self.peaks.min_separation_seconds >= 0.0) {
-            bail!("peaks.min_separation_seconds must be >= 0");
+            return Err(ConfigError::new(
+                "peaks.min_separation_seconds",
+                "peaks.min_separation_seconds must be >= 0".into(),
+            ));
         }
         if !(0.0..=1.0).contains(&self.peaks.min_prominence) {
-            bail!(
-                "peaks.min_prominence must be in [0, 1], got {}",
-                self.peaks.min_prominence
-            );
+            return Err(ConfigError::new(
+                "peaks.min_prominence",
+                format!(
+                    "peaks.min_prominence must be in [0, 1], got {}",
+                    self.peaks.min_prominence
+                ),
+            ));
         }
         if !(self.peaks.dip_fraction > 0.0 && self.peaks.dip_fraction < 1.0) {
-            bail!(
-                "peaks.dip_fraction must be in (0, 1), got {}",
-                self.peaks.dip_fraction
-            );
+            return Err(ConfigError::new(
+                "peaks.dip_fraction",
+                format!(
+                    "peaks.dip_fraction must be in (0, 1), got {}",
+                    self.peaks.dip_fraction
+                ),
+            ));
         }
         if !(0.0..=1.0).contains(&self.clustering.repeat_slack) {
-            bail!(
-                "clustering.repeat_slack must be in [0, 1], got {}",
-                self.clustering.repeat_slack
-            );
+            return Err(ConfigError::new(
+                "clustering.repeat_slack",
+                format!(
+                    "clustering.repeat_slack must be in [0, 1], got {}",
+                    self.clustering.repeat_slack
+                ),
+            ));
         }
         if self.segments.segmenter != Segmenter::Filter
             && self.segments.method == SymbolMethod::Paper
         {
-            bail!("segments.segmenter = changepoint or rests segments the log itself; it goes with segments.method = segments");
+            return Err(ConfigError::new(
+                "segments.segmenter",
+                "segments.segmenter = changepoint or rests segments the log itself; it goes with segments.method = segments".into(),
+            ));
         }
         if !(self.segments.candidate_fraction > 0.0 && self.segments.candidate_fraction < 1.0) {
-            bail!(
-                "segments.candidate_fraction must be in (0, 1), got {}",
-                self.segments.candidate_fraction
-            );
+            return Err(ConfigError::new(
+                "segments.candidate_fraction",
+                format!(
+                    "segments.candidate_fraction must be in (0, 1), got {}",
+                    self.segments.candidate_fraction
+                ),
+            ));
         }
         positive("segments.penalty_scale", self.segments.penalty_scale)?;
         if self.clustering.max_k < 1
             || self.clustering.k == Some(0)
             || self.clustering.restarts == 0
         {
-            bail!("clustering.max_k, clustering.k and clustering.restarts must be at least 1");
+            return Err(ConfigError::new(
+                "clustering.max_k",
+                "clustering.max_k, clustering.k and clustering.restarts must be at least 1".into(),
+            ));
         }
         Ok(())
     }
@@ -346,7 +395,19 @@ static CHECKS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("invalid configuration: {message}")]
 pub struct ConfigError {
+    /// The setting, by its dotted key as in the config file (`particles`,
+    /// `peaks.dip_fraction`; the first of several named together).
+    pub key: String,
     pub message: String,
+}
+
+impl ConfigError {
+    fn new(key: &str, message: String) -> Self {
+        ConfigError {
+            key: key.to_string(),
+            message,
+        }
+    }
 }
 
 /// A [`Config`] whose values have been checked: what the engine's stages take.

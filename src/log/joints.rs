@@ -6,6 +6,7 @@
 //! than a tolerance after it: half the shorter of the two parts' message intervals, so the
 //! parts of one tick meet, and a slower part is held, never read ahead into a later tick.
 
+use crate::mend::{LoadOption, Mend};
 use anyhow::{bail, Result};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -177,11 +178,9 @@ pub(super) fn assemble(
             v.dedup();
             v
         };
-        bail!(
-            "no message on {topics} names modelled joint(s) {missing:?} (messages name {named:?}); \
+        return Err(Mend::load(&[LoadOption::Chain, LoadOption::Urdf, LoadOption::JointTopics], format!("no message on {topics} names modelled joint(s) {missing:?} (messages name {named:?}); \
              choose the chain (load option `chain`, BASE:TIP), give the robot's URDF (load option `urdf`), \
-             or name the topics that carry them (load option `topics`, joints=TOPIC,TOPIC)"
-        );
+             or name the topics that carry them (load option `topics`, joints=TOPIC,TOPIC)")).into());
     }
     let primary = chosen[0];
     // Each other part: its time-ordered messages and how far after a sample its tick may land.

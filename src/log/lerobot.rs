@@ -12,6 +12,7 @@
 //! `info.json` and the episode list, the width of a state, the rows of an episode.
 
 use super::{velocity, Demo, ImageStore, LoadOptions, VelocitySource};
+use crate::mend::{LoadOption, Mend};
 use crate::robot::RobotModel;
 use anyhow::{anyhow, bail, Context, Result};
 use polars::prelude::*;
@@ -203,12 +204,10 @@ impl Dataset {
             .iter()
             .find(|e| e.index == index)
             .ok_or_else(|| {
-                anyhow!(
-                    "{}: no episode {index} (episodes {}..{}; choose with load option `episode`)",
+                anyhow::Error::from(Mend::load(&[LoadOption::Episode], format!("{}: no episode {index} (episodes {}..{}; choose with load option `episode`)",
                     self.root.display(),
                     self.episodes.first().map_or(0, |e| e.index),
-                    self.episodes.last().map_or(0, |e| e.index)
-                )
+                    self.episodes.last().map_or(0, |e| e.index))))
             })
     }
 }

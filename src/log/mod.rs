@@ -19,6 +19,7 @@ pub use error::LogError;
 pub use image::{Frame, ImageStore, FRAME_CACHE_BYTES};
 pub use info::{describe, describe_log, LogInfo};
 
+use crate::mend::{LoadOption, Mend};
 use crate::robot::{CameraModel, ChainSpec, RobotModel};
 use crate::truth::TruthSample;
 pub use crate::truth::{GROUND_TRUTH_SCHEMA, GROUND_TRUTH_TOPIC, SCENE_SCHEMA, SCENE_TOPIC};
@@ -354,13 +355,17 @@ pub fn parse_pose(s: &str) -> Result<Isometry3<f64>> {
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| anyhow!("a camera pose (load option `camera_pose`) is x,y,z,qx,qy,qz,qw as numbers, got '{s}'"))?;
+        .map_err(|_| anyhow::Error::from(Mend::load(&[LoadOption::CameraPose], format!("a camera pose (load option `camera_pose`) is x,y,z,qx,qy,qz,qw as numbers, got '{s}'"))))?;
     if v.len() != 7 || v.iter().any(|x| !x.is_finite()) {
-        bail!("a camera pose (load option `camera_pose`) is 7 finite numbers x,y,z,qx,qy,qz,qw, got '{s}'");
+        return Err(Mend::load(&[LoadOption::CameraPose], format!("a camera pose (load option `camera_pose`) is 7 finite numbers x,y,z,qx,qy,qz,qw, got '{s}'")).into());
     }
     let q = Quaternion::new(v[6], v[3], v[4], v[5]);
     if q.norm() < 1e-9 {
-        bail!("camera pose (load option `camera_pose`): the quaternion is zero");
+        return Err(Mend::load(
+            &[LoadOption::CameraPose],
+            "camera pose (load option `camera_pose`): the quaternion is zero",
+        )
+        .into());
     }
     Ok(Isometry3::from_parts(
         Translation3::new(v[0], v[1], v[2]),
@@ -793,10 +798,8 @@ pub(crate) fn joint_space_of(
     let keep: Vec<String> = match chosen {
         Some(list) => {
             if let Some(bad) = list.iter().find(|n| !named.contains(n)) {
-                bail!(
-                    "joint '{bad}' (load option `joints`) is not named on {source} (it names {})",
-                    named.join(", ")
-                );
+                return Err(Mend::load(&[LoadOption::Joints], format!("joint '{bad}' (load option `joints`) is not named on {source} (it names {})",
+                    named.join(", "))).into());
             }
             list.to_vec()
         }
@@ -1421,10 +1424,13 @@ fn camera_from(
     let mut hops = 0;
     while at != base {
         let t = by_child.get(at).ok_or_else(|| {
-            anyhow!(
-                "camera frame '{frame}' has no /tf_static path to '{base}' (stuck at '{at}'); \
+            anyhow::Error::from(Mend::load(
+                &[LoadOption::CameraPose],
+                format!(
+                    "camera frame '{frame}' has no /tf_static path to '{base}' (stuck at '{at}'); \
                  give it (load option `camera_pose`, x,y,z,qx,qy,qz,qw)"
-            )
+                ),
+            ))
         })?;
         pose = iso_of(&t.transform) * pose;
         at = t.header.frame_id.trim_start_matches('/');

@@ -4,6 +4,7 @@
 
 use crate::inference::{BaselinePrior, Config, DerivedScales, GoalPrior};
 use crate::log::Demo;
+use crate::mend::{Knob, Mend};
 use anyhow::{bail, Context, Result};
 use std::sync::Arc;
 
@@ -110,10 +111,8 @@ pub fn make_prior_cached(
             saliency, model, ..
         } => {
             if demo.images.is_empty() && saliency.is_none() {
-                bail!(
-                    "the attribution prior weighs goals by the saliency of camera images, and this log has none; \
-                     the baseline prior needs no images"
-                );
+                return Err(Mend::new([Knob::Prior], "the attribution prior weighs goals by the saliency of camera images, and this log has none; \
+                     the baseline prior needs no images").into());
             }
             // Maps stream into the prior's weights one at a time: a long log's maps are
             // never all in memory.

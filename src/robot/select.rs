@@ -3,6 +3,7 @@
 //! log publishes rather than from one robot's link names.
 
 use super::{ChainSpec, RobotModel, DEFAULT_BASE, DEFAULT_TIP};
+use crate::mend::{LoadOption, Mend};
 use anyhow::{bail, Result};
 use std::collections::{BTreeSet, HashMap, HashSet};
 
@@ -498,12 +499,10 @@ pub fn match_bundled_moving(
         None => {
             let mut seen: Vec<&String> = named.iter().collect();
             seen.sort();
-            bail!(
-                "the log has no robot description (no std_msgs/String on a robot_description topic) and its joints \
+            Err(Mend::load(&[LoadOption::Urdf], format!("the log has no robot description (no std_msgs/String on a robot_description topic) and its joints \
                  ({}) are not those of a bundled robot ({}); give the robot's URDF (load option `urdf`)",
                 seen.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
-                BUNDLED.iter().map(|b| b.name).collect::<Vec<_>>().join(", ")
-            )
+                BUNDLED.iter().map(|b| b.name).collect::<Vec<_>>().join(", "))).into())
         }
     }
 }

@@ -262,15 +262,17 @@ impl Store {
         Ok(listing)
     }
 
-    /// The run an id names: the whole id, a unique prefix, or `last` (newest).
+    /// The run an id names: the whole id, a unique prefix, or `last` (newest); a name
+    /// that names none or several is a [`StoreError`].
     pub fn resolve(&self, name: &str) -> Result<String> {
         let listing = self.list()?;
         if name == "last" || name == "latest" {
-            return listing
-                .runs
-                .last()
-                .map(|r| r.id.clone())
-                .ok_or_else(|| anyhow!("the store {} holds no runs", self.root.display()));
+            return listing.runs.last().map(|r| r.id.clone()).ok_or_else(|| {
+                StoreError::Empty {
+                    store: self.root.clone(),
+                }
+                .into()
+            });
         }
         if self.session_dir(name).join("run.parquet").exists() {
             return Ok(name.to_string());
@@ -282,14 +284,17 @@ impl Store {
             .collect();
         match hits.len() {
             1 => Ok(hits[0].id.clone()),
-            0 => bail!(
-                "no run '{name}' in {} (see `funnel sessions list`)",
-                self.root.display()
-            ),
-            n => bail!(
-                "'{name}' names {n} runs in {}; give more of the id",
-                self.root.display()
-            ),
+            0 => Err(StoreError::NoSuchRun {
+                name: name.to_string(),
+                store: self.root.clone(),
+            }
+            .into()),
+            n => Err(StoreError::Ambiguous {
+                name: name.to_string(),
+                runs: n,
+                store: self.root.clone(),
+            }
+            .into()),
         }
     }
 
@@ -337,7 +342,11 @@ impl Store {
     pub fn remove(&self, id: &str) -> Result<()> {
         let dir = self.session_dir(id);
         if !dir.is_dir() {
-            bail!("no run '{id}' in {}", self.root.display());
+            return Err(StoreError::NoSuchRun {
+                name: id.to_string(),
+                store: self.root.clone(),
+            }
+            .into());
         }
         let trash = self.root.join(".trash");
         std::fs::create_dir_all(&trash)
@@ -382,4 +391,19 @@ impl Store {
             })
             .unwrap_or(0)
     }
+}
+
+/// A name that does not pick out one stored run.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum StoreError {
+    #[error("the store {} holds no runs", store.display())]
+    Empty { store: PathBuf },
+    #[error("no run '{name}' in {} (see `funnel sessions list`)", store.display())]
+    NoSuchRun { name: String, store: PathBuf },
+    #[error("'{name}' names {runs} runs in {}; give more of the id", store.display())]
+    Ambiguous {
+        name: String,
+        runs: usize,
+        store: PathBuf,
+    },
 }

@@ -2,13 +2,18 @@
 //! the writers that record a task as a log (`funnel simulate`).
 
 use super::{ArmOptions, InspectionOptions, Recording, Shape};
+use crate::mend::{Knob, Mend};
 use crate::robot::RobotModel;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use std::path::Path;
 
-fn positive(name: &str, v: f64) -> Result<()> {
+fn positive(name: &'static str, v: f64) -> Result<()> {
     if !(v.is_finite() && v > 0.0) {
-        bail!("{name} must be a positive number, got {v}");
+        return Err(Mend::new(
+            [Knob::Sim(name)],
+            format!("{name} must be a positive number, got {v}"),
+        )
+        .into());
     }
     Ok(())
 }
@@ -21,7 +26,11 @@ impl InspectionOptions {
         positive("joint_rate_hz", self.joint_rate_hz)?;
         positive("goal_separation", self.goal_separation)?;
         if !(self.image_noise >= 0.0 && self.image_noise.is_finite()) {
-            bail!("image_noise must be >= 0, got {}", self.image_noise);
+            return Err(Mend::sim(
+                "image_noise",
+                format!("image_noise must be >= 0, got {}", self.image_noise),
+            )
+            .into());
         }
         for (name, v) in [
             ("noise_scale", self.noise_scale),
@@ -30,41 +39,70 @@ impl InspectionOptions {
             ("randomize_objects", self.randomize_objects),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
-                bail!("{name} must be >= 0, got {v}");
+                return Err(
+                    Mend::new([Knob::Sim(name)], format!("{name} must be >= 0, got {v}")).into(),
+                );
             }
         }
         if !(self.switch_at > 0.0 && self.switch_at <= 1.0) {
-            bail!("switch_at must be in (0, 1], got {}", self.switch_at);
+            return Err(Mend::sim(
+                "switch_at",
+                format!("switch_at must be in (0, 1], got {}", self.switch_at),
+            )
+            .into());
         }
         if self.distractors > 5 {
-            bail!("distractors must be 0 to 5, got {}", self.distractors);
+            return Err(Mend::sim(
+                "distractors",
+                format!("distractors must be 0 to 5, got {}", self.distractors),
+            )
+            .into());
         }
         if self.distractors > 0 && self.shape == Shape::Tower {
-            bail!("the tower task has no distractors (distractors must be 0)");
+            return Err(Mend::sim(
+                "distractors",
+                "the tower task has no distractors (distractors must be 0)",
+            )
+            .into());
         }
         if self.image_every == 0 {
-            bail!("image_every must be at least 1");
+            return Err(Mend::sim("image_every", "image_every must be at least 1").into());
         }
         let side = 8..=4096;
         if !side.contains(&self.image_width) || !side.contains(&self.image_height) {
-            bail!(
-                "the image must be 8 to 4096 pixels a side, got {}x{}",
-                self.image_width,
-                self.image_height
-            );
+            return Err(Mend::sim(
+                "image_size",
+                format!(
+                    "the image must be 8 to 4096 pixels a side, got {}x{}",
+                    self.image_width, self.image_height
+                ),
+            )
+            .into());
         }
         if self.shape == Shape::Tower {
             if !(2..=6).contains(&self.goals) {
-                bail!("the tower task moves 2 to 6 blocks, got {}", self.goals);
+                return Err(Mend::sim(
+                    "blocks",
+                    format!("the tower task moves 2 to 6 blocks, got {}", self.goals),
+                )
+                .into());
             }
             if self.randomize_objects > 0.1 {
-                bail!(
-                    "towers move by at most 0.1 m (randomize_objects), got {}",
-                    self.randomize_objects
-                );
+                return Err(Mend::sim(
+                    "tower_shift",
+                    format!(
+                        "towers move by at most 0.1 m (randomize_objects), got {}",
+                        self.randomize_objects
+                    ),
+                )
+                .into());
             }
         } else if !(2..=10).contains(&self.goals) {
-            bail!("goals must be 2 to 10, got {}", self.goals);
+            return Err(Mend::sim(
+                "goals",
+                format!("goals must be 2 to 10, got {}", self.goals),
+            )
+            .into());
         }
         Ok(())
     }
@@ -73,11 +111,15 @@ impl InspectionOptions {
 impl ArmOptions {
     pub fn check(&self) -> Result<()> {
         if crate::robot::select::bundled(&self.robot).is_none() {
-            bail!(
-                "robot '{}' is not a bundled robot ({})",
-                self.robot,
-                crate::robot::select::BUNDLED_SHORT.join(", ")
-            );
+            return Err(Mend::sim(
+                "robot",
+                format!(
+                    "robot '{}' is not a bundled robot ({})",
+                    self.robot,
+                    crate::robot::select::BUNDLED_SHORT.join(", ")
+                ),
+            )
+            .into());
         }
         self.check_motion()
     }
@@ -85,13 +127,21 @@ impl ArmOptions {
     /// [`ArmOptions::check`] of everything but the robot (for a robot from a URDF).
     pub fn check_motion(&self) -> Result<()> {
         if self.shape == Shape::Inspection {
-            bail!("the inspection shape is the PR2 task of the inspection simulation; arm shapes are loop, patrol, sequence, nested, random");
+            return Err(Mend::sim("shape", "the inspection shape is the PR2 task of the inspection simulation; arm shapes are loop, patrol, sequence, nested, random").into());
         }
         if !(2..=10).contains(&self.goals) {
-            bail!("goals must be 2 to 10, got {}", self.goals);
+            return Err(Mend::sim(
+                "goals",
+                format!("goals must be 2 to 10, got {}", self.goals),
+            )
+            .into());
         }
         if !(self.rate_hz.is_finite() && (10.0..=2000.0).contains(&self.rate_hz)) {
-            bail!("rate_hz must be 10 to 2000 Hz, got {}", self.rate_hz);
+            return Err(Mend::sim(
+                "rate_hz",
+                format!("rate_hz must be 10 to 2000 Hz, got {}", self.rate_hz),
+            )
+            .into());
         }
         for (name, v, hi) in [
             ("stamp_jitter", self.stamp_jitter, 0.2),
@@ -102,7 +152,11 @@ impl ArmOptions {
             ("scatter", self.scatter, 0.1),
         ] {
             if !(0.0..=hi).contains(&v) {
-                bail!("{name} must be in [0, {hi}], got {v}");
+                return Err(Mend::new(
+                    [Knob::Sim(name)],
+                    format!("{name} must be in [0, {hi}], got {v}"),
+                )
+                .into());
             }
         }
         for (name, (lo, hi)) in [
@@ -110,17 +164,29 @@ impl ArmOptions {
             ("rest_seconds", self.rest_seconds),
         ] {
             if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
-                bail!("{name} must be MIN..MAX with 0 <= MIN <= MAX, got {lo}..{hi}");
+                return Err(Mend::new(
+                    [Knob::Sim(name)],
+                    format!("{name} must be MIN..MAX with 0 <= MIN <= MAX, got {lo}..{hi}"),
+                )
+                .into());
             }
         }
         if self.stalls > 20 {
-            bail!("stalls must be at most 20, got {}", self.stalls);
+            return Err(Mend::sim(
+                "stalls",
+                format!("stalls must be at most 20, got {}", self.stalls),
+            )
+            .into());
         }
         if self.move_seconds.0 < 0.05 {
-            bail!(
-                "moves take at least 0.05 s (move_seconds), got {}",
-                self.move_seconds.0
-            );
+            return Err(Mend::sim(
+                "move_seconds",
+                format!(
+                    "moves take at least 0.05 s (move_seconds), got {}",
+                    self.move_seconds.0
+                ),
+            )
+            .into());
         }
         Ok(())
     }
