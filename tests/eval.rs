@@ -190,6 +190,7 @@ fn held_out_demos_are_explained_exactly() {
                 skip_images: true,
                 ..Default::default()
             },
+            tags: vec![],
         };
         let report = evaluate(&logs, &spec, 2, |_, _, _| {}, |_| Ok(None)).unwrap();
         assert!(report.skipped.is_empty(), "{:?}", report.skipped);

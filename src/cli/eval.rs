@@ -32,9 +32,10 @@ pub(crate) fn evaluate(a: EvalArgs) -> Result<()> {
     use crate::pipeline::suite;
     let logs = suite::collect_logs(&a.logs, a.load.episode)?;
     let inputs = a.method.inputs()?;
-    let mut load = a.load.options()?;
-    load.skip_images = inputs.prior == crate::pipeline::PriorSpec::Baseline;
-    let spec = suite::EvalSpec { inputs, load };
+    let load = crate::pipeline::PriorSpec::load_options_for(
+        std::slice::from_ref(&inputs.prior),
+        a.load.options()?,
+    );
     // The suite's runs are sessions, tagged with its name.
     let suite_name = a.suite.clone().unwrap_or_else(|| {
         let p = &a.logs[0];
@@ -49,6 +50,7 @@ pub(crate) fn evaluate(a: EvalArgs) -> Result<()> {
     });
     let store = (!a.no_save).then(|| a.store.store());
     let tags = vec!["eval".to_string(), format!("suite:{suite_name}")];
+    let spec = suite::EvalSpec { inputs, load, tags };
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -58,9 +60,8 @@ pub(crate) fn evaluate(a: EvalArgs) -> Result<()> {
         &spec,
         jobs,
         |done, _, log| bar.set(done as u64, &log.label()),
-        |mut record| {
+        |record| {
             let Some(store) = &store else { return Ok(None) };
-            record.tags = tags.clone();
             store.save(&record)?;
             Ok(Some(record.id))
         },

@@ -173,7 +173,6 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
         }
         Ending::Quiet => {
             let pending = log.pending_bytes();
-            let t0 = Instant::now();
             let data = log.data()?.with_context(|| {
                 format!(
                     "{}: no whole MCAP records arrived in {} s",
@@ -181,8 +180,6 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
                     a.quiet_after
                 )
             })?;
-            let hash = data.content_hash();
-            let mut demo = crate::log::load_growing(&a.log, data, &opts)?;
             let note = format!(
                 "the log stopped growing for {} s without a footer (the writer did not close it); explained its {} bytes of whole records{}",
                 a.quiet_after,
@@ -194,16 +191,7 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
                 }
             );
             say(&format!("note: {note}"));
-            demo.notes.push(note);
-            Job::new(
-                LoadedLog {
-                    path: a.log.display().to_string(),
-                    hash,
-                    demo: Arc::new(demo),
-                    load_s: t0.elapsed().as_secs_f64(),
-                },
-                inputs,
-            )
+            Job::new(LoadedLog::growing(&a.log, data, &opts, Some(note))?, inputs)
         }
     };
     match crate::pipeline::follow::keep_live_maps(&live, &job) {

@@ -46,6 +46,7 @@ pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
 
 /// Prepare, run, save and print a loaded job, as `funnel run` does.
 pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> {
+    let job = job.with_tags(a.tag.clone());
     let prepared = {
         let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
         let prepared = job.prepare(&counter(&maps))?;
@@ -67,7 +68,7 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
         eprintln!("{cache}");
     }
     let bar = Progress::new("filter", job.demo().len() as u64, a.json);
-    let mut record = job.explain_prepared(&prepared, |done, total| {
+    let record = job.explain_prepared(&prepared, |done, total| {
         // The symbols are read once the filter is through: say so, as it takes a while on
         // a long log.
         bar.set(
@@ -80,7 +81,6 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
         )
     })?;
     bar.finish();
-    record.tags = a.tag.clone();
     let saved = (!a.no_save)
         .then(|| a.store.store().save(&record))
         .transpose()?;

@@ -54,10 +54,7 @@ pub(crate) fn sweep(a: SweepArgs) -> Result<()> {
             .map_err(|e: String| anyhow::anyhow!("--shard: {e}"))?,
         None => sweep::Shard::default(),
     };
-    let mut load = a.load.options()?;
-    load.skip_images = priors
-        .iter()
-        .all(|p| *p == crate::pipeline::PriorSpec::Baseline);
+    let load = crate::pipeline::PriorSpec::load_options_for(&priors, a.load.options()?);
     let mut tags = a.tag.clone();
     if !tags.iter().any(|t| t == "sweep") {
         tags.push("sweep".into());

@@ -145,22 +145,22 @@ impl Executor {
 
     /// Explain an executed log like any demo, as a run tagged `execute` and `method:M`.
     fn explain(&self, path: &Path, outcome: &ex::Outcome, seed: Option<u64>) -> Result<RunRecord> {
-        let opts = LoadOptions {
-            skip_images: true,
-            ..Default::default()
-        };
-        let mut r = Job::load(path, &opts, self.inputs.clone())?.explain(|_, _| {})?;
-        r.tags = vec!["execute".into(), format!("method:{}", outcome.method)];
-        r.execution = Some(ExecutionOutcome {
-            method: outcome.method.clone(),
-            source_run: self.record.id.clone(),
-            scene_seed: seed,
-            intended: outcome.intended.clone(),
-            visited: outcome.visited.clone(),
-            success: outcome.success,
-            reach_errors_m: outcome.reach_errors_m.clone(),
-        });
-        Ok(r)
+        let opts = PriorSpec::load_options_for(
+            std::slice::from_ref(&self.inputs.prior),
+            LoadOptions::default(),
+        );
+        Job::load(path, &opts, self.inputs.clone())?
+            .with_tags(vec!["execute".into(), format!("method:{}", outcome.method)])
+            .with_execution(ExecutionOutcome {
+                method: outcome.method.clone(),
+                source_run: self.record.id.clone(),
+                scene_seed: seed,
+                intended: outcome.intended.clone(),
+                visited: outcome.visited.clone(),
+                success: outcome.success,
+                reach_errors_m: outcome.reach_errors_m.clone(),
+            })
+            .explain(|_, _| {})
     }
 
     /// Run the program once with one grounding (`method`, or the folder's default) and

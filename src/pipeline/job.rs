@@ -27,19 +27,9 @@ pub struct LoadedLog {
     pub load_s: f64,
 }
 
+/// The two ways a log is loaded: whole, or the whole records of one still being written.
 impl LoadedLog {
-    /// A demonstration already read, named by the path the user gave.
-    pub fn new(path: &Path, hash: String, demo: Arc<Demo>, load_s: f64) -> Self {
-        LoadedLog {
-            path: path.display().to_string(),
-            hash,
-            demo,
-            load_s,
-        }
-    }
-}
-
-impl LoadedLog {
+    /// A whole log, read and hashed in one pass.
     pub fn read(path: &Path, opts: &LoadOptions) -> Result<Self> {
         let read = crate::log::load_hashed(path, opts)?;
         Ok(LoadedLog {
@@ -47,6 +37,27 @@ impl LoadedLog {
             hash: read.hash,
             demo: Arc::new(read.demo),
             load_s: read.seconds,
+        })
+    }
+
+    /// The whole records a growing log holds so far (`data`, from
+    /// [`crate::log::follow::GrowingLog::data`]), hashed as they are; `note` joins the
+    /// demo's notes (why a log that has not ended is explained as it stands).
+    pub fn growing(
+        path: &Path,
+        data: crate::log::mcap_scan::LogData,
+        opts: &LoadOptions,
+        note: Option<String>,
+    ) -> Result<Self> {
+        let t0 = std::time::Instant::now();
+        let hash = data.content_hash();
+        let mut demo = crate::log::load_growing(path, data, opts)?;
+        demo.notes.extend(note);
+        Ok(LoadedLog {
+            path: path.display().to_string(),
+            hash,
+            demo: Arc::new(demo),
+            load_s: t0.elapsed().as_secs_f64(),
         })
     }
 }
@@ -61,11 +72,32 @@ const NETWORK_WORKING_BYTES: u64 = 44 << 20;
 pub struct Job {
     pub log: LoadedLog,
     pub inputs: RunInputs,
+    /// What the record is tagged with (`funnel run --tag`, a suite's name, `workbench`).
+    pub tags: Vec<String>,
+    /// For the explanation of a program's execution: what the execution did.
+    pub execution: Option<super::record::ExecutionOutcome>,
 }
 
 impl Job {
     pub fn new(log: LoadedLog, inputs: RunInputs) -> Self {
-        Job { log, inputs }
+        Job {
+            log,
+            inputs,
+            tags: Vec::new(),
+            execution: None,
+        }
+    }
+
+    /// The same job, its record tagged with `tags`.
+    pub fn with_tags(mut self, tags: Vec<String>) -> Self {
+        self.tags = tags;
+        self
+    }
+
+    /// The same job, its record the explanation of this execution of a program.
+    pub fn with_execution(mut self, outcome: super::record::ExecutionOutcome) -> Self {
+        self.execution = Some(outcome);
+        self
     }
 
     /// Read the log (hashing it in the same pass) for these settings.
@@ -183,7 +215,11 @@ impl Job {
     }
 
     /// The record of this job's result: the one place a run record is made.
+    /// Everything it holds is the job's: nothing is set on it afterwards.
     pub fn record(&self, res: RunResult) -> RunRecord {
-        RunRecord::new(self.spec(), &self.log.demo, res, self.log.load_s)
+        let mut record = RunRecord::new(self.spec(), &self.log.demo, res, self.log.load_s);
+        record.tags = self.tags.clone();
+        record.execution = self.execution.clone();
+        record
     }
 }

@@ -3,7 +3,7 @@
 //! (kept in a cache between runs when one is given).
 
 use crate::inference::{BaselinePrior, Config, DerivedScales, GoalPrior};
-use crate::log::Demo;
+use crate::log::{Demo, LoadOptions};
 use crate::mend::{Knob, Mend};
 use anyhow::{bail, Context, Result};
 use std::sync::Arc;
@@ -48,6 +48,21 @@ impl PriorSpec {
                 Some((demo.source.clone(), saliency_topic))
             }
             _ => None,
+        }
+    }
+
+    /// Whether runs with this prior look at the log's camera images (the attribution
+    /// prior weighs goals by their saliency; the baseline prior never opens a frame).
+    pub fn needs_images(&self) -> bool {
+        matches!(self, PriorSpec::Attribution { .. })
+    }
+
+    /// `opts` for logs that runs with any of `priors` explain: their images are indexed
+    /// only when one of the priors looks at them.
+    pub fn load_options_for(priors: &[PriorSpec], opts: LoadOptions) -> LoadOptions {
+        LoadOptions {
+            skip_images: opts.skip_images || !priors.iter().any(PriorSpec::needs_images),
+            ..opts
         }
     }
 

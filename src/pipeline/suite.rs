@@ -13,6 +13,8 @@ use std::time::Instant;
 pub struct EvalSpec {
     pub inputs: RunInputs,
     pub load: LoadOptions,
+    /// What each run's record is tagged with.
+    pub tags: Vec<String>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -178,7 +180,8 @@ fn evaluate_one(
 ) -> Result<EvalRow> {
     let t0 = Instant::now();
     let path = &source.path;
-    let job = Job::load(path, &source.options(&spec.load), spec.inputs.clone())?;
+    let job = Job::load(path, &source.options(&spec.load), spec.inputs.clone())?
+        .with_tags(spec.tags.clone());
     let demo = job.demo().clone();
     if demo.truth.is_none() {
         #[cfg(feature = "full")]

@@ -4,12 +4,12 @@
 
 use super::Store;
 use crate::inference::Config;
-use crate::log::{load_demo, LoadOptions};
+use crate::log::LoadOptions;
 use crate::pipeline::record::RunSpec;
 use crate::pipeline::{Job, LoadedLog, Prepared, PriorSpec, RunInputs};
 use anyhow::{bail, Result};
 use std::collections::HashSet;
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 /// This machine's part of a sweep: job `i` (counting from 0) is ours when
 /// `i % count == index - 1`.
@@ -200,18 +200,19 @@ pub fn run(
             let mut l = cache.log.lock().unwrap();
             if l.is_none() {
                 let source = &spec.logs[planned.log];
-                let t = std::time::Instant::now();
-                let demo = Arc::new(load_demo(&source.path, &source.options(&spec.load))?);
-                *l = Some(LoadedLog::new(
-                    &source.path,
-                    hash,
-                    demo,
-                    t.elapsed().as_secs_f64(),
-                ));
+                let read = LoadedLog::read(&source.path, &source.options(&spec.load))?;
+                // The runs were planned on the hash taken first.
+                if read.hash != hash {
+                    bail!(
+                        "{} changed while the sweep was planned (content hash differs)",
+                        source.path.display()
+                    );
+                }
+                *l = Some(read);
             }
             l.clone().expect("loaded")
         };
-        let job = Job::new(log, inputs.clone());
+        let job = Job::new(log, inputs.clone()).with_tags(spec.tags.clone());
         let prepared = {
             let mut p = cache.prepared[planned.prior].lock().unwrap();
             if p.is_none() {
@@ -219,8 +220,7 @@ pub fn run(
             }
             p.clone().expect("prepared")
         };
-        let mut record = job.explain_prepared(&prepared, |_, _| {})?;
-        record.tags = spec.tags.clone();
+        let record = job.explain_prepared(&prepared, |_, _| {})?;
         store.save(&record)?;
         Ok(record.id)
     };

@@ -235,7 +235,7 @@ impl App {
         self.workers[side] = Some(worker::spawn(
             side,
             self.generation,
-            Job::new(self.log.clone(), inputs),
+            Job::new(self.log.clone(), inputs).with_tags(vec!["workbench".into()]),
             self.state.store.clone(),
             self.grounding.clone(),
             self.tx.clone(),
@@ -850,18 +850,9 @@ fn wait_for_recording<B: Backend + std::io::Write>(
     loop {
         if log.poll()? != crate::log::follow::Change::Quiet {
             if let Some(data) = log.data()? {
-                let hash = data.content_hash();
-                let t0 = Instant::now();
-                match crate::log::load_growing(path, data, options) {
-                    Ok(demo) if demo.len() >= 4 => {
-                        return Ok(Some(LoadedLog {
-                            path: path.display().to_string(),
-                            hash,
-                            demo: Arc::new(demo),
-                            load_s: t0.elapsed().as_secs_f64(),
-                        }))
-                    }
-                    Ok(demo) => status = format!("{} joint samples so far", demo.len()),
+                match LoadedLog::growing(path, data, options, None) {
+                    Ok(log) if log.demo.len() >= 4 => return Ok(Some(log)),
+                    Ok(log) => status = format!("{} joint samples so far", log.demo.len()),
                     Err(e) => status = format!("{e:#}"),
                 }
             }

@@ -263,7 +263,7 @@ fn follow(
                 finished_prefix(&log, source)
             };
             let job = match job {
-                Ok(l) => Job::new(l, inputs),
+                Ok(l) => Job::new(l, inputs).with_tags(vec!["workbench".into()]),
                 Err(e) => {
                     fail(format!("{e:#}"));
                     return None;
@@ -286,23 +286,15 @@ fn finished_prefix(
     log: &crate::log::follow::GrowingLog,
     source: &FollowSource,
 ) -> anyhow::Result<crate::pipeline::LoadedLog> {
-    let t0 = Instant::now();
     let data = log
         .data()?
         .ok_or_else(|| anyhow::anyhow!("{}: no whole records arrived", source.path.display()))?;
-    let hash = data.content_hash();
-    let mut demo = crate::log::load_growing(&source.path, data, &source.options)?;
-    demo.notes.push(format!(
+    let note = format!(
         "the log stopped growing for {:.0} s without a footer; explained its {} bytes of whole records",
         source.quiet.as_secs_f64(),
         log.complete_bytes()
-    ));
-    Ok(crate::pipeline::LoadedLog {
-        path: source.path.display().to_string(),
-        hash,
-        demo: Arc::new(demo),
-        load_s: t0.elapsed().as_secs_f64(),
-    })
+    );
+    crate::pipeline::LoadedLog::growing(&source.path, data, &source.options, Some(note))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -487,7 +479,5 @@ fn run_from(
 
 /// The finished run as a record, as `funnel run` would store it.
 fn record_of(job: &Job, s: &Stepper) -> anyhow::Result<RunRecord> {
-    let mut r = job.record(s.result()?);
-    r.tags = vec!["workbench".into()];
-    Ok(r)
+    Ok(job.record(s.result()?))
 }
