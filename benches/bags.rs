@@ -1,5 +1,5 @@
 //! Loading the same demonstration from its MCAP file and from a rosbag2 sqlite3 bag of the
-//! same messages (written by `log::sqlite_bag::write_bag`): the bundled demo, or
+//! same messages (written by `log::bag_writer::write_bag`): the bundled demo, or
 //! FUNNEL_BENCH_LOG. Prints samples per second of each and their ratio, then criterion's
 //! figures.
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -16,7 +16,7 @@ fn bags(c: &mut Criterion) {
         });
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("bag");
-    funnel::log::sqlite_bag::write_bag(&LogData::open(&mcap).unwrap(), &bag, 1, false).unwrap();
+    funnel::log::bag_writer::write_bag(&LogData::open(&mcap).unwrap(), &bag, 1, false).unwrap();
     let opts = LoadOptions::default();
     let best = |path: &PathBuf| {
         (0..5)

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 fn write_bag(mcap: &Path, dir: &Path, files: usize, compress: bool) {
     let log = LogData::open(mcap).unwrap();
-    funnel::log::sqlite_bag::write_bag(&log, dir, files, compress).unwrap();
+    funnel::log::bag_writer::write_bag(&log, dir, files, compress).unwrap();
 }
 
 fn assert_same_demo(a: &Demo, b: &Demo) {

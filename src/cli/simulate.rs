@@ -180,7 +180,7 @@ impl PaceArgs {
         let written = write(&staged);
         let bagged = written.and_then(|v| {
             let log = crate::log::mcap_scan::LogData::open(&staged)?;
-            crate::log::sqlite_bag::write_bag(&log, out, 1, false)?;
+            crate::log::bag_writer::write_bag(&log, out, 1, false)?;
             Ok(v)
         });
         let _ = std::fs::remove_file(&staged);

@@ -1,6 +1,8 @@
 //! Demonstration logs: ROS 2 MCAP files (or rosbag2 folders) in, a checked [`Demo`] out.
 //! Everything after this module reads only `Demo`.
 
+pub mod bag_writer;
+pub mod catalogue;
 mod decimate;
 mod error;
 pub mod follow;
