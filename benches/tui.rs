@@ -49,7 +49,7 @@ fn bench(c: &mut Criterion) {
         let (mut overlays, _) =
             funnel::tui::view::Overlays::new(s.demo().clone(), &PriorSpec::Baseline, None);
         let overlay = overlays.of(&snap);
-        st.a.snap = Some(funnel::tui::view::Shown::update(None, snap, overlay));
+        st.a.snap = Some(funnel::tui::view::ShownRun::update(None, snap, overlay));
         st.a.busy = None;
         st
     };

@@ -137,7 +137,7 @@ fn training_labels_are_workspace_goals_and_models_round_trip() {
         "s".into(),
         false,
     );
-    st.a.snap = Some(funnel::tui::view::Shown::update(None, snap, overlay));
+    st.a.snap = Some(funnel::tui::view::ShownRun::update(None, snap, overlay));
     let mut term = ratatui::Terminal::new(ratatui::backend::TestBackend::new(200, 60)).unwrap();
     let theme = funnel::tui::theme::Theme::new(funnel::tui::theme::ColorMode::Indexed256);
     term.draw(|f| funnel::tui::panes::render(f, &st, &theme))

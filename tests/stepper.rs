@@ -169,7 +169,7 @@ fn the_cursor_names_the_symbol_in_force_and_particles_are_the_weighted_cloud() {
 fn a_run_can_be_paused_and_cancelled_from_another_thread() {
     let (_dir, demo) = demo(8);
     let mut s = Stepper::new(demo.clone(), inputs(2000, 0)).unwrap();
-    let control = s.control();
+    let control = s.pause_cancel();
     control.pause(true);
     assert_eq!(s.step(10), 0, "paused: no steps");
     control.pause(false);

@@ -57,7 +57,7 @@ fn state_at(demo: &Arc<funnel::log::Demo>, t: usize) -> State {
     let (mut overlays, _) =
         funnel::tui::view::Overlays::new(demo.clone(), &PriorSpec::Baseline, None);
     let overlay = overlays.of(&snap);
-    st.a.snap = Some(funnel::tui::view::Shown::update(None, snap, overlay));
+    st.a.snap = Some(funnel::tui::view::ShownRun::update(None, snap, overlay));
     st.a.busy = None;
     st
 }

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::log::follow::{Change, GrowingLog};
-use crate::pipeline::follow::Live;
+use crate::pipeline::follow::LiveRun;
 use crate::pipeline::{Job, LoadedLog};
 use anyhow::{bail, Context, Result};
 use std::sync::Arc;
@@ -71,7 +71,7 @@ impl FollowStats {
 
 /// What the user has been shown of the symbols so far.
 #[derive(Default)]
-struct Shown {
+struct Printed {
     trace: Vec<usize>,
     program: Vec<String>,
     behind_said: bool,
@@ -96,8 +96,8 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
         }
     };
     let mut log = GrowingLog::new(&a.log);
-    let mut live = Live::new(inputs.clone());
-    let mut shown = Shown::default();
+    let mut live = LiveRun::new(inputs.clone());
+    let mut shown = Printed::default();
     let mut stats = FollowStats::default();
     let poll = Duration::from_millis(a.poll_ms.max(1));
     let quiet = Duration::from_secs_f64(a.quiet_after);
@@ -114,8 +114,8 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
         let change = log.poll()?;
         if let Change::Restarted(why) = &change {
             say(&format!("note: {why}"));
-            live = Live::new(inputs.clone());
-            shown = Shown::default();
+            live = LiveRun::new(inputs.clone());
+            shown = Printed::default();
         }
         if change != Change::Quiet {
             last_growth = Instant::now();
@@ -203,12 +203,12 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
 }
 
 /// Print controllers newly confirmed and the program when it changed.
-fn report(live: &Live, shown: &mut Shown, say: &dyn Fn(&str)) {
+fn report(live: &LiveRun, shown: &mut Printed, say: &dyn Fn(&str)) {
     let Some(s) = live.stepper() else { return };
     let demo = s.demo();
     if !shown.behind_said {
         let scales = &s.prepared().scales;
-        let behind = Live::behind(demo, scales);
+        let behind = LiveRun::behind(demo, scales);
         say(&format!(
             "the filter runs {behind} samples ({:.2} s) behind the newest: a step draws goals from the next M = {} states, and velocities need ±{} samples around it",
             behind as f64 * scales.sample_interval,

@@ -1,7 +1,7 @@
 //! Explaining a demonstration while it is being recorded.
 //!
-//! [`Live`] takes the demonstration as it stands after each new chunk ([`Live::update`])
-//! and runs the filter on the new samples, stopping [`Live::behind`] samples short of the
+//! [`LiveRun`] takes the demonstration as it stands after each new chunk ([`LiveRun::update`])
+//! and runs the filter on the new samples, stopping [`LiveRun::behind`] samples short of the
 //! newest: a step draws goals from the next M states (the horizon), and an estimated
 //! velocity needs the samples either side of it, so a step closer to the end than that
 //! would see inputs that are still to come.
@@ -55,12 +55,12 @@ pub const SCALES_TOLERANCE: f64 = 0.25;
 
 /// A reading of the symbols under way: its thread and when it started.
 struct Reading {
-    handle: std::thread::JoinHandle<Result<super::stepper::SoFar>>,
+    handle: std::thread::JoinHandle<Result<super::stepper::SymbolsSoFar>>,
     started: std::time::Instant,
 }
 
 /// The run of a log still being recorded.
-pub struct Live {
+pub struct LiveRun {
     inputs: RunInputs,
     stepper: Option<Stepper>,
     /// Samples in the log when the scales in use were derived.
@@ -75,9 +75,9 @@ pub struct Live {
     reading: Option<Reading>,
 }
 
-impl Live {
+impl LiveRun {
     pub fn new(inputs: RunInputs) -> Self {
-        Live {
+        LiveRun {
             inputs,
             stepper: None,
             derived_at: 0,
@@ -131,7 +131,7 @@ impl Live {
         self.update_with(demo, progress, true)
     }
 
-    /// [`Live::update`], stepping to the newest step only when `step` (a viewer looking
+    /// [`LiveRun::update`], stepping to the newest step only when `step` (a viewer looking
     /// at an earlier step keeps it).
     pub fn update_with(
         &mut self,
@@ -365,7 +365,7 @@ impl Live {
 /// image and nearest joint state are the same): keep them in the job's saliency cache,
 /// so that its run reads them instead of making them again. Says what it did (`Err`:
 /// why the maps could not be kept); `Ok(None)` when there is nothing to keep.
-pub fn keep_live_maps(live: &Live, job: &super::Job) -> Result<Option<String>, String> {
+pub fn keep_live_maps(live: &LiveRun, job: &super::Job) -> Result<Option<String>, String> {
     let (
         PriorSpec::Attribution {
             saliency: None,

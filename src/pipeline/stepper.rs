@@ -28,12 +28,12 @@ use std::time::Instant;
 
 /// Pause or cancel a stepper from another thread.
 #[derive(Debug, Default)]
-pub struct Control {
+pub struct PauseCancel {
     paused: AtomicBool,
     cancelled: AtomicBool,
 }
 
-impl Control {
+impl PauseCancel {
     pub fn pause(&self, on: bool) {
         self.paused.store(on, Ordering::SeqCst);
     }
@@ -50,7 +50,7 @@ impl Control {
 
 /// The symbols and program read on samples `[0, upto)`.
 #[derive(Debug, Clone)]
-pub struct SoFar {
+pub struct SymbolsSoFar {
     pub upto: usize,
     /// Read on the whole log after its last step: the run's result.
     pub is_final: bool,
@@ -61,7 +61,7 @@ pub struct SoFar {
     pub score: Option<Score>,
 }
 
-impl SoFar {
+impl SymbolsSoFar {
     /// The trace position in force at sample `t`.
     pub fn position_at(&self, t: usize) -> Option<usize> {
         if self.symbols.trace.is_empty() || t >= self.upto && !self.is_final {
@@ -86,7 +86,7 @@ pub struct SymbolsJob {
 }
 
 impl SymbolsJob {
-    pub fn run(self) -> Result<SoFar> {
+    pub fn run(self) -> Result<SymbolsSoFar> {
         let symbols = read_on_stream(
             &self.reports,
             &self.stream,
@@ -172,9 +172,9 @@ fn per_sample(reports: &[StepReport], every: usize, n: usize) -> Vec<StepReport>
 
 /// The program of symbols read on the recording's first `upto` samples, not the final
 /// reading: no score.
-fn so_far_of(symbols: Symbols, upto: usize) -> SoFar {
+fn so_far_of(symbols: Symbols, upto: usize) -> SymbolsSoFar {
     let program = program::induce(&symbols.trace);
-    SoFar {
+    SymbolsSoFar {
         upto,
         is_final: false,
         listing: program::listing(&program),
@@ -242,7 +242,7 @@ pub struct Snapshot {
     pub rows: HistoryRows,
     /// The filter's candidate-switch threshold on N_eff.
     pub threshold: f64,
-    pub so_far: Option<Arc<SoFar>>,
+    pub so_far: Option<Arc<SymbolsSoFar>>,
     /// The heaviest particles of the last step, heaviest first.
     pub heaviest: Vec<WeightedGoal>,
     pub done: bool,
@@ -269,13 +269,13 @@ pub struct Stepper {
     inputs: RunInputs,
     prepared: Prepared,
     filter: Filter,
-    control: Arc<Control>,
+    pause_cancel: Arc<PauseCancel>,
     times: Arc<Vec<f64>>,
     positions: Arc<Vec<f64>>,
-    so_far: Option<Arc<SoFar>>,
+    so_far: Option<Arc<SymbolsSoFar>>,
     /// Recent readings by frontier, so stepping back and forth re-reads nothing.
-    so_far_cache: Vec<Arc<SoFar>>,
-    final_result: Option<Arc<SoFar>>,
+    so_far_cache: Vec<Arc<SymbolsSoFar>>,
+    final_result: Option<Arc<SymbolsSoFar>>,
     /// Steps of history the viewer holds from earlier snapshots.
     viewer_has: usize,
     filter_s: f64,
@@ -284,7 +284,11 @@ pub struct Stepper {
     defer_symbols: bool,
     /// A reading of the symbols so far being made on another thread (a long log's: the
     /// filter steps on meanwhile), and what the last reading cost per sample.
-    reading: Option<(usize, Instant, std::thread::JoinHandle<Result<SoFar>>)>,
+    reading: Option<(
+        usize,
+        Instant,
+        std::thread::JoinHandle<Result<SymbolsSoFar>>,
+    )>,
     read_s_per_sample: Option<f64>,
 }
 
@@ -335,7 +339,7 @@ impl Stepper {
             inputs,
             prepared,
             filter,
-            control: Arc::new(Control::default()),
+            pause_cancel: Arc::new(PauseCancel::default()),
             so_far: None,
             so_far_cache: Vec::new(),
             final_result: None,
@@ -379,8 +383,8 @@ impl Stepper {
         &self.prepared
     }
 
-    pub fn control(&self) -> Arc<Control> {
-        self.control.clone()
+    pub fn pause_cancel(&self) -> Arc<PauseCancel> {
+        self.pause_cancel.clone()
     }
     pub fn demo(&self) -> &Arc<Demo> {
         &self.demo
@@ -432,8 +436,8 @@ impl Stepper {
         let n = n.div_ceil(self.every);
         let mut done = 0;
         while done < n
-            && !self.control.is_paused()
-            && !self.control.is_cancelled()
+            && !self.pause_cancel.is_paused()
+            && !self.pause_cancel.is_cancelled()
             && self.filter.step().is_some()
         {
             done += 1;
@@ -551,7 +555,7 @@ impl Stepper {
     }
 
     /// Show a reading of the symbols so far, and keep it for stepping back to it.
-    fn keep_reading(&mut self, s: Arc<SoFar>) {
+    fn keep_reading(&mut self, s: Arc<SymbolsSoFar>) {
         if self.so_far_cache.len() >= 16 {
             self.so_far_cache.remove(0);
         }
@@ -575,7 +579,7 @@ impl Stepper {
     }
 
     /// The symbols on the recording's first `upto` samples (a step's first sample).
-    fn read_symbols(&self, upto: usize, is_final: bool) -> Result<SoFar> {
+    fn read_symbols(&self, upto: usize, is_final: bool) -> Result<SymbolsSoFar> {
         if !is_final {
             let steps = (upto / self.every).min(self.filter.reports().len());
             let symbols = read_on_stream(
@@ -608,7 +612,7 @@ impl Stepper {
                 self.inputs.tolerance,
             )
         });
-        Ok(SoFar {
+        Ok(SymbolsSoFar {
             upto,
             is_final,
             listing: program::listing(&program),
@@ -641,14 +645,14 @@ impl Stepper {
     }
 
     /// Take in a reading made by one of this stepper's [`SymbolsJob`]s.
-    pub fn set_so_far(&mut self, so_far: SoFar) {
+    pub fn set_so_far(&mut self, so_far: SymbolsSoFar) {
         if so_far.upto <= self.t() && self.final_result.is_none() {
             self.so_far = Some(Arc::new(so_far));
         }
     }
 
     /// The symbols known so far (the final ones after the last step).
-    pub fn so_far(&self) -> Option<&Arc<SoFar>> {
+    pub fn so_far(&self) -> Option<&Arc<SymbolsSoFar>> {
         self.so_far.as_ref()
     }
 
@@ -723,14 +727,14 @@ impl Stepper {
             let t0 = Instant::now();
             let total = self.len();
             while !self.filter.is_done() {
-                if self.control.is_cancelled() {
+                if self.pause_cancel.is_cancelled() {
                     bail!(
                         "the run was cancelled at step {} of {}",
                         self.filter.t(),
                         total
                     );
                 }
-                if self.control.is_paused() {
+                if self.pause_cancel.is_paused() {
                     std::thread::sleep(std::time::Duration::from_millis(5));
                     continue;
                 }

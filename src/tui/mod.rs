@@ -283,7 +283,7 @@ impl App {
                 s.busy = None;
                 s.in_flight = false;
                 let (run, overlay) = *snap;
-                s.snap = Some(view::Shown::update(s.snap.take(), run, overlay));
+                s.snap = Some(view::ShownRun::update(s.snap.take(), run, overlay));
                 if self.state.playing && self.state.a.snap.as_ref().is_some_and(|s| s.done) {
                     self.state.playing = false;
                 }

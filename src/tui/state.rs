@@ -1,12 +1,12 @@
 //! Everything the workbench shows, in one struct: the panes render it and nothing else.
 
-use super::view::Shown;
+use super::view::ShownRun;
 use crate::pipeline::stepper::RunInputs;
 
 /// One run on screen (A, or B in A/B mode).
 pub struct Side {
     pub inputs: RunInputs,
-    pub snap: Option<Shown>,
+    pub snap: Option<ShownRun>,
     /// What the run is busy with when it cannot step yet (preparing the prior).
     pub busy: Option<String>,
     pub error: Option<String>,

@@ -40,7 +40,7 @@ pub struct Overlay {
 
 /// A run as the workbench shows it: the latest snapshot, the whole history, overlays.
 #[derive(Debug, Clone)]
-pub struct Shown {
+pub struct ShownRun {
     pub run: Snapshot,
     pub n_eff: Vec<f64>,
     pub map_goal: Vec<f64>,
@@ -52,23 +52,23 @@ pub struct Shown {
     pub grounded: Option<(usize, ProjectedGoal)>,
 }
 
-impl std::ops::Deref for Shown {
+impl std::ops::Deref for ShownRun {
     type Target = Snapshot;
     fn deref(&self) -> &Snapshot {
         &self.run
     }
 }
 
-impl Shown {
+impl ShownRun {
     /// Take in a snapshot and its overlay, keeping the history from before.
-    pub fn update(previous: Option<Shown>, run: Snapshot, overlay: Overlay) -> Shown {
+    pub fn update(previous: Option<ShownRun>, run: Snapshot, overlay: Overlay) -> ShownRun {
         let mut history = previous.map_or_else(History::default, |p| History {
             n_eff: p.n_eff,
             map_goal: p.map_goal,
             map_gain: p.map_gain,
         });
         history.apply(&run.rows, run.joints.len());
-        Shown {
+        ShownRun {
             run,
             n_eff: history.n_eff,
             map_goal: history.map_goal,

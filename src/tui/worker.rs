@@ -113,9 +113,9 @@ fn follow(
     out: &Sender<Msg>,
 ) -> Option<(Job, Option<usize>)> {
     use crate::log::follow::{Change, GrowingLog};
-    use crate::pipeline::follow::Live;
+    use crate::pipeline::follow::LiveRun;
     let mut log = GrowingLog::new(&source.path);
-    let mut live = Live::new(inputs.clone());
+    let mut live = LiveRun::new(inputs.clone());
     let mut overlays: Option<Overlays> = None;
     let mut following = true;
     let mut last_growth = Instant::now();
@@ -165,7 +165,7 @@ fn follow(
         };
         if let Change::Restarted(why) = &change {
             let _ = out.send(Msg::Info(format!("{why}: explaining it from the start")));
-            live = Live::new(inputs.clone());
+            live = LiveRun::new(inputs.clone());
             following = true;
         }
         if change != Change::Quiet {

@@ -17,7 +17,8 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         return;
     };
     let b = st.b.as_ref().and_then(|s| s.snap.as_ref());
-    let at = |s: &crate::tui::view::Shown| s.n_eff.last().map_or("-".into(), |v| format!("{v:.1}"));
+    let at =
+        |s: &crate::tui::view::ShownRun| s.n_eff.last().map_or("-".into(), |v| format!("{v:.1}"));
     let mut title = vec![
         Span::raw(format!("N_eff (N = {}) ", a.particles)),
         Span::styled(format!("A {}", at(a)), theme.series_a()),

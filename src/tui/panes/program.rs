@@ -5,7 +5,7 @@ use super::block;
 use crate::program::cursor;
 use crate::tui::state::State;
 use crate::tui::theme::Theme;
-use crate::tui::view::Shown as Snapshot;
+use crate::tui::view::ShownRun as Snapshot;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::Paragraph;

@@ -36,11 +36,11 @@ pub fn status_text(st: &State) -> String {
     if let Some(b) = &st.b {
         text.push_str(&format!(" | B {}", side(b)));
         if let (Some(x), Some(y)) = (&st.a.snap, &b.snap) {
-            let n = |s: &crate::tui::view::Shown| s.n_eff.last().copied().unwrap_or(f64::NAN);
-            let tr = |s: &crate::tui::view::Shown| {
+            let n = |s: &crate::tui::view::ShownRun| s.n_eff.last().copied().unwrap_or(f64::NAN);
+            let tr = |s: &crate::tui::view::ShownRun| {
                 s.so_far.as_ref().map_or(0, |f| f.symbols.trace.len())
             };
-            let k = |s: &crate::tui::view::Shown| {
+            let k = |s: &crate::tui::view::ShownRun| {
                 s.so_far.as_ref().map_or(0, |f| f.symbols.clustering.k)
             };
             text.push_str(&format!(
