@@ -481,3 +481,52 @@ fn run_from(
 fn record_of(job: &Job, s: &Stepper) -> anyhow::Result<RunRecord> {
     Ok(job.record(s.result()?))
 }
+
+/// List the store on a thread of its own, for the compare view; the rows (or why not)
+/// come back as [`Msg::Compare`].
+pub fn list_store(store: std::path::PathBuf, tx: Sender<Msg>) {
+    use super::state::CompareRow;
+    std::thread::spawn(move || {
+        let (rows, problems) = match crate::session::Store::new(&store).list() {
+            Ok(l) => (
+                l.runs
+                    .iter()
+                    .map(|r| CompareRow {
+                        id: r.id.clone(),
+                        prior: r.spec.prior.clone(),
+                        particles: r.spec.particles,
+                        seed: r.spec.seed,
+                        n_eff_mean: r.summary.n_eff.mean,
+                        k: r.summary.k,
+                        f1: r.score.as_ref().map(|s| s.f1),
+                        runtime_s: r.runtime_s(),
+                        tags: r.tags.join(","),
+                        log: r.spec.log.clone(),
+                    })
+                    .collect(),
+                l.problems
+                    .iter()
+                    .map(|p| format!("{}: {}", p.path, p.error))
+                    .collect(),
+            ),
+            Err(e) => (Vec::new(), vec![format!("{e:#}")]),
+        };
+        let _ = tx.send(Msg::Compare(rows, problems));
+    });
+}
+
+/// Fit the linear-Gaussian baseline (velocity form, K by BIC up to 20) to `demo` on a
+/// thread of its own; its segments come back as [`Msg::Baseline`].
+pub fn fit_baseline(demo: Arc<crate::log::Demo>, tx: Sender<Msg>) {
+    std::thread::spawn(move || {
+        let r = crate::baselines::lgs::fit(&demo, crate::baselines::lgs::Form::Velocity, 20)
+            .map(|f| {
+                (
+                    format!("LGS K={}", f.k),
+                    crate::baselines::timeline::segments_of(&f.labels, f.first),
+                )
+            })
+            .map_err(|e| format!("{e:#}"));
+        let _ = tx.send(Msg::Baseline(r));
+    });
+}
