@@ -1,20 +1,9 @@
 //! `funnel run --follow`: explain a log while it is being recorded.
 
 use super::*;
-use crate::log::follow::{Change, GrowingLog};
-use crate::pipeline::follow::LiveRun;
-use crate::pipeline::{Job, LoadedLog};
-use anyhow::{bail, Context, Result};
-use std::sync::Arc;
-use std::time::{Duration, Instant, SystemTime};
-
-/// How following ended.
-enum Ending {
-    /// The writer closed the file (footer seen).
-    Closed,
-    /// No new data for the quiet period.
-    Quiet,
-}
+use crate::pipeline::follow::{Ending, Follower, LiveRun};
+use anyhow::{bail, Result};
+use std::time::{Duration, Instant};
 
 /// CPU seconds this process has used (user and system).
 pub(crate) fn cpu_seconds() -> f64 {
@@ -95,14 +84,12 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
             println!("{line}");
         }
     };
-    let mut log = GrowingLog::new(&a.log);
-    let mut live = LiveRun::new(inputs.clone());
+    let quiet = Duration::from_secs_f64(a.quiet_after);
+    let mut follower = Follower::new(&a.log, opts, inputs, quiet);
     let mut shown = Printed::default();
     let mut stats = FollowStats::default();
     let poll = Duration::from_millis(a.poll_ms.max(1));
-    let quiet = Duration::from_secs_f64(a.quiet_after);
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
-    let mut last_growth = Instant::now();
     let mut waiting: Option<String> = None;
     let mut reading_lag: Option<f64> = None;
     say(&format!(
@@ -111,93 +98,55 @@ pub(crate) fn follow_run(a: RunArgs) -> Result<()> {
         a.quiet_after
     ));
     let ending = loop {
-        let change = log.poll()?;
-        if let Change::Restarted(why) = &change {
+        let found = follower.poll(true)?;
+        if let Some(why) = &found.restarted {
             say(&format!("note: {why}"));
-            live = LiveRun::new(inputs.clone());
             shown = Printed::default();
         }
-        if change != Change::Quiet {
-            last_growth = Instant::now();
-            if let Some(data) = log.data()? {
-                let updated = crate::log::load_growing(&a.log, data, &opts)
-                    .and_then(|demo| live.update(Arc::new(demo), &|_, _| {}));
-                match updated {
-                    Ok(u) => {
-                        waiting = None;
-                        stats.updates += 1;
-                        if let Some(why) = &u.restarted {
-                            say(&format!(
-                                "scales derived again ({why}): the filter runs again from the first step"
-                            ));
-                        }
-                        let landed = log
-                            .modified()
-                            .and_then(|m| SystemTime::now().duration_since(m).ok());
-                        if let (Some(lag), true) = (landed, u.stepped > 0) {
-                            stats.lags.push(lag.as_secs_f64());
-                        }
-                        // A reading covers what had landed when it started.
-                        if let (Some(lag), Some(took)) = (reading_lag, u.symbols_read) {
-                            stats.symbol_lags.push(lag + took);
-                            reading_lag = None;
-                        }
-                        if u.symbols_started {
-                            reading_lag = landed.map(|l| l.as_secs_f64());
-                        }
-                        report(&live, &mut shown, &say);
-                    }
-                    Err(e) => {
-                        let m = format!("{e:#}");
-                        if waiting.as_ref() != Some(&m) {
-                            say(&format!("waiting for more of the log: {m}"));
-                            waiting = Some(m);
-                        }
-                    }
-                }
+        if let Some((u, _)) = &found.updated {
+            waiting = None;
+            stats.updates += 1;
+            if let Some(why) = &u.restarted {
+                say(&format!(
+                    "scales derived again ({why}): the filter runs again from the first step"
+                ));
+            }
+            if let (Some(lag), true) = (found.landed, u.stepped > 0) {
+                stats.lags.push(lag.as_secs_f64());
+            }
+            // A reading covers what had landed when it started.
+            if let (Some(lag), Some(took)) = (reading_lag, u.symbols_read) {
+                stats.symbol_lags.push(lag + took);
+                reading_lag = None;
+            }
+            if u.symbols_started {
+                reading_lag = found.landed.map(|l| l.as_secs_f64());
+            }
+            report(follower.live(), &mut shown, &say);
+        }
+        if let Some(m) = found.not_yet {
+            if waiting.as_ref() != Some(&m) {
+                say(&format!("waiting for more of the log: {m}"));
+                waiting = Some(m);
             }
         }
-        if log.finished() {
-            break Ending::Closed;
-        }
-        if last_growth.elapsed() >= quiet {
-            break Ending::Quiet;
+        if let Some(ending) = found.ended {
+            break ending;
         }
         std::thread::sleep(poll);
     };
     let summary = stats.summary(cpu_seconds() - cpu0, wall0.elapsed().as_secs_f64());
-    let job = match ending {
-        Ending::Closed => {
-            say("the writer closed the log: explaining the whole of it");
-            Job::load(&a.log, &opts, inputs)?
-        }
-        Ending::Quiet => {
-            let pending = log.pending_bytes();
-            let data = log.data()?.with_context(|| {
-                format!(
-                    "{}: no whole MCAP records arrived in {} s",
-                    a.log.display(),
-                    a.quiet_after
-                )
-            })?;
-            let note = format!(
-                "the log stopped growing for {} s without a footer (the writer did not close it); explained its {} bytes of whole records{}",
-                a.quiet_after,
-                log.complete_bytes(),
-                if pending > 0 {
-                    format!(", leaving {pending} bytes of an unfinished record")
-                } else {
-                    String::new()
-                }
-            );
-            say(&format!("note: {note}"));
-            Job::new(LoadedLog::growing(&a.log, data, &opts, Some(note))?, inputs)
-        }
-    };
-    match crate::pipeline::follow::keep_live_maps(&live, &job) {
-        Ok(Some(m)) | Err(m) => eprintln!("{m}"),
-        Ok(None) => {}
+    if ending == Ending::Closed {
+        say("the writer closed the log: explaining the whole of it");
     }
+    let finished = follower.finish(ending)?;
+    if let Some(note) = &finished.note {
+        say(&format!("note: {note}"));
+    }
+    if let Some(m) = &finished.maps {
+        eprintln!("{m}");
+    }
+    let job = finished.job;
     eprintln!("{summary}");
     run::explain_job(job, &a)
 }

@@ -21,7 +21,8 @@
 use super::stepper::{RunInputs, Stepper};
 use super::{Prepared, PriorSpec};
 use crate::inference::{BaselinePrior, DerivedScales, GoalPrior};
-use crate::log::Demo;
+use crate::log::follow::{Change, GrowingLog};
+use crate::log::{Demo, LoadOptions};
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -401,5 +402,170 @@ pub fn keep_live_maps(live: &LiveRun, job: &super::Job) -> Result<Option<String>
             file.display()
         ))),
         Err(e) => Err(format!("note: {e:#}")),
+    }
+}
+
+/// How a followed log ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The writer closed the file (its footer arrived).
+    Closed,
+    /// No new data for the quiet period.
+    Quiet,
+}
+
+/// What one look at a followed log found.
+#[derive(Default)]
+pub struct Polled {
+    /// The file was replaced or cut short: the explanation starts again (why).
+    pub restarted: Option<String>,
+    /// New records were explained: what the update did, and the demonstration now.
+    pub updated: Option<(LiveUpdate, Arc<Demo>)>,
+    /// New records that do not load yet (too few samples, a topic still to come): why.
+    pub not_yet: Option<String>,
+    /// How long ago the file last changed, when an update explained new records.
+    pub landed: Option<std::time::Duration>,
+    /// The log has ended; [`Follower::finish`] makes its job.
+    pub ended: Option<Ending>,
+}
+
+/// The end of following: the job for the whole log, and what to tell the user.
+pub struct Finished {
+    pub job: super::Job,
+    /// Why the log is explained as it stands (it stopped growing without a footer).
+    pub note: Option<String>,
+    /// What became of the saliency maps made while following.
+    pub maps: Option<String>,
+}
+
+/// Following one log in one place: the growing file, the run on it, and when it has
+/// ended. The command line and the workbench only poll it and show what it found.
+pub struct Follower {
+    path: std::path::PathBuf,
+    options: LoadOptions,
+    quiet: std::time::Duration,
+    log: GrowingLog,
+    live: LiveRun,
+    last_growth: std::time::Instant,
+}
+
+impl Follower {
+    /// Follow `path`, explaining it with `inputs`; it ends when its writer closes it or
+    /// after `quiet` without new data.
+    pub fn new(
+        path: &std::path::Path,
+        options: LoadOptions,
+        inputs: RunInputs,
+        quiet: std::time::Duration,
+    ) -> Self {
+        Follower {
+            path: path.to_path_buf(),
+            options,
+            quiet,
+            log: GrowingLog::new(path),
+            live: LiveRun::new(inputs),
+            last_growth: std::time::Instant::now(),
+        }
+    }
+
+    pub fn live(&self) -> &LiveRun {
+        &self.live
+    }
+    pub fn live_mut(&mut self) -> &mut LiveRun {
+        &mut self.live
+    }
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
+    /// One look at the file: new whole records are explained, stepping to the newest
+    /// step when `following` (a viewer at an earlier step stays there, through a
+    /// restart of the filter too; a file started again is followed from its start).
+    pub fn poll(&mut self, following: bool) -> Result<Polled> {
+        let mut out = Polled::default();
+        let change = self.log.poll()?;
+        if let Change::Restarted(why) = &change {
+            out.restarted = Some(why.clone());
+            self.live = LiveRun::new(self.live.inputs().clone());
+        }
+        let following = following || out.restarted.is_some();
+        if change != Change::Quiet {
+            self.last_growth = std::time::Instant::now();
+            if let Some(data) = self.log.data()? {
+                match self.explain(data, following) {
+                    Ok(updated) => {
+                        out.landed = self
+                            .log
+                            .modified()
+                            .and_then(|m| std::time::SystemTime::now().duration_since(m).ok());
+                        out.updated = Some(updated);
+                    }
+                    Err(e) => out.not_yet = Some(format!("{e:#}")),
+                }
+            }
+        }
+        if self.log.finished() {
+            out.ended = Some(Ending::Closed);
+        } else if self.last_growth.elapsed() >= self.quiet {
+            out.ended = Some(Ending::Quiet);
+        }
+        Ok(out)
+    }
+
+    fn explain(
+        &mut self,
+        data: crate::log::mcap_scan::LogData,
+        following: bool,
+    ) -> Result<(LiveUpdate, Arc<Demo>)> {
+        let demo = Arc::new(crate::log::load_growing(&self.path, data, &self.options)?);
+        let at = self.live.stepper().map(|s| s.t());
+        let update = self.live.update_with(demo.clone(), &|_, _| {}, following)?;
+        // Scales derived again start the filter over: back to where the viewer was.
+        if let (Some(at), Some(_), false) = (at, &update.restarted, following) {
+            let limit = self.live.limit();
+            if let Some(s) = self.live.stepper_mut() {
+                s.seek(at.min(limit));
+            }
+        }
+        Ok((update, demo))
+    }
+
+    /// The job for the ended log: the whole file once its writer closed it, else its
+    /// whole records so far, with a note saying so; the live saliency maps kept for it
+    /// where they are the ones it would make.
+    pub fn finish(self, ending: Ending) -> Result<Finished> {
+        let inputs = self.live.inputs().clone();
+        let (log, note) = match ending {
+            Ending::Closed => (super::LoadedLog::read(&self.path, &self.options)?, None),
+            Ending::Quiet => {
+                let pending = self.log.pending_bytes();
+                let data = self.log.data()?.with_context(|| {
+                    format!(
+                        "{}: no whole MCAP records arrived in {} s",
+                        self.path.display(),
+                        self.quiet.as_secs_f64()
+                    )
+                })?;
+                let note = format!(
+                    "the log stopped growing for {} s without a footer (the writer did not close it); explained its {} bytes of whole records{}",
+                    self.quiet.as_secs_f64(),
+                    self.log.complete_bytes(),
+                    if pending > 0 {
+                        format!(", leaving {pending} bytes of an unfinished record")
+                    } else {
+                        String::new()
+                    }
+                );
+                let log =
+                    super::LoadedLog::growing(&self.path, data, &self.options, Some(note.clone()))?;
+                (log, Some(note))
+            }
+        };
+        let job = super::Job::new(log, inputs);
+        let maps = match keep_live_maps(&self.live, &job) {
+            Ok(Some(m)) | Err(m) => Some(m),
+            Ok(None) => None,
+        };
+        Ok(Finished { job, note, maps })
     }
 }

@@ -112,189 +112,166 @@ fn follow(
     rx: &Receiver<Command>,
     out: &Sender<Msg>,
 ) -> Option<(Job, Option<usize>)> {
-    use crate::log::follow::{Change, GrowingLog};
-    use crate::pipeline::follow::LiveRun;
-    let mut log = GrowingLog::new(&source.path);
-    let mut live = LiveRun::new(inputs.clone());
+    use crate::pipeline::follow::Follower;
+    let mut follower = Follower::new(
+        &source.path,
+        source.options.clone(),
+        inputs.clone(),
+        source.quiet,
+    );
     let mut overlays: Option<Overlays> = None;
     let mut following = true;
-    let mut last_growth = Instant::now();
     let fail = |e: String| {
         let _ = out.send(Msg::Failed(side, generation, e));
     };
     loop {
         let mut moved = false;
         match rx.recv_timeout(Duration::from_millis(40)) {
-            Ok(c) => {
-                let limit = live.limit();
-                if let Some(s) = live.stepper_mut() {
-                    let t = s.t();
-                    let target = match &c {
-                        Command::Forward(n) => Some(t + n),
-                        Command::Back(n) => Some(t.saturating_sub(*n)),
-                        Command::Seek(to) => Some(*to),
-                        Command::Live => Some(usize::MAX),
-                        Command::Save | Command::Export { .. } => {
-                            let _ = out.send(Msg::Info(
-                                "still recording: the run can be saved or exported once the writer closes the log".into(),
-                            ));
-                            None
-                        }
-                    };
-                    if let Some(target) = target {
-                        // Stepping back always leaves the newest step; going forward
-                        // past it (or f) follows it again.
-                        following = target >= limit && !matches!(c, Command::Back(_));
-                        s.seek(target.min(limit));
-                        moved = true;
-                    }
-                }
-            }
+            Ok(c) => moved = follow_command(follower.live_mut(), &c, &mut following, out),
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
         }
-        if live.take_symbols().is_some() {
+        if follower.live_mut().take_symbols().is_some() {
             moved = true;
         }
-        let change = match log.poll() {
-            Ok(c) => c,
+        let found = match follower.poll(following) {
+            Ok(found) => found,
             Err(e) => {
                 fail(format!("{e:#}"));
                 return None;
             }
         };
-        if let Change::Restarted(why) = &change {
+        if let Some(why) = &found.restarted {
             let _ = out.send(Msg::Info(format!("{why}: explaining it from the start")));
-            live = LiveRun::new(inputs.clone());
             following = true;
         }
-        if change != Change::Quiet {
-            last_growth = Instant::now();
-            let loaded = log.data().and_then(|d| {
-                d.map(|d| crate::log::load_growing(&source.path, d, &source.options))
-                    .transpose()
-            });
-            match loaded.and_then(|d| {
-                d.map(|demo| {
-                    let demo = Arc::new(demo);
-                    let at = live.stepper().map(|s| s.t());
-                    let u = live.update_with(demo.clone(), &|_, _| {}, following)?;
-                    // Scales derived again start the filter over: back to where the user
-                    // was looking.
-                    if let (Some(at), Some(_), false) = (at, u.restarted, following) {
-                        let limit = live.limit();
-                        if let Some(s) = live.stepper_mut() {
-                            s.seek(at.min(limit));
-                        }
+        if let Some((_, demo)) = found.updated {
+            match overlays.as_mut() {
+                Some(o) => o.set_demo(demo),
+                None => {
+                    let (o, problem) = Overlays::new(demo, &inputs.prior, None);
+                    if let Some(p) = problem {
+                        let _ = out.send(Msg::Info(p));
                     }
-                    anyhow::Ok(demo)
-                })
-                .transpose()
-            }) {
-                Ok(Some(demo)) => {
-                    match overlays.as_mut() {
-                        Some(o) => o.set_demo(demo),
-                        None => {
-                            let (o, problem) = Overlays::new(demo, &inputs.prior, None);
-                            if let Some(p) = problem {
-                                let _ = out.send(Msg::Info(p));
-                            }
-                            overlays = Some(o);
-                        }
-                    }
-                    moved = true;
-                }
-                Ok(None) => {}
-                Err(e) => {
-                    if live.stepper().is_none() {
-                        let _ = out.send(Msg::Busy(
-                            side,
-                            generation,
-                            format!("waiting for the recording: {e:#}"),
-                        ));
-                    } else {
-                        let _ = out.send(Msg::Info(format!("{e:#}")));
-                    }
+                    overlays = Some(o);
                 }
             }
+            moved = true;
         }
-        if moved {
-            let limit = live.limit();
-            if let (Some(s), Some(overlays)) = (live.stepper_mut(), overlays.as_mut()) {
-                let snap = s.snapshot();
-                let overlay = overlays.of(&snap);
-                let newest = s.demo().times.last().copied().unwrap_or(0.0);
-                let at = s
-                    .demo()
-                    .times
-                    .get(s.t().saturating_sub(1))
-                    .copied()
-                    .unwrap_or(0.0);
-                let status = if following {
-                    format!(
-                        "LIVE: explained to {at:.2} s of {newest:.2} s recorded ({} samples behind: the prior's horizon and the velocity window)",
-                        s.len() - limit
-                    )
-                } else {
-                    format!("recording: at {at:.2} s of {newest:.2} s (f: back to live)")
-                };
-                let _ = out.send(Msg::Live(side, generation, Some(status)));
-                if out
-                    .send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
-                    .is_err()
-                {
-                    return None;
-                }
+        if let Some(e) = found.not_yet {
+            if follower.live().stepper().is_none() {
+                let _ = out.send(Msg::Busy(
+                    side,
+                    generation,
+                    format!("waiting for the recording: {e}"),
+                ));
+            } else {
+                let _ = out.send(Msg::Info(e));
             }
         }
-        let quiet = last_growth.elapsed() >= source.quiet;
-        if log.finished() || quiet {
+        if moved
+            && !send_live(
+                follower.live_mut(),
+                overlays.as_mut(),
+                following,
+                side,
+                generation,
+                out,
+            )
+        {
+            return None;
+        }
+        if let Some(ending) = found.ended {
             let at = (!following)
-                .then(|| live.stepper().map(|s| s.t()))
+                .then(|| follower.live().stepper().map(|s| s.t()))
                 .flatten();
             let _ = out.send(Msg::Busy(
                 side,
                 generation,
                 "the recording is closed: explaining the whole log".into(),
             ));
-            let job = if log.finished() {
-                crate::pipeline::LoadedLog::read(&source.path, &source.options)
-            } else {
-                finished_prefix(&log, source)
-            };
-            let job = match job {
-                Ok(l) => Job::new(l, inputs).with_tags(vec!["workbench".into()]),
+            let finished = match follower.finish(ending) {
+                Ok(f) => f,
                 Err(e) => {
                     fail(format!("{e:#}"));
                     return None;
                 }
             };
-            match crate::pipeline::follow::keep_live_maps(&live, &job) {
-                Ok(Some(m)) | Err(m) => {
-                    let _ = out.send(Msg::Info(m));
-                }
-                Ok(None) => {}
+            if let Some(m) = finished.maps {
+                let _ = out.send(Msg::Info(m));
             }
             let _ = out.send(Msg::Live(side, generation, None));
-            return Some((job, at));
+            return Some((finished.job.with_tags(vec!["workbench".into()]), at));
         }
     }
 }
 
-/// The whole records of a log that stopped growing without a footer, as a log to run.
-fn finished_prefix(
-    log: &crate::log::follow::GrowingLog,
-    source: &FollowSource,
-) -> anyhow::Result<crate::pipeline::LoadedLog> {
-    let data = log
-        .data()?
-        .ok_or_else(|| anyhow::anyhow!("{}: no whole records arrived", source.path.display()))?;
-    let note = format!(
-        "the log stopped growing for {:.0} s without a footer; explained its {} bytes of whole records",
-        source.quiet.as_secs_f64(),
-        log.complete_bytes()
-    );
-    crate::pipeline::LoadedLog::growing(&source.path, data, &source.options, Some(note))
+/// A viewer's command while following: steps and seeks within what has been explained
+/// (stepping back leaves the newest step; going forward past it, or f, follows it
+/// again); saving waits for the end. Whether the view moved.
+fn follow_command(
+    live: &mut crate::pipeline::follow::LiveRun,
+    c: &Command,
+    following: &mut bool,
+    out: &Sender<Msg>,
+) -> bool {
+    let limit = live.limit();
+    let Some(s) = live.stepper_mut() else {
+        return false;
+    };
+    let t = s.t();
+    let target = match c {
+        Command::Forward(n) => t + n,
+        Command::Back(n) => t.saturating_sub(*n),
+        Command::Seek(to) => *to,
+        Command::Live => usize::MAX,
+        Command::Save | Command::Export { .. } => {
+            let _ = out.send(Msg::Info(
+                "still recording: the run can be saved or exported once the writer closes the log"
+                    .into(),
+            ));
+            return false;
+        }
+    };
+    *following = target >= limit && !matches!(c, Command::Back(_));
+    s.seek(target.min(limit));
+    true
+}
+
+/// Send the view of a run being followed: its snapshot and where it stands against the
+/// recording. False when the viewer has gone.
+fn send_live(
+    live: &mut crate::pipeline::follow::LiveRun,
+    overlays: Option<&mut Overlays>,
+    following: bool,
+    side: usize,
+    generation: u64,
+    out: &Sender<Msg>,
+) -> bool {
+    let limit = live.limit();
+    let (Some(s), Some(overlays)) = (live.stepper_mut(), overlays) else {
+        return true;
+    };
+    let snap = s.snapshot();
+    let overlay = overlays.of(&snap);
+    let newest = s.demo().times.last().copied().unwrap_or(0.0);
+    let at = s
+        .demo()
+        .times
+        .get(s.t().saturating_sub(1))
+        .copied()
+        .unwrap_or(0.0);
+    let status = if following {
+        format!(
+            "LIVE: explained to {at:.2} s of {newest:.2} s recorded ({} samples behind: the prior's horizon and the velocity window)",
+            s.len() - limit
+        )
+    } else {
+        format!("recording: at {at:.2} s of {newest:.2} s (f: back to live)")
+    };
+    let _ = out.send(Msg::Live(side, generation, Some(status)));
+    out.send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
+        .is_ok()
 }
 
 #[allow(clippy::too_many_arguments)]
