@@ -1007,6 +1007,144 @@ fn load_inner(
     for t in &joint_topics {
         topic_role.insert(t.clone(), Role::Joints);
     }
+    let Scanned {
+        raw,
+        mut images,
+        first_frame,
+        camera_info,
+        tfs,
+        description,
+        truth_by_time,
+        scene,
+    } = scan_messages(&log_data, &topic_role, &joint_topics, opts)?;
+
+    let mut notes: Vec<String> = Vec::new();
+    let joints_label = joint_topics.join(", ");
+    let raw = joints_of_other_topics(raw, &joints_topic, &mut notes);
+    if raw.is_empty() {
+        bail!("the joint channel {joints_topic} has no messages");
+    }
+    // Every joint name the messages use, in the order they first name them.
+    let mut named: Vec<String> = Vec::new();
+    for l in distinct_lists(&raw) {
+        for n in l.iter() {
+            if !named.contains(n) {
+                named.push(n.clone());
+            }
+        }
+    }
+    let description_topic = roles.get(&Role::RobotDescription).cloned();
+    let mut robot = choose_robot(
+        opts.urdf.as_deref(),
+        description.as_deref(),
+        description_topic.as_deref(),
+        opts.chain.as_ref(),
+        &named,
+        &still_joints(&raw, &named),
+        &mut notes,
+    )?;
+    if robot.joint_space {
+        robot = joint_space_model(
+            &raw,
+            &named,
+            opts.joints.as_deref(),
+            &joints_label,
+            &mut notes,
+        )?;
+    }
+    let joint_names = modelled_joints(&robot, &raw, &joints_label, &mut notes);
+    let dof = joint_names.len();
+    let raw = in_time_order(raw, &joints_label, &mut notes);
+    let samples = joints::assemble(&raw, &joint_names, &joints_label, &mut notes)?;
+    drop(raw);
+    let (mut positions, stamps, log_times) = (samples.positions, samples.stamps, samples.log_times);
+    let (msg_velocities, all_velocities) = match samples.velocities {
+        Some(v) => (v, true),
+        None => (Vec::new(), false),
+    };
+    if positions.iter().any(|p| !p.is_finite()) {
+        bail!("{joints_topic} has non-finite joint positions");
+    }
+    let start_ns = stamps[0];
+    let times: Vec<f64> = stamps
+        .iter()
+        .map(|s| (s - start_ns) as f64 * 1e-9)
+        .collect();
+    let (mut velocities, velocity_source, velocity_half_window) = velocities_of(
+        &times,
+        &positions,
+        msg_velocities,
+        all_velocities,
+        dof,
+        &mut notes,
+    );
+    repair_glitches(
+        &mut positions,
+        &mut velocities,
+        &times,
+        &joint_names,
+        &joints_topic,
+        &mut notes,
+    );
+
+    // Images on the joint clock.
+    images.set_clock(start_ns);
+    if let Some(Err(e)) = first_frame {
+        return Err(e.context(format!("the first image on {}", roles[&Role::Image])));
+    }
+
+    let camera = camera_of(
+        &robot,
+        camera_info.as_ref(),
+        images.is_empty(),
+        &tfs,
+        opts,
+        &mut notes,
+    );
+    let truth = truth_of(path, opts, &truth_by_time, &times, &log_times, &mut notes)?;
+
+    Ok(Demo {
+        source: path.to_path_buf(),
+        robot,
+        joint_names,
+        times,
+        start_ns,
+        positions,
+        velocities,
+        velocity_source,
+        velocity_half_window,
+        images: std::sync::Arc::new(images),
+        topics: cat.channels.keys().cloned().collect(),
+        camera,
+        truth,
+        scene,
+        notes,
+        episode: None,
+    })
+}
+
+/// What one pass over a log's messages gathers, each by its role.
+struct Scanned {
+    raw: Vec<RawJoints>,
+    images: ImageStore,
+    /// The first camera frame decoded in full (a format Funnel cannot read shows at load).
+    first_frame: Option<Result<()>>,
+    camera_info: Option<ros::CameraInfo>,
+    tfs: Vec<ros::TransformStamped>,
+    description: Option<String>,
+    truth_by_time: HashMap<u64, TruthSample>,
+    scene: Option<serde_json::Value>,
+}
+
+/// One pass over the messages of the topics with a role: joint states as they came,
+/// images indexed (decoded on demand), and the rest of what a demonstration needs.
+fn scan_messages(
+    log_data: &std::sync::Arc<mcap_scan::LogData>,
+    topic_role: &HashMap<String, Role>,
+    joint_topics: &[String],
+    opts: &LoadOptions,
+) -> Result<Scanned> {
+    let log = &**log_data;
     let joint_topic_names: HashMap<String, std::sync::Arc<str>> = joint_topics
         .iter()
         .map(|t| (t.clone(), std::sync::Arc::from(t.as_str())))
@@ -1131,67 +1269,35 @@ fn load_inner(
         &opts.progress,
     )?;
 
-    let mut notes: Vec<String> = Vec::new();
-    let joints_label = joint_topics.join(", ");
-    let raw = joints_of_other_topics(raw, &joints_topic, &mut notes);
-    if raw.is_empty() {
-        bail!("the joint channel {joints_topic} has no messages");
-    }
-    // Every joint name the messages use, in the order they first name them.
-    let mut named: Vec<String> = Vec::new();
-    for l in distinct_lists(&raw) {
-        for n in l.iter() {
-            if !named.contains(n) {
-                named.push(n.clone());
-            }
-        }
-    }
-    let description_topic = roles.get(&Role::RobotDescription).cloned();
-    let mut robot = choose_robot(
-        opts.urdf.as_deref(),
-        description.as_deref(),
-        description_topic.as_deref(),
-        opts.chain.as_ref(),
-        &named,
-        &still_joints(&raw, &named),
-        &mut notes,
-    )?;
-    if robot.joint_space {
-        robot = joint_space_model(
-            &raw,
-            &named,
-            opts.joints.as_deref(),
-            &joints_label,
-            &mut notes,
-        )?;
-    }
-    let joint_names = modelled_joints(&robot, &raw, &joints_label, &mut notes);
-    let dof = joint_names.len();
-    let raw = in_time_order(raw, &joints_label, &mut notes);
-    let samples = joints::assemble(&raw, &joint_names, &joints_label, &mut notes)?;
-    drop(raw);
-    let (mut positions, stamps, log_times) = (samples.positions, samples.stamps, samples.log_times);
-    let (msg_velocities, all_velocities) = match samples.velocities {
-        Some(v) => (v, true),
-        None => (Vec::new(), false),
-    };
-    if positions.iter().any(|p| !p.is_finite()) {
-        bail!("{joints_topic} has non-finite joint positions");
-    }
-    let start_ns = stamps[0];
-    let times: Vec<f64> = stamps
-        .iter()
-        .map(|s| (s - start_ns) as f64 * 1e-9)
-        .collect();
-    let (mut velocities, velocity_source, velocity_half_window) = if all_velocities
-        && msg_velocities.iter().all(|v| v.is_finite())
-    {
+    Ok(Scanned {
+        raw,
+        images,
+        first_frame,
+        camera_info,
+        tfs,
+        description,
+        truth_by_time,
+        scene,
+    })
+}
+
+/// The velocities: the messages' own where every one carries them, else estimated from
+/// the positions (saying how in `notes`); with their source and half window.
+fn velocities_of(
+    times: &[f64],
+    positions: &[f64],
+    msg_velocities: Vec<f64>,
+    all_velocities: bool,
+    dof: usize,
+    notes: &mut Vec<String>,
+) -> (Vec<f64>, VelocitySource, usize) {
+    if all_velocities && msg_velocities.iter().all(|v| v.is_finite()) {
         (msg_velocities, VelocitySource::Message, 0)
     } else {
-        let clock = velocity::regular_clock(&times, &positions, dof);
+        let clock = velocity::regular_clock(times, positions, dof);
         let e = velocity::estimate(
-            clock.as_ref().map_or(&times, |(grid, _)| grid),
-            &positions,
+            clock.as_ref().map_or(times, |(grid, _)| grid),
+            positions,
             dof,
         );
         let noise = e.position_noise.iter().fold(0.0f64, |a, &b| a.max(b));
@@ -1208,7 +1314,7 @@ fn load_inner(
             format!(
                 "velocities: local quadratic fits of positions {on} over ±{} samples (±{:.0} ms), chosen from the log's position noise (up to {noise:.1e}) and speeds (messages carry none)",
                 e.half_window,
-                e.half_window as f64 * sample_interval_of(&times) * 1e3
+                e.half_window as f64 * sample_interval_of(times) * 1e3
             )
         });
         (
@@ -1216,30 +1322,26 @@ fn load_inner(
             VelocitySource::FiniteDifference,
             e.half_window,
         )
-    };
-    repair_glitches(
-        &mut positions,
-        &mut velocities,
-        &times,
-        &joint_names,
-        &joints_topic,
-        &mut notes,
-    );
-
-    // Images on the joint clock.
-    images.set_clock(start_ns);
-    if let Some(Err(e)) = first_frame {
-        return Err(e.context(format!("the first image on {}", roles[&Role::Image])));
     }
+}
 
-    let camera = match (&camera_info, images.is_empty()) {
+/// The camera model, when the log has one that can be placed (saying why not in `notes`).
+fn camera_of(
+    robot: &RobotModel,
+    camera_info: Option<&ros::CameraInfo>,
+    no_images: bool,
+    tfs: &[ros::TransformStamped],
+    opts: &LoadOptions,
+    notes: &mut Vec<String>,
+) -> Option<CameraModel> {
+    match (camera_info, no_images) {
         _ if robot.joint_space => {
-            if camera_info.is_some() || !images.is_empty() {
+            if camera_info.is_some() || !no_images {
                 notes.push("no camera model: without a robot description goals cannot be placed in the images (give the robot's URDF: load option `urdf`)".into());
             }
             None
         }
-        (Some(ci), _) => match camera_from(ci, &tfs, &robot.chain.base, opts.camera_pose) {
+        (Some(ci), _) => match camera_from(ci, tfs, &robot.chain.base, opts.camera_pose) {
             Ok(c) => Some(c),
             Err(e) => {
                 notes.push(format!("no camera model: {e}"));
@@ -1251,14 +1353,25 @@ fn load_inner(
             None
         }
         (None, true) => None,
-    };
+    }
+}
 
+/// Ground truth per joint sample: a sidecar file (given, or beside the log when the log
+/// has no truth channel), else the log's own channel when it covers every sample.
+fn truth_of(
+    path: &Path,
+    opts: &LoadOptions,
+    truth_by_time: &HashMap<u64, TruthSample>,
+    times: &[f64],
+    log_times: &[u64],
+    notes: &mut Vec<String>,
+) -> Result<Option<Vec<TruthSample>>> {
     let sidecar = opts.truth.clone().or_else(|| {
         let p = crate::truth::sidecar_path(path);
         (truth_by_time.is_empty() && p.exists()).then_some(p)
     });
-    let truth = if let Some(p) = sidecar {
-        let t = crate::truth::SidecarTruth::read(&p)?.to_samples(&times, &p)?;
+    Ok(if let Some(p) = sidecar {
+        let t = crate::truth::SidecarTruth::read(&p)?.to_samples(times, &p)?;
         notes.push(format!("ground truth from {}", p.display()));
         Some(t)
     } else if truth_by_time.is_empty() {
@@ -1272,25 +1385,6 @@ fn load_inner(
             notes.push("ground truth does not cover every joint sample; ignored".into());
         }
         t
-    };
-
-    Ok(Demo {
-        source: path.to_path_buf(),
-        robot,
-        joint_names,
-        times,
-        start_ns,
-        positions,
-        velocities,
-        velocity_source,
-        velocity_half_window,
-        images: std::sync::Arc::new(images),
-        topics: cat.channels.keys().cloned().collect(),
-        camera,
-        truth,
-        scene,
-        notes,
-        episode: None,
     })
 }
 
