@@ -300,39 +300,8 @@ fn run_from(
     at: Option<usize>,
 ) {
     let (demo, inputs) = (job.demo().clone(), &job.inputs);
-    let prior = inputs.prior.name();
-    let what = if matches!(inputs.prior, PriorSpec::Attribution { .. }) {
-        format!(
-            "preparing the attribution prior: saliency of {} camera frames",
-            demo.images.len()
-        )
-    } else {
-        "preparing the baseline prior".to_string()
-    };
-    let _ = out.send(Msg::Busy(side, generation, what));
-    // Saliency maps take a while: say how far they are, a few times a second.
-    let last = std::sync::Mutex::new(Instant::now());
-    let progress = |done: usize, total: usize| {
-        let mut l = last.lock().unwrap();
-        if l.elapsed() > Duration::from_millis(200) || done == total {
-            *l = Instant::now();
-            let _ = out.send(Msg::Busy(
-                side,
-                generation,
-                format!("preparing the attribution prior: saliency of frame {done} of {total}"),
-            ));
-        }
-    };
-    let mut stepper = match job.prepare(&progress).map(|p| job.stepper(p).started()) {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = out.send(Msg::Failed(
-                side,
-                generation,
-                format!("{prior} prior: {e:#}"),
-            ));
-            return;
-        }
+    let Some(mut stepper) = prepared_stepper(side, generation, &job, &out) else {
+        return;
     };
     let grounding = grounding.and_then(|dir| match crate::grounding::load_grounding(&dir, None) {
         Ok(g) => Some(g),
@@ -382,21 +351,7 @@ fn run_from(
                 }
             }
         }
-        // Merge every step command waiting into one target step.
-        let mut target = stepper.t();
-        let mut others = Vec::new();
-        for c in pending
-            .drain(..)
-            .chain(std::iter::from_fn(|| rx.try_recv().ok()))
-        {
-            match c {
-                Command::Forward(n) => target = (target + n).min(stepper.len()),
-                Command::Back(n) => target = target.saturating_sub(n),
-                Command::Seek(t) => target = t.min(stepper.len()),
-                Command::Live => target = stepper.len(),
-                other => others.push(other),
-            }
-        }
+        let (target, others) = merged_target(&stepper, &mut pending, &rx);
         // Long runs go in slices, showing progress and taking new commands between them.
         let mut last_sent = Instant::now();
         let mut interrupted = false;
@@ -430,27 +385,101 @@ fn run_from(
             pending.extend(others);
             continue;
         }
-        for c in others {
-            let msg = match c {
-                Command::Save => {
-                    let saved = record_of(&job, &stepper).and_then(|r| {
-                        let dir = crate::session::Store::new(&store).save(&r)?;
-                        Ok(format!("saved run {} to {}", r.id, dir.display()))
-                    });
-                    let _ = out.send(match saved {
-                        Ok(m) => Msg::Saved(m),
-                        Err(e) => Msg::Info(format!("{e:#}")),
-                    });
-                    continue;
-                }
-                Command::Export { what, format, path } => record_of(&job, &stepper).and_then(|r| {
-                    export::write(&r, what, format, &path)?;
-                    Ok(format!("wrote {}", path.display()))
-                }),
-                _ => continue,
-            };
-            let _ = out.send(Msg::Info(msg.unwrap_or_else(|e| format!("{e:#}"))));
+        save_or_export(&job, &stepper, &store, others, &out);
+    }
+}
+
+/// The job's stepper, its prior prepared while the viewer says how far that has got;
+/// `None` (the viewer told why) when it cannot be.
+fn prepared_stepper(side: usize, generation: u64, job: &Job, out: &Sender<Msg>) -> Option<Stepper> {
+    let (demo, inputs) = (job.demo(), &job.inputs);
+    let prior = inputs.prior.name();
+    let what = if matches!(inputs.prior, PriorSpec::Attribution { .. }) {
+        format!(
+            "preparing the attribution prior: saliency of {} camera frames",
+            demo.images.len()
+        )
+    } else {
+        "preparing the baseline prior".to_string()
+    };
+    let _ = out.send(Msg::Busy(side, generation, what));
+    // Saliency maps take a while: say how far they are, a few times a second.
+    let last = std::sync::Mutex::new(Instant::now());
+    let progress = |done: usize, total: usize| {
+        let mut l = last.lock().unwrap();
+        if l.elapsed() > Duration::from_millis(200) || done == total {
+            *l = Instant::now();
+            let _ = out.send(Msg::Busy(
+                side,
+                generation,
+                format!("preparing the attribution prior: saliency of frame {done} of {total}"),
+            ));
         }
+    };
+    match job.prepare(&progress).map(|p| job.stepper(p).started()) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            let _ = out.send(Msg::Failed(
+                side,
+                generation,
+                format!("{prior} prior: {e:#}"),
+            ));
+            None
+        }
+    }
+}
+
+/// Every step command waiting merged into one target step; the other commands, in order.
+fn merged_target(
+    stepper: &Stepper,
+    pending: &mut Vec<Command>,
+    rx: &Receiver<Command>,
+) -> (usize, Vec<Command>) {
+    let mut target = stepper.t();
+    let mut others = Vec::new();
+    for c in pending
+        .drain(..)
+        .chain(std::iter::from_fn(|| rx.try_recv().ok()))
+    {
+        match c {
+            Command::Forward(n) => target = (target + n).min(stepper.len()),
+            Command::Back(n) => target = target.saturating_sub(n),
+            Command::Seek(t) => target = t.min(stepper.len()),
+            Command::Live => target = stepper.len(),
+            other => others.push(other),
+        }
+    }
+    (target, others)
+}
+
+/// Save or export the run (at its end) as the commands ask, telling the viewer how it went.
+fn save_or_export(
+    job: &Job,
+    stepper: &Stepper,
+    store: &std::path::Path,
+    commands: Vec<Command>,
+    out: &Sender<Msg>,
+) {
+    for c in commands {
+        let msg = match c {
+            Command::Save => {
+                let saved = record_of(job, stepper).and_then(|r| {
+                    let dir = crate::session::Store::new(store).save(&r)?;
+                    Ok(format!("saved run {} to {}", r.id, dir.display()))
+                });
+                let _ = out.send(match saved {
+                    Ok(m) => Msg::Saved(m),
+                    Err(e) => Msg::Info(format!("{e:#}")),
+                });
+                continue;
+            }
+            Command::Export { what, format, path } => record_of(job, stepper).and_then(|r| {
+                export::write(&r, what, format, &path)?;
+                Ok(format!("wrote {}", path.display()))
+            }),
+            _ => continue,
+        };
+        let _ = out.send(Msg::Info(msg.unwrap_or_else(|e| format!("{e:#}"))));
     }
 }
 
