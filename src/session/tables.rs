@@ -134,6 +134,24 @@ macro_rules! getter {
 }
 
 impl Read<'_> {
+    fn one_u(&self, c: &str) -> Result<u64> {
+        self.one(self.u64(c)?, c)
+    }
+    fn one_us(&self, c: &str) -> Result<usize> {
+        Ok(self.one_u(c)? as usize)
+    }
+    fn one_f(&self, c: &str) -> Result<f64> {
+        self.one(self.f64(c)?, c)
+    }
+    fn one_s(&self, c: &str) -> Result<String> {
+        self.one(self.str(c)?, c)
+    }
+    fn one_ou(&self, c: &str) -> Result<Option<usize>> {
+        Ok(self.one(self.opt_u64(c)?, c)?.map(|v| v as usize))
+    }
+    fn one_of(&self, c: &str) -> Result<Option<f64>> {
+        self.one(self.opt_f64(c)?, c)
+    }
     fn err(&self, col: &str, e: impl std::fmt::Display) -> anyhow::Error {
         anyhow!("{}: column '{col}': {e}", self.file.display())
     }
@@ -412,63 +430,9 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
             df.height()
         );
     }
-    let one_u = |c: &str| -> Result<u64> { r.one(r.u64(c)?, c) };
-    let one_us = |c: &str| -> Result<usize> { Ok(one_u(c)? as usize) };
-    let one_f = |c: &str| -> Result<f64> { r.one(r.f64(c)?, c) };
-    let one_s = |c: &str| -> Result<String> { r.one(r.str(c)?, c) };
-    let one_ou =
-        |c: &str| -> Result<Option<usize>> { Ok(r.one(r.opt_u64(c)?, c)?.map(|v| v as usize)) };
-    let one_of = |c: &str| -> Result<Option<f64>> { r.one(r.opt_f64(c)?, c) };
-    let spec = RunSpec {
-        log: one_s("log")?,
-        log_hash: one_s("log_hash")?,
-        prior: one_s("prior")?,
-        saliency: r.one(r.opt_str("saliency")?, "saliency")?,
-        model: r.one(r.opt_str("model")?, "model")?,
-        particles: one_us("particles")?,
-        seed: one_u("seed")?,
-        tolerance: one_us("tolerance")?,
-        method: one_s("method")?,
-        segmenter: one_s("segmenter")?,
-        config_toml: one_s("config_toml")?,
-        // Tables saved before datasets were read have no such column.
-        episode: match r.df.column("episode") {
-            Err(_) => None,
-            Ok(_) => one_ou("episode")?,
-        },
-    };
-    let derived = DerivedScales {
-        control_noise: r.one(r.list_f64("control_noise")?, "control_noise")?,
-        control_noise_derived: r.one(r.bool("control_noise_derived")?, "control_noise_derived")?,
-        goal_jitter: r.one(r.list_f64("goal_jitter")?, "goal_jitter")?,
-        gain_scale: one_f("gain_scale")?,
-        gain_range: (one_f("gain_lo")?, one_f("gain_hi")?),
-        gain_jitter: one_f("gain_jitter")?,
-        horizon: one_us("horizon")?,
-        sample_interval: one_f("sample_interval")?,
-        // Tables saved before the filter could thin a log filtered every sample.
-        filter_every: match r.df.column("filter_every") {
-            Err(_) => 1,
-            Ok(_) => one_us("filter_every")?,
-        },
-    };
-    let summary = RunSummary {
-        samples: one_us("samples")?,
-        dof: one_us("dof")?,
-        duration_s: one_f("duration_s")?,
-        n_eff: NeffStats {
-            mean: one_f("n_eff_mean")?,
-            max: one_f("n_eff_max")?,
-            min: one_f("n_eff_min")?,
-            iqr: one_f("n_eff_iqr")?,
-        },
-        switch_dips: one_us("switch_dips")?,
-        controllers: one_us("controllers")?,
-        k: one_us("k")?,
-        trace_len: one_us("trace_len")?,
-        program_size: one_us("program_size")?,
-        r_squared: one_of("r_squared")?,
-    };
+    let spec = spec_from(&r)?;
+    let derived = derived_from(&r)?;
+    let summary = summary_from(&r)?;
     let symbols = r.one(r.list_u64("trace")?, "trace")?;
     let starts = r.one(r.list_u64("trace_start")?, "trace_start")?;
     let starts_ns = r.one(r.list_u64("trace_start_ns")?, "trace_start_ns")?;
@@ -486,7 +450,7 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
             start_ns: starts_ns[i],
         })
         .collect();
-    let program = serde_json::from_str(&one_s("program_json")?)
+    let program = serde_json::from_str(&r.one_s("program_json")?)
         .with_context(|| format!("{}: column 'program_json'", file.display()))?;
     // Tables saved before stage reports were kept have no such column.
     let stages = match r.df.column("stages_json") {
@@ -499,28 +463,11 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
             ),
         },
     };
-    let score = match one_of("f1")? {
-        None => None,
-        Some(f1) => Some(Score {
-            tolerance: spec.tolerance,
-            true_boundaries: one_ou("true_boundaries")?.unwrap_or(0),
-            found_boundaries: one_ou("found_boundaries")?.unwrap_or(0),
-            matched: one_ou("matched")?.unwrap_or(0),
-            precision: one_of("precision")?.unwrap_or(f64::NAN),
-            recall: one_of("recall")?.unwrap_or(f64::NAN),
-            f1,
-            true_controllers: one_ou("true_controllers")?.unwrap_or(0),
-            found_controllers: one_ou("found_controllers")?.unwrap_or(0),
-            true_trace_len: one_ou("true_trace_len")?.unwrap_or(0),
-            trace_len: one_ou("scored_trace_len")?.unwrap_or(0),
-            edit_distance: one_ou("edit_distance")?.unwrap_or(0),
-            program_matches: r.one(r.opt_bool("exact")?, "exact")?.unwrap_or(false),
-        }),
-    };
+    let score = score_from(&r, spec.tolerance)?;
     Ok(RunRecord {
-        schema_version: one_u("schema_version")? as u32,
-        funnel_version: one_s("funnel_version")?,
-        id: one_s("run_id")?,
+        schema_version: r.one_u("schema_version")? as u32,
+        funnel_version: r.one_s("funnel_version")?,
+        id: r.one_s("run_id")?,
         created_ms: r.one(r.i64("created_ms")?, "created_ms")?,
         tags: r.one(r.list_str("tags")?, "tags")?,
         spec,
@@ -533,50 +480,134 @@ pub fn record_from_run(df: &DataFrame, file: &Path) -> Result<RunRecord> {
         elbow: Vec::new(),
         trace,
         program,
-        program_text: one_s("program_text")?,
+        program_text: r.one_s("program_text")?,
         score,
         stages,
         timings: RunTimings {
-            load_s: one_f("load_s")?,
+            load_s: r.one_f("load_s")?,
             stages: Timings {
-                prior_s: one_f("prior_s")?,
-                filter_s: one_f("filter_s")?,
-                symbols_s: one_f("symbols_s")?,
-                induce_s: one_f("induce_s")?,
-                score_s: one_f("score_s")?,
+                prior_s: r.one_f("prior_s")?,
+                filter_s: r.one_f("filter_s")?,
+                symbols_s: r.one_f("symbols_s")?,
+                induce_s: r.one_f("induce_s")?,
+                score_s: r.one_f("score_s")?,
             },
         },
         warnings: r.one(r.list_str("warnings")?, "warnings")?,
         notes: r.one(r.list_str("notes")?, "notes")?,
-        execution: match r.one(r.opt_str("exec_method")?, "exec_method")? {
-            None => None,
-            Some(method) => Some(crate::pipeline::record::ExecutionOutcome {
-                method,
-                source_run: r
-                    .one(r.opt_str("exec_source_run")?, "exec_source_run")?
-                    .unwrap_or_default(),
-                scene_seed: r.one(r.opt_u64("exec_scene_seed")?, "exec_scene_seed")?,
-                intended: r
-                    .one(r.list_u64("exec_intended")?, "exec_intended")?
-                    .into_iter()
-                    .map(|x| x as usize)
-                    .collect(),
-                visited: r
-                    .one(r.list_u64("exec_visited")?, "exec_visited")?
-                    .into_iter()
-                    .map(|x| x as usize)
-                    .collect(),
-                success: r
-                    .one(r.opt_bool("exec_success")?, "exec_success")?
-                    .unwrap_or(false),
-                // Sessions saved before reach errors were kept have no such column.
-                reach_errors_m: if r.df.column("exec_reach_errors_m").is_ok() {
-                    r.one(r.list_f64("exec_reach_errors_m")?, "exec_reach_errors_m")?
-                } else {
-                    vec![]
-                },
-            }),
+        execution: execution_from(&r)?,
+    })
+}
+
+fn spec_from(r: &Read) -> Result<RunSpec> {
+    Ok(RunSpec {
+        log: r.one_s("log")?,
+        log_hash: r.one_s("log_hash")?,
+        prior: r.one_s("prior")?,
+        saliency: r.one(r.opt_str("saliency")?, "saliency")?,
+        model: r.one(r.opt_str("model")?, "model")?,
+        particles: r.one_us("particles")?,
+        seed: r.one_u("seed")?,
+        tolerance: r.one_us("tolerance")?,
+        method: r.one_s("method")?,
+        segmenter: r.one_s("segmenter")?,
+        config_toml: r.one_s("config_toml")?,
+        // Tables saved before datasets were read have no such column.
+        episode: match r.df.column("episode") {
+            Err(_) => None,
+            Ok(_) => r.one_ou("episode")?,
         },
+    })
+}
+
+fn derived_from(r: &Read) -> Result<DerivedScales> {
+    Ok(DerivedScales {
+        control_noise: r.one(r.list_f64("control_noise")?, "control_noise")?,
+        control_noise_derived: r.one(r.bool("control_noise_derived")?, "control_noise_derived")?,
+        goal_jitter: r.one(r.list_f64("goal_jitter")?, "goal_jitter")?,
+        gain_scale: r.one_f("gain_scale")?,
+        gain_range: (r.one_f("gain_lo")?, r.one_f("gain_hi")?),
+        gain_jitter: r.one_f("gain_jitter")?,
+        horizon: r.one_us("horizon")?,
+        sample_interval: r.one_f("sample_interval")?,
+        // Tables saved before the filter could thin a log filtered every sample.
+        filter_every: match r.df.column("filter_every") {
+            Err(_) => 1,
+            Ok(_) => r.one_us("filter_every")?,
+        },
+    })
+}
+
+fn summary_from(r: &Read) -> Result<RunSummary> {
+    Ok(RunSummary {
+        samples: r.one_us("samples")?,
+        dof: r.one_us("dof")?,
+        duration_s: r.one_f("duration_s")?,
+        n_eff: NeffStats {
+            mean: r.one_f("n_eff_mean")?,
+            max: r.one_f("n_eff_max")?,
+            min: r.one_f("n_eff_min")?,
+            iqr: r.one_f("n_eff_iqr")?,
+        },
+        switch_dips: r.one_us("switch_dips")?,
+        controllers: r.one_us("controllers")?,
+        k: r.one_us("k")?,
+        trace_len: r.one_us("trace_len")?,
+        program_size: r.one_us("program_size")?,
+        r_squared: r.one_of("r_squared")?,
+    })
+}
+
+fn score_from(r: &Read, tolerance: usize) -> Result<Option<Score>> {
+    Ok(match r.one_of("f1")? {
+        None => None,
+        Some(f1) => Some(Score {
+            tolerance,
+            true_boundaries: r.one_ou("true_boundaries")?.unwrap_or(0),
+            found_boundaries: r.one_ou("found_boundaries")?.unwrap_or(0),
+            matched: r.one_ou("matched")?.unwrap_or(0),
+            precision: r.one_of("precision")?.unwrap_or(f64::NAN),
+            recall: r.one_of("recall")?.unwrap_or(f64::NAN),
+            f1,
+            true_controllers: r.one_ou("true_controllers")?.unwrap_or(0),
+            found_controllers: r.one_ou("found_controllers")?.unwrap_or(0),
+            true_trace_len: r.one_ou("true_trace_len")?.unwrap_or(0),
+            trace_len: r.one_ou("scored_trace_len")?.unwrap_or(0),
+            edit_distance: r.one_ou("edit_distance")?.unwrap_or(0),
+            program_matches: r.one(r.opt_bool("exact")?, "exact")?.unwrap_or(false),
+        }),
+    })
+}
+
+fn execution_from(r: &Read) -> Result<Option<crate::pipeline::record::ExecutionOutcome>> {
+    Ok(match r.one(r.opt_str("exec_method")?, "exec_method")? {
+        None => None,
+        Some(method) => Some(crate::pipeline::record::ExecutionOutcome {
+            method,
+            source_run: r
+                .one(r.opt_str("exec_source_run")?, "exec_source_run")?
+                .unwrap_or_default(),
+            scene_seed: r.one(r.opt_u64("exec_scene_seed")?, "exec_scene_seed")?,
+            intended: r
+                .one(r.list_u64("exec_intended")?, "exec_intended")?
+                .into_iter()
+                .map(|x| x as usize)
+                .collect(),
+            visited: r
+                .one(r.list_u64("exec_visited")?, "exec_visited")?
+                .into_iter()
+                .map(|x| x as usize)
+                .collect(),
+            success: r
+                .one(r.opt_bool("exec_success")?, "exec_success")?
+                .unwrap_or(false),
+            // Sessions saved before reach errors were kept have no such column.
+            reach_errors_m: if r.df.column("exec_reach_errors_m").is_ok() {
+                r.one(r.list_f64("exec_reach_errors_m")?, "exec_reach_errors_m")?
+            } else {
+                vec![]
+            },
+        }),
     })
 }
 
