@@ -53,7 +53,7 @@ fn grounding(c: &mut Criterion) {
         t0.elapsed().as_secs_f64()
     );
     let robot = RobotModel::bundled_pr2_arm();
-    let scene = grounding::execute::rearranged_scene(&robot, 7);
+    let scene = grounding::executor::rearranged_scene(&robot, 7);
     let img = funnel::sim::render_scene(&robot, &scene, &scene.home);
     c.bench_function("keypoint readings of one 160x120 image (5 symbols)", |b| {
         b.iter(|| g.readings(&robot, &scene.camera, &img).unwrap())

@@ -16,8 +16,6 @@ pub mod baselines;
 #[cfg(feature = "full")]
 pub mod cli;
 #[cfg(feature = "full")]
-pub mod eval;
-#[cfg(feature = "full")]
 pub mod grounding;
 #[cfg(feature = "full")]
 pub mod inference;
@@ -30,6 +28,8 @@ pub mod pipeline;
 #[cfg(feature = "full")]
 pub mod program;
 pub mod robot;
+#[cfg(feature = "full")]
+pub mod scoring;
 #[cfg(feature = "full")]
 pub mod session;
 #[cfg(feature = "full")]

@@ -5,7 +5,7 @@
 
 mod common;
 
-use funnel::grounding::{self, execute as ex, BoxStats, NetTraining, Recipe, Workspace};
+use funnel::grounding::{self, executor as ex, BoxStats, NetTraining, Recipe, Workspace};
 use funnel::inference::Config;
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::record::RunRecord;

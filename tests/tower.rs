@@ -121,7 +121,7 @@ fn the_gripper_is_modelled_and_the_pipeline_finds_every_stage() {
     let starts: Vec<usize> = std::iter::once(0)
         .chain(res.symbols.boundaries.iter().copied())
         .collect();
-    let rep = funnel::eval::stages::stage_report(&demo, &starts, &res.symbols.trace)
+    let rep = funnel::scoring::stages::stage_report(&demo, &starts, &res.symbols.trace)
         .expect("the scene names its stages");
     assert_eq!(rep.stage_names.len(), 16);
     assert_eq!(rep.moves.len(), 2);
@@ -149,7 +149,7 @@ fn stage_report_names_merged_stages() {
         .collect();
     starts.remove(2); // the start of block 1's "close gripper"
     let symbols: Vec<usize> = (0..starts.len()).collect();
-    let rep = funnel::eval::stages::stage_report(&demo, &starts, &symbols).unwrap();
+    let rep = funnel::scoring::stages::stage_report(&demo, &starts, &symbols).unwrap();
     assert_eq!(rep.moves[0].controllers[1], "lower+close gripper");
     assert_eq!(rep.moves[0].controllers.len(), 7);
     assert_eq!(rep.moves[1].controllers.len(), 8);

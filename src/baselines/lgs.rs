@@ -188,7 +188,7 @@ pub struct LgsReport {
     /// The chosen mixture's components as linear models (cgmm form).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub models: Vec<super::cgmm::LinearModel>,
-    pub score: Option<crate::eval::Score>,
+    pub score: Option<crate::scoring::Score>,
     #[serde(skip)]
     pub samples: usize,
 }
@@ -217,7 +217,7 @@ pub fn evaluate(
     let score = demo
         .truth
         .as_ref()
-        .map(|t| crate::eval::score(t, &fit.trace(), &fit.boundaries, tolerance));
+        .map(|t| crate::scoring::score(t, &fit.trace(), &fit.boundaries, tolerance));
     Ok(LgsReport {
         fit,
         models,

@@ -37,7 +37,7 @@ pub(crate) struct ExecuteArgs {
 }
 
 pub(crate) fn execute(a: ExecuteArgs) -> Result<()> {
-    use crate::pipeline::execute::{Executor, SceneChoice};
+    use crate::pipeline::synthesis::{Executor, SceneChoice};
     let store = a.store.store();
     let (record, log) = store.run_and_log(&a.run, &a.load.options()?)?;
     let run = record.id.clone();

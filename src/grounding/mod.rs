@@ -19,7 +19,7 @@
 //! objects that move in depth); the inpainting leaves a flat-coloured square where the
 //! object was; goals are assumed to lie on one height above the table.
 
-pub mod execute;
+pub mod executor;
 pub mod keypoint;
 pub mod net;
 pub mod study;
@@ -753,7 +753,7 @@ impl BoxStats {
     pub fn of(values: &[f64]) -> Self {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
         v.sort_by(|a, b| a.total_cmp(b));
-        let q = |f: f64| crate::eval::quantile(&v, f);
+        let q = |f: f64| crate::scoring::quantile(&v, f);
         let (q1, q3) = (q(0.25), q(0.75));
         let iqr = q3 - q1;
         let whisker_lo = v

@@ -3,7 +3,7 @@
 //! (pixels in the image), as a table, a JSON report and an SVG box plot.
 
 use super::{
-    execute as ex, keypoint, BoxStats, Grounding, Method, NetTraining, Recipe, RunSymbols,
+    executor as ex, keypoint, BoxStats, Grounding, Method, NetTraining, Recipe, RunSymbols,
 };
 use crate::log::Demo;
 use crate::robot::RobotModel;

@@ -258,7 +258,7 @@ impl LogData {
     }
 
     /// The whole records of files still being written, already in memory (see
-    /// [`super::follow`]).
+    /// [`super::growing`]).
     pub fn growing(files: Vec<(PathBuf, Vec<u8>)>) -> Result<Self> {
         for (name, bytes) in &files {
             if super::sqlite_bag::is_sqlite(bytes) {

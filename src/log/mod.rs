@@ -5,7 +5,7 @@ pub mod bag_writer;
 pub mod catalogue;
 mod decimate;
 mod error;
-pub mod follow;
+pub mod growing;
 mod image;
 mod info;
 mod joints;

@@ -41,7 +41,7 @@ impl LoadedLog {
     }
 
     /// The whole records a growing log holds so far (`data`, from
-    /// [`crate::log::follow::GrowingLog::data`]), hashed as they are; `note` joins the
+    /// [`crate::log::growing::GrowingLog::data`]), hashed as they are; `note` joins the
     /// demo's notes (why a log that has not ended is explained as it stands).
     pub fn growing(
         path: &Path,

@@ -4,10 +4,9 @@
 //! run's record.
 
 pub mod batch;
-pub mod execute;
-pub mod follow;
 pub mod inputs;
 pub mod job;
+pub mod live;
 pub mod memory;
 pub mod prepared;
 pub mod prior;
@@ -15,8 +14,9 @@ pub mod record;
 pub mod result;
 pub mod stepper;
 pub mod suite;
+pub mod synthesis;
 
-pub use crate::eval::quantile;
+pub use crate::scoring::quantile;
 pub use inputs::RunInputs;
 pub use job::{Job, LoadedLog};
 pub use memory::{MemoryError, MemoryEstimate, MemoryLimit};

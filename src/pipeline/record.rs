@@ -2,10 +2,10 @@
 //! what the session store keeps. One schema, versioned by [`RECORD_SCHEMA`].
 
 use super::{NeffStats, RunResult, Timings};
-use crate::eval::Score;
 use crate::inference::DerivedScales;
 use crate::log::Demo;
 use crate::program::{self, Program};
+use crate::scoring::Score;
 use serde::{Deserialize, Serialize};
 
 /// Bumped whenever a field of the record, or a column of the store, changes meaning.
@@ -217,7 +217,7 @@ pub struct RunRecord {
     /// How the controllers cover the task's named stages (logs whose scene names them,
     /// such as the tower task's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stages: Option<crate::eval::stages::StageReport>,
+    pub stages: Option<crate::scoring::stages::StageReport>,
     pub timings: RunTimings,
     pub warnings: Vec<String>,
     pub notes: Vec<String>,
@@ -313,7 +313,7 @@ impl RunRecord {
                 }
             })
             .collect::<Vec<TraceRow>>();
-        let stages = crate::eval::stages::stage_report(
+        let stages = crate::scoring::stages::stage_report(
             demo,
             &trace.iter().map(|t| t.start).collect::<Vec<_>>(),
             &trace.iter().map(|t| t.symbol).collect::<Vec<_>>(),

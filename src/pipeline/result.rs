@@ -1,9 +1,9 @@
 //! What a run gives: N_eff's summary, the stages' timings, the result itself, and the
 //! warnings a user must see when the model does not explain the log.
 
-use crate::eval::{quantile, Score};
 use crate::inference::{DerivedScales, StepReport};
 use crate::program::Program;
+use crate::scoring::{quantile, Score};
 use crate::symbols::Symbols;
 
 /// Summary statistics of N_eff over a run (the paper's Table I).

@@ -16,10 +16,10 @@
 pub use super::inputs::RunInputs;
 use super::prepared::Prepared;
 use super::result::{fit_warnings, NeffStats, RunResult, Timings};
-use crate::eval::{self, Score};
 use crate::inference::{CheckedConfig, Filter, Particles, Segmenter, StepReport, SymbolMethod};
 use crate::log::Demo;
 use crate::program::{self, ListingLine, Program};
+use crate::scoring::{self, Score};
 use crate::symbols::{self, Symbols};
 use anyhow::{bail, Result};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -605,7 +605,7 @@ impl Stepper {
         )?;
         let program = program::induce(&symbols.trace);
         let score = self.demo.truth.as_ref().map(|truth| {
-            eval::score(
+            scoring::score(
                 truth,
                 &symbols.trace,
                 &symbols.boundaries,
@@ -794,7 +794,7 @@ impl Stepper {
         let induce_s = t2.elapsed().as_secs_f64();
         let t3 = Instant::now();
         let score = self.demo.truth.as_ref().map(|truth| {
-            eval::score(
+            scoring::score(
                 truth,
                 &symbols.trace,
                 &symbols.boundaries,

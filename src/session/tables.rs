@@ -1,9 +1,9 @@
 //! A run record as tables and back: the only place the store's columns are named.
 
-use crate::eval::Score;
 use crate::inference::DerivedScales;
 use crate::pipeline::record::*;
 use crate::pipeline::{NeffStats, Timings};
+use crate::scoring::Score;
 use anyhow::{anyhow, bail, Context, Result};
 use polars::prelude::*;
 use std::path::Path;

@@ -149,7 +149,7 @@ impl App {
         );
         let mut state = State::new(name, inputs, store, mouse);
         state.execution =
-            crate::grounding::execute::LoggedExecution::of(&demo).map(|e| e.summary());
+            crate::grounding::executor::LoggedExecution::of(&demo).map(|e| e.summary());
         state.camera_note = demo.robot.joint_space.then(|| {
             "no goals drawn: the log has no robot description, so goals cannot be placed in the image (give --urdf FILE)".into()
         });

@@ -185,7 +185,7 @@ fn wait_for_recording<B: Backend + std::io::Write>(
     path: &std::path::Path,
     options: &crate::log::LoadOptions,
 ) -> Result<Option<LoadedLog>> {
-    let log = std::cell::RefCell::new(crate::log::follow::GrowingLog::new(path));
+    let log = std::cell::RefCell::new(crate::log::growing::GrowingLog::new(path));
     let status = std::cell::RefCell::new("waiting for the recorder to create the file".to_string());
     let started = Instant::now();
     loading_screen(
@@ -193,7 +193,7 @@ fn wait_for_recording<B: Backend + std::io::Write>(
         rx,
         || {
             let mut log = log.borrow_mut();
-            if log.poll()? != crate::log::follow::Change::Quiet {
+            if log.poll()? != crate::log::growing::Change::Quiet {
                 if let Some(data) = log.data()? {
                     match LoadedLog::growing(path, data, options, None) {
                         Ok(loaded) if loaded.demo.len() >= 4 => return Ok(Some(loaded)),

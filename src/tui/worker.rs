@@ -112,7 +112,7 @@ fn follow(
     rx: &Receiver<Command>,
     out: &Sender<Msg>,
 ) -> Option<(Job, Option<usize>)> {
-    use crate::pipeline::follow::Follower;
+    use crate::pipeline::live::Follower;
     let mut follower = Follower::new(
         &source.path,
         source.options.clone(),
@@ -210,7 +210,7 @@ fn follow(
 /// (stepping back leaves the newest step; going forward past it, or f, follows it
 /// again); saving waits for the end. Whether the view moved.
 fn follow_command(
-    live: &mut crate::pipeline::follow::LiveRun,
+    live: &mut crate::pipeline::live::LiveRun,
     c: &Command,
     following: &mut bool,
     out: &Sender<Msg>,
@@ -241,7 +241,7 @@ fn follow_command(
 /// Send the view of a run being followed: its snapshot and where it stands against the
 /// recording. False when the viewer has gone.
 fn send_live(
-    live: &mut crate::pipeline::follow::LiveRun,
+    live: &mut crate::pipeline::live::LiveRun,
     overlays: Option<&mut Overlays>,
     following: bool,
     side: usize,

@@ -5,7 +5,7 @@
 
 use super::record::{ExecutionOutcome, RunRecord};
 use super::{Job, LoadedLog, PriorSpec, RunInputs};
-use crate::grounding::{self, execute as ex, Grounding, Method};
+use crate::grounding::{self, executor as ex, Grounding, Method};
 use crate::log::LoadOptions;
 use crate::robot::RobotModel;
 use crate::sim::{self, Recording, Scene};

@@ -21,7 +21,7 @@
 use super::stepper::{RunInputs, Stepper};
 use super::{Prepared, PriorSpec};
 use crate::inference::{BaselinePrior, DerivedScales, GoalPrior};
-use crate::log::follow::{Change, GrowingLog};
+use crate::log::growing::{Change, GrowingLog};
 use crate::log::{Demo, LoadOptions};
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
