@@ -292,9 +292,33 @@ pub fn auto_chain_moving(
     let first = arm.first().expect("count > 0");
     let last = arm.last().expect("count > 0");
     let base = first.parent.link.clone();
-    // The tool link: among links fixed below the last arm joint's link, the best named.
-    let mut tip = (tip_score(&last.child.link), 0usize, last.child.link.clone());
-    let mut fixed: Vec<(&str, usize)> = vec![(last.child.link.as_str(), 0)];
+    let spec = ChainSpec {
+        base,
+        tip: tool_link(&by_parent, &last.child.link),
+    };
+    let mut why = format!(
+        "chain {} -> {} chosen from the joint names: {} arm joint(s) the messages name",
+        spec.base, spec.tip, best.count
+    );
+    if !ties.is_empty() {
+        why.push_str(&format!(
+            " (as many as the chain to {}; choose with the load option `chain`)",
+            ties[0]
+        ));
+    } else if moving_decided {
+        why.push_str(&format!(
+            "; of the chains that name as many, the one whose {} joint(s) move (the others the log lists stay still)",
+            best.moving
+        ));
+    }
+    Ok((spec, why))
+}
+
+/// The tool link: among the links fixed below the last arm joint's link (`last`), the
+/// best named as a tool; `last` itself when none is.
+fn tool_link(by_parent: &HashMap<&str, Vec<&urdf_rs::Joint>>, last: &str) -> String {
+    let mut tip = (tip_score(last), 0usize, last.to_string());
+    let mut fixed: Vec<(&str, usize)> = vec![(last, 0)];
     while let Some((link, depth)) = fixed.pop() {
         for j in by_parent
             .get(link)
@@ -315,23 +339,7 @@ pub fn auto_chain_moving(
             }
         }
     }
-    let spec = ChainSpec { base, tip: tip.2 };
-    let mut why = format!(
-        "chain {} -> {} chosen from the joint names: {} arm joint(s) the messages name",
-        spec.base, spec.tip, best.count
-    );
-    if !ties.is_empty() {
-        why.push_str(&format!(
-            " (as many as the chain to {}; choose with the load option `chain`)",
-            ties[0]
-        ));
-    } else if moving_decided {
-        why.push_str(&format!(
-            "; of the chains that name as many, the one whose {} joint(s) move (the others the log lists stay still)",
-            best.moving
-        ));
-    }
-    Ok((spec, why))
+    tip.2
 }
 
 /// A robot description bundled with Funnel, for logs that carry none.
