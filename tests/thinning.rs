@@ -141,3 +141,32 @@ fn a_thinned_run_stepped_and_seeked_is_the_batch_run() {
     assert!(so_far.is_final);
     assert_eq!(so_far.symbols.boundaries, batch.symbols.boundaries);
 }
+
+#[test]
+fn a_slow_short_log_is_not_thinned_however_slow_its_gains() {
+    // A log of small, slow moves (a LeRobot episode at 30 fps) derives gains whose time
+    // constant alone would allow steps of a third of a second.
+    let scales = funnel::inference::DerivedScales {
+        control_noise: vec![0.01],
+        control_noise_derived: true,
+        goal_jitter: vec![1e-3],
+        gain_scale: 0.02,
+        gain_range: (0.005, 0.08),
+        gain_jitter: 2e-4,
+        horizon: 60,
+        sample_interval: 1.0 / 30.0,
+        filter_every: 1,
+    };
+    let cfg = Config::default();
+    assert_eq!(
+        scales.thinning(&cfg, 900),
+        1,
+        "steps stay within the switch rule's windows"
+    );
+    // At 500 Hz the same gains allow blocks of up to 50 ms: 25 samples.
+    let fast = funnel::inference::DerivedScales {
+        sample_interval: 0.002,
+        ..scales
+    };
+    assert_eq!(fast.thinning(&cfg, 100_000), 25);
+}

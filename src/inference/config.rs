@@ -567,7 +567,14 @@ impl DerivedScales {
             return 1;
         }
         let fastest = 1.0 / self.gain_range.1;
-        let step = fastest / cfg.steps_per_time_constant;
+        // A thinned step must also resolve the switch rule's own windows (four steps to
+        // the shorter of the dips' separation and the smoothing): a short, slow log's
+        // derived gains alone would allow steps of seconds.
+        let windows = cfg
+            .peaks
+            .min_separation_seconds
+            .min(cfg.peaks.smoothing_seconds);
+        let step = (fastest / cfg.steps_per_time_constant).min(windows / 4.0);
         let every = (step / self.sample_interval).floor();
         if !every.is_finite() || every < 2.0 {
             return 1;
