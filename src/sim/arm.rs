@@ -432,82 +432,131 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     if let Some(g) = gripper {
         names.push(g.name.clone());
     }
-    // Goals: random postures far enough apart.
+    let (goals, separation) = draw_goals(robot, opts, &mut rng);
+    let grip = gripper.map(|g| match g.limits {
+        Some((lo, hi)) => (lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)),
+        None => (0.0, 0.0),
+    });
+    let park = park_pose(robot, &goals, separation, &mut rng);
+    // Without a park pose the demo starts moving at once, from a pose away from the goals
+    // (starting at a goal would make the first move one that never moves).
+    let mut start: Vec<f64> = park.clone();
+    if let Some((_, open)) = grip {
+        start.push(open);
+    }
+    let visits = shape_visits(opts.shape, opts.goals, opts.moves, opts.seed);
+    let plan = plan_moves(opts, &goals, &visits, &start, grip, &mut rng);
+    let burst = if opts.drop_burst {
+        Some(rng.gen_range(0.2..0.8))
+    } else {
+        None
+    };
+    let motion = Motion {
+        dt: 1.0 / opts.rate_hz,
+        arm,
+        dof,
+        gripper_labels: gripper_labels(opts.goals),
+    };
+    let samples = motion.play(&plan, &start, opts.park, &mut rng);
+    let prismatic: Vec<bool> = robot
+        .chain
+        .joints
+        .iter()
+        .chain(gripper)
+        .map(|j| j.kind == crate::robot::JointKind::Prismatic)
+        .collect();
+    let mut rec = Recording::empty(names.clone(), visits, vec![], (0..dof).collect());
+    record_samples(&mut rec, samples, opts, burst, &prismatic, &mut rng);
+    list_joints(&mut rec, robot, &names, opts, gripper.is_some());
+    (scene_of(robot, &goals, park, opts.seed), rec)
+}
+
+/// Random postures far enough apart, with the separation reached (relaxed while goals are
+/// hard to place).
+fn draw_goals(
+    robot: &RobotModel,
+    opts: &ArmOptions,
+    rng: &mut Xoshiro256PlusPlus,
+) -> (Vec<Vec<f64>>, f64) {
     let mut goals: Vec<Vec<f64>> = Vec::new();
-    let mut sep = opts.goal_separation;
+    let mut separation = opts.goal_separation;
     let mut tries = 0;
     while goals.len() < opts.goals.max(1) {
-        let g: Vec<f64> = (0..arm)
-            .map(|j| {
-                let (lo, hi) = span(robot, j);
-                rng.gen_range(lo..hi)
-            })
-            .collect();
-        let far = goals.iter().all(|h| {
-            g.iter()
-                .zip(h)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt()
-                >= sep
-        });
-        if far {
+        let g = random_posture(robot, rng);
+        if goals.iter().all(|h| distance(&g, h) >= separation) {
             goals.push(g);
         }
         tries += 1;
         if tries % 2000 == 0 {
-            sep *= 0.9;
+            separation *= 0.9;
         }
     }
-    let (closed, open) = match gripper.and_then(|g| g.limits) {
-        Some((lo, hi)) => (lo + 0.1 * (hi - lo), lo + 0.9 * (hi - lo)),
-        None => (0.0, 0.0),
-    };
-    // The park pose: the middle of the joints' spans, moved away from every goal (a park
-    // pose is out of the task's way).
-    let mut park: Vec<f64> = (0..arm)
+    (goals, separation)
+}
+
+fn random_posture(robot: &RobotModel, rng: &mut Xoshiro256PlusPlus) -> Vec<f64> {
+    (0..robot.dof())
+        .map(|j| {
+            let (lo, hi) = span(robot, j);
+            rng.gen_range(lo..hi)
+        })
+        .collect()
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The park pose: the middle of the joints' spans, moved away from every goal (a park
+/// pose is out of the task's way).
+fn park_pose(
+    robot: &RobotModel,
+    goals: &[Vec<f64>],
+    separation: f64,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Vec<f64> {
+    let mut park: Vec<f64> = (0..robot.dof())
         .map(|j| {
             let (lo, hi) = span(robot, j);
             0.5 * (lo + hi)
         })
         .collect();
     for _ in 0..2000 {
-        if goals.iter().all(|g| {
-            g.iter()
-                .zip(&park)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt()
-                >= 0.5 * sep
-        }) {
+        if goals.iter().all(|g| distance(g, &park) >= 0.5 * separation) {
             break;
         }
-        park = (0..arm)
-            .map(|j| {
-                let (lo, hi) = span(robot, j);
-                rng.gen_range(lo..hi)
-            })
-            .collect();
+        park = random_posture(robot, rng);
     }
-    // Without a park pose the demo starts moving at once, from a pose away from the goals
-    // (starting at a goal would make the first move one that never moves).
-    let mut q: Vec<f64> = park.clone();
-    if gripper.is_some() {
-        q.push(open);
-    }
-    let visits = shape_visits(opts.shape, opts.goals, opts.moves, opts.seed);
-    // The plan: arm moves to each visit's goal, each followed (with a gripper) by a close
-    // or an open, alternating, while the arm rests.
-    struct Move {
-        target: Vec<f64>,
-        label: usize,
-        profile: Profile,
-        duration: f64,
-        rest: f64,
-        /// Proportional: the gain k (1/s). Kinesthetic: the speed at the waypoint as a
-        /// share of the move's mean speed (unless it pauses there).
-        shape_parameter: f64,
-    }
+    park
+}
+
+/// One move of the plan: to `target`, then a rest; one controller of the ground truth.
+struct Move {
+    target: Vec<f64>,
+    label: usize,
+    profile: Profile,
+    duration: f64,
+    rest: f64,
+    /// Proportional: the gain k (1/s). Kinesthetic: the speed at the waypoint as a
+    /// share of the move's mean speed (unless it pauses there).
+    shape_parameter: f64,
+}
+
+/// The plan: arm moves to each visit's goal, each followed (with a gripper, whose closed
+/// and open positions `grip` gives) by a close or an open, alternating, while the arm rests.
+fn plan_moves(
+    opts: &ArmOptions,
+    goals: &[Vec<f64>],
+    visits: &[usize],
+    start: &[f64],
+    grip: Option<(f64, f64)>,
+    rng: &mut Xoshiro256PlusPlus,
+) -> Vec<Move> {
+    let arm = goals[0].len();
     let pick_profile = |rng: &mut Xoshiro256PlusPlus| match opts.profile {
         Profile::Mixed => [
             Profile::MinJerk,
@@ -519,20 +568,20 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
     };
     let mut plan: Vec<Move> = Vec::new();
     let mut grip_closed = false;
-    let mut state = q.clone();
+    let mut state = start.to_vec();
     let (close_label, open_label) = gripper_labels(opts.goals);
     for (i, &v) in visits.iter().enumerate() {
         let mut target = goals[v].clone();
         if opts.scatter > 0.0 {
             let scatter = Normal::new(0.0, opts.scatter).unwrap();
             for x in target.iter_mut() {
-                *x += scatter.sample(&mut rng);
+                *x += scatter.sample(rng);
             }
         }
-        if gripper.is_some() {
+        if grip.is_some() {
             target.push(state[arm]);
         }
-        let profile = pick_profile(&mut rng);
+        let profile = pick_profile(rng);
         let mut duration = rng.gen_range(opts.move_seconds.0..=opts.move_seconds.1);
         let mut rest = rng.gen_range(opts.rest_seconds.0..=opts.rest_seconds.1);
         let mut shape_parameter = 0.0;
@@ -544,11 +593,11 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                 let e: f64 = rng.gen_range(0.12..0.40);
                 shape_parameter = k;
                 duration = (1.0 / e).ln() / k;
-                rest = if last || gripper.is_some() { 1.5 } else { 0.0 };
+                rest = if last || grip.is_some() { 1.5 } else { 0.0 };
             }
             Profile::Kinesthetic => {
                 shape_parameter = rng.gen_range(0.05..0.40);
-                rest = if last || gripper.is_some() || rng.gen_bool(0.3) {
+                rest = if last || grip.is_some() || rng.gen_bool(0.3) {
                     rng.gen_range(0.3..1.2)
                 } else {
                     0.0
@@ -569,7 +618,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             shape_parameter,
         });
         state = target;
-        if gripper.is_some() {
+        if let Some((closed, open)) = grip {
             grip_closed = !grip_closed;
             let mut t = state.clone();
             t[arm] = if grip_closed { closed } else { open };
@@ -584,87 +633,92 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             state = t;
         }
     }
+    plan
+}
 
-    let dt = 1.0 / opts.rate_hz;
-    let noise = Normal::new(0.0, opts.encoder_noise.max(0.0)).unwrap();
-    // A driver's velocity is its own derivative estimate: a little noisier than positions.
-    let velocity_noise =
-        Normal::new(0.0, (0.2 * opts.encoder_noise * opts.rate_hz).max(0.0)).unwrap();
-    let jitter = Normal::new(0.0, (opts.stamp_jitter * dt).max(0.0)).unwrap();
-    let prismatic: Vec<bool> = robot
-        .chain
-        .joints
-        .iter()
-        .chain(gripper)
-        .map(|j| j.kind == crate::robot::JointKind::Prismatic)
-        .collect();
-    let mut rec = Recording::empty(names.clone(), visits.clone(), vec![], (0..dof).collect());
-    let mut step = 0usize;
-    let mut true_q = q.clone();
-    let mut true_v = vec![0.0; dof];
-    let burst = if opts.drop_burst {
-        Some(rng.gen_range(0.2..0.8))
-    } else {
-        None
-    };
-    // (time, positions, velocities, segment, goal) per sample.
-    type Sample = (f64, Vec<f64>, Vec<f64>, usize, usize);
-    let mut samples: Vec<Sample> = Vec::new();
-    let servo_tau = rng.gen_range(0.03..0.12);
-    let mut emit = |t: f64, qq: &[f64], vv: &[f64], segment: usize, label: usize| {
-        samples.push((t, qq.to_vec(), vv.to_vec(), segment, label));
-    };
-    // The park rest, which belongs to the first move.
-    if opts.park {
-        let rest = rng.gen_range(0.5..1.5);
-        let n = (rest / dt).round() as usize;
-        for _ in 0..n {
-            emit(
-                step as f64 * dt,
-                &true_q,
-                &true_v,
-                0,
-                plan.first().map_or(0, |m| m.label),
-            );
-            step += 1;
-        }
+/// One true sample: time, positions, velocities, segment and goal label.
+type Sample = (f64, Vec<f64>, Vec<f64>, usize, usize);
+
+/// How the plan is played: the sample period, the arm's joints (and a gripper's), and the
+/// labels that mark the gripper's moves.
+struct Motion {
+    dt: f64,
+    arm: usize,
+    dof: usize,
+    gripper_labels: (usize, usize),
+}
+
+/// Where the arm is while the plan plays.
+struct Played {
+    q: Vec<f64>,
+    v: Vec<f64>,
+    samples: Vec<Sample>,
+    /// A lagging servo keeps settling while the gripper acts.
+    servo: bool,
+    /// Kinesthetic replay: the velocity the spline passes the last waypoint with.
+    waypoint_velocity: Vec<f64>,
+    servo_tau: f64,
+}
+
+impl Played {
+    fn emit(&mut self, dt: f64, segment: usize, label: usize) {
+        let t = self.samples.len() as f64 * dt;
+        self.samples
+            .push((t, self.q.clone(), self.v.clone(), segment, label));
     }
-    let mut servo = false;
-    // Kinesthetic replay: the velocity the spline passes the last waypoint with.
-    let mut waypoint_velocity = vec![0.0; dof];
-    for (segment, m) in plan.iter().enumerate() {
-        let gripper_move = m.label == close_label || m.label == open_label;
-        if !gripper_move {
-            servo = m.profile == Profile::Lag;
-        }
-        let from = true_q.clone();
-        let dist: f64 = from
-            .iter()
-            .zip(&m.target)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        // The via point: off the straight line by 30-60% of the move's length.
-        let via: Vec<f64> = {
-            let mid: Vec<f64> = from
-                .iter()
-                .zip(&m.target)
-                .map(|(a, b)| 0.5 * (a + b))
-                .collect();
-            let dir: Vec<f64> = (0..dof).map(|_| rng.gen_range(-1.0..1.0)).collect();
-            let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-9);
-            let off = rng.gen_range(0.3..0.6) * dist;
-            mid.iter()
-                .zip(&dir)
-                .enumerate()
-                .map(|(j, (c, d))| if j < arm { c + off * d / norm } else { *c })
-                .collect()
+}
+
+impl Motion {
+    /// The true motion of the whole plan, from `start` (resting there first when `park`).
+    fn play(
+        &self,
+        plan: &[Move],
+        start: &[f64],
+        park: bool,
+        rng: &mut Xoshiro256PlusPlus,
+    ) -> Vec<Sample> {
+        let mut played = Played {
+            q: start.to_vec(),
+            v: vec![0.0; self.dof],
+            samples: Vec::new(),
+            servo: false,
+            waypoint_velocity: vec![0.0; self.dof],
+            servo_tau: rng.gen_range(0.03..0.12),
         };
+        // The park rest, which belongs to the first move.
+        if park {
+            let rest = rng.gen_range(0.5..1.5);
+            let n = (rest / self.dt).round() as usize;
+            for _ in 0..n {
+                played.emit(self.dt, 0, plan.first().map_or(0, |m| m.label));
+            }
+        }
+        for (segment, m) in plan.iter().enumerate() {
+            self.play_move(&mut played, segment, m, plan.get(segment + 1), rng);
+        }
+        played.samples
+    }
+
+    fn play_move(
+        &self,
+        played: &mut Played,
+        segment: usize,
+        m: &Move,
+        next_move: Option<&Move>,
+        rng: &mut Xoshiro256PlusPlus,
+    ) {
+        let (arm, dof, dt) = (self.arm, self.dof, self.dt);
+        let gripper_move = m.label == self.gripper_labels.0 || m.label == self.gripper_labels.1;
+        if !gripper_move {
+            played.servo = m.profile == Profile::Lag;
+        }
+        let from = played.q.clone();
+        let via = via_point(&from, &m.target, arm, rng);
         let accel_share = rng.gen_range(0.15..0.4);
         let teleop =
             (matches!(m.profile, Profile::Teleop | Profile::Mouse) && !gripper_move).then(|| {
                 Teleop::draw(
-                    &mut rng,
+                    rng,
                     &from,
                     &m.target,
                     arm,
@@ -674,10 +728,10 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             });
         // The spline's velocity at this move's waypoint: along the Catmull-Rom tangent
         // (towards the next waypoint), slowed to the drawn share, zero where it pauses.
-        let start_velocity = std::mem::replace(&mut waypoint_velocity, vec![0.0; dof]);
+        let start_velocity = std::mem::replace(&mut played.waypoint_velocity, vec![0.0; dof]);
         if m.profile == Profile::Kinesthetic && m.rest == 0.0 {
-            if let Some(next) = plan.get(segment + 1) {
-                waypoint_velocity = (0..dof)
+            if let Some(next) = next_move {
+                played.waypoint_velocity = (0..dof)
                     .map(|j| {
                         m.shape_parameter * (next.target[j] - from[j])
                             / (m.duration + next.duration)
@@ -704,7 +758,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                     &from,
                     &start_velocity,
                     &m.target,
-                    &waypoint_velocity,
+                    &played.waypoint_velocity,
                     m.duration,
                     t,
                 ),
@@ -718,41 +772,82 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
                     t,
                 ),
             };
-            // A lagging servo follows its reference with a first-order lag (sub-stepped);
-            // while the gripper acts, the arm's servo keeps settling onto its goal.
-            let lagging: Vec<bool> = (0..dof)
-                .map(|j| m.profile == Profile::Lag || (gripper_move && servo && j < arm))
-                .collect();
-            let reference_now: Vec<f64> = (0..dof)
-                .map(|j| {
-                    if gripper_move && j < arm {
-                        m.target[j]
-                    } else {
-                        r[j]
-                    }
-                })
-                .collect();
-            let mut next = true_q.clone();
-            for j in 0..dof {
-                if lagging[j] {
-                    for _ in 0..4 {
-                        next[j] += (reference_now[j] - next[j]) * (dt / 4.0) / servo_tau;
-                    }
-                } else {
-                    next[j] = r[j];
-                }
-            }
-            true_v = next
+            let next = self.servo_step(played, m, gripper_move, &r);
+            played.v = next
                 .iter()
-                .zip(&true_q)
+                .zip(&played.q)
                 .map(|(a, b)| (a - b) / dt)
                 .collect();
-            true_q = next;
-            emit(step as f64 * dt, &true_q, &true_v, segment, m.label);
-            step += 1;
+            played.q = next;
+            played.emit(dt, segment, m.label);
         }
     }
-    let duration = step as f64 * dt;
+
+    /// The joints after one sample period towards the reference `r`. A lagging servo
+    /// follows its reference with a first-order lag (sub-stepped); while the gripper acts,
+    /// the arm's servo keeps settling onto its goal.
+    fn servo_step(&self, played: &Played, m: &Move, gripper_move: bool, r: &[f64]) -> Vec<f64> {
+        let mut next = played.q.clone();
+        for j in 0..self.dof {
+            let lagging =
+                m.profile == Profile::Lag || (gripper_move && played.servo && j < self.arm);
+            let reference = if gripper_move && j < self.arm {
+                m.target[j]
+            } else {
+                r[j]
+            };
+            if lagging {
+                for _ in 0..4 {
+                    next[j] += (reference - next[j]) * (self.dt / 4.0) / played.servo_tau;
+                }
+            } else {
+                next[j] = r[j];
+            }
+        }
+        next
+    }
+}
+
+/// The via point: off the straight line by 30-60% of the move's length, in the arm's
+/// joints only.
+fn via_point(from: &[f64], target: &[f64], arm: usize, rng: &mut Xoshiro256PlusPlus) -> Vec<f64> {
+    let dist = distance(from, target);
+    let dir: Vec<f64> = (0..from.len()).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-9);
+    let off = rng.gen_range(0.3..0.6) * dist;
+    from.iter()
+        .zip(target)
+        .zip(&dir)
+        .enumerate()
+        .map(|(j, ((a, b), d))| {
+            let mid = 0.5 * (a + b);
+            if j < arm {
+                mid + off * d / norm
+            } else {
+                mid
+            }
+        })
+        .collect()
+}
+
+/// The recorder's view of the true samples: dropped messages (at random, in a burst, in
+/// stalls), jittered stamps, stale repeats, encoder noise and quantisation, noisy or
+/// missing velocities.
+fn record_samples(
+    rec: &mut Recording,
+    samples: Vec<Sample>,
+    opts: &ArmOptions,
+    burst: Option<f64>,
+    prismatic: &[bool],
+    rng: &mut Xoshiro256PlusPlus,
+) {
+    let dt = 1.0 / opts.rate_hz;
+    let noise = Normal::new(0.0, opts.encoder_noise.max(0.0)).unwrap();
+    // A driver's velocity is its own derivative estimate: a little noisier than positions.
+    let velocity_noise =
+        Normal::new(0.0, (0.2 * opts.encoder_noise * opts.rate_hz).max(0.0)).unwrap();
+    let jitter = Normal::new(0.0, (opts.stamp_jitter * dt).max(0.0)).unwrap();
+    let duration = samples.len() as f64 * dt;
     let burst_at = burst.map(|b| (b * duration, b * duration + rng.gen_range(0.1..0.3)));
     // Drawn only when asked for, so that other demos' draws stay as they were.
     let stalls: Vec<(f64, f64)> = (0..opts.stalls)
@@ -761,7 +856,6 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             (a, a + rng.gen_range(0.05..0.25))
         })
         .collect();
-    let mut written = 0usize;
     let mut last_stamp: i64 = -1;
     let mut last_written: Option<Vec<f64>> = None;
     for (t, qq, vv, segment, label) in samples {
@@ -772,7 +866,7 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             continue;
         }
         let stale = opts.stale_rate > 0.0 && rng.gen_bool(opts.stale_rate.clamp(0.0, 0.5));
-        let stamp = ((t + jitter.sample(&mut rng)).max(0.0) * 1e9).round() as i64;
+        let stamp = ((t + jitter.sample(rng)).max(0.0) * 1e9).round() as i64;
         // Jitter never reorders messages: a recorder stamps them in order.
         let stamp = stamp.max(last_stamp + 1);
         last_stamp = stamp;
@@ -781,9 +875,9 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             (Some(prev), true) => prev.clone(),
             _ => qq
                 .iter()
-                .zip(&prismatic)
+                .zip(prismatic)
                 .map(|(x, &p)| {
-                    let x = x + noise.sample(&mut rng) * if p { 0.1 } else { 1.0 };
+                    let x = x + noise.sample(rng) * if p { 0.1 } else { 1.0 };
                     if opts.quantum > 0.0 && !p {
                         (x / opts.quantum).round() * opts.quantum
                     } else {
@@ -795,22 +889,29 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         last_written = Some(measured.clone());
         rec.positions.push(measured);
         rec.velocities.push(if opts.velocities {
-            vv.iter()
-                .map(|v| v + velocity_noise.sample(&mut rng))
-                .collect()
+            vv.iter().map(|v| v + velocity_noise.sample(rng)).collect()
         } else {
             vec![]
         });
         rec.truth.push(TruthSample {
-            sample: written,
+            sample: rec.truth.len(),
             segment,
             object: label,
             gain: 0.0,
         });
-        written += 1;
     }
-    // Listed joints: a gripper the demo does not use is listed (constant), as drivers do.
-    if gripper.is_none() {
+}
+
+/// The joints the driver lists and their order in its messages: a gripper the demo does
+/// not use is listed (constant), as drivers do.
+fn list_joints(
+    rec: &mut Recording,
+    robot: &RobotModel,
+    names: &[String],
+    opts: &ArmOptions,
+    uses_gripper: bool,
+) {
+    if !uses_gripper {
         for j in &robot.end_joints {
             rec.extra_joints
                 .push((j.name.clone(), j.limits.map_or(0.0, |(lo, _)| lo)));
@@ -830,6 +931,11 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
         order.sort_by(|&a, &b| listed[a].cmp(&listed[b]));
     }
     rec.message_order = order;
+}
+
+/// The goals as the scene's objects (at the tool's position), seen by a camera over the
+/// table's front.
+fn scene_of(robot: &RobotModel, goals: &[Vec<f64>], park: Vec<f64>, seed: u64) -> Scene {
     let objects: Vec<SceneObject> = goals
         .iter()
         .enumerate()
@@ -855,14 +961,13 @@ pub fn simulate_arm(robot: &RobotModel, opts: &ArmOptions) -> (Scene, Recording)
             nalgebra::Point3::new(0.0, 0.0, 0.4),
         ),
     );
-    let scene = Scene {
+    Scene {
         objects,
         camera,
         home: park,
         table_height: 0.0,
         image_noise: 0.0,
-        noise_seed: opts.seed,
+        noise_seed: seed,
         stages: vec![],
-    };
-    (scene, rec)
+    }
 }
