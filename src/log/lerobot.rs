@@ -408,7 +408,7 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
         None => &ds.episodes[0],
     };
     let width = ds.joint_names.len();
-    let (mut positions, mut times) = episode_rows(ep, width)?;
+    let (mut positions, times) = episode_rows(ep, width)?;
     let n = times.len();
     if n < 3 {
         bail!(
@@ -427,18 +427,7 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
         ds.fps,
         ep.file.strip_prefix(root).unwrap_or(&ep.file).display()
     )];
-    // Stamps from the timestamp column; frame counts at fps where it does not increase.
-    if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] <= w[0]) {
-        times = (0..n).map(|i| i as f64 / ds.fps).collect();
-        notes.push(
-            "timestamps missing or not increasing: stamps are frame numbers at the dataset's fps"
-                .into(),
-        );
-    }
-    let t0 = times[0];
-    for t in times.iter_mut() {
-        *t -= t0;
-    }
+    let times = episode_stamps(times, ds.fps, &mut notes);
     if positions.iter().any(|p| !p.is_finite()) {
         bail!(
             "{}: episode {}: observation.state has non-finite values",
@@ -452,146 +441,15 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
             ds.images.join(", ")
         ));
     }
-
-    // Units: given, else read off the values of the arm's joints.
-    let grippers: Vec<bool> = ds
-        .joint_names
-        .iter()
-        .map(|j| RobotModel::is_gripper_name(j))
-        .collect();
-    let arm_max = (0..n)
-        .flat_map(|t| (0..width).filter(|j| !grippers[*j]).map(move |j| (t, j)))
-        .map(|(t, j)| positions[t * width + j].abs())
-        .fold(0.0f64, f64::max);
-    let units = match opts.units {
-        Some(u) => {
-            notes.push(format!("positions taken as {u:?} (load option `units`)"));
-            Some(u)
-        }
-        None if arm_max <= std::f64::consts::TAU => {
-            notes.push(format!(
-                "positions read as radians (the arm's largest is {arm_max:.2})"
-            ));
-            Some(Units::Radians)
-        }
-        None if arm_max > 100.5 => {
-            notes.push(format!(
-                "positions read as degrees (the arm's largest is {arm_max:.1}, beyond LeRobot's normalised range)"
-            ));
-            Some(Units::Degrees)
-        }
-        None => {
-            notes.push(format!(
-                "positions are degrees or LeRobot's normalised range (-100..100, the gripper 0..100): the dataset does not say \
-                 which and the values (up to {arm_max:.1}) fit both; explained in these units, in joint space (for forward \
-                 kinematics give them: load option `units`)"
-            ));
-            None
-        }
-    };
-    if units == Some(Units::Degrees) {
-        for t in 0..n {
-            for j in (0..width).filter(|j| !grippers[*j]) {
-                positions[t * width + j] = positions[t * width + j].to_radians();
-            }
-        }
-        notes.push("the arm's degrees converted to radians (a gripper keeps its own units)".into());
-    }
-
-    // The robot: bundled by robot_type when the positions are angles, else joint space.
-    let bundled = ds.robot_type.as_deref().and_then(|r| {
-        let r = r.to_ascii_lowercase();
-        crate::robot::select::BUNDLED_SHORT
-            .iter()
-            .find(|s| r.contains(**s))
-            .copied()
-    });
+    let units = read_units(&ds, &mut positions, opts, &mut notes);
     let angles = matches!(units, Some(Units::Radians | Units::Degrees));
-    let robot = match (bundled, angles, &opts.urdf) {
-        (_, _, Some(path)) if angles => {
-            let text = crate::robot::read_urdf_file(path)?;
-            let named: std::collections::HashSet<String> = ds.joint_names.iter().cloned().collect();
-            let (r, why) = RobotModel::for_joints(&text, opts.chain.as_ref(), &named)
-                .with_context(|| format!("in URDF file {}", path.display()))?;
-            notes.push(format!("robot model from {}; {why}", path.display()));
-            Some(r)
-        }
-        (Some(short), true, None) => {
-            let r = RobotModel::bundled(short)?;
-            if r.joint_names().iter().all(|j| ds.joint_names.contains(j)) {
-                notes.push(format!(
-                    "robot model: bundled {short}, from the dataset's robot_type"
-                ));
-                Some(r)
-            } else {
-                notes.push(format!(
-                    "the bundled {short} does not name the dataset's joints ({}): joint space",
-                    ds.joint_names.join(", ")
-                ));
-                None
-            }
-        }
-        _ => None,
-    };
-    let (robot, order): (RobotModel, Vec<usize>) = match robot {
+    let robot = robot_for(&ds, angles, opts, &mut notes)?;
+    let (robot, order) = match robot {
         Some(r) => {
-            if let Some(missing) = r
-                .joint_names()
-                .into_iter()
-                .find(|j| !ds.joint_names.contains(j))
-            {
-                bail!(
-                    "{}: the robot model's joint {missing} is not in the dataset (it has {})",
-                    root.display(),
-                    ds.joint_names.join(", ")
-                );
-            }
-            let mut names = r.joint_names();
-            names.extend(
-                r.end_joints
-                    .iter()
-                    .filter(|e| ds.joint_names.contains(&e.name))
-                    .map(|e| e.name.clone()),
-            );
-            let order = names
-                .iter()
-                .map(|n| ds.joint_names.iter().position(|d| d == n).expect("named"))
-                .collect();
+            let order = columns_of(&r, &ds, root)?;
             (r, order)
         }
-        None => {
-            notes.push(format!(
-                "robot model: none ({}): explained in joint space; camera overlays, the attribution prior, grounding and \
-                 execution need forward kinematics: give the units (load option `units`) and, for a robot Funnel does not \
-                 bundle, its URDF (load option `urdf`)",
-                if angles { "the robot type is not a bundled robot's" } else { "the positions are not known to be angles" }
-            ));
-            let spans: Vec<f64> = (0..width)
-                .map(|j| {
-                    let (lo, hi) = (0..n)
-                        .map(|t| positions[t * width + j])
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                            (a.min(p), b.max(p))
-                        });
-                    hi - lo
-                })
-                .collect();
-            let source = format!("{} episode {}", root.display(), ep.index);
-            let model = super::joint_space_of(
-                &ds.joint_names,
-                &spans,
-                opts.joints.as_deref(),
-                &source,
-                &mut notes,
-            )?;
-            let order: Vec<usize> = model
-                .joint_names()
-                .iter()
-                .chain(model.end_joints.iter().map(|e| &e.name))
-                .map(|j| ds.joint_names.iter().position(|d| d == j).expect("named"))
-                .collect();
-            (model, order)
-        }
+        None => joint_space_model(&ds, ep, root, &positions, angles, opts, &mut notes)?,
     };
     let dof = order.len();
     let joint_names: Vec<String> = order.iter().map(|&j| ds.joint_names[j].clone()).collect();
@@ -639,6 +497,196 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
         topics: Vec::new(),
         episode: Some(ep.index),
     })
+}
+
+/// Stamps from the timestamp column, starting at 0; frame counts at fps where it does not
+/// increase.
+fn episode_stamps(mut times: Vec<f64>, fps: f64, notes: &mut Vec<String>) -> Vec<f64> {
+    if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] <= w[0]) {
+        times = (0..times.len()).map(|i| i as f64 / fps).collect();
+        notes.push(
+            "timestamps missing or not increasing: stamps are frame numbers at the dataset's fps"
+                .into(),
+        );
+    }
+    let t0 = times[0];
+    for t in times.iter_mut() {
+        *t -= t0;
+    }
+    times
+}
+
+/// The positions' units: given, else read off the values of the arm's joints; degrees
+/// are converted to radians in place (a gripper keeps its own units). None where the
+/// values fit both degrees and LeRobot's normalised range.
+fn read_units(
+    ds: &Dataset,
+    positions: &mut [f64],
+    opts: &LoadOptions,
+    notes: &mut Vec<String>,
+) -> Option<Units> {
+    let width = ds.joint_names.len();
+    let grippers: Vec<bool> = ds
+        .joint_names
+        .iter()
+        .map(|j| RobotModel::is_gripper_name(j))
+        .collect();
+    let arm_max = positions
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !grippers[i % width])
+        .map(|(_, p)| p.abs())
+        .fold(0.0f64, f64::max);
+    let units = match opts.units {
+        Some(u) => {
+            notes.push(format!("positions taken as {u:?} (load option `units`)"));
+            Some(u)
+        }
+        None if arm_max <= std::f64::consts::TAU => {
+            notes.push(format!(
+                "positions read as radians (the arm's largest is {arm_max:.2})"
+            ));
+            Some(Units::Radians)
+        }
+        None if arm_max > 100.5 => {
+            notes.push(format!(
+                "positions read as degrees (the arm's largest is {arm_max:.1}, beyond LeRobot's normalised range)"
+            ));
+            Some(Units::Degrees)
+        }
+        None => {
+            notes.push(format!(
+                "positions are degrees or LeRobot's normalised range (-100..100, the gripper 0..100): the dataset does not say \
+                 which and the values (up to {arm_max:.1}) fit both; explained in these units, in joint space (for forward \
+                 kinematics give them: load option `units`)"
+            ));
+            None
+        }
+    };
+    if units == Some(Units::Degrees) {
+        for (i, p) in positions.iter_mut().enumerate() {
+            if !grippers[i % width] {
+                *p = p.to_radians();
+            }
+        }
+        notes.push("the arm's degrees converted to radians (a gripper keeps its own units)".into());
+    }
+    units
+}
+
+/// The robot: from the URDF given, else bundled by robot_type, when the positions are
+/// angles; None for joint space.
+fn robot_for(
+    ds: &Dataset,
+    angles: bool,
+    opts: &LoadOptions,
+    notes: &mut Vec<String>,
+) -> Result<Option<RobotModel>> {
+    let bundled = ds.robot_type.as_deref().and_then(|r| {
+        let r = r.to_ascii_lowercase();
+        crate::robot::select::BUNDLED_SHORT
+            .iter()
+            .find(|s| r.contains(**s))
+            .copied()
+    });
+    Ok(match (bundled, angles, &opts.urdf) {
+        (_, _, Some(path)) if angles => {
+            let text = crate::robot::read_urdf_file(path)?;
+            let named: std::collections::HashSet<String> = ds.joint_names.iter().cloned().collect();
+            let (r, why) = RobotModel::for_joints(&text, opts.chain.as_ref(), &named)
+                .with_context(|| format!("in URDF file {}", path.display()))?;
+            notes.push(format!("robot model from {}; {why}", path.display()));
+            Some(r)
+        }
+        (Some(short), true, None) => {
+            let r = RobotModel::bundled(short)?;
+            if r.joint_names().iter().all(|j| ds.joint_names.contains(j)) {
+                notes.push(format!(
+                    "robot model: bundled {short}, from the dataset's robot_type"
+                ));
+                Some(r)
+            } else {
+                notes.push(format!(
+                    "the bundled {short} does not name the dataset's joints ({}): joint space",
+                    ds.joint_names.join(", ")
+                ));
+                None
+            }
+        }
+        _ => None,
+    })
+}
+
+/// The dataset's columns of the robot's joints, then of the end joints it has.
+fn columns_of(r: &RobotModel, ds: &Dataset, root: &Path) -> Result<Vec<usize>> {
+    if let Some(missing) = r
+        .joint_names()
+        .into_iter()
+        .find(|j| !ds.joint_names.contains(j))
+    {
+        bail!(
+            "{}: the robot model's joint {missing} is not in the dataset (it has {})",
+            root.display(),
+            ds.joint_names.join(", ")
+        );
+    }
+    let mut names = r.joint_names();
+    names.extend(
+        r.end_joints
+            .iter()
+            .filter(|e| ds.joint_names.contains(&e.name))
+            .map(|e| e.name.clone()),
+    );
+    Ok(names
+        .iter()
+        .map(|n| ds.joint_names.iter().position(|d| d == n).expect("named"))
+        .collect())
+}
+
+/// A joint-space model of the dataset's joints (spans from the episode), with its columns.
+fn joint_space_model(
+    ds: &Dataset,
+    ep: &Episode,
+    root: &Path,
+    positions: &[f64],
+    angles: bool,
+    opts: &LoadOptions,
+    notes: &mut Vec<String>,
+) -> Result<(RobotModel, Vec<usize>)> {
+    notes.push(format!(
+        "robot model: none ({}): explained in joint space; camera overlays, the attribution prior, grounding and \
+         execution need forward kinematics: give the units (load option `units`) and, for a robot Funnel does not \
+         bundle, its URDF (load option `urdf`)",
+        if angles { "the robot type is not a bundled robot's" } else { "the positions are not known to be angles" }
+    ));
+    let width = ds.joint_names.len();
+    let spans: Vec<f64> = (0..width)
+        .map(|j| {
+            let (lo, hi) = positions
+                .iter()
+                .skip(j)
+                .step_by(width)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &p| {
+                    (a.min(p), b.max(p))
+                });
+            hi - lo
+        })
+        .collect();
+    let source = format!("{} episode {}", root.display(), ep.index);
+    let model = super::joint_space_of(
+        &ds.joint_names,
+        &spans,
+        opts.joints.as_deref(),
+        &source,
+        notes,
+    )?;
+    let order: Vec<usize> = model
+        .joint_names()
+        .iter()
+        .chain(model.end_joints.iter().map(|e| &e.name))
+        .map(|j| ds.joint_names.iter().position(|d| d == j).expect("named"))
+        .collect();
+    Ok((model, order))
 }
 
 /// Where an episode's ground truth lives by default: `truth/episode_NNNNNN.json` in the
