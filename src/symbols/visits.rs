@@ -156,34 +156,164 @@ fn slowdowns(speed: &[f64], floor: f64) -> Vec<(usize, f64)> {
 /// Read `demo` as visits to goals (see the module's text). `None` when it never slows
 /// between moves (one visit, or no motion).
 pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> {
-    let (n, d) = (demo.len(), demo.dof());
+    let n = demo.len();
     if n < 8 {
         return None;
     }
     let dt = demo.sample_interval();
     let h = ((TREMOR_HALF_WINDOW_S / dt).round() as usize).max(1);
-    let slope = windowed_slope(demo, h);
-    let joints: Vec<usize> = (0..d).filter(|&j| prof.moving[j]).collect();
-    if joints.is_empty() {
-        return None;
-    }
-    let fast: Vec<f64> = (0..d)
-        .map(|j| quantile((0..n).map(|t| slope[t * d + j].abs()).collect(), 0.95).max(1e-12))
-        .collect();
-    let speed: Vec<f64> = (0..n)
-        .map(|t| {
-            joints
-                .iter()
-                .map(|&j| (slope[t * d + j] / fast[j]).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        })
-        .collect();
-    let fast_speed = quantile(speed.clone(), 0.95);
-    let mins = slowdowns(&speed, MOVE_FLOOR_SHARE * fast_speed);
+    let speed = Speed::read(demo, prof, h)?;
+    let mins = slowdowns(&speed.speed, MOVE_FLOOR_SHARE * speed.fast_speed);
     if mins.is_empty() {
         return None;
     }
+    let places = Places::new(demo, prof);
+    let (kept, corrections) = keep_visits(&speed.speed, &mins, &places);
+    // The end is kept as the last visit's dwell; the start's dwell belongs to the first.
+    let visits = kept.len() - 1;
+    if visits < 2 {
+        return None;
+    }
+    let starts = departures(demo, prof, &speed.speed, &kept);
+    let dwells: Vec<(usize, usize)> = kept.iter().skip(1).map(|k| k.dwell).collect();
+    let kinds: Vec<SegmentEnd> = dwells
+        .iter()
+        .map(|&(a, b)| {
+            if demo.times[b - 1] - demo.times[a] >= HOLD_S {
+                SegmentEnd::Rest
+            } else {
+                SegmentEnd::Stop
+            }
+        })
+        .collect();
+    // A held goal is where the arm was as it set off again (after its corrections, which
+    // the dwell's slow samples still hold); a waypoint passed through, the dwell's middle.
+    let goals: Vec<Vec<f64>> = (0..visits)
+        .map(|i| {
+            let (a, b) = dwells[i];
+            if kinds[i] != SegmentEnd::Rest {
+                return kept[i + 1].place.clone();
+            }
+            let leave = starts.get(i + 1).copied().unwrap_or(n).clamp(a + 1, n);
+            places.mean((
+                leave.saturating_sub(2 * h + 1).max(a).min(leave - 1),
+                leave.min(b.max(leave)),
+            ))
+        })
+        .collect();
+    let prefix = Prefix::new(demo);
+    let (segmentation, ends, end_only) =
+        motions::assemble(demo, prof, &prefix, starts, goals, kinds, noise);
+    let starts = &segmentation.starts;
+    // The arm's moves only: a gripper acting while the arm holds moves as it likes.
+    let arm_moves: Vec<usize> = (0..visits).filter(|&i| !end_only[i]).collect();
+    let arm_boundaries = arm_moves.iter().filter(|&&i| i > 0).count();
+    let jumps = arm_moves
+        .iter()
+        .filter(|&&i| i > 0 && motions::velocity_jumps(demo, prof, starts[i]))
+        .count();
+    let rise = median_rise(demo, &speed, &arm_moves, starts, &dwells);
+    Some(Visits {
+        segmentation,
+        ends,
+        end_only,
+        dwells,
+        corrections,
+        jumps,
+        arm_boundaries,
+        half_window: h,
+        rise,
+    })
+}
+
+/// The arm's speed over its moving joints, each joint's slope scaled by its fast speed.
+struct Speed {
+    joints: Vec<usize>,
+    /// Each joint's 95th-percentile slope.
+    fast: Vec<f64>,
+    speed: Vec<f64>,
+    fast_speed: f64,
+}
+
+impl Speed {
+    fn read(demo: &Demo, prof: &MotionProfile, h: usize) -> Option<Speed> {
+        let (n, d) = (demo.len(), demo.dof());
+        let slope = windowed_slope(demo, h);
+        let joints: Vec<usize> = (0..d).filter(|&j| prof.moving[j]).collect();
+        if joints.is_empty() {
+            return None;
+        }
+        let fast: Vec<f64> = (0..d)
+            .map(|j| quantile((0..n).map(|t| slope[t * d + j].abs()).collect(), 0.95).max(1e-12))
+            .collect();
+        let speed: Vec<f64> = (0..n)
+            .map(|t| scaled_norm(&slope[t * d..], &joints, &fast))
+            .collect();
+        let fast_speed = quantile(speed.clone(), 0.95);
+        Some(Speed {
+            joints,
+            fast,
+            speed,
+            fast_speed,
+        })
+    }
+}
+
+fn scaled_norm(v: &[f64], joints: &[usize], scale: &[f64]) -> f64 {
+    joints
+        .iter()
+        .map(|&j| (v[j] / scale[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Where the arm is over a stretch of samples, and how far apart two such places are in
+/// the moving joints' ranges.
+struct Places<'a> {
+    demo: &'a Demo,
+    scale: Vec<f64>,
+}
+
+impl<'a> Places<'a> {
+    fn new(demo: &'a Demo, prof: &MotionProfile) -> Places<'a> {
+        let scale = (0..demo.dof())
+            .map(|j| {
+                if prof.moving[j] {
+                    prof.range[j].max(1e-12)
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        Places { demo, scale }
+    }
+
+    fn mean(&self, (a, b): (usize, usize)) -> Vec<f64> {
+        (0..self.demo.dof())
+            .map(|j| (a..b).map(|t| self.demo.position(t)[j]).sum::<f64>() / (b - a) as f64)
+            .collect()
+    }
+
+    fn distance(&self, p: &[f64], q: &[f64]) -> f64 {
+        (0..p.len())
+            .map(|j| ((p[j] - q[j]) / self.scale[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+}
+
+/// A slow-down kept as a visit: its minimum, its dwell and where the arm was over it.
+#[derive(Clone)]
+struct Dwell {
+    at: usize,
+    dwell: (usize, usize),
+    place: Vec<f64>,
+}
+
+/// The visits among the slow-downs, with the start's dwell first and the end's last, and
+/// how many slow-downs were corrections within one visit.
+fn keep_visits(speed: &[f64], mins: &[(usize, f64)], places: &Places) -> (Vec<Dwell>, usize) {
+    let n = speed.len();
     // Each slow-down's dwell: the samples about its minimum within DWELL_SHARE of the way
     // up to the lower peak beside it.
     let dwell = |t: usize, peak: f64| -> (usize, usize) {
@@ -198,25 +328,10 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         }
         (a, b)
     };
-    let place = |(a, b): (usize, usize)| -> Vec<f64> {
-        (0..d)
-            .map(|j| (a..b).map(|t| demo.position(t)[j]).sum::<f64>() / (b - a) as f64)
-            .collect()
-    };
-    let scale: Vec<f64> = (0..d)
-        .map(|j| {
-            if prof.moving[j] {
-                prof.range[j].max(1e-12)
-            } else {
-                f64::INFINITY
-            }
-        })
-        .collect();
-    let dist = |p: &[f64], q: &[f64]| -> f64 {
-        (0..d)
-            .map(|j| ((p[j] - q[j]) / scale[j]).powi(2))
-            .sum::<f64>()
-            .sqrt()
+    let at = |at: usize, dwell: (usize, usize)| Dwell {
+        at,
+        dwell,
+        place: places.mean(dwell),
     };
     // Where the demo starts: its first dwell (a park pose) or its first sample.
     let first_peak = speed.iter().take(mins[0].0).copied().fold(0.0, f64::max);
@@ -237,41 +352,39 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
             .map_or(n - 1, |t| t + 1);
         (a.min(n - 1), n)
     };
-    let mut kept: Vec<(usize, (usize, usize), Vec<f64>)> =
-        vec![(0, start_dwell, place(start_dwell))];
-    let mut candidates: Vec<(usize, (usize, usize), Vec<f64>)> = mins
+    let mut kept = vec![at(0, start_dwell)];
+    let mut candidates: Vec<Dwell> = mins
         .iter()
-        .map(|&(t, peak)| {
-            let w = dwell(t, peak);
-            (t, w, place(w))
-        })
+        .map(|&(t, peak)| at(t, dwell(t, peak)))
         .collect();
-    candidates.push((n - 1, end_dwell, place(end_dwell)));
+    candidates.push(at(n - 1, end_dwell));
     let mut corrections = 0;
     for i in 0..candidates.len() {
         let here = &candidates[i];
         let last = i + 1 == candidates.len();
         if !last {
-            let prev = &kept.last().unwrap().2;
-            let next = &candidates[i + 1].2;
+            let prev = &kept.last().unwrap().place;
+            let next = &candidates[i + 1].place;
             // The move out of here only corrects the move into here: a slow-down within
             // one visit.
-            if dist(&here.2, next) < CORRECTION_SHARE * dist(prev, &here.2) {
+            if places.distance(&here.place, next)
+                < CORRECTION_SHARE * places.distance(prev, &here.place)
+            {
                 corrections += 1;
                 continue;
             }
         }
         kept.push(here.clone());
     }
-    // The end is kept as the last visit's dwell; the start's dwell belongs to the first.
-    let visits = kept.len() - 1;
-    if visits < 2 {
-        return None;
-    }
-    // Each visit starts where the arm sets off from the previous visit's dwell.
+    (kept, corrections)
+}
+
+/// Each visit starts where the arm sets off from the previous visit's dwell.
+fn departures(demo: &Demo, prof: &MotionProfile, speed: &[f64], kept: &[Dwell]) -> Vec<usize> {
+    let n = speed.len();
     let mut starts = vec![0usize];
     for pair in kept[1..].windows(2) {
-        let (t, next) = (pair[0].0, pair[1].0);
+        let (t, next) = (pair[0].at, pair[1].at);
         let next_peak = speed[t..=next].iter().copied().fold(0.0, f64::max);
         // Moving once the speed is a tenth of the way up; the departure is where that
         // rise started, extrapolated back (as for a rest).
@@ -288,56 +401,25 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
             .filter(|r| r.start <= t && r.end > t && r.end <= next)
             .map(|r| r.end)
             .max();
-        let b = rest.unwrap_or_else(|| motions::departure(&demo.times, &speed, t, moving + 1));
+        let b = rest.unwrap_or_else(|| motions::departure(&demo.times, speed, t, moving + 1));
         starts.push(b.min(n - 1).max(starts.last().unwrap() + 1));
     }
-    let dwells: Vec<(usize, usize)> = kept.iter().skip(1).map(|k| k.1).collect();
-    let kinds: Vec<SegmentEnd> = dwells
-        .iter()
-        .map(|&(a, b)| {
-            if demo.times[b - 1] - demo.times[a] >= HOLD_S {
-                SegmentEnd::Rest
-            } else {
-                SegmentEnd::Stop
-            }
-        })
-        .collect();
-    // A held goal is where the arm was as it set off again (after its corrections, which
-    // the dwell's slow samples still hold); a waypoint passed through, the dwell's middle.
-    let goals: Vec<Vec<f64>> = (0..visits)
-        .map(|i| {
-            let (a, b) = dwells[i];
-            if kinds[i] != SegmentEnd::Rest {
-                return kept[i + 1].2.clone();
-            }
-            let leave = starts.get(i + 1).copied().unwrap_or(n).clamp(a + 1, n);
-            place((
-                leave.saturating_sub(2 * h + 1).max(a).min(leave - 1),
-                leave.min(b.max(leave)),
-            ))
-        })
-        .collect();
-    let prefix = Prefix::new(demo);
-    let (segmentation, ends, end_only) =
-        motions::assemble(demo, prof, &prefix, starts, goals, kinds, noise);
-    let starts = &segmentation.starts;
-    // The arm's moves only: a gripper acting while the arm holds moves as it likes.
-    let arm_moves: Vec<usize> = (0..visits).filter(|&i| !end_only[i]).collect();
-    let arm_boundaries = arm_moves.iter().filter(|&&i| i > 0).count();
-    let jumps = arm_moves
-        .iter()
-        .filter(|&&i| i > 0 && motions::velocity_jumps(demo, prof, starts[i]))
-        .count();
-    // How soon each move reaches most of its speed, on the filter's own (narrow)
-    // velocities: a proportional controller's at once, a person's or a planner's halfway.
+    starts
+}
+
+/// How soon the arm's moves reach most of their speed, as a share of the move (the
+/// median), on the filter's own (narrow) velocities: a proportional controller's at once,
+/// a person's or a planner's halfway.
+fn median_rise(
+    demo: &Demo,
+    speed: &Speed,
+    arm_moves: &[usize],
+    starts: &[usize],
+    dwells: &[(usize, usize)],
+) -> f64 {
+    let n = demo.len();
     let raw: Vec<f64> = (0..n)
-        .map(|t| {
-            joints
-                .iter()
-                .map(|&j| (demo.velocity(t)[j] / fast[j]).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        })
+        .map(|t| scaled_norm(demo.velocity(t), &speed.joints, &speed.fast))
         .collect();
     let mut rises: Vec<f64> = arm_moves
         .iter()
@@ -351,16 +433,5 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
         })
         .collect();
     rises.sort_by(|x, y| x.total_cmp(y));
-    let rise = rises.get(rises.len() / 2).copied().unwrap_or(0.0);
-    Some(Visits {
-        segmentation,
-        ends,
-        end_only,
-        dwells,
-        corrections,
-        jumps,
-        arm_boundaries,
-        half_window: h,
-        rise,
-    })
+    rises.get(rises.len() / 2).copied().unwrap_or(0.0)
 }
