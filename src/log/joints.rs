@@ -110,68 +110,16 @@ pub(super) fn assemble(
     let parts = parts_of(raw, joint_names);
     let whole: Vec<&Part> = parts.iter().filter(|p| p.covered() == dof).collect();
     if !whole.is_empty() {
-        // Messages that name every modelled joint; any others are left out.
-        let skipped = raw.len() - whole.iter().map(|p| p.messages.len()).sum::<usize>();
-        if skipped > 0 {
-            notes.push(format!(
-                "{skipped} joint message(s) lacked a modelled joint and were skipped"
-            ));
-        }
-        let mut part_of: Vec<Option<&Part>> = vec![None; raw.len()];
-        for p in &whole {
-            for &m in &p.messages {
-                part_of[m] = Some(p);
-            }
-        }
-        let mut out = JointSamples::with_capacity(raw.len(), dof);
-        let mut all_velocities = true;
-        for (r, p) in raw.iter().zip(&part_of) {
-            let Some(p) = p else { continue };
-            out.push_positions(p.index.iter().map(|i| r.position[i.expect("whole")]));
-            all_velocities &= r.velocity.len() == r.names.len();
-            if all_velocities {
-                out.push_velocities(p.index.iter().map(|i| r.velocity[i.expect("whole")]));
-            }
-            out.stamps.push(r.stamp_ns);
-            out.log_times.push(r.log_ns);
-        }
-        if !all_velocities {
-            out.velocities = None;
-        }
-        return Ok(out);
+        return Ok(from_whole_messages(raw, &whole, dof, notes));
     }
-
-    // A tick split over parts: cover the modelled joints, the part naming most first.
-    let mut order: Vec<usize> = (0..parts.len()).collect();
-    order.sort_by_key(|&i| {
-        (
-            std::cmp::Reverse(parts[i].covered()),
-            std::cmp::Reverse(parts[i].messages.len()),
-        )
-    });
-    let mut source: Vec<Option<(usize, usize)>> = vec![None; dof];
-    let mut chosen: Vec<usize> = Vec::new();
-    for &p in &order {
-        let mut adds = false;
-        for (j, s) in source.iter_mut().enumerate() {
-            if s.is_none() {
-                if let Some(i) = parts[p].index[j] {
-                    *s = Some((p, i));
-                    adds = true;
-                }
-            }
-        }
-        if adds {
-            chosen.push(p);
-        }
-    }
+    let cover = Cover::choose(&parts, dof);
     let missing: Vec<&String> = joint_names
         .iter()
-        .zip(&source)
+        .zip(&cover.source)
         .filter(|(_, s)| s.is_none())
         .map(|(n, _)| n)
         .collect();
-    if !missing.is_empty() || chosen.is_empty() {
+    if !missing.is_empty() || cover.chosen.is_empty() {
         let named: Vec<&String> = {
             let mut v: Vec<&String> = parts.iter().flat_map(|p| p.names.iter()).collect();
             v.sort();
@@ -182,108 +130,207 @@ pub(super) fn assemble(
              choose the chain (load option `chain`, BASE:TIP), give the robot's URDF (load option `urdf`), \
              or name the topics that carry them (load option `topics`, joints=TOPIC,TOPIC)")).into());
     }
-    let primary = chosen[0];
-    // Each other part: its time-ordered messages and how far after a sample its tick may land.
-    let primary_interval = parts[primary].interval_ns(raw);
-    let others: Vec<(usize, u64)> = chosen[1..]
-        .iter()
-        .map(|&p| {
-            let own = parts[p].interval_ns(raw);
-            let tick = match (primary_interval, own) {
-                (0, d) | (d, 0) => d,
-                (a, b) => a.min(b),
-            };
-            (p, tick / 2)
-        })
-        .collect();
-    let mut cursor = vec![0usize; parts.len()];
-    let mut held: Vec<Option<usize>> = vec![None; parts.len()];
-    let mut out = JointSamples::with_capacity(parts[primary].messages.len(), dof);
-    let mut all_velocities = true;
-    let mut before_all = 0usize;
-    let mut worst_age = 0u64;
-    for &m in &parts[primary].messages {
-        let t = raw[m].stamp_ns;
-        let mut complete = true;
-        for &(p, tolerance) in &others {
-            let msgs = &parts[p].messages;
-            while cursor[p] < msgs.len() && raw[msgs[cursor[p]]].stamp_ns <= t + tolerance {
-                held[p] = Some(msgs[cursor[p]]);
-                cursor[p] += 1;
-            }
-            match held[p] {
-                Some(h) => worst_age = worst_age.max(t.saturating_sub(raw[h].stamp_ns)),
-                None => complete = false,
-            }
-        }
-        if !complete {
-            before_all += 1;
-            continue;
-        }
-        let message_of = |p: usize| {
-            if p == primary {
-                m
-            } else {
-                held[p].expect("complete")
-            }
-        };
-        out.push_positions(source.iter().map(|s| {
-            let (p, i) = s.expect("covered");
-            raw[message_of(p)].position[i]
-        }));
-        all_velocities &= chosen
-            .iter()
-            .all(|&p| raw[message_of(p)].velocity.len() == parts[p].names.len());
-        if all_velocities {
-            out.push_velocities(source.iter().map(|s| {
-                let (p, i) = s.expect("covered");
-                raw[message_of(p)].velocity[i]
-            }));
-        }
-        out.stamps.push(t);
-        out.log_times.push(raw[m].log_ns);
-    }
-    if !all_velocities {
-        out.velocities = None;
-    }
+    let (out, held) = cover.merge(raw, &parts, dof);
     if out.stamps.is_empty() {
         bail!(
             "the joint messages on {topics} never had every modelled joint at once: {} carry them in parts \
              that do not overlap in time",
-            chosen.iter().map(|&p| parts[p].label()).collect::<Vec<_>>().join("; ")
+            cover.chosen.iter().map(|&p| parts[p].label()).collect::<Vec<_>>().join("; ")
         );
     }
-    let rate = |p: usize| {
-        let d = parts[p].interval_ns(raw);
-        if d > 0 {
-            format!("{:.0} Hz", 1e9 / d as f64)
-        } else {
-            "one message".into()
-        }
-    };
-    notes.push(format!(
-        "joint states assembled from {} parts: samples at the stamps of {} ({}), {}; the oldest part held was {:.1} ms old{}",
-        chosen.len(),
-        parts[primary].label(),
-        rate(primary),
-        others
-            .iter()
-            .map(|&(p, tol)| format!(
-                "{} ({}) held at its latest message up to {:.1} ms after each sample",
-                parts[p].label(),
-                rate(p),
-                tol as f64 * 1e-6
-            ))
-            .collect::<Vec<_>>()
-            .join(", "),
-        worst_age as f64 * 1e-6,
-        if before_all > 0 {
-            format!("; {before_all} sample(s) before every part had arrived were dropped")
-        } else {
-            String::new()
-        }
-    ));
+    notes.push(cover.describe(raw, &parts, &held));
     Ok(out)
+}
+
+/// Messages that name every modelled joint; any others are left out.
+fn from_whole_messages(
+    raw: &[RawJoints],
+    whole: &[&Part],
+    dof: usize,
+    notes: &mut Vec<String>,
+) -> JointSamples {
+    let skipped = raw.len() - whole.iter().map(|p| p.messages.len()).sum::<usize>();
+    if skipped > 0 {
+        notes.push(format!(
+            "{skipped} joint message(s) lacked a modelled joint and were skipped"
+        ));
+    }
+    let mut part_of: Vec<Option<&Part>> = vec![None; raw.len()];
+    for p in whole {
+        for &m in &p.messages {
+            part_of[m] = Some(p);
+        }
+    }
+    let mut out = JointSamples::with_capacity(raw.len(), dof);
+    let mut all_velocities = true;
+    for (r, p) in raw.iter().zip(&part_of) {
+        let Some(p) = p else { continue };
+        out.push_positions(p.index.iter().map(|i| r.position[i.expect("whole")]));
+        all_velocities &= r.velocity.len() == r.names.len();
+        if all_velocities {
+            out.push_velocities(p.index.iter().map(|i| r.velocity[i.expect("whole")]));
+        }
+        out.stamps.push(r.stamp_ns);
+        out.log_times.push(r.log_ns);
+    }
+    if !all_velocities {
+        out.velocities = None;
+    }
+    out
+}
+
+/// A tick split over parts: which part each modelled joint is read from (the part naming
+/// most first) and the parts chosen, the first of them the primary whose stamps the
+/// samples take.
+struct Cover {
+    source: Vec<Option<(usize, usize)>>,
+    chosen: Vec<usize>,
+}
+
+/// What merging the parts found: the samples dropped before every part had arrived, the
+/// oldest part held, and each other part with how far after a sample its tick may land.
+struct Held {
+    before_all: usize,
+    worst_age_ns: u64,
+    others: Vec<(usize, u64)>,
+}
+
+impl Cover {
+    fn choose(parts: &[Part], dof: usize) -> Cover {
+        let mut order: Vec<usize> = (0..parts.len()).collect();
+        order.sort_by_key(|&i| {
+            (
+                std::cmp::Reverse(parts[i].covered()),
+                std::cmp::Reverse(parts[i].messages.len()),
+            )
+        });
+        let mut source: Vec<Option<(usize, usize)>> = vec![None; dof];
+        let mut chosen: Vec<usize> = Vec::new();
+        for &p in &order {
+            let mut adds = false;
+            for (j, s) in source.iter_mut().enumerate() {
+                if s.is_none() {
+                    if let Some(i) = parts[p].index[j] {
+                        *s = Some((p, i));
+                        adds = true;
+                    }
+                }
+            }
+            if adds {
+                chosen.push(p);
+            }
+        }
+        Cover { source, chosen }
+    }
+
+    /// One sample at each of the primary's messages, the other parts held at their latest
+    /// message up to half a tick after it.
+    fn merge(&self, raw: &[RawJoints], parts: &[Part], dof: usize) -> (JointSamples, Held) {
+        let primary = self.chosen[0];
+        let primary_interval = parts[primary].interval_ns(raw);
+        let others: Vec<(usize, u64)> = self.chosen[1..]
+            .iter()
+            .map(|&p| {
+                let own = parts[p].interval_ns(raw);
+                let tick = match (primary_interval, own) {
+                    (0, d) | (d, 0) => d,
+                    (a, b) => a.min(b),
+                };
+                (p, tick / 2)
+            })
+            .collect();
+        let mut cursor = vec![0usize; parts.len()];
+        let mut held: Vec<Option<usize>> = vec![None; parts.len()];
+        let mut out = JointSamples::with_capacity(parts[primary].messages.len(), dof);
+        let mut all_velocities = true;
+        let mut before_all = 0usize;
+        let mut worst_age_ns = 0u64;
+        for &m in &parts[primary].messages {
+            let t = raw[m].stamp_ns;
+            let mut complete = true;
+            for &(p, tolerance) in &others {
+                let msgs = &parts[p].messages;
+                while cursor[p] < msgs.len() && raw[msgs[cursor[p]]].stamp_ns <= t + tolerance {
+                    held[p] = Some(msgs[cursor[p]]);
+                    cursor[p] += 1;
+                }
+                match held[p] {
+                    Some(h) => worst_age_ns = worst_age_ns.max(t.saturating_sub(raw[h].stamp_ns)),
+                    None => complete = false,
+                }
+            }
+            if !complete {
+                before_all += 1;
+                continue;
+            }
+            let message_of = |p: usize| {
+                if p == primary {
+                    m
+                } else {
+                    held[p].expect("complete")
+                }
+            };
+            out.push_positions(self.source.iter().map(|s| {
+                let (p, i) = s.expect("covered");
+                raw[message_of(p)].position[i]
+            }));
+            all_velocities &= self
+                .chosen
+                .iter()
+                .all(|&p| raw[message_of(p)].velocity.len() == parts[p].names.len());
+            if all_velocities {
+                out.push_velocities(self.source.iter().map(|s| {
+                    let (p, i) = s.expect("covered");
+                    raw[message_of(p)].velocity[i]
+                }));
+            }
+            out.stamps.push(t);
+            out.log_times.push(raw[m].log_ns);
+        }
+        if !all_velocities {
+            out.velocities = None;
+        }
+        let held = Held {
+            before_all,
+            worst_age_ns,
+            others,
+        };
+        (out, held)
+    }
+
+    fn describe(&self, raw: &[RawJoints], parts: &[Part], held: &Held) -> String {
+        let primary = self.chosen[0];
+        let rate = |p: usize| {
+            let d = parts[p].interval_ns(raw);
+            if d > 0 {
+                format!("{:.0} Hz", 1e9 / d as f64)
+            } else {
+                "one message".into()
+            }
+        };
+        format!(
+            "joint states assembled from {} parts: samples at the stamps of {} ({}), {}; the oldest part held was {:.1} ms old{}",
+            self.chosen.len(),
+            parts[primary].label(),
+            rate(primary),
+            held.others
+                .iter()
+                .map(|&(p, tol)| format!(
+                    "{} ({}) held at its latest message up to {:.1} ms after each sample",
+                    parts[p].label(),
+                    rate(p),
+                    tol as f64 * 1e-6
+                ))
+                .collect::<Vec<_>>()
+                .join(", "),
+            held.worst_age_ns as f64 * 1e-6,
+            if held.before_all > 0 {
+                format!("; {} sample(s) before every part had arrived were dropped", held.before_all)
+            } else {
+                String::new()
+            }
+        )
+    }
 }
 
 impl JointSamples {
