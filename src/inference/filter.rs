@@ -346,12 +346,52 @@ impl Filter {
         let t = self.state.t;
         let d = self.demo.dof();
         let n = self.cfg.particles;
-        let theta = self.demo.position(t);
-        let u = self.demo.velocity(t);
+        let noise_seed = self.draw_switches(t);
+        let (map_k, mut max) = self.propagate_and_weigh(t, noise_seed, parallel);
+        let switched = self.switching.len();
+        // No particle gives the observation a finite likelihood (an absurd value in the
+        // log): the step carries no information, so every particle keeps equal weight.
+        let unweighable = !max.is_finite();
+        if unweighable {
+            self.logw.fill(0.0);
+            max = 0.0;
+            // A replay of a step already reported has it listed.
+            if t >= self.reports.len() {
+                self.unweighable.push(t);
+            }
+        }
+        let (sum, sum_sq) = self.weight_sums(max, parallel);
+        let log_likelihood = if unweighable {
+            f64::NEG_INFINITY
+        } else {
+            max + sum.ln() - (n as f64).ln() + self.log_norm
+        };
+        self.weight_sum = sum;
+        let map = Controller {
+            goal: (0..d).map(|j| self.state.goals[j * n + map_k]).collect(),
+            gain: self.state.gains[map_k],
+        };
+        // Resampling reads every goal once more; the weighted means are taken on the way.
+        let mean = self.resample();
+        StepReport {
+            t,
+            n_eff: sum * sum / sum_sq,
+            log_likelihood,
+            map,
+            mean,
+            switched,
+        }
+    }
+
+    /// The step's random draws, in a fixed order: switch decisions, the prior's goals for
+    /// the particles that switched, the seed of every jitter, then redrawn gains. Returns
+    /// the jitters' seed.
+    #[inline(always)]
+    fn draw_switches(&mut self, t: usize) -> u64 {
+        let n = self.cfg.particles;
+        let d = self.demo.dof();
         let p = self.cfg.switch_probability;
         let state = &mut self.state;
-        // Random numbers in a fixed order: switch decisions, then every jitter, then the
-        // prior's draws for the particles that switched.
         self.switching.clear();
         if p >= 1.0 {
             self.switching.extend(0..n);
@@ -395,16 +435,25 @@ impl Filter {
                 self.redrawn_gains.push(g);
             }
         }
+        noise_seed
+    }
+
+    /// Propagate every particle and weigh it against sample `t`, block by block; returns
+    /// the MAP particle (the first of the highest weights) and its log weight.
+    #[inline(always)]
+    fn propagate_and_weigh(&mut self, t: usize, noise_seed: u64, parallel: bool) -> (usize, f64) {
+        let n = self.cfg.particles;
+        let d = self.demo.dof();
         let blocks = n.div_ceil(BLOCK);
         let shared = BlockInputs {
             n,
             d,
-            theta,
-            u,
+            theta: self.demo.position(t),
+            u: self.demo.velocity(t),
             noise_seed,
             simd: self.simd,
-            goals: SharedSlice::new(&mut state.goals),
-            gains: SharedSlice::new(&mut state.gains),
+            goals: SharedSlice::new(&mut self.state.goals),
+            gains: SharedSlice::new(&mut self.state.gains),
             logw: SharedSlice::new(&mut self.logw),
             switching: &self.switching,
             switch_goals: &self.switch_goals,
@@ -435,7 +484,6 @@ impl Filter {
                 self.block_best.push(best);
             }
         }
-        // The first of the highest weights is the MAP particle.
         let (mut map_k, mut max) = (0, f64::NEG_INFINITY);
         for &(m, k) in &self.block_best {
             if m > max {
@@ -443,21 +491,14 @@ impl Filter {
                 map_k = k;
             }
         }
-        let switched = self.switching.len();
-        // No particle gives the observation a finite likelihood (an absurd value in the
-        // log): the step carries no information, so every particle keeps equal weight.
-        let unweighable = !max.is_finite();
-        if unweighable {
-            self.logw.fill(0.0);
-            max = 0.0;
-            // A replay of a step already reported has it listed.
-            if t >= self.reports.len() {
-                self.unweighable.push(t);
-            }
-        }
+        (map_k, max)
+    }
 
-        // Unnormalised weights and their sums; resampling works with these.
-        // Per block, in block order, so the sums are the same on any number of threads.
+    /// Unnormalised weights (relative to `max`) and their sum and sum of squares;
+    /// resampling works with these. Per block, in block order, so the sums are the same
+    /// on any number of threads.
+    #[inline(always)]
+    fn weight_sums(&mut self, max: f64, parallel: bool) -> (f64, f64) {
         let simd = self.simd;
         let weigh = |w: &mut [f64]| weigh_block(w, max, simd);
         if parallel {
@@ -476,26 +517,7 @@ impl Filter {
             sum += s;
             sum_sq += s2;
         }
-        let log_likelihood = if unweighable {
-            f64::NEG_INFINITY
-        } else {
-            max + sum.ln() - (n as f64).ln() + self.log_norm
-        };
-        self.weight_sum = sum;
-        let map = Controller {
-            goal: (0..d).map(|j| state.goals[j * n + map_k]).collect(),
-            gain: state.gains[map_k],
-        };
-        // Resampling reads every goal once more; the weighted means are taken on the way.
-        let mean = self.resample();
-        StepReport {
-            t,
-            n_eff: sum * sum / sum_sq,
-            log_likelihood,
-            map,
-            mean,
-            switched,
-        }
+        (sum, sum_sq)
     }
 
     /// Draw the next generation; returns the weighted mean controller of this one.

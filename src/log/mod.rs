@@ -980,27 +980,10 @@ fn load_inner(
         None => mcap_scan::scan(log, |_| false, |_, _, _, _| Ok(()))?,
     };
     let roles = assign_roles(&cat, &opts.topics)?;
-    let joints_topic = roles.get(&Role::Joints).cloned().ok_or_else(|| {
-        anyhow!(
-            "the log holds no demonstration: no channel has schema {} with cdr encoding \
-             (it has {} topic(s): {})",
-            ros::JOINT_STATE,
-            cat.channels.len(),
-            cat.channels
-                .values()
-                .map(|c| format!(
-                    "{} [{}]",
-                    c.topic,
-                    if c.schema.is_empty() {
-                        "no schema"
-                    } else {
-                        &c.schema
-                    }
-                ))
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    })?;
+    let joints_topic = roles
+        .get(&Role::Joints)
+        .cloned()
+        .ok_or_else(|| no_joint_channel(&cat))?;
     let mut topic_role: HashMap<String, Role> =
         roles.iter().map(|(r, t)| (t.clone(), *r)).collect();
     let joint_topics = joint_topics(&cat, &opts.topics, &roles);
@@ -1024,15 +1007,7 @@ fn load_inner(
     if raw.is_empty() {
         bail!("the joint channel {joints_topic} has no messages");
     }
-    // Every joint name the messages use, in the order they first name them.
-    let mut named: Vec<String> = Vec::new();
-    for l in distinct_lists(&raw) {
-        for n in l.iter() {
-            if !named.contains(n) {
-                named.push(n.clone());
-            }
-        }
-    }
+    let named = names_in_order(&raw);
     let description_topic = roles.get(&Role::RobotDescription).cloned();
     let mut robot = choose_robot(
         opts.urdf.as_deref(),
@@ -1121,6 +1096,42 @@ fn load_inner(
         notes,
         episode: None,
     })
+}
+
+/// The error for a log without a joint channel, listing what it has.
+fn no_joint_channel(cat: &catalogue::Catalogue) -> anyhow::Error {
+    anyhow!(
+        "the log holds no demonstration: no channel has schema {} with cdr encoding \
+             (it has {} topic(s): {})",
+        ros::JOINT_STATE,
+        cat.channels.len(),
+        cat.channels
+            .values()
+            .map(|c| format!(
+                "{} [{}]",
+                c.topic,
+                if c.schema.is_empty() {
+                    "no schema"
+                } else {
+                    &c.schema
+                }
+            ))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+/// Every joint name the messages use, in the order they first name them.
+fn names_in_order(raw: &[RawJoints]) -> Vec<String> {
+    let mut named: Vec<String> = Vec::new();
+    for l in distinct_lists(raw) {
+        for n in l.iter() {
+            if !named.contains(n) {
+                named.push(n.clone());
+            }
+        }
+    }
+    named
 }
 
 /// What one pass over a log's messages gathers, each by its role.

@@ -991,42 +991,24 @@ impl Pairs {
     }
 }
 
-/// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
-/// lowers BIC most until no merge lowers it.
-fn group(
-    sums: &[Sums],
-    fits: &[Fit],
-    model: &Model,
-    continuous: &[bool],
-) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
-    let s = sums.len();
-    let d = model.w.len() as f64;
-    let infos: Vec<DMatrix<f64>> = sums
-        .iter()
-        .zip(fits)
-        .map(|(s, f)| segment_info(s, f, &model.w))
-        .collect();
-    let groups: Vec<Group> = (0..s)
-        .map(|i| Group {
-            members: vec![i],
-            rss: fits[i].rss,
-            goal: fits[i].goal.clone(),
-            info: infos[i].clone(),
-        })
-        .collect();
-    let mut bic = vec![None; s];
-    if s > 0 {
-        bic[s - 1] = Some(
-            model.evidence * 0.5 * groups.iter().map(|g| g.rss).sum::<f64>()
-                + 0.5 * d * s as f64 * model.penalty,
-        );
-    }
-    // Merges of small groups are fitted exactly; beyond this many visits, by the
-    // quadratic (information) approximation of each group's residual around its goal,
-    // which costs O(d³) whatever the groups' sizes, so long demos stay linear in length.
-    const EXACT_UP_TO: usize = 24;
-    let merged_fit = |a: &Group, b: &Group| -> (f64, Vec<f64>, DMatrix<f64>) {
-        let gb = turned_onto(&a.goal, &b.goal, continuous);
+/// Merges of small groups are fitted exactly; beyond this many visits, by the quadratic
+/// (information) approximation of each group's residual around its goal, which costs
+/// O(d³) whatever the groups' sizes, so long demos stay linear in length.
+const EXACT_UP_TO: usize = 24;
+
+/// What fitting a merge of two groups needs: the segments' sums and fits, the model and
+/// which joints are continuous.
+struct Merging<'a> {
+    sums: &'a [Sums],
+    fits: &'a [Fit],
+    model: &'a Model<'a>,
+    continuous: &'a [bool],
+}
+
+impl Merging<'_> {
+    /// The merged group's residual, goal and information.
+    fn merged_fit(&self, a: &Group, b: &Group) -> (f64, Vec<f64>, DMatrix<f64>) {
+        let gb = turned_onto(&a.goal, &b.goal, self.continuous);
         let info = &a.info + &b.info;
         let rhs = &a.info * DVector::from_column_slice(&a.goal)
             + &b.info * DVector::from_column_slice(&gb);
@@ -1036,7 +1018,14 @@ fn group(
         };
         if a.members.len() + b.members.len() <= EXACT_UP_TO {
             let members: Vec<usize> = a.members.iter().chain(&b.members).copied().collect();
-            let (rss, goal) = shared_rss(&members, sums, fits, model, continuous, &goal);
+            let (rss, goal) = shared_rss(
+                &members,
+                self.sums,
+                self.fits,
+                self.model,
+                self.continuous,
+                &goal,
+            );
             return (rss, goal, info);
         }
         let diff = DVector::from_iterator(a.goal.len(), a.goal.iter().zip(&gb).map(|(x, y)| x - y));
@@ -1046,23 +1035,26 @@ fn group(
             None => f64::INFINITY,
         };
         (a.rss + b.rss + cost, goal, info)
-    };
-    let gain_of = |x: &Group, y: &Group| -> f64 {
-        let (rss, _, _) = merged_fit(x, y);
-        model.evidence * 0.5 * (rss - x.rss - y.rss)
-            - merge_allowance(d, x.members.len() + y.members.len(), model.penalty)
-    };
-    // Candidate pairs and their BIC change, kept between merges: a merge only changes the
-    // pairs of the group it makes. Groups keep their index; merged-away ones become None.
-    let mut alive: Vec<Option<Group>> = groups.into_iter().map(Some).collect();
-    let mut near = super::near::NearIndex::new(
-        alive.iter().flatten().map(|g| g.goal.clone()).collect(),
-        &model.w,
-        continuous,
-    );
-    let mut pairs = Pairs::new(alive.len());
-    {
+    }
+
+    /// The change in BIC a merge makes (negative: the merge is worth it).
+    fn gain_of(&self, x: &Group, y: &Group) -> f64 {
+        let d = self.model.w.len() as f64;
+        let (rss, _, _) = self.merged_fit(x, y);
+        self.model.evidence * 0.5 * (rss - x.rss - y.rss)
+            - merge_allowance(d, x.members.len() + y.members.len(), self.model.penalty)
+    }
+
+    fn bic(&self, alive: &[Option<Group>], count: usize) -> f64 {
+        let d = self.model.w.len() as f64;
+        self.model.evidence * 0.5 * alive.iter().flatten().map(|g| g.rss).sum::<f64>()
+            + 0.5 * d * count as f64 * self.model.penalty
+    }
+
+    /// Each group's pairs with its nearest groups, and their BIC change.
+    fn first_pairs(&self, alive: &[Option<Group>], near: &super::near::NearIndex) -> Pairs {
         use rayon::prelude::*;
+        let mut pairs = Pairs::new(alive.len());
         let mut keys: Vec<(usize, usize)> = (0..alive.len())
             .into_par_iter()
             .with_min_len(64)
@@ -1078,7 +1070,7 @@ fn group(
             .par_iter()
             .with_min_len(16)
             .map(|key| {
-                gain_of(
+                self.gain_of(
                     alive[key.0].as_ref().unwrap(),
                     alive[key.1].as_ref().unwrap(),
                 )
@@ -1087,17 +1079,20 @@ fn group(
         for (key, g) in keys.into_iter().zip(gains) {
             pairs.insert(key, g);
         }
+        pairs
     }
-    let mut count = alive.len();
-    while count > 1 {
-        let Some(((a, b), gain)) = pairs.best() else {
-            break;
-        };
-        if gain >= 0.0 {
-            break;
-        }
+
+    /// Merge b into a, then refit every pair that involved a or b against the merged
+    /// group, and give it its own nearest neighbours.
+    fn merge(
+        &self,
+        alive: &mut [Option<Group>],
+        near: &mut super::near::NearIndex,
+        pairs: &mut Pairs,
+        (a, b): (usize, usize),
+    ) {
         let gb = alive[b].take().expect("alive");
-        let (rss, goal, info) = merged_fit(alive[a].as_ref().unwrap(), &gb);
+        let (rss, goal, info) = self.merged_fit(alive[a].as_ref().unwrap(), &gb);
         let ga = alive[a].as_mut().unwrap();
         ga.members.extend(gb.members);
         ga.rss = rss;
@@ -1105,9 +1100,6 @@ fn group(
         ga.info = info;
         near.remove(b);
         near.set(a, goal);
-        count -= 1;
-        // Every pair that involved a or b is refitted against the merged group, and the
-        // merged group gets its own nearest neighbours.
         let mut partners = pairs.take_involving(a, b);
         // Those, and the merged group's own nearest, but only the nearest of them all:
         // far groups were never going to merge with it, and refitting them all would make
@@ -1124,16 +1116,69 @@ fn group(
         partners.truncate(NEAREST);
         for x in partners {
             let key = (a.min(x), a.max(x));
-            let g = gain_of(
+            let g = self.gain_of(
                 alive[key.0].as_ref().unwrap(),
                 alive[key.1].as_ref().unwrap(),
             );
             pairs.insert(key, g);
         }
-        bic[count - 1] = Some(
-            model.evidence * 0.5 * alive.iter().flatten().map(|g| g.rss).sum::<f64>()
-                + 0.5 * d * count as f64 * model.penalty,
-        );
+    }
+}
+
+/// Agglomerative grouping of segments into shared-goal controllers: merge the pair that
+/// lowers BIC most until no merge lowers it.
+fn group(
+    sums: &[Sums],
+    fits: &[Fit],
+    model: &Model,
+    continuous: &[bool],
+) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
+    let s = sums.len();
+    let merging = Merging {
+        sums,
+        fits,
+        model,
+        continuous,
+    };
+    let infos: Vec<DMatrix<f64>> = sums
+        .iter()
+        .zip(fits)
+        .map(|(s, f)| segment_info(s, f, &model.w))
+        .collect();
+    // Groups keep their index; merged-away ones become None.
+    let mut alive: Vec<Option<Group>> = (0..s)
+        .map(|i| {
+            Some(Group {
+                members: vec![i],
+                rss: fits[i].rss,
+                goal: fits[i].goal.clone(),
+                info: infos[i].clone(),
+            })
+        })
+        .collect();
+    let mut bic = vec![None; s];
+    if s > 0 {
+        bic[s - 1] = Some(merging.bic(&alive, s));
+    }
+    let mut near = super::near::NearIndex::new(
+        alive.iter().flatten().map(|g| g.goal.clone()).collect(),
+        &model.w,
+        continuous,
+    );
+    // Candidate pairs and their BIC change, kept between merges: a merge only changes the
+    // pairs of the group it makes.
+    let mut pairs = merging.first_pairs(&alive, &near);
+    let mut count = alive.len();
+    while count > 1 {
+        let Some((pair, gain)) = pairs.best() else {
+            break;
+        };
+        if gain >= 0.0 {
+            break;
+        }
+        merging.merge(&mut alive, &mut near, &mut pairs, pair);
+        count -= 1;
+        bic[count - 1] = Some(merging.bic(&alive, count));
     }
     // Exact fits of the groups found, then single segments moved where they fit best.
     let mut groups: Vec<Group> = alive
@@ -1147,8 +1192,12 @@ fn group(
         })
         .collect();
     reassign(&mut groups, sums, fits, &infos, model, continuous);
-    // Labels by first appearance.
-    let mut of_segment = vec![0usize; s];
+    let (labels, goals) = labels_by_first_appearance(&groups, s);
+    (labels, goals, bic)
+}
+
+fn labels_by_first_appearance(groups: &[Group], segments: usize) -> (Vec<usize>, Vec<Vec<f64>>) {
+    let mut of_segment = vec![0usize; segments];
     for (gi, g) in groups.iter().enumerate() {
         for &m in &g.members {
             of_segment[m] = gi;
@@ -1165,5 +1214,5 @@ fn group(
         .map(|g| order.iter().position(|o| o == g).unwrap())
         .collect();
     let goals = order.iter().map(|&g| groups[g].goal.clone()).collect();
-    (labels, goals, bic)
+    (labels, goals)
 }
