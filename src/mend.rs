@@ -16,6 +16,8 @@ pub enum LoadOption {
     Topics,
     /// The joints' topic (`topics`, role `joints`).
     JointTopics,
+    /// The stretch of the log to explain (`from`, `to`).
+    Window,
 }
 
 /// One thing a user can change.

@@ -239,6 +239,13 @@ pub(crate) struct LoadArgs {
     /// log has no ground-truth channel).
     #[arg(long, value_name = "FILE")]
     pub(crate) truth: Option<PathBuf>,
+    /// Explain the log from this many seconds after its first joint sample (default: its
+    /// start; for a Funnel execution, where its look move ended).
+    #[arg(long, value_name = "SECONDS")]
+    pub(crate) from: Option<f64>,
+    /// Explain the log up to this many seconds after its first joint sample (default: its end).
+    #[arg(long, value_name = "SECONDS")]
+    pub(crate) to: Option<f64>,
 }
 
 impl LoadArgs {
@@ -257,6 +264,8 @@ impl LoadArgs {
                 .map(log::parse_pose)
                 .transpose()?,
             truth: self.truth.clone(),
+            from_s: self.from,
+            to_s: self.to,
             ..Default::default()
         })
     }

@@ -162,6 +162,7 @@ fn flag_hint(e: &anyhow::Error) -> Option<String> {
                 LoadOption::CameraPose => "--camera-pose x,y,z,qx,qy,qz,qw",
                 LoadOption::Topics => "--topic ROLE=TOPIC",
                 LoadOption::JointTopics => "--topic joints=TOPIC",
+                LoadOption::Window => "--from SECONDS / --to SECONDS",
             }
             .into(),
             Knob::Setting(None) => "--set KEY=VALUE".into(),

@@ -230,6 +230,12 @@ impl ImageStore {
         });
     }
 
+    /// Keep only the frames stamped from `from_ns` up to `to_ns` (a window of the log).
+    pub(crate) fn keep_between(&mut self, from_ns: u64, to_ns: u64) {
+        self.entries
+            .retain(|e| e.stamp_ns >= from_ns && e.stamp_ns <= to_ns);
+    }
+
     /// Put frames on the joint clock (seconds since `start_ns`) in time order.
     pub(crate) fn set_clock(&mut self, start_ns: u64) {
         for e in self.entries.iter_mut() {

@@ -31,6 +31,38 @@ pub(super) struct JointSamples {
     pub log_times: Vec<u64>,
 }
 
+impl JointSamples {
+    /// Only the samples stamped from `from_ns` up to `to_ns`.
+    pub(super) fn window(self, from_ns: u64, to_ns: u64) -> JointSamples {
+        let keep: Vec<bool> = self
+            .stamps
+            .iter()
+            .map(|&t| t >= from_ns && t <= to_ns)
+            .collect();
+        let dof = self.positions.len() / self.stamps.len().max(1);
+        let rows = |v: Vec<f64>| -> Vec<f64> {
+            v.chunks(dof.max(1))
+                .zip(&keep)
+                .filter(|(_, &k)| k)
+                .flat_map(|(r, _)| r.iter().copied())
+                .collect()
+        };
+        let kept = |v: Vec<u64>| -> Vec<u64> {
+            v.into_iter()
+                .zip(&keep)
+                .filter(|(_, &k)| k)
+                .map(|(x, _)| x)
+                .collect()
+        };
+        JointSamples {
+            positions: rows(self.positions),
+            velocities: self.velocities.map(rows),
+            stamps: kept(self.stamps),
+            log_times: kept(self.log_times),
+        }
+    }
+}
+
 /// Messages that share one list of names (and topic): a part of a tick.
 struct Part {
     topic: Arc<str>,

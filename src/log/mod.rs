@@ -349,6 +349,10 @@ pub struct LoadOptions {
     /// Ground truth from this sidecar file (default: `LOG.truth.json` when the log has no
     /// ground-truth channel and that file exists).
     pub truth: Option<PathBuf>,
+    /// Explain only the samples from this many seconds into the log (default: its start,
+    /// or where a Funnel execution's look move ended) up to `to_s` (default: its end).
+    pub from_s: Option<f64>,
+    pub to_s: Option<f64>,
 }
 
 /// Parse `x,y,z,qx,qy,qz,qw` (metres; a unit quaternion, normalised here).
@@ -1032,6 +1036,7 @@ fn load_inner(
     let raw = in_time_order(raw, &joints_label, &mut notes);
     let samples = joints::assemble(&raw, &joint_names, &joints_label, &mut notes)?;
     drop(raw);
+    let (samples, windowed) = in_window(samples, opts, scene.as_ref(), &joints_topic, &mut notes)?;
     let (mut positions, stamps, log_times) = (samples.positions, samples.stamps, samples.log_times);
     let (msg_velocities, all_velocities) = match samples.velocities {
         Some(v) => (v, true),
@@ -1063,6 +1068,9 @@ fn load_inner(
     );
 
     // Images on the joint clock.
+    if windowed {
+        images.keep_between(start_ns, *stamps.last().expect("samples"));
+    }
     images.set_clock(start_ns);
     if let Some(Err(e)) = first_frame {
         return Err(e.context(format!("the first image on {}", roles[&Role::Image])));
@@ -1119,6 +1127,63 @@ fn no_joint_channel(cat: &catalogue::Catalogue) -> anyhow::Error {
             .collect::<Vec<_>>()
             .join(", ")
     )
+}
+
+/// The samples of the window asked for: `from_s`..`to_s`, else from where the executor's
+/// look move ended in a Funnel execution (the scene record's `execution.look`), which is
+/// not the program's.
+fn in_window(
+    samples: joints::JointSamples,
+    opts: &LoadOptions,
+    scene: Option<&serde_json::Value>,
+    joints_topic: &str,
+    notes: &mut Vec<String>,
+) -> Result<(joints::JointSamples, bool)> {
+    let look_end = scene
+        .and_then(|s| s.pointer("/execution/look/until_s"))
+        .and_then(|v| v.as_f64());
+    let from_s = match (opts.from_s, look_end) {
+        (Some(f), _) => Some(f),
+        (None, Some(end)) => {
+            notes.push(format!(
+                "explained from {end:.2} s: before it the executor moved the arm to its look pose to see every object \
+                 (the scene record's execution.look), which is not one of the program's controllers (load option `from` to change)"
+            ));
+            Some(end)
+        }
+        (None, None) => None,
+    };
+    if from_s.is_none() && opts.to_s.is_none() {
+        return Ok((samples, false));
+    }
+    let first = samples.stamps[0];
+    let at = |s: f64| first.saturating_add((s.max(0.0) * 1e9).round() as u64);
+    let (from_ns, to_ns) = (from_s.map_or(first, at), opts.to_s.map_or(u64::MAX, at));
+    let total = samples.stamps.len();
+    let kept = samples.window(from_ns, to_ns);
+    if kept.stamps.len() < 3 {
+        return Err(Mend::load(
+            &[LoadOption::Window],
+            format!(
+                "{joints_topic}: the window {}..{} s holds {} of the log's {total} samples; a demonstration needs at least 3 \
+                 (load options `from` and `to`, seconds from the log's first sample)",
+                from_s.unwrap_or(0.0),
+                opts.to_s.map_or("the end".to_string(), |t| t.to_string()),
+                kept.stamps.len()
+            ),
+        )
+        .into());
+    }
+    if opts.from_s.is_some() || opts.to_s.is_some() {
+        notes.push(format!(
+            "explained the window {:.2}..{} s: {} of {total} samples",
+            from_s.unwrap_or(0.0),
+            opts.to_s
+                .map_or("the end".to_string(), |t| format!("{t:.2}")),
+            kept.stamps.len()
+        ));
+    }
+    Ok((kept, true))
 }
 
 /// Every joint name the messages use, in the order they first name them.
