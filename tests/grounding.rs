@@ -396,4 +396,139 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
             out.visited, out.intended
         );
     }
+    // Scene 10: the arm at home hides symbol 0's object. From home alone its goal cannot
+    // be read; the executor reads it from the look pose, and every move is right.
+    let hidden = ex::rearranged_scene(&robot, 10);
+    let from_home = g.read_goals(
+        &robot,
+        &hidden.camera,
+        &funnel::sim::render_scene(&robot, &hidden, &hidden.home),
+    );
+    assert!(
+        format!("{:#}", from_home.expect_err("hidden at home")).contains("symbol 0"),
+        "symbol 0 is hidden at home"
+    );
+    let (rec, out) = ex::run_grounded(&robot, &hidden, &trace, &gains, &g, &objects).unwrap();
+    assert!(out.success, "visited {:?}", out.visited);
+    let look = out.look.clone().expect("the look pose was needed");
+    assert!(look.unclear_at_home.contains(&0), "{look:?}");
+    assert!(
+        look.pose.hidden < 0.5 * look.pose.hidden_at_home,
+        "{look:?}"
+    );
+    assert!(
+        out.goal_errors_m.iter().all(|&e| e < 0.01),
+        "{:?}",
+        out.goal_errors_m
+    );
+    // The look move is in the log as the executor's; the explanation starts after it and
+    // finds the demo's program, while the whole log has one controller more.
+    let path = dir.path().join("looked.mcap");
+    let mut rec = rec;
+    rec.frames.clear();
+    funnel::sim::write_mcap(
+        &path,
+        &robot,
+        funnel::robot::PR2_ARM_URDF,
+        &hidden,
+        &rec,
+        None,
+    )
+    .unwrap();
+    let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
+    assert_eq!(d.len(), rec.positions.len() - look.samples);
+    assert!(
+        d.notes.iter().any(|n| n.contains("look pose")),
+        "{:?}",
+        d.notes
+    );
+    let whole = load_demo(
+        &path,
+        &LoadOptions {
+            from_s: Some(0.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(whole.len(), rec.positions.len());
+    let explain = |demo: Arc<funnel::log::Demo>| {
+        Job::new(
+            LoadedLog {
+                path: path.display().to_string(),
+                hash: "x".into(),
+                demo,
+                load_s: 0.0,
+            },
+            RunInputs::new(
+                PriorSpec::Baseline,
+                Config {
+                    particles: 200,
+                    ..Default::default()
+                },
+                0,
+                5,
+            )
+            .unwrap(),
+        )
+        .explain(|_, _| {})
+        .unwrap()
+    };
+    let program_part = explain(d);
+    assert_eq!(program_part.summary.k, goals.len());
+    assert!(ex::same_program(
+        &trace,
+        &funnel::program::expand(&program_part.program)
+    ));
+    assert_eq!(explain(Arc::new(whole)).summary.k, goals.len() + 1);
+    // Light 30% darker, and two objects exchanged: every move right. (Under light 30%
+    // brighter a bright object clips at 255; this test's short training, a quarter of
+    // the default's images, does not learn it, the default's does.)
+    for (condition, seed) in [
+        (ex::SceneCondition::Brightness, 3),
+        (ex::SceneCondition::Swapped, 1),
+    ] {
+        let scene = ex::scene_under(&robot, condition, seed);
+        let (_, out) = ex::run_grounded(&robot, &scene, &trace, &gains, &g, &objects).unwrap();
+        assert!(
+            out.success,
+            "{condition:?} {seed}: visited {:?}",
+            out.visited
+        );
+    }
+    // A second object like symbol 3's: the executor says it cannot tell them apart
+    // rather than guess.
+    let twin = ex::scene_under(&robot, ex::SceneCondition::Distractor, 2001);
+    let err = ex::run_grounded(&robot, &twin, &trace, &gains, &g, &objects)
+        .expect_err("two objects alike");
+    assert!(format!("{err:#}").contains(ex::AMBIGUOUS), "{err:#}");
+    // An object in no view: an error that names the symbol and the views tried.
+    let mut gone = ex::rearranged_scene(&robot, 1);
+    gone.objects.remove(objects[4]);
+    let err =
+        ex::run_grounded(&robot, &gone, &trace, &gains, &g, &objects).expect_err("symbol 4 gone");
+    let text = format!("{err:#}");
+    assert!(
+        text.contains("symbol 4 was not read in any of")
+            && text.contains("home:")
+            && text.contains("the look pose:"),
+        "{text}"
+    );
+}
+
+#[test]
+fn the_look_pose_clears_the_table_and_is_repeatable() {
+    let robot = RobotModel::bundled_pr2_arm();
+    let scene = ex::rearranged_scene(&robot, 1);
+    let a = ex::look_pose_of(&robot, &scene);
+    assert!(
+        a.hidden_at_home > 0.05,
+        "the arm at home hides the table: {a:?}"
+    );
+    assert!(a.hidden < 0.01, "the look pose clears it: {a:?}");
+    assert_eq!(a, ex::look_pose_of(&robot, &scene));
+    // Above the table, within the joint limits.
+    let mut clamped = a.q.clone();
+    robot.chain.clamp(&mut clamped);
+    assert_eq!(clamped, a.q);
+    assert!(robot.chain.tool_position(&a.q).z > scene.table_height + 0.1);
 }

@@ -12,6 +12,14 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+/// A reading is clear when no link of the arm passes within this of the camera's line of
+/// sight to the object: the arm's thickness ([`super::view::LINK_RADIUS_M`]) and a little
+/// over the half-size of a tabletop object.
+const NEAR_SIGHT_M: f64 = super::view::LINK_RADIUS_M + 0.05;
+
+/// What a reading says when two objects look like a symbol's.
+pub const AMBIGUOUS: &str = "two objects look like its object";
+
 /// Sample rate of executions, and a camera frame every this many samples.
 pub const RATE_HZ: f64 = 100.0;
 pub const IMAGE_EVERY: usize = 3;
@@ -37,19 +45,104 @@ pub fn rearranged_scene(robot: &RobotModel, seed: u64) -> Scene {
         let p = [rng.gen_range(0.52..0.80), rng.gen_range(-0.60..0.20)];
         if xy
             .iter()
-            .all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= 0.12)
+            .all(|q| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() >= OBJECT_SPACING_M)
         {
             xy.push(p);
         }
     }
     for (o, p) in scene.objects.iter_mut().zip(&xy) {
-        let held = robot.chain.tool_position(&o.goal) - Vector3::from(o.position);
-        o.position[0] = p[0];
-        o.position[1] = p[1];
-        o.goal =
-            sim::position_ik_within_limits(robot, &(Vector3::from(o.position) + held), &o.goal);
+        move_object(robot, o, *p);
     }
     scene
+}
+
+/// How a test scene differs from the demo's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SceneCondition {
+    /// The objects placed anew ([`rearranged_scene`]).
+    Rearranged,
+    /// Rearranged, with a copy of one object (same colour and shape) placed as well.
+    Distractor,
+    /// Rearranged, under light 30% brighter (even seeds) or darker (odd seeds).
+    Brightness,
+    /// The demo's arrangement with two objects' places exchanged.
+    Swapped,
+}
+
+impl SceneCondition {
+    pub const ALL: [SceneCondition; 4] = [
+        SceneCondition::Rearranged,
+        SceneCondition::Distractor,
+        SceneCondition::Brightness,
+        SceneCondition::Swapped,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            SceneCondition::Rearranged => "rearranged",
+            SceneCondition::Distractor => "distractor",
+            SceneCondition::Brightness => "brightness",
+            SceneCondition::Swapped => "swapped",
+        }
+    }
+    pub fn parse(s: &str) -> Option<SceneCondition> {
+        SceneCondition::ALL.into_iter().find(|c| c.name() == s)
+    }
+}
+
+/// A test scene under `condition`, drawn from `seed`.
+pub fn scene_under(robot: &RobotModel, condition: SceneCondition, seed: u64) -> Scene {
+    match condition {
+        SceneCondition::Rearranged => rearranged_scene(robot, seed),
+        SceneCondition::Distractor => {
+            let mut scene = rearranged_scene(robot, seed);
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0xd157_ac7e);
+            let like = rng.gen_range(0..scene.objects.len());
+            let mut twin = scene.objects[like].clone();
+            twin.name = format!("a second {}", twin.name);
+            for _ in 0..1000 {
+                let p = [rng.gen_range(0.52..0.80), rng.gen_range(-0.60..0.20)];
+                if scene.objects.iter().all(|o| {
+                    ((p[0] - o.position[0]).powi(2) + (p[1] - o.position[1]).powi(2)).sqrt()
+                        >= OBJECT_SPACING_M
+                }) {
+                    move_object(robot, &mut twin, p);
+                    scene.objects.push(twin);
+                    break;
+                }
+            }
+            scene
+        }
+        SceneCondition::Brightness => {
+            let mut scene = rearranged_scene(robot, seed);
+            scene.brightness = if seed.is_multiple_of(2) { 1.3 } else { 0.7 };
+            scene
+        }
+        SceneCondition::Swapped => {
+            let mut scene = sim::build_scene(robot, &sim::InspectionOptions::default());
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5a4b);
+            let n = scene.objects.len();
+            let a = rng.gen_range(0..n);
+            let b = (a + rng.gen_range(1..n)) % n;
+            let (pa, pb) = (scene.objects[a].position, scene.objects[b].position);
+            move_object(robot, &mut scene.objects[a], [pb[0], pb[1]]);
+            move_object(robot, &mut scene.objects[b], [pa[0], pa[1]]);
+            scene
+        }
+    }
+}
+
+/// Objects of a test scene are at least this far apart (centre to centre).
+const OBJECT_SPACING_M: f64 = 0.12;
+
+/// Put an object at (x, y) on the table; its goal keeps the relation to the object it had
+/// (the tool where the demonstrator held it, relative to the object), solved again by
+/// inverse kinematics within the joint limits.
+fn move_object(robot: &RobotModel, o: &mut sim::SceneObject, xy: [f64; 2]) {
+    let held = robot.chain.tool_position(&o.goal) - Vector3::from(o.position);
+    o.position[0] = xy[0];
+    o.position[1] = xy[1];
+    o.goal = sim::position_ik_within_limits(robot, &(Vector3::from(o.position) + held), &o.goal);
 }
 
 /// The object each symbol stands for: the one whose goal in the demo's scene is nearest
@@ -95,21 +188,31 @@ fn dist(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Every symbol's goal in one scene, read once and held for every visit (the objects do
-/// not move). A symbol whose object the arm hides in one view is read from the next.
+/// not move). A symbol whose object the arm hides in one view, or shows only in part, is
+/// read from a clearer one.
 pub struct SceneGoals {
     pub goals: Vec<Option<Vec<f64>>>,
-    /// Why each symbol still unread was not found, from the last look.
-    pub missing: Vec<Option<String>>,
-    /// Views taken.
-    pub looks: usize,
+    /// How much of each object showed in the view its goal was read from (keypoint
+    /// grounding), and whether the arm was clear of the line of sight to it there.
+    shares: Vec<Option<f64>>,
+    clear: Vec<bool>,
+    /// Why each symbol was not read, view by view.
+    pub missing: Vec<Vec<String>>,
+    /// Symbols two objects looked like in some view: never read.
+    ambiguous: Vec<bool>,
+    /// The views taken, by name.
+    pub views: Vec<String>,
 }
 
 impl SceneGoals {
     pub fn new(symbols: usize) -> Self {
         SceneGoals {
             goals: vec![None; symbols],
-            missing: vec![None; symbols],
-            looks: 0,
+            shares: vec![None; symbols],
+            clear: vec![false; symbols],
+            missing: vec![Vec::new(); symbols],
+            ambiguous: vec![false; symbols],
+            views: Vec::new(),
         }
     }
 
@@ -117,62 +220,138 @@ impl SceneGoals {
         self.goals.iter().all(Option::is_some)
     }
 
-    /// Look at the scene with the arm at `q` and read every goal not yet read.
+    /// Every goal read from a view in which the arm was clear of its object.
+    pub fn all_clear(&self) -> bool {
+        self.clear.iter().all(|&c| c)
+    }
+
+    /// Whether another view could still read symbol `s`.
+    fn unread(&self, s: usize) -> bool {
+        self.goals.get(s).is_some_and(Option::is_none) && !self.ambiguous[s]
+    }
+
+    /// The symbols not yet read from a clear view.
+    pub fn unclear(&self) -> Vec<usize> {
+        (0..self.clear.len()).filter(|&s| !self.clear[s]).collect()
+    }
+
+    /// Look at the scene with the arm at `q` (the view called `view`) and read every goal
+    /// not yet read clearly; a reading that shows more of its object replaces one that
+    /// showed less. A view that shows two objects like a symbol's makes it ambiguous, however
+    /// clearly it was read before: the other one may have been hidden.
     pub fn look(
         &mut self,
+        view: &str,
         robot: &RobotModel,
         scene: &Scene,
         grounding: &Grounding,
         q: &[f64],
     ) -> Result<()> {
-        if self.complete() {
-            return Ok(());
-        }
-        self.looks += 1;
+        self.views.push(view.to_string());
         let readings =
             grounding.readings(robot, &scene.camera, &sim::render_scene(robot, scene, q))?;
+        let cam = &scene.camera;
+        let eye = cam.optical_in_base.translation.vector;
         for (s, r) in readings.into_iter().enumerate().take(self.goals.len()) {
-            if self.goals[s].is_some() {
+            if r.ambiguous && !self.ambiguous[s] {
+                self.ambiguous[s] = true;
+                self.goals[s] = None;
+                self.missing[s] = vec![format!(
+                    "{view}: {}",
+                    r.not_found.as_deref().unwrap_or_default()
+                )];
+            }
+            if self.clear[s] || self.ambiguous[s] {
                 continue;
             }
-            match r.not_found {
-                None => {
-                    self.goals[s] = Some(r.goal);
-                    self.missing[s] = None;
-                }
-                Some(why) => self.missing[s] = Some(why),
+            if let Some(why) = r.not_found {
+                self.missing[s].push(format!("{view}: {why}"));
+                continue;
+            }
+            // Clear unless the arm passes near the line of sight to the object (it may
+            // hide part of it, and the centre of the part that shows is biased).
+            let clear = r
+                .object_pixel
+                .and_then(|(u, v)| cam.pixel_on_plane(u, v, scene.table_height))
+                .is_none_or(|p| !super::view::arm_near_sight(robot, q, eye, p, NEAR_SIGHT_M));
+            let better = match (r.share, self.shares[s]) {
+                _ if self.goals[s].is_none() || clear => true,
+                (Some(now), Some(before)) => now > before,
+                _ => false,
+            };
+            if better {
+                self.clear[s] = clear;
+                self.goals[s] = Some(r.goal);
+                self.shares[s] = r.share;
             }
         }
         Ok(())
     }
 
-    /// Symbol `s`'s goal, or an error naming it.
+    /// Whether the look pose is worth a move: home left a symbol unclear, or the arm at home
+    /// hides more of the table than at the look pose (an object it hides, a second one
+    /// like a symbol's, would go unseen).
+    pub fn needs_look(&self, pose: &super::view::LookPose) -> bool {
+        !self.all_clear() || pose.hidden_at_home > pose.hidden + super::view::HIDDEN_WORTH_A_LOOK
+    }
+
+    /// Symbol `s`'s goal, or an error naming it and the views tried.
     pub fn goal(&self, s: usize, method: &str) -> Result<&[f64]> {
         match self.goals.get(s) {
             Some(Some(g)) => Ok(g),
             Some(None) => bail!(
-                "{method} grounding: {}",
-                self.missing[s].as_deref().unwrap_or("symbol not read")
+                "{method} grounding: symbol {s} was not read in any of {} view(s): {}",
+                self.views.len(),
+                self.missing[s].join("; ")
             ),
             None => bail!("no grounded goal for symbol {s}"),
         }
     }
 
-    /// Look from home, then from each goal already read (the arm goes there anyway),
-    /// until every goal is read or the views run out.
+    /// Look from home and, where that leaves a symbol unread or partly seen, from the
+    /// look pose; then from each goal already read (the arm goes there anyway), until
+    /// every goal is read or the views run out.
     pub fn read(robot: &RobotModel, scene: &Scene, grounding: &Grounding) -> Result<Self> {
         let mut g = SceneGoals::new(grounding.symbols());
-        g.look(robot, scene, grounding, &scene.home)?;
+        g.look("home", robot, scene, grounding, &scene.home)?;
+        let pose = look_pose_of(robot, scene);
+        if g.needs_look(&pose) {
+            g.look("the look pose", robot, scene, grounding, &pose.q)?;
+        }
         let mut tried = 0;
-        while !g.complete() {
+        while (0..g.goals.len()).any(|s| g.unread(s)) {
             let Some(q) = g.goals.iter().flatten().nth(tried).cloned() else {
                 break;
             };
-            g.look(robot, scene, grounding, &q)?;
+            g.look(
+                &format!("the goal of symbol {tried}"),
+                robot,
+                scene,
+                grounding,
+                &q,
+            )?;
             tried += 1;
         }
         Ok(g)
     }
+}
+
+/// The look pose for a scene's robot, camera and table.
+pub fn look_pose_of(robot: &RobotModel, scene: &Scene) -> super::view::LookPose {
+    super::view::look_pose(robot, &scene.camera, scene.table_height, &scene.home)
+}
+
+/// The executor's move to its look pose, before the program: not one of the program's
+/// controllers, so an explanation of the execution starts after it.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct LookMove {
+    /// Seconds from the log's start to where the arm reached the pose.
+    pub until_s: f64,
+    pub samples: usize,
+    pub pose: super::view::LookPose,
+    /// The symbols not read clearly at home (not found, or the arm near the line of sight
+    /// to the object).
+    pub unclear_at_home: Vec<usize>,
 }
 
 /// Projection error of each symbol's goal as read on one scene (by [`SceneGoals::read`]),
@@ -251,6 +430,9 @@ pub struct Outcome {
     pub goal_errors_m: Vec<f64>,
     pub samples: usize,
     pub seconds: f64,
+    /// The move to the look pose before the program, when home did not show every object
+    /// clearly.
+    pub look: Option<LookMove>,
 }
 
 /// Moves that reached the object they were meant for, in order.
@@ -268,6 +450,7 @@ pub struct LoggedExecution {
     pub success: bool,
     pub reach_errors_m: Vec<f64>,
     pub goal_errors_m: Vec<f64>,
+    pub look: Option<LookMove>,
 }
 
 impl LoggedExecution {
@@ -316,6 +499,14 @@ pub struct Tally {
     pub moves_right: usize,
     /// Scenes whose goals could not be read (a symbol not found): every move counts wrong.
     pub scenes_unread: usize,
+    /// Of those, scenes where two objects looked like one symbol's, so the executor said
+    /// it could not tell which one the program means rather than guess.
+    pub scenes_ambiguous: usize,
+    /// Scenes where, at home, the arm was near the camera's line of sight to an object, so
+    /// the arm moved to the look pose first.
+    pub scenes_looked: usize,
+    /// Why each unread scene was unread (its seed and the error).
+    pub unread: Vec<(u64, String)>,
     pub reach_errors_m: Vec<f64>,
     pub goal_errors_m: Vec<f64>,
 }
@@ -329,6 +520,9 @@ impl Tally {
             moves: 0,
             moves_right: 0,
             scenes_unread: 0,
+            scenes_ambiguous: 0,
+            scenes_looked: 0,
+            unread: vec![],
             reach_errors_m: vec![],
             goal_errors_m: vec![],
         }
@@ -338,15 +532,18 @@ impl Tally {
         self.scenes_ok += o.success as usize;
         self.moves += o.intended.len();
         self.moves_right += o.moves_right();
+        self.scenes_looked += o.look.is_some() as usize;
         self.reach_errors_m
             .extend(o.reach_errors_m.iter().copied().filter(|x| x.is_finite()));
         self.goal_errors_m
             .extend(o.goal_errors_m.iter().copied().filter(|x| x.is_finite()));
     }
-    pub fn add_unread(&mut self, moves: usize) {
+    pub fn add_unread(&mut self, moves: usize, seed: u64, why: &str) {
         self.scenes += 1;
         self.scenes_unread += 1;
+        self.scenes_ambiguous += why.contains(AMBIGUOUS) as usize;
         self.moves += moves;
+        self.unread.push((seed, why.to_string()));
     }
     /// (median, worst) of per-move errors; NaN when there are none.
     pub fn median_worst(errors: &[f64]) -> (f64, f64) {
@@ -445,8 +642,12 @@ fn merged(v: impl IntoIterator<Item = usize>) -> Vec<usize> {
 }
 
 /// Run the program's trace on `scene` with each symbol's goal read once by `grounding`
-/// (from home, and for a symbol the arm hid there, from where the arm is when the
-/// program first needs it) and its inferred gain. A symbol not found is an error naming it.
+/// and its inferred gain. Goals are read from home; where the arm there is near the
+/// camera's line of sight to an object (or hides it), the arm first moves to the look
+/// pose ([`super::view::look_pose`]) and reads them there (the move is recorded as the
+/// executor's, [`LookMove`]); a symbol still unread is read from wherever the arm is when
+/// the program first needs it. A symbol not read in any view is an error naming it and
+/// the views tried.
 pub fn run_grounded(
     robot: &RobotModel,
     scene: &Scene,
@@ -457,30 +658,53 @@ pub fn run_grounded(
 ) -> Result<(Recording, Outcome)> {
     let method = grounding.method().name();
     let mut goals = SceneGoals::new(grounding.symbols());
-    goals.look(robot, scene, grounding, &scene.home)?;
+    goals.look("home", robot, scene, grounding, &scene.home)?;
     let t0 = std::time::Instant::now();
-    let dt = 1.0 / RATE_HZ;
     let mut q = scene.home.clone();
     let mut rec = Recorder::new(robot);
     let mut visited = Vec::new();
     let mut reach = Vec::new();
     let mut goal_err = Vec::new();
-    for (segment, &s) in trace.iter().enumerate() {
-        goals.look(robot, scene, grounding, &q)?;
+    let mut look = None;
+    let pose = look_pose_of(robot, scene);
+    if goals.needs_look(&pose) {
+        let mut sorted = gains.to_vec();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let k = sorted.get(sorted.len() / 2).copied().unwrap_or(2.0);
+        // Labelled as no object's: the look is the executor's, not the program's.
+        drive(robot, &mut rec, &mut q, &pose.q, k, 0, scene.objects.len());
+        let unclear_at_home = goals.unclear();
+        goals.look("the look pose", robot, scene, grounding, &q)?;
+        look = Some(LookMove {
+            until_s: rec.t as f64 / RATE_HZ,
+            samples: rec.t,
+            pose,
+            unclear_at_home,
+        });
+    }
+    let first_segment = usize::from(look.is_some());
+    for (i, &s) in trace.iter().enumerate() {
+        let segment = first_segment + i;
+        if goals.unread(s) {
+            goals.look(
+                &format!("the arm before move {i}"),
+                robot,
+                scene,
+                grounding,
+                &q,
+            )?;
+        }
         let goal = goals.goal(s, method)?.to_vec();
         let k = gains.get(s).copied().unwrap_or(2.0);
-        let steps = (MOVE_LIMIT_S * RATE_HZ) as usize;
-        for _ in 0..steps {
-            let u: Vec<f64> = goal.iter().zip(&q).map(|(g, x)| k * (g - x)).collect();
-            rec.push(&q, &u, segment, objects.get(s).copied().unwrap_or(0), k);
-            for (x, v) in q.iter_mut().zip(&u) {
-                *x += v * dt;
-            }
-            robot.chain.clamp(&mut q);
-            if dist(&goal, &q) < ARRIVED {
-                break;
-            }
-        }
+        drive(
+            robot,
+            &mut rec,
+            &mut q,
+            &goal,
+            k,
+            segment,
+            objects.get(s).copied().unwrap_or(0),
+        );
         visited.push(near_object(robot, scene, &q).unwrap_or(usize::MAX));
         if let Some(o) = objects.get(s).and_then(|&o| scene.objects.get(o)) {
             reach.push((robot.chain.tool_position(&o.goal) - robot.chain.tool_position(&q)).norm());
@@ -504,9 +728,41 @@ pub fn run_grounded(
         visited,
         samples: rec.t,
         seconds: t0.elapsed().as_secs_f64(),
+        look,
     };
     rec.rec.execution = serde_json::to_value(&outcome).ok();
     Ok((rec.rec, outcome))
+}
+
+/// Drive the arm from `q` to `goal` with the proportional law u = k (goal - q), recording
+/// each sample as `segment` towards `object`, until it is within the switching radius or
+/// the move's time runs out.
+fn drive(
+    robot: &RobotModel,
+    rec: &mut Recorder,
+    q: &mut [f64],
+    goal: &[f64],
+    k: f64,
+    segment: usize,
+    object: usize,
+) {
+    let dt = 1.0 / RATE_HZ;
+    let steps = (MOVE_LIMIT_S * RATE_HZ) as usize;
+    for _ in 0..steps {
+        let u: Vec<f64> = goal
+            .iter()
+            .zip(q.iter())
+            .map(|(g, x)| k * (g - x))
+            .collect();
+        rec.push(q, &u, segment, object, k);
+        for (x, v) in q.iter_mut().zip(&u) {
+            *x += v * dt;
+        }
+        robot.chain.clamp(q);
+        if dist(goal, q) < ARRIVED {
+            break;
+        }
+    }
 }
 
 /// The end-to-end network g(I, θ) → u driving the arm alone for `duration_s`.
@@ -583,6 +839,7 @@ pub fn run_end_to_end(
         visited,
         samples: rec.t,
         seconds: t0.elapsed().as_secs_f64(),
+        look: None,
     };
     rec.rec.execution = serde_json::to_value(&outcome).ok();
     Ok((rec.rec, outcome))

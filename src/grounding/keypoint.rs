@@ -42,6 +42,9 @@ const PIXEL_THRESHOLD: f32 = 0.5;
 /// A symbol whose largest blob has fewer pixels than this share of its object's pixels
 /// in the demo has not been found.
 pub const NOT_FOUND_SHARE: f64 = 0.3;
+/// Training images under other light, and the range of its gain on every pixel.
+const LIGHT_CHANGED_SHARE: f64 = 1.0 / 3.0;
+const LIGHT_GAINS: (f64, f64) = (0.6, 1.45);
 /// Background pixels sampled per training image, beside every object pixel.
 const BACKGROUND_SAMPLES: usize = 1200;
 /// An object's pixels in a patch: those differing from the patch border's median colour
@@ -99,6 +102,18 @@ impl SymbolGeometry {
         })
     }
 
+    /// How much of the object a detection shows: its pixels against the object's in the
+    /// demo, scaled by distance (an object twice as far from the camera covers a quarter
+    /// of the pixels), so a whole object reads about 1 wherever it stands.
+    pub fn visible_share(&self, cam: &CameraModel, d: &Detection) -> f64 {
+        let eye = cam.optical_in_base.translation.vector;
+        let then = (Vector3::from(self.object_point) - eye).norm();
+        match cam.pixel_on_plane(d.u, d.v, self.object_point[2]) {
+            Some(now) if then > 0.0 => d.share * ((now - eye).norm() / then).powi(2),
+            _ => d.share,
+        }
+    }
+
     /// The joint-angle goal for this symbol's object seen at pixel (u, v): on the object's
     /// height, plus the demo's offset, solved by inverse kinematics.
     pub fn goal_at(
@@ -126,6 +141,11 @@ pub struct KeypointMeta {
     pub geometry: Vec<SymbolGeometry>,
     /// Each symbol's object's pixels in the demo image (its patch's mask).
     pub object_pixels: Vec<usize>,
+    /// The demo images' median level per channel (mostly table and floor): an image whose
+    /// medians differ is scaled back to these before detection, so a change of light does
+    /// not change the colours the network knows. Absent in models from before it was kept.
+    #[serde(default)]
+    pub scene_level: Option<[u8; 3]>,
     /// The run whose symbols were grounded, and how the network was trained.
     #[serde(flatten)]
     pub training: crate::nets::TrainingMeta,
@@ -141,12 +161,52 @@ pub struct Detection {
     pub pixels: usize,
     /// The blob's pixels as a share of the object's pixels in the demo.
     pub share: f64,
+    /// Another blob big enough to be the object, away from the first (centre, pixels):
+    /// a second object that looks the same.
+    pub rival: Option<(f64, f64, usize)>,
 }
 
 impl Detection {
     pub fn found(&self) -> bool {
         self.share >= NOT_FOUND_SHARE && self.u.is_finite()
     }
+}
+
+/// The per-channel median level of an rgb8 image.
+pub fn median_level(rgb: &[u8]) -> [u8; 3] {
+    let mut hist = [[0usize; 256]; 3];
+    for p in rgb.chunks_exact(3) {
+        for c in 0..3 {
+            hist[c][p[c] as usize] += 1;
+        }
+    }
+    let half = rgb.len() / 3 / 2;
+    hist.map(|h| {
+        let mut seen = 0;
+        h.iter()
+            .position(|&n| {
+                seen += n;
+                seen > half
+            })
+            .unwrap_or(0) as u8
+    })
+}
+
+/// `rgb` scaled per channel so that its medians are `level`'s, when they differ by more
+/// than 5% (a change of light); else None.
+fn relit(rgb: &[u8], level: [u8; 3]) -> Option<Vec<u8>> {
+    let now = median_level(rgb);
+    let gains: [f64; 3] = std::array::from_fn(|c| level[c].max(1) as f64 / now[c].max(1) as f64);
+    if gains.iter().all(|g| (g - 1.0).abs() <= 0.05) {
+        return None;
+    }
+    Some(
+        rgb.chunks_exact(3)
+            .flat_map(|p| {
+                (0..3).map(move |c| (p[c] as f64 * gains[c]).round().clamp(0.0, 255.0) as u8)
+            })
+            .collect(),
+    )
 }
 
 pub struct KeypointNet {
@@ -205,6 +265,8 @@ impl KeypointNet {
             );
         }
         let (w, h) = (width as usize, height as usize);
+        let relit = self.meta.scene_level.and_then(|level| relit(rgb, level));
+        let rgb = relit.as_deref().unwrap_or(rgb);
         let x = Tensor::from_vec(pixel_features(rgb, w, h), (w * h, FEATURES), &self.device)?;
         let p = candle_nn::ops::softmax_last_dim(&self.forward(&x)?)?;
         let p: Vec<f32> = p.flatten_all()?.to_vec1()?;
@@ -214,14 +276,22 @@ impl KeypointNet {
                 let on: Vec<bool> = (0..w * h)
                     .map(|i| p[i * classes + s + 1] >= PIXEL_THRESHOLD)
                     .collect();
-                let (u, v, pixels) = largest_blob_centre(&on, w);
-                let share = pixels as f64
-                    / self.meta.object_pixels.get(s).copied().unwrap_or(1).max(1) as f64;
+                let object = self.meta.object_pixels.get(s).copied().unwrap_or(1).max(1) as f64;
+                let blobs = blob_centres(&on, w);
+                let (u, v, pixels) = blobs.first().copied().unwrap_or((f64::NAN, f64::NAN, 0));
+                // The centres of parts of one object (the arm cutting it in two) lie within
+                // its footprint, less than its diameter apart; another object's farther.
+                let apart = 1.25 * 2.0 * (object / std::f64::consts::PI).sqrt();
+                let rival = blobs.iter().skip(1).copied().find(|&(x, y, n)| {
+                    n as f64 >= NOT_FOUND_SHARE * object
+                        && ((x - u).powi(2) + (y - v).powi(2)).sqrt() > apart
+                });
                 Detection {
                     u,
                     v,
                     pixels,
-                    share,
+                    share: pixels as f64 / object,
+                    rival,
                 }
             })
             .collect())
@@ -331,26 +401,22 @@ fn flood(on: &[bool], w: usize, seed: usize, seen: &mut [bool]) -> Vec<usize> {
 
 /// The centre (continuous pixels) and size of the largest 4-connected blob of `on`
 /// pixels; NaN and 0 when there is none.
-fn largest_blob_centre(on: &[bool], w: usize) -> (f64, f64, usize) {
+fn blob_centres(on: &[bool], w: usize) -> Vec<(f64, f64, usize)> {
     let mut seen = vec![false; on.len()];
-    let mut best: Vec<usize> = Vec::new();
+    let mut blobs: Vec<(f64, f64, usize)> = Vec::new();
     for start in 0..on.len() {
         if on[start] && !seen[start] {
             let blob = flood(on, w, start, &mut seen);
-            if blob.len() > best.len() {
-                best = blob;
-            }
+            let n = blob.len() as f64;
+            let (sx, sy) = blob.iter().fold((0.0, 0.0), |(sx, sy), &i| {
+                (sx + (i % w) as f64, sy + (i / w) as f64)
+            });
+            blobs.push((sx / n + 0.5, sy / n + 0.5, blob.len()));
         }
     }
-    let n = best.len() as f64;
-    let (sx, sy) = best.iter().fold((0.0, 0.0), |(sx, sy), &i| {
-        (sx + (i % w) as f64, sy + (i / w) as f64)
-    });
-    if best.is_empty() {
-        (f64::NAN, f64::NAN, 0)
-    } else {
-        (sx / n + 0.5, sy / n + 0.5, best.len())
-    }
+    // Largest first; of equal ones, the first found (as before: the first largest).
+    blobs.sort_by_key(|b| std::cmp::Reverse(b.2));
+    blobs
 }
 
 /// The object's pixels in a patch: those differing from the border's median colour, in
@@ -394,6 +460,9 @@ pub fn training_images(
 ) -> Vec<KeypointExample> {
     let (w, h, side) = (cut.width, cut.height, cut.side);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x6b9e_7015);
+    // The light, from a stream of its own so that placements stay as they were.
+    let mut light = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x0001_19b7);
+    let level = median_level(&cut.backgrounds.concat());
     let mut out = Vec::with_capacity(count);
     for _ in 0..count {
         let mut img = cut.backgrounds[rng.gen_range(0..cut.backgrounds.len())].clone();
@@ -427,6 +496,17 @@ pub fn training_images(
                     }
                     labels[at] = s as u8 + 1;
                 }
+            }
+        }
+        // A third of the images under other light, scaled back as detection scales an
+        // image: what a bright scene clipped stays clipped, and the network learns it.
+        if light.gen_bool(LIGHT_CHANGED_SHARE) {
+            let gain: f64 = light.gen_range(LIGHT_GAINS.0..=LIGHT_GAINS.1);
+            for p in img.iter_mut() {
+                *p = (*p as f64 * gain).round().clamp(0.0, 255.0) as u8;
+            }
+            if let Some(back) = relit(&img, level) {
+                img = back;
             }
         }
         out.push((img, labels));
@@ -566,6 +646,7 @@ pub fn ground(
             .iter()
             .map(|m| m.iter().filter(|&&x| x).count())
             .collect(),
+        scene_level: Some(median_level(&cut.backgrounds.concat())),
         training: crate::nets::TrainingMeta {
             run_id: run.run_id.clone(),
             images: 0,

@@ -23,6 +23,7 @@ pub mod executor;
 pub mod keypoint;
 pub mod net;
 pub mod study;
+pub mod view;
 
 use crate::attribution::image_input;
 use crate::log::{Demo, Frame};
@@ -499,6 +500,11 @@ pub struct GoalReading {
     pub goal: Vec<f64>,
     /// Where the object was seen (keypoint grounding), continuous pixels.
     pub object_pixel: Option<(f64, f64)>,
+    /// How much of the object showed, as a share of its pixels in the demo (keypoint
+    /// grounding; the paper's regression cannot tell).
+    pub share: Option<f64>,
+    /// Two objects looked like this symbol's.
+    pub ambiguous: bool,
     /// Why the symbol counts as not found in the image, if it does.
     pub not_found: Option<String>,
 }
@@ -548,7 +554,8 @@ impl Grounding {
                     .enumerate()
                     .map(|(s, (d, g))| {
                         // Solving IK for a symbol not found would be wasted work.
-                        let goal = d.found().then(|| g.goal_at(robot, cam, d.u, d.v)).flatten();
+                        let usable = d.found() && d.rival.is_none();
+                        let goal = usable.then(|| g.goal_at(robot, cam, d.u, d.v)).flatten();
                         let not_found = if !d.found() {
                             Some(format!(
                                 "symbol {s}: its object is not in the image (largest blob {} pixels, {:.0}% of its size in the demo; at least {:.0}% needed)",
@@ -556,12 +563,23 @@ impl Grounding {
                                 100.0 * d.share,
                                 100.0 * keypoint::NOT_FOUND_SHARE
                             ))
+                        } else if let Some((u, v, n)) = d.rival {
+                            Some(format!(
+                                "symbol {s}: {} (at pixels ({:.0}, {:.0}), {} pixels, and ({u:.0}, {v:.0}), {n} pixels), so it cannot tell which one the program means",
+                                executor::AMBIGUOUS, d.u, d.v, d.pixels
+                            ))
                         } else if goal.is_none() {
                             Some(format!("symbol {s}: the camera ray through pixel ({:.1}, {:.1}) does not meet the object's height", d.u, d.v))
                         } else {
                             None
                         };
-                        GoalReading { goal: goal.unwrap_or_else(|| g.goal.clone()), object_pixel: Some((d.u, d.v)), not_found }
+                        GoalReading {
+                            goal: goal.unwrap_or_else(|| g.goal.clone()),
+                            object_pixel: Some((d.u, d.v)),
+                            share: Some(g.visible_share(cam, d)),
+                            ambiguous: d.rival.is_some(),
+                            not_found,
+                        }
                     })
                     .collect())
             }
@@ -572,6 +590,8 @@ impl Grounding {
                         Ok(GoalReading {
                             goal: n.predict(&img)?,
                             object_pixel: None,
+                            share: None,
+                            ambiguous: false,
                             not_found: None,
                         })
                     })

@@ -17,8 +17,17 @@ use std::path::{Path, PathBuf};
 pub enum SceneChoice {
     /// The demo's own scene.
     Original,
-    /// A rearranged scene drawn from this seed.
-    Rearranged(u64),
+    /// A new scene under a condition, drawn from this seed.
+    New(ex::SceneCondition, u64),
+}
+
+/// Which scenes a study runs in: `scenes` of them under `condition`, seeds from
+/// `first_seed` on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StudyPlan {
+    pub condition: ex::SceneCondition,
+    pub scenes: usize,
+    pub first_seed: u64,
 }
 
 /// A stored run ready to execute: its program, its symbols' objects and gains, the
@@ -65,9 +74,11 @@ pub struct Fidelity {
     pub executed_program: String,
 }
 
-/// Success over many rearranged scenes, per grounding and for the end-to-end network.
+/// Success over many new scenes, per grounding and for the end-to-end network.
 #[derive(Debug, serde::Serialize)]
 pub struct SceneStudy {
+    pub condition: ex::SceneCondition,
+    pub first_seed: u64,
     pub scenes: usize,
     pub methods: Vec<ex::Tally>,
     pub seconds_per_scene: f64,
@@ -128,7 +139,7 @@ impl Executor {
     fn scene(&self, choice: SceneChoice) -> Scene {
         match choice {
             SceneChoice::Original => self.original.clone(),
-            SceneChoice::Rearranged(seed) => ex::rearranged_scene(&self.robot, seed),
+            SceneChoice::New(condition, seed) => ex::scene_under(&self.robot, condition, seed),
         }
     }
 
@@ -178,7 +189,7 @@ impl Executor {
         let scene = self.scene(choice);
         let seed = match choice {
             SceneChoice::Original => None,
-            SceneChoice::Rearranged(s) => Some(s),
+            SceneChoice::New(_, s) => Some(s),
         };
         let t0 = std::time::Instant::now();
         let (mut rec, outcome) = ex::run_grounded(
@@ -203,7 +214,13 @@ impl Executor {
             ex::same_program(&self.trace, &crate::program::expand(&explained.program));
         let fidelity = seed.is_none().then(|| {
             let step = 10;
-            let a: Vec<Vec<f64>> = rec.positions.iter().step_by(step).cloned().collect();
+            // The program's part: the look move before it is the executor's own.
+            let program_from = outcome.look.as_ref().map_or(0, |l| l.samples);
+            let a: Vec<Vec<f64>> = rec.positions[program_from..]
+                .iter()
+                .step_by(step)
+                .cloned()
+                .collect();
             let demo = &self.demo.demo;
             let b: Vec<Vec<f64>> = (0..demo.len())
                 .step_by(step)
@@ -234,31 +251,32 @@ impl Executor {
         })
     }
 
-    /// Every grounding and the end-to-end network `model` alone on rearranged scenes
-    /// 1..=`scenes`; each execution is explained and given to `keep`. `progress(scene,
-    /// scenes, line)` says how each scene went.
+    /// Every grounding, and the end-to-end network `model` alone when the plan says so, on
+    /// the plan's scenes; each execution is explained and given to `keep`.
+    /// `progress(done, scenes, line)` says how each scene went.
     pub fn scene_study(
         &self,
-        scenes: usize,
-        model: &crate::attribution::Model,
+        plan: &StudyPlan,
+        model: Option<&crate::attribution::Model>,
         mut keep: impl FnMut(RunRecord) -> Result<()>,
         mut progress: impl FnMut(usize, usize, &str),
     ) -> Result<SceneStudy> {
+        let scenes = plan.scenes;
         let names: Vec<String> = self
             .groundings
             .iter()
             .map(|g| g.method().name().to_string())
-            .chain(["end-to-end".to_string()])
+            .chain(model.map(|_| "end-to-end".to_string()))
             .collect();
         let mut tally: Vec<ex::Tally> = names.iter().map(|m| ex::Tally::new(m)).collect();
         let t0 = std::time::Instant::now();
         let intended: Vec<usize> = self.trace.iter().map(|&s| self.objects[s]).collect();
         let duration = self.demo.demo.times.last().copied().unwrap_or(40.0);
         for i in 1..=scenes {
-            let seed = i as u64;
-            let scene = ex::rearranged_scene(&self.robot, seed);
+            let seed = plan.first_seed + i as u64 - 1;
+            let scene = ex::scene_under(&self.robot, plan.condition, seed);
             let mut line = Vec::new();
-            let mut runs: Vec<Option<(Recording, ex::Outcome)>> = Vec::new();
+            let mut runs: Vec<Result<(Recording, ex::Outcome), String>> = Vec::new();
             for g in &self.groundings {
                 let run = ex::run_grounded(
                     &self.robot,
@@ -271,39 +289,58 @@ impl Executor {
                 if let Err(e) = &run {
                     line.push(format!("{}: {e:#}", g.method().name()));
                 }
-                runs.push(run.ok());
+                runs.push(run.map_err(|e| format!("{e:#}")));
             }
-            runs.push(Some(ex::run_end_to_end(
-                &self.robot,
-                &scene,
-                model,
-                &intended,
-                duration,
-            )?));
+            if let Some(model) = model {
+                runs.push(Ok(ex::run_end_to_end(
+                    &self.robot,
+                    &scene,
+                    model,
+                    &intended,
+                    duration,
+                )?));
+            }
             for (k, run) in runs.iter_mut().enumerate() {
-                let Some((rec, out)) = run.as_mut() else {
-                    tally[k].add_unread(intended.len());
-                    continue;
+                let (rec, out) = match run {
+                    Ok(r) => r,
+                    Err(why) => {
+                        tally[k].add_unread(intended.len(), seed, why);
+                        continue;
+                    }
                 };
-                let path = self.scratch.join(format!("scene{i}-{}.mcap", out.method));
+                let path = self
+                    .scratch
+                    .join(format!("scene{seed}-{}.mcap", out.method));
                 rec.frames.clear();
                 self.write(rec, &scene, &path)?;
                 let mut r = self.explain(&path, out, Some(seed))?;
-                r.spec.log = format!("execute:{}:scene{i}:{}", self.record.id, out.method);
+                r.spec.log = format!(
+                    "execute:{}:{}-scene{seed}:{}",
+                    self.record.id,
+                    plan.condition.name(),
+                    out.method
+                );
                 keep(r)?;
                 let _ = std::fs::remove_file(&path);
                 tally[k].add(out);
                 line.push(format!(
-                    "{} {} ({}/{} moves)",
+                    "{} {} ({}/{} moves{})",
                     out.method,
                     if out.success { "ok" } else { "FAILED" },
                     out.moves_right(),
-                    out.intended.len()
+                    out.intended.len(),
+                    if out.look.is_some() {
+                        ", read from the look pose"
+                    } else {
+                        ""
+                    }
                 ));
             }
             progress(i, scenes, &line.join(", "));
         }
         Ok(SceneStudy {
+            condition: plan.condition,
+            first_seed: plan.first_seed,
             scenes,
             methods: tally,
             seconds_per_scene: t0.elapsed().as_secs_f64() / scenes.max(1) as f64,
@@ -327,8 +364,12 @@ impl SceneStudy {
             |a: usize, n: usize| format!("{a}/{n} ({:.0}%)", 100.0 * a as f64 / n.max(1) as f64);
         let _ = writeln!(
             s,
-            "over {} rearranged scenes ({:.1} s per scene for all methods):",
-            self.scenes, self.seconds_per_scene
+            "over {} {} scenes, seeds {}..={} ({:.1} s per scene for all methods):",
+            self.scenes,
+            self.condition.name(),
+            self.first_seed,
+            self.first_seed + self.scenes.max(1) as u64 - 1,
+            self.seconds_per_scene
         );
         let _ = writeln!(
             s,
@@ -345,6 +386,26 @@ impl SceneStudy {
                 cm(ex::Tally::median_worst(&t.goal_errors_m)),
                 cm(ex::Tally::median_worst(&t.reach_errors_m))
             );
+        }
+        for t in &self.methods {
+            if t.scenes_looked > 0 || t.scenes_unread > 0 {
+                let _ = writeln!(
+                    s,
+                    "{}: {} scene(s) read from the look pose (at home the arm hid part of the table or came near the line of sight to an object); \
+                     {} unread, {} of them because two objects looked like one symbol's",
+                    t.method, t.scenes_looked, t.scenes_unread, t.scenes_ambiguous
+                );
+            }
+            for (seed, why) in t.unread.iter().take(5) {
+                let _ = writeln!(s, "  scene {seed}: {why}");
+            }
+            if t.unread.len() > 5 {
+                let _ = writeln!(
+                    s,
+                    "  ... and {} more (--json lists them all)",
+                    t.unread.len() - 5
+                );
+            }
         }
         let _ = writeln!(
             s,

@@ -968,6 +968,7 @@ fn scene_of(robot: &RobotModel, goals: &[Vec<f64>], park: Vec<f64>, seed: u64) -
         table_height: 0.0,
         image_noise: 0.0,
         noise_seed: seed,
+        brightness: 1.0,
         stages: vec![],
     }
 }

@@ -197,6 +197,8 @@ pub struct Scene {
     /// Sensor noise of the camera (standard deviation in 8-bit levels), and its seed.
     pub image_noise: f64,
     pub noise_seed: u64,
+    /// The light on the scene: every pixel's level is scaled by this (1: as the demo's).
+    pub brightness: f64,
     /// The tower task's rubric stages, each a controller goal (empty for inspection).
     pub stages: Vec<Stage>,
 }
@@ -452,6 +454,7 @@ pub fn build_scene(robot: &RobotModel, opts: &InspectionOptions) -> Scene {
         table_height: TABLE_HEIGHT,
         image_noise: opts.image_noise,
         noise_seed: opts.seed,
+        brightness: 1.0,
         stages: vec![],
     }
 }

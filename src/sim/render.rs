@@ -203,6 +203,11 @@ pub fn render_scene(robot: &RobotModel, scene: &Scene, q: &[f64]) -> Vec<u8> {
             }
         }
     }
+    if scene.brightness != 1.0 {
+        for p in c.px.iter_mut() {
+            *p = (*p as f64 * scene.brightness).round().clamp(0.0, 255.0) as u8;
+        }
+    }
     c.px
 }
 
