@@ -44,6 +44,14 @@ step "grounding the inspection run's symbols (keypoint and the paper's regressio
 step "the program in 20 rearranged scenes, with each grounding and the end-to-end network alone"
 "$bin" execute "$run" --grounding "$out/grounding" --scenes 20 --json > "$out/execute-scenes.json"
 
+step "beyond the paper: the keypoint grounding in 100 rearranged scenes and 50 each of harder conditions (seeds no test uses)"
+"$bin" execute "$run" --grounding "$out/grounding" --method keypoint --scenes 100 --first-seed 5000 \
+  --condition rearranged --no-end-to-end --json > "$out/execute-rearranged.json"
+for c in distractor brightness swapped; do
+  "$bin" execute "$run" --grounding "$out/grounding" --scenes 50 --first-seed 6000 \
+    --condition "$c" --no-end-to-end --json > "$out/execute-$c.json"
+done
+
 wall=$(( $(date +%s) - start ))
 python3 scripts/reproduction_table.py "$out" "$wall" > "$out/reproduction.md"
 cat "$out/reproduction.md"

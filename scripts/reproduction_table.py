@@ -113,9 +113,34 @@ if ex:
         "funnel execute RUN --grounding G --scenes 20",
     ))
 
+def cm(errors):
+    v = sorted(e for e in errors if e == e)
+    if not v:
+        return "-"
+    return f"{100 * v[len(v) // 2]:.2f} / {100 * v[-1]:.2f} cm"
+
+conditions = []
+for c in ["rearranged", "distractor", "brightness", "swapped"]:
+    st = load(f"execute-{c}.json")
+    if not st:
+        continue
+    for m in st["methods"]:
+        if m["method"] != "keypoint":
+            continue
+        wrong = m["scenes"] - m["scenes_ok"] - m["scenes_unread"]
+        conditions.append((c, st["first_seed"], m["scenes"], m["scenes_ok"], m["scenes_ambiguous"],
+                           m["scenes_unread"] - m["scenes_ambiguous"], wrong, m["scenes_looked"],
+                           cm(m["goal_errors_m"])))
+
 print("| claim | paper | Funnel | command |")
 print("|---|---|---|---|")
 for r in rows:
     print("| " + " | ".join(x.replace("|", "\\|") for x in r) + " |")
+if conditions:
+    print("\nBeyond the paper, keypoint grounding (`funnel execute RUN --grounding G --scenes N --first-seed S --condition C --no-end-to-end`):\n")
+    print("| condition | seeds | scenes right | refused: two objects alike | unread otherwise | wrong | read from the look pose | goal error median / worst |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c, s0, n, ok, amb, unread, wrong, looked, err in conditions:
+        print(f"| {c} | {s0}..{s0 + n - 1} | {ok}/{n} | {amb} | {unread} | {wrong} | {looked} | {err} |")
 if wall is not None:
     print(f"\n`scripts/reproduce.sh` wall time on this machine: {wall // 60} min {wall % 60} s.")

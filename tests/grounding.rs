@@ -421,8 +421,9 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
         "{:?}",
         out.goal_errors_m
     );
-    // The look move is in the log as the executor's; the explanation starts after it and
-    // finds the demo's program, while the whole log has one controller more.
+    // The look move (there and back home) is in the log as the executor's; the
+    // explanation starts after it and finds the demo's program, while the whole log has
+    // two controllers more.
     let path = dir.path().join("looked.mcap");
     let mut rec = rec;
     rec.frames.clear();
@@ -479,7 +480,7 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
         &trace,
         &funnel::program::expand(&program_part.program)
     ));
-    assert_eq!(explain(Arc::new(whole)).summary.k, goals.len() + 1);
+    assert_eq!(explain(Arc::new(whole)).summary.k, goals.len() + 2);
     // Light 30% darker, and two objects exchanged: every move right. (Under light 30%
     // brighter a bright object clips at 255; this test's short training, a quarter of
     // the default's images, does not learn it, the default's does.)

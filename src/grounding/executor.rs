@@ -341,11 +341,11 @@ pub fn look_pose_of(robot: &RobotModel, scene: &Scene) -> super::view::LookPose 
     super::view::look_pose(robot, &scene.camera, scene.table_height, &scene.home)
 }
 
-/// The executor's move to its look pose, before the program: not one of the program's
-/// controllers, so an explanation of the execution starts after it.
+/// The executor's move to its look pose and back home, before the program: not the
+/// program's controllers, so an explanation of the execution starts after it.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct LookMove {
-    /// Seconds from the log's start to where the arm reached the pose.
+    /// Seconds from the log's start to where the arm was back home.
     pub until_s: f64,
     pub samples: usize,
     pub pose: super::view::LookPose,
@@ -475,6 +475,12 @@ impl LoggedExecution {
             if m.is_finite() {
                 s += &format!(", {name} {:.1} cm (worst {:.1})", 100.0 * m, 100.0 * w);
             }
+        }
+        if let Some(look) = &self.look {
+            s += &format!(
+                ", goals read from the look pose (its move ends at {:.1} s)",
+                look.until_s
+            );
         }
         s
     }
@@ -671,10 +677,30 @@ pub fn run_grounded(
         let mut sorted = gains.to_vec();
         sorted.sort_by(|a, b| a.total_cmp(b));
         let k = sorted.get(sorted.len() / 2).copied().unwrap_or(2.0);
-        // Labelled as no object's: the look is the executor's, not the program's.
-        drive(robot, &mut rec, &mut q, &pose.q, k, 0, scene.objects.len());
+        // Labelled as no object's: the look is the executor's, not the program's. The arm
+        // goes back home after it, so the program starts where the demo's did.
+        drive(
+            robot,
+            &mut rec,
+            &mut q,
+            &pose.q,
+            (k, ARRIVED),
+            0,
+            scene.objects.len(),
+        );
         let unclear_at_home = goals.unclear();
         goals.look("the look pose", robot, scene, grounding, &q)?;
+        // Settled at home as the demo started there, not only within switching distance.
+        let home = (k, 0.1 * ARRIVED);
+        drive(
+            robot,
+            &mut rec,
+            &mut q,
+            &scene.home,
+            home,
+            1,
+            scene.objects.len() + 1,
+        );
         look = Some(LookMove {
             until_s: rec.t as f64 / RATE_HZ,
             samples: rec.t,
@@ -682,7 +708,7 @@ pub fn run_grounded(
             unclear_at_home,
         });
     }
-    let first_segment = usize::from(look.is_some());
+    let first_segment = if look.is_some() { 2 } else { 0 };
     for (i, &s) in trace.iter().enumerate() {
         let segment = first_segment + i;
         if goals.unread(s) {
@@ -701,7 +727,7 @@ pub fn run_grounded(
             &mut rec,
             &mut q,
             &goal,
-            k,
+            (k, ARRIVED),
             segment,
             objects.get(s).copied().unwrap_or(0),
         );
@@ -735,14 +761,14 @@ pub fn run_grounded(
 }
 
 /// Drive the arm from `q` to `goal` with the proportional law u = k (goal - q), recording
-/// each sample as `segment` towards `object`, until it is within the switching radius or
-/// the move's time runs out.
+/// each sample as `segment` towards `object`, until it is within `arrived` of the goal
+/// (joint-space norm) or the move's time runs out.
 fn drive(
     robot: &RobotModel,
     rec: &mut Recorder,
     q: &mut [f64],
     goal: &[f64],
-    k: f64,
+    (k, arrived): (f64, f64),
     segment: usize,
     object: usize,
 ) {
@@ -759,7 +785,7 @@ fn drive(
             *x += v * dt;
         }
         robot.chain.clamp(q);
-        if dist(goal, q) < ARRIVED {
+        if dist(goal, q) < arrived {
             break;
         }
     }
