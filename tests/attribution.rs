@@ -272,3 +272,60 @@ fn saliency_on_every_core_matches_one_frame_at_a_time_and_the_cache_gives_the_sa
         a.steps
     );
 }
+
+#[test]
+fn saliency_budgets_split_each_map_between_objects_arm_and_the_rest() {
+    let demo = load_demo(
+        &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap"),
+        &LoadOptions {
+            skip_images: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let (w, h) = (64, 64);
+    let at = |t: usize| demo.start_ns + (demo.times[t] * 1e9).round() as u64;
+    // A uniform map puts on each part its share of the image.
+    let uniform = attr::SaliencyMaps {
+        width: w,
+        height: h,
+        maps: vec![
+            (at(0), vec![1.0; w * h]),
+            (at(demo.len() / 2), vec![1.0; w * h]),
+        ],
+    };
+    let budgets = attr::saliency_budgets(&demo, &uniform).expect("the fixture has a scene");
+    assert_eq!(budgets.len(), 2);
+    for b in &budgets {
+        assert!((b.objects + b.arm + b.rest - 1.0).abs() < 1e-9, "{b:?}");
+        assert!((b.objects - b.objects_area).abs() < 0.01, "{b:?}");
+        assert!((b.arm - b.arm_area).abs() < 1e-9, "{b:?}");
+        assert!(b.arm_area > 0.01 && b.objects_area > 0.001, "{b:?}");
+    }
+    // All of a map on one pixel of the arm: all of it on the arm.
+    let q = demo.position(0);
+    let cam = demo.camera.as_ref().unwrap();
+    let tip = demo
+        .robot
+        .chain
+        .link_poses(q)
+        .last()
+        .unwrap()
+        .1
+        .translation
+        .vector;
+    let (u, v) = cam.project(&tip).pixel().expect("the tool is in view");
+    let mut spot = vec![0.0f32; w * h];
+    let (x, y) = (
+        (u * w as f64 / cam.width as f64) as usize,
+        (v * h as f64 / cam.height as f64) as usize,
+    );
+    spot[y * w + x] = 1.0;
+    let one = attr::SaliencyMaps {
+        width: w,
+        height: h,
+        maps: vec![(at(0), spot)],
+    };
+    let b = attr::saliency_budgets(&demo, &one).unwrap()[0];
+    assert_eq!((b.arm, b.objects), (1.0, 0.0), "{b:?}");
+}

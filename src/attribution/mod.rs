@@ -253,11 +253,112 @@ pub fn bundled_model_path() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/attribution.json")
 }
 
-/// How much of the saliency falls on the scene's objects: the share of saliency mass on
-/// object pixels divided by the share of the image those pixels cover (1 = no better than
-/// uniform), averaged over frames. Objects come from the simulator's scene record (each
-/// a disc at its projected centre, radius its projected half-size); `None` without one.
-pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
+/// Where one frame's saliency goes: shares of its mass on the scene's objects, on the
+/// arm's own pixels, and on the rest (they sum to 1), beside the shares of the image each
+/// covers.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SaliencyBudget {
+    pub objects: f64,
+    pub arm: f64,
+    pub rest: f64,
+    pub objects_area: f64,
+    pub arm_area: f64,
+}
+
+/// A segment of the arm in map pixels: its ends and its radius there.
+type PixelSegment = ((f64, f64), (f64, f64), f64);
+
+/// The arm's half-thickness in the image, metres about its skeleton (segments between
+/// consecutive link origins), as the simulator draws it.
+const ARM_RADIUS_M: f64 = 0.035;
+
+/// Each frame's [`SaliencyBudget`]: object pixels from the simulator's scene record (as
+/// [`object_focus`] finds them), the arm's from forward kinematics at the joint sample
+/// nearest the frame, through the camera. `None` without a scene record, camera or robot
+/// model.
+pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<SaliencyBudget>> {
+    let camera = demo.camera.as_ref()?;
+    if demo.robot.joint_space {
+        return None;
+    }
+    let objects = object_mask(demo, maps)?;
+    let (sx, sy) = (
+        maps.width as f64 / camera.width as f64,
+        maps.height as f64 / camera.height as f64,
+    );
+    let eye = camera.optical_in_base.translation.vector;
+    let n = (maps.width * maps.height) as f64;
+    let objects_area = objects.iter().filter(|&&m| m).count() as f64 / n;
+    Some(
+        maps.maps
+            .iter()
+            .map(|(stamp, m)| {
+                let t = (*stamp as i128 - demo.start_ns as i128) as f64 * 1e-9;
+                let q = demo.position(nearest_sample(demo, t));
+                // The arm's segments in map pixels, each with its radius there.
+                let mut pts: Vec<nalgebra::Vector3<f64>> = Vec::new();
+                for (_, pose) in demo.robot.chain.link_poses(q) {
+                    let v = pose.translation.vector;
+                    if pts.last().is_none_or(|l| (l - v).norm() > 1e-6) {
+                        pts.push(v);
+                    }
+                }
+                let segments: Vec<PixelSegment> = pts
+                    .windows(2)
+                    .filter_map(|w| {
+                        let a = camera.project(&w[0]).pixel()?;
+                        let b = camera.project(&w[1]).pixel()?;
+                        let depth = ((w[0] + w[1]) / 2.0 - eye).norm();
+                        let r = (ARM_RADIUS_M * camera.p[(0, 0)] / depth).max(1.0) * sx;
+                        Some(((a.0 * sx, a.1 * sy), (b.0 * sx, b.1 * sy), r))
+                    })
+                    .collect();
+                let on_arm = |i: usize| {
+                    let p = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
+                    segments
+                        .iter()
+                        .any(|&(a, b, r)| point_segment_distance(p, a, b) <= r)
+                };
+                let (mut total, mut on_objects, mut on_the_arm, mut arm_px) =
+                    (0.0, 0.0, 0.0, 0usize);
+                for (i, &v) in m.iter().enumerate() {
+                    let v = v.max(0.0) as f64;
+                    total += v;
+                    // An object the arm covers shows the arm: its pixels count as the arm's.
+                    if on_arm(i) {
+                        on_the_arm += v;
+                        arm_px += 1;
+                    } else if objects[i] {
+                        on_objects += v;
+                    }
+                }
+                let share = |x: f64| if total > 0.0 { x / total } else { 0.0 };
+                SaliencyBudget {
+                    objects: share(on_objects),
+                    arm: share(on_the_arm),
+                    rest: share(total - on_objects - on_the_arm),
+                    objects_area,
+                    arm_area: arm_px as f64 / n,
+                }
+            })
+            .collect(),
+    )
+}
+
+fn point_segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((p.0 - a.0 - t * dx).powi(2) + (p.1 - a.1 - t * dy).powi(2)).sqrt()
+}
+
+/// The map pixels of the scene's objects (each a disc at its projected centre, radius its
+/// projected half-size); `None` without a scene record or camera.
+fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
     let camera = demo.camera.as_ref()?;
     let objects = demo.scene.as_ref()?.get("objects")?.as_array()?;
     let (sx, sy) = (
@@ -286,14 +387,24 @@ pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
     if discs.is_empty() {
         return None;
     }
-    let mask: Vec<bool> = (0..maps.width * maps.height)
-        .map(|i| {
-            let (x, y) = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
-            discs
-                .iter()
-                .any(|&(u, v, r)| (x - u).powi(2) + (y - v).powi(2) <= r * r)
-        })
-        .collect();
+    Some(
+        (0..maps.width * maps.height)
+            .map(|i| {
+                let (x, y) = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
+                discs
+                    .iter()
+                    .any(|&(u, v, r)| (x - u).powi(2) + (y - v).powi(2) <= r * r)
+            })
+            .collect(),
+    )
+}
+
+/// How much of the saliency falls on the scene's objects: the share of saliency mass on
+/// object pixels divided by the share of the image those pixels cover (1 = no better than
+/// uniform), averaged over frames. Objects come from the simulator's scene record (each
+/// a disc at its projected centre, radius its projected half-size); `None` without one.
+pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
+    let mask = object_mask(demo, maps)?;
     let area = mask.iter().filter(|&&m| m).count() as f64 / mask.len() as f64;
     if area == 0.0 {
         return None;

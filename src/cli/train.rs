@@ -95,5 +95,28 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
     if let Some(focus) = attr::object_focus(&demo, &maps) {
         println!("saliency on the scene's objects: {focus:.2}x their share of the image");
     }
+    if let Some(budgets) = attr::saliency_budgets(&demo, &maps) {
+        println!(
+            "where each frame's saliency goes, over {} frames (median [quartiles]):",
+            budgets.len()
+        );
+        let spread = |f: &dyn Fn(&attr::SaliencyBudget) -> f64| {
+            let mut v: Vec<f64> = budgets.iter().map(f).collect();
+            v.sort_by(|a, b| a.total_cmp(b));
+            let q = |x: f64| crate::scoring::quantile(&v, x) * 100.0;
+            format!("{:.1}% [{:.1} to {:.1}]", q(0.5), q(0.25), q(0.75))
+        };
+        println!(
+            "  on the objects {} (they cover {})",
+            spread(&|b| b.objects),
+            spread(&|b| b.objects_area)
+        );
+        println!(
+            "  on the arm     {} (it covers {}; its pixels from forward kinematics and the camera)",
+            spread(&|b| b.arm),
+            spread(&|b| b.arm_area)
+        );
+        println!("  elsewhere      {}", spread(&|b| b.rest));
+    }
     Ok(())
 }
