@@ -252,6 +252,26 @@ fn traces_match_up_to_relabelling() {
 /// rearranged scenes, an object that is not there named, the program run on the demo's
 /// scene and on rearranged ones reaching every object, and its execution explained as
 /// the same program.
+/// An executed log explained as `funnel execute` explains it: the baseline prior, 200
+/// particles, seed 0.
+fn explain_executed(path: &std::path::Path, demo: Arc<funnel::log::Demo>) -> RunRecord {
+    let cfg = Config {
+        particles: 200,
+        ..Default::default()
+    };
+    Job::new(
+        LoadedLog {
+            path: path.display().to_string(),
+            hash: "x".into(),
+            demo,
+            load_s: 0.0,
+        },
+        RunInputs::new(PriorSpec::Baseline, cfg, 0, 5).unwrap(),
+    )
+    .explain(|_, _| {})
+    .unwrap()
+}
+
 #[test]
 fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     use grounding::{Grounding, Method};
@@ -365,22 +385,7 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     assert!(logged
         .summary()
         .contains(&format!("{}/{} moves", trace.len(), trace.len())));
-    let cfg = Config {
-        particles: 200,
-        ..Default::default()
-    };
-    let inputs = RunInputs::new(PriorSpec::Baseline, cfg, 0, 5).unwrap();
-    let again = Job::new(
-        LoadedLog {
-            path: path.display().to_string(),
-            hash: "x".into(),
-            demo: d.clone(),
-            load_s: 0.0,
-        },
-        inputs,
-    )
-    .explain(|_, _| {})
-    .unwrap();
+    let again = explain_executed(&path, d.clone());
     assert_eq!(again.summary.k, goals.len());
     assert!(ex::same_program(
         &trace,
@@ -452,35 +457,16 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     )
     .unwrap();
     assert_eq!(whole.len(), rec.positions.len());
-    let explain = |demo: Arc<funnel::log::Demo>| {
-        Job::new(
-            LoadedLog {
-                path: path.display().to_string(),
-                hash: "x".into(),
-                demo,
-                load_s: 0.0,
-            },
-            RunInputs::new(
-                PriorSpec::Baseline,
-                Config {
-                    particles: 200,
-                    ..Default::default()
-                },
-                0,
-                5,
-            )
-            .unwrap(),
-        )
-        .explain(|_, _| {})
-        .unwrap()
-    };
-    let program_part = explain(d);
+    let program_part = explain_executed(&path, d);
     assert_eq!(program_part.summary.k, goals.len());
     assert!(ex::same_program(
         &trace,
         &funnel::program::expand(&program_part.program)
     ));
-    assert_eq!(explain(Arc::new(whole)).summary.k, goals.len() + 2);
+    assert_eq!(
+        explain_executed(&path, Arc::new(whole)).summary.k,
+        goals.len() + 2
+    );
     // Light 30% darker, and two objects exchanged: every move right. (Under light 30%
     // brighter a bright object clips at 255; this test's short training, a quarter of
     // the default's images, does not learn it, the default's does.)

@@ -296,13 +296,7 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
                 let t = (*stamp as i128 - demo.start_ns as i128) as f64 * 1e-9;
                 let q = demo.position(nearest_sample(demo, t));
                 // The arm's segments in map pixels, each with its radius there.
-                let mut pts: Vec<nalgebra::Vector3<f64>> = Vec::new();
-                for (_, pose) in demo.robot.chain.link_poses(q) {
-                    let v = pose.translation.vector;
-                    if pts.last().is_none_or(|l| (l - v).norm() > 1e-6) {
-                        pts.push(v);
-                    }
-                }
+                let pts = demo.robot.chain.link_origins(q);
                 let segments: Vec<PixelSegment> = pts
                     .windows(2)
                     .filter_map(|w| {

@@ -71,12 +71,6 @@ pub enum SceneCondition {
 }
 
 impl SceneCondition {
-    pub const ALL: [SceneCondition; 4] = [
-        SceneCondition::Rearranged,
-        SceneCondition::Distractor,
-        SceneCondition::Brightness,
-        SceneCondition::Swapped,
-    ];
     pub fn name(self) -> &'static str {
         match self {
             SceneCondition::Rearranged => "rearranged",
@@ -84,9 +78,6 @@ impl SceneCondition {
             SceneCondition::Brightness => "brightness",
             SceneCondition::Swapped => "swapped",
         }
-    }
-    pub fn parse(s: &str) -> Option<SceneCondition> {
-        SceneCondition::ALL.into_iter().find(|c| c.name() == s)
     }
 }
 
@@ -171,20 +162,12 @@ pub fn symbol_objects(demo_scene: &Scene, goals: &[Vec<f64>]) -> Vec<usize> {
         .map(|g| {
             (0..demo_scene.objects.len())
                 .min_by(|&a, &b| {
-                    dist(&demo_scene.objects[a].goal, g)
-                        .total_cmp(&dist(&demo_scene.objects[b].goal, g))
+                    sim::joint_distance(&demo_scene.objects[a].goal, g)
+                        .total_cmp(&sim::joint_distance(&demo_scene.objects[b].goal, g))
                 })
                 .unwrap_or(0)
         })
         .collect()
-}
-
-fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt()
 }
 
 /// Every symbol's goal in one scene, read once and held for every visit (the objects do
@@ -295,15 +278,19 @@ impl SceneGoals {
         !self.all_clear() || pose.hidden_at_home > pose.hidden + super::view::HIDDEN_WORTH_A_LOOK
     }
 
-    /// Symbol `s`'s goal, or an error naming it and the views tried.
+    /// Symbol `s`'s goal, or an [`UnreadGoal`] naming it and the views tried.
     pub fn goal(&self, s: usize, method: &str) -> Result<&[f64]> {
         match self.goals.get(s) {
             Some(Some(g)) => Ok(g),
-            Some(None) => bail!(
-                "{method} grounding: symbol {s} was not read in any of {} view(s): {}",
-                self.views.len(),
-                self.missing[s].join("; ")
-            ),
+            Some(None) => Err(UnreadGoal {
+                ambiguous: self.ambiguous[s],
+                message: format!(
+                    "{method} grounding: symbol {s} was not read in any of {} view(s): {}",
+                    self.views.len(),
+                    self.missing[s].join("; ")
+                ),
+            }
+            .into()),
             None => bail!("no grounded goal for symbol {s}"),
         }
     }
@@ -334,6 +321,15 @@ impl SceneGoals {
         }
         Ok(g)
     }
+}
+
+/// A symbol's goal read in no view; `ambiguous` when two objects looked like its object
+/// (the executor refused to guess), rather than it not being found.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct UnreadGoal {
+    pub ambiguous: bool,
+    pub message: String,
 }
 
 /// The look pose for a scene's robot, camera and table.
@@ -544,12 +540,16 @@ impl Tally {
         self.goal_errors_m
             .extend(o.goal_errors_m.iter().copied().filter(|x| x.is_finite()));
     }
-    pub fn add_unread(&mut self, moves: usize, seed: u64, why: &str) {
+    /// A scene whose goals could not be read, and why (`error` from [`run_grounded`]).
+    pub fn add_unread(&mut self, moves: usize, seed: u64, error: &anyhow::Error) {
+        let why = format!("{error:#}");
         self.scenes += 1;
         self.scenes_unread += 1;
-        self.scenes_ambiguous += why.contains(AMBIGUOUS) as usize;
+        self.scenes_ambiguous += error
+            .downcast_ref::<UnreadGoal>()
+            .is_some_and(|u| u.ambiguous) as usize;
         self.moves += moves;
-        self.unread.push((seed, why.to_string()));
+        self.unread.push((seed, why));
     }
     /// (median, worst) of per-move errors; NaN when there are none.
     pub fn median_worst(errors: &[f64]) -> (f64, f64) {
@@ -785,7 +785,7 @@ fn drive(
             *x += v * dt;
         }
         robot.chain.clamp(q);
-        if dist(goal, q) < arrived {
+        if sim::joint_distance(goal, q) < arrived {
             break;
         }
     }

@@ -451,18 +451,19 @@ pub type KeypointExample = (Vec<u8>, Vec<u8>);
 
 /// Training images: demo frames with the objects painted out and every symbol's object
 /// pasted anywhere in the frame (apart from the others), brightness jittered per object;
-/// a pixel's label is the object pasted over it.
+/// a pixel's label is the object pasted over it. A third of the images are under other
+/// light, scaled back to `level` (the demo's median level) as detection scales an image.
 pub fn training_images(
     cut: &Cutouts,
     masks: &[Vec<bool>],
     count: usize,
+    level: [u8; 3],
     seed: u64,
 ) -> Vec<KeypointExample> {
     let (w, h, side) = (cut.width, cut.height, cut.side);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x6b9e_7015);
     // The light, from a stream of its own so that placements stay as they were.
     let mut light = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x0001_19b7);
-    let level = median_level(&cut.backgrounds.concat());
     let mut out = Vec::with_capacity(count);
     for _ in 0..count {
         let mut img = cut.backgrounds[rng.gen_range(0..cut.backgrounds.len())].clone();
@@ -634,7 +635,8 @@ pub fn ground(
         "training images: {} of {}x{}",
         recipe.per_symbol, cut.width, cut.height
     ));
-    let examples = training_images(&cut, &masks, recipe.per_symbol, recipe.seed);
+    let level = median_level(&cut.backgrounds.concat());
+    let examples = training_images(&cut, &masks, recipe.per_symbol, level, recipe.seed);
     let meta = KeypointMeta {
         architecture: ARCHITECTURE.into(),
         symbols: cut.goals.len(),
@@ -646,7 +648,7 @@ pub fn ground(
             .iter()
             .map(|m| m.iter().filter(|&&x| x).count())
             .collect(),
-        scene_level: Some(median_level(&cut.backgrounds.concat())),
+        scene_level: Some(level),
         training: crate::nets::TrainingMeta {
             run_id: run.run_id.clone(),
             images: 0,

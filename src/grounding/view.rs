@@ -38,7 +38,7 @@ impl TableView {
     /// The points of the plane at height `z` seen through a grid of the image's pixels
     /// and within the arm's reach.
     pub fn of(robot: &RobotModel, cam: &CameraModel, z: f64, home: &[f64]) -> TableView {
-        let skeleton = skeleton(robot, home);
+        let skeleton = robot.chain.link_origins(home);
         let shoulder = skeleton.first().copied().unwrap_or_else(Vector3::zeros);
         let reach: f64 = skeleton.windows(2).map(|p| (p[1] - p[0]).norm()).sum();
         let mut points = Vec::new();
@@ -66,7 +66,7 @@ impl TableView {
         if self.points.is_empty() {
             return 0.0;
         }
-        let links = skeleton(robot, q);
+        let links = robot.chain.link_origins(q);
         let hidden = self
             .points
             .iter()
@@ -89,21 +89,11 @@ pub fn arm_near_sight(
     p: Vector3<f64>,
     margin: f64,
 ) -> bool {
-    skeleton(robot, q)
+    robot
+        .chain
+        .link_origins(q)
         .windows(2)
         .any(|l| blocks_sight(eye, p, l[0], l[1], margin))
-}
-
-/// The arm's link origins at `q`, consecutive duplicates dropped.
-fn skeleton(robot: &RobotModel, q: &[f64]) -> Vec<Vector3<f64>> {
-    let mut pts: Vec<Vector3<f64>> = Vec::new();
-    for (_, pose) in robot.chain.link_poses(q) {
-        let v = pose.translation.vector;
-        if pts.last().is_none_or(|l| (l - v).norm() > 1e-6) {
-            pts.push(v);
-        }
-    }
-    pts
 }
 
 /// Whether the link from `a` to `b`, `radius` thick, crosses the sight line from `eye` to
@@ -175,7 +165,9 @@ pub fn look_pose(robot: &RobotModel, cam: &CameraModel, z: f64, home: &[f64]) ->
     let view = TableView::of(robot, cam, z, home);
     let hidden_at_home = view.hidden_share(robot, home);
     let above = |q: &[f64]| {
-        skeleton(robot, q)
+        robot
+            .chain
+            .link_origins(q)
             .iter()
             .skip(1)
             .all(|p| p.z > z + 2.0 * LINK_RADIUS_M)

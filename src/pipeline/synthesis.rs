@@ -276,7 +276,7 @@ impl Executor {
             let seed = plan.first_seed + i as u64 - 1;
             let scene = ex::scene_under(&self.robot, plan.condition, seed);
             let mut line = Vec::new();
-            let mut runs: Vec<Result<(Recording, ex::Outcome), String>> = Vec::new();
+            let mut runs: Vec<Result<(Recording, ex::Outcome)>> = Vec::new();
             for g in &self.groundings {
                 let run = ex::run_grounded(
                     &self.robot,
@@ -289,7 +289,7 @@ impl Executor {
                 if let Err(e) = &run {
                     line.push(format!("{}: {e:#}", g.method().name()));
                 }
-                runs.push(run.map_err(|e| format!("{e:#}")));
+                runs.push(run);
             }
             if let Some(model) = model {
                 runs.push(Ok(ex::run_end_to_end(

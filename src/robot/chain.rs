@@ -226,6 +226,19 @@ impl Chain {
         self.forward(q).translation.vector
     }
 
+    /// The arm's skeleton at `q`: every link origin, base first, consecutive duplicates
+    /// (links folded onto one frame) dropped.
+    pub fn link_origins(&self, q: &[f64]) -> Vec<Vector3<f64>> {
+        let mut pts: Vec<Vector3<f64>> = Vec::new();
+        for (_, pose) in self.link_poses(q) {
+            let v = pose.translation.vector;
+            if pts.last().is_none_or(|l| (l - v).norm() > 1e-6) {
+                pts.push(v);
+            }
+        }
+        pts
+    }
+
     /// World pose of every link on the chain, base first, tip last.
     pub fn link_poses(&self, q: &[f64]) -> Vec<(String, Isometry3<f64>)> {
         let frames = self.joint_frames(q);

@@ -483,7 +483,10 @@ fn draw_goals(
     let mut tries = 0;
     while goals.len() < opts.goals.max(1) {
         let g = random_posture(robot, rng);
-        if goals.iter().all(|h| distance(&g, h) >= separation) {
+        if goals
+            .iter()
+            .all(|h| super::joint_distance(&g, h) >= separation)
+        {
             goals.push(g);
         }
         tries += 1;
@@ -503,14 +506,6 @@ fn random_posture(robot: &RobotModel, rng: &mut Xoshiro256PlusPlus) -> Vec<f64> 
         .collect()
 }
 
-fn distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).powi(2))
-        .sum::<f64>()
-        .sqrt()
-}
-
 /// The park pose: the middle of the joints' spans, moved away from every goal (a park
 /// pose is out of the task's way).
 fn park_pose(
@@ -526,7 +521,10 @@ fn park_pose(
         })
         .collect();
     for _ in 0..2000 {
-        if goals.iter().all(|g| distance(g, &park) >= 0.5 * separation) {
+        if goals
+            .iter()
+            .all(|g| super::joint_distance(g, &park) >= 0.5 * separation)
+        {
             break;
         }
         park = random_posture(robot, rng);
@@ -811,7 +809,7 @@ impl Motion {
 /// The via point: off the straight line by 30-60% of the move's length, in the arm's
 /// joints only.
 fn via_point(from: &[f64], target: &[f64], arm: usize, rng: &mut Xoshiro256PlusPlus) -> Vec<f64> {
-    let dist = distance(from, target);
+    let dist = super::joint_distance(from, target);
     let dir: Vec<f64> = (0..from.len()).map(|_| rng.gen_range(-1.0..1.0)).collect();
     let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-9);
     let off = rng.gen_range(0.3..0.6) * dist;

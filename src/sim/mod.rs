@@ -280,6 +280,15 @@ impl Recording {
     }
 }
 
+/// Euclidean distance between two joint configurations.
+pub fn joint_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
 /// The objects the demonstrator visits, in order: Listing 2's counter.
 pub fn visit_order(moves: usize) -> Vec<usize> {
     let (mut state, mut step) = (0i64, 1i64);

@@ -171,14 +171,7 @@ pub fn render_scene(robot: &RobotModel, scene: &Scene, q: &[f64]) -> Vec<u8> {
     }
 
     // The arm: a grey segment between consecutive distinct link origins.
-    let poses = robot.chain.link_poses(q);
-    let mut pts: Vec<Vector3<f64>> = Vec::new();
-    for (_, p) in &poses {
-        let v = p.translation.vector;
-        if pts.last().is_none_or(|l| (l - v).norm() > 1e-6) {
-            pts.push(v);
-        }
-    }
+    let pts = robot.chain.link_origins(q);
     for pair in pts.windows(2) {
         let (a, b) = (cam.project(&pair[0]), cam.project(&pair[1]));
         if let (Some(pa), Some(pb)) = (uv(a), uv(b)) {
