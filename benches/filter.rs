@@ -53,7 +53,9 @@ fn priors(c: &mut Criterion) {
     let demo = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
     let model =
         funnel::attribution::Model::load(&funnel::attribution::bundled_model_path()).unwrap();
-    let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
+    let maps = model
+        .saliency_of(&demo, &Default::default(), |_, _| {})
+        .unwrap();
     let attribution = Arc::new(
         funnel::attribution::attribution_for(
             &demo,

@@ -69,5 +69,37 @@ fn frames(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, frames);
+/// One frame's saliency map on one core, the paper's gradient times input against the
+/// robust map (integrated gradients from a median-filtered image, the arm left out), on
+/// the bundled demo's frames.
+fn saliency(c: &mut Criterion) {
+    use funnel::attribution::{Model, SaliencyParams};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap");
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    let model = Model::load(&funnel::attribution::bundled_model_path()).unwrap();
+    let frames: Vec<_> = (0..demo.images.len())
+        .step_by(97)
+        .map(|i| demo.images.frame(i).unwrap())
+        .collect();
+    let mut g = c.benchmark_group("saliency_frame");
+    g.sample_size(20);
+    for (name, params) in [
+        ("paper", SaliencyParams::paper()),
+        ("robust", SaliencyParams::default()),
+    ] {
+        let mut k = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                k = (k + 1) % frames.len();
+                model
+                    .frame_saliency(&demo, &frames[k], &params)
+                    .unwrap()
+                    .len()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, frames, saliency);
 criterion_main!(benches);

@@ -61,7 +61,9 @@ fn training_is_repeatable_and_a_saved_model_gives_the_same_saliency() {
     assert_eq!(back.meta, a.meta);
     assert_eq!(back.saliency(img, th).unwrap(), sa);
     // Saliency of every frame, through the sidecar and back.
-    let maps = back.saliency_of(&demo, |_, _| {}).unwrap();
+    let maps = back
+        .saliency_of(&demo, &attr::SaliencyParams::default(), |_, _| {})
+        .unwrap();
     let side = dir.path().join("sal.mcap");
     attr::write_saliency(&side, &maps, "cam").unwrap();
     let read = attr::read_saliency(&side, attr::SALIENCY_TOPIC).unwrap();
@@ -137,13 +139,16 @@ fn attribution_runs_replay_exactly_and_need_images() {
     assert_eq!(res.prior, "attribution");
     // Weights from a sidecar equal those the network makes on the fly.
     let model = Model::load(&attr::bundled_model_path()).unwrap();
-    let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
+    let maps = model
+        .saliency_of(&demo, &attr::SaliencyParams::default(), |_, _| {})
+        .unwrap();
     let side = dir.path().join("side.mcap");
     attr::write_saliency(&side, &maps, "cam").unwrap();
     let spec_file = funnel::pipeline::PriorSpec::Attribution {
         saliency: Some(side),
         saliency_topic: attr::SALIENCY_TOPIC.into(),
         model: None,
+        maps: Default::default(),
     };
     let mut g = Filter::with_scales(
         demo.clone(),
@@ -166,6 +171,7 @@ fn attribution_runs_replay_exactly_and_need_images() {
         saliency: Some(odd_side),
         saliency_topic: attr::SALIENCY_TOPIC.into(),
         model: None,
+        maps: Default::default(),
     };
     let inputs = funnel::pipeline::RunInputs::new(spec_odd.clone(), cfg.config().clone(), 3, 5);
     let mut stepper =
@@ -207,16 +213,15 @@ fn saliency_on_every_core_matches_one_frame_at_a_time_and_the_cache_gives_the_sa
     let demo = Arc::new(load_demo(&log, &LoadOptions::default()).unwrap());
     assert!(demo.images.len() > 10, "{}", demo.images.len());
     let model = Model::load(&attr::bundled_model_path()).unwrap();
-    let maps = model.saliency_of(&demo, |_, _| {}).unwrap();
+    let maps = model
+        .saliency_of(&demo, &attr::SaliencyParams::default(), |_, _| {})
+        .unwrap();
     assert_eq!(maps.maps.len(), demo.images.len());
     for i in [0, 1, 9, demo.images.len() - 1] {
         let f = demo.images.frame(i).unwrap();
-        let theta: Vec<f32> = demo
-            .position(attr::nearest_sample(&demo, f.time))
-            .iter()
-            .map(|&x| x as f32)
-            .collect();
-        let alone = model.saliency(&attr::image_input(&f), &theta).unwrap();
+        let alone = model
+            .frame_saliency(&demo, &f, &Default::default())
+            .unwrap();
         let batched = &maps.maps[i].1;
         assert!(
             &alone == batched,
@@ -328,4 +333,42 @@ fn saliency_budgets_split_each_map_between_objects_arm_and_the_rest() {
     };
     let b = attr::saliency_budgets(&demo, &one).unwrap()[0];
     assert_eq!((b.arm, b.objects), (1.0, 0.0), "{b:?}");
+}
+
+/// On a scene the bundled network never saw (objects moved), the robust map puts most
+/// of each frame's mass on the objects and none on the arm; the paper's gradient times
+/// input spreads it over the arm and the table.
+#[test]
+fn robust_saliency_lands_on_the_objects_of_a_scene_the_network_never_saw() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("moved.mcap");
+    let opts = InspectionOptions {
+        seed: 4242,
+        moves: 6,
+        image_every: 12,
+        randomize_objects: 0.08,
+        ..Default::default()
+    };
+    common::simulate_to(&path, &opts);
+    let demo = load_demo(&path, &LoadOptions::default()).unwrap();
+    let model = Model::load(&attr::bundled_model_path()).unwrap();
+    let median_share = |params: &attr::SaliencyParams| {
+        let maps = model.saliency_of(&demo, params, |_, _| {}).unwrap();
+        let budgets = attr::saliency_budgets(&demo, &maps).unwrap();
+        let mut objects: Vec<f64> = budgets.iter().map(|b| b.objects).collect();
+        objects.sort_by(f64::total_cmp);
+        let arm = budgets.iter().map(|b| b.arm).fold(0.0, f64::max);
+        (objects[objects.len() / 2], objects[objects.len() / 10], arm)
+    };
+    let (median, low, arm) = median_share(&attr::SaliencyParams::default());
+    assert!(
+        median > 0.6 && low > 0.5,
+        "robust: median {median}, 10th percentile {low}"
+    );
+    assert_eq!(arm, 0.0, "the arm's pixels are left out");
+    let (median, _, arm) = median_share(&attr::SaliencyParams::paper());
+    assert!(
+        median < 0.2 && arm > 0.1,
+        "paper: objects {median}, arm {arm}"
+    );
 }

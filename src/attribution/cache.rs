@@ -5,7 +5,7 @@
 //! to a temporary name and renamed into place, so a crash never leaves a half file under
 //! a real key.
 
-use super::saliency::{read_saliency_each, SaliencyWriter, SALIENCY_TOPIC};
+use super::saliency::{read_saliency_each, SaliencyParams, SaliencyWriter, SALIENCY_TOPIC};
 use super::{Model, INPUT_SIZE};
 use crate::log::Demo;
 use anyhow::{Context, Result};
@@ -64,12 +64,15 @@ impl SaliencyCache {
         SaliencyCache { dir: dir.into() }
     }
 
-    /// The file for one log and one model.
-    pub fn file(&self, log_hash: &str, model_hash: &str) -> PathBuf {
+    /// The file for one log, one model and one way of making maps.
+    pub fn file(&self, log_hash: &str, model_hash: &str, params: &SaliencyParams) -> PathBuf {
         let short = |h: &str| h.chars().take(24).collect::<String>();
-        self.dir
-            .join("saliency")
-            .join(format!("{}-{}.mcap", short(log_hash), short(model_hash)))
+        self.dir.join("saliency").join(format!(
+            "{}-{}-{}.mcap",
+            short(log_hash),
+            short(model_hash),
+            params.tag()
+        ))
     }
 
     /// Hand every map of the demo to `each` in time order: from the cache when it holds
@@ -81,11 +84,12 @@ impl SaliencyCache {
         model_path: &Path,
         model: &dyn Fn() -> Result<Model>,
         demo: &Demo,
+        params: &SaliencyParams,
         progress: &dyn Fn(usize, usize),
         sink: MapSink<'_>,
     ) -> Result<CacheUse> {
         let MapSink { each, restart } = sink;
-        let file = self.file(log_hash, &model_hash(model_path)?);
+        let file = self.file(log_hash, &model_hash(model_path)?, params);
         if file.is_file() {
             let mut count = 0;
             let read = read_saliency_each(&file, SALIENCY_TOPIC, |stamp, w, h, map| {
@@ -105,7 +109,7 @@ impl SaliencyCache {
             .map_err(anyhow::Error::from)
             .and_then(|_| SaliencyWriter::create(&tmp, "camera"))
             .map_err(|e| format!("{e:#}"));
-        model.saliency_each(demo, progress, |stamp, map| {
+        model.saliency_each(demo, params, progress, |stamp, map| {
             if let Ok(w) = writer.as_mut() {
                 if let Err(e) = w.push(stamp, INPUT_SIZE, INPUT_SIZE, &map) {
                     writer = Err(format!("{e:#}"));
@@ -131,9 +135,10 @@ impl SaliencyCache {
         &self,
         log_hash: &str,
         model_path: &Path,
+        params: &SaliencyParams,
         maps: &[(u64, Vec<f32>)],
     ) -> Result<PathBuf> {
-        let file = self.file(log_hash, &model_hash(model_path)?);
+        let file = self.file(log_hash, &model_hash(model_path)?, params);
         let tmp = file.with_extension(format!("tmp{}", std::process::id()));
         let written = (|| {
             std::fs::create_dir_all(file.parent().expect("in the cache folder"))?;

@@ -9,8 +9,8 @@ mod saliency;
 
 pub use net::{train, Model, ModelMeta, TrainConfig, TrainReport, INPUT_SIZE};
 pub use saliency::{
-    read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SaliencyWriter,
-    SALIENCY_BATCH, SALIENCY_TOPIC,
+    read_saliency, read_saliency_each, write_saliency, SaliencyMaps, SaliencyMethod,
+    SaliencyParams, SaliencyWriter, SALIENCY_TOPIC,
 };
 
 use crate::log::{Demo, Frame};
@@ -277,16 +277,10 @@ const ARM_RADIUS_M: f64 = 0.035;
 /// nearest the frame, through the camera. `None` without a scene record, camera or robot
 /// model.
 pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<SaliencyBudget>> {
-    let camera = demo.camera.as_ref()?;
-    if demo.robot.joint_space {
+    if demo.camera.is_none() || demo.robot.joint_space {
         return None;
     }
     let objects = object_mask(demo, maps)?;
-    let (sx, sy) = (
-        maps.width as f64 / camera.width as f64,
-        maps.height as f64 / camera.height as f64,
-    );
-    let eye = camera.optical_in_base.translation.vector;
     let n = (maps.width * maps.height) as f64;
     let objects_area = objects.iter().filter(|&&m| m).count() as f64 / n;
     Some(
@@ -295,31 +289,15 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
             .map(|(stamp, m)| {
                 let t = (*stamp as i128 - demo.start_ns as i128) as f64 * 1e-9;
                 let q = demo.position(nearest_sample(demo, t));
-                // The arm's segments in map pixels, each with its radius there.
-                let pts = demo.robot.chain.link_origins(q);
-                let segments: Vec<PixelSegment> = pts
-                    .windows(2)
-                    .filter_map(|w| {
-                        let a = camera.project(&w[0]).pixel()?;
-                        let b = camera.project(&w[1]).pixel()?;
-                        let depth = ((w[0] + w[1]) / 2.0 - eye).norm();
-                        let r = (ARM_RADIUS_M * camera.p[(0, 0)] / depth).max(1.0) * sx;
-                        Some(((a.0 * sx, a.1 * sy), (b.0 * sx, b.1 * sy), r))
-                    })
-                    .collect();
-                let on_arm = |i: usize| {
-                    let p = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
-                    segments
-                        .iter()
-                        .any(|&(a, b, r)| point_segment_distance(p, a, b) <= r)
-                };
+                let arm = arm_pixels(demo, q, maps.width, maps.height)
+                    .unwrap_or_else(|| vec![false; maps.width * maps.height]);
                 let (mut total, mut on_objects, mut on_the_arm, mut arm_px) =
                     (0.0, 0.0, 0.0, 0usize);
                 for (i, &v) in m.iter().enumerate() {
                     let v = v.max(0.0) as f64;
                     total += v;
                     // An object the arm covers shows the arm: its pixels count as the arm's.
-                    if on_arm(i) {
+                    if arm[i] {
                         on_the_arm += v;
                         arm_px += 1;
                     } else if objects[i] {
@@ -339,6 +317,45 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
     )
 }
 
+/// The pixels of a `width` x `height` map of the camera image that show the arm at
+/// joint state `q`: within its half-thickness of a segment between consecutive link
+/// origins (forward kinematics, through the camera). `None` without a camera or robot
+/// model.
+pub fn arm_pixels(demo: &Demo, q: &[f64], width: usize, height: usize) -> Option<Vec<bool>> {
+    let camera = demo.camera.as_ref()?;
+    if demo.robot.joint_space {
+        return None;
+    }
+    let (sx, sy) = (
+        width as f64 / camera.width as f64,
+        height as f64 / camera.height as f64,
+    );
+    let eye = camera.optical_in_base.translation.vector;
+    let segments: Vec<PixelSegment> = demo
+        .robot
+        .chain
+        .link_origins(q)
+        .windows(2)
+        .filter_map(|w| {
+            let a = camera.project(&w[0]).pixel()?;
+            let b = camera.project(&w[1]).pixel()?;
+            let depth = ((w[0] + w[1]) / 2.0 - eye).norm();
+            let r = (ARM_RADIUS_M * camera.p[(0, 0)] / depth).max(1.0) * sx;
+            Some(((a.0 * sx, a.1 * sy), (b.0 * sx, b.1 * sy), r))
+        })
+        .collect();
+    Some(
+        (0..width * height)
+            .map(|i| {
+                let p = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
+                segments
+                    .iter()
+                    .any(|&(a, b, r)| point_segment_distance(p, a, b) <= r)
+            })
+            .collect(),
+    )
+}
+
 fn point_segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
     let (dx, dy) = (b.0 - a.0, b.1 - a.1);
     let len2 = dx * dx + dy * dy;
@@ -350,8 +367,9 @@ fn point_segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
     ((p.0 - a.0 - t * dx).powi(2) + (p.1 - a.1 - t * dy).powi(2)).sqrt()
 }
 
-/// The map pixels of the scene's objects (each a disc at its projected centre, radius its
-/// projected half-size); `None` without a scene record or camera.
+/// The map pixels of the scene's objects: each object's bounding cube (its edge the
+/// recorded size, about its centre) projected through the camera, as the simulator draws
+/// a block; `None` without a scene record or camera.
 fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
     let camera = demo.camera.as_ref()?;
     let objects = demo.scene.as_ref()?.get("objects")?.as_array()?;
@@ -359,7 +377,7 @@ fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
         maps.width as f64 / camera.width as f64,
         maps.height as f64 / camera.height as f64,
     );
-    let discs: Vec<(f64, f64, f64)> = objects
+    let hulls: Vec<Vec<(f64, f64)>> = objects
         .iter()
         .filter_map(|o| {
             let p: Vec<f64> = o
@@ -368,26 +386,28 @@ fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
                 .iter()
                 .filter_map(|x| x.as_f64())
                 .collect();
-            let size = o.get("size")?.as_f64()?;
-            let c = nalgebra::Vector3::new(p[0], p[1], p[2]);
-            let (u, v) = camera.project(&c).pixel()?;
-            let (ue, _) = camera
-                .project(&(c + nalgebra::Vector3::new(0.0, size / 2.0, 0.0)))
-                .pixel()?;
-            let r = ((ue - u).abs().max(1.0)) * sx;
-            Some((u * sx, v * sy, r))
+            let half = o.get("size")?.as_f64()? / 2.0;
+            let c = nalgebra::Vector3::new(*p.first()?, *p.get(1)?, *p.get(2)?);
+            let corners: Vec<(f64, f64)> = (0..8)
+                .filter_map(|k| {
+                    let side = |bit: usize| if k & bit == 0 { -half } else { half };
+                    let (u, v) = camera
+                        .project(&(c + nalgebra::Vector3::new(side(1), side(2), side(4))))
+                        .pixel()?;
+                    Some((u * sx, v * sy))
+                })
+                .collect();
+            (corners.len() == 8).then(|| crate::robot::convex_hull(&corners))
         })
         .collect();
-    if discs.is_empty() {
+    if hulls.is_empty() {
         return None;
     }
     Some(
         (0..maps.width * maps.height)
             .map(|i| {
-                let (x, y) = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
-                discs
-                    .iter()
-                    .any(|&(u, v, r)| (x - u).powi(2) + (y - v).powi(2) <= r * r)
+                let p = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
+                hulls.iter().any(|h| crate::robot::inside_convex(h, p))
             })
             .collect(),
     )
@@ -396,7 +416,7 @@ fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
 /// How much of the saliency falls on the scene's objects: the share of saliency mass on
 /// object pixels divided by the share of the image those pixels cover (1 = no better than
 /// uniform), averaged over frames. Objects come from the simulator's scene record (each
-/// a disc at its projected centre, radius its projected half-size); `None` without one.
+/// its projected bounding cube); `None` without one.
 pub fn object_focus(demo: &Demo, maps: &SaliencyMaps) -> Option<f64> {
     let mask = object_mask(demo, maps)?;
     let area = mask.iter().filter(|&&m| m).count() as f64 / mask.len() as f64;

@@ -25,77 +25,238 @@ pub struct SaliencyMaps {
     pub maps: Vec<(u64, Vec<f32>)>,
 }
 
-/// Frames per forward and backward pass. One: candle's backward pass of a convolution
-/// also computes the kernel's gradient, by a convolution over the batch, and measured
-/// here a batch of 16 cost 2.5x more per frame than frames one at a time on one core
-/// (21 ms against 8.5 ms). Frames still run on every core, one per core at a time.
-pub const SALIENCY_BATCH: usize = 1;
+/// Frames go through the network one at a time, one per core: candle's backward pass
+/// of a convolution also computes the kernel's gradient, by a convolution over the
+/// batch, and measured here a batch of 16 cost 2.5x more per frame than frames one at a
+/// time on one core (21 ms against 8.5 ms).
+const FRAMES_PER_ROUND_PER_CORE: usize = 8;
 
-/// Maps with their frames' stamps.
-type StampedMaps = Vec<(u64, Vec<f32>)>;
+/// How a frame's map is made from the network's input gradients.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SaliencyMethod {
+    /// Gradient times input, |I ∂f/∂I| summed over colours: the map before issue 34.
+    GradientTimesInput,
+    /// Integrated gradients from the image through a median filter (a square window of
+    /// this radius in input pixels), the path sampled at `steps` midpoints. The filtered
+    /// image is the scene without its small things: a flat region (table, floor) and the
+    /// edge of a large one equal their median, so they get no mass however the network
+    /// weighs them, while small things (objects, the arm) keep theirs. Measured on the
+    /// bundled demo, a median baseline put 40% of the mass on the objects against 13%
+    /// for a box blur, which smears every object and the arm into a halo.
+    IntegratedGradients { steps: usize, median_radius: usize },
+}
 
-impl Model {
-    /// The saliency map of one frame with the arm at `theta`.
-    pub fn saliency(&self, image: &[f32], theta: &[f32]) -> Result<Vec<f32>> {
-        Ok(self
-            .saliency_batch(image, theta, 1)?
-            .pop()
-            .expect("one frame in, one map out"))
+/// What makes a map: the method, and whether the robot's own pixels are left out (the
+/// network is told the joint state, so the arm in the image carries no news of the goal).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SaliencyParams {
+    pub method: SaliencyMethod,
+    pub leave_out_arm: bool,
+}
+
+impl Default for SaliencyParams {
+    fn default() -> Self {
+        SaliencyParams {
+            method: SaliencyMethod::IntegratedGradients {
+                steps: 1,
+                median_radius: 2,
+            },
+            leave_out_arm: true,
+        }
+    }
+}
+
+impl SaliencyParams {
+    /// The paper's map: gradient times input over the whole image.
+    pub fn paper() -> Self {
+        SaliencyParams {
+            method: SaliencyMethod::GradientTimesInput,
+            leave_out_arm: false,
+        }
     }
 
-    /// The maps of `count` frames at once: `images` holds their inputs one after
-    /// another, `thetas` their arm angles. The objective sums over frames, and no frame's
-    /// output depends on another's input, so each frame's gradient is its own.
-    pub fn saliency_batch(
+    /// A short name for cache keys and reports; maps made another way never share a key.
+    pub fn tag(&self) -> String {
+        let m = match self.method {
+            SaliencyMethod::GradientTimesInput => "gxi".to_string(),
+            SaliencyMethod::IntegratedGradients {
+                steps,
+                median_radius,
+            } => {
+                format!("ig{steps}m{median_radius}")
+            }
+        };
+        format!("{m}{}", if self.leave_out_arm { "-noarm" } else { "" })
+    }
+
+    pub fn check(self) -> Result<Self> {
+        if let SaliencyMethod::IntegratedGradients {
+            steps,
+            median_radius,
+        } = self.method
+        {
+            if !(1..=64).contains(&steps) || !(1..=16).contains(&median_radius) {
+                bail!("integrated gradients need 1 to 64 steps and a median window radius of 1 to 16 pixels (steps {steps}, radius {median_radius})");
+            }
+        }
+        Ok(self)
+    }
+}
+
+impl std::fmt::Display for SaliencyParams {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.method {
+            SaliencyMethod::GradientTimesInput => write!(f, "gradient times input")?,
+            SaliencyMethod::IntegratedGradients { steps, median_radius } => write!(
+                f,
+                "integrated gradients from a median-filtered image ({steps} step{}, window radius {median_radius} px)",
+                if steps == 1 { "" } else { "s" }
+            )?,
+        }
+        if self.leave_out_arm {
+            write!(f, ", the arm's own pixels left out")?;
+        }
+        Ok(())
+    }
+}
+
+/// Each channel of a square image of side `s` through a median filter of a
+/// (2r+1)-pixel square window (clipped at the border): things smaller than about half
+/// the window (objects, the arm) are gone, edges of large regions (the table) stay, and
+/// nothing is smeared into its neighbours.
+fn median_filtered(image: &[f32], s: usize, r: usize) -> Vec<f32> {
+    let mut out = vec![0f32; image.len()];
+    let mut window = Vec::with_capacity((2 * r + 1).pow(2));
+    for (c, o) in image.chunks(s * s).zip(out.chunks_mut(s * s)) {
+        for y in 0..s {
+            for x in 0..s {
+                window.clear();
+                for yy in y.saturating_sub(r)..=(y + r).min(s - 1) {
+                    window.extend_from_slice(
+                        &c[yy * s + x.saturating_sub(r)..=yy * s + (x + r).min(s - 1)],
+                    );
+                }
+                let mid = window.len() / 2;
+                window.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+                o[y * s + x] = window[mid];
+            }
+        }
+    }
+    out
+}
+
+impl Model {
+    /// The saliency map of one frame with the arm at `theta`, gradient times input.
+    pub fn saliency(&self, image: &[f32], theta: &[f32]) -> Result<Vec<f32>> {
+        self.saliency_with(image, theta, &SaliencyParams::paper())
+    }
+
+    /// The map of one input image by `params`' method, before any pixels are left out,
+    /// scaled to sum to 1.
+    pub fn saliency_with(
         &self,
-        images: &[f32],
-        thetas: &[f32],
-        count: usize,
-    ) -> Result<Vec<Vec<f32>>> {
+        image: &[f32],
+        theta: &[f32],
+        params: &SaliencyParams,
+    ) -> Result<Vec<f32>> {
+        let s = INPUT_SIZE;
+        let per_pixel = match params.method {
+            SaliencyMethod::GradientTimesInput => {
+                let g = self.input_gradient(image, theta)?;
+                (0..s * s)
+                    .map(|i| {
+                        (0..3)
+                            .map(|c| (g[c * s * s + i] * image[c * s * s + i]).abs())
+                            .sum()
+                    })
+                    .collect::<Vec<f32>>()
+            }
+            SaliencyMethod::IntegratedGradients {
+                steps,
+                median_radius,
+            } => {
+                let base = median_filtered(image, s, median_radius);
+                let mut mean = vec![0f32; image.len()];
+                for k in 0..steps {
+                    let a = (k as f32 + 0.5) / steps as f32;
+                    let x: Vec<f32> = image
+                        .iter()
+                        .zip(&base)
+                        .map(|(&x, &b)| b + a * (x - b))
+                        .collect();
+                    for (m, g) in mean.iter_mut().zip(self.input_gradient(&x, theta)?) {
+                        *m += g / steps as f32;
+                    }
+                }
+                (0..s * s)
+                    .map(|i| {
+                        (0..3)
+                            .map(|c| {
+                                let j = c * s * s + i;
+                                (mean[j] * (image[j] - base[j])).abs()
+                            })
+                            .sum()
+                    })
+                    .collect()
+            }
+        };
+        Ok(normalised(per_pixel))
+    }
+
+    /// ∂(½ Σ_j û_j²)/∂I of one input image (û the normalised predicted velocity).
+    fn input_gradient(&self, image: &[f32], theta: &[f32]) -> Result<Vec<f32>> {
         let s = INPUT_SIZE;
         let x = Var::from_tensor(&Tensor::from_vec(
-            images.to_vec(),
-            (count, 3, s, s),
+            image.to_vec(),
+            (1, 3, s, s),
             self.device(),
         )?)?;
-        let d = thetas.len() / count.max(1);
-        let th: Vec<f32> = thetas
-            .chunks(d.max(1))
-            .flat_map(|t| self.theta_input(t))
-            .collect();
-        let th = Tensor::from_vec(th, (count, d), self.device())?;
+        let th = Tensor::from_vec(self.theta_input(theta), (1, theta.len()), self.device())?;
         let out = self.forward(x.as_tensor(), &th)?;
         let objective = (out.sqr()?.sum_all()? * 0.5)?;
         let grads = objective.backward()?;
         let g = grads
             .get(&x)
             .ok_or_else(|| anyhow!("no gradient reached the image"))?;
-        let all: Vec<f32> = (g * x.as_tensor())?
-            .abs()?
-            .sum_keepdim(1)?
-            .flatten_all()?
-            .to_vec1()?;
-        Ok(all
-            .chunks(s * s)
-            .map(|m| {
-                let mut sm = m.to_vec();
-                let total: f32 = sm.iter().sum();
-                if total > 0.0 && total.is_finite() {
-                    sm.iter_mut().for_each(|v| *v /= total);
-                }
-                sm
-            })
-            .collect())
+        Ok(g.flatten_all()?.to_vec1()?)
+    }
+
+    /// The map of frame `frame` of `demo`, the arm at the joint sample nearest it, by
+    /// `params`: with the arm's own pixels (forward kinematics through the camera) left
+    /// out when asked and the demo has a robot model and camera.
+    pub fn frame_saliency(
+        &self,
+        demo: &Demo,
+        frame: &crate::log::Frame,
+        params: &SaliencyParams,
+    ) -> Result<Vec<f32>> {
+        let q = demo.position(nearest_sample(demo, frame.time));
+        let theta: Vec<f32> = q.iter().map(|&x| x as f32).collect();
+        let mut map = self.saliency_with(&image_input(frame), &theta, params)?;
+        if params.leave_out_arm {
+            if let Some(arm) = super::arm_pixels(demo, q, INPUT_SIZE, INPUT_SIZE) {
+                // The arm's edge pixels, part arm and part table at the network's scale,
+                // differ from the filtered image too.
+                let arm = dilated(&arm, INPUT_SIZE, ARM_EDGE_PX);
+                map.iter_mut()
+                    .zip(arm)
+                    .filter(|(_, a)| *a)
+                    .for_each(|(m, _)| *m = 0.0);
+                map = normalised(map);
+            }
+        }
+        Ok(map)
     }
 
     /// Maps for every frame of a demo; `progress(done, total)` as they are made.
     pub fn saliency_of(
         &self,
         demo: &Demo,
+        params: &SaliencyParams,
         progress: impl FnMut(usize, usize),
     ) -> Result<SaliencyMaps> {
         let mut maps = Vec::with_capacity(demo.images.len());
-        self.saliency_each(demo, progress, |stamp, map| {
+        self.saliency_each(demo, params, progress, |stamp, map| {
             maps.push((stamp, map));
             Ok(())
         })?;
@@ -112,6 +273,7 @@ impl Model {
     pub fn saliency_each(
         &self,
         demo: &Demo,
+        params: &SaliencyParams,
         progress: impl FnMut(usize, usize),
         each: impl FnMut(u64, Vec<f32>) -> Result<()>,
     ) -> Result<()> {
@@ -126,7 +288,7 @@ impl Model {
             );
         }
         let frames: Vec<usize> = (0..demo.images.len()).collect();
-        self.saliency_frames(demo, &frames, progress, each)
+        self.saliency_frames(demo, &frames, params, progress, each)
     }
 
     /// [`Model::saliency_each`] over the frames listed (indices into the demo's images,
@@ -136,6 +298,7 @@ impl Model {
         &self,
         demo: &Demo,
         frames: &[usize],
+        params: &SaliencyParams,
         mut progress: impl FnMut(usize, usize),
         mut each: impl FnMut(u64, Vec<f32>) -> Result<()>,
     ) -> Result<()> {
@@ -148,33 +311,20 @@ impl Model {
             );
         }
         let total = frames.len();
-        // Rounds of a few batches per core, so decoded frames in flight stay bounded.
-        let round = SALIENCY_BATCH * 8 * rayon::current_num_threads().max(1);
+        // Rounds of a few frames per core, so decoded frames in flight stay bounded.
+        let round = FRAMES_PER_ROUND_PER_CORE * rayon::current_num_threads().max(1);
         for first in (0..total).step_by(round) {
             let last = (first + round).min(total);
-            let batches: Vec<&[usize]> = frames[first..last].chunks(SALIENCY_BATCH).collect();
-            let done: Vec<Result<StampedMaps>> = batches
+            let done: Vec<Result<(u64, Vec<f32>)>> = frames[first..last]
                 .par_iter()
-                .map(|frames| {
-                    let (mut images, mut thetas, mut stamps) = (vec![], vec![], vec![]);
-                    for &i in frames.iter() {
-                        let f = demo.images.frame(i)?;
-                        thetas.extend(
-                            demo.position(nearest_sample(demo, f.time))
-                                .iter()
-                                .map(|&x| x as f32),
-                        );
-                        images.extend(image_input(&f));
-                        stamps.push(f.stamp_ns);
-                    }
-                    let maps = self.saliency_batch(&images, &thetas, frames.len())?;
-                    Ok(stamps.into_iter().zip(maps).collect())
+                .map(|&i| {
+                    let f = demo.images.frame(i)?;
+                    Ok((f.stamp_ns, self.frame_saliency(demo, &f, params)?))
                 })
                 .collect();
-            for batch in done {
-                for (stamp, map) in batch? {
-                    each(stamp, map)?;
-                }
+            for map in done {
+                let (stamp, map) = map?;
+                each(stamp, map)?;
             }
             progress(last, total);
         }
@@ -334,4 +484,39 @@ pub fn read_saliency_each(
         );
     }
     Ok(())
+}
+
+/// How far past the arm's drawn outline its pixels are left out, in input pixels.
+const ARM_EDGE_PX: usize = 1;
+
+/// A square mask of side `s` grown by `r` pixels (a square neighbourhood).
+fn dilated(mask: &[bool], s: usize, r: usize) -> Vec<bool> {
+    if r == 0 {
+        return mask.to_vec();
+    }
+    let grow = |m: &[bool], horizontal: bool| -> Vec<bool> {
+        (0..s * s)
+            .map(|i| {
+                let (y, x) = (i / s, i % s);
+                let c = if horizontal { x } else { y };
+                (c.saturating_sub(r)..=(c + r).min(s - 1)).any(|k| {
+                    if horizontal {
+                        m[y * s + k]
+                    } else {
+                        m[k * s + x]
+                    }
+                })
+            })
+            .collect()
+    };
+    grow(&grow(mask, true), false)
+}
+
+/// A map scaled to sum to 1 (left as it is when it sums to nothing).
+fn normalised(mut map: Vec<f32>) -> Vec<f32> {
+    let total: f32 = map.iter().sum();
+    if total > 0.0 && total.is_finite() {
+        map.iter_mut().for_each(|v| *v /= total);
+    }
+    map
 }

@@ -52,6 +52,28 @@ pub(crate) struct SaliencySourceArgs {
     /// Make the saliency maps afresh and keep none.
     #[arg(long, conflicts_with = "saliency_cache")]
     pub(crate) no_saliency_cache: bool,
+    /// Attribution prior: how the model's maps are made: robust (integrated gradients
+    /// from a median-filtered image, the arm's own pixels left out) or paper (gradient times
+    /// input over the whole image).
+    #[arg(long, value_enum, default_value_t = SaliencyMethodArg::Robust)]
+    pub(crate) saliency_method: SaliencyMethodArg,
+}
+
+/// How saliency maps are made, as a flag.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) enum SaliencyMethodArg {
+    #[default]
+    Robust,
+    Paper,
+}
+
+impl SaliencyMethodArg {
+    pub(crate) fn params(self) -> crate::attribution::SaliencyParams {
+        match self {
+            SaliencyMethodArg::Robust => Default::default(),
+            SaliencyMethodArg::Paper => crate::attribution::SaliencyParams::paper(),
+        }
+    }
 }
 
 impl SaliencySourceArgs {
@@ -82,6 +104,7 @@ impl SaliencySourceArgs {
                 saliency: self.saliency.clone(),
                 saliency_topic: self.saliency_topic.clone(),
                 model: self.model.clone(),
+                maps: self.saliency_method.params(),
             },
             PriorSpec::Baseline => PriorSpec::Baseline,
         })

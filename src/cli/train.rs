@@ -32,8 +32,48 @@ pub(crate) struct SaliencyArgs {
     /// Sidecar MCAP file to write.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// How maps are made: robust (integrated gradients from a median-filtered image, the arm's
+    /// own pixels left out) or paper (gradient times input over the whole image).
+    #[arg(long, value_enum, default_value_t = SaliencyMethodArg::Robust)]
+    pub(crate) method: SaliencyMethodArg,
+    /// Robust maps: points along the path from the median-filtered image.
+    #[arg(long)]
+    pub(crate) steps: Option<usize>,
+    /// Robust maps: the radius of the median filter's window, in the network's input
+    /// pixels.
+    #[arg(long)]
+    pub(crate) median_radius: Option<usize>,
+    /// Keep the arm's own pixels in the map.
+    #[arg(long)]
+    pub(crate) keep_arm: bool,
+    /// Print where the saliency goes as JSON.
+    #[arg(long)]
+    pub(crate) json: bool,
     #[command(flatten)]
     pub(crate) load: LoadArgs,
+}
+
+impl SaliencyArgs {
+    fn params(&self) -> Result<crate::attribution::SaliencyParams> {
+        use crate::attribution::SaliencyMethod;
+        let mut p = self.method.params();
+        if let SaliencyMethod::IntegratedGradients {
+            steps,
+            median_radius,
+        } = &mut p.method
+        {
+            *steps = self.steps.unwrap_or(*steps);
+            *median_radius = self.median_radius.unwrap_or(*median_radius);
+        } else if self.steps.is_some() || self.median_radius.is_some() {
+            anyhow::bail!(
+                "--steps and --median-radius shape robust maps; --method paper has neither"
+            );
+        }
+        if self.keep_arm {
+            p.leave_out_arm = false;
+        }
+        p.check()
+    }
 }
 
 pub(crate) fn train(a: TrainArgs) -> Result<()> {
@@ -74,9 +114,10 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
     let path = a.model.clone().unwrap_or_else(attr::bundled_model_path);
     let model = attr::Model::load(&path)
         .with_context(|| format!("loading the model {}", path.display()))?;
+    let params = a.params()?;
     let t0 = std::time::Instant::now();
     let bar = Progress::bar("saliency", demo.images.len() as u64);
-    let maps = model.saliency_of(&demo, counter(&bar))?;
+    let maps = model.saliency_of(&demo, &params, counter(&bar))?;
     bar.finish();
     let per = t0.elapsed().as_secs_f64() * 1e3 / maps.maps.len().max(1) as f64;
     let frame_id = demo
@@ -85,38 +126,68 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
         .map(|c| c.frame_id.clone())
         .unwrap_or_default();
     attr::write_saliency(&a.out, &maps, &frame_id)?;
+    let focus = attr::object_focus(&demo, &maps);
+    let budgets = attr::saliency_budgets(&demo, &maps);
+    let spread = |f: &dyn Fn(&attr::SaliencyBudget) -> f64| {
+        let mut v: Vec<f64> = budgets.iter().flatten().map(f).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let q = |x: f64| crate::scoring::quantile(&v, x);
+        serde_json::json!({"median": q(0.5), "q25": q(0.25), "q75": q(0.75), "min": q(0.0), "max": q(1.0)})
+    };
+    if a.json {
+        let out = serde_json::json!({
+            "maps": maps.maps.len(),
+            "width": maps.width,
+            "height": maps.height,
+            "out": a.out.display().to_string(),
+            "method": params.to_string(),
+            "ms_per_frame": per,
+            "object_focus": focus,
+            "budget": budgets.as_ref().map(|_| serde_json::json!({
+                "objects": spread(&|b| b.objects),
+                "arm": spread(&|b| b.arm),
+                "rest": spread(&|b| b.rest),
+                "objects_area": spread(&|b| b.objects_area),
+                "arm_area": spread(&|b| b.arm_area),
+                "frames_objects_at_least_half": budgets.iter().flatten().filter(|b| b.objects >= 0.5).count(),
+            })),
+            "frames": budgets,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
     println!(
-        "wrote {} saliency maps ({}x{}) to {} ({per:.1} ms a frame)",
+        "wrote {} saliency maps ({}x{}) to {} ({per:.1} ms a frame; {params})",
         maps.maps.len(),
         maps.width,
         maps.height,
         a.out.display()
     );
-    if let Some(focus) = attr::object_focus(&demo, &maps) {
+    if let Some(focus) = focus {
         println!("saliency on the scene's objects: {focus:.2}x their share of the image");
     }
-    if let Some(budgets) = attr::saliency_budgets(&demo, &maps) {
+    if let Some(budgets) = &budgets {
+        let pct = |v: serde_json::Value| {
+            let g = |k: &str| v[k].as_f64().unwrap_or(f64::NAN) * 100.0;
+            format!("{:.1}% [{:.1} to {:.1}]", g("median"), g("q25"), g("q75"))
+        };
         println!(
             "where each frame's saliency goes, over {} frames (median [quartiles]):",
             budgets.len()
         );
-        let spread = |f: &dyn Fn(&attr::SaliencyBudget) -> f64| {
-            let mut v: Vec<f64> = budgets.iter().map(f).collect();
-            v.sort_by(|a, b| a.total_cmp(b));
-            let q = |x: f64| crate::scoring::quantile(&v, x) * 100.0;
-            format!("{:.1}% [{:.1} to {:.1}]", q(0.5), q(0.25), q(0.75))
-        };
         println!(
-            "  on the objects {} (they cover {})",
-            spread(&|b| b.objects),
-            spread(&|b| b.objects_area)
+            "  on the objects {} (they cover {}); at least half on them in {} of {} frames",
+            pct(spread(&|b| b.objects)),
+            pct(spread(&|b| b.objects_area)),
+            budgets.iter().filter(|b| b.objects >= 0.5).count(),
+            budgets.len()
         );
         println!(
             "  on the arm     {} (it covers {}; its pixels from forward kinematics and the camera)",
-            spread(&|b| b.arm),
-            spread(&|b| b.arm_area)
+            pct(spread(&|b| b.arm)),
+            pct(spread(&|b| b.arm_area))
         );
-        println!("  elsewhere      {}", spread(&|b| b.rest));
+        println!("  elsewhere      {}", pct(spread(&|b| b.rest)));
     }
     Ok(())
 }

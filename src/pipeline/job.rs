@@ -165,14 +165,14 @@ impl Job {
         // A file the maps are read from is mapped while it is read: its pages count.
         let maps_file = match &self.inputs.prior {
             PriorSpec::Baseline => None,
-            spec @ PriorSpec::Attribution { model, .. } => {
+            spec @ PriorSpec::Attribution { model, maps, .. } => {
                 spec.saliency_file(demo).map(|(path, _)| path).or_else(|| {
                     let cache = self.inputs.saliency_cache.as_ref()?;
                     let path = model
                         .clone()
                         .unwrap_or_else(crate::attribution::bundled_model_path);
                     let m = crate::attribution::cache::model_hash(&path).ok()?;
-                    Some(cache.file(&self.log.hash, &m)).filter(|f| f.is_file())
+                    Some(cache.file(&self.log.hash, &m, maps)).filter(|f| f.is_file())
                 })
             }
         };

@@ -289,6 +289,7 @@ impl LiveRun {
         let PriorSpec::Attribution {
             saliency: None,
             model,
+            maps: params,
             ..
         } = &self.inputs.prior
         else {
@@ -316,7 +317,7 @@ impl LiveRun {
         }
         let model = self.model.as_ref().expect("loaded");
         let mut made = 0;
-        model.saliency_frames(demo, &due, progress, |stamp, map| {
+        model.saliency_frames(demo, &due, params, progress, |stamp, map| {
             self.maps.insert(stamp, map);
             made += 1;
             Ok(())
@@ -371,6 +372,7 @@ pub fn keep_live_maps(live: &LiveRun, job: &super::Job) -> Result<Option<String>
         PriorSpec::Attribution {
             saliency: None,
             model,
+            maps: params,
             ..
         },
         Some(cache),
@@ -395,7 +397,7 @@ pub fn keep_live_maps(live: &LiveRun, job: &super::Job) -> Result<Option<String>
     let path = model
         .clone()
         .unwrap_or_else(crate::attribution::bundled_model_path);
-    match cache.store(&job.log.hash, &path, &maps) {
+    match cache.store(&job.log.hash, &path, params, &maps) {
         Ok(file) => Ok(Some(format!(
             "kept the {} saliency maps made while following in {}",
             maps.len(),

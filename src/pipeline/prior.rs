@@ -16,8 +16,10 @@ pub enum PriorSpec {
         /// Saliency maps from this MCAP file (a sidecar or the log itself)...
         saliency: Option<std::path::PathBuf>,
         saliency_topic: String,
-        /// ...or made with this model (default: the bundled one).
+        /// ...or made with this model (default: the bundled one)...
         model: Option<std::path::PathBuf>,
+        /// ...in this way.
+        maps: crate::attribution::SaliencyParams,
     },
 }
 
@@ -37,6 +39,7 @@ impl PriorSpec {
             saliency,
             saliency_topic,
             model,
+            ..
         } = self
         else {
             return None;
@@ -73,6 +76,7 @@ impl PriorSpec {
                 saliency: None,
                 saliency_topic: crate::attribution::SALIENCY_TOPIC.into(),
                 model: None,
+                maps: Default::default(),
             }),
             other => bail!("unknown prior '{other}' (available: baseline, attribution)"),
         }
@@ -123,7 +127,10 @@ pub fn make_prior_cached(
             None,
         )),
         PriorSpec::Attribution {
-            saliency, model, ..
+            saliency,
+            model,
+            maps,
+            ..
         } => {
             if demo.images.is_empty() && saliency.is_none() {
                 return Err(Mend::new([Knob::Prior], "the attribution prior weighs goals by the saliency of camera images, and this log has none; \
@@ -154,6 +161,7 @@ pub fn make_prior_cached(
                                 &path,
                                 &load,
                                 demo,
+                                maps,
                                 progress,
                                 attr::cache::MapSink {
                                     each: &mut |stamp, w, h, map| {
@@ -167,7 +175,7 @@ pub fn make_prior_cached(
                                 },
                             )?);
                         }
-                        None => load()?.saliency_each(demo, progress, |stamp, map| {
+                        None => load()?.saliency_each(demo, maps, progress, |stamp, map| {
                             builder.borrow_mut().push(
                                 stamp,
                                 attr::INPUT_SIZE,

@@ -20,6 +20,10 @@ pub struct RunSpec {
     pub prior: String,
     pub saliency: Option<String>,
     pub model: Option<String>,
+    /// How the model's saliency maps were made (`SaliencyParams::tag`), for attribution
+    /// runs whose maps the model made.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saliency_method: Option<String>,
     pub particles: usize,
     pub seed: u64,
     /// Boundary tolerance in samples when scoring.
@@ -37,14 +41,18 @@ pub struct RunSpec {
 impl RunSpec {
     pub fn new(log: &str, log_hash: &str, inputs: &super::RunInputs) -> Self {
         let (cfg, seed, tolerance) = (&inputs.config, inputs.seed, inputs.tolerance);
-        let (name, saliency, model) = match &inputs.prior {
-            super::PriorSpec::Baseline => ("baseline", None, None),
+        let (name, saliency, model, saliency_method) = match &inputs.prior {
+            super::PriorSpec::Baseline => ("baseline", None, None, None),
             super::PriorSpec::Attribution {
-                saliency, model, ..
+                saliency,
+                model,
+                maps,
+                ..
             } => (
                 "attribution",
                 saliency.as_ref().map(|p| p.display().to_string()),
                 model.as_ref().map(|p| p.display().to_string()),
+                saliency.is_none().then(|| maps.tag()),
             ),
         };
         RunSpec {
@@ -53,6 +61,7 @@ impl RunSpec {
             prior: name.into(),
             saliency,
             model,
+            saliency_method,
             particles: cfg.particles,
             seed,
             tolerance,
@@ -78,6 +87,11 @@ impl RunSpec {
             &self.config_toml,
         ] {
             h.update(part.as_bytes());
+            h.update([0u8]);
+        }
+        // Runs from before maps could be made another way keep their keys.
+        if let Some(m) = &self.saliency_method {
+            h.update(m.as_bytes());
             h.update([0u8]);
         }
         format!("{:x}", h.finalize())[..16].to_string()

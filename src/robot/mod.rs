@@ -5,7 +5,7 @@ mod camera;
 mod chain;
 pub mod select;
 
-pub use camera::{CameraModel, Projection};
+pub use camera::{convex_hull, inside_convex, CameraModel, Projection};
 pub use chain::{Chain, ChainJoint, JointKind};
 
 use anyhow::{bail, Context, Result};

@@ -263,6 +263,7 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .str("prior", [s.prior.clone()])
         .opt_str("saliency", [s.saliency.clone()])
         .opt_str("model", [s.model.clone()])
+        .opt_str("saliency_method", [s.saliency_method.clone()])
         .u64("particles", [s.particles as u64])
         .u64("seed", [s.seed])
         .u64("tolerance", [s.tolerance as u64])
@@ -506,6 +507,11 @@ fn spec_from(r: &Read) -> Result<RunSpec> {
         prior: r.one_s("prior")?,
         saliency: r.one(r.opt_str("saliency")?, "saliency")?,
         model: r.one(r.opt_str("model")?, "model")?,
+        // Tables saved before maps could be made another way have no such column.
+        saliency_method: match r.df.column("saliency_method") {
+            Err(_) => None,
+            Ok(_) => r.one(r.opt_str("saliency_method")?, "saliency_method")?,
+        },
         particles: r.one_us("particles")?,
         seed: r.one_u("seed")?,
         tolerance: r.one_us("tolerance")?,

@@ -91,7 +91,11 @@ enum SaliencySource {
     None,
     /// Maps read from a file or the log's own channel: (stamp, map), in time order.
     Maps(Vec<(u64, Arc<Vec<f32>>)>, usize),
-    Model(Box<crate::attribution::Model>),
+    /// The prior's model, making each frame's map as the prior does.
+    Model(
+        Box<crate::attribution::Model>,
+        crate::attribution::SaliencyParams,
+    ),
 }
 
 /// Computes overlays for one run's snapshots, caching per frame.
@@ -142,7 +146,7 @@ impl Overlays {
         let index = demo.images.index_at(time);
         let frame = index.and_then(|i| demo.images.frame(i).ok());
         let (saliency, saliency_side) = match (index, &frame) {
-            (Some(i), Some(f)) => self.saliency(i, f, sample),
+            (Some(i), Some(f)) => self.saliency(i, f),
             _ => (None, crate::attribution::INPUT_SIZE),
         };
         let projected = match demo.camera.as_ref() {
@@ -172,12 +176,7 @@ impl Overlays {
         }
     }
 
-    fn saliency(
-        &mut self,
-        index: usize,
-        frame: &Frame,
-        sample: usize,
-    ) -> (Option<Arc<Vec<f32>>>, usize) {
+    fn saliency(&mut self, index: usize, frame: &Frame) -> (Option<Arc<Vec<f32>>>, usize) {
         let side = crate::attribution::INPUT_SIZE;
         match &self.saliency {
             SaliencySource::None => (None, side),
@@ -186,20 +185,14 @@ impl Overlays {
                 let at = maps.partition_point(|m| m.0 <= frame.stamp_ns);
                 (at.checked_sub(1).map(|k| maps[k].1.clone()), *side)
             }
-            SaliencySource::Model(model) => {
+            SaliencySource::Model(model, params) => {
                 if let Some((i, map)) = &self.saliency_cache {
                     if *i == index {
                         return (Some(map.clone()), side);
                     }
                 }
-                let theta: Vec<f32> = self
-                    .demo
-                    .position(sample)
-                    .iter()
-                    .map(|&x| x as f32)
-                    .collect();
                 let map = model
-                    .saliency(&crate::attribution::image_input(frame), &theta)
+                    .frame_saliency(&self.demo, frame, params)
                     .ok()
                     .map(Arc::new);
                 if let Some(m) = &map {
@@ -251,7 +244,7 @@ impl Overlays {
 /// The saliency the prior weighs goals by: from its file, the log's channel, or its
 /// model, as [`crate::pipeline::make_prior_for`] chooses.
 fn saliency_source(demo: &Demo, prior: &PriorSpec) -> anyhow::Result<SaliencySource> {
-    let PriorSpec::Attribution { model, .. } = prior else {
+    let PriorSpec::Attribution { model, maps, .. } = prior else {
         return Ok(SaliencySource::None);
     };
     if let Some((path, saliency_topic)) = prior.saliency_file(demo) {
@@ -267,7 +260,8 @@ fn saliency_source(demo: &Demo, prior: &PriorSpec) -> anyhow::Result<SaliencySou
     let path = model
         .clone()
         .unwrap_or_else(crate::attribution::bundled_model_path);
-    Ok(SaliencySource::Model(Box::new(
-        crate::attribution::Model::load(&path)?,
-    )))
+    Ok(SaliencySource::Model(
+        Box::new(crate::attribution::Model::load(&path)?),
+        *maps,
+    ))
 }
