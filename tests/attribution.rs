@@ -25,7 +25,7 @@ fn small_log(dir: &std::path::Path, images: bool) -> std::path::PathBuf {
 fn training_is_repeatable_and_a_saved_model_gives_the_same_saliency() {
     let dir = tempfile::tempdir().unwrap();
     let demo = load_demo(&small_log(dir.path(), true), &LoadOptions::default()).unwrap();
-    let pairs = attr::training_pairs(&demo).unwrap();
+    let pairs = attr::training_pairs(&demo, false).unwrap();
     assert_eq!(pairs.len(), demo.images.len());
     assert_eq!(pairs[0].0.len(), 3 * attr::INPUT_SIZE * attr::INPUT_SIZE);
     let cfg = TrainConfig {

@@ -291,10 +291,27 @@ fn a_terminal_image_protocol_carries_the_frame_where_one_is_offered() {
         saliency: None,
         side: 64,
         projected: &snap.projected,
+        other_projected: &[],
         grounded: None,
     };
     let img = funnel::tui::graphics::compose(&view).to_rgb8();
     let g = snap.projected[0];
+    assert_eq!(
+        img.get_pixel(g.u.round() as u32, g.v.round() as u32).0,
+        [120, 255, 0]
+    );
+    // In A/B mode B's goals are drawn too, in their own colour.
+    let b_goal = funnel::tui::view::ProjectedGoal {
+        u: 10.0,
+        v: 12.0,
+        weight: 1.0,
+    };
+    let both = funnel::tui::panes::camera::View {
+        other_projected: std::slice::from_ref(&b_goal),
+        ..view
+    };
+    let img = funnel::tui::graphics::compose(&both).to_rgb8();
+    assert_eq!(img.get_pixel(10, 12).0, [0, 200, 255]);
     assert_eq!(
         img.get_pixel(g.u.round() as u32, g.v.round() as u32).0,
         [120, 255, 0]

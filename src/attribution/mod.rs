@@ -19,28 +19,32 @@ use crate::mend::{Knob, LoadOption, Mend};
 /// One training example: the network's input image, the joint state and the velocity.
 pub type Pair = (Vec<f32>, Vec<f32>, Vec<f32>);
 
-/// Image/velocity pairs of a demo: each camera frame with the joint state and velocity
-/// of the nearest joint sample in time.
 /// Image/velocity pairs from several logs, which must model the same joints, with each
 /// log's path and content hash for the model's metadata.
 pub struct TrainingSet {
     pub pairs: Vec<Pair>,
     pub joints: Vec<String>,
     pub logs: Vec<(String, String)>,
+    /// The images have the arm painted out.
+    pub arm_erased: bool,
 }
 
 impl TrainingSet {
     /// Read `logs` (each once, hashing it in the same pass); `each(path, pairs)` is told
     /// how many pairs each gave.
+    /// With `erase_arm`, each image shows the scene with the arm painted out (see
+    /// [`erase_arm`]).
     pub fn collect(
         logs: &[std::path::PathBuf],
         opts: &crate::log::LoadOptions,
+        erase_arm: bool,
         mut each: impl FnMut(&std::path::Path, usize),
     ) -> anyhow::Result<Self> {
         let mut set = TrainingSet {
             pairs: Vec::new(),
             joints: Vec::new(),
             logs: Vec::new(),
+            arm_erased: erase_arm,
         };
         for path in logs {
             let read = crate::log::load_hashed(path, opts)?;
@@ -58,7 +62,7 @@ impl TrainingSet {
                     set.joints
                 );
             }
-            let p = training_pairs(demo)?;
+            let p = training_pairs(demo, erase_arm)?;
             each(path, p.len());
             set.pairs.extend(p);
             set.logs.push((path.display().to_string(), read.hash));
@@ -79,22 +83,54 @@ impl TrainingSet {
                 cfg.epochs
             );
         }
-        train(&self.pairs, self.joints, self.logs, cfg, progress)
+        let (mut model, report) = train(&self.pairs, self.joints, self.logs, cfg, progress)?;
+        model.meta.arm_erased = self.arm_erased;
+        Ok((model, report))
     }
 }
 
-pub fn training_pairs(demo: &Demo) -> anyhow::Result<Vec<Pair>> {
+/// Image/velocity pairs of a demo: each camera frame with the joint state and velocity
+/// of the nearest joint sample in time; with `erase_arm`, the arm painted out of each
+/// image.
+pub fn training_pairs(demo: &Demo, erase: bool) -> anyhow::Result<Vec<Pair>> {
+    if erase && arm_pixels(demo, demo.position(0), INPUT_SIZE, INPUT_SIZE).is_none() {
+        anyhow::bail!(
+            "painting the arm out of the images needs a robot model (URDF) and a camera model"
+        );
+    }
     let mut out = Vec::with_capacity(demo.images.len());
     for i in 0..demo.images.len() {
         let frame = demo.images.frame(i)?;
         let s = nearest_sample(demo, frame.time);
+        let mut image = image_input(&frame);
+        if erase {
+            erase_arm(demo, demo.position(s), &mut image);
+        }
         out.push((
-            image_input(&frame),
+            image,
             demo.position(s).iter().map(|&x| x as f32).collect(),
             demo.velocity(s).iter().map(|&x| x as f32).collect(),
         ));
     }
     Ok(out)
+}
+
+/// Paint the arm at joint state `q` out of a network input image: its pixels (with a
+/// pixel of margin) take the values of the image through the saliency's median filter,
+/// which has no arm in it. A network trained on such images learns the arm only from θ,
+/// so the image can tell it only where the objects are.
+pub fn erase_arm(demo: &Demo, q: &[f64], image: &mut [f32]) {
+    let Some(arm) = arm_pixels(demo, q, INPUT_SIZE, INPUT_SIZE) else {
+        return;
+    };
+    let arm = saliency::dilated(&arm, INPUT_SIZE, saliency::ARM_EDGE_PX);
+    let scene = saliency::median_filtered(image, INPUT_SIZE, saliency::ERASE_MEDIAN_RADIUS);
+    let n = INPUT_SIZE * INPUT_SIZE;
+    for (i, _) in arm.iter().enumerate().filter(|(_, a)| **a) {
+        for c in 0..3 {
+            image[c * n + i] = scene[c * n + i];
+        }
+    }
 }
 
 /// The joint sample nearest in time to `t`.

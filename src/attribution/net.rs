@@ -31,6 +31,10 @@ pub struct ModelMeta {
     pub seed: u64,
     pub final_loss: f64,
     pub funnel_version: String,
+    /// Trained on images with the arm painted out (`attribution::erase_arm`), so its
+    /// inputs are painted the same way; models from before it have none.
+    #[serde(default)]
+    pub arm_erased: bool,
 }
 
 pub struct Model {
@@ -216,6 +220,7 @@ pub fn train(
         seed: cfg.seed,
         final_loss: f64::NAN,
         funnel_version: env!("CARGO_PKG_VERSION").into(),
+        arm_erased: false,
     };
     let mut model = Model::build(meta)?;
     model.initialise(cfg.seed)?;

@@ -1,9 +1,10 @@
-//! Gradient saliency: how strongly each pixel moves the network's output. The map of a
-//! frame is Σ_c |I_c ∂(½ Σ_j û_j²)/∂I_c| (û the normalised predicted velocity; gradient
-//! times input, summed over the three colour channels), scaled to sum to 1, at the
-//! network's 64x64 input resolution, unsmoothed. Measured on held-out scenes, gradient
-//! times input put 2-3x more of the mass on the objects than the plain gradient's
-//! largest channel, and a 3x3 box smoothing spread objects of 3-4 pixels into the table. Maps are written as a sidecar MCAP channel
+//! Gradient saliency: how strongly each pixel moves the network's output
+//! û (½ Σ_j û_j², û the normalised predicted velocity), at the network's 64x64 input
+//! resolution, scaled to sum to 1. Two ways ([`SaliencyMethod`]): the paper's gradient
+//! times input, Σ_c |I_c ∂/∂I_c|; and, by default, integrated gradients from the image
+//! through a median filter with the arm's own pixels left out, which puts about three
+//! quarters of the mass on the objects of scenes the network never saw, against 6% for
+//! the paper's (docs/reproduction.md). Maps are written as a sidecar MCAP channel
 //! (sensor_msgs/msg/Image, 32FC1, the frames' stamps) and read back from any log that
 //! carries such a channel.
 
@@ -41,8 +42,9 @@ pub enum SaliencyMethod {
     /// image is the scene without its small things: a flat region (table, floor) and the
     /// edge of a large one equal their median, so they get no mass however the network
     /// weighs them, while small things (objects, the arm) keep theirs. Measured on the
-    /// bundled demo, a median baseline put 40% of the mass on the objects against 13%
-    /// for a box blur, which smears every object and the arm into a halo.
+    /// bundled demo, a median baseline put 3x the mass on the objects that a box blur
+    /// did (40% against 13%, objects as discs): a blur smears every object and the arm
+    /// into a halo.
     IntegratedGradients { steps: usize, median_radius: usize },
 }
 
@@ -124,7 +126,7 @@ impl std::fmt::Display for SaliencyParams {
 /// (2r+1)-pixel square window (clipped at the border): things smaller than about half
 /// the window (objects, the arm) are gone, edges of large regions (the table) stay, and
 /// nothing is smeared into its neighbours.
-fn median_filtered(image: &[f32], s: usize, r: usize) -> Vec<f32> {
+pub(crate) fn median_filtered(image: &[f32], s: usize, r: usize) -> Vec<f32> {
     let mut out = vec![0f32; image.len()];
     let mut window = Vec::with_capacity((2 * r + 1).pow(2));
     for (c, o) in image.chunks(s * s).zip(out.chunks_mut(s * s)) {
@@ -232,7 +234,11 @@ impl Model {
     ) -> Result<Vec<f32>> {
         let q = demo.position(nearest_sample(demo, frame.time));
         let theta: Vec<f32> = q.iter().map(|&x| x as f32).collect();
-        let mut map = self.saliency_with(&image_input(frame), &theta, params)?;
+        let mut image = image_input(frame);
+        if self.meta.arm_erased {
+            super::erase_arm(demo, q, &mut image);
+        }
+        let mut map = self.saliency_with(&image, &theta, params)?;
         if params.leave_out_arm {
             if let Some(arm) = super::arm_pixels(demo, q, INPUT_SIZE, INPUT_SIZE) {
                 // The arm's edge pixels, part arm and part table at the network's scale,
@@ -487,10 +493,14 @@ pub fn read_saliency_each(
 }
 
 /// How far past the arm's drawn outline its pixels are left out, in input pixels.
-const ARM_EDGE_PX: usize = 1;
+pub(crate) const ARM_EDGE_PX: usize = 1;
+
+/// The median window that paints the arm out of an image (the arm is up to 3 input
+/// pixels thick, so a 7 x 7 window has more table than arm at every arm pixel).
+pub(crate) const ERASE_MEDIAN_RADIUS: usize = 3;
 
 /// A square mask of side `s` grown by `r` pixels (a square neighbourhood).
-fn dilated(mask: &[bool], s: usize, r: usize) -> Vec<bool> {
+pub(crate) fn dilated(mask: &[bool], s: usize, r: usize) -> Vec<bool> {
     if r == 0 {
         return mask.to_vec();
     }

@@ -19,6 +19,12 @@ pub(crate) struct TrainArgs {
     pub(crate) learning_rate: f64,
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,
+    /// Paint the arm out of every training image (its pixels from forward kinematics
+    /// through the camera), so the network learns the arm from the joint state and can
+    /// learn from the image only where the objects are; its saliency maps paint it out
+    /// the same way.
+    #[arg(long)]
+    pub(crate) erase_arm: bool,
     #[command(flatten)]
     pub(crate) load: LoadArgs,
 }
@@ -78,7 +84,7 @@ impl SaliencyArgs {
 
 pub(crate) fn train(a: TrainArgs) -> Result<()> {
     use crate::attribution as attr;
-    let set = attr::TrainingSet::collect(&a.logs, &a.load.options()?, |path, n| {
+    let set = attr::TrainingSet::collect(&a.logs, &a.load.options()?, a.erase_arm, |path, n| {
         eprintln!("{}: {n} image/velocity pairs", path.display())
     })?;
     let pairs = set.pairs.len();

@@ -73,7 +73,7 @@ impl Graphics {
             v.grounded
                 .map(|(s, g)| (s, g.u.to_bits(), g.v.to_bits()))
                 .hash(&mut h);
-            for g in v.projected.iter().take(8) {
+            for g in v.projected.iter().chain(v.other_projected).take(16) {
                 g.u.to_bits().hash(&mut h);
                 g.v.to_bits().hash(&mut h);
             }
@@ -89,7 +89,8 @@ impl Graphics {
     }
 }
 
-/// The frame with the saliency blended in red and a cross at each projected goal.
+/// The frame with the saliency blended in red and a cross at each projected goal (A's
+/// green, B's cyan).
 pub fn compose(v: &View) -> DynamicImage {
     let fr = v.frame;
     let (w, h) = (fr.width, fr.height);
@@ -111,9 +112,10 @@ pub fn compose(v: &View) -> DynamicImage {
         }
     }
     let marks = v
-        .projected
+        .other_projected
         .iter()
-        .map(|g| (g, [120, 255, 0]))
+        .map(|g| (g, [0, 200, 255]))
+        .chain(v.projected.iter().map(|g| (g, [120, 255, 0])))
         .chain(v.grounded.as_ref().map(|(_, g)| (g, [255, 0, 60])));
     for (g, colour) in marks {
         let (cx, cy) = (g.u.round() as i64, g.v.round() as i64);

@@ -23,6 +23,8 @@ pub struct CameraView<'a> {
     pub saliency: Option<&'a [f32]>,
     pub side: usize,
     pub projected: &'a [ProjectedGoal],
+    /// In A/B mode, run B's heaviest goals, beside A's in `projected`.
+    pub other_projected: &'a [ProjectedGoal],
     pub grounded: Option<(usize, ProjectedGoal)>,
 }
 

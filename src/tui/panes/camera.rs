@@ -1,6 +1,7 @@
 //! The camera image at the current step in half blocks (two pixels a cell), the
 //! attribution saliency overlaid in red, and the heaviest particles' goals as projected
-//! through forward kinematics and the camera. Without colour, a luminance ramp.
+//! through forward kinematics and the camera (+; in A/B mode B's as x). Without colour,
+//! a luminance ramp.
 
 use super::block;
 use crate::tui::state::State;
@@ -14,17 +15,17 @@ pub use crate::tui::view::CameraView as View;
 
 pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let a = st.a.snap.as_ref();
-    // A's frame; in A/B mode with only B on the attribution prior, B's saliency and goals.
-    let b =
-        st.b.as_ref()
-            .and_then(|b| b.snap.as_ref())
-            .filter(|b| b.saliency.is_some() && a.is_some_and(|a| a.saliency.is_none()));
+    let b_snap = st.b.as_ref().and_then(|b| b.snap.as_ref());
+    // A's frame and goals (+), and in A/B mode B's goals (x), so a user sees where each
+    // prior put its goals; the saliency is A's, or B's when only B is on attribution.
+    let b = b_snap.filter(|b| b.saliency.is_some() && a.is_some_and(|a| a.saliency.is_none()));
     let overlay = b.or(a);
     let view = a.and_then(|a| a.frame.as_deref()).map(|frame| View {
         frame,
         saliency: overlay.and_then(|s| s.saliency.as_deref().map(|v| v.as_slice())),
         side: overlay.map_or(64, |s| s.saliency_side),
-        projected: overlay.map_or(&[][..], |s| s.projected.as_slice()),
+        projected: a.map_or(&[][..], |s| s.projected.as_slice()),
+        other_projected: b_snap.map_or(&[][..], |s| s.projected.as_slice()),
         grounded: a.and_then(|a| a.grounded),
     });
     let title = match &view {
@@ -41,10 +42,11 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                     (true, false) => ", saliency in red",
                     _ => "",
                 },
-                if v.projected.is_empty() {
-                    ""
-                } else {
-                    ", + particle goals"
+                match (v.projected.is_empty(), v.other_projected.is_empty()) {
+                    (true, true) => "",
+                    (false, true) => ", + particle goals",
+                    (true, false) => ", x B's particle goals",
+                    (false, false) => ", + A's and x B's particle goals",
                 }
             ) + &note
                 + &v.grounded.map_or(String::new(), |(s, _)| {
@@ -130,9 +132,10 @@ pub fn draw(v: &View, area: Rect, buf: &mut Buffer, theme: &Theme) {
         }
     }
     let marks = v
-        .projected
+        .other_projected
         .iter()
-        .map(|g| (g, '+', theme.mark()))
+        .map(|g| (g, 'x', theme.dim()))
+        .chain(v.projected.iter().map(|g| (g, '+', theme.mark())))
         .chain(v.grounded.as_ref().map(|(_, g)| (g, 'G', theme.cursor())));
     for (g, ch, style) in marks {
         let (x, y) = (
