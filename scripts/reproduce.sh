@@ -35,6 +35,9 @@ if [ "$suite" = yes ]; then
   scripts/lgs-suite.sh "$out/lgs-suite" > /dev/null
 fi
 
+step "where the saliency goes on six held-out scenes, the robust map and the paper's"
+scripts/saliency-scenes.sh "$out/saliency" > /dev/null
+
 step "Table I and where the prior matters: both priors x N x conditions x extractions"
 scripts/priors-table.sh "$out/priors" "$seeds" 4 > /dev/null
 

@@ -355,6 +355,11 @@ fn robust_saliency_lands_on_the_objects_of_a_scene_the_network_never_saw() {
     let median_share = |params: &attr::SaliencyParams| {
         let maps = model.saliency_of(&demo, params, |_, _| {}).unwrap();
         let budgets = attr::saliency_budgets(&demo, &maps).unwrap();
+        // The object the arm heads to is one of the objects: its share is part of theirs.
+        assert!(budgets.iter().filter(|b| b.goal_object.is_some()).count() > budgets.len() / 2);
+        assert!(budgets
+            .iter()
+            .all(|b| b.goal_object.is_none_or(|g| g <= b.objects + 1e-9)));
         let mut objects: Vec<f64> = budgets.iter().map(|b| b.objects).collect();
         objects.sort_by(f64::total_cmp);
         let arm = budgets.iter().map(|b| b.arm).fold(0.0, f64::max);

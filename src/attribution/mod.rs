@@ -298,6 +298,9 @@ pub struct SaliencyBudget {
     pub arm: f64,
     pub rest: f64,
     pub objects_area: f64,
+    /// The share on the object the arm's current motion is heading to, from the ground
+    /// truth at the frame's joint sample (`None` without one, or heading to no object).
+    pub goal_object: Option<f64>,
     pub arm_area: f64,
 }
 
@@ -316,7 +319,8 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
     if demo.camera.is_none() || demo.robot.joint_space {
         return None;
     }
-    let objects = object_mask(demo, maps)?;
+    let labels = object_labels(demo, maps)?;
+    let objects: Vec<bool> = labels.iter().map(Option::is_some).collect();
     let n = (maps.width * maps.height) as f64;
     let objects_area = objects.iter().filter(|&&m| m).count() as f64 / n;
     Some(
@@ -324,7 +328,17 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
             .iter()
             .map(|(stamp, m)| {
                 let t = (*stamp as i128 - demo.start_ns as i128) as f64 * 1e-9;
-                let q = demo.position(nearest_sample(demo, t));
+                let sample = nearest_sample(demo, t);
+                let q = demo.position(sample);
+                let goal = demo
+                    .truth
+                    .as_ref()
+                    .and_then(|truth| {
+                        let at = truth.partition_point(|s| s.sample <= sample);
+                        truth.get(at.checked_sub(1)?)
+                    })
+                    .map(|s| s.object);
+                let mut on_goal = 0.0;
                 let arm = arm_pixels(demo, q, maps.width, maps.height)
                     .unwrap_or_else(|| vec![false; maps.width * maps.height]);
                 let (mut total, mut on_objects, mut on_the_arm, mut arm_px) =
@@ -338,6 +352,9 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
                         arm_px += 1;
                     } else if objects[i] {
                         on_objects += v;
+                        if labels[i].is_some() && labels[i] == goal {
+                            on_goal += v;
+                        }
                     }
                 }
                 let share = |x: f64| if total > 0.0 { x / total } else { 0.0 };
@@ -346,6 +363,9 @@ pub fn saliency_budgets(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Saliency
                     arm: share(on_the_arm),
                     rest: share(total - on_objects - on_the_arm),
                     objects_area,
+                    goal_object: goal
+                        .filter(|g| labels.contains(&Some(*g)))
+                        .map(|_| share(on_goal)),
                     arm_area: arm_px as f64 / n,
                 }
             })
@@ -407,15 +427,26 @@ fn point_segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
 /// recorded size, about its centre) projected through the camera, as the simulator draws
 /// a block; `None` without a scene record or camera.
 fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
+    Some(
+        object_labels(demo, maps)?
+            .iter()
+            .map(Option::is_some)
+            .collect(),
+    )
+}
+
+/// [`object_mask`] with the index (in the scene record) of the object at each pixel.
+fn object_labels(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<Option<usize>>> {
     let camera = demo.camera.as_ref()?;
     let objects = demo.scene.as_ref()?.get("objects")?.as_array()?;
     let (sx, sy) = (
         maps.width as f64 / camera.width as f64,
         maps.height as f64 / camera.height as f64,
     );
-    let hulls: Vec<Vec<(f64, f64)>> = objects
+    // One entry per object of the record, so an index is the record's.
+    let hulls: Vec<Option<Vec<(f64, f64)>>> = objects
         .iter()
-        .filter_map(|o| {
+        .map(|o| {
             let p: Vec<f64> = o
                 .get("position")?
                 .as_array()?
@@ -436,14 +467,17 @@ fn object_mask(demo: &Demo, maps: &SaliencyMaps) -> Option<Vec<bool>> {
             (corners.len() == 8).then(|| crate::robot::convex_hull(&corners))
         })
         .collect();
-    if hulls.is_empty() {
+    if hulls.iter().all(Option::is_none) {
         return None;
     }
     Some(
         (0..maps.width * maps.height)
             .map(|i| {
                 let p = ((i % maps.width) as f64 + 0.5, (i / maps.width) as f64 + 0.5);
-                hulls.iter().any(|h| crate::robot::inside_convex(h, p))
+                hulls.iter().position(|h| {
+                    h.as_ref()
+                        .is_some_and(|h| crate::robot::inside_convex(h, p))
+                })
             })
             .collect(),
     )

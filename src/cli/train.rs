@@ -135,7 +135,12 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
     let focus = attr::object_focus(&demo, &maps);
     let budgets = attr::saliency_budgets(&demo, &maps);
     let spread = |f: &dyn Fn(&attr::SaliencyBudget) -> f64| {
-        let mut v: Vec<f64> = budgets.iter().flatten().map(f).collect();
+        let mut v: Vec<f64> = budgets
+            .iter()
+            .flatten()
+            .map(f)
+            .filter(|x| !x.is_nan())
+            .collect();
         v.sort_by(|a, b| a.total_cmp(b));
         let q = |x: f64| crate::scoring::quantile(&v, x);
         serde_json::json!({"median": q(0.5), "q25": q(0.25), "q75": q(0.75), "min": q(0.0), "max": q(1.0)})
@@ -155,6 +160,7 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
                 "rest": spread(&|b| b.rest),
                 "objects_area": spread(&|b| b.objects_area),
                 "arm_area": spread(&|b| b.arm_area),
+                "goal_object": spread(&|b| b.goal_object.unwrap_or(f64::NAN)),
                 "frames_objects_at_least_half": budgets.iter().flatten().filter(|b| b.objects >= 0.5).count(),
             })),
             "frames": budgets,
@@ -194,6 +200,13 @@ pub(crate) fn saliency(a: SaliencyArgs) -> Result<()> {
             pct(spread(&|b| b.arm_area))
         );
         println!("  elsewhere      {}", pct(spread(&|b| b.rest)));
+        let heading = budgets.iter().filter(|b| b.goal_object.is_some()).count();
+        if heading > 0 {
+            println!(
+                "  on the object the arm is heading to (ground truth) {}, over {heading} frames",
+                pct(spread(&|b| b.goal_object.unwrap_or(f64::NAN)))
+            );
+        }
     }
     Ok(())
 }
