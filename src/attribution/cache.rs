@@ -51,6 +51,14 @@ pub fn model_hash(model_path: &Path) -> Result<String> {
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
+/// The model that makes a log's maps, and how it makes them: the model file (its hash
+/// keys the cache), a way to load it when the cache has no maps, and the method.
+pub struct MapSource<'a> {
+    pub model_path: &'a Path,
+    pub model: &'a dyn Fn() -> Result<Model>,
+    pub params: &'a SaliencyParams,
+}
+
 /// Where [`SaliencyCache::maps_each`] hands the maps: `each` takes a map (stamp, width,
 /// height, values); `restart` forgets those given so far (a cache file that failed part
 /// way).
@@ -81,14 +89,17 @@ impl SaliencyCache {
     pub fn maps_each(
         &self,
         log_hash: &str,
-        model_path: &Path,
-        model: &dyn Fn() -> Result<Model>,
+        source: MapSource<'_>,
         demo: &Demo,
-        params: &SaliencyParams,
         progress: &dyn Fn(usize, usize),
         sink: MapSink<'_>,
     ) -> Result<CacheUse> {
         let MapSink { each, restart } = sink;
+        let MapSource {
+            model_path,
+            model,
+            params,
+        } = source;
         let file = self.file(log_hash, &model_hash(model_path)?, params);
         if file.is_file() {
             let mut count = 0;

@@ -158,10 +158,12 @@ pub fn make_prior_cached(
                         Some((cache, log_hash)) => {
                             used = Some(cache.maps_each(
                                 log_hash,
-                                &path,
-                                &load,
+                                attr::cache::MapSource {
+                                    model_path: &path,
+                                    model: &load,
+                                    params: maps,
+                                },
                                 demo,
-                                maps,
                                 progress,
                                 attr::cache::MapSink {
                                     each: &mut |stamp, w, h, map| {
