@@ -6,12 +6,13 @@
 # image/velocity pairs (the paper's count); Adam at 1e-3 for 20 epochs, seed 0.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet
+bin=$(realpath "${CARGO_TARGET_DIR:-target}/release/funnel" 2>/dev/null || true)
+[ -x "$bin" ] || { cargo build --release --quiet; bin=$(realpath "${CARGO_TARGET_DIR:-target}/release/funnel"); }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 logs=()
 for seed in 101 102 103; do
-  ./target/release/funnel simulate inspection --seed "$seed" --moves 24 --randomize-objects 0.08 --out "$work/train-$seed.mcap" >/dev/null
+  "$bin" simulate inspection --seed "$seed" --moves 24 --randomize-objects 0.08 --out "$work/train-$seed.mcap" >/dev/null
   logs+=("$work/train-$seed.mcap")
 done
-./target/release/funnel train "${logs[@]}" --out fixtures/attribution --epochs "${EPOCHS:-20}"
+"$bin" train "${logs[@]}" --out fixtures/attribution --epochs "${EPOCHS:-20}"

@@ -118,6 +118,57 @@ pub fn fit(
     Ok(losses)
 }
 
+/// [`fit`] for a loss that draws nothing, with each batch's gradient computed on two
+/// cores: the batch is split in halves, `loss(part, batch_len)` is a half's share of the
+/// batch's mean loss (its sum divided by the whole batch's size), and the halves'
+/// gradients are summed before Adam's step. Candle's backward pass of these small
+/// networks keeps one core busy, so the halves run side by side.
+pub fn fit_on_cores(
+    what: &str,
+    varmap: &VarMap,
+    examples: usize,
+    schedule: Schedule,
+    loss: impl Fn(&[usize], usize) -> Result<Tensor> + Sync,
+    mut progress: impl FnMut(usize, usize, f64),
+) -> Result<Vec<f64>> {
+    let mut opt = adam(varmap, schedule.learning_rate)?;
+    let mut order: Vec<usize> = (0..examples).collect();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(schedule.seed);
+    let mut losses = Vec::with_capacity(schedule.epochs);
+    let part = |part: &[usize], whole: usize| -> Result<(f64, candle_core::backprop::GradStore)> {
+        let l = loss(part, whole)?;
+        Ok((l.to_scalar::<f32>()? as f64, l.backward()?))
+    };
+    for epoch in 0..schedule.epochs {
+        order.shuffle(&mut rng);
+        let (mut total, mut batches) = (0.0, 0);
+        for batch in order.chunks(schedule.batch.max(1)) {
+            let (first, second) = batch.split_at(batch.len().div_ceil(2));
+            let (l, grads) = if second.is_empty() {
+                part(first, batch.len())?
+            } else {
+                let (a, b) = rayon::join(|| part(first, batch.len()), || part(second, batch.len()));
+                let ((la, mut grads), (lb, gb)) = (a?, b?);
+                grads.extend(gb)?;
+                (la + lb, grads)
+            };
+            opt.step(&grads)?;
+            total += l;
+            batches += 1;
+        }
+        let mean = total / batches.max(1) as f64;
+        if !mean.is_finite() {
+            bail!(
+                "{what}: training diverged at epoch {} (loss {mean}); try a lower learning rate",
+                epoch + 1
+            );
+        }
+        losses.push(mean);
+        progress(epoch + 1, schedule.epochs, mean);
+    }
+    Ok(losses)
+}
+
 /// Write the weights and the metadata beside them.
 pub fn save(
     varmap: &VarMap,

@@ -231,22 +231,24 @@ pub fn train(
         batch: cfg.batch,
         seed: cfg.seed,
     };
-    let losses = crate::nets::fit(
+    let model_ref = &model;
+    let losses = crate::nets::fit_on_cores(
         "the end-to-end network",
         &model.varmap,
         pairs.len(),
         schedule,
-        |batch, _| {
-            let b = batch.len();
-            let img: Vec<f32> = batch
+        |part, whole| {
+            let model = model_ref;
+            let b = part.len();
+            let img: Vec<f32> = part
                 .iter()
                 .flat_map(|&i| pairs[i].0.iter().copied())
                 .collect();
-            let th: Vec<f32> = batch
+            let th: Vec<f32> = part
                 .iter()
                 .flat_map(|&i| model.theta_input(&pairs[i].1))
                 .collect();
-            let u: Vec<f32> = batch
+            let u: Vec<f32> = part
                 .iter()
                 .flat_map(|&i| {
                     let sd = &model.meta.velocity_sd;
@@ -261,7 +263,8 @@ pub fn train(
             let img = Tensor::from_vec(img, (b, 3, s, s), &model.device)?;
             let th = Tensor::from_vec(th, (b, d), &model.device)?;
             let u = Tensor::from_vec(u, (b, d), &model.device)?;
-            Ok((model.forward(&img, &th)? - u)?.sqr()?.mean_all()?)
+            // This part's share of the batch's mean squared error.
+            Ok(((model.forward(&img, &th)? - u)?.sqr()?.sum_all()? / (whole * d) as f64)?)
         },
         &mut progress,
     )?;
