@@ -1,6 +1,7 @@
 //! What Funnel's candle networks share (the end-to-end network of the attribution prior,
 //! the keypoint and the paper's grounding networks): seeded He initialisation, Adam over
-//! every variable in name order, one training loop over shuffled batches, and saving and
+//! every variable in name order, one training loop over shuffled batches (a batch's
+//! halves on two cores for losses that draw nothing), and saving and
 //! loading weights (safetensors) with their metadata (JSON).
 
 use anyhow::{bail, Context, Result};
@@ -90,32 +91,14 @@ pub fn fit(
     examples: usize,
     schedule: Schedule,
     mut loss: impl FnMut(&[usize], &mut Xoshiro256PlusPlus) -> Result<Tensor>,
-    mut progress: impl FnMut(usize, usize, f64),
+    progress: impl FnMut(usize, usize, f64),
 ) -> Result<Vec<f64>> {
     let mut opt = adam(varmap, schedule.learning_rate)?;
-    let mut order: Vec<usize> = (0..examples).collect();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(schedule.seed);
-    let mut losses = Vec::with_capacity(schedule.epochs);
-    for epoch in 0..schedule.epochs {
-        order.shuffle(&mut rng);
-        let (mut total, mut batches) = (0.0, 0);
-        for batch in order.chunks(schedule.batch.max(1)) {
-            let l = loss(batch, &mut rng)?;
-            opt.backward_step(&l)?;
-            total += l.to_scalar::<f32>()? as f64;
-            batches += 1;
-        }
-        let mean = total / batches.max(1) as f64;
-        if !mean.is_finite() {
-            bail!(
-                "{what}: training diverged at epoch {} (loss {mean}); try a lower learning rate",
-                epoch + 1
-            );
-        }
-        losses.push(mean);
-        progress(epoch + 1, schedule.epochs, mean);
-    }
-    Ok(losses)
+    epochs(what, examples, schedule, progress, |batch, rng| {
+        let l = loss(batch, rng)?;
+        opt.backward_step(&l)?;
+        Ok(l.to_scalar::<f32>()? as f64)
+    })
 }
 
 /// [`fit`] for a loss that draws nothing, with each batch's gradient computed on two
@@ -129,31 +112,46 @@ pub fn fit_on_cores(
     examples: usize,
     schedule: Schedule,
     loss: impl Fn(&[usize], usize) -> Result<Tensor> + Sync,
-    mut progress: impl FnMut(usize, usize, f64),
+    progress: impl FnMut(usize, usize, f64),
 ) -> Result<Vec<f64>> {
     let mut opt = adam(varmap, schedule.learning_rate)?;
-    let mut order: Vec<usize> = (0..examples).collect();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(schedule.seed);
-    let mut losses = Vec::with_capacity(schedule.epochs);
     let part = |part: &[usize], whole: usize| -> Result<(f64, candle_core::backprop::GradStore)> {
         let l = loss(part, whole)?;
         Ok((l.to_scalar::<f32>()? as f64, l.backward()?))
     };
+    epochs(what, examples, schedule, progress, |batch, _| {
+        let (first, second) = batch.split_at(batch.len().div_ceil(2));
+        let (l, grads) = if second.is_empty() {
+            part(first, batch.len())?
+        } else {
+            let (a, b) = rayon::join(|| part(first, batch.len()), || part(second, batch.len()));
+            let ((la, mut grads), (lb, gb)) = (a?, b?);
+            grads.extend(gb)?;
+            (la + lb, grads)
+        };
+        opt.step(&grads)?;
+        Ok(l)
+    })
+}
+
+/// The epochs of a training run: each shuffles the examples' indices with the schedule's
+/// seeded RNG and hands them to `step(batch, rng)` in batches, which takes an optimiser
+/// step and returns the batch's loss; each epoch's mean loss, failing on divergence.
+fn epochs(
+    what: &str,
+    examples: usize,
+    schedule: Schedule,
+    mut progress: impl FnMut(usize, usize, f64),
+    mut step: impl FnMut(&[usize], &mut Xoshiro256PlusPlus) -> Result<f64>,
+) -> Result<Vec<f64>> {
+    let mut order: Vec<usize> = (0..examples).collect();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(schedule.seed);
+    let mut losses = Vec::with_capacity(schedule.epochs);
     for epoch in 0..schedule.epochs {
         order.shuffle(&mut rng);
         let (mut total, mut batches) = (0.0, 0);
         for batch in order.chunks(schedule.batch.max(1)) {
-            let (first, second) = batch.split_at(batch.len().div_ceil(2));
-            let (l, grads) = if second.is_empty() {
-                part(first, batch.len())?
-            } else {
-                let (a, b) = rayon::join(|| part(first, batch.len()), || part(second, batch.len()));
-                let ((la, mut grads), (lb, gb)) = (a?, b?);
-                grads.extend(gb)?;
-                (la + lb, grads)
-            };
-            opt.step(&grads)?;
-            total += l;
+            total += step(batch, &mut rng)?;
             batches += 1;
         }
         let mean = total / batches.max(1) as f64;
