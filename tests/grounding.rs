@@ -254,6 +254,19 @@ fn traces_match_up_to_relabelling() {
 /// the same program.
 /// An executed log explained as `funnel execute` explains it: the baseline prior, 200
 /// particles, seed 0.
+/// An execution's recording written as a log (without its camera frames) and loaded.
+fn write_execution(
+    path: &std::path::Path,
+    robot: &funnel::robot::RobotModel,
+    scene: &funnel::sim::Scene,
+    rec: &funnel::sim::Recording,
+) -> Arc<funnel::log::Demo> {
+    let mut rec = rec.clone();
+    rec.frames.clear();
+    funnel::sim::write_mcap(path, robot, funnel::robot::PR2_ARM_URDF, scene, &rec, None).unwrap();
+    Arc::new(load_demo(path, &LoadOptions::default()).unwrap())
+}
+
 fn explain_executed(path: &std::path::Path, demo: Arc<funnel::log::Demo>) -> RunRecord {
     let cfg = Config {
         particles: 200,
@@ -363,18 +376,7 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
         out.goal_errors_m
     );
     let path = dir.path().join("exec.mcap");
-    let mut rec = rec;
-    rec.frames.clear();
-    funnel::sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &original,
-        &rec,
-        None,
-    )
-    .unwrap();
-    let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
+    let d = write_execution(&path, &robot, &original, &rec);
     let logged = ex::LoggedExecution::of(&d).expect("the log keeps the outcome");
     assert_eq!(logged.goal_errors_m.len(), out.goal_errors_m.len());
     assert!(logged
@@ -430,18 +432,7 @@ fn keypoint_grounding_finds_objects_and_programs_reach_them() {
     // explanation starts after it and finds the demo's program, while the whole log has
     // two controllers more.
     let path = dir.path().join("looked.mcap");
-    let mut rec = rec;
-    rec.frames.clear();
-    funnel::sim::write_mcap(
-        &path,
-        &robot,
-        funnel::robot::PR2_ARM_URDF,
-        &hidden,
-        &rec,
-        None,
-    )
-    .unwrap();
-    let d = Arc::new(load_demo(&path, &LoadOptions::default()).unwrap());
+    let d = write_execution(&path, &robot, &hidden, &rec);
     assert_eq!(d.len(), rec.positions.len() - look.samples);
     assert!(
         d.notes.iter().any(|n| n.contains("look pose")),

@@ -120,10 +120,20 @@ pub fn training_pairs(demo: &Demo, erase: bool) -> anyhow::Result<Vec<Pair>> {
 /// which has no arm in it. A network trained on such images learns the arm only from θ,
 /// so the image can tell it only where the objects are.
 pub fn erase_arm(demo: &Demo, q: &[f64], image: &mut [f32]) {
-    let Some(arm) = arm_pixels(demo, q, INPUT_SIZE, INPUT_SIZE) else {
-        return;
-    };
-    let arm = saliency::dilated(&arm, INPUT_SIZE, saliency::ARM_EDGE_PX);
+    if let Some(arm) = arm_mask(demo, q) {
+        paint_out(&arm, image);
+    }
+}
+
+/// The network input's pixels of the arm at `q`, with the edge pixels that are part arm
+/// and part table at the network's scale; `None` without a robot or camera model.
+pub(crate) fn arm_mask(demo: &Demo, q: &[f64]) -> Option<Vec<bool>> {
+    let arm = arm_pixels(demo, q, INPUT_SIZE, INPUT_SIZE)?;
+    Some(saliency::dilated(&arm, INPUT_SIZE, saliency::ARM_EDGE_PX))
+}
+
+/// [`erase_arm`] with the arm's pixels already found.
+pub(crate) fn paint_out(arm: &[bool], image: &mut [f32]) {
     let scene = saliency::median_filtered(image, INPUT_SIZE, saliency::ERASE_MEDIAN_RADIUS);
     let n = INPUT_SIZE * INPUT_SIZE;
     for (i, _) in arm.iter().enumerate().filter(|(_, a)| **a) {

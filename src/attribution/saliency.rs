@@ -234,22 +234,22 @@ impl Model {
     ) -> Result<Vec<f32>> {
         let q = demo.position(nearest_sample(demo, frame.time));
         let theta: Vec<f32> = q.iter().map(|&x| x as f32).collect();
+        let arm = if self.meta.arm_erased || params.leave_out_arm {
+            super::arm_mask(demo, q)
+        } else {
+            None
+        };
         let mut image = image_input(frame);
-        if self.meta.arm_erased {
-            super::erase_arm(demo, q, &mut image);
+        if let (true, Some(arm)) = (self.meta.arm_erased, &arm) {
+            super::paint_out(arm, &mut image);
         }
         let mut map = self.saliency_with(&image, &theta, params)?;
-        if params.leave_out_arm {
-            if let Some(arm) = super::arm_pixels(demo, q, INPUT_SIZE, INPUT_SIZE) {
-                // The arm's edge pixels, part arm and part table at the network's scale,
-                // differ from the filtered image too.
-                let arm = dilated(&arm, INPUT_SIZE, ARM_EDGE_PX);
-                map.iter_mut()
-                    .zip(arm)
-                    .filter(|(_, a)| *a)
-                    .for_each(|(m, _)| *m = 0.0);
-                map = normalised(map);
-            }
+        if let (true, Some(arm)) = (params.leave_out_arm, &arm) {
+            map.iter_mut()
+                .zip(arm)
+                .filter(|(_, a)| **a)
+                .for_each(|(m, _)| *m = 0.0);
+            map = normalised(map);
         }
         Ok(map)
     }
