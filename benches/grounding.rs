@@ -18,7 +18,7 @@ fn grounding(c: &mut Criterion) {
     let inputs = RunInputs::new(PriorSpec::Baseline, config, 0, 5).unwrap();
     let job = Job::load(&log, &LoadOptions::default(), inputs).unwrap();
     let demo = job.demo().clone();
-    let run = job.explain(|_, _| {}).unwrap();
+    let run = job.explain(|_| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let training = [(
         "keypoint",

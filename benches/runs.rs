@@ -70,7 +70,7 @@ fn runs(c: &mut Criterion) {
         // Elements are samples: criterion reports samples per second.
         g.throughput(Throughput::Elements(demo.len() as u64));
         g.bench_function(name.as_str(), |b| {
-            b.iter(|| job.explain(|_, _| {}).unwrap().summary.trace_len)
+            b.iter(|| job.explain(|_| {}).unwrap().summary.trace_len)
         });
     }
     g.finish();

@@ -21,7 +21,7 @@ fn record() -> RunRecord {
         ..Default::default()
     };
     let job = Job::load(&log, &opts, inputs).unwrap();
-    job.explain(|_, _| {}).unwrap()
+    job.explain(|_| {}).unwrap()
 }
 
 fn bench(c: &mut Criterion) {

@@ -261,8 +261,8 @@ fn saliency_on_every_core_matches_one_frame_at_a_time_and_the_cache_gives_the_sa
         second.saliency_cache,
         Some(attr::cache::CacheUse::Hit(stored.clone()))
     );
-    let a = job.explain_prepared(&first, |_, _| {}).unwrap();
-    let b = job.explain_prepared(&second, |_, _| {}).unwrap();
+    let a = job.explain_prepared(&first, |_| {}).unwrap();
+    let b = job.explain_prepared(&second, |_| {}).unwrap();
     assert_eq!(a.steps, b.steps);
     assert_eq!(a.trace, b.trace);
     // A damaged cache file is made again, not trusted.
@@ -272,10 +272,7 @@ fn saliency_on_every_core_matches_one_frame_at_a_time_and_the_cache_gives_the_sa
         third.saliency_cache,
         Some(attr::cache::CacheUse::Stored(stored.clone()))
     );
-    assert_eq!(
-        job.explain_prepared(&third, |_, _| {}).unwrap().steps,
-        a.steps
-    );
+    assert_eq!(job.explain_prepared(&third, |_| {}).unwrap().steps, a.steps);
 }
 
 #[test]

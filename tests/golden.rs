@@ -89,7 +89,7 @@ fn fixture_runs_match_the_records_from_before_the_refactor() {
         .unwrap();
         let job = Job::load(&common::fixture_log(), &LoadOptions::default(), inputs).unwrap();
         // Through the text `funnel run --json` prints, as the blessed records were read.
-        let text = serde_json::to_string(&job.explain(|_, _| {}).unwrap()).unwrap();
+        let text = serde_json::to_string(&job.explain(|_| {}).unwrap()).unwrap();
         let record: Value = serde_json::from_str(&text).unwrap();
         let want = &golden[format!("{prior}-{seed}")];
         assert_eq!(summary(&record), want["summary"], "{prior} seed {seed}");

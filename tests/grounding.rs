@@ -20,7 +20,7 @@ fn fixture_run() -> (Arc<funnel::log::Demo>, RunRecord) {
     };
     let inputs = RunInputs::new(PriorSpec::Baseline, config, 0, 5).unwrap();
     let job = Job::load(&common::fixture_log(), &LoadOptions::default(), inputs).unwrap();
-    (job.demo().clone(), job.explain(|_, _| {}).unwrap())
+    (job.demo().clone(), job.explain(|_| {}).unwrap())
 }
 
 #[test]
@@ -281,7 +281,7 @@ fn explain_executed(path: &std::path::Path, demo: Arc<funnel::log::Demo>) -> Run
         },
         RunInputs::new(PriorSpec::Baseline, cfg, 0, 5).unwrap(),
     )
-    .explain(|_, _| {})
+    .explain(|_| {})
     .unwrap()
 }
 

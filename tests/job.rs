@@ -28,7 +28,7 @@ fn a_run_checks_its_settings_once_and_reads_its_log_once() {
     };
     let inputs = RunInputs::new(PriorSpec::Baseline, config, 0, 5).unwrap();
     let job = Job::load(&log, &LoadOptions::default(), inputs).unwrap();
-    let record = job.explain(|_, _| {}).unwrap();
+    let record = job.explain(|_| {}).unwrap();
     assert_eq!(checks_so_far() - checks, 1, "settings checked once per run");
     if let (Some(before), Some(after)) = (read, bytes_read_by_syscalls()) {
         // The log is mapped once; hashing it with read(2) as well would add its size.

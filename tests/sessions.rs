@@ -43,7 +43,7 @@ fn record_of(log: &Path, particles: usize, seed: u64) -> RunRecord {
     };
     Job::load(log, &opts, inputs)
         .unwrap()
-        .explain(|_, _| {})
+        .explain(|_| {})
         .unwrap()
 }
 

@@ -252,3 +252,54 @@ fn a_long_logs_symbols_so_far_are_read_on_another_thread_and_are_the_same_readin
         "no reading was made off the stepping thread"
     );
 }
+
+#[test]
+fn a_batch_run_tells_the_filters_steps_then_the_symbols_share_done() {
+    use funnel::pipeline::Progress;
+    let (_dir, demo) = demo(8);
+    let mut told = Vec::new();
+    let res = Stepper::new(demo.clone(), inputs(150, 4))
+        .unwrap()
+        .finish_with_progress(|p| told.push(p))
+        .unwrap();
+    let first_symbols = told
+        .iter()
+        .position(|p| matches!(p, Progress::Symbols { .. }))
+        .expect("the symbols stage tells its progress");
+    assert!(first_symbols > 0, "the filter tells first");
+    assert!(told[..first_symbols]
+        .iter()
+        .all(|p| matches!(p, Progress::Filter { .. })));
+    assert_eq!(
+        told[first_symbols - 1],
+        Progress::Filter {
+            done: demo.len(),
+            total: demo.len()
+        },
+        "the filter's last report is its end"
+    );
+    let shares: Vec<f64> = told[first_symbols..]
+        .iter()
+        .map(|p| match p {
+            Progress::Symbols { share } => *share,
+            other => panic!("a filter report after the symbols began: {other:?}"),
+        })
+        .collect();
+    assert!(
+        shares.len() >= 4,
+        "the reading tells more than its end: {shares:?}"
+    );
+    assert!(
+        shares.windows(2).all(|w| w[0] <= w[1]),
+        "shares only grow: {shares:?}"
+    );
+    assert_eq!(shares.last(), Some(&1.0));
+    assert!(shares[0] < 0.5, "the first share comes early: {shares:?}");
+    // Telling changes nothing.
+    let quiet = Stepper::new(demo.clone(), inputs(150, 4))
+        .unwrap()
+        .finish()
+        .unwrap();
+    assert_eq!(res.symbols.trace, quiet.symbols.trace);
+    assert_eq!(res.symbols.boundaries, quiet.symbols.boundaries);
+}

@@ -80,7 +80,7 @@ pub(crate) fn lgs(a: LgsArgs) -> Result<()> {
                     0,
                     a.tolerance,
                 )?;
-                crate::pipeline::Job::new(log.clone(), inputs).explain(|_, _| {})?
+                crate::pipeline::Job::new(log.clone(), inputs).explain(|_| {})?
             }
         };
         let funnel = record.trace.iter().map(|t| (t.start, t.symbol)).collect();

@@ -31,6 +31,19 @@ impl Progress {
         Progress { bar }
     }
 
+    /// A bar for a stage that tells its share done (0 to 1), drawn in thousandths.
+    pub(crate) fn share(what: &str, quiet: bool) -> Self {
+        let bar = Self::new(what, 1000, quiet);
+        bar.bar.set_style(
+            ProgressStyle::with_template(&format!(
+                "{what}: [{{bar:24}}] {{percent:>3}}% ({{eta}} left)"
+            ))
+            .expect("a valid template")
+            .progress_chars("#>."),
+        );
+        bar
+    }
+
     /// A bar for reading a log, shown only for logs of 64 MB or more (small ones read in
     /// a blink).
     pub(crate) fn reading() -> crate::log::mcap_scan::Progress {

@@ -68,19 +68,23 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
         eprintln!("{cache}");
     }
     let bar = Progress::new("filter", job.demo().len() as u64, a.json);
-    let record = job.explain_prepared(&prepared, |done, total| {
-        // The symbols are read once the filter is through: say so, as it takes a while on
-        // a long log.
-        bar.set(
-            done as u64,
-            if done >= total {
-                "reading the symbols"
-            } else {
-                ""
-            },
-        )
+    // The symbols get their own bar once the filter is through: on a long log they take
+    // a while too, and the time left is theirs.
+    let mut symbols: Option<Progress> = None;
+    let record = job.explain_prepared(&prepared, |p| match p {
+        crate::pipeline::Progress::Filter { done, .. } => bar.set(done as u64, ""),
+        crate::pipeline::Progress::Symbols { share } => {
+            let s = symbols.get_or_insert_with(|| {
+                bar.finish();
+                Progress::share("symbols", a.json)
+            });
+            s.set((share * 1000.0).round() as u64, "");
+        }
     })?;
     bar.finish();
+    if let Some(s) = symbols {
+        s.finish();
+    }
     let saved = (!a.no_save)
         .then(|| a.store.store().save(&record))
         .transpose()?;

@@ -10,7 +10,7 @@ use super::prepared::Prepared;
 use super::prior::PriorSpec;
 use super::record::{RunRecord, RunSpec};
 use super::result::RunResult;
-use super::stepper::Stepper;
+use super::stepper::{Progress, Stepper};
 use crate::log::{Demo, LoadOptions};
 use anyhow::Result;
 use std::path::Path;
@@ -119,9 +119,9 @@ impl Job {
         Ok(prepared)
     }
 
-    /// Run every stage and make the run's record; `progress(done, total)` follows the
-    /// filter.
-    pub fn explain(&self, progress: impl FnMut(usize, usize)) -> Result<RunRecord> {
+    /// Run every stage and make the run's record; `progress` follows the filter and the
+    /// reading of the symbols.
+    pub fn explain(&self, progress: impl FnMut(Progress)) -> Result<RunRecord> {
         let prepared = self.prepare(&|_, _| {})?;
         self.explain_prepared(&prepared, progress)
     }
@@ -131,7 +131,7 @@ impl Job {
     pub fn explain_prepared(
         &self,
         prepared: &Prepared,
-        progress: impl FnMut(usize, usize),
+        progress: impl FnMut(Progress),
     ) -> Result<RunRecord> {
         let res = self
             .stepper(prepared.clone())

@@ -23,6 +23,7 @@ pub use memory::{MemoryError, MemoryEstimate, MemoryLimit};
 pub use prepared::Prepared;
 pub use prior::{make_prior_cached, make_prior_for, make_prior_with_progress, PriorSpec};
 pub use result::{NeffStats, RunResult, Timings};
+pub use stepper::Progress;
 
 use crate::inference::Config;
 use crate::log::Demo;
@@ -60,5 +61,10 @@ pub fn run_with(
 ) -> Result<RunResult> {
     let inputs = RunInputs::new(prior.clone(), cfg.clone(), seed, tolerance)?;
     let prepared = Prepared::new(&demo, &inputs)?;
-    stepper::Stepper::with_prepared(demo, inputs, prepared).finish_with_progress(progress)
+    let mut progress = progress;
+    stepper::Stepper::with_prepared(demo, inputs, prepared).finish_with_progress(|p| {
+        if let Progress::Filter { done, total } = p {
+            progress(done, total)
+        }
+    })
 }

@@ -95,9 +95,19 @@ impl SymbolsJob {
             &self.scales,
             &self.config,
             self.seed,
+            symbols::Tell::nobody(),
         )?;
         Ok(so_far_of(symbols, self.upto))
     }
+}
+
+/// How far a batch run is through its long stages.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Progress {
+    /// The filter has made `done` of its `total` steps.
+    Filter { done: usize, total: usize },
+    /// The filter is through, and this share (0 to 1) of reading the symbols is done.
+    Symbols { share: f64 },
 }
 
 /// Where the symbols of a run whose filter steps on a thinned stream are read.
@@ -124,10 +134,11 @@ fn read_on_stream(
     scales: &crate::inference::DerivedScales,
     config: &CheckedConfig,
     seed: u64,
+    tell: symbols::Tell,
 ) -> Result<Symbols> {
     match rate {
         SymbolRate::Stream { every } => {
-            let symbols = symbols::extract(reports, stream, scales, config, seed)?;
+            let symbols = symbols::extract_telling(reports, stream, scales, config, seed, tell)?;
             Ok(symbols::full_rate::to_full_rate(
                 symbols,
                 full,
@@ -150,7 +161,7 @@ fn read_on_stream(
                 &prefix
             };
             let per_sample = per_sample(reports, *every, n);
-            symbols::extract(&per_sample, recording, scales, config, seed)
+            symbols::extract_telling(&per_sample, recording, scales, config, seed, tell)
         }
     }
 }
@@ -590,6 +601,7 @@ impl Stepper {
                 self.filter.scales(),
                 &self.inputs.config,
                 self.inputs.seed,
+                symbols::Tell::nobody(),
             )?;
             return Ok(so_far_of(symbols, upto));
         }
@@ -602,6 +614,7 @@ impl Stepper {
             self.filter.scales(),
             cfg,
             self.inputs.seed,
+            symbols::Tell::nobody(),
         )?;
         let program = program::induce(&symbols.trace);
         let score = self.demo.truth.as_ref().map(|truth| {
@@ -714,15 +727,12 @@ impl Stepper {
 
     /// Run to the end (waiting while paused) and read the result, as a batch run would.
     pub fn finish(self) -> Result<RunResult> {
-        self.finish_with_progress(|_, _| {})
+        self.finish_with_progress(|_| {})
     }
 
-    /// [`Stepper::finish`] with `progress(done, total)` every 250 steps (no symbols so
-    /// far: the result is read once at the end).
-    pub fn finish_with_progress(
-        mut self,
-        mut progress: impl FnMut(usize, usize),
-    ) -> Result<RunResult> {
+    /// [`Stepper::finish`], telling `progress` every 250 steps of the filter and as the
+    /// symbols are read (no symbols so far: the result is read once at the end).
+    pub fn finish_with_progress(mut self, mut progress: impl FnMut(Progress)) -> Result<RunResult> {
         if !self.skips_filter() {
             let t0 = Instant::now();
             let total = self.len();
@@ -739,16 +749,17 @@ impl Stepper {
                     continue;
                 }
                 while self.filter.step().is_some() && !self.filter.t().is_multiple_of(250) {}
-                progress(self.t(), total);
+                progress(Progress::Filter {
+                    done: self.t(),
+                    total,
+                });
             }
             self.filter_s += t0.elapsed().as_secs_f64();
         }
-        self.into_result()
-    }
-
-    fn into_result(mut self) -> Result<RunResult> {
         let reports = self.filter.take_reports();
-        self.result_from(reports)
+        let progress = std::cell::RefCell::new(progress);
+        let symbols_done = |share: f64| (progress.borrow_mut())(Progress::Symbols { share });
+        self.result_from(reports, symbols::Tell::to(&symbols_done))
     }
 
     /// The result of a run that has reached its end, leaving the stepper as it is (to
@@ -761,10 +772,10 @@ impl Stepper {
                 self.len()
             );
         }
-        self.result_from(self.filter.reports().to_vec())
+        self.result_from(self.filter.reports().to_vec(), symbols::Tell::nobody())
     }
 
-    fn result_from(&self, reports: Vec<StepReport>) -> Result<RunResult> {
+    fn result_from(&self, reports: Vec<StepReport>, tell: symbols::Tell) -> Result<RunResult> {
         let cfg = self.inputs.config.clone();
         let t1 = Instant::now();
         let symbols = read_on_stream(
@@ -775,6 +786,7 @@ impl Stepper {
             self.filter.scales(),
             &cfg,
             self.inputs.seed,
+            tell,
         )?;
         let symbols_s = t1.elapsed().as_secs_f64();
         let reports = if self.every == 1 {

@@ -216,7 +216,7 @@ fn evaluate_one(
         }
         None => demo.scene.is_some().then_some(1.0),
     };
-    let record = job.explain(|_, _| {})?;
+    let record = job.explain(|_| {})?;
     let score = record.score.clone().expect("truth was checked");
     let (n_eff, warnings) = (record.summary.n_eff.clone(), record.warnings.clone());
     let run_id = keep(record)?;

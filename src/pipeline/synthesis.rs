@@ -171,7 +171,7 @@ impl Executor {
                 success: outcome.success,
                 reach_errors_m: outcome.reach_errors_m.clone(),
             })
-            .explain(|_, _| {})
+            .explain(|_| {})
     }
 
     /// Run the program once with one grounding (`method`, or the folder's default) and

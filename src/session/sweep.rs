@@ -220,7 +220,7 @@ pub fn run(
             }
             p.clone().expect("prepared")
         };
-        let record = job.explain_prepared(&prepared, |_, _| {})?;
+        let record = job.explain_prepared(&prepared, |_| {})?;
         store.save(&record)?;
         Ok(record.id)
     };

@@ -78,6 +78,52 @@ impl Reading {
     }
 }
 
+/// Where a reading of the symbols tells how far through its work it is, as a share from
+/// 0 to 1; a part of the work is told as its share of the whole.
+#[derive(Clone, Copy)]
+pub struct Tell<'a> {
+    to: Option<&'a dyn Fn(f64)>,
+    from: f64,
+    span: f64,
+}
+
+impl Default for Tell<'_> {
+    fn default() -> Self {
+        Tell::nobody()
+    }
+}
+
+impl<'a> Tell<'a> {
+    pub fn nobody() -> Self {
+        Tell {
+            to: None,
+            from: 0.0,
+            span: 1.0,
+        }
+    }
+    pub fn to(f: &'a dyn Fn(f64)) -> Self {
+        Tell {
+            to: Some(f),
+            from: 0.0,
+            span: 1.0,
+        }
+    }
+    /// This much of the work (of this part) is done.
+    pub fn done(&self, share: f64) {
+        if let Some(f) = self.to {
+            f(self.from + self.span * share.clamp(0.0, 1.0));
+        }
+    }
+    /// The stretch of this work from share `a` to `b`, told as its own 0 to 1.
+    pub fn part(&self, a: f64, b: f64) -> Tell<'a> {
+        Tell {
+            to: self.to,
+            from: self.from + self.span * a,
+            span: self.span * (b - a),
+        }
+    }
+}
+
 /// Read the symbols of a run by the configured method.
 pub fn extract(
     reports: &[StepReport],
@@ -86,17 +132,36 @@ pub fn extract(
     cfg: &Config,
     seed: u64,
 ) -> Result<Symbols> {
-    match cfg.segments.method {
-        SymbolMethod::Paper => extract_paper(reports, demo.sample_interval(), cfg, seed),
-        SymbolMethod::Segments => extract_segments(reports, demo, scales, cfg),
-    }
+    extract_telling(reports, demo, scales, cfg, seed, Tell::nobody())
 }
+
+/// [`extract`], telling how far through it is.
+pub fn extract_telling(
+    reports: &[StepReport],
+    demo: &Demo,
+    scales: &DerivedScales,
+    cfg: &Config,
+    seed: u64,
+    tell: Tell,
+) -> Result<Symbols> {
+    let symbols = match cfg.segments.method {
+        SymbolMethod::Paper => extract_paper(reports, demo.sample_interval(), cfg, seed),
+        SymbolMethod::Segments => extract_segments(reports, demo, scales, cfg, tell),
+    };
+    tell.done(1.0);
+    symbols
+}
+
+/// The proportional segmentation's share of a reading's time, measured on long logs (the
+/// readings of rests and visits after it take the rest).
+const GROUPING_SHARE: f64 = 0.9;
 
 fn extract_segments(
     reports: &[StepReport],
     demo: &Demo,
     scales: &DerivedScales,
     cfg: &Config,
+    tell: Tell,
 ) -> Result<Symbols> {
     let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
     let to_samples = |s: f64| ((s / demo.sample_interval()).round() as usize).max(1);
@@ -137,8 +202,16 @@ fn extract_segments(
             name_end_symbols(demo, &m, &end_only, &mut remarks);
             (m, ends, Reading::Rests, rest_spans(&prof))
         } else {
-            let seg = segments::segment(demo, &dips, &noise, &settings);
-            choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings)
+            let seg = segments::segment(
+                demo,
+                &dips,
+                &noise,
+                &settings,
+                tell.part(0.0, GROUPING_SHARE),
+            );
+            let read = choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings);
+            tell.done(GROUPING_SHARE);
+            read
         };
     let n = demo.len();
     let ends: Vec<usize> = seg

@@ -222,26 +222,61 @@ pub fn fit_shared(
     start: &[f64],
 ) -> (f64, Vec<f64>, Vec<f64>) {
     let d = w.len();
+    // The sums side by side (t, u, tt, ut per joint), and each segment's Σ w uu, which no
+    // round changes: the same arithmetic as `rss_at_goal`, in the same order.
+    let mut rows = Vec::with_capacity(segs.len() * 4 * d);
+    let mut uu_w = Vec::with_capacity(segs.len());
+    for s in segs {
+        let mut uu = 0.0;
+        for j in 0..d {
+            rows.extend_from_slice(&[s.t[j], s.u[j], s.tt[j], s.ut[j]]);
+            uu += w[j] * s.uu[j];
+        }
+        uu_w.push(uu);
+    }
+    let at_goal = |i: usize, goal: &[f64]| -> (f64, f64) {
+        let (row, n) = (&rows[i * 4 * d..(i + 1) * 4 * d], segs[i].n);
+        let (mut num, mut den) = (0.0, 0.0);
+        for j in 0..d {
+            let (g, t, u, tt, ut) = (
+                goal[j],
+                row[4 * j],
+                row[4 * j + 1],
+                row[4 * j + 2],
+                row[4 * j + 3],
+            );
+            num += w[j] * (g * u - ut);
+            den += w[j] * (n * g * g - 2.0 * g * t + tt);
+        }
+        let k = if den > 0.0 {
+            (num / den).max(k_min)
+        } else {
+            k_min
+        };
+        ((uu_w[i] + k * k * den - 2.0 * k * num).max(0.0), k)
+    };
     let mut goal = start.to_vec();
-    let mut gains: Vec<f64> = segs
-        .iter()
-        .map(|s| rss_at_goal(s, &goal, w, k_min).1)
-        .collect();
+    let mut gains: Vec<f64> = (0..segs.len()).map(|i| at_goal(i, &goal).1).collect();
     let mut rss = f64::INFINITY;
+    let mut num = vec![0.0; d];
     for _ in 0..50 {
         // Goal given gains.
-        for j in 0..d {
-            let (mut num, mut den) = (0.0, 0.0);
-            for (s, &k) in segs.iter().zip(&gains) {
-                num += k * s.u[j] + k * k * s.t[j];
-                den += k * k * s.n;
+        num.iter_mut().for_each(|x| *x = 0.0);
+        let mut den = 0.0;
+        for (i, &k) in gains.iter().enumerate() {
+            let (row, kk) = (&rows[i * 4 * d..(i + 1) * 4 * d], k * k);
+            for j in 0..d {
+                num[j] += k * row[4 * j + 1] + kk * row[4 * j];
             }
-            goal[j] = num / den;
+            den += kk * segs[i].n;
+        }
+        for j in 0..d {
+            goal[j] = num[j] / den;
         }
         // Gains given the goal, and the residual they leave.
         let mut total = 0.0;
-        for (s, k) in segs.iter().zip(gains.iter_mut()) {
-            let (r, best) = rss_at_goal(s, &goal, w, k_min);
+        for (i, k) in gains.iter_mut().enumerate() {
+            let (r, best) = at_goal(i, &goal);
             *k = best;
             total += r;
         }
@@ -479,9 +514,36 @@ fn best_split(model: &Model, a: usize, b: usize, min_len: usize) -> Option<(usiz
 /// Stretches longer than this look for their best switch on all cores.
 const PARALLEL_SPLIT: usize = 8192;
 
+/// Each stretch's best switch under one model, found once: the rounds of refining,
+/// splitting and pruning ask again for the stretches that did not change since the last
+/// round, which on a long log are nearly all of them.
+struct Splits<'m> {
+    model: &'m Model<'m>,
+    min_len: usize,
+    found: std::collections::HashMap<(usize, usize), Option<(usize, f64)>>,
+}
+
+impl<'m> Splits<'m> {
+    fn new(model: &'m Model<'m>, min_len: usize) -> Self {
+        Splits {
+            model,
+            min_len,
+            found: Default::default(),
+        }
+    }
+    fn best(&mut self, a: usize, b: usize) -> Option<(usize, f64)> {
+        let (model, min_len) = (self.model, self.min_len);
+        *self
+            .found
+            .entry((a, b))
+            .or_insert_with(|| best_split(model, a, b, min_len))
+    }
+}
+
 /// Split segments where two controllers explain a segment better than one (by BIC),
 /// recursively: binary segmentation, for switches the filter's N_eff did not mark.
-fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
+fn split(splits: &mut Splits, starts: &mut Vec<usize>, n: usize) {
+    let model = splits.model;
     let mut out = Vec::with_capacity(starts.len());
     let mut stack: Vec<(usize, usize)> = Vec::new();
     for i in (0..starts.len()).rev() {
@@ -489,7 +551,7 @@ fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
     }
     let d = model.w.len() as f64;
     while let Some((a, b)) = stack.pop() {
-        if let Some((m, parts)) = best_split(model, a, b, min_len) {
+        if let Some((m, parts)) = splits.best(a, b) {
             let whole = model.rss(a, b);
             if model.evidence * 0.5 * (parts - whole) + 0.5 * (d + 1.0) * model.penalty < 0.0 {
                 // Left part first, so starts stay in order.
@@ -506,14 +568,15 @@ fn split(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
 /// Replace three adjacent segments by the best two where BIC prefers it: removes a
 /// short segment that straddles a switch (one sample of each controller), which neither
 /// merging nor moving one switch can undo.
-fn prune(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
+fn prune(splits: &mut Splits, starts: &mut Vec<usize>, n: usize) {
+    let model = splits.model;
     let d = model.w.len() as f64;
     let mut i = 1;
     while i + 1 < starts.len() {
         let (a, m1, m2) = (starts[i - 1], starts[i], starts[i + 1]);
         let b = starts.get(i + 2).copied().unwrap_or(n);
         let three = model.rss(a, m1) + model.rss(m1, m2) + model.rss(m2, b);
-        if let Some((m, rss)) = best_split(model, a, b, min_len) {
+        if let Some((m, rss)) = splits.best(a, b) {
             if model.evidence * 0.5 * (rss - three) - 0.5 * (d + 1.0) * model.penalty < 0.0 {
                 starts[i] = m;
                 starts.remove(i + 1);
@@ -525,10 +588,10 @@ fn prune(model: &Model, starts: &mut Vec<usize>, n: usize, min_len: usize) {
 }
 
 /// Move each switch to the sample where the controllers on either side fit best.
-fn refine(model: &Model, starts: &mut [usize], n: usize, min_len: usize) {
+fn refine(splits: &mut Splits, starts: &mut [usize], n: usize) {
     for i in 1..starts.len() {
         let (a, b) = (starts[i - 1], starts.get(i + 1).copied().unwrap_or(n));
-        if let Some((m, _)) = best_split(model, a, b, min_len) {
+        if let Some((m, _)) = splits.best(a, b) {
             starts[i] = m;
         }
     }
@@ -578,7 +641,10 @@ pub fn segment(
     candidates: &[usize],
     noise_sd: &[f64],
     settings: &SegmentSettings,
+    tell: super::Tell,
 ) -> Segmentation {
+    // The fits of the switches take about a third of the time, the groupings the rest.
+    let (fitting, groupings) = (tell.part(0.0, 1.0 / 3.0), tell.part(1.0 / 3.0, 1.0));
     let (n, d) = (demo.len(), demo.dof());
     let prefix = Prefix::new(demo);
     let duration = (demo.times.last().copied().unwrap_or(1.0) - demo.times[0]).max(1e-9);
@@ -603,7 +669,8 @@ pub fn segment(
     let mut rho = 0.0;
     let mut var: Vec<f64> = noise_sd.iter().map(|s| s * s).collect();
     let mut current = starts.clone();
-    for _ in 0..3 {
+    for round in 0..3 {
+        fitting.done(round as f64 / 3.0);
         let model = Model {
             prefix: &prefix,
             w: w.clone(),
@@ -619,12 +686,13 @@ pub fn segment(
             merge_adjacent(&model, &mut current, n);
         }
         // Split, merge and move switches until nothing changes (a few rounds at most).
+        let mut splits = Splits::new(&model, min_len);
         for _ in 0..if settings.changepoint { 0 } else { 6 } {
             let before = current.clone();
-            refine(&model, &mut current, n, min_len);
-            split(&model, &mut current, n, min_len);
+            refine(&mut splits, &mut current, n);
+            split(&mut splits, &mut current, n);
             merge_adjacent(&model, &mut current, n);
-            prune(&model, &mut current, n, min_len);
+            prune(&mut splits, &mut current, n);
             if current == before {
                 break;
             }
@@ -662,8 +730,12 @@ pub fn segment(
     // estimate that over-dispersion from the groups found, as quasi-likelihood does, and
     // group again with the evidence scaled down by it.
     let mut dispersion = 1.0;
-    let (mut labels, mut label_goals, mut bic) = group(&sums, &fits, &model, &settings.continuous);
-    for _ in 0..3 {
+    let merged = Merged::default();
+    // Up to four groupings: the first, then again for each estimate of the dispersion.
+    let pass = |i: usize| groupings.part(i as f64 / 4.0, (i + 1) as f64 / 4.0);
+    let (mut labels, mut label_goals, mut bic) =
+        group(&sums, &fits, &model, &settings.continuous, &merged, pass(0));
+    for again in 1..4 {
         let (mut excess, mut dof) = (0.0, 0.0);
         for (l, goal) in label_goals.iter().enumerate() {
             let members: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == l).collect();
@@ -687,7 +759,14 @@ pub fn segment(
             evidence: model.evidence / dispersion,
             ..model.clone()
         };
-        (labels, label_goals, bic) = group(&sums, &fits, &grouping, &settings.continuous);
+        (labels, label_goals, bic) = group(
+            &sums,
+            &fits,
+            &grouping,
+            &settings.continuous,
+            &merged,
+            pass(again),
+        );
     }
     let all = prefix.range(0, n);
     let tss = all.weighted_tss(&model.w);
@@ -724,6 +803,8 @@ pub fn segment(
 }
 
 struct Group {
+    /// The merges that made the group (see [`Merged`]); a single segment's is its index.
+    tree: u32,
     members: Vec<usize>,
     rss: f64,
     goal: Vec<f64>,
@@ -924,6 +1005,7 @@ fn reassign(
                     acc + &infos[i]
                 });
             next.push(Group {
+                tree: NO_TREE,
                 members: m,
                 rss,
                 goal,
@@ -1003,13 +1085,77 @@ struct Merging<'a> {
     fits: &'a [Fit],
     model: &'a Model<'a>,
     continuous: &'a [bool],
+    merged: &'a Merged,
+}
+
+/// A group made by reassignment, not by merges: never merged again.
+const NO_TREE: u32 = u32::MAX;
+/// Merged fits kept at most: beyond, fits are made again (a few hundred bytes each).
+const MERGED_KEPT: usize = 1 << 21;
+
+/// The fits of merges already made, kept across the groupings of one segmentation. A
+/// group's goal and residual depend only on the merges that made it (its tree: which
+/// two groups, in which order), not on the evidence scale a grouping weighs them by, so
+/// each grouping after the first finds most of its merges' fits here.
+#[derive(Default)]
+struct Merged {
+    inner: std::sync::Mutex<MergedInner>,
+    /// The pairs of single segments the groupings start from.
+    first_keys: std::sync::OnceLock<Vec<(usize, usize)>>,
+}
+
+#[derive(Default)]
+struct MergedInner {
+    /// The tree made by merging tree b into tree a.
+    trees: std::collections::HashMap<(u32, u32), u32>,
+    /// That merge's residual and goal.
+    fits: std::collections::HashMap<(u32, u32), (f64, Vec<f64>)>,
+}
+
+impl Merged {
+    fn fit(&self, a: u32, b: u32) -> Option<(f64, Vec<f64>)> {
+        if a == NO_TREE || b == NO_TREE {
+            return None;
+        }
+        self.inner.lock().ok()?.fits.get(&(a, b)).cloned()
+    }
+    fn keep(&self, a: u32, b: u32, fit: (f64, &[f64])) {
+        if a == NO_TREE || b == NO_TREE {
+            return;
+        }
+        if let Ok(mut inner) = self.inner.lock() {
+            if inner.fits.len() < MERGED_KEPT {
+                inner.fits.insert((a, b), (fit.0, fit.1.to_vec()));
+            }
+        }
+    }
+    /// The tree of b merged into a; new trees are numbered after `first_free`.
+    fn tree(&self, a: u32, b: u32, first_free: u32) -> u32 {
+        if a == NO_TREE || b == NO_TREE {
+            return NO_TREE;
+        }
+        let Ok(mut inner) = self.inner.lock() else {
+            return NO_TREE;
+        };
+        let next = first_free + inner.trees.len() as u32;
+        *inner.trees.entry((a, b)).or_insert(next)
+    }
 }
 
 impl Merging<'_> {
     /// The merged group's residual, goal and information.
     fn merged_fit(&self, a: &Group, b: &Group) -> (f64, Vec<f64>, DMatrix<f64>) {
-        let gb = turned_onto(&a.goal, &b.goal, self.continuous);
         let info = &a.info + &b.info;
+        if let Some((rss, goal)) = self.merged.fit(a.tree, b.tree) {
+            return (rss, goal, info);
+        }
+        let (rss, goal) = self.fresh_fit(a, b, &info);
+        self.merged.keep(a.tree, b.tree, (rss, &goal));
+        (rss, goal, info)
+    }
+
+    fn fresh_fit(&self, a: &Group, b: &Group, info: &DMatrix<f64>) -> (f64, Vec<f64>) {
+        let gb = turned_onto(&a.goal, &b.goal, self.continuous);
         let rhs = &a.info * DVector::from_column_slice(&a.goal)
             + &b.info * DVector::from_column_slice(&gb);
         let goal: Vec<f64> = match info.clone().lu().solve(&rhs) {
@@ -1026,7 +1172,7 @@ impl Merging<'_> {
                 self.continuous,
                 &goal,
             );
-            return (rss, goal, info);
+            return (rss, goal);
         }
         let diff = DVector::from_iterator(a.goal.len(), a.goal.iter().zip(&gb).map(|(x, y)| x - y));
         // (I_a⁻¹ + I_b⁻¹)⁻¹ = I_a (I_a + I_b)⁻¹ I_b
@@ -1034,7 +1180,7 @@ impl Merging<'_> {
             Some(x) => (diff.transpose() * &a.info * x)[(0, 0)].max(0.0),
             None => f64::INFINITY,
         };
-        (a.rss + b.rss + cost, goal, info)
+        (a.rss + b.rss + cost, goal)
     }
 
     /// The change in BIC a merge makes (negative: the merge is worth it).
@@ -1055,17 +1201,21 @@ impl Merging<'_> {
     fn first_pairs(&self, alive: &[Option<Group>], near: &super::near::NearIndex) -> Pairs {
         use rayon::prelude::*;
         let mut pairs = Pairs::new(alive.len());
-        let mut keys: Vec<(usize, usize)> = (0..alive.len())
-            .into_par_iter()
-            .with_min_len(64)
-            .flat_map_iter(|a| {
-                near.nearest(near.goal(a), NEAREST, Some(a))
-                    .into_iter()
-                    .map(move |b| (a.min(b), a.max(b)))
-            })
-            .collect();
-        keys.sort_unstable();
-        keys.dedup();
+        // The single segments' goals are the same in every grouping: so are their pairs.
+        let keys = self.merged.first_keys.get_or_init(|| {
+            let mut keys: Vec<(usize, usize)> = (0..alive.len())
+                .into_par_iter()
+                .with_min_len(64)
+                .flat_map_iter(|a| {
+                    near.nearest(near.goal(a), NEAREST, Some(a))
+                        .into_iter()
+                        .map(move |b| (a.min(b), a.max(b)))
+                })
+                .collect();
+            keys.sort_unstable();
+            keys.dedup();
+            keys
+        });
         let gains: Vec<f64> = keys
             .par_iter()
             .with_min_len(16)
@@ -1076,7 +1226,7 @@ impl Merging<'_> {
                 )
             })
             .collect();
-        for (key, g) in keys.into_iter().zip(gains) {
+        for (&key, g) in keys.iter().zip(gains) {
             pairs.insert(key, g);
         }
         pairs
@@ -1094,6 +1244,7 @@ impl Merging<'_> {
         let gb = alive[b].take().expect("alive");
         let (rss, goal, info) = self.merged_fit(alive[a].as_ref().unwrap(), &gb);
         let ga = alive[a].as_mut().unwrap();
+        ga.tree = self.merged.tree(ga.tree, gb.tree, self.sums.len() as u32);
         ga.members.extend(gb.members);
         ga.rss = rss;
         ga.goal = goal.clone();
@@ -1132,6 +1283,8 @@ fn group(
     fits: &[Fit],
     model: &Model,
     continuous: &[bool],
+    merged: &Merged,
+    tell: super::Tell,
 ) -> (Vec<usize>, Vec<Vec<f64>>, Vec<Option<f64>>) {
     let s = sums.len();
     let merging = Merging {
@@ -1139,6 +1292,7 @@ fn group(
         fits,
         model,
         continuous,
+        merged,
     };
     let infos: Vec<DMatrix<f64>> = sums
         .iter()
@@ -1149,6 +1303,7 @@ fn group(
     let mut alive: Vec<Option<Group>> = (0..s)
         .map(|i| {
             Some(Group {
+                tree: i as u32,
                 members: vec![i],
                 rss: fits[i].rss,
                 goal: fits[i].goal.clone(),
@@ -1178,6 +1333,10 @@ fn group(
         }
         merging.merge(&mut alive, &mut near, &mut pairs, pair);
         count -= 1;
+        if count.is_multiple_of(64) {
+            // Most merges are done before the reassignment, whose cost is a fraction.
+            tell.done(0.9 * (s - count) as f64 / s.max(1) as f64);
+        }
         bic[count - 1] = Some(merging.bic(&alive, count));
     }
     // Exact fits of the groups found, then single segments moved where they fit best.
