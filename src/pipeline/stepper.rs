@@ -301,7 +301,13 @@ pub struct Stepper {
         std::thread::JoinHandle<Result<SymbolsSoFar>>,
     )>,
     read_s_per_sample: Option<f64>,
+    /// Told the share done of the final reading (the whole log's, when the filter reaches
+    /// the end), which a viewer waits for.
+    final_tell: Option<FinalTell>,
 }
+
+/// Where the final reading of the symbols tells how far it is.
+pub type FinalTell = Arc<dyn Fn(f64) + Send + Sync>;
 
 /// Readings of the symbols so far expected to take longer than this are made on another
 /// thread, one at a time, so that a step never waits for one (a long log's prefix takes
@@ -359,6 +365,7 @@ impl Stepper {
             defer_symbols: false,
             reading: None,
             read_s_per_sample: None,
+            final_tell: None,
         }
     }
 
@@ -458,6 +465,11 @@ impl Stepper {
             self.update_symbols();
         }
         self.t() - before
+    }
+
+    /// Tell `f` the share done of the final reading of the symbols, as it goes.
+    pub fn tell_final_reading(&mut self, f: FinalTell) {
+        self.final_tell = Some(f);
     }
 
     /// Leave the symbols alone while stepping (`true`): the caller reads them with
@@ -606,6 +618,12 @@ impl Stepper {
             return Ok(so_far_of(symbols, upto));
         }
         let cfg = &self.inputs.config;
+        let tell = self.final_tell.clone();
+        let told = move |share: f64| {
+            if let Some(f) = &tell {
+                f(share)
+            }
+        };
         let symbols = read_on_stream(
             self.filter.reports(),
             &self.stream,
@@ -614,7 +632,7 @@ impl Stepper {
             self.filter.scales(),
             cfg,
             self.inputs.seed,
-            symbols::Tell::nobody(),
+            symbols::Tell::to(&told),
         )?;
         let program = program::induce(&symbols.trace);
         let score = self.demo.truth.as_ref().map(|truth| {

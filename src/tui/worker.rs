@@ -310,6 +310,33 @@ fn run_from(
             None
         }
     });
+    // The whole log's symbols are read once the filter reaches its end: a second or more
+    // on a long log, so the message line says how far that is.
+    let reading_out = out.clone();
+    // (started, last told), a few times a second at most.
+    let times = std::sync::Mutex::new(None::<(Instant, Instant)>);
+    stepper.tell_final_reading(std::sync::Arc::new(move |share: f64| {
+        let Ok(mut times) = times.lock() else {
+            return;
+        };
+        let (t0, last) = times.get_or_insert_with(|| (Instant::now(), Instant::now()));
+        let elapsed = t0.elapsed().as_secs_f64();
+        if share >= 1.0 {
+            if elapsed >= 0.5 {
+                let _ = reading_out.send(Msg::Info(format!(
+                    "read the symbols of the whole log in {elapsed:.1} s"
+                )));
+            }
+            *times = None;
+        } else if elapsed >= 0.5 && share > 0.0 && last.elapsed() >= Duration::from_millis(200) {
+            *last = Instant::now();
+            let left = elapsed * (1.0 - share) / share;
+            let _ = reading_out.send(Msg::Info(format!(
+                "reading the symbols of the whole log: {:.0}% ({left:.0} s left)",
+                100.0 * share
+            )));
+        }
+    }));
     let (mut overlays, problem) = Overlays::new(demo.clone(), &inputs.prior, grounding);
     if let Some(p) = problem {
         let _ = out.send(Msg::Info(p));
