@@ -303,3 +303,23 @@ fn a_batch_run_tells_the_filters_steps_then_the_symbols_share_done() {
     assert_eq!(res.symbols.trace, quiet.symbols.trace);
     assert_eq!(res.symbols.boundaries, quiet.symbols.boundaries);
 }
+
+#[test]
+fn stepping_to_the_end_tells_how_far_the_final_reading_is() {
+    let (_dir, demo) = demo(8);
+    let told = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut s = Stepper::new(demo.clone(), inputs(150, 4)).unwrap();
+    let sink = told.clone();
+    s.tell_final_reading(Arc::new(move |share| sink.lock().unwrap().push(share)));
+    s.step(demo.len() / 2);
+    assert!(
+        told.lock().unwrap().is_empty(),
+        "readings before the end are not the final one"
+    );
+    while s.step(500) > 0 {}
+    assert!(s.so_far().unwrap().is_final);
+    let shares = told.lock().unwrap().clone();
+    assert!(shares.len() >= 2, "{shares:?}");
+    assert!(shares.windows(2).all(|w| w[0] <= w[1]), "{shares:?}");
+    assert_eq!(shares.last(), Some(&1.0));
+}
