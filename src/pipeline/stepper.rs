@@ -92,9 +92,11 @@ impl SymbolsJob {
             &self.stream,
             &self.full,
             &self.rate,
-            &self.scales,
-            &self.config,
-            self.seed,
+            ReadWith {
+                scales: &self.scales,
+                config: &self.config,
+                seed: self.seed,
+            },
             symbols::Tell::nobody(),
         )?;
         Ok(so_far_of(symbols, self.upto))
@@ -124,6 +126,14 @@ enum SymbolRate {
     },
 }
 
+/// The run's scales, settings and seed, which every reading of its symbols takes.
+#[derive(Clone, Copy)]
+struct ReadWith<'a> {
+    scales: &'a crate::inference::DerivedScales,
+    config: &'a CheckedConfig,
+    seed: u64,
+}
+
 /// The symbols read on `reports` of `stream` (what the filter stepped on, its first
 /// steps), on the samples of the recording `full`.
 fn read_on_stream(
@@ -131,11 +141,14 @@ fn read_on_stream(
     stream: &Demo,
     full: &Demo,
     rate: &SymbolRate,
-    scales: &crate::inference::DerivedScales,
-    config: &CheckedConfig,
-    seed: u64,
+    with: ReadWith,
     tell: symbols::Tell,
 ) -> Result<Symbols> {
+    let ReadWith {
+        scales,
+        config,
+        seed,
+    } = with;
     match rate {
         SymbolRate::Stream { every } => {
             let symbols = symbols::extract_telling(reports, stream, scales, config, seed, tell)?;
@@ -467,6 +480,14 @@ impl Stepper {
         self.t() - before
     }
 
+    fn read_with(&self) -> ReadWith<'_> {
+        ReadWith {
+            scales: self.filter.scales(),
+            config: &self.inputs.config,
+            seed: self.inputs.seed,
+        }
+    }
+
     /// Tell `f` the share done of the final reading of the symbols, as it goes.
     pub fn tell_final_reading(&mut self, f: FinalTell) {
         self.final_tell = Some(f);
@@ -610,14 +631,11 @@ impl Stepper {
                 &self.stream.prefix(steps),
                 &self.demo,
                 &self.rate,
-                self.filter.scales(),
-                &self.inputs.config,
-                self.inputs.seed,
+                self.read_with(),
                 symbols::Tell::nobody(),
             )?;
             return Ok(so_far_of(symbols, upto));
         }
-        let cfg = &self.inputs.config;
         let tell = self.final_tell.clone();
         let told = move |share: f64| {
             if let Some(f) = &tell {
@@ -629,9 +647,7 @@ impl Stepper {
             &self.stream,
             &self.demo,
             &self.rate,
-            self.filter.scales(),
-            cfg,
-            self.inputs.seed,
+            self.read_with(),
             symbols::Tell::to(&told),
         )?;
         let program = program::induce(&symbols.trace);
@@ -801,9 +817,7 @@ impl Stepper {
             &self.stream,
             &self.demo,
             &self.rate,
-            self.filter.scales(),
-            &cfg,
-            self.inputs.seed,
+            self.read_with(),
             tell,
         )?;
         let symbols_s = t1.elapsed().as_secs_f64();
