@@ -1090,8 +1090,9 @@ struct Merging<'a> {
 
 /// A group made by reassignment, not by merges: never merged again.
 const NO_TREE: u32 = u32::MAX;
-/// Merged fits kept at most: beyond, fits are made again (a few hundred bytes each).
-const MERGED_KEPT: usize = 1 << 21;
+/// Merged fits kept at most: beyond, fits are made again. About a hundred bytes each, so
+/// tens of megabytes at worst; the slowest tuning demo (065-z1-mixed-469hz) keeps 37,644.
+const MERGED_KEPT: usize = 1 << 19;
 
 /// The fits of merges already made, kept across the groupings of one segmentation. A
 /// group's goal and residual depend only on the merges that made it (its tree: which
