@@ -57,11 +57,10 @@ pub fn run_with(
     cfg: &Config,
     seed: u64,
     tolerance: usize,
-    progress: impl FnMut(usize, usize),
+    mut progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
     let inputs = RunInputs::new(prior.clone(), cfg.clone(), seed, tolerance)?;
     let prepared = Prepared::new(&demo, &inputs)?;
-    let mut progress = progress;
     stepper::Stepper::with_prepared(demo, inputs, prepared).finish_with_progress(|p| {
         if let Progress::Filter { done, total } = p {
             progress(done, total)

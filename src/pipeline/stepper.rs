@@ -636,11 +636,9 @@ impl Stepper {
             )?;
             return Ok(so_far_of(symbols, upto));
         }
-        let tell = self.final_tell.clone();
-        let told = move |share: f64| {
-            if let Some(f) = &tell {
-                f(share)
-            }
+        let tell = match &self.final_tell {
+            Some(f) => symbols::Tell::to(f.as_ref()),
+            None => symbols::Tell::nobody(),
         };
         let symbols = read_on_stream(
             self.filter.reports(),
@@ -648,7 +646,7 @@ impl Stepper {
             &self.demo,
             &self.rate,
             self.read_with(),
-            symbols::Tell::to(&told),
+            tell,
         )?;
         let program = program::induce(&symbols.trace);
         let score = self.demo.truth.as_ref().map(|truth| {

@@ -87,12 +87,6 @@ pub struct Tell<'a> {
     span: f64,
 }
 
-impl Default for Tell<'_> {
-    fn default() -> Self {
-        Tell::nobody()
-    }
-}
-
 impl<'a> Tell<'a> {
     pub fn nobody() -> Self {
         Tell {
