@@ -5,9 +5,26 @@
 //! in a k-d tree. Results are exactly those of a full scan ordered by (distance, index):
 //! a box is skipped only when no point in it can be as near as the worst kept so far.
 //! Goals that move (a merged group's) leave the tree for a short list that is scanned,
-//! and the tree is rebuilt once that list grows.
+//! and the tree is rebuilt once that list grows, or once many points have left it.
 
 const LEAF: usize = 16;
+/// The tree is rebuilt once the points that left it pass this share of those alive.
+const STALE: usize = 16;
+
+/// A bound ordered by `total_cmp`, for the search's heap.
+#[derive(PartialEq)]
+struct Ordered(f64);
+impl Eq for Ordered {}
+impl PartialOrd for Ordered {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Ordered {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
 
 pub struct NearIndex {
     w: Vec<f64>,
@@ -17,14 +34,19 @@ pub struct NearIndex {
     live: usize,
     /// In the tree (false: moved to `loose`, or removed).
     in_tree: Vec<bool>,
+    /// Points removed from the tree since it was built: they still fill its leaves.
+    dead_in_tree: usize,
     loose: Vec<usize>,
     nodes: Vec<Node>,
+    /// Each node's box, `d` lows then `d` highs, side by side.
+    boxes: Vec<f64>,
     order: Vec<usize>,
+    /// The tree's points' goals in `order`, side by side, so that a leaf is read in one
+    /// sweep of memory.
+    packed: Vec<f64>,
 }
 
 struct Node {
-    lo: Vec<f64>,
-    hi: Vec<f64>,
     /// Points `order[start..end]`; children when not a leaf.
     start: usize,
     end: usize,
@@ -43,9 +65,12 @@ impl NearIndex {
             alive: vec![true; n],
             live: n,
             in_tree: vec![false; n],
+            dead_in_tree: 0,
             loose: Vec::new(),
             nodes: Vec::new(),
+            boxes: Vec::new(),
             order: Vec::new(),
+            packed: Vec::new(),
         };
         idx.rebuild();
         idx
@@ -64,6 +89,24 @@ impl NearIndex {
             .sum()
     }
 
+    /// [`NearIndex::distance`], or `None` as soon as its running sum passes `beyond`
+    /// (the terms are never negative, so the whole sum would too).
+    fn distance_within(&self, a: &[f64], b: &[f64], beyond: f64) -> Option<f64> {
+        // The same terms added in the same order as `distance`, so a kept value is equal.
+        let mut s = 0.0;
+        for j in 0..a.len() {
+            let mut v = a[j] - b[j];
+            if self.continuous[j] {
+                v -= (v / std::f64::consts::TAU).round() * std::f64::consts::TAU;
+            }
+            s += self.w[j] * v * v;
+            if s > beyond {
+                return None;
+            }
+        }
+        Some(s)
+    }
+
     pub fn goal(&self, i: usize) -> &[f64] {
         &self.goals[i]
     }
@@ -72,9 +115,13 @@ impl NearIndex {
         if self.alive[i] {
             self.live -= 1;
         }
+        if self.in_tree[i] {
+            self.dead_in_tree += 1;
+        }
         self.alive[i] = false;
         self.in_tree[i] = false;
         self.loose.retain(|&x| x != i);
+        self.rebuild_if_stale();
     }
 
     /// Point `i` now sits at `goal`.
@@ -82,16 +129,26 @@ impl NearIndex {
         self.goals[i] = goal;
         if self.in_tree[i] {
             self.in_tree[i] = false;
+            self.dead_in_tree += 1;
             self.loose.push(i);
         }
-        if self.loose.len() > 8 + self.live / 64 {
+        self.rebuild_if_stale();
+    }
+
+    /// Rebuild once the points that left the tree (moved or removed) are a share of it:
+    /// merges empty the dense places first, just where the searches go, and a leaf of
+    /// dead points still has to be read.
+    fn rebuild_if_stale(&mut self) {
+        if self.loose.len() > 8 + self.live / 64 || self.dead_in_tree > 8 + self.live / STALE {
             self.rebuild();
         }
     }
 
     fn rebuild(&mut self) {
+        self.dead_in_tree = 0;
         self.loose.clear();
         self.nodes.clear();
+        self.boxes.clear();
         self.order = (0..self.goals.len()).filter(|&i| self.alive[i]).collect();
         for i in 0..self.goals.len() {
             self.in_tree[i] = self.alive[i];
@@ -100,6 +157,11 @@ impl NearIndex {
             let len = self.order.len();
             self.build(0, len);
         }
+        self.packed = self
+            .order
+            .iter()
+            .flat_map(|&i| self.goals[i].iter().copied())
+            .collect();
     }
 
     fn build(&mut self, start: usize, end: usize) -> usize {
@@ -113,12 +175,12 @@ impl NearIndex {
         }
         let id = self.nodes.len();
         self.nodes.push(Node {
-            lo: lo.clone(),
-            hi: hi.clone(),
             start,
             end,
             children: None,
         });
+        self.boxes.extend_from_slice(&lo);
+        self.boxes.extend_from_slice(&hi);
         if end - start > LEAF {
             // Split the widest (weighted) non-wrapping axis at its median.
             let axis = (0..d).filter(|&j| !self.continuous[j]).max_by(|&a, &b| {
@@ -143,7 +205,18 @@ impl NearIndex {
     /// The `k` nearest live points to `query` other than `skip`, nearest first (ties: the
     /// lower index), exactly as a full scan sorted by (distance, index) would give them.
     pub fn nearest(&self, query: &[f64], k: usize, skip: Option<usize>) -> Vec<usize> {
+        if k == 0 {
+            return Vec::new();
+        }
         let mut best: Vec<(f64, usize)> = Vec::with_capacity(k + 1);
+        // The distance a point must not pass to be kept (any, until k are kept).
+        let worst = |best: &Vec<(f64, usize)>| {
+            if best.len() == k {
+                best[k - 1].0
+            } else {
+                f64::INFINITY
+            }
+        };
         let offer = |best: &mut Vec<(f64, usize)>, dist: f64, i: usize| {
             if best.len() == k {
                 let worst = best[k - 1];
@@ -155,40 +228,42 @@ impl NearIndex {
             best.insert(at, (dist, i));
             best.truncate(k);
         };
-        if k == 0 {
-            return Vec::new();
-        }
         for &i in &self.loose {
             if self.alive[i] && Some(i) != skip {
-                offer(&mut best, self.distance(query, &self.goals[i]), i);
+                if let Some(dist) = self.distance_within(query, &self.goals[i], worst(&best)) {
+                    offer(&mut best, dist, i);
+                }
             }
         }
         if !self.nodes.is_empty() {
-            let mut stack = vec![0usize];
-            while let Some(id) = stack.pop() {
-                let node = &self.nodes[id];
-                if best.len() == k && self.bound(node, query) > best[k - 1].0 {
-                    continue;
+            let d = self.w.len();
+            // Best first: the box nearest the query next, each with the bound it was
+            // pushed with, so that none is computed twice.
+            let mut heap = std::collections::BinaryHeap::new();
+            heap.push((std::cmp::Reverse(Ordered(self.bound(0, query))), 0usize));
+            while let Some((std::cmp::Reverse(Ordered(bound)), id)) = heap.pop() {
+                if best.len() == k && bound > best[k - 1].0 {
+                    // Every box left is at least this far.
+                    break;
                 }
+                let node = &self.nodes[id];
                 match node.children {
                     Some((l, r)) => {
-                        // The nearer child last, so it is searched first.
-                        let (bl, br) = (
-                            self.bound(&self.nodes[l], query),
-                            self.bound(&self.nodes[r], query),
-                        );
-                        if bl <= br {
-                            stack.push(r);
-                            stack.push(l);
-                        } else {
-                            stack.push(l);
-                            stack.push(r);
+                        for c in [l, r] {
+                            let b = self.bound(c, query);
+                            if best.len() < k || b <= best[k - 1].0 {
+                                heap.push((std::cmp::Reverse(Ordered(b)), c));
+                            }
                         }
                     }
                     None => {
-                        for &i in &self.order[node.start..node.end] {
+                        for at in node.start..node.end {
+                            let i = self.order[at];
                             if self.in_tree[i] && Some(i) != skip {
-                                offer(&mut best, self.distance(query, &self.goals[i]), i);
+                                let goal = &self.packed[at * d..(at + 1) * d];
+                                if let Some(dist) = self.distance_within(query, goal, worst(&best)) {
+                                    offer(&mut best, dist, i);
+                                }
                             }
                         }
                     }
@@ -198,18 +273,20 @@ impl NearIndex {
         best.into_iter().map(|(_, i)| i).collect()
     }
 
-    /// No point in `node` is nearer to `query` than this (wrapping axes count nothing),
-    /// shaded down so that rounding can never skip a point that ties.
-    fn bound(&self, node: &Node, query: &[f64]) -> f64 {
+    /// No point in node `id` is nearer to `query` than this (wrapping axes count
+    /// nothing), shaded down so that rounding can never skip a point that ties.
+    fn bound(&self, id: usize, query: &[f64]) -> f64 {
+        let d = query.len();
+        let (lo, hi) = self.boxes[2 * d * id..2 * d * (id + 1)].split_at(d);
         let mut s = 0.0;
-        for j in 0..query.len() {
+        for j in 0..d {
             if self.continuous[j] {
                 continue;
             }
-            let v = if query[j] < node.lo[j] {
-                node.lo[j] - query[j]
-            } else if query[j] > node.hi[j] {
-                query[j] - node.hi[j]
+            let v = if query[j] < lo[j] {
+                lo[j] - query[j]
+            } else if query[j] > hi[j] {
+                query[j] - hi[j]
             } else {
                 0.0
             };
