@@ -287,6 +287,9 @@ pub struct Stepper {
     /// What the filter steps on: the recording, or its block means of `every` samples
     /// (see [`Prepared::stream`]).
     stream: Arc<Demo>,
+    /// The stream's median sample interval, found once per stream (it sorts every
+    /// interval, too slow to do at every step of a long log).
+    stream_interval: f64,
     every: usize,
     /// Where symbols are read (see [`SymbolRate`]).
     rate: SymbolRate,
@@ -363,6 +366,7 @@ impl Stepper {
             times: Arc::new(demo.times.clone()),
             positions: Arc::new(demo.positions.clone()),
             demo,
+            stream_interval: stream.sample_interval(),
             stream,
             every,
             rate,
@@ -401,6 +405,7 @@ impl Stepper {
         } else {
             demo.clone()
         };
+        self.stream_interval = self.stream.sample_interval();
         self.filter.grow(self.stream.clone(), prior);
         self.times = Arc::new(demo.times.clone());
         self.positions = Arc::new(demo.positions.clone());
@@ -522,7 +527,7 @@ impl Stepper {
     /// a sample of the recording at the start of a step.
     fn confirmed_frontier(&self) -> usize {
         let cfg = &self.inputs.config;
-        let dt = self.stream.sample_interval();
+        let dt = self.stream_interval;
         let to_samples = |s: f64| ((s / dt).round() as usize).max(1);
         let separation = to_samples(cfg.peaks.min_separation_seconds);
         let settle = separation + to_samples(cfg.peaks.smoothing_seconds);

@@ -67,6 +67,8 @@ pub struct MotionProfile {
     pub end_share: f64,
     /// Samples either side in the velocity estimate used here.
     pub half_window: usize,
+    /// The demo's median sample interval, found once (it sorts every interval).
+    pub sample_interval: f64,
 }
 
 impl MotionProfile {
@@ -256,6 +258,7 @@ pub fn profile(demo: &Demo) -> MotionProfile {
         stops,
         end_share: shares.last().copied().unwrap_or(0.0),
         half_window: est.half_window,
+        sample_interval: dt,
     };
     // A proportional controller switching on the fly also slows to a minimum, but its
     // velocity jumps there: that is a switch for the proportional reading, not a stop.
@@ -423,7 +426,7 @@ pub(super) fn departure(
 /// across a gap in the messages nothing can be told, so nothing jumps there.
 pub fn velocity_jumps(demo: &Demo, prof: &MotionProfile, c: usize) -> bool {
     let (n, d) = (demo.len(), demo.dof());
-    let dt = demo.sample_interval();
+    let dt = prof.sample_interval;
     let halo = demo.velocity_half_window.max(1);
     let w = 5usize.max(halo).max((0.02 / dt).round() as usize);
     if c < halo + w || c + halo + w > n {
