@@ -11,9 +11,10 @@ const LEAF: usize = 16;
 /// The tree is rebuilt once the points that left it pass this share of those alive.
 const STALE: usize = 16;
 
-/// A bound ordered by `total_cmp`, for the search's heap.
-#[derive(PartialEq)]
-struct Ordered(f64);
+/// An f64 ordered by `total_cmp`, for heaps and ordered sets (this search's, and the
+/// grouping's).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ordered(pub f64);
 impl Eq for Ordered {}
 impl PartialOrd for Ordered {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
@@ -261,7 +262,8 @@ impl NearIndex {
                             let i = self.order[at];
                             if self.in_tree[i] && Some(i) != skip {
                                 let goal = &self.packed[at * d..(at + 1) * d];
-                                if let Some(dist) = self.distance_within(query, goal, worst(&best)) {
+                                if let Some(dist) = self.distance_within(query, goal, worst(&best))
+                                {
                                     offer(&mut best, dist, i);
                                 }
                             }

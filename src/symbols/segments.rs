@@ -8,6 +8,7 @@
 //! here is a fraction of N or a constant in radians: the noise scale comes from the
 //! residuals of the log's own fits, and the penalty from the number of observations.
 
+use super::near::Ordered;
 use crate::log::Demo;
 use nalgebra::{DMatrix, DVector};
 
@@ -414,21 +415,6 @@ fn merge_adjacent(model: &Model, starts: &mut Vec<usize>, n: usize) {
     }
     let kept: Vec<usize> = (0..s).filter(|&i| alive[i]).map(|i| starts[i]).collect();
     *starts = kept;
-}
-
-/// An f64 ordered by `total_cmp`, for heaps and ordered sets.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Ordered(f64);
-impl Eq for Ordered {}
-impl PartialOrd for Ordered {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Ordered {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
-    }
 }
 
 /// Exact change-point detection by PELT (Killick et al. 2012) with the same segment cost
