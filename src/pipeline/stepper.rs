@@ -813,7 +813,7 @@ impl Stepper {
     }
 
     fn result_from(&self, reports: Vec<StepReport>, tell: symbols::Tell) -> Result<RunResult> {
-        let cfg = self.inputs.config.clone();
+        let particles = self.inputs.config.particles;
         let t1 = Instant::now();
         let symbols = read_on_stream(
             &reports,
@@ -835,7 +835,7 @@ impl Stepper {
             .iter()
             .map(|t| t * self.every)
             .collect();
-        let warnings = fit_warnings(&reports, &unweighable, &symbols, cfg.particles);
+        let warnings = fit_warnings(&reports, &unweighable, &symbols, particles);
         let t2 = Instant::now();
         let program = program::induce(&symbols.trace);
         let induce_s = t2.elapsed().as_secs_f64();
@@ -853,7 +853,7 @@ impl Stepper {
             prior: self.filter.prior_name().to_string(),
             seed: self.inputs.seed,
             samples: self.demo.len(),
-            particles: cfg.particles,
+            particles,
             derived: self.filter.scales().clone(),
             n_eff: NeffStats::of(&reports),
             symbols,

@@ -158,7 +158,8 @@ fn extract_segments(
     tell: Tell,
 ) -> Result<Symbols> {
     let n_eff: Vec<f64> = reports.iter().map(|r| r.n_eff).collect();
-    let to_samples = |s: f64| ((s / demo.sample_interval()).round() as usize).max(1);
+    let dt = demo.sample_interval();
+    let to_samples = |s: f64| ((s / dt).round() as usize).max(1);
     let smoothed = smooth(&n_eff, to_samples(cfg.peaks.smoothing_seconds));
     let separation = to_samples(cfg.peaks.min_separation_seconds);
     let dips = find_dips(
@@ -379,7 +380,7 @@ fn choose_reading(
                 v.ends.len(),
                 v.ends.len() - holds,
                 v.corrections,
-                1000.0 * v.half_window as f64 * demo.sample_interval(),
+                1000.0 * v.half_window as f64 * prof.sample_interval,
             ));
             name_end_symbols(demo, &v.segmentation, &v.end_only, remarks);
             return (v.segmentation, v.ends, Reading::Visits, v.dwells);

@@ -160,7 +160,7 @@ pub fn read(demo: &Demo, prof: &MotionProfile, noise: &[f64]) -> Option<Visits> 
     if n < 8 {
         return None;
     }
-    let dt = demo.sample_interval();
+    let dt = prof.sample_interval;
     let h = ((TREMOR_HALF_WINDOW_S / dt).round() as usize).max(1);
     let speed = Speed::read(demo, prof, h)?;
     let mins = slowdowns(&speed.speed, MOVE_FLOOR_SHARE * speed.fast_speed);
