@@ -79,8 +79,46 @@ pub fn sidecar_path(log: &Path) -> PathBuf {
     PathBuf::from(name)
 }
 
+/// Largest sidecar read (a label a sample of a million-sample log is about 10 MB).
+const MAX_SIDECAR_BYTES: u64 = 64 << 20;
+
+/// Ground truth from a sidecar file as per-sample truth. A file the user named (`given`)
+/// must read; one found beside the log in a form Funnel cannot read (another tool's
+/// `LOG.truth.json`) is a warning in `notes`, and the run goes on without truth.
+pub fn read_sidecar(
+    path: &Path,
+    given: bool,
+    times: &[f64],
+    notes: &mut Vec<String>,
+) -> Result<Option<Vec<TruthSample>>> {
+    match SidecarTruth::read(path).and_then(|t| t.to_samples(times, path)) {
+        Ok(t) => {
+            notes.push(format!("ground truth from {}", path.display()));
+            Ok(Some(t))
+        }
+        Err(e) if !given => {
+            notes.push(format!(
+                "warning: ignored {} beside the log: {:#} (give a file in that form with --truth to score against it)",
+                path.display(),
+                e
+            ));
+            Ok(None)
+        }
+        Err(e) => Err(e),
+    }
+}
+
 impl SidecarTruth {
     pub fn read(path: &Path) -> Result<Self> {
+        let len = std::fs::metadata(path)
+            .with_context(|| format!("cannot read ground truth {}", path.display()))?
+            .len();
+        if len > MAX_SIDECAR_BYTES {
+            bail!(
+                "ground truth {} is {len} bytes; at most {MAX_SIDECAR_BYTES} are read",
+                path.display()
+            );
+        }
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read ground truth {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| {

@@ -54,7 +54,7 @@ pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
 
 /// A LeRobot dataset: its episodes and what loading the chosen one makes of it.
 fn describe_dataset(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
-    #[cfg(feature = "full")]
+    #[cfg(feature = "lerobot")]
     {
         let ds = super::lerobot::Dataset::open(path)?;
         let loaded = super::load_demo(path, opts);
@@ -106,11 +106,11 @@ fn describe_dataset(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
             notes,
         })
     }
-    #[cfg(not(feature = "full"))]
+    #[cfg(not(feature = "lerobot"))]
     {
         let _ = opts;
         anyhow::bail!(
-            "{} is a LeRobot dataset, which this build (without feature `full`) does not read",
+            "{} is a LeRobot dataset, which this build (without feature `lerobot`) does not read",
             path.display()
         )
     }

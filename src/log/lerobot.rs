@@ -22,6 +22,8 @@ use std::path::{Path, PathBuf};
 const MAX_META_BYTES: u64 = 64 << 20;
 const MAX_DATA_BYTES: u64 = 8 << 30;
 const MAX_STATE_WIDTH: usize = 4096;
+/// Most episodes listed from info.json's count alone (a v2.0 copy without episodes.jsonl).
+const MAX_EPISODES: usize = 1 << 20;
 
 use super::AngleUnits as Units;
 
@@ -42,6 +44,8 @@ struct Info {
     fps: f64,
     #[serde(default)]
     chunks_size: Option<usize>,
+    #[serde(default)]
+    total_episodes: Option<usize>,
     data_path: String,
     features: std::collections::BTreeMap<String, Feature>,
 }
@@ -63,6 +67,8 @@ pub struct Dataset {
     pub fps: f64,
     /// Joint names of `observation.state`, `.pos` suffixes taken off.
     pub joint_names: Vec<String>,
+    /// Where the names came from (info.json, a published layout, indices).
+    pub names_from: NamesFrom,
     pub episodes: Vec<Episode>,
     /// Features Funnel does not read (videos and images).
     pub images: Vec<String>,
@@ -112,7 +118,87 @@ fn fill(template: &str, values: &[(&str, usize)]) -> Result<String> {
     Ok(out)
 }
 
-fn state_names(f: &Feature, path: &Path) -> Result<Vec<String>> {
+/// Layouts of `observation.state` for robots whose datasets are published without
+/// `names`, by `robot_type` and width, named as LeRobot's own robot classes name them.
+/// Reachy 2: Pollen's recorder writes the left arm and gripper, the right arm and gripper,
+/// (the mobile base's vx, vy, vtheta in its 22-value form) and the head; LeRobot's
+/// `lerobot/robots/reachy2/robot_reachy2.py` names the joints `l_shoulder_pitch`... and
+/// `neck_yaw`.... ALOHA: `left_waist`... then `right_waist`..., each arm's gripper last
+/// (ACT's `aloha_scripted` and LeRobot's `aloha` env).
+fn published_layout(robot_type: &str, width: usize) -> Option<Vec<String>> {
+    let r = robot_type.to_ascii_lowercase();
+    let arm = |side: &str, joints: &[&str]| -> Vec<String> {
+        joints.iter().map(|j| format!("{side}{j}")).collect()
+    };
+    if r.contains("reachy2") || r.contains("reachy_2") {
+        const ARM: [&str; 8] = [
+            "shoulder_pitch",
+            "shoulder_roll",
+            "elbow_yaw",
+            "elbow_pitch",
+            "wrist_roll",
+            "wrist_pitch",
+            "wrist_yaw",
+            "gripper",
+        ];
+        let mut names = arm("l_", &ARM);
+        names.extend(arm("r_", &ARM));
+        match width {
+            19 => {}
+            22 => names.extend(
+                ["mobile_base.vx", "mobile_base.vy", "mobile_base.vtheta"].map(String::from),
+            ),
+            _ => return None,
+        }
+        names.extend(["neck_roll", "neck_pitch", "neck_yaw"].map(String::from));
+        return Some(names);
+    }
+    if r.contains("aloha") && width == 14 {
+        const ARM: [&str; 7] = [
+            "waist",
+            "shoulder",
+            "elbow",
+            "forearm_roll",
+            "wrist_angle",
+            "wrist_rotate",
+            "gripper",
+        ];
+        let mut names = arm("left_", &ARM);
+        names.extend(arm("right_", &ARM));
+        return Some(names);
+    }
+    None
+}
+
+/// Where a dataset's joint names came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NamesFrom {
+    Info,
+    PublishedLayout,
+    Indexed,
+}
+
+impl NamesFrom {
+    fn describe(self) -> &'static str {
+        match self {
+            NamesFrom::Info => "as info.json names them",
+            NamesFrom::PublishedLayout => {
+                "info.json names none: the layout its robot_type is published in"
+            }
+            NamesFrom::Indexed => {
+                "info.json names none and its robot_type has no layout Funnel knows: indexed"
+            }
+        }
+    }
+}
+
+/// The state's joint names: as info.json names them, else the published layout of the
+/// robot type, else indexed (`state_0`...).
+fn state_names(
+    f: &Feature,
+    robot_type: Option<&str>,
+    path: &Path,
+) -> Result<(Vec<String>, NamesFrom)> {
     let width = f.shape.first().copied().unwrap_or(0);
     if width == 0 || width > MAX_STATE_WIDTH || f.shape.len() != 1 {
         bail!(
@@ -127,20 +213,27 @@ fn state_names(f: &Feature, path: &Path) -> Result<Vec<String>> {
         Some(serde_json::Value::Object(m)) => m.values().next().and_then(|v| v.as_array().cloned()),
         _ => None,
     };
-    let names: Vec<String> = match list {
-        Some(v) if v.len() == width => v
-            .iter()
-            .map(|n| {
-                n.as_str()
-                    .map(|s| s.strip_suffix(".pos").unwrap_or(s).to_string())
-                    .ok_or_else(|| {
-                        anyhow!("{}: observation.state names a non-string", path.display())
-                    })
-            })
-            .collect::<Result<_>>()?,
-        _ => (0..width).map(|i| format!("state_{i}")).collect(),
-    };
-    Ok(names)
+    Ok(match list {
+        Some(v) if v.len() == width => (
+            v.iter()
+                .map(|n| {
+                    n.as_str()
+                        .map(|s| s.strip_suffix(".pos").unwrap_or(s).to_string())
+                        .ok_or_else(|| {
+                            anyhow!("{}: observation.state names a non-string", path.display())
+                        })
+                })
+                .collect::<Result<_>>()?,
+            NamesFrom::Info,
+        ),
+        _ => match robot_type.and_then(|r| published_layout(r, width)) {
+            Some(names) => (names, NamesFrom::PublishedLayout),
+            None => (
+                (0..width).map(|i| format!("state_{i}")).collect(),
+                NamesFrom::Indexed,
+            ),
+        },
+    })
 }
 
 impl Dataset {
@@ -166,7 +259,7 @@ impl Dataset {
                 info.features.keys().cloned().collect::<Vec<_>>().join(", ")
             )
         })?;
-        let joint_names = state_names(state, &info_path)?;
+        let (joint_names, names_from) = state_names(state, info.robot_type.as_deref(), &info_path)?;
         let images = info
             .features
             .iter()
@@ -194,6 +287,7 @@ impl Dataset {
             robot_type: info.robot_type,
             fps: info.fps,
             joint_names,
+            names_from,
             episodes,
             images,
         })
@@ -212,10 +306,56 @@ impl Dataset {
     }
 }
 
+/// The values a data path template may name for one episode. LeRobot's v2.x templates
+/// name `episode_chunk` and `episode_index`; converters and forks of v2.1 write
+/// `chunk_index` for the chunk (and `file_index` for the per-episode file); v3.0 names
+/// `chunk_index` and `file_index` from the episodes table.
+fn template_values(index: usize, chunk: usize, file: usize) -> [(&'static str, usize); 4] {
+    [
+        ("episode_chunk", chunk),
+        ("chunk_index", chunk),
+        ("episode_index", index),
+        ("file_index", file),
+    ]
+}
+
 fn episodes_v2(root: &Path, info: &Info) -> Result<Vec<Episode>> {
     let path = root.join("meta").join("episodes.jsonl");
-    let text = read_bounded(&path)?;
     let chunks = info.chunks_size.unwrap_or(1000).max(1);
+    let episode = |index: usize, length: usize| -> Result<Episode> {
+        Ok(Episode {
+            index,
+            length,
+            file: root.join(fill(
+                &info.data_path,
+                &template_values(index, index / chunks, index),
+            )?),
+        })
+    };
+    if !path.exists() {
+        // Some v2.0 copies keep only info.json: its episode count and the data path.
+        let total = info.total_episodes.ok_or_else(|| {
+            anyhow!(
+                "{}: no meta/episodes.jsonl, and info.json gives no total_episodes",
+                root.display()
+            )
+        })?;
+        if total > MAX_EPISODES {
+            bail!(
+                "{}: info.json declares {total} episodes; at most {MAX_EPISODES} are listed",
+                root.display()
+            );
+        }
+        let mut out = Vec::new();
+        for index in 0..total {
+            let e = episode(index, 0)?;
+            if e.file.is_file() {
+                out.push(e);
+            }
+        }
+        return Ok(out);
+    }
+    let text = read_bounded(&path)?;
     let mut out = Vec::new();
     for (n, line) in text
         .lines()
@@ -229,15 +369,7 @@ fn episodes_v2(root: &Path, info: &Info) -> Result<Vec<Episode>> {
             .ok_or_else(|| anyhow!("{} line {}: no episode_index", path.display(), n + 1))?
             as usize;
         let length = v["length"].as_u64().unwrap_or(0) as usize;
-        let file = root.join(fill(
-            &info.data_path,
-            &[("episode_chunk", index / chunks), ("episode_index", index)],
-        )?);
-        out.push(Episode {
-            index,
-            length,
-            file,
-        });
+        out.push(episode(index, length)?);
     }
     out.sort_by_key(|e| e.index);
     Ok(out)
@@ -302,7 +434,7 @@ fn episodes_v3(root: &Path, info: &Info) -> Result<Vec<Episode>> {
                 length: length[i],
                 file: root.join(fill(
                     &info.data_path,
-                    &[("chunk_index", chunk[i]), ("file_index", file[i])],
+                    &template_values(index[i], chunk[i], file[i]),
                 )?),
             });
         }
@@ -321,17 +453,151 @@ fn read_columns(path: &Path, columns: &[&str]) -> Result<DataFrame> {
             path.display()
         );
     }
-    let file =
+    let mut file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    ParquetReader::new(file)
-        .with_columns(Some(columns.iter().map(|c| c.to_string()).collect()))
-        .finish()
-        .map_err(|e| {
-            anyhow!(
-                "{}: not a readable Parquet file with columns {columns:?} ({e})",
-                path.display()
-            )
+    check_parquet_frame(&mut file, len, path)?;
+    let read = |file: std::fs::File, columns: &[&str]| {
+        quietly(|| {
+            ParquetReader::new(file)
+                .with_columns(Some(columns.iter().map(|c| c.to_string()).collect()))
+                // On this thread, so a failure inside the reader is caught here.
+                .read_parallel(ParallelStrategy::None)
+                .finish()
         })
+    };
+    let why = match read(file, columns) {
+        Ok(Ok(df)) => return Ok(df),
+        Ok(Err(e)) => e.to_string(),
+        Err(panic) => format!("damaged: {panic}"),
+    };
+    // Which column the damage is in, read one at a time.
+    let column = columns
+        .iter()
+        .find(|c| std::fs::File::open(path).is_ok_and(|f| !matches!(read(f, &[**c]), Ok(Ok(_)))));
+    Err(anyhow!(
+        "{}: not a readable Parquet file with columns {columns:?}{} ({why})",
+        path.display(),
+        column.map_or(String::new(), |c| format!(": column {c} cannot be read"))
+    ))
+}
+
+/// Parquet's magic, at both ends of a file; the footer's length stands just before the end.
+const PARQUET_MAGIC: &[u8; 4] = b"PAR1";
+
+/// A Parquet file's frame: the magic at both ends and a footer that fits in the file.
+fn check_parquet_frame(file: &mut std::fs::File, len: u64, path: &Path) -> Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let bad = |what: String| anyhow!("{}: not a Parquet file ({what})", path.display());
+    if len < 12 {
+        return Err(bad(format!("{len} bytes; a Parquet file has at least 12")));
+    }
+    let mut head = [0u8; 4];
+    let mut tail = [0u8; 8];
+    file.read_exact(&mut head)
+        .and_then(|_| file.seek(SeekFrom::End(-8)))
+        .and_then(|_| file.read_exact(&mut tail))
+        .and_then(|_| file.seek(SeekFrom::Start(0)))
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    if &head != PARQUET_MAGIC || &tail[4..] != PARQUET_MAGIC {
+        return Err(bad(
+            "it does not begin and end with PAR1: damaged or truncated".into(),
+        ));
+    }
+    let footer = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]) as u64;
+    if footer > len - 12 {
+        return Err(bad(format!(
+            "its footer claims {footer} bytes of the file's {len}: damaged"
+        )));
+    }
+    Ok(())
+}
+
+/// Run `read`, turning a panic inside it into an error that says what failed, with no
+/// message of its own on stderr: polars' Parquet reader trusts the offsets in a file and
+/// slices past the end of a damaged one. Only this thread's panics are kept quiet.
+fn quietly<T>(read: impl FnOnce() -> T) -> std::result::Result<T, String> {
+    use std::cell::Cell;
+    thread_local! {
+        static QUIET: Cell<bool> = const { Cell::new(false) };
+    }
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(Cell::get) {
+                previous(info);
+            }
+        }));
+    });
+    let was = QUIET.with(|q| q.replace(true));
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
+    QUIET.with(|q| q.set(was));
+    out.map_err(|payload| {
+        payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "the reader stopped".into())
+    })
+}
+
+/// Every row of the state column, `width` numbers a row: fixed-size lists (LeRobot's own
+/// writer) or variable-length lists (as some publishers write them, e.g. Reachy 2), each
+/// row checked against info.json's shape.
+fn state_values(state: &Column, width: usize, f: &Path) -> Result<Vec<f64>> {
+    let err = |e: PolarsError| anyhow!("{}: observation.state: {e}", f.display());
+    let numbers = |s: &Series| -> Result<Vec<Option<f64>>> {
+        Ok(s.cast(&DataType::Float64)
+            .map_err(err)?
+            .f64()
+            .map_err(err)?
+            .iter()
+            .collect())
+    };
+    let values: Vec<Option<f64>> = match state.dtype() {
+        DataType::Array(_, w) if *w == width => {
+            if state.null_count() > 0 {
+                bail!("{}: observation.state has missing rows", f.display());
+            }
+            numbers(&state.array().map_err(err)?.get_inner())?
+        }
+        DataType::List(inner) if inner.is_primitive_numeric() => {
+            let lists = state.list().map_err(err)?;
+            let mut out = Vec::with_capacity(lists.len() * width);
+            for (row, list) in lists.amortized_iter().enumerate() {
+                let list = list.ok_or_else(|| {
+                    anyhow!("{}: observation.state row {row} is missing", f.display())
+                })?;
+                let row_values = numbers(list.as_ref())?;
+                if row_values.len() != width {
+                    bail!(
+                        "{}: observation.state row {row} has {} numbers; info.json's shape says {width}",
+                        f.display(),
+                        row_values.len()
+                    );
+                }
+                out.extend(row_values);
+            }
+            out
+        }
+        other => bail!(
+            "{}: observation.state is {other}; expected lists of {width} numbers (info.json's shape)",
+            f.display()
+        ),
+    };
+    values
+        .into_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            v.ok_or_else(|| {
+                anyhow!(
+                    "{}: observation.state row {} has a missing value",
+                    f.display(),
+                    i / width
+                )
+            })
+        })
+        .collect()
 }
 
 /// The rows of one episode: positions (row-major, `width` a row) and stamps (seconds).
@@ -354,30 +620,13 @@ fn episode_rows(ep: &Episode, width: usize) -> Result<(Vec<f64>, Vec<f64>)> {
     let state = df
         .column("observation.state")
         .map_err(|e| anyhow!("{}: {e}", f.display()))?;
-    let values: Vec<f64> = match state.dtype() {
-        DataType::Array(_, w) if *w == width => {
-            let inner = state
-                .array()
-                .map_err(|e| anyhow!("{}: observation.state: {e}", f.display()))?
-                .get_inner()
-                .cast(&DataType::Float64)
-                .map_err(|e| anyhow!("{}: observation.state: {e}", f.display()))?;
-            inner
-                .f64()
-                .map_err(|e| anyhow!("{}: observation.state: {e}", f.display()))?
-                .iter()
-                .map(|v| v.unwrap_or(f64::NAN))
-                .collect()
-        }
-        other => bail!(
-            "{}: observation.state is {other}; expected fixed-size lists of {width} numbers (info.json's shape)",
-            f.display()
-        ),
-    };
-    if state.null_count() > 0 || values.len() != mine.len() * width {
+    let values = state_values(state, width, f)?;
+    if values.len() != mine.len() * width {
         bail!(
-            "{}: observation.state has missing rows or values",
-            f.display()
+            "{}: observation.state has {} values for {} rows of {width}",
+            f.display(),
+            values.len(),
+            mine.len()
         );
     }
     let stamps = df
@@ -427,6 +676,13 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
         ds.fps,
         ep.file.strip_prefix(root).unwrap_or(&ep.file).display()
     )];
+    if ds.names_from != NamesFrom::Info {
+        notes.push(format!(
+            "observation.state's {width} values: {}: {}",
+            ds.names_from.describe(),
+            ds.joint_names.join(", ")
+        ));
+    }
     let times = episode_stamps(times, ds.fps, &mut notes);
     if positions.iter().any(|p| !p.is_finite()) {
         bail!(
@@ -441,8 +697,17 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
             ds.images.join(", ")
         ));
     }
-    let units = read_units(&ds, &mut positions, opts, &mut notes);
-    let angles = matches!(units, Some(Units::Radians | Units::Degrees));
+    let task = task_space(&ds.joint_names).filter(|_| opts.units.is_none());
+    let angles = match &task {
+        Some(ts) => {
+            read_task_space(&ds, ts, &mut positions, &mut notes);
+            false
+        }
+        None => {
+            let units = read_units(&ds, &mut positions, opts, &mut notes);
+            matches!(units, Some(Units::Radians | Units::Degrees))
+        }
+    };
     let robot = robot_for(&ds, angles, opts, &mut notes)?;
     let (robot, order) = match robot {
         Some(r) => {
@@ -467,16 +732,15 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
         }
     ));
     // Ground truth: the file given, else the episode's own beside the dataset.
-    let sidecar = opts.truth.clone().or_else(|| {
-        let p = truth_path(root, ep.index);
-        p.exists().then_some(p)
-    });
-    let truth = match sidecar {
-        Some(p) => {
-            let t = crate::truth::SidecarTruth::read(&p)?.to_samples(&times, &p)?;
-            notes.push(format!("ground truth from {}", p.display()));
-            Some(t)
+    let sidecar = match &opts.truth {
+        Some(p) => Some((p.clone(), true)),
+        None => {
+            let p = truth_path(root, ep.index);
+            p.exists().then_some((p, false))
         }
+    };
+    let truth = match sidecar {
+        Some((p, given)) => crate::truth::read_sidecar(&p, given, &times, &mut notes)?,
         None => None,
     };
     Ok(Demo {
@@ -514,6 +778,185 @@ fn episode_stamps(mut times: Vec<f64>, fps: f64, notes: &mut Vec<String>) -> Vec
         *t -= t0;
     }
     times
+}
+
+/// How an end effector's orientation is kept in a task-space state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Rotation {
+    /// A rotation vector (axis times angle): x, y, z.
+    AxisAngle([usize; 3]),
+    /// Roll, pitch, yaw.
+    Euler([usize; 3]),
+    /// x, y, z, w.
+    Quaternion([usize; 4]),
+}
+
+/// An end effector's pose in task space (hand-held grippers such as UMI, end-effector
+/// datasets): the state's columns of its position and its rotation.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct TaskSpace {
+    position: [usize; 3],
+    rotation: Option<Rotation>,
+}
+
+/// Words of a state name, lower case: `eef_rot_axis_angle_x` -> eef, rot, axis, angle, x.
+fn name_words(name: &str) -> Vec<String> {
+    name.to_ascii_lowercase()
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_string)
+        .collect()
+}
+
+/// The task-space layout the names describe: three position channels (`x`, `y`, `z` as
+/// the last word of a position's name, or alone), and a rotation as an axis-angle vector,
+/// roll-pitch-yaw or a quaternion, where the names say so. None for joint states.
+fn task_space(names: &[String]) -> Option<TaskSpace> {
+    const ROTATION_WORDS: [&str; 6] = ["rot", "rotation", "axis", "angle", "rotvec", "orientation"];
+    const POSITION_WORDS: [&str; 9] = [
+        "pos",
+        "position",
+        "xyz",
+        "eef",
+        "ee",
+        "tcp",
+        "cartesian",
+        "translation",
+        "trans",
+    ];
+    let words: &Vec<Vec<String>> = &names.iter().map(|n| name_words(n)).collect();
+    let last = |i: usize| words[i].last().map(String::as_str).unwrap_or("");
+    let has = |i: usize, set: &[&str]| words[i].iter().any(|w| set.contains(&w.as_str()));
+    let find = |pred: &dyn Fn(usize) -> bool| (0..names.len()).find(|&i| pred(i));
+    let axis = |a: &'static str| {
+        find(&move |i| {
+            last(i) == a
+                && !has(i, &ROTATION_WORDS)
+                && !has(i, &["quat", "quaternion"])
+                && (words[i].len() == 1 || has(i, &POSITION_WORDS))
+        })
+    };
+    let position = [axis("x")?, axis("y")?, axis("z")?];
+    let rot = |a: &'static str| find(&move |i| last(i) == a && has(i, &ROTATION_WORDS));
+    let word = |w: &'static str| find(&move |i| words[i].iter().any(|x| x == w));
+    let quat = |a: &'static str| {
+        find(&move |i| {
+            last(i) == format!("q{a}") || (last(i) == a && has(i, &["quat", "quaternion"]))
+        })
+    };
+    let rotation = if let (Some(x), Some(y), Some(z)) = (rot("x"), rot("y"), rot("z")) {
+        Some(Rotation::AxisAngle([x, y, z]))
+    } else if let (Some(r), Some(p), Some(y)) = (word("roll"), word("pitch"), word("yaw")) {
+        Some(Rotation::Euler([r, p, y]))
+    } else if let (Some(x), Some(y), Some(z), Some(w)) =
+        (quat("x"), quat("y"), quat("z"), quat("w"))
+    {
+        Some(Rotation::Quaternion([x, y, z, w]))
+    } else {
+        None
+    };
+    Some(TaskSpace { position, rotation })
+}
+
+/// Make a task-space rotation continuous in place (rows of `width`): a rotation vector
+/// whose angle crosses pi flips to the other side, roll-pitch-yaw jump by 2 pi, a
+/// quaternion may change sign; each is the same rotation, so the one nearest the previous
+/// row is kept. Returns how many rows were changed.
+fn unwrap_rotation(positions: &mut [f64], width: usize, rotation: Rotation) -> usize {
+    use std::f64::consts::TAU;
+    let rows = positions.len() / width;
+    let mut changed = 0;
+    for t in 1..rows {
+        let (before, now) = positions.split_at_mut(t * width);
+        let prev = &before[(t - 1) * width..];
+        let row = &mut now[..width];
+        let dist = |a: &[f64], idx: &[usize], cand: &[f64]| -> f64 {
+            idx.iter().zip(cand).map(|(&i, c)| (a[i] - c).powi(2)).sum()
+        };
+        match rotation {
+            Rotation::AxisAngle(idx) => {
+                let v: Vec<f64> = idx.iter().map(|&i| row[i]).collect();
+                let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                if norm < 1e-9 {
+                    continue;
+                }
+                let best = [-2.0, -1.0, 1.0, 2.0]
+                    .iter()
+                    .map(|k| {
+                        v.iter()
+                            .map(|x| x + k * TAU * x / norm)
+                            .collect::<Vec<f64>>()
+                    })
+                    .min_by(|a, b| dist(prev, &idx, a).total_cmp(&dist(prev, &idx, b)))
+                    .filter(|c| dist(prev, &idx, c) < dist(prev, &idx, &v));
+                if let Some(c) = best {
+                    for (&i, x) in idx.iter().zip(c) {
+                        row[i] = x;
+                    }
+                    changed += 1;
+                }
+            }
+            Rotation::Euler(idx) => {
+                let mut any = false;
+                for &i in &idx {
+                    let k = ((prev[i] - row[i]) / TAU).round();
+                    if k != 0.0 {
+                        row[i] += k * TAU;
+                        any = true;
+                    }
+                }
+                changed += usize::from(any);
+            }
+            Rotation::Quaternion(idx) => {
+                let dot: f64 = idx.iter().map(|&i| prev[i] * row[i]).sum();
+                if dot < 0.0 {
+                    for &i in &idx {
+                        row[i] = -row[i];
+                    }
+                    changed += 1;
+                }
+            }
+        }
+    }
+    changed
+}
+
+/// A task-space state: its rotation made continuous, and what was read, in `notes`.
+fn read_task_space(ds: &Dataset, ts: &TaskSpace, positions: &mut [f64], notes: &mut Vec<String>) {
+    let width = ds.joint_names.len();
+    let name = |i: usize| ds.joint_names[i].as_str();
+    let rotation = match ts.rotation {
+        None => "no rotation named".to_string(),
+        Some(r) => {
+            let (kind, idx): (&str, Vec<usize>) = match r {
+                Rotation::AxisAngle(i) => ("an axis-angle vector", i.to_vec()),
+                Rotation::Euler(i) => ("roll, pitch and yaw", i.to_vec()),
+                Rotation::Quaternion(i) => ("a quaternion", i.to_vec()),
+            };
+            let changed = unwrap_rotation(positions, width, r);
+            format!(
+                "rotation as {kind} ({}), kept continuous as a rotation ({changed} row(s) turned to the equivalent nearest the row before)",
+                idx.iter().map(|&i| name(i)).collect::<Vec<_>>().join(", ")
+            )
+        }
+    };
+    let grippers: Vec<&str> = ds
+        .joint_names
+        .iter()
+        .filter(|n| RobotModel::is_gripper_name(n))
+        .map(String::as_str)
+        .collect();
+    notes.push(format!(
+        "an end effector's pose in task space, not joints: position ({}, {}, {}; taken as metres), {rotation}; {}; explained with the same switching-controller model in these coordinates",
+        name(ts.position[0]),
+        name(ts.position[1]),
+        name(ts.position[2]),
+        if grippers.is_empty() {
+            "no gripper named".to_string()
+        } else {
+            format!("{} as the gripper", grippers.join(", "))
+        }
+    ));
 }
 
 /// The positions' units: given, else read off the values of the arm's joints; degrees
@@ -672,6 +1115,20 @@ fn joint_space_model(
             hi - lo
         })
         .collect();
+    if opts.joints.is_none() {
+        let still: std::collections::HashSet<String> = ds
+            .joint_names
+            .iter()
+            .zip(&spans)
+            .filter(|(_, s)| **s <= 1e-6)
+            .map(|(n, _)| n.clone())
+            .collect();
+        notes.extend(super::two_armed(
+            &ds.joint_names,
+            &still,
+            opts.chain.as_ref(),
+        ));
+    }
     let source = format!("{} episode {}", root.display(), ep.index);
     let model = super::joint_space_of(
         &ds.joint_names,
@@ -714,9 +1171,154 @@ pub fn content_hash(root: &Path, opts: &LoadOptions) -> Result<String> {
     Ok(format!("{:x}", h.finalize()))
 }
 
+/// Everything Funnel does with a dataset, for fuzzing: `bytes` as the Parquet file of a
+/// small dataset laid out in `scratch` (the first byte picks which: a v2.1 episode's
+/// frames, or a v3.0 dataset's episodes table beside well-formed frames from `frames`),
+/// then listed, described, loaded and hashed. Whatever the bytes, this returns (errors
+/// are expected) and never panics.
+pub fn exercise(bytes: &[u8], frames: &[u8], scratch: &Path) {
+    let Some((&pick, bytes)) = bytes.split_first() else {
+        return;
+    };
+    let _ = std::fs::remove_dir_all(scratch);
+    let v3 = pick & 1 == 1;
+    let names = serde_json::json!([
+        "shoulder_pan.pos",
+        "shoulder_lift.pos",
+        "elbow_flex.pos",
+        "wrist_flex.pos",
+        "wrist_roll.pos",
+        "gripper.pos"
+    ]);
+    let info = serde_json::json!({
+        "codebase_version": if v3 { "v3.0" } else { "v2.1" },
+        "robot_type": "so101_follower",
+        "total_episodes": 1,
+        "chunks_size": 1000,
+        "fps": 30,
+        "data_path": if v3 { "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet" }
+            else { "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet" },
+        "features": {
+            "observation.state": {"dtype": "float32", "shape": [6], "names": names},
+            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
+            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
+        }
+    });
+    let write = |rel: &str, data: &[u8]| -> Option<()> {
+        let p = scratch.join(rel);
+        std::fs::create_dir_all(p.parent()?).ok()?;
+        std::fs::write(p, data).ok()
+    };
+    let laid = if v3 {
+        write("meta/info.json", info.to_string().as_bytes())
+            .and_then(|_| write("meta/episodes/chunk-000/file-000.parquet", bytes))
+            .and_then(|_| write("data/chunk-000/file-000.parquet", frames))
+    } else {
+        write("meta/info.json", info.to_string().as_bytes())
+            .and_then(|_| {
+                write(
+                    "meta/episodes.jsonl",
+                    b"{\"episode_index\": 0, \"length\": 90}\n",
+                )
+            })
+            .and_then(|_| write("data/chunk-000/episode_000000.parquet", bytes))
+    };
+    if laid.is_some() {
+        let opts = LoadOptions::default();
+        if let Ok(ds) = Dataset::open(scratch) {
+            let _ = ds.episode(0);
+        }
+        let _ = load_episode(scratch, &opts);
+        let _ = content_hash(scratch, &opts);
+    }
+    let _ = std::fs::remove_dir_all(scratch);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn task_space_layouts_are_told_from_joints() {
+        let umi = names(&[
+            "eef_pos_x",
+            "eef_pos_y",
+            "eef_pos_z",
+            "eef_rot_axis_angle_x",
+            "eef_rot_axis_angle_y",
+            "eef_rot_axis_angle_z",
+            "gripper_width",
+        ]);
+        assert_eq!(
+            task_space(&umi),
+            Some(TaskSpace {
+                position: [0, 1, 2],
+                rotation: Some(Rotation::AxisAngle([3, 4, 5]))
+            })
+        );
+        let rpy = names(&["x", "y", "z", "roll", "pitch", "yaw", "gripper"]);
+        assert_eq!(
+            task_space(&rpy).unwrap().rotation,
+            Some(Rotation::Euler([3, 4, 5]))
+        );
+        let quat = names(&[
+            "ee_pos_x", "ee_pos_y", "ee_pos_z", "ee_qx", "ee_qy", "ee_qz", "ee_qw",
+        ]);
+        assert_eq!(
+            task_space(&quat).unwrap().rotation,
+            Some(Rotation::Quaternion([3, 4, 5, 6]))
+        );
+        for joints in [
+            names(&[
+                "shoulder_pan",
+                "shoulder_lift",
+                "elbow_flex",
+                "wrist_flex",
+                "wrist_roll",
+                "gripper",
+            ]),
+            names(&[
+                "left_waist",
+                "left_shoulder",
+                "left_elbow",
+                "left_forearm_roll",
+            ]),
+            names(&["state_0", "state_1", "state_2"]),
+        ] {
+            assert_eq!(task_space(&joints), None, "{joints:?}");
+        }
+    }
+
+    #[test]
+    fn rotations_stay_continuous_across_pi() {
+        // A rotation about z through pi: the vector flips from +pi-ish to -pi-ish.
+        let angles = [3.0, 3.1, -3.1, -3.0];
+        let mut rows: Vec<f64> = angles.iter().flat_map(|&a| [0.0, 0.0, a]).collect();
+        let changed = unwrap_rotation(&mut rows, 3, Rotation::AxisAngle([0, 1, 2]));
+        assert_eq!(changed, 2);
+        let z: Vec<f64> = rows.chunks(3).map(|r| r[2]).collect();
+        for w in z.windows(2) {
+            assert!((w[1] - w[0]).abs() < 0.2, "{z:?}");
+        }
+        assert!((z[2] - (std::f64::consts::TAU - 3.1)).abs() < 1e-9);
+        let mut rpy: Vec<f64> = [3.1, -3.1, -3.0]
+            .iter()
+            .flat_map(|&y| [0.1, 0.2, y])
+            .collect();
+        assert_eq!(unwrap_rotation(&mut rpy, 3, Rotation::Euler([0, 1, 2])), 2);
+        assert!((rpy[5] - (std::f64::consts::TAU - 3.1)).abs() < 1e-9);
+        assert_eq!((rpy[3], rpy[4]), (0.1, 0.2));
+        let mut q = vec![0.0, 0.0, 0.7, 0.7, 0.0, 0.0, -0.72, -0.69];
+        assert_eq!(
+            unwrap_rotation(&mut q, 4, Rotation::Quaternion([0, 1, 2, 3])),
+            1
+        );
+        assert!(q[6] > 0.0 && q[7] > 0.0);
+    }
 
     #[test]
     fn data_paths_fill_in_both_versions() {

@@ -9,7 +9,7 @@ pub mod growing;
 mod image;
 mod info;
 mod joints;
-#[cfg(feature = "full")]
+#[cfg(feature = "lerobot")]
 pub mod lerobot;
 pub mod mcap_records;
 pub mod mcap_scan;
@@ -167,7 +167,7 @@ impl LogSource {
                 episode,
             }]);
         }
-        #[cfg(feature = "full")]
+        #[cfg(feature = "lerobot")]
         return Ok(lerobot::Dataset::open(path)?
             .episodes
             .iter()
@@ -176,7 +176,7 @@ impl LogSource {
                 episode: Some(e.index),
             })
             .collect());
-        #[cfg(not(feature = "full"))]
+        #[cfg(not(feature = "lerobot"))]
         bail!(
             "{} is a LeRobot dataset, which this build does not read",
             path.display()
@@ -436,6 +436,47 @@ impl Demo {
         }
     }
 
+    /// The demonstration of some of its joints alone (`columns`, arm joints first, then
+    /// any gripper's), modelled in joint space: one arm of a two-armed robot. Truth of
+    /// the whole robot does not carry over; images and notes are shared.
+    pub fn joints_only(&self, columns: &[usize], note: String) -> Demo {
+        let d = self.dof();
+        let (grippers, arm): (Vec<usize>, Vec<usize>) = columns
+            .iter()
+            .partition(|&&j| RobotModel::is_gripper_name(&self.joint_names[j]));
+        let columns: Vec<usize> = arm.iter().chain(&grippers).copied().collect();
+        let pick = |values: &[f64]| -> Vec<f64> {
+            (0..self.len())
+                .flat_map(|t| columns.iter().map(move |&j| values[t * d + j]))
+                .collect()
+        };
+        let name = |j: &usize| self.joint_names[*j].clone();
+        let (arm, end): (Vec<String>, Vec<String>) = (
+            arm.iter().map(name).collect(),
+            grippers.iter().map(name).collect(),
+        );
+        let mut notes = self.notes.clone();
+        notes.push(note);
+        Demo {
+            source: self.source.clone(),
+            robot: RobotModel::joint_space(&arm, &end),
+            joint_names: arm.into_iter().chain(end).collect(),
+            times: self.times.clone(),
+            start_ns: self.start_ns,
+            positions: pick(&self.positions),
+            velocities: pick(&self.velocities),
+            velocity_source: self.velocity_source,
+            velocity_half_window: self.velocity_half_window,
+            images: self.images.clone(),
+            camera: None,
+            truth: None,
+            scene: None,
+            notes,
+            topics: self.topics.clone(),
+            episode: self.episode,
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.times.len()
     }
@@ -560,6 +601,34 @@ pub const JOINT_SPACE_NOTE: &str = "robot model: none (the log has no robot_desc
      the demonstration is explained in joint space; camera overlays, the attribution prior, grounding and execution \
      need forward kinematics: give the robot's URDF (load option `urdf`)";
 
+/// A log with no description whose joints are two arms that both move (and no chain
+/// given): both are modelled, in joint space, rather than one bundled arm whose names
+/// match one side. Says what it found.
+pub(crate) fn two_armed(
+    names: &[String],
+    still: &std::collections::HashSet<String>,
+    chain: Option<&ChainSpec>,
+) -> Option<String> {
+    if chain.is_some() {
+        return None;
+    }
+    let moving: Vec<bool> = names.iter().map(|n| !still.contains(n)).collect();
+    let arms = crate::robot::arms::two_arms(names, &moving, RobotModel::is_gripper_name)?;
+    let list = |a: &crate::robot::arms::Arm| {
+        a.all()
+            .iter()
+            .map(|&i| names[i].as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    Some(format!(
+        "two arms whose joints move: left ({}) and right ({}); both are modelled, each arm's controllers on its own \
+         (no bundled robot's single arm is taken for one side; to model one chain, give load option `chain`)",
+        list(&arms[0]),
+        list(&arms[1])
+    ))
+}
+
 /// The robot model for a log: a URDF file the user gave, else the log's own description,
 /// else the bundled robot whose arm the messages name; the chain from `chain`, else from
 /// the joint names. Says in `notes` where the model came from and how the chain was chosen.
@@ -587,6 +656,14 @@ pub fn choose_robot(
         })?;
         notes.push(format!("robot model from the log's {topic} topic"));
         (robot, why)
+    } else if let Some(note) = two_armed(names, still, chain) {
+        notes.push(note);
+        notes.push(JOINT_SPACE_NOTE.to_string());
+        let (end, arm): (Vec<String>, Vec<String>) = names
+            .iter()
+            .cloned()
+            .partition(|n| RobotModel::is_gripper_name(n));
+        return Ok(RobotModel::joint_space(&arm, &end));
     } else {
         match crate::robot::select::match_bundled_moving(named, chain, still) {
             Ok((robot, bundled, why)) => {
@@ -635,9 +712,9 @@ pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
     let t0 = std::time::Instant::now();
     if is_dataset(path) {
         let demo = load_dataset(path, opts)?;
-        #[cfg(feature = "full")]
+        #[cfg(feature = "lerobot")]
         let hash = lerobot::content_hash(path, opts)?;
-        #[cfg(not(feature = "full"))]
+        #[cfg(not(feature = "lerobot"))]
         let hash = String::new();
         return Ok(HashedDemo {
             demo,
@@ -670,7 +747,7 @@ pub fn load_hashed(path: &Path, opts: &LoadOptions) -> Result<HashedDemo> {
 /// LeRobot dataset's episode (its info.json, data file and index).
 pub fn content_hash(path: &Path, opts: &LoadOptions) -> Result<String> {
     if is_dataset(path) {
-        #[cfg(feature = "full")]
+        #[cfg(feature = "lerobot")]
         return lerobot::content_hash(path, opts);
     }
     let _ = opts;
@@ -679,14 +756,14 @@ pub fn content_hash(path: &Path, opts: &LoadOptions) -> Result<String> {
 
 /// A LeRobot dataset's episode ([`lerobot::load_episode`]).
 fn load_dataset(path: &Path, opts: &LoadOptions) -> Result<Demo> {
-    #[cfg(feature = "full")]
+    #[cfg(feature = "lerobot")]
     return lerobot::load_episode(path, opts)
         .with_context(|| format!("cannot load demonstration {}", path.display()));
-    #[cfg(not(feature = "full"))]
+    #[cfg(not(feature = "lerobot"))]
     {
         let _ = opts;
         bail!(
-            "{} is a LeRobot dataset, which this build (without feature `full`) does not read",
+            "{} is a LeRobot dataset, which this build (without feature `lerobot`) does not read",
             path.display()
         )
     }
@@ -1442,14 +1519,15 @@ fn truth_of(
     log_times: &[u64],
     notes: &mut Vec<String>,
 ) -> Result<Option<Vec<TruthSample>>> {
-    let sidecar = opts.truth.clone().or_else(|| {
-        let p = crate::truth::sidecar_path(path);
-        (truth_by_time.is_empty() && p.exists()).then_some(p)
-    });
-    Ok(if let Some(p) = sidecar {
-        let t = crate::truth::SidecarTruth::read(&p)?.to_samples(times, &p)?;
-        notes.push(format!("ground truth from {}", p.display()));
-        Some(t)
+    let sidecar = match &opts.truth {
+        Some(p) => Some((p.clone(), true)),
+        None => {
+            let p = crate::truth::sidecar_path(path);
+            (truth_by_time.is_empty() && p.exists()).then_some((p, false))
+        }
+    };
+    Ok(if let Some((p, given)) = sidecar {
+        crate::truth::read_sidecar(&p, given, times, notes)?
     } else if truth_by_time.is_empty() {
         None
     } else {

@@ -1,6 +1,7 @@
 //! Robot model: a serial chain picked out of a URDF, its forward kinematics, and the
 //! pinhole camera that looks at it.
 
+pub mod arms;
 mod camera;
 mod chain;
 pub mod select;

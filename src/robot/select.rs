@@ -479,6 +479,19 @@ pub fn match_bundled_moving(
         if !model.joint_names().iter().all(|n| unprefixed.contains(n)) {
             continue;
         }
+        // Evidence, not one matching name: the log must name most of the arm joints
+        // between the robot's root and the chain's tip (an `l_wrist_roll` on a
+        // humanoid is not an SO-101 with one joint).
+        let above = arm_joints_to(robot, &chain.tip);
+        let named_above = above.iter().filter(|j| unprefixed.contains(**j)).count();
+        if named_above * 2 < above.len() || (model.dof() < 2 && above.len() >= 2) {
+            continue;
+        }
+        why.push_str(&format!(
+            "; weighed: the log names {named_above} of the {} arm joints from its root to {}",
+            above.len(),
+            chain.tip
+        ));
         if !prefix.is_empty() {
             model.prefix_joints(&prefix);
             why.push_str(&format!(" (its joints named with the prefix '{prefix}')"));
@@ -513,6 +526,29 @@ pub fn match_bundled_moving(
                 BUNDLED.iter().map(|b| b.name).collect::<Vec<_>>().join(", "))).into())
         }
     }
+}
+
+/// The arm joints (movable, not a gripper's) on the way from the description's root to
+/// `tip`.
+fn arm_joints_to<'a>(robot: &'a urdf_rs::Robot, tip: &str) -> Vec<&'a str> {
+    let parent_joint: HashMap<&str, &urdf_rs::Joint> = robot
+        .joints
+        .iter()
+        .map(|j| (j.child.link.as_str(), j))
+        .collect();
+    let mut out = Vec::new();
+    let mut link = tip;
+    // A tree has no more joints on a path than it has joints.
+    for _ in 0..=robot.joints.len() {
+        let Some(j) = parent_joint.get(link) else {
+            break;
+        };
+        if is_movable(j) && !is_end_effector_joint(robot, j) {
+            out.push(j.name.as_str());
+        }
+        link = j.parent.link.as_str();
+    }
+    out
 }
 
 /// The prefix the log puts before a description's joint names: "" when it names some of
