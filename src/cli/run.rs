@@ -34,6 +34,16 @@ pub(crate) struct RunArgs {
     /// With --follow: look for new data this often (milliseconds).
     #[arg(long, value_name = "MS", default_value_t = 50)]
     pub(crate) poll_ms: u64,
+    /// A robot with two arms that both move: explain each arm on its own, on one time
+    /// axis (each), or both as one controller stream (together).
+    #[arg(long, value_enum, default_value_t = Arms::Each)]
+    pub(crate) arms: Arms,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum Arms {
+    Each,
+    Together,
 }
 
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
@@ -44,9 +54,72 @@ pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
     explain_job(job, &a)
 }
 
-/// Prepare, run, save and print a loaded job, as `funnel run` does.
+/// Prepare, run, save and print a loaded job, as `funnel run` does; a robot's two arms
+/// each on its own, then read together.
 pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> {
     let job = job.with_tags(a.tag.clone());
+    let parts = match a.arms {
+        Arms::Each => crate::pipeline::arms::parts(job.demo()),
+        Arms::Together => None,
+    };
+    let Some(parts) = parts else {
+        let (record, saved) = explain_saved(&job, a)?;
+        emit(&record, a.json, |r| r.to_text())?;
+        if let Some(dir) = saved {
+            eprintln!("saved run {} to {}", record.id, dir.display());
+        }
+        return Ok(());
+    };
+    let mut runs = Vec::new();
+    let mut saved = Vec::new();
+    for part in parts {
+        if part.idle {
+            runs.push((part, None));
+            continue;
+        }
+        if !a.json {
+            eprintln!("the {} arm:", part.side.name());
+        }
+        let (record, dir) = explain_saved(&job.for_arm(&part), a)?;
+        saved.extend(dir.map(|d| (record.id.clone(), d)));
+        runs.push((part, Some(record)));
+    }
+    let both = crate::pipeline::arms::combine(job.demo(), runs);
+    emit(&both, a.json, two_arms_text)?;
+    for (id, dir) in saved {
+        eprintln!("saved run {id} to {}", dir.display());
+    }
+    Ok(())
+}
+
+fn two_arms_text(both: &crate::pipeline::arms::TwoArms) -> String {
+    let mut out = String::new();
+    for arm in &both.arms {
+        match &arm.record {
+            Some(r) => {
+                out.push_str(&format!("== the {} arm ==\n", arm.side.name()));
+                out.push_str(&r.to_text());
+            }
+            None => out.push_str(&format!(
+                "== the {} arm ({}) ==\nidle: its fast speed {:.3} is under {:.0}% of the other arm's; held throughout, not explained\n",
+                arm.side.name(),
+                arm.joints.join(", "),
+                arm.fast_speed,
+                crate::pipeline::arms::IDLE_SHARE * 100.0
+            )),
+        }
+        out.push('\n');
+    }
+    out.push_str("== both arms ==\n");
+    out.push_str(&both.program_text);
+    out
+}
+
+/// Prepare, run and save one job (unless --no-save), with progress on stderr.
+fn explain_saved(
+    job: &crate::pipeline::Job,
+    a: &RunArgs,
+) -> Result<(crate::pipeline::record::RunRecord, Option<PathBuf>)> {
     let prepared = {
         let maps = Progress::new("saliency", job.demo().images.len() as u64, a.json);
         let prepared = job.prepare(&counter(&maps))?;
@@ -88,9 +161,5 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
     let saved = (!a.no_save)
         .then(|| a.store.store().save(&record))
         .transpose()?;
-    emit(&record, a.json, |r| r.to_text())?;
-    if let Some(dir) = saved {
-        eprintln!("saved run {} to {}", record.id, dir.display());
-    }
-    Ok(())
+    Ok((record, saved))
 }

@@ -76,6 +76,8 @@ pub struct Job {
     pub tags: Vec<String>,
     /// For the explanation of a program's execution: what the execution did.
     pub execution: Option<super::record::ExecutionOutcome>,
+    /// The arm of a two-armed robot this job explains ([`super::arms`]).
+    pub arm: Option<crate::robot::arms::Side>,
 }
 
 impl Job {
@@ -85,6 +87,7 @@ impl Job {
             inputs,
             tags: Vec::new(),
             execution: None,
+            arm: None,
         }
     }
 
@@ -210,6 +213,7 @@ impl Job {
     pub fn spec(&self) -> RunSpec {
         RunSpec {
             episode: self.log.demo.episode,
+            arm: self.arm.map(|a| a.name().to_string()),
             ..RunSpec::new(&self.log.path, &self.log.hash, &self.inputs)
         }
     }

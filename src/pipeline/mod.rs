@@ -3,6 +3,7 @@
 //! once ([`prepared`], [`prior`]), and a [`stepper::Stepper`] steps it; [`job`] makes the
 //! run's record.
 
+pub mod arms;
 pub mod batch;
 pub mod inputs;
 pub mod job;

@@ -36,6 +36,10 @@ pub struct RunSpec {
     /// The episode of a LeRobot dataset `log` names (its hash covers it too).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub episode: Option<usize>,
+    /// The arm of a two-armed robot this run explains (`left` or `right`); none for the
+    /// whole robot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arm: Option<String>,
 }
 
 impl RunSpec {
@@ -69,6 +73,7 @@ impl RunSpec {
             segmenter: word(&cfg.segments.segmenter),
             config_toml: toml::to_string(cfg.config()).unwrap_or_default(),
             episode: None,
+            arm: None,
         }
     }
 
@@ -89,9 +94,10 @@ impl RunSpec {
             h.update(part.as_bytes());
             h.update([0u8]);
         }
-        // Runs from before maps could be made another way keep their keys.
-        if let Some(m) = &self.saliency_method {
-            h.update(m.as_bytes());
+        // Runs from before maps could be made another way keep their keys, and so do
+        // whole-robot runs since arms were explained apart.
+        for part in [&self.saliency_method, &self.arm].into_iter().flatten() {
+            h.update(part.as_bytes());
             h.update([0u8]);
         }
         format!("{:x}", h.finalize())[..16].to_string()

@@ -270,7 +270,8 @@ pub fn run_frame(r: &RunRecord) -> Result<DataFrame> {
         .str("method", [s.method.clone()])
         .str("segmenter", [s.segmenter.clone()])
         .str("config_toml", [s.config_toml.clone()])
-        .opt_u64("episode", [s.episode.map(|e| e as u64)]);
+        .opt_u64("episode", [s.episode.map(|e| e as u64)])
+        .opt_str("arm", [s.arm.clone()]);
     c.list_str("joints", [r.joints.clone()])?;
     c.list_f64("control_noise", [d.control_noise.clone()])?;
     c.bool("control_noise_derived", [d.control_noise_derived]);
@@ -522,6 +523,11 @@ fn spec_from(r: &Read) -> Result<RunSpec> {
         episode: match r.df.column("episode") {
             Err(_) => None,
             Ok(_) => r.one_ou("episode")?,
+        },
+        // Nor before arms were explained apart.
+        arm: match r.df.column("arm") {
+            Err(_) => None,
+            Ok(_) => r.one(r.opt_str("arm")?, "arm")?,
         },
     })
 }
