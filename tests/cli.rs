@@ -25,6 +25,7 @@ fn every_command_has_help() {
         vec!["info"],
         vec!["run"],
         vec!["eval"],
+        vec!["dataset"],
         vec!["train"],
         vec!["saliency"],
         vec!["baseline", "lgs"],

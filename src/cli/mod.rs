@@ -3,6 +3,7 @@
 
 mod args;
 mod baseline;
+mod dataset;
 mod eval;
 mod execute;
 mod follow;
@@ -22,6 +23,7 @@ use anyhow::Result;
 use args::*;
 use baseline::*;
 use clap::{Parser, Subcommand};
+use dataset::*;
 use eval::*;
 use execute::*;
 use ground::*;
@@ -89,6 +91,11 @@ pub(crate) enum Command {
     /// or a LOG.truth.json sidecar): one row per log, the aggregate, and breakdowns by
     /// program shape, sample rate and noise level.
     Eval(EvalArgs),
+    /// Explain every episode of a LeRobot dataset (in parallel, each run stored; a second
+    /// call explains only what is missing or changed), then read them together: one
+    /// symbol table, the task's program and each episode's distance from it (ranked, with
+    /// the reason), and idle spans as frame ranges.
+    Dataset(DatasetArgs),
     /// Induce a program from a trace of integers (comma or space separated).
     Induce {
         /// File with the trace, or - for standard input.
@@ -251,6 +258,7 @@ pub(crate) fn dispatch(cli: Cli) -> Result<()> {
         Command::Info { log, load, json } => info(log, load, json),
         Command::Run(a) => run_pipeline(a),
         Command::Eval(a) => evaluate(a),
+        Command::Dataset(a) => dataset(a),
         Command::Train(a) => train(a),
         Command::Baseline {
             method: BaselineMethod::Lgs(a),

@@ -600,50 +600,135 @@ fn state_values(state: &Column, width: usize, f: &Path) -> Result<Vec<f64>> {
         .collect()
 }
 
-/// The rows of one episode: positions (row-major, `width` a row) and stamps (seconds).
-fn episode_rows(ep: &Episode, width: usize) -> Result<(Vec<f64>, Vec<f64>)> {
-    let df = read_columns(
-        &ep.file,
-        &["observation.state", "timestamp", "episode_index"],
-    )?;
-    let f = &ep.file;
-    let episodes = df
+/// Inside [`remembering_files`]: read each data file once.
+static REMEMBERING: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Run `work` with each dataset file read (and hashed) once while it is unchanged: a v3.0
+/// data file packs many episodes, and `funnel dataset` reads every one. Outside it, every
+/// load reads its file afresh (a file rewritten within the clock's resolution at the same
+/// length would otherwise look unchanged).
+pub fn remembering_files<T>(work: impl FnOnce() -> T) -> T {
+    use std::sync::atomic::Ordering;
+    REMEMBERING.fetch_add(1, Ordering::SeqCst);
+    let out = work();
+    if REMEMBERING.fetch_sub(1, Ordering::SeqCst) == 1 {
+        DATA_FILES.clear();
+        DATA_HASHES.clear();
+    }
+    out
+}
+
+/// What a file holds, read once while it is unchanged (the same length and modification
+/// time), inside [`remembering_files`]. A few files are held; the oldest goes first.
+struct Memo<T> {
+    held: std::sync::Mutex<Vec<(FileKey, std::sync::Arc<T>)>>,
+}
+
+type FileKey = (PathBuf, u64, Option<std::time::SystemTime>);
+
+const MEMO_FILES: usize = 4;
+
+fn file_key(path: &Path) -> Result<FileKey> {
+    let m = std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok((path.to_path_buf(), m.len(), m.modified().ok()))
+}
+
+impl<T> Memo<T> {
+    const fn new() -> Self {
+        Memo {
+            held: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The file's value, made by `make` unless held. Made outside the lock, so files are
+    /// read side by side (two threads may both make one the first time).
+    fn clear(&self) {
+        self.held.lock().unwrap_or_else(|e| e.into_inner()).clear();
+    }
+
+    fn get(&self, path: &Path, make: impl FnOnce() -> Result<T>) -> Result<std::sync::Arc<T>> {
+        if REMEMBERING.load(std::sync::atomic::Ordering::SeqCst) == 0 {
+            return Ok(std::sync::Arc::new(make()?));
+        }
+        let key = file_key(path)?;
+        let held = |h: &Vec<(FileKey, std::sync::Arc<T>)>| {
+            h.iter().find(|(k, _)| *k == key).map(|(_, v)| v.clone())
+        };
+        if let Some(v) = held(&self.held.lock().unwrap_or_else(|e| e.into_inner())) {
+            return Ok(v);
+        }
+        let value = std::sync::Arc::new(make()?);
+        let mut h = self.held.lock().unwrap_or_else(|e| e.into_inner());
+        if held(&h).is_none() {
+            h.push((key, value.clone()));
+            if h.len() > MEMO_FILES {
+                h.remove(0);
+            }
+        }
+        Ok(value)
+    }
+}
+
+/// A data file's rows: each row's episode, `width` positions and stamp.
+struct Rows {
+    width: usize,
+    episodes: Vec<Option<i64>>,
+    values: Vec<f64>,
+    stamps: Vec<Option<f64>>,
+}
+
+static DATA_FILES: Memo<Rows> = Memo::new();
+
+fn read_rows(f: &Path, width: usize) -> Result<Rows> {
+    let df = read_columns(f, &["observation.state", "timestamp", "episode_index"])?;
+    let episodes: Vec<Option<i64>> = df
         .column("episode_index")
         .and_then(|c| c.cast(&DataType::Int64))
-        .map_err(|e| anyhow!("{}: episode_index: {e}", f.display()))?;
-    let mine: Vec<bool> = episodes
+        .map_err(|e| anyhow!("{}: episode_index: {e}", f.display()))?
         .i64()
         .map_err(|e| anyhow!("{}: episode_index: {e}", f.display()))?
         .iter()
-        .map(|v| v == Some(ep.index as i64))
         .collect();
     let state = df
         .column("observation.state")
         .map_err(|e| anyhow!("{}: {e}", f.display()))?;
     let values = state_values(state, width, f)?;
-    if values.len() != mine.len() * width {
+    if values.len() != episodes.len() * width {
         bail!(
             "{}: observation.state has {} values for {} rows of {width}",
             f.display(),
             values.len(),
-            mine.len()
+            episodes.len()
         );
     }
-    let stamps = df
+    let stamps: Vec<Option<f64>> = df
         .column("timestamp")
         .and_then(|c| c.cast(&DataType::Float64))
-        .map_err(|e| anyhow!("{}: timestamp: {e}", f.display()))?;
-    let stamps: Vec<Option<f64>> = stamps
+        .map_err(|e| anyhow!("{}: timestamp: {e}", f.display()))?
         .f64()
         .map_err(|e| anyhow!("{}: timestamp: {e}", f.display()))?
         .iter()
         .collect();
+    Ok(Rows {
+        width,
+        episodes,
+        values,
+        stamps,
+    })
+}
+
+/// The rows of one episode: positions (row-major, `width` a row) and stamps (seconds).
+fn episode_rows(ep: &Episode, width: usize) -> Result<(Vec<f64>, Vec<f64>)> {
+    let mut rows = DATA_FILES.get(&ep.file, || read_rows(&ep.file, width))?;
+    if rows.width != width {
+        rows = std::sync::Arc::new(read_rows(&ep.file, width)?);
+    }
     let mut positions = Vec::new();
     let mut times = Vec::new();
-    for (row, keep) in mine.iter().enumerate() {
-        if *keep {
-            positions.extend_from_slice(&values[row * width..(row + 1) * width]);
-            times.push(stamps[row].unwrap_or(f64::NAN));
+    for (row, e) in rows.episodes.iter().enumerate() {
+        if *e == Some(ep.index as i64) {
+            positions.extend_from_slice(&rows.values[row * width..(row + 1) * width]);
+            times.push(rows.stamps[row].unwrap_or(f64::NAN));
         }
     }
     Ok((positions, times))
@@ -1162,14 +1247,34 @@ pub fn content_hash(root: &Path, opts: &LoadOptions) -> Result<String> {
         Some(i) => ds.episode(i)?,
         None => &ds.episodes[0],
     };
-    let mut h = sha2::Sha256::new();
-    h.update(read_bounded(&root.join("meta").join("info.json"))?.as_bytes());
-    let data =
-        std::fs::read(&ep.file).with_context(|| format!("cannot read {}", ep.file.display()))?;
-    h.update(&data);
+    let info = read_bounded(&root.join("meta").join("info.json"))?;
+    // The digest of the data file's bytes is taken once per file (a v3.0 file packs many
+    // episodes); the info.json it follows is part of what is held.
+    let data = DATA_HASHES.get(&ep.file, || {
+        let bytes = std::fs::read(&ep.file)
+            .with_context(|| format!("cannot read {}", ep.file.display()))?;
+        let mut h = sha2::Sha256::new();
+        h.update(info.as_bytes());
+        h.update(&bytes);
+        Ok((info.clone(), h))
+    })?;
+    let mut h = if data.0 == info {
+        data.1.clone()
+    } else {
+        let mut h = sha2::Sha256::new();
+        h.update(info.as_bytes());
+        h.update(
+            std::fs::read(&ep.file)
+                .with_context(|| format!("cannot read {}", ep.file.display()))?,
+        );
+        h
+    };
     h.update(format!("episode {}", ep.index).as_bytes());
     Ok(format!("{:x}", h.finalize()))
 }
+
+/// Each data file's digest so far (after info.json and the file), by file.
+static DATA_HASHES: Memo<(String, sha2::Sha256)> = Memo::new();
 
 /// Everything Funnel does with a dataset, for fuzzing: `bytes` as the Parquet file of a
 /// small dataset laid out in `scratch` (the first byte picks which: a v2.1 episode's

@@ -5,6 +5,7 @@
 
 pub mod arms;
 pub mod batch;
+pub mod dataset;
 pub mod inputs;
 pub mod job;
 pub mod live;

@@ -1,0 +1,280 @@
+//! `funnel dataset`: every episode of a LeRobot dataset explained and stored, read
+//! together in one symbol table, the task's program, each episode's distance from it
+//! with the reason, idle spans; resumable, with a table out and bad episodes as rows.
+
+mod common;
+
+use polars::prelude::*;
+use std::path::Path;
+use std::process::Command;
+
+const FPS: f64 = 30.0;
+const NAMES: [&str; 6] = [
+    "shoulder_pan",
+    "shoulder_lift",
+    "elbow_flex",
+    "wrist_flex",
+    "wrist_roll",
+    "gripper",
+];
+
+/// The places a task visits, in radians.
+const PLACES: [[f64; 6]; 4] = [
+    [0.0, -0.5, 0.8, 0.3, 0.0, 0.2],
+    [0.6, 0.2, 0.3, -0.4, 0.5, 0.2],
+    [0.6, 0.3, 0.4, -0.5, 0.5, 0.9],
+    [-0.5, 0.1, 0.6, 0.2, -0.6, 0.9],
+];
+
+/// Proportional moves through `visits` (indices into [`PLACES`]) with a hold at each,
+/// a little noise; an episode's `wobble` shifts every goal slightly.
+fn episode_rows(visits: &[usize], wobble: f64) -> Vec<Vec<f64>> {
+    // Each episode sets off from a parked pose to its first place.
+    let mut x: Vec<f64> = PLACES[visits[0]].iter().map(|p| p - 0.3).collect();
+    let mut rows = Vec::new();
+    for (v, &p) in visits.iter().enumerate() {
+        let goal: Vec<f64> = PLACES[p].iter().map(|g| g + wobble).collect();
+        let n = if v == 0 { 50 } else { 70 };
+        for t in 0..n {
+            let noise = (((rows.len() * 7919 + t * 31) % 101) as f64 / 101.0 - 0.5) * 1e-4;
+            rows.push(x.iter().map(|xi| xi + noise).collect());
+            for (xi, gi) in x.iter_mut().zip(&goal) {
+                *xi += 4.0 * (gi - *xi) / FPS;
+            }
+        }
+    }
+    rows
+}
+
+fn write_episode(root: &Path, episode: usize, rows: &[Vec<f64>]) {
+    let state: Vec<Series> = rows
+        .iter()
+        .map(|r| Series::new("".into(), r.clone()))
+        .collect();
+    let n = rows.len();
+    let mut df = DataFrame::new_infer_height(vec![
+        Series::new("observation.state".into(), state)
+            .cast(&DataType::Array(Box::new(DataType::Float32), 6))
+            .unwrap()
+            .into(),
+        Series::new(
+            "timestamp".into(),
+            (0..n).map(|i| i as f32 / FPS as f32).collect::<Vec<f32>>(),
+        )
+        .into(),
+        Series::new("episode_index".into(), vec![episode as i64; n]).into(),
+    ])
+    .unwrap();
+    let path = root.join(format!("data/chunk-000/episode_{episode:06}.parquet"));
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    ParquetWriter::new(std::fs::File::create(path).unwrap())
+        .finish(&mut df)
+        .unwrap();
+}
+
+/// A v2.1 dataset of one task: most episodes visit 0 1 2 3 0; episode 4 re-grasps (an
+/// extra 1 2), episode 5 misses place 2.
+fn write_dataset(root: &Path) -> Vec<Vec<usize>> {
+    let plans: Vec<Vec<usize>> = vec![
+        vec![0, 1, 2, 3, 0],
+        vec![0, 1, 2, 3, 0],
+        vec![0, 1, 2, 3, 0],
+        vec![0, 1, 2, 3, 0],
+        vec![0, 1, 2, 1, 2, 3, 0],
+        vec![0, 1, 3, 0],
+    ];
+    std::fs::create_dir_all(root.join("meta")).unwrap();
+    let mut lines = String::new();
+    for (e, plan) in plans.iter().enumerate() {
+        let rows = episode_rows(plan, 0.01 * e as f64);
+        lines.push_str(&format!(
+            "{{\"episode_index\": {e}, \"length\": {}}}\n",
+            rows.len()
+        ));
+        write_episode(root, e, &rows);
+    }
+    std::fs::write(root.join("meta/episodes.jsonl"), lines).unwrap();
+    let info = serde_json::json!({
+        "codebase_version": "v2.1", "robot_type": "arm", "fps": FPS, "total_episodes": plans.len(),
+        "chunks_size": 1000,
+        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+        "features": {
+            "observation.state": {"dtype": "float32", "shape": [6], "names": NAMES},
+            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
+            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
+        }
+    });
+    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+    plans
+}
+
+fn funnel(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_funnel"))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_dataset_is_read_in_one_symbol_table_against_its_task_program() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("task");
+    write_dataset(&root);
+    let store = dir.path().join("store");
+    let table = dir.path().join("episodes.parquet");
+    let args = [
+        "dataset",
+        root.to_str().unwrap(),
+        "--sessions",
+        store.to_str().unwrap(),
+        "--json",
+        "--table",
+        table.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ];
+    let out = funnel(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let first: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let task: Vec<u64> = serde_json::from_value(first["task_program"]["trace"].clone()).unwrap();
+    assert_eq!(task.len(), 5, "{}", first["task_program"]);
+    assert_eq!(task[0], task[4], "home at both ends: {task:?}");
+    assert_eq!(first["task_program"]["shared_by"], 4);
+    let episodes = first["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 6);
+    let distance = |e: usize| episodes[e]["distance"].as_u64().unwrap();
+    for e in 0..4 {
+        assert_eq!(distance(e), 0, "{}", episodes[e]);
+        assert_eq!(episodes[e]["reason"], "the task's program");
+    }
+    // The re-grasp adds two steps; the shortcut misses one: each says how it differs.
+    assert_eq!(distance(4), 2, "{}", episodes[4]);
+    assert!(episodes[4]["reason"].as_str().unwrap().contains("adds"));
+    assert_eq!(distance(5), 1, "{}", episodes[5]);
+    assert!(episodes[5]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("misses step 3"));
+    // One symbol table: the same place is the same symbol in every episode.
+    assert_eq!(first["symbols"].as_array().unwrap().len(), 4);
+    let t4: Vec<u64> = serde_json::from_value(episodes[4]["trace"].clone()).unwrap();
+    assert_eq!(
+        t4,
+        vec![task[0], task[1], task[2], task[1], task[2], task[3], task[0]]
+    );
+    // Every episode rests at each place and ends at rest, home again: idle spans, as
+    // frames, the last to the episode's end.
+    let idle = first["idle"].as_array().unwrap();
+    for (e, plan_len) in [(0u64, 5u64), (4, 7), (5, 4)] {
+        let spans: Vec<&serde_json::Value> = idle.iter().filter(|i| i["episode"] == e).collect();
+        assert_eq!(spans.len() as u64, plan_len, "episode {e}: {spans:?}");
+        let last = spans.last().unwrap();
+        assert_eq!(last["kind"], "end");
+        assert!(last["seconds"].as_f64().unwrap() > 1.0, "{last}");
+    }
+    // The table, read back.
+    let df = ParquetReader::new(std::fs::File::open(&table).unwrap())
+        .finish()
+        .unwrap();
+    assert_eq!(df.height(), 6);
+    assert!(df.column("reason").is_ok() && df.column("program").is_ok());
+
+    // A second call explains nothing again and says the same.
+    let again = funnel(&args);
+    assert!(again.status.success());
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        stderr.contains("0 episode(s) explained") && stderr.contains("6 found there already"),
+        "{stderr}"
+    );
+    let second: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(first["episodes"], second["episodes"]);
+    assert_eq!(first["task_program"], second["task_program"]);
+
+    // A chosen few, and a share of them.
+    let some = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--json",
+        "--episodes",
+        "0,4..5",
+    ]);
+    let some: serde_json::Value = serde_json::from_slice(&some.stdout).unwrap();
+    let chosen: Vec<u64> = some["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["episode"].as_u64().unwrap())
+        .collect();
+    assert_eq!(chosen, vec![0, 4, 5]);
+    let half = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--json",
+        "--shard",
+        "2/2",
+    ]);
+    let half: serde_json::Value = serde_json::from_slice(&half.stdout).unwrap();
+    let chosen: Vec<u64> = half["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["episode"].as_u64().unwrap())
+        .collect();
+    assert_eq!(chosen, vec![1, 3, 5]);
+}
+
+#[test]
+fn an_unreadable_episode_is_a_row_with_its_reason_and_the_exit_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("task");
+    write_dataset(&root);
+    std::fs::write(
+        root.join("data/chunk-000/episode_000002.parquet"),
+        b"PAR1 broken",
+    )
+    .unwrap();
+    let csv = dir.path().join("episodes.csv");
+    let out = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--json",
+        "--table",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("1 of 6 episode(s) could not be explained"),
+        "{stderr}"
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let bad = &report["episodes"][2];
+    assert!(
+        bad["error"]
+            .as_str()
+            .unwrap()
+            .contains("episode_000002.parquet"),
+        "{bad}"
+    );
+    assert_eq!(report["episodes"][0]["distance"], 0);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 7);
+    assert!(text
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("episode,run_id,trace,program"));
+    // Not a dataset: a clear error.
+    let out = funnel(&["dataset", dir.path().to_str().unwrap(), "--no-save"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a LeRobot dataset"));
+}
