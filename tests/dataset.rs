@@ -75,14 +75,20 @@ fn write_episode(root: &Path, episode: usize, rows: &[Vec<f64>]) {
 /// A v2.1 dataset of one task: most episodes visit 0 1 2 3 0; episode 4 re-grasps (an
 /// extra 1 2), episode 5 misses place 2.
 fn write_dataset(root: &Path) -> Vec<Vec<usize>> {
-    let plans: Vec<Vec<usize>> = vec![
-        vec![0, 1, 2, 3, 0],
-        vec![0, 1, 2, 3, 0],
-        vec![0, 1, 2, 3, 0],
-        vec![0, 1, 2, 3, 0],
-        vec![0, 1, 2, 1, 2, 3, 0],
-        vec![0, 1, 3, 0],
-    ];
+    write_plans(
+        root,
+        vec![
+            vec![0, 1, 2, 3, 0],
+            vec![0, 1, 2, 3, 0],
+            vec![0, 1, 2, 3, 0],
+            vec![0, 1, 2, 3, 0],
+            vec![0, 1, 2, 1, 2, 3, 0],
+            vec![0, 1, 3, 0],
+        ],
+    )
+}
+
+fn write_plans(root: &Path, plans: Vec<Vec<usize>>) -> Vec<Vec<usize>> {
     std::fs::create_dir_all(root.join("meta")).unwrap();
     let mut lines = String::new();
     for (e, plan) in plans.iter().enumerate() {
@@ -277,4 +283,208 @@ fn an_unreadable_episode_is_a_row_with_its_reason_and_the_exit_says_so() {
     let out = funnel(&["dataset", dir.path().to_str().unwrap(), "--no-save"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a LeRobot dataset"));
+}
+
+/// Every file under `root` with its bytes' hash, to tell a source is untouched.
+fn tree(root: &Path) -> Vec<(String, u64)> {
+    use std::hash::{Hash, Hasher};
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let mut h = std::collections::hash_map::DefaultHasher::new();
+                std::fs::read(&p).unwrap().hash(&mut h);
+                out.push((
+                    p.strip_prefix(root).unwrap().display().to_string(),
+                    h.finish(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn an_annotated_copy_carries_lerobots_columns_and_leaves_the_source_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("task");
+    write_dataset(&root);
+    let before = tree(&root);
+    let out = dir.path().join("annotated");
+    let run = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--json",
+        "--annotate",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_eq!(tree(&root), before, "the source changed");
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let task: Vec<i64> = serde_json::from_value(report["task_program"]["trace"].clone()).unwrap();
+    // Episode 0 follows the task: its frames' subtask_index walks the task's symbols.
+    let df = ParquetReader::new(
+        std::fs::File::open(out.join("data/chunk-000/episode_000000.parquet")).unwrap(),
+    )
+    .finish()
+    .unwrap();
+    let original = ParquetReader::new(
+        std::fs::File::open(root.join("data/chunk-000/episode_000000.parquet")).unwrap(),
+    )
+    .finish()
+    .unwrap();
+    assert_eq!(df.height(), original.height());
+    assert!(df
+        .column("observation.state")
+        .unwrap()
+        .equals(original.column("observation.state").unwrap()));
+    let subtasks: Vec<i64> = df
+        .column("subtask_index")
+        .unwrap()
+        .i64()
+        .unwrap()
+        .into_no_null_iter()
+        .collect();
+    let mut walked: Vec<i64> = subtasks.clone();
+    walked.dedup();
+    assert_eq!(walked, task, "{subtasks:?}");
+    for (column, persistent) in [("language_persistent", true), ("language_events", false)] {
+        let c = df.column(column).unwrap();
+        let DataType::List(inner) = c.dtype() else {
+            panic!("{column}: {}", c.dtype())
+        };
+        let DataType::Struct(fields) = inner.as_ref() else {
+            panic!("{column}: {inner}")
+        };
+        let names: Vec<&str> = fields.iter().map(|f| f.name().as_str()).collect();
+        let want: Vec<&str> = if persistent {
+            vec![
+                "role",
+                "content",
+                "style",
+                "timestamp",
+                "camera",
+                "tool_calls",
+            ]
+        } else {
+            vec!["role", "content", "style", "camera", "tool_calls"]
+        };
+        assert_eq!(names, want, "{column}");
+    }
+    // Every frame carries the episode's subtask and motion rows; events only at switches.
+    let persistent = df
+        .column("language_persistent")
+        .unwrap()
+        .list()
+        .unwrap()
+        .clone();
+    let first = persistent.get_as_series(0).unwrap();
+    let styles: Vec<String> = first
+        .struct_()
+        .unwrap()
+        .field_by_name("style")
+        .unwrap()
+        .str()
+        .unwrap()
+        .iter()
+        .map(|s| s.unwrap_or_default().to_string())
+        .collect();
+    assert_eq!(
+        styles.iter().filter(|s| *s == "subtask").count(),
+        task.len()
+    );
+    assert!(styles.iter().any(|s| s == "motion"));
+    let events = df
+        .column("language_events")
+        .unwrap()
+        .list()
+        .unwrap()
+        .clone();
+    let switches = (0..df.height())
+        .filter(|&i| !events.get_as_series(i).unwrap().is_empty())
+        .count();
+    assert_eq!(switches, task.len() - 1);
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap())
+            .unwrap();
+    assert_eq!(info["features"]["language_persistent"]["dtype"], "language");
+    assert_eq!(info["features"]["subtask_index"]["dtype"], "int64");
+    let subtask_table =
+        ParquetReader::new(std::fs::File::open(out.join("meta/subtasks.parquet")).unwrap())
+            .finish()
+            .unwrap();
+    assert_eq!(
+        subtask_table.height(),
+        report["symbols"].as_array().unwrap().len()
+    );
+    // The copy reads as a dataset, and is never written over.
+    assert!(funnel(&["info", out.to_str().unwrap()]).status.success());
+    let again = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--annotate",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
+}
+
+#[test]
+fn a_killed_annotation_leaves_the_source_and_no_new_root() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("task");
+    write_plans(&root, (0..60).map(|_| vec![0, 1, 2, 3, 0]).collect());
+    let before = tree(&root);
+    let out = dir.path().join("annotated");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_funnel"))
+        .args([
+            "dataset",
+            root.to_str().unwrap(),
+            "--no-save",
+            "--jobs",
+            "1",
+            "--annotate",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once its copy has begun.
+    let partial = format!(".annotated.partial-{}", child.id());
+    let t0 = std::time::Instant::now();
+    while !dir.path().join(&partial).exists() && t0.elapsed() < std::time::Duration::from_secs(60) {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    assert!(!out.exists(), "a half-written root");
+    assert_eq!(tree(&root), before, "the source changed");
+    // A later call clears what the killed one left and writes the whole copy.
+    let run = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--annotate",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(out.join("meta/subtasks.parquet").is_file());
+    assert!(!dir.path().join(&partial).exists());
 }

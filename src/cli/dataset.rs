@@ -28,6 +28,11 @@ pub(crate) struct DatasetArgs {
     /// Do not save the runs as sessions (and so find none from an earlier call).
     #[arg(long)]
     pub(crate) no_save: bool,
+    /// Write an annotated copy of the dataset to this new folder: LeRobot's language
+    /// columns (subtask and motion rows, switch events), subtask_index with
+    /// meta/subtasks.parquet, the features declared in info.json; the source unchanged.
+    #[arg(long, value_name = "DIR")]
+    pub(crate) annotate: Option<PathBuf>,
     /// Also write the episodes' table here: .csv, .parquet or .json.
     #[arg(long, value_name = "FILE")]
     pub(crate) table: Option<PathBuf>,
@@ -94,6 +99,16 @@ pub(crate) fn dataset(a: DatasetArgs) -> Result<()> {
         bar.set(done as u64, "");
     })?;
     bar.finish();
+    if let Some(out) = &a.annotate {
+        let done = crate::session::annotate::annotate(&a.dataset, out, &report)?;
+        eprintln!(
+            "wrote the annotated dataset to {} ({} episode(s) annotated, {} frames in {} data file(s))",
+            done.root.display(),
+            done.annotated_episodes,
+            done.frames,
+            done.data_files
+        );
+    }
     if let Some(out) = &a.table {
         crate::session::dataset::write_table(&report.summary, out)?;
         eprintln!("wrote the episodes' table to {}", out.display());

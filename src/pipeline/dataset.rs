@@ -100,6 +100,8 @@ pub struct EpisodeRow {
     pub reason: String,
     /// Why it could not be explained.
     pub error: Option<String>,
+    /// Its own symbols in the dataset's: (its symbol, the dataset's).
+    pub symbols: Vec<(usize, usize)>,
 }
 
 /// The program most episodes share.
@@ -283,7 +285,8 @@ pub fn summarise(
     let episodes = inputs
         .iter()
         .zip(&traces)
-        .map(|(input, trace)| match (&input.outcome, trace) {
+        .enumerate()
+        .map(|(i, (input, trace))| match (&input.outcome, trace) {
             (Ok(r), Some(t)) => {
                 let (distance, ops) = align(&task, t);
                 EpisodeRow {
@@ -296,6 +299,12 @@ pub fn summarise(
                     distance,
                     reason: reason(&ops),
                     error: None,
+                    symbols: goals
+                        .iter()
+                        .zip(&labels)
+                        .filter(|(g, _)| g.input == i)
+                        .map(|(g, &l)| (g.cluster, renumber(l)))
+                        .collect(),
                 }
             }
             (outcome, _) => EpisodeRow {
@@ -308,6 +317,7 @@ pub fn summarise(
                 distance: task.len(),
                 reason: "not explained".into(),
                 error: Some(outcome.as_ref().err().cloned().unwrap_or_default()),
+                symbols: Vec::new(),
             },
         })
         .collect();

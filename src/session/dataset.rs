@@ -36,6 +36,9 @@ pub struct DatasetReport {
     pub from_store: usize,
     pub failed: usize,
     pub seconds: f64,
+    /// Each explained episode's run, by episode.
+    #[serde(skip)]
+    pub runs: Vec<(usize, RunRecord)>,
 }
 
 /// One episode's work: its run (found or made), idle spans and joint travel.
@@ -185,12 +188,18 @@ pub fn run(
     let summary = dataset::summarise(&inputs, &travel, idle);
     let from_store = outcomes.iter().flatten().filter(|e| e.from_store).count();
     let failed = outcomes.iter().filter(|o| o.is_err()).count();
+    let runs = chosen
+        .iter()
+        .zip(outcomes)
+        .filter_map(|(&e, o)| o.ok().map(|o| (e, o.record)))
+        .collect();
     Ok(DatasetReport {
         summary,
-        explained: outcomes.len() - failed - from_store,
+        explained: chosen.len() - failed - from_store,
         from_store,
         failed,
         seconds: t0.elapsed().as_secs_f64(),
+        runs,
     })
 }
 

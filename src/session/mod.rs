@@ -17,6 +17,7 @@
 //! `STORE/.incoming/` and renamed into `runs/` whole: a run killed while saving leaves
 //! nothing in `runs/`, and concurrent writers never share a folder.
 
+pub mod annotate;
 pub mod compare;
 pub mod dataset;
 pub mod export;
