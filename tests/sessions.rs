@@ -663,3 +663,61 @@ fn the_store_index_follows_the_sessions_and_a_bad_index_costs_nothing() {
     assert_eq!(l.runs.len(), 2);
     assert_eq!(Index::read(&store.root().join(INDEX_FILE)).entries.len(), 3);
 }
+
+#[test]
+fn an_mcap_export_beside_the_log_shows_the_controllers_on_its_timeline() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("demo.mcap");
+    std::fs::copy(common::fixture_log(), &log).unwrap();
+    let store_dir = dir.path().join("store");
+    let ok = |c: &mut Command| {
+        let out = c.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    ok(funnel(&store_dir).args(["run", log.to_str().unwrap(), "--particles", "200"]));
+    let rec = Store::new(&store_dir).list().unwrap().runs.pop().unwrap();
+    let rec = Store::new(&store_dir).load(&rec.id).unwrap();
+    let out = dir.path().join("with-log.mcap");
+    ok(funnel(&store_dir)
+        .args(["export", "last", "--format", "mcap", "--with-log", "--out"])
+        .arg(&out));
+    let info = funnel::log::describe(&out, &LoadOptions::default()).unwrap();
+    let log_info = funnel::log::describe(&log, &LoadOptions::default()).unwrap();
+    for c in &log_info.channels {
+        let copied = info.channels.iter().find(|x| x.topic == c.topic).unwrap();
+        assert_eq!(
+            (copied.count, &copied.schema),
+            (c.count, &c.schema),
+            "{}",
+            c.topic
+        );
+    }
+    let segments = info
+        .channels
+        .iter()
+        .find(|c| c.topic == export::SEGMENT_TOPIC)
+        .unwrap();
+    assert_eq!(segments.count as usize, rec.controllers.len());
+    // The copy is still the demonstration it was.
+    let a = funnel::log::load_demo(&log, &LoadOptions::default()).unwrap();
+    let b = funnel::log::load_demo(&out, &LoadOptions::default()).unwrap();
+    assert_eq!(a.positions, b.positions);
+    // A log changed since the run is refused, and nothing is written.
+    let mut bytes = std::fs::read(&log).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 1;
+    std::fs::write(&log, bytes).unwrap();
+    let again = dir.path().join("again.mcap");
+    let res = funnel(&store_dir)
+        .args(["export", "last", "--format", "mcap", "--with-log", "--out"])
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(!res.status.success());
+    assert!(String::from_utf8_lossy(&res.stderr).contains("has changed since run"));
+    assert!(!again.exists());
+}

@@ -237,6 +237,11 @@ pub(crate) struct ExportArgs {
     /// Output file, or - for standard output.
     #[arg(long)]
     pub(crate) out: PathBuf,
+    /// With --format mcap: the run's own log's messages too (an MCAP file, unchanged
+    /// since the run), so Foxglove shows the controllers and symbols on the log's
+    /// timeline (topic /funnel/segments: start, end, label, goal, gain).
+    #[arg(long)]
+    pub(crate) with_log: bool,
     #[command(flatten)]
     pub(crate) store: StoreArgs,
 }
@@ -253,6 +258,18 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
         .map_err(|e: String| anyhow::anyhow!("--format: {e}"))?;
     let store = a.store.store();
     let record = store.load(&store.resolve(&a.run)?)?;
+    if a.with_log {
+        if !matches!(format, Format::Mcap) {
+            anyhow::bail!("--with-log goes with --format mcap");
+        }
+        let bytes = export::mcap_beside_log(&record, std::path::Path::new(&record.spec.log))?;
+        export::write_bytes(&bytes, format, &a.out)?;
+        eprintln!(
+            "wrote {} (the log's messages and the run's channels)",
+            a.out.display()
+        );
+        return Ok(());
+    }
     export::write(&record, what, format, &a.out)?;
     if a.out != std::path::Path::new("-") {
         eprintln!("wrote {}", a.out.display());

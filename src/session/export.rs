@@ -3,7 +3,7 @@
 
 use super::tables;
 use crate::pipeline::record::RunRecord;
-use anyhow::{bail, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use polars::prelude::*;
 use serde_json::json;
 use std::path::Path;
@@ -68,6 +68,7 @@ impl std::str::FromStr for Format {
 pub const N_EFF_TOPIC: &str = "/funnel/n_eff";
 pub const CONTROLLER_TOPIC: &str = "/funnel/map_controller";
 pub const SYMBOL_TOPIC: &str = "/funnel/symbol";
+pub const SEGMENT_TOPIC: &str = "/funnel/segments";
 
 fn csv_line(fields: impl IntoIterator<Item = String>) -> String {
     let mut s = fields
@@ -248,18 +249,109 @@ fn parquet(r: &RunRecord, what: What) -> Result<Vec<u8>> {
 
 const N_EFF_SCHEMA: &str = r#"{"type":"object","properties":{"sample":{"type":"integer"},"n_eff":{"type":"number"},"log_likelihood":{"type":"number"},"switched":{"type":"integer"}}}"#;
 const CONTROLLER_SCHEMA: &str = r#"{"type":"object","properties":{"sample":{"type":"integer"},"joints":{"type":"array","items":{"type":"string"}},"goal":{"type":"array","items":{"type":"number"}},"gain":{"type":"number"}}}"#;
+const SEGMENT_SCHEMA: &str = r#"{"type":"object","properties":{"controller":{"type":"integer"},"label":{"type":"string"},"symbol":{"type":"integer"},"start_sample":{"type":"integer"},"start_ns":{"type":"integer"},"end_ns":{"type":"integer"},"joints":{"type":"array","items":{"type":"string"}},"goal":{"type":"array","items":{"type":"number"}},"gain":{"type":"number"}}}"#;
 const SYMBOL_SCHEMA: &str = r#"{"type":"object","properties":{"sample":{"type":"integer"},"symbol":{"type":"integer"},"position":{"type":"integer"}}}"#;
 
 /// N_eff and the MAP controller at every step, and the symbol in force, on the log's own
 /// timestamps: JSON messages (the MCAP viewer plots them beside the log).
+/// The log's own schemas, channels and messages into `w`, as they are (the profile is
+/// the log's): an export beside the log shows the run on the log's own timeline.
+fn copy_log<W: std::io::Write + std::io::Seek>(
+    w: &mut mcap::Writer<W>,
+    log: &[u8],
+    name: &str,
+) -> Result<()> {
+    use std::collections::HashMap;
+    let mut channels: HashMap<u16, u16> = HashMap::new();
+    let mut schemas: HashMap<u16, u16> = HashMap::new();
+    for m in mcap::MessageStream::new(log).map_err(|e| anyhow!("{name}: {e}"))? {
+        let m = m.map_err(|e| anyhow!("{name}: {e}"))?;
+        let id = match channels.get(&m.channel.id) {
+            Some(id) => *id,
+            None => {
+                let schema = match &m.channel.schema {
+                    Some(sc) => match schemas.get(&sc.id) {
+                        Some(id) => *id,
+                        None => {
+                            let id = w.add_schema(&sc.name, &sc.encoding, &sc.data)?;
+                            schemas.insert(sc.id, id);
+                            id
+                        }
+                    },
+                    None => 0,
+                };
+                let id = w.add_channel(
+                    schema,
+                    &m.channel.topic,
+                    &m.channel.message_encoding,
+                    &m.channel.metadata,
+                )?;
+                channels.insert(m.channel.id, id);
+                id
+            }
+        };
+        let h = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&h, &m.data)?;
+    }
+    Ok(())
+}
+
 fn mcap(r: &RunRecord) -> Result<Vec<u8>> {
+    mcap_with(r, None)
+}
+
+/// The profile in an MCAP file's header (magic, opcode 1, length, then the profile as a
+/// length-prefixed string); empty where it cannot be read.
+fn profile_of(bytes: &[u8]) -> String {
+    let at = |from: usize, n: usize| bytes.get(from..from + n);
+    let header = at(8, 1) == Some(&[1]);
+    let len = at(17, 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    match (header, len) {
+        (true, Some(n)) if n <= 256 => at(21, n)
+            .and_then(|p| std::str::from_utf8(p).ok())
+            .unwrap_or("")
+            .to_string(),
+        _ => String::new(),
+    }
+}
+
+/// The run's channels as MCAP beside the messages of its own log (an MCAP file, checked
+/// against the run's content hash), for Foxglove and other MCAP viewers.
+pub fn mcap_beside_log(r: &RunRecord, log: &Path) -> Result<Vec<u8>> {
+    if !log.is_file() {
+        bail!(
+            "{}: --with-log copies an MCAP file's messages; the run's log is not one (a bag folder or dataset: export without --with-log)",
+            log.display()
+        );
+    }
+    let hash = crate::log::content_hash(log, &Default::default())?;
+    if hash != r.spec.log_hash {
+        bail!(
+            "{} has changed since run {} explained it (its content hash differs)",
+            log.display(),
+            r.id
+        );
+    }
+    let bytes = std::fs::read(log).with_context(|| format!("cannot read {}", log.display()))?;
+    mcap_with(r, Some((&bytes, &log.display().to_string())))
+}
+
+fn mcap_with(r: &RunRecord, log: Option<(&[u8], &str)>) -> Result<Vec<u8>> {
     let mut buf = std::io::Cursor::new(Vec::new());
     {
         let mut w = mcap::WriteOptions::new()
-            .profile("")
+            .profile(log.map_or(String::new(), |(bytes, _)| profile_of(bytes)))
             .library(format!("funnel {}", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
             .create(&mut buf)?;
+        if let Some((bytes, name)) = log {
+            copy_log(&mut w, bytes, name)?;
+        }
         let mut channel = |topic: &str, name: &str, schema: &str| -> Result<u16> {
             let sid = w.add_schema(name, "jsonschema", schema.as_bytes())?;
             let meta = [("funnel_run".to_string(), r.id.clone())]
@@ -270,7 +362,8 @@ fn mcap(r: &RunRecord) -> Result<Vec<u8>> {
         let n_eff = channel(N_EFF_TOPIC, "funnel.NEff", N_EFF_SCHEMA)?;
         let ctrl = channel(CONTROLLER_TOPIC, "funnel.Controller", CONTROLLER_SCHEMA)?;
         let sym = channel(SYMBOL_TOPIC, "funnel.Symbol", SYMBOL_SCHEMA)?;
-        let mut seq = [0u32; 3];
+        let seg = channel(SEGMENT_TOPIC, "funnel.Segment", SEGMENT_SCHEMA)?;
+        let mut seq = [0u32; 4];
         let mut put = |w: &mut mcap::Writer<_>,
                        which: usize,
                        ch: u16,
@@ -316,6 +409,30 @@ fn mcap(r: &RunRecord) -> Result<Vec<u8>> {
                 last_symbol = Some(p);
             }
         }
+        // One message per controller at its start: where it starts and ends, its
+        // symbol as a label (a state-transitions panel draws it on the timeline), goal
+        // and gain.
+        let end_ns = r.steps.last().map_or(0, |s| s.stamp_ns);
+        let stamp_of = |sample: usize| {
+            r.steps
+                .iter()
+                .find(|s| s.sample >= sample)
+                .map_or(end_ns, |s| s.stamp_ns)
+        };
+        for (i, c) in r.controllers.iter().enumerate() {
+            let start = c.start.unwrap_or(c.peak);
+            let next = r.controllers.get(i + 1).map(|n| n.start.unwrap_or(n.peak));
+            let (start_ns, stop_ns) = (stamp_of(start), next.map_or(end_ns, stamp_of));
+            put(
+                &mut w,
+                3,
+                seg,
+                start_ns,
+                json!({"controller": c.index, "label": format!("S{}", c.cluster), "symbol": c.cluster,
+                       "start_sample": start, "start_ns": start_ns, "end_ns": stop_ns,
+                       "joints": r.joints, "goal": c.goal, "gain": c.gain}),
+            )?;
+        }
         // Without filter steps (change-point segmentation), one symbol message per switch.
         if r.steps.is_empty() || last_symbol.is_none() {
             for t in &r.trace {
@@ -347,7 +464,11 @@ pub fn render(r: &RunRecord, what: What, format: Format) -> Result<Vec<u8>> {
 /// Write an export to `out` whole (a temporary file renamed into place), or to standard
 /// output for `-`.
 pub fn write(r: &RunRecord, what: What, format: Format, out: &Path) -> Result<()> {
-    let bytes = render(r, what, format)?;
+    write_bytes(&render(r, what, format)?, format, out)
+}
+
+/// Write an export's bytes as [`write`] does.
+pub fn write_bytes(bytes: &[u8], format: Format, out: &Path) -> Result<()> {
     if out == Path::new("-") {
         use std::io::Write;
         if matches!(format, Format::Parquet | Format::Mcap)
@@ -355,7 +476,7 @@ pub fn write(r: &RunRecord, what: What, format: Format, out: &Path) -> Result<()
         {
             bail!("{format:?} is binary and standard output is a terminal: write it to a file");
         }
-        std::io::stdout().write_all(&bytes)?;
+        std::io::stdout().write_all(bytes)?;
         return Ok(());
     }
     let name = out
@@ -366,7 +487,7 @@ pub fn write(r: &RunRecord, what: What, format: Format, out: &Path) -> Result<()
         name.to_string_lossy(),
         std::process::id()
     ));
-    std::fs::write(&tmp, &bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))?;
     Ok(())
 }
