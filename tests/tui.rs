@@ -359,7 +359,7 @@ fn the_camera_pane_says_why_no_goals_are_drawn_without_a_robot_description() {
     let (lines, _) = screen(&st, &theme, 200, 60);
     let text = lines.join("\n");
     assert!(text.contains("no goals: no URDF (--urdf)"), "{text}");
-    // Where there is no frame, the pane says why in full.
+    // A log with no camera frames has no camera pane: the plots take its width.
     let mut st = State::new("bag".into(), inputs(), "store".into(), false);
     let mut bare = (*demo).clone();
     bare.images = Arc::new(funnel::log::ImageStore::empty());
@@ -368,9 +368,11 @@ fn the_camera_pane_says_why_no_goals_are_drawn_without_a_robot_description() {
     st.camera_note =
         Some("no goals drawn: the log has no robot description (give --urdf FILE)".into());
     let (lines, _) = screen(&st, &theme, 200, 60);
-    assert!(lines
-        .join("\n")
-        .contains("no camera image at this step; no goals drawn"));
+    let text = lines.join("\n");
+    assert!(!text.contains("no camera image"), "{text}");
+    let neff_top = lines.iter().find(|l| l.contains("N_eff")).unwrap();
+    assert!(neff_top.trim_end().ends_with('┐'), "{neff_top}");
+    assert_eq!(neff_top.trim_end().chars().count(), 200, "{neff_top}");
 }
 
 #[test]
@@ -410,4 +412,22 @@ fn the_neff_pane_names_the_reading_and_marks_where_the_arm_held() {
         "holds are marked on the N_eff axis:\n{text}"
     );
     assert!(text.contains("motion:"), "{text}");
+}
+
+#[test]
+fn a_two_armed_robot_gets_a_joint_strip_per_arm() {
+    // The fixture's eight joints renamed as two arms of four, with no camera.
+    let mut two = (*fixture()).clone();
+    two.joint_names = (0..8)
+        .map(|j| format!("{}_joint{}", if j < 4 { "left" } else { "right" }, j % 4))
+        .collect();
+    two.robot = funnel::robot::RobotModel::joint_space(&two.joint_names, &[]);
+    two.camera = None;
+    two.images = Arc::new(funnel::log::ImageStore::empty());
+    let mut st = state_at(&Arc::new(two), 800);
+    st.joint = 5;
+    let (lines, _) = screen(&st, &Theme::new(ColorMode::Indexed256), 200, 60);
+    let text = lines.join("\n");
+    assert!(text.contains("left arm, joint 2/4 left_joint1"), "{text}");
+    assert!(text.contains("right arm, joint 2/4 right_joint1"), "{text}");
 }

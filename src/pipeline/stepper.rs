@@ -270,6 +270,10 @@ pub struct Snapshot {
     /// The heaviest particles of the last step, heaviest first.
     pub heaviest: Vec<WeightedGoal>,
     pub done: bool,
+    /// Camera frames in the log (none: the workbench gives the camera's space to plots).
+    pub frames: usize,
+    /// A two-armed robot's arms: each side's name and joint columns (empty for one arm).
+    pub arms: Arc<Vec<(String, Vec<usize>)>>,
 }
 
 impl Snapshot {
@@ -284,6 +288,8 @@ const HEAVIEST: usize = 64;
 pub struct Stepper {
     /// The recording: every index a stepper hands out is one of its samples.
     demo: Arc<Demo>,
+    /// Its arms, when it has two ([`Snapshot::arms`]).
+    arms: Arc<Vec<(String, Vec<usize>)>>,
     /// What the filter steps on: the recording, or its block means of `every` samples
     /// (see [`Prepared::stream`]).
     stream: Arc<Demo>,
@@ -362,7 +368,18 @@ impl Stepper {
             prepared.scales.clone(),
             inputs.seed,
         );
+        let arms = Arc::new(
+            super::arms::parts(&demo)
+                .map(|parts| {
+                    parts
+                        .iter()
+                        .map(|p| (p.side.name().to_string(), p.columns.clone()))
+                        .collect()
+                })
+                .unwrap_or_default(),
+        );
         Stepper {
+            arms,
             times: Arc::new(demo.times.clone()),
             positions: Arc::new(demo.positions.clone()),
             demo,
@@ -741,6 +758,8 @@ impl Stepper {
             so_far: self.so_far.clone(),
             heaviest: self.heaviest(),
             done: self.is_done(),
+            frames: self.demo.images.len(),
+            arms: self.arms.clone(),
         }
     }
 

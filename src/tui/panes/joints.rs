@@ -19,12 +19,37 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         f.render_widget(block("joint: none modelled", theme), area);
         return;
     }
+    if a.arms.len() == 2 {
+        // A strip per arm: the chosen joint's place within each arm (j/k walk both).
+        let halves = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+            .split(area);
+        for ((side, columns), half) in a.arms.iter().zip(halves.iter()) {
+            if columns.is_empty() {
+                continue;
+            }
+            let k = st.joint % columns.len();
+            let label = format!("{side} arm, joint {}/{}", k + 1, columns.len());
+            joint_strip(f, *half, st, theme, columns[k].min(d - 1), &label);
+        }
+        return;
+    }
     let j = st.joint.min(d - 1);
+    joint_strip(f, area, st, theme, j, &format!("joint {}/{}", j + 1, d));
+}
+
+/// One joint's angle and MAP goal over the log, and the MAP gain below them.
+fn joint_strip(f: &mut Frame, area: Rect, st: &State, theme: &Theme, j: usize, label: &str) {
+    let Some(a) = st.a.snap.as_ref() else {
+        return;
+    };
+    let d = a.dof();
     let angle: Vec<f64> = a.positions.chunks(d).map(|p| p[j]).collect();
     let goal: Vec<f64> = a.map_goal.chunks(d).map(|g| g[j]).collect();
     let now = a.t.saturating_sub(1);
     let title = Line::from(vec![
-        Span::raw(format!("joint {}/{} {} (j/k): ", j + 1, d, a.joints[j])),
+        Span::raw(format!("{label} {} (j/k): ", a.joints[j])),
         Span::raw(format!(
             "angle {:.3} ",
             angle.get(now).copied().unwrap_or(f64::NAN)

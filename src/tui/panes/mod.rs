@@ -153,9 +153,15 @@ fn main_view(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         .direction(Direction::Vertical)
         .constraints([Constraint::Percentage(62), Constraint::Percentage(38)])
         .split(area);
+    // A log without camera frames gives the camera's third to the plots.
+    let frames = st.a.snap.as_ref().is_none_or(|a| a.frames > 0);
+    let camera_share = if frames { 36 } else { 0 };
     let top = Layout::default()
         .direction(Direction::Horizontal)
-        .constraints([Constraint::Percentage(64), Constraint::Percentage(36)])
+        .constraints([
+            Constraint::Percentage(100 - camera_share),
+            Constraint::Percentage(camera_share),
+        ])
         .split(rows[0]);
     let plots = Layout::default()
         .direction(Direction::Vertical)
@@ -185,7 +191,9 @@ fn main_view(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         neff::render(f, plots[0], st, theme);
     }
     joints::render(f, plots[1], st, theme);
-    camera::render(f, top[1], st, theme);
+    if frames {
+        camera::render(f, top[1], st, theme);
+    }
     let bottom = Layout::default()
         .direction(Direction::Horizontal)
         .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
