@@ -35,14 +35,12 @@ pub enum Knob {
     GroundingMethod,
 }
 
-/// An error with what mends it (and, for one that explains another, its cause).
+/// An error with what mends it.
 #[derive(Debug, thiserror::Error)]
 #[error("{message}")]
 pub struct Mend {
     pub knobs: Vec<Knob>,
     pub message: String,
-    #[source]
-    cause: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
 }
 
 impl Mend {
@@ -50,14 +48,7 @@ impl Mend {
         Mend {
             knobs: knobs.into_iter().collect(),
             message: message.into(),
-            cause: None,
         }
-    }
-
-    /// This error as the explanation of `cause` (which stays in the chain).
-    pub fn caused_by(mut self, cause: anyhow::Error) -> Self {
-        self.cause = Some(cause.into());
-        self
     }
 
     /// Mended by load options.

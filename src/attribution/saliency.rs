@@ -274,7 +274,7 @@ impl Model {
     }
 
     /// The map of every frame in time order, handed to `each` as it is made. Frames go
-    /// through the network [`SALIENCY_BATCH`] at a time, batches on every core; a
+    /// through the network in batches, batches on every core; a
     /// frame's map is the same whatever the number of cores.
     pub fn saliency_each(
         &self,

@@ -262,13 +262,6 @@ impl Filter {
         let run = self.unweighable.partition_point(|&s| s < self.state.t);
         &self.unweighable[..run]
     }
-    /// Goal of particle `k` after the last resampling.
-    pub fn particle_goal(&self, k: usize) -> Vec<f64> {
-        let n = self.cfg.particles;
-        (0..self.demo.dof())
-            .map(|j| self.state.goals[j * n + k])
-            .collect()
-    }
     /// Gains of all particles after the last resampling.
     pub fn gains(&self) -> &[f64] {
         &self.state.gains

@@ -770,7 +770,7 @@ fn load_dataset(path: &Path, opts: &LoadOptions) -> Result<Demo> {
 }
 
 /// Load the demonstration in the whole records of a log still being recorded
-/// ([`follow::GrowingLog::data`]); `path` names it in messages.
+/// ([`growing::GrowingLog::data`]); `path` names it in messages.
 pub fn load_growing(path: &Path, log: mcap_scan::LogData, opts: &LoadOptions) -> Result<Demo> {
     load_inner(std::sync::Arc::new(log), path, opts)
         .with_context(|| format!("cannot load demonstration {}", path.display()))

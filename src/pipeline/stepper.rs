@@ -1,6 +1,6 @@
 //! The whole pipeline as one object that steps: the filter advances by n steps or seeks
 //! to any step (exactly, through its checkpoints), the symbols and program known so far
-//! follow it, and a snapshot gives a viewer plain data it can own. [`super::run_prepared`]
+//! follow it, and a snapshot gives a viewer plain data it can own. [`super::Job::explain`]
 //! is a loop over it.
 //!
 //! When a symbol is final: the filter's candidate switches are N_eff dips below a

@@ -181,13 +181,6 @@ pub struct SceneObject {
     pub round: bool,
 }
 
-impl SceneObject {
-    /// Height of the tool frame at this object's goal: just above it.
-    pub fn goal_height(&self) -> f64 {
-        self.position[2] + self.size / 2.0 + HOVER
-    }
-}
-
 #[derive(Debug, Clone)]
 pub struct Scene {
     pub objects: Vec<SceneObject>,
