@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Write a LeRobot v3.0 dataset of simulated episodes of one task (7 joints, minimum-jerk
 reaches between six places with holds, a person's pace and tremor), then time
-`funnel dataset` on it: the first call (every episode explained and stored) and a second
-(nothing changed: every run found in the store), with peak memory from /usr/bin/time.
+`funnel dataset` on it: the first call (every episode explained and stored), a second
+(nothing changed: every run found in the store), and one that explains every episode
+and writes the annotated copy (--annotate), with peak memory from /usr/bin/time.
 
 usage: scripts/dataset-throughput.py FUNNEL [EPISODES=500] [SECONDS=20] [FPS=30]
 needs: pyarrow (pip install pyarrow)
@@ -74,9 +75,12 @@ with tempfile.TemporaryDirectory() as tmp:
         },
     }, open(os.path.join(root, "meta", "info.json"), "w"))
     store = os.path.join(tmp, "store")
-    for call in ("first", "second"):
+    for call in ("first", "second", "annotate"):
+        extra = ["--annotate", os.path.join(tmp, "annotated")] if call == "annotate" else []
+        if call == "annotate":
+            store = os.path.join(tmp, "store-annotate")  # explained and annotated in one call
         t0 = time.time()
-        r = subprocess.run(["/usr/bin/time", "-v", funnel, "dataset", root, "--sessions", store, "--json"],
+        r = subprocess.run(["/usr/bin/time", "-v", funnel, "dataset", root, "--sessions", store, "--json"] + extra,
                            capture_output=True, text=True)
         wall = time.time() - t0
         rss = next((l.split(":")[1].strip() for l in r.stderr.splitlines() if "Maximum resident" in l), "?")
