@@ -203,38 +203,25 @@ fn a_dataset_is_read_in_one_symbol_table_against_its_task_program() {
     assert_eq!(first["task_program"], second["task_program"]);
 
     // A chosen few, and a share of them.
-    let some = funnel(&[
-        "dataset",
-        root.to_str().unwrap(),
-        "--no-save",
-        "--json",
-        "--episodes",
-        "0,4..5",
-    ]);
-    let some: serde_json::Value = serde_json::from_slice(&some.stdout).unwrap();
-    let chosen: Vec<u64> = some["episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["episode"].as_u64().unwrap())
-        .collect();
-    assert_eq!(chosen, vec![0, 4, 5]);
-    let half = funnel(&[
-        "dataset",
-        root.to_str().unwrap(),
-        "--no-save",
-        "--json",
-        "--shard",
-        "2/2",
-    ]);
-    let half: serde_json::Value = serde_json::from_slice(&half.stdout).unwrap();
-    let chosen: Vec<u64> = half["episodes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["episode"].as_u64().unwrap())
-        .collect();
-    assert_eq!(chosen, vec![1, 3, 5]);
+    let chosen = |flag: &str, value: &str| -> Vec<u64> {
+        let out = funnel(&[
+            "dataset",
+            root.to_str().unwrap(),
+            "--no-save",
+            "--json",
+            flag,
+            value,
+        ]);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["episode"].as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(chosen("--episodes", "0,4..5"), vec![0, 4, 5]);
+    assert_eq!(chosen("--shard", "2/2"), vec![1, 3, 5]);
 }
 
 #[test]

@@ -251,18 +251,7 @@ pub fn summarise(
                 .map(|(g, _)| g)
                 .collect();
             let goal = (0..joints.len())
-                .map(|j| {
-                    let v: Vec<f64> = members
-                        .iter()
-                        .map(|g| g.raw[j])
-                        .filter(|v| v.is_finite())
-                        .collect();
-                    if v.is_empty() {
-                        f64::NAN
-                    } else {
-                        v.iter().sum::<f64>() / v.len() as f64
-                    }
-                })
+                .map(|j| mean_finite(members.iter().map(|g| g.raw[j])))
                 .collect();
             DatasetSymbol {
                 symbol: s,
@@ -332,6 +321,18 @@ pub fn summarise(
     }
 }
 
+/// The mean of the finite values (NaN where none is: a joint no member models).
+fn mean_finite(values: impl Iterator<Item = f64>) -> f64 {
+    let (sum, count) = values
+        .filter(|v| v.is_finite())
+        .fold((0.0, 0usize), |(s, c), v| (s + v, c + 1));
+    if count == 0 {
+        f64::NAN
+    } else {
+        sum / count as f64
+    }
+}
+
 /// Distance between two scaled goals over the joints both give.
 fn distance(a: &[f64], b: &[f64]) -> f64 {
     let (sum, count) = a
@@ -388,18 +389,7 @@ fn group(goals: &[&[f64]], tolerance: f64) -> Vec<usize> {
     let centre = |members: &[usize]| -> Vec<f64> {
         let d = goals.first().map_or(0, |g| g.len());
         (0..d)
-            .map(|j| {
-                let v: Vec<f64> = members
-                    .iter()
-                    .map(|&m| goals[m][j])
-                    .filter(|v| v.is_finite())
-                    .collect();
-                if v.is_empty() {
-                    f64::NAN
-                } else {
-                    v.iter().sum::<f64>() / v.len() as f64
-                }
-            })
+            .map(|j| mean_finite(members.iter().map(|&m| goals[m][j])))
             .collect()
     };
     let nearest = |g: &[f64], centres: &[Vec<f64>]| -> Option<(usize, f64)> {
