@@ -100,17 +100,15 @@ fn write_plans(root: &Path, plans: Vec<Vec<usize>>) -> Vec<Vec<usize>> {
         write_episode(root, e, &rows);
     }
     std::fs::write(root.join("meta/episodes.jsonl"), lines).unwrap();
-    let info = serde_json::json!({
-        "codebase_version": "v2.1", "robot_type": "arm", "fps": FPS, "total_episodes": plans.len(),
-        "chunks_size": 1000,
-        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-        "features": {
-            "observation.state": {"dtype": "float32", "shape": [6], "names": NAMES},
-            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
-            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
-        }
-    });
-    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+    common::write_info_v2(
+        root,
+        "v2.1",
+        "arm",
+        FPS,
+        plans.len(),
+        serde_json::json!(NAMES),
+        None,
+    );
     plans
 }
 

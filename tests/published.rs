@@ -234,19 +234,16 @@ fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
         .collect();
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("aloha");
-    std::fs::create_dir_all(root.join("meta")).unwrap();
-    let info = serde_json::json!({
-        "codebase_version": "v2.1", "robot_type": "aloha", "fps": 30, "total_episodes": 1,
-        "chunks_size": 1000,
-        // As some v2.1 converters write it: the chunk named chunk_index.
-        "data_path": "data/chunk-{chunk_index:03d}/episode_{episode_index:06d}.parquet",
-        "features": {
-            "observation.state": {"dtype": "float32", "shape": [14], "names": {"motors": names}},
-            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
-            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
-        }
-    });
-    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+    // As some v2.1 converters write it: the chunk named chunk_index.
+    common::write_info_v2(
+        &root,
+        "v2.1",
+        "aloha",
+        30.0,
+        1,
+        serde_json::json!({ "motors": names }),
+        Some("data/chunk-{chunk_index:03d}/episode_{episode_index:06d}.parquet"),
+    );
     // No episodes_stats.jsonl, no stats.json.
     std::fs::write(
         root.join("meta/episodes.jsonl"),
@@ -299,17 +296,15 @@ fn a_v2_0_copy_without_an_episode_list_loads_from_info_json() {
     let root = dir.path().join("v20");
     let rows = reach(&[0.0; 6], &[0.5, -0.4, 0.3, 0.2, -0.1, 0.6], 3.0, 90);
     let names = ["a", "b", "c", "d", "e", "f"];
-    std::fs::create_dir_all(root.join("meta")).unwrap();
-    let info = serde_json::json!({
-        "codebase_version": "v2.0", "robot_type": "koch", "fps": 30, "total_episodes": 1,
-        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-        "features": {
-            "observation.state": {"dtype": "float32", "shape": [6], "names": names},
-            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
-            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
-        }
-    });
-    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+    common::write_info_v2(
+        &root,
+        "v2.0",
+        "koch",
+        30.0,
+        1,
+        serde_json::json!(names),
+        None,
+    );
     write_parquet(
         &root.join("data/chunk-000/episode_000000.parquet"),
         &mut list_frames(&rows, 0),
@@ -349,16 +344,15 @@ fn an_end_effector_pose_is_read_in_task_space_with_rotations_kept_continuous() {
         "eef_rot_axis_angle_z",
         "gripper_width",
     ];
-    let info = serde_json::json!({
-        "codebase_version": "v2.1", "robot_type": "umi", "fps": 10, "total_episodes": 1,
-        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-        "features": {
-            "observation.state": {"dtype": "float32", "shape": [7], "names": {"motors": names}},
-            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
-            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
-        }
-    });
-    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+    common::write_info_v2(
+        &root,
+        "v2.1",
+        "umi",
+        10.0,
+        1,
+        serde_json::json!({ "motors": names }),
+        None,
+    );
     std::fs::write(
         root.join("meta/episodes.jsonl"),
         format!("{{\"episode_index\": 0, \"length\": {n}}}\n"),
@@ -533,18 +527,16 @@ fn lay_out(root: &Path, data: &[u8]) {
         "wrist_roll.pos",
         "gripper.pos",
     ];
-    let info = serde_json::json!({
-        "codebase_version": "v2.1", "robot_type": "so101_follower", "fps": 30, "total_episodes": 1,
-        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
-        "features": {
-            "observation.state": {"dtype": "float32", "shape": [6], "names": names},
-            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
-            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
-        }
-    });
-    std::fs::create_dir_all(root.join("meta")).unwrap();
+    common::write_info_v2(
+        root,
+        "v2.1",
+        "so101_follower",
+        30.0,
+        1,
+        serde_json::json!(names),
+        None,
+    );
     std::fs::create_dir_all(root.join("data/chunk-000")).unwrap();
-    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
     std::fs::write(
         root.join("meta/episodes.jsonl"),
         "{\"episode_index\": 0, \"length\": 90}\n",

@@ -88,3 +88,38 @@ pub fn write_arm(path: &Path, opts: &sim::ArmOptions) -> sim::Recording {
     .unwrap();
     rec
 }
+
+/// A LeRobot v2.x `meta/info.json` with `observation.state` of float32 named by `names`
+/// (a list, or `{"motors": [...]}`: its length is the state's), a timestamp and an episode
+/// index; the data path is v2.x's own unless `data_path` is given. Written under
+/// `root/meta`.
+pub fn write_info_v2(
+    root: &Path,
+    version: &str,
+    robot_type: &str,
+    fps: f64,
+    episodes: usize,
+    names: serde_json::Value,
+    data_path: Option<&str>,
+) {
+    let width = names
+        .as_array()
+        .or_else(|| {
+            names
+                .as_object()
+                .and_then(|m| m.values().next()?.as_array())
+        })
+        .map_or(0, |a| a.len());
+    let info = serde_json::json!({
+        "codebase_version": version, "robot_type": robot_type, "fps": fps,
+        "total_episodes": episodes, "chunks_size": 1000,
+        "data_path": data_path.unwrap_or("data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"),
+        "features": {
+            "observation.state": {"dtype": "float32", "shape": [width], "names": names},
+            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
+            "episode_index": {"dtype": "int64", "shape": [1], "names": null}
+        }
+    });
+    std::fs::create_dir_all(root.join("meta")).unwrap();
+    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+}
