@@ -127,6 +127,7 @@ fn a_dataset_is_read_in_one_symbol_table_against_its_task_program() {
     write_dataset(&root);
     let store = dir.path().join("store");
     let table = dir.path().join("episodes.parquet");
+    let report = dir.path().join("report.svg");
     let args = [
         "dataset",
         root.to_str().unwrap(),
@@ -135,6 +136,8 @@ fn a_dataset_is_read_in_one_symbol_table_against_its_task_program() {
         "--json",
         "--table",
         table.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
         "--jobs",
         "2",
     ];
@@ -181,6 +184,12 @@ fn a_dataset_is_read_in_one_symbol_table_against_its_task_program() {
         assert_eq!(last["kind"], "end");
         assert!(last["seconds"].as_f64().unwrap() > 1.0, "{last}");
     }
+    // The report: every episode a band, the furthest from the task's program first.
+    let svg = std::fs::read_to_string(&report).unwrap();
+    assert!(svg.starts_with("<svg"));
+    let furthest = svg.find("episode 4 (distance 2)").expect("episode 4 drawn");
+    let next = svg.find("episode 5 (distance 1)").expect("episode 5 drawn");
+    assert!(furthest < next && svg.matches("(distance 0)").count() == 4);
     // The table, read back.
     let df = ParquetReader::new(std::fs::File::open(&table).unwrap())
         .finish()

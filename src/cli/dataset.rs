@@ -33,6 +33,10 @@ pub(crate) struct DatasetArgs {
     /// meta/subtasks.parquet, the features declared in info.json; the source unchanged.
     #[arg(long, value_name = "DIR")]
     pub(crate) annotate: Option<PathBuf>,
+    /// Write a report here (SVG): every episode on one time axis coloured by the
+    /// dataset's symbols, the furthest from the task's program first.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) report: Option<PathBuf>,
     /// Also write the episodes' table here: .csv, .parquet or .json.
     #[arg(long, value_name = "FILE")]
     pub(crate) table: Option<PathBuf>,
@@ -108,6 +112,16 @@ pub(crate) fn dataset(a: DatasetArgs) -> Result<()> {
             done.frames,
             done.data_files
         );
+    }
+    if let Some(out) = &a.report {
+        let name = a
+            .dataset
+            .file_name()
+            .map_or("dataset".into(), |n| n.to_string_lossy());
+        let svg = crate::pipeline::dataset::report_svg(&name, &report.summary, &report.runs);
+        std::fs::write(out, svg)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.display()))?;
+        eprintln!("wrote the report to {}", out.display());
     }
     if let Some(out) = &a.table {
         crate::session::dataset::write_table(&report.summary, out)?;

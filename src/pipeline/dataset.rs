@@ -570,6 +570,56 @@ fn reason(edits: &[Edit]) -> String {
     out
 }
 
+/// Most episodes drawn in the report: the furthest from the task's program first.
+pub const REPORT_ROWS: usize = 200;
+
+/// The episodes on one time axis as SVG, each a band coloured by the dataset's symbols,
+/// the furthest from the task's program first (where episodes differ shows at the top).
+/// `runs` are the explained episodes' records.
+pub fn report_svg(title: &str, summary: &DatasetSummary, runs: &[(usize, RunRecord)]) -> String {
+    use crate::baselines::timeline::{timeline_svg, Row};
+    let mut rows: Vec<&EpisodeRow> = summary
+        .episodes
+        .iter()
+        .filter(|e| e.error.is_none())
+        .collect();
+    rows.sort_by(|a, b| b.distance.cmp(&a.distance).then(a.episode.cmp(&b.episode)));
+    rows.truncate(REPORT_ROWS);
+    let record = |e: usize| runs.iter().find(|(x, _)| *x == e).map(|(_, r)| r);
+    let interval = runs.first().map_or(1.0, |(_, r)| r.derived.sample_interval);
+    let longest = runs
+        .iter()
+        .map(|(_, r)| r.summary.samples)
+        .max()
+        .unwrap_or(1);
+    let times: Vec<f64> = (0..longest).map(|i| i as f64 * interval).collect();
+    let bands: Vec<Row> = rows
+        .iter()
+        .filter_map(|row| {
+            let r = record(row.episode)?;
+            let map: std::collections::HashMap<usize, usize> =
+                row.symbols.iter().copied().collect();
+            Some(Row {
+                name: format!("episode {} (distance {})", row.episode, row.distance),
+                segments: r
+                    .trace
+                    .iter()
+                    .filter_map(|t| map.get(&t.symbol).map(|&s| (t.start, s)))
+                    .collect(),
+            })
+        })
+        .collect();
+    let t = &summary.task_program;
+    timeline_svg(
+        &format!(
+            "{title}: task program {} (shared by {} of {}); colours are the dataset's symbols",
+            t.program, t.shared_by, t.of
+        ),
+        &times,
+        &bands,
+    )
+}
+
 /// A program on one line: `S0 S1 for 3: (S2 S3) palindrome(S4 S5)`.
 pub fn one_line(nodes: &[program::Node]) -> String {
     nodes
