@@ -3,12 +3,10 @@
 //! works is a hold of that arm, not a switch of the whole robot. The two are then read
 //! together: what each arm does when, and where one waits for the other.
 
-use super::job::{Job, LoadedLog};
 use super::record::RunRecord;
 use crate::log::Demo;
 use crate::robot::arms::{two_arms, Side};
 use crate::robot::RobotModel;
-use std::sync::Arc;
 
 /// An arm whose fast speed is under this share of the other's takes no part in the task:
 /// it is held throughout (Reachy 2's left arm while the right stores the apple). The same
@@ -71,29 +69,6 @@ pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
         }
     };
     Some([part(0), part(1)])
-}
-
-impl Job {
-    /// The same job on one arm's joints alone.
-    pub fn for_arm(&self, part: &ArmPart) -> Job {
-        let note = format!(
-            "the {} arm alone ({}), one of two arms explained apart on one time axis",
-            part.side.name(),
-            part.joints.join(", ")
-        );
-        let demo = self.log.demo.joints_only(&part.columns, note);
-        let mut tags = self.tags.clone();
-        tags.push(format!("arm:{}", part.side.name()));
-        Job {
-            log: LoadedLog {
-                demo: Arc::new(demo),
-                ..self.log.clone()
-            },
-            tags,
-            arm: Some(part.side),
-            ..self.clone()
-        }
-    }
 }
 
 /// What one arm did: its run, or none for an idle arm.

@@ -218,6 +218,27 @@ impl Job {
         }
     }
 
+    /// The same job on one arm's joints alone ([`super::arms`]).
+    pub fn for_arm(&self, part: &super::arms::ArmPart) -> Job {
+        let note = format!(
+            "the {} arm alone ({}), one of two arms explained apart on one time axis",
+            part.side.name(),
+            part.joints.join(", ")
+        );
+        let demo = self.log.demo.joints_only(&part.columns, note);
+        let mut tags = self.tags.clone();
+        tags.push(format!("arm:{}", part.side.name()));
+        Job {
+            log: LoadedLog {
+                demo: Arc::new(demo),
+                ..self.log.clone()
+            },
+            tags,
+            arm: Some(part.side),
+            ..self.clone()
+        }
+    }
+
     /// The record of this job's result: the one place a run record is made.
     /// Everything it holds is the job's: nothing is set on it afterwards.
     pub fn record(&self, res: RunResult) -> RunRecord {

@@ -337,7 +337,8 @@ pub fn mcap_beside_log(r: &RunRecord, log: &Path) -> Result<Vec<u8>> {
             r.id
         );
     }
-    let file = std::fs::File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
+    let file =
+        std::fs::File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
     // Mapped, not read: a long log need not fit in memory twice. Safety: read only, and
     // Funnel never writes a log it reads.
     let bytes = unsafe { memmap2::Mmap::map(&file) }
