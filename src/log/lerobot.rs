@@ -786,6 +786,13 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
     let angles = match &task {
         Some(ts) => {
             read_task_space(&ds, ts, &mut positions, &mut notes);
+            notes.extend(rate_against_the_motion(
+                ds.fps,
+                ds.joint_names.len(),
+                ts,
+                &positions,
+                &times,
+            ));
             false
         }
         None => {
@@ -1042,6 +1049,52 @@ fn read_task_space(ds: &Dataset, ts: &TaskSpace, positions: &mut [f64], notes: &
             format!("{} as the gripper", grippers.join(", "))
         }
     ));
+}
+
+/// How fast a person's hand moves when it reaches: peak speeds of 0.5 to 1.5 m/s (the
+/// motor-control literature on reaching; not a figure of Funnel's simulator). A hand
+/// whose fast speed (95th percentile) is far below the low end at the declared rate says
+/// the rate is likely wrong.
+const HAND_FAST_SPEED_M_S: f64 = 0.5;
+
+/// A note when an end effector's motion, at the dataset's declared rate, is far slower
+/// than a hand moves (UMI's hand-held data declares 10 fps and moves as if at about
+/// 60): its fast speed, and the rate at which it would be a hand's.
+fn rate_against_the_motion(
+    fps: f64,
+    width: usize,
+    ts: &TaskSpace,
+    positions: &[f64],
+    times: &[f64],
+) -> Option<String> {
+    let n = times.len();
+    if n < 3 {
+        return None;
+    }
+    let mut speeds: Vec<f64> = (1..n)
+        .filter_map(|t| {
+            let dt = times[t] - times[t - 1];
+            let d2: f64 = ts
+                .position
+                .iter()
+                .map(|&j| (positions[t * width + j] - positions[(t - 1) * width + j]).powi(2))
+                .sum();
+            (dt > 0.0).then(|| d2.sqrt() / dt)
+        })
+        .filter(|v| v.is_finite())
+        .collect();
+    speeds.sort_by(f64::total_cmp);
+    let fast = *speeds.get(speeds.len() * 95 / 100)?;
+    if !(fast > 0.0) || fast * 4.0 >= HAND_FAST_SPEED_M_S {
+        return None;
+    }
+    let implied = fps * HAND_FAST_SPEED_M_S / fast;
+    Some(format!(
+        "the declared rate may not be the recording's: at {} fps the end effector's fast speed (95th percentile) is {:.3} m/s, \
+         under a quarter of a hand's reach (0.5 to 1.5 m/s at the peak); at about {:.0} fps it would be 0.5 m/s. \
+         Explained at the declared rate; the timing of controllers scales with it",
+        fps, fast, implied
+    ))
 }
 
 /// The positions' units: given, else read off the values of the arm's joints; degrees
@@ -1396,6 +1449,38 @@ mod tests {
         ] {
             assert_eq!(task_space(&joints), None, "{joints:?}");
         }
+    }
+
+    #[test]
+    fn a_hand_far_slower_than_people_move_says_the_declared_rate_is_suspect() {
+        let ts = TaskSpace {
+            position: [0, 1, 2],
+            rotation: None,
+        };
+        // A reach of 0.3 m in 1 s, with holds either side, sampled at 60 Hz.
+        let samples: Vec<f64> = (0..180)
+            .map(|t| {
+                let s = ((t as f64 - 60.0) / 60.0).clamp(0.0, 1.0);
+                0.3 * (10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5))
+            })
+            .collect();
+        let positions: Vec<f64> = samples.iter().flat_map(|&x| [x, 0.0, 0.2]).collect();
+        let at = |fps: f64| -> Vec<f64> { (0..180).map(|t| t as f64 / fps).collect() };
+        // Stamped at its own rate, a hand's speed: nothing to say.
+        assert!(rate_against_the_motion(60.0, 3, &ts, &positions, &at(60.0)).is_none());
+        // Declared at 10 fps, it moves six times too slowly: said, with about 60 fps.
+        let note = rate_against_the_motion(10.0, 3, &ts, &positions, &at(10.0)).unwrap();
+        assert!(note.contains("at 10 fps"), "{note}");
+        let implied: f64 = note
+            .split("at about ")
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((40.0..=90.0).contains(&implied), "{note}");
     }
 
     #[test]
