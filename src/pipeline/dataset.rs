@@ -194,12 +194,11 @@ pub fn summarise(
             .collect::<Vec<_>>(),
         tolerance,
     );
-    let symbol_of = |input: usize, cluster: usize| -> Option<usize> {
-        goals
-            .iter()
-            .position(|g| g.input == input && g.cluster == cluster)
-            .map(|k| labels[k])
-    };
+    let label_of: std::collections::HashMap<(usize, usize), usize> = goals
+        .iter()
+        .zip(&labels)
+        .map(|(g, &l)| ((g.input, g.cluster), l))
+        .collect();
     // Each episode's trace in the dataset's symbols.
     let traces: Vec<Option<Vec<usize>>> = inputs
         .iter()
@@ -208,7 +207,7 @@ pub fn summarise(
             input.outcome.as_ref().ok().map(|r| {
                 let mut t: Vec<usize> = Vec::new();
                 for row in &r.trace {
-                    if let Some(s) = symbol_of(i, row.symbol) {
+                    if let Some(&s) = label_of.get(&(i, row.symbol)) {
                         if t.last() != Some(&s) {
                             t.push(s);
                         }
@@ -218,47 +217,44 @@ pub fn summarise(
             })
         })
         .collect();
-    // Symbols numbered by first appearance, episode by episode.
-    let mut order: Vec<usize> = Vec::new();
-    for t in traces.iter().flatten() {
-        for &s in t {
-            if !order.contains(&s) {
-                order.push(s);
-            }
+    // Symbols numbered by first appearance, episode by episode, then the unused ones.
+    let count = labels.iter().max().map_or(0, |m| m + 1);
+    let mut new_of: Vec<Option<usize>> = vec![None; count];
+    let mut next = 0;
+    for &l in traces.iter().flatten().flatten().chain(&labels) {
+        if new_of[l].is_none() {
+            new_of[l] = Some(next);
+            next += 1;
         }
     }
-    for &l in &labels {
-        if !order.contains(&l) {
-            order.push(l);
-        }
-    }
-    let renumber = |s: usize| {
-        order
-            .iter()
-            .position(|&o| o == s)
-            .expect("every label is ordered")
-    };
+    let renumber = |l: usize| new_of[l].expect("every label is ordered");
     let traces: Vec<Option<Vec<usize>>> = traces
         .into_iter()
         .map(|t| t.map(|t| t.into_iter().map(renumber).collect()))
         .collect();
-    let symbols: Vec<DatasetSymbol> = (0..order.len())
-        .map(|s| {
-            let members: Vec<&Goal> = goals
-                .iter()
-                .zip(&labels)
-                .filter(|(_, &l)| renumber(l) == s)
-                .map(|(g, _)| g)
-                .collect();
-            let goal = (0..joints.len())
+    let mut members: Vec<Vec<&Goal>> = vec![Vec::new(); count];
+    for (g, &l) in goals.iter().zip(&labels) {
+        members[renumber(l)].push(g);
+    }
+    let mut episodes_using = vec![0usize; count];
+    for t in traces.iter().flatten() {
+        let mut used: Vec<usize> = t.clone();
+        used.sort_unstable();
+        used.dedup();
+        for s in used {
+            episodes_using[s] += 1;
+        }
+    }
+    let symbols: Vec<DatasetSymbol> = members
+        .iter()
+        .enumerate()
+        .map(|(s, members)| DatasetSymbol {
+            symbol: s,
+            goal: (0..joints.len())
                 .map(|j| mean_finite(members.iter().map(|g| g.raw[j])))
-                .collect();
-            DatasetSymbol {
-                symbol: s,
-                goal,
-                episodes: traces.iter().flatten().filter(|t| t.contains(&s)).count(),
-                members: members.len(),
-            }
+                .collect(),
+            episodes: episodes_using[s],
+            members: members.len(),
         })
         .collect();
     let task = task_trace(&traces.iter().flatten().cloned().collect::<Vec<_>>());
@@ -386,12 +382,7 @@ fn tolerance_of(goals: &[(usize, &[f64])]) -> (f64, String) {
 /// group, in order; then each goal is moved to its nearest centre once (the centres
 /// recomputed), so the order matters little. Labels per goal.
 fn group(goals: &[&[f64]], tolerance: f64) -> Vec<usize> {
-    let centre = |members: &[usize]| -> Vec<f64> {
-        let d = goals.first().map_or(0, |g| g.len());
-        (0..d)
-            .map(|j| mean_finite(members.iter().map(|&m| goals[m][j])))
-            .collect()
-    };
+    let d = goals.first().map_or(0, |g| g.len());
     let nearest = |g: &[f64], centres: &[Vec<f64>]| -> Option<(usize, f64)> {
         centres
             .iter()
@@ -399,22 +390,29 @@ fn group(goals: &[&[f64]], tolerance: f64) -> Vec<usize> {
             .map(|(c, x)| (c, distance(g, x)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
     };
-    let mut members: Vec<Vec<usize>> = Vec::new();
+    // Per group and joint, the sum and count of its members' finite values, in the order
+    // they joined: the centre is their mean.
+    let mut sums: Vec<Vec<(f64, usize)>> = Vec::new();
     let mut centres: Vec<Vec<f64>> = Vec::new();
     let mut labels = vec![0; goals.len()];
     for (i, g) in goals.iter().enumerate() {
-        match nearest(g, &centres) {
-            Some((c, d)) if d <= tolerance => {
-                members[c].push(i);
-                centres[c] = centre(&members[c]);
-                labels[i] = c;
-            }
+        let c = match nearest(g, &centres) {
+            Some((c, dist)) if dist <= tolerance => c,
             _ => {
-                labels[i] = centres.len();
-                members.push(vec![i]);
-                centres.push(g.to_vec());
+                sums.push(vec![(0.0, 0); d]);
+                centres.push(vec![f64::NAN; d]);
+                centres.len() - 1
             }
+        };
+        for (j, v) in g.iter().enumerate().filter(|(_, v)| v.is_finite()) {
+            sums[c][j].0 += v;
+            sums[c][j].1 += 1;
         }
+        centres[c] = sums[c]
+            .iter()
+            .map(|&(sum, n)| if n == 0 { f64::NAN } else { sum / n as f64 })
+            .collect();
+        labels[i] = c;
     }
     // One pass of reassignment to the nearest centre, then labels made dense.
     for (i, g) in goals.iter().enumerate() {
@@ -436,10 +434,18 @@ fn group(goals: &[&[f64]], tolerance: f64) -> Vec<usize> {
 /// The task's trace: the one most episodes have exactly; of as many, the one nearest all
 /// the others (fewest edits in all), then the earliest.
 fn task_trace(traces: &[Vec<usize>]) -> Vec<usize> {
-    let mut best: Option<(usize, usize, &Vec<usize>)> = None;
+    // Each distinct trace once, with how many episodes have it, in first-seen order: a
+    // dataset of one task repeats a few traces many times.
+    let mut distinct: Vec<(&Vec<usize>, usize)> = Vec::new();
     for t in traces {
-        let same = traces.iter().filter(|u| *u == t).count();
-        let edits: usize = traces.iter().map(|u| align(t, u).0).sum();
+        match distinct.iter_mut().find(|(u, _)| *u == t) {
+            Some((_, n)) => *n += 1,
+            None => distinct.push((t, 1)),
+        }
+    }
+    let mut best: Option<(usize, usize, &Vec<usize>)> = None;
+    for &(t, same) in &distinct {
+        let edits: usize = distinct.iter().map(|&(u, n)| n * align(t, u).0).sum();
         let better = match best {
             None => true,
             Some((s, e, _)) => same > s || (same == s && edits < e),

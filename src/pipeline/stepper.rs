@@ -273,8 +273,11 @@ pub struct Snapshot {
     /// Camera frames in the log (none: the workbench gives the camera's space to plots).
     pub frames: usize,
     /// A two-armed robot's arms: each side's name and joint columns (empty for one arm).
-    pub arms: Arc<Vec<(String, Vec<usize>)>>,
+    pub arms: ArmColumns,
 }
+
+/// A two-armed robot's arms: each side's name and its joint columns.
+pub type ArmColumns = Arc<Vec<(String, Vec<usize>)>>;
 
 impl Snapshot {
     pub fn dof(&self) -> usize {
@@ -288,8 +291,9 @@ const HEAVIEST: usize = 64;
 pub struct Stepper {
     /// The recording: every index a stepper hands out is one of its samples.
     demo: Arc<Demo>,
-    /// Its arms, when it has two ([`Snapshot::arms`]).
-    arms: Arc<Vec<(String, Vec<usize>)>>,
+    /// Its arms, when it has two ([`Snapshot::arms`]): found at the first snapshot, so a
+    /// batch run, which takes none, never pays for them.
+    arms: std::sync::OnceLock<ArmColumns>,
     /// What the filter steps on: the recording, or its block means of `every` samples
     /// (see [`Prepared::stream`]).
     stream: Arc<Demo>,
@@ -368,18 +372,8 @@ impl Stepper {
             prepared.scales.clone(),
             inputs.seed,
         );
-        let arms = Arc::new(
-            super::arms::parts(&demo)
-                .map(|parts| {
-                    parts
-                        .iter()
-                        .map(|p| (p.side.name().to_string(), p.columns.clone()))
-                        .collect()
-                })
-                .unwrap_or_default(),
-        );
         Stepper {
-            arms,
+            arms: std::sync::OnceLock::new(),
             times: Arc::new(demo.times.clone()),
             positions: Arc::new(demo.positions.clone()),
             demo,
@@ -759,7 +753,21 @@ impl Stepper {
             heaviest: self.heaviest(),
             done: self.is_done(),
             frames: self.demo.images.len(),
-            arms: self.arms.clone(),
+            arms: self
+                .arms
+                .get_or_init(|| {
+                    Arc::new(
+                        super::arms::parts(&self.demo)
+                            .map(|parts| {
+                                parts
+                                    .iter()
+                                    .map(|p| (p.side.name().to_string(), p.columns.clone()))
+                                    .collect()
+                            })
+                            .unwrap_or_default(),
+                    )
+                })
+                .clone(),
         }
     }
 
