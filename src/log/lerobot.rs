@@ -453,9 +453,9 @@ fn read_columns(path: &Path, columns: &[&str]) -> Result<DataFrame> {
             path.display()
         );
     }
-    let mut file =
+    super::parquet_footer::check_file(path)?;
+    let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    check_parquet_frame(&mut file, len, path)?;
     let read = |file: std::fs::File, columns: &[&str]| {
         quietly(|| {
             ParquetReader::new(file)
@@ -479,37 +479,6 @@ fn read_columns(path: &Path, columns: &[&str]) -> Result<DataFrame> {
         path.display(),
         column.map_or(String::new(), |c| format!(": column {c} cannot be read"))
     ))
-}
-
-/// Parquet's magic, at both ends of a file; the footer's length stands just before the end.
-const PARQUET_MAGIC: &[u8; 4] = b"PAR1";
-
-/// A Parquet file's frame: the magic at both ends and a footer that fits in the file.
-fn check_parquet_frame(file: &mut std::fs::File, len: u64, path: &Path) -> Result<()> {
-    use std::io::{Read, Seek, SeekFrom};
-    let bad = |what: String| anyhow!("{}: not a Parquet file ({what})", path.display());
-    if len < 12 {
-        return Err(bad(format!("{len} bytes; a Parquet file has at least 12")));
-    }
-    let mut head = [0u8; 4];
-    let mut tail = [0u8; 8];
-    file.read_exact(&mut head)
-        .and_then(|_| file.seek(SeekFrom::End(-8)))
-        .and_then(|_| file.read_exact(&mut tail))
-        .and_then(|_| file.seek(SeekFrom::Start(0)))
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    if &head != PARQUET_MAGIC || &tail[4..] != PARQUET_MAGIC {
-        return Err(bad(
-            "it does not begin and end with PAR1: damaged or truncated".into(),
-        ));
-    }
-    let footer = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]) as u64;
-    if footer > len - 12 {
-        return Err(bad(format!(
-            "its footer claims {footer} bytes of the file's {len}: damaged"
-        )));
-    }
-    Ok(())
 }
 
 /// Run `read`, turning a panic inside it into an error that says what failed, with no

@@ -13,6 +13,7 @@ mod joints;
 pub mod lerobot;
 pub mod mcap_records;
 pub mod mcap_scan;
+pub mod parquet_footer;
 pub mod ros;
 pub mod sqlite_bag;
 pub mod velocity;

@@ -161,6 +161,7 @@ fn annotate_file(
     runs: &HashMap<usize, &RunRecord>,
     rows: &HashMap<usize, &crate::pipeline::dataset::EpisodeRow>,
 ) -> Result<(usize, usize)> {
+    crate::log::parquet_footer::check_file(from)?;
     let file =
         std::fs::File::open(from).with_context(|| format!("cannot open {}", from.display()))?;
     let mut df = ParquetReader::new(file)

@@ -95,6 +95,7 @@ fn write_parquet(path: &Path, mut df: DataFrame) -> Result<()> {
 }
 
 pub fn read_parquet(path: &Path) -> Result<DataFrame> {
+    crate::log::parquet_footer::check_file(path)?;
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     ParquetReader::new(file)
