@@ -23,6 +23,9 @@ pub const MAX_ROWS: i64 = 1 << 26;
 pub const MAX_CHUNK_BYTES: i64 = 4 << 30;
 /// Most bytes a page may hold once decompressed (LeRobot's pages are about 1 MB).
 pub const MAX_PAGE_BYTES: i64 = 256 << 20;
+/// Most values a page may declare (polars reserves room for them before decoding; pyarrow
+/// writes at most 20,000 rows a page by default).
+pub const MAX_PAGE_VALUES: i64 = 1 << 24;
 /// Most bytes of a page header read at once; a longer one is refused.
 const MAX_PAGE_HEADER_BYTES: usize = 64 << 10;
 
@@ -92,11 +95,8 @@ fn check_pages(
     chunk: Chunk,
     data_end: u64,
 ) -> std::result::Result<usize, String> {
-    // Some writers put 0 for a dictionary they did not write.
-    let start = chunk
-        .dictionary_page
-        .filter(|&d| d > 0 && d < chunk.data_page)
-        .unwrap_or(chunk.data_page);
+    // Where polars starts reading the chunk: at the dictionary's offset whenever one is given.
+    let start = chunk.dictionary_page.unwrap_or(chunk.data_page);
     let end = start.checked_add(chunk.stored);
     let (start, end) = match end {
         Some(end) if start >= 4 && chunk.stored >= 0 && end as u64 <= data_end => {
@@ -163,37 +163,137 @@ fn walk_footer(bytes: &[u8]) -> std::result::Result<(FooterFacts, Vec<Chunk>), S
     Ok((walk.facts, walk.chunks))
 }
 
-/// Where in FileMetaData the walk is, for the few fields that are counts.
+/// The Thrift structs of a footer and a page header, as parquet.thrift declares them.
+/// polars reads a field by its id as the type it expects, whatever type the file says,
+/// so a field whose declared type differs is refused here: then the walk and polars read
+/// the same bytes the same way. Structs polars does not size anything by (unions of
+/// logical types, encryption) are walked by their declared types.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Place {
     FileMetaData,
-    RowGroups,
+    SchemaElement,
+    KeyValue,
     RowGroup,
-    Columns,
+    SortingColumn,
     ColumnChunk,
     ColumnMetaData,
+    Statistics,
+    PageEncodingStats,
     PageHeader,
+    DataPageHeader,
+    DictionaryPageHeader,
+    DataPageHeaderV2,
     Other,
 }
 
+/// Thrift compact types.
+const BOOL: u8 = 1;
+const I16: u8 = 4;
+const I32: u8 = 5;
+const I64: u8 = 6;
+const BINARY: u8 = 8;
+const LIST: u8 = 9;
+const STRUCT: u8 = 12;
+
+/// What a field must be: its type, a list's element type, and the struct it (or each
+/// element) is.
+#[derive(Debug, Clone, Copy)]
+struct Expect {
+    kind: u8,
+    element: Option<u8>,
+    place: Place,
+}
+
+const fn plain(kind: u8) -> Option<Expect> {
+    Some(Expect {
+        kind,
+        element: None,
+        place: Place::Other,
+    })
+}
+
+const fn list(element: u8, place: Place) -> Option<Expect> {
+    Some(Expect {
+        kind: LIST,
+        element: Some(element),
+        place,
+    })
+}
+
+const fn structure(place: Place) -> Option<Expect> {
+    Some(Expect {
+        kind: STRUCT,
+        element: None,
+        place,
+    })
+}
+
 impl Place {
-    /// The place of field `id` of a struct at `self`.
-    fn field(self, id: i16) -> Place {
+    /// What field `id` of this struct must be; `None` for a field polars skips.
+    fn expect(self, id: i16) -> Option<Expect> {
+        use Place::*;
         match (self, id) {
-            (Place::FileMetaData, 4) => Place::RowGroups,
-            (Place::RowGroup, 1) => Place::Columns,
-            (Place::ColumnChunk, 3) => Place::ColumnMetaData,
-            _ => Place::Other,
+            (Other, _) => None,
+            (FileMetaData, 1) => plain(I32),
+            (FileMetaData, 2) => list(STRUCT, SchemaElement),
+            (FileMetaData, 3) => plain(I64),
+            (FileMetaData, 4) => list(STRUCT, RowGroup),
+            (FileMetaData, 5) => list(STRUCT, KeyValue),
+            (FileMetaData, 6) => plain(BINARY),
+            (FileMetaData, 7) => list(STRUCT, Other),
+            (FileMetaData, 8) => structure(Other),
+            (FileMetaData, 9) => plain(BINARY),
+            (SchemaElement, 1..=3 | 5..=9) => plain(I32),
+            (SchemaElement, 4) => plain(BINARY),
+            (SchemaElement, 10) => structure(Other),
+            (KeyValue, 1 | 2) => plain(BINARY),
+            (RowGroup, 1) => list(STRUCT, ColumnChunk),
+            (RowGroup, 2 | 3 | 5 | 6) => plain(I64),
+            (RowGroup, 4) => list(STRUCT, SortingColumn),
+            (RowGroup, 7) => plain(I16),
+            (SortingColumn, 1) => plain(I32),
+            (SortingColumn, 2 | 3) => plain(BOOL),
+            (ColumnChunk, 1 | 9) => plain(BINARY),
+            (ColumnChunk, 2 | 4 | 6) => plain(I64),
+            (ColumnChunk, 3) => structure(ColumnMetaData),
+            (ColumnChunk, 5 | 7) => plain(I32),
+            (ColumnChunk, 8) => structure(Other),
+            (ColumnMetaData, 1 | 4 | 15) => plain(I32),
+            (ColumnMetaData, 2) => list(I32, Other),
+            (ColumnMetaData, 3) => list(BINARY, Other),
+            (ColumnMetaData, 5..=7 | 9..=11 | 14) => plain(I64),
+            (ColumnMetaData, 8) => list(STRUCT, KeyValue),
+            (ColumnMetaData, 12) => structure(Statistics),
+            (ColumnMetaData, 13) => list(STRUCT, PageEncodingStats),
+            (ColumnMetaData, 16 | 17) => structure(Other),
+            (Statistics, 1 | 2 | 5 | 6) => plain(BINARY),
+            (Statistics, 3 | 4) => plain(I64),
+            (Statistics, 7 | 8) => plain(BOOL),
+            (PageEncodingStats, 1..=3) => plain(I32),
+            (PageHeader, 1..=4) => plain(I32),
+            (PageHeader, 5) => structure(DataPageHeader),
+            (PageHeader, 6) => structure(Other),
+            (PageHeader, 7) => structure(DictionaryPageHeader),
+            (PageHeader, 8) => structure(DataPageHeaderV2),
+            (DataPageHeader, 1..=4) => plain(I32),
+            (DataPageHeader, 5) => structure(Statistics),
+            (DictionaryPageHeader, 1 | 2) => plain(I32),
+            (DictionaryPageHeader, 3) => plain(BOOL),
+            (DataPageHeaderV2, 1..=6) => plain(I32),
+            (DataPageHeaderV2, 7) => plain(BOOL),
+            (DataPageHeaderV2, 8) => structure(Statistics),
+            _ => None,
         }
     }
+}
 
-    /// The place of an element of a list at `self`.
-    fn element(self) -> Place {
-        match self {
-            Place::RowGroups => Place::RowGroup,
-            Place::Columns => Place::ColumnChunk,
-            _ => Place::Other,
-        }
+/// Whether a declared type reads as the wanted one: the integers are all zigzag
+/// varints, and a boolean is true or false in its type.
+fn reads_as(declared: u8, wanted: u8) -> bool {
+    match wanted {
+        I16 | I32 | I64 => matches!(declared, I16 | I32 | I64),
+        BOOL => matches!(declared, 1 | 2),
+        _ => declared == wanted,
     }
 }
 
@@ -293,8 +393,28 @@ impl Walk<'_> {
             } else {
                 id.wrapping_add(i16::from(delta))
             };
-            let field = place.field(id);
-            if matches!(kind, 5 | 6) {
+            let field = match place.expect(id) {
+                Some(want) => {
+                    if !reads_as(kind, want.kind) {
+                        return Err(format!(
+                            "field {id} of a {place:?} at byte {} has Thrift type {kind}; expected {}",
+                            self.at, want.kind
+                        ));
+                    }
+                    if let Some(element) = want.element {
+                        let declared = self.bytes.get(self.at).map_or(0, |h| h & 0x0f);
+                        if !reads_as(declared, element) {
+                            return Err(format!(
+                                "the list in field {id} of a {place:?} at byte {} holds Thrift type {declared}; expected {element}",
+                                self.at
+                            ));
+                        }
+                    }
+                    want.place
+                }
+                None => Place::Other,
+            };
+            if matches!(kind, I16 | I32 | I64) {
                 let value = self.zigzag()?;
                 self.bound(place, id, value)?;
                 match (place, id) {
@@ -319,6 +439,13 @@ impl Walk<'_> {
             (Place::ColumnMetaData, 5) => ("a column chunk's value count", MAX_ROWS * 16),
             (Place::ColumnMetaData, 6) => ("a column chunk's size", MAX_CHUNK_BYTES),
             (Place::ColumnMetaData, 7) => ("a column chunk's stored size", MAX_CHUNK_BYTES),
+            // num_values, and in a v2 header num_nulls and num_rows.
+            (Place::DataPageHeader | Place::DictionaryPageHeader, 1) => {
+                ("a page's value count", MAX_PAGE_VALUES)
+            }
+            (Place::DataPageHeaderV2, 1..=3) => ("a page's value count", MAX_PAGE_VALUES),
+            // A v2 header's level lengths.
+            (Place::DataPageHeaderV2, 5 | 6) => ("a page's level length", MAX_PAGE_BYTES),
             _ => return Ok(()),
         };
         if !(0..=most).contains(&value) {
@@ -353,14 +480,14 @@ impl Walk<'_> {
                 let short = u64::from(header >> 4);
                 let declared = if short == 15 { self.varint()? } else { short };
                 let n = self.count(declared, 1, "list")?;
-                if place == Place::RowGroups {
+                if place == Place::RowGroup {
                     self.facts.row_groups = n;
                 }
                 for _ in 0..n {
                     match element {
                         // A boolean in a list takes a byte of its own.
                         1 | 2 => self.skip(1)?,
-                        _ => self.value(element, depth + 1, place.element())?,
+                        _ => self.value(element, depth + 1, place)?,
                     }
                 }
                 Ok(())
@@ -498,14 +625,30 @@ mod tests {
     }
 
     #[test]
+    fn a_field_of_another_type_than_parquet_declares_is_refused() {
+        // FileMetaData field 5 (key-value metadata, a list) declared as an i32: polars
+        // would read it as a list regardless.
+        let mut bytes = footer(10, 1);
+        bytes.pop();
+        bytes.extend([0x15, 0x02, 0x00]);
+        let why = check_footer(&bytes).unwrap_err();
+        assert!(
+            why.contains("field 5 of a FileMetaData") && why.contains("expected 9"),
+            "{why}"
+        );
+    }
+
+    #[test]
     fn truncation_and_deep_nesting_are_refused() {
         let whole = footer(10, 2);
         for cut in 0..whole.len() {
             assert!(check_footer(&whole[..cut]).is_err(), "cut at {cut}");
         }
-        // A struct inside a struct, 100 deep.
-        let deep: Vec<u8> = std::iter::repeat_n(0x1c, 100)
-            .chain(std::iter::repeat_n(0, 101))
+        // A struct inside a struct, 100 deep, in the one field of FileMetaData that is a
+        // struct walked by its declared types (field 8, encryption).
+        let deep: Vec<u8> = std::iter::once(0x8c)
+            .chain(std::iter::repeat_n(0x1c, 100))
+            .chain(std::iter::repeat_n(0, 102))
             .collect();
         assert!(check_footer(&deep).unwrap_err().contains("deeper"));
     }
