@@ -4,55 +4,11 @@
 
 mod common;
 
+use common::{frames, write_parquet};
 use funnel::log::{describe, load_demo, velocity, AngleUnits, Demo, LoadOptions};
 use polars::prelude::*;
 use std::path::Path;
 use std::sync::Arc;
-
-/// A frame table: `observation.state` as fixed-size lists of `state_type`, the rest as
-/// LeRobot writes them.
-fn frames(
-    rows: &[(usize, &[f64], f64)],
-    width: usize,
-    state_type: DataType,
-    first_index: usize,
-) -> DataFrame {
-    let state: Vec<Series> = rows
-        .iter()
-        .map(|(_, p, _)| Series::new("".into(), p.to_vec()))
-        .collect();
-    let state = Series::new("observation.state".into(), state)
-        .cast(&DataType::Array(Box::new(state_type), width))
-        .unwrap();
-    let n = rows.len();
-    DataFrame::new_infer_height(vec![
-        state.into(),
-        Series::new(
-            "timestamp".into(),
-            rows.iter().map(|r| r.2).collect::<Vec<f64>>(),
-        )
-        .into(),
-        Series::new("frame_index".into(), (0..n as i64).collect::<Vec<_>>()).into(),
-        Series::new(
-            "episode_index".into(),
-            rows.iter().map(|r| r.0 as i64).collect::<Vec<_>>(),
-        )
-        .into(),
-        Series::new(
-            "index".into(),
-            (first_index as i64..(first_index + n) as i64).collect::<Vec<_>>(),
-        )
-        .into(),
-        Series::new("task_index".into(), vec![0i64; n]).into(),
-    ])
-    .unwrap()
-}
-
-fn write_parquet(path: &Path, df: &mut DataFrame) {
-    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-    let f = std::fs::File::create(path).unwrap();
-    ParquetWriter::new(f).finish(df).unwrap();
-}
 
 fn info_json(
     version: &str,

@@ -4,6 +4,7 @@
 
 mod cluster;
 pub mod full_rate;
+pub mod grasps;
 pub mod motions;
 mod near;
 mod peaks;
@@ -187,27 +188,55 @@ fn extract_segments(
     let prof = motions::profile(demo);
     let mut remarks = Vec::new();
     let mut warnings = Vec::new();
-    let (seg, segment_ends, reading, holds) =
-        if cfg.segments.segmenter == crate::inference::Segmenter::Rests {
-            let (m, ends, end_only) = motions::segment(demo, &prof, &[], &noise);
-            remarks.push(format!(
-                "rests segmenter: {} rest(s); controllers are the moves between them",
-                prof.rests.len()
-            ));
-            name_end_symbols(demo, &m, &end_only, &mut remarks);
-            (m, ends, Reading::Rests, rest_spans(&prof))
-        } else {
-            let seg = segments::segment(
-                demo,
-                &dips,
-                &noise,
-                &settings,
-                tell.part(0.0, GROUPING_SHARE),
-            );
-            let read = choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings);
-            tell.done(GROUPING_SHARE);
-            read
-        };
+    let (seg, segment_ends, reading, holds) = if cfg.segments.segmenter
+        == crate::inference::Segmenter::Rests
+    {
+        let (m, ends, end_only) = motions::segment(demo, &prof, &[], &noise);
+        remarks.push(format!(
+            "rests segmenter: {} rest(s); controllers are the moves between them",
+            prof.rests.len()
+        ));
+        name_end_symbols(demo, &m, &end_only, &mut remarks);
+        (m, ends, Reading::Rests, rest_spans(&prof))
+    } else {
+        let seg = segments::segment(
+            demo,
+            &dips,
+            &noise,
+            &settings,
+            tell.part(0.0, GROUPING_SHARE),
+        );
+        let (seg, ends, reading, holds, end_only) =
+            choose_reading(demo, &prof, seg, &noise, &mut remarks, &mut warnings);
+        tell.done(GROUPING_SHARE);
+        match grasps::anchor(demo, &prof, &seg, &ends, &noise) {
+            Some(a) => {
+                let opens = a.events.iter().filter(|e| e.opens).count();
+                remarks.push(format!(
+                        "gripper: {} event(s) ({opens} open, {} close; a turn of at least {:.0}% of the gripper's travel here), each the start of a \
+                         controller ({} added to the {} reading's cuts); of its cuts, {} within a move (the arm neither slowed nor switched there) \
+                         and {} correcting the arm's move before them (the move out under {:.0}% of the move in) are left out: {} controller(s)",
+                        a.events.len(),
+                        a.events.len() - opens,
+                        100.0 * grasps::EVENT_SHARE,
+                        a.added,
+                        reading.name(),
+                        a.mid_move,
+                        a.corrections,
+                        100.0 * visits::CORRECTION_SHARE,
+                        a.segmentation.starts.len(),
+                    ));
+                name_end_symbols(demo, &a.segmentation, &a.end_only, &mut remarks);
+                (a.segmentation, a.ends, reading, holds)
+            }
+            None => {
+                if !end_only.is_empty() {
+                    name_end_symbols(demo, &seg, &end_only, &mut remarks);
+                }
+                (seg, ends, reading, holds)
+            }
+        }
+    };
     let n = demo.len();
     let ends: Vec<usize> = seg
         .starts
@@ -352,6 +381,7 @@ fn choose_reading(
     Vec<motions::SegmentEnd>,
     Reading,
     Vec<(usize, usize)>,
+    Vec<bool>,
 ) {
     let proportional = seg.starts.len();
     let inner_rests = prof.departures(demo.len()).len();
@@ -382,8 +412,13 @@ fn choose_reading(
                 v.corrections,
                 1000.0 * v.half_window as f64 * prof.sample_interval,
             ));
-            name_end_symbols(demo, &v.segmentation, &v.end_only, remarks);
-            return (v.segmentation, v.ends, Reading::Visits, v.dwells);
+            return (
+                v.segmentation,
+                v.ends,
+                Reading::Visits,
+                v.dwells,
+                v.end_only,
+            );
         }
     }
     if inner_rests >= 1 {
@@ -411,8 +446,7 @@ fn choose_reading(
                     proportional as f64 / ends.len() as f64
                 ));
             }
-            name_end_symbols(demo, &m, &end_only, remarks);
-            return (m, ends, Reading::Rests, rest_spans(prof));
+            return (m, ends, Reading::Rests, rest_spans(prof), end_only);
         }
     }
     // No rests to anchor the moves: say so when the switches found look smooth (a planner
@@ -434,6 +468,7 @@ fn choose_reading(
         fold_initial_rest(demo, prof, seg),
         vec![],
         Reading::Proportional,
+        vec![],
         vec![],
     )
 }

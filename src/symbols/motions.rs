@@ -35,6 +35,9 @@ pub const REPEATABILITY_SHARE: f64 = 0.01;
 /// A jump between consecutive merge heights this large separates one goal's visits from
 /// distinct goals.
 pub const GAP_RATIO: f64 = 25.0;
+/// A segment moves a joint when its goal is this share of the joint's range in the log
+/// from where the segment began.
+pub const ARM_MOVE_SHARE: f64 = 0.05;
 
 /// Where the arm is at rest: samples `start..end`; `end` is where it sets off again.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -603,8 +606,14 @@ pub fn group_with_anchors(points: &[Vec<f64>], precise: &[bool], var: &[f64]) ->
             .map(|(c, m)| (c, dist(&points[i], m)))
             .collect();
         d.sort_by(|x, y| x.1.total_cmp(&y.1));
-        // Distances are squared: "half as far" is a quarter.
-        if d.len() == 1 || d[0].1 <= 0.25 * d[1].1 {
+        // Distances are squared: "half as far" is a quarter. With one group there is no
+        // other to be nearer than: the point joins it only where grouping would merge it
+        // (within the cost of the parameters it saves, as in [`group_goals`]).
+        let joins = match d.get(1) {
+            Some(second) => d[0].1 <= 0.25 * second.1,
+            None => 0.5 * d[0].1 < var.len() as f64 * (points.len() as f64).ln(),
+        };
+        if joins {
             labels[i] = d[0].0;
         } else {
             leftover.push(i);
@@ -927,9 +936,9 @@ pub(super) fn assemble(
         } else {
             goals[i - 1].clone()
         };
-        joints
-            .into_iter()
-            .any(|j| prof.moving[j] && (goals[i][j] - from[j]).abs() > 0.05 * prof.range[j])
+        joints.into_iter().any(|j| {
+            prof.moving[j] && (goals[i][j] - from[j]).abs() > ARM_MOVE_SHARE * prof.range[j]
+        })
     };
     let end_only: Vec<bool> = (0..goals.len())
         .map(|i| arm < d && !moved(i, 0..arm) && moved(i, arm..d))

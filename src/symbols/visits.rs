@@ -235,11 +235,26 @@ struct Speed {
     fast_speed: f64,
 }
 
+/// The speed of `joints` at every sample, each joint scaled by its fast speed and read
+/// over ±`h` samples, as [`read`] reads it.
+pub fn speed_of(demo: &Demo, prof: &MotionProfile, h: usize, joints: &[usize]) -> Option<Vec<f64>> {
+    Speed::read_joints(demo, prof, h, |j| joints.contains(&j)).map(|s| s.speed)
+}
+
 impl Speed {
     fn read(demo: &Demo, prof: &MotionProfile, h: usize) -> Option<Speed> {
+        Speed::read_joints(demo, prof, h, |_| true)
+    }
+
+    fn read_joints(
+        demo: &Demo,
+        prof: &MotionProfile,
+        h: usize,
+        take: impl Fn(usize) -> bool,
+    ) -> Option<Speed> {
         let (n, d) = (demo.len(), demo.dof());
         let slope = windowed_slope(demo, h);
-        let joints: Vec<usize> = (0..d).filter(|&j| prof.moving[j]).collect();
+        let joints: Vec<usize> = (0..d).filter(|&j| prof.moving[j] && take(j)).collect();
         if joints.is_empty() {
             return None;
         }
