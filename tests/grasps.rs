@@ -68,7 +68,7 @@ fn sample(fps: f64, tremor: f64, drop_every: Option<usize>) -> Vec<(f64, [f64; 6
             break;
         }
         i += 1;
-        if drop_every.is_some_and(|k| i % k == 0) {
+        if drop_every.is_some_and(|k| i.is_multiple_of(k)) {
             continue;
         }
         let k = keys.iter().rposition(|(s, _)| *s <= t).unwrap();

@@ -363,6 +363,11 @@ fn name_end_symbols(
     }
 }
 
+/// Where the arm held (samples `start..end`), and per segment whether only end joints
+/// moved in it (empty where the reading does not say).
+type Holds = Vec<(usize, usize)>;
+type EndOnly = Vec<bool>;
+
 /// The proportional model makes at least this many controllers per move between rests
 /// before the moves are taken as the controllers.
 pub const OVERSPLIT: usize = 2;
@@ -380,8 +385,8 @@ fn choose_reading(
     segments::Segmentation,
     Vec<motions::SegmentEnd>,
     Reading,
-    Vec<(usize, usize)>,
-    Vec<bool>,
+    Holds,
+    EndOnly,
 ) {
     let proportional = seg.starts.len();
     let inner_rests = prof.departures(demo.len()).len();
