@@ -6,6 +6,7 @@ dataset, as it is, resampled from 30 to 29 fps (linear interpolation), with 1% m
 each is explained and its trace compared with the original's.
 
 usage: scripts/real-samples-stability.py FUNNEL   (needs pyarrow and numpy)
+KEEP=DIR keeps the variants' datasets in DIR/epN/ to look at them.
 """
 import json, os, subprocess, sys, tempfile
 
@@ -70,6 +71,8 @@ for e in sorted(set(episode.tolist())):
         "1% frames lost": (30, np.delete(s, np.arange(50, len(t), 100), axis=0), np.delete(t, np.arange(50, len(t), 100))),
     }
     with tempfile.TemporaryDirectory() as tmp:
+        if os.environ.get("KEEP"):
+            tmp = os.environ["KEEP"] + f"/ep{e}"
         got = {}
         for name, (fps, vs, vt) in variants.items():
             root = os.path.join(tmp, name.replace(" ", "_").replace("%", ""))
