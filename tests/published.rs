@@ -190,6 +190,39 @@ fn reachy_2_as_published_loads_its_layout_and_its_right_arm_does_the_task() {
 
 /// A two-armed robot (ALOHA's joint names) whose left arm holds while the right makes
 /// two reaches, then moves while the right holds.
+/// Reachy 2's left arm in the shared episode 1: it sways a little (0.14 rad, about a
+/// sixth of the right arm's travel) about as fast as a slow reach, and its gripper never
+/// acts: it takes no part in the task.
+#[test]
+fn an_arm_that_only_sways_with_its_gripper_still_is_idle() {
+    let mut rows = reachy_rows(&GOALS);
+    for (t, row) in rows.iter_mut().enumerate() {
+        let phase = 2.0 * std::f64::consts::PI * t as f64 / FPS;
+        for (j, v) in row.iter_mut().take(7).enumerate() {
+            *v = 0.1 + 0.07 * (phase + j as f64).sin();
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("reachy");
+    write_reachy(&root, &rows);
+    let demo = load_demo(&root, &LoadOptions::default()).unwrap();
+    let parts = arms::parts(&demo).expect("two arms");
+    let left = &parts[0];
+    assert!(
+        left.fast_speed >= funnel::pipeline::arms::IDLE_SHARE * parts[1].fast_speed,
+        "the sway is not slow: {} against {}",
+        left.fast_speed,
+        parts[1].fast_speed
+    );
+    assert!(left.idle, "{left:?}");
+    let why = left.idle_why.as_deref().unwrap();
+    assert!(
+        why.contains("gripper never acts") && why.contains("under 25%"),
+        "{why}"
+    );
+    assert!(!parts[1].idle);
+}
+
 #[test]
 fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
     let joints = [

@@ -101,11 +101,10 @@ fn two_arms_text(both: &crate::pipeline::arms::TwoArms) -> String {
                 out.push_str(&r.to_text());
             }
             None => out.push_str(&format!(
-                "== the {} arm ({}) ==\nidle: its fast speed {:.3} is under {:.0}% of the other arm's; held throughout, not explained\n",
+                "== the {} arm ({}) ==\nidle: {}; held throughout, not explained\n",
                 arm.side.name(),
                 arm.joints.join(", "),
-                arm.fast_speed,
-                crate::pipeline::arms::IDLE_SHARE * 100.0
+                arm.idle_why.as_deref().unwrap_or("it does not move"),
             )),
         }
         out.push('\n');

@@ -21,8 +21,11 @@ pub struct ArmPart {
     pub joints: Vec<String>,
     /// 95th percentile of the norm of its arm joints' velocity.
     pub fast_speed: f64,
-    /// Under [`IDLE_SHARE`] of the other arm's fast speed.
+    /// Under [`IDLE_SHARE`] of the other arm's fast speed, or its gripper idle and its
+    /// joints travelling under a quarter of the other arm's.
     pub idle: bool,
+    /// Why it is idle, for the output.
+    pub idle_why: Option<String>,
 }
 
 /// The demo's two arms, left then right, when its modelled joints are two arms that both
@@ -55,6 +58,57 @@ pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
         crate::scoring::quantile(&speeds, 0.95)
     };
     let speeds = [fast(&arms[0].joints), fast(&arms[1].joints)];
+    // How far each arm's joints travel (the largest joint's range), and whether its
+    // gripper acts at all.
+    let travel = |joints: &[usize]| {
+        joints
+            .iter()
+            .map(|&j| {
+                let (lo, hi) = (0..n)
+                    .map(|t| demo.positions[t * d + j])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                        (a.min(p), b.max(p))
+                    });
+                hi - lo
+            })
+            .fold(0.0, f64::max)
+    };
+    let travels = [travel(&arms[0].joints), travel(&arms[1].joints)];
+    let h = ((crate::symbols::visits::TREMOR_HALF_WINDOW_S / demo.sample_interval()).round()
+        as usize)
+        .max(1);
+    // A gripper acts when it turns (a quarter of its own travel) and travels a quarter
+    // as far as the other arm's gripper at least (a held gripper's jitter turns too).
+    let grip_travel = [travel(&arms[0].grippers), travel(&arms[1].grippers)];
+    let grips = |i: usize| {
+        let far = arms[1 - i].grippers.is_empty()
+            || grip_travel[i] >= crate::symbols::grasps::EVENT_SHARE * grip_travel[1 - i];
+        far && arms[i]
+            .grippers
+            .iter()
+            .any(|&j| !crate::symbols::grasps::events_of(demo, j, h).is_empty())
+    };
+    // Slow beside the other, or (its gripper never acting) drifting over under a quarter
+    // of the other's travel, as a gripper event is a quarter of its own.
+    let idle_why = |i: usize| -> Option<String> {
+        let share = crate::symbols::grasps::EVENT_SHARE;
+        if !(speeds[i] >= IDLE_SHARE * speeds[1 - i]) {
+            Some(format!(
+                "its fast speed {:.3} is under {:.0}% of the other arm's",
+                speeds[i],
+                100.0 * IDLE_SHARE
+            ))
+        } else if !grips(i) && travels[i] < share * travels[1 - i] {
+            Some(format!(
+                "its gripper never acts and its joints travel {:.3}, under {:.0}% of the other arm's {:.3}",
+                travels[i],
+                100.0 * share,
+                travels[1 - i]
+            ))
+        } else {
+            None
+        }
+    };
     let part = |i: usize| {
         let columns = arms[i].all();
         ArmPart {
@@ -65,7 +119,8 @@ pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
                 .collect(),
             columns,
             fast_speed: speeds[i],
-            idle: !(speeds[i] >= IDLE_SHARE * speeds[1 - i]),
+            idle: idle_why(i).is_some(),
+            idle_why: idle_why(i),
         }
     };
     Some([part(0), part(1)])
@@ -77,6 +132,7 @@ pub struct ArmRun {
     pub side: Side,
     pub joints: Vec<String>,
     pub idle: bool,
+    pub idle_why: Option<String>,
     pub fast_speed: f64,
     /// Samples `start..end` where the arm is at rest (the motions reading's rests).
     pub rests: Vec<(usize, usize)>,
@@ -177,6 +233,7 @@ pub fn combine(demo: &Demo, runs: Vec<(ArmPart, Option<RunRecord>)>) -> TwoArms 
                 side: part.side,
                 joints: part.joints,
                 idle: part.idle,
+                idle_why: part.idle_why,
                 fast_speed: part.fast_speed,
                 rests,
                 record,
