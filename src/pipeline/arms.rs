@@ -32,16 +32,18 @@ pub struct ArmPart {
 /// move; None for a one-armed demo.
 pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
     let (n, d) = (demo.len(), demo.dof());
-    let moving: Vec<bool> = (0..d)
+    // Each joint's range over the demo: whether it moves, and how far an arm travels.
+    let range: Vec<f64> = (0..d)
         .map(|j| {
             let (lo, hi) = (0..n)
                 .map(|t| demo.positions[t * d + j])
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
                     (a.min(p), b.max(p))
                 });
-            hi - lo > 1e-6
+            hi - lo
         })
         .collect();
+    let moving: Vec<bool> = range.iter().map(|r| *r > 1e-6).collect();
     let arms = two_arms(&demo.joint_names, &moving, RobotModel::is_gripper_name)?;
     let fast = |joints: &[usize]| {
         let mut speeds: Vec<f64> = (0..n)
@@ -60,19 +62,7 @@ pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
     let speeds = [fast(&arms[0].joints), fast(&arms[1].joints)];
     // How far each arm's joints travel (the largest joint's range), and whether its
     // gripper acts at all.
-    let travel = |joints: &[usize]| {
-        joints
-            .iter()
-            .map(|&j| {
-                let (lo, hi) = (0..n)
-                    .map(|t| demo.positions[t * d + j])
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                        (a.min(p), b.max(p))
-                    });
-                hi - lo
-            })
-            .fold(0.0, f64::max)
-    };
+    let travel = |joints: &[usize]| joints.iter().map(|&j| range[j]).fold(0.0, f64::max);
     let travels = [travel(&arms[0].joints), travel(&arms[1].joints)];
     let h = ((crate::symbols::visits::TREMOR_HALF_WINDOW_S / demo.sample_interval()).round()
         as usize)
@@ -111,6 +101,7 @@ pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
     };
     let part = |i: usize| {
         let columns = arms[i].all();
+        let idle_why = idle_why(i);
         ArmPart {
             side: arms[i].side,
             joints: columns
@@ -119,8 +110,8 @@ pub fn parts(demo: &Demo) -> Option<[ArmPart; 2]> {
                 .collect(),
             columns,
             fast_speed: speeds[i],
-            idle: idle_why(i).is_some(),
-            idle_why: idle_why(i),
+            idle: idle_why.is_some(),
+            idle_why,
         }
     };
     Some([part(0), part(1)])

@@ -156,6 +156,15 @@ pub fn anchor(
                 })
             })
     };
+    // Two places are one when no arm joint differs by a twentieth of its range (the share
+    // by which a segment is an arm move at all).
+    let same = |p: &[f64], q: &[f64]| {
+        p.iter()
+            .zip(q)
+            .all(|(a, b)| (a - b).abs() <= motions::ARM_MOVE_SHARE)
+    };
+    let cut_places: Vec<Vec<f64>> = candidates.iter().map(|&c| place(c)).collect();
+    let end_place = place(n - 1);
     let mut unslowed = 0;
     let mut kept: Vec<usize> = Vec::new();
     let mut corrections = 0;
@@ -165,34 +174,24 @@ pub fn anchor(
             continue;
         }
         let prev = place(kept.last().copied().unwrap_or(0));
-        let here = place(b);
-        // No arm joint goes a twentieth of its range (the share by which a segment is an
-        // arm move at all) before the next cut: the arm holds, and what moves is the
-        // gripper, whose events are added below.
-        let same = |p: &[f64], q: &[f64]| {
-            p.iter()
-                .zip(q)
-                .all(|(a, b)| (a - b).abs() <= motions::ARM_MOVE_SHARE)
-        };
-        let holds = same(
-            &here,
-            &place(candidates.get(i + 1).copied().unwrap_or(n - 1)),
-        );
+        let here = &cut_places[i];
+        // The arm holds until the next cut: what moves is the gripper, whose events are
+        // added below.
+        let holds = same(here, cut_places.get(i + 1).unwrap_or(&end_place));
         // Where the arm goes next: the first later cut it moved to (past a gripper's).
-        let next = candidates[i + 1..]
+        let next = cut_places[i + 1..]
             .iter()
-            .map(|&c| place(c))
-            .find(|p| !same(&here, p))
-            .unwrap_or_else(|| place(n - 1));
+            .find(|p| !same(here, p))
+            .unwrap_or(&end_place);
         // A place where the gripper acted while the arm held is a goal of its own, on the
         // way or not.
         let from = if i == 0 { 0 } else { candidates[i - 1] };
         let gripper_acted = events
             .iter()
-            .any(|e| e.start + window >= from && e.start <= b && same(&place(e.start), &here));
+            .any(|e| e.start + window >= from && e.start <= b && same(&place(e.start), here));
         let corrects = person
             && !gripper_acted
-            && off_the_way(&prev, &here, &next) < CORRECTION_SHARE * distance(&prev, &next);
+            && off_the_way(&prev, here, next) < CORRECTION_SHARE * distance(&prev, next);
         if holds || corrects {
             corrections += 1;
             continue;
@@ -208,19 +207,15 @@ pub fn anchor(
         // Where the reading cut before the event's start, the arm holding from its cut
         // to the event (a gripper segment of its own), or within the event, its cut stands.
         let after = if k == 0 { 0 } else { events[k - 1].end };
-        let held = |c: usize| {
-            let (p, q) = (place(c), place(e.start));
-            p.iter()
-                .zip(&q)
-                .all(|(a, b)| (a - b).abs() <= motions::ARM_MOVE_SHARE)
-        };
+        let at_start = place(e.start);
         let snapped = candidates
             .iter()
-            .copied()
-            .filter(|&c| {
+            .zip(&cut_places)
+            .filter(|&(&c, p)| {
                 c <= e.end.max(e.start + window)
-                    && (c + window >= e.start || (c >= after && held(c)))
+                    && (c + window >= e.start || (c >= after && same(p, &at_start)))
             })
+            .map(|(&c, _)| c)
             .min_by_key(|&c| c.abs_diff(e.start));
         all.push((snapped.unwrap_or(e.start), true));
     }
