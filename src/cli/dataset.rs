@@ -158,7 +158,7 @@ fn dataset_text(r: &crate::session::dataset::DatasetReport) -> String {
     );
     let _ = writeln!(
         out,
-        "symbols: {} over {} episode(s); goals within {:.3} are one symbol ({})",
+        "symbols: {} over {} episode(s); a goal no alignment placed joins a symbol within {:.3} ({})",
         s.symbols.len(),
         s.episodes.len(),
         s.tolerance,

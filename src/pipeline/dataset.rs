@@ -5,8 +5,9 @@
 //! it misses, adds or swaps; and where each episode idles (its start, its end, inside).
 //!
 //! Every scale is the dataset's own: joints are weighed by their travel over the dataset,
-//! and two goals are one symbol when they are closer than half the distance that
-//! separates distinct goals within an episode (the median over episodes).
+//! and the symbols are found by aligning the episodes' steps ([`super::steps`]): the same
+//! step of a task scatters across episodes further than one episode's places lie apart,
+//! so the order of the steps, not one distance, says which goals are one place.
 
 use super::record::RunRecord;
 use crate::log::Demo;
@@ -124,10 +125,11 @@ pub struct DatasetSummary {
     pub symbols: Vec<DatasetSymbol>,
     pub task_program: TaskProgram,
     pub idle: Vec<IdleSpan>,
-    /// Two goals closer than this (in units of each joint's travel over the dataset) are
-    /// one symbol.
+    /// A goal no alignment of steps placed joins the nearest symbol whose centre is
+    /// within this (in units of each joint's travel over the dataset): the median distance
+    /// between aligned steps' goals.
     pub tolerance: f64,
-    /// How the tolerance was found.
+    /// How the symbols were found.
     pub tolerance_from: String,
 }
 
@@ -181,19 +183,37 @@ pub fn summarise(
             });
         }
     }
-    let (tolerance, tolerance_from) = tolerance_of(
-        &goals
-            .iter()
-            .map(|g| (g.input, g.scaled.as_slice()))
-            .collect::<Vec<_>>(),
-    );
-    let labels = group(
+    // Each episode's steps, as indices into `goals`, in order (repeats merged).
+    let index_of: std::collections::HashMap<(usize, usize), usize> = goals
+        .iter()
+        .enumerate()
+        .map(|(k, g)| ((g.input, g.cluster), k))
+        .collect();
+    let steps: Vec<Vec<usize>> = inputs
+        .iter()
+        .enumerate()
+        .map(|(i, input)| {
+            let mut s: Vec<usize> = Vec::new();
+            if let Ok(r) = &input.outcome {
+                for row in &r.trace {
+                    if let Some(&k) = index_of.get(&(i, row.symbol)) {
+                        if s.last() != Some(&k) {
+                            s.push(k);
+                        }
+                    }
+                }
+            }
+            s
+        })
+        .collect();
+    let found = super::steps::labels(
         &goals
             .iter()
             .map(|g| g.scaled.as_slice())
             .collect::<Vec<_>>(),
-        tolerance,
+        &steps,
     );
+    let (labels, tolerance, tolerance_from) = (found.of_goal, found.join_within, found.how);
     let label_of: std::collections::HashMap<(usize, usize), usize> = goals
         .iter()
         .zip(&labels)
@@ -330,7 +350,7 @@ fn mean_finite(values: impl Iterator<Item = f64>) -> f64 {
 }
 
 /// Distance between two scaled goals over the joints both give.
-fn distance(a: &[f64], b: &[f64]) -> f64 {
+pub(super) fn distance(a: &[f64], b: &[f64]) -> f64 {
     let (sum, count) = a
         .iter()
         .zip(b)
@@ -341,94 +361,6 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
     } else {
         sum.sqrt()
     }
-}
-
-/// Half the median, over episodes with two symbols or more, of the distance between an
-/// episode's two nearest distinct goals: within one episode Funnel already told those
-/// apart, so goals of different episodes nearer than half of it are one place.
-fn tolerance_of(goals: &[(usize, &[f64])]) -> (f64, String) {
-    let mut nearest: Vec<f64> = Vec::new();
-    let mut inputs: Vec<usize> = goals.iter().map(|g| g.0).collect();
-    inputs.dedup();
-    for i in inputs {
-        let own: Vec<&[f64]> = goals.iter().filter(|g| g.0 == i).map(|g| g.1).collect();
-        let d = own
-            .iter()
-            .enumerate()
-            .flat_map(|(a, x)| own[a + 1..].iter().map(move |y| distance(x, y)))
-            .fold(f64::INFINITY, f64::min);
-        if d.is_finite() {
-            nearest.push(d);
-        }
-    }
-    if nearest.is_empty() {
-        return (
-            0.0,
-            "no episode has two symbols: each goal is its own symbol".into(),
-        );
-    }
-    nearest.sort_by(f64::total_cmp);
-    let median = crate::scoring::quantile(&nearest, 0.5);
-    (
-        0.5 * median,
-        format!(
-            "half the median ({median:.3}) over {} episodes of the distance between an episode's two nearest symbols, in units of each joint's travel over the dataset",
-            nearest.len()
-        ),
-    )
-}
-
-/// Goals grouped: each joins the nearest group centre within `tolerance`, or starts a
-/// group, in order; then each goal is moved to its nearest centre once (the centres
-/// recomputed), so the order matters little. Labels per goal.
-fn group(goals: &[&[f64]], tolerance: f64) -> Vec<usize> {
-    let d = goals.first().map_or(0, |g| g.len());
-    let nearest = |g: &[f64], centres: &[Vec<f64>]| -> Option<(usize, f64)> {
-        centres
-            .iter()
-            .enumerate()
-            .map(|(c, x)| (c, distance(g, x)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-    };
-    // Per group and joint, the sum and count of its members' finite values, in the order
-    // they joined: the centre is their mean.
-    let mut sums: Vec<Vec<(f64, usize)>> = Vec::new();
-    let mut centres: Vec<Vec<f64>> = Vec::new();
-    let mut labels = vec![0; goals.len()];
-    for (i, g) in goals.iter().enumerate() {
-        let c = match nearest(g, &centres) {
-            Some((c, dist)) if dist <= tolerance => c,
-            _ => {
-                sums.push(vec![(0.0, 0); d]);
-                centres.push(vec![f64::NAN; d]);
-                centres.len() - 1
-            }
-        };
-        for (j, v) in g.iter().enumerate().filter(|(_, v)| v.is_finite()) {
-            sums[c][j].0 += v;
-            sums[c][j].1 += 1;
-        }
-        centres[c] = sums[c]
-            .iter()
-            .map(|&(sum, n)| if n == 0 { f64::NAN } else { sum / n as f64 })
-            .collect();
-        labels[i] = c;
-    }
-    // One pass of reassignment to the nearest centre, then labels made dense.
-    for (i, g) in goals.iter().enumerate() {
-        if let Some((c, d)) = nearest(g, &centres) {
-            if d <= tolerance {
-                labels[i] = c;
-            }
-        }
-    }
-    let mut used: Vec<usize> = labels.clone();
-    used.sort_unstable();
-    used.dedup();
-    labels
-        .iter()
-        .map(|l| used.binary_search(l).expect("a used label"))
-        .collect()
 }
 
 /// The task's trace: the one most episodes have exactly; of as many, the one nearest all
@@ -695,15 +627,7 @@ mod tests {
     }
 
     #[test]
-    fn goals_within_the_tolerance_group_and_others_do_not() {
-        let a = [0.0, 0.0];
-        let b = [0.02, 0.01];
-        let c = [1.0, 1.0];
-        let d = [1.01, 0.98];
-        let labels = group(&[&a, &c, &b, &d], 0.1);
-        assert_eq!(labels[0], labels[2]);
-        assert_eq!(labels[1], labels[3]);
-        assert_ne!(labels[0], labels[1]);
+    fn a_program_is_written_on_one_line() {
         assert_eq!(
             one_line(&program::induce(&[0, 1, 2, 1, 2, 3])),
             "S0 for 2: (S1 S2) S3"

@@ -15,6 +15,7 @@ pub mod prior;
 pub mod record;
 pub mod result;
 pub mod stepper;
+mod steps;
 pub mod suite;
 pub mod synthesis;
 
