@@ -54,9 +54,17 @@ fn plan() -> Vec<(f64, [f64; 6])> {
 
 /// The episode sampled at `fps`, with a hand's tremor (seeded) and servo steps of 0.1.
 fn sample(fps: f64, tremor: f64, drop_every: Option<usize>) -> Vec<(f64, [f64; 6])> {
+    sample_keys(&plan(), fps, tremor, drop_every)
+}
+
+fn sample_keys(
+    keys: &[(f64, [f64; 6])],
+    fps: f64,
+    tremor: f64,
+    drop_every: Option<usize>,
+) -> Vec<(f64, [f64; 6])> {
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
-    let keys = plan();
     let end = keys.last().unwrap().0;
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
     let noise = Normal::new(0.0, tremor.max(1e-12)).unwrap();
@@ -184,4 +192,37 @@ fn the_reading_holds_when_the_episode_is_resampled_jittered_or_thinned() {
         "a little more tremor"
     );
     assert_eq!(read(30.0, 0.15, Some(100)), base, "1% of frames lost");
+}
+
+/// A release in two movements (the gripper opens part way, holds 0.7 s, opens on) is two
+/// events, each the start of a controller, though the gripper never turns between them.
+#[test]
+fn a_gripper_that_opens_holds_and_opens_on_acts_twice() {
+    let mut keys = plan();
+    let at = keys.iter().position(|(t, _)| *t == 9.9).unwrap();
+    let nudged = keys[at - 1].1;
+    let mut half = nudged;
+    half[5] = 21.0;
+    for k in &mut keys[at..] {
+        k.0 += 1.1;
+    }
+    keys[at].1[5] = 32.0;
+    keys.insert(at, (10.3, half));
+    keys.insert(at, (9.6, half));
+    let dir = tempfile::tempdir().unwrap();
+    let rows = sample_keys(&keys, 30.0, 0.15, None);
+    write_episode(dir.path(), 30.0, &rows);
+    let (starts, _, notes) = explain(dir.path());
+    let said = notes
+        .iter()
+        .find(|n| n.starts_with("gripper:"))
+        .cloned()
+        .unwrap_or_else(|| panic!("no gripper note in {notes:#?}"));
+    assert!(said.contains("5 event(s) (3 open, 2 close"), "{said}");
+    for event in [9.2, 10.3] {
+        assert!(
+            starts.iter().any(|s| (s - event).abs() <= 0.2),
+            "no controller starts near {event} s: {starts:?}\n{said}"
+        );
+    }
 }

@@ -352,10 +352,36 @@ pub fn events_of(demo: &Demo, j: usize, h: usize) -> Vec<Event> {
         Some(false) => pivots.push(low),
         None => {}
     }
-    pivots
-        .windows(2)
-        .map(|w| {
-            let (from, to) = (w[0], w[1]);
+    // A gripper that moves, holds and moves on the same way acts twice: each turn's
+    // stretch is split where it holds (slower than the still share of its fastest for two
+    // tremor windows), and a part that moves it less than the step is no event.
+    let hold = 2 * (2 * h + 1);
+    let mut stretches: Vec<(usize, usize)> = Vec::new();
+    for w in pivots.windows(2) {
+        let (from, to) = (w[0], w[1]);
+        let speed = |t: usize| (s[t + 1] - s[t]).abs();
+        let fastest = (from..to).map(speed).fold(0.0, f64::max);
+        let still = crate::symbols::motions::STILL_SHARE * fastest;
+        let mut part_from = from;
+        let mut t = from;
+        while t < to {
+            if speed(t) < still {
+                let run_end = (t..to).find(|&u| speed(u) >= still).unwrap_or(to);
+                if run_end - t >= hold && t > part_from && run_end < to {
+                    stretches.push((part_from, t));
+                    part_from = run_end;
+                }
+                t = run_end.max(t + 1);
+            } else {
+                t += 1;
+            }
+        }
+        stretches.push((part_from, to));
+    }
+    stretches
+        .into_iter()
+        .filter(|&(from, to)| (s[to] - s[from]).abs() >= step)
+        .map(|(from, to)| {
             let change = s[to] - s[from];
             let near = DEPART_SHARE * change.abs();
             // Sets off at the last sample still near the turn it leaves; arrives at the
