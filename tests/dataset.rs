@@ -482,3 +482,262 @@ fn a_killed_annotation_leaves_the_source_and_no_new_root() {
     assert!(out.join("meta/subtasks.parquet").is_file());
     assert!(!dir.path().join(&partial).exists());
 }
+
+/// A v3.0 dataset of the task: every episode in one data file, each parked for 40 frames
+/// before it sets off and held 60 frames at its end.
+fn write_dataset_v3(root: &Path, plans: &[Vec<usize>]) -> Vec<usize> {
+    let (mut state, mut stamps, mut frame, mut episode, mut index) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut lengths = Vec::new();
+    for (e, plan) in plans.iter().enumerate() {
+        let mut rows = episode_rows(plan, 0.01 * e as f64);
+        let park = rows[0].clone();
+        let last = rows.last().unwrap().clone();
+        rows.splice(0..0, std::iter::repeat_n(park, 40));
+        rows.extend(std::iter::repeat_n(last, 60));
+        for (k, r) in rows.iter().enumerate() {
+            state.push(Series::new("".into(), r.clone()));
+            stamps.push(k as f32 / FPS as f32);
+            frame.push(k as i64);
+            episode.push(e as i64);
+            index.push(index.len() as i64);
+        }
+        lengths.push(rows.len());
+    }
+    let mut data = DataFrame::new_infer_height(vec![
+        Series::new("observation.state".into(), state)
+            .cast(&DataType::Array(Box::new(DataType::Float32), 6))
+            .unwrap()
+            .into(),
+        Series::new("timestamp".into(), stamps).into(),
+        Series::new("frame_index".into(), frame).into(),
+        Series::new("episode_index".into(), episode).into(),
+        Series::new("index".into(), index).into(),
+    ])
+    .unwrap();
+    common::write_parquet(&root.join("data/chunk-000/file-000.parquet"), &mut data);
+    let starts: Vec<i64> = lengths
+        .iter()
+        .scan(0i64, |s, &l| {
+            *s += l as i64;
+            Some(*s - l as i64)
+        })
+        .collect();
+    let n = plans.len();
+    let mut meta = DataFrame::new_infer_height(vec![
+        Series::new("episode_index".into(), (0..n as i64).collect::<Vec<_>>()).into(),
+        Series::new(
+            "length".into(),
+            lengths.iter().map(|&l| l as i64).collect::<Vec<_>>(),
+        )
+        .into(),
+        Series::new("data/chunk_index".into(), vec![0i64; n]).into(),
+        Series::new("data/file_index".into(), vec![0i64; n]).into(),
+        Series::new("dataset_from_index".into(), starts.clone()).into(),
+        Series::new(
+            "dataset_to_index".into(),
+            starts
+                .iter()
+                .zip(&lengths)
+                .map(|(s, &l)| s + l as i64)
+                .collect::<Vec<_>>(),
+        )
+        .into(),
+    ])
+    .unwrap();
+    common::write_parquet(
+        &root.join("meta/episodes/chunk-000/file-000.parquet"),
+        &mut meta,
+    );
+    let info = serde_json::json!({
+        "codebase_version": "v3.0", "robot_type": "arm", "fps": FPS,
+        "total_episodes": n, "total_frames": lengths.iter().sum::<usize>(),
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "features": {
+            "observation.state": {"dtype": "float32", "shape": [6], "names": NAMES},
+            "timestamp": {"dtype": "float32", "shape": [1], "names": null},
+            "frame_index": {"dtype": "int64", "shape": [1], "names": null},
+            "episode_index": {"dtype": "int64", "shape": [1], "names": null},
+            "index": {"dtype": "int64", "shape": [1], "names": null}
+        }
+    });
+    std::fs::write(root.join("meta/info.json"), info.to_string()).unwrap();
+    lengths
+}
+
+fn ints(df: &DataFrame, name: &str) -> Vec<i64> {
+    df.column(name)
+        .unwrap()
+        .cast(&DataType::Int64)
+        .unwrap()
+        .i64()
+        .unwrap()
+        .into_no_null_iter()
+        .collect()
+}
+
+/// `--trim-idle` leaves out each episode's parked start and held end, with frame_index,
+/// index, the episodes' lengths and index ranges and total_frames renumbered, timestamps
+/// kept; `--sarm` writes SARM's subtask columns from each episode's trace.
+#[test]
+fn a_trimmed_copy_drops_idle_starts_and_ends_and_carries_sarms_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("task");
+    let plans = vec![vec![0, 1, 2, 3, 0]; 3];
+    let lengths = write_dataset_v3(&root, &plans);
+    let before = tree(&root);
+    let out = dir.path().join("annotated");
+    let run = funnel(&[
+        "dataset",
+        root.to_str().unwrap(),
+        "--no-save",
+        "--json",
+        "--annotate",
+        out.to_str().unwrap(),
+        "--trim-idle",
+        "--sarm",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_eq!(tree(&root), before, "the source changed");
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let data = ParquetReader::new(
+        std::fs::File::open(out.join("data/chunk-000/file-000.parquet")).unwrap(),
+    )
+    .finish()
+    .unwrap();
+    let meta = ParquetReader::new(
+        std::fs::File::open(out.join("meta/episodes/chunk-000/file-000.parquet")).unwrap(),
+    )
+    .finish()
+    .unwrap();
+    let (episode, frame, index) = (
+        ints(&data, "episode_index"),
+        ints(&data, "frame_index"),
+        ints(&data, "index"),
+    );
+    assert_eq!(index, (0..data.height() as i64).collect::<Vec<_>>());
+    let stamps: Vec<f32> = data
+        .column("timestamp")
+        .unwrap()
+        .f32()
+        .unwrap()
+        .into_no_null_iter()
+        .collect();
+    let (length, from, to) = (
+        ints(&meta, "length"),
+        ints(&meta, "dataset_from_index"),
+        ints(&meta, "dataset_to_index"),
+    );
+    let idle = report["idle"].as_array().unwrap();
+    let mut total = 0;
+    for e in 0..plans.len() {
+        let span = |kind: &str| {
+            idle.iter()
+                .find(|s| s["episode"] == e && s["kind"] == kind)
+                .unwrap_or_else(|| panic!("episode {e} has no {kind} idle span: {idle:?}"))
+        };
+        let first = span("start")["to_frame"].as_u64().unwrap() as usize;
+        let end = span("end")["from_frame"].as_u64().unwrap() as usize;
+        assert!(
+            (30..=45).contains(&first),
+            "episode {e} parked 40 frames: {first}"
+        );
+        assert!(lengths[e] - end >= 50, "episode {e} held 60 frames: {end}");
+        let rows: Vec<usize> = (0..episode.len())
+            .filter(|&i| episode[i] == e as i64)
+            .collect();
+        assert_eq!(rows.len(), end - first, "episode {e}");
+        assert_eq!(
+            rows.iter().map(|&i| frame[i]).collect::<Vec<_>>(),
+            (0..rows.len() as i64).collect::<Vec<_>>()
+        );
+        // Timestamps are the source's: they still locate each frame in its video.
+        assert!((stamps[rows[0]] - first as f32 / FPS as f32).abs() < 1e-4);
+        assert_eq!(length[e], rows.len() as i64);
+        assert_eq!(
+            (from[e], to[e]),
+            (index[rows[0]], index[rows[0]] + rows.len() as i64)
+        );
+        total += rows.len();
+        // SARM's stages: the episode's trace, one step's end the next one's start.
+        let names = meta
+            .column("sparse_subtask_names")
+            .unwrap()
+            .list()
+            .unwrap()
+            .get_as_series(e)
+            .unwrap();
+        let names: Vec<String> = names
+            .str()
+            .unwrap()
+            .iter()
+            .map(|s| s.unwrap_or_default().to_string())
+            .collect();
+        let trace: Vec<String> = report["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["episode"] == e)
+            .unwrap()["trace"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| format!("S{s}"))
+            .collect();
+        // The trace, less a step that lies wholly in the trimmed start (the park).
+        assert!(
+            trace.ends_with(&names) && names.len() + 1 >= trace.len(),
+            "episode {e}: {names:?} against {trace:?}"
+        );
+        let list = |name: &str| -> Vec<i64> {
+            meta.column(name)
+                .unwrap()
+                .list()
+                .unwrap()
+                .get_as_series(e)
+                .unwrap()
+                .i64()
+                .unwrap()
+                .into_no_null_iter()
+                .collect()
+        };
+        let (starts, ends) = (
+            list("sparse_subtask_start_frames"),
+            list("sparse_subtask_end_frames"),
+        );
+        assert_eq!(starts[0], 0);
+        assert_eq!(&starts[1..], &ends[..ends.len() - 1]);
+        assert_eq!(*ends.last().unwrap(), rows.len() as i64);
+        assert_eq!(list("subtask_start_frames"), starts, "the older names too");
+    }
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("meta/info.json")).unwrap())
+            .unwrap();
+    assert_eq!(info["total_frames"], total);
+    assert_eq!(data.height(), total);
+    let shares: serde_json::Map<String, serde_json::Value> = serde_json::from_str(
+        &std::fs::read_to_string(out.join("meta/temporal_proportions_sparse.json")).unwrap(),
+    )
+    .unwrap();
+    let sum: f64 = shares.values().map(|v| v.as_f64().unwrap()).sum();
+    assert!((sum - 1.0).abs() < 1e-9, "{shares:?}");
+    // The trimmed copy reads as a dataset: its episodes, the park gone, share one program.
+    let again = funnel(&["dataset", out.to_str().unwrap(), "--no-save", "--json"]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let again: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(report["task_program"]["shared_by"], plans.len());
+    assert_eq!(
+        again["task_program"]["shared_by"],
+        plans.len(),
+        "{}",
+        again["task_program"]
+    );
+}

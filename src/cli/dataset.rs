@@ -33,6 +33,16 @@ pub(crate) struct DatasetArgs {
     /// meta/subtasks.parquet, the features declared in info.json; the source unchanged.
     #[arg(long, value_name = "DIR")]
     pub(crate) annotate: Option<PathBuf>,
+    /// In the annotated copy, leave out the frames where an episode idles at its start
+    /// and end (rests inside an episode are kept: LeRobot expects evenly spaced
+    /// timestamps); frame_index, index, the episodes' lengths and total_frames follow.
+    #[arg(long, requires = "annotate")]
+    pub(crate) trim_idle: bool,
+    /// In the annotated copy, also write SARM's subtask columns in the episodes'
+    /// metadata (sparse_subtask_names, _start_frames, ...) and
+    /// meta/temporal_proportions_sparse.json.
+    #[arg(long, requires = "annotate")]
+    pub(crate) sarm: bool,
     /// Write a report here (SVG): every episode on one time axis coloured by the
     /// dataset's symbols, the furthest from the task's program first.
     #[arg(long, value_name = "FILE")]
@@ -104,13 +114,22 @@ pub(crate) fn dataset(a: DatasetArgs) -> Result<()> {
     })?;
     bar.finish();
     if let Some(out) = &a.annotate {
-        let done = crate::session::annotate::annotate(&a.dataset, out, &report)?;
+        let opts = crate::session::annotate::AnnotateOptions {
+            trim_idle: a.trim_idle,
+            sarm: a.sarm,
+        };
+        let done = crate::session::annotate::annotate(&a.dataset, out, &report, opts)?;
         eprintln!(
-            "wrote the annotated dataset to {} ({} episode(s) annotated, {} frames in {} data file(s))",
+            "wrote the annotated dataset to {} ({} episode(s) annotated, {} frames in {} data file(s){})",
             done.root.display(),
             done.annotated_episodes,
             done.frames,
-            done.data_files
+            done.data_files,
+            if a.trim_idle {
+                format!("; {} idle frame(s) at episodes' starts and ends left out", done.trimmed)
+            } else {
+                String::new()
+            }
         );
     }
     if let Some(out) = &a.report {

@@ -13,22 +13,57 @@
 //! - `subtask_index` per frame (the dataset's symbol, -1 where the episode was not
 //!   explained) with `meta/subtasks.parquet` (`subtask_index`, `subtask`), the older form;
 //! - `info.json` declaring the three features as LeRobot declares them.
+//!
+//! With `--trim-idle` the frames where an episode idles at its start and at its end are
+//! left out of the copy: `frame_index` counts from 0 in each episode and `index` runs on
+//! across the dataset, and the episodes' lengths, index ranges and `total_frames` follow.
+//! Timestamps are kept, since they locate each frame in its video; rests inside an
+//! episode are kept, since LeRobot checks that an episode's timestamps are evenly spaced
+//! (`check_timestamps_sync`). With `--sarm`, SARM's subtask columns
+//! ([`super::annotate_meta`]).
 
+use super::annotate_meta::{EpisodeSpan, Stages};
 use super::dataset::DatasetReport;
 use crate::log::lerobot::Dataset;
 use crate::pipeline::record::RunRecord;
 use anyhow::{anyhow, bail, Context, Result};
+use polars::io::parquet::write::KeyValueMetadata;
 use polars::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+
+/// What the copy carries beyond the language columns.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AnnotateOptions {
+    /// Leave out the frames where an episode idles at its start and end.
+    pub trim_idle: bool,
+    /// Write SARM's subtask columns and temporal proportions.
+    pub sarm: bool,
+}
 
 /// What was written.
 #[derive(Debug, serde::Serialize)]
 pub struct Annotated {
     pub root: PathBuf,
     pub data_files: usize,
+    /// Frames in the copy.
     pub frames: usize,
+    /// Frames left out by `--trim-idle`.
+    pub trimmed: usize,
     pub annotated_episodes: usize,
+}
+
+/// Per episode, the frames `from..to` the copy keeps (all, unless trimmed).
+type Keep = HashMap<usize, (usize, usize)>;
+
+/// What the data files told about each episode as the copy has it.
+#[derive(Default)]
+struct Written {
+    spans: HashMap<usize, EpisodeSpan>,
+    stages: HashMap<usize, Stages>,
+    /// The copy's next global `index`.
+    next_index: usize,
+    trimmed: usize,
 }
 
 /// One row of a language column.
@@ -39,7 +74,12 @@ struct LanguageRow {
 }
 
 /// Write `report`'s reading of `source` as a new dataset root at `out`.
-pub fn annotate(source: &Path, out: &Path, report: &DatasetReport) -> Result<Annotated> {
+pub fn annotate(
+    source: &Path,
+    out: &Path,
+    report: &DatasetReport,
+    opts: AnnotateOptions,
+) -> Result<Annotated> {
     if out.exists() {
         bail!(
             "{} exists: the annotated copy goes to a new folder (the source is never changed)",
@@ -69,7 +109,7 @@ pub fn annotate(source: &Path, out: &Path, report: &DatasetReport) -> Result<Ann
         }
     }
     let tmp = parent.join(format!("{stale}{}", std::process::id()));
-    let result = write_copy(&source, &tmp, report);
+    let result = write_copy(&source, &tmp, report, opts);
     match result {
         Ok(mut a) => {
             std::fs::rename(&tmp, out)
@@ -84,7 +124,12 @@ pub fn annotate(source: &Path, out: &Path, report: &DatasetReport) -> Result<Ann
     }
 }
 
-fn write_copy(source: &Path, tmp: &Path, report: &DatasetReport) -> Result<Annotated> {
+fn write_copy(
+    source: &Path,
+    tmp: &Path,
+    report: &DatasetReport,
+    opts: AnnotateOptions,
+) -> Result<Annotated> {
     let ds = Dataset::open(source)?;
     let data_files: Vec<PathBuf> = {
         let mut f: Vec<PathBuf> = ds.episodes.iter().map(|e| e.file.clone()).collect();
@@ -100,19 +145,49 @@ fn write_copy(source: &Path, tmp: &Path, report: &DatasetReport) -> Result<Annot
         .iter()
         .map(|r| (r.episode, r))
         .collect();
+    // The frames kept: all but an idle start and end, where asked.
+    let mut keep: Keep = HashMap::new();
+    if opts.trim_idle {
+        use crate::pipeline::dataset::IdleKind;
+        for span in &report.summary.idle {
+            let k = keep.entry(span.episode).or_insert((0, usize::MAX));
+            match span.kind {
+                IdleKind::Start => k.0 = k.0.max(span.to_frame),
+                IdleKind::End => k.1 = k.1.min(span.from_frame),
+                IdleKind::Inside => {}
+            }
+        }
+    }
     let mut frames = 0;
     let mut annotated = 0;
+    let mut written = Written::default();
     for file in &data_files {
-        let (n, eps) = annotate_file(file, &tmp.join(file.strip_prefix(source)?), &runs, &rows)?;
+        let (n, eps) = annotate_file(
+            file,
+            &tmp.join(file.strip_prefix(source)?),
+            &runs,
+            &rows,
+            &keep,
+            &mut written,
+        )?;
         frames += n;
         annotated += eps;
     }
+    let spans = opts.trim_idle.then_some(&written.spans);
+    let stages = opts.sarm.then_some(&written.stages);
+    if spans.is_some() || stages.is_some() {
+        super::annotate_meta::rewrite(source, tmp, spans, stages, ds.fps)?;
+    }
+    if let Some(stages) = stages {
+        super::annotate_meta::write_proportions(tmp, stages)?;
+    }
     write_subtasks(tmp, report)?;
-    write_info(source, tmp)?;
+    write_info(source, tmp, opts.trim_idle.then_some(written.trimmed))?;
     Ok(Annotated {
         root: tmp.to_path_buf(),
         data_files: data_files.len(),
         frames,
+        trimmed: written.trimmed,
         annotated_episodes: annotated,
     })
 }
@@ -154,12 +229,16 @@ fn copy_tree(source: &Path, to: &Path, skip: &[PathBuf]) -> Result<()> {
     Ok(())
 }
 
-/// One data file with the annotation columns added; its frames and annotated episodes.
+/// One data file with the annotation columns added and only the frames `keep` keeps; its
+/// frames in the copy and annotated episodes. Files are taken in the dataset's order, so
+/// the copy's global index runs on from one to the next.
 fn annotate_file(
     from: &Path,
     to: &Path,
     runs: &HashMap<usize, &RunRecord>,
     rows: &HashMap<usize, &crate::pipeline::dataset::EpisodeRow>,
+    keep: &Keep,
+    written: &mut Written,
 ) -> Result<(usize, usize)> {
     crate::log::parquet_footer::check_file(from)?;
     let file =
@@ -265,6 +344,9 @@ fn annotate_file(
             });
         }
         persistent.sort_by(|a, b| a.timestamp.total_cmp(&b.timestamp));
+        written
+            .stages
+            .insert(e as usize, stages_of(run, &map, n, keep.get(&(e as usize))));
         readings.insert(
             e,
             Reading {
@@ -301,8 +383,87 @@ fn annotate_file(
         .and_then(|d| d.with_column(Series::new("language_events".into(), events).into()))
         .and_then(|d| d.with_column(Series::new("subtask_index".into(), subtask).into()))
         .map_err(|e| anyhow!("{}: {e}", from.display()))?;
+    // The frames kept, renumbered: frame_index from 0 in each episode, index on across
+    // the dataset.
+    let kept: Vec<bool> = episodes
+        .iter()
+        .zip(&frame_of)
+        .map(|(e, &k)| match e.and_then(|e| keep.get(&(e as usize))) {
+            Some(&(a, b)) => a <= k && k < b,
+            None => true,
+        })
+        .collect();
+    let mut frame_index = Vec::with_capacity(episodes.len());
+    let mut index = Vec::with_capacity(episodes.len());
+    for ((e, &k), &kept) in episodes.iter().zip(&frame_of).zip(&kept) {
+        let first = e.and_then(|e| keep.get(&(e as usize))).map_or(0, |k| k.0);
+        frame_index.push(k.saturating_sub(first) as i64);
+        index.push(written.next_index as i64);
+        if kept {
+            written.next_index += 1;
+            if let Some(e) = e {
+                let span = written.spans.entry(*e as usize).or_insert(EpisodeSpan {
+                    from_index: written.next_index - 1,
+                    ..EpisodeSpan::default()
+                });
+                span.length += 1;
+                span.to_index = written.next_index;
+            }
+        }
+    }
+    if !keep.is_empty() {
+        let err = |e: PolarsError| anyhow!("{}: {e}", from.display());
+        for (name, values) in [("frame_index", frame_index), ("index", index)] {
+            let Ok(old) = df.column(name) else { continue };
+            let dtype = old.dtype().clone();
+            let s = Series::new(name.into(), values).cast(&dtype).map_err(err)?;
+            df.with_column(s.into_column()).map_err(err)?;
+        }
+        let mask = BooleanChunked::new("kept".into(), &kept);
+        df = df.filter(&mask).map_err(err)?;
+    }
+    written.trimmed += kept.iter().filter(|k| !**k).count();
     write_parquet(to, &mut df)?;
-    Ok((episodes.len(), readings.len()))
+    Ok((df.height(), readings.len()))
+}
+
+/// An episode's steps (its trace, each run of one dataset symbol one step) as SARM's
+/// stages, in the copy's frames: `n` frames in the source, `keep` the frames kept.
+fn stages_of(
+    run: &RunRecord,
+    symbols: &HashMap<usize, usize>,
+    n: usize,
+    keep: Option<&(usize, usize)>,
+) -> Stages {
+    let (from, to) = keep.map_or((0, n), |&(a, b)| (a, b.min(n)));
+    let length = to.saturating_sub(from) as i64;
+    let mut out = Stages::default();
+    for row in &run.trace {
+        let Some(&symbol) = symbols.get(&row.symbol) else {
+            continue;
+        };
+        if row.start >= to {
+            break;
+        }
+        let name = format!("S{symbol}");
+        let start = row.start.saturating_sub(from) as i64;
+        if out.names.last() == Some(&name) {
+            continue;
+        }
+        if let Some(end) = out.end_frames.last_mut() {
+            *end = start;
+        }
+        if out.start_frames.last() == Some(&start) {
+            // A step the trim left no frame of gives its place to the next.
+            out.names.pop();
+            out.start_frames.pop();
+            out.end_frames.pop();
+        }
+        out.names.push(name);
+        out.start_frames.push(start);
+        out.end_frames.push(length);
+    }
+    out
 }
 
 /// A language column's rows for one frame, as LeRobot's schema has them: `role`,
@@ -339,16 +500,37 @@ fn language_series(rows: &[LanguageRow], persistent: bool) -> Result<Series> {
     Ok(StructChunked::from_series("".into(), n, fields.iter())?.into_series())
 }
 
-fn write_parquet(path: &Path, df: &mut DataFrame) -> Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let f =
-        std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+/// Write a Parquet file anew and rename it into place: the copy's files may be links to
+/// the source's, which must never be written through.
+pub(super) fn write_parquet(path: &Path, df: &mut DataFrame) -> Result<()> {
+    let fresh = fresh_path(path)?;
+    let f = std::fs::File::create(&fresh)
+        .with_context(|| format!("cannot write {}", fresh.display()))?;
+    // The Arrow schema in the footer with plain strings and lists, not views: pandas and
+    // Hugging Face datasets read those.
+    let arrow = df.schema().to_arrow(CompatLevel::oldest());
+    let key = polars_parquet::write::schema_to_metadata_key(&arrow);
     ParquetWriter::new(f)
+        .with_key_value_metadata(Some(KeyValueMetadata::Static(vec![key])))
         .finish(df)
         .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
-    Ok(())
+    std::fs::rename(&fresh, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Write a file anew and rename it into place (see [`write_parquet`]).
+pub(super) fn write_new(path: &Path, bytes: &[u8]) -> Result<()> {
+    let fresh = fresh_path(path)?;
+    std::fs::write(&fresh, bytes).with_context(|| format!("cannot write {}", fresh.display()))?;
+    std::fs::rename(&fresh, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn fresh_path(path: &Path) -> Result<PathBuf> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".new");
+    Ok(path.with_file_name(name))
 }
 
 /// `meta/subtasks.parquet`: each dataset symbol and its goal in words.
@@ -382,8 +564,9 @@ fn write_subtasks(tmp: &Path, report: &DatasetReport) -> Result<()> {
     write_parquet(&tmp.join("meta").join("subtasks.parquet"), &mut df)
 }
 
-/// info.json with the annotation features declared as LeRobot declares them.
-fn write_info(source: &Path, tmp: &Path) -> Result<()> {
+/// info.json with the annotation features declared as LeRobot declares them, and its
+/// frame count less the `trimmed` frames.
+fn write_info(source: &Path, tmp: &Path, trimmed: Option<usize>) -> Result<()> {
     let path = source.join("meta").join("info.json");
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {}", path.display()))?;
@@ -403,9 +586,11 @@ fn write_info(source: &Path, tmp: &Path) -> Result<()> {
         "subtask_index".into(),
         serde_json::json!({"dtype": "int64", "shape": [1], "names": null}),
     );
-    std::fs::write(
-        tmp.join("meta").join("info.json"),
-        serde_json::to_string_pretty(&info)?,
+    if let (Some(trimmed), Some(total)) = (trimmed, info["total_frames"].as_u64()) {
+        info["total_frames"] = (total.saturating_sub(trimmed as u64)).into();
+    }
+    write_new(
+        &tmp.join("meta").join("info.json"),
+        serde_json::to_string_pretty(&info)?.as_bytes(),
     )
-    .with_context(|| format!("cannot write {}", tmp.join("meta/info.json").display()))
 }

@@ -18,6 +18,7 @@
 //! nothing in `runs/`, and concurrent writers never share a folder.
 
 pub mod annotate;
+mod annotate_meta;
 pub mod compare;
 pub mod dataset;
 pub mod export;
