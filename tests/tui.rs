@@ -431,3 +431,79 @@ fn a_two_armed_robot_gets_a_joint_strip_per_arm() {
     assert!(text.contains("left arm, joint 2/4 left_joint1"), "{text}");
     assert!(text.contains("right arm, joint 2/4 right_joint1"), "{text}");
 }
+
+/// `A` on a two-armed robot: the engine explains each arm on its own, and the pane shows
+/// each arm's controllers and program, a lane on the log's time axis, and what each arm
+/// does at the step in view.
+#[test]
+fn the_two_arms_pane_shows_each_arms_controllers_on_one_time_axis() {
+    let mut two = (*fixture()).clone();
+    two.joint_names = (0..8)
+        .map(|j| format!("{}_joint{}", if j < 4 { "left" } else { "right" }, j % 4))
+        .collect();
+    two.robot = funnel::robot::RobotModel::joint_space(&two.joint_names, &[]);
+    two.camera = None;
+    two.images = Arc::new(funnel::log::ImageStore::empty());
+    let demo = Arc::new(two);
+    let log = funnel::pipeline::LoadedLog {
+        path: "two-arms.mcap".into(),
+        hash: "two-arms".into(),
+        demo: demo.clone(),
+        load_s: 0.0,
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut app = App::new(
+        log,
+        inputs(),
+        std::env::temp_dir().join("funnel-tui-arms-store"),
+        false,
+        tx,
+    );
+    settle(&mut app, &rx, 0);
+    key(&mut app, 'A');
+    assert!(app.state.arms_shown);
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while app.state.arms.is_none() {
+        let m = rx
+            .recv_timeout(deadline.saturating_duration_since(std::time::Instant::now()))
+            .expect("the arms come back");
+        app.handle(m);
+    }
+    let both = app
+        .state
+        .arms
+        .as_ref()
+        .unwrap()
+        .as_ref()
+        .expect("both arms explained");
+    let controllers: Vec<usize> = both
+        .arms
+        .iter()
+        .map(|a| a.record.as_ref().map_or(0, |r| r.summary.controllers))
+        .collect();
+    assert!(controllers.iter().all(|&c| c >= 2), "{controllers:?}");
+    for _ in 0..20 {
+        key(&mut app, ']');
+    }
+    settle(&mut app, &rx, 2000);
+    let (lines, _) = screen(&app.state, &Theme::new(ColorMode::Indexed256), 200, 60);
+    let text = lines.join("\n");
+    for (side, c) in ["left", "right"].iter().zip(&controllers) {
+        assert!(
+            text.contains(&format!("{side} arm: {c} controllers")),
+            "{text}"
+        );
+    }
+    let now = demo.times[1999];
+    assert!(text.contains(&format!("at {now:.1} s: S")), "{text}");
+    assert!(
+        !text.contains("def execute"),
+        "the pane replaces the program: {text}"
+    );
+    key(&mut app, 'A');
+    let (lines, _) = screen(&app.state, &Theme::new(ColorMode::Indexed256), 200, 60);
+    assert!(
+        !lines.join("\n").contains("left arm: "),
+        "A closes the pane"
+    );
+}

@@ -58,11 +58,19 @@ pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
 /// each on its own, then read together.
 pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> {
     let job = job.with_tags(a.tag.clone());
-    let parts = match a.arms {
-        Arms::Each => crate::pipeline::arms::parts(job.demo()),
+    let mut saved = Vec::new();
+    let both = match a.arms {
+        Arms::Each => crate::pipeline::arms::explain_each(&job, |arm_job, part| {
+            if !a.json {
+                eprintln!("the {} arm:", part.side.name());
+            }
+            let (record, dir) = explain_saved(arm_job, a)?;
+            saved.extend(dir.map(|d| (record.id.clone(), d)));
+            Ok(record)
+        }),
         Arms::Together => None,
     };
-    let Some(parts) = parts else {
+    let Some(both) = both else {
         let (record, saved) = explain_saved(&job, a)?;
         emit(&record, a.json, |r| r.to_text())?;
         if let Some(dir) = saved {
@@ -70,21 +78,7 @@ pub(crate) fn explain_job(job: crate::pipeline::Job, a: &RunArgs) -> Result<()> 
         }
         return Ok(());
     };
-    let mut runs = Vec::new();
-    let mut saved = Vec::new();
-    for part in parts {
-        if part.idle {
-            runs.push((part, None));
-            continue;
-        }
-        if !a.json {
-            eprintln!("the {} arm:", part.side.name());
-        }
-        let (record, dir) = explain_saved(&job.for_arm(&part), a)?;
-        saved.extend(dir.map(|d| (record.id.clone(), d)));
-        runs.push((part, Some(record)));
-    }
-    let both = crate::pipeline::arms::combine(job.demo(), runs);
+    let both = both?;
     emit(&both, a.json, two_arms_text)?;
     for (id, dir) in saved {
         eprintln!("saved run {id} to {}", dir.display());

@@ -206,6 +206,28 @@ fn holds(demo: &Demo, part: &ArmPart) -> Vec<(usize, usize)> {
     out
 }
 
+/// Each arm of a two-armed job explained on its own by `explain` (an idle arm held, not
+/// explained), then the two read together; None for a one-armed demo. The command line
+/// and the workbench both take this path, each with its own way to explain a job.
+pub fn explain_each(
+    job: &super::Job,
+    mut explain: impl FnMut(&super::Job, &ArmPart) -> anyhow::Result<RunRecord>,
+) -> Option<anyhow::Result<TwoArms>> {
+    let parts = parts(job.demo())?;
+    let mut runs = Vec::new();
+    for part in parts {
+        if part.idle {
+            runs.push((part, None));
+            continue;
+        }
+        match explain(&job.for_arm(&part), &part) {
+            Ok(record) => runs.push((part, Some(record))),
+            Err(e) => return Some(Err(e)),
+        }
+    }
+    Some(Ok(combine(job.demo(), runs)))
+}
+
 /// Read the two arms together: `runs` holds each arm's part and, unless it is idle, its
 /// run's record; `demo` is the whole robot's (for its time axis).
 pub fn combine(demo: &Demo, runs: Vec<(ArmPart, Option<RunRecord>)>) -> TwoArms {

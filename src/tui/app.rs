@@ -325,6 +325,10 @@ impl App {
                 );
                 true
             }
+            Msg::Arms(r) => {
+                self.state.arms = Some(r.map(|b| *b));
+                true
+            }
             Msg::Compare(rows, problems) => {
                 self.state.compare.rows = rows;
                 self.state.compare.problems = problems;
@@ -451,6 +455,7 @@ impl App {
             }
             Action::Compare => self.open_compare(),
             Action::ToggleBaseline => self.toggle_baseline(),
+            Action::ToggleArms => self.toggle_arms(),
             Action::ToggleMouse => {
                 self.state.mouse = !self.state.mouse;
                 self.state.message = Some(format!(
@@ -546,6 +551,21 @@ impl App {
             self.state.message =
                 Some("fitting the linear-Gaussian baseline (velocity form, K by BIC)...".into());
             worker::fit_baseline(self.demo.clone(), self.tx.clone());
+        }
+    }
+
+    /// The two arms' pane: each arm explained on its own by the engine the first time.
+    fn toggle_arms(&mut self) {
+        if crate::pipeline::arms::parts(&self.demo).is_none() {
+            self.state.message =
+                Some("one arm: the two arms' pane is for a robot whose two arms both move".into());
+            return;
+        }
+        self.state.arms_shown = !self.state.arms_shown;
+        if self.state.arms_shown && self.state.arms.is_none() {
+            self.state.message = Some("explaining each arm on its own...".into());
+            let job = Job::new(self.log.clone(), self.state.a.inputs.clone());
+            worker::explain_arms(job, self.tx.clone());
         }
     }
 

@@ -29,6 +29,7 @@ pub enum Action {
     ExportProgram,
     ToggleMouse,
     ToggleBaseline,
+    ToggleArms,
     Live,
 }
 
@@ -64,6 +65,9 @@ impl Action {
             Action::ExportProgram => "export the program (Python)",
             Action::ToggleMouse => "mouse on/off (off lets the terminal select text)",
             Action::ToggleBaseline => "segment strip: Funnel against the linear-Gaussian baseline",
+            Action::ToggleArms => {
+                "two arms: each arm explained on its own, its controllers on one time axis"
+            }
             Action::Live => "following a recording: back to the newest step, and stay with it",
         }
     }
@@ -130,6 +134,7 @@ pub const BINDINGS: &[Binding] = &[
     k('E', Action::ExportProgram),
     k('m', Action::ToggleMouse),
     k('v', Action::ToggleBaseline),
+    k('A', Action::ToggleArms),
     k('f', Action::Live),
 ];
 

@@ -155,6 +155,10 @@ pub struct State {
     /// (name, (first sample, label) per segment).
     pub strip: bool,
     pub baseline: Option<(String, Vec<(usize, usize)>)>,
+    /// The two arms' pane in place of the program: shown, and each arm's run once the
+    /// engine has explained it (or why it could not).
+    pub arms_shown: bool,
+    pub arms: Option<Result<crate::pipeline::arms::TwoArms, String>>,
     /// A terminal image protocol for camera frames, when the terminal offers one.
     pub graphics: Option<super::graphics::Graphics>,
     /// When the log is an execution of a program (`funnel execute --out`): how it went.
@@ -185,6 +189,8 @@ impl State {
             store,
             strip: false,
             baseline: None,
+            arms_shown: false,
+            arms: None,
             graphics: None,
             execution: None,
             camera_note: None,

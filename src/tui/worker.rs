@@ -42,6 +42,8 @@ pub enum Msg {
     Compare(Vec<super::state::CompareRow>, Vec<String>),
     /// The baseline's segmentation for the strip: (name, segments) or an error.
     Baseline(Result<(String, Vec<(usize, usize)>), String>),
+    /// Each arm explained on its own: the two read together, or why not.
+    Arms(Result<Box<crate::pipeline::arms::TwoArms>, String>),
     /// (side, generation, where a followed recording stands; `None` once it is finished)
     Live(usize, u64, Option<String>),
     /// A followed recording was closed: the finished log, which the run now explains.
@@ -561,5 +563,17 @@ pub fn fit_baseline(demo: Arc<crate::log::Demo>, tx: Sender<Msg>) {
             })
             .map_err(|e| format!("{e:#}"));
         let _ = tx.send(Msg::Baseline(r));
+    });
+}
+
+/// Explain each arm of a two-armed job on its own, as `funnel run` does, on a thread of
+/// its own; the two read together come back as [`Msg::Arms`].
+pub fn explain_arms(job: Job, tx: Sender<Msg>) {
+    std::thread::spawn(move || {
+        let r = match crate::pipeline::arms::explain_each(&job, |arm, _| arm.explain(|_| {})) {
+            None => Err("the modelled joints are not two arms that both move".to_string()),
+            Some(r) => r.map(Box::new).map_err(|e| format!("{e:#}")),
+        };
+        let _ = tx.send(Msg::Arms(r));
     });
 }

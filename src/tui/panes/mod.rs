@@ -1,5 +1,6 @@
 //! One file per pane; each renders the state's snapshots and nothing else.
 
+pub mod arms;
 pub mod camera;
 pub mod clusters;
 pub mod compare;
@@ -199,5 +200,9 @@ fn main_view(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
         .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
         .split(rows[1]);
     clusters::render(f, bottom[0], st, theme);
-    program::render(f, bottom[1], st, theme);
+    if st.arms_shown {
+        arms::render(f, bottom[1], st, theme);
+    } else {
+        program::render(f, bottom[1], st, theme);
+    }
 }
