@@ -507,3 +507,108 @@ fn the_two_arms_pane_shows_each_arms_controllers_on_one_time_axis() {
         "A closes the pane"
     );
 }
+
+/// A v2.1 dataset of three episodes of one task (proportional moves between four places,
+/// each held a while); episode 2 skips the third place.
+fn write_small_dataset(root: &std::path::Path) -> Vec<usize> {
+    let places = [
+        [0.0, -0.5, 0.8, 0.3],
+        [0.6, 0.2, 0.3, -0.4],
+        [0.7, 0.5, 0.5, -0.6],
+        [-0.5, 0.1, 0.6, 0.2],
+    ];
+    let plans: [&[usize]; 3] = [&[0, 1, 2, 3, 0], &[0, 1, 2, 3, 0], &[0, 1, 3, 0]];
+    let mut lines = String::new();
+    let mut lengths = Vec::new();
+    for (e, plan) in plans.iter().enumerate() {
+        let mut x: Vec<f64> = places[plan[0]].iter().map(|p| p - 0.3).collect();
+        let mut rows: Vec<(usize, Vec<f64>, f64)> = Vec::new();
+        for &p in plan.iter() {
+            for _ in 0..70 {
+                let t = rows.len() as f64 / 30.0;
+                let noise = ((rows.len() * 7919 % 101) as f64 / 101.0 - 0.5) * 1e-4;
+                rows.push((e, x.iter().map(|v| v + noise).collect(), t));
+                for (xi, gi) in x.iter_mut().zip(&places[p]) {
+                    *xi += 4.0 * (gi - *xi) / 30.0;
+                }
+            }
+        }
+        let table: Vec<(usize, &[f64], f64)> =
+            rows.iter().map(|(e, p, t)| (*e, &p[..], *t)).collect();
+        let mut df = common::frames(&table, 4, polars::prelude::DataType::Float32, 0);
+        common::write_parquet(
+            &root.join(format!("data/chunk-000/episode_{e:06}.parquet")),
+            &mut df,
+        );
+        lines.push_str(&format!(
+            "{{\"episode_index\": {e}, \"length\": {}}}\n",
+            rows.len()
+        ));
+        lengths.push(rows.len());
+    }
+    std::fs::create_dir_all(root.join("meta")).unwrap();
+    std::fs::write(root.join("meta/episodes.jsonl"), lines).unwrap();
+    common::write_info_v2(
+        root,
+        "v2.1",
+        "arm",
+        30.0,
+        plans.len(),
+        serde_json::json!(["a", "b", "c", "d"]),
+        None,
+    );
+    lengths
+}
+
+/// `D` on a dataset: every episode read together, the one unlike the others ranked
+/// first; Enter opens an episode in place of the one on screen, `b` beside it as B.
+#[test]
+fn the_dataset_view_ranks_episodes_and_opens_one_or_two() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("task");
+    let lengths = write_small_dataset(&root);
+    let log = funnel::pipeline::LoadedLog::read(&root, &Default::default()).unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut app = App::new(log, inputs(), dir.path().join("store"), false, tx)
+        .with_source(root.clone(), Default::default());
+    settle(&mut app, &rx, 0);
+    key(&mut app, 'D');
+    assert_eq!(app.state.mode, Mode::Dataset);
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    while app.state.dataset.loading {
+        let m = rx
+            .recv_timeout(deadline.saturating_duration_since(std::time::Instant::now()))
+            .expect("the dataset comes back");
+        app.handle(m);
+    }
+    let view = &app.state.dataset;
+    assert_eq!(view.error, None);
+    assert_eq!(view.rows.len(), 3);
+    assert_eq!(view.shared, (2, 3), "{:?}", view.task);
+    assert_eq!(
+        view.rows[0].episode, 2,
+        "the episode that skips a place ranks first"
+    );
+    assert!(view.rows[0].distance > 0);
+    let (lines, _) = screen(&app.state, &Theme::new(ColorMode::Indexed256), 200, 40);
+    let text = lines.join("\n");
+    assert!(text.contains("dataset: 3 episode(s)"), "{text}");
+    assert!(text.contains(&view.rows[0].reason), "{text}");
+    // Enter on the first row opens episode 2 in place of episode 0.
+    app.handle(Msg::Key(KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE)));
+    assert_eq!(app.state.mode, Mode::Main);
+    settle(&mut app, &rx, 0);
+    assert_eq!(app.state.a.snap.as_ref().unwrap().len, lengths[2]);
+    // b on another row: episode 1 beside episode 2.
+    key(&mut app, 'D');
+    key(&mut app, 'j');
+    let beside = app.state.dataset.rows[1].episode;
+    key(&mut app, 'b');
+    while app.state.b.as_ref().is_some_and(|b| b.snap.is_none()) {
+        let m = rx.recv_timeout(Duration::from_secs(60)).expect("B answers");
+        app.handle(m);
+    }
+    let b = app.state.b.as_ref().expect("B is on");
+    assert_eq!(b.snap.as_ref().unwrap().len, lengths[beside]);
+    assert_eq!(app.state.a.snap.as_ref().unwrap().len, lengths[2]);
+}

@@ -63,6 +63,11 @@ pub struct App {
     pub grounding: Option<PathBuf>,
     /// The recording being followed, until its writer closes it.
     following: Option<(PathBuf, crate::log::LoadOptions, Duration)>,
+    /// Where the log was read from, and how: a dataset's other episodes are read the same
+    /// way (the dataset view).
+    source: Option<(PathBuf, crate::log::LoadOptions)>,
+    /// The B side's own log when it shows another episode than A (the dataset view's `b`).
+    b_log: Option<LoadedLog>,
 }
 
 /// Parse `prior=P seed=S N=K segmenter=X KEY=VALUE ...` onto a run's inputs.
@@ -164,6 +169,8 @@ impl App {
             quit: false,
             grounding,
             following: None,
+            source: None,
+            b_log: None,
         };
         app.restart(0);
         app
@@ -218,10 +225,14 @@ impl App {
             ));
             return;
         }
+        let log = match (side, &self.b_log) {
+            (1, Some(b)) => b.clone(),
+            _ => self.log.clone(),
+        };
         self.workers[side] = Some(worker::spawn(
             side,
             self.generation,
-            Job::new(self.log.clone(), inputs).with_tags(vec!["workbench".into()]),
+            Job::new(log, inputs).with_tags(vec!["workbench".into()]),
             self.state.store.clone(),
             self.grounding.clone(),
             self.tx.clone(),
@@ -325,6 +336,24 @@ impl App {
                 );
                 true
             }
+            Msg::Dataset(r) => {
+                let view = &mut self.state.dataset;
+                view.loading = false;
+                match r {
+                    Ok(summary) => {
+                        let mut rows = summary.episodes;
+                        rows.sort_by(|a, b| {
+                            b.distance.cmp(&a.distance).then(a.episode.cmp(&b.episode))
+                        });
+                        view.rows = rows;
+                        view.task = summary.task_program.program;
+                        view.shared = (summary.task_program.shared_by, summary.task_program.of);
+                        view.error = None;
+                    }
+                    Err(e) => view.error = Some(e),
+                }
+                true
+            }
             Msg::Arms(r) => {
                 self.state.arms = Some(r.map(|b| *b));
                 true
@@ -376,6 +405,7 @@ impl App {
                 return true;
             }
             Mode::Compare => return self.compare_key(k.code, action),
+            Mode::Dataset => return self.dataset_key(k.code, action),
             Mode::Main => {}
         }
         let Some(action) = action else { return false };
@@ -456,6 +486,7 @@ impl App {
             Action::Compare => self.open_compare(),
             Action::ToggleBaseline => self.toggle_baseline(),
             Action::ToggleArms => self.toggle_arms(),
+            Action::Dataset => self.open_dataset(),
             Action::ToggleMouse => {
                 self.state.mouse = !self.state.mouse;
                 self.state.message = Some(format!(
@@ -531,6 +562,7 @@ impl App {
         } else if self.state.b.is_some() {
             self.state.b = None;
             self.workers[1] = None;
+            self.b_log = None;
         } else {
             let mut b = self.state.a.inputs.clone();
             b.prior = other_prior(&b.prior);
@@ -632,6 +664,113 @@ impl App {
         if let Err(e) = result {
             self.state.message = Some(format!("{e:#}"));
         }
+    }
+
+    /// Where the log came from, so the dataset view can read its other episodes.
+    pub fn with_source(mut self, path: PathBuf, options: crate::log::LoadOptions) -> Self {
+        self.source = Some((path, options));
+        self
+    }
+
+    /// The dataset view: every episode read together by the engine the first time.
+    fn open_dataset(&mut self) {
+        let Some((root, options)) = self
+            .source
+            .clone()
+            .filter(|(p, _)| crate::log::is_dataset(p))
+        else {
+            self.state.message = Some(
+                "the dataset view is for a LeRobot dataset (this log is one recording)".into(),
+            );
+            return;
+        };
+        self.state.mode = Mode::Dataset;
+        if self.state.dataset.rows.is_empty() && !self.state.dataset.loading {
+            self.state.dataset.loading = true;
+            let spec = crate::session::dataset::DatasetSpec {
+                root,
+                episodes: None,
+                shard: Default::default(),
+                inputs: self.state.a.inputs.clone(),
+                load: crate::log::LoadOptions {
+                    episode: None,
+                    ..options
+                },
+                tags: vec!["workbench".into()],
+            };
+            worker::read_dataset(spec, self.state.store.clone(), self.tx.clone());
+        }
+    }
+
+    fn dataset_key(&mut self, code: KeyCode, action: Option<Action>) -> bool {
+        use keymap::CompareAction as C;
+        let view = &mut self.state.dataset;
+        let n = view.rows.len();
+        let chosen = view
+            .rows
+            .get(view.selected.min(n.saturating_sub(1)))
+            .map(|r| r.episode);
+        match code {
+            KeyCode::Enter | KeyCode::Char('b') => {
+                if let Some(e) = chosen {
+                    if let Err(err) = self.open_episode(e, code != KeyCode::Enter) {
+                        self.state.message = Some(format!("{err:#}"));
+                    }
+                }
+                return true;
+            }
+            KeyCode::Char('D') => {
+                self.state.mode = Mode::Main;
+                return true;
+            }
+            _ => {}
+        }
+        match keymap::compare_action_of(code) {
+            Some(C::Close) => self.state.mode = Mode::Main,
+            Some(C::Down(k)) => view.selected = (view.selected + k).min(n.saturating_sub(1)),
+            Some(C::Up(k)) => view.selected = view.selected.saturating_sub(k),
+            Some(_) => {}
+            None if action == Some(Action::Help) => self.state.mode = Mode::Help,
+            None => return false,
+        }
+        true
+    }
+
+    /// Read episode `e` of the dataset and explain it: in place of the run on screen, or
+    /// (`beside`) as the B side, A/B with the episode on screen.
+    fn open_episode(&mut self, e: usize, beside: bool) -> Result<()> {
+        let (root, options) = self.source.clone().ok_or_else(|| anyhow!("no dataset"))?;
+        let log = LoadedLog::read(
+            &root,
+            &crate::log::LoadOptions {
+                episode: Some(e),
+                ..options
+            },
+        )?;
+        self.state.mode = Mode::Main;
+        if beside {
+            self.b_log = Some(log);
+            self.state.b = Some(state::Side::new(self.state.a.inputs.clone()));
+            self.restart(1);
+            let t = self.state.t();
+            if let Some(w) = &self.workers[1] {
+                w.send(Command::Seek(t));
+            }
+            self.state.message = Some(format!("B: episode {e}, beside A (b closes it)"));
+        } else {
+            self.demo = log.demo.clone();
+            self.log = log;
+            self.state.log_name = format!("episode {e}");
+            self.state.arms = None;
+            self.state.arms_shown = false;
+            self.state.baseline = None;
+            self.restart(0);
+            if self.state.b.is_some() {
+                self.restart(1);
+            }
+            self.state.message = Some(format!("episode {e}"));
+        }
+        Ok(())
     }
 
     fn open_compare(&mut self) {

@@ -30,6 +30,7 @@ pub enum Action {
     ToggleMouse,
     ToggleBaseline,
     ToggleArms,
+    Dataset,
     Live,
 }
 
@@ -65,9 +66,10 @@ impl Action {
             Action::ExportProgram => "export the program (Python)",
             Action::ToggleMouse => "mouse on/off (off lets the terminal select text)",
             Action::ToggleBaseline => "segment strip: Funnel against the linear-Gaussian baseline",
-            Action::ToggleArms => {
-                "two arms: each arm explained on its own, its controllers on one time axis"
+            Action::Dataset => {
+                "dataset view: its episodes against the task's program (Enter opens, b beside)"
             }
+            Action::ToggleArms => "two arms: each arm's own run, on one time axis",
             Action::Live => "following a recording: back to the newest step, and stay with it",
         }
     }
@@ -135,6 +137,7 @@ pub const BINDINGS: &[Binding] = &[
     k('m', Action::ToggleMouse),
     k('v', Action::ToggleBaseline),
     k('A', Action::ToggleArms),
+    k('D', Action::Dataset),
     k('f', Action::Live),
 ];
 

@@ -65,6 +65,20 @@ pub enum Mode {
     Main,
     Help,
     Compare,
+    Dataset,
+}
+
+/// A LeRobot dataset's episodes read together (`D`), as `funnel dataset` reads them.
+#[derive(Debug, Default)]
+pub struct DatasetView {
+    pub loading: bool,
+    /// The episodes, furthest from the task's program first.
+    pub rows: Vec<crate::pipeline::dataset::EpisodeRow>,
+    /// The task's program, and how many of the explained episodes share it exactly.
+    pub task: String,
+    pub shared: (usize, usize),
+    pub error: Option<String>,
+    pub selected: usize,
 }
 
 /// One stored run in the compare view.
@@ -150,6 +164,7 @@ pub struct State {
     pub message: Option<String>,
     pub mouse: bool,
     pub compare: CompareView,
+    pub dataset: DatasetView,
     pub store: std::path::PathBuf,
     /// The segment strip: shown, and the baseline's segmentation once computed
     /// (name, (first sample, label) per segment).
@@ -186,6 +201,7 @@ impl State {
             message: None,
             mouse,
             compare: CompareView::default(),
+            dataset: DatasetView::default(),
             store,
             strip: false,
             baseline: None,

@@ -75,7 +75,7 @@ pub fn run(opts: Options) -> Result<()> {
             App::with_grounding(log, opts.inputs, opts.store, opts.mouse, opts.grounding, tx)
         }
         LogSource::Read { path, options } => {
-            match read_on_screen(&mut term, &rx, &path, options)? {
+            match read_on_screen(&mut term, &rx, &path, options.clone())? {
                 Some(log) => App::with_grounding(
                     log,
                     opts.inputs,
@@ -83,7 +83,8 @@ pub fn run(opts: Options) -> Result<()> {
                     opts.mouse,
                     opts.grounding,
                     tx,
-                ),
+                )
+                .with_source(path, options),
                 None => return Ok(()),
             }
         }

@@ -42,6 +42,8 @@ pub enum Msg {
     Compare(Vec<super::state::CompareRow>, Vec<String>),
     /// The baseline's segmentation for the strip: (name, segments) or an error.
     Baseline(Result<(String, Vec<(usize, usize)>), String>),
+    /// A dataset's episodes read together, or why not.
+    Dataset(Result<Box<crate::pipeline::dataset::DatasetSummary>, String>),
     /// Each arm explained on its own: the two read together, or why not.
     Arms(Result<Box<crate::pipeline::arms::TwoArms>, String>),
     /// (side, generation, where a followed recording stands; `None` once it is finished)
@@ -575,5 +577,19 @@ pub fn explain_arms(job: Job, tx: Sender<Msg>) {
             Some(r) => r.map(Box::new).map_err(|e| format!("{e:#}")),
         };
         let _ = tx.send(Msg::Arms(r));
+    });
+}
+
+/// Read every episode of a LeRobot dataset together, as `funnel dataset` does (runs found
+/// in the store are not explained again, new ones are stored), on a thread of its own;
+/// the summary comes back as [`Msg::Dataset`].
+pub fn read_dataset(spec: crate::session::dataset::DatasetSpec, store: PathBuf, tx: Sender<Msg>) {
+    std::thread::spawn(move || {
+        let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let store = crate::session::Store::new(store);
+        let r = crate::session::dataset::run(Some(&store), &spec, jobs, |_, _| {})
+            .map(|report| Box::new(report.summary))
+            .map_err(|e| format!("{e:#}"));
+        let _ = tx.send(Msg::Dataset(r));
     });
 }

@@ -4,6 +4,7 @@ pub mod arms;
 pub mod camera;
 pub mod clusters;
 pub mod compare;
+pub mod dataset;
 pub mod help;
 pub mod joints;
 pub mod neff;
@@ -136,6 +137,7 @@ pub fn render(f: &mut Frame, st: &State, theme: &Theme) {
         .split(area);
     match st.mode {
         Mode::Compare => compare::render(f, rows[0], st, theme),
+        Mode::Dataset => dataset::render(f, rows[0], st, theme),
         _ => main_view(f, rows[0], st, theme),
     }
     status::render(f, rows[1], st, theme);
