@@ -223,6 +223,33 @@ fn an_arm_that_only_sways_with_its_gripper_still_is_idle() {
     assert!(!parts[1].idle);
 }
 
+/// A URDF of two six-joint arms on one base (ALOHA's joint names, `left_`/`right_`), each
+/// with a prismatic gripper joint below its last link.
+fn two_armed_urdf(joints: &[&str]) -> String {
+    let axes = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "1 0 0"];
+    let mut out = String::from("<robot name=\"two_arms\">\n  <link name=\"base_link\"/>\n");
+    for (side, y) in [("left", 0.3), ("right", -0.3)] {
+        let mut parent = "base_link".to_string();
+        for (k, (j, axis)) in joints.iter().zip(axes).enumerate() {
+            let child = format!("{side}_link{}", k + 1);
+            let origin = if k == 0 {
+                format!("0 {y} 0.1")
+            } else {
+                "0.1 0 0".to_string()
+            };
+            out.push_str(&format!(
+                "  <link name=\"{child}\"/>\n  <joint name=\"{side}_{j}\" type=\"revolute\">\n    <parent link=\"{parent}\"/><child link=\"{child}\"/>\n    <origin xyz=\"{origin}\" rpy=\"0 0 0\"/><axis xyz=\"{axis}\"/>\n    <limit lower=\"-3.1\" upper=\"3.1\" effort=\"1\" velocity=\"1\"/>\n  </joint>\n"
+            ));
+            parent = child;
+        }
+        out.push_str(&format!(
+            "  <link name=\"{side}_finger\"/>\n  <joint name=\"{side}_gripper\" type=\"prismatic\">\n    <parent link=\"{parent}\"/><child link=\"{side}_finger\"/>\n    <origin xyz=\"0.05 0 0\" rpy=\"0 0 0\"/><axis xyz=\"0 1 0\"/>\n    <limit lower=\"0\" upper=\"1\" effort=\"1\" velocity=\"1\"/>\n  </joint>\n"
+        ));
+    }
+    out.push_str("</robot>\n");
+    out
+}
+
 #[test]
 fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
     let joints = [
@@ -309,6 +336,41 @@ fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
         wait["end_s"].as_f64().unwrap(),
     );
     assert!(start < 0.5 && (2.5..=3.5).contains(&end), "{start}..{end}");
+    // With a description of both arms, each arm explained on its own takes its chain
+    // (and its kinematics); the two arms are still both modelled.
+    let urdf = dir.path().join("two.urdf");
+    std::fs::write(&urdf, two_armed_urdf(&joints[..6])).unwrap();
+    let out = common::funnel_ok(&[
+        "run",
+        root.to_str().unwrap(),
+        "--urdf",
+        urdf.to_str().unwrap(),
+        "--no-save",
+        "--json",
+    ]);
+    let with_urdf: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for (arm, plain) in with_urdf["arms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(both["arms"].as_array().unwrap())
+    {
+        let side = arm["side"].as_str().unwrap();
+        let notes: Vec<String> = serde_json::from_value(arm["record"]["notes"].clone()).unwrap();
+        assert!(
+            notes.iter().any(|n| n.contains(&format!(
+                "chain from the description: base_link -> {side}_link6 (6 joints)"
+            ))),
+            "{side}: {notes:#?}"
+        );
+        let joints: Vec<String> = serde_json::from_value(arm["record"]["joints"].clone()).unwrap();
+        assert_eq!(joints.len(), 7, "{joints:?}");
+        assert_eq!(joints[6], format!("{side}_gripper"));
+        assert_eq!(
+            arm["record"]["summary"]["controllers"], plain["record"]["summary"]["controllers"],
+            "{side}: the same controllers with or without the description"
+        );
+    }
     // The whole robot as one stream stays available.
     let together = common::funnel_ok(&[
         "run",

@@ -446,22 +446,45 @@ impl Demo {
             .iter()
             .partition(|&&j| RobotModel::is_gripper_name(&self.joint_names[j]));
         let columns: Vec<usize> = arm.iter().chain(&grippers).copied().collect();
-        let pick = |values: &[f64]| -> Vec<f64> {
-            (0..self.len())
-                .flat_map(|t| columns.iter().map(move |&j| values[t * d + j]))
-                .collect()
-        };
         let name = |j: &usize| self.joint_names[*j].clone();
         let (arm, end): (Vec<String>, Vec<String>) = (
             arm.iter().map(name).collect(),
             grippers.iter().map(name).collect(),
         );
+        // The arm's own chain, where the description gave one, with its joints in the
+        // chain's order and its gripper's after.
+        let own = self.robot.arms.iter().find(|m| {
+            let chain = m.joint_names();
+            chain.len() == arm.len() && chain.iter().all(|j| arm.contains(j))
+        });
+        let (robot, columns) = match own {
+            Some(m) => {
+                let at = |n: &String| self.joint_names.iter().position(|x| x == n);
+                let cols: Vec<usize> = m.joint_names().iter().chain(&end).filter_map(at).collect();
+                (m.clone(), cols)
+            }
+            None => (RobotModel::joint_space(&arm, &end), columns),
+        };
+        let pick = |values: &[f64]| -> Vec<f64> {
+            (0..self.len())
+                .flat_map(|t| columns.iter().map(move |&j| values[t * d + j]))
+                .collect()
+        };
+        let names: Vec<String> = columns.iter().map(name).collect();
         let mut notes = self.notes.clone();
         notes.push(note);
+        if !robot.joint_space {
+            notes.push(format!(
+                "its chain from the description: {} -> {} ({} joints), with forward kinematics",
+                robot.chain.base,
+                robot.chain.tip,
+                robot.dof()
+            ));
+        }
         Demo {
             source: self.source.clone(),
-            robot: RobotModel::joint_space(&arm, &end),
-            joint_names: arm.into_iter().chain(end).collect(),
+            robot,
+            joint_names: names,
             times: self.times.clone(),
             start_ns: self.start_ns,
             positions: pick(&self.positions),
@@ -644,6 +667,38 @@ pub fn choose_robot(
 ) -> Result<RobotModel> {
     let named: std::collections::HashSet<String> = names.iter().cloned().collect();
     let named = &named;
+    // Two arms that both move, and a description with a chain for each: both are
+    // modelled, each arm explained on its own with its own chain's kinematics.
+    if let Some(note) = two_armed(names, still, chain) {
+        let (text, from) = match (urdf, description) {
+            (Some(path), _) => (
+                Some(crate::robot::read_urdf_file(path)?),
+                path.display().to_string(),
+            ),
+            (None, Some(text)) => (
+                Some(text.to_string()),
+                format!(
+                    "the log's {} topic",
+                    description_topic.unwrap_or("robot_description")
+                ),
+            ),
+            (None, None) => (None, String::new()),
+        };
+        if let Some(arms) = text.and_then(|t| RobotModel::arm_chains(&t, names, still)) {
+            notes.push(note);
+            notes.push(format!(
+                "robot model from {from}: each arm's own chain ({}); the two arms stepped together are joint angles alone, each arm explained on its own has its chain's kinematics",
+                arms.iter().map(|(_, why)| why.as_str()).collect::<Vec<_>>().join("; ")
+            ));
+            let (end, arm): (Vec<String>, Vec<String>) = names
+                .iter()
+                .cloned()
+                .partition(|n| RobotModel::is_gripper_name(n));
+            let mut robot = RobotModel::joint_space(&arm, &end);
+            robot.arms = arms.into_iter().map(|(m, _)| m).collect();
+            return Ok(robot);
+        }
+    }
     let (robot, why) = if let Some(path) = urdf {
         let text = crate::robot::read_urdf_file(path)?;
         let (robot, why) = RobotModel::for_joints_moving(&text, chain, named, still)

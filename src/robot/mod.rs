@@ -53,6 +53,10 @@ pub struct RobotModel {
     /// No description was had: the joints are modelled as angles alone, and forward
     /// kinematics (camera overlays, attribution, grounding, execution) is not available.
     pub joint_space: bool,
+    /// A two-armed robot modelled as both arms' joints: each arm's own chain from its
+    /// description, left then right, which an arm explained on its own takes (empty when
+    /// there is no description or one chain is modelled).
+    pub arms: Vec<RobotModel>,
 }
 
 impl RobotModel {
@@ -134,6 +138,7 @@ impl RobotModel {
             end_joints,
             all_joints: robot.joints.iter().map(|j| j.name.clone()).collect(),
             joint_space: false,
+            arms: Vec::new(),
         })
     }
 
@@ -176,7 +181,30 @@ impl RobotModel {
             end_joints: end.iter().map(joint).collect(),
             all_joints: arm.iter().chain(end).cloned().collect(),
             joint_space: true,
+            arms: Vec::new(),
         }
+    }
+
+    /// The chains of a description's two arms, when the log names two arms that both move
+    /// (`names`, `still`) and each arm's joints are one chain of the description: the
+    /// chain that names most of that arm's joints, all of whose joints that arm lists.
+    /// Left then right, with how each was chosen; None where either arm has no such chain.
+    pub fn arm_chains(
+        text: &str,
+        names: &[String],
+        still: &HashSet<String>,
+    ) -> Option<Vec<(RobotModel, String)>> {
+        let moving: Vec<bool> = names.iter().map(|n| !still.contains(n)).collect();
+        let arms = arms::two_arms(names, &moving, Self::is_gripper_name)?;
+        arms.iter()
+            .map(|arm| {
+                let side: HashSet<String> = arm.all().iter().map(|&i| names[i].clone()).collect();
+                let (model, why) = Self::for_joints_moving(text, None, &side, still).ok()?;
+                let chain = model.joint_names();
+                let own = chain.len() >= 2 && chain.iter().all(|j| side.contains(j));
+                own.then(|| (model, format!("the {} arm: {why}", arm.side.name())))
+            })
+            .collect()
     }
 
     /// Whether a joint's name says it belongs to a gripper or hand, for a model with no
