@@ -375,7 +375,8 @@ fn episodes_v2(root: &Path, info: &Info) -> Result<Vec<Episode>> {
     Ok(out)
 }
 
-fn episodes_v3(root: &Path, info: &Info) -> Result<Vec<Episode>> {
+/// A v3.0 dataset's episode tables, `meta/episodes/*/*.parquet`, in order.
+pub fn episode_tables(root: &Path) -> Result<Vec<PathBuf>> {
     let dir = root.join("meta").join("episodes");
     let mut files: Vec<PathBuf> = Vec::new();
     for chunk in
@@ -392,6 +393,11 @@ fn episodes_v3(root: &Path, info: &Info) -> Result<Vec<Episode>> {
         }
     }
     files.sort();
+    Ok(files)
+}
+
+fn episodes_v3(root: &Path, info: &Info) -> Result<Vec<Episode>> {
+    let files = episode_tables(root)?;
     let mut out = Vec::new();
     for f in files {
         let df = read_columns(

@@ -443,6 +443,12 @@ pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
         let (Ok(true), Some((message_count, counts))) = (read, stats) else {
             return Ok(None);
         };
+        // The statistics are the file's word: a count no file of this size could hold
+        // (a message record takes more than one byte) is not trusted; scan instead.
+        let most = map.len() as u64;
+        if message_count > most || counts.iter().any(|c| c.1 > most) {
+            return Ok(None);
+        }
         channels.sort_by_key(|c| c.0);
         channels.dedup_by_key(|c| c.0);
         for (id, schema_id, topic, message_encoding) in channels {
@@ -468,11 +474,11 @@ pub fn catalogue_from_summaries(log: &LogData) -> Result<Option<Catalogue>> {
             let count = counts
                 .iter()
                 .filter(|c| c.0 == id)
-                .map(|c| c.1)
-                .sum::<u64>();
-            cat.channels.get_mut(&topic).expect("registered").count += count;
+                .fold(0u64, |sum, c| sum.saturating_add(c.1));
+            let channel = cat.channels.get_mut(&topic).expect("registered");
+            channel.count = channel.count.saturating_add(count);
         }
-        cat.messages += message_count;
+        cat.messages = cat.messages.saturating_add(message_count);
         cat.schemas += schemas.len();
     }
     Ok(Some(cat))

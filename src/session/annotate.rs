@@ -240,25 +240,13 @@ fn annotate_file(
     keep: &Keep,
     written: &mut Written,
 ) -> Result<(usize, usize)> {
-    crate::log::parquet_footer::check_file(from)?;
-    let file =
-        std::fs::File::open(from).with_context(|| format!("cannot open {}", from.display()))?;
-    let mut df = ParquetReader::new(file)
-        .finish()
-        .map_err(|e| anyhow!("{}: {e}", from.display()))?;
+    let mut df = read_checked(from)?;
     for taken in ["language_persistent", "language_events", "subtask_index"] {
         if df.column(taken).is_ok() {
             bail!("{}: already has a {taken} column", from.display());
         }
     }
-    let episodes: Vec<Option<i64>> = df
-        .column("episode_index")
-        .and_then(|c| c.cast(&DataType::Int64))
-        .map_err(|e| anyhow!("{}: episode_index: {e}", from.display()))?
-        .i64()
-        .map_err(|e| anyhow!("{}: episode_index: {e}", from.display()))?
-        .iter()
-        .collect();
+    let episodes: Vec<Option<i64>> = int_column(&df, "episode_index", from)?;
     let stamps: Vec<Option<f64>> = df
         .column("timestamp")
         .and_then(|c| c.cast(&DataType::Float64))
@@ -464,6 +452,28 @@ fn stages_of(
         out.end_frames.push(length);
     }
     out
+}
+
+/// A Parquet file of the dataset, its pages and footer checked before polars reads it.
+pub(super) fn read_checked(path: &Path) -> Result<DataFrame> {
+    crate::log::parquet_footer::check_file(path)?;
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    ParquetReader::new(file)
+        .finish()
+        .map_err(|e| anyhow!("{}: {e}", path.display()))
+}
+
+/// A column of whole numbers, as i64 (null where a value is missing).
+pub(super) fn int_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<i64>>> {
+    Ok(df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::Int64))
+        .map_err(|e| anyhow!("{}: {name}: {e}", path.display()))?
+        .i64()
+        .map_err(|e| anyhow!("{}: {name}: {e}", path.display()))?
+        .iter()
+        .collect())
 }
 
 /// A language column's rows for one frame, as LeRobot's schema has them: `role`,

@@ -68,21 +68,7 @@ pub fn rewrite(
         // A v2.0 copy with only info.json: nothing lists the episodes to rewrite.
         return Ok(());
     }
-    let mut files = Vec::new();
-    for chunk in
-        std::fs::read_dir(&dir).with_context(|| format!("cannot list {}", dir.display()))?
-    {
-        let chunk = chunk?.path();
-        if chunk.is_dir() {
-            for f in std::fs::read_dir(&chunk)? {
-                let f = f?.path();
-                if f.extension().is_some_and(|e| e == "parquet") {
-                    files.push(f);
-                }
-            }
-        }
-    }
-    files.sort();
+    let files = crate::log::lerobot::episode_tables(source)?;
     for f in files {
         let to = tmp.join(f.strip_prefix(source)?);
         rewrite_parquet(&f, &to, spans, stages, fps)?;
@@ -97,19 +83,9 @@ fn rewrite_parquet(
     stages: Option<&HashMap<usize, Stages>>,
     fps: f64,
 ) -> Result<()> {
-    crate::log::parquet_footer::check_file(from)?;
-    let file =
-        std::fs::File::open(from).with_context(|| format!("cannot open {}", from.display()))?;
-    let mut df = ParquetReader::new(file)
-        .finish()
-        .map_err(|e| anyhow!("{}: {e}", from.display()))?;
-    let episodes: Vec<Option<usize>> = df
-        .column("episode_index")
-        .and_then(|c| c.cast(&DataType::Int64))
-        .map_err(|e| anyhow!("{}: episode_index: {e}", from.display()))?
-        .i64()
-        .map_err(|e| anyhow!("{}: episode_index: {e}", from.display()))?
-        .iter()
+    let mut df = super::annotate::read_checked(from)?;
+    let episodes: Vec<Option<usize>> = super::annotate::int_column(&df, "episode_index", from)?
+        .into_iter()
         .map(|v| v.filter(|v| *v >= 0).map(|v| v as usize))
         .collect();
     let err = |e: PolarsError| anyhow!("{}: {e}", from.display());
