@@ -349,20 +349,6 @@ fn mean_finite(values: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-/// Distance between two scaled goals over the joints both give.
-pub(super) fn distance(a: &[f64], b: &[f64]) -> f64 {
-    let (sum, count) = a
-        .iter()
-        .zip(b)
-        .filter(|(x, y)| x.is_finite() && y.is_finite())
-        .fold((0.0, 0usize), |(s, c), (x, y)| (s + (x - y).powi(2), c + 1));
-    if count == 0 {
-        f64::INFINITY
-    } else {
-        sum.sqrt()
-    }
-}
-
 /// The task's trace: the one most episodes have exactly; of as many, the one nearest all
 /// the others (fewest edits in all), then the earliest.
 fn task_trace(traces: &[Vec<usize>]) -> Vec<usize> {

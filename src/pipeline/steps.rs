@@ -8,7 +8,19 @@
 //! to it. Goals left over (a re-grasp, a place only some episodes visit) join the nearest
 //! symbol within the scatter the aligned steps showed, or form symbols of their own.
 
-use super::dataset::distance;
+/// Distance between two scaled goals over the joints both give.
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    let (sum, count) = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .fold((0.0, 0usize), |(s, c), (x, y)| (s + (x - y).powi(2), c + 1));
+    if count == 0 {
+        f64::INFINITY
+    } else {
+        sum.sqrt()
+    }
+}
 
 /// Episodes searched for the reference: it is the one whose steps align to the others'
 /// at least cost, and a few dozen episodes show that as well as thousands.

@@ -22,12 +22,13 @@
 //! (`check_timestamps_sync`). With `--sarm`, SARM's subtask columns
 //! ([`super::annotate_meta`]).
 
-use super::annotate_meta::{EpisodeSpan, Stages};
+use super::annotate_meta::{
+    int_column, read_checked, write_new, write_parquet, EpisodeSpan, Stages,
+};
 use super::dataset::DatasetReport;
 use crate::log::lerobot::Dataset;
 use crate::pipeline::record::RunRecord;
 use anyhow::{anyhow, bail, Context, Result};
-use polars::io::parquet::write::KeyValueMetadata;
 use polars::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -454,28 +455,6 @@ fn stages_of(
     out
 }
 
-/// A Parquet file of the dataset, its pages and footer checked before polars reads it.
-pub(super) fn read_checked(path: &Path) -> Result<DataFrame> {
-    crate::log::parquet_footer::check_file(path)?;
-    let file =
-        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    ParquetReader::new(file)
-        .finish()
-        .map_err(|e| anyhow!("{}: {e}", path.display()))
-}
-
-/// A column of whole numbers, as i64 (null where a value is missing).
-pub(super) fn int_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<i64>>> {
-    Ok(df
-        .column(name)
-        .and_then(|c| c.cast(&DataType::Int64))
-        .map_err(|e| anyhow!("{}: {name}: {e}", path.display()))?
-        .i64()
-        .map_err(|e| anyhow!("{}: {name}: {e}", path.display()))?
-        .iter()
-        .collect())
-}
-
 /// A language column's rows for one frame, as LeRobot's schema has them: `role`,
 /// `content`, `style`, `timestamp` (persistent rows only), `camera`, `tool_calls`.
 fn language_series(rows: &[LanguageRow], persistent: bool) -> Result<Series> {
@@ -508,39 +487,6 @@ fn language_series(rows: &[LanguageRow], persistent: bool) -> Result<Series> {
         &DataType::List(Box::new(DataType::String)),
     ));
     Ok(StructChunked::from_series("".into(), n, fields.iter())?.into_series())
-}
-
-/// Write a Parquet file anew and rename it into place: the copy's files may be links to
-/// the source's, which must never be written through.
-pub(super) fn write_parquet(path: &Path, df: &mut DataFrame) -> Result<()> {
-    let fresh = fresh_path(path)?;
-    let f = std::fs::File::create(&fresh)
-        .with_context(|| format!("cannot write {}", fresh.display()))?;
-    // The Arrow schema in the footer with plain strings and lists, not views: pandas and
-    // Hugging Face datasets read those.
-    let arrow = df.schema().to_arrow(CompatLevel::oldest());
-    let key = polars_parquet::write::schema_to_metadata_key(&arrow);
-    ParquetWriter::new(f)
-        .with_key_value_metadata(Some(KeyValueMetadata::Static(vec![key])))
-        .finish(df)
-        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
-    std::fs::rename(&fresh, path).with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// Write a file anew and rename it into place (see [`write_parquet`]).
-pub(super) fn write_new(path: &Path, bytes: &[u8]) -> Result<()> {
-    let fresh = fresh_path(path)?;
-    std::fs::write(&fresh, bytes).with_context(|| format!("cannot write {}", fresh.display()))?;
-    std::fs::rename(&fresh, path).with_context(|| format!("cannot write {}", path.display()))
-}
-
-fn fresh_path(path: &Path) -> Result<PathBuf> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".new");
-    Ok(path.with_file_name(name))
 }
 
 /// `meta/subtasks.parquet`: each dataset symbol and its goal in words.

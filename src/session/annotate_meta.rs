@@ -13,9 +13,10 @@
 //! frames over the episodes that have it, normalised to sum to one (SARM's formula 1).
 
 use anyhow::{anyhow, Context, Result};
+use polars::io::parquet::write::KeyValueMetadata;
 use polars::prelude::*;
 use std::collections::{BTreeMap, HashMap};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// An episode as the copy has it, after any trimming.
 #[derive(Debug, Clone, Default)]
@@ -83,8 +84,8 @@ fn rewrite_parquet(
     stages: Option<&HashMap<usize, Stages>>,
     fps: f64,
 ) -> Result<()> {
-    let mut df = super::annotate::read_checked(from)?;
-    let episodes: Vec<Option<usize>> = super::annotate::int_column(&df, "episode_index", from)?
+    let mut df = read_checked(from)?;
+    let episodes: Vec<Option<usize>> = int_column(&df, "episode_index", from)?
         .into_iter()
         .map(|v| v.filter(|v| *v >= 0).map(|v| v as usize))
         .collect();
@@ -143,7 +144,7 @@ fn rewrite_parquet(
             }
         }
     }
-    super::annotate::write_parquet(to, &mut df)
+    write_parquet(to, &mut df)
 }
 
 /// One cell of SARM's column `k` (in [`COLUMNS`] order) for an episode.
@@ -199,7 +200,7 @@ fn rewrite_jsonl(
         out.push_str(&serde_json::to_string(&v)?);
         out.push('\n');
     }
-    super::annotate::write_new(to, out.as_bytes())
+    write_new(to, out.as_bytes())
 }
 
 /// `meta/temporal_proportions_sparse.json`: each stage's mean share of an episode's
@@ -236,8 +237,63 @@ pub fn write_proportions(tmp: &Path, stages: &HashMap<usize, Stages>) -> Result<
             serde_json::json!(if sum > 0.0 { mean / sum } else { 0.0 }),
         );
     }
-    super::annotate::write_new(
+    write_new(
         &tmp.join("meta").join("temporal_proportions_sparse.json"),
         serde_json::to_string_pretty(&serde_json::Value::Object(out))?.as_bytes(),
     )
+}
+
+/// A Parquet file of the dataset, its pages and footer checked before polars reads it.
+pub(super) fn read_checked(path: &Path) -> Result<DataFrame> {
+    crate::log::parquet_footer::check_file(path)?;
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+    ParquetReader::new(file)
+        .finish()
+        .map_err(|e| anyhow!("{}: {e}", path.display()))
+}
+
+/// A column of whole numbers, as i64 (null where a value is missing).
+pub(super) fn int_column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<i64>>> {
+    Ok(df
+        .column(name)
+        .and_then(|c| c.cast(&DataType::Int64))
+        .map_err(|e| anyhow!("{}: {name}: {e}", path.display()))?
+        .i64()
+        .map_err(|e| anyhow!("{}: {name}: {e}", path.display()))?
+        .iter()
+        .collect())
+}
+
+/// Write a Parquet file anew and rename it into place: the copy's files may be links to
+/// the source's, which must never be written through.
+pub(super) fn write_parquet(path: &Path, df: &mut DataFrame) -> Result<()> {
+    let fresh = fresh_path(path)?;
+    let f = std::fs::File::create(&fresh)
+        .with_context(|| format!("cannot write {}", fresh.display()))?;
+    // The Arrow schema in the footer with plain strings and lists, not views: pandas and
+    // Hugging Face datasets read those.
+    let arrow = df.schema().to_arrow(CompatLevel::oldest());
+    let key = polars_parquet::write::schema_to_metadata_key(&arrow);
+    ParquetWriter::new(f)
+        .with_key_value_metadata(Some(KeyValueMetadata::Static(vec![key])))
+        .finish(df)
+        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    std::fs::rename(&fresh, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Write a file anew and rename it into place (see [`write_parquet`]).
+pub(super) fn write_new(path: &Path, bytes: &[u8]) -> Result<()> {
+    let fresh = fresh_path(path)?;
+    std::fs::write(&fresh, bytes).with_context(|| format!("cannot write {}", fresh.display()))?;
+    std::fs::rename(&fresh, path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn fresh_path(path: &Path) -> Result<PathBuf> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".new");
+    Ok(path.with_file_name(name))
 }
