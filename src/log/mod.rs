@@ -1156,6 +1156,8 @@ fn load_inner(
         &mut notes,
     )?;
     if robot.joint_space {
+        // Each arm's own chain, where the description gave two, stays with the model.
+        let arms = std::mem::take(&mut robot.arms);
         robot = joint_space_model(
             &raw,
             &named,
@@ -1163,6 +1165,7 @@ fn load_inner(
             &joints_label,
             &mut notes,
         )?;
+        robot.arms = arms;
     }
     let joint_names = modelled_joints(&robot, &raw, &joints_label, &mut notes);
     let dof = joint_names.len();
