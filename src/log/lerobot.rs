@@ -1149,25 +1149,14 @@ fn robot_for(
         (_, _, Some(path)) if angles => {
             let text = crate::robot::read_urdf_file(path)?;
             // Two arms, each a chain of the description: both modelled, each arm explained
-            // on its own with its chain ([`RobotModel::arm_chains`]).
-            let arms = opts
+            // on its own with its chain ([`RobotModel::of_two_arms`]).
+            let two = opts
                 .chain
                 .is_none()
-                .then(|| RobotModel::arm_chains(&text, &ds.joint_names, &Default::default()))
+                .then(|| RobotModel::of_two_arms(&text, &ds.joint_names, &Default::default()))
                 .flatten();
-            if let Some(arms) = arms {
-                notes.push(format!(
-                    "robot model from {}: each arm's own chain ({}); the two arms stepped together are joint angles alone, each arm explained on its own has its chain's kinematics",
-                    path.display(),
-                    arms.iter().map(|(_, why)| why.as_str()).collect::<Vec<_>>().join("; ")
-                ));
-                let (end, arm): (Vec<String>, Vec<String>) = ds
-                    .joint_names
-                    .iter()
-                    .cloned()
-                    .partition(|n| RobotModel::is_gripper_name(n));
-                let mut r = RobotModel::joint_space(&arm, &end);
-                r.arms = arms.into_iter().map(|(m, _)| m).collect();
+            if let Some((r, why)) = two {
+                notes.push(format!("robot model from {}: {why}", path.display()));
                 return Ok(Some(r));
             }
             let named: std::collections::HashSet<String> = ds.joint_names.iter().cloned().collect();

@@ -667,16 +667,15 @@ pub fn choose_robot(
 ) -> Result<RobotModel> {
     let named: std::collections::HashSet<String> = names.iter().cloned().collect();
     let named = &named;
+    // The URDF given, read once.
+    let urdf_text = urdf.map(crate::robot::read_urdf_file).transpose()?;
     // Two arms that both move, and a description with a chain for each: both are
     // modelled, each arm explained on its own with its own chain's kinematics.
     if let Some(note) = two_armed(names, still, chain) {
-        let (text, from) = match (urdf, description) {
-            (Some(path), _) => (
-                Some(crate::robot::read_urdf_file(path)?),
-                path.display().to_string(),
-            ),
+        let (text, from) = match (urdf.zip(urdf_text.as_deref()), description) {
+            (Some((path, text)), _) => (Some(text), path.display().to_string()),
             (None, Some(text)) => (
-                Some(text.to_string()),
+                Some(text),
                 format!(
                     "the log's {} topic",
                     description_topic.unwrap_or("robot_description")
@@ -684,24 +683,14 @@ pub fn choose_robot(
             ),
             (None, None) => (None, String::new()),
         };
-        if let Some(arms) = text.and_then(|t| RobotModel::arm_chains(&t, names, still)) {
+        if let Some((robot, why)) = text.and_then(|t| RobotModel::of_two_arms(t, names, still)) {
             notes.push(note);
-            notes.push(format!(
-                "robot model from {from}: each arm's own chain ({}); the two arms stepped together are joint angles alone, each arm explained on its own has its chain's kinematics",
-                arms.iter().map(|(_, why)| why.as_str()).collect::<Vec<_>>().join("; ")
-            ));
-            let (end, arm): (Vec<String>, Vec<String>) = names
-                .iter()
-                .cloned()
-                .partition(|n| RobotModel::is_gripper_name(n));
-            let mut robot = RobotModel::joint_space(&arm, &end);
-            robot.arms = arms.into_iter().map(|(m, _)| m).collect();
+            notes.push(format!("robot model from {from}: {why}"));
             return Ok(robot);
         }
     }
-    let (robot, why) = if let Some(path) = urdf {
-        let text = crate::robot::read_urdf_file(path)?;
-        let (robot, why) = RobotModel::for_joints_moving(&text, chain, named, still)
+    let (robot, why) = if let Some((path, text)) = urdf.zip(urdf_text.as_deref()) {
+        let (robot, why) = RobotModel::for_joints_moving(text, chain, named, still)
             .with_context(|| format!("in URDF file {}", path.display()))?;
         notes.push(format!("robot model from {}", path.display()));
         (robot, why)

@@ -189,7 +189,7 @@ impl RobotModel {
     /// (`names`, `still`) and each arm's joints are one chain of the description: the
     /// chain that names most of that arm's joints, all of whose joints that arm lists.
     /// Left then right, with how each was chosen; None where either arm has no such chain.
-    pub fn arm_chains(
+    fn arm_chains(
         text: &str,
         names: &[String],
         still: &HashSet<String>,
@@ -205,6 +205,28 @@ impl RobotModel {
                 own.then(|| (model, format!("the {} arm: {why}", arm.side.name())))
             })
             .collect()
+    }
+
+    /// Both arms of a two-armed description as the log names them: their joints in joint
+    /// space, each arm's own chain kept for it ([`Self::arms`]); with what was chosen, for
+    /// the notes. None where [`Self::arm_chains`] finds no chain for an arm.
+    pub fn of_two_arms(
+        text: &str,
+        names: &[String],
+        still: &HashSet<String>,
+    ) -> Option<(Self, String)> {
+        let arms = Self::arm_chains(text, names, still)?;
+        let why = format!(
+            "each arm's own chain ({}); the two arms stepped together are joint angles alone, each arm explained on its own has its chain's kinematics",
+            arms.iter().map(|(_, why)| why.as_str()).collect::<Vec<_>>().join("; ")
+        );
+        let (end, arm): (Vec<String>, Vec<String>) = names
+            .iter()
+            .cloned()
+            .partition(|n| Self::is_gripper_name(n));
+        let mut robot = Self::joint_space(&arm, &end);
+        robot.arms = arms.into_iter().map(|(m, _)| m).collect();
+        Some((robot, why))
     }
 
     /// Whether a joint's name says it belongs to a gripper or hand, for a model with no

@@ -372,11 +372,26 @@ fn annotate_file(
         .and_then(|d| d.with_column(Series::new("language_events".into(), events).into()))
         .and_then(|d| d.with_column(Series::new("subtask_index".into(), subtask).into()))
         .map_err(|e| anyhow!("{}: {e}", from.display()))?;
-    // The frames kept, renumbered: frame_index from 0 in each episode, index on across
-    // the dataset.
+    if !keep.is_empty() {
+        trim(&mut df, &episodes, &frame_of, keep, written, from)?;
+    }
+    write_parquet(to, &mut df)?;
+    Ok((df.height(), readings.len()))
+}
+
+/// Only the frames `keep` keeps, renumbered: `frame_index` from 0 in each episode, `index`
+/// on across the dataset; each episode's span in the copy recorded in `written`.
+fn trim(
+    df: &mut DataFrame,
+    episodes: &[Option<i64>],
+    frame_of: &[usize],
+    keep: &Keep,
+    written: &mut Written,
+    from: &Path,
+) -> Result<()> {
     let kept: Vec<bool> = episodes
         .iter()
-        .zip(&frame_of)
+        .zip(frame_of)
         .map(|(e, &k)| match e.and_then(|e| keep.get(&(e as usize))) {
             Some(&(a, b)) => a <= k && k < b,
             None => true,
@@ -384,7 +399,7 @@ fn annotate_file(
         .collect();
     let mut frame_index = Vec::with_capacity(episodes.len());
     let mut index = Vec::with_capacity(episodes.len());
-    for ((e, &k), &kept) in episodes.iter().zip(&frame_of).zip(&kept) {
+    for ((e, &k), &kept) in episodes.iter().zip(frame_of).zip(&kept) {
         let first = e.and_then(|e| keep.get(&(e as usize))).map_or(0, |k| k.0);
         frame_index.push(k.saturating_sub(first) as i64);
         index.push(written.next_index as i64);
@@ -400,20 +415,18 @@ fn annotate_file(
             }
         }
     }
-    if !keep.is_empty() {
-        let err = |e: PolarsError| anyhow!("{}: {e}", from.display());
-        for (name, values) in [("frame_index", frame_index), ("index", index)] {
-            let Ok(old) = df.column(name) else { continue };
-            let dtype = old.dtype().clone();
-            let s = Series::new(name.into(), values).cast(&dtype).map_err(err)?;
-            df.with_column(s.into_column()).map_err(err)?;
-        }
-        let mask = BooleanChunked::new("kept".into(), &kept);
-        df = df.filter(&mask).map_err(err)?;
+    let err = |e: PolarsError| anyhow!("{}: {e}", from.display());
+    for (name, values) in [("frame_index", frame_index), ("index", index)] {
+        let Ok(old) = df.column(name) else { continue };
+        let dtype = old.dtype().clone();
+        let s = Series::new(name.into(), values).cast(&dtype).map_err(err)?;
+        df.with_column(s.into_column()).map_err(err)?;
     }
+    *df = df
+        .filter(&BooleanChunked::new("kept".into(), &kept))
+        .map_err(err)?;
     written.trimmed += kept.iter().filter(|k| !**k).count();
-    write_parquet(to, &mut df)?;
-    Ok((df.height(), readings.len()))
+    Ok(())
 }
 
 /// An episode's steps (its trace, each run of one dataset symbol one step) as SARM's

@@ -147,9 +147,14 @@ fn rewrite_parquet(
     write_parquet(to, &mut df)
 }
 
+/// Frames as seconds from the episode's start, as LeRobot's annotator counts them.
+fn seconds(frames: &[i64], fps: f64) -> Vec<f64> {
+    frames.iter().map(|&x| x as f64 / fps).collect()
+}
+
 /// One cell of SARM's column `k` (in [`COLUMNS`] order) for an episode.
 fn stage_cell(s: &Stages, k: usize, fps: f64) -> Series {
-    let times = |f: &[i64]| f.iter().map(|&x| x as f64 / fps).collect::<Vec<f64>>();
+    let times = |f: &[i64]| seconds(f, fps);
     match k {
         0 => Series::new("".into(), s.names.clone()),
         1 => Series::new("".into(), times(&s.start_frames)),
@@ -183,7 +188,7 @@ fn rewrite_jsonl(
             obj.insert("length".into(), s.length.into());
         }
         if let Some(s) = episode.and_then(|e| stages.and_then(|m| m.get(&e))) {
-            let times = |f: &[i64]| f.iter().map(|&x| x as f64 / fps).collect::<Vec<f64>>();
+            let times = |f: &[i64]| seconds(f, fps);
             for prefix in ["sparse_", ""] {
                 let values = [
                     serde_json::json!(s.names),
