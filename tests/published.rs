@@ -223,42 +223,17 @@ fn an_arm_that_only_sways_with_its_gripper_still_is_idle() {
     assert!(!parts[1].idle);
 }
 
-/// A ROS 2 log of `/joint_states` only: `rows` of `names` at `hz`.
-fn write_joint_states(path: &Path, names: &[String], rows: &[Vec<f64>], hz: f64) {
-    use funnel::log::ros::{self, Header, JointState, Time};
-    let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    let mut w = mcap::WriteOptions::new().profile("ros2").create(f).unwrap();
-    let sid = w
-        .add_schema(
-            ros::JOINT_STATE,
-            "ros2msg",
-            ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes(),
-        )
-        .unwrap();
-    let ch = w
-        .add_channel(sid, "/joint_states", "cdr", &Default::default())
-        .unwrap();
-    for (i, row) in rows.iter().enumerate() {
-        let t = 1_000_000_000 + (i as f64 * 1e9 / hz) as u64;
-        let js = JointState {
-            header: Header {
-                stamp: Time::from_nanos(t),
-                frame_id: String::new(),
-            },
-            name: names.to_vec(),
-            position: row.clone(),
-            velocity: vec![],
-            effort: vec![],
-        };
-        let h = mcap::records::MessageHeader {
-            channel_id: ch,
-            sequence: i as u32,
-            log_time: t,
-            publish_time: t,
-        };
-        w.write_to_known_channel(&h, &ros::encode(&js)).unwrap();
-    }
-    w.finish().unwrap();
+/// An arm's run names its own chain of the two-armed URDF; its side.
+fn assert_own_chain(arm: &serde_json::Value) -> &str {
+    let side = arm["side"].as_str().unwrap();
+    let notes: Vec<String> = serde_json::from_value(arm["record"]["notes"].clone()).unwrap();
+    assert!(
+        notes.iter().any(|n| n.contains(&format!(
+            "chain from the description: base_link -> {side}_link6 (6 joints)"
+        ))),
+        "{side}: {notes:#?}"
+    );
+    side
 }
 
 /// A URDF of two six-joint arms on one base (ALOHA's joint names, `left_`/`right_`), each
@@ -393,14 +368,7 @@ fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
         .iter()
         .zip(both["arms"].as_array().unwrap())
     {
-        let side = arm["side"].as_str().unwrap();
-        let notes: Vec<String> = serde_json::from_value(arm["record"]["notes"].clone()).unwrap();
-        assert!(
-            notes.iter().any(|n| n.contains(&format!(
-                "chain from the description: base_link -> {side}_link6 (6 joints)"
-            ))),
-            "{side}: {notes:#?}"
-        );
+        let side = assert_own_chain(arm);
         let joints: Vec<String> = serde_json::from_value(arm["record"]["joints"].clone()).unwrap();
         assert_eq!(joints.len(), 7, "{joints:?}");
         assert_eq!(joints[6], format!("{side}_gripper"));
@@ -412,7 +380,10 @@ fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
     // The same motion as a ROS 2 log whose description is the two-armed URDF (the MCAP
     // loader's path): both arms modelled, each with its own chain.
     let log = dir.path().join("aloha.mcap");
-    write_joint_states(&log, &names, &rows, 30.0);
+    let stamps: Vec<u64> = (0..rows.len() as u64)
+        .map(|i| 1_000_000_000 + i * 1_000_000_000 / 30)
+        .collect();
+    common::write_joint_states(&log, &names, &stamps, &rows, None);
     let out = common::funnel_ok(&[
         "run",
         log.to_str().unwrap(),
@@ -426,14 +397,7 @@ fn both_arms_are_explained_and_the_arm_that_waits_is_said() {
         .as_array()
         .unwrap_or_else(|| panic!("both arms from the log: {out}"));
     for arm in sides {
-        let side = arm["side"].as_str().unwrap();
-        let notes: Vec<String> = serde_json::from_value(arm["record"]["notes"].clone()).unwrap();
-        assert!(
-            notes.iter().any(|n| n.contains(&format!(
-                "chain from the description: base_link -> {side}_link6 (6 joints)"
-            ))),
-            "{side}: {notes:#?}"
-        );
+        assert_own_chain(arm);
     }
     // The whole robot as one stream stays available.
     let together = common::funnel_ok(&[

@@ -1,10 +1,10 @@
 //! Bad numbers and damaged files: a clear error or a warning, never a panic or abort.
 
+mod common;
+
 use funnel::inference::Config;
-use funnel::log::ros::{self, Header, JointState, Time};
 use funnel::log::{load_demo, LoadOptions};
 use funnel::robot::RobotModel;
-use mcap::records::MessageHeader;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -17,38 +17,7 @@ fn write_joint_log(
     velocities: Option<&[Vec<f64>]>,
 ) {
     let names = RobotModel::bundled_pr2_arm().joint_names();
-    let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    let mut w = mcap::WriteOptions::new().profile("ros2").create(f).unwrap();
-    let sid = w
-        .add_schema(
-            ros::JOINT_STATE,
-            "ros2msg",
-            ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes(),
-        )
-        .unwrap();
-    let ch = w
-        .add_channel(sid, "/joint_states", "cdr", &Default::default())
-        .unwrap();
-    for (i, &t) in stamps_ns.iter().enumerate() {
-        let js = JointState {
-            header: Header {
-                stamp: Time::from_nanos(t),
-                frame_id: String::new(),
-            },
-            name: names.clone(),
-            position: positions[i].clone(),
-            velocity: velocities.map_or(vec![], |v| v[i].clone()),
-            effort: vec![],
-        };
-        let h = MessageHeader {
-            channel_id: ch,
-            sequence: i as u32,
-            log_time: 1_000_000_000 + i as u64,
-            publish_time: t,
-        };
-        w.write_to_known_channel(&h, &ros::encode(&js)).unwrap();
-    }
-    w.finish().unwrap();
+    common::write_joint_states(path, &names, stamps_ns, positions, velocities);
 }
 
 /// Two controllers in turn, 50 Hz: reach one goal, then the other, three times.

@@ -414,9 +414,8 @@ fn the_neff_pane_names_the_reading_and_marks_where_the_arm_held() {
     assert!(text.contains("motion:"), "{text}");
 }
 
-#[test]
-fn a_two_armed_robot_gets_a_joint_strip_per_arm() {
-    // The fixture's eight joints renamed as two arms of four, with no camera.
+/// The fixture's eight joints renamed as two arms of four, with no camera.
+fn two_armed_fixture() -> Arc<funnel::log::Demo> {
     let mut two = (*fixture()).clone();
     two.joint_names = (0..8)
         .map(|j| format!("{}_joint{}", if j < 4 { "left" } else { "right" }, j % 4))
@@ -424,7 +423,12 @@ fn a_two_armed_robot_gets_a_joint_strip_per_arm() {
     two.robot = funnel::robot::RobotModel::joint_space(&two.joint_names, &[]);
     two.camera = None;
     two.images = Arc::new(funnel::log::ImageStore::empty());
-    let mut st = state_at(&Arc::new(two), 800);
+    Arc::new(two)
+}
+
+#[test]
+fn a_two_armed_robot_gets_a_joint_strip_per_arm() {
+    let mut st = state_at(&two_armed_fixture(), 800);
     st.joint = 5;
     let (lines, _) = screen(&st, &Theme::new(ColorMode::Indexed256), 200, 60);
     let text = lines.join("\n");
@@ -437,14 +441,7 @@ fn a_two_armed_robot_gets_a_joint_strip_per_arm() {
 /// does at the step in view.
 #[test]
 fn the_two_arms_pane_shows_each_arms_controllers_on_one_time_axis() {
-    let mut two = (*fixture()).clone();
-    two.joint_names = (0..8)
-        .map(|j| format!("{}_joint{}", if j < 4 { "left" } else { "right" }, j % 4))
-        .collect();
-    two.robot = funnel::robot::RobotModel::joint_space(&two.joint_names, &[]);
-    two.camera = None;
-    two.images = Arc::new(funnel::log::ImageStore::empty());
-    let demo = Arc::new(two);
+    let demo = two_armed_fixture();
     let log = funnel::pipeline::LoadedLog {
         path: "two-arms.mcap".into(),
         hash: "two-arms".into(),

@@ -169,3 +169,47 @@ pub fn write_parquet(path: &Path, df: &mut DataFrame) {
     let f = std::fs::File::create(path).unwrap();
     ParquetWriter::new(f).finish(df).unwrap();
 }
+
+/// A ROS 2 log of `/joint_states` alone: at `stamps_ns[i]`, `names` at `positions[i]` (and
+/// `velocities[i]` when given); each message logged in order.
+pub fn write_joint_states(
+    path: &Path,
+    names: &[String],
+    stamps_ns: &[u64],
+    positions: &[Vec<f64>],
+    velocities: Option<&[Vec<f64>]>,
+) {
+    use funnel::log::ros::{self, Header, JointState, Time};
+    let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new().profile("ros2").create(f).unwrap();
+    let sid = w
+        .add_schema(
+            ros::JOINT_STATE,
+            "ros2msg",
+            ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes(),
+        )
+        .unwrap();
+    let ch = w
+        .add_channel(sid, "/joint_states", "cdr", &Default::default())
+        .unwrap();
+    for (i, &t) in stamps_ns.iter().enumerate() {
+        let js = JointState {
+            header: Header {
+                stamp: Time::from_nanos(t),
+                frame_id: String::new(),
+            },
+            name: names.to_vec(),
+            position: positions[i].clone(),
+            velocity: velocities.map_or(vec![], |v| v[i].clone()),
+            effort: vec![],
+        };
+        let h = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: i as u32,
+            log_time: 1_000_000_000 + i as u64,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&h, &ros::encode(&js)).unwrap();
+    }
+    w.finish().unwrap();
+}
