@@ -9,6 +9,8 @@
 pub enum LoadOption {
     Chain,
     Urdf,
+    /// A bundled robot by name (`robot`).
+    Robot,
     Joints,
     Episode,
     Units,

@@ -232,8 +232,13 @@ impl RunFilterArgs {
 pub(crate) struct LoadArgs {
     /// URDF file (default: the log's robot_description topic, else the bundled robot
     /// whose arm the joint messages name: PR2 arm, UR5, Franka Panda, Unitree Z1).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "robot")]
     pub(crate) urdf: Option<PathBuf>,
+    /// A bundled robot's model by name, for a recording that names no description (a
+    /// UR RTDE CSV file names none).
+    #[arg(long, value_name = "NAME",
+          value_parser = clap::builder::PossibleValuesParser::new(crate::robot::select::BUNDLED_SHORT))]
+    pub(crate) robot: Option<String>,
     /// Serial chain to model, BASE:TIP (default: the chain with the most arm joints the
     /// messages name, to its tool link; base_link:r_gripper_tool_frame on a PR2).
     #[arg(long)]
@@ -276,6 +281,7 @@ impl LoadArgs {
         Ok(LoadOptions {
             progress: Progress::reading(),
             urdf: self.urdf.clone(),
+            robot: self.robot.clone(),
             chain: self.chain.clone(),
             topics: TopicOverrides::parse(&self.topics)?,
             joints: (!self.joints.is_empty()).then(|| self.joints.clone()),

@@ -20,29 +20,7 @@ pub(crate) fn info(path: PathBuf, load: LoadArgs, json: bool) -> Result<()> {
     let mut out = String::new();
     use std::fmt::Write as _;
     writeln!(out, "{}", info.files.join(", ")).unwrap();
-    if info.storage == "lerobot" {
-        writeln!(out, "LeRobot dataset, {} frames", info.messages).unwrap();
-    } else if info.storage == "sqlite3" {
-        writeln!(
-            out,
-            "rosbag2 sqlite3 bag, {} messages, {} topics",
-            info.messages,
-            info.channels.len()
-        )
-        .unwrap();
-    } else {
-        writeln!(
-            out,
-            "profile '{}', library '{}', {} messages, {} schemas, {} attachments, {} metadata",
-            info.profile,
-            info.library,
-            info.messages,
-            info.schemas,
-            info.attachments,
-            info.metadata
-        )
-        .unwrap();
-    }
+    writeln!(out, "{}", info.headline).unwrap();
     if let Some(d) = info.duration_s {
         writeln!(
             out,

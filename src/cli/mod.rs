@@ -163,6 +163,7 @@ fn flag_hint(e: &anyhow::Error) -> Option<String> {
             Knob::Load(o) => match o {
                 LoadOption::Chain => "--chain BASE:TIP",
                 LoadOption::Urdf => "--urdf FILE",
+                LoadOption::Robot => "--robot NAME",
                 LoadOption::Joints => "--joints NAMES",
                 LoadOption::Episode => "--episode N",
                 LoadOption::Units => "--units radians|degrees|normalised",

@@ -29,6 +29,8 @@ pub struct LogInfo {
     pub duration_s: Option<f64>,
     /// How the messages are stored: "mcap" or "sqlite3" (a rosbag2 sqlite3 bag).
     pub storage: &'static str,
+    /// What it is, in a line: the container and its counts.
+    pub headline: String,
     pub channels: Vec<ChannelInfo>,
     /// The topics joint states are read from (the first stamps the samples).
     pub joint_topics: Vec<String>,
@@ -43,77 +45,6 @@ pub struct LogInfo {
     pub demonstration_problem: Option<String>,
     /// Where the robot model came from and how its chain was chosen.
     pub notes: Vec<String>,
-}
-
-pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
-    if super::is_dataset(path) {
-        return describe_dataset(path, opts);
-    }
-    describe_log(&mcap_scan::LogData::open(path)?, path, opts)
-}
-
-/// A LeRobot dataset: its episodes and what loading the chosen one makes of it.
-fn describe_dataset(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
-    #[cfg(feature = "lerobot")]
-    {
-        let ds = super::lerobot::Dataset::open(path)?;
-        let loaded = super::load_demo(path, opts);
-        let frames: usize = ds.episodes.iter().map(|e| e.length).sum();
-        let mut notes = vec![format!(
-            "LeRobot dataset {}: {} episode(s) (indices {}..{}), {frames} frames at {} fps, robot type {}",
-            ds.version,
-            ds.episodes.len(),
-            ds.episodes[0].index,
-            ds.episodes[ds.episodes.len() - 1].index,
-            ds.fps,
-            ds.robot_type.as_deref().unwrap_or("not given")
-        )];
-        let (modelled, end, problem) = match &loaded {
-            Ok(d) => {
-                notes.extend(d.notes.iter().cloned());
-                let arm = d.arm_dof();
-                (
-                    d.joint_names[..arm].to_vec(),
-                    d.joint_names[arm..].to_vec(),
-                    None,
-                )
-            }
-            Err(e) => (vec![], vec![], Some(format!("{e:#}"))),
-        };
-        let ep = opts.episode.unwrap_or(ds.episodes[0].index);
-        Ok(LogInfo {
-            files: ds
-                .episode(ep)
-                .map(|e| vec![e.file.display().to_string()])
-                .unwrap_or_default(),
-            profile: String::new(),
-            library: String::new(),
-            messages: frames as u64,
-            schemas: 0,
-            attachments: 0,
-            metadata: 0,
-            start_ns: None,
-            end_ns: None,
-            duration_s: loaded.as_ref().ok().and_then(|d| d.times.last().copied()),
-            storage: "lerobot",
-            channels: vec![],
-            joint_topics: vec![],
-            joints_found: ds.joint_names.clone(),
-            modelled_joints: modelled,
-            end_joints: end,
-            missing_joints: vec![],
-            demonstration_problem: problem,
-            notes,
-        })
-    }
-    #[cfg(not(feature = "lerobot"))]
-    {
-        let _ = opts;
-        anyhow::bail!(
-            "{} is a LeRobot dataset, which this build (without feature `lerobot`) does not read",
-            path.display()
-        )
-    }
 }
 
 /// Describe a log whose files are already open (or in memory).
@@ -131,7 +62,7 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
             .find(|(_, t)| t.as_str() == topic)
             .map(|(r, _)| *r)
     };
-    let channels = cat
+    let channels: Vec<ChannelInfo> = cat
         .channels
         .values()
         .map(|c| ChannelInfo {
@@ -198,15 +129,18 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         ));
     }
     if problem.is_none() {
-        let robot = super::choose_robot(
-            opts.urdf.as_deref(),
-            description.as_deref(),
-            roles.get(&Role::RobotDescription).map(String::as_str),
-            opts.chain.as_ref(),
-            &joints_found,
-            &Default::default(),
-            &mut notes,
-        );
+        let given = super::choice::given_robot(opts);
+        let robot = given.and_then(|given| {
+            super::choose_robot(
+                given.as_ref(),
+                description.as_deref(),
+                roles.get(&Role::RobotDescription).map(String::as_str),
+                opts.chain.as_ref(),
+                &joints_found,
+                &Default::default(),
+                &mut notes,
+            )
+        });
         match robot {
             Ok(r) => {
                 for n in r.joint_names() {
@@ -233,7 +167,20 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         }
     }
 
+    let headline = if log.is_sqlite() {
+        format!(
+            "rosbag2 sqlite3 bag, {} messages, {} topics",
+            cat.messages,
+            channels.len()
+        )
+    } else {
+        format!(
+            "profile '{}', library '{}', {} messages, {} schemas, {} attachments, {} metadata",
+            cat.profile, cat.library, cat.messages, cat.schemas, cat.attachments, cat.metadata
+        )
+    };
     Ok(LogInfo {
+        headline,
         files: cat.files.iter().map(|f| f.display().to_string()).collect(),
         profile: cat.profile,
         library: cat.library,

@@ -11,12 +11,95 @@
 //! Everything the dataset declares is bounded before it is used: the sizes of
 //! `info.json` and the episode list, the width of a state, the rows of an episode.
 
-use super::{velocity, Demo, ImageStore, LoadOptions, VelocitySource};
+use super::super::table::JointTable;
+use super::super::{Demo, LoadOptions, LogInfo};
+use super::Format;
 use crate::mend::{LoadOption, Mend};
 use crate::robot::RobotModel;
 use anyhow::{anyhow, bail, Context, Result};
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
+
+/// A LeRobot dataset, v2.x or v3.0.
+pub struct LeRobot;
+
+impl Format for LeRobot {
+    fn name(&self) -> &'static str {
+        "LeRobot dataset"
+    }
+    fn detect(&self, path: &Path) -> bool {
+        path.is_dir() && path.join("meta").join("info.json").is_file()
+    }
+    fn holds_episodes(&self) -> bool {
+        true
+    }
+    fn episodes(&self, path: &Path) -> Result<Vec<usize>> {
+        Ok(Dataset::open(path)?
+            .episodes
+            .iter()
+            .map(|e| e.index)
+            .collect())
+    }
+    fn load_hashed(&self, path: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
+        load_hashed(path, opts)
+    }
+    fn content_hash(&self, path: &Path, opts: &LoadOptions) -> Result<String> {
+        content_hash(path, opts)
+    }
+    /// Its episodes, and what loading the chosen one makes of it.
+    fn describe(&self, path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
+        let ds = Dataset::open(path)?;
+        let loaded = self.load(path, opts);
+        let frames: usize = ds.episodes.iter().map(|e| e.length).sum();
+        let mut notes = vec![format!(
+        "LeRobot dataset {}: {} episode(s) (indices {}..{}), {frames} frames at {} fps, robot type {}",
+        ds.version,
+        ds.episodes.len(),
+        ds.episodes[0].index,
+        ds.episodes[ds.episodes.len() - 1].index,
+        ds.fps,
+        ds.robot_type.as_deref().unwrap_or("not given")
+    )];
+        let (modelled, end, problem) = match &loaded {
+            Ok(d) => {
+                notes.extend(d.notes.iter().cloned());
+                let arm = d.arm_dof();
+                (
+                    d.joint_names[..arm].to_vec(),
+                    d.joint_names[arm..].to_vec(),
+                    None,
+                )
+            }
+            Err(e) => (vec![], vec![], Some(format!("{e:#}"))),
+        };
+        let ep = opts.episode.unwrap_or(ds.episodes[0].index);
+        Ok(LogInfo {
+            files: ds
+                .episode(ep)
+                .map(|e| vec![e.file.display().to_string()])
+                .unwrap_or_default(),
+            profile: String::new(),
+            library: String::new(),
+            messages: frames as u64,
+            schemas: 0,
+            attachments: 0,
+            metadata: 0,
+            start_ns: None,
+            end_ns: None,
+            duration_s: loaded.as_ref().ok().and_then(|d| d.times.last().copied()),
+            storage: "lerobot",
+            headline: format!("LeRobot dataset, {frames} frames"),
+            channels: vec![],
+            joint_topics: vec![],
+            joints_found: ds.joint_names.clone(),
+            modelled_joints: modelled,
+            end_joints: end,
+            missing_joints: vec![],
+            demonstration_problem: problem,
+            notes,
+        })
+    }
+}
 
 /// Bounds on what a dataset may declare.
 const MAX_META_BYTES: u64 = 64 << 20;
@@ -25,7 +108,7 @@ const MAX_STATE_WIDTH: usize = 4096;
 /// Most episodes listed from info.json's count alone (a v2.0 copy without episodes.jsonl).
 const MAX_EPISODES: usize = 1 << 20;
 
-use super::AngleUnits as Units;
+use super::super::AngleUnits as Units;
 
 #[derive(Debug, Clone, serde::Deserialize)]
 struct Feature {
@@ -72,6 +155,8 @@ pub struct Dataset {
     pub episodes: Vec<Episode>,
     /// Features Funnel does not read (videos and images).
     pub images: Vec<String>,
+    /// info.json as read: part of every episode's content hash.
+    info_text: String,
 }
 
 fn read_bounded(path: &Path) -> Result<String> {
@@ -239,7 +324,8 @@ fn state_names(
 impl Dataset {
     pub fn open(root: &Path) -> Result<Self> {
         let info_path = root.join("meta").join("info.json");
-        let info: Info = serde_json::from_str(&read_bounded(&info_path)?).with_context(|| {
+        let info_text = read_bounded(&info_path)?;
+        let info: Info = serde_json::from_str(&info_text).with_context(|| {
             format!(
                 "{}: not a LeRobot info.json (codebase_version, fps, data_path and features)",
                 info_path.display()
@@ -290,6 +376,7 @@ impl Dataset {
             names_from,
             episodes,
             images,
+            info_text,
         })
     }
 
@@ -450,6 +537,11 @@ fn episodes_v3(root: &Path, info: &Info) -> Result<Vec<Episode>> {
 }
 
 fn read_columns(path: &Path, columns: &[&str]) -> Result<DataFrame> {
+    columns_in(path, &read_data(path)?, columns)
+}
+
+/// A Parquet file's bytes, its size bounded and its frame and footer checked first.
+fn read_data(path: &Path) -> Result<Vec<u8>> {
     let len = std::fs::metadata(path)
         .with_context(|| format!("cannot read {}", path.display()))?
         .len();
@@ -459,27 +551,28 @@ fn read_columns(path: &Path, columns: &[&str]) -> Result<DataFrame> {
             path.display()
         );
     }
-    super::parquet_footer::check_file(path)?;
-    let file =
-        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let read = |file: std::fs::File, columns: &[&str]| {
+    super::super::parquet_footer::check_file(path)?;
+    std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))
+}
+
+/// `columns` of the Parquet file `path` whose bytes are `bytes`.
+fn columns_in(path: &Path, bytes: &[u8], columns: &[&str]) -> Result<DataFrame> {
+    let read = |columns: &[&str]| {
         quietly(|| {
-            ParquetReader::new(file)
+            ParquetReader::new(std::io::Cursor::new(bytes))
                 .with_columns(Some(columns.iter().map(|c| c.to_string()).collect()))
                 // On this thread, so a failure inside the reader is caught here.
                 .read_parallel(ParallelStrategy::None)
                 .finish()
         })
     };
-    let why = match read(file, columns) {
+    let why = match read(columns) {
         Ok(Ok(df)) => return Ok(df),
         Ok(Err(e)) => e.to_string(),
         Err(panic) => format!("damaged: {panic}"),
     };
     // Which column the damage is in, read one at a time.
-    let column = columns
-        .iter()
-        .find(|c| std::fs::File::open(path).is_ok_and(|f| !matches!(read(f, &[**c]), Ok(Ok(_)))));
+    let column = columns.iter().find(|c| !matches!(read(&[**c]), Ok(Ok(_))));
     Err(anyhow!(
         "{}: not a readable Parquet file with columns {columns:?}{} ({why})",
         path.display(),
@@ -644,18 +737,31 @@ impl<T> Memo<T> {
     }
 }
 
-/// A data file's rows: each row's episode, `width` positions and stamp.
+/// A data file's rows: each row's episode, `width` positions and stamp; and the digest
+/// of the info.json it was read under and its bytes, read once for both.
 struct Rows {
     width: usize,
     episodes: Vec<Option<i64>>,
     values: Vec<f64>,
     stamps: Vec<Option<f64>>,
+    info: String,
+    digest: sha2::Sha256,
 }
 
 static DATA_FILES: Memo<Rows> = Memo::new();
 
-fn read_rows(f: &Path, width: usize) -> Result<Rows> {
-    let df = read_columns(f, &["observation.state", "timestamp", "episode_index"])?;
+fn read_rows(f: &Path, width: usize, info: &str) -> Result<Rows> {
+    use sha2::Digest;
+    let bytes = read_data(f)?;
+    let mut digest = sha2::Sha256::new();
+    digest.update(info.as_bytes());
+    digest.update(&bytes);
+    let df = columns_in(
+        f,
+        &bytes,
+        &["observation.state", "timestamp", "episode_index"],
+    )?;
+    drop(bytes);
     let episodes: Vec<Option<i64>> = df
         .column("episode_index")
         .and_then(|c| c.cast(&DataType::Int64))
@@ -689,15 +795,23 @@ fn read_rows(f: &Path, width: usize) -> Result<Rows> {
         episodes,
         values,
         stamps,
+        info: info.to_string(),
+        digest,
     })
 }
 
 /// The rows of one episode: positions (row-major, `width` a row) and stamps (seconds).
-fn episode_rows(ep: &Episode, width: usize) -> Result<(Vec<f64>, Vec<f64>)> {
-    let mut rows = DATA_FILES.get(&ep.file, || read_rows(&ep.file, width))?;
-    if rows.width != width {
-        rows = std::sync::Arc::new(read_rows(&ep.file, width)?);
+/// And the episode's content hash ([`content_hash`]), from the same read of its file.
+fn episode_rows(ds: &Dataset, ep: &Episode) -> Result<(Vec<f64>, Vec<f64>, String)> {
+    use sha2::Digest;
+    let (width, info) = (ds.joint_names.len(), ds.info_text.as_str());
+    let mut rows = DATA_FILES.get(&ep.file, || read_rows(&ep.file, width, info))?;
+    if rows.width != width || rows.info != info {
+        rows = std::sync::Arc::new(read_rows(&ep.file, width, info)?);
     }
+    let mut digest = rows.digest.clone();
+    digest.update(format!("episode {}", ep.index).as_bytes());
+    let hash = format!("{:x}", digest.finalize());
     let mut positions = Vec::new();
     let mut times = Vec::new();
     for (row, e) in rows.episodes.iter().enumerate() {
@@ -706,18 +820,19 @@ fn episode_rows(ep: &Episode, width: usize) -> Result<(Vec<f64>, Vec<f64>)> {
             times.push(rows.stamps[row].unwrap_or(f64::NAN));
         }
     }
-    Ok((positions, times))
+    Ok((positions, times, hash))
 }
 
-/// Load one episode (load option `episode`, default the first) as a demonstration.
-pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
+/// Load one episode (load option `episode`, default the first) as a demonstration, with
+/// its content hash ([`content_hash`]) from the same read.
+pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
     let ds = Dataset::open(root)?;
     let ep = match opts.episode {
         Some(i) => ds.episode(i)?,
         None => &ds.episodes[0],
     };
     let width = ds.joint_names.len();
-    let (mut positions, times) = episode_rows(ep, width)?;
+    let (mut positions, times, hash) = episode_rows(&ds, ep)?;
     let n = times.len();
     if n < 3 {
         bail!(
@@ -775,29 +890,13 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
             matches!(units, Some(Units::Radians | Units::Degrees))
         }
     };
-    let robot = robot_for(&ds, angles, opts, &mut notes)?;
-    let (robot, order) = match robot {
-        Some(r) => {
-            let order = columns_of(&r, &ds, root)?;
-            (r, order)
-        }
-        None => joint_space_model(&ds, ep, root, &positions, angles, opts, &mut notes)?,
-    };
-    let dof = order.len();
-    let joint_names: Vec<String> = order.iter().map(|&j| ds.joint_names[j].clone()).collect();
-    let positions: Vec<f64> = (0..n)
-        .flat_map(|t| order.iter().map(move |&j| (t, j)))
-        .map(|(t, j)| positions[t * width + j])
-        .collect();
-    let e = velocity::estimate(&times, &positions, dof);
-    notes.push(format!(
-        "velocities: {} of positions on their stamps (the dataset carries none)",
-        if e.half_window == 1 {
-            "central differences".to_string()
-        } else {
-            format!("local quadratic fits over ±{} samples", e.half_window)
-        }
-    ));
+    let bundled = ds.robot_type.as_deref().and_then(|r| {
+        let r = r.to_ascii_lowercase();
+        crate::robot::select::BUNDLED_SHORT
+            .iter()
+            .find(|s| r.contains(**s))
+            .copied()
+    });
     // Ground truth: the file given, else the episode's own beside the dataset.
     let sidecar = match &opts.truth {
         Some(p) => Some((p.clone(), true)),
@@ -806,28 +905,23 @@ pub fn load_episode(root: &Path, opts: &LoadOptions) -> Result<Demo> {
             p.exists().then_some((p, false))
         }
     };
-    let truth = match sidecar {
-        Some((p, given)) => crate::truth::read_sidecar(&p, given, &times, &mut notes)?,
-        None => None,
-    };
-    Ok(Demo {
+    let demo = JointTable {
         source: root.to_path_buf(),
-        robot,
-        joint_names,
+        label: format!("{} episode {}", root.display(), ep.index),
+        names: ds.joint_names.clone(),
         times,
-        start_ns: 0,
         positions,
-        velocities: e.velocities,
-        velocity_source: VelocitySource::FiniteDifference,
-        velocity_half_window: e.half_window,
-        images: std::sync::Arc::new(ImageStore::empty()),
-        camera: None,
-        truth,
-        scene: None,
-        notes,
-        topics: Vec::new(),
+        velocities: None,
+        angles,
+        named_robot: bundled.map(|b| (b, "the dataset's robot_type")),
+        unnamed_robot: "the robot type is not a bundled robot's",
+        units_mend: true,
+        truth: sidecar,
         episode: Some(ep.index),
-    })
+        notes,
+    }
+    .into_demo(opts)?;
+    Ok((demo, hash))
 }
 
 /// Stamps from the timestamp column, starting at 0; frame counts at fps where it does not
@@ -1130,146 +1224,6 @@ fn read_units(
     units
 }
 
-/// The robot: from the URDF given, else bundled by robot_type, when the positions are
-/// angles; None for joint space.
-fn robot_for(
-    ds: &Dataset,
-    angles: bool,
-    opts: &LoadOptions,
-    notes: &mut Vec<String>,
-) -> Result<Option<RobotModel>> {
-    let bundled = ds.robot_type.as_deref().and_then(|r| {
-        let r = r.to_ascii_lowercase();
-        crate::robot::select::BUNDLED_SHORT
-            .iter()
-            .find(|s| r.contains(**s))
-            .copied()
-    });
-    Ok(match (bundled, angles, &opts.urdf) {
-        (_, _, Some(path)) if angles => {
-            let text = crate::robot::read_urdf_file(path)?;
-            // Two arms, each a chain of the description: both modelled, each arm explained
-            // on its own with its chain ([`RobotModel::of_two_arms`]).
-            let two = opts
-                .chain
-                .is_none()
-                .then(|| RobotModel::of_two_arms(&text, &ds.joint_names, &Default::default()))
-                .flatten();
-            if let Some((r, why)) = two {
-                notes.push(format!("robot model from {}: {why}", path.display()));
-                return Ok(Some(r));
-            }
-            let named: std::collections::HashSet<String> = ds.joint_names.iter().cloned().collect();
-            let (r, why) = RobotModel::for_joints(&text, opts.chain.as_ref(), &named)
-                .with_context(|| format!("in URDF file {}", path.display()))?;
-            notes.push(format!("robot model from {}; {why}", path.display()));
-            Some(r)
-        }
-        (Some(short), true, None) => {
-            let r = RobotModel::bundled(short)?;
-            if r.joint_names().iter().all(|j| ds.joint_names.contains(j)) {
-                notes.push(format!(
-                    "robot model: bundled {short}, from the dataset's robot_type"
-                ));
-                Some(r)
-            } else {
-                notes.push(format!(
-                    "the bundled {short} does not name the dataset's joints ({}): joint space",
-                    ds.joint_names.join(", ")
-                ));
-                None
-            }
-        }
-        _ => None,
-    })
-}
-
-/// The dataset's columns of the robot's joints, then of the end joints it has.
-fn columns_of(r: &RobotModel, ds: &Dataset, root: &Path) -> Result<Vec<usize>> {
-    if let Some(missing) = r
-        .joint_names()
-        .into_iter()
-        .find(|j| !ds.joint_names.contains(j))
-    {
-        bail!(
-            "{}: the robot model's joint {missing} is not in the dataset (it has {})",
-            root.display(),
-            ds.joint_names.join(", ")
-        );
-    }
-    let mut names = r.joint_names();
-    names.extend(
-        r.end_joints
-            .iter()
-            .filter(|e| ds.joint_names.contains(&e.name))
-            .map(|e| e.name.clone()),
-    );
-    Ok(names
-        .iter()
-        .map(|n| ds.joint_names.iter().position(|d| d == n).expect("named"))
-        .collect())
-}
-
-/// A joint-space model of the dataset's joints (spans from the episode), with its columns.
-fn joint_space_model(
-    ds: &Dataset,
-    ep: &Episode,
-    root: &Path,
-    positions: &[f64],
-    angles: bool,
-    opts: &LoadOptions,
-    notes: &mut Vec<String>,
-) -> Result<(RobotModel, Vec<usize>)> {
-    notes.push(format!(
-        "robot model: none ({}): explained in joint space; camera overlays, the attribution prior, grounding and \
-         execution need forward kinematics: give the units (load option `units`) and, for a robot Funnel does not \
-         bundle, its URDF (load option `urdf`)",
-        if angles { "the robot type is not a bundled robot's" } else { "the positions are not known to be angles" }
-    ));
-    let width = ds.joint_names.len();
-    let spans: Vec<f64> = (0..width)
-        .map(|j| {
-            let (lo, hi) = positions
-                .iter()
-                .skip(j)
-                .step_by(width)
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &p| {
-                    (a.min(p), b.max(p))
-                });
-            hi - lo
-        })
-        .collect();
-    if opts.joints.is_none() {
-        let still: std::collections::HashSet<String> = ds
-            .joint_names
-            .iter()
-            .zip(&spans)
-            .filter(|(_, s)| **s <= 1e-6)
-            .map(|(n, _)| n.clone())
-            .collect();
-        notes.extend(super::two_armed(
-            &ds.joint_names,
-            &still,
-            opts.chain.as_ref(),
-        ));
-    }
-    let source = format!("{} episode {}", root.display(), ep.index);
-    let model = super::joint_space_of(
-        &ds.joint_names,
-        &spans,
-        opts.joints.as_deref(),
-        &source,
-        notes,
-    )?;
-    let order: Vec<usize> = model
-        .joint_names()
-        .iter()
-        .chain(model.end_joints.iter().map(|e| &e.name))
-        .map(|j| ds.joint_names.iter().position(|d| d == j).expect("named"))
-        .collect();
-    Ok((model, order))
-}
-
 /// Where an episode's ground truth lives by default: `truth/episode_NNNNNN.json` in the
 /// dataset, in the form of a log's sidecar (`switch_samples` or `switch_times`, `labels`).
 pub fn truth_path(root: &Path, episode: usize) -> PathBuf {
@@ -1286,7 +1240,7 @@ pub fn content_hash(root: &Path, opts: &LoadOptions) -> Result<String> {
         Some(i) => ds.episode(i)?,
         None => &ds.episodes[0],
     };
-    let info = read_bounded(&root.join("meta").join("info.json"))?;
+    let info = ds.info_text.clone();
     // The digest of the data file's bytes is taken once per file (a v3.0 file packs many
     // episodes); the info.json it follows is part of what is held.
     let data = DATA_HASHES.get(&ep.file, || {
@@ -1372,7 +1326,7 @@ pub fn exercise(bytes: &[u8], frames: &[u8], scratch: &Path) {
         if let Ok(ds) = Dataset::open(scratch) {
             let _ = ds.episode(0);
         }
-        let _ = load_episode(scratch, &opts);
+        let _ = load_hashed(scratch, &opts);
         let _ = content_hash(scratch, &opts);
     }
     let _ = std::fs::remove_dir_all(scratch);
