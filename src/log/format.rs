@@ -11,6 +11,7 @@ use std::path::Path;
 #[cfg(feature = "lerobot")]
 pub mod lerobot;
 pub mod ros_log;
+pub mod rtde;
 
 /// One input format.
 pub trait Format: Sync {
@@ -42,7 +43,12 @@ pub trait Format: Sync {
 
 /// The formats, asked in order; a ROS 2 log last, as it takes whatever is left (and
 /// says what a file that is none of them lacks).
-pub static FORMATS: &[&dyn Format] = &[&LEROBOT, &ros_log::RosLog];
+pub static FORMATS: &[&dyn Format] = &[
+    &LEROBOT,
+    &rtde::Rtde,
+    // Last: whatever is left is read as a log.
+    &ros_log::RosLog,
+];
 
 #[cfg(feature = "lerobot")]
 static LEROBOT: lerobot::LeRobot = lerobot::LeRobot;
