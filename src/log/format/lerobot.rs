@@ -299,7 +299,8 @@ pub fn exercise(bytes: &[u8], frames: &[u8], scratch: &Path) {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::meta::*;
+    use super::units::*;
 
     fn names(list: &[&str]) -> Vec<String> {
         list.iter().map(|s| s.to_string()).collect()

@@ -21,8 +21,8 @@ pub(super) enum Rotation {
 /// datasets): the state's columns of its position and its rotation.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub(super) struct TaskSpace {
-    position: [usize; 3],
-    rotation: Option<Rotation>,
+    pub(super) position: [usize; 3],
+    pub(super) rotation: Option<Rotation>,
 }
 
 /// Words of a state name, lower case: `eef_rot_axis_angle_x` -> eef, rot, axis, angle, x.
