@@ -1,4 +1,4 @@
-use super::*;
+use super::progress::Progress;
 use crate::log::{self, LoadOptions, TopicOverrides};
 use crate::robot::ChainSpec;
 use anyhow::Result;

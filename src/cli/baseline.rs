@@ -1,4 +1,5 @@
-use super::*;
+use super::args::{LoadArgs, StoreArgs};
+use super::print::emit;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;

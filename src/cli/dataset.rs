@@ -1,4 +1,6 @@
-use super::*;
+use super::args::{LoadArgs, MethodArgs, StoreArgs};
+use super::print::emit;
+use super::progress::Progress;
 use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;

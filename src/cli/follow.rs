@@ -1,6 +1,7 @@
 //! `funnel run --follow`: explain a log while it is being recorded.
 
-use super::*;
+use super::run::{self, RunArgs};
+
 use crate::pipeline::live::{Ending, Follower, LiveRun};
 use anyhow::{bail, Result};
 use std::time::{Duration, Instant};

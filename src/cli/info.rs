@@ -1,4 +1,4 @@
-use super::*;
+use super::args::LoadArgs;
 use crate::log::{self};
 use anyhow::{Context, Result};
 use std::path::PathBuf;

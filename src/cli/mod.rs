@@ -20,26 +20,24 @@ mod train;
 mod tui;
 
 use anyhow::Result;
-use args::*;
-use baseline::*;
+use args::{bundled_demo, LoadArgs, MethodArgs, SaliencySourceArgs, SettingsArgs};
+use baseline::{lgs, BaselineMethod};
 use clap::{Parser, Subcommand};
-use dataset::*;
-use eval::*;
-use execute::*;
-use ground::*;
-use induce::*;
-use info::*;
-use print::*;
-use progress::*;
-use run::*;
-use sessions::*;
-use simulate::*;
+use dataset::{dataset, DatasetArgs};
+use eval::{evaluate, EvalArgs};
+use execute::{execute, ExecuteArgs};
+use ground::{ground, GroundArgs};
+use induce::{induce, Format};
+use info::info;
+use run::{run_pipeline, RunArgs};
+use sessions::{compare, export, sessions, CompareArgs, ExportArgs, SessionsArgs};
+use simulate::{simulate, simulate_arm, simulate_suite, SimTask};
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use sweep::*;
-use train::*;
-use tui::*;
+use sweep::{sweep, SweepArgs};
+use train::{saliency, train, SaliencyArgs, TrainArgs};
+use tui::{tui, TuiArgs};
 
 #[derive(Parser)]
 #[command(

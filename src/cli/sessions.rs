@@ -1,4 +1,5 @@
-use super::*;
+use super::args::{RunFilterArgs, StoreArgs};
+use super::print::report_problems;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;

@@ -1,4 +1,4 @@
-use super::*;
+use super::progress::Progress;
 use crate::robot::RobotModel;
 use crate::sim;
 use anyhow::{Context, Result};

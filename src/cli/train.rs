@@ -1,4 +1,5 @@
-use super::*;
+use super::args::{LoadArgs, SaliencyMethodArg};
+use super::progress::{counter, Progress};
 use crate::log::{self};
 use anyhow::{Context, Result};
 use clap::Args;

@@ -1,4 +1,4 @@
-use super::*;
+use super::args::{bundled_demo, LoadArgs, MethodArgs, StoreArgs};
 use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
