@@ -26,6 +26,7 @@ use clap::{Parser, Subcommand};
 use dataset::{dataset, DatasetArgs};
 use eval::{evaluate, EvalArgs};
 use execute::{execute, ExecuteArgs};
+use follow::follow_run;
 use ground::{ground, GroundArgs};
 use induce::{induce, Format};
 use info::info;
@@ -255,6 +256,7 @@ pub(crate) fn dispatch(cli: Cli) -> Result<()> {
             task: SimTask::Arm(a),
         } => simulate_arm(&a),
         Command::Info { log, load, json } => info(log, load, json),
+        Command::Run(a) if a.follow => follow_run(a),
         Command::Run(a) => run_pipeline(a),
         Command::Eval(a) => evaluate(a),
         Command::Dataset(a) => dataset(a),

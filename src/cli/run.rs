@@ -48,10 +48,8 @@ pub(crate) enum Arms {
     Together,
 }
 
+/// `funnel run` on a finished log (`--follow` goes to [`super::follow`]).
 pub(crate) fn run_pipeline(a: RunArgs) -> Result<()> {
-    if a.follow {
-        return super::follow::follow_run(a);
-    }
     let job = crate::pipeline::Job::load(&a.log, &a.load.options()?, a.method.inputs()?)?;
     explain_job(job, &a)
 }

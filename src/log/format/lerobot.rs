@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 mod frames;
 mod meta;
+mod parquet;
 mod units;
 
 use frames::episode_rows;

@@ -2,7 +2,7 @@
 //! their names, path templates) and its episode list (v2.x episodes.jsonl, v3.0
 //! episode tables), every size bounded before it is trusted.
 
-use super::frames::read_columns;
+use super::parquet::read_columns;
 use crate::mend::{LoadOption, Mend};
 use anyhow::{anyhow, bail, Context, Result};
 use polars::prelude::DataType;
