@@ -149,18 +149,20 @@ fn pipeline_by_task(c: &mut Criterion) {
             format!("{name}_{}joints_n{}", demo.dof(), cfg.particles),
             |b| {
                 b.iter(|| {
-                    funnel::pipeline::run_with(
-                        demo.clone(),
-                        &funnel::pipeline::PriorSpec::Baseline,
-                        &cfg,
+                    let inputs = funnel::pipeline::RunInputs::new(
+                        funnel::pipeline::PriorSpec::Baseline,
+                        cfg.clone(),
                         0,
                         5,
-                        |_, _| {},
                     )
-                    .unwrap()
-                    .symbols
-                    .trace
-                    .len()
+                    .unwrap();
+                    let log = funnel::pipeline::LoadedLog::in_memory(demo.clone());
+                    funnel::pipeline::Job::new(log, inputs)
+                        .result(|_| {})
+                        .unwrap()
+                        .symbols
+                        .trace
+                        .len()
                 })
             },
         );

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A short cargo-fuzz run of the log loader and CDR decoding (fuzz/fuzz_targets/load.rs),
-# of rosbag2 sqlite3 databases (fuzz/fuzz_targets/sqlite.rs; seed written by the rosbags
-# Python package), of robot descriptions (fuzz/fuzz_targets/urdf.rs) and of LeRobot
+# of rosbag2 sqlite3 databases and UR RTDE CSV files (fuzz/fuzz_targets/sqlite.rs; seeds
+# written by the rosbags Python package and by hand), of robot descriptions (fuzz/fuzz_targets/urdf.rs) and of LeRobot
 # datasets' Parquet files (fuzz/fuzz_targets/dataset.rs; seeds written by pyarrow), from the committed seeds. Needs a nightly toolchain; skips, saying so, without one.
 # FUZZ_SECONDS sets the length (default 60); run it for hours locally.
 set -euo pipefail

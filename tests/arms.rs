@@ -4,7 +4,7 @@
 //! their programs.
 
 use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::pipeline::PriorSpec;
 use funnel::robot::{select, RobotModel};
 use funnel::sim::{self, ArmOptions, Profile, Shape};
 use std::collections::HashSet;
@@ -20,15 +20,7 @@ fn explain(path: &Path, seed: u64) -> funnel::pipeline::RunResult {
         particles: 200,
         ..Default::default()
     };
-    run_with(
-        demo,
-        &PriorSpec::parse("baseline").unwrap(),
-        &cfg,
-        seed,
-        5,
-        |_, _| {},
-    )
-    .unwrap()
+    common::explain_with(demo, &PriorSpec::parse("baseline").unwrap(), &cfg, seed, 5).unwrap()
 }
 
 #[test]

@@ -135,7 +135,7 @@ fn attribution_runs_replay_exactly_and_need_images() {
         &all[..],
         "seek replays the attribution prior bit-identically"
     );
-    let res = funnel::pipeline::run(demo.clone(), "attribution", &cfg, 3, 5, |_, _| {}).unwrap();
+    let res = common::explain(demo.clone(), "attribution", &cfg, 3, 5).unwrap();
     assert_eq!(res.prior, "attribution");
     // Weights from a sidecar equal those the network makes on the fly.
     let model = Model::load(&attr::bundled_model_path()).unwrap();
@@ -193,7 +193,7 @@ fn attribution_runs_replay_exactly_and_need_images() {
         Arc::new(load_demo(&small_log(dir.path(), false), &LoadOptions::default()).unwrap());
     let e = format!(
         "{:#}",
-        funnel::pipeline::run(no_cam, "attribution", &cfg, 0, 5, |_, _| {}).unwrap_err()
+        common::explain(no_cam, "attribution", &cfg, 0, 5).unwrap_err()
     );
     assert!(
         e.contains("has none")

@@ -31,7 +31,7 @@ fn baseline(demo: Demo) -> funnel::pipeline::RunResult {
         particles: 50,
         ..Default::default()
     };
-    funnel::pipeline::run(Arc::new(demo), "baseline", &cfg, 3, 5, |_, _| {}).unwrap()
+    common::explain(Arc::new(demo), "baseline", &cfg, 3, 5).unwrap()
 }
 
 #[test]

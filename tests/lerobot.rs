@@ -122,7 +122,7 @@ fn baseline(demo: Arc<Demo>) -> funnel::pipeline::RunResult {
         particles: 50,
         ..Default::default()
     };
-    funnel::pipeline::run(demo, "baseline", &cfg, 3, 5, |_, _| {}).unwrap()
+    common::explain(demo, "baseline", &cfg, 3, 5).unwrap()
 }
 
 #[test]

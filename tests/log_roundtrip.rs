@@ -289,8 +289,7 @@ fn joints_are_matched_by_name_in_any_order_and_velocities_derived_when_absent() 
         particles: 50,
         ..Default::default()
     };
-    let res = funnel::pipeline::run(std::sync::Arc::new(demo), "baseline", &cfg, 0, 5, |_, _| {})
-        .unwrap();
+    let res = common::explain(std::sync::Arc::new(demo), "baseline", &cfg, 0, 5).unwrap();
     assert_eq!(res.samples, 20);
     assert!(res.score.is_none(), "no ground truth in this log");
 }

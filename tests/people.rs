@@ -3,7 +3,7 @@
 //! each explained right with no flags, by the reading its motion calls for.
 
 use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::pipeline::PriorSpec;
 use funnel::sim::{suite, ArmOptions, Profile, Shape};
 use funnel::symbols::Reading;
 use std::path::Path;
@@ -13,13 +13,12 @@ use common::write_arm as write;
 
 fn explain(path: &Path) -> funnel::pipeline::RunResult {
     let demo = std::sync::Arc::new(load_demo(path, &LoadOptions::default()).unwrap());
-    run_with(
+    common::explain_with(
         demo,
         &PriorSpec::parse("baseline").unwrap(),
         &funnel::inference::Config::default(),
         0,
         5,
-        |_, _| {},
     )
     .unwrap()
 }

@@ -2,7 +2,6 @@ mod common;
 
 use funnel::inference::{BaselinePrior, Config, Filter};
 use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline;
 use funnel::sim::InspectionOptions;
 use funnel::symbols::{elbow, find_dips, peaks_between};
 use std::sync::Arc;
@@ -167,14 +166,14 @@ fn the_pipeline_finds_switches_on_the_simulated_task() {
         particles: 200,
         ..Default::default()
     };
-    let res = pipeline::run(demo.clone(), "baseline", &cfg, 0, 5, |_, _| {}).unwrap();
+    let res = common::explain(demo.clone(), "baseline", &cfg, 0, 5).unwrap();
     let score = res.score.unwrap();
     assert_eq!(score.true_boundaries, 11);
     // Switches show as N_eff dips: most found boundaries are real ones.
     assert!(score.precision >= 0.8, "{score:?}");
     assert!(!res.symbols.trace.is_empty());
     assert_eq!(funnel::program::expand(&res.program), res.symbols.trace);
-    let e = pipeline::run(demo.clone(), "nonsense", &cfg, 0, 5, |_, _| {})
+    let e = common::explain(demo.clone(), "nonsense", &cfg, 0, 5)
         .unwrap_err()
         .to_string();
     assert!(e.contains("nonsense") && e.contains("baseline"), "{e}");
@@ -302,7 +301,7 @@ fn the_bundled_demo_gives_the_papers_program_with_defaults() {
         )
         .unwrap(),
     );
-    let res = pipeline::run(demo, "baseline", &Config::default(), 0, 5, |_, _| {}).unwrap();
+    let res = common::explain(demo, "baseline", &Config::default(), 0, 5).unwrap();
     let score = res.score.unwrap();
     assert!(score.f1 >= 0.95, "{score:?}");
     assert_eq!(res.symbols.clustering.k, 5);

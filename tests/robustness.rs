@@ -56,7 +56,7 @@ fn run(path: &Path, particles: usize) -> anyhow::Result<funnel::pipeline::RunRes
         particles,
         ..Default::default()
     };
-    funnel::pipeline::run(demo, "baseline", &cfg, 0, 5, |_, _| {})
+    common::explain(demo, "baseline", &cfg, 0, 5)
 }
 
 #[test]

@@ -7,7 +7,7 @@ mod common;
 use funnel::inference::Config;
 use funnel::log::{load_demo, LoadOptions};
 use funnel::pipeline::stepper::{RunInputs, Stepper};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::pipeline::PriorSpec;
 use funnel::sim::InspectionOptions;
 use std::sync::Arc;
 
@@ -34,13 +34,12 @@ fn inputs(particles: usize, seed: u64) -> RunInputs {
 #[test]
 fn stepping_and_seeking_give_the_batch_result() {
     let (_dir, demo) = demo(8);
-    let batch = run_with(
+    let batch = common::explain_with(
         demo.clone(),
         &PriorSpec::Baseline,
         &inputs(150, 4).config,
         4,
         5,
-        |_, _| {},
     )
     .unwrap();
     let mut s = Stepper::new(demo.clone(), inputs(150, 4)).unwrap();

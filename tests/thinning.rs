@@ -6,7 +6,7 @@ mod common;
 use funnel::inference::Config;
 use funnel::log::{load_demo, Demo, LoadOptions};
 use funnel::pipeline::stepper::{RunInputs, Stepper};
-use funnel::pipeline::{run_with, PriorSpec, RunResult};
+use funnel::pipeline::{PriorSpec, RunResult};
 use funnel::sim::InspectionOptions;
 use std::sync::Arc;
 
@@ -33,7 +33,7 @@ fn config(settings: &[&str]) -> Config {
 }
 
 fn run(demo: &Arc<Demo>, cfg: &Config) -> RunResult {
-    run_with(demo.clone(), &PriorSpec::Baseline, cfg, 3, 5, |_, _| {}).unwrap()
+    common::explain_with(demo.clone(), &PriorSpec::Baseline, cfg, 3, 5).unwrap()
 }
 
 #[test]

@@ -4,7 +4,7 @@
 mod common;
 
 use funnel::log::{load_demo, LoadOptions};
-use funnel::pipeline::{run_with, PriorSpec};
+use funnel::pipeline::PriorSpec;
 use funnel::robot::RobotModel;
 use funnel::sim::{self, InspectionOptions, Shape};
 use std::path::Path;
@@ -111,7 +111,7 @@ fn the_gripper_is_modelled_and_the_pipeline_finds_every_stage() {
         ..Default::default()
     };
     let demo = std::sync::Arc::new(demo);
-    let res = run_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5, |_, _| {}).unwrap();
+    let res = common::explain_with(demo.clone(), &PriorSpec::Baseline, &cfg, 0, 5).unwrap();
     let score = res.score.as_ref().expect("the log has ground truth");
     assert!(score.f1 >= 0.95, "boundary F1 {}", score.f1);
     assert_eq!(score.true_controllers, 16);

@@ -14,8 +14,11 @@ pub(crate) struct SettingsArgs {
     /// Where switches come from: filter (N_eff dips of the particle filter, checked
     /// against the controller model), changepoint (PELT on the controller model alone) or
     /// rests (zero-velocity crossings: moves between rests, a classic baseline).
-    #[arg(long)]
-    pub(crate) segmenter: Option<String>,
+    #[arg(long, value_name = "NAME",
+          value_parser = clap::builder::TypedValueParser::try_map(
+              clap::builder::PossibleValuesParser::new(crate::inference::Segmenter::NAMES),
+              |s| s.parse::<crate::inference::Segmenter>()))]
+    pub(crate) segmenter: Option<crate::inference::Segmenter>,
     /// TOML config; flags override it.
     #[arg(long)]
     pub(crate) config: Option<PathBuf>,
@@ -98,8 +101,16 @@ impl SaliencySourceArgs {
 
 impl SaliencySourceArgs {
     pub(crate) fn prior(&self, name: &str) -> Result<crate::pipeline::PriorSpec> {
+        Ok(self.with_source(crate::pipeline::PriorSpec::parse(name)?))
+    }
+
+    /// `base` with this source of saliency, for the attribution prior.
+    pub(crate) fn with_source(
+        &self,
+        base: crate::pipeline::PriorSpec,
+    ) -> crate::pipeline::PriorSpec {
         use crate::pipeline::PriorSpec;
-        Ok(match PriorSpec::parse(name)? {
+        match base {
             PriorSpec::Attribution { .. } => PriorSpec::Attribution {
                 saliency: self.saliency.clone(),
                 saliency_topic: self.saliency_topic.clone(),
@@ -107,7 +118,7 @@ impl SaliencySourceArgs {
                 maps: self.saliency_method.params(),
             },
             PriorSpec::Baseline => PriorSpec::Baseline,
-        })
+        }
     }
 }
 
@@ -115,8 +126,11 @@ impl SaliencySourceArgs {
 pub(crate) struct MethodArgs {
     /// Goal prior for switching particles: baseline (the next M demonstration states) or
     /// attribution (the same draws weighed by the end-to-end network's saliency).
-    #[arg(long, default_value = "baseline")]
-    pub(crate) prior: String,
+    #[arg(long, default_value = "baseline",
+          value_parser = clap::builder::TypedValueParser::try_map(
+              clap::builder::PossibleValuesParser::new(crate::pipeline::PriorSpec::NAMES),
+              |s| crate::pipeline::PriorSpec::parse(&s).map_err(|e| e.to_string())))]
+    pub(crate) prior: crate::pipeline::PriorSpec,
     #[command(flatten)]
     pub(crate) source: SaliencySourceArgs,
     #[arg(long, default_value_t = 0)]
@@ -127,7 +141,7 @@ pub(crate) struct MethodArgs {
 
 impl MethodArgs {
     pub(crate) fn prior(&self) -> Result<crate::pipeline::PriorSpec> {
-        let spec = self.source.prior(&self.prior)?;
+        let spec = self.source.with_source(self.prior.clone());
         if spec == crate::pipeline::PriorSpec::Baseline
             && (self.source.saliency.is_some() || self.source.model.is_some())
         {
@@ -147,15 +161,8 @@ impl SettingsArgs {
         if let Some(n) = self.particles {
             cfg.particles = n;
         }
-        if let Some(s) = &self.segmenter {
-            cfg.segments.segmenter = match s.as_str() {
-                "filter" => crate::inference::Segmenter::Filter,
-                "changepoint" => crate::inference::Segmenter::Changepoint,
-                "rests" => crate::inference::Segmenter::Rests,
-                other => anyhow::bail!(
-                    "--segmenter: '{other}' is not a segmenter (filter, changepoint, rests)"
-                ),
-            };
+        if let Some(s) = self.segmenter {
+            cfg.segments.segmenter = s;
         }
         Ok(cfg)
     }

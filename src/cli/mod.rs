@@ -20,7 +20,7 @@ mod train;
 mod tui;
 
 use anyhow::Result;
-use args::{bundled_demo, LoadArgs, MethodArgs, SaliencySourceArgs, SettingsArgs};
+use args::{bundled_demo, LoadArgs};
 use baseline::{lgs, BaselineMethod};
 use clap::{Parser, Subcommand};
 use dataset::{dataset, DatasetArgs};
@@ -223,23 +223,13 @@ pub(crate) fn dispatch(cli: Cli) -> Result<()> {
                 bundled_demo().display()
             );
         }
-        return tui(TuiArgs {
-            method: MethodArgs {
-                prior: "baseline".into(),
-                source: SaliencySourceArgs {
-                    saliency_topic: crate::attribution::SALIENCY_TOPIC.into(),
-                    ..Default::default()
-                },
-                settings: SettingsArgs {
-                    tolerance: 5,
-                    ..Default::default()
-                },
-                ..Default::default()
-            },
-            color: "auto".into(),
-            images: "auto".into(),
-            ..Default::default()
-        });
+        // The workbench's own defaults, as clap gives them to `funnel tui`.
+        #[derive(Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            tui: TuiArgs,
+        }
+        return tui(Defaults::try_parse_from(["funnel"])?.tui);
     };
     match command {
         Command::Tui(a) => tui(a),

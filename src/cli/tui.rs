@@ -15,7 +15,8 @@ pub(crate) struct TuiArgs {
     pub(crate) store: StoreArgs,
     /// Colours: auto (256, or 24-bit when COLORTERM says so), 256, truecolor, none.
     /// NO_COLOR turns colour off whatever this says.
-    #[arg(long, default_value = "auto")]
+    #[arg(long, default_value = "auto",
+          value_parser = clap::builder::PossibleValuesParser::new(["auto", "256", "truecolor", "none"]))]
     pub(crate) color: String,
     /// Start with the mouse off (it blocks the terminal's text selection over SSH); m
     /// toggles it.
@@ -25,7 +26,7 @@ pub(crate) struct TuiArgs {
     /// terminal answers with one; not asked inside tmux), halfblocks, or protocol (ask
     /// even inside tmux).
     #[arg(long, default_value = "auto")]
-    pub(crate) images: String,
+    pub(crate) images: crate::tui::graphics::ImageMode,
     /// Grounding networks (from `funnel ground`): the camera pane marks G where the
     /// symbol in force reads its goal off the frame.
     #[arg(long, value_name = "DIR")]
@@ -51,10 +52,7 @@ pub(crate) fn tui(a: TuiArgs) -> Result<()> {
     let log = a.log.clone().unwrap_or_else(bundled_demo);
     let inputs = a.method.inputs()?;
     let options = a.load.options()?;
-    let images = a
-        .images
-        .parse()
-        .map_err(|e: String| anyhow::anyhow!("--images: {e}"))?;
+    let images = a.images;
     if a.follow && !(a.quiet_after.is_finite() && a.quiet_after > 0.0) {
         anyhow::bail!(
             "--quiet-after is a number of seconds above 0, got {}",

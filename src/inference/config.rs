@@ -93,6 +93,26 @@ pub enum Segmenter {
     Rests,
 }
 
+impl Segmenter {
+    /// Every segmenter by the name settings and flags give it.
+    pub const NAMES: [&'static str; 3] = ["filter", "changepoint", "rests"];
+}
+
+impl std::str::FromStr for Segmenter {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "filter" => Ok(Segmenter::Filter),
+            "changepoint" => Ok(Segmenter::Changepoint),
+            "rests" => Ok(Segmenter::Rests),
+            other => Err(format!(
+                "'{other}' is not a segmenter ({})",
+                Segmenter::NAMES.join(", ")
+            )),
+        }
+    }
+}
+
 impl Default for SegmentConfig {
     fn default() -> Self {
         SegmentConfig {

@@ -40,6 +40,17 @@ impl LoadedLog {
         })
     }
 
+    /// A demonstration already in memory (a simulation, a test's, a bench's), named by
+    /// its source; no bytes were read, so it has no content hash.
+    pub fn in_memory(demo: Arc<Demo>) -> Self {
+        LoadedLog {
+            path: demo.source.display().to_string(),
+            hash: String::new(),
+            demo,
+            load_s: 0.0,
+        }
+    }
+
     /// The whole records a growing log holds so far (`data`, from
     /// [`crate::log::growing::GrowingLog::data`]), hashed as they are; `note` joins the
     /// demo's notes (why a log that has not ended is explained as it stands).
@@ -127,6 +138,12 @@ impl Job {
     pub fn explain(&self, progress: impl FnMut(Progress)) -> Result<RunRecord> {
         let prepared = self.prepare(&|_, _| {})?;
         self.explain_prepared(&prepared, progress)
+    }
+
+    /// Every stage's result without a record (what tests and benches compare).
+    pub fn result(&self, progress: impl FnMut(Progress)) -> Result<RunResult> {
+        let prepared = self.prepare(&|_, _| {})?;
+        self.stepper(prepared).finish_with_progress(progress)
     }
 
     /// [`Job::explain`] with a prior prepared already (for this log and these inputs'

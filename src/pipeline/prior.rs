@@ -9,8 +9,9 @@ use anyhow::{bail, Context, Result};
 use std::sync::Arc;
 
 /// Which prior a run uses, and for the attribution prior where its saliency comes from.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub enum PriorSpec {
+    #[default]
     Baseline,
     Attribution {
         /// Saliency maps from this MCAP file (a sidecar or the log itself)...
@@ -68,6 +69,9 @@ impl PriorSpec {
             ..opts
         }
     }
+
+    /// Every prior by the name flags and records give it.
+    pub const NAMES: [&'static str; 2] = ["baseline", "attribution"];
 
     pub fn parse(name: &str) -> Result<Self> {
         match name {

@@ -11,10 +11,11 @@ use ratatui_image::StatefulImage;
 use std::cell::RefCell;
 
 /// How camera frames are drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ImageMode {
     /// Ask the terminal (not inside tmux, where the query is unreliable); half blocks
     /// unless it answers with a graphics protocol.
+    #[default]
     Auto,
     HalfBlocks,
     /// Ask the terminal even inside tmux.

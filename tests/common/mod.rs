@@ -213,3 +213,33 @@ pub fn write_joint_states(
     }
     w.finish().unwrap();
 }
+
+/// Every stage on a demonstration in memory, through the route every run takes
+/// ([`funnel::pipeline::Job`]): the result, without a record.
+pub fn explain_with(
+    demo: Arc<Demo>,
+    prior: &funnel::pipeline::PriorSpec,
+    cfg: &funnel::inference::Config,
+    seed: u64,
+    tolerance: usize,
+) -> anyhow::Result<funnel::pipeline::RunResult> {
+    let inputs = funnel::pipeline::RunInputs::new(prior.clone(), cfg.clone(), seed, tolerance)?;
+    funnel::pipeline::Job::new(funnel::pipeline::LoadedLog::in_memory(demo), inputs).result(|_| {})
+}
+
+/// [`explain_with`] for a prior by name (`baseline`, `attribution`).
+pub fn explain(
+    demo: Arc<Demo>,
+    prior: &str,
+    cfg: &funnel::inference::Config,
+    seed: u64,
+    tolerance: usize,
+) -> anyhow::Result<funnel::pipeline::RunResult> {
+    explain_with(
+        demo,
+        &funnel::pipeline::PriorSpec::parse(prior)?,
+        cfg,
+        seed,
+        tolerance,
+    )
+}
