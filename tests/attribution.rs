@@ -179,7 +179,7 @@ fn attribution_runs_replay_exactly_and_need_images() {
     stepper.seek(demo.len() / 2);
     let snap = stepper.snapshot();
     let (mut overlays, problem) = funnel::tui::view::Overlays::new(demo.clone(), &spec_odd, None);
-    assert!(problem.is_none(), "{problem:?}");
+    assert!(problem.is_empty(), "{problem:?}");
     let shown = overlays.of(&snap).saliency.expect("a saliency map in view");
     let frame_time = demo.times[snap.t - 1];
     let k = demo.images.index_at(frame_time).unwrap();

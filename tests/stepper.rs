@@ -141,7 +141,7 @@ fn the_cursor_names_the_symbol_in_force_and_particles_are_the_weighted_cloud() {
     // Goals the camera sees are drawn on the frame (the workbench's overlay).
     let (mut overlays, problem) =
         funnel::tui::view::Overlays::new(demo.clone(), &PriorSpec::Baseline, None);
-    assert!(problem.is_none());
+    assert!(problem.is_empty());
     let overlay = overlays.of(&snap);
     assert!(overlay.frame.is_some());
     assert!(!overlay.projected.is_empty());

@@ -10,6 +10,7 @@ pub mod inputs;
 pub mod job;
 pub mod live;
 pub mod memory;
+pub mod overlay;
 pub mod prepared;
 pub mod prior;
 pub mod record;

@@ -153,8 +153,8 @@ fn follow(
             match overlays.as_mut() {
                 Some(o) => o.set_demo(demo),
                 None => {
-                    let (o, problem) = Overlays::new(demo, &inputs.prior, None);
-                    if let Some(p) = problem {
+                    let (o, problems) = Overlays::new(demo, &inputs.prior, None);
+                    for p in problems {
                         let _ = out.send(Msg::Info(p));
                     }
                     overlays = Some(o);
@@ -307,13 +307,6 @@ fn run_from(
     let Some(mut stepper) = prepared_stepper(side, generation, &job, &out) else {
         return;
     };
-    let grounding = grounding.and_then(|dir| match crate::grounding::load_grounding(&dir, None) {
-        Ok(g) => Some(g),
-        Err(e) => {
-            let _ = out.send(Msg::Info(format!("grounding: {e:#}")));
-            None
-        }
-    });
     // The whole log's symbols are read once the filter reaches its end: a second or more
     // on a long log, so the message line says how far that is.
     let reading_out = out.clone();
@@ -341,8 +334,9 @@ fn run_from(
             )));
         }
     }));
-    let (mut overlays, problem) = Overlays::new(demo.clone(), &inputs.prior, grounding);
-    if let Some(p) = problem {
+    let (mut overlays, problems) =
+        Overlays::loading(demo.clone(), &inputs.prior, grounding.as_deref());
+    for p in problems {
         let _ = out.send(Msg::Info(p));
     }
     let mut send = |s: &mut Stepper| {
@@ -556,14 +550,7 @@ pub fn list_store(store: std::path::PathBuf, tx: Sender<Msg>) {
 /// thread of its own; its segments come back as [`Msg::Baseline`].
 pub fn fit_baseline(demo: Arc<crate::log::Demo>, tx: Sender<Msg>) {
     std::thread::spawn(move || {
-        let r = crate::baselines::lgs::fit(&demo, crate::baselines::lgs::Form::Velocity, 20)
-            .map(|f| {
-                (
-                    format!("LGS K={}", f.k),
-                    crate::baselines::timeline::segments_of(&f.labels, f.first),
-                )
-            })
-            .map_err(|e| format!("{e:#}"));
+        let r = crate::pipeline::overlay::baseline_timeline(&demo).map_err(|e| format!("{e:#}"));
         let _ = tx.send(Msg::Baseline(r));
     });
 }
