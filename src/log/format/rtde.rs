@@ -137,6 +137,59 @@ fn split(line: &str, delimiter: Option<char>) -> Vec<&str> {
     }
 }
 
+/// A recording's header: how it is separated, its columns, and where the stamp, the
+/// positions and (where every joint has one) the velocities are.
+struct Header<'a> {
+    delimiter: Option<char>,
+    columns: Vec<&'a str>,
+    stamp: usize,
+    q: Vec<usize>,
+    qd: Option<Vec<usize>>,
+}
+
+impl<'a> Header<'a> {
+    fn parse(path: &Path, header: &'a str) -> Result<Header<'a>> {
+        let delimiter = delimiter_of(header);
+        let columns = split(header, delimiter);
+        if columns.len() > MAX_COLUMNS {
+            bail!(
+                "{}: the header has {} columns; at most {MAX_COLUMNS} are read",
+                path.display(),
+                columns.len()
+            );
+        }
+        let column = |name: &str| columns.iter().position(|c| *c == name);
+        let stamp = column("timestamp").ok_or_else(|| {
+            anyhow!(
+                "{}: the header has no `timestamp` column (it has {})",
+                path.display(),
+                columns.join(", ")
+            )
+        })?;
+        let q: Vec<usize> = (0..)
+            .map_while(|i| column(&format!("actual_q_{i}")))
+            .collect();
+        if q.is_empty() {
+            bail!(
+            "{}: the header has no `actual_q_0` column: the joint positions RTDE records (it has {})",
+            path.display(),
+            columns.join(", ")
+        );
+        }
+        let qd: Vec<usize> = (0..q.len())
+            .map_while(|i| column(&format!("actual_qd_{i}")))
+            .collect();
+        let qd = (qd.len() == q.len()).then_some(qd);
+        Ok(Header {
+            delimiter,
+            columns,
+            stamp,
+            q,
+            qd,
+        })
+    }
+}
+
 /// The recording's joint columns, stamps and values.
 struct Recording {
     /// The joints' names (UR's, for six).
@@ -163,37 +216,13 @@ impl Recording {
                 path.display()
             )
         })?;
-        let delimiter = delimiter_of(header);
-        let columns = split(header, delimiter);
-        if columns.len() > MAX_COLUMNS {
-            bail!(
-                "{}: the header has {} columns; at most {MAX_COLUMNS} are read",
-                path.display(),
-                columns.len()
-            );
-        }
-        let column = |name: &str| columns.iter().position(|c| *c == name);
-        let stamp = column("timestamp").ok_or_else(|| {
-            anyhow!(
-                "{}: the header has no `timestamp` column (it has {})",
-                path.display(),
-                columns.join(", ")
-            )
-        })?;
-        let q: Vec<usize> = (0..)
-            .map_while(|i| column(&format!("actual_q_{i}")))
-            .collect();
-        if q.is_empty() {
-            bail!(
-                "{}: the header has no `actual_q_0` column: the joint positions RTDE records (it has {})",
-                path.display(),
-                columns.join(", ")
-            );
-        }
-        let qd: Vec<usize> = (0..q.len())
-            .map_while(|i| column(&format!("actual_qd_{i}")))
-            .collect();
-        let qd = (qd.len() == q.len()).then_some(qd);
+        let Header {
+            delimiter,
+            columns,
+            stamp,
+            q,
+            qd,
+        } = Header::parse(path, header)?;
         let dof = q.len();
         let (mut times, mut positions, mut velocities) = (Vec::new(), Vec::new(), Vec::new());
         let mut repeated = 0;
