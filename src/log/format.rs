@@ -94,6 +94,12 @@ pub fn describe(path: &Path, opts: &LoadOptions) -> Result<LogInfo> {
     format_of(path).describe(path, opts)
 }
 
+/// A LeRobot dataset's folder: one with `meta/info.json` (told apart with or without its
+/// reader, so a build without it says what it was given).
+pub fn looks_like_lerobot(path: &Path) -> bool {
+    path.is_dir() && path.join("meta").join("info.json").is_file()
+}
+
 /// A LeRobot dataset in a build without its reader: known, and said so.
 #[cfg(not(feature = "lerobot"))]
 struct Unread;
@@ -114,7 +120,7 @@ impl Format for Unread {
         "LeRobot dataset"
     }
     fn detect(&self, path: &Path) -> bool {
-        path.is_dir() && path.join("meta").join("info.json").is_file()
+        looks_like_lerobot(path)
     }
     fn holds_episodes(&self) -> bool {
         true

@@ -35,7 +35,7 @@ impl Format for LeRobot {
         "LeRobot dataset"
     }
     fn detect(&self, path: &Path) -> bool {
-        path.is_dir() && path.join("meta").join("info.json").is_file()
+        super::looks_like_lerobot(path)
     }
     fn holds_episodes(&self) -> bool {
         true
