@@ -13,10 +13,12 @@
 //! noise from the positions, goal repeatability relative to the joint's range.
 
 mod places;
+mod stats;
 
 use super::segments::{fit_single, rss_at_goal, Prefix, Segmentation};
 use crate::log::{velocity, Demo};
 pub use places::{by_first_appearance, group_goals, group_with_anchors, GAP_RATIO};
+pub(super) use stats::{peaks_beside, quantile};
 
 /// Below this share of a joint's fast speed (95th percentile) the arm counts as still...
 pub const STILL_SHARE: f64 = 0.05;
@@ -120,31 +122,6 @@ impl MotionProfile {
         }
         kept
     }
-}
-
-/// The highest value of `shares[lo..hi]` up to and from each sample.
-pub(super) fn peaks_beside(shares: &[f64], lo: usize, hi: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut left = vec![0.0f64; hi - lo];
-    let mut right = vec![0.0f64; hi - lo];
-    let mut m = 0.0f64;
-    for t in lo..hi {
-        m = m.max(shares[t]);
-        left[t - lo] = m;
-    }
-    m = 0.0;
-    for t in (lo..hi).rev() {
-        m = m.max(shares[t]);
-        right[t - lo] = m;
-    }
-    (left, right)
-}
-
-pub(super) fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
 /// Read the demo's rests. Velocities come from the positions (whatever the messages say),
