@@ -60,13 +60,13 @@ pub(crate) fn tui(a: TuiArgs) -> Result<()> {
         );
     }
     let source = if a.follow {
-        crate::tui::LogSource::Follow {
+        crate::tui::Opening::Follow {
             path: log,
             options,
             quiet: std::time::Duration::from_secs_f64(a.quiet_after),
         }
     } else {
-        crate::tui::LogSource::Read { path: log, options }
+        crate::tui::Opening::Read { path: log, options }
     };
     crate::tui::run(crate::tui::Options {
         log: source,

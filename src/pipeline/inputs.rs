@@ -51,4 +51,40 @@ impl RunInputs {
         self.saliency_cache = cache;
         self
     }
+
+    /// These inputs with a line of settings, `prior=P seed=S N=K segmenter=X KEY=VALUE ...`
+    /// (the workbench's `:set`; KEY=VALUE as `--set` takes it), checked as any run's are.
+    pub fn with_settings(&self, text: &str) -> anyhow::Result<RunInputs> {
+        let inputs = self;
+        let (mut prior, mut seed) = (inputs.prior.clone(), inputs.seed);
+        let mut overrides = Vec::new();
+        for item in text.split_whitespace() {
+            let (k, v) = item
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("'{item}' is not KEY=VALUE"))?;
+            match k {
+                "prior" => {
+                    prior = match PriorSpec::parse(v)? {
+                        PriorSpec::Attribution { .. } => match &inputs.prior {
+                            a @ PriorSpec::Attribution { .. } => a.clone(),
+                            _ => PriorSpec::parse("attribution")?,
+                        },
+                        b => b,
+                    }
+                }
+                "seed" => {
+                    seed = v
+                        .parse()
+                        .map_err(|_| anyhow::anyhow!("seed: '{v}' is not a whole number"))?
+                }
+                "N" | "n" | "particles" => overrides.push(format!("particles={v}")),
+                "segmenter" => overrides.push(format!("segments.segmenter=\"{v}\"")),
+                _ => overrides.push(item.to_string()),
+            }
+        }
+        let config = inputs.config.with_overrides(&overrides)?;
+        Ok(RunInputs::new(prior, config, seed, inputs.tolerance)?
+            .with_memory_limit(inputs.memory_limit)
+            .with_saliency_cache(inputs.saliency_cache.clone()))
+    }
 }

@@ -24,7 +24,7 @@ use std::time::Duration;
 pub struct Options {
     /// The log (its hash is what saved runs record): read already, or to be read with
     /// the workbench on screen.
-    pub log: LogSource,
+    pub log: Opening,
     pub inputs: RunInputs,
     pub store: PathBuf,
     pub color: ColorMode,
@@ -35,7 +35,7 @@ pub struct Options {
 }
 
 /// Where the workbench's log comes from.
-pub enum LogSource {
+pub enum Opening {
     Loaded(LoadedLog),
     /// Read it after the screen opens, showing how far reading has got (a long log
     /// takes seconds; the user sees the workbench start at once and may quit).
@@ -70,40 +70,6 @@ pub struct App {
     source: Option<(PathBuf, crate::log::LoadOptions)>,
     /// The B side's own log when it shows another episode than A (the dataset view's `b`).
     b_log: Option<LoadedLog>,
-}
-
-/// Parse `prior=P seed=S N=K segmenter=X KEY=VALUE ...` onto a run's inputs.
-pub fn apply_settings(inputs: &RunInputs, text: &str) -> Result<RunInputs> {
-    let (mut prior, mut seed) = (inputs.prior.clone(), inputs.seed);
-    let mut overrides = Vec::new();
-    for item in text.split_whitespace() {
-        let (k, v) = item
-            .split_once('=')
-            .ok_or_else(|| anyhow!("'{item}' is not KEY=VALUE"))?;
-        match k {
-            "prior" => {
-                prior = match PriorSpec::parse(v)? {
-                    PriorSpec::Attribution { .. } => match &inputs.prior {
-                        a @ PriorSpec::Attribution { .. } => a.clone(),
-                        _ => PriorSpec::parse("attribution")?,
-                    },
-                    b => b,
-                }
-            }
-            "seed" => {
-                seed = v
-                    .parse()
-                    .map_err(|_| anyhow!("seed: '{v}' is not a whole number"))?
-            }
-            "N" | "n" | "particles" => overrides.push(format!("particles={v}")),
-            "segmenter" => overrides.push(format!("segments.segmenter=\"{v}\"")),
-            _ => overrides.push(item.to_string()),
-        }
-    }
-    let config = inputs.config.with_overrides(&overrides)?;
-    Ok(RunInputs::new(prior, config, seed, inputs.tolerance)?
-        .with_memory_limit(inputs.memory_limit)
-        .with_saliency_cache(inputs.saliency_cache.clone()))
 }
 
 /// The other prior, for A/B mode.
@@ -618,7 +584,7 @@ impl App {
                                 .ok_or_else(|| anyhow!("b: A/B mode is off (press b)"))?
                                 .inputs
                         };
-                        let new = apply_settings(current, rest)?;
+                        let new = current.with_settings(rest)?;
                         if side == 0 {
                             self.state.a.inputs = new;
                         } else if let Some(b) = self.state.b.as_mut() {

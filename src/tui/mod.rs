@@ -14,5 +14,5 @@ pub mod theme;
 pub mod view;
 pub mod worker;
 
-pub use app::{apply_settings, App, LogSource, Options};
+pub use app::{App, Opening, Options};
 pub use terminal::{draw, run};

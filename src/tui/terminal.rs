@@ -2,7 +2,7 @@
 //! on every exit, a panic included), the one loading screen, the input thread, and the
 //! loop that hands events to the [`App`] and draws it.
 
-use super::app::{App, LogSource, Options};
+use super::app::{App, Opening, Options};
 use super::graphics;
 use super::panes;
 use super::theme::Theme;
@@ -71,10 +71,10 @@ pub fn run(opts: Options) -> Result<()> {
     let (tx, rx) = std::sync::mpsc::channel();
     spawn_input(tx.clone());
     let mut app = match opts.log {
-        LogSource::Loaded(log) => {
+        Opening::Loaded(log) => {
             App::with_grounding(log, opts.inputs, opts.store, opts.mouse, opts.grounding, tx)
         }
-        LogSource::Read { path, options } => {
+        Opening::Read { path, options } => {
             match read_on_screen(&mut term, &rx, &path, options.clone())? {
                 Some(log) => App::with_grounding(
                     log,
@@ -88,7 +88,7 @@ pub fn run(opts: Options) -> Result<()> {
                 None => return Ok(()),
             }
         }
-        LogSource::Follow {
+        Opening::Follow {
             path,
             options,
             quiet,
