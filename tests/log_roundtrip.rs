@@ -212,57 +212,22 @@ fn bad_input_is_an_error_that_names_the_file_and_cause() {
 
 #[test]
 fn joints_are_matched_by_name_in_any_order_and_velocities_derived_when_absent() {
-    use funnel::log::ros::{self, Header, JointState, Time};
-    use mcap::records::MessageHeader;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("shuffled.mcap");
     let robot = RobotModel::bundled_pr2_arm();
     let mut names = robot.joint_names();
     names.reverse();
     names.insert(3, "head_pan_joint".into());
-    {
-        let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-        let mut w = mcap::WriteOptions::new().profile("ros2").create(f).unwrap();
-        let sid = w
-            .add_schema(
-                ros::JOINT_STATE,
-                "ros2msg",
-                ros::schema_text(ros::JOINT_STATE).unwrap().as_bytes(),
-            )
-            .unwrap();
-        let ch = w
-            .add_channel(sid, "/joint_states", "cdr", &Default::default())
-            .unwrap();
-        for i in 0..20u64 {
-            let t = 1_000_000_000 + i * 20_000_000; // 50 Hz
-            let position: Vec<f64> = names
-                .iter()
-                .enumerate()
-                .map(|(k, _)| k as f64 + 0.1 * i as f64)
-                .collect();
-            let js = JointState {
-                header: Header {
-                    stamp: Time::from_nanos(t),
-                    frame_id: String::new(),
-                },
-                name: names.clone(),
-                position,
-                velocity: vec![],
-                effort: vec![],
-            };
-            w.write_to_known_channel(
-                &MessageHeader {
-                    channel_id: ch,
-                    sequence: i as u32,
-                    log_time: t,
-                    publish_time: t,
-                },
-                &ros::encode(&js),
-            )
-            .unwrap();
-        }
-        w.finish().unwrap();
-    }
+    // 50 Hz, each joint moving 0.1 a message from its index in the list.
+    let stamps: Vec<u64> = (0..20u64).map(|i| 1_000_000_000 + i * 20_000_000).collect();
+    let positions: Vec<Vec<f64>> = (0..20)
+        .map(|i| {
+            (0..names.len())
+                .map(|k| k as f64 + 0.1 * i as f64)
+                .collect()
+        })
+        .collect();
+    common::write_joint_states(&path, &names, &stamps, &positions, None);
     let demo = load_demo(&path, &LoadOptions::default()).unwrap();
     assert_eq!(demo.len(), 20);
     assert_eq!(demo.velocity_source, VelocitySource::FiniteDifference);

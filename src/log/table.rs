@@ -41,6 +41,15 @@ pub struct JointTable {
 }
 
 impl JointTable {
+    /// How messages name what the table came from.
+    fn kind(&self) -> &'static str {
+        if self.episode.is_some() {
+            "dataset"
+        } else {
+            "recording"
+        }
+    }
+
     /// The demonstration: the robot model, the columns it models in its order (chain
     /// joints, then the end joints the table has), velocities from the table or
     /// estimated from the positions on their stamps.
@@ -90,11 +99,7 @@ impl JointTable {
                     } else {
                         format!("local quadratic fits over ±{} samples", e.half_window)
                     },
-                    if self.episode.is_some() {
-                        "dataset"
-                    } else {
-                        "recording"
-                    }
+                    self.kind()
                 ));
                 (
                     e.velocities,
@@ -158,11 +163,7 @@ impl JointTable {
                 } else {
                     notes.push(format!(
                         "the bundled {short} does not name the {}'s joints ({}): joint space",
-                        if self.episode.is_some() {
-                            "dataset"
-                        } else {
-                            "recording"
-                        },
+                        self.kind(),
                         self.names.join(", ")
                     ));
                     None
@@ -182,11 +183,7 @@ impl JointTable {
             bail!(
                 "{}: the robot model's joint {missing} is not in the {} (it has {})",
                 self.source.display(),
-                if self.episode.is_some() {
-                    "dataset"
-                } else {
-                    "recording"
-                },
+                self.kind(),
                 self.names.join(", ")
             );
         }

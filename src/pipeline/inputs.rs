@@ -55,8 +55,7 @@ impl RunInputs {
     /// These inputs with a line of settings, `prior=P seed=S N=K segmenter=X KEY=VALUE ...`
     /// (the workbench's `:set`; KEY=VALUE as `--set` takes it), checked as any run's are.
     pub fn with_settings(&self, text: &str) -> anyhow::Result<RunInputs> {
-        let inputs = self;
-        let (mut prior, mut seed) = (inputs.prior.clone(), inputs.seed);
+        let (mut prior, mut seed) = (self.prior.clone(), self.seed);
         let mut overrides = Vec::new();
         for item in text.split_whitespace() {
             let (k, v) = item
@@ -65,7 +64,7 @@ impl RunInputs {
             match k {
                 "prior" => {
                     prior = match PriorSpec::parse(v)? {
-                        PriorSpec::Attribution { .. } => match &inputs.prior {
+                        PriorSpec::Attribution { .. } => match &self.prior {
                             a @ PriorSpec::Attribution { .. } => a.clone(),
                             _ => PriorSpec::parse("attribution")?,
                         },
@@ -82,9 +81,9 @@ impl RunInputs {
                 _ => overrides.push(item.to_string()),
             }
         }
-        let config = inputs.config.with_overrides(&overrides)?;
-        Ok(RunInputs::new(prior, config, seed, inputs.tolerance)?
-            .with_memory_limit(inputs.memory_limit)
-            .with_saliency_cache(inputs.saliency_cache.clone()))
+        let config = self.config.with_overrides(&overrides)?;
+        Ok(RunInputs::new(prior, config, seed, self.tolerance)?
+            .with_memory_limit(self.memory_limit)
+            .with_saliency_cache(self.saliency_cache.clone()))
     }
 }

@@ -36,12 +36,12 @@ impl Format for Rtde {
 
     fn detect(&self, path: &Path) -> bool {
         use std::io::Read;
-        let Ok(file) = std::fs::File::open(path) else {
-            return false;
-        };
         if !path.is_file() {
             return false;
         }
+        let Ok(file) = std::fs::File::open(path) else {
+            return false;
+        };
         let mut head = Vec::new();
         if file.take(HEAD_BYTES as u64).read_to_end(&mut head).is_err() {
             return false;
