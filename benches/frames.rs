@@ -69,6 +69,52 @@ fn frames(c: &mut Criterion) {
     });
 }
 
+/// Seeking a LeRobot camera video (640x480 AV1, SVT-AV1 at LeRobot's g=2 crf=30;
+/// fixtures/video/av1-640x480.mp4): every frame once in a shuffled order, each decoded
+/// from the keyframe before it; then stepping forward one frame at a time, as the
+/// workbench does when playing.
+fn video(c: &mut Criterion) {
+    use funnel::log::video::VideoStream;
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/video/av1-640x480.mp4");
+    let v = VideoStream::open(&path).unwrap();
+    let n = v.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1));
+    let mut ms: Vec<f64> = order
+        .iter()
+        .map(|&i| {
+            let t = Instant::now();
+            assert_eq!(v.frame(i).unwrap().rgb.len(), 640 * 480 * 3);
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    ms.sort_by(|a, b| a.total_cmp(b));
+    eprintln!(
+        "{}: {n} frames, {}: each once in shuffled order: median {:.2} ms, worst {:.2} ms",
+        path.display(),
+        v.describe(),
+        ms[n / 2],
+        ms[n - 1]
+    );
+    let mut g = c.benchmark_group("video_640x480_av1");
+    let mut k = 0;
+    g.bench_function("seek_shuffled", |b| {
+        b.iter(|| {
+            k = (k + 1) % n;
+            v.frame(order[k]).unwrap().rgb.len()
+        })
+    });
+    let mut i = 0;
+    g.bench_function("step_forward", |b| {
+        b.iter(|| {
+            i = (i + 1) % n;
+            v.frame(i).unwrap().rgb.len()
+        })
+    });
+    g.finish();
+}
+
 /// One frame's saliency map on one core, the paper's gradient times input against the
 /// robust map (integrated gradients from a median-filtered image, the arm left out), on
 /// the bundled demo's frames.
@@ -101,5 +147,5 @@ fn saliency(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, frames, saliency);
+criterion_group!(benches, frames, video, saliency);
 criterion_main!(benches);

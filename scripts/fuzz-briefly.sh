@@ -2,7 +2,7 @@
 # A short cargo-fuzz run of the log loader and CDR decoding (fuzz/fuzz_targets/load.rs),
 # of rosbag2 sqlite3 databases and UR RTDE CSV files (fuzz/fuzz_targets/sqlite.rs; seeds
 # written by the rosbags Python package and by hand), of robot descriptions (fuzz/fuzz_targets/urdf.rs) and of LeRobot
-# datasets' Parquet files (fuzz/fuzz_targets/dataset.rs; seeds written by pyarrow), from the committed seeds. Needs a nightly toolchain; skips, saying so, without one.
+# datasets' Parquet files (fuzz/fuzz_targets/dataset.rs; seeds written by pyarrow) and their MP4 videos (fuzz/fuzz_targets/mp4.rs; seeds written by PyAV), from the committed seeds. Needs a nightly toolchain; skips, saying so, without one.
 # FUZZ_SECONDS sets the length (default 60); run it for hours locally.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,11 +18,13 @@ corpus=$(mktemp -d)
 urdf_corpus=$(mktemp -d)
 sqlite_corpus=$(mktemp -d)
 dataset_corpus=$(mktemp -d)
-trap 'rm -rf "$corpus" "$urdf_corpus" "$sqlite_corpus" "$dataset_corpus"' EXIT
+mp4_corpus=$(mktemp -d)
+trap 'rm -rf "$corpus" "$urdf_corpus" "$sqlite_corpus" "$dataset_corpus" "$mp4_corpus"' EXIT
 cp fuzz/seeds/* "$corpus"/
 cp fuzz/seeds-urdf/* "$urdf_corpus"/
 cp fuzz/seeds-sqlite/* "$sqlite_corpus"/
 cp fuzz/seeds-dataset/seed-* "$dataset_corpus"/
+cp fuzz/seeds-mp4/* "$mp4_corpus"/
 # Its own target folder: nightly with sanitizers shares nothing with the stable build.
 export CARGO_TARGET_DIR=${FUZZ_TARGET_DIR:-${CARGO_TARGET_DIR:-target}-fuzz}
 cd fuzz
@@ -30,3 +32,4 @@ cargo +nightly fuzz run load "$corpus" -- -max_total_time="$seconds" -rss_limit_
 cargo +nightly fuzz run urdf "$urdf_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=262144 2>&1 | tail -n 3
 cargo +nightly fuzz run sqlite "$sqlite_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3
 cargo +nightly fuzz run dataset "$dataset_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3
+cargo +nightly fuzz run mp4 "$mp4_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3

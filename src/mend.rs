@@ -15,6 +15,8 @@ pub enum LoadOption {
     Episode,
     Units,
     CameraPose,
+    /// A camera's calibration file (`camera_info`).
+    CameraInfo,
     Topics,
     /// The joints' topic (`topics`, role `joints`).
     JointTopics,

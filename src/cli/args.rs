@@ -270,6 +270,10 @@ pub(crate) struct LoadArgs {
     /// (default: from /tf_static).
     #[arg(long, value_name = "POSE")]
     pub(crate) camera_pose: Option<String>,
+    /// The camera's calibration as a ROS camera_info YAML (what cameracalibrator saves),
+    /// for a LeRobot dataset's video, which keeps none; goes with --camera-pose.
+    #[arg(long, value_name = "FILE.yaml", requires = "camera_pose")]
+    pub(crate) camera_info: Option<PathBuf>,
     /// Ground truth from this JSON file (default: LOG.truth.json beside the log, when the
     /// log has no ground-truth channel).
     #[arg(long, value_name = "FILE")]
@@ -299,6 +303,7 @@ impl LoadArgs {
                 .as_deref()
                 .map(log::parse_pose)
                 .transpose()?,
+            camera_info: self.camera_info.clone(),
             truth: self.truth.clone(),
             from_s: self.from,
             to_s: self.to,

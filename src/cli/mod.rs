@@ -167,6 +167,7 @@ fn flag_hint(e: &anyhow::Error) -> Option<String> {
                 LoadOption::Episode => "--episode N",
                 LoadOption::Units => "--units radians|degrees|normalised",
                 LoadOption::CameraPose => "--camera-pose x,y,z,qx,qy,qz,qw",
+                LoadOption::CameraInfo => "--camera-info FILE.yaml",
                 LoadOption::Topics => "--topic ROLE=TOPIC",
                 LoadOption::JointTopics => "--topic joints=TOPIC",
                 LoadOption::Window => "--from SECONDS / --to SECONDS",

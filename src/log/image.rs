@@ -153,9 +153,13 @@ fn to_rgb(data: &[u8], ch: usize, step: usize, w: usize, h: usize) -> Vec<u8> {
 /// The camera frames of a log, indexed at load and decoded when asked: a long recording
 /// never holds its images in memory. Recently decoded frames are cached up to a byte
 /// budget, and the last decompressed chunk is kept so that neighbouring frames cost one
-/// decompression.
+/// decompression. The frames are a log's image messages or a dataset camera's video.
 pub struct ImageStore {
     log: std::sync::Arc<super::mcap_scan::LogData>,
+    #[cfg(feature = "video")]
+    video: Option<std::sync::Arc<super::video::VideoStream>>,
+    /// The camera, as the log or dataset names it.
+    camera: String,
     entries: Vec<ImageEntry>,
     cache: std::sync::Mutex<FrameCache>,
 }
@@ -164,8 +168,18 @@ pub struct ImageStore {
 struct ImageEntry {
     stamp_ns: u64,
     time: f64,
-    at: super::mcap_scan::MessageAt,
-    compressed: bool,
+    at: FrameAt,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum FrameAt {
+    Message {
+        at: super::mcap_scan::MessageAt,
+        compressed: bool,
+    },
+    /// A frame of the video, in display order.
+    #[cfg_attr(not(feature = "video"), allow(dead_code))]
+    Video(usize),
 }
 
 struct FrameCache {
@@ -187,25 +201,22 @@ pub const FRAME_CACHE_BYTES: usize = 64 << 20;
 
 impl ImageStore {
     pub fn empty() -> Self {
-        ImageStore {
-            log: std::sync::Arc::new(super::mcap_scan::LogData {
+        ImageStore::new(
+            std::sync::Arc::new(super::mcap_scan::LogData {
                 files: vec![],
                 open_ended: false,
                 sqlite: vec![],
             }),
-            entries: vec![],
-            cache: std::sync::Mutex::new(FrameCache {
-                budget: 0,
-                bytes: 0,
-                frames: vec![],
-                chunk: None,
-            }),
-        }
+            0,
+        )
     }
 
     pub(crate) fn new(log: std::sync::Arc<super::mcap_scan::LogData>, cache_bytes: usize) -> Self {
         ImageStore {
             log,
+            #[cfg(feature = "video")]
+            video: None,
+            camera: String::new(),
             entries: vec![],
             cache: std::sync::Mutex::new(FrameCache {
                 budget: cache_bytes,
@@ -214,6 +225,47 @@ impl ImageStore {
                 chunk: None,
             }),
         }
+    }
+
+    /// The frames of `video` shown from `from_s` up to `to_s` seconds into its file (an
+    /// episode's stretch of a camera's video), on a clock `offset_s` earlier (the
+    /// episode's own time of its first row), stamped from `start_ns`.
+    #[cfg(feature = "video")]
+    pub(crate) fn of_video(
+        video: std::sync::Arc<super::video::VideoStream>,
+        camera: &str,
+        (from_s, to_s): (f64, f64),
+        offset_s: f64,
+        start_ns: u64,
+        cache_bytes: usize,
+    ) -> Self {
+        let mut store = ImageStore::empty();
+        store
+            .cache
+            .get_mut()
+            .unwrap_or_else(|p| p.into_inner())
+            .budget = cache_bytes;
+        store.camera = camera.to_string();
+        // Half a frame's slack either side, as LeRobot's own decoder allows.
+        let slack = 0.5 / video.fps().max(1.0);
+        for i in 0..video.len() {
+            let t = video.time(i);
+            if t + slack >= from_s && t < to_s - slack {
+                let time = t - from_s - offset_s;
+                store.entries.push(ImageEntry {
+                    stamp_ns: (start_ns as f64 + time * 1e9).max(0.0) as u64,
+                    time,
+                    at: FrameAt::Video(i),
+                });
+            }
+        }
+        store.video = Some(video);
+        store
+    }
+
+    /// The camera the frames are from, as the log or dataset names it ("" if not named).
+    pub fn camera(&self) -> &str {
+        &self.camera
     }
 
     pub(crate) fn push(
@@ -225,8 +277,7 @@ impl ImageStore {
         self.entries.push(ImageEntry {
             stamp_ns,
             time: 0.0,
-            at,
-            compressed,
+            at: FrameAt::Message { at, compressed },
         });
     }
 
@@ -287,15 +338,22 @@ impl ImageStore {
             cache.frames.push(hit);
             return Ok(f);
         }
-        let payload = self.log.message(e.at, &mut cache.chunk)?;
-        let mut frame = if e.compressed {
-            let m: ros::CompressedImage =
-                ros::decode(&payload, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
-            Frame::from_compressed(&m, e.stamp_ns)?
-        } else {
-            let m: ros::Image = ros::decode(&payload, ros::IMAGE).map_err(anyhow::Error::msg)?;
-            Frame::from_raw(&m, e.stamp_ns)?
+        let mut frame = match e.at {
+            FrameAt::Message { at, compressed } => {
+                let payload = self.log.message(at, &mut cache.chunk)?;
+                if compressed {
+                    let m: ros::CompressedImage =
+                        ros::decode(&payload, ros::COMPRESSED_IMAGE).map_err(anyhow::Error::msg)?;
+                    Frame::from_compressed(&m, e.stamp_ns)?
+                } else {
+                    let m: ros::Image =
+                        ros::decode(&payload, ros::IMAGE).map_err(anyhow::Error::msg)?;
+                    Frame::from_raw(&m, e.stamp_ns)?
+                }
+            }
+            FrameAt::Video(v) => self.video_frame(v)?,
         };
+        frame.stamp_ns = e.stamp_ns;
         frame.time = e.time;
         let frame = std::sync::Arc::new(frame);
         cache.bytes += frame.rgb.len();
@@ -305,6 +363,26 @@ impl ImageStore {
             cache.bytes -= old.rgb.len();
         }
         Ok(frame)
+    }
+
+    #[cfg(feature = "video")]
+    fn video_frame(&self, i: usize) -> Result<Frame> {
+        let video = self
+            .video
+            .as_ref()
+            .context("a video frame in a store without a video")?;
+        video.frame(i)
+    }
+
+    #[cfg(not(feature = "video"))]
+    fn video_frame(&self, _: usize) -> Result<Frame> {
+        bail!("this build of Funnel decodes no video (feature `video`)")
+    }
+
+    /// The video the frames come from, if they are a video's.
+    #[cfg(feature = "video")]
+    pub fn video(&self) -> Option<&super::video::VideoStream> {
+        self.video.as_deref()
     }
 
     /// The latest frame at or before time `t`, decoded.

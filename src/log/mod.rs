@@ -2,6 +2,7 @@
 //! Everything after this module reads only `Demo`.
 
 pub mod bag_writer;
+pub mod camera_info;
 pub mod catalogue;
 mod choice;
 mod decimate;
@@ -14,10 +15,13 @@ mod joints;
 pub mod mcap_records;
 pub mod mcap_scan;
 pub mod parquet_footer;
+mod quiet;
 pub mod ros;
 pub mod sqlite_bag;
 mod table;
 pub mod velocity;
+#[cfg(feature = "video")]
+pub mod video;
 
 pub use choice::{choose_robot, given_robot, GivenRobot, JOINT_SPACE_NOTE};
 pub use error::LogError;
@@ -346,6 +350,9 @@ pub struct LoadOptions {
     pub skip_images: bool,
     /// Camera optical frame pose in the chain's base frame, overriding `/tf_static`.
     pub camera_pose: Option<Isometry3<f64>>,
+    /// The camera's calibration, a ROS camera_info YAML, for a format that keeps none
+    /// (a LeRobot dataset's videos); with `camera_pose` it makes the camera model.
+    pub camera_info: Option<PathBuf>,
     /// Told how far the read of a long log has come.
     pub progress: mcap_scan::Progress,
     /// Ground truth from this sidecar file (default: `LOG.truth.json` when the log has no

@@ -38,6 +38,9 @@ pub struct JointTable {
     pub truth: Option<(PathBuf, bool)>,
     pub episode: Option<usize>,
     pub notes: Vec<String>,
+    /// Camera frames on the samples' clock (a dataset's video), and the camera.
+    pub images: Option<ImageStore>,
+    pub camera: Option<crate::robot::CameraModel>,
 }
 
 impl JointTable {
@@ -122,8 +125,8 @@ impl JointTable {
             velocities,
             velocity_source,
             velocity_half_window,
-            images: std::sync::Arc::new(ImageStore::empty()),
-            camera: None,
+            images: std::sync::Arc::new(self.images.unwrap_or_else(ImageStore::empty)),
+            camera: self.camera,
             truth,
             scene: None,
             notes,

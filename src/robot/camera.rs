@@ -35,6 +35,42 @@ impl Projection {
 }
 
 impl CameraModel {
+    /// The camera a calibration describes (`k` and `p` row-major, as CameraInfo keeps
+    /// them), placed at `optical_in_base`. An all-zero `p` (some drivers leave it empty)
+    /// is taken as `k`; a `p` with no depth row is refused.
+    pub fn from_calibration(
+        (width, height): (u32, u32),
+        k: &[f64; 9],
+        p: &[f64; 12],
+        frame_id: &str,
+        optical_in_base: Isometry3<f64>,
+    ) -> Result<Self, String> {
+        if width == 0 || height == 0 {
+            return Err("the calibration has a zero image size".into());
+        }
+        let k = Matrix3::from_row_slice(k);
+        let mut p = Matrix3x4::from_row_slice(p);
+        if p.iter().all(|x| *x == 0.0) {
+            p = Matrix3x4::from_columns(&[
+                k.column(0).into(),
+                k.column(1).into(),
+                k.column(2).into(),
+                Vector3::zeros(),
+            ]);
+        }
+        if p[(2, 2)] == 0.0 {
+            return Err("the projection matrix has no depth row (p[10] is 0)".into());
+        }
+        Ok(CameraModel {
+            width,
+            height,
+            k,
+            p,
+            frame_id: frame_id.trim_start_matches('/').to_string(),
+            optical_in_base,
+        })
+    }
+
     /// A distortion-free camera with focal length `f` pixels and centred principal point.
     pub fn ideal(width: u32, height: u32, f: f64, optical_in_base: Isometry3<f64>) -> Self {
         let (cx, cy) = (width as f64 / 2.0, height as f64 / 2.0);

@@ -21,6 +21,7 @@ mod frames;
 mod meta;
 mod parquet;
 mod units;
+mod videos;
 
 use frames::episode_rows;
 pub use frames::{content_hash, remembering_files};
@@ -145,6 +146,11 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
             ds.joint_names.join(", ")
         ));
     }
+    let first_stamp = times
+        .first()
+        .copied()
+        .filter(|t| t.is_finite())
+        .unwrap_or(0.0);
     let times = episode_stamps(times, ds.fps, &mut notes);
     if positions.iter().any(|p| !p.is_finite()) {
         bail!(
@@ -153,12 +159,22 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
             ep.index
         );
     }
-    if !ds.images.is_empty() {
+    let still: Vec<&String> = ds
+        .images
+        .iter()
+        .filter(|c| !ds.videos.contains(c))
+        .collect();
+    if !still.is_empty() {
         notes.push(format!(
-            "image features not read (video is not decoded): {}; camera views, the attribution prior and grounding need a ROS 2 log with images",
-            ds.images.join(", ")
+            "image features kept as images in the rows are not read: {}",
+            still
+                .iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
     }
+    let (images, camera) = videos::camera_frames(&ds, ep, first_stamp, opts, &mut notes)?;
     let task = task_space(&ds.joint_names).filter(|_| opts.units.is_none());
     let angles = match &task {
         Some(ts) => {
@@ -206,6 +222,8 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
         truth: sidecar,
         episode: Some(ep.index),
         notes,
+        images,
+        camera,
     }
     .into_demo(opts)?;
     Ok((demo, hash))

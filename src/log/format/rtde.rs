@@ -342,6 +342,8 @@ impl Recording {
             truth,
             episode: None,
             notes,
+            images: None,
+            camera: None,
         }
         .into_demo(opts)
     }

@@ -36,6 +36,8 @@ pub(super) struct Info {
     #[serde(default)]
     total_episodes: Option<usize>,
     data_path: String,
+    #[serde(default)]
+    video_path: Option<String>,
     features: std::collections::BTreeMap<String, Feature>,
 }
 
@@ -59,8 +61,15 @@ pub struct Dataset {
     /// Where the names came from (info.json, a published layout, indices).
     pub names_from: NamesFrom,
     pub episodes: Vec<Episode>,
-    /// Features Funnel does not read (videos and images).
+    /// Camera features: videos (decoded, see `videos`) and images kept in the Parquet
+    /// rows (not read).
     pub images: Vec<String>,
+    /// Of `images`, the cameras kept as MP4 video.
+    pub videos: Vec<String>,
+    /// Where a camera's video is (`videos/{video_key}/chunk-{chunk_index:03d}/...`).
+    pub video_path: Option<String>,
+    /// Episodes per chunk (v2.x paths).
+    pub chunks_size: usize,
     /// info.json as read: part of every episode's content hash.
     pub(super) info_text: String,
 }
@@ -258,6 +267,12 @@ impl Dataset {
             .filter(|(_, f)| f.dtype == "video" || f.dtype == "image")
             .map(|(k, _)| k.clone())
             .collect();
+        let videos = info
+            .features
+            .iter()
+            .filter(|(_, f)| f.dtype == "video")
+            .map(|(k, _)| k.clone())
+            .collect();
         let major = info.codebase_version.trim_start_matches('v');
         let episodes = if major.starts_with('3') {
             episodes_v3(root, &info)?
@@ -282,6 +297,9 @@ impl Dataset {
             names_from,
             episodes,
             images,
+            videos,
+            video_path: info.video_path,
+            chunks_size: info.chunks_size.unwrap_or(1000).max(1),
             info_text,
         })
     }

@@ -2,6 +2,7 @@
 //! and footer checked before polars trusts the offsets, a panic inside the reader turned
 //! into an error naming the column.
 
+use crate::log::quiet::quietly;
 use anyhow::{anyhow, bail, Context, Result};
 use polars::prelude::*;
 use std::path::Path;
@@ -50,33 +51,4 @@ pub(super) fn columns_in(path: &Path, bytes: &[u8], columns: &[&str]) -> Result<
         path.display(),
         column.map_or(String::new(), |c| format!(": column {c} cannot be read"))
     ))
-}
-
-/// Run `read`, turning a panic inside it into an error that says what failed, with no
-/// message of its own on stderr: polars' Parquet reader trusts the offsets in a file and
-/// slices past the end of a damaged one. Only this thread's panics are kept quiet.
-pub(super) fn quietly<T>(read: impl FnOnce() -> T) -> std::result::Result<T, String> {
-    use std::cell::Cell;
-    thread_local! {
-        static QUIET: Cell<bool> = const { Cell::new(false) };
-    }
-    static HOOK: std::sync::Once = std::sync::Once::new();
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !QUIET.with(Cell::get) {
-                previous(info);
-            }
-        }));
-    });
-    let was = QUIET.with(|q| q.replace(true));
-    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
-    QUIET.with(|q| q.set(was));
-    out.map_err(|payload| {
-        payload
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| payload.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "the reader stopped".into())
-    })
 }

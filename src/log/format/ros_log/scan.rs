@@ -11,7 +11,7 @@ use crate::robot::{CameraModel, RobotModel};
 use crate::truth::TruthSample;
 use anyhow::{anyhow, bail, Result};
 use mcap_scan::ChannelMeta;
-use nalgebra::{Isometry3, Matrix3, Matrix3x4, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -252,33 +252,13 @@ pub(super) fn camera_from(
     base: &str,
     given: Option<Isometry3<f64>>,
 ) -> Result<CameraModel> {
-    if ci.width == 0 || ci.height == 0 {
-        bail!("CameraInfo has a zero image size");
-    }
-    let k = Matrix3::from_row_slice(&ci.k);
-    let mut p = Matrix3x4::from_row_slice(&ci.p);
-    if p.iter().all(|x| *x == 0.0) {
-        // Some drivers leave P empty; K is then the projection.
-        p = Matrix3x4::from_columns(&[
-            k.column(0).into(),
-            k.column(1).into(),
-            k.column(2).into(),
-            nalgebra::Vector3::zeros(),
-        ]);
-    }
-    if p[(2, 2)] == 0.0 {
-        bail!("CameraInfo P has no depth row (p[10] is 0)");
-    }
     let frame = ci.header.frame_id.trim_start_matches('/').to_string();
+    let camera = |pose| {
+        CameraModel::from_calibration((ci.width, ci.height), &ci.k, &ci.p, &frame, pose)
+            .map_err(|e| anyhow::anyhow!("CameraInfo: {e}"))
+    };
     if let Some(pose) = given {
-        return Ok(CameraModel {
-            width: ci.width,
-            height: ci.height,
-            k,
-            p,
-            frame_id: frame,
-            optical_in_base: pose,
-        });
+        return camera(pose);
     }
     let by_child: HashMap<&str, &ros::TransformStamped> = tfs
         .iter()
@@ -304,12 +284,5 @@ pub(super) fn camera_from(
             bail!("/tf_static has a cycle through '{at}'");
         }
     }
-    Ok(CameraModel {
-        width: ci.width,
-        height: ci.height,
-        k,
-        p,
-        frame_id: frame,
-        optical_in_base: pose,
-    })
+    camera(pose)
 }

@@ -1,0 +1,289 @@
+//! Camera videos as LeRobot writes them (fixtures/video, made by
+//! scripts/make-video-fixtures.py with PyAV): Funnel's decode of a frame matches PyAV's
+//! decode of the same frame, whichever order frames are asked for in; damaged files are
+//! refused with a note, never a panic.
+
+use funnel::log::video::{Codec, VideoStream};
+use std::path::{Path, PathBuf};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/video")
+        .join(name)
+}
+
+struct Reference {
+    picked: Vec<usize>,
+    times: Vec<f64>,
+    rgb: Vec<u8>,
+    frame_bytes: usize,
+}
+
+fn reference(name: &str) -> Reference {
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(fixture(&format!("{name}-pyav.json"))).unwrap())
+            .unwrap();
+    let (w, h) = (
+        meta["width"].as_u64().unwrap() as usize,
+        meta["height"].as_u64().unwrap() as usize,
+    );
+    Reference {
+        picked: meta["picked"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap() as usize)
+            .collect(),
+        times: meta["times"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect(),
+        rgb: std::fs::read(fixture(&format!("{name}-pyav.rgb"))).unwrap(),
+        frame_bytes: w * h * 3,
+    }
+}
+
+/// Mean and largest absolute difference, in grey levels.
+fn difference(a: &[u8], b: &[u8]) -> (f64, u8) {
+    assert_eq!(a.len(), b.len());
+    let mut sum = 0u64;
+    let mut max = 0u8;
+    for (x, y) in a.iter().zip(b) {
+        let d = x.abs_diff(*y);
+        sum += d as u64;
+        max = max.max(d);
+    }
+    (sum as f64 / a.len() as f64, max)
+}
+
+fn matches_pyav(name: &str, codec: Codec) {
+    let v = VideoStream::open(&fixture(&format!("{name}.mp4"))).unwrap();
+    assert_eq!(v.codec, codec);
+    assert_eq!((v.width, v.height, v.len()), (64, 48, 40));
+    assert!((v.fps() - 30.0).abs() < 1e-6, "{}", v.fps());
+    let r = reference(name);
+    // Backwards, then forwards, then one frame twice: seeks and steps alike.
+    let mut order: Vec<usize> = (0..r.picked.len()).rev().collect();
+    order.extend(0..r.picked.len());
+    order.push(3);
+    let mut decoded: Vec<Option<Vec<u8>>> = vec![None; r.picked.len()];
+    for k in order {
+        let i = r.picked[k];
+        let f = v.frame(i).unwrap();
+        assert!(
+            (f.time - r.times[k]).abs() < 1e-9,
+            "{name} frame {i}: {} s",
+            f.time
+        );
+        assert_eq!((f.width, f.height), (64, 48));
+        let want = &r.rgb[k * r.frame_bytes..(k + 1) * r.frame_bytes];
+        let (mean, max) = difference(&f.rgb, want);
+        eprintln!("{name} frame {i}: mean |difference| {mean:.3}, largest {max}");
+        assert!(
+            mean < 1.0,
+            "{name} frame {i}: mean difference {mean} from PyAV"
+        );
+        if let Some(before) = &decoded[k] {
+            assert_eq!(before, &f.rgb, "{name} frame {i} differs between decodes");
+        }
+        decoded[k] = Some(f.rgb);
+    }
+    // Neighbouring frames differ (the decoder did move on).
+    assert_ne!(decoded[0], decoded[1]);
+}
+
+#[test]
+fn av1_frames_match_pyav() {
+    matches_pyav("av1", Codec::Av1);
+}
+
+#[test]
+fn h264_frames_with_b_frames_match_pyav() {
+    matches_pyav("h264", Codec::H264);
+}
+
+#[test]
+fn damaged_videos_are_refused_with_a_note() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read(fixture("av1.mp4")).unwrap();
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("empty", vec![]),
+        ("truncated", good[..good.len() / 2].to_vec()),
+        (
+            "not an mp4",
+            b"this is not a video at all, just some text".repeat(10),
+        ),
+        ("zeroed index", {
+            let mut g = good.clone();
+            let n = g.len();
+            g[n - 600..].fill(0);
+            g
+        }),
+    ];
+    for (what, bytes) in cases {
+        let p = dir.path().join(format!("{what}.mp4"));
+        std::fs::write(&p, &bytes).unwrap();
+        match VideoStream::open(&p) {
+            Err(e) => {
+                let msg = format!("{e:#}");
+                assert!(msg.contains(&p.display().to_string()), "{what}: {msg}");
+            }
+            Ok(v) => {
+                // Opened: decoding may fail, but says so.
+                for i in 0..v.len() {
+                    if let Err(e) = v.frame(i) {
+                        assert!(format!("{e:#}").contains(".mp4"), "{what}: {e:#}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn damaged_frame_data_gives_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["av1", "h264"] {
+        let mut bytes = std::fs::read(fixture(&format!("{name}.mp4"))).unwrap();
+        // Scramble the frame data (the index stays readable).
+        let v = VideoStream::open(&fixture(&format!("{name}.mp4"))).unwrap();
+        drop(v);
+        let mut state = 12345u32;
+        for b in bytes.iter_mut().skip(64).take(3000) {
+            state = state.wrapping_mul(1103515245).wrapping_add(12345);
+            *b ^= (state >> 24) as u8;
+        }
+        let p = dir.path().join(format!("{name}-scrambled.mp4"));
+        std::fs::write(&p, &bytes).unwrap();
+        if let Ok(v) = VideoStream::open(&p) {
+            for i in 0..v.len() {
+                let _ = v.frame(i);
+            }
+        }
+    }
+}
+
+mod dataset {
+    use funnel::log::{load_demo, parse_pose, LoadOptions};
+    use funnel::pipeline::{Job, PriorSpec, RunInputs};
+    use std::path::{Path, PathBuf};
+
+    /// The bundled demo converted by scripts/mcap-to-lerobot.py: a LeRobot v3.0 dataset
+    /// whose camera is one AV1 video, its calibration and pose beside it.
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection-lerobot")
+    }
+
+    fn options() -> LoadOptions {
+        let pose = std::fs::read_to_string(root().join("camera_pose.txt")).unwrap();
+        LoadOptions {
+            urdf: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/pr2_arm.urdf")),
+            camera_info: Some(root().join("camera_info.yaml")),
+            camera_pose: Some(parse_pose(pose.trim()).unwrap()),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn frames_are_the_logs_frames_at_the_same_step() {
+        let from_video = load_demo(&root(), &options()).unwrap();
+        let from_log = load_demo(&super::super_fixture_log(), &LoadOptions::default()).unwrap();
+        assert_eq!(from_video.len(), from_log.len());
+        assert_eq!(from_video.images.len(), from_log.len(), "a frame per row");
+        assert_eq!(from_video.images.camera(), "observation.images.camera");
+        let cam = from_video
+            .camera
+            .as_ref()
+            .expect("camera from the calibration given");
+        assert_eq!((cam.width, cam.height), (160, 120));
+        assert_eq!(cam, from_log.camera.as_ref().unwrap());
+        // At steps across the demo, the frame shown is the log's frame at that time, up
+        // to AV1's loss (crf 30): far nearer than the frames either side of it.
+        for step in [0usize, 777, 2301, 4000, 4596] {
+            let t = from_log.times[step];
+            let v = from_video.images.at(t).unwrap().unwrap();
+            let i = from_log.images.index_at(t).unwrap();
+            let l = from_log.images.frame(i).unwrap();
+            let mad = |a: &[u8], b: &[u8]| {
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| x.abs_diff(*y) as f64)
+                    .sum::<f64>()
+                    / a.len() as f64
+            };
+            let here = mad(&v.rgb, &l.rgb);
+            assert!(
+                here < 4.0,
+                "step {step}: {here} grey levels from the log's frame"
+            );
+            eprintln!("step {step} (t {t:.2} s): {here:.2} grey levels from the log's frame");
+        }
+    }
+
+    #[test]
+    fn the_attribution_prior_gives_the_logs_program() {
+        let golden: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/fixture-runs.json"),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let inputs = RunInputs::new(
+            PriorSpec::parse("attribution").unwrap(),
+            Default::default(),
+            0,
+            5,
+        )
+        .unwrap();
+        let job = Job::load(&root(), &options(), inputs).unwrap();
+        let record = serde_json::to_value(job.explain(|_| {}).unwrap()).unwrap();
+        assert_eq!(
+            record["program_text"], golden["attribution-0"]["summary"]["program"],
+            "the dataset's program with the attribution prior is the MCAP log's"
+        );
+        assert_eq!(
+            record["summary"]["k"],
+            golden["attribution-0"]["summary"]["k"]
+        );
+    }
+
+    #[test]
+    fn a_pose_without_a_calibration_is_refused_and_the_camera_named() {
+        let e = load_demo(
+            &root(),
+            &LoadOptions {
+                camera_info: None,
+                ..options()
+            },
+        )
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("camera-info"), "{e:#}");
+        let opts = LoadOptions {
+            topics: funnel::log::TopicOverrides::parse(&["image=observation.images.wrist".into()])
+                .unwrap(),
+            ..Default::default()
+        };
+        let e = load_demo(&root(), &opts).unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("observation.images.wrist") && msg.contains("observation.images.camera"),
+            "{msg}"
+        );
+        // Without a calibration the frames still show, and the notes say what is missing.
+        let d = load_demo(&root(), &LoadOptions::default()).unwrap();
+        assert_eq!(d.images.len(), 4597);
+        assert!(d.camera.is_none());
+        assert!(
+            d.notes.iter().any(|n| n.contains("--camera-info")),
+            "{:?}",
+            d.notes
+        );
+    }
+}
+
+fn super_fixture_log() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
+}
