@@ -3,6 +3,8 @@
 //! decode of the same frame, whichever order frames are asked for in; damaged files are
 //! refused with a note, never a panic.
 
+mod common;
+
 use funnel::log::video::{Codec, VideoStream};
 use std::path::{Path, PathBuf};
 
@@ -286,4 +288,160 @@ mod dataset {
 
 fn super_fixture_log() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
+}
+
+mod two_cameras {
+    use funnel::log::{load_demo, LoadOptions};
+    use std::path::Path;
+
+    use super::common;
+
+    /// A LeRobot v2.1 episode of 40 rows at 30 fps with two cameras, one file per episode
+    /// and camera as v2.1 lays them out: the AV1 and H.264 fixtures.
+    fn dataset(root: &Path) {
+        common::write_info_v2(
+            root,
+            "v2.1",
+            "so101_follower",
+            30.0,
+            1,
+            serde_json::json!(["a", "b", "c"]),
+            None,
+        );
+        let info_path = root.join("meta/info.json");
+        let mut info: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&info_path).unwrap()).unwrap();
+        info["video_path"] =
+            "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4".into();
+        for key in ["observation.images.front", "observation.images.wrist"] {
+            info["features"][key] = serde_json::json!({"dtype": "video", "shape": [48, 64, 3],
+                "names": ["height", "width", "channels"], "info": {"video.codec": "av1"}});
+        }
+        std::fs::write(&info_path, info.to_string()).unwrap();
+        std::fs::write(
+            root.join("meta/episodes.jsonl"),
+            "{\"episode_index\": 0, \"length\": 40}\n",
+        )
+        .unwrap();
+        let rows: Vec<(usize, Vec<f64>, f64)> = (0..40)
+            .map(|i| {
+                let t = i as f64 / 30.0;
+                (0, vec![t.sin(), (2.0 * t).cos(), 0.1 * t], t)
+            })
+            .collect();
+        let borrowed: Vec<(usize, &[f64], f64)> = rows
+            .iter()
+            .map(|(e, p, t)| (*e, p.as_slice(), *t))
+            .collect();
+        let mut df = common::frames(&borrowed, 3, polars::prelude::DataType::Float32, 0);
+        common::write_parquet(&root.join("data/chunk-000/episode_000000.parquet"), &mut df);
+        for (key, file) in [
+            ("observation.images.front", "av1.mp4"),
+            ("observation.images.wrist", "h264.mp4"),
+        ] {
+            let dir = root.join("videos/chunk-000").join(key);
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::copy(super::fixture(file), dir.join("episode_000000.mp4")).unwrap();
+        }
+    }
+
+    #[test]
+    fn both_cameras_are_read_and_either_can_be_the_one_modelled() {
+        let dir = tempfile::tempdir().unwrap();
+        dataset(dir.path());
+        let d = load_demo(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(d.images.camera(), "observation.images.front");
+        assert_eq!(d.images.len(), 40);
+        assert_eq!(d.other_cameras.len(), 1);
+        assert_eq!(d.other_cameras[0].camera(), "observation.images.wrist");
+        // Frame i shows at row i's time, from either camera.
+        let f = d.images.at(d.times[20]).unwrap().unwrap();
+        assert!(
+            (f.time - d.times[20]).abs() < 1e-6,
+            "{} vs {}",
+            f.time,
+            d.times[20]
+        );
+        let w = d.other_cameras[0].at(d.times[33]).unwrap().unwrap();
+        assert!((w.time - d.times[33]).abs() < 1e-6);
+        // The workbench's overlays switch between them; saliency and goals stay with the
+        // camera modelled.
+        let (mut overlays, _) = funnel::pipeline::overlay::Overlays::new(
+            std::sync::Arc::new(d),
+            &funnel::pipeline::PriorSpec::parse("baseline").unwrap(),
+            None,
+        );
+        let inputs = funnel::pipeline::RunInputs::new(
+            funnel::pipeline::PriorSpec::parse("baseline").unwrap(),
+            Default::default(),
+            0,
+            5,
+        )
+        .unwrap();
+        let job = funnel::pipeline::Job::load(dir.path(), &LoadOptions::default(), inputs).unwrap();
+        let prepared = job.prepare(&|_, _| {}).unwrap();
+        let mut stepper = job.stepper(prepared).started();
+        stepper.step(10);
+        let snap = stepper.snapshot();
+        let first = overlays.of(&snap);
+        assert_eq!(
+            (first.camera.as_str(), first.camera_index, first.cameras),
+            ("observation.images.front", 0, 2)
+        );
+        overlays.show_camera(1);
+        let second = overlays.of(&snap);
+        assert_eq!(second.camera, "observation.images.wrist");
+        assert!(second.frame.is_some() && second.projected.is_empty());
+        assert_ne!(first.frame.unwrap().rgb, second.frame.unwrap().rgb);
+        overlays.show_camera(2);
+        assert_eq!(
+            overlays.of(&snap).camera_index,
+            0,
+            "past the last: back to the first"
+        );
+        // Named on the command line, the wrist camera is the one shown and modelled.
+        let opts = LoadOptions {
+            topics: funnel::log::TopicOverrides::parse(&["image=observation.images.wrist".into()])
+                .unwrap(),
+            ..Default::default()
+        };
+        let d = load_demo(dir.path(), &opts).unwrap();
+        assert_eq!(d.images.camera(), "observation.images.wrist");
+        assert_eq!(d.other_cameras[0].camera(), "observation.images.front");
+    }
+
+    #[test]
+    fn info_lists_each_video_and_a_missing_one_leaves_the_joints() {
+        let dir = tempfile::tempdir().unwrap();
+        dataset(dir.path());
+        let text = common::funnel_ok(&["info", dir.path().to_str().unwrap()]);
+        assert!(text.contains("AV1 64x48, 30.000 fps, 40 frames"), "{text}");
+        assert!(
+            text.contains("H.264 64x48, 30.000 fps, 40 frames"),
+            "{text}"
+        );
+        std::fs::remove_file(
+            dir.path()
+                .join("videos/chunk-000/observation.images.wrist/episode_000000.mp4"),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.path()
+                .join("videos/chunk-000/observation.images.front/episode_000000.mp4"),
+            b"not a video",
+        )
+        .unwrap();
+        let d = load_demo(dir.path(), &LoadOptions::default()).unwrap();
+        assert!(d.images.is_empty() && d.other_cameras.is_empty());
+        assert_eq!(d.len(), 40);
+        let notes = d.notes.join("\n");
+        assert!(
+            notes.contains("observation.images.front") && notes.contains("not a readable MP4"),
+            "{notes}"
+        );
+        assert!(
+            notes.contains("observation.images.wrist") && notes.contains("cannot read"),
+            "{notes}"
+        );
+    }
 }

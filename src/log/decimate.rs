@@ -60,6 +60,7 @@ impl Demo {
                 self.velocity_half_window
             },
             images: self.images.clone(),
+            other_cameras: self.other_cameras.clone(),
             camera: self.camera.clone(),
             truth: self.truth.as_ref().map(|truth| {
                 truth

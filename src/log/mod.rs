@@ -403,8 +403,11 @@ pub struct Demo {
     pub velocity_source: VelocitySource,
     /// Samples either side that went into each estimated velocity (0: from the messages).
     pub velocity_half_window: usize,
-    /// Camera frames, decoded on demand.
+    /// Camera frames, decoded on demand: the camera `camera` models, which the
+    /// attribution prior and grounding read.
     pub images: std::sync::Arc<ImageStore>,
+    /// The recording's other cameras, to look at (a dataset's wrist and top views).
+    pub other_cameras: Vec<std::sync::Arc<ImageStore>>,
     pub camera: Option<CameraModel>,
     /// Per joint sample, when the log carries Funnel's ground-truth channel.
     pub truth: Option<Vec<TruthSample>>,
@@ -433,6 +436,7 @@ impl Demo {
             velocity_source: self.velocity_source,
             velocity_half_window: self.velocity_half_window,
             images: self.images.clone(),
+            other_cameras: self.other_cameras.clone(),
             camera: self.camera.clone(),
             truth: self
                 .truth
@@ -500,6 +504,7 @@ impl Demo {
             velocity_source: self.velocity_source,
             velocity_half_window: self.velocity_half_window,
             images: self.images.clone(),
+            other_cameras: self.other_cameras.clone(),
             camera: None,
             truth: None,
             scene: None,

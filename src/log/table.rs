@@ -40,6 +40,7 @@ pub struct JointTable {
     pub notes: Vec<String>,
     /// Camera frames on the samples' clock (a dataset's video), and the camera.
     pub images: Option<ImageStore>,
+    pub other_cameras: Vec<std::sync::Arc<ImageStore>>,
     pub camera: Option<crate::robot::CameraModel>,
 }
 
@@ -126,6 +127,7 @@ impl JointTable {
             velocity_source,
             velocity_half_window,
             images: std::sync::Arc::new(self.images.unwrap_or_else(ImageStore::empty)),
+            other_cameras: self.other_cameras,
             camera: self.camera,
             truth,
             scene: None,

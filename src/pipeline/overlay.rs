@@ -28,6 +28,10 @@ pub struct Overlay {
     pub projected: Vec<ProjectedGoal>,
     /// With grounding networks loaded: the goal the symbol in force reads off this frame.
     pub grounded: Option<(usize, ProjectedGoal)>,
+    /// The camera in view (as the recording names it), which of how many.
+    pub camera: String,
+    pub camera_index: usize,
+    pub cameras: usize,
 }
 
 /// Where the saliency shown comes from: the same source as the prior's.
@@ -52,6 +56,8 @@ pub struct Overlays {
     /// whole image and solves IK per symbol, and the frame changes far less often than
     /// snapshots are taken.
     grounding_cache: Option<(usize, Arc<Vec<crate::grounding::GoalReading>>)>,
+    /// Which camera is in view: 0 the one modelled, then the recording's others.
+    shown: usize,
 }
 
 impl Overlays {
@@ -74,6 +80,7 @@ impl Overlays {
             grounding,
             saliency_cache: None,
             grounding_cache: None,
+            shown: 0,
         };
         (o, problems)
     }
@@ -103,10 +110,33 @@ impl Overlays {
         self.grounding_cache = None;
     }
 
+    /// Show camera `i` (0: the one modelled; past the last, back to it).
+    pub fn show_camera(&mut self, i: usize) {
+        self.shown = if i <= self.demo.other_cameras.len() {
+            i
+        } else {
+            0
+        };
+    }
+
     pub fn of(&mut self, snap: &Snapshot) -> Overlay {
         let demo = self.demo.clone();
         let sample = snap.t.saturating_sub(1).min(demo.len().saturating_sub(1));
         let time = demo.times.get(sample).copied().unwrap_or(0.0);
+        let cameras = 1 + demo.other_cameras.len();
+        if self.shown > 0 {
+            // Another camera: its frame alone (the camera model, saliency and grounding
+            // are the first camera's).
+            let store = &demo.other_cameras[self.shown - 1];
+            return Overlay {
+                frame: store.at(time).and_then(|f| f.ok()),
+                saliency_side: crate::attribution::INPUT_SIZE,
+                camera: store.camera().to_string(),
+                camera_index: self.shown,
+                cameras,
+                ..Default::default()
+            };
+        }
         let index = demo.images.index_at(time);
         let frame = index.and_then(|i| demo.images.frame(i).ok());
         let (saliency, saliency_side) = match (index, &frame) {
@@ -137,6 +167,9 @@ impl Overlays {
             saliency_side,
             projected,
             grounded,
+            camera: demo.images.camera().to_string(),
+            camera_index: 0,
+            cameras,
         }
     }
 

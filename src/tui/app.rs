@@ -444,6 +444,15 @@ impl App {
                 };
             }
             Action::Live => self.go_live(),
+            Action::NextCamera => {
+                let cameras = 1 + self.demo.other_cameras.len();
+                if cameras == 1 {
+                    self.state.message = Some("the recording has one camera".into());
+                } else {
+                    self.state.camera = (self.state.camera + 1) % cameras;
+                    self.send_all(Command::Camera(self.state.camera));
+                }
+            }
             Action::ToggleAb => self.toggle_ab(),
             Action::Save => {
                 self.state.message = Some("saving...".into());

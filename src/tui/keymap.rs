@@ -32,6 +32,7 @@ pub enum Action {
     ToggleArms,
     Dataset,
     Live,
+    NextCamera,
 }
 
 impl Action {
@@ -71,6 +72,7 @@ impl Action {
             }
             Action::ToggleArms => "two arms: each arm's own run, on one time axis",
             Action::Live => "following a recording: back to the newest step, and stay with it",
+            Action::NextCamera => "next camera, where the recording has several",
         }
     }
 }
@@ -139,6 +141,7 @@ pub const BINDINGS: &[Binding] = &[
     k('A', Action::ToggleArms),
     k('D', Action::Dataset),
     k('f', Action::Live),
+    k('C', Action::NextCamera),
 ];
 
 /// What a key does in the compare view.
@@ -269,6 +272,19 @@ pub fn compare_help_lines() -> Vec<(String, &'static str)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn no_key_is_bound_twice() {
+        let mut seen = std::collections::HashSet::new();
+        for b in BINDINGS {
+            assert!(
+                seen.insert((format!("{:?}", b.code), b.shift)),
+                "{:?} is bound twice (again to {:?})",
+                b.code,
+                b.action
+            );
+        }
+    }
 
     #[test]
     fn every_action_has_one_help_line_and_keys_resolve() {

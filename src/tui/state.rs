@@ -156,6 +156,8 @@ pub struct State {
     pub b: Option<Side>,
     /// The joint in the joint plot.
     pub joint: usize,
+    /// The camera in view (0: the one modelled), of `1 + demo.other_cameras.len()`.
+    pub camera: usize,
     pub playing: bool,
     /// Steps per second while playing.
     pub speed: f64,
@@ -194,6 +196,7 @@ impl State {
             a: Side::new(a),
             b: None,
             joint: 0,
+            camera: 0,
             playing: false,
             speed: 300.0,
             mode: Mode::Main,

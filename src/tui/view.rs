@@ -31,6 +31,10 @@ pub struct ShownRun {
     pub saliency_side: usize,
     pub projected: Vec<ProjectedGoal>,
     pub grounded: Option<(usize, ProjectedGoal)>,
+    /// The camera in view, which of how many.
+    pub camera: String,
+    pub camera_index: usize,
+    pub cameras: usize,
 }
 
 impl std::ops::Deref for ShownRun {
@@ -59,6 +63,9 @@ impl ShownRun {
             saliency_side: overlay.saliency_side,
             projected: overlay.projected,
             grounded: overlay.grounded,
+            camera: overlay.camera,
+            camera_index: overlay.camera_index,
+            cameras: overlay.cameras,
         }
     }
 

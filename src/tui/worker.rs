@@ -19,6 +19,8 @@ pub enum Command {
     Seek(usize),
     /// While following a recording: back to the newest step, and stay with it.
     Live,
+    /// Show the recording's camera `i` (0: the one modelled).
+    Camera(usize),
     Save,
     Export {
         what: What,
@@ -125,13 +127,14 @@ fn follow(
     );
     let mut overlays: Option<Overlays> = None;
     let mut following = true;
+    let camera = std::cell::Cell::new(0);
     let fail = |e: String| {
         let _ = out.send(Msg::Failed(side, generation, e));
     };
     loop {
         let mut moved = false;
         match rx.recv_timeout(Duration::from_millis(40)) {
-            Ok(c) => moved = follow_command(follower.live_mut(), &c, &mut following, out),
+            Ok(c) => moved = follow_command(follower.live_mut(), &c, &mut following, &camera, out),
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
         }
@@ -172,6 +175,9 @@ fn follow(
             } else {
                 let _ = out.send(Msg::Info(e));
             }
+        }
+        if let Some(o) = overlays.as_mut() {
+            o.show_camera(camera.get());
         }
         if moved
             && !send_live(
@@ -217,6 +223,7 @@ fn follow_command(
     live: &mut crate::pipeline::live::LiveRun,
     c: &Command,
     following: &mut bool,
+    camera: &std::cell::Cell<usize>,
     out: &Sender<Msg>,
 ) -> bool {
     let limit = live.limit();
@@ -229,6 +236,10 @@ fn follow_command(
         Command::Back(n) => t.saturating_sub(*n),
         Command::Seek(to) => *to,
         Command::Live => usize::MAX,
+        Command::Camera(i) => {
+            camera.set(*i);
+            return true;
+        }
         Command::Save | Command::Export { .. } => {
             let _ = out.send(Msg::Info(
                 "still recording: the run can be saved or exported once the writer closes the log"
@@ -339,8 +350,10 @@ fn run_from(
     for p in problems {
         let _ = out.send(Msg::Info(p));
     }
+    let camera = std::cell::Cell::new(0);
     let mut send = |s: &mut Stepper| {
         let snap = s.snapshot();
+        overlays.show_camera(camera.get());
         let overlay = overlays.of(&snap);
         out.send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
             .is_ok()
@@ -377,6 +390,11 @@ fn run_from(
             }
         }
         let (target, others) = merged_target(&stepper, &mut pending, &rx);
+        for c in &others {
+            if let Command::Camera(i) = c {
+                camera.set(*i);
+            }
+        }
         // Long runs go in slices, showing progress and taking new commands between them.
         let mut last_sent = Instant::now();
         let mut interrupted = false;

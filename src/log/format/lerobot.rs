@@ -174,7 +174,8 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
                 .join(", ")
         ));
     }
-    let (images, camera) = videos::camera_frames(&ds, ep, first_stamp, opts, &mut notes)?;
+    let (images, other_cameras, camera) =
+        videos::camera_frames(&ds, ep, first_stamp, opts, &mut notes)?;
     let task = task_space(&ds.joint_names).filter(|_| opts.units.is_none());
     let angles = match &task {
         Some(ts) => {
@@ -223,6 +224,7 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
         episode: Some(ep.index),
         notes,
         images,
+        other_cameras,
         camera,
     }
     .into_demo(opts)?;

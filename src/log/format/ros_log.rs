@@ -470,6 +470,7 @@ fn load_inner(
         velocity_source,
         velocity_half_window,
         images: std::sync::Arc::new(images),
+        other_cameras: Vec::new(),
         topics: cat.channels.keys().cloned().collect(),
         camera,
         truth,

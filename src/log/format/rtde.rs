@@ -343,6 +343,7 @@ impl Recording {
             episode: None,
             notes,
             images: None,
+            other_cameras: Vec::new(),
             camera: None,
         }
         .into_demo(opts)

@@ -13,6 +13,19 @@ use ratatui::Frame;
 
 pub use crate::tui::view::CameraView as View;
 
+/// " NAME (i/n, C: next)" where the recording has several cameras, " NAME" where it names
+/// its one.
+fn camera_name(snap: Option<&crate::tui::view::ShownRun>) -> String {
+    let Some(o) = snap else {
+        return String::new();
+    };
+    match (o.camera.as_str(), o.cameras) {
+        (name, n) if n > 1 => format!(" {name} ({}/{n}, C: next)", o.camera_index + 1),
+        ("", _) => String::new(),
+        (name, _) => format!(" {name}"),
+    }
+}
+
 pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
     let a = st.a.snap.as_ref();
     let b_snap = st.b.as_ref().and_then(|b| b.snap.as_ref());
@@ -35,7 +48,8 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                 .as_ref()
                 .map_or(String::new(), |_| ", no goals: no URDF (--urdf)".into());
             format!(
-                "camera t = {:.2} s{}{}",
+                "camera{} t = {:.2} s{}{}",
+                camera_name(a),
                 v.frame.time,
                 match (v.saliency.is_some(), b.is_some()) {
                     (true, true) => ", B's saliency in red",
@@ -57,7 +71,7 @@ pub fn render(f: &mut Frame, area: Rect, st: &State, theme: &Theme) {
                     .as_ref()
                     .map_or(String::new(), |g| format!(" [{}]", g.name()))
         }
-        None => "camera".to_string(),
+        None => format!("camera{}", camera_name(a)),
     };
     let blk = block(title, theme);
     let inner = blk.inner(area);

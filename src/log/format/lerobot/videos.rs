@@ -137,9 +137,9 @@ pub fn camera_frames(
     first_stamp_s: f64,
     opts: &LoadOptions,
     notes: &mut Vec<String>,
-) -> Result<(Option<ImageStore>, Option<CameraModel>)> {
+) -> Result<Frames> {
     if ds.videos.is_empty() || opts.skip_images {
-        return Ok((None, None));
+        return Ok((None, Vec::new(), None));
     }
     let wanted = opts.topics.0.get(&Role::Image);
     if let Some(w) = wanted {
@@ -156,7 +156,14 @@ pub fn camera_frames(
         }
     }
     let mut chosen = None;
-    for found in episode_videos(ds, ep) {
+    let mut others = Vec::new();
+    let cache = opts.frame_cache_bytes.unwrap_or(FRAME_CACHE_BYTES);
+    let mut found_all = episode_videos(ds, ep);
+    if let Some(w) = wanted {
+        // The camera asked for first: it is the one shown and modelled.
+        found_all.sort_by_key(|f| f.as_ref().map_or(true, |v| &v.camera != w));
+    }
+    for found in found_all {
         let v = match found {
             Ok(v) => v,
             Err(e) => {
@@ -164,9 +171,6 @@ pub fn camera_frames(
                 continue;
             }
         };
-        if wanted.is_some_and(|w| *w != v.camera) {
-            continue;
-        }
         let rel = v.file.strip_prefix(&ds.root).unwrap_or(&v.file).display();
         match VideoStream::open(&v.file) {
             Ok(stream) if !stream.decodable() => {
@@ -180,7 +184,7 @@ pub fn camera_frames(
                     (v.from_s, v.to_s),
                     first_stamp_s,
                     0,
-                    opts.frame_cache_bytes.unwrap_or(FRAME_CACHE_BYTES),
+                    cache,
                 );
                 notes.push(format!(
                     "camera {} (shown): {rel}: {}; this episode's {} frames from {:.3} s",
@@ -199,12 +203,22 @@ pub fn camera_frames(
                 }
                 chosen = Some(store);
             }
-            Ok(stream) => notes.push(format!(
-                "camera {}: {rel}: {} (choose it with --topic image={})",
-                v.camera,
-                stream.describe(),
-                v.camera
-            )),
+            Ok(stream) => {
+                notes.push(format!(
+                    "camera {}: {rel}: {} (shown beside the first; --topic image={} makes it the one the camera model is of)",
+                    v.camera,
+                    stream.describe(),
+                    v.camera
+                ));
+                others.push(Arc::new(ImageStore::of_video(
+                    Arc::new(stream),
+                    &v.camera,
+                    (v.from_s, v.to_s),
+                    first_stamp_s,
+                    0,
+                    cache,
+                )));
+            }
             Err(e) => notes.push(format!("camera {}: {e:#}", v.camera)),
         }
     }
@@ -248,5 +262,12 @@ pub fn camera_frames(
         }
         (None, None) => None,
     };
-    Ok((chosen, camera))
+    Ok((chosen, others, camera))
 }
+
+/// The camera frames shown first, the other cameras' frames, and the first's camera.
+type Frames = (
+    Option<ImageStore>,
+    Vec<Arc<ImageStore>>,
+    Option<CameraModel>,
+);
