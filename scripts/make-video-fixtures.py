@@ -57,6 +57,8 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     write(out / "av1.mp4", "libsvtav1", {"g": "2", "crf": "30"})
     write(out / "h264.mp4", "libx264", {"g": "12", "crf": "23", "bf": "2"})
+    # A codec Funnel does not decode (HEVC), to be named, not decoded.
+    write(out / "hevc.mp4", "libx265", {"crf": "28"}, W, H, 4)
     # For benches/frames.rs: a camera's size as LeRobot records it.
     write(out / "av1-640x480.mp4", "libsvtav1", {"g": "2", "crf": "30"}, 640, 480, 60)
     for name in ["av1", "h264"]:

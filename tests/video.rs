@@ -445,3 +445,20 @@ mod two_cameras {
         );
     }
 }
+
+#[test]
+fn a_codec_not_decoded_is_named_and_refused_by_frame() {
+    let v = VideoStream::open(&fixture("hevc.mp4")).unwrap();
+    assert!(
+        matches!(&v.codec, Codec::Other(c) if c.starts_with("hev1") || c.starts_with("hvc1")),
+        "{:?}",
+        v.codec
+    );
+    assert!(!v.decodable());
+    assert!(v.describe().contains("not decoded"), "{}", v.describe());
+    let e = v.frame(0).unwrap_err();
+    assert!(
+        format!("{e:#}").contains("Funnel decodes AV1 and H.264"),
+        "{e:#}"
+    );
+}
