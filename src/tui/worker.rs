@@ -75,7 +75,19 @@ pub fn spawn(
     out: Sender<Msg>,
 ) -> Worker {
     let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || run(side, generation, job, store, grounding, rx, out));
+    std::thread::spawn(move || {
+        let to = Serve {
+            side,
+            generation,
+            store,
+            grounding,
+            rx,
+            out,
+        };
+        if let Some(run) = FinishedRun::start(job, &to) {
+            to.serve(Serving::Finished(Box::new(run)), Vec::new());
+        }
+    });
     Worker { generation, tx }
 }
 
@@ -88,7 +100,8 @@ pub struct FollowSource {
 }
 
 /// Follow a recording on its own thread: explain it as it grows, then, once the writer
-/// closes it, run the finished log as [`spawn`] would. Stops when the Worker is dropped.
+/// closes it, the finished log as [`spawn`] would, in the same loop. Stops when the
+/// Worker is dropped.
 pub fn spawn_follow(
     side: usize,
     generation: u64,
@@ -100,228 +113,86 @@ pub fn spawn_follow(
 ) -> Worker {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
-        if let Some((job, at)) = follow(side, generation, &source, inputs, &rx, &out) {
-            let _ = out.send(Msg::Finished(side, generation, Box::new(job.log.clone())));
-            run_from(side, generation, job, store, grounding, rx, out, at);
-        }
+        let to = Serve {
+            side,
+            generation,
+            store,
+            grounding,
+            rx,
+            out,
+        };
+        let live = LiveView {
+            follower: crate::pipeline::live::Follower::new(
+                &source.path,
+                source.options.clone(),
+                inputs,
+                source.quiet,
+            ),
+            overlays: None,
+            following: true,
+        };
+        to.serve(Serving::Live(Box::new(live)), Vec::new());
     });
     Worker { generation, tx }
 }
 
-/// The live part of [`spawn_follow`]: returns the finished log's job and the step the
-/// user was at (`None`: following, so the end), or `None` when the UI has gone.
-fn follow(
+/// A worker's side of the channels and where it keeps runs.
+struct Serve {
     side: usize,
     generation: u64,
-    source: &FollowSource,
-    inputs: crate::pipeline::RunInputs,
-    rx: &Receiver<Command>,
-    out: &Sender<Msg>,
-) -> Option<(Job, Option<usize>)> {
-    use crate::pipeline::live::Follower;
-    let mut follower = Follower::new(
-        &source.path,
-        source.options.clone(),
-        inputs.clone(),
-        source.quiet,
-    );
-    let mut overlays: Option<Overlays> = None;
-    let mut following = true;
-    let camera = std::cell::Cell::new(0);
-    let fail = |e: String| {
-        let _ = out.send(Msg::Failed(side, generation, e));
-    };
-    loop {
-        let mut moved = false;
-        match rx.recv_timeout(Duration::from_millis(40)) {
-            Ok(c) => moved = follow_command(follower.live_mut(), &c, &mut following, &camera, out),
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return None,
+    store: PathBuf,
+    grounding: Option<PathBuf>,
+    rx: Receiver<Command>,
+    out: Sender<Msg>,
+}
+
+/// The run a worker serves: a finished log's, or a recording's while it is written (which
+/// becomes a finished log's when the writer closes it).
+enum Serving {
+    Finished(Box<FinishedRun>),
+    Live(Box<LiveView>),
+}
+
+struct FinishedRun {
+    job: Job,
+    stepper: Stepper,
+    overlays: Overlays,
+}
+
+struct LiveView {
+    follower: crate::pipeline::live::Follower,
+    /// Made once the recording has its first samples.
+    overlays: Option<Overlays>,
+    /// At the newest step explained, and staying with it.
+    following: bool,
+}
+
+impl FinishedRun {
+    /// The job's run, its prior prepared and its overlays loaded, told to the viewer as
+    /// it goes; `None` (the viewer told why) when the prior cannot be prepared.
+    fn start(job: Job, to: &Serve) -> Option<FinishedRun> {
+        let mut stepper = prepared_stepper(to.side, to.generation, &job, &to.out)?;
+        tell_reading(&mut stepper, to.out.clone());
+        let (overlays, problems) = Overlays::loading(
+            job.demo().clone(),
+            &job.inputs.prior,
+            to.grounding.as_deref(),
+        );
+        for p in problems {
+            let _ = to.out.send(Msg::Info(p));
         }
-        if follower.live_mut().take_symbols().is_some() {
-            moved = true;
-        }
-        let found = match follower.poll(following) {
-            Ok(found) => found,
-            Err(e) => {
-                fail(format!("{e:#}"));
-                return None;
-            }
-        };
-        if let Some(why) = &found.restarted {
-            let _ = out.send(Msg::Info(format!("{why}: explaining it from the start")));
-            following = true;
-        }
-        if let Some((_, demo)) = found.updated {
-            match overlays.as_mut() {
-                Some(o) => o.set_demo(demo),
-                None => {
-                    let (o, problems) = Overlays::new(demo, &inputs.prior, None);
-                    for p in problems {
-                        let _ = out.send(Msg::Info(p));
-                    }
-                    overlays = Some(o);
-                }
-            }
-            moved = true;
-        }
-        if let Some(e) = found.not_yet {
-            if follower.live().stepper().is_none() {
-                let _ = out.send(Msg::Busy(
-                    side,
-                    generation,
-                    format!("waiting for the recording: {e}"),
-                ));
-            } else {
-                let _ = out.send(Msg::Info(e));
-            }
-        }
-        if let Some(o) = overlays.as_mut() {
-            o.show_camera(camera.get());
-        }
-        if moved
-            && !send_live(
-                follower.live_mut(),
-                overlays.as_mut(),
-                following,
-                side,
-                generation,
-                out,
-            )
-        {
-            return None;
-        }
-        if let Some(ending) = found.ended {
-            let at = (!following)
-                .then(|| follower.live().stepper().map(|s| s.t()))
-                .flatten();
-            let _ = out.send(Msg::Busy(
-                side,
-                generation,
-                "the recording is closed: explaining the whole log".into(),
-            ));
-            let finished = match follower.finish(ending) {
-                Ok(f) => f,
-                Err(e) => {
-                    fail(format!("{e:#}"));
-                    return None;
-                }
-            };
-            if let Some(m) = finished.maps {
-                let _ = out.send(Msg::Info(m));
-            }
-            let _ = out.send(Msg::Live(side, generation, None));
-            return Some((finished.job.with_tags(vec!["workbench".into()]), at));
-        }
+        Some(FinishedRun {
+            job,
+            stepper,
+            overlays,
+        })
     }
 }
 
-/// A viewer's command while following: steps and seeks within what has been explained
-/// (stepping back leaves the newest step; going forward past it, or f, follows it
-/// again); saving waits for the end. Whether the view moved.
-fn follow_command(
-    live: &mut crate::pipeline::live::LiveRun,
-    c: &Command,
-    following: &mut bool,
-    camera: &std::cell::Cell<usize>,
-    out: &Sender<Msg>,
-) -> bool {
-    let limit = live.limit();
-    let Some(s) = live.stepper_mut() else {
-        return false;
-    };
-    let t = s.t();
-    let target = match c {
-        Command::Forward(n) => t + n,
-        Command::Back(n) => t.saturating_sub(*n),
-        Command::Seek(to) => *to,
-        Command::Live => usize::MAX,
-        Command::Camera(i) => {
-            camera.set(*i);
-            return true;
-        }
-        Command::Save | Command::Export { .. } => {
-            let _ = out.send(Msg::Info(
-                "still recording: the run can be saved or exported once the writer closes the log"
-                    .into(),
-            ));
-            return false;
-        }
-    };
-    *following = target >= limit && !matches!(c, Command::Back(_));
-    s.seek(target.min(limit));
-    true
-}
-
-/// Send the view of a run being followed: its snapshot and where it stands against the
-/// recording. False when the viewer has gone.
-fn send_live(
-    live: &mut crate::pipeline::live::LiveRun,
-    overlays: Option<&mut Overlays>,
-    following: bool,
-    side: usize,
-    generation: u64,
-    out: &Sender<Msg>,
-) -> bool {
-    let limit = live.limit();
-    let (Some(s), Some(overlays)) = (live.stepper_mut(), overlays) else {
-        return true;
-    };
-    let snap = s.snapshot();
-    let overlay = overlays.of(&snap);
-    let newest = s.demo().times.last().copied().unwrap_or(0.0);
-    let at = s
-        .demo()
-        .times
-        .get(s.t().saturating_sub(1))
-        .copied()
-        .unwrap_or(0.0);
-    let status = if following {
-        format!(
-            "LIVE: explained to {at:.2} s of {newest:.2} s recorded ({} samples behind: the prior's horizon and the velocity window)",
-            s.len() - limit
-        )
-    } else {
-        format!("recording: at {at:.2} s of {newest:.2} s (f: back to live)")
-    };
-    let _ = out.send(Msg::Live(side, generation, Some(status)));
-    out.send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
-        .is_ok()
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run(
-    side: usize,
-    generation: u64,
-    job: Job,
-    store: PathBuf,
-    grounding: Option<PathBuf>,
-    rx: Receiver<Command>,
-    out: Sender<Msg>,
-) {
-    run_from(side, generation, job, store, grounding, rx, out, Some(0))
-}
-
-/// [`run`], starting at step `at` (`None`: the end).
-#[allow(clippy::too_many_arguments)]
-fn run_from(
-    side: usize,
-    generation: u64,
-    job: Job,
-    store: PathBuf,
-    grounding: Option<PathBuf>,
-    rx: Receiver<Command>,
-    out: Sender<Msg>,
-    at: Option<usize>,
-) {
-    let (demo, inputs) = (job.demo().clone(), &job.inputs);
-    let Some(mut stepper) = prepared_stepper(side, generation, &job, &out) else {
-        return;
-    };
-    // The whole log's symbols are read once the filter reaches its end: a second or more
-    // on a long log, so the message line says how far that is.
-    let reading_out = out.clone();
-    // (started, last told), a few times a second at most.
+/// The whole log's symbols are read once the filter reaches its end: a second or more on
+/// a long log, so the message line says how far that is, a few times a second at most.
+fn tell_reading(stepper: &mut Stepper, out: Sender<Msg>) {
+    // (started, last told)
     let times = std::sync::Mutex::new(None::<(Instant, Instant)>);
     stepper.tell_final_reading(std::sync::Arc::new(move |share: f64| {
         let Ok(mut times) = times.lock() else {
@@ -331,7 +202,7 @@ fn run_from(
         let elapsed = t0.elapsed().as_secs_f64();
         if share >= 1.0 {
             if elapsed >= 0.5 {
-                let _ = reading_out.send(Msg::Info(format!(
+                let _ = out.send(Msg::Info(format!(
                     "read the symbols of the whole log in {elapsed:.1} s"
                 )));
             }
@@ -339,63 +210,108 @@ fn run_from(
         } else if elapsed >= 0.5 && share > 0.0 && last.elapsed() >= Duration::from_millis(200) {
             *last = Instant::now();
             let left = elapsed * (1.0 - share) / share;
-            let _ = reading_out.send(Msg::Info(format!(
+            let _ = out.send(Msg::Info(format!(
                 "reading the symbols of the whole log: {:.0}% ({left:.0} s left)",
                 100.0 * share
             )));
         }
     }));
-    let (mut overlays, problems) =
-        Overlays::loading(demo.clone(), &inputs.prior, grounding.as_deref());
-    for p in problems {
-        let _ = out.send(Msg::Info(p));
-    }
-    let camera = std::cell::Cell::new(0);
-    let mut send = |s: &mut Stepper| {
-        let snap = s.snapshot();
-        overlays.show_camera(camera.get());
+}
+
+impl Serve {
+    /// Send a snapshot of `stepper` with its overlays of `camera`. False when the viewer
+    /// has gone.
+    fn snapshot(&self, stepper: &mut Stepper, overlays: &mut Overlays, camera: usize) -> bool {
+        let snap = stepper.snapshot();
+        overlays.show_camera(camera);
         let overlay = overlays.of(&snap);
-        out.send(Msg::Snapshot(side, generation, Box::new((snap, overlay))))
+        self.out
+            .send(Msg::Snapshot(
+                self.side,
+                self.generation,
+                Box::new((snap, overlay)),
+            ))
             .is_ok()
-    };
-    let mut pending: Vec<Command> = Vec::new();
-    match at {
-        Some(0) => {
-            if !send(&mut stepper) {
+    }
+
+    /// The one loop of a worker, for a finished log and a followed recording alike, with
+    /// one set of command rules: every step command waiting is merged into one target
+    /// within what can be shown (the whole log; while recording, what has been explained,
+    /// and a target at its end follows the newest step), the camera is switched, and
+    /// saving and exporting wait for a finished log. `pending` commands go first.
+    fn serve(&self, mut serving: Serving, mut pending: Vec<Command>) {
+        let mut camera = 0;
+        if let Serving::Finished(run) = &mut serving {
+            if !self.snapshot(&mut run.stepper, &mut run.overlays, camera) {
                 return;
             }
         }
-        Some(t) => pending.push(Command::Seek(t)),
-        None => pending.push(Command::Seek(usize::MAX)),
-    }
-    loop {
-        if pending.is_empty() {
-            // While the symbols so far are read on another thread, look in on them.
-            if stepper.is_reading() {
-                match rx.recv_timeout(Duration::from_millis(50)) {
-                    Ok(c) => pending.push(c),
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                        if stepper.refresh_symbols() && !send(&mut stepper) {
-                            return;
-                        }
-                        continue;
+        loop {
+            if pending.is_empty() {
+                // A recording and a reading of the symbols are looked in on while waiting.
+                let wait = match &serving {
+                    Serving::Live(_) => Some(Duration::from_millis(40)),
+                    Serving::Finished(run) if run.stepper.is_reading() => {
+                        Some(Duration::from_millis(50))
                     }
-                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+                    Serving::Finished(_) => None,
+                };
+                match wait {
+                    Some(d) => match self.rx.recv_timeout(d) {
+                        Ok(c) => pending.push(c),
+                        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return,
+                    },
+                    None => match self.rx.recv() {
+                        Ok(c) => pending.push(c),
+                        Err(_) => return,
+                    },
                 }
-            } else {
-                match rx.recv() {
-                    Ok(c) => pending.push(c),
-                    Err(_) => return,
+            }
+            let next = match &mut serving {
+                Serving::Finished(run) => self.serve_finished(run, &mut pending, &mut camera),
+                Serving::Live(live) => self.serve_live(live, &mut pending, &mut camera),
+            };
+            match next {
+                Next::Stay => {}
+                Next::Stop => return,
+                Next::Closed(ending, at) => {
+                    let Serving::Live(live) = serving else {
+                        unreachable!("only a recording is closed")
+                    };
+                    let Some(run) = self.finish(*live, ending) else {
+                        return;
+                    };
+                    serving = Serving::Finished(Box::new(run));
+                    pending.insert(0, Command::Seek(at.unwrap_or(usize::MAX)));
                 }
             }
         }
-        let (target, others) = merged_target(&stepper, &mut pending, &rx);
-        for c in &others {
-            if let Command::Camera(i) = c {
-                camera.set(*i);
+    }
+
+    /// A finished log's turn: run to the target in slices (showing progress, taking new
+    /// commands between them), then save or export as asked.
+    fn serve_finished(
+        &self,
+        run: &mut FinishedRun,
+        pending: &mut Vec<Command>,
+        camera: &mut usize,
+    ) -> Next {
+        let FinishedRun {
+            job,
+            stepper,
+            overlays,
+        } = run;
+        if pending.is_empty() {
+            // Waited while the symbols so far are read on another thread.
+            if stepper.refresh_symbols() && !self.snapshot(stepper, overlays, *camera) {
+                return Next::Stop;
             }
+            return Next::Stay;
         }
-        // Long runs go in slices, showing progress and taking new commands between them.
+        let len = stepper.len();
+        let Merged { target, others, .. } = merged_target(stepper.t(), len, pending, &self.rx);
+        let camera = camera_asked(&others, camera);
         let mut last_sent = Instant::now();
         let mut interrupted = false;
         if target < stepper.t() {
@@ -404,32 +320,194 @@ fn run_from(
             while stepper.t() < target {
                 let slice = (target - stepper.t()).min(250);
                 stepper.step(slice);
-                match rx.try_recv() {
+                match self.rx.try_recv() {
                     Ok(c) => {
                         pending.push(c);
                         interrupted = true;
                         break;
                     }
-                    Err(TryRecvError::Disconnected) => return,
+                    Err(TryRecvError::Disconnected) => return Next::Stop,
                     Err(TryRecvError::Empty) => {}
                 }
                 if last_sent.elapsed() > Duration::from_millis(100) {
-                    if !send(&mut stepper) {
-                        return;
+                    if !self.snapshot(stepper, overlays, camera) {
+                        return Next::Stop;
                     }
                     last_sent = Instant::now();
                 }
             }
         }
-        if !send(&mut stepper) {
-            return;
+        if !self.snapshot(stepper, overlays, camera) {
+            return Next::Stop;
         }
         if interrupted {
             pending.extend(others);
-            continue;
+        } else {
+            save_or_export(job, stepper, &self.store, others, &self.out);
         }
-        save_or_export(&job, &stepper, &store, others, &out);
+        Next::Stay
     }
+
+    /// A recording's turn: the commands within what has been explained, then what the
+    /// recording has gained; once its writer closes it, the finished log's run.
+    fn serve_live(
+        &self,
+        view: &mut LiveView,
+        pending: &mut Vec<Command>,
+        camera: &mut usize,
+    ) -> Next {
+        let (side, generation, out) = (self.side, self.generation, &self.out);
+        let fail = |e: String| {
+            let _ = out.send(Msg::Failed(side, generation, e));
+        };
+        let mut moved = false;
+        let limit = view.follower.live().limit();
+        match view.follower.live_mut().stepper_mut() {
+            Some(s) => {
+                let m = merged_target(s.t(), limit, pending, &self.rx);
+                let before = *camera;
+                moved |= camera_asked(&m.others, camera) != before;
+                if m.stepped {
+                    view.following = m.target >= limit && !m.back;
+                    s.seek(m.target.min(limit));
+                    moved = true;
+                }
+                let others = m.others;
+                if others
+                    .iter()
+                    .any(|c| matches!(c, Command::Save | Command::Export { .. }))
+                {
+                    let _ = out.send(Msg::Info(
+                        "still recording: the run can be saved or exported once the writer closes the log"
+                            .into(),
+                    ));
+                }
+            }
+            // Nothing explained yet: nothing to step through.
+            None => pending.clear(),
+        }
+        if view.follower.live_mut().take_symbols().is_some() {
+            moved = true;
+        }
+        let found = match view.follower.poll(view.following) {
+            Ok(found) => found,
+            Err(e) => {
+                fail(format!("{e:#}"));
+                return Next::Stop;
+            }
+        };
+        if let Some(why) = &found.restarted {
+            let _ = out.send(Msg::Info(format!("{why}: explaining it from the start")));
+            view.following = true;
+        }
+        if let Some((_, demo)) = found.updated {
+            match view.overlays.as_mut() {
+                Some(o) => o.set_demo(demo),
+                None => {
+                    let (o, problems) =
+                        Overlays::new(demo, &view.follower.live().inputs().prior, None);
+                    for p in problems {
+                        let _ = out.send(Msg::Info(p));
+                    }
+                    view.overlays = Some(o);
+                }
+            }
+            moved = true;
+        }
+        if let Some(e) = found.not_yet {
+            if view.follower.live().stepper().is_none() {
+                let _ = out.send(Msg::Busy(
+                    side,
+                    generation,
+                    format!("waiting for the recording: {e}"),
+                ));
+            } else {
+                let _ = out.send(Msg::Info(e));
+            }
+        }
+        if moved && !self.live_snapshot(view, *camera) {
+            return Next::Stop;
+        }
+        let Some(ending) = found.ended else {
+            return Next::Stay;
+        };
+        let at = (!view.following)
+            .then(|| view.follower.live().stepper().map(|s| s.t()))
+            .flatten();
+        let _ = out.send(Msg::Busy(
+            side,
+            generation,
+            "the recording is closed: explaining the whole log".into(),
+        ));
+        Next::Closed(ending, at)
+    }
+
+    /// A closed recording's finished log, explained as a whole: the run served from now
+    /// on; `None` (the viewer told why) when it cannot be.
+    fn finish(&self, view: LiveView, ending: crate::pipeline::live::Ending) -> Option<FinishedRun> {
+        let (side, generation, out) = (self.side, self.generation, &self.out);
+        let finished = match view.follower.finish(ending) {
+            Ok(f) => f,
+            Err(e) => {
+                let _ = out.send(Msg::Failed(side, generation, format!("{e:#}")));
+                return None;
+            }
+        };
+        if let Some(m) = finished.maps {
+            let _ = out.send(Msg::Info(m));
+        }
+        let _ = out.send(Msg::Live(side, generation, None));
+        let job = finished.job.with_tags(vec!["workbench".into()]);
+        let _ = out.send(Msg::Finished(side, generation, Box::new(job.log.clone())));
+        FinishedRun::start(job, self)
+    }
+
+    /// The view of a recording: its snapshot and where it stands against what has been
+    /// recorded. False when the viewer has gone.
+    fn live_snapshot(&self, view: &mut LiveView, camera: usize) -> bool {
+        let live = view.follower.live_mut();
+        let limit = live.limit();
+        let (Some(s), Some(overlays)) = (live.stepper_mut(), view.overlays.as_mut()) else {
+            return true;
+        };
+        let newest = s.demo().times.last().copied().unwrap_or(0.0);
+        let at = s
+            .demo()
+            .times
+            .get(s.t().saturating_sub(1))
+            .copied()
+            .unwrap_or(0.0);
+        let status = if view.following {
+            format!(
+                "LIVE: explained to {at:.2} s of {newest:.2} s recorded ({} samples behind: the prior's horizon and the velocity window)",
+                s.len() - limit
+            )
+        } else {
+            format!("recording: at {at:.2} s of {newest:.2} s (f: back to live)")
+        };
+        let _ = self
+            .out
+            .send(Msg::Live(self.side, self.generation, Some(status)));
+        self.snapshot(s, overlays, camera)
+    }
+}
+
+/// The camera the commands ask for last (kept in `camera`), else the one in view.
+fn camera_asked(commands: &[Command], camera: &mut usize) -> usize {
+    for c in commands {
+        if let Command::Camera(i) = c {
+            *camera = *i;
+        }
+    }
+    *camera
+}
+
+/// What a worker's loop does after a turn.
+enum Next {
+    Stay,
+    Stop,
+    /// The recording was closed: serve its finished run from this step (`None`: its end).
+    Closed(crate::pipeline::live::Ending, Option<usize>),
 }
 
 /// The job's stepper, its prior prepared while the viewer says how far that has got;
@@ -472,27 +550,46 @@ fn prepared_stepper(side: usize, generation: u64, job: &Job, out: &Sender<Msg>) 
     }
 }
 
-/// Every step command waiting merged into one target step; the other commands, in order.
+/// Every step command waiting merged into one target step from `t`, within `len`.
+struct Merged {
+    target: usize,
+    /// Whether there was a step command, and the last was a step back.
+    stepped: bool,
+    back: bool,
+    /// The other commands, in order.
+    others: Vec<Command>,
+}
+
 fn merged_target(
-    stepper: &Stepper,
+    t: usize,
+    len: usize,
     pending: &mut Vec<Command>,
     rx: &Receiver<Command>,
-) -> (usize, Vec<Command>) {
-    let mut target = stepper.t();
-    let mut others = Vec::new();
+) -> Merged {
+    let mut m = Merged {
+        target: t,
+        stepped: false,
+        back: false,
+        others: Vec::new(),
+    };
     for c in pending
         .drain(..)
         .chain(std::iter::from_fn(|| rx.try_recv().ok()))
     {
-        match c {
-            Command::Forward(n) => target = (target + n).min(stepper.len()),
-            Command::Back(n) => target = target.saturating_sub(n),
-            Command::Seek(t) => target = t.min(stepper.len()),
-            Command::Live => target = stepper.len(),
-            other => others.push(other),
-        }
+        m.target = match c {
+            Command::Forward(n) => (m.target + n).min(len),
+            Command::Back(n) => m.target.saturating_sub(n),
+            Command::Seek(t) => t.min(len),
+            Command::Live => len,
+            other => {
+                m.others.push(other);
+                continue;
+            }
+        };
+        m.stepped = true;
+        m.back = matches!(c, Command::Back(_));
     }
-    (target, others)
+    m
 }
 
 /// Save or export the run (at its end) as the commands ask, telling the viewer how it went.
