@@ -283,15 +283,12 @@ impl Config {
     }
 
     fn problem(&self) -> Result<(), ConfigError> {
-        let positive = |name: &str, v: f64| -> Result<(), ConfigError> {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ConfigError::new(
-                    name,
-                    format!("{name} must be a positive number, got {v}"),
-                ));
-            }
-            Ok(())
-        };
+        self.filter_problem()?;
+        self.symbols_problem()
+    }
+
+    /// The filter's settings (Algorithm 1's N, p, Q, R, M and how often it steps).
+    fn filter_problem(&self) -> Result<(), ConfigError> {
         if self.particles < 2 {
             return Err(ConfigError::new(
                 "particles",
@@ -339,6 +336,11 @@ impl Config {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The symbols stage's settings: peaks, clustering and segments.
+    fn symbols_problem(&self) -> Result<(), ConfigError> {
         positive("peaks.smoothing_seconds", self.peaks.smoothing_seconds)?;
         if !(self.peaks.min_separation_seconds >= 0.0) {
             return Err(ConfigError::new(
@@ -402,6 +404,17 @@ impl Config {
         }
         Ok(())
     }
+}
+
+/// A setting that must be a positive, finite number.
+fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
+    if !(v.is_finite() && v > 0.0) {
+        return Err(ConfigError::new(
+            name,
+            format!("{name} must be a positive number, got {v}"),
+        ));
+    }
+    Ok(())
 }
 
 /// How many configs have been checked in this process: a test counts the checks per run.

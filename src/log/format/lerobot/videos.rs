@@ -222,7 +222,18 @@ pub fn camera_frames(
             Err(e) => notes.push(format!("camera {}: {e:#}", v.camera)),
         }
     }
-    let camera = match (&opts.camera_info, opts.camera_pose) {
+    let camera = camera_model(opts, chosen.is_some(), notes)?;
+    Ok((chosen, others, camera))
+}
+
+/// The camera model a calibration (load option `camera_info`) and pose (`camera_pose`)
+/// make: both or neither; without them, a note where frames are `shown`.
+fn camera_model(
+    opts: &LoadOptions,
+    shown: bool,
+    notes: &mut Vec<String>,
+) -> Result<Option<CameraModel>> {
+    Ok(match (&opts.camera_info, opts.camera_pose) {
         (Some(path), Some(pose)) => {
             let ci = crate::log::camera_info::read(path)?;
             let model = CameraModel::from_calibration(
@@ -239,7 +250,7 @@ pub fn camera_frames(
             ));
             Some(model)
         }
-        (None, None) if chosen.is_some() => {
+        (None, None) if shown => {
             notes.push(
                 "no camera model: a LeRobot dataset keeps no calibration; give --camera-info FILE.yaml and --camera-pose x,y,z,qx,qy,qz,qw for the attribution prior, projected goals and grounding"
                     .into(),
@@ -261,8 +272,7 @@ pub fn camera_frames(
             .into())
         }
         (None, None) => None,
-    };
-    Ok((chosen, others, camera))
+    })
 }
 
 /// The camera frames shown first, the other cameras' frames, and the first's camera.
