@@ -76,96 +76,22 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         })
         .collect();
 
-    let mut joints_found: Vec<String> = Vec::new();
-    let mut description = None;
-    let mut problem = None;
-    if roles.contains_key(&Role::Joints) {
-        let mut wanted: Vec<String> = joint_topics.clone();
-        wanted.extend(roles.get(&Role::RobotDescription).cloned());
-        let mut last_names: Vec<String> = Vec::new();
-        let res = mcap_scan::scan(
-            log,
-            |m| wanted.contains(&m.topic),
-            |m, _, data, _| {
-                if joint_topics.contains(&m.topic) {
-                    let js: ros::JointState =
-                        ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
-                    if js.name != last_names {
-                        for n in &js.name {
-                            if !joints_found.contains(n) {
-                                joints_found.push(n.clone());
-                            }
-                        }
-                        last_names = js.name;
-                    }
-                } else if Some(&m.topic) == roles.get(&Role::RobotDescription)
-                    && description.is_none()
-                {
-                    let s: ros::RosString =
-                        ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
-                    description = Some(s.data);
-                }
-                Ok(())
-            },
-        );
-        if let Err(e) = res {
-            problem = Some(format!("{e:#}"));
-        }
-    } else {
-        problem = Some(format!(
-            "holds no demonstration: no channel has schema {} with cdr encoding",
-            ros::JOINT_STATE
-        ));
-    }
+    let (joints_found, description, mut problem) =
+        joints_and_description(log, &joint_topics, &roles);
 
     let mut notes = Vec::new();
-    let mut modelled = Vec::new();
-    let mut missing = Vec::new();
-    let mut end = Vec::new();
-    if problem.is_none() && joints_found.is_empty() {
+    let (modelled, missing, end) = if problem.is_none() && joints_found.is_empty() {
         problem = Some(format!(
             "the joint messages on {} name no joints",
             joint_topics.join(", ")
         ));
-    }
-    if problem.is_none() {
-        let given = super::choice::given_robot(opts);
-        let robot = given.and_then(|given| {
-            super::choose_robot(
-                given.as_ref(),
-                description.as_deref(),
-                roles.get(&Role::RobotDescription).map(String::as_str),
-                opts.chain.as_ref(),
-                &joints_found,
-                &Default::default(),
-                &mut notes,
-            )
-        });
-        match robot {
-            Ok(r) => {
-                for n in r.joint_names() {
-                    if joints_found.contains(&n) {
-                        modelled.push(n);
-                    } else {
-                        missing.push(n);
-                    }
-                }
-                end = r
-                    .end_joints
-                    .iter()
-                    .filter(|j| joints_found.contains(&j.name))
-                    .map(|j| j.name.clone())
-                    .collect();
-                if !missing.is_empty() {
-                    problem = Some(format!(
-                        "the joint messages lack modelled joint(s) {}; choose another chain (load option `chain`, BASE:TIP) or give the robot's URDF (load option `urdf`)",
-                        missing.join(", ")
-                    ));
-                }
-            }
-            Err(e) => problem = Some(format!("{e:#}")),
-        }
-    }
+        Default::default()
+    } else if problem.is_none() {
+        let description = (description.as_deref(), roles.get(&Role::RobotDescription));
+        modelled_joints(opts, description, &joints_found, &mut problem, &mut notes)
+    } else {
+        Default::default()
+    };
 
     let headline = if log.is_sqlite() {
         format!(
@@ -204,4 +130,106 @@ pub fn describe_log(log: &mcap_scan::LogData, path: &Path, opts: &LoadOptions) -
         demonstration_problem: problem,
         notes,
     })
+}
+
+/// The joint names the joint messages give, in the order first seen, the robot
+/// description the log carries, and why the log holds no demonstration, if it does not.
+fn joints_and_description(
+    log: &mcap_scan::LogData,
+    joint_topics: &[String],
+    roles: &std::collections::BTreeMap<Role, String>,
+) -> (Vec<String>, Option<String>, Option<String>) {
+    let mut joints_found: Vec<String> = Vec::new();
+    let mut description = None;
+    let mut problem = None;
+    if roles.contains_key(&Role::Joints) {
+        let mut wanted: Vec<String> = joint_topics.to_vec();
+        wanted.extend(roles.get(&Role::RobotDescription).cloned());
+        let mut last_names: Vec<String> = Vec::new();
+        let res = mcap_scan::scan(
+            log,
+            |m| wanted.contains(&m.topic),
+            |m, _, data, _| {
+                if joint_topics.contains(&m.topic) {
+                    let js: ros::JointState =
+                        ros::decode(data, ros::JOINT_STATE).map_err(|e| anyhow!(e))?;
+                    if js.name != last_names {
+                        for n in &js.name {
+                            if !joints_found.contains(n) {
+                                joints_found.push(n.clone());
+                            }
+                        }
+                        last_names = js.name;
+                    }
+                } else if Some(&m.topic) == roles.get(&Role::RobotDescription)
+                    && description.is_none()
+                {
+                    let s: ros::RosString =
+                        ros::decode(data, ros::STRING).map_err(|e| anyhow!(e))?;
+                    description = Some(s.data);
+                }
+                Ok(())
+            },
+        );
+        if let Err(e) = res {
+            problem = Some(format!("{e:#}"));
+        }
+    } else {
+        problem = Some(format!(
+            "holds no demonstration: no channel has schema {} with cdr encoding",
+            ros::JOINT_STATE
+        ));
+    }
+    (joints_found, description, problem)
+}
+
+/// The joints the robot model chosen explains, those it models that the messages lack,
+/// and its end joints the messages give; a model that cannot be chosen, or joints it
+/// lacks, are the log's `problem`.
+fn modelled_joints(
+    opts: &LoadOptions,
+    (description, topic): (Option<&str>, Option<&String>),
+    joints_found: &[String],
+    problem: &mut Option<String>,
+    notes: &mut Vec<String>,
+) -> (Vec<String>, Vec<String>, Vec<String>) {
+    let (mut modelled, mut missing) = (Vec::new(), Vec::new());
+    let robot = super::choice::given_robot(opts).and_then(|given| {
+        super::choose_robot(
+            given.as_ref(),
+            description,
+            topic.map(String::as_str),
+            opts.chain.as_ref(),
+            joints_found,
+            &Default::default(),
+            notes,
+        )
+    });
+    let r = match robot {
+        Ok(r) => r,
+        Err(e) => {
+            *problem = Some(format!("{e:#}"));
+            return Default::default();
+        }
+    };
+    for n in r.joint_names() {
+        if joints_found.contains(&n) {
+            modelled.push(n);
+        } else {
+            missing.push(n);
+        }
+    }
+    let end = r
+        .end_joints
+        .iter()
+        .filter(|j| joints_found.contains(&j.name))
+        .map(|j| j.name.clone())
+        .collect();
+    if !missing.is_empty() {
+        *problem = Some(format!(
+            "the joint messages lack modelled joint(s) {}; choose another chain (load option `chain`, BASE:TIP) or give the robot's URDF (load option `urdf`)",
+            missing.join(", ")
+        ));
+    }
+    (modelled, missing, end)
 }

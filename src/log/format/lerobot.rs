@@ -159,41 +159,21 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
             ep.index
         );
     }
-    let still: Vec<&String> = ds
+    let still: Vec<&str> = ds
         .images
         .iter()
         .filter(|c| !ds.videos.contains(c))
+        .map(String::as_str)
         .collect();
     if !still.is_empty() {
         notes.push(format!(
             "image features kept as images in the rows are not read: {}",
-            still
-                .iter()
-                .map(|s| s.as_str())
-                .collect::<Vec<_>>()
-                .join(", ")
+            still.join(", ")
         ));
     }
     let (images, other_cameras, camera) =
         videos::camera_frames(&ds, ep, first_stamp, opts, &mut notes)?;
-    let task = task_space(&ds.joint_names).filter(|_| opts.units.is_none());
-    let angles = match &task {
-        Some(ts) => {
-            read_task_space(&ds, ts, &mut positions, &mut notes);
-            notes.extend(rate_against_the_motion(
-                ds.fps,
-                ds.joint_names.len(),
-                ts,
-                &positions,
-                &times,
-            ));
-            false
-        }
-        None => {
-            let units = read_units(&ds, &mut positions, opts, &mut notes);
-            matches!(units, Some(Units::Radians | Units::Degrees))
-        }
-    };
+    let angles = read_positions(&ds, &mut positions, &times, opts, &mut notes);
     let bundled = ds.robot_type.as_deref().and_then(|r| {
         let r = r.to_ascii_lowercase();
         crate::robot::select::BUNDLED_SHORT
@@ -229,6 +209,34 @@ pub fn load_hashed(root: &Path, opts: &LoadOptions) -> Result<(Demo, String)> {
     }
     .into_demo(opts)?;
     Ok((demo, hash))
+}
+
+/// Positions as the model reads them: a hand-held gripper's task space as it is, joint
+/// positions in radians where their units are read or given. Whether they are angles.
+fn read_positions(
+    ds: &Dataset,
+    positions: &mut [f64],
+    times: &[f64],
+    opts: &LoadOptions,
+    notes: &mut Vec<String>,
+) -> bool {
+    match task_space(&ds.joint_names).filter(|_| opts.units.is_none()) {
+        Some(ts) => {
+            read_task_space(ds, &ts, positions, notes);
+            notes.extend(rate_against_the_motion(
+                ds.fps,
+                ds.joint_names.len(),
+                &ts,
+                positions,
+                times,
+            ));
+            false
+        }
+        None => {
+            let units = read_units(ds, positions, opts, notes);
+            matches!(units, Some(Units::Radians | Units::Degrees))
+        }
+    }
 }
 
 /// Stamps from the timestamp column, starting at 0; frame counts at fps where it does not
