@@ -32,7 +32,8 @@ cargo +nightly fuzz run load "$corpus" -- -max_total_time="$seconds" -rss_limit_
 cargo +nightly fuzz run urdf "$urdf_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=262144 2>&1 | tail -n 3
 cargo +nightly fuzz run sqlite "$sqlite_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3
 cargo +nightly fuzz run dataset "$dataset_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 2>&1 | tail -n 3
-# Leaks are not counted for the MP4 target: on some damaged AV1 streams rav1d 0.1.3 leaks
-# 96 bytes in dav1d_picture_unref (its Rav1dPicture::default allocates an Arc that the
-# C-layout picture never drops); well-formed streams do not leak. Crashes and hangs count.
-cargo +nightly fuzz run mp4 "$mp4_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 -detect_leaks=0 2>&1 | tail -n 3
+# Leaks are not counted for the MP4 target: rav1d 0.1.3 leaks 48 bytes a decoded AV1
+# picture in dav1d_picture_unref (its Rav1dPicture::default allocates an Arc that the
+# C-layout picture it is written into never drops): about 1 MB over 20,000 frames. Crashes
+# and hangs count.
+ASAN_OPTIONS=detect_leaks=0 cargo +nightly fuzz run mp4 "$mp4_corpus" -- -max_total_time="$(( (seconds + 1) / 2 ))" -rss_limit_mb=2048 -max_len=65536 -detect_leaks=0 2>&1 | tail -n 3

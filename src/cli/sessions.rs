@@ -60,57 +60,7 @@ pub(crate) fn sessions(a: SessionsArgs) -> Result<()> {
             filter,
             store,
             json,
-        } => {
-            let store = pick_store(&a.store, &store);
-            let listing = store.list()?;
-            report_problems(&listing);
-            let f = filter.filter();
-            let runs: Vec<_> = listing.runs.iter().filter(|r| f.matches(r)).collect();
-            if json {
-                println!("{}", serde_json::to_string(&runs)?);
-                return Ok(());
-            }
-            if runs.is_empty() {
-                println!(
-                    "no runs in {}{}",
-                    store.root().display(),
-                    if listing.runs.is_empty() {
-                        ""
-                    } else {
-                        " match the filters"
-                    }
-                );
-                return Ok(());
-            }
-            println!(
-                "{:<28} {:<12} {:>5} {:>5} {:>8} {:>3} {:>6} {:>6}  {:<24} log",
-                "run", "prior", "N", "seed", "N_eff", "K", "F1", "time s", "tags"
-            );
-            for r in &runs {
-                println!(
-                    "{:<28} {:<12} {:>5} {:>5} {:>8.2} {:>3} {:>6} {:>6.2}  {:<24} {}",
-                    r.id,
-                    r.spec.prior,
-                    r.spec.particles,
-                    r.spec.seed,
-                    r.summary.n_eff.mean,
-                    r.summary.k,
-                    r.score
-                        .as_ref()
-                        .map_or("-".into(), |s| format!("{:.3}", s.f1)),
-                    r.runtime_s(),
-                    r.tags.join(","),
-                    r.spec.log
-                );
-            }
-            println!(
-                "{} of {} runs in {}",
-                runs.len(),
-                listing.runs.len(),
-                store.root().display()
-            );
-            Ok(())
-        }
+        } => list(&pick_store(&a.store, &store), &filter, json),
         SessionsAction::Show { run, store, json } => {
             let store = pick_store(&a.store, &store);
             let record = store.load(&store.resolve(&run)?)?;
@@ -275,5 +225,57 @@ pub(crate) fn export(a: ExportArgs) -> Result<()> {
     if a.out != std::path::Path::new("-") {
         eprintln!("wrote {}", a.out.display());
     }
+    Ok(())
+}
+
+/// `funnel sessions list`: the runs that match, as a table or JSON.
+fn list(store: &crate::session::Store, filter: &RunFilterArgs, json: bool) -> Result<()> {
+    let listing = store.list()?;
+    report_problems(&listing);
+    let f = filter.filter();
+    let runs: Vec<_> = listing.runs.iter().filter(|r| f.matches(r)).collect();
+    if json {
+        println!("{}", serde_json::to_string(&runs)?);
+        return Ok(());
+    }
+    if runs.is_empty() {
+        println!(
+            "no runs in {}{}",
+            store.root().display(),
+            if listing.runs.is_empty() {
+                ""
+            } else {
+                " match the filters"
+            }
+        );
+        return Ok(());
+    }
+    println!(
+        "{:<28} {:<12} {:>5} {:>5} {:>8} {:>3} {:>6} {:>6}  {:<24} log",
+        "run", "prior", "N", "seed", "N_eff", "K", "F1", "time s", "tags"
+    );
+    for r in &runs {
+        println!(
+            "{:<28} {:<12} {:>5} {:>5} {:>8.2} {:>3} {:>6} {:>6.2}  {:<24} {}",
+            r.id,
+            r.spec.prior,
+            r.spec.particles,
+            r.spec.seed,
+            r.summary.n_eff.mean,
+            r.summary.k,
+            r.score
+                .as_ref()
+                .map_or("-".into(), |s| format!("{:.3}", s.f1)),
+            r.runtime_s(),
+            r.tags.join(","),
+            r.spec.log
+        );
+    }
+    println!(
+        "{} of {} runs in {}",
+        runs.len(),
+        listing.runs.len(),
+        store.root().display()
+    );
     Ok(())
 }

@@ -677,21 +677,7 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
     let pos_noise = Normal::new(0.0, POSITION_NOISE * opts.noise_scale).unwrap();
     let act_noise = Normal::new(0.0, ACTUATION_NOISE * opts.noise_scale).unwrap();
     let visits = shape_visits(opts.shape, opts.goals, opts.moves, opts.seed);
-    // Layout choices draw from their own stream so that the default log stays as it was.
-    let mut layout_rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x1a70);
-    let extra_joints: Vec<(String, f64)> = (0..opts.extra_joints)
-        .map(|i| {
-            let name = OTHER_PR2_JOINTS
-                .get(i)
-                .map_or_else(|| format!("extra_joint_{i}"), |s| s.to_string());
-            (name, layout_rng.gen_range(-0.5..0.5))
-        })
-        .collect();
-    let mut message_order: Vec<usize> = (0..dof + extra_joints.len()).collect();
-    if opts.shuffle_joints {
-        use rand::seq::SliceRandom;
-        message_order.shuffle(&mut layout_rng);
-    }
+    let (extra_joints, message_order) = message_layout(dof, opts);
 
     let mut q = scene.home.clone();
     let mut rec = Recording::empty(
@@ -761,4 +747,25 @@ pub fn simulate_inspection(robot: &RobotModel, opts: &InspectionOptions) -> (Sce
         }
     }
     (scene, rec)
+}
+
+/// The joint messages' layout: the extra joints they carry (names and fixed angles) and
+/// the order they list every joint in. Drawn from a stream of its own, so that the
+/// default log stays as it was.
+fn message_layout(dof: usize, opts: &InspectionOptions) -> (Vec<(String, f64)>, Vec<usize>) {
+    let mut layout_rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed ^ 0x1a70);
+    let extra_joints: Vec<(String, f64)> = (0..opts.extra_joints)
+        .map(|i| {
+            let name = OTHER_PR2_JOINTS
+                .get(i)
+                .map_or_else(|| format!("extra_joint_{i}"), |s| s.to_string());
+            (name, layout_rng.gen_range(-0.5..0.5))
+        })
+        .collect();
+    let mut message_order: Vec<usize> = (0..dof + extra_joints.len()).collect();
+    if opts.shuffle_joints {
+        use rand::seq::SliceRandom;
+        message_order.shuffle(&mut layout_rng);
+    }
+    (extra_joints, message_order)
 }
