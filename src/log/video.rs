@@ -22,6 +22,10 @@ const MAX_SAMPLES: u64 = 10_000_000;
 const MAX_SAMPLE_BYTES: u64 = 64 << 20;
 /// Largest picture decoded (8K).
 const MAX_PIXELS: u64 = 7680 * 4320;
+/// Most samples decoded for one frame: a seek far into a very long group of pictures (or
+/// a damaged keyframe table) is refused rather than decoded for minutes. Stepping forward
+/// decodes one sample a frame, whatever the group's length.
+const MAX_DECODED_PER_FRAME: usize = 1024;
 /// Largest `moov` box read to check the sample table before the demuxer reads it.
 const MAX_MOOV_BYTES: u64 = 512 << 20;
 
@@ -349,7 +353,15 @@ impl VideoStream {
             }
             Ok(())
         };
+        let mut sent = 0usize;
         while found.is_none() {
+            if sent >= MAX_DECODED_PER_FRAME {
+                bail!(
+                    "{name}: the frame at {:.3} s is more than {MAX_DECODED_PER_FRAME} frames after its keyframe; Funnel decodes at most that many to show one frame",
+                    target as f64 / self.timescale as f64
+                );
+            }
+            sent += 1;
             if *next >= self.samples.len() {
                 decoder
                     .drain(&mut |pts, yuv| take(pending, shown, &mut found, pts, yuv))
