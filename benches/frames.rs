@@ -11,6 +11,23 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use std::time::Instant;
 
+/// Frames 0..n in a shuffled order (the same every run), and the milliseconds `fetch`
+/// took for each, sorted.
+fn shuffled_ms(n: usize, mut fetch: impl FnMut(usize)) -> (Vec<usize>, Vec<f64>) {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1));
+    let mut ms: Vec<f64> = order
+        .iter()
+        .map(|&i| {
+            let t = Instant::now();
+            fetch(i);
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    ms.sort_by(|a, b| a.total_cmp(b));
+    (order, ms)
+}
+
 fn frames(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let path = match std::env::var("FUNNEL_BENCH_LOG") {
@@ -41,18 +58,9 @@ fn frames(c: &mut Criterion) {
     )
     .unwrap();
     let n = demo.images.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.shuffle(&mut rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1));
-    let mut ms: Vec<f64> = order
-        .iter()
-        .map(|&i| {
-            let t = Instant::now();
-            let f = demo.images.frame(i).unwrap();
-            assert!(!f.rgb.is_empty());
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    ms.sort_by(|a, b| a.total_cmp(b));
+    let (order, ms) = shuffled_ms(n, |i| {
+        assert!(!demo.images.frame(i).unwrap().rgb.is_empty())
+    });
     eprintln!(
         "{}: {n} frames fetched once each in shuffled order: median {:.2} ms, p99 {:.2} ms, worst {:.2} ms",
         path.display(),
@@ -79,17 +87,9 @@ fn video(c: &mut Criterion) {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/video/av1-640x480.mp4");
     let v = VideoStream::open(&path).unwrap();
     let n = v.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.shuffle(&mut rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1));
-    let mut ms: Vec<f64> = order
-        .iter()
-        .map(|&i| {
-            let t = Instant::now();
-            assert_eq!(v.frame(i).unwrap().rgb.len(), 640 * 480 * 3);
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    ms.sort_by(|a, b| a.total_cmp(b));
+    let (order, ms) = shuffled_ms(n, |i| {
+        assert_eq!(v.frame(i).unwrap().rgb.len(), 640 * 480 * 3)
+    });
     eprintln!(
         "{}: {n} frames, {}: each once in shuffled order: median {:.2} ms, worst {:.2} ms",
         path.display(),

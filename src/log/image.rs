@@ -371,7 +371,14 @@ impl ImageStore {
             .video
             .as_ref()
             .context("a video frame in a store without a video")?;
-        video.frame(i)
+        let p = video.frame(i)?;
+        Ok(Frame {
+            stamp_ns: 0,
+            time: p.time,
+            width: p.width,
+            height: p.height,
+            rgb: p.rgb,
+        })
     }
 
     #[cfg(not(feature = "video"))]

@@ -8,7 +8,6 @@
 
 mod codec;
 
-use super::image::Frame;
 use anyhow::{anyhow, bail, Context, Result};
 use codec::Decode;
 use std::collections::BTreeSet;
@@ -28,6 +27,15 @@ const MAX_PIXELS: u64 = 7680 * 4320;
 const MAX_DECODED_PER_FRAME: usize = 1024;
 /// Largest `moov` box read to check the sample table before the demuxer reads it.
 const MAX_MOOV_BYTES: u64 = 512 << 20;
+
+/// One decoded frame as rgb8 rows, at its display time (seconds from the file's start).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Picture {
+    pub time: f64,
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+}
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Codec {
@@ -249,7 +257,7 @@ impl VideoStream {
 
     /// Decode frame `i` (display order) as rgb8, from the keyframe before it or from where
     /// the decoder stopped, whichever is nearer.
-    pub fn frame(&self, i: usize) -> Result<Frame> {
+    pub fn frame(&self, i: usize) -> Result<Picture> {
         let &sample_index = self.by_time.get(i).ok_or_else(|| {
             anyhow!(
                 "{}: no frame {i} (it has {})",
@@ -278,8 +286,7 @@ impl VideoStream {
             *guard = None;
         }
         let rgb = got?;
-        Ok(Frame {
-            stamp_ns: 0,
+        Ok(Picture {
             time: self.time(i),
             width: rgb.1 as u32,
             height: rgb.2 as u32,

@@ -74,20 +74,33 @@ pub fn spawn(
     grounding: Option<PathBuf>,
     out: Sender<Msg>,
 ) -> Worker {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let to = Serve {
-            side,
-            generation,
-            store,
-            grounding,
-            rx,
-            out,
-        };
+    serving_thread(side, generation, store, grounding, out, move |to| {
         if let Some(run) = FinishedRun::start(job, &to) {
             to.serve(Serving::Finished(Box::new(run)), Vec::new());
         }
-    });
+    })
+}
+
+/// A worker's thread running `body` with its end of the channels; it stops when the
+/// Worker is dropped.
+fn serving_thread(
+    side: usize,
+    generation: u64,
+    store: PathBuf,
+    grounding: Option<PathBuf>,
+    out: Sender<Msg>,
+    body: impl FnOnce(Serve) + Send + 'static,
+) -> Worker {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let to = Serve {
+        side,
+        generation,
+        store,
+        grounding,
+        rx,
+        out,
+    };
+    std::thread::spawn(move || body(to));
     Worker { generation, tx }
 }
 
@@ -111,16 +124,7 @@ pub fn spawn_follow(
     grounding: Option<PathBuf>,
     out: Sender<Msg>,
 ) -> Worker {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let to = Serve {
-            side,
-            generation,
-            store,
-            grounding,
-            rx,
-            out,
-        };
+    serving_thread(side, generation, store, grounding, out, move |to| {
         let live = LiveView {
             follower: crate::pipeline::live::Follower::new(
                 &source.path,
@@ -132,8 +136,7 @@ pub fn spawn_follow(
             following: true,
         };
         to.serve(Serving::Live(Box::new(live)), Vec::new());
-    });
-    Worker { generation, tx }
+    })
 }
 
 /// A worker's side of the channels and where it keeps runs.
