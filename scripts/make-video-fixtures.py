@@ -57,6 +57,8 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     write(out / "av1.mp4", "libsvtav1", {"g": "2", "crf": "30"})
     write(out / "h264.mp4", "libx264", {"g": "12", "crf": "23", "bf": "2"})
+    # One keyframe for 1,100 frames: a seek far into it is refused, stepping is not.
+    write(out / "h264-long-gop.mp4", "libx264", {"g": "2000", "keyint_min": "2000", "sc_threshold": "0", "crf": "40", "bf": "0"}, W, H, 1100)
     # A codec Funnel does not decode (HEVC), to be named, not decoded.
     write(out / "hevc.mp4", "libx265", {"crf": "28"}, W, H, 4)
     # For benches/frames.rs: a camera's size as LeRobot records it.

@@ -420,6 +420,26 @@ mod two_cameras {
             text.contains("H.264 64x48, 30.000 fps, 40 frames"),
             "{text}"
         );
+        assert!(
+            !text.contains("frames are placed by their own times"),
+            "{text}"
+        );
+        // An episode list that disagrees with the video's frames: a note, frames placed
+        // by their own times.
+        std::fs::write(
+            dir.path().join("meta/episodes.jsonl"),
+            "{\"episode_index\": 0, \"length\": 50}\n",
+        )
+        .unwrap();
+        let d = load_demo(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(d.images.len(), 40);
+        let notes = d.notes.join("\n");
+        assert!(
+            notes.contains(
+                "40 frames in the episode's stretch of the video, but the episode has 50 rows"
+            ),
+            "{notes}"
+        );
         std::fs::remove_file(
             dir.path()
                 .join("videos/chunk-000/observation.images.wrist/episode_000000.mp4"),
@@ -461,4 +481,29 @@ fn a_codec_not_decoded_is_named_and_refused_by_frame() {
         format!("{e:#}").contains("Funnel decodes AV1 and H.264"),
         "{e:#}"
     );
+}
+
+#[test]
+fn a_seek_far_into_one_long_group_is_refused_and_stepping_there_is_not() {
+    // 1,100 frames after one keyframe.
+    let v = VideoStream::open(&fixture("h264-long-gop.mp4")).unwrap();
+    assert_eq!((v.len(), v.keyframes()), (1100, 1));
+    let e = v.frame(1099).unwrap_err();
+    assert!(
+        format!("{e:#}").contains("more than 1024 frames after its keyframe"),
+        "{e:#}"
+    );
+    // Frame by frame, as the workbench plays, every frame comes out.
+    let first = v.frame(0).unwrap();
+    let mut last = first.clone();
+    for i in 1..1100 {
+        last = v.frame(i).unwrap();
+    }
+    assert!((last.time - 1099.0 / 30.0).abs() < 1e-6, "{}", last.time);
+    assert_ne!(first.rgb, last.rgb);
+    // A seek back within 1,024 frames of the keyframe decodes from it again; forward from
+    // there carries on; back beyond 1,024 frames of the keyframe is refused again.
+    assert!(v.frame(1000).is_ok());
+    assert!(v.frame(1060).is_ok());
+    assert!(v.frame(1055).is_err());
 }
