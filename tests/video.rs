@@ -191,7 +191,7 @@ mod dataset {
     #[test]
     fn frames_are_the_logs_frames_at_the_same_step() {
         let from_video = load_demo(&root(), &options()).unwrap();
-        let from_log = load_demo(&super::super_fixture_log(), &LoadOptions::default()).unwrap();
+        let from_log = load_demo(&super::common::fixture_log(), &LoadOptions::default()).unwrap();
         assert_eq!(from_video.len(), from_log.len());
         assert_eq!(from_video.images.len(), from_log.len(), "a frame per row");
         assert_eq!(from_video.images.camera(), "observation.images.camera");
@@ -284,10 +284,6 @@ mod dataset {
             d.notes
         );
     }
-}
-
-fn super_fixture_log() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/inspection.mcap")
 }
 
 mod two_cameras {

@@ -196,19 +196,21 @@ impl std::fmt::Debug for ImageStore {
     }
 }
 
+/// The log of a store whose frames are not a log's messages.
+fn no_log() -> std::sync::Arc<super::mcap_scan::LogData> {
+    std::sync::Arc::new(super::mcap_scan::LogData {
+        files: vec![],
+        open_ended: false,
+        sqlite: vec![],
+    })
+}
+
 /// Default byte budget of decoded frames kept in memory.
 pub const FRAME_CACHE_BYTES: usize = 64 << 20;
 
 impl ImageStore {
     pub fn empty() -> Self {
-        ImageStore::new(
-            std::sync::Arc::new(super::mcap_scan::LogData {
-                files: vec![],
-                open_ended: false,
-                sqlite: vec![],
-            }),
-            0,
-        )
+        ImageStore::new(no_log(), 0)
     }
 
     pub(crate) fn new(log: std::sync::Arc<super::mcap_scan::LogData>, cache_bytes: usize) -> Self {
@@ -239,12 +241,7 @@ impl ImageStore {
         start_ns: u64,
         cache_bytes: usize,
     ) -> Self {
-        let mut store = ImageStore::empty();
-        store
-            .cache
-            .get_mut()
-            .unwrap_or_else(|p| p.into_inner())
-            .budget = cache_bytes;
+        let mut store = ImageStore::new(no_log(), cache_bytes);
         store.camera = camera.to_string();
         // Half a frame's slack either side, as LeRobot's own decoder allows.
         let slack = 0.5 / video.fps().max(1.0);

@@ -75,6 +75,8 @@ pub struct VideoStream {
     samples: Vec<Sample>,
     /// Sample indices in display order.
     by_time: Vec<usize>,
+    /// The keyframes' sample indices, in decode order (the first is sample 0).
+    keys: Vec<usize>,
     /// H.264: the NAL length size and the parameter sets, from the track's avcC.
     avcc: Option<(usize, Vec<Vec<u8>>)>,
     playing: Mutex<Option<Playing>>,
@@ -185,6 +187,7 @@ impl VideoStream {
         if !samples[0].sync {
             bail!("{name}: the video's first frame is not a keyframe");
         }
+        let keys: Vec<usize> = (0..samples.len()).filter(|&i| samples[i].sync).collect();
         let mut by_time: Vec<usize> = (0..samples.len()).collect();
         by_time.sort_by_key(|&i| (samples[i].pts, i));
         Ok(VideoStream {
@@ -195,6 +198,7 @@ impl VideoStream {
             timescale: track.timescale,
             samples,
             by_time,
+            keys,
             avcc,
             playing: Mutex::new(None),
         })
@@ -229,7 +233,7 @@ impl VideoStream {
 
     /// Keyframes in the track.
     pub fn keyframes(&self) -> usize {
-        self.samples.iter().filter(|s| s.sync).count()
+        self.keys.len()
     }
 
     /// Whether this build decodes the stream's codec.
@@ -266,10 +270,8 @@ impl VideoStream {
             )
         })?;
         let target = self.samples[sample_index].pts;
-        let key = (0..=sample_index)
-            .rev()
-            .find(|&k| self.samples[k].sync)
-            .unwrap_or(0);
+        // The last keyframe at or before the sample (sample 0 is one, checked at open).
+        let key = self.keys[self.keys.partition_point(|&k| k <= sample_index) - 1];
         let mut guard = self.playing.lock().unwrap_or_else(|p| p.into_inner());
         let carry_on = guard
             .as_ref()
